@@ -1,0 +1,115 @@
+"""Static equilibrium of the plant for a constant command, solved directly.
+
+For a constant command ``i`` the fixed point has ``x_v = i`` and ``(p1, p2, phi)``
+solving ``dp1/dt* = dp2/dt* = dphi/dt* = 0`` of the plant core's own right-hand
+side (``plant.rhs``: no second copy of the equations).  The batch is solved by a
+damped Newton iteration on all plants at once (finite-difference Jacobian of
+``plant.rhs_batch``), started from the leak-free closed form:
+
+* conventional, ``i > 0``: ``phi**2 / i**2 + gamma phi + t_l - 1 = 0``,
+  ``p1 = 1 - phi**2 / (2 i**2)``, ``p2 = 1 - p1``;
+* new, ``i > 0``: ``(1/i**2 + 1/x0**2) phi**2 / 2 + gamma phi + t_l - 1 + p_r = 0``,
+  ``p1 = 1 - phi**2 / (2 i**2)``, ``p2 = p_r + phi**2 / (2 x0**2)``;
+
+mirrored for ``i < 0``.  ``tests/test_equilibrium.py`` checks the result against
+``scipy.optimize.root`` plant by plant and that it is a fixed point of the dynamics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import check_finite
+from .plant import (
+    CONVENTIONAL,
+    N_STATE,
+    P1,
+    P2,
+    P_CONFIG,
+    P_GAMMA,
+    P_PR,
+    P_TL,
+    P_X0,
+    PHI,
+    X_V,
+    rhs_batch,
+)
+from .signals import pack_input
+
+
+def closed_form_guess(prm: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """Leak-free, unregularised equilibrium ``(n, 4)`` (module docstring)."""
+    n = len(prm)
+    a = np.maximum(np.abs(i), 1e-9)
+    g, tl, x0, pr = prm[:, P_GAMMA], prm[:, P_TL], prm[:, P_X0], prm[:, P_PR]
+    conv = prm[:, P_CONFIG] == CONVENTIONAL
+    qa = np.where(conv, 1.0 / a**2, 0.5 * (1.0 / a**2 + 1.0 / x0**2))
+    qc = np.where(conv, tl - 1.0, tl - 1.0 + pr)
+    phi = np.where(qc < 0, (-g + np.sqrt(g * g - 4 * qa * qc)) / (2 * qa), 0.0)
+    p_hi = 1.0 - phi**2 / (2 * a**2)
+    p_lo = np.where(conv, 1.0 - p_hi, pr + phi**2 / (2 * x0**2))
+    y = np.zeros((n, N_STATE))
+    y[:, X_V] = i
+    pos = i >= 0
+    y[:, P1] = np.where(pos, p_hi, p_lo)
+    y[:, P2] = np.where(pos, p_lo, p_hi)
+    y[:, PHI] = np.where(pos, phi, -phi)
+    return y
+
+
+def _residual(prm, inp, y):
+    n = len(prm)
+    return rhs_batch(np.zeros(n), y, prm, inp, np.where(y[:, X_V] >= 0, 1.0, -1.0))[:, 1:]
+
+
+def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
+    """Fixed points ``(n, 4)`` of ``n`` plants (``prm`` from ``plant.pack_params``) at command ``i``.
+
+    Raises ``RuntimeError`` if Newton does not reach ``max|rhs| < sqrt(tol)`` for
+    every plant.
+    """
+    n = len(prm)
+    i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
+    inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
+    y = closed_form_guess(prm, i)
+    r = _residual(prm, inp, y)
+    eps = 1e-7
+    for _ in range(max_iter):
+        norm = np.max(np.abs(r), axis=1)
+        active = norm > tol
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        ya, ra = y[idx], r[idx]
+        jac = np.empty((len(idx), 3, 3))
+        for c in range(3):
+            yp = ya.copy()
+            yp[:, c + 1] += eps
+            jac[:, :, c] = (_residual(prm[idx], inp[idx], yp) - ra) / eps
+        try:
+            dx = np.linalg.solve(jac, -ra[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            dx = -ra * 1e-2
+        dx = np.where(np.isfinite(dx), dx, 0.0)
+        # Backtracking keeps Newton inside the basin where sqrt's kink is near.
+        step = np.ones(len(idx))
+        n0 = np.max(np.abs(ra), axis=1)
+        for _ in range(20):
+            yt = ya.copy()
+            yt[:, 1:] += step[:, None] * dx
+            rt = _residual(prm[idx], inp[idx], yt)
+            worse = np.max(np.abs(rt), axis=1) >= n0
+            if not worse.any():
+                break
+            step = np.where(worse, step * 0.5, step)
+        y[idx], r[idx] = yt, rt
+    norm = np.max(np.abs(r), axis=1)
+    if np.any(norm > np.sqrt(tol)):
+        bad = np.flatnonzero(norm > np.sqrt(tol))
+        raise RuntimeError(f"equilibrium did not converge for plants {bad[:10].tolist()}")
+    return y
+
+
+def static_speed(prm: np.ndarray, i) -> np.ndarray:
+    """Steady speed ``phi`` for a constant command ``i`` (the static characteristic)."""
+    return equilibrium(prm, i)[:, PHI]
