@@ -63,7 +63,7 @@ def _residual(prm, inp, y):
 
 
 def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
-    """Fixed points ``(n, 4)`` of ``n`` plants (``prm`` from ``plant.pack_params``) at command ``i``.
+    """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
 
     Raises ``RuntimeError`` if Newton does not reach ``max|rhs| < sqrt(tol)`` for
     every plant.

@@ -42,7 +42,7 @@ def waveform(kind: float, theta: float) -> float:
 
 @njit(cache=True, inline="always")
 def command(t: float, inp) -> float:
-    """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s(w t + phase)``, ``dt = t - t_ref``."""
+    """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s(w t + phase)``, dt = t - t_ref."""
     dt = t - inp[IN_T_REF]
     off = inp[IN_OFF] + inp[IN_OFF_RATE] * dt
     amp = inp[IN_AMP] + inp[IN_AMP_RATE] * dt
