@@ -62,16 +62,8 @@ def _residual(prm, inp, y):
     return rhs_batch(np.zeros(n), y, prm, inp, np.where(y[:, X_V] >= 0, 1.0, -1.0))[:, 1:]
 
 
-def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
-    """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
-
-    Raises ``RuntimeError`` if Newton does not reach ``max|rhs| < sqrt(tol)`` for
-    every plant.
-    """
-    n = len(prm)
-    i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
-    inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
-    y = closed_form_guess(prm, i)
+def _newton(prm, inp, y, tol, max_iter):
+    """Damped Newton on ``(p1, p2, phi)`` for every plant; returns ``y`` and residuals."""
     r = _residual(prm, inp, y)
     eps = 1e-7
     for _ in range(max_iter):
@@ -103,6 +95,30 @@ def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -
                 break
             step = np.where(worse, step * 0.5, step)
         y[idx], r[idx] = yt, rt
+    return y, r
+
+
+def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
+    """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
+
+    Newton from the closed-form guess; where that fails (near ``i = 0`` the relief
+    valve's kink and the vanishing flows leave Newton without a useful slope) the
+    plant is first integrated for ``t* = 400`` at the constant command, then
+    polished by Newton again.  Raises ``RuntimeError`` if some plant still misses
+    ``max|rhs| < sqrt(tol)``.
+    """
+    n = len(prm)
+    i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
+    inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
+    y, r = _newton(prm, inp, closed_form_guess(prm, i), tol, max_iter)
+    norm = np.max(np.abs(r), axis=1)
+    bad = np.flatnonzero(norm > np.sqrt(tol))
+    if bad.size:
+        from .plant import PlantState, simulate
+
+        st = PlantState(closed_form_guess(prm[bad], i[bad]))
+        simulate(st, prm[bad], inp[bad], 400.0, 1)
+        y[bad], r[bad] = _newton(prm[bad], inp[bad], st.y, tol, max_iter)
     norm = np.max(np.abs(r), axis=1)
     if np.any(norm > np.sqrt(tol)):
         bad = np.flatnonzero(norm > np.sqrt(tol))

@@ -38,7 +38,7 @@ def check_finite(name: str, value, lo: float = -math.inf, hi: float = math.inf,
     """
     arr = np.asarray(value, dtype=float)
     lb = "(" if lo_open else "["
-    rb = ")" if hi_open else "]"
+    rb = ")" if hi_open or hi == math.inf else "]"
     rng = f"{lb}{lo:g}, {hi:g}{rb}"
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite and in {rng}; got {value!r}")

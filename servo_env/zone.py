@@ -112,7 +112,7 @@ def parse_range(text: str) -> np.ndarray:
     return np.array([float(v) for v in text.split(",")])
 
 
-def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=np.arange(0, 0.451, 0.05), *,
+def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .3, .35, .4, .45), *,
               temperature: float = T_NOMINAL, params: PlantParams | None = None,
               x0_range=X0_RANGE, n_grid: int = 14, xrtol: float = 2e-3) -> Zone:
     """The chapter-7 zone boundaries for each ``p_r`` (module docstring)."""
@@ -228,7 +228,8 @@ def plot_zone(zone: Zone, path: str, title: str | None = None) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m servo_env.zone", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m servo_env.zone",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--v-off", type=float, default=0.15)
     ap.add_argument("--v-amp", type=float, default=0.1)
     ap.add_argument("--t-l", type=float, default=PlantParams.t_l)

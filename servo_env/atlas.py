@@ -1,0 +1,277 @@
+"""Zone atlas: gain, peak and zone margin of every tuning over a grid of conditions.
+
+Axes (all regular; ``x0`` is gridded in ``log x0``, where gain and peak are smooth):
+
+    x0, p_r                     -- the tuning of the new configuration
+    v_off, v_amp, t_l, T (degC) -- the condition: input, load, oil temperature
+
+For each condition the conventional reference ``G_c``, ``P_c`` is computed too
+(``zone.conventional``), and for each tuning the gain ``G`` and peak ``P``
+(``zone.evaluate``).  The atlas interpolates
+
+    A = G - G_c     (gain advantage, dB)
+    B = P_c - P     (peak margin, dB)
+
+over all six axes (a tensor-product spline, cubic along ``log x0``, ``v_off`` and
+``v_amp``, linear along the rest) and returns ``margin = min(A, B)``: interpolating ``A`` and
+``B`` separately keeps the ``min``'s kink exact instead of smearing it.  The
+interpolation error against direct computation at random points is measured
+in ``tests/test_atlas.py`` (and printed by ``python -m servo_env.atlas --check``).
+
+The file is a versioned ``.npz`` (``FORMAT_VERSION``) holding the axes, the
+fields and the plant parameters and model options it was computed with.
+``python -m servo_env.atlas --out servo_env/data/atlas.npz`` rebuilds the one the
+package ships (minutes, with a progress bar; ``--quick`` for a coarse one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import NdBSpline, make_interp_spline
+
+from .oil import params_at_temperature
+from .orifice import DELTA
+from .params import PlantParams
+from .plant import PHI_EPS
+from .zone import conventional, evaluate
+
+FORMAT_VERSION = 1
+AXES = ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")
+
+DEFAULT_GRID = {
+    "x0": np.geomspace(0.05, 1.5, 16),
+    "p_r": np.linspace(0.0, 0.5, 11),
+    "v_off": np.linspace(0.10, 0.30, 5),
+    "v_amp": np.linspace(0.05, 0.15, 5),
+    "t_l": np.linspace(0.0, 0.232, 5),
+    "temperature": np.linspace(30.0, 60.0, 4),
+}
+QUICK_GRID = {
+    "x0": np.geomspace(0.05, 1.5, 8),
+    "p_r": np.linspace(0.0, 0.5, 6),
+    "v_off": np.array([0.10, 0.20, 0.30]),
+    "v_amp": np.array([0.05, 0.15]),
+    "t_l": np.array([0.0, 0.232]),
+    "temperature": np.array([30.0, 60.0]),
+}
+
+
+# Spline degree per axis: cubic where the fields curve (x0, v_off, v_amp; see
+# tests/test_atlas.py for the error it buys), linear along the gently varying rest.
+DEGREES = (3, 1, 3, 3, 1, 1)
+
+
+def _tensor_spline(points, values, degrees=DEGREES) -> NdBSpline:
+    """Tensor-product interpolating spline, built one axis at a time.
+
+    Interpolation is linear and separable, so fitting 1-D splines along each axis
+    in turn (``make_interp_spline``, not-a-knot ends) yields the tensor-product
+    coefficients; ``NdBSpline`` evaluates them locally, ``prod(k + 1)`` terms a point.
+    """
+    c = values
+    knots = []
+    for ax, (p, k) in enumerate(zip(points, degrees, strict=True)):
+        k = min(k, len(p) - 1)
+        s = make_interp_spline(p, c, k=k, axis=ax)
+        knots.append(s.t)
+        c = np.moveaxis(s.c, 0, ax)
+    return NdBSpline(tuple(knots), c, tuple(min(k, len(p) - 1)
+                                            for p, k in zip(points, degrees, strict=True)))
+
+
+def default_path() -> Path:
+    """The atlas shipped with the package."""
+    return Path(str(resources.files("servo_env") / "data" / "atlas.npz"))
+
+
+def compute(grid: dict | None = None, params: PlantParams | None = None, *,
+            chunk: int = 4, progress: bool = True) -> Atlas:
+    """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
+
+    Conditions are evaluated ``chunk`` at a time, every tuning of a chunk in one
+    batch (the plant core runs the batch in parallel over the cores).
+    """
+    from tqdm.auto import tqdm
+
+    grid = {k: np.asarray(v, float) for k, v in (grid or DEFAULT_GRID).items()}
+    base = PlantParams() if params is None else params
+    X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
+    conds = list(itertools.product(grid["v_off"], grid["v_amp"], grid["t_l"],
+                                   grid["temperature"]))
+    nt = X0.size
+    gain = np.empty((len(conds), nt))
+    peak = np.empty((len(conds), nt))
+    wpk = np.empty((len(conds), nt))
+    ref = np.empty((len(conds), 3))
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(conds), desc="zone atlas", unit="cond", disable=not progress)
+    for s in range(0, len(conds), chunk):
+        cs = np.array(conds[s:s + chunk])
+        pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
+        c = conventional(pp, cs[:, 0], cs[:, 1])
+        ref[s:s + len(cs)] = np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
+        ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
+                            ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
+        r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
+                     np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt))
+        gain[s:s + len(cs)] = r.gain_db.reshape(len(cs), nt)
+        peak[s:s + len(cs)] = r.peak_db.reshape(len(cs), nt)
+        wpk[s:s + len(cs)] = r.w_peak.reshape(len(cs), nt)
+        bar.update(len(cs))
+    bar.close()
+    cshape = tuple(len(grid[k]) for k in AXES[2:])
+    tshape = X0.shape
+
+    def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, v_amp, t_l, T)
+        return np.moveaxis(a.reshape(cshape + tshape), (4, 5), (0, 1))
+
+    meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(), "delta": DELTA,
+            "phi_eps": PHI_EPS, "input": "sine", "seconds": round(time.perf_counter() - t0, 1)}
+    return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
+                 ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
+                 ref_w=ref[:, 2].reshape(cshape), meta=meta)
+
+
+@dataclass
+class Atlas:
+    """A computed zone atlas; call :meth:`query` for interpolated values."""
+
+    grid: dict
+    gain: np.ndarray  # (x0, p_r, v_off, v_amp, t_l, T)
+    peak: np.ndarray
+    w_peak: np.ndarray
+    ref_gain: np.ndarray  # (v_off, v_amp, t_l, T)
+    ref_peak: np.ndarray
+    ref_w: np.ndarray
+    meta: dict
+
+    def __post_init__(self):
+        pts = [np.log(self.grid["x0"])] + [self.grid[k] for k in AXES[1:]]
+        adv = self.gain - self.ref_gain[None, None]
+        pmar = self.ref_peak[None, None] - self.peak
+        self._lo = np.array([p[0] for p in pts])
+        self._hi = np.array([p[-1] for p in pts])
+        self._spline = _tensor_spline(pts, np.stack([adv, pmar, self.gain, self.peak,
+                                                     self.w_peak], axis=-1))
+
+    @property
+    def bounds(self) -> dict:
+        """Valid range of each axis (queries outside are clipped onto the grid)."""
+        return {k: (float(self.grid[k][0]), float(self.grid[k][-1])) for k in AXES}
+
+    def points(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+        """Stack and clip query coordinates into the grid, ``log x0`` first."""
+        b = np.broadcast_arrays(*(np.asarray(v, float) for v in
+                                  (x0, p_r, v_off, v_amp, t_l, temperature)))
+        if not all(np.all(np.isfinite(v)) for v in b):
+            raise ValueError("atlas query coordinates must be finite")
+        pts = np.stack([np.log(np.maximum(b[0], 1e-300))] + list(b[1:]), axis=-1)
+        return np.clip(pts, self._lo, self._hi)
+
+    def query(self, x0, p_r, v_off, v_amp, t_l, temperature) -> dict:
+        """Interpolated ``gain_advantage``, ``peak_margin``, ``margin`` (dB) and more.
+
+        ``margin = min(gain_advantage, peak_margin)``; ``in_zone = margin >= 0``;
+        ``ref_gain = gain - gain_advantage`` and ``ref_peak = peak + peak_margin``
+        are the conventional reference.  Arguments broadcast together.
+        """
+        pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
+        v = self._spline(pts)
+        out = {k: v[..., j] for j, k in enumerate(("gain_advantage", "peak_margin", "gain",
+                                                   "peak", "w_peak"))}
+        out["margin"] = np.minimum(out["gain_advantage"], out["peak_margin"])
+        out["in_zone"] = out["margin"] >= 0
+        out["ref_gain"] = out["gain"] - out["gain_advantage"]
+        out["ref_peak"] = out["peak"] + out["peak_margin"]
+        return out
+
+    def margin(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+        """Zone margin ``min(G - G_c, P_c - P)`` in dB (interpolated)."""
+        v = self._spline(self.points(x0, p_r, v_off, v_amp, t_l, temperature))
+        return np.minimum(v[..., 0], v[..., 1])
+
+    def save(self, path) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path, **{f"axis_{k}": v for k, v in self.grid.items()},
+                            gain=self.gain, peak=self.peak, w_peak=self.w_peak,
+                            ref_gain=self.ref_gain, ref_peak=self.ref_peak, ref_w=self.ref_w,
+                            meta=json.dumps(self.meta))
+
+    @classmethod
+    def load(cls, path=None) -> Atlas:
+        """Load an atlas file (default: the shipped one); checks the format version."""
+        path = default_path() if path is None else Path(path)
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise ValueError(f"atlas {path} has format_version "
+                                 f"{meta.get('format_version')}; this code reads "
+                                 f"{FORMAT_VERSION}: rebuild it with python -m servo_env.atlas")
+            grid = {k: z[f"axis_{k}"] for k in AXES}
+            return cls(grid=grid, gain=z["gain"], peak=z["peak"], w_peak=z["w_peak"],
+                       ref_gain=z["ref_gain"], ref_peak=z["ref_peak"], ref_w=z["ref_w"], meta=meta)
+
+    def params(self) -> PlantParams:
+        return PlantParams(**self.meta["params"])
+
+
+def random_points(atlas: Atlas, n: int, rng: np.random.Generator) -> dict:
+    """``n`` uniform random points inside the atlas (log-uniform in ``x0``)."""
+    b = atlas.bounds
+    pts = {k: rng.uniform(*b[k], n) for k in AXES[1:]}
+    pts["x0"] = np.exp(rng.uniform(np.log(b["x0"][0]), np.log(b["x0"][1]), n))
+    return pts
+
+
+def direct(atlas: Atlas, pts: dict) -> dict:
+    """Direct frequency-response computation at atlas points, for checking interpolation."""
+    base = atlas.params()
+    pp = params_at_temperature(pts["temperature"], base.replace(t_l=pts["t_l"]))
+    ref = conventional(pp, pts["v_off"], pts["v_amp"])
+    r = evaluate(pp, "new", pts["x0"], pts["p_r"], pts["v_off"], pts["v_amp"])
+    adv = r.gain_db - ref.gain_db
+    pm = ref.peak_db - r.peak_db
+    return {"gain_advantage": adv, "peak_margin": pm, "margin": np.minimum(adv, pm)}
+
+
+def check(atlas: Atlas, n: int = 200, seed: int = 0) -> dict:
+    """Interpolation error (dB) at ``n`` random points: max and 95th percentile."""
+    pts = random_points(atlas, n, np.random.default_rng(seed))
+    d = direct(atlas, pts)
+    q = atlas.query(**pts)
+    out = {}
+    for k in ("gain_advantage", "peak_margin", "margin"):
+        e = np.abs(q[k] - d[k])
+        out[k] = {"max": float(e.max()), "p95": float(np.percentile(e, 95)),
+                  "mean": float(e.mean())}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m servo_env.atlas",
+                                 description="Compute (or check) the zone atlas.")
+    ap.add_argument("--out", default=str(default_path()))
+    ap.add_argument("--quick", action="store_true", help="coarse grid (for trying things out)")
+    ap.add_argument("--check", type=int, default=0, metavar="N",
+                    help="measure interpolation error at N random points of --out")
+    args = ap.parse_args(argv)
+    if args.check:
+        print(json.dumps(check(Atlas.load(args.out), args.check), indent=1))
+        return 0
+    atlas = compute(QUICK_GRID if args.quick else DEFAULT_GRID)
+    atlas.save(args.out)
+    print(f"wrote {args.out} ({atlas.meta['seconds']} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
