@@ -1,0 +1,146 @@
+"""Baseline tuners with the SB3 policy interface ``predict(obs, state, episode_start)``.
+
+* :class:`FixedTuning` -- one tuning held all episode (``fixed``: the thesis's
+  desirable 5 turns / 100 psi, ``x0`` 0.379, ``p_r`` 0.1).
+* :class:`ZoneTableController` -- the thesis's own method, looked up: a
+  :class:`agents.tables.ZoneTable` of the best tuning per ``(v_off, v_amp, t_l)``
+  made offline from the zone atlas of the *nominal* plant (45 degC), indexed
+  online by the condition that :class:`agents.estimator.ConditionEstimator`
+  reads off the observations.  ``oracle=True`` instead reads the true
+  condition, oil temperature included, from the env's ``info`` and searches the
+  full atlas for the best tuning at it: an upper bound showing what estimation
+  and the nominal-plant assumption cost.
+
+Every policy works on a single env (``obs`` of shape ``(obs_dim,)``) and on a
+vector env (``(n, obs_dim)``).  Policies that need the env's ``info`` (the oracle)
+expose ``observe_infos(infos)``; the evaluation loop calls it after every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from servo_env.atlas import Atlas
+from servo_env.lookup import AtlasLookup
+from servo_env.tuning_env import NOMINAL_TUNING, OMEGA_H, EnvConfig
+
+from .estimator import ConditionEstimator
+from .tables import ZoneTable, candidates
+
+
+def env_config(env) -> EnvConfig:
+    """The :class:`EnvConfig` of a single env (wrapped or not) or a vector env."""
+    for obj in (env, getattr(env, "unwrapped", None), getattr(env, "venv", None)):
+        cfg = getattr(obj, "config", None)
+        if isinstance(cfg, EnvConfig):
+            return cfg
+    if hasattr(env, "venv"):
+        return env_config(env.venv)
+    raise ValueError("env must be a ServoTuning-v0 env or vector env (no EnvConfig found)")
+
+
+class ActionMap:
+    """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``)."""
+
+    def __init__(self, cfg: EnvConfig):
+        self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
+        self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+
+    def action(self, x0, p_r) -> np.ndarray:
+        ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
+        up = 2.0 * (np.asarray(p_r) - self.pr[0]) / (self.pr[1] - self.pr[0]) - 1.0
+        return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
+
+
+class _Policy:
+    """Shared batching of ``predict``: single observations are promoted to a batch of one."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(obs, dtype=float)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if episode_start is None:
+            episode_start = np.zeros(len(batch), dtype=bool)
+        act = self._act(batch, np.atleast_1d(np.asarray(episode_start, bool)))
+        return (act[0] if single else act), state
+
+    def _act(self, obs, episode_start) -> np.ndarray:
+        raise NotImplementedError
+
+
+class FixedTuning(_Policy):
+    """Hold one tuning, ``(x0, p_r)``, whatever happens."""
+
+    def __init__(self, env, x0: float = NOMINAL_TUNING[0], p_r: float = NOMINAL_TUNING[1]):
+        self.map = ActionMap(env_config(env))
+        self.x0, self.p_r = x0, p_r
+
+    def _act(self, obs, episode_start):
+        return np.repeat(self.map.action(self.x0, self.p_r)[None], len(obs), axis=0)
+
+
+class ZoneTableController(_Policy):
+    """Look the tuning up in a zone table (module docstring).
+
+    Arguments: ``env`` (to read its action ranges and sampling); ``table`` a
+    :class:`ZoneTable`, a path, or ``None`` to build one from ``atlas`` at the
+    nominal temperature; ``atlas`` (default the shipped one); ``oracle``;
+    ``window`` of the estimator in control intervals.
+    """
+
+    def __init__(self, env, table=None, atlas=None, *, oracle: bool = False, window: int = 4):
+        cfg = env_config(env)
+        self.map = ActionMap(cfg)
+        self.atlas = atlas if isinstance(atlas, Atlas) else Atlas.load(atlas)
+        self.oracle = oracle
+        if oracle:
+            self._lookup = AtlasLookup(self.atlas)
+            self._cand = candidates(self.atlas)
+            self._cond = None
+        else:
+            if table is None:
+                table = ZoneTable.build(self.atlas)
+            elif not isinstance(table, ZoneTable):
+                table = ZoneTable.load(table)
+            self.table = table
+            self.window = window
+            self._est = None
+            self._m = cfg.n_samples
+            self._dt_star = OMEGA_H * cfg.control_interval
+        self.last_estimate: dict | None = None
+
+    def observe_infos(self, infos) -> None:
+        """The true condition of the interval just run (used only when ``oracle``)."""
+        if self.oracle:
+            self._cond = {k: np.array([i["condition"][k] for i in infos]) for k in
+                          ("v_off", "v_amp", "t_l", "temperature")}
+
+    def _act(self, obs, episode_start):
+        n = len(obs)
+        if self.oracle:
+            if self._cond is None or len(self._cond["v_off"]) != n:
+                raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
+                                   "first) before predict")
+            x0, pr = self._best(self._cond)
+            self.last_estimate = self._cond
+        else:
+            if self._est is None or self._est.n != n:
+                self._est = ConditionEstimator(n, self._m, self._dt_star, self.window)
+                episode_start = np.ones(n, dtype=bool)
+            self._est.reset(episode_start)
+            est = self._est.update(obs)
+            self.last_estimate = est
+            x0, pr = self.table.lookup(est["v_off"], est["v_amp"], est["t_l"])
+        return self.map.action(x0, pr)
+
+    def _best(self, cond):
+        cx, cp = self._cand
+        nc = len(cx)
+        n = len(cond["v_off"])
+        args = [np.tile(cx, n), np.tile(cp, n)] + [np.repeat(cond[k], nc) for k in
+                                                   ("v_off", "v_amp", "t_l", "temperature")]
+        ab = self._lookup(*args).reshape(n, nc, 2)
+        k = np.argmax(np.minimum(ab[..., 0], ab[..., 1]), axis=1)
+        return cx[k], cp[k]

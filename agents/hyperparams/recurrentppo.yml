@@ -1,0 +1,14 @@
+ServoTuning-v0:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: MlpLstmPolicy
+  frame_stack: 1
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.9
+  gae_lambda: 0.9
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=dict(pi=[128], vf=[128]), lstm_hidden_size=64, log_std_init=-1.0)"
