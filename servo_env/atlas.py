@@ -3,7 +3,16 @@
 Axes (all regular; ``x0`` is gridded in ``log x0``, where gain and peak are smooth):
 
     x0, p_r                     -- the tuning of the new configuration
-    v_off, v_amp, t_l, T (degC) -- the condition: input, load, oil temperature
+    v_off, ratio, t_l, T (degC) -- the condition: input offset, amplitude as a
+                                   fraction of the offset (``ratio = v_amp / v_off``),
+                                   load, oil temperature
+
+The amplitude is gridded relative to the offset because the response changes
+fastest as the command's trough ``v_off - v_amp`` nears the null region (jump
+phenomena at the conventional's resonance appear there, and the peak turns
+kinky); ``ratio <= 0.70`` keeps the trough at least 30 % of the offset and covers
+the thesis's standard input (``0.15 + 0.1 sin``, ratio 0.67).  Queries take
+``v_amp`` and convert.
 
 For each condition the conventional reference ``G_c``, ``P_c`` is computed too
 (``zone.conventional``), and for each tuning the gain ``G`` and peak ``P``
@@ -12,8 +21,8 @@ For each condition the conventional reference ``G_c``, ``P_c`` is computed too
     A = G - G_c     (gain advantage, dB)
     B = P_c - P     (peak margin, dB)
 
-over all six axes (a tensor-product spline, cubic along ``log x0``, ``v_off`` and
-``v_amp``, linear along the rest) and returns ``margin = min(A, B)``: interpolating ``A`` and
+over all six axes (a tensor-product cubic spline, ``scipy.interpolate.NdBSpline``)
+and returns ``margin = min(A, B)``: interpolating ``A`` and
 ``B`` separately keeps the ``min``'s kink exact instead of smearing it.  The
 interpolation error against direct computation at random points is measured
 in ``tests/test_atlas.py`` (and printed by ``python -m servo_env.atlas --check``).
@@ -43,14 +52,21 @@ from .params import PlantParams
 from .plant import PHI_EPS
 from .zone import conventional, evaluate
 
-FORMAT_VERSION = 1
-AXES = ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")
+FORMAT_VERSION = 2
+AXES = ("x0", "p_r", "v_off", "ratio", "t_l", "temperature")
+QUERY_ARGS = ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")  # what queries take
+# Interpolation error bounds of the shipped atlas against direct computation
+# (tests/test_atlas.py, tests/test_env.py): the zone margin -- the reward -- and
+# its two components.  The components' worst errors sit where the other one sets
+# the margin (e.g. a peak error at a tuning whose gain is 6 dB short).
+ATLAS_TOL_DB = 0.1
+COMPONENT_TOL_DB = 0.2
 
 DEFAULT_GRID = {
     "x0": np.geomspace(0.05, 1.5, 16),
     "p_r": np.linspace(0.0, 0.5, 11),
-    "v_off": np.linspace(0.10, 0.30, 5),
-    "v_amp": np.linspace(0.05, 0.15, 5),
+    "v_off": np.linspace(0.10, 0.30, 6),
+    "ratio": np.linspace(0.25, 0.70, 6),
     "t_l": np.linspace(0.0, 0.232, 5),
     "temperature": np.linspace(30.0, 60.0, 4),
 }
@@ -58,15 +74,17 @@ QUICK_GRID = {
     "x0": np.geomspace(0.05, 1.5, 8),
     "p_r": np.linspace(0.0, 0.5, 6),
     "v_off": np.array([0.10, 0.20, 0.30]),
-    "v_amp": np.array([0.05, 0.15]),
+    "ratio": np.array([0.3, 0.7]),
     "t_l": np.array([0.0, 0.232]),
     "temperature": np.array([30.0, 60.0]),
 }
 
 
-# Spline degree per axis: cubic where the fields curve (x0, v_off, v_amp; see
-# tests/test_atlas.py for the error it buys), linear along the gently varying rest.
-DEGREES = (3, 1, 3, 3, 1, 1)
+# Spline degree per axis: cubic along all six.  Linear along p_r, t_l and T
+# (half the terms) left 0.13-0.16 dB errors where the gain falls steeply at high
+# back pressure and load; cubic brings the margin's worst error at 400 random
+# points to 0.07 dB (tests/test_atlas.py measures it).
+DEGREES = (3, 3, 3, 3, 3, 3)
 
 
 def _tensor_spline(points, values, degrees=DEGREES) -> NdBSpline:
@@ -104,8 +122,8 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     grid = {k: np.asarray(v, float) for k, v in (grid or DEFAULT_GRID).items()}
     base = PlantParams() if params is None else params
     X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
-    conds = list(itertools.product(grid["v_off"], grid["v_amp"], grid["t_l"],
-                                   grid["temperature"]))
+    conds = [(vo, r * vo, tl, T) for vo, r, tl, T in
+             itertools.product(grid["v_off"], grid["ratio"], grid["t_l"], grid["temperature"])]
     nt = X0.size
     gain = np.empty((len(conds), nt))
     peak = np.empty((len(conds), nt))
@@ -130,7 +148,7 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     cshape = tuple(len(grid[k]) for k in AXES[2:])
     tshape = X0.shape
 
-    def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, v_amp, t_l, T)
+    def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, ratio, t_l, T)
         return np.moveaxis(a.reshape(cshape + tshape), (4, 5), (0, 1))
 
     meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(), "delta": DELTA,
@@ -145,10 +163,10 @@ class Atlas:
     """A computed zone atlas; call :meth:`query` for interpolated values."""
 
     grid: dict
-    gain: np.ndarray  # (x0, p_r, v_off, v_amp, t_l, T)
+    gain: np.ndarray  # (x0, p_r, v_off, ratio, t_l, T)
     peak: np.ndarray
     w_peak: np.ndarray
-    ref_gain: np.ndarray  # (v_off, v_amp, t_l, T)
+    ref_gain: np.ndarray  # (v_off, ratio, t_l, T)
     ref_peak: np.ndarray
     ref_w: np.ndarray
     meta: dict
@@ -164,8 +182,15 @@ class Atlas:
 
     @property
     def bounds(self) -> dict:
-        """Valid range of each axis (queries outside are clipped onto the grid)."""
-        return {k: (float(self.grid[k][0]), float(self.grid[k][-1])) for k in AXES}
+        """Valid range of each axis (queries outside are clipped onto the grid).
+
+        ``v_amp`` is added for convenience: its range at the extreme offsets,
+        ``(ratio_min v_off_min, ratio_max v_off_max)``; a condition is inside only
+        if its ``v_amp / v_off`` is within ``ratio``'s range too.
+        """
+        b = {k: (float(self.grid[k][0]), float(self.grid[k][-1])) for k in AXES}
+        b["v_amp"] = (b["ratio"][0] * b["v_off"][0], b["ratio"][1] * b["v_off"][1])
+        return b
 
     def points(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
         """Stack and clip query coordinates into the grid, ``log x0`` first."""
@@ -173,7 +198,8 @@ class Atlas:
                                   (x0, p_r, v_off, v_amp, t_l, temperature)))
         if not all(np.all(np.isfinite(v)) for v in b):
             raise ValueError("atlas query coordinates must be finite")
-        pts = np.stack([np.log(np.maximum(b[0], 1e-300))] + list(b[1:]), axis=-1)
+        pts = np.stack([np.log(np.maximum(b[0], 1e-300)), b[1], b[2],
+                        b[3] / np.maximum(b[2], 1e-300), b[4], b[5]], axis=-1)
         return np.clip(pts, self._lo, self._hi)
 
     def query(self, x0, p_r, v_off, v_amp, t_l, temperature) -> dict:
@@ -229,7 +255,8 @@ def random_points(atlas: Atlas, n: int, rng: np.random.Generator) -> dict:
     b = atlas.bounds
     pts = {k: rng.uniform(*b[k], n) for k in AXES[1:]}
     pts["x0"] = np.exp(rng.uniform(np.log(b["x0"][0]), np.log(b["x0"][1]), n))
-    return pts
+    pts["v_amp"] = pts.pop("ratio") * pts["v_off"]
+    return {k: pts[k] for k in QUERY_ARGS}
 
 
 def direct(atlas: Atlas, pts: dict) -> dict:

@@ -27,6 +27,7 @@ from .plant import (
     P2,
     P_CONFIG,
     P_GAMMA,
+    P_PCAV,
     P_PR,
     P_TL,
     P_X0,
@@ -81,7 +82,9 @@ def _newton(prm, inp, y, tol, max_iter):
         try:
             dx = np.linalg.solve(jac, -ra[..., None])[..., 0]
         except np.linalg.LinAlgError:
-            dx = -ra * 1e-2
+            # One singular Jacobian must not cost the rest of the batch their Newton step.
+            dx = np.stack([np.linalg.lstsq(j, -r, rcond=None)[0] for j, r in zip(jac, ra,
+                                                                              strict=True)])
         dx = np.where(np.isfinite(dx), dx, 0.0)
         # Backtracking keeps Newton inside the basin where sqrt's kink is near.
         step = np.ones(len(idx))
@@ -111,19 +114,30 @@ def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -
     i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
     inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
     y, r = _newton(prm, inp, closed_form_guess(prm, i), tol, max_iter)
-    norm = np.max(np.abs(r), axis=1)
-    bad = np.flatnonzero(norm > np.sqrt(tol))
+    bad = np.flatnonzero(~_accepted(prm, y, r, tol))
     if bad.size:
         from .plant import PlantState, simulate
 
         st = PlantState(closed_form_guess(prm[bad], i[bad]))
         simulate(st, prm[bad], inp[bad], 400.0, 1)
-        y[bad], r[bad] = _newton(prm[bad], inp[bad], st.y, tol, max_iter)
-    norm = np.max(np.abs(r), axis=1)
-    if np.any(norm > np.sqrt(tol)):
-        bad = np.flatnonzero(norm > np.sqrt(tol))
+        yb, rb = _newton(prm[bad], inp[bad], st.y, tol, max_iter)
+        # Where Newton wanders off a degenerate fixed point (i = 0 without external
+        # leakage leaves the pressure level free), the integrated state stands.
+        keep = _accepted(prm[bad], yb, rb, tol)
+        y[bad] = np.where(keep[:, None], yb, st.y)
+        r[bad] = np.where(keep[:, None], rb, _residual(prm[bad], inp[bad], st.y))
+    ok = _accepted(prm, y, r, tol)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
         raise RuntimeError(f"equilibrium did not converge for plants {bad[:10].tolist()}")
     return y
+
+
+def _accepted(prm, y, r, tol):
+    """Converged, and physical: a static pressure lies between vacuum and supply."""
+    p = y[:, 1:3]
+    return ((np.max(np.abs(r), axis=1) <= np.sqrt(tol))
+            & np.all((p >= prm[:, P_PCAV, None] - 1e-9) & (p <= 1.0 + 1e-9), axis=1))
 
 
 def static_speed(prm: np.ndarray, i) -> np.ndarray:

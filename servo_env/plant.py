@@ -30,7 +30,8 @@ so it can be varied and shown not to matter):
 * cavitation -- below tank pressure the oil releases air and its effective bulk
   modulus collapses: a *falling* pressure's rate is scaled by
   ``clip((p - p_cav) / (0 - p_cav), 0, 1)`` so it can never pass
-  ``p_cav = -14.7 psi / P_s`` (vacuum).  Pressures above 0 are untouched.
+  ``p_cav = -14.7 psi / P_s`` (vacuum); a step that overshoots it by truncation
+  error is projected back onto it.  Pressures above 0 are untouched.
 * ``t_dcv`` -- DCV switching delay (appendix I.6: 4-12 ms, about 8 ms =
   ``t*`` 1.11).  0 (default) is the thesis's ideal switch, ``route = sign(x_v)``.
   Otherwise the route follows ``sign(x_v)`` once it has differed for ``t_dcv``;
@@ -197,6 +198,7 @@ def _simulate_one(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats
         h = 0.01
     h = min(h, hmax)
     route = aux[A_ROUTE]
+    pc = prm[P_PCAV]
     rhs(t, y, prm, inp, route, k[0])
     j = 0
     nsteps = 0
@@ -238,6 +240,12 @@ def _simulate_one(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats
             err = 1e10
         if err <= 1.0:
             t_new = t_end if hit_end else t + h
+            # The exact solution never passes vacuum (the rate vanishes there); a step
+            # can, by its truncation error (~1e-6), so the state is projected back.
+            projected = ynew[P1] < pc or ynew[P2] < pc
+            if projected:
+                ynew[P1] = max(ynew[P1], pc)
+                ynew[P2] = max(ynew[P2], pc)
             # Samples inside (t, t_new]: cubic Hermite through y, k0 and ynew, k6.
             while j < m:
                 ts = t0 + (j + 1) * dt
@@ -253,11 +261,15 @@ def _simulate_one(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats
                 for q in range(n):
                     out[j, q] = (h00 * y[q] + h10 * h * k[0, q] + h01 * ynew[q]
                                  + h11 * h * k[6, q])
+                out[j, P1] = max(out[j, P1], pc)
+                out[j, P2] = max(out[j, P2], pc)
                 j += 1
             t = t_new
             for q in range(n):
                 y[q] = ynew[q]
                 k[0, q] = k[6, q]
+            if projected:
+                rhs(t, y, prm, inp, route, k[0])
             nsteps += 1
             if t_dcv > 0.0:
                 target = 1.0 if y[X_V] >= 0.0 else -1.0

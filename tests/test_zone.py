@@ -37,7 +37,7 @@ def test_desirable_tuning_inside_and_four_turns_outside(zones):
     z = zones["std"]
     k = z.p_r.index(0.1)
     assert z.lower[k] < 0.379 < z.upper[k]
-    assert 0.294 < z.lower[k]
+    assert z.lower[k] > 0.294
 
 
 def test_six_turns_sits_at_the_upper_boundary(zones):

@@ -1,0 +1,86 @@
+"""The zone atlas: interpolation error against direct computation, and the file format."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from servo_env import atlas as atlas_mod
+from servo_env.atlas import (
+    ATLAS_TOL_DB,
+    COMPONENT_TOL_DB,
+    QUICK_GRID,
+    Atlas,
+    compute,
+    direct,
+    random_points,
+)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return Atlas.load()
+
+
+@pytest.fixture(scope="module")
+def errors(shipped):
+    """|interpolated - direct| (dB) at 160 random points of the shipped atlas's domain."""
+    pts = random_points(shipped, 160, np.random.default_rng(2026))
+    d = direct(shipped, pts)
+    q = shipped.query(**pts)
+    return {k: np.abs(q[k] - d[k]) for k in ("gain_advantage", "peak_margin", "margin")}
+
+
+def test_margin_interpolation_error_within_reward_bound(errors):
+    """The reward is the zone margin: it must match a direct frequency response to 0.1 dB."""
+    assert errors["margin"].max() <= ATLAS_TOL_DB
+    # and typically far better: a bound that only outliers approach
+    assert np.percentile(errors["margin"], 90) <= ATLAS_TOL_DB / 2
+
+
+def test_component_interpolation_error(errors):
+    assert errors["gain_advantage"].max() <= COMPONENT_TOL_DB
+    assert errors["peak_margin"].max() <= COMPONENT_TOL_DB
+
+
+def test_nodes_are_reproduced_exactly(shipped):
+    """An interpolating spline passes through its data."""
+    g = shipped.grid
+    idx = (3, 4, 2, 1, 3, 2)
+    args = dict(x0=g["x0"][idx[0]], p_r=g["p_r"][idx[1]], v_off=g["v_off"][idx[2]],
+                v_amp=g["ratio"][idx[3]] * g["v_off"][idx[2]], t_l=g["t_l"][idx[4]],
+                temperature=g["temperature"][idx[5]])
+    q = shipped.query(**args)
+    assert float(q["gain"]) == pytest.approx(shipped.gain[idx], abs=1e-9)
+    assert float(q["peak"]) == pytest.approx(shipped.peak[idx], abs=1e-9)
+    assert float(q["ref_gain"]) == pytest.approx(shipped.ref_gain[idx[2:]], abs=1e-9)
+
+
+def test_thesis_tunings_in_the_atlas(shipped):
+    """The atlas agrees with the zone analysis: 5 turns/100 psi in, 4 turns out."""
+    m = shipped.margin([0.379, 0.294], 0.1, 0.15, 0.1, 0.058, 45.0)
+    assert m[0] > 0 > m[1]
+
+
+def test_queries_outside_are_clipped_and_nan_rejected(shipped):
+    b = shipped.bounds
+    inside = shipped.margin(b["x0"][1], 0.2, 0.2, 0.1, 0.1, b["temperature"][1])
+    outside = shipped.margin(10.0, 0.2, 0.2, 0.1, 0.1, 200.0)
+    assert outside == pytest.approx(inside)
+    with pytest.raises(ValueError, match="finite"):
+        shipped.margin(np.nan, 0.2, 0.2, 0.1, 0.1, 45.0)
+
+
+def test_quick_atlas_round_trip_and_version(tmp_path):
+    """compute() agrees with zone.evaluate at a node; save/load round-trips; versions checked."""
+    grid = {k: v[:2] if k != "x0" else v[:4] for k, v in QUICK_GRID.items()}
+    grid["p_r"] = np.array([0.0, 0.1, 0.2, 0.3])
+    a = compute(grid, progress=False)
+    path = tmp_path / "a.npz"
+    a.save(path)
+    b = Atlas.load(path)
+    np.testing.assert_array_equal(a.gain, b.gain)
+    assert b.meta["format_version"] == atlas_mod.FORMAT_VERSION
+    np.savez(tmp_path / "old.npz", meta='{"format_version": 0}')
+    with pytest.raises(ValueError, match="format_version"):
+        Atlas.load(tmp_path / "old.npz")
