@@ -1,0 +1,204 @@
+"""Throughput of ServoTuning-v0: single env, native vector envs, SyncVectorEnv, side by side.
+
+    .venv/bin/python bench/bench_env.py [--envs 64] [--seconds 1.5] [--rounds 3] [--atlas PATH]
+
+Default settings throughout (0.1-s steps, 16 samples, reward included, random
+scenarios and uniformly random actions, episodes of 200 steps reset as they end).
+Measured, in alternating rounds so that load from other processes hits all alike
+(the median round is reported):
+
+* ``single``: ``gymnasium.make("ServoTuning-v0")`` (with its TimeLimit,
+  OrderEnforcing and checker wrappers), steps/s;
+* ``vector``: ``gymnasium.make_vec("ServoTuning-v0", num_envs=N)`` (the native
+  ``ServoTuningVectorEnv``), env-steps/s;
+* ``sb3_vecenv``: the native SB3 ``ServoTuningVecEnv``, env-steps/s;
+* ``sync``: ``gymnasium.vector.SyncVectorEnv`` of N single envs, env-steps/s;
+* ``vector_all_cores``: the native vector env with ``num_threads=None`` (numba's
+  default thread count), not pinned;
+* component costs per step: the plant call alone (``plant.simulate`` on the same
+  batch) and the reward (atlas lookup + reward function), for 1 and N envs.
+
+Everything except ``vector_all_cores`` runs with the process pinned to one core
+(``os.sched_setaffinity``), the "one core" of the targets.  Writes a markdown
+table to stdout and ``bench/results/env.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numba
+import numpy as np
+
+import servo_env  # noqa: F401  (registers ServoTuning-v0)
+from servo_env.plant import simulate
+
+TARGETS = {"single": 2000.0, "vector": 10000.0, "ratio": 20.0}
+
+
+def _single_runner(atlas):
+    env = gym.make("ServoTuning-v0", atlas=atlas)
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
+    state = {"i": 0}
+
+    def run(seconds):
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(50):
+                _, _, term, trunc, _ = env.step(acts[state["i"] % 4096])
+                state["i"] += 1
+                n += 1
+                if term or trunc:
+                    env.reset()
+        return n / (time.perf_counter() - t0)
+
+    return run
+
+
+def _vector_runner(make, n_envs, sb3=False):
+    env = make()
+    if sb3:
+        env.seed(0)
+        env.reset()
+    else:
+        env.reset(seed=0)
+    acts = np.random.default_rng(1).uniform(-1, 1, (256, n_envs, 2)).astype(np.float32)
+    state = {"i": 0}
+
+    def run(seconds):
+        n = 0
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(5):
+                env.step(acts[state["i"] % 256])
+                state["i"] += 1
+                n += n_envs
+        return n / (time.perf_counter() - t0)
+
+    return run, env
+
+
+def _component_costs(venv_core, single_core, reps=200):
+    """Microseconds per step of the plant call and of the reward, for a warmed-up core."""
+    out = {}
+    for name, core in (("1", single_core), (str(venv_core.n), venv_core)):
+        st = core.state.copy()
+        prm, inp = core.prm.copy(), core.inp.copy()
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            simulate(st, prm, inp, core.dt_star, core.m, rtol=core.cfg.rtol, atol=core.cfg.atol)
+        plant = (time.perf_counter() - t0) / reps * 1e6
+        n = core.n
+        args = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
+        travel = np.zeros(n)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            ab = core.lookup(*args)
+            core.reward_fn({"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
+                            "margin": np.minimum(ab[:, 0], ab[:, 1])}, travel)
+        reward = (time.perf_counter() - t0) / reps * 1e6
+        t0 = time.perf_counter()
+        for _ in range(20):
+            core.atlas.query(*args)
+        query = (time.perf_counter() - t0) / 20 * 1e6
+        out[name] = {"plant_us": plant, "reward_us": reward, "atlas_query_us": query}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--envs", type=int, default=64)
+    ap.add_argument("--seconds", type=float, default=1.5, help="per measurement per round")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--atlas", default=None, help="atlas file (default: the shipped one)")
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "env.json"))
+    args = ap.parse_args(argv)
+    n = args.envs
+    atlas = args.atlas
+    all_cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    pinned = False
+    if all_cpus:
+        os.sched_setaffinity(0, {min(all_cpus)})
+        pinned = True
+
+    from servo_env.sb3_vec_env import ServoTuningVecEnv
+
+    single = _single_runner(atlas)
+    vec, vec_env = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n,
+                                                       atlas=atlas), n)
+    sb3, _ = _vector_runner(lambda: ServoTuningVecEnv(n, atlas=atlas), n, sb3=True)
+    sync, _ = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n, atlas=atlas,
+                                                  vectorization_mode="sync"), n)
+    runners = {"single": single, "vector": vec, "sb3_vecenv": sb3, "sync": sync}
+    for r in runners.values():  # warm-up: JIT caches, first episodes
+        r(0.3)
+    rounds = {k: [] for k in runners}
+    for _ in range(args.rounds):
+        for k, r in runners.items():
+            rounds[k].append(r(args.seconds))
+    res = {k: statistics.median(v) for k, v in rounds.items()}
+    probe = gym.make("ServoTuning-v0", atlas=atlas).unwrapped
+    probe.reset(seed=0)
+    for _ in range(5):
+        probe.step(np.zeros(2))
+    costs = _component_costs(vec_env.unwrapped.core, probe._core)
+    if pinned:
+        os.sched_setaffinity(0, all_cpus)
+    allc, _ = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n, atlas=atlas,
+                                                  num_threads=None), n)
+    allc(0.3)
+    res["vector_all_cores"] = statistics.median(allc(args.seconds) for _ in range(args.rounds))
+    ratio = res["vector"] / res["sync"]
+    per_env_plant = costs[str(n)]["plant_us"] / n
+    single_step_us = 1e6 / res["single"]
+    doc = {
+        "throughput": res, "rounds": rounds, "ratio_vector_over_sync": ratio,
+        "ratio_vector_all_cores_over_sync": res["vector_all_cores"] / res["sync"],
+        "component_us_per_step": costs,
+        "amdahl_ratio_bound": (1e6 / res["sync"]) / per_env_plant,
+        "targets": TARGETS, "num_envs": n, "pinned_to_one_core": pinned,
+        "machine": {"cpus": os.cpu_count(), "loadavg_at_end": os.getloadavg(),
+                    "python": platform.python_version(), "numba": numba.__version__,
+                    "numba_threads_default": numba.config.NUMBA_NUM_THREADS,
+                    "numpy": np.__version__, "gymnasium": gym.__version__},
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(doc, indent=1))
+    c1, cn = costs["1"], costs[str(n)]
+    print(f"ServoTuning-v0 throughput ({'one core' if pinned else 'unpinned'}, {n} envs, "
+          f"median of {args.rounds} rounds; load avg {os.getloadavg()[0]:.2f})\n")
+    print("| measurement | steps/s | target |")
+    print("|---|---:|---:|")
+    print(f"| single env (`gym.make`) | {res['single']:,.0f} | >= 2,000 |")
+    print(f"| native vector env, {n} envs (`gym.make_vec`) | {res['vector']:,.0f} | >= 10,000 |")
+    print(f"| native SB3 VecEnv, {n} envs | {res['sb3_vecenv']:,.0f} | |")
+    print(f"| SyncVectorEnv of {n} single envs | {res['sync']:,.0f} | |")
+    print(f"| vector / Sync | {ratio:.1f}x | >= 20x |")
+    print(f"| native vector env, {n} envs, all cores (`num_threads=None`) | "
+          f"{res['vector_all_cores']:,.0f} | |")
+    print(f"\n| per step | 1 env | {n} envs |")
+    print("|---|---:|---:|")
+    print(f"| plant integration (`plant.simulate`) | {c1['plant_us']:.0f} us | "
+          f"{cn['plant_us']:.0f} us |")
+    print(f"| reward (atlas lookup + reward) | {c1['reward_us']:.1f} us | "
+          f"{cn['reward_us']:.1f} us |")
+    print(f"| (`Atlas.query`, for comparison) | {c1['atlas_query_us']:.0f} us | "
+          f"{cn['atlas_query_us']:.0f} us |")
+    print(f"| whole step | {single_step_us:.0f} us | {1e6 * n / res['vector']:.0f} us |")
+    print(f"\nAmdahl bound on vector/Sync: Sync step per env / plant per env = "
+          f"{doc['amdahl_ratio_bound']:.1f}x")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
