@@ -67,7 +67,11 @@ def main(argv=None) -> int:
     env_kwargs = hp.pop("env_kwargs", {}) or {}
     policy = hp.pop("policy")
     if isinstance(hp.get("policy_kwargs"), str):
-        hp["policy_kwargs"] = eval(hp["policy_kwargs"])  # noqa: S307 (rl-zoo3 convention)
+        from agents import features
+
+        # rl-zoo3 convention: a Python expression; our extractors are in scope.
+        scope = {"dict": dict, "SignalStats": features.SignalStats}
+        hp["policy_kwargs"] = eval(hp["policy_kwargs"], scope)  # noqa: S307
     out = Path(args.out or f"runs/{args.algo}_s{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # the plant core and torch share two cores
@@ -108,9 +112,8 @@ def main(argv=None) -> int:
                 reset_num_timesteps=reset, tb_log_name=args.algo)
     seconds = time.perf_counter() - t0
     model.save(out / "model.zip")
-    norm = venv.venv if frame_stack > 1 else venv
-    if hasattr(norm, "save"):
-        norm.save(str(out / "vecnormalize.pkl"))
+    if hasattr(venv, "save"):  # VecNormalize is outermost (agents.rl.make_vec_env)
+        venv.save(str(out / "vecnormalize.pkl"))
     (out / "train_stats.json").write_text(json.dumps(
         {"seconds": round(seconds, 1), "timesteps": int(model.num_timesteps),
          "steps_per_second": round(total / seconds, 1)}, indent=1))

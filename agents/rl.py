@@ -4,9 +4,10 @@ Training stack (``make_vec_env``), innermost first::
 
     ServoTuningVecEnv   the native batched env (one plant-core call per step)
     VecMonitor          episode returns/lengths for logging (SB3 does not add it to a VecEnv)
-    VecNormalize        observation normalisation (rewards left in dB)
     VecFrameStack       the last ``frame_stack`` observations: the condition (input,
                         load, oil) is only partly visible in one 0.1 s interval
+    VecNormalize        observation normalisation (rewards left in dB); outermost, as
+                        SB3's off-policy replay buffer expects
 
 A run folder (rl-zoo3's layout) holds ``config.yml`` (the hyperparameters used),
 ``args.yml``, ``model.zip``, ``vecnormalize.pkl``, ``checkpoints/``,
@@ -62,14 +63,14 @@ def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dic
     if fixed_scenarios:
         venv = FixedScenarioEval(venv, seed)
     venv = VecMonitor(venv)
+    if frame_stack > 1:
+        venv = VecFrameStack(venv, frame_stack)
     if vecnormalize is not None:
         venv = VecNormalize.load(str(vecnormalize), venv)
         venv.training = training
         venv.norm_reward = False
     elif normalize is not None:
         venv = VecNormalize(venv, training=training, **normalize)
-    if frame_stack > 1:
-        venv = VecFrameStack(venv, frame_stack)
     return venv
 
 
@@ -151,7 +152,10 @@ class SB3Policy:
         n = len(batch)
         starts = (np.ones(n, bool) if episode_start is None
                   else np.atleast_1d(np.asarray(episode_start, bool)))
-        z = self._normalise(batch)
+        # Normalise then stack, or stack then normalise, as the statistics were kept.
+        stack_first = (self.obs_rms is not None and self.frame_stack > 1
+                       and np.shape(self.obs_rms.mean)[-1] == self.frame_stack * batch.shape[1])
+        z = batch.astype(np.float32) if stack_first else self._normalise(batch)
         if self.frame_stack > 1:
             if self._stack is None or self._stack.stacked_obs.shape[0] != n:
                 box = spaces.Box(-np.inf, np.inf, (batch.shape[1],), np.float32)
@@ -164,6 +168,8 @@ class SB3Policy:
                                                   axis=-1)
                 self._stack.stacked_obs[..., -batch.shape[1]:] = z
                 z = self._stack.stacked_obs.copy()
+        if stack_first:
+            z = self._normalise(z)
         if self._recurrent:
             act, state = self.model.predict(z, state=state, episode_start=starts,
                                             deterministic=deterministic)

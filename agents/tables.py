@@ -10,7 +10,8 @@ the atlas's own ranges) for the one of largest **zone margin**
 at every condition of a grid.  ``ZoneTable`` stores the result for a grid of
 ``(v_off, v_amp, t_l)`` at the nominal oil temperature (what a table made from
 the thesis's nominal-plant master graphs knows) and interpolates it
-multilinearly (in ``log x0``).
+multilinearly (in ``log x0``).  Like the atlas, the table grids the amplitude as a
+fraction of the offset, ``ratio = v_amp / v_off``; lookups take ``v_amp``.
 """
 
 from __future__ import annotations
@@ -54,18 +55,18 @@ def best_tunings(atlas: Atlas, v_off, v_amp, t_l, temperature, *, chunk: int = 6
 
 @dataclass
 class ZoneTable:
-    """Best tuning on a grid of ``(v_off, v_amp, t_l)`` at one oil temperature."""
+    """Best tuning on a grid of ``(v_off, ratio, t_l)`` at one oil temperature."""
 
     v_off: np.ndarray
-    v_amp: np.ndarray
+    ratio: np.ndarray
     t_l: np.ndarray
-    x0: np.ndarray  # (len(v_off), len(v_amp), len(t_l))
+    x0: np.ndarray  # (len(v_off), len(ratio), len(t_l))
     p_r: np.ndarray
     margin: np.ndarray
     temperature: float = T_NOMINAL
 
     def __post_init__(self):
-        axes = (self.v_off, self.v_amp, self.t_l)
+        axes = (self.v_off, self.ratio, self.t_l)
         self._lo = np.array([a[0] for a in axes])
         self._hi = np.array([a[-1] for a in axes])
         self._f = RegularGridInterpolator(axes, np.stack([np.log(self.x0), self.p_r], -1))
@@ -74,32 +75,33 @@ class ZoneTable:
     def build(cls, atlas: Atlas, n: int = 9, temperature: float = T_NOMINAL) -> ZoneTable:
         """Tabulate ``best_tunings`` on an ``n``-point grid per axis over the atlas's range."""
         b = atlas.bounds
-        axes = [np.linspace(*b[k], n) for k in ("v_off", "v_amp", "t_l")]
-        V, A, L = np.meshgrid(*axes, indexing="ij")
-        x0, pr, m = best_tunings(atlas, V, A, L, temperature)
+        axes = [np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l")]
+        V, R, L = np.meshgrid(*axes, indexing="ij")
+        x0, pr, m = best_tunings(atlas, V, R * V, L, temperature)
         shape = V.shape
         return cls(*axes, x0.reshape(shape), pr.reshape(shape), m.reshape(shape), temperature)
 
     def lookup(self, v_off, v_amp, t_l) -> tuple[np.ndarray, np.ndarray]:
         """Interpolated ``(x0, p_r)``; conditions outside the table are clipped onto it."""
-        pts = np.clip(np.stack(np.broadcast_arrays(*(np.asarray(v, float) for v in
-                                                     (v_off, v_amp, t_l))), -1),
+        v_off, v_amp, t_l = np.broadcast_arrays(*(np.asarray(v, float) for v in
+                                                  (v_off, v_amp, t_l)))
+        pts = np.clip(np.stack([v_off, v_amp / np.maximum(v_off, 1e-300), t_l], -1),
                       self._lo, self._hi)
         v = self._f(pts)
         return np.exp(v[..., 0]), v[..., 1]
 
     def save(self, path) -> None:
         d = {k: np.asarray(getattr(self, k)).tolist() for k in
-             ("v_off", "v_amp", "t_l", "x0", "p_r", "margin")}
+             ("v_off", "ratio", "t_l", "x0", "p_r", "margin")}
         d["temperature"] = self.temperature
-        d["format_version"] = 1
+        d["format_version"] = 2
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(json.dumps(d))
 
     @classmethod
     def load(cls, path) -> ZoneTable:
         d = json.loads(Path(path).read_text())
-        if d.get("format_version") != 1:
+        if d.get("format_version") != 2:
             raise ValueError(f"{path}: unknown zone-table format {d.get('format_version')}")
         return cls(*(np.asarray(d[k], float) for k in
-                     ("v_off", "v_amp", "t_l", "x0", "p_r", "margin")), d["temperature"])
+                     ("v_off", "ratio", "t_l", "x0", "p_r", "margin")), d["temperature"])

@@ -159,7 +159,10 @@ def rhs(t, y, prm, inp, route, dy):
     r2 = 0.5 * alpha * (-q2 + phi + leak_i - prm[P_CEM] * p2 / alpha)
     dy[P1] = _cavitation(r1, p1, prm[P_PCAV])
     dy[P2] = _cavitation(r2, p2, prm[P_PCAV])
-    load = prm[P_TL] * math.tanh(phi / prm[P_PHI_EPS])
+    z = phi / prm[P_PHI_EPS]
+    # tanh(z) is 1.0 in double precision for |z| > 19.1: skip the call off the null region.
+    sat = 1.0 if z > 20.0 else (-1.0 if z < -20.0 else math.tanh(z))
+    load = prm[P_TL] * sat
     dy[PHI] = (p1 - p2 - prm[P_GAMMA] * phi - load) / alpha
 
 

@@ -13,7 +13,7 @@ from env_fixtures import atlas, atlas_path, random_actions, rollout  # noqa: F40
 
 import servo_env
 from servo_env import atlas as atlas_mod
-from servo_env.atlas import AXES, QUERY_ARGS, random_points
+from servo_env.atlas import QUERY_ARGS, random_points
 from servo_env.lookup import AtlasLookup
 from servo_env.oil import params_at_temperature
 from servo_env.plant import P_GAMMA, P_PR, P_X0

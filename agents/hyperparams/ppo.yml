@@ -1,20 +1,23 @@
 # rl-zoo3 style: hyperparameters keyed by env id.  Strings holding Python
-# expressions (policy_kwargs, normalize) are evaluated as rl-zoo3 does.
+# expressions (policy_kwargs, normalize) are evaluated as rl-zoo3 does, with the
+# extractors of agents/features.py in scope.
 ServoTuning-v0:
-  n_envs: 16
-  n_timesteps: !!float 1.2e6
+  n_envs: 32
+  n_timesteps: !!float 2e6
   policy: MlpPolicy
+  # 4 control intervals (0.4 s) of samples: at least one input cycle for w* >= 0.11.
   frame_stack: 4
   normalize: "dict(norm_obs=True, norm_reward=False)"
-  n_steps: 256
-  batch_size: 512
+  n_steps: 128
+  batch_size: 1024
   n_epochs: 10
-  # The reward scores the tuning just applied; gamma 0.9 (a 1 s horizon) is enough
-  # for the travel penalty and the drift and keeps the value targets low-variance.
-  gamma: 0.9
+  # The reward scores the tuning just applied (plus its travel): the problem is
+  # nearly a contextual bandit.  gamma 0.3 keeps the value targets low-variance;
+  # 0.9 learned ~3x slower in the same budget (runs compared on the validation set).
+  gamma: 0.3
   gae_lambda: 0.9
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 5e-4
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.0)"
+  policy_kwargs: "dict(features_extractor_class=SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"

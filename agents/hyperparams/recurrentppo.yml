@@ -7,7 +7,7 @@ ServoTuning-v0:
   n_steps: 128
   batch_size: 512
   n_epochs: 10
-  gamma: 0.9
+  gamma: 0.3
   gae_lambda: 0.9
   learning_rate: !!float 3e-4
   ent_coef: 0.0

@@ -1,0 +1,194 @@
+"""Agents: zone table, condition estimator, controllers, the SB3 wrapper, train/evaluate."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import evaluate
+import train
+from agents import scenario_sets
+from agents.controllers import FixedTuning, ZoneTableController
+from agents.rl import SB3Policy, make_vec_env
+from agents.tables import ZoneTable, best_tunings, candidates
+from servo_env.atlas import Atlas
+from servo_env.sb3_vec_env import ServoTuningVecEnv
+from servo_env.scenario import Scenario
+from servo_env.tuning_env import ServoTuningEnv
+
+
+@pytest.fixture(scope="module")
+def atlas():
+    return Atlas.load()
+
+
+@pytest.fixture(scope="module")
+def table(atlas):
+    return ZoneTable.build(atlas, n=5)
+
+
+def _constant_env(conds, **kw):
+    scen = [Scenario.constant(v_off=a, v_amp=b, t_l=c, temperature=t) for a, b, c, t in conds]
+    env = ServoTuningVecEnv(num_envs=len(scen), scenarios=scen, **kw)
+    env.seed(0)
+    env.set_options([{"scenario": i} for i in range(len(scen))])
+    return env
+
+
+def test_best_tuning_is_the_best_candidate_and_in_the_zone(atlas):
+    """At the thesis's standard condition the best tuning lies in the zone, and no
+    candidate beats it."""
+    x0, pr, m = best_tunings(atlas, 0.15, 0.1, 0.058, 45.0)
+    cx, cp = candidates(atlas)
+    all_m = atlas.margin(cx, cp, 0.15, 0.1, 0.058, 45.0)
+    assert m[0] == pytest.approx(all_m.max())
+    assert m[0] > 0.1
+    assert atlas.margin(x0, pr, 0.15, 0.1, 0.058, 45.0)[0] == pytest.approx(m[0])
+
+
+def test_table_lookup_and_round_trip(table, tmp_path):
+    x0, pr = table.lookup(table.v_off[1], table.ratio[2] * table.v_off[1], table.t_l[3])
+    assert x0 == pytest.approx(table.x0[1, 2, 3])
+    assert pr == pytest.approx(table.p_r[1, 2, 3])
+    table.save(tmp_path / "t.json")
+    back = ZoneTable.load(tmp_path / "t.json")
+    np.testing.assert_allclose(back.x0, table.x0)
+    # The table's own tunings are in the zone wherever the zone exists.
+    assert np.mean(table.margin > 0) > 0.8
+
+
+def test_estimator_reads_condition_of_a_steady_scenario(table):
+    """Constant input and load at the nominal oil: v_off, v_amp to 0.003, t_l to 0.01 once
+    the window is full (4 intervals); a partial cycle in the window is what is left."""
+    conds = [(0.15, 0.1, 0.0, 45.0), (0.25, 0.1, 0.116, 45.0), (0.12, 0.06, 0.2, 45.0)]
+    env = _constant_env(conds)
+    obs = env.reset()
+    pol = ZoneTableController(env, table=table)
+    starts = np.ones(len(conds), bool)
+    for _ in range(8):
+        act, _ = pol.predict(obs, episode_start=starts)
+        starts[:] = False
+        obs, _, _, _ = env.step(act)
+    est = pol.last_estimate
+    truth = np.array(conds)
+    np.testing.assert_allclose(est["v_off"], truth[:, 0], atol=0.003)
+    np.testing.assert_allclose(est["v_amp"], truth[:, 1], atol=0.003)
+    np.testing.assert_allclose(est["t_l"], truth[:, 2], atol=0.01)
+
+
+def test_controllers_on_single_and_vector_env(table):
+    env = ServoTuningEnv()
+    obs, _ = env.reset(seed=3)
+    for pol in (FixedTuning(env), ZoneTableController(env, table=table)):
+        a, _ = pol.predict(obs, episode_start=True)
+        assert a.shape == (2,) and np.all(np.abs(a) <= 1)
+        assert env.action_space.contains(a)
+    venv = ServoTuningVecEnv(num_envs=3)
+    venv.seed(1)
+    obs = venv.reset()
+    a, _ = ZoneTableController(venv, table=table).predict(obs, episode_start=np.ones(3, bool))
+    assert a.shape == (3, 2)
+
+
+def test_fixed_tuning_applies_the_thesis_tuning():
+    env = ServoTuningEnv()
+    obs, _ = env.reset(seed=0)
+    a, _ = FixedTuning(env).predict(obs)
+    _, _, _, _, info = env.step(a)
+    assert info["tuning"]["x0"] == pytest.approx(0.379, rel=1e-6)
+    assert info["tuning"]["p_r"] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_oracle_needs_infos_and_stays_in_zone_on_a_steady_scenario():
+    env = _constant_env([(0.15, 0.1, 0.058, 45.0), (0.2, 0.1, 0.116, 55.0)])
+    obs = env.reset()
+    oracle = ZoneTableController(env, oracle=True)
+    with pytest.raises(RuntimeError, match="observe_infos"):
+        oracle.predict(obs)
+    oracle.observe_infos(env.reset_infos)
+    margins = []
+    for _ in range(5):
+        act, _ = oracle.predict(obs)
+        obs, _, _, infos = env.step(act)
+        oracle.observe_infos(infos)
+        margins.append([i["zone_margin_db"] for i in infos])
+    assert np.min(margins) > 0
+
+
+def _tiny_run(tmp_path, algo="ppo", extra=()):
+    out = tmp_path / f"run_{algo}"
+    train.main(["--algo", algo, "--timesteps", "1024", "--n-envs", "4", "--out", str(out),
+                "--eval-freq", "512", "--checkpoint-freq", "512", "--no-progress", *extra])
+    return out
+
+
+@pytest.mark.slow
+def test_train_writes_a_run_folder_and_sb3policy_reproduces_the_training_stack(tmp_path):
+    """train.py's run folder has what rl-zoo3's has; SB3Policy on raw observations gives
+    the actions the model gives on the training wrappers' observations."""
+    out = _tiny_run(tmp_path)
+    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.pkl", "tb", "best"):
+        assert (out / name).exists(), name
+    assert list((out / "checkpoints").glob("*.zip"))
+    pol = SB3Policy.load(out / "model.zip")
+    wrapped = make_vec_env(3, 11, frame_stack=pol.frame_stack, training=False,
+                           vecnormalize=out / "vecnormalize.pkl")
+    raw_env = ServoTuningVecEnv(num_envs=3)
+    raw_env.seed(11)
+    obs_w, obs_r = wrapped.reset(), raw_env.reset()
+    starts = np.ones(3, bool)
+    rng = np.random.default_rng(0)
+    for k in range(12):
+        a_model, _ = pol.model.predict(obs_w, deterministic=True)
+        a_pol, _ = pol.predict(obs_r, episode_start=starts, deterministic=True)
+        np.testing.assert_allclose(a_pol, a_model, atol=1e-5, err_msg=f"step {k}")
+        act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        obs_w, _, _, _ = wrapped.step(act)
+        obs_r, _, starts, _ = raw_env.step(act)
+
+
+@pytest.mark.slow
+def test_train_resumes_from_a_checkpoint(tmp_path):
+    out = _tiny_run(tmp_path)
+    ckpt = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))[-1]
+    out2 = tmp_path / "resumed"
+    train.main(["--algo", "ppo", "--timesteps", "512", "--n-envs", "4", "--out", str(out2),
+                "--resume", str(ckpt), "--no-progress", "--eval-freq", "100000"])
+    stats = json.loads((out2 / "train_stats.json").read_text())
+    assert stats["timesteps"] > 1024  # continued from the checkpoint's count
+
+
+@pytest.mark.slow
+def test_evaluate_end_to_end(tmp_path):
+    """Every policy through one loop on the same episodes; tables and plots written."""
+    scen, groups = scenario_sets.load("val")
+    path = tmp_path / "two.json"
+    from servo_env.scenario import save_scenarios
+
+    save_scenarios(path, [scen[0], scen[-1]], {"groups": [groups[0], groups[-1]]})
+    out = tmp_path / "rep"
+    evaluate.main(["--policies", "conventional,fixed,zone-table,zone-oracle", "--scenarios",
+                   str(path), "--out", str(out), "--horizon", "30"])
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    by = {(r["policy"], r["group"]): r for r in rows}
+    assert float(by[("conventional", "all")]["zone_margin_db"]) == 0.0
+    # The oracle knows the condition: it is never worse than the fixed tuning.
+    assert (float(by[("zone-oracle", "all")]["zone_margin_db"])
+            >= float(by[("fixed", "all")]["zone_margin_db"]))
+    for f in ("results.md", "traces.png", "tunings.png"):
+        assert (out / f).stat().st_size > 1000
+    assert "95 % CI" in (out / "results.md").read_text()
+
+
+def test_scenario_sets_are_fixed_and_split():
+    test, groups = scenario_sets.load("test")
+    val, _ = scenario_sets.load("val")
+    assert len(test) == 48 and groups.count("nominal") == groups.count("drift") == 24
+    nominal = [s for s, g in zip(test, groups, strict=True) if g == "nominal"]
+    assert all(min(s.temp_values) == max(s.temp_values) == 45.0 for s in nominal)
+    assert {json.dumps(s.to_dict()) for s in test}.isdisjoint(
+        {json.dumps(s.to_dict()) for s in val})
