@@ -144,6 +144,29 @@ def summarise(per_policy: dict, groups: list[str]) -> list[dict]:
     return rows
 
 
+BASELINES = ("conventional", "fixed", "zone-table", "zone-oracle")
+
+
+def verdicts(rows: list[dict], ref: str = "zone-table") -> list[str]:
+    """The benchmark's question, answered per learned policy and group, in words."""
+    by = {(r["policy"], r["group"]): r for r in rows}
+    out = []
+    for (pol, group), r in by.items():
+        base = by.get((ref, group))
+        if pol in BASELINES or base is None:
+            continue
+        parts = []
+        for k, unit in (("time_in_zone_pct", " %"), ("zone_margin_db", " dB")):
+            a, b = r[k], base[k]
+            word = "higher" if a > b else ("equal" if a == b else "LOWER")
+            # Overlapping 95 % intervals: the difference is not significant.
+            sig = abs(a - b) > r[k + "_ci95"] + base[k + "_ci95"]
+            parts.append(f"{k} {a:.2f}{unit} vs {b:.2f}{unit} ({word}"
+                         f"{'' if sig else ', within the confidence intervals'})")
+        out.append(f"{pol} vs {ref}, {group}: " + "; ".join(parts))
+    return out
+
+
 def write_tables(rows: list[dict], out: Path, notes: list[str]) -> None:
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -274,6 +297,7 @@ def main(argv=None) -> int:
             notes.append(f"{name} condition estimator, mean |error| over all steps: " +
                          ", ".join(f"{k} {v:.4f}" for k, v in err.items()))
     rows = summarise(metrics, groups)
+    notes.extend(verdicts(rows))
     notes.insert(0, "conventional: the reference configuration; by the zone's definition its "
                     "margins are 0 and it sits on the zone's boundary (counted in zone).")
     notes.append("seconds per policy: " + json.dumps(seconds))

@@ -126,7 +126,7 @@ def _cavitation(rate: float, p: float, p_cav: float) -> float:
     return rate
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs(t, y, prm, inp, route, dy):
     """Right-hand side ``dy/dt*`` of one plant (module docstring); writes ``dy``."""
     xv = y[X_V]
@@ -154,14 +154,17 @@ def rhs(t, y, prm, inp, route, dy):
         else:
             q1 = -relief_flow(prm[P_X0], p1 - prm[P_PR], delta)
             q2 = -orifice_flow(a, 1.0 - p2, delta)
-    leak_i = prm[P_CIM] * (p1 - p2) / alpha
-    r1 = 0.5 * alpha * (q1 - phi - leak_i - prm[P_CEM] * p1 / alpha)
-    r2 = 0.5 * alpha * (-q2 + phi + leak_i - prm[P_CEM] * p2 / alpha)
+    # (alpha/2)(q - phi - (c_im/alpha) dp - (c_em/alpha) p), multiplied out: this runs
+    # ~10^9 times a training run, and divisions cost.
+    leak_i = prm[P_CIM] * (p1 - p2)
+    r1 = 0.5 * (alpha * (q1 - phi) - leak_i - prm[P_CEM] * p1)
+    r2 = 0.5 * (alpha * (phi - q2) + leak_i - prm[P_CEM] * p2)
     dy[P1] = _cavitation(r1, p1, prm[P_PCAV])
     dy[P2] = _cavitation(r2, p2, prm[P_PCAV])
-    z = phi / prm[P_PHI_EPS]
-    # tanh(z) is 1.0 in double precision for |z| > 19.1: skip the call off the null region.
-    sat = 1.0 if z > 20.0 else (-1.0 if z < -20.0 else math.tanh(z))
+    # tanh(phi/phi_eps) is 1.0 in double precision once |phi/phi_eps| > 19.1: skip the
+    # call (and the division) off the null region.
+    lim = 20.0 * prm[P_PHI_EPS]
+    sat = 1.0 if phi > lim else (-1.0 if phi < -lim else math.tanh(phi / prm[P_PHI_EPS]))
     load = prm[P_TL] * sat
     dy[PHI] = (p1 - p2 - prm[P_GAMMA] * phi - load) / alpha
 

@@ -12,8 +12,8 @@ ServoTuning-v0:
   batch_size: 1024
   n_epochs: 10
   # The reward scores the tuning just applied (plus its travel): the problem is
-  # nearly a contextual bandit.  gamma 0.3 keeps the value targets low-variance;
-  # 0.9 learned ~3x slower in the same budget (runs compared on the validation set).
+  # nearly a contextual bandit.  gamma 0.3 keeps the value targets low-variance
+  # (validation return at 1 M steps, plain MLP: -2 to -5 with 0.9, 2 to 5 with 0.5).
   gamma: 0.3
   gae_lambda: 0.9
   learning_rate: !!float 5e-4

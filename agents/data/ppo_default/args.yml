@@ -1,0 +1,10 @@
+algo: ppo
+checkpoint_freq: 200000
+eval_freq: 50000
+hyperparams: null
+n_envs: null
+no_progress: false
+out: runs/ppo_default
+resume: null
+seed: 1
+timesteps: null
