@@ -153,12 +153,14 @@ def test_train_writes_a_run_folder_and_sb3policy_reproduces_the_training_stack(t
 @pytest.mark.slow
 def test_train_resumes_from_a_checkpoint(tmp_path):
     out = _tiny_run(tmp_path)
-    ckpt = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))[-1]
+    ckpt = max((out / "checkpoints").glob("ppo_*_steps.zip"),
+               key=lambda p: int(p.stem.split("_")[-2]))
+    done = int(ckpt.stem.split("_")[-2])
     out2 = tmp_path / "resumed"
     train.main(["--algo", "ppo", "--timesteps", "512", "--n-envs", "4", "--out", str(out2),
                 "--resume", str(ckpt), "--no-progress", "--eval-freq", "100000"])
     stats = json.loads((out2 / "train_stats.json").read_text())
-    assert stats["timesteps"] > 1024  # continued from the checkpoint's count
+    assert stats["timesteps"] == done + 512  # continued from the checkpoint's count
 
 
 @pytest.mark.slow
