@@ -27,7 +27,7 @@ from servo_env.lookup import AtlasLookup
 from servo_env.tuning_env import NOMINAL_TUNING, OMEGA_H, EnvConfig
 
 from .estimator import ConditionEstimator
-from .tables import ZoneTable, candidates
+from .tables import DEFAULT_TABLE, ZoneTable, candidates
 
 
 def env_config(env) -> EnvConfig:
@@ -85,8 +85,9 @@ class ZoneTableController(_Policy):
     """Look the tuning up in a zone table (module docstring).
 
     Arguments: ``env`` (to read its action ranges and sampling); ``table`` a
-    :class:`ZoneTable`, a path, or ``None`` to build one from ``atlas`` at the
-    nominal temperature; ``atlas`` (default the shipped one); ``oracle``;
+    :class:`ZoneTable`, a path, or ``None``: the shipped table
+    (``agents/data/zone_table.json``), or one built from ``atlas`` at the nominal
+    temperature if an atlas is given; ``atlas`` (default the shipped one); ``oracle``;
     ``window`` of the estimator in control intervals.
     """
 
@@ -101,7 +102,8 @@ class ZoneTableController(_Policy):
             self._cond = None
         else:
             if table is None:
-                table = ZoneTable.build(self.atlas)
+                table = ZoneTable.load(DEFAULT_TABLE) if atlas is None else ZoneTable.build(
+                    self.atlas)
             elif not isinstance(table, ZoneTable):
                 table = ZoneTable.load(table)
             self.table = table

@@ -11,7 +11,9 @@ at every condition of a grid.  ``ZoneTable`` stores the result for a grid of
 ``(v_off, v_amp, t_l)`` at the nominal oil temperature (what a table made from
 the thesis's nominal-plant master graphs knows) and interpolates it
 multilinearly (in ``log x0``).  Like the atlas, the table grids the amplitude as a
-fraction of the offset, ``ratio = v_amp / v_off``; lookups take ``v_amp``.
+fraction of the offset, ``ratio = v_amp / v_off``; lookups take ``v_amp``.  The
+shipped table is ``agents/data/zone_table.json`` (9 x 9 x 9 conditions;
+``python -m agents.tables`` rebuilds it from the shipped atlas).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from servo_env.atlas import Atlas
 from servo_env.oil import T_NOMINAL
 
 N_X0, N_PR = 48, 26
+DEFAULT_TABLE = Path(__file__).with_name("data") / "zone_table.json"
 
 
 def candidates(atlas: Atlas, n_x0: int = N_X0, n_pr: int = N_PR) -> tuple[np.ndarray, ...]:
@@ -105,3 +108,16 @@ class ZoneTable:
             raise ValueError(f"{path}: unknown zone-table format {d.get('format_version')}")
         return cls(*(np.asarray(d[k], float) for k in
                      ("v_off", "ratio", "t_l", "x0", "p_r", "margin")), d["temperature"])
+
+
+def main() -> int:
+    """``python -m agents.tables``: rebuild the shipped table from the shipped atlas."""
+    table = ZoneTable.build(Atlas.load())
+    table.save(DEFAULT_TABLE)
+    print(f"wrote {DEFAULT_TABLE}: {table.x0.size} conditions, best margin "
+          f"{table.margin.min():.2f} to {table.margin.max():.2f} dB")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -194,3 +194,13 @@ def test_scenario_sets_are_fixed_and_split():
     assert all(min(s.temp_values) == max(s.temp_values) == 45.0 for s in nominal)
     assert {json.dumps(s.to_dict()) for s in test}.isdisjoint(
         {json.dumps(s.to_dict()) for s in val})
+
+
+def test_shipped_table_is_the_one_the_atlas_gives(atlas):
+    """agents/data/zone_table.json is ZoneTable.build of the shipped atlas (not stale)."""
+    from agents.tables import DEFAULT_TABLE
+
+    shipped = ZoneTable.load(DEFAULT_TABLE)
+    fresh = ZoneTable.build(atlas)
+    np.testing.assert_allclose(shipped.x0, fresh.x0, rtol=1e-12)
+    np.testing.assert_allclose(shipped.p_r, fresh.p_r, atol=1e-12)
