@@ -69,6 +69,10 @@ N_STATE = 4
 A_ROUTE, A_TIMER, A_H = range(3)
 N_AUX = 3
 
+# LLVM may contract a*b+c into FMAs, reassociate and use reciprocals; it may NOT
+# assume finite values (no "nnan"/"ninf"), so the non-finite checks stay real.
+FASTMATH = {"contract", "arcp", "reassoc", "nsz", "afn"}
+
 PHI_EPS = 1e-3
 P_CAV = -14.6959 / 1000.0  # vacuum, as a fraction of P_s = 1000 psi (gauge)
 
@@ -126,7 +130,7 @@ def _cavitation(rate: float, p: float, p_cav: float) -> float:
     return rate
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def rhs(t, y, prm, inp, route, dy):
     """Right-hand side ``dy/dt*`` of one plant (module docstring); writes ``dy``."""
     xv = y[X_V]
@@ -183,7 +187,7 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339
 FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _simulate_one(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats):
     """Integrate one plant from ``t0`` to ``t0 + m dt``, sampling ``y`` at ``t0 + (j+1) dt``."""
     n = N_STATE
