@@ -19,7 +19,8 @@ of that band.  At another temperature ``T``:
 
 Density, bulk modulus and the Coulomb friction are held constant: the thesis
 gives no temperature data for them, and their drift over 20-80 degC (a few %)
-is small beside the viscosity's factor of ~4.
+is small beside the viscosity's (a factor of about 4 between 40 and 80 degC,
+12 between 20 and 80).
 """
 
 from __future__ import annotations

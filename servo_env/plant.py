@@ -34,7 +34,9 @@ so it can be varied and shown not to matter):
   error is projected back onto it.  Pressures above 0 are untouched.
 * ``t_dcv`` -- DCV switching delay (appendix I.6: 4-12 ms, about 8 ms =
   ``t*`` 1.11).  0 (default) is the thesis's ideal switch, ``route = sign(x_v)``.
-  Otherwise the route follows ``sign(x_v)`` once it has differed for ``t_dcv``;
+  Otherwise the route follows ``sign(x_v)`` once it has differed for ``t_dcv``
+  (timed over accepted steps, capped at ``t_dcv / 4``: the switch lands within
+  one step, i.e. 25 % of the delay, of its exact time);
   meanwhile the servovalve still feeds the old chamber, and the pressure shock at
   the change-over (appendix III) follows from the equations.
 
