@@ -204,3 +204,22 @@ def test_shipped_table_is_the_one_the_atlas_gives(atlas):
     fresh = ZoneTable.build(atlas)
     np.testing.assert_allclose(shipped.x0, fresh.x0, rtol=1e-12)
     np.testing.assert_allclose(shipped.p_r, fresh.p_r, atol=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["sac", "recurrentppo"])
+def test_other_algorithms_train_and_run_through_sb3policy(tmp_path, algo):
+    """SAC (replay buffer behind VecNormalize and the frame stack) and RecurrentPPO (LSTM
+    state through predict) train from their YAML and evaluate through the same wrapper."""
+    out = tmp_path / algo
+    train.main(["--algo", algo, "--timesteps", "1024", "--n-envs", "2", "--out", str(out),
+                "--eval-freq", "100000", "--checkpoint-freq", "100000", "--no-progress"])
+    pol = SB3Policy.load(out / "model.zip")
+    env = ServoTuningVecEnv(num_envs=2)
+    env.seed(0)
+    obs, state, starts = env.reset(), None, np.ones(2, bool)
+    for _ in range(5):
+        act, state = pol.predict(obs, state=state, episode_start=starts)
+        assert act.shape == (2, 2) and np.all(np.abs(act) <= 1)
+        obs, _, starts, _ = env.step(act)
+    assert (state is not None) == (algo == "recurrentppo")
