@@ -25,7 +25,7 @@ from pathlib import Path
 import yaml
 
 from agents import scenario_sets
-from agents.rl import ALGOS, _algo_class, load_hyperparams, make_vec_env
+from agents.rl import ALGOS, algo_class, load_hyperparams, make_vec_env
 
 EVAL_SEED = 123
 
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     (out / "config.yml").write_text(yaml.safe_dump(json.loads(json.dumps(config, default=str))))
     (out / "args.yml").write_text(yaml.safe_dump(vars(args)))
 
-    cls = _algo_class(args.algo)
+    cls = algo_class(args.algo)
     if args.resume:
         model = cls.load(args.resume, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         reset = False

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from servo_env import ENV_ID
 
@@ -74,33 +75,25 @@ def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dic
     return venv
 
 
-class FixedScenarioEval:
-    """A ``VecEnvWrapper``: every ``reset()`` puts env ``i`` on scenario ``i``, seed ``seed + i``.
+class FixedScenarioEval(VecEnvWrapper):
+    """Every ``reset()`` puts env ``i`` on scenario ``i`` of the env's fixed set, seed ``seed + i``.
 
     SB3's ``evaluate_policy`` resets the env once and counts episodes per env;
     with ``num_envs`` equal to the number of scenarios and ``n_eval_episodes``
     the same, every evaluation runs the same episodes.
     """
 
-    def __new__(cls, venv, seed: int):
-        from stable_baselines3.common.vec_env import VecEnvWrapper
+    def __init__(self, venv, seed: int):
+        super().__init__(venv)
+        self.eval_seed = seed
 
-        class _Wrapper(VecEnvWrapper):
-            def reset(self):
-                self.venv.seed(seed)
-                self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
-                return self.venv.reset()
+    def reset(self):
+        self.venv.seed(self.eval_seed)
+        self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
+        return self.venv.reset()
 
-            def step_wait(self):
-                return self.venv.step_wait()
-
-        return _Wrapper(venv)
-
-
-def _base(venv):
-    while hasattr(venv, "venv"):
-        venv = venv.venv
-    return venv
+    def step_wait(self):
+        return self.venv.step_wait()
 
 
 class SB3Policy:
@@ -127,7 +120,7 @@ class SB3Policy:
         cfg = yaml.safe_load((folder / "config.yml").read_text()) if (
             folder / "config.yml").exists() else {}
         algo = cfg.get("algo", "ppo")
-        model = _algo_class(algo).load(str(path), device="cpu")
+        model = algo_class(algo).load(str(path), device="cpu")
         obs_rms, clip_obs, eps = None, 10.0, 1e-8
         vn = folder / "vecnormalize.pkl"
         if vn.exists():
@@ -178,7 +171,7 @@ class SB3Policy:
         return (act[0] if single else act), state
 
 
-def _algo_class(algo: str):
+def algo_class(algo: str):
     if algo == "ppo":
         from stable_baselines3 import PPO
 
