@@ -2,9 +2,8 @@
 
 Bounds asserted on every sample of speed and pressure (not only the observed ones):
 
-* pressures ``>= P_CAV - 1e-4``: the plant's cavitation model stops a falling
-  pressure at vacuum ``P_CAV``; the explicit integrator and the sample
-  interpolation may pass it by a rounding-level amount (measured: 9e-6).
+* pressures ``>= P_CAV``: the plant's cavitation model stops a falling pressure at
+  vacuum ``P_CAV``, and the core projects integration overshoot back onto it.
 * pressures ``<= P_MAX = sqrt(1 + alpha^2 PHI_MAX^2 / 2) = 3.1``: above supply is
   physical here -- when ``x0`` closes on a spinning motor, the outlet chamber is
   pumped by the motor's inertia (the motor works as a pump against a closing
@@ -34,7 +33,7 @@ from servo_env.vec_env import ServoTuningVectorEnv
 ALPHA = 8.30
 PHI_MAX = 0.5
 P_MAX = math.sqrt(1 + ALPHA**2 * PHI_MAX**2 / 2)
-P_MIN = P_CAV - 1e-4
+P_MIN = P_CAV - 1e-12
 
 
 def _config(rng):

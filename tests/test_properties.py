@@ -17,13 +17,10 @@ from servo_env.params import PlantParams
 SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
-# Tolerance on the cavitation floor at the integrator's default rtol 1e-7.  The exact
-# solution cannot pass P_CAV (the falling rate vanishes there), but the explicit DP5
-# steps overshoot it by up to 4.3e-6 (worst of 24,000 random runs of this test's
-# ranges; e.g. new config, x0 = 2, square +-1 at w* = 1.5 gives 3.65e-6, pinned as an
-# xfail in test_plant.py).  That is a servo_env integration issue, reported; the
-# floor is held here to 1e-5 (0.01 psi), which still catches a missing clamp (O(0.1)).
-CAV_TOL = 1e-5
+# The exact solution cannot pass P_CAV (the falling rate vanishes there); DP5 steps
+# overshot it by up to 4.3e-6 (24,000 random runs) until the core projected accepted
+# states and interpolated samples onto the floor.  Held now to rounding.
+CAV_TOL = 1e-12
 
 WORST = {"p_min - P_CAV": np.inf, "p_max": -np.inf, "p_max / energy bound": 0.0,
          "rhs at equilibrium": 0.0}
