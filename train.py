@@ -11,7 +11,7 @@ statistics), ``best/`` (EvalCallback on the validation scenarios,
 ``tensorboard --logdir runs``).  ``--resume runs/NAME/checkpoints/X.zip``
 continues a run from a checkpoint.  A progress bar shows the run.
 
-The defaults reproduce the shipped policy ``agents/data/ppo_default``:
+The defaults reproduce the shipped policy ``agents/data/ppo_default`` (12 min here):
 ``python train.py --algo ppo --seed 1 --out runs/ppo_default``.
 """
 
@@ -66,6 +66,9 @@ def main(argv=None) -> int:
     normalize = eval(normalize) if isinstance(normalize, str) else normalize  # noqa: S307
     env_kwargs = hp.pop("env_kwargs", {}) or {}
     policy = hp.pop("policy")
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(hp.get(key), str) and hp[key].startswith("lin_"):
+            hp[key] = linear_schedule(float(hp[key][4:]))
     if isinstance(hp.get("policy_kwargs"), str):
         from agents import features
 
@@ -119,6 +122,14 @@ def main(argv=None) -> int:
          "steps_per_second": round(total / seconds, 1)}, indent=1))
     print(f"trained {args.algo} for {total} steps in {seconds:.0f} s -> {out / 'model.zip'}")
     return 0
+
+
+def linear_schedule(start: float):
+    """rl-zoo3's ``lin_X``: ``X`` times the remaining progress (1 at the start, 0 at the end)."""
+    def value(progress_remaining: float) -> float:
+        return progress_remaining * start
+
+    return value
 
 
 def _vn_beside(checkpoint: str) -> Path | None:

@@ -3,7 +3,7 @@
 # extractors of agents/features.py in scope.
 ServoTuning-v0:
   n_envs: 32
-  n_timesteps: !!float 2e6
+  n_timesteps: !!float 2.2e6
   policy: MlpPolicy
   # 4 control intervals (0.4 s) of samples: at least one input cycle for w* >= 0.11.
   frame_stack: 4
@@ -16,7 +16,8 @@ ServoTuning-v0:
   # (validation return at 1 M steps, plain MLP: -2 to -5 with 0.9, 2 to 5 with 0.5).
   gamma: 0.3
   gae_lambda: 0.9
-  learning_rate: !!float 5e-4
+  # Linear decay to 0 (rl-zoo3 "lin_"): validation return 20 -> 26.7 against a constant 5e-4.
+  learning_rate: lin_5e-4
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5

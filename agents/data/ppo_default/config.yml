@@ -7,12 +7,12 @@ env_kwargs: {}
 frame_stack: 4
 gae_lambda: 0.9
 gamma: 0.3
-learning_rate: 0.0005
+learning_rate: <function linear_schedule.<locals>.value at 0x7f613d6b7f60>
 max_grad_norm: 0.5
 n_envs: 32
 n_epochs: 10
 n_steps: 128
-n_timesteps: 2000000
+n_timesteps: 2200000
 normalize:
   norm_obs: true
   norm_reward: false
