@@ -9,14 +9,12 @@ output cycle is steady.  Median of REPEATS runs after a warm-up (target < 0.5 s)
 
 from __future__ import annotations
 
-import json
 import os
-import platform
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
+from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
 from servo_env import frequency, plant
 
@@ -24,7 +22,6 @@ N_FREQ = 40
 W = np.geomspace(0.05, 3.0, N_FREQ)
 REPEATS = 5
 TARGET_S = 0.5
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def sweep():
@@ -57,18 +54,13 @@ def main() -> str:
     ]
     table = "\n".join(lines)
     print(table)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_bode.json").write_text(json.dumps({
-        "name": "bench_bode", "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-                    "python": platform.python_version(), "platform": platform.platform(),
-                    "loadavg_1min": os.getloadavg()[0]},
+    write_result("bench_bode", {
         "config": {"n_freq": N_FREQ, "w_min": float(W[0]), "w_max": float(W[-1]),
                    "v_off": 0.15, "v_amp": 0.1, "repeats": REPEATS},
         "times_s": times, "median_s": med, "target_s": TARGET_S,
         "cycles_total": int(res.cycles.sum()), "converged": int(res.converged.sum()),
         "ar_db": res.ar_db.tolist(), "w": W.tolist(),
-    }, indent=2))
+    })
     return table
 
 

@@ -13,14 +13,12 @@ plant.  Figure of merit: plant-seconds of simulated time (t*) per wall second.
 
 from __future__ import annotations
 
-import json
 import os
-import platform
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
+from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 from scipy.integrate import solve_ivp
 
 from servo_env import equilibrium, plant, signals
@@ -30,7 +28,6 @@ N_SCIPY = 8
 DURATION = 100.0  # t*
 N_SAMPLES = 100
 REPEATS = 5
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def workload(n: int, seed: int = 0):
@@ -146,18 +143,13 @@ def main() -> str:
               f"median of {REPEATS} alternating rounds after warm-up."]
     table = "\n".join(lines)
     print(table)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_plant.json").write_text(json.dumps({
-        "name": "bench_plant", "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-                    "python": platform.python_version(), "platform": platform.platform(),
-                    "loadavg_1min": os.getloadavg()[0]},
+    write_result("bench_plant", {
         "config": {"n_batch": N_BATCH, "n_scipy": N_SCIPY, "duration_tstar": DURATION,
                    "n_samples": N_SAMPLES, "repeats": REPEATS, "rtol": plant.RTOL,
                    "atol": plant.ATOL},
         "rows": rows, "speedup_vs_rk45": speedup_rk45, "speedup_vs_rk45_per_core": per_core,
         "target_speedup": 300,
-    }, indent=2))
+    })
     return table
 
 

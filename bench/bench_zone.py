@@ -10,20 +10,18 @@ both boundaries, w_d* on them).  Median of REPEATS runs after a warm-up
 
 from __future__ import annotations
 
-import json
 import os
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
+from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
 from servo_env.zone import find_zone, parse_range
 
 P_R = parse_range("0:0.45:0.05")
 REPEATS = 3
 TARGET_S = 10.0
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def main() -> str:
@@ -46,10 +44,8 @@ def main() -> str:
         f"at the end, median of {REPEATS} runs after warm-up.",
     ])
     print(table)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "bench_zone.json").write_text(json.dumps(
-        {"name": "bench_zone", "times_s": times, "median_s": med, "target_s": TARGET_S,
-         "lower": z.lower, "upper": z.upper}, indent=2))
+    write_result("bench_zone", {"times_s": times, "median_s": med, "target_s": TARGET_S,
+                                "lower": z.lower, "upper": z.upper})
     return table
 
 
