@@ -55,13 +55,18 @@ def make_policy(spec: str, venv):
                      f"zone-oracle or ALGO:PATH with ALGO in {ALGOS}")
 
 
-def run_policy(policy, scenarios, horizon: int, env_kwargs: dict | None = None) -> dict:
-    """Run ``policy`` on every scenario for ``horizon`` steps; per-step arrays ``(n, horizon)``."""
+def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
+    """The vector env of the benchmark: env ``i`` runs scenario ``i`` for ``horizon`` steps."""
     from servo_env.sb3_vec_env import ServoTuningVecEnv
 
-    n = len(scenarios)
-    venv = ServoTuningVecEnv(num_envs=n, max_episode_steps=horizon, scenarios=scenarios,
-                             **(env_kwargs or {}))
+    return ServoTuningVecEnv(num_envs=len(scenarios), max_episode_steps=horizon,
+                             scenarios=scenarios, **(env_kwargs or {}))
+
+
+def run_policy(policy, venv, horizon: int) -> dict:
+    """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
+    per-step arrays ``(n, horizon)``."""
+    n = venv.num_envs
     venv.seed(EVAL_SEED)
     venv.set_options([{"scenario": i} for i in range(n)])
     obs = venv.reset()
@@ -283,11 +288,8 @@ def main(argv=None) -> int:
             metrics[name] = conventional_metrics(len(scen))
             continue
         t0 = time.perf_counter()
-        from servo_env.sb3_vec_env import ServoTuningVecEnv
-
-        probe = ServoTuningVecEnv(num_envs=1, scenarios=scen)
-        policy = make_policy(spec, probe)
-        rec = run_policy(policy, scen, args.horizon)
+        venv = make_eval_env(scen, args.horizon)
+        rec = run_policy(make_policy(spec, venv), venv, args.horizon)
         seconds[name] = round(time.perf_counter() - t0, 1)
         recs[name] = rec
         metrics[name] = episode_metrics(rec)
