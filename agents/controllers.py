@@ -27,7 +27,7 @@ from servo_env.lookup import AtlasLookup
 from servo_env.tuning_env import NOMINAL_TUNING, OMEGA_H, EnvConfig
 
 from .estimator import ConditionEstimator
-from .tables import DEFAULT_TABLE, ZoneTable, candidates
+from .tables import DEFAULT_TABLE, ZoneTable, best_tunings
 
 
 def env_config(env) -> EnvConfig:
@@ -98,7 +98,6 @@ class ZoneTableController(_Policy):
         self.oracle = oracle
         if oracle:
             self._lookup = AtlasLookup(self.atlas)
-            self._cand = candidates(self.atlas)
             self._cond = None
         else:
             if table is None:
@@ -125,7 +124,9 @@ class ZoneTableController(_Policy):
             if self._cond is None or len(self._cond["v_off"]) != n:
                 raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
                                    "first) before predict")
-            x0, pr = self._best(self._cond)
+            x0, pr, _ = best_tunings(self.atlas, *(self._cond[k] for k in
+                                                   ("v_off", "v_amp", "t_l", "temperature")),
+                                     lookup=self._lookup)
             self.last_estimate = self._cond
         else:
             if self._est is None or self._est.n != n:
@@ -136,13 +137,3 @@ class ZoneTableController(_Policy):
             self.last_estimate = est
             x0, pr = self.table.lookup(est["v_off"], est["v_amp"], est["t_l"])
         return self.map.action(x0, pr)
-
-    def _best(self, cond):
-        cx, cp = self._cand
-        nc = len(cx)
-        n = len(cond["v_off"])
-        args = [np.tile(cx, n), np.tile(cp, n)] + [np.repeat(cond[k], nc) for k in
-                                                   ("v_off", "v_amp", "t_l", "temperature")]
-        ab = self._lookup(*args).reshape(n, nc, 2)
-        k = np.argmax(np.minimum(ab[..., 0], ab[..., 1]), axis=1)
-        return cx[k], cp[k]

@@ -41,16 +41,28 @@ def candidates(atlas: Atlas, n_x0: int = N_X0, n_pr: int = N_PR) -> tuple[np.nda
     return X.ravel(), P.ravel()
 
 
-def best_tunings(atlas: Atlas, v_off, v_amp, t_l, temperature, *, chunk: int = 64):
-    """Best ``(x0, p_r, margin)`` by zone margin for each condition (arrays broadcast)."""
+def best_tunings(atlas: Atlas, v_off, v_amp, t_l, temperature, *, chunk: int = 64,
+                 lookup=None):
+    """Best ``(x0, p_r, margin)`` by zone margin for each condition (arrays broadcast).
+
+    ``lookup``: a ``servo_env.lookup.AtlasLookup`` of ``atlas`` to evaluate the
+    margin with (the compiled path, for per-step use); default ``atlas.margin``.
+    """
     cx, cp = candidates(atlas)
+    if lookup is None:
+        margin = atlas.margin
+    else:
+        def margin(x0, p_r, *cond):  # x0, p_r (1, candidates); cond (conditions, 1)
+            shape = (len(cond[0]), x0.shape[1])
+            ab = lookup(*(np.broadcast_to(v, shape).ravel() for v in (x0, p_r, *cond)))
+            return np.minimum(ab[:, 0], ab[:, 1]).reshape(shape)
     b = np.broadcast_arrays(*(np.asarray(v, float).ravel() for v in
                               (v_off, v_amp, t_l, temperature)))
     n = b[0].size
     x0, pr, mar = np.empty(n), np.empty(n), np.empty(n)
     for s in range(0, n, chunk):
         sl = slice(s, min(n, s + chunk))
-        m = atlas.margin(cx[None, :], cp[None, :], *(v[sl, None] for v in b))
+        m = margin(cx[None, :], cp[None, :], *(v[sl, None] for v in b))
         k = np.argmax(m, axis=1)
         x0[sl], pr[sl], mar[sl] = cx[k], cp[k], m[np.arange(len(k)), k]
     return x0, pr, mar
