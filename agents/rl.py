@@ -155,12 +155,9 @@ class SB3Policy:
                 self._stack = StackedObservations(n, self.frame_stack, box)
                 z = self._stack.reset(z)
             else:
-                # Same semantics as VecFrameStack: a new episode starts from zeros.
-                self._stack.stacked_obs[starts] = 0.0
-                self._stack.stacked_obs = np.roll(self._stack.stacked_obs, -batch.shape[1],
-                                                  axis=-1)
-                self._stack.stacked_obs[..., -batch.shape[1]:] = z
-                z = self._stack.stacked_obs.copy()
+                # VecFrameStack's own update: an env whose episode just started is zeroed.
+                z, _ = self._stack.update(z, starts, [{} for _ in range(n)])
+                z = z.copy()
         if stack_first:
             z = self._normalise(z)
         if self._recurrent:
