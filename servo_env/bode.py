@@ -58,12 +58,11 @@ def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None) ->
             "label": "conventional" if c == "conventional" else f"new x0={x:g} p_r={p:g}",
             "config": c, "x0": x, "p_r": p,
             "w": w.tolist(), "ar_db": d.ar_db[sl].tolist(), "gain1_db": d.gain1_db[sl].tolist(),
-            "phase_deg": np.unwrap(np.radians(d.phase_deg[sl]), period=2 * np.pi).tolist(),
+            "phase_deg": np.degrees(np.unwrap(np.radians(d.phase_deg[sl]))).tolist(),
             "thd": d.thd[sl].tolist(), "cycles": d.cycles[sl].tolist(),
             "steady_state_gain_db": float(gain[k]), "peak_db": float(res.peak_db[k]),
             "w_peak": float(res.w_peak[k]), "resonant": bool(res.resonant[k]),
         })
-        out[-1]["phase_deg"] = np.degrees(out[-1]["phase_deg"]).tolist()
     return out
 
 
