@@ -43,25 +43,34 @@ from servo_env.plant import simulate
 TARGETS = {"single": 2000.0, "vector": 10000.0, "ratio": 20.0}
 
 
-def _single_runner(atlas):
-    env = gym.make("ServoTuning-v0", atlas=atlas)
-    env.reset(seed=0)
-    acts = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
+def _timed(step, block, per_step):
+    """A runner ``run(seconds) -> env-steps/s`` calling ``step(i)`` in blocks of ``block``."""
     state = {"i": 0}
 
     def run(seconds):
         n = 0
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < seconds:
-            for _ in range(50):
-                _, _, term, trunc, _ = env.step(acts[state["i"] % 4096])
+            for _ in range(block):
+                step(state["i"])
                 state["i"] += 1
-                n += 1
-                if term or trunc:
-                    env.reset()
+                n += per_step
         return n / (time.perf_counter() - t0)
 
     return run
+
+
+def _single_runner(atlas):
+    env = gym.make("ServoTuning-v0", atlas=atlas)
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
+
+    def step(i):
+        _, _, term, trunc, _ = env.step(acts[i % 4096])
+        if term or trunc:
+            env.reset()
+
+    return _timed(step, block=50, per_step=1)
 
 
 def _vector_runner(make, n_envs, sb3=False):
@@ -72,19 +81,7 @@ def _vector_runner(make, n_envs, sb3=False):
     else:
         env.reset(seed=0)
     acts = np.random.default_rng(1).uniform(-1, 1, (256, n_envs, 2)).astype(np.float32)
-    state = {"i": 0}
-
-    def run(seconds):
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            for _ in range(5):
-                env.step(acts[state["i"] % 256])
-                state["i"] += 1
-                n += n_envs
-        return n / (time.perf_counter() - t0)
-
-    return run, env
+    return _timed(lambda i: env.step(acts[i % 256]), block=5, per_step=n_envs), env
 
 
 def _component_costs(venv_core, single_core, reps=200):
