@@ -29,24 +29,28 @@ SQRT2 = math.sqrt(2.0)
 DELTA = 1e-3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def signed_sqrt(dp: float, delta: float) -> float:
     """``s(dp) = dp / (dp**2 + delta**2) ** (1/4)``: odd, regularised ``sign(dp) sqrt|dp|``."""
     return dp / math.sqrt(math.sqrt(dp * dp + delta * delta))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def orifice_flow(area: float, dp: float, delta: float) -> float:
     """Servovalve metering edge: ``q = sqrt(2) * area * s(dp)``, reverse flow allowed."""
     return SQRT2 * area * signed_sqrt(dp, delta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
+def relief_drop(dp: float) -> float:
+    """Drop the relief valve passes, ``max(dp, 0)`` for ``dp = p - p_r``: no reverse flow."""
+    return max(dp, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def relief_flow(area: float, dp: float, delta: float) -> float:
     """Metering orifice in series with the relief valve, ``dp = p - p_r``.
 
     ``q = sqrt(2) * area * s(max(dp, 0))``: no flow below the setting, none reversed.
     """
-    if dp <= 0.0:
-        return 0.0
-    return SQRT2 * area * signed_sqrt(dp, delta)
+    return orifice_flow(area, relief_drop(dp), delta)

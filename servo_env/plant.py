@@ -40,22 +40,43 @@ so it can be varied and shown not to matter):
   meanwhile the servovalve still feeds the old chamber, and the pressure shock at
   the change-over (appendix III) follows from the equations.
 
-Integration: an adaptive Dormand-Prince 5(4) method per plant (FSAL, PI-free
-elementary step control), compiled with numba and run in parallel over the
-batch; samples between steps come from cubic Hermite interpolation.  Its
-accuracy against ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-9) is a test.
+Integration: an adaptive Dormand-Prince 5(4) method per plant (FSAL, elementary
+step control), compiled with numba.  Each thread takes a chunk of the batch and
+integrates ``LANES`` plants side by side: every lane has its own step, error test
+and samples, but the stages of all lanes are evaluated in one loop that LLVM
+vectorises (AVX2/AVX-512), and a lane whose plant is done takes the next.  That
+needs the right-hand side to be branch-free (``rhs_core``: selects, no calls) and
+the command's ``sin`` to come from the lane's ``sin``/``cos`` by angle addition
+(``_sincos_small``); the scalar :func:`rhs` evaluates the same ``rhs_core``.  No
+reassociation is allowed, so a plant's result is the same bits whichever lane
+(vector body or scalar remainder) it runs in.  Samples between steps come from
+cubic Hermite interpolation.  Accuracy against ``scipy.integrate.solve_ivp``
+(Radau, rtol 1e-9) is a test.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import njit, prange
 
-from .orifice import DELTA, orifice_flow, relief_flow
+from .orifice import DELTA, orifice_flow, relief_drop
 from .params import PlantParams, check_finite
-from .signals import IN_W, N_INPUT, command
+from .signals import (
+    IN_AMP,
+    IN_AMP_RATE,
+    IN_KIND,
+    IN_OFF,
+    IN_OFF_RATE,
+    IN_PHASE,
+    IN_T_REF,
+    IN_W,
+    N_INPUT,
+    command,
+    command_value,
+)
 
 CONVENTIONAL, NEW = 0, 1
 CONFIGS = {"conventional": CONVENTIONAL, "new": NEW}
@@ -71,9 +92,10 @@ N_STATE = 4
 A_ROUTE, A_TIMER, A_H = range(3)
 N_AUX = 3
 
-# LLVM may contract a*b+c into FMAs, reassociate and use reciprocals; it may NOT
-# assume finite values (no "nnan"/"ninf"), so the non-finite checks stay real.
-FASTMATH = {"contract", "arcp", "reassoc", "nsz", "afn"}
+# LLVM may contract a*b+c into FMAs and use reciprocals; it may NOT assume finite values
+# (no "nnan"/"ninf"), so the non-finite checks stay real, nor reassociate ("reassoc"),
+# which would let a vectorised lane round differently from a scalar one.
+FASTMATH = {"contract", "arcp", "nsz", "afn"}
 
 PHI_EPS = 1e-3
 P_CAV = -14.6959 / 1000.0  # vacuum, as a fraction of P_s = 1000 psi (gauge)
@@ -124,201 +146,71 @@ def pack_params(n: int, params: PlantParams | None = None, *, config="new", x0=0
     return out
 
 
-@njit(cache=True, inline="always")
-def _cavitation(rate: float, p: float, p_cav: float) -> float:
-    if rate < 0.0 and p < 0.0:
-        f = (p - p_cav) / (-p_cav)
-        return rate * (f if f > 0.0 else 0.0)
-    return rate
+@njit(cache=True, inline="always", error_model="numpy")
+def coulomb_sign(phi: float, phi_eps: float) -> float:
+    """``tanh(phi / phi_eps)``, the regularised sign of the Coulomb load.
+
+    ``tanh`` is 1.0 in double precision once ``|phi / phi_eps| > 19.1``, so off the
+    null region the call (and the division) is skipped.
+    """
+    lim = 20.0 * phi_eps
+    return 1.0 if phi > lim else (-1.0 if phi < -lim else math.tanh(phi / phi_eps))
 
 
-@njit(cache=True, inline="always", fastmath=FASTMATH)
-def rhs(t, y, prm, inp, route, dy):
-    """Right-hand side ``dy/dt*`` of one plant (module docstring); writes ``dy``."""
-    xv = y[X_V]
-    p1 = y[P1]
-    p2 = y[P2]
-    phi = y[PHI]
-    alpha = prm[P_ALPHA]
-    delta = prm[P_DELTA]
-    i = command(t, inp)
-    dy[X_V] = (i - xv) / prm[P_TAUV]
-    if prm[P_CONFIG] == CONVENTIONAL:
-        if xv >= 0.0:
-            q1 = orifice_flow(xv, 1.0 - p1, delta)
-            q2 = orifice_flow(xv, p2, delta)
-        else:
-            q1 = orifice_flow(xv, p1, delta)
-            q2 = orifice_flow(xv, 1.0 - p2, delta)
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def rhs_core(xv, p1, p2, phi, i, sat, alpha, gamma, c_im, c_em, t_l, tau_v, x0, p_r,
+             config, delta, t_dcv, p_cav, route):
+    """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
+
+    ``i`` is the command at this time and ``sat = coulomb_sign(phi, phi_eps)``; both
+    are passed in so that this function holds no call LLVM cannot vectorise.  Each
+    chamber's flow is one orifice, ``q = sqrt2 c s(d)``, whose coefficient ``c`` and
+    drop ``d`` are selected from the table in the module docstring (a relief valve's
+    drop is ``max(p - p_r, 0)``), so every branch is a select.
+    """
+    if t_dcv <= 0.0:
+        route = 1.0 if xv >= 0.0 else -1.0
+    a = abs(xv)
+    if config == CONVENTIONAL:
+        c1 = xv
+        c2 = xv
+        d1 = 1.0 - p1 if xv >= 0.0 else p1
+        d2 = p2 if xv >= 0.0 else 1.0 - p2
     else:
-        if prm[P_TDCV] <= 0.0:
-            route = 1.0 if xv >= 0.0 else -1.0
-        a = abs(xv)
-        if route > 0.0:
-            q1 = orifice_flow(a, 1.0 - p1, delta)
-            q2 = relief_flow(prm[P_X0], p2 - prm[P_PR], delta)
-        else:
-            q1 = -relief_flow(prm[P_X0], p1 - prm[P_PR], delta)
-            q2 = -orifice_flow(a, 1.0 - p2, delta)
+        c1 = a if route > 0.0 else -x0
+        c2 = x0 if route > 0.0 else -a
+        d1 = 1.0 - p1 if route > 0.0 else relief_drop(p1 - p_r)
+        d2 = relief_drop(p2 - p_r) if route > 0.0 else 1.0 - p2
+    q1 = orifice_flow(c1, d1, delta)
+    q2 = orifice_flow(c2, d2, delta)
     # (alpha/2)(q - phi - (c_im/alpha) dp - (c_em/alpha) p), multiplied out: this runs
     # ~10^9 times a training run, and divisions cost.
-    leak_i = prm[P_CIM] * (p1 - p2)
-    r1 = 0.5 * (alpha * (q1 - phi) - leak_i - prm[P_CEM] * p1)
-    r2 = 0.5 * (alpha * (phi - q2) + leak_i - prm[P_CEM] * p2)
-    dy[P1] = _cavitation(r1, p1, prm[P_PCAV])
-    dy[P2] = _cavitation(r2, p2, prm[P_PCAV])
-    # tanh(phi/phi_eps) is 1.0 in double precision once |phi/phi_eps| > 19.1: skip the
-    # call (and the division) off the null region.
-    lim = 20.0 * prm[P_PHI_EPS]
-    sat = 1.0 if phi > lim else (-1.0 if phi < -lim else math.tanh(phi / prm[P_PHI_EPS]))
-    load = prm[P_TL] * sat
-    dy[PHI] = (p1 - p2 - prm[P_GAMMA] * phi - load) / alpha
+    leak_i = c_im * (p1 - p2)
+    r1 = 0.5 * (alpha * (q1 - phi) - leak_i - c_em * p1)
+    r2 = 0.5 * (alpha * (phi - q2) + leak_i - c_em * p2)
+    return ((i - xv) / tau_v, cavitation(r1, p1, p_cav), cavitation(r2, p2, p_cav),
+            (p1 - p2 - gamma * phi - t_l * sat) / alpha)
 
 
-# Dormand-Prince 5(4) tableau.
-_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
-_A21 = 1 / 5
-_A31, _A32 = 3 / 40, 9 / 40
-_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
-_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
-_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
-_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
-_E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200,
-                                22 / 525, -1 / 40)
-
-FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def cavitation(rate: float, p: float, p_cav: float) -> float:
+    """A falling pressure's rate, scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``."""
+    f = min(max((p - p_cav) / (-p_cav), 0.0), 1.0)
+    return rate * f if rate < 0.0 else rate
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _simulate_one(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats):
-    """Integrate one plant from ``t0`` to ``t0 + m dt``, sampling ``y`` at ``t0 + (j+1) dt``."""
-    n = N_STATE
-    k = np.empty((7, n))
-    ytmp = np.empty(n)
-    ynew = np.empty(n)
-    t = t0
-    t_end = t0 + m * dt
-    w = inp[IN_W]
-    hmax = hmax_user
-    if w > 0.0:
-        hmax = min(hmax, 2.0 * math.pi / w / 24.0)  # resolve the input's own cycle
-    t_dcv = prm[P_TDCV]
-    if t_dcv > 0.0:
-        hmax = min(hmax, 0.25 * t_dcv)
-    h = aux[A_H]
-    if not (h > 0.0):
-        h = 0.01
-    h = min(h, hmax)
-    route = aux[A_ROUTE]
-    pc = prm[P_PCAV]
-    rhs(t, y, prm, inp, route, k[0])
-    j = 0
-    nsteps = 0
-    nrej = 0
-    hmin = 1e-12 * max(1.0, abs(t_end))
-    while j < m:
-        if t + h >= t_end:
-            h = t_end - t
-        hit_end = t + h >= t_end
-        for q in range(n):
-            ytmp[q] = y[q] + h * _A21 * k[0, q]
-        rhs(t + _C2 * h, ytmp, prm, inp, route, k[1])
-        for q in range(n):
-            ytmp[q] = y[q] + h * (_A31 * k[0, q] + _A32 * k[1, q])
-        rhs(t + _C3 * h, ytmp, prm, inp, route, k[2])
-        for q in range(n):
-            ytmp[q] = y[q] + h * (_A41 * k[0, q] + _A42 * k[1, q] + _A43 * k[2, q])
-        rhs(t + _C4 * h, ytmp, prm, inp, route, k[3])
-        for q in range(n):
-            ytmp[q] = y[q] + h * (_A51 * k[0, q] + _A52 * k[1, q] + _A53 * k[2, q]
-                                  + _A54 * k[3, q])
-        rhs(t + _C5 * h, ytmp, prm, inp, route, k[4])
-        for q in range(n):
-            ytmp[q] = y[q] + h * (_A61 * k[0, q] + _A62 * k[1, q] + _A63 * k[2, q]
-                                  + _A64 * k[3, q] + _A65 * k[4, q])
-        rhs(t + h, ytmp, prm, inp, route, k[5])
-        for q in range(n):
-            ynew[q] = y[q] + h * (_B1 * k[0, q] + _B3 * k[2, q] + _B4 * k[3, q]
-                                  + _B5 * k[4, q] + _B6 * k[5, q])
-        rhs(t + h, ynew, prm, inp, route, k[6])
-        err = 0.0
-        for q in range(n):
-            e = h * (_E1 * k[0, q] + _E3 * k[2, q] + _E4 * k[3, q] + _E5 * k[4, q]
-                     + _E6 * k[5, q] + _E7 * k[6, q])
-            sc = atol + rtol * max(abs(y[q]), abs(ynew[q]))
-            err += (e / sc) ** 2
-        err = math.sqrt(err / n)
-        if not math.isfinite(err):
-            err = 1e10
-        if err <= 1.0:
-            t_new = t_end if hit_end else t + h
-            # The exact solution never passes vacuum (the rate vanishes there); a step
-            # can, by its truncation error (~1e-6), so the state is projected back.
-            projected = ynew[P1] < pc or ynew[P2] < pc
-            if projected:
-                ynew[P1] = max(ynew[P1], pc)
-                ynew[P2] = max(ynew[P2], pc)
-            # Samples inside (t, t_new]: cubic Hermite through y, k0 and ynew, k6.
-            while j < m:
-                ts = t0 + (j + 1) * dt
-                if j == m - 1:
-                    ts = t_end
-                if ts > t_new:
-                    break
-                s = (ts - t) / h
-                h00 = (1 + 2 * s) * (1 - s) ** 2
-                h10 = s * (1 - s) ** 2
-                h01 = s * s * (3 - 2 * s)
-                h11 = s * s * (s - 1)
-                for q in range(n):
-                    out[j, q] = (h00 * y[q] + h10 * h * k[0, q] + h01 * ynew[q]
-                                 + h11 * h * k[6, q])
-                out[j, P1] = max(out[j, P1], pc)
-                out[j, P2] = max(out[j, P2], pc)
-                j += 1
-            t = t_new
-            for q in range(n):
-                y[q] = ynew[q]
-                k[0, q] = k[6, q]
-            if projected:
-                rhs(t, y, prm, inp, route, k[0])
-            nsteps += 1
-            if t_dcv > 0.0:
-                target = 1.0 if y[X_V] >= 0.0 else -1.0
-                if target != route:
-                    aux[A_TIMER] += h
-                    if aux[A_TIMER] >= t_dcv:
-                        route = target
-                        aux[A_TIMER] = 0.0
-                        rhs(t, y, prm, inp, route, k[0])
-                else:
-                    aux[A_TIMER] = 0.0
-            else:
-                route = 1.0 if y[X_V] >= 0.0 else -1.0
-            fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
-            h_next = h * min(5.0, max(0.2, fac))
-            if not hit_end:
-                aux[A_H] = h_next
-            h = min(h_next, hmax)
-        else:
-            nrej += 1
-            h = h * max(0.1, 0.9 * err ** -0.2)
-            if h < hmin:
-                stats[0] = FAIL_STEP
-                break
-    for q in range(n):
-        if not math.isfinite(y[q]):
-            stats[0] = FAIL_NONFINITE
-    aux[A_ROUTE] = route
-    stats[1] += nsteps
-    stats[2] += nrej
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def rhs(t, y, prm, inp, route, dy):
+    """Right-hand side ``dy/dt*`` of one plant (module docstring); writes ``dy``.
 
-
-@njit(cache=True, parallel=True)
-def _simulate_batch(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax, out, stats):
-    for b in prange(y.shape[0]):
-        _simulate_one(y[b], aux[b], t0[b], dt[b], m, prm[b], inp[b], rtol, atol, hmax,
-                      out[b], stats[b])
+    ``prm`` and ``inp`` are one row of the parameter and input arrays; ``route`` is the
+    DCV route (+1/-1), used only if ``t_dcv > 0``.
+    """
+    d = rhs_core(y[X_V], y[P1], y[P2], y[PHI], command(t, inp),
+                 coulomb_sign(y[PHI], prm[P_PHI_EPS]), prm[P_ALPHA], prm[P_GAMMA],
+                 prm[P_CIM], prm[P_CEM], prm[P_TL], prm[P_TAUV], prm[P_X0], prm[P_PR],
+                 prm[P_CONFIG], prm[P_DELTA], prm[P_TDCV], prm[P_PCAV], route)
+    dy[X_V], dy[P1], dy[P2], dy[PHI] = d
 
 
 @njit(cache=True)
@@ -328,6 +220,274 @@ def rhs_batch(t, y, prm, inp, route):
     for b in range(y.shape[0]):
         rhs(t[b], y[b], prm[b], inp[b], route[b], dy[b])
     return dy
+
+
+# Dormand-Prince 5(4) tableau.  Row s of _A gives stage s's state y + h sum_r A[s, r] k_r;
+# row 6 is the 5th-order solution (FSAL: stage 6 is f at the new point).  _E are the
+# weights of the embedded error estimate.
+_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
+
+# Plants integrated side by side in one thread's lane loops: 8 doubles, one AVX-512
+# register (two AVX2 ones).
+LANES = 16
+# A step never turns the input's phase by more than 2 pi / 24 (see _load_lane).
+_CYCLE_STEPS = 24.0
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _sincos_small(x: float):
+    """``(sin x, cos x)`` by their Taylor series, for ``|x| <= 2 pi / 24``.
+
+    The first omitted terms, ``x**15 / 15!`` and ``x**16 / 16!``, are below 3e-21 there,
+    far under the rounding error of the result.  ``math.sin`` is a libm call, which LLVM
+    cannot vectorise; this polynomial it can.
+    """
+    x2 = x * x
+    s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (
+        1.0 - x2 / 110.0 * (1.0 - x2 / 156.0 * (1.0 - x2 / 210.0)))))))
+    c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (
+        1.0 - x2 / 90.0 * (1.0 - x2 / 132.0 * (1.0 - x2 / 182.0 * (1.0 - x2 / 240.0)))))))
+    return s, c
+
+
+# Rows of a chunk's per-lane scalar work array.
+(_W_T, _W_H, _W_SIN, _W_COS, _W_SAT, _W_ROUTE, _W_ERR, _W_TEND, _W_HMAX, _W_HMIN,
+ _W_TIMER) = range(11)
+_N_W = 11
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _lane_k0(ln, b, Y, K, lw, prm, inp):
+    """``K[0] = f(t, y)`` of one lane by the scalar ``rhs``: at a load, or after ``y``
+    or the route jumped (a projection onto vacuum, a DCV change-over)."""
+    yv = np.empty(N_STATE)
+    dy = np.empty(N_STATE)
+    for q in range(N_STATE):
+        yv[q] = Y[q, ln]
+    rhs(lw[_W_T, ln], yv, prm[b], inp[b], lw[_W_ROUTE, ln], dy)
+    for q in range(N_STATE):
+        K[0, q, ln] = dy[q]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _load_lane(ln, b, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In):
+    """Put plant ``b`` into lane ``ln``: its state, parameters, input and first stage."""
+    for q in range(N_STATE):
+        Y[q, ln] = y[b, q]
+    for c in range(N_PARAM):
+        P[c, ln] = prm[b, c]
+    for c in range(N_INPUT):
+        In[c, ln] = inp[b, c]
+    t = t0[b]
+    t_end = t + m * dt[b]
+    hmax = hmax_user
+    w = abs(inp[b, IN_W])
+    if w > 0.0:
+        # Resolve the input's own cycle; this also keeps _sincos_small in range.
+        hmax = min(hmax, 2.0 * math.pi / w / _CYCLE_STEPS)
+    t_dcv = prm[b, P_TDCV]
+    if t_dcv > 0.0:
+        hmax = min(hmax, 0.25 * t_dcv)
+    h = aux[b, A_H]
+    if not (h > 0.0):
+        h = 0.01
+    theta = inp[b, IN_W] * t + inp[b, IN_PHASE]
+    lw[_W_T, ln] = t
+    lw[_W_H, ln] = min(h, hmax)
+    lw[_W_SIN, ln] = math.sin(theta)
+    lw[_W_COS, ln] = math.cos(theta)
+    lw[_W_ROUTE, ln] = aux[b, A_ROUTE]
+    lw[_W_TEND, ln] = t_end
+    lw[_W_HMAX, ln] = hmax
+    lw[_W_HMIN, ln] = 1e-12 * max(1.0, abs(t_end))
+    lw[_W_TIMER, ln] = aux[b, A_TIMER]
+    _lane_k0(ln, b, Y, K, lw, prm, inp)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats):
+    """Integrate plants ``lo..hi-1``, each from ``t0`` to ``t0 + m dt``, in ``LANES`` lanes.
+
+    Each lane runs its own adaptive Dormand-Prince 5(4) integration (its own step,
+    error test and samples); the lanes share only the loops that evaluate the stages,
+    which LLVM vectorises across them.  A lane whose plant is done takes the next one,
+    so lanes stay busy however different the plants' step counts are.  The hot loops
+    call no function that takes an array: numba would reference-count it, with atomic
+    instructions, at every call.
+    """
+    n = N_STATE
+    nl = min(LANES, hi - lo)
+    Y = np.empty((n, nl))
+    YT = np.empty((n, nl))  # a stage's state; after stage 6, the new solution
+    K = np.empty((7, n, nl))
+    P = np.empty((N_PARAM, nl))
+    In = np.empty((N_INPUT, nl))
+    lw = np.zeros((_N_W, nl))
+    plant_of = np.full(nl, -1, dtype=np.int64)
+    jnext = np.zeros(nl, dtype=np.int64)
+    nxt = lo
+    for ln in range(nl):
+        _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In)
+        plant_of[ln] = nxt
+        nxt += 1
+    active = nl
+    while active > 0:
+        for ln in range(nl):
+            if lw[_W_T, ln] + lw[_W_H, ln] >= lw[_W_TEND, ln]:
+                lw[_W_H, ln] = lw[_W_TEND, ln] - lw[_W_T, ln]
+        for s in range(1, 7):
+            for q in range(n):
+                for ln in range(nl):
+                    YT[q, ln] = Y[q, ln]
+            for r in range(s):
+                a = _A[s, r]
+                if a != 0.0:
+                    for q in range(n):
+                        for ln in range(nl):
+                            YT[q, ln] += (lw[_W_H, ln] * a) * K[r, q, ln]
+            for ln in range(nl):
+                lw[_W_SAT, ln] = coulomb_sign(YT[PHI, ln], P[P_PHI_EPS, ln])
+            c = _C[s]
+            for ln in range(nl):
+                # sin(w (t + c h) + phase) by angle addition from the lane's sin, cos at t.
+                tau = c * lw[_W_H, ln]
+                sx, cx = _sincos_small(In[IN_W, ln] * tau)
+                i = command_value(lw[_W_T, ln] + tau, lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx,
+                                  In[IN_KIND, ln], In[IN_OFF, ln], In[IN_AMP, ln],
+                                  In[IN_OFF_RATE, ln], In[IN_AMP_RATE, ln], In[IN_T_REF, ln])
+                d0, d1, d2, d3 = rhs_core(
+                    YT[X_V, ln], YT[P1, ln], YT[P2, ln], YT[PHI, ln], i, lw[_W_SAT, ln],
+                    P[P_ALPHA, ln], P[P_GAMMA, ln], P[P_CIM, ln], P[P_CEM, ln], P[P_TL, ln],
+                    P[P_TAUV, ln], P[P_X0, ln], P[P_PR, ln], P[P_CONFIG, ln],
+                    P[P_DELTA, ln], P[P_TDCV, ln], P[P_PCAV, ln], lw[_W_ROUTE, ln])
+                K[s, X_V, ln] = d0
+                K[s, P1, ln] = d1
+                K[s, P2, ln] = d2
+                K[s, PHI, ln] = d3
+        for ln in range(nl):
+            err = 0.0
+            for q in range(n):
+                e = lw[_W_H, ln] * (_E[0] * K[0, q, ln] + _E[2] * K[2, q, ln]
+                                    + _E[3] * K[3, q, ln] + _E[4] * K[4, q, ln]
+                                    + _E[5] * K[5, q, ln] + _E[6] * K[6, q, ln])
+                sc = atol + rtol * max(abs(Y[q, ln]), abs(YT[q, ln]))
+                err += (e / sc) ** 2
+            err = math.sqrt(err / n)
+            lw[_W_ERR, ln] = err if math.isfinite(err) else 1e10
+        # Accept or reject each lane's step (scalar code: branches, samples, switching).
+        for ln in range(nl):
+            b = plant_of[ln]
+            if b < 0:
+                continue
+            err = lw[_W_ERR, ln]
+            h = lw[_W_H, ln]
+            done = False
+            if err > 1.0:
+                stats[b, 2] += 1
+                h = h * max(0.1, 0.9 * err ** -0.2)
+                lw[_W_H, ln] = h
+                if h < lw[_W_HMIN, ln]:
+                    stats[b, 0] = FAIL_STEP
+                    done = True
+            else:
+                t = lw[_W_T, ln]
+                t_end = lw[_W_TEND, ln]
+                pc = P[P_PCAV, ln]
+                hit_end = t + h >= t_end
+                t_new = t_end if hit_end else t + h
+                # The exact solution never passes vacuum (the rate vanishes there); a step
+                # can, by its truncation error (~1e-6), so the state is projected back.
+                refresh = YT[P1, ln] < pc or YT[P2, ln] < pc
+                YT[P1, ln] = max(YT[P1, ln], pc)
+                YT[P2, ln] = max(YT[P2, ln], pc)
+                # Samples inside (t, t_new]: cubic Hermite through y, k0 and ynew, k6.
+                j = jnext[ln]
+                while j < m:
+                    ts = t_end if j == m - 1 else t0[b] + (j + 1) * dt[b]
+                    if ts > t_new:
+                        break
+                    u = (ts - t) / h
+                    h00 = (1 + 2 * u) * (1 - u) ** 2
+                    h10 = u * (1 - u) ** 2
+                    h01 = u * u * (3 - 2 * u)
+                    h11 = u * u * (u - 1)
+                    for q in range(n):
+                        out[b, j, q] = (h00 * Y[q, ln] + h10 * h * K[0, q, ln]
+                                        + h01 * YT[q, ln] + h11 * h * K[6, q, ln])
+                    out[b, j, P1] = max(out[b, j, P1], pc)
+                    out[b, j, P2] = max(out[b, j, P2], pc)
+                    j += 1
+                jnext[ln] = j
+                # The input's phase turns by w h: sin and cos at t_new by angle addition,
+                # renormalised (a Newton step to sin^2 + cos^2 = 1) against drift.
+                sx, cx = _sincos_small(In[IN_W, ln] * h)
+                sn = lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx
+                cs = lw[_W_COS, ln] * cx - lw[_W_SIN, ln] * sx
+                f = 1.5 - 0.5 * (sn * sn + cs * cs)
+                lw[_W_SIN, ln] = sn * f
+                lw[_W_COS, ln] = cs * f
+                lw[_W_T, ln] = t_new
+                for q in range(n):
+                    Y[q, ln] = YT[q, ln]
+                    K[0, q, ln] = K[6, q, ln]
+                stats[b, 1] += 1
+                target = 1.0 if Y[X_V, ln] >= 0.0 else -1.0
+                t_dcv = P[P_TDCV, ln]
+                if t_dcv <= 0.0:
+                    lw[_W_ROUTE, ln] = target
+                elif target != lw[_W_ROUTE, ln]:
+                    lw[_W_TIMER, ln] += h
+                    if lw[_W_TIMER, ln] >= t_dcv:
+                        lw[_W_ROUTE, ln] = target
+                        lw[_W_TIMER, ln] = 0.0
+                        refresh = True
+                else:
+                    lw[_W_TIMER, ln] = 0.0
+                if refresh:
+                    _lane_k0(ln, b, Y, K, lw, prm, inp)
+                fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
+                h_next = h * min(5.0, max(0.2, fac))
+                if not hit_end:
+                    aux[b, A_H] = h_next
+                lw[_W_H, ln] = min(h_next, lw[_W_HMAX, ln])
+                done = j >= m
+            if done:
+                for q in range(n):
+                    y[b, q] = Y[q, ln]
+                    if not math.isfinite(Y[q, ln]):
+                        stats[b, 0] = FAIL_NONFINITE
+                aux[b, A_ROUTE] = lw[_W_ROUTE, ln]
+                aux[b, A_TIMER] = lw[_W_TIMER, ln]
+                if nxt < hi:
+                    _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw,
+                               P, In)
+                    plant_of[ln] = nxt
+                    jnext[ln] = 0
+                    nxt += 1
+                else:
+                    plant_of[ln] = -1
+                    lw[_W_H, ln] = 0.0
+                    active -= 1
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax, out, stats, n_chunks):
+    n = y.shape[0]
+    for c in prange(n_chunks):
+        _simulate_chunk(c * n // n_chunks, (c + 1) * n // n_chunks, y, aux, t0, dt, m, prm,
+                        inp, rtol, atol, hmax, out, stats)
 
 
 class IntegrationError(RuntimeError):
@@ -390,8 +550,10 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     stats = np.zeros((n, 3), dtype=np.int64)
     y_new = state.y.copy()
     aux_new = state.aux.copy()
+    # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
+    n_chunks = max(1, min(numba.get_num_threads(), n // LANES))
     _simulate_batch(y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol,
-                    hmax, out, stats)
+                    hmax, out, stats, n_chunks)
     bad = np.flatnonzero(stats[:, 0] != FAIL_OK)
     if bad.size:
         raise IntegrationError(f"integration failed for plants {bad[:10].tolist()} "

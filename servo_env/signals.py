@@ -29,24 +29,35 @@ IN_KIND, IN_OFF, IN_AMP, IN_W, IN_PHASE, IN_OFF_RATE, IN_AMP_RATE, IN_T_REF = ra
 N_INPUT = 8
 
 
-@njit(cache=True, inline="always")
-def waveform(kind: float, theta: float) -> float:
-    """Unit waveform ``s(theta)`` of the given kind."""
-    if kind == SINE:
-        return math.sin(theta)
-    if kind == SQUARE:
-        s = math.sin(theta)
-        return 1.0 if s >= 0.0 else -1.0
-    return 0.0
+@njit(cache=True, inline="always", error_model="numpy")
+def waveform(kind: float, sin_theta: float) -> float:
+    """Unit waveform ``s`` of the given kind, from ``sin(theta)``: ``sin``, its sign, or 0.
+
+    Written as selects (no branches), so that the plant core's lane loops vectorise.
+    """
+    sq = 1.0 if sin_theta >= 0.0 else -1.0
+    return sin_theta if kind == SINE else (sq if kind == SQUARE else 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
+def command_value(t: float, sin_theta: float, kind: float, off: float, amp: float,
+                  off_rate: float, amp_rate: float, t_ref: float) -> float:
+    """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s``, ``dt = t - t_ref``.
+
+    ``sin_theta = sin(w t + phase)`` is passed in: :func:`command` takes it from
+    ``math.sin``; the plant core's lanes carry it from step to step by the
+    angle-addition formula (``plant.py``), which LLVM can vectorise and ``sin`` not.
+    """
+    dt = t - t_ref
+    return (off + off_rate * dt) + (amp + amp_rate * dt) * waveform(kind, sin_theta)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def command(t: float, inp) -> float:
     """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s(w t + phase)``, dt = t - t_ref."""
-    dt = t - inp[IN_T_REF]
-    off = inp[IN_OFF] + inp[IN_OFF_RATE] * dt
-    amp = inp[IN_AMP] + inp[IN_AMP_RATE] * dt
-    return off + amp * waveform(inp[IN_KIND], inp[IN_W] * t + inp[IN_PHASE])
+    return command_value(t, math.sin(inp[IN_W] * t + inp[IN_PHASE]), inp[IN_KIND],
+                         inp[IN_OFF], inp[IN_AMP], inp[IN_OFF_RATE], inp[IN_AMP_RATE],
+                         inp[IN_T_REF])
 
 
 @njit(cache=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -260,34 +261,64 @@ def test_cavitation_floor_large_orifice_tight_tolerance():
 # --------------------------------------------------------------------------- batching
 
 
-def test_batched_equals_one_by_one():
-    """Plants are independent: a mixed batch reproduces each plant integrated alone.
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batched_equals_one_by_one(threads):
+    """Plants are independent: a mixed batch reproduces each plant integrated alone, bit
+    for bit.
 
-    Each plant has its own step control, so the only allowed difference is
-    floating-point noise (1e-12).
+    37 plants fill two chunks of 16 vectorised lanes and leave a remainder, while a
+    plant alone runs in the scalar remainder loop: each plant has its own step control,
+    and with no reassociation allowed (``plant.FASTMATH``) a lane rounds exactly as a
+    scalar does.  The single env and the vector env rely on this.
     """
     rng = np.random.default_rng(7)
-    n = 12
+    n = 37
     pp = PlantParams(alpha=rng.uniform(4, 12, n), gamma=rng.uniform(0.5, 1.5, n),
                      c_im=rng.uniform(0, 0.15, n), t_l=rng.uniform(0, 0.1, n),
                      tau_v=rng.uniform(0.3, 0.8, n))
     cfg = np.where(np.arange(n) % 3 == 0, "conventional", "new")
-    prm = plant.pack_params(n, pp, config=cfg, x0=rng.uniform(0.1, 1.0, n),
-                            p_r=rng.uniform(0, 0.4, n), t_dcv=np.where(np.arange(n) % 4 == 1,
+    prm = plant.pack_params(n, pp, config=cfg, x0=rng.uniform(0.1, 1.5, n),
+                            p_r=rng.uniform(0, 0.5, n), t_dcv=np.where(np.arange(n) % 4 == 1,
                                                                        T_DCV, 0.0))
-    kinds = np.array([signals.SINE, signals.SQUARE, signals.CONST] * 4, dtype=float)
+    kinds = np.resize([signals.SINE, signals.SQUARE, signals.CONST], n).astype(float)
     v_off = rng.uniform(-0.2, 0.2, n)
     inp = signals.pack_input(n, kind=kinds, v_off=v_off, v_amp=rng.uniform(0, 0.3, n),
-                             w=rng.uniform(0.1, 2.0, n))
+                             w=rng.uniform(0.1, 2.0, n), off_rate=rng.uniform(-0.01, 0.01, n))
     y0 = equilibrium.equilibrium(prm, v_off)
     durations = rng.uniform(10, 30, n)
-    batch, st = run(prm, inp, y0, durations, 50)
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        batch, st = run(prm, inp, y0, durations, 50)
+    finally:
+        numba.set_num_threads(before)
     for k in range(n):
         alone, st_k = run(prm[k:k + 1], inp[k:k + 1], y0[k:k + 1], durations[k], 50)
-        np.testing.assert_allclose(batch[k], alone[0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(st.y[k], st_k.y[0], rtol=0, atol=1e-12)
-        assert st.aux[k, plant.A_ROUTE] == st_k.aux[0, plant.A_ROUTE]
+        np.testing.assert_array_equal(batch[k], alone[0])
+        np.testing.assert_array_equal(st.y[k], st_k.y[0])
+        np.testing.assert_array_equal(st.aux[k], st_k.aux[0])
     np.testing.assert_allclose(st.t, durations)
+
+
+def test_command_phase_does_not_drift_over_long_runs():
+    """The lanes carry sin(w t + phase) by angle addition; over 3,000 t* (about 33,000
+    steps at w* 2.5) the spool still follows the exact lag of the exact command.
+
+    ``x_v`` obeys ``dx_v/dt* = (i - x_v)/tau_v``, so once its transient has died out it
+    is ``v_off + v_amp |G| sin(w t + phase - atan(w tau_v))``, ``|G| = 1/sqrt(1 + (w
+    tau_v)**2)``.  A drift of the carried phase would grow linearly with time; the bound
+    (2e-6; 5.6e-7 measured, the integrator's own error) holds at the end as at the start.
+    """
+    w, tau = 2.5, PlantParams().tau_v
+    prm = plant.pack_params(2, config=["new", "conventional"])
+    inp = signals.pack_input(2, kind="sine", v_off=0.15, v_amp=0.1, w=w, phase=0.4)
+    out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.15), 3000.0, 3000)
+    t = np.arange(1, 3001) * 1.0
+    exact = 0.15 + 0.1 / np.hypot(1.0, w * tau) * np.sin(w * t + 0.4 - np.arctan(w * tau))
+    settled = t > 50.0
+    err = np.abs(out[:, settled, plant.X_V] - exact[settled])
+    assert err.max() < 2e-6
+    assert err[:, -500:].max() < 2e-6
 
 
 def test_const_input_equals_step_of_v_off():
