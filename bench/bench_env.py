@@ -90,10 +90,16 @@ def _component_costs(venv_core, single_core, reps=200):
     for name, core in (("1", single_core), (str(venv_core.n), venv_core)):
         st = core.state.copy()
         prm, inp = core.prm.copy(), core.inp.copy()
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            simulate(st, prm, inp, core.dt_star, core.m, rtol=core.cfg.rtol, atol=core.cfg.atol)
-        plant = (time.perf_counter() - t0) / reps * 1e6
+        threads = numba.get_num_threads()
+        numba.set_num_threads(core.cfg.num_threads or threads)  # as the env calls it
+        try:
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                simulate(st, prm, inp, core.dt_star, core.m, rtol=core.cfg.rtol,
+                         atol=core.cfg.atol)
+            plant = (time.perf_counter() - t0) / reps * 1e6
+        finally:
+            numba.set_num_threads(threads)
         n = core.n
         args = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
         travel = np.zeros(n)

@@ -348,15 +348,46 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
             if lw[_W_T, ln] + lw[_W_H, ln] >= lw[_W_TEND, ln]:
                 lw[_W_H, ln] = lw[_W_TEND, ln] - lw[_W_T, ln]
         for s in range(1, 7):
-            for q in range(n):
-                for ln in range(nl):
-                    YT[q, ln] = Y[q, ln]
-            for r in range(s):
-                a = _A[s, r]
-                if a != 0.0:
-                    for q in range(n):
-                        for ln in range(nl):
-                            YT[q, ln] += (lw[_W_H, ln] * a) * K[r, q, ln]
+            # Stage s's state, y + h sum_r A[s, r] k_r: one loop nest per stage (a loop
+            # per term would cost a loop entry, with its alias checks, per term).
+            if s == 1:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[1, 0] * K[0, q, ln])
+            elif s == 2:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[2, 0] * K[0, q, ln]
+                                                             + _A[2, 1] * K[1, q, ln])
+            elif s == 3:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[3, 0] * K[0, q, ln]
+                                                             + _A[3, 1] * K[1, q, ln]
+                                                             + _A[3, 2] * K[2, q, ln])
+            elif s == 4:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[4, 0] * K[0, q, ln]
+                                                             + _A[4, 1] * K[1, q, ln]
+                                                             + _A[4, 2] * K[2, q, ln]
+                                                             + _A[4, 3] * K[3, q, ln])
+            elif s == 5:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[5, 0] * K[0, q, ln]
+                                                             + _A[5, 1] * K[1, q, ln]
+                                                             + _A[5, 2] * K[2, q, ln]
+                                                             + _A[5, 3] * K[3, q, ln]
+                                                             + _A[5, 4] * K[4, q, ln])
+            else:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[6, 0] * K[0, q, ln]
+                                                             + _A[6, 2] * K[2, q, ln]
+                                                             + _A[6, 3] * K[3, q, ln]
+                                                             + _A[6, 4] * K[4, q, ln]
+                                                             + _A[6, 5] * K[5, q, ln])
             for ln in range(nl):
                 lw[_W_SAT, ln] = coulomb_sign(YT[PHI, ln], P[P_PHI_EPS, ln])
             c = _C[s]
@@ -552,8 +583,12 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     aux_new = state.aux.copy()
     # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
     n_chunks = max(1, min(numba.get_num_threads(), n // LANES))
-    _simulate_batch(y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol,
-                    hmax, out, stats, n_chunks)
+    args = (y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol, hmax,
+            out, stats)
+    if n_chunks == 1:  # no thread pool to wake (a single env's call is ~20 us in all)
+        _simulate_chunk(0, n, *args)
+    else:
+        _simulate_batch(*args, n_chunks)
     bad = np.flatnonzero(stats[:, 0] != FAIL_OK)
     if bad.size:
         raise IntegrationError(f"integration failed for plants {bad[:10].tolist()} "
