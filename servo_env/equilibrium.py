@@ -82,9 +82,9 @@ def _newton(prm, inp, y, tol, max_iter):
         try:
             dx = np.linalg.solve(jac, -ra[..., None])[..., 0]
         except np.linalg.LinAlgError:
-            # One singular Jacobian must not cost the rest of the batch their Newton step.
-            dx = np.stack([np.linalg.lstsq(j, -r, rcond=None)[0] for j, r in zip(jac, ra,
-                                                                              strict=True)])
+            # One singular Jacobian must not change the others' Newton step: each plant
+            # gets what it would get alone (solve, or lstsq if its own is singular).
+            dx = np.stack([_solve_one(j, -r) for j, r in zip(jac, ra, strict=True)])
         dx = np.where(np.isfinite(dx), dx, 0.0)
         # Backtracking keeps Newton inside the basin where sqrt's kink is near.
         step = np.ones(len(idx))
@@ -101,15 +101,27 @@ def _newton(prm, inp, y, tol, max_iter):
     return y, r
 
 
-def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
+def _solve_one(jac, rhs):
+    try:
+        return np.linalg.solve(jac, rhs)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(jac, rhs, rcond=None)[0]
+
+
+def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60,
+                on_failure: str = "raise") -> np.ndarray:
     """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
 
     Newton from the closed-form guess; where that fails (near ``i = 0`` the relief
     valve's kink and the vanishing flows leave Newton without a useful slope) the
     plant is first integrated for ``t* = 400`` at the constant command, then
-    polished by Newton again.  Raises ``RuntimeError`` if some plant still misses
-    ``max|rhs| < sqrt(tol)``.
+    polished by Newton again.  A plant that still misses ``max|rhs| < sqrt(tol)``
+    raises ``RuntimeError`` (``on_failure="raise"``) or gets the leak-free closed
+    form (``on_failure="closed_form"``).  Each plant's result is the same bits
+    whichever plants share its batch.
     """
+    if on_failure not in ("raise", "closed_form"):
+        raise ValueError(f"on_failure must be 'raise' or 'closed_form'; got {on_failure!r}")
     n = len(prm)
     i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
     inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
@@ -129,7 +141,9 @@ def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60) -
     ok = _accepted(prm, y, r, tol)
     if not ok.all():
         bad = np.flatnonzero(~ok)
-        raise RuntimeError(f"equilibrium did not converge for plants {bad[:10].tolist()}")
+        if on_failure == "raise":
+            raise RuntimeError(f"equilibrium did not converge for plants {bad[:10].tolist()}")
+        y[bad] = closed_form_guess(prm[bad], i[bad])
     return y
 
 

@@ -55,7 +55,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from .atlas import AXES, Atlas
-from .equilibrium import closed_form_guess, equilibrium
+from .equilibrium import equilibrium
 from .lookup import AtlasLookup
 from .oil import T_NOMINAL, viscosity_ratio
 from .params import RigParams
@@ -527,20 +527,11 @@ class TuningCore:
 
     @staticmethod
     def _equilibria(prm, i0):
-        """Starting states, solved plant by plant.
-
-        Not batched on purpose: ``equilibrium()`` couples the plants of a batch when
-        one has a singular Jacobian (``tests/test_equilibrium.py``, known issue), and
-        an episode's start must not depend on which environments reset with it.
-        Where Newton does not converge, the leak-free closed form is used.
-        """
-        out = np.empty((len(prm), 4))
-        for j in range(len(prm)):
-            try:
-                out[j] = equilibrium(prm[j:j + 1], i0[j:j + 1])[0]
-            except RuntimeError:
-                out[j] = closed_form_guess(prm[j:j + 1], i0[j:j + 1])[0]
-        return out
+        """Starting states, one batched solve; where Newton does not converge, the
+        leak-free closed form.  ``equilibrium`` gives each plant the same bits whatever
+        its batch, so an episode's start does not depend on which environments reset
+        with it."""
+        return equilibrium(prm, i0, on_failure="closed_form")
 
     # ------------------------------------------------------------------ step
     def _params(self, sel, row):

@@ -201,9 +201,42 @@ def test_known_issue_plants_converge_alone():
 
 
 def test_batch_does_not_couple_plants():
-    """Batched must equal one by one (plants are independent)."""
-    y = equilibrium.equilibrium(np.concatenate([_S, _G]), 0.005)
-    np.testing.assert_allclose(y[1], equilibrium.equilibrium(_G, 0.005)[0], atol=1e-9)
+    """Batched equals one by one, bit for bit (plants are independent).
+
+    The batch holds _S (whose singular Jacobian makes the stacked solve raise), _G, and
+    40 random plants of the env's ranges near and away from the null region, some of
+    which need the integrate-then-Newton fallback.  The env solves its resets in one
+    batch and relies on this for an episode's start not to depend on its batch-mates.
+    """
+    rng = np.random.default_rng(3)
+    n = 40
+    pp = PlantParams(gamma=rng.uniform(0.6, 1.3, n), t_l=rng.uniform(0.0, 0.12, n))
+    rand = plant.pack_params(n, pp, config="new", x0=rng.uniform(0.05, 1.5, n),
+                             p_r=rng.uniform(0.0, 0.5, n))
+    prm = np.concatenate([_S, _G, rand])
+    i = np.concatenate([[0.005, 0.005], rng.choice([0.0, 0.004, 0.05, 0.3], n)])
+    y = equilibrium.equilibrium(prm, i, on_failure="closed_form")
+    for k in range(len(prm)):
+        alone = equilibrium.equilibrium(prm[k:k + 1], i[k:k + 1], on_failure="closed_form")
+        np.testing.assert_array_equal(y[k], alone[0])
+
+
+def test_on_failure_closed_form_replaces_only_failing_plants():
+    """A plant Newton cannot settle gets the closed form instead of raising, the others
+    their own solution; a bad ``on_failure`` is a ValueError naming it."""
+    # Conventional, alpha = 2, gamma = 1, c_im = 0.25, c_em = 0, t_l = 0.25 at i = 0:
+    # without external leakage the pressure level is free, and Newton ends outside the
+    # physical range (as measured; compare test_null_region_... above).
+    bad = plant.pack_params(1, PlantParams(alpha=2.0, gamma=1.0, c_im=0.25, c_em=0.0,
+                                           t_l=0.25), config="conventional")
+    with pytest.raises(RuntimeError):
+        equilibrium.equilibrium(bad, 0.0)
+    prm = np.concatenate([bad, _G])
+    y = equilibrium.equilibrium(prm, [0.0, 0.005], on_failure="closed_form")
+    np.testing.assert_array_equal(y[0], equilibrium.closed_form_guess(bad, np.zeros(1))[0])
+    np.testing.assert_array_equal(y[1], equilibrium.equilibrium(_G, 0.005)[0])
+    with pytest.raises(ValueError, match="on_failure"):
+        equilibrium.equilibrium(_G, 0.005, on_failure="ignore")
 
 
 def test_null_region_without_external_leakage_stays_physical():
