@@ -113,6 +113,22 @@ def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, 
             cnt[a] = k + 1
         np_ = _combos(basis, first, cnt, cstrides, 0, half, wp, op)
         nq = _combos(basis, first, cnt, cstrides, half, d, wq, oq)
+        if nf == 2:  # the env's two fields in one pass over the coefficients
+            acc0 = 0.0
+            acc1 = 0.0
+            for p in range(np_):
+                s0 = 0.0
+                s1 = 0.0
+                base = op[p]
+                for q in range(nq):
+                    r = base + oq[q]
+                    s0 += wq[q] * coef[r, 0]
+                    s1 += wq[q] * coef[r, 1]
+                acc0 += wp[p] * s0
+                acc1 += wp[p] * s1
+            out[i, 0] = acc0
+            out[i, 1] = acc1
+            continue
         for f in range(nf):
             acc = 0.0
             for p in range(np_):
