@@ -49,7 +49,7 @@ def _combos(basis, first, cnt, cstrides, a0, a1, w, off):
     return size
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract", "nsz"}, error_model="numpy")
 def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, out):
     """Evaluate a tensor-product B-spline with ``nf`` value columns at points ``cols``.
 
