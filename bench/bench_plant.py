@@ -41,8 +41,9 @@ def workload(n: int, seed: int = 0):
 
 def run_batch(prm, inp, y0):
     st = plant.PlantState(y0)
-    out = plant.simulate(st, prm, inp, DURATION, N_SAMPLES)
-    return out, int(plant.simulate.last_stats[:, 1].sum())
+    stats = np.zeros((len(prm), 3), dtype=np.int64)
+    out = plant.simulate(st, prm, inp, DURATION, N_SAMPLES, stats=stats)
+    return out, int(stats[:, 1].sum())
 
 
 def run_scipy(prm, inp, y0, method):

@@ -561,13 +561,14 @@ RTOL, ATOL = 1e-7, 1e-9
 
 def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_samples: int,
              *, rtol: float = RTOL, atol: float = ATOL, hmax: float = 0.5,
-             out: np.ndarray | None = None) -> np.ndarray:
+             out: np.ndarray | None = None, stats: np.ndarray | None = None) -> np.ndarray:
     """Advance every plant of ``state`` by ``duration`` (t*), in place, in parallel.
 
     Returns samples ``(n, n_samples, 4)`` of ``y`` at ``t + (j + 1) duration / n_samples``
     (the last one is the new state).  ``duration`` may differ per plant.  Raises
     :class:`IntegrationError` naming the plants whose state could not be advanced;
-    their state is then left as it was.
+    their state is then left as it was.  ``stats``, an optional ``(n, 3)`` int64 array,
+    receives per plant the failure code (``FAIL_*``), accepted and rejected steps.
     """
     n = len(state)
     if prm.shape != (n, N_PARAM) or inp.shape != (n, N_INPUT):
@@ -578,7 +579,13 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     dur = check_finite("duration", np.broadcast_to(duration, (n,)), 0.0, lo_open=True)
     if out is None:
         out = np.empty((n, n_samples, N_STATE))
-    stats = np.zeros((n, 3), dtype=np.int64)
+    if stats is None:
+        stats = np.zeros((n, 3), dtype=np.int64)
+    elif stats.shape != (n, 3) or stats.dtype != np.int64:
+        raise ValueError(f"stats must be an int64 array of shape ({n}, 3); "
+                         f"got {stats.dtype} {stats.shape}")
+    else:
+        stats[:] = 0
     y_new = state.y.copy()
     aux_new = state.aux.copy()
     # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
@@ -596,5 +603,4 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     state.y[:] = y_new
     state.aux[:] = aux_new
     state.t += dur
-    simulate.last_stats = stats
     return out

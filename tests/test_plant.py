@@ -371,6 +371,20 @@ def test_simulate_rejects_bad_samples_and_state():
         plant.PlantState([[0.0, np.nan, 0.0, 0.0]])
 
 
+def test_simulate_reports_step_statistics():
+    """``stats`` receives per plant (code, accepted, rejected): a stiffer plant (larger
+    x0, the return chamber relaxing faster) takes more steps; a wrong array is refused."""
+    prm = plant.pack_params(2, config="new", x0=[0.2, 1.5], p_r=0.25)
+    inp = signals.pack_input(2, kind="sine", v_off=0.2, v_amp=0.1, w=0.5)
+    st = plant.PlantState(equilibrium.equilibrium(prm, 0.2))
+    stats = np.full((2, 3), -1, dtype=np.int64)
+    plant.simulate(st, prm, inp, 13.87, 16, stats=stats)
+    assert (stats[:, 0] == plant.FAIL_OK).all() and (stats[:, 2] >= 0).all()
+    assert 13.87 / 0.5 <= stats[0, 1] < stats[1, 1]  # hmax 0.5 bounds the count below
+    with pytest.raises(ValueError, match="stats"):
+        plant.simulate(st, prm, inp, 1.0, 2, stats=np.zeros((2, 3)))
+
+
 def test_integration_error_leaves_state_unchanged():
     """An impossible tolerance collapses the step: IntegrationError, state untouched."""
     prm, inp, st = _plants()
