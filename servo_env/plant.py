@@ -42,9 +42,9 @@ so it can be varied and shown not to matter):
 
 Integration: an adaptive Dormand-Prince 5(4) method per plant (FSAL, elementary
 step control), compiled with numba.  Each thread takes a chunk of the batch and
-integrates ``LANES`` plants side by side: every lane has its own step, error test
-and samples, but the stages of all lanes are evaluated in one loop that LLVM
-vectorises (AVX2/AVX-512), and a lane whose plant is done takes the next.  That
+integrates 8 to 16 of its plants side by side (``LANES``): every lane has its own
+step, error test and samples, but the stages of all lanes are evaluated in one loop
+that LLVM vectorises (AVX2/AVX-512), and a lane whose plant is done takes the next.  That
 needs the right-hand side to be branch-free (``rhs_core``: selects, no calls) and
 the command's ``sin`` to come from the lane's ``sin``/``cos`` by angle addition
 (``_sincos_small``); the scalar :func:`rhs` evaluates the same ``rhs_core``.  No
@@ -239,9 +239,15 @@ _E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 52
 
 FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
 
-# Plants integrated side by side in one thread's lane loops: 8 doubles, one AVX-512
-# register (two AVX2 ones).
-LANES = 16
+# Plants integrated side by side in one thread's lane loops: 8 to 16 doubles, one or two
+# AVX-512 registers.  More lanes hide more latency; but when the queue runs dry, lanes
+# idle until the chunk's slowest plant is done, so a chunk gives each lane at least
+# PLANTS_PER_LANE plants (64 env plants: 8 lanes, 51k env-steps/s against 48.6k with
+# 16; 512 plants: 16 lanes, 131-135 ms against 149 ms with 8).
+LANES_MIN, LANES = 8, 16
+PLANTS_PER_LANE = 8
+
+
 # A step never turns the input's phase by more than 2 pi / 24 (see _load_lane).
 _CYCLE_STEPS = 24.0
 
@@ -318,7 +324,7 @@ def _load_lane(ln, b, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In):
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats):
-    """Integrate plants ``lo..hi-1``, each from ``t0`` to ``t0 + m dt``, in ``LANES`` lanes.
+    """Integrate plants ``lo..hi-1``, each from ``t0`` to ``t0 + m dt``, in up to ``LANES`` lanes.
 
     Each lane runs its own adaptive Dormand-Prince 5(4) integration (its own step,
     error test and samples); the lanes share only the loops that evaluate the stages,
@@ -328,7 +334,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
     instructions, at every call.
     """
     n = N_STATE
-    nl = min(LANES, hi - lo)
+    nl = min(hi - lo, max(LANES_MIN, min(LANES, (hi - lo) // PLANTS_PER_LANE)))
     Y = np.empty((n, nl))
     YT = np.empty((n, nl))  # a stage's state; after stage 6, the new solution
     K = np.empty((7, n, nl))
@@ -589,7 +595,7 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     y_new = state.y.copy()
     aux_new = state.aux.copy()
     # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
-    n_chunks = max(1, min(numba.get_num_threads(), n // LANES))
+    n_chunks = max(1, min(numba.get_num_threads(), n // LANES_MIN))
     args = (y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol, hmax,
             out, stats)
     if n_chunks == 1:  # no thread pool to wake (a single env's call is ~20 us in all)

@@ -266,13 +266,14 @@ def test_batched_equals_one_by_one(threads):
     """Plants are independent: a mixed batch reproduces each plant integrated alone, bit
     for bit.
 
-    37 plants fill two chunks of 16 vectorised lanes and leave a remainder, while a
-    plant alone runs in the scalar remainder loop: each plant has its own step control,
+    130 plants fill one chunk of 16 vectorised lanes (1 thread) or two of 8 (2
+    threads), while a plant alone runs in the scalar remainder loop: each plant has its
+    own step control,
     and with no reassociation allowed (``plant.FASTMATH``) a lane rounds exactly as a
     scalar does.  The single env and the vector env rely on this.
     """
     rng = np.random.default_rng(7)
-    n = 37
+    n = 130
     pp = PlantParams(alpha=rng.uniform(4, 12, n), gamma=rng.uniform(0.5, 1.5, n),
                      c_im=rng.uniform(0, 0.15, n), t_l=rng.uniform(0, 0.1, n),
                      tau_v=rng.uniform(0.3, 0.8, n))
