@@ -51,17 +51,18 @@ def _combos(basis, first, cnt, cstrides, a0, a1, w, off):
 
 @njit(cache=True, fastmath={"reassoc", "contract", "nsz"}, error_model="numpy")
 def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, out):
-    """Evaluate a tensor-product B-spline with ``nf`` value columns at points ``cols``.
+    """Evaluate a tensor-product B-spline with two value columns at points ``cols``.
 
     ``cols`` ``(d, n)``: coordinate ``a`` of every point (axis 0 is ``x0``, taken to
     ``log``); each is clipped to ``[lo[a], hi[a]]`` (the base interval).  ``knots``
     all axes' knot vectors concatenated (axis ``a`` at ``kstart[a]``, length
-    ``klen[a]``); ``coef`` flat ``(prod(ncoef), nf)`` in C order, axis strides
+    ``klen[a]``); ``coef`` flat ``(prod(ncoef), 2)`` in C order, axis strides
     ``cstrides``.  Returns ``False`` (and leaves ``out`` unspecified) on a
     non-finite coordinate.
     """
     d, n = cols.shape
-    nf = coef.shape[1]
+    if coef.shape[1] != 2:  # also lets LLVM fold the row stride into the addressing
+        raise ValueError("coef must have two columns")
     basis = np.zeros((d, 8))
     first = np.empty(d, np.int64)
     cnt = np.empty(d, np.int64)
@@ -113,31 +114,22 @@ def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, 
             cnt[a] = k + 1
         np_ = _combos(basis, first, cnt, cstrides, 0, half, wp, op)
         nq = _combos(basis, first, cnt, cstrides, half, d, wq, oq)
-        if nf == 2:  # the env's two fields in one pass over the coefficients
-            acc0 = 0.0
-            acc1 = 0.0
-            for p in range(np_):
-                s0 = 0.0
-                s1 = 0.0
-                base = op[p]
-                for q in range(nq):
-                    r = base + oq[q]
-                    s0 += wq[q] * coef[r, 0]
-                    s1 += wq[q] * coef[r, 1]
-                acc0 += wp[p] * s0
-                acc1 += wp[p] * s1
-            out[i, 0] = acc0
-            out[i, 1] = acc1
-            continue
-        for f in range(nf):
-            acc = 0.0
-            for p in range(np_):
-                s = 0.0
-                base = op[p]
-                for q in range(nq):
-                    s += wq[q] * coef[base + oq[q], f]
-                acc += wp[p] * s
-            out[i, f] = acc
+        # Both fields in one pass over the coefficients (reading the block once per
+        # field instead cost 285 us against 215 us for 64 points).
+        acc0 = 0.0
+        acc1 = 0.0
+        for p in range(np_):
+            s0 = 0.0
+            s1 = 0.0
+            base = op[p]
+            for q in range(nq):
+                r = base + oq[q]
+                s0 += wq[q] * coef[r, 0]
+                s1 += wq[q] * coef[r, 1]
+            acc0 += wp[p] * s0
+            acc1 += wp[p] * s1
+        out[i, 0] = acc0
+        out[i, 1] = acc1
     return True
 
 
