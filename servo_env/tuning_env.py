@@ -489,7 +489,9 @@ class TuningCore:
         row = self.table[idx, 0]
         prm = self._params(sel, row)
         i0 = row[:, C_OFF]
-        y0 = self._equilibria(prm, i0)
+        # One batched solve (closed form where Newton fails): ``equilibrium`` gives each
+        # plant the same bits in any batch, so a start does not depend on batch-mates.
+        y0 = equilibrium(prm, i0, on_failure="closed_form")
         st = self.state
         st.y[idx] = y0
         st.t[idx] = -self.dt_star
@@ -524,14 +526,6 @@ class TuningCore:
             if lo < b[ch][0] - 1e-9 or hi > b[ch][1] + 1e-9:
                 raise ValueError(f"scenario {sc.name!r}: {ch} ranges over [{lo:g}, {hi:g}], "
                                  f"outside the atlas's [{b[ch][0]:g}, {b[ch][1]:g}]")
-
-    @staticmethod
-    def _equilibria(prm, i0):
-        """Starting states, one batched solve; where Newton does not converge, the
-        leak-free closed form.  ``equilibrium`` gives each plant the same bits whatever
-        its batch, so an episode's start does not depend on which environments reset
-        with it."""
-        return equilibrium(prm, i0, on_failure="closed_form")
 
     # ------------------------------------------------------------------ step
     def _params(self, sel, row):
