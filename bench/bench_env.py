@@ -15,8 +15,20 @@ Measured, in alternating rounds so that load from other processes hits all alike
 * ``sync``: ``gymnasium.vector.SyncVectorEnv`` of N single envs, env-steps/s;
 * ``vector_all_cores``: the native vector env with ``num_threads=None`` (numba's
   default thread count), not pinned;
-* component costs per step: the plant call alone (``plant.simulate`` on the same
-  batch) and the reward (atlas lookup + reward function), for 1 and N envs.
+* component costs per step: the plant (``plant.simulate``) on states, tunings and
+  conditions taken from 32 steps of the vector env under random actions, all N in
+  one call and each in a call of its own (as each env of the Sync baseline
+  integrates), and the reward (atlas lookup + reward function), for 1 and N envs;
+* the decomposition of vector/Sync (``ratio_decomposition``).  Per env-step, let
+  ``P1`` be the plant one at a time and ``Pv`` in the batch, ``S`` the Sync step
+  and ``V`` the vector step, and ``s = P1 / S`` the plant's share of the Sync step.
+  With ``Rp = P1 / Pv`` (the plant's batch gain) and ``Ro = (S - P1) / (V - Pv)``
+  (everything else's)::
+
+      1 / (S / V) = s / Rp + (1 - s) / Ro
+
+  so vector/Sync lies between ``Rp`` and ``Ro``, and ``S / Pv`` (no vector overhead
+  at all) bounds it from above.
 
 Everything except ``vector_all_cores`` runs with the process pinned to one core
 (``os.sched_setaffinity``), the "one core" of the targets.  Writes a markdown
@@ -84,35 +96,67 @@ def _vector_runner(make, n_envs, sb3=False):
     return _timed(lambda i: env.step(acts[i % 256]), block=5, per_step=n_envs), env
 
 
-def _component_costs(venv_core, single_core, reps=200):
-    """Microseconds per step of the plant call and of the reward, for a warmed-up core."""
-    out = {}
-    for name, core in (("1", single_core), (str(venv_core.n), venv_core)):
-        st = core.state.copy()
-        prm, inp = core.prm.copy(), core.inp.copy()
-        threads = numba.get_num_threads()
-        numba.set_num_threads(core.cfg.num_threads or threads)  # as the env calls it
-        try:
+def _plant_workload(venv, n_snapshots=32):
+    """``(state, prm, inp)`` of the vector env's plants after each of ``n_snapshots``
+    random-action steps: the plant's own workload, tunings and conditions as they come."""
+    core = venv.unwrapped.core
+    acts = np.random.default_rng(2).uniform(-1, 1, (n_snapshots, core.n, 2))
+    snaps = []
+    for a in acts:
+        venv.step(a.astype(np.float32))
+        snaps.append((core.state.copy(), core.prm.copy(), core.inp.copy()))
+    return snaps
+
+
+def _plant_costs(core, snaps, rounds=3):
+    """Microseconds per step of the plant, over ``snaps``: the batch in one call, and
+    each plant in a call of its own (as each env of the Sync baseline integrates)."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(core.cfg.num_threads or threads)  # as the env calls it
+    kw = {"rtol": core.cfg.rtol, "atol": core.cfg.atol}
+    batch, alone = [], []
+    try:
+        for _ in range(rounds):
             t0 = time.perf_counter()
-            for _ in range(reps):
-                simulate(st, prm, inp, core.dt_star, core.m, rtol=core.cfg.rtol,
-                         atol=core.cfg.atol)
-            plant = (time.perf_counter() - t0) / reps * 1e6
-        finally:
-            numba.set_num_threads(threads)
-        n = core.n
-        args = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
-        travel = np.zeros(n)
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            ab = core.lookup(*args)
-            core.reward_fn({"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
-                            "margin": np.minimum(ab[:, 0], ab[:, 1])}, travel)
-        reward = (time.perf_counter() - t0) / reps * 1e6
-        t0 = time.perf_counter()
-        for _ in range(20):
-            core.atlas.query(*args)
-        query = (time.perf_counter() - t0) / 20 * 1e6
+            for st, prm, inp in snaps:
+                simulate(st.copy(), prm, inp, core.dt_star, core.m, **kw)
+            batch.append((time.perf_counter() - t0) / len(snaps) * 1e6)
+            t0 = time.perf_counter()
+            for st, prm, inp in snaps:
+                for b in range(core.n):
+                    simulate(st.take([b]), prm[b:b + 1], inp[b:b + 1], core.dt_star, core.m,
+                             **kw)
+            alone.append((time.perf_counter() - t0) / len(snaps) / core.n * 1e6)
+    finally:
+        numba.set_num_threads(threads)
+    return statistics.median(batch), statistics.median(alone)
+
+
+def _reward_costs(core, reps=200):
+    """Microseconds per step of the reward (atlas lookup + reward function) and of
+    ``Atlas.query`` for the same points."""
+    n = core.n
+    args = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
+    travel = np.zeros(n)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        ab = core.lookup(*args)
+        core.reward_fn({"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
+                        "margin": np.minimum(ab[:, 0], ab[:, 1])}, travel)
+    reward = (time.perf_counter() - t0) / reps * 1e6
+    t0 = time.perf_counter()
+    for _ in range(20):
+        core.atlas.query(*args)
+    return reward, (time.perf_counter() - t0) / 20 * 1e6
+
+
+def _component_costs(venv, single_core):
+    """Per-step costs of the plant and the reward, for 1 env and for the vector env."""
+    core = venv.unwrapped.core
+    batch, alone = _plant_costs(core, _plant_workload(venv))
+    out = {}
+    for name, c, plant in (("1", single_core, alone), (str(core.n), core, batch)):
+        reward, query = _reward_costs(c)
         out[name] = {"plant_us": plant, "reward_us": reward, "atlas_query_us": query}
     return out
 
@@ -153,7 +197,7 @@ def main(argv=None) -> int:
     probe.reset(seed=0)
     for _ in range(5):
         probe.step(np.zeros(2))
-    costs = _component_costs(vec_env.unwrapped.core, probe._core)
+    costs = _component_costs(vec_env, probe._core)
     if pinned:
         os.sched_setaffinity(0, all_cpus)
     allc, _ = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n, atlas=atlas,
@@ -163,11 +207,18 @@ def main(argv=None) -> int:
     ratio = res["vector"] / res["sync"]
     per_env_plant = costs[str(n)]["plant_us"] / n
     single_step_us = 1e6 / res["single"]
+    sync_us, vec_us = 1e6 / res["sync"], 1e6 / res["vector"]
+    p1 = costs["1"]["plant_us"]
+    decomp = {"plant_alone_us_per_env": p1, "plant_batch_us_per_env": per_env_plant,
+              "sync_us_per_env": sync_us, "vector_us_per_env": vec_us,
+              "plant_share_of_sync": p1 / sync_us, "plant_gain": p1 / per_env_plant,
+              "rest_gain": (sync_us - p1) / (vec_us - per_env_plant)}
     doc = {
         "throughput": res, "rounds": rounds, "ratio_vector_over_sync": ratio,
         "ratio_vector_all_cores_over_sync": res["vector_all_cores"] / res["sync"],
         "component_us_per_step": costs,
         "amdahl_ratio_bound": (1e6 / res["sync"]) / per_env_plant,
+        "ratio_decomposition": decomp,
         "targets": TARGETS, "num_envs": n, "pinned_to_one_core": pinned,
         "machine": {"cpus": os.cpu_count(), "loadavg_at_end": os.getloadavg(),
                     "python": platform.python_version(), "numba": numba.__version__,
@@ -199,6 +250,13 @@ def main(argv=None) -> int:
     print(f"| whole step | {single_step_us:.0f} us | {1e6 * n / res['vector']:.0f} us |")
     print(f"\nAmdahl bound on vector/Sync: Sync step per env / plant per env = "
           f"{doc['amdahl_ratio_bound']:.1f}x")
+    share = decomp["plant_share_of_sync"]
+    print(f"\nvector/Sync decomposed (per env-step; module docstring): plant alone "
+          f"{p1:.1f} us, in the batch {per_env_plant:.1f} us, so the plant's batch gain "
+          f"Rp = {decomp['plant_gain']:.1f}x; everything else {sync_us - p1:.0f} us against "
+          f"{vec_us - per_env_plant:.1f} us, Ro = {decomp['rest_gain']:.1f}x; the plant is "
+          f"s = {100 * share:.0f} % of the Sync step: 1 / (s / Rp + (1 - s) / Ro) = "
+          f"{1 / (share / decomp['plant_gain'] + (1 - share) / decomp['rest_gain']):.1f}x")
     print(f"wrote {args.out}")
     return 0
 
