@@ -16,7 +16,8 @@ Measured, in alternating rounds so that load from other processes hits all alike
 * ``vector_all_cores``: the native vector env with ``num_threads=None`` (numba's
   default thread count), not pinned;
 * component costs per step: the plant (``plant.simulate``) on states, tunings and
-  conditions taken from 32 steps of the vector env under random actions, all N in
+  conditions taken every 5 steps over 160 steps of the vector env from
+  ``reset(seed=0)`` under random actions (the same workload every run), all N in
   one call and each in a call of its own (as each env of the Sync baseline
   integrates), and the reward (atlas lookup + reward function), for 1 and N envs;
 * the decomposition of vector/Sync (``ratio_decomposition``).  Per env-step, let
@@ -96,15 +97,18 @@ def _vector_runner(make, n_envs, sb3=False):
     return _timed(lambda i: env.step(acts[i % 256]), block=5, per_step=n_envs), env
 
 
-def _plant_workload(venv, n_snapshots=32):
-    """``(state, prm, inp)`` of the vector env's plants after each of ``n_snapshots``
-    random-action steps: the plant's own workload, tunings and conditions as they come."""
+def _plant_workload(venv, n_snapshots=32, every=5):
+    """``(state, prm, inp)`` of the vector env's plants every ``every`` steps of a
+    random-action run from ``reset(seed=0)``: the plant's own workload, tunings and
+    conditions as they come, the same in every run of the bench."""
     core = venv.unwrapped.core
-    acts = np.random.default_rng(2).uniform(-1, 1, (n_snapshots, core.n, 2))
+    venv.reset(seed=0)
+    acts = np.random.default_rng(2).uniform(-1, 1, (n_snapshots * every, core.n, 2))
     snaps = []
-    for a in acts:
-        venv.step(a.astype(np.float32))
-        snaps.append((core.state.copy(), core.prm.copy(), core.inp.copy()))
+    for i, a in enumerate(acts.astype(np.float32)):
+        venv.step(a)
+        if i % every == every - 1:
+            snaps.append((core.state.copy(), core.prm.copy(), core.inp.copy()))
     return snaps
 
 
