@@ -47,6 +47,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +60,8 @@ CHANNELS = ("v_off", "v_amp", "ratio", "t_l", "temperature")  # ratio = v_amp / 
 
 
 def _floats(v) -> tuple[float, ...]:
+    if isinstance(v, np.ndarray) and v.ndim == 1:
+        return tuple(v.astype(float).tolist())  # the generators' path, without numpy per item
     return tuple(float(x) for x in np.atleast_1d(np.asarray(v, dtype=float)))
 
 
@@ -118,8 +121,10 @@ class Scenario:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and its valid range."""
+        # Plain Python over the (short) tuples: an env draws a scenario at every reset,
+        # and numpy's per-call overhead on arrays of a few elements made this 61 us.
         def finite(name, v):
-            if not np.isfinite(v).all():
+            if not all(math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
                 raise ValueError(f"scenario {name} must be finite; got {v!r}")
 
         for name in ("duration", "w", "phase", "hold", "times", "v_off", "v_off_rate", "v_amp",
@@ -127,19 +132,21 @@ class Scenario:
             finite(name, getattr(self, name))
         if not self.duration > 0:
             raise ValueError(f"scenario duration must be in (0, inf) s; got {self.duration}")
-        n = len(self.times)
-        if n < 1 or self.times[0] != 0.0:
+        times = self.times
+        n = len(times)
+        if n < 1 or times[0] != 0.0:
             raise ValueError("scenario times must start at 0")
-        if np.any(np.diff(self.times) <= 0) or self.times[-1] >= self.duration:
+        if any(b - a <= 0 for a, b in pairwise(times)) or times[-1] >= self.duration:
             raise ValueError("scenario times must be strictly increasing and < duration")
         for name in ("v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"scenario {name} must have one entry per segment ({n}); "
                                  f"got {len(getattr(self, name))}")
-        if len(self.temp_times) < 1 or len(self.temp_times) != len(self.temp_values):
+        tt = self.temp_times
+        if len(tt) < 1 or len(tt) != len(self.temp_values):
             raise ValueError("scenario temp_times and temp_values must be non-empty and of "
                              "equal length")
-        if self.temp_times[0] != 0.0 or np.any(np.diff(self.temp_times) <= 0):
+        if tt[0] != 0.0 or any(b - a <= 0 for a, b in pairwise(tt)):
             raise ValueError("scenario temp_times must start at 0 and increase strictly")
         if self.waveform not in WAVEFORMS:
             raise ValueError(f"scenario waveform must be one of {WAVEFORMS}; "
@@ -148,25 +155,27 @@ class Scenario:
             raise ValueError(f"scenario w must be in (0, inf); got {self.w}")
         if not self.hold > 0:
             raise ValueError(f"scenario hold must be in (0, inf) s; got {self.hold}")
-        ends = np.append(np.asarray(self.times[1:]), self.duration)
-        seg = ends - np.asarray(self.times)
+        seg = [e - t for e, t in zip((*times[1:], self.duration), times, strict=True)]
 
-        def knots(name):
-            v = np.asarray(getattr(self, name))
-            return np.concatenate([v, v + np.asarray(getattr(self, name + "_rate")) * seg])
+        def knots(name):  # each channel at the start and at the end of every segment
+            v = getattr(self, name)
+            return (*v, *(x + r * g for x, r, g in zip(v, getattr(self, name + "_rate"), seg,
+                                                         strict=True)))
 
         off, amp, tl = knots("v_off"), knots("v_amp"), knots("t_l")
-        if np.any(amp < 0):
-            raise ValueError(f"scenario v_amp must be in [0, 1.5]; got {amp.min():g}")
-        if np.any(np.abs(off) + amp > 1.5 + 1e-12):
+        if min(amp) < 0:
+            raise ValueError(f"scenario v_amp must be in [0, 1.5]; got {min(amp):g}")
+        worst = max(abs(o) + a for o, a in zip(off, amp, strict=True))
+        if worst > 1.5 + 1e-12:
             raise ValueError("scenario |v_off| + v_amp must be in [0, 1.5] "
-                             f"(servovalve rating + 50 %); got {np.max(np.abs(off) + amp):g}")
-        if np.any(tl < 0) or np.any(tl >= 1):
-            raise ValueError(f"scenario t_l must be in [0, 1); got {tl[(tl < 0) | (tl >= 1)][0]:g}")
-        T = np.asarray(self.temp_values)
-        if np.any(T_RANGE[0] > T) or np.any(T_RANGE[1] < T):
+                             f"(servovalve rating + 50 %); got {worst:g}")
+        bad = [x for x in tl if not 0 <= x < 1]
+        if bad:
+            raise ValueError(f"scenario t_l must be in [0, 1); got {bad[0]:g}")
+        bad = [x for x in self.temp_values if not T_RANGE[0] <= x <= T_RANGE[1]]
+        if bad:
             raise ValueError(f"scenario temperature must be in [{T_RANGE[0]:g}, {T_RANGE[1]:g}] "
-                             f"degC; got {T[(T_RANGE[0] > T) | (T_RANGE[1] < T)][0]:g}")
+                             f"degC; got {bad[0]:g}")
 
     # ------------------------------------------------------------------ evaluation
     def values(self, t) -> dict:
