@@ -58,9 +58,12 @@ def viscosity_cst(T_c):
     return 10.0 ** (10.0 ** (_A - _B * np.log10(T + 273.15))) - 0.7
 
 
+_NU_NOMINAL = viscosity_cst(T_NOMINAL)  # every env reset builds a table through the ratio
+
+
 def viscosity_ratio(T_c):
     """``nu(T) / nu(T_NOMINAL)``."""
-    return viscosity_cst(T_c) / viscosity_cst(T_NOMINAL)
+    return viscosity_cst(T_c) / _NU_NOMINAL
 
 
 def params_at_temperature(T_c, base: PlantParams | None = None) -> PlantParams:

@@ -468,7 +468,9 @@ class TuningCore:
             init = np.random.default_rng(s_init)
             ur = init.uniform(-1.0, 1.0, 2)
             self.angle[b] = init.uniform(0.0, 2 * np.pi)
-            self.noise_rngs[b] = np.random.default_rng(s_noise)
+            # The noise stream is spawned either way (so the other two do not depend on
+            # the sensors); its generator is built only if something draws from it.
+            self.noise_rngs[b] = np.random.default_rng(s_noise) if self.sensors.enabled else None
             if isinstance(tuning_opt, str):
                 u0[j] = ur if tuning_opt == "random" else self.u_of(*NOMINAL_TUNING)
             else:
