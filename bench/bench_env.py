@@ -115,24 +115,19 @@ def _plant_workload(venv, n_snapshots=32, every=5):
 def _plant_costs(core, snaps, rounds=3):
     """Microseconds per step of the plant, over ``snaps``: the batch in one call, and
     each plant in a call of its own (as each env of the Sync baseline integrates)."""
-    threads = numba.get_num_threads()
-    numba.set_num_threads(core.cfg.num_threads or threads)  # as the env calls it
-    kw = {"rtol": core.cfg.rtol, "atol": core.cfg.atol}
+    kw = {"rtol": core.cfg.rtol, "atol": core.cfg.atol,
+          "num_threads": core.cfg.num_threads}  # as the env calls it
     batch, alone = [], []
-    try:
-        for _ in range(rounds):
-            t0 = time.perf_counter()
-            for st, prm, inp in snaps:
-                simulate(st.copy(), prm, inp, core.dt_star, core.m, **kw)
-            batch.append((time.perf_counter() - t0) / len(snaps) * 1e6)
-            t0 = time.perf_counter()
-            for st, prm, inp in snaps:
-                for b in range(core.n):
-                    simulate(st.take([b]), prm[b:b + 1], inp[b:b + 1], core.dt_star, core.m,
-                             **kw)
-            alone.append((time.perf_counter() - t0) / len(snaps) / core.n * 1e6)
-    finally:
-        numba.set_num_threads(threads)
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for st, prm, inp in snaps:
+            simulate(st.copy(), prm, inp, core.dt_star, core.m, **kw)
+        batch.append((time.perf_counter() - t0) / len(snaps) * 1e6)
+        t0 = time.perf_counter()
+        for st, prm, inp in snaps:
+            for b in range(core.n):
+                simulate(st.take([b]), prm[b:b + 1], inp[b:b + 1], core.dt_star, core.m, **kw)
+        alone.append((time.perf_counter() - t0) / len(snaps) / core.n * 1e6)
     return statistics.median(batch), statistics.median(alone)
 
 

@@ -567,7 +567,8 @@ RTOL, ATOL = 1e-7, 1e-9
 
 def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_samples: int,
              *, rtol: float = RTOL, atol: float = ATOL, hmax: float = 0.5,
-             out: np.ndarray | None = None, stats: np.ndarray | None = None) -> np.ndarray:
+             out: np.ndarray | None = None, stats: np.ndarray | None = None,
+             num_threads: int | None = None) -> np.ndarray:
     """Advance every plant of ``state`` by ``duration`` (t*), in place, in parallel.
 
     Returns samples ``(n, n_samples, 4)`` of ``y`` at ``t + (j + 1) duration / n_samples``
@@ -575,7 +576,14 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     :class:`IntegrationError` naming the plants whose state could not be advanced;
     their state is then left as it was.  ``stats``, an optional ``(n, 3)`` int64 array,
     receives per plant the failure code (``FAIL_*``), accepted and rejected steps.
+    ``num_threads`` (1 to ``numba.config.NUMBA_NUM_THREADS``) caps the threads of this
+    call; ``None`` takes ``numba.get_num_threads()``.  The result does not depend on it.
     """
+    if num_threads is not None and not (
+            isinstance(num_threads, (int, np.integer)) and not isinstance(num_threads, bool)
+            and 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):
+        raise ValueError(f"num_threads must be None or an int in [1, "
+                         f"{numba.config.NUMBA_NUM_THREADS}]; got {num_threads!r}")
     n = len(state)
     if prm.shape != (n, N_PARAM) or inp.shape != (n, N_INPUT):
         raise ValueError(f"prm must be ({n}, {N_PARAM}) and inp ({n}, {N_INPUT}); "
@@ -595,13 +603,21 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     y_new = state.y.copy()
     aux_new = state.aux.copy()
     # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
-    n_chunks = max(1, min(numba.get_num_threads(), n // LANES_MIN))
+    threads = numba.get_num_threads() if num_threads is None else int(num_threads)
+    n_chunks = max(1, min(threads, n // LANES_MIN))
     args = (y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol, hmax,
             out, stats)
-    if n_chunks == 1:  # no thread pool to wake (a single env's call is ~20 us in all)
+    if n_chunks == 1:  # no thread pool to wake, nor its thread count to read or set
         _simulate_chunk(0, n, *args)
     else:
-        _simulate_batch(*args, n_chunks)
+        before = numba.get_num_threads()
+        if before != n_chunks:
+            numba.set_num_threads(n_chunks)
+        try:
+            _simulate_batch(*args, n_chunks)
+        finally:
+            if before != n_chunks:
+                numba.set_num_threads(before)
     bad = np.flatnonzero(stats[:, 0] != FAIL_OK)
     if bad.size:
         raise IntegrationError(f"integration failed for plants {bad[:10].tolist()} "

@@ -237,8 +237,6 @@ class EnvConfig:
                                  f"pair within x0_range {self.x0_range} and p_r_range "
                                  f"{self.p_r_range}; got {it!r}")
         if self.num_threads is not None:
-            import numba
-
             _int("num_threads", self.num_threads, 1, numba.config.NUMBA_NUM_THREADS)
         make_reward(self.reward)
         make_sensors(self.sensors)
@@ -605,16 +603,8 @@ class TuningCore:
         t0 = st.t.copy()
         inp[:, IN_T_REF] = t0
         prev_phi = st.y[:, PHI].copy()
-        threads = cfg.num_threads
-        old = numba.get_num_threads() if threads is not None else None
-        if old is not None and old != threads:
-            numba.set_num_threads(threads)
-        try:
-            samples = simulate(st, prm, inp, self.dt_star, m, rtol=cfg.rtol, atol=cfg.atol,
-                               out=self.samples if full else None)
-        finally:
-            if old is not None and old != threads:
-                numba.set_num_threads(old)
+        samples = simulate(st, prm, inp, self.dt_star, m, rtol=cfg.rtol, atol=cfg.atol,
+                           out=self.samples if full else None, num_threads=cfg.num_threads)
         if not full:
             self.state.y[sel], self.state.aux[sel], self.state.t[sel] = st.y, st.aux, st.t
             self.inp[sel] = inp

@@ -301,6 +301,30 @@ def test_batched_equals_one_by_one(threads):
     np.testing.assert_allclose(st.t, durations)
 
 
+def test_num_threads_caps_one_call_only():
+    """``simulate(num_threads=k)`` splits the batch over ``k`` threads for that call
+    (same bits for any ``k``), leaves numba's own setting as it was, and names the
+    argument and its range when it is out of range."""
+    n = 64
+    rng = np.random.default_rng(3)
+    prm = plant.pack_params(n, x0=rng.uniform(0.1, 1.5, n), p_r=rng.uniform(0, 0.5, n))
+    inp = signals.pack_input(n, v_off=0.2, v_amp=0.1, w=rng.uniform(0.2, 1.0, n))
+    y0 = equilibrium.equilibrium(prm, np.full(n, 0.2))
+    before = numba.get_num_threads()
+    outs = []
+    for k in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+        st = plant.PlantState(y0)
+        outs.append(plant.simulate(st, prm, inp, 13.87, 16, rtol=1e-6, atol=1e-8,
+                                   num_threads=k))
+        assert numba.get_num_threads() == before
+    np.testing.assert_array_equal(outs[0], outs[-1])
+    for bad in (0, numba.config.NUMBA_NUM_THREADS + 1, 1.5, True, "2"):
+        st = plant.PlantState(y0)
+        with pytest.raises(ValueError, match=r"num_threads must be None or an int in \[1, "):
+            plant.simulate(st, prm, inp, 1.0, 4, num_threads=bad)
+        np.testing.assert_array_equal(st.y, y0)
+
+
 def test_command_phase_does_not_drift_over_long_runs():
     """The lanes carry sin(w t + phase) by angle addition; over 3,000 t* (about 33,000
     steps at w* 2.5) the spool still follows the exact lag of the exact command.
