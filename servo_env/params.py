@@ -37,16 +37,19 @@ def check_finite(name: str, value, lo: float = -math.inf, hi: float = math.inf,
     out-of-range element are all rejected, never clipped.
     """
     arr = np.asarray(value, dtype=float)
-    lb = "(" if lo_open else "["
-    rb = ")" if hi_open or hi == math.inf else "]"
-    rng = f"{lb}{lo:g}, {hi:g}{rb}"
+
+    def rng():  # formatted only for a message: this check runs at every env step
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open or hi == math.inf else "]"
+        return f"{lb}{lo:g}, {hi:g}{rb}"
+
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite and in {rng}; got {value!r}")
+        raise ValueError(f"{name} must be finite and in {rng()}; got {value!r}")
     bad_lo = arr <= lo if lo_open else arr < lo
     bad_hi = arr >= hi if hi_open else arr > hi
     if np.any(bad_lo) or np.any(bad_hi):
         worst = arr[bad_lo | bad_hi].ravel()[0]
-        raise ValueError(f"{name} must be in {rng}; got {worst:g}")
+        raise ValueError(f"{name} must be in {rng()}; got {worst:g}")
     return arr
 
 

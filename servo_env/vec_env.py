@@ -116,8 +116,11 @@ class ServoTuningVectorEnv(VectorEnv):
         for idx, _ in parts:
             mask[idx] = True
         out = {}
+        whole = len(parts) == 1 and parts[0][0] is self._all  # every step without a reset
 
         def fill(key, dtype):
+            if whole:
+                return np.array(parts[0][1][key], dtype=dtype)  # a copy, as below
             arr = np.zeros(n, dtype=dtype)
             for idx, info in parts:
                 arr[idx] = info[key]
