@@ -206,7 +206,7 @@ def main(argv=None) -> int:
     ratio = res["vector"] / res["sync"]
     per_env_plant = costs[str(n)]["plant_us"] / n
     single_step_us = 1e6 / res["single"]
-    sync_us, vec_us = 1e6 / res["sync"], 1e6 / res["vector"]
+    sync_us, vec_us = 1e6 / res["sync"], 1e6 / res["vector"]  # per env-step
     p1 = costs["1"]["plant_us"]
     decomp = {"plant_alone_us_per_env": p1, "plant_batch_us_per_env": per_env_plant,
               "sync_us_per_env": sync_us, "vector_us_per_env": vec_us,
@@ -216,7 +216,7 @@ def main(argv=None) -> int:
         "throughput": res, "rounds": rounds, "ratio_vector_over_sync": ratio,
         "ratio_vector_all_cores_over_sync": res["vector_all_cores"] / res["sync"],
         "component_us_per_step": costs,
-        "amdahl_ratio_bound": (1e6 / res["sync"]) / per_env_plant,
+        "amdahl_ratio_bound": sync_us / per_env_plant,
         "ratio_decomposition": decomp,
         "targets": TARGETS, "num_envs": n, "pinned_to_one_core": pinned,
         "machine": {"cpus": os.cpu_count(), "loadavg_at_end": os.getloadavg(),
@@ -246,7 +246,7 @@ def main(argv=None) -> int:
           f"{cn['reward_us']:.1f} us |")
     print(f"| (`Atlas.query`, for comparison) | {c1['atlas_query_us']:.0f} us | "
           f"{cn['atlas_query_us']:.0f} us |")
-    print(f"| whole step | {single_step_us:.0f} us | {1e6 * n / res['vector']:.0f} us |")
+    print(f"| whole step | {single_step_us:.0f} us | {n * vec_us:.0f} us |")
     print(f"\nAmdahl bound on vector/Sync: Sync step per env / plant per env = "
           f"{doc['amdahl_ratio_bound']:.1f}x")
     share = decomp["plant_share_of_sync"]
@@ -255,7 +255,7 @@ def main(argv=None) -> int:
           f"Rp = {decomp['plant_gain']:.1f}x; everything else {sync_us - p1:.0f} us against "
           f"{vec_us - per_env_plant:.1f} us, Ro = {decomp['rest_gain']:.1f}x; the plant is "
           f"s = {100 * share:.0f} % of the Sync step: 1 / (s / Rp + (1 - s) / Ro) = "
-          f"{1 / (share / decomp['plant_gain'] + (1 - share) / decomp['rest_gain']):.1f}x")
+          f"vector / Sync = {ratio:.1f}x")
     print(f"wrote {args.out}")
     return 0
 

@@ -610,7 +610,7 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     if n_chunks == 1:  # no thread pool to wake, nor its thread count to read or set
         _simulate_chunk(0, n, *args)
     else:
-        before = numba.get_num_threads()
+        before = threads if num_threads is None else numba.get_num_threads()
         if before != n_chunks:
             numba.set_num_threads(n_chunks)
         try:
