@@ -46,7 +46,10 @@ def closed_form_guess(prm: np.ndarray, i: np.ndarray) -> np.ndarray:
     conv = prm[:, P_CONFIG] == CONVENTIONAL
     qa = np.where(conv, 1.0 / a**2, 0.5 * (1.0 / a**2 + 1.0 / x0**2))
     qc = np.where(conv, tl - 1.0, tl - 1.0 + pr)
-    phi = np.where(qc < 0, (-g + np.sqrt(g * g - 4 * qa * qc)) / (2 * qa), 0.0)
+    # With qc >= 0 (p_r + t_l >= 1) the motor cannot turn: phi = 0, and the root's
+    # discriminant, unused there, may be negative (clipped so numpy does not warn).
+    disc = np.maximum(g * g - 4 * qa * qc, 0.0)
+    phi = np.where(qc < 0, (-g + np.sqrt(disc)) / (2 * qa), 0.0)
     p_hi = 1.0 - phi**2 / (2 * a**2)
     p_lo = np.where(conv, 1.0 - p_hi, pr + phi**2 / (2 * x0**2))
     y = np.zeros((n, N_STATE))

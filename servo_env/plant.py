@@ -27,11 +27,17 @@ so it can be varied and shown not to matter):
   ``t_l tanh(phi/phi_eps)`` (``phi_eps`` = 1e-3, i.e. 0.24 rad/s).  For
   ``phi >> phi_eps`` (all of the thesis's runs) it is the thesis's constant ``t_l``;
   in the null region it keeps a stopped motor stopped instead of driving it backwards.
-* cavitation -- below tank pressure the oil releases air and its effective bulk
-  modulus collapses: a *falling* pressure's rate is scaled by
-  ``clip((p - p_cav) / (0 - p_cav), 0, 1)`` so it can never pass
-  ``p_cav = -14.7 psi / P_s`` (vacuum); a step that overshoots it by truncation
-  error is projected back onto it.  Pressures above 0 are untouched.
+* pressures below tank pressure -- the thesis's equations have no floor, and the
+  default (``cavitation=False``) is those equations exactly: near the new
+  configuration's resonance the inlet chamber dips to -0.1 to -0.25 ``P_s``
+  (README, "Where the model and the thesis differ").  ``cavitation=True`` is an
+  option, off by default, that floors both chambers at vacuum: below tank
+  pressure the oil releases air and its effective bulk modulus collapses, so a
+  *falling* pressure's rate is scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``
+  and can never pass ``p_cav = -14.7 psi / P_s``; a step that overshoots it by
+  truncation error is projected back onto it.  Pressures above 0 are untouched.
+  It lowers the new configuration's resonance from ``w*`` ~0.46 to ~0.33 at the
+  thesis's input.  Off is exactly off: the rates are not scaled at all.
 * ``t_dcv`` -- DCV switching delay (appendix I.6: 4-12 ms, about 8 ms =
   ``t*`` 1.11).  0 (default) is the thesis's ideal switch, ``route = sign(x_v)``.
   Otherwise the route follows ``sign(x_v)`` once it has differed for ``t_dcv``
@@ -83,8 +89,8 @@ CONFIGS = {"conventional": CONVENTIONAL, "new": NEW}
 
 # Parameter-array columns.
 (P_ALPHA, P_GAMMA, P_CIM, P_CEM, P_TL, P_TAUV, P_X0, P_PR, P_CONFIG, P_DELTA,
- P_PHI_EPS, P_TDCV, P_PCAV) = range(13)
-N_PARAM = 13
+ P_PHI_EPS, P_TDCV, P_PCAV, P_CAVITATION) = range(14)
+N_PARAM = 14
 # State columns.
 X_V, P1, P2, PHI = range(4)
 N_STATE = 4
@@ -120,12 +126,15 @@ def config_code(config) -> np.ndarray:
 
 
 def pack_params(n: int, params: PlantParams | None = None, *, config="new", x0=0.379,
-                p_r=0.1, delta=DELTA, phi_eps=PHI_EPS, t_dcv=0.0, p_cav=P_CAV) -> np.ndarray:
+                p_r=0.1, delta=DELTA, phi_eps=PHI_EPS, t_dcv=0.0, cavitation=False,
+                p_cav=P_CAV) -> np.ndarray:
     """Build a validated ``(n, N_PARAM)`` parameter array; every field broadcasts over ``n``.
 
-    Valid ranges (``ValueError`` otherwise, naming the argument): ``x0 > 0``,
-    ``0 <= p_r < 1``, ``delta > 0``, ``phi_eps > 0``, ``t_dcv >= 0``, ``p_cav < 0``,
-    and those of :class:`PlantParams`.
+    ``cavitation`` (a bool, or an array of them): floor the chamber pressures at
+    ``p_cav`` (module docstring); ``False`` (default) is the thesis's equations,
+    with no floor, and then ``p_cav`` is unused.  Valid ranges (``ValueError``
+    otherwise, naming the argument): ``x0 > 0``, ``0 <= p_r < 1``, ``delta > 0``,
+    ``phi_eps > 0``, ``t_dcv >= 0``, ``p_cav < 0``, and those of :class:`PlantParams`.
     """
     params = PlantParams() if params is None else params
     params.validate()
@@ -143,7 +152,16 @@ def pack_params(n: int, params: PlantParams | None = None, *, config="new", x0=0
     out[:, P_PHI_EPS] = check_finite("phi_eps", phi_eps, 0.0, 0.1, lo_open=True)
     out[:, P_TDCV] = check_finite("t_dcv", t_dcv, 0.0, 10.0)
     out[:, P_PCAV] = check_finite("p_cav", p_cav, -1.0, 0.0, hi_open=True)
+    out[:, P_CAVITATION] = cavitation_code(cavitation)
     return out
+
+
+def cavitation_code(cavitation) -> np.ndarray:
+    """``cavitation`` (bool or an array of bools) -> 0.0/1.0; anything else is refused."""
+    arr = np.asarray(cavitation)
+    if arr.dtype != np.bool_:
+        raise ValueError(f"cavitation must be a bool (or an array of bools); got {cavitation!r}")
+    return arr.astype(float)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -159,14 +177,16 @@ def coulomb_sign(phi: float, phi_eps: float) -> float:
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
 def rhs_core(xv, p1, p2, phi, i, sat, alpha, gamma, c_im, c_em, t_l, tau_v, x0, p_r,
-             config, delta, t_dcv, p_cav, route):
+             config, delta, t_dcv, p_cav, cav, route):
     """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
 
     ``i`` is the command at this time and ``sat = coulomb_sign(phi, phi_eps)``; both
     are passed in so that this function holds no call LLVM cannot vectorise.  Each
     chamber's flow is one orifice, ``q = sqrt2 c s(d)``, whose coefficient ``c`` and
     drop ``d`` are selected from the table in the module docstring (a relief valve's
-    drop is ``max(p - p_r, 0)``), so every branch is a select.
+    drop is ``max(p - p_r, 0)``), so every branch is a select.  ``cav > 0`` applies
+    the optional vacuum floor (:func:`cavitation`); otherwise the rates are the
+    thesis's, untouched.
     """
     if t_dcv <= 0.0:
         route = 1.0 if xv >= 0.0 else -1.0
@@ -188,8 +208,10 @@ def rhs_core(xv, p1, p2, phi, i, sat, alpha, gamma, c_im, c_em, t_l, tau_v, x0, 
     leak_i = c_im * (p1 - p2)
     r1 = 0.5 * (alpha * (q1 - phi) - leak_i - c_em * p1)
     r2 = 0.5 * (alpha * (phi - q2) + leak_i - c_em * p2)
-    return ((i - xv) / tau_v, cavitation(r1, p1, p_cav), cavitation(r2, p2, p_cav),
-            (p1 - p2 - gamma * phi - t_l * sat) / alpha)
+    if cav > 0.0:
+        r1 = cavitation(r1, p1, p_cav)
+        r2 = cavitation(r2, p2, p_cav)
+    return ((i - xv) / tau_v, r1, r2, (p1 - p2 - gamma * phi - t_l * sat) / alpha)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -209,7 +231,8 @@ def rhs(t, y, prm, inp, route, dy):
     d = rhs_core(y[X_V], y[P1], y[P2], y[PHI], command(t, inp),
                  coulomb_sign(y[PHI], prm[P_PHI_EPS]), prm[P_ALPHA], prm[P_GAMMA],
                  prm[P_CIM], prm[P_CEM], prm[P_TL], prm[P_TAUV], prm[P_X0], prm[P_PR],
-                 prm[P_CONFIG], prm[P_DELTA], prm[P_TDCV], prm[P_PCAV], route)
+                 prm[P_CONFIG], prm[P_DELTA], prm[P_TDCV], prm[P_PCAV], prm[P_CAVITATION],
+                 route)
     dy[X_V], dy[P1], dy[P2], dy[PHI] = d
 
 
@@ -408,7 +431,8 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     YT[X_V, ln], YT[P1, ln], YT[P2, ln], YT[PHI, ln], i, lw[_W_SAT, ln],
                     P[P_ALPHA, ln], P[P_GAMMA, ln], P[P_CIM, ln], P[P_CEM, ln], P[P_TL, ln],
                     P[P_TAUV, ln], P[P_X0, ln], P[P_PR, ln], P[P_CONFIG, ln],
-                    P[P_DELTA, ln], P[P_TDCV, ln], P[P_PCAV, ln], lw[_W_ROUTE, ln])
+                    P[P_DELTA, ln], P[P_TDCV, ln], P[P_PCAV, ln], P[P_CAVITATION, ln],
+                    lw[_W_ROUTE, ln])
                 K[s, X_V, ln] = d0
                 K[s, P1, ln] = d1
                 K[s, P2, ln] = d2
@@ -441,11 +465,13 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
             else:
                 t = lw[_W_T, ln]
                 t_end = lw[_W_TEND, ln]
-                pc = P[P_PCAV, ln]
+                # Without the vacuum floor no pressure is clipped (-inf is no floor).
+                pc = P[P_PCAV, ln] if P[P_CAVITATION, ln] > 0.0 else -math.inf
                 hit_end = t + h >= t_end
                 t_new = t_end if hit_end else t + h
-                # The exact solution never passes vacuum (the rate vanishes there); a step
-                # can, by its truncation error (~1e-6), so the state is projected back.
+                # With the floor the exact solution never passes vacuum (the rate vanishes
+                # there); a step can, by its truncation error (~1e-6), so the state is
+                # projected back.
                 refresh = YT[P1, ln] < pc or YT[P2, ln] < pc
                 YT[P1, ln] = max(YT[P1, ln], pc)
                 YT[P2, ln] = max(YT[P2, ln], pc)

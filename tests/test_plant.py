@@ -135,8 +135,9 @@ def _crossings(t, x):
     return t[k] - x[k] * (t[k + 1] - t[k]) / (x[k + 1] - x[k])
 
 
-def _zero_crossing_run(t_dcv, duration=3 * 2 * np.pi / W_X, m=4000):
-    prm = plant.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv)
+def _zero_crossing_run(t_dcv, duration=3 * 2 * np.pi / W_X, m=4000, cavitation=False):
+    prm = plant.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv,
+                            cavitation=cavitation)
     inp = signals.pack_input(1, kind="sine", v_off=0.0, v_amp=0.3, w=W_X)
     out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), duration, m)
     t = duration * np.arange(1, m + 1) / m
@@ -165,12 +166,32 @@ def test_dcv_delay_lags_motor_reversal():
     extra = (pb - xb) - (pa - xa)
     assert np.all(extra > 0.3), extra
     assert np.all(extra < T_DCV), extra
-    # The late change-over is a pressure shock (appendix III): the fastest pressure
-    # change is > 20 % larger than with the ideal switch (measured 0.96 vs 0.65 per t*).
-    dt = t[1] - t[0]
-    rate_a = np.abs(np.diff(a[:, plant.P1:plant.P2 + 1], axis=0)).max() / dt
-    rate_b = np.abs(np.diff(b[:, plant.P1:plant.P2 + 1], axis=0)).max() / dt
-    assert rate_b > 1.2 * rate_a, (rate_a, rate_b)
+
+
+def _fastest_pressure_change(out, t):
+    return np.abs(np.diff(out[:, plant.P1:plant.P2 + 1], axis=0)).max() / (t[1] - t[0])
+
+
+def test_dcv_delay_shock_needs_the_vacuum_floor():
+    """Appendix III's change-over shock shows in the floored model, not in the thesis's.
+
+    With the vacuum floor the old inlet chamber cannot fall below -0.0147 while the
+    route is late, so the change-over slams it: the fastest pressure change is > 20 %
+    above the ideal switch's (measured 0.95 vs 0.65 per t*).  Without a floor the same
+    chamber sinks to -0.47 P_s instead (-0.61 with the ideal switch: this input crosses
+    the null region, where the thesis's equations leave the pressure free), which
+    absorbs the change-over: the fastest change is within 10 % of the ideal switch's
+    (measured 0.716 vs 0.729 per t*).
+    """
+    rates = {}
+    for cav in (False, True):
+        t, a, _ = _zero_crossing_run(0.0, cavitation=cav)
+        _, b, _ = _zero_crossing_run(T_DCV, cavitation=cav)
+        rates[cav] = (_fastest_pressure_change(a, t), _fastest_pressure_change(b, t))
+    ideal, late = rates[True]
+    assert late > 1.2 * ideal, rates
+    ideal, late = rates[False]
+    assert abs(late / ideal - 1.0) < 0.1, rates
 
 
 def test_dcv_route_state_lags_spool():
@@ -214,7 +235,8 @@ def test_dcv_delay_irrelevant_without_zero_crossing():
     ("new", 0.379, 0.0, 0.2, 0.0),
 ])
 def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
-    """Square +-1 reversals: no pressure below vacuum P_CAV (1e-9), and none stuck there.
+    """cavitation=True, square +-1 reversals: no pressure below vacuum P_CAV (1e-9), and
+    none stuck there.
 
     Each reversal makes the motor pump the former supply chamber; the cavitation
     model must stop the falling pressure at P_CAV.  The conventional runs and the
@@ -222,7 +244,7 @@ def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
     exercised; at x0 = 0.05 the new config never goes below 0 (recorded too).
     Pressures above supply (pumping against the inertia) are bounded by 1.3 here.
     """
-    prm = plant.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv)
+    prm = plant.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=w)
     out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
     p = out[0, :, plant.P1:plant.P2 + 1]
@@ -241,7 +263,7 @@ def test_cavitation_floor_large_orifice_default_tolerance():
     """New config, x0 = 2, square +-1 at w = 1.5: the falling rate near vacuum has a time
     constant ~1e-3 t*; at default tolerances a DP5 step overshot the floor by 3.65e-6
     until the core projected accepted states back onto it."""
-    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0)
+    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
     assert out[0, :, plant.P1:plant.P2 + 1].min() >= plant.P_CAV - 1e-9
@@ -249,13 +271,74 @@ def test_cavitation_floor_large_orifice_default_tolerance():
 
 def test_cavitation_floor_large_orifice_tight_tolerance():
     """The same run at rtol 1e-9 respects the floor: the overshoot is integration error."""
-    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0)
+    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000, rtol=1e-9,
                  atol=1e-11)
     p = out[0, :, plant.P1:plant.P2 + 1]
     assert p.min() >= plant.P_CAV - 1e-9
     assert p.min() < plant.P_CAV + 1e-4
+
+
+def test_cavitation_off_by_default_and_exactly_off():
+    """The default is the thesis's equations: no floor column set, and the rates below
+    tank pressure are the unscaled formulas of the module docstring, computed here
+    independently of rhs_core (new config, route +1, so q1 = sqrt2 x_v s(1 - p1),
+    q2 = sqrt2 x0 s(max(p2 - p_r, 0)))."""
+    assert plant.pack_params(1)[0, plant.P_CAVITATION] == 0.0
+    pp = PlantParams()
+    rng = np.random.default_rng(3)
+    y = np.column_stack([rng.uniform(0.05, 0.3, 50), rng.uniform(-0.6, -0.001, 50),
+                         rng.uniform(-0.3, 0.6, 50), rng.uniform(-0.1, 0.5, 50)])
+    x0, p_r, d = 0.513, 0.1, orifice.DELTA
+    inp = signals.pack_input(50, kind="const", v_off=0.2, v_amp=0.0)
+
+    def s(dp):
+        return dp / (dp * dp + d * d) ** 0.25
+
+    q1 = np.sqrt(2) * y[:, 0] * s(1 - y[:, 1])
+    q2 = np.sqrt(2) * x0 * s(np.maximum(y[:, 2] - p_r, 0.0))
+    leak = pp.c_im * (y[:, 1] - y[:, 2])
+    dp1 = 0.5 * (pp.alpha * (q1 - y[:, 3]) - leak - pp.c_em * y[:, 1])
+    dp2 = 0.5 * (pp.alpha * (y[:, 3] - q2) + leak - pp.c_em * y[:, 2])
+    route = np.ones(50)
+    thesis = plant.rhs_batch(np.zeros(50), y, plant.pack_params(50, x0=x0, p_r=p_r), inp, route)
+    np.testing.assert_allclose(thesis[:, plant.P1], dp1, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(thesis[:, plant.P2], dp2, rtol=1e-12, atol=1e-14)
+    floored = plant.rhs_batch(np.zeros(50), y, plant.pack_params(50, x0=x0, p_r=p_r,
+                                                                 cavitation=True), inp, route)
+    # The floor scales falling rates below tank pressure (and only those).
+    below_falling = (y[:, 1] < 0) & (dp1 < 0)
+    assert below_falling.sum() > 10
+    assert np.all(np.abs(floored[below_falling, plant.P1]) < np.abs(dp1[below_falling]))
+    np.testing.assert_array_equal(floored[~below_falling, plant.P1],
+                                  thesis[~below_falling, plant.P1])
+
+
+@pytest.mark.parametrize("bad", [1, 0.0, "yes", None, np.array([1.0])])
+def test_cavitation_must_be_bool(bad):
+    with pytest.raises(ValueError, match="cavitation must be a bool"):
+        plant.pack_params(1, cavitation=bad)
+
+
+def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
+    """The same square reversals as test_cavitation_floor without the floor: the pumped
+    chamber sinks well below vacuum (measured -0.136 P_s, conventional, w 0.5), bounded by
+    the energy argument of test_properties.py (|p| <= sqrt(2 + alpha^2 phi_max^2 / 2)),
+    and recovers; the floored twin never passes -0.0147."""
+    inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=0.5)
+    lows = {}
+    for cav in (False, True):
+        prm = plant.pack_params(1, config="conventional", cavitation=cav)
+        out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
+        p = out[0, :, plant.P1:plant.P2 + 1]
+        bound = np.sqrt(2 + PlantParams().alpha ** 2 * np.abs(out[0, :, plant.PHI]).max() ** 2
+                        / 2)
+        assert np.isfinite(out).all() and np.abs(p).max() <= bound
+        assert p[-1000:].max() > 0.5
+        lows[cav] = p.min()
+    assert lows[True] >= plant.P_CAV - 1e-9
+    assert lows[False] < -0.1, lows
 
 
 # --------------------------------------------------------------------------- batching
@@ -415,7 +498,8 @@ def test_integration_error_leaves_state_unchanged():
     prm, inp, st = _plants()
     before = st.copy()
     with pytest.raises(plant.IntegrationError, match=r"plants \[0, 1\]"):
-        plant.simulate(st, prm, inp, 10.0, 5, rtol=1e-17, atol=1e-30)
+        # rtol below double precision's epsilon: no step can meet it.
+        plant.simulate(st, prm, inp, 10.0, 5, rtol=1e-18, atol=1e-30)
     np.testing.assert_array_equal(st.y, before.y)
     np.testing.assert_array_equal(st.t, before.t)
     np.testing.assert_array_equal(st.aux, before.aux)

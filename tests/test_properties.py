@@ -17,13 +17,20 @@ from servo_env.params import PlantParams
 SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
-# The exact solution cannot pass P_CAV (the falling rate vanishes there); DP5 steps
-# overshot it by up to 4.3e-6 (24,000 random runs) until the core projected accepted
-# states and interpolated samples onto the floor.  Held now to rounding.
+# With the vacuum floor (cavitation=True) the exact solution cannot pass P_CAV (the
+# falling rate vanishes there); DP5 steps overshot it by up to 4.3e-6 (24,000 random
+# runs) until the core projected accepted states and interpolated samples onto the
+# floor.  Held now to rounding.
 CAV_TOL = 1e-12
+# The spool is a first-order lag, which never passes its input; but DP5 controls each
+# step's local error to atol + rtol |x_v| per component, and the samples come from a
+# cubic Hermite interpolant between steps, so a sample may pass the command's range by
+# a few times that scale (measured 1.2e-7 = 2.4 (atol + rtol |x_v|) at v_off 0.5,
+# v_amp 7.9e-7; 1.05e-9 = 1.05 atol at v_off 0).  Ten times the scale is the slack.
+SPOOL_SLACK = 10.0
 
-WORST = {"p_min - P_CAV": np.inf, "p_max": -np.inf, "p_max / energy bound": 0.0,
-         "rhs at equilibrium": 0.0}
+WORST = {"p_min - P_CAV (floored)": np.inf, "p_min (thesis)": np.inf, "p_max": -np.inf,
+         "|p|_max / energy bound": 0.0, "rhs at equilibrium": 0.0}
 
 
 def teardown_module(module):
@@ -42,20 +49,25 @@ configs = st.sampled_from(["conventional", "new"])
 @SETTINGS
 @given(pp=plant_params, config=configs, x0=fl(0.05, 2.0), p_r=fl(0.0, 0.6),
        kind=st.sampled_from(["sine", "square", "const"]), v_off=fl(-0.5, 0.5),
-       v_amp=fl(0.0, 0.5), w=fl(0.05, 3.0), p1=fl(0.0, 1.0), p2=fl(0.0, 1.0))
-def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2):
-    """30 t* from rest at arbitrary chamber pressures: finite, above vacuum, bounded above.
+       v_amp=fl(0.0, 0.5), w=fl(0.05, 3.0), p1=fl(0.0, 1.0), p2=fl(0.0, 1.0),
+       cavitation=st.booleans())
+def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2, cavitation):
+    """30 t* from rest at arbitrary chamber pressures: finite, |p| within the energy bound,
+    and with the vacuum floor never below vacuum.
 
-    Upper bound (pressures above supply are the motor pumping against a closing valve):
-    with E = alpha phi**2 / 2 + (p1**2 + p2**2) / alpha, the lossless exchange
-    between the motor's inertia and the two oil springs conserves E (dp/dt* carries
-    alpha/2, dphi/dt* 1/alpha), so a chamber starting at <= 1 reaches at most
-    p**2 <= 2 + alpha**2 phi_max**2 / 2 when both springs' energy and the peak kinetic
-    energy end up in it.  The supply can add energy during the event, so this is an
-    engineering bound, not a theorem: measured p_max / bound <= 0.81 over 24,000 random
-    runs (worst p_max 4.46, at alpha ~18 with a square input).
+    Bound on |p| (pressures above supply are the motor pumping against a closing valve;
+    without the floor, pressures below tank are the motor pumping a chamber out): with
+    E = alpha phi**2 / 2 + (p1**2 + p2**2) / alpha, the lossless exchange between the
+    motor's inertia and the two oil springs conserves E (dp/dt* carries alpha/2,
+    dphi/dt* 1/alpha; leakage and friction only dissipate), so a chamber starting at
+    |p| <= 1 reaches at most p**2 <= 2 + alpha**2 phi_max**2 / 2 when both springs'
+    energy and the peak kinetic energy end up in it.  The sign of p does not enter E,
+    so the bound holds below tank pressure as above supply.  The supply can add energy
+    during the event, so this is an engineering bound, not a theorem: measured
+    |p|_max / bound <= 0.81 over 24,000 random runs with the floor (worst p_max 4.46,
+    at alpha ~18 with a square input).
     """
-    prm = plant.pack_params(1, pp, config=config, x0=x0, p_r=p_r)
+    prm = plant.pack_params(1, pp, config=config, x0=x0, p_r=p_r, cavitation=cavitation)
     inp = signals.pack_input(1, kind=kind, v_off=v_off, v_amp=v_amp, w=w)
     state = plant.PlantState([[0.0, p1, p2, 0.0]])
     out = plant.simulate(state, prm, inp, 30.0, 300)[0]
@@ -63,13 +75,21 @@ def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2):
     p = out[:, plant.P1:plant.P2 + 1]
     phi_max = np.abs(out[:, plant.PHI]).max()
     bound = np.sqrt(2.0 + pp.alpha**2 * phi_max**2 / 2)
-    WORST["p_min - P_CAV"] = min(WORST["p_min - P_CAV"], p.min() - plant.P_CAV)
     WORST["p_max"] = max(WORST["p_max"], p.max())
-    WORST["p_max / energy bound"] = max(WORST["p_max / energy bound"], p.max() / bound)
-    assert p.min() >= plant.P_CAV - CAV_TOL
-    assert p.max() <= bound
-    # The spool follows the command: |x_v| never exceeds the command's own range.
-    assert np.abs(out[:, plant.X_V]).max() <= abs(v_off) + v_amp + 1e-9
+    WORST["|p|_max / energy bound"] = max(WORST["|p|_max / energy bound"],
+                                          np.abs(p).max() / bound)
+    assert np.abs(p).max() <= bound
+    if cavitation:
+        WORST["p_min - P_CAV (floored)"] = min(WORST["p_min - P_CAV (floored)"],
+                                               p.min() - plant.P_CAV)
+        assert p.min() >= plant.P_CAV - CAV_TOL
+    else:
+        WORST["p_min (thesis)"] = min(WORST["p_min (thesis)"], p.min())
+    # The spool follows the command: |x_v| never exceeds the command's own range by more
+    # than the integrator's error scale (SPOOL_SLACK).
+    rng_cmd = abs(v_off) + v_amp
+    slack = SPOOL_SLACK * (plant.ATOL + plant.RTOL * rng_cmd)
+    assert np.abs(out[:, plant.X_V]).max() <= rng_cmd + slack
 
 
 # |i| >= 1e-6: below ~1e-12 the plant's pressure level is undetermined when c_em = 0 (no
