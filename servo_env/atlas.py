@@ -28,9 +28,13 @@ interpolation error against direct computation at random points is measured
 in ``tests/test_atlas.py`` (and printed by ``python -m servo_env.atlas --check``).
 
 The file is a versioned ``.npz`` (``FORMAT_VERSION``) holding the axes, the
-fields and the plant parameters and model options it was computed with.
-``python -m servo_env.atlas --out servo_env/data/atlas.npz`` rebuilds the one the
-package ships (minutes, with a progress bar; ``--quick`` for a coarse one).
+fields and the plant parameters and model options (``meta["model"]``,
+``model_options.ModelOptions``) it was computed with.  The package ships two:
+``data/atlas.npz`` for the thesis's equations (the default) and
+``data/atlas_cavitation.npz`` for the vacuum-floored model (``cavitation=True``).
+``python -m servo_env.atlas --out FILE [--cavitation]`` computes one (minutes, with
+a progress bar; ``--quick`` for a coarse one); overwriting a shipped file needs
+``--overwrite-package``.
 """
 
 from __future__ import annotations
@@ -46,13 +50,15 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import NdBSpline, make_interp_spline
 
+from .fileio import atomic_write
+from .model_options import ModelOptions
 from .oil import params_at_temperature
-from .orifice import DELTA
 from .params import PlantParams
-from .plant import PHI_EPS
 from .zone import conventional, evaluate
 
-FORMAT_VERSION = 2
+# 3: meta["model"] holds the model options (version 2 files predate the option and
+# were computed with the vacuum floor).
+FORMAT_VERSION = 3
 AXES = ("x0", "p_r", "v_off", "ratio", "t_l", "temperature")
 QUERY_ARGS = ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")  # what queries take
 # Interpolation error bounds of the shipped atlas against direct computation
@@ -105,20 +111,24 @@ def _tensor_spline(points, values, degrees=DEGREES) -> NdBSpline:
                                             for p, k in zip(points, degrees, strict=True)))
 
 
-def default_path() -> Path:
-    """The atlas shipped with the package."""
-    return Path(str(resources.files("servo_env") / "data" / "atlas.npz"))
+def default_path(cavitation: bool = False) -> Path:
+    """The atlas shipped with the package for the thesis's model, or the floored one."""
+    name = "atlas_cavitation.npz" if cavitation else "atlas.npz"
+    return Path(str(resources.files("servo_env") / "data" / name))
 
 
 def compute(grid: dict | None = None, params: PlantParams | None = None, *,
-            chunk: int = 4, progress: bool = True) -> Atlas:
+            model: ModelOptions | dict | None = None, chunk: int = 4,
+            progress: bool = True) -> Atlas:
     """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
 
+    ``model``: the plant's model options (default the thesis's equations).
     Conditions are evaluated ``chunk`` at a time, every tuning of a chunk in one
     batch (the plant core runs the batch in parallel over the cores).
     """
     from tqdm.auto import tqdm
 
+    model = ModelOptions.coerce(model)
     grid = {k: np.asarray(v, float) for k, v in (grid or DEFAULT_GRID).items()}
     base = PlantParams() if params is None else params
     X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
@@ -134,12 +144,12 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     for s in range(0, len(conds), chunk):
         cs = np.array(conds[s:s + chunk])
         pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
-        c = conventional(pp, cs[:, 0], cs[:, 1])
+        c = conventional(pp, cs[:, 0], cs[:, 1], model=model)
         ref[s:s + len(cs)] = np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
         ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
                             ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
         r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
-                     np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt))
+                     np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt), model=model)
         gain[s:s + len(cs)] = r.gain_db.reshape(len(cs), nt)
         peak[s:s + len(cs)] = r.peak_db.reshape(len(cs), nt)
         wpk[s:s + len(cs)] = r.w_peak.reshape(len(cs), nt)
@@ -151,8 +161,9 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, ratio, t_l, T)
         return np.moveaxis(a.reshape(cshape + tshape), (4, 5), (0, 1))
 
-    meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(), "delta": DELTA,
-            "phi_eps": PHI_EPS, "input": "sine", "seconds": round(time.perf_counter() - t0, 1)}
+    meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(),
+            "model": model.as_dict(), "input": "sine",
+            "seconds": round(time.perf_counter() - t0, 1)}
     return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
                  ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
                  ref_w=ref[:, 2].reshape(cshape), meta=meta)
@@ -225,12 +236,12 @@ class Atlas:
         return np.minimum(v[..., 0], v[..., 1])
 
     def save(self, path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **{f"axis_{k}": v for k, v in self.grid.items()},
-                            gain=self.gain, peak=self.peak, w_peak=self.w_peak,
-                            ref_gain=self.ref_gain, ref_peak=self.ref_peak, ref_w=self.ref_w,
-                            meta=json.dumps(self.meta))
+        """Write the atlas to ``path`` (``.npz``) atomically: never a half-written file."""
+        with atomic_write(path, suffix=".npz") as tmp:
+            np.savez_compressed(tmp, **{f"axis_{k}": v for k, v in self.grid.items()},
+                                gain=self.gain, peak=self.peak, w_peak=self.w_peak,
+                                ref_gain=self.ref_gain, ref_peak=self.ref_peak,
+                                ref_w=self.ref_w, meta=json.dumps(self.meta))
 
     @classmethod
     def load(cls, path=None) -> Atlas:
@@ -242,12 +253,18 @@ class Atlas:
                 raise ValueError(f"atlas {path} has format_version "
                                  f"{meta.get('format_version')}; this code reads "
                                  f"{FORMAT_VERSION}: rebuild it with python -m servo_env.atlas")
+            ModelOptions.from_dict(meta["model"])  # refuses unknown or invalid options
             grid = {k: z[f"axis_{k}"] for k in AXES}
             return cls(grid=grid, gain=z["gain"], peak=z["peak"], w_peak=z["w_peak"],
                        ref_gain=z["ref_gain"], ref_peak=z["ref_peak"], ref_w=z["ref_w"], meta=meta)
 
     def params(self) -> PlantParams:
         return PlantParams(**self.meta["params"])
+
+    @property
+    def model(self) -> ModelOptions:
+        """The model options the atlas was computed with."""
+        return ModelOptions.from_dict(self.meta["model"])
 
 
 def random_points(atlas: Atlas, n: int, rng: np.random.Generator) -> dict:
@@ -263,8 +280,9 @@ def direct(atlas: Atlas, pts: dict) -> dict:
     """Direct frequency-response computation at atlas points, for checking interpolation."""
     base = atlas.params()
     pp = params_at_temperature(pts["temperature"], base.replace(t_l=pts["t_l"]))
-    ref = conventional(pp, pts["v_off"], pts["v_amp"])
-    r = evaluate(pp, "new", pts["x0"], pts["p_r"], pts["v_off"], pts["v_amp"])
+    ref = conventional(pp, pts["v_off"], pts["v_amp"], model=atlas.model)
+    r = evaluate(pp, "new", pts["x0"], pts["p_r"], pts["v_off"], pts["v_amp"],
+                 model=atlas.model)
     adv = r.gain_db - ref.gain_db
     pm = ref.peak_db - r.peak_db
     return {"gain_advantage": adv, "peak_margin": pm, "margin": np.minimum(adv, pm)}
@@ -285,18 +303,35 @@ def check(atlas: Atlas, n: int = 200, seed: int = 0) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m servo_env.atlas",
-                                 description="Compute (or check) the zone atlas.")
-    ap.add_argument("--out", default=str(default_path()))
+                                 description="Compute (or check) a zone atlas.")
+    ap.add_argument("--out", required=True, help="atlas file to write (or, with --check, read)")
     ap.add_argument("--quick", action="store_true", help="coarse grid (for trying things out)")
+    ap.add_argument("--cavitation", action="store_true",
+                    help="the vacuum-floored model (default: the thesis's equations)")
+    ap.add_argument("--overwrite-package", action="store_true",
+                    help="allow --out to be one of the atlases the package ships")
     ap.add_argument("--check", type=int, default=0, metavar="N",
                     help="measure interpolation error at N random points of --out")
     args = ap.parse_args(argv)
+    from .fileio import unwritable_reason
+
     if args.check:
+        if args.check < 1 or args.check > 100_000:
+            ap.error(f"--check must be in [1, 100000]; got {args.check}")
+        if not Path(args.out).is_file():
+            ap.error(f"--out {args.out} is not an atlas file")
         print(json.dumps(check(Atlas.load(args.out), args.check), indent=1))
         return 0
-    atlas = compute(QUICK_GRID if args.quick else DEFAULT_GRID)
+    shipped = {default_path(False).resolve(), default_path(True).resolve()}
+    if Path(args.out).resolve() in shipped and not args.overwrite_package:
+        ap.error(f"--out {args.out} is an atlas the package ships (the env reads it); pass "
+                 "--overwrite-package to replace it")
+    if why := unwritable_reason(args.out):
+        ap.error(f"cannot write {args.out}: {why}")
+    atlas = compute(QUICK_GRID if args.quick else DEFAULT_GRID,
+                    model=ModelOptions(cavitation=args.cavitation))
     atlas.save(args.out)
-    print(f"wrote {args.out} ({atlas.meta['seconds']} s)")
+    print(f"wrote {args.out} ({atlas.meta['seconds']} s, model: {atlas.model.label()})")
     return 0
 
 

@@ -35,11 +35,23 @@ def atomic_write(path, *, suffix: str | None = None) -> Iterator[Path]:
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        # mkstemp makes the file 0600; the result gets the mode a plain open() would give
+        # (the old file's, or 0666 less the umask), so shared and packaged files stay readable.
+        os.chmod(tmp, _target_mode(path))
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _target_mode(path: Path) -> int:
+    try:
+        return path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
@@ -52,3 +64,22 @@ def atomic_write_bytes(path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (:func:`atomic_write`)."""
     with atomic_write(path) as tmp:
         tmp.write_bytes(data)
+
+
+def unwritable_reason(path) -> str | None:
+    """Why ``path`` cannot be written (``None`` if it can), checked before any work.
+
+    The nearest existing ancestor must be a writable directory (missing ones are
+    created at write time), and ``path`` itself must not be a directory.
+    """
+    path = Path(path)
+    if path.is_dir():
+        return f"{path} is a directory"
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is not a directory"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"{parent} is not writable"
+    return None

@@ -16,7 +16,8 @@ For an input ``v_off + v_amp sin`` and a load ``t_l``:
 The boundaries are bracketed on a log-spaced ``x0`` grid and refined with
 ``scipy.optimize.elementwise.find_root`` (Chandrupatla), all ``p_r`` at once.
 
-Command line (writes the JSON and the master graph)::
+Command line (prints the boundaries; writes the JSON and the master graph only if
+asked; ``--cavitation`` for the vacuum-floored model)::
 
     python -m servo_env.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 \\
         --p-r 0:0.45:0.05 --json zone.json --plot zone.png
@@ -33,6 +34,7 @@ import numpy as np
 from scipy.optimize import elementwise
 
 from .frequency import resonance, steady_state_gain_db
+from .model_options import ModelOptions
 from .oil import T_NOMINAL, params_at_temperature
 from .params import PlantParams, check_finite
 from .plant import pack_params
@@ -49,8 +51,14 @@ class TuningResponse:
     w_peak: np.ndarray
 
 
-def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1) -> TuningResponse:
-    """Steady-state gain, peak and ``w_d*`` of every plant; arguments broadcast together."""
+def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
+             model: ModelOptions | dict | None = None) -> TuningResponse:
+    """Steady-state gain, peak and ``w_d*`` of every plant; arguments broadcast together.
+
+    ``model``: the plant's model options (``model_options.ModelOptions``; default the
+    thesis's equations, no pressure floor).
+    """
+    model = ModelOptions.coerce(model)
     b = np.broadcast_arrays(np.asarray(x0, float), np.asarray(p_r, float),
                             np.asarray(v_off, float), np.asarray(v_amp, float),
                             *[np.asarray(getattr(params, f), float) for f in
@@ -59,16 +67,17 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1) -> Tun
     flat = [a.ravel() for a in b]
     n = flat[0].size
     pp = PlantParams(*flat[4:])
-    prm = pack_params(n, pp, config=config, x0=flat[0], p_r=flat[1])
+    prm = pack_params(n, pp, config=config, x0=flat[0], p_r=flat[1], **model.pack_kwargs())
     gain = steady_state_gain_db(prm, flat[2], flat[3])
     res = resonance(prm, flat[2], flat[3])
     return TuningResponse(gain.reshape(shape), res.peak_db.reshape(shape),
                           res.w_peak.reshape(shape))
 
 
-def conventional(params: PlantParams, v_off=0.15, v_amp=0.1) -> TuningResponse:
+def conventional(params: PlantParams, v_off=0.15, v_amp=0.1, *,
+                 model: ModelOptions | dict | None = None) -> TuningResponse:
     """The reference: the conventional configuration's gain ``G_c``, peak ``P_c``, ``w``."""
-    return evaluate(params, "conventional", 1.0, 0.0, v_off, v_amp)
+    return evaluate(params, "conventional", 1.0, 0.0, v_off, v_amp, model=model)
 
 
 def zone_margin(resp: TuningResponse, ref: TuningResponse) -> np.ndarray:
@@ -84,6 +93,7 @@ class Zone:
     v_amp: float
     t_l: float
     temperature: float
+    model: dict  # ModelOptions.as_dict()
     conventional: dict
     p_r: list
     lower: list
@@ -100,23 +110,46 @@ class Zone:
         return asdict(self)
 
 
-def parse_range(text: str) -> np.ndarray:
-    """``"start:stop:step"`` (stop included) or a comma list -> values."""
+MAX_POINTS = 10_000  # a range longer than this is a typo, not a grid (and would not fit)
+
+
+def parse_range(text: str, max_points: int = MAX_POINTS) -> np.ndarray:
+    """``"start:stop:step"`` (stop included) or a comma list -> values.
+
+    Refuses (``ValueError``) non-finite values, ``step <= 0``, ``stop < start`` and
+    more than ``max_points`` values, before allocating anything.
+    """
+    try:
+        parts = [float(v) for v in text.split(":" if ":" in text else ",")]
+    except ValueError:
+        raise ValueError(f"range must be start:stop:step or a,b,c of numbers; got {text!r}") \
+            from None
+    if not all(np.isfinite(parts)):
+        raise ValueError(f"range values must be finite; got {text!r}")
     if ":" in text:
-        parts = [float(v) for v in text.split(":")]
         if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
-            raise ValueError(f"range must be start:stop:step with step > 0; got {text!r}")
+            raise ValueError(f"range must be start:stop:step with step > 0 and stop >= start; "
+                             f"got {text!r}")
         start, stop, step = parts
         n = int(np.floor((stop - start) / step + 1e-9)) + 1
+        if n > max_points:
+            raise ValueError(f"range {text!r} has {n} points; at most {max_points}")
         return np.round(start + step * np.arange(n), 12)
-    return np.array([float(v) for v in text.split(",")])
+    if len(parts) > max_points:
+        raise ValueError(f"range has {len(parts)} points; at most {max_points}")
+    return np.array(parts)
 
 
 def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .3, .35, .4, .45), *,
               temperature: float = T_NOMINAL, params: PlantParams | None = None,
-              x0_range=X0_RANGE, n_grid: int = 14, xrtol: float = 2e-3) -> Zone:
-    """The chapter-7 zone boundaries for each ``p_r`` (module docstring)."""
+              x0_range=X0_RANGE, n_grid: int = 14, xrtol: float = 2e-3,
+              model: ModelOptions | dict | None = None) -> Zone:
+    """The chapter-7 zone boundaries for each ``p_r`` (module docstring).
+
+    ``model``: the plant's model options (default the thesis's equations).
+    """
     t0 = time.perf_counter()
+    model = ModelOptions.coerce(model)
     check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True)
     check_finite("v_off", v_off, -1.5, 1.5)
     p_r = check_finite("p_r", np.atleast_1d(p_r), 0.0, 1.0, hi_open=True)
@@ -125,12 +158,12 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
         raise ValueError(f"x0_range must be increasing; got {x0_range}")
     base = PlantParams() if params is None else params
     pp = params_at_temperature(temperature, base.replace(t_l=t_l))
-    ref = conventional(pp, v_off, v_amp)
+    ref = conventional(pp, v_off, v_amp, model=model)
     g_c, p_c = float(ref.gain_db), float(ref.peak_db)
 
     grid = np.geomspace(lo_x, hi_x, n_grid)
     X, R = np.meshgrid(grid, p_r)  # (n_pr, n_grid)
-    resp = evaluate(pp, "new", X, R, v_off, v_amp)
+    resp = evaluate(pp, "new", X, R, v_off, v_amp, model=model)
     a = resp.gain_db - g_c  # rises with x0
     b = resp.peak_db - p_c  # rises with x0
 
@@ -143,7 +176,7 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
         rows = np.flatnonzero(has)
         if rows.size:
             def f(lx, pr):
-                r = evaluate(pp, "new", np.exp(lx), pr, v_off, v_amp)
+                r = evaluate(pp, "new", np.exp(lx), pr, v_off, v_amp, model=model)
                 return getattr(r, field) - (g_c if field == "gain_db" else p_c)
 
             res = elementwise.find_root(
@@ -161,7 +194,7 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
     w_d = np.full(both.shape, np.nan)
     if ok.any():
         w_d[ok] = evaluate(pp, "new", both[ok], np.concatenate([p_r, p_r])[ok], v_off,
-                           v_amp).w_peak
+                           v_amp, model=model).w_peak
     exists = np.isfinite(lower) & (~np.isfinite(upper) | (upper > lower))
 
     def js(v):
@@ -170,7 +203,7 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
     margin = np.minimum(a, -b)
     return Zone(
         v_off=float(v_off), v_amp=float(v_amp), t_l=float(t_l), temperature=float(temperature),
-        conventional={"gain_db": round(g_c, 5), "peak_db": round(p_c, 5),
+        model=model.as_dict(), conventional={"gain_db": round(g_c, 5), "peak_db": round(p_c, 5),
                       "w_peak": round(float(ref.w_peak), 5)},
         p_r=[round(float(v), 6) for v in p_r], lower=js(lower), upper=js(upper),
         w_d_lower=js(w_d[: len(p_r)]), w_d_upper=js(w_d[len(p_r):]),
@@ -216,7 +249,8 @@ def plot_zone(zone: Zone, path: str, title: str | None = None) -> None:
     ax.set_ylabel("metering orifice x0 = A_o/A_vmax")
     c = zone.conventional
     ax.set_title(title or (f"Operating zone, {zone.v_off:g} + {zone.v_amp:g} sin, "
-                           f"t_l {zone.t_l:g}, {zone.temperature:g} degC\n"
+                           f"t_l {zone.t_l:g}, {zone.temperature:g} degC, model: "
+                           f"{ModelOptions.from_dict(zone.model).label()}\n"
                            f"conventional: G_c {c['gain_db']:.2f} dB, P_c {c['peak_db']:.2f} dB"
                            f" at w* {c['w_peak']:.2f}  (numbers: w_d* on the boundaries)"),
                  fontsize=9)
@@ -233,25 +267,38 @@ def main(argv=None) -> int:
     ap.add_argument("--v-off", type=float, default=0.15)
     ap.add_argument("--v-amp", type=float, default=0.1)
     ap.add_argument("--t-l", type=float, default=PlantParams.t_l)
-    ap.add_argument("--p-r", default="0:0.45:0.05", help="start:stop:step (stop included) or a,b,c")
+    ap.add_argument("--p-r", default="0:0.45:0.05",
+                    help=f"start:stop:step (stop included) or a,b,c; at most {MAX_POINTS} values")
     ap.add_argument("--temperature", type=float, default=T_NOMINAL, help="oil temperature, degC")
     ap.add_argument("--x0-range", default=f"{X0_RANGE[0]},{X0_RANGE[1]}")
-    ap.add_argument("--json", default="zone.json")
-    ap.add_argument("--plot", default="zone.png")
+    ap.add_argument("--cavitation", action="store_true",
+                    help="floor the chamber pressures at vacuum (default: the thesis's "
+                         "equations, no floor)")
+    ap.add_argument("--json", default=None, help="write the zone as JSON here")
+    ap.add_argument("--plot", default=None, help="write the master graph (PNG) here")
     args = ap.parse_args(argv)
-    from pathlib import Path
 
+    from .fileio import atomic_write, atomic_write_text, unwritable_reason
+
+    for p in (args.json, args.plot):
+        if p is not None and (why := unwritable_reason(p)):
+            ap.error(f"cannot write {p}: {why}")
     try:
+        x0_range = tuple(float(v) for v in args.x0_range.split(","))
+        if len(x0_range) != 2:
+            raise ValueError(f"--x0-range must be MIN,MAX; got {args.x0_range!r}")
         zone = find_zone(args.v_off, args.v_amp, args.t_l, parse_range(args.p_r),
-                         temperature=args.temperature,
-                         x0_range=tuple(float(v) for v in args.x0_range.split(",")))
+                         temperature=args.temperature, x0_range=x0_range,
+                         model=ModelOptions(cavitation=args.cavitation))
     except ValueError as e:
         ap.error(str(e))
-    for p in (args.json, args.plot):
-        Path(p).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.json).write_text(json.dumps(zone.to_json(), indent=1))
-    plot_zone(zone, args.plot)
+    if args.json:
+        atomic_write_text(args.json, json.dumps(zone.to_json(), indent=1))
+    if args.plot:
+        with atomic_write(args.plot) as tmp:
+            plot_zone(zone, str(tmp))
     c = zone.conventional
+    print(f"model: {ModelOptions.from_dict(zone.model).label()}")
     print(f"conventional: G_c {c['gain_db']:.3f} dB  P_c {c['peak_db']:.3f} dB  "
           f"w* {c['w_peak']:.3f}")
     print(" p_r   lower   upper   w_d_lo  w_d_up  zone")
@@ -259,7 +306,8 @@ def main(argv=None) -> int:
                    strict=True):
         print(" ".join(f"{'-':>7}" if v is None else
                        (f"{v!s:>5}" if isinstance(v, bool) else f"{v:7.3f}") for v in row))
-    print(f"wrote {args.json} and {args.plot} in {zone.seconds:.1f} s")
+    wrote = [p for p in (args.json, args.plot) if p]
+    print(f"{'wrote ' + ' and '.join(wrote) if wrote else 'computed'} in {zone.seconds:.1f} s")
     return 0
 
 

@@ -42,3 +42,16 @@ def test_suffix_for_writers_that_append_one(tmp_path):
         np.savez(tmp, a=np.arange(3))
     with np.load(p) as z:
         assert z["a"].tolist() == [0, 1, 2]
+
+
+def test_mode_is_a_plain_files_not_mkstemps(tmp_path):
+    import os
+
+    p = tmp_path / "new.json"
+    atomic_write_text(p, "x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~umask
+    p.chmod(0o640)
+    atomic_write_text(p, "y")
+    assert p.stat().st_mode & 0o777 == 0o640

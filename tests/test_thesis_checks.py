@@ -1,10 +1,13 @@
-"""The thesis's reported trends (MODEL.md, "What the thesis reports"), checked on the model.
+"""The thesis's reported results (chapters 5-7), checked on the default model.
 
-The thesis's numbers are read off plots, so the trends are asserted as directions
-and the model's own values are pinned with tolerances.  Where the model disagrees
-with a reading of the thesis the test pins what the model does and its docstring
-gives the disagreement and the evidence (README, "Where the model and the thesis's
-plots differ").  Input 0.15 + 0.1 sin unless stated.
+The default plant is the thesis's equations (no pressure floor).  The thesis's
+numbers are read off plots, so each check asserts the thesis's value with a
+tolerance of the plot's reading resolution (stated per test) or, where the thesis
+states only a direction, the direction.  Where the model still differs from a
+reading, the test pins what the model does and its docstring gives the size of the
+difference and what the ablation says moves it (``python -m servo_env.ablation``;
+README, "Where the model and the thesis differ").  Input 0.15 + 0.1 sin unless
+stated.
 
 One batched ``frequency.resonance`` call (module fixture) serves every test.
 """
@@ -86,7 +89,9 @@ def test_conventional_offset_raises_damping(curves):
 
     The directions hold.  The model's resonance falls 0.79 -> 0.45 (pinned below),
     more than "slightly"; by 0.25 the peak is only 0.14 dB above the gain, so its
-    frequency is ill-defined there (the curve is nearly flat).
+    frequency is ill-defined there (the curve is nearly flat).  No modelling choice
+    moves this: the conventional circuit never goes below tank pressure at these inputs
+    (the floor leaves it unchanged to 0.001 dB) and its flows never reverse.
     """
     gain, peak, w = series(curves, "conv", OFF_SERIES)
     assert np.all(np.diff(gain) < 0), gain
@@ -116,7 +121,7 @@ def test_new_x0_series_moves_up_and_converges(curves):
 
 def test_new_x0_series_more_phase_lag(curves, phases):
     """Thesis: more phase lag as x0 grows.  At w* = 0.5 the lag grows monotonically
-    (49 -> 69 deg).  (Far below resonance, w* = 0.2, the phase hardly depends on x0
+    (49 -> 63 deg).  (Far below resonance, w* = 0.2, the phase hardly depends on x0
     beyond 4 turns: within 0.4 deg.)
     """
     lag = -phases["x0"][0.5]
@@ -126,7 +131,8 @@ def test_new_x0_series_more_phase_lag(curves, phases):
 
 
 def test_new_small_x0_much_diminished(curves):
-    """Thesis: at x0 = 0.166 the amplitude is much diminished (model: 4.3 dB below)."""
+    """Thesis: at x0 = 0.166 the amplitude is much diminished (model: 4.3 dB below in
+    gain, 5.6 dB in peak)."""
     assert curves[("x0", 0.166)]["gain"] < curves[("conv", 0.15)]["gain"] - 3.0
     assert curves[("x0", 0.166)]["peak"] < curves[("conv", 0.15)]["peak"] - 3.0
 
@@ -147,16 +153,19 @@ def test_new_back_pressure_moves_down(curves):
 def test_new_back_pressure_phase(phases):
     """Thesis: raising p_r gives "slightly less phase lag".  The model disagrees in sign.
 
-    Below resonance (w* = 0.2) the lag *grows* with p_r, slightly: 19.5, 19.9, 20.5,
-    21.3 deg.  At w* = 0.5 it is non-monotonic (65.3, 64.0, 64.8, 66.4): less lag from
-    0.1 to 0.2 only.  Pinned (0.5 deg), and the spread is "slight" either way (< 3 deg).
+    At w* = 0.2 the lag *grows* with p_r, slightly: 19.5, 19.9, 20.5, 21.3 deg; at
+    w* = 0.5 too: 62.5, 63.6, 64.9, 66.4 deg.  The ablation does not move the sign:
+    with the vacuum floor the 0.2 values are the same to 0.01 deg (the floor never
+    engages at p_r >= 0.3 and barely at 0.1-0.2) and halving delta moves them < 0.05 deg.
+    The spread is "slight" either way (< 4 deg).  Pinned (0.5 deg).
     """
     lag02 = -phases["pr"][0.2]
     lag05 = -phases["pr"][0.5]
     assert np.all(np.diff(lag02) > 0), lag02
+    assert np.all(np.diff(lag05) > 0), lag05
     np.testing.assert_allclose(lag02, [19.46, 19.93, 20.53, 21.28], atol=0.5)
-    np.testing.assert_allclose(lag05, [65.29, 63.95, 64.85, 66.36], atol=0.5)
-    assert np.ptp(lag02) < 3.0 and np.ptp(lag05) < 3.0
+    np.testing.assert_allclose(lag05, [62.50, 63.58, 64.85, 66.36], atol=0.5)
+    assert np.ptp(lag02) < 4.0 and np.ptp(lag05) < 4.0
 
 
 # --------------------------------------------------------------------------- operating zone
@@ -174,31 +183,32 @@ def test_five_turns_in_zone_four_turns_out(curves):
     assert four["gain"] < conv["gain"]
 
 
-def test_six_turns_peak_against_conventional(curves):
-    """Thesis: 6 turns (x0 0.513) at 100 psi "peaks too high".  The model disagrees.
+def test_six_turns_peaks_too_high(curves):
+    """Thesis: 6 turns (x0 0.513) at 100 psi "peaks too high" against the conventional.
 
-    The model's 6-turn peak is 0.278 dB, just *below* the conventional's 0.303 dB
-    (the zone's upper boundary is at x0 ~0.52, README), so 6 turns is just inside the
-    zone.  Pinned at the measured values (0.02 dB), and the margin is small (< 0.1 dB).
-    8 turns does peak above the conventional.
+    Model: 6 turns peaks 0.49 dB above the conventional (0.794 vs 0.303 dB) while its
+    gain is higher (-0.71 vs -1.60 dB): outside the zone on the peak side.  5 turns
+    peaks below (-0.12 dB), 8 turns further above (1.65 dB).  (With the optional
+    vacuum floor 6 turns peaks at 0.278 dB, just below: the floor is what put it
+    inside.)  Conventional peak 0.303 dB pinned +- 0.02 dB (the atlas's accuracy).
     """
     conv = curves[("conv", 0.15)]
     six = curves[("x0", 0.513)]
     assert conv["peak"] == pytest.approx(0.303, abs=0.02)
-    assert six["peak"] == pytest.approx(0.278, abs=0.02)
-    assert 0.0 < conv["peak"] - six["peak"] < 0.1
+    assert six["peak"] > conv["peak"] + 0.25
     assert six["gain"] > conv["gain"]
-    assert curves[("x0", 0.920)]["peak"] > conv["peak"]
+    assert curves[("x0", 0.379)]["peak"] < conv["peak"] < six["peak"] < \
+        curves[("x0", 0.920)]["peak"]
 
 
 # --------------------------------------------------------------------------- resonance
 
 
 def test_new_resonance_small_signal_matches_thesis(curves):
-    """Thesis: new-config resonance w* 0.45-0.50 (x0 >= 0.379), about 1/sqrt(2) of the
-    conventional's.  The model reproduces this at small signal (v_amp = 0.01): 0.51-0.54
-    against the conventional's 0.79 (ratio 0.64-0.68), as the linearised analysis
-    predicts.  Checked: w_peak in [0.44, 0.56], ratio 0.707 +- 0.08, rising with x0.
+    """Thesis: new-config resonance about 1/sqrt(2) of the conventional's, the linear
+    analysis's result.  At small signal (v_amp = 0.01) the model gives 0.51-0.54 against
+    the conventional's 0.79 (ratio 0.64-0.68); at the thesis's large signal, 0.45-0.48
+    against 0.695 (previous test).  Checked: w_peak in [0.44, 0.56], ratio 0.707 +- 0.08, rising with x0.
     """
     w_conv = curves[("conv_small",)]["w"]
     assert w_conv == pytest.approx(0.79, abs=0.03)
@@ -208,26 +218,33 @@ def test_new_resonance_small_signal_matches_thesis(curves):
     assert np.all(np.diff(w) > 0)  # "rising slightly with x0"
 
 
-def test_new_resonance_large_signal_pinned(curves):
-    """Thesis: resonance 0.45-0.50 for x0 0.166-0.920 at 0.15 + 0.1 sin.  The model
-    disagrees: 0.445, 0.397, 0.338, 0.315, 0.308 -- falling with x0, and below the
-    thesis's band for x0 >= 0.379.  The same model gives the thesis's values at small
-    signal (previous test), so the shift is the large-signal nonlinearity of the return
-    orifice (p2 - p_r ~ phi**2 / 2 x0**2), not a wrong linear resonance; physics is kept.
-    Pinned at the measured values +- 0.03.
+def test_new_resonance_large_signal_matches_thesis(curves):
+    """Thesis (fig. 5.3): resonance w* 0.45-0.50 for x0 0.379-0.920 at 0.15 + 0.1 sin,
+    rising slightly with x0; at small x0 the peak is flat and its frequency ill-defined.
+    The rig (figs. 6.2-6.3) measured about 10 Hz, w* ~0.45, "very close to the simulated
+    values".  Model: 0.450, 0.467, 0.480 -- in the band (+- 0.01 for the reading) and
+    rising.  The new configuration resonates at 0.65-0.69 of the conventional's 0.695
+    (the thesis: "about 1/sqrt(2) lower").  (With the optional vacuum floor the same
+    tunings resonate at 0.34-0.31: the floor clips the inlet chamber's dip below tank
+    pressure, and the braking torque with it.)
     """
     _, _, w = series(curves, "x0", X0_SERIES)
-    np.testing.assert_allclose(w, [0.445, 0.397, 0.338, 0.315, 0.308], atol=0.03)
-    # At large signal the new config resonates well below the conventional (< 0.7x).
-    assert np.all(w[2:] < 0.7 * curves[("conv", 0.15)]["w"])
+    w_in = w[2:]  # 5, 6, 8 turns
+    assert np.all((w_in > 0.45 - 0.01) & (w_in < 0.50 + 0.01)), w_in
+    assert np.all(np.diff(w_in) > 0), w_in
+    # "About" 1/sqrt(2): within 0.07 of it.
+    np.testing.assert_allclose(w_in / curves[("conv", 0.15)]["w"], 1 / np.sqrt(2), atol=0.07)
+    # 2 and 4 turns: the peak is flat (< 1.1 dB above the gain), its frequency 0.43-0.45.
+    gain, peak, _ = series(curves, "x0", X0_SERIES[:2])
+    assert np.all(peak - gain < 1.1)
 
 
-def test_new_resonance_back_pressure_pinned(curves):
-    """Thesis: resonance 0.4-0.5 along p_r 0.1 -> 0.4 at x0 0.513.  The model gives
-    0.315, 0.400, 0.431, 0.408: inside the band from p_r = 0.2 on.  Pinned +- 0.03.
+def test_new_resonance_back_pressure_matches_thesis(curves):
+    """Thesis: resonance 0.4-0.5 along p_r 0.1 -> 0.4 at x0 0.513.  Model: 0.467, 0.450,
+    0.431, 0.408, all inside the band (+- 0.01 for the reading), falling slightly.
     """
     _, _, w = series(curves, "pr", PR_SERIES)
-    np.testing.assert_allclose(w, [0.315, 0.400, 0.431, 0.408], atol=0.03)
+    assert np.all((w > 0.40 - 0.01) & (w < 0.50 + 0.01)), w
 
 
 # --------------------------------------------------------------------------- the dwell itself

@@ -40,16 +40,48 @@ def test_desirable_tuning_inside_and_four_turns_outside(zones):
     assert z.lower[k] > 0.294
 
 
-def test_six_turns_sits_at_the_upper_boundary(zones):
-    """The thesis reads 6 turns (0.513) at 100 psi as peaking too high; the model puts the
-    upper boundary at x0 = 0.521, so 0.513 is inside by 0.025 dB of peak (P 0.278 vs
-    P_c 0.303 dB).  Pinned here, with the disagreement reported: the boundary lies within
-    2 % of 6 turns, well inside the thesis's plot-reading resolution, and a margin of
-    0.025 dB is what a 4 % smaller P_c would erase."""
+def test_six_turns_peaks_too_high(zones):
+    """Thesis: 6 turns (0.513) at 100 psi "peaks too high": above the zone's upper
+    boundary.  Model: upper boundary at x0 0.429, so 6 turns is 0.49 dB of peak outside
+    (P 0.794 vs P_c 0.303 dB, tests/test_thesis_checks.py)."""
     z = zones["std"]
-    up = z.upper[z.p_r.index(0.1)]
-    assert up == pytest.approx(0.521, abs=0.01)
-    assert abs(up - 0.513) / 0.513 < 0.03
+    assert z.upper[z.p_r.index(0.1)] < 0.513
+
+
+# Fig. 7.1 read off the plot: boundaries at p_r 0.1, and w_d* along them.  The
+# tolerances are the plot-reading resolution (the thesis's x0 axis is drawn in turns,
+# ~0.025-0.035 of x0 per gridline there) and the thesis's own 0.47-0.48 +- 0.05.
+FIG_7_1 = {"lower": (0.358, 0.025), "upper": (0.44, 0.035), "w_d": (0.47, 0.48, 0.05)}
+
+
+def test_master_graph_matches_fig_7_1(zones):
+    """Fig. 7.1 (0.15 + 0.1 sin, t_l 0.058): lower/upper boundary at p_r 0.1 near x0
+    0.358/0.44 (model 0.359/0.429); no upper boundary at p_r 0.30 (the curves converge
+    before the peak reaches P_c); no zone at 0.40; w_d* along both boundaries 0.47-0.48
+    (model 0.440-0.459, within the 0.05 allowed)."""
+    z = zones["std"]
+    k = z.p_r.index(0.1)
+    (lo, tlo), (up, tup) = FIG_7_1["lower"], FIG_7_1["upper"]
+    assert z.lower[k] == pytest.approx(lo, abs=tlo)
+    assert z.upper[k] == pytest.approx(up, abs=tup)
+    k30, k40 = z.p_r.index(0.3), z.p_r.index(0.4)
+    assert z.lower[k30] is not None and z.upper[k30] is None and z.exists[k30]
+    assert not z.exists[k40]
+    wlo, whi, tol = FIG_7_1["w_d"]
+    w = np.concatenate([_arr(z.w_d_lower), _arr(z.w_d_upper)])
+    w = w[np.isfinite(w)]
+    assert w.size >= 10
+    assert np.all((w > wlo - tol) & (w < whi + tol)), w
+
+
+def test_load_variants_agree_at_zero_back_pressure_and_bend_up_faster(zones):
+    """Figs. 7.6-7.7: with the load doubled and quadrupled the lower boundary starts where
+    the nominal's does at p_r 0 (model 0.307, 0.307, 0.308: within 0.01) and rises
+    faster with p_r (at p_r 0.25: 0.557, 0.617, 0.955)."""
+    lows = {k: _arr(zones[k].lower) for k in ("std", "load2", "load4")}
+    assert max(v[0] for v in lows.values()) - min(v[0] for v in lows.values()) < 0.01
+    k = zones["std"].p_r.index(0.25)
+    assert lows["std"][k] < lows["load2"][k] < lows["load4"][k]
 
 
 def test_master_graph_shape(zones):
@@ -100,6 +132,48 @@ def test_zone_margin_sign_matches_boundaries(zones):
     x = np.array([0.8 * z.lower[k], 1.1 * z.lower[k], 0.95 * z.upper[k], 1.1 * z.upper[k]])
     m = zmod.zone_margin(zmod.evaluate(pp, "new", x, 0.1), ref)
     assert list(m > 0) == [False, True, True, False]
+
+
+def test_cli_writes_only_what_it_is_asked(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert zmod.main(["--p-r", "0.1"]) == 0
+    assert list(tmp_path.iterdir()) == []
+    out = capsys.readouterr().out
+    assert "model: thesis" in out and "computed in" in out
+
+
+@pytest.mark.parametrize(("args", "msg"), [
+    (["--p-r", "0:0.4:1e-9"], "at most 10000"),
+    (["--p-r", "0:0.4:0"], "step > 0"),
+    (["--p-r", "0.4:0:0.1"], "stop >= start"),
+    (["--p-r", "a,b"], "numbers"),
+    (["--p-r", "0:nan:0.1"], "finite"),
+    (["--x0-range", "0.1"], "x0-range"),
+    (["--v-amp", "0"], "v_amp"),
+])
+def test_cli_refuses_bad_grids_with_usage_error(args, msg, capsys, tmp_path):
+    with pytest.raises(SystemExit) as e:
+        zmod.main([*args, "--json", str(tmp_path / "z.json")])
+    assert e.value.code == 2
+    assert msg in capsys.readouterr().err
+    assert not (tmp_path / "z.json").exists()
+
+
+def test_cli_refuses_unwritable_output_before_work(tmp_path, capsys):
+    (tmp_path / "d").mkdir()
+    with pytest.raises(SystemExit) as e:
+        zmod.main(["--json", str(tmp_path / "d")])
+    assert e.value.code == 2 and "is a directory" in capsys.readouterr().err
+
+
+def test_cli_cavitation_flag_is_the_floored_model(capsys):
+    """--cavitation: the vacuum-floored plant, whose upper boundary at p_r 0.1 lies at
+    x0 ~0.52 (6 turns inside), against the thesis model's 0.43."""
+    assert zmod.main(["--p-r", "0.1", "--cavitation"]) == 0
+    out = capsys.readouterr().out
+    assert "model: vacuum floor" in out
+    row = [ln for ln in out.splitlines() if ln.strip().startswith("0.100")][0].split()
+    assert float(row[2]) == pytest.approx(0.521, abs=0.01)
 
 
 def test_cli_writes_json_and_plot(tmp_path):
