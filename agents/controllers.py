@@ -41,6 +41,19 @@ def env_config(env) -> EnvConfig:
     raise ValueError("env must be a ServoTuning-v0 env or vector env (no EnvConfig found)")
 
 
+def env_atlas(env) -> Atlas:
+    """The :class:`Atlas` that scores a ServoTuning-v0 env (wrapped or not) or vector env."""
+    for obj in (env, getattr(env, "unwrapped", None), getattr(env, "venv", None),
+                getattr(env, "core", None), getattr(getattr(env, "unwrapped", None), "_core",
+                                                    None)):
+        a = getattr(obj, "atlas", None)
+        if isinstance(a, Atlas):
+            return a
+    if hasattr(env, "venv"):
+        return env_atlas(env.venv)
+    raise ValueError("env must be a ServoTuning-v0 env or vector env (no atlas found)")
+
+
 class ActionMap:
     """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``)."""
 
@@ -94,6 +107,8 @@ class ZoneTableController(_Policy):
     def __init__(self, env, table=None, atlas=None, *, oracle: bool = False, window: int = 4):
         cfg = env_config(env)
         self.map = ActionMap(cfg)
+        if atlas is None:  # the env's own: the one that scores it, of the env's model
+            atlas = env_atlas(env)
         self.atlas = atlas if isinstance(atlas, Atlas) else Atlas.load(atlas)
         self.oracle = oracle
         if oracle:
@@ -101,10 +116,17 @@ class ZoneTableController(_Policy):
             self._cond = None
         else:
             if table is None:
-                table = ZoneTable.load(DEFAULT_TABLE) if atlas is None else ZoneTable.build(
-                    self.atlas)
+                # The shipped table was made from the shipped thesis-model atlas; any other
+                # atlas (a user's, or the floored model's) gets a table of its own.
+                shipped = ZoneTable.load(DEFAULT_TABLE)
+                table = shipped if (shipped.model == self.atlas.model.as_dict()
+                                    and self.atlas.meta == Atlas.load().meta) \
+                    else ZoneTable.build(self.atlas)
             elif not isinstance(table, ZoneTable):
                 table = ZoneTable.load(table)
+            if table.model != self.atlas.model.as_dict():
+                raise ValueError(f"the zone table was made for model {table.model}, the env's "
+                                 f"atlas for {self.atlas.model.as_dict()}")
             self.table = table
             self.window = window
             self._est = None

@@ -26,6 +26,8 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from servo_env.atlas import Atlas
+from servo_env.fileio import atomic_write_text
+from servo_env.model_options import ModelOptions
 from servo_env.oil import T_NOMINAL
 
 N_X0, N_PR = 48, 26
@@ -79,6 +81,7 @@ class ZoneTable:
     p_r: np.ndarray
     margin: np.ndarray
     temperature: float = T_NOMINAL
+    model: dict | None = None  # the atlas's model options (ModelOptions.as_dict())
 
     def __post_init__(self):
         axes = (self.v_off, self.ratio, self.t_l)
@@ -94,7 +97,8 @@ class ZoneTable:
         V, R, L = np.meshgrid(*axes, indexing="ij")
         x0, pr, m = best_tunings(atlas, V, R * V, L, temperature)
         shape = V.shape
-        return cls(*axes, x0.reshape(shape), pr.reshape(shape), m.reshape(shape), temperature)
+        return cls(*axes, x0.reshape(shape), pr.reshape(shape), m.reshape(shape), temperature,
+                   atlas.model.as_dict())
 
     def lookup(self, v_off, v_amp, t_l) -> tuple[np.ndarray, np.ndarray]:
         """Interpolated ``(x0, p_r)``; conditions outside the table are clipped onto it."""
@@ -109,17 +113,20 @@ class ZoneTable:
         d = {k: np.asarray(getattr(self, k)).tolist() for k in
              ("v_off", "ratio", "t_l", "x0", "p_r", "margin")}
         d["temperature"] = self.temperature
-        d["format_version"] = 2
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(d))
+        d["model"] = self.model
+        d["format_version"] = 3
+        atomic_write_text(path, json.dumps(d, allow_nan=False))
 
     @classmethod
     def load(cls, path) -> ZoneTable:
         d = json.loads(Path(path).read_text())
-        if d.get("format_version") != 2:
-            raise ValueError(f"{path}: unknown zone-table format {d.get('format_version')}")
+        if d.get("format_version") != 3:
+            raise ValueError(f"{path}: zone-table format {d.get('format_version')!r}; this "
+                             "code reads 3 (rebuild it with python -m agents.tables)")
+        ModelOptions.from_dict(d["model"])
         return cls(*(np.asarray(d[k], float) for k in
-                     ("v_off", "ratio", "t_l", "x0", "p_r", "margin")), d["temperature"])
+                     ("v_off", "ratio", "t_l", "x0", "p_r", "margin")), d["temperature"],
+                   d["model"])
 
 
 def main() -> int:

@@ -25,7 +25,11 @@ Design choices (each also stated where it is implemented):
 * **Plant parameters** are held constant over an interval at the interval's
   midpoint values: ``t_l`` and, through the oil temperature,
   ``gamma``, ``c_im``, ``c_em`` (``oil.params_at_temperature``); ``alpha``,
-  ``tau_v``, ``delta`` and ``phi_eps`` are those the atlas was computed with.
+  ``tau_v`` and the model options (``model_options.ModelOptions``: the pressure
+  floor, ``delta``, ``phi_eps``) are those the atlas was computed with.  The
+  default model is the thesis's equations (no pressure floor);
+  ``cavitation=True`` takes the vacuum-floored plant and its own shipped atlas,
+  and an atlas of the other model is refused.
 * **Set-points.**  Action ``a in [-1, 1]^2`` maps to ``x0`` log-uniformly on
   ``x0_range`` (gain and peak are smooth in ``log x0``) and to ``p_r`` linearly
   on ``p_r_range``; optional rate limits move each set-point by at most
@@ -165,6 +169,9 @@ class EnvConfig:
         ``"nominal"`` (``x0`` 0.379, ``p_r`` 0.1) or an ``(x0, p_r)`` pair.
     observe_temperature : append the oil temperature to the observation
         (default ``False``: the tuner must infer the drift from the response).
+    cavitation : ``False`` (default): the thesis's equations, no pressure floor;
+        ``True``: both chambers floored at vacuum (``plant.py``), scored by the
+        atlas of that model (``servo_env/data/atlas_cavitation.npz`` by default).
     rtol, atol : integrator tolerances, in (0, 1e-2]; defaults 1e-6 and 1e-8.
     num_threads : numba threads the plant core may use for this batch, an integer in
         [1, ``numba.config.NUMBA_NUM_THREADS``] or ``None`` (whatever
@@ -190,6 +197,7 @@ class EnvConfig:
     dcv_delay: float = 0.0
     initial_tuning: object = "random"
     observe_temperature: bool = False
+    cavitation: bool = False
     rtol: float = 1e-6
     atol: float = 1e-8
     num_threads: object = 1
@@ -221,9 +229,9 @@ class EnvConfig:
             if not (rx > 0 and rp > 0):
                 raise ValueError("rate_limits must be None or (x0 per s, p_r per s), each in "
                                  f"(0, inf]; got {self.rate_limits!r}")
-        if not isinstance(self.observe_temperature, bool):
-            raise ValueError(f"observe_temperature must be a bool; got "
-                             f"{self.observe_temperature!r}")
+        for name in ("observe_temperature", "cavitation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool; got {getattr(self, name)!r}")
         it = self.initial_tuning
         if not (isinstance(it, str) and it in ("random", "nominal")):
             try:
@@ -249,16 +257,17 @@ class EnvConfig:
 _ATLAS_CACHE: dict = {}
 
 
-def resolve_atlas(atlas) -> Atlas:
-    """An :class:`Atlas` from ``None`` (the shipped one), a path or an ``Atlas``.
+def resolve_atlas(atlas, cavitation: bool = False) -> Atlas:
+    """An :class:`Atlas` from ``None`` (the shipped one of the model), a path or an ``Atlas``.
 
-    Loaded files are cached by path and modification time (an atlas is read-only).
+    ``cavitation`` picks which shipped atlas ``None`` means.  Loaded files are
+    cached by path and modification time (an atlas is read-only).
     """
     if isinstance(atlas, Atlas):
         return atlas
     from .atlas import default_path
 
-    path = default_path() if atlas is None else Path(atlas)
+    path = default_path(cavitation) if atlas is None else Path(atlas)
     if not path.exists():
         raise ValueError(f"atlas file {path} does not exist (build it with "
                          "`python -m servo_env.atlas`, or pass atlas=<path or Atlas>)")
@@ -287,7 +296,14 @@ class TuningCore:
     def __init__(self, n: int, config: EnvConfig, atlas=None, *, max_steps: int | None = None):
         self.n = _int("num_envs", n, 1, 1 << 20)
         self.cfg = cfg = config
-        self.atlas = resolve_atlas(atlas)
+        self.atlas = resolve_atlas(atlas, cfg.cavitation)
+        if self.atlas.model.cavitation != cfg.cavitation:
+            raise ValueError(
+                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
+                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
+                "the reward would score another plant.  Pass an atlas of the same model "
+                "(python -m servo_env.atlas --out FILE"
+                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None")
         self.lookup = AtlasLookup(self.atlas)
         self.max_steps = max_steps
         self.reward_fn: RewardFunction = make_reward(cfg.reward)
@@ -304,11 +320,9 @@ class TuningCore:
             self.rate = None
         else:
             self.rate = (float(cfg.rate_limits[0]) * self.dt, float(cfg.rate_limits[1]) * self.dt)
-        meta = self.atlas.meta
         base = self.atlas.params()
         self.prm = pack_params(n, base, config="new", x0=NOMINAL_TUNING[0], p_r=NOMINAL_TUNING[1],
-                               delta=meta.get("delta", 1e-3), phi_eps=meta.get("phi_eps", 1e-3),
-                               t_dcv=OMEGA_H * cfg.dcv_delay)
+                               t_dcv=OMEGA_H * cfg.dcv_delay, **self.atlas.model.pack_kwargs())
         self.base = base
         self.inp = pack_input(n)
         self.state = PlantState(np.zeros((n, 4)))
@@ -778,19 +792,23 @@ class ServoTuningEnv(gym.Env):
 
     ``gymnasium.make("ServoTuning-v0", render_mode=None, atlas=None, **options)``:
     ``render_mode`` ``None``, ``"rgb_array"`` or ``"human"``; ``atlas`` a path or
-    ``Atlas`` (default the shipped ``servo_env/data/atlas.npz``); ``options`` the
+    ``Atlas`` (default the shipped one of the env's model: ``servo_env/data/atlas.npz``,
+    or ``atlas_cavitation.npz`` with ``cavitation=True``); ``options`` the
     fields of :class:`EnvConfig`: ``control_interval`` (0.1 s), ``n_samples`` (16),
     ``horizon`` (200), ``scenarios`` ("random"), ``waveform``, ``frequency``,
     ``reward`` ("zone_margin"), ``x0_range`` ((0.05, 1.5)), ``p_r_range``
     ((0, 0.5)), ``rate_limits`` (None), ``sensors`` (None), ``relief_sag`` (0),
     ``dcv_delay`` (0), ``initial_tuning`` ("random"), ``observe_temperature``
-    (False), ``rtol``, ``atol``, ``num_threads`` (1).  ``reset(seed=..., options={"scenario": s})``
+    (False), ``cavitation`` (False: the thesis's equations, no pressure floor), ``rtol``,
+    ``atol``, ``num_threads`` (1).  ``reset(seed=..., options={"scenario": s})``
     runs a given ``Scenario`` (or index of a fixed set); ``"initial_tuning"``
     overrides the start tuning.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version.  Since the ``cavitation`` option, the default plant is the
+      thesis's equations (no pressure floor); the earlier default, both chambers
+      floored at vacuum, is ``cavitation=True``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

@@ -2,8 +2,10 @@
 
 Bounds asserted on every sample of speed and pressure (not only the observed ones):
 
-* pressures ``>= P_CAV``: the plant's cavitation model stops a falling pressure at
-  vacuum ``P_CAV``, and the core projects integration overshoot back onto it.
+* pressures ``>= -P_MAX``: the env's default plant is the thesis's, with no
+  pressure floor, so a chamber pumped out by the motor goes below tank pressure;
+  the energy argument below bounds ``|p|`` whatever its sign (``E`` holds ``p^2``).
+  With ``cavitation=True`` the floor is ``P_CAV`` (vacuum), tested separately.
 * pressures ``<= P_MAX = sqrt(1 + alpha^2 PHI_MAX^2 / 2) = 3.1``: above supply is
   physical here -- when ``x0`` closes on a spinning motor, the outlet chamber is
   pumped by the motor's inertia (the motor works as a pump against a closing
@@ -33,7 +35,8 @@ from servo_env.vec_env import ServoTuningVectorEnv
 ALPHA = 8.30
 PHI_MAX = 0.5
 P_MAX = math.sqrt(1 + ALPHA**2 * PHI_MAX**2 / 2)
-P_MIN = P_CAV - 1e-12
+P_MIN = -P_MAX
+P_MIN_FLOORED = P_CAV - 1e-12
 
 
 def _config(rng):
@@ -66,7 +69,7 @@ def _check_step(v, obs, reward, info):
     s = core.samples
     assert np.isfinite(s).all() and np.isfinite(obs).all() and np.isfinite(reward).all()
     p = s[:, :, [P1, P2]]
-    assert p.min() >= P_MIN, p.min()
+    assert p.min() >= (P_MIN_FLOORED if core.cfg.cavitation else P_MIN), p.min()
     assert p.max() <= P_MAX, p.max()
     assert np.abs(s[:, :, PHI]).max() <= PHI_MAX
     assert v.single_observation_space.contains(obs[0])
@@ -114,7 +117,10 @@ def test_1e5_random_steps_finite_and_in_bounds(atlas_path):  # noqa: F811
 @given(seed=st.integers(0, 2**31 - 1), actions=st.sampled_from(["uniform", "bang", "still"]))
 def test_any_configuration_runs_physically(atlas_path, seed, actions):  # noqa: F811
     rng = np.random.default_rng(seed)
-    v = ServoTuningVectorEnv(8, max_episode_steps=10, atlas=atlas_path, **_config(rng))
+    # A third of the draws run the vacuum-floored model on its own shipped atlas.
+    cav = bool(rng.random() < 1 / 3)
+    v = ServoTuningVectorEnv(8, max_episode_steps=10, atlas=None if cav else atlas_path,
+                             cavitation=cav, **_config(rng))
     v.reset(seed=seed)
     for _ in range(25):
         if actions == "uniform":
