@@ -208,7 +208,8 @@ def test_new_resonance_small_signal_matches_thesis(curves):
     """Thesis: new-config resonance about 1/sqrt(2) of the conventional's, the linear
     analysis's result.  At small signal (v_amp = 0.01) the model gives 0.51-0.54 against
     the conventional's 0.79 (ratio 0.64-0.68); at the thesis's large signal, 0.45-0.48
-    against 0.695 (previous test).  Checked: w_peak in [0.44, 0.56], ratio 0.707 +- 0.08, rising with x0.
+    against 0.695 (previous test).  Checked: w_peak in [0.44, 0.56], ratio 0.707 +- 0.08,
+    rising with x0.
     """
     w_conv = curves[("conv_small",)]["w"]
     assert w_conv == pytest.approx(0.79, abs=0.03)
