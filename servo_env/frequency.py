@@ -57,6 +57,7 @@ class DwellResult:
     mean_phi: np.ndarray  # mean speed over the cycle
     cycles: np.ndarray  # cycles integrated
     converged: np.ndarray  # bool: steady by the criterion above
+    last_cycle: np.ndarray | None = None  # (n, n_per_cycle, 4) states, with keep_cycle
 
 
 def _refined_extrema(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,11 +89,12 @@ def _cycle_metrics(phi: np.ndarray, v_amp: np.ndarray):
 
 def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
                n_per_cycle: int = N_PER_CYCLE, min_cycles: int = 3,
-               max_cycles: int = 600) -> DwellResult:
+               max_cycles: int = 600, keep_cycle: bool = False) -> DwellResult:
     """Steady sine-dwell response of ``n`` plants (``prm`` ``(n, N_PARAM)``) at frequencies ``w``.
 
-    ``w``, ``v_off`` and ``v_amp`` broadcast over the batch.  Raises ``ValueError``
-    for ``w <= 0``, ``v_amp <= 0`` or NaN (naming the argument).
+    ``w``, ``v_off`` and ``v_amp`` broadcast over the batch.  ``keep_cycle``: also
+    return each plant's last (steady) cycle of states, ``n_per_cycle`` samples.
+    Raises ``ValueError`` for ``w <= 0``, ``v_amp <= 0`` or NaN (naming the argument).
     """
     n = len(prm)
     w = np.broadcast_to(check_finite("w", w, 0.0, lo_open=True), (n,)).astype(float)
@@ -108,6 +110,7 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
     cycles = np.zeros(n, dtype=int)
     converged = np.zeros(n, dtype=bool)
     active = np.arange(n)
+    last = np.empty((n, n_per_cycle, 4)) if keep_cycle else None
     # A first transient stretch of ~40 t* (at least one cycle) in one call.
     warm = np.maximum(1, np.ceil(40.0 / period)).astype(int)
     first = True
@@ -126,6 +129,8 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         samples = simulate(sub, prm[active], inp[active], period[active], n_per_cycle)
         cycles[active] += 1
         state.y[active], state.aux[active], state.t[active] = sub.y, sub.aux, sub.t
+        if keep_cycle:
+            last[active] = samples
         ar, g1, ph, thd, mean = _cycle_metrics(samples[:, :, PHI], v_amp[active])
         cur = np.stack([ar, g1, ph], axis=1)
         p = prev[active]
@@ -146,7 +151,7 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         active = active[keep]
     return DwellResult(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
                        phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
-                       cycles=cycles, converged=converged)
+                       cycles=cycles, converged=converged, last_cycle=last)
 
 
 def _equilibria(prm: np.ndarray, i: np.ndarray) -> np.ndarray:
