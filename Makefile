@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test lint bench clean
+.PHONY: install run test lint bench figures clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
@@ -18,6 +18,16 @@ run: $(STAMP)
 	$(BIN)/python evaluate.py --out report
 	$(BIN)/python -m servo_env.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
+	$(BIN)/python -m servo_env.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
+	$(BIN)/python -m servo_env.ablation --md report/ablation.md --json report/ablation.json
+
+# The thesis's model against the vacuum-floored one at 5 and 6 turns, 100 psi.
+FLOOR_CURVES := --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.379:0.1:floor --curve new:0.513:0.1:floor
+
+# The figures the README shows (docs/figures/), regenerated from the shipped code.
+figures: $(STAMP)
+	$(BIN)/python -m servo_env.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
+	$(BIN)/python -m servo_env.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .
