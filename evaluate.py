@@ -32,7 +32,7 @@ import numpy as np
 from scipy import stats
 
 from agents import scenario_sets
-from agents.controllers import FixedTuning, ZoneTableController
+from agents.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
 from agents.rl import ALGOS, SB3Policy
 
 EVAL_SEED = 2026
@@ -48,6 +48,8 @@ def make_policy(spec: str, venv):
         return ZoneTableController(venv)
     if spec == "zone-oracle":
         return ZoneTableController(venv, oracle=True)
+    if spec == "zone-adaptive":
+        return ZoneAdaptiveController(venv)
     algo, _, path = spec.partition(":")
     if algo in ALGOS and path:
         return SB3Policy.load(path)

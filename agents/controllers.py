@@ -8,8 +8,13 @@
   online by the condition that :class:`agents.estimator.ConditionEstimator`
   reads off the observations.  ``oracle=True`` instead reads the true
   condition, oil temperature included, from the env's ``info`` and searches the
-  full atlas for the best tuning at it: an upper bound showing what estimation
-  and the nominal-plant assumption cost.
+  full atlas for the best tuning at it (:class:`agents.tuning_search.TuningSearch`):
+  an upper bound showing what estimation and the nominal-plant assumption cost.
+* :class:`ZoneAdaptiveController` (``zone-adaptive``) -- the thesis's on-line
+  computer done properly: it identifies the full condition, load and oil
+  temperature included, from the observations alone
+  (:class:`agents.identification.ConditionIdentifier`: least squares on the motor's
+  torque balance) and takes the atlas's best tuning at it, as the oracle does.
 
 Every policy works on a single env (``obs`` of shape ``(obs_dim,)``) and on a
 vector env (``(n, obs_dim)``).  Policies that need the env's ``info`` (the oracle)
@@ -23,11 +28,12 @@ import math
 import numpy as np
 
 from servo_env.atlas import Atlas
-from servo_env.lookup import AtlasLookup
 from servo_env.tuning_env import NOMINAL_TUNING, OMEGA_H, EnvConfig
 
 from .estimator import ConditionEstimator
-from .tables import DEFAULT_TABLE, ZoneTable, best_tunings
+from .identification import ConditionIdentifier
+from .tables import DEFAULT_TABLE, ZoneTable
+from .tuning_search import TuningSearch
 
 
 def env_config(env) -> EnvConfig:
@@ -112,7 +118,7 @@ class ZoneTableController(_Policy):
         self.atlas = atlas if isinstance(atlas, Atlas) else Atlas.load(atlas)
         self.oracle = oracle
         if oracle:
-            self._lookup = AtlasLookup(self.atlas)
+            self._search = TuningSearch(self.atlas)
             self._cond = None
         else:
             if table is None:
@@ -146,9 +152,8 @@ class ZoneTableController(_Policy):
             if self._cond is None or len(self._cond["v_off"]) != n:
                 raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
                                    "first) before predict")
-            x0, pr, _ = best_tunings(self.atlas, *(self._cond[k] for k in
-                                                   ("v_off", "v_amp", "t_l", "temperature")),
-                                     lookup=self._lookup)
+            x0, pr, _ = self._search(*(self._cond[k] for k in
+                                       ("v_off", "v_amp", "t_l", "temperature")))
             self.last_estimate = self._cond
         else:
             if self._est is None or self._est.n != n:
@@ -158,4 +163,41 @@ class ZoneTableController(_Policy):
             est = self._est.update(obs)
             self.last_estimate = est
             x0, pr = self.table.lookup(est["v_off"], est["v_amp"], est["t_l"])
+        return self.map.action(x0, pr)
+
+
+class ZoneAdaptiveController(_Policy):
+    """Identify the full condition online, then take the atlas's best tuning at it.
+
+    Arguments: ``env`` (action ranges, sampling and the atlas that scores it);
+    ``atlas`` (default the env's); ``window`` of the identifier in control intervals.
+    ``last_estimate`` holds the identified ``v_off``, ``v_amp``, ``t_l``, ``gamma`` and
+    ``temperature`` of the last call (``evaluate.py`` reports their errors).
+    """
+
+    def __init__(self, env, atlas=None, *, window: int = 4):
+        cfg = env_config(env)
+        self.map = ActionMap(cfg)
+        self.atlas = env_atlas(env) if atlas is None else (
+            atlas if isinstance(atlas, Atlas) else Atlas.load(atlas))
+        self._search = TuningSearch(self.atlas)
+        self.window = window
+        self._m = cfg.n_samples
+        self._dt_star = OMEGA_H * cfg.control_interval
+        self._ident: ConditionIdentifier | None = None
+        b = self.atlas.bounds
+        self._t_range = b["temperature"]
+        self.last_estimate: dict | None = None
+
+    def _act(self, obs, episode_start):
+        n = len(obs)
+        if self._ident is None or self._ident.n != n:
+            self._ident = ConditionIdentifier(n, self._m, self._dt_star, self.window,
+                                              params=self.atlas.params(),
+                                              t_range=self._t_range)
+            episode_start = np.ones(n, dtype=bool)
+        self._ident.reset(episode_start)
+        est = self._ident.update(obs)
+        self.last_estimate = est
+        x0, pr, _ = self._search(est["v_off"], est["v_amp"], est["t_l"], est["temperature"])
         return self.map.action(x0, pr)
