@@ -1,0 +1,38 @@
+"""The benchmark's statistics: IQM with stratified-bootstrap intervals, paired tests."""
+
+import numpy as np
+import pytest
+
+from agents.benchmark_stats import aggregate, iqm, paired
+
+
+def test_iqm_ignores_the_outer_quartiles():
+    x = np.array([[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 1000.0]])
+    assert iqm(x) == pytest.approx(3.5)  # mean of 2, 3, 4, 5
+    assert iqm(x[0]) == iqm(x)
+
+
+def test_intervals_cover_the_truth_and_shrink_with_runs():
+    rng = np.random.default_rng(0)
+    one = aggregate({"p": rng.normal(1.0, 1.0, (1, 48))})["p"]
+    five = aggregate({"p": rng.normal(1.0, 1.0, (5, 48))})["p"]
+    for r in (one, five):
+        assert r["iqm_lo"] < 1.0 < r["iqm_hi"] and r["mean_lo"] < 1.0 < r["mean_hi"]
+    assert five["mean_hi"] - five["mean_lo"] < one["mean_hi"] - one["mean_lo"]
+    const = aggregate({"c": np.zeros(48)})["c"]
+    assert const["iqm_lo"] == const["iqm_hi"] == 0.0
+
+
+def test_paired_test_sees_a_small_consistent_gain_that_unpaired_intervals_miss():
+    """Episodes vary far more than the policies differ (sd 1 vs a 0.1 gain): the
+    per-policy intervals overlap, yet the pairing makes the gain plain (p < 1e-6)."""
+    rng = np.random.default_rng(1)
+    base = rng.normal(0.0, 1.0, 48)
+    a, b = base + 0.1 + rng.normal(0, 0.02, 48), base
+    agg = aggregate({"a": a, "b": b})
+    assert agg["a"]["mean_lo"] < agg["b"]["mean_hi"]  # overlapping intervals
+    r = paired(a, b)
+    assert r["p_wilcoxon"] < 1e-6 and r["diff_lo"] > 0.05 and r["wins"] == 48
+    assert paired(b, b)["p_wilcoxon"] == 1.0
+    with pytest.raises(ValueError, match="same episodes"):
+        paired(a, b[:10])
