@@ -7,7 +7,7 @@ env_kwargs: {}
 frame_stack: 4
 gae_lambda: 0.9
 gamma: 0.3
-learning_rate: <function linear_schedule.<locals>.value at 0x7f613d6b7f60>
+learning_rate: <function linear_schedule.<locals>.value at 0x7fabf125c400>
 max_grad_norm: 0.5
 n_envs: 32
 n_epochs: 10
