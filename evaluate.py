@@ -268,8 +268,8 @@ def plot_tunings(recs: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Benchmark tuning policies on ServoTuning-v0.")
-    ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,"
-                                          f"ppo:{SHIPPED}")
+    ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,"
+                                          f"zone-oracle,ppo:{SHIPPED}")
     ap.add_argument("--scenarios", default="test")
     ap.add_argument("--out", default="report")
     ap.add_argument("--horizon", type=int, default=200)
