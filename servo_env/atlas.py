@@ -117,52 +117,95 @@ def default_path(cavitation: bool = False) -> Path:
     return Path(str(resources.files("servo_env") / "data" / name))
 
 
+def _conditions(grid: dict) -> np.ndarray:
+    """Every condition ``(v_off, v_amp, t_l, T)`` of ``grid``, in the atlas's order."""
+    return np.array([(vo, r * vo, tl, T) for vo, r, tl, T in
+                     itertools.product(grid["v_off"], grid["ratio"], grid["t_l"],
+                                       grid["temperature"])])
+
+
+def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: ModelOptions,
+                       method: str | None = None) -> tuple[np.ndarray, ...]:
+    """Gain, peak, ``w_d*`` ``(len(cs), tunings)`` and the reference ``(len(cs), 3)`` of
+    every tuning of ``grid`` at conditions ``cs``, all in one batch.
+
+    A plant's result does not depend on its batch, so any split of the conditions
+    (serial chunks, Ray tasks) gives the same bits.
+    """
+    X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
+    nt = X0.size
+    pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
+    c = conventional(pp, cs[:, 0], cs[:, 1], model=model, method=method)
+    ref = np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
+    ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
+                        ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
+    r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
+                 np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt), model=model, method=method)
+    shape = (len(cs), nt)
+    return r.gain_db.reshape(shape), r.peak_db.reshape(shape), r.w_peak.reshape(shape), ref
+
+
+# Conditions per batch: the dwell's batches were already full at 4 x 176 plants; the
+# climbed search's later calls hold a few per cent of the plants, and 16 conditions
+# keep those calls' lanes busy.
+CHUNK = {"dwell": 4, "periodic": 16}
+
+
 def compute(grid: dict | None = None, params: PlantParams | None = None, *,
-            model: ModelOptions | dict | None = None, chunk: int = 4,
-            progress: bool = True) -> Atlas:
+            model: ModelOptions | dict | None = None, chunk: int | None = None,
+            progress: bool = True, method: str | None = None, ray: bool = False,
+            ray_address: str | None = None) -> Atlas:
     """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
 
     ``model``: the plant's model options (default the thesis's equations).
+    ``method``: the peak search (``frequency.resonance``; default ``"dwell"``).
     Conditions are evaluated ``chunk`` at a time, every tuning of a chunk in one
-    batch (the plant core runs the batch in parallel over the cores).
+    batch (the plant core runs the batch in parallel over the cores).  ``ray``:
+    each chunk is a Ray task instead (``servo_env.cluster``), on a local Ray
+    (``ray.init()``) or the cluster at ``ray_address``; the result is the same bits.
     """
     from tqdm.auto import tqdm
 
+    from .frequency import DEFAULT_METHOD
+
+    method = DEFAULT_METHOD if method is None else method
+    chunk = CHUNK.get(method, 4) if chunk is None else int(chunk)
     model = ModelOptions.coerce(model)
     grid = {k: np.asarray(v, float) for k, v in (grid or DEFAULT_GRID).items()}
     base = PlantParams() if params is None else params
-    X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
-    conds = [(vo, r * vo, tl, T) for vo, r, tl, T in
-             itertools.product(grid["v_off"], grid["ratio"], grid["t_l"], grid["temperature"])]
-    nt = X0.size
+    conds = _conditions(grid)
+    nt = len(grid["x0"]) * len(grid["p_r"])
     gain = np.empty((len(conds), nt))
     peak = np.empty((len(conds), nt))
     wpk = np.empty((len(conds), nt))
     ref = np.empty((len(conds), 3))
     t0 = time.perf_counter()
     bar = tqdm(total=len(conds), desc="zone atlas", unit="cond", disable=not progress)
-    for s in range(0, len(conds), chunk):
-        cs = np.array(conds[s:s + chunk])
-        pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
-        c = conventional(pp, cs[:, 0], cs[:, 1], model=model)
-        ref[s:s + len(cs)] = np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
-        ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
-                            ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
-        r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
-                     np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt), model=model)
-        gain[s:s + len(cs)] = r.gain_db.reshape(len(cs), nt)
-        peak[s:s + len(cs)] = r.peak_db.reshape(len(cs), nt)
-        wpk[s:s + len(cs)] = r.w_peak.reshape(len(cs), nt)
-        bar.update(len(cs))
+    starts = range(0, len(conds), chunk)
+    if ray:
+        from .cluster import map_chunks
+
+        results = map_chunks([conds[s:s + chunk] for s in starts], grid, base, model, method,
+                             address=ray_address, on_done=bar.update)
+    else:
+        def serial():
+            for s in starts:
+                out = compute_conditions(conds[s:s + chunk], grid, base, model, method)
+                bar.update(len(out[3]))
+                yield out
+        results = serial()
+    for s, (gn, pk, wp, rf) in zip(starts, results, strict=True):
+        gain[s:s + len(rf)], peak[s:s + len(rf)], wpk[s:s + len(rf)] = gn, pk, wp
+        ref[s:s + len(rf)] = rf
     bar.close()
     cshape = tuple(len(grid[k]) for k in AXES[2:])
-    tshape = X0.shape
+    tshape = (len(grid["x0"]), len(grid["p_r"]))
 
     def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, ratio, t_l, T)
         return np.moveaxis(a.reshape(cshape + tshape), (4, 5), (0, 1))
 
     meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(),
-            "model": model.as_dict(), "input": "sine",
+            "model": model.as_dict(), "input": "sine", "method": method,
             "seconds": round(time.perf_counter() - t0, 1)}
     return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
                  ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
@@ -280,23 +323,25 @@ def direct(atlas: Atlas, pts: dict) -> dict:
     """Direct frequency-response computation at atlas points, for checking interpolation."""
     base = atlas.params()
     pp = params_at_temperature(pts["temperature"], base.replace(t_l=pts["t_l"]))
-    ref = conventional(pp, pts["v_off"], pts["v_amp"], model=atlas.model)
+    method = atlas.meta.get("method", "dwell")  # files before the periodic search: dwell
+    ref = conventional(pp, pts["v_off"], pts["v_amp"], model=atlas.model, method=method)
     r = evaluate(pp, "new", pts["x0"], pts["p_r"], pts["v_off"], pts["v_amp"],
-                 model=atlas.model)
+                 model=atlas.model, method=method)
     adv = r.gain_db - ref.gain_db
     pm = ref.peak_db - r.peak_db
     return {"gain_advantage": adv, "peak_margin": pm, "margin": np.minimum(adv, pm)}
 
 
 def check(atlas: Atlas, n: int = 200, seed: int = 0) -> dict:
-    """Interpolation error (dB) at ``n`` random points: max and 95th percentile."""
+    """Interpolation error (dB) at ``n`` random points: max, 99th and 95th percentiles."""
     pts = random_points(atlas, n, np.random.default_rng(seed))
     d = direct(atlas, pts)
     q = atlas.query(**pts)
     out = {}
     for k in ("gain_advantage", "peak_margin", "margin"):
         e = np.abs(q[k] - d[k])
-        out[k] = {"max": float(e.max()), "p95": float(np.percentile(e, 95)),
+        out[k] = {"max": float(e.max()), "p99": float(np.percentile(e, 99)),
+                  "p95": float(np.percentile(e, 95)),
                   "mean": float(e.mean())}
     return out
 
@@ -312,6 +357,14 @@ def main(argv=None) -> int:
                     help="allow --out to be one of the atlases the package ships")
     ap.add_argument("--check", type=int, default=0, metavar="N",
                     help="measure interpolation error at N random points of --out")
+    ap.add_argument("--method", choices=("dwell", "periodic"), default="dwell",
+                    help="peak search: dwell (default, cold-start sine dwells) or periodic "
+                         "(one-period map warm-started along frequency, faster)")
+    ap.add_argument("--ray", action="store_true",
+                    help="run the chunks of conditions as Ray tasks (pip install "
+                         "'servo-tune[cluster]'); same bits as the serial build")
+    ap.add_argument("--ray-address", default=None, metavar="ADDR",
+                    help="join this Ray cluster (default: start a local one)")
     args = ap.parse_args(argv)
     from .fileio import unwritable_reason
 
@@ -328,8 +381,18 @@ def main(argv=None) -> int:
                  "--overwrite-package to replace it")
     if why := unwritable_reason(args.out):
         ap.error(f"cannot write {args.out}: {why}")
+    if args.ray_address and not args.ray:
+        ap.error("--ray-address needs --ray")
+    if args.ray:
+        from .cluster import require_ray
+
+        try:
+            require_ray()
+        except ImportError as e:
+            ap.error(str(e))
     atlas = compute(QUICK_GRID if args.quick else DEFAULT_GRID,
-                    model=ModelOptions(cavitation=args.cavitation))
+                    model=ModelOptions(cavitation=args.cavitation), method=args.method,
+                    ray=args.ray, ray_address=args.ray_address)
     atlas.save(args.out)
     print(f"wrote {args.out} ({atlas.meta['seconds']} s, model: {atlas.model.label()})")
     return 0

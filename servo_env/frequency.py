@@ -24,9 +24,11 @@ decay per cycle, a plant is steady once the remaining change
 static characteristic (``equilibrium.py``), exact and cheap; a test shows a
 dwell at ``w* = 0.01`` lands within 0.05 dB of it.
 
-**Peak** ``P`` is the largest ``AR`` over frequency and ``w_d*`` where it is: a
-log-spaced coarse grid, then three rounds of batched bracket refinement around
-the best point and a final parabola in ``log w``.
+**Peak** ``P`` is the largest ``AR`` over frequency and ``w_d*`` where it is.
+``resonance(method="dwell")``: a log-spaced coarse grid of dwells, then three
+rounds of batched bracket refinement around the best point and a final parabola
+in ``log w`` (the default).  ``method="periodic"`` (``periodic.py``) finds the
+peak from the one-period map warm-started along frequency, with fewer cycles.
 """
 
 from __future__ import annotations
@@ -180,9 +182,29 @@ class Resonance:
     resonant: np.ndarray  # False where the maximum sits at the grid's lowest frequency
 
 
-def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int = 3,
-              tol: float = TOL) -> Resonance:
-    """Peak ``AR`` (dB) and ``w_d*`` of each plant (module docstring), all plants batched."""
+METHODS = ("periodic", "dwell")
+DEFAULT_METHOD = "dwell"
+
+
+def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int | None = None,
+              tol: float = TOL, method: str | None = None) -> Resonance:
+    """Peak ``AR`` (dB) and ``w_d*`` of each plant, all plants batched.
+
+    ``method``: ``"dwell"`` (default: the module docstring's search, cold-start sine
+    dwells at every grid frequency and three refinement rounds) or ``"periodic"``
+    (``periodic.resonance``: the one-period map warm-started along frequency, 2.5-5x
+    cheaper; not the default because at the domain's corners its peak differs from
+    the dwell's by up to 0.02 dB, see ``periodic.py``).
+    """
+    method = DEFAULT_METHOD if method is None else method
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
+    if method == "periodic":
+        from .periodic import resonance as periodic_resonance
+
+        return periodic_resonance(prm, v_off, v_amp, w_grid=w_grid, tol=tol,
+                                  **({} if rounds is None else {"rounds": rounds}))
+    rounds = 3 if rounds is None else rounds
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, dtype=float), (n,))
     v_amp = np.broadcast_to(np.asarray(v_amp, dtype=float), (n,))

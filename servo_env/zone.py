@@ -52,11 +52,13 @@ class TuningResponse:
 
 
 def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
-             model: ModelOptions | dict | None = None) -> TuningResponse:
+             model: ModelOptions | dict | None = None,
+             method: str | None = None) -> TuningResponse:
     """Steady-state gain, peak and ``w_d*`` of every plant; arguments broadcast together.
 
     ``model``: the plant's model options (``model_options.ModelOptions``; default the
-    thesis's equations, no pressure floor).
+    thesis's equations, no pressure floor).  ``method``: the peak search of
+    ``frequency.resonance`` (default ``"periodic"``; ``"dwell"`` for today's).
     """
     model = ModelOptions.coerce(model)
     b = np.broadcast_arrays(np.asarray(x0, float), np.asarray(p_r, float),
@@ -69,15 +71,16 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
     pp = PlantParams(*flat[4:])
     prm = pack_params(n, pp, config=config, x0=flat[0], p_r=flat[1], **model.pack_kwargs())
     gain = steady_state_gain_db(prm, flat[2], flat[3])
-    res = resonance(prm, flat[2], flat[3])
+    res = resonance(prm, flat[2], flat[3], method=method)
     return TuningResponse(gain.reshape(shape), res.peak_db.reshape(shape),
                           res.w_peak.reshape(shape))
 
 
 def conventional(params: PlantParams, v_off=0.15, v_amp=0.1, *,
-                 model: ModelOptions | dict | None = None) -> TuningResponse:
+                 model: ModelOptions | dict | None = None,
+                 method: str | None = None) -> TuningResponse:
     """The reference: the conventional configuration's gain ``G_c``, peak ``P_c``, ``w``."""
-    return evaluate(params, "conventional", 1.0, 0.0, v_off, v_amp, model=model)
+    return evaluate(params, "conventional", 1.0, 0.0, v_off, v_amp, model=model, method=method)
 
 
 def zone_margin(resp: TuningResponse, ref: TuningResponse) -> np.ndarray:

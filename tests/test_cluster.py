@@ -1,0 +1,32 @@
+"""Ray paths: the atlas's Ray build is the serial build's bits; a clear message without Ray."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from servo_env import cluster
+from servo_env.atlas import QUICK_GRID, compute
+
+
+def test_without_ray_the_message_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ImportError, match=r"pip install 'servo-tune\[cluster\]'"):
+        cluster.require_ray()
+
+
+@pytest.mark.slow
+def test_ray_atlas_same_bits_as_serial():
+    ray = pytest.importorskip("ray")
+    grid = {k: v[:2] for k, v in QUICK_GRID.items()}
+    grid["x0"] = QUICK_GRID["x0"][::2]
+    serial = compute(grid, progress=False, chunk=2)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        par = compute(grid, progress=False, chunk=3, ray=True)
+    finally:
+        ray.shutdown()
+    for f in ("gain", "peak", "w_peak", "ref_gain", "ref_peak", "ref_w"):
+        np.testing.assert_array_equal(getattr(par, f), getattr(serial, f))
