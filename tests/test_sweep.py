@@ -1,0 +1,48 @@
+"""agents.sweep: variants parse; a 4-trial sweep runs end to end on a local 2-CPU Ray."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents import sweep
+
+
+def test_parse_variant():
+    assert sweep.parse_variant("base:") == ("base", {})
+    assert sweep.parse_variant("lr:learning_rate=3e-4,gamma=0.5") == (
+        "lr", {"learning_rate": 3e-4, "gamma": 0.5})
+    for bad in ("nocolon", ":x=1", "a:b", "a b:x=1"):
+        with pytest.raises(ValueError):
+            sweep.parse_variant(bad)
+
+
+def test_trial_yaml_applies_overrides():
+    doc = sweep.trial_yaml("ppo", {"gamma": 0.5}, {"cavitation": True})
+    entry = doc["ServoTuning-v0"]
+    assert entry["gamma"] == 0.5 and entry["env_kwargs"]["cavitation"] is True
+    assert entry["n_steps"] == 128  # the rest of the YAML is kept
+
+
+@pytest.mark.slow
+def test_four_trial_sweep_end_to_end(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        rc = sweep.main(["--out", str(tmp_path), "--seeds", "1,2", "--hp", "base:",
+                         "--hp", "g5:gamma=0.5", "--timesteps", "256", "--n-envs", "4",
+                         "--eval-freq", "128"]
+                        + ["--max-concurrent", "2"])
+    finally:
+        ray.shutdown()
+    assert rc == 0
+    index = json.loads((tmp_path / "sweep.json").read_text())
+    assert len(index["trials"]) == 4
+    for t in index["trials"]:
+        run = tmp_path / t["run"]
+        assert t["status"] == "ok"
+        assert (run / "model.zip").is_file() and (run / "config.yml").is_file()
+        assert (run / "train_stats.json").is_file()
+        assert isinstance(t["score"], float)
+    assert {t["hp"].get("gamma") for t in index["trials"]} == {None, 0.5}
