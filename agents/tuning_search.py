@@ -101,3 +101,41 @@ class TuningSearch:
             best_m = np.where(better, mm[r, j], best_m)
             hx, hp = hx / 3, hp / 3
         return np.exp(best_lx), best_pr, best_m
+
+
+def bspline_basis_torch(x, t: np.ndarray, k: int):
+    """All B-spline basis values ``(len(x), len(t) - k - 1)`` at ``x`` (a torch tensor).
+
+    Cox-de Boor recursion on the knots ``t`` (those of the atlas's axis), for ``x``
+    inside ``[t[k], t[-k-1]]``; the right end belongs to the last interval, as in
+    ``scipy.interpolate.BSpline.design_matrix``.  Differentiable in ``x``.
+    """
+    import torch
+
+    tt = torch.as_tensor(t, dtype=x.dtype)
+    n = len(t) - k - 1
+    x = x.clamp(tt[k], tt[n])
+    x_ = x[:, None]
+    # Degree 0: the knot interval holding x (the last non-empty one for x = t[n]).
+    b = ((x_ >= tt[None, :-1]) & (x_ < tt[None, 1:])).to(x.dtype)
+    last = torch.nonzero(tt[:-1] < tt[1:]).max()
+    b[:, last] = torch.where(x == tt[n], torch.ones_like(x), b[:, last])
+    for d in range(1, k + 1):
+        left_den = tt[d:-1] - tt[:-d - 1]
+        right_den = tt[d + 1:] - tt[1:-d]
+        left = torch.where(left_den > 0, (x_ - tt[None, :-d - 1]) / torch.where(
+            left_den > 0, left_den, torch.ones_like(left_den)), torch.zeros(1, dtype=x.dtype))
+        right = torch.where(right_den > 0, (tt[None, d + 1:] - x_) / torch.where(
+            right_den > 0, right_den, torch.ones_like(right_den)), torch.zeros(1, dtype=x.dtype))
+        b = left * b[:, :-1] + right * b[:, 1:]
+    return b[:, :n]
+
+
+def margin_torch(search: TuningSearch, slices, log_x0, p_r):
+    """``(A, B)`` of each sample's 2-D tuning spline ``slices`` ``(n, 2, nx, np)`` at
+    ``(log x0, p_r)`` (torch tensors, clipped onto the atlas's range as the atlas
+    does): the atlas's own interpolant, differentiable in the tuning."""
+    bx = bspline_basis_torch(log_x0, search.t[0], search.k[0])
+    bp = bspline_basis_torch(p_r, search.t[1], search.k[1])
+    v = (bx[:, None, :, None] * slices * bp[:, None, None, :]).sum(dim=(2, 3))
+    return v[:, 0], v[:, 1]
