@@ -3,47 +3,88 @@
 Training stack (``make_vec_env``), innermost first::
 
     ServoTuningVecEnv   the native batched env (one plant-core call per step)
-    VecMonitor          episode returns/lengths for logging (SB3 does not add it to a VecEnv)
+    ServoMonitor        SB3's VecMonitor, whose ``info["episode"]`` also carries the episode's
+                        domain metrics (``DOMAIN_METRICS``), the benchmark's definitions
     VecFrameStack       the last ``frame_stack`` observations: the condition (input,
                         load, oil) is only partly visible in one 0.1 s interval
     VecNormalize        observation normalisation (rewards left in dB); outermost, as
                         SB3's off-policy replay buffer expects
 
-A run folder (rl-zoo3's layout) holds ``config.yml`` (the hyperparameters used),
-``args.yml``, ``model.zip``, ``vecnormalize.pkl``, ``checkpoints/``,
-``best/`` (EvalCallback on the validation scenarios) and ``tb/`` (TensorBoard).
-
-:class:`SB3Policy` runs a saved model on *raw* env observations, redoing the
-normalisation (from ``vecnormalize.pkl``) and the frame stacking (SB3's own
-``StackedObservations``) itself, so that every policy -- learned or not --
-goes through one evaluation loop on one env.
+Run folders are described in ``agents/runs.py``.  :class:`LearnedPolicy` evaluates a saved
+model of any run on a raw env by wrapping it as the run was wrapped: SB3's own
+``VecFrameStack`` and ``VecNormalize.load(path, venv)`` with ``training=False`` and
+``norm_reward=False``, in the run's order (this project stacks then normalises; rl-zoo3
+normalises then stacks).
 """
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
-import yaml
-from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
+from agents import runs
 from servo_env import ENV_ID
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams")
 DATA = Path(__file__).with_name("data")
+SHIPPED = DATA / "ppo_default" / "model.zip"
 ALGOS = ("ppo", "sac", "recurrentppo")
+DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+                  "worst_peak_excess_db", "travel")
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
-    """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML (``hyperparams/ALGO.yml``)."""
+    """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML (default: the
+    package's ``hyperparams/ALGO.yml``), raw: strings stay strings (``runs.resolve``)."""
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
-    path = Path(path) if path else HYPERPARAMS / f"{algo}.yml"
-    doc = yaml.safe_load(path.read_text())
-    if env_id not in doc:
-        raise ValueError(f"{path} has no entry for {env_id}")
-    return dict(doc[env_id])
+    return runs.read_hyperparams(Path(path) if path else HYPERPARAMS / f"{algo}.yml", env_id)
+
+
+def domain_metrics(in_zone, zone_margin, gain_adv, peak_margin, travel, axis=-1) -> dict:
+    """An episode's domain metrics from its per-step values (the benchmark's definitions,
+    shared by ``ServoMonitor`` and ``agents.evaluate.episode_metrics``)."""
+    return {
+        "time_in_zone_pct": 100.0 * np.mean(in_zone, axis=axis),
+        "zone_margin_db": np.mean(zone_margin, axis=axis),
+        "gain_advantage_db": np.mean(gain_adv, axis=axis),
+        "peak_margin_db": np.mean(peak_margin, axis=axis),
+        "worst_peak_excess_db": np.maximum(0.0, -np.asarray(peak_margin)).max(axis=axis),
+        "travel": np.sum(travel, axis=axis),
+    }
+
+
+_STEP_KEYS = ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db", "travel")
+
+
+class ServoMonitor(VecMonitor):
+    """``VecMonitor`` whose ``info["episode"]`` also holds :data:`DOMAIN_METRICS`.
+
+    ``VecMonitor(info_keywords=...)`` copies only the last step's values, while the
+    metrics are over the whole episode; SB3 keeps ``info["episode"]`` in
+    ``model.ep_info_buffer``, where ``DomainMetricsCallback`` averages them per rollout.
+    """
+
+    def __init__(self, venv, **kwargs):
+        super().__init__(venv, **kwargs)
+        self._steps: list[list[list[float]]] = [[] for _ in range(self.num_envs)]
+
+    def reset(self):
+        self._steps = [[] for _ in range(self.num_envs)]
+        return super().reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = super().step_wait()
+        for i, info in enumerate(infos):
+            self._steps[i].append([float(info[k]) for k in _STEP_KEYS])
+            if dones[i]:
+                per_step = np.asarray(self._steps[i]).T
+                m = domain_metrics(*per_step)
+                info["episode"].update({k: float(v) for k, v in m.items()})
+                self._steps[i] = []
+        return obs, rewards, dones, infos
 
 
 def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dict | None = None,
@@ -51,11 +92,13 @@ def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dic
                  fixed_scenarios: bool = False):
     """The training (or evaluation) stack of the module docstring.
 
-    ``fixed_scenarios``: reset env ``i`` onto scenario ``i`` of the env's fixed set
-    at every ``reset()`` (:class:`FixedScenarioEval`, placed innermost so that
+    ``vecnormalize``: statistics to continue from, a path or an unpickled ``VecNormalize``
+    (``runs.check_set`` loads them); their ``norm_reward`` is kept when ``training`` and
+    turned off otherwise.  ``fixed_scenarios``: reset env ``i`` onto scenario ``i`` of the
+    env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`, innermost so that
     SB3's ``sync_envs_normalization`` sees matching wrapper stacks).
     """
-    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     from servo_env.sb3_vec_env import ServoTuningVecEnv
 
@@ -63,13 +106,18 @@ def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dic
     venv.seed(seed)
     if fixed_scenarios:
         venv = FixedScenarioEval(venv, seed)
-    venv = VecMonitor(venv)
+    venv = ServoMonitor(venv)
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack)
     if vecnormalize is not None:
-        venv = VecNormalize.load(str(vecnormalize), venv)
+        if isinstance(vecnormalize, str | Path):
+            venv = VecNormalize.load(str(vecnormalize), venv)
+        else:
+            vecnormalize.set_venv(venv)
+            venv = vecnormalize
         venv.training = training
-        venv.norm_reward = False
+        if not training:
+            venv.norm_reward = False
     elif normalize is not None:
         venv = VecNormalize(venv, training=training, **normalize)
     return venv
@@ -96,76 +144,70 @@ class FixedScenarioEval(VecEnvWrapper):
         return self.venv.step_wait()
 
 
-class SB3Policy:
-    """A saved SB3 model as a policy on raw ServoTuning-v0 observations (module docstring).
+class LearnedPolicy:
+    """A saved SB3 model of a run folder (any layout of ``agents.runs``), as a policy.
 
-    ``SB3Policy.load("runs/NAME/model.zip")`` finds ``vecnormalize.pkl`` and
-    ``config.yml`` beside the model.
+    ``LearnedPolicy.load(path, algo)`` checks the run at once (``runs.RunError`` saying
+    what is wrong).  ``wrap(venv)`` puts a raw ``ServoTuningVecEnv`` into the run's frame
+    stack and normalisation; ``predict`` then takes the wrapper's observations.
+    ``env_kwargs`` are the env options the run was trained with.
     """
 
-    def __init__(self, model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8,
-                 frame_stack: int = 1):
+    def __init__(self, model, checked: runs.Checked, algo: str):
         self.model = model
-        self.obs_rms = obs_rms
-        self.clip_obs, self.epsilon = clip_obs, epsilon
-        self.frame_stack = frame_stack
-        self._stack = None
-        self._space = None
-        self._recurrent = hasattr(model, "policy") and "Recurrent" in type(model.policy).__name__
+        self.checked = checked
+        self.algo = algo
+        self.frame_stack = checked.info.resolved.frame_stack
+        self.env_kwargs = dict(checked.info.resolved.env_kwargs)
+        self._recurrent = "Recurrent" in type(model.policy).__name__
 
     @classmethod
-    def load(cls, path) -> SB3Policy:
-        path = Path(path)
-        folder = path.parent
-        cfg = yaml.safe_load((folder / "config.yml").read_text()) if (
-            folder / "config.yml").exists() else {}
-        algo = cfg.get("algo", "ppo")
-        model = algo_class(algo).load(str(path), device="cpu")
-        obs_rms, clip_obs, eps = None, 10.0, 1e-8
-        vn = folder / "vecnormalize.pkl"
-        if vn.exists():
-            with open(vn, "rb") as f:
-                norm = pickle.load(f)
-            obs_rms, clip_obs, eps = norm.obs_rms, norm.clip_obs, norm.epsilon
-        return cls(model, obs_rms, clip_obs, eps, int(cfg.get("frame_stack", 1)))
+    def load(cls, path, algo: str | None = None) -> LearnedPolicy:
+        ms = runs.model_set(path)
+        checked = runs.check_set(ms, need_replay_buffer=False)
+        trained = checked.info.algo
+        if algo is not None and trained is not None and algo != trained:
+            raise runs.RunError(f"{ms.model} was trained with {trained}, not {algo} (its run's "
+                                f"args.yml); name it {trained}:{path}")
+        algo = algo or trained
+        if algo not in ALGOS:
+            raise runs.RunError(f"{ms.model}: its run records no algorithm; give it as "
+                                f"ALGO:PATH with ALGO in {ALGOS}")
+        try:
+            model = algo_class(algo).load(str(ms.model), device="cpu")
+        except Exception as e:
+            raise runs.RunError(f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"
+                                ) from None
+        return cls(model, checked, algo)
 
-    def _normalise(self, obs):
-        if self.obs_rms is None:
-            return obs.astype(np.float32)
-        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+    def wrap(self, venv):
+        from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+        vn_path = self.checked.ms.vecnormalize if self.checked.vecnormalize is not None else None
+        single = venv.observation_space.shape[-1]
+        k = self.frame_stack
+        if vn_path is not None:
+            dim = np.shape(self.checked.vecnormalize.obs_rms.mean)[-1]
+            if k > 1 and dim == single:  # rl-zoo3's order: normalise each frame, then stack
+                vn = VecNormalize.load(str(vn_path), venv)
+                vn.training, vn.norm_reward = False, False
+                return VecFrameStack(vn, k)
+            if dim != single * k:
+                raise runs.RunError(f"{vn_path} normalises {dim} values; the env gives {single} "
+                                    f"per frame with frame_stack {k}")
+        if k > 1:
+            venv = VecFrameStack(venv, k)
+        if vn_path is not None:
+            venv = VecNormalize.load(str(vn_path), venv)
+            venv.training, venv.norm_reward = False, False
+        return venv
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        from gymnasium import spaces
-        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
-
-        obs = np.asarray(obs, dtype=np.float64)
-        single = obs.ndim == 1
-        batch = obs[None] if single else obs
-        n = len(batch)
-        starts = (np.ones(n, bool) if episode_start is None
-                  else np.atleast_1d(np.asarray(episode_start, bool)))
-        # Normalise then stack, or stack then normalise, as the statistics were kept.
-        stack_first = (self.obs_rms is not None and self.frame_stack > 1
-                       and np.shape(self.obs_rms.mean)[-1] == self.frame_stack * batch.shape[1])
-        z = batch.astype(np.float32) if stack_first else self._normalise(batch)
-        if self.frame_stack > 1:
-            if self._stack is None or self._stack.stacked_obs.shape[0] != n:
-                box = spaces.Box(-np.inf, np.inf, (batch.shape[1],), np.float32)
-                self._stack = StackedObservations(n, self.frame_stack, box)
-                z = self._stack.reset(z)
-            else:
-                # VecFrameStack's own update: an env whose episode just started is zeroed.
-                z, _ = self._stack.update(z, starts, [{} for _ in range(n)])
-                z = z.copy()
-        if stack_first:
-            z = self._normalise(z)
         if self._recurrent:
-            act, state = self.model.predict(z, state=state, episode_start=starts,
-                                            deterministic=deterministic)
-        else:
-            act, _ = self.model.predict(z, deterministic=deterministic)
-        return (act[0] if single else act), state
+            return self.model.predict(obs, state=state, episode_start=episode_start,
+                                      deterministic=deterministic)
+        act, _ = self.model.predict(obs, deterministic=deterministic)
+        return act, None
 
 
 def algo_class(algo: str):

@@ -1,6 +1,9 @@
-# rl-zoo3 style: hyperparameters keyed by env id.  Strings holding Python
-# expressions (policy_kwargs, normalize) are evaluated as rl-zoo3 does, with the
-# extractors of agents/features.py in scope.
+# rl-zoo3 format: hyperparameters keyed by env id, read by servo-train and by
+# `python -m rl_zoo3.train --algo ALGO --env ServoTuning-v0 --gym-packages servo_env
+# -conf agents/hyperparams/ALGO.yml`.  Strings are what zoo makes of them: `lin_X` a
+# linear schedule, `normalize` and `policy_kwargs` Python expressions evaluated where
+# zoo evaluates them (nn, th and importlib in scope), so our extractor is named by
+# its import path.
 ServoTuning-v0:
   n_envs: 32
   n_timesteps: !!float 2.2e6
@@ -21,4 +24,4 @@ ServoTuning-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(features_extractor_class=SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"
+  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.features').SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"

@@ -1,3 +1,9 @@
+# rl-zoo3 format: hyperparameters keyed by env id, read by servo-train and by
+# `python -m rl_zoo3.train --algo ALGO --env ServoTuning-v0 --gym-packages servo_env
+# -conf agents/hyperparams/ALGO.yml`.  Strings are what zoo makes of them: `lin_X` a
+# linear schedule, `normalize` and `policy_kwargs` Python expressions evaluated where
+# zoo evaluates them (nn, th and importlib in scope), so our extractor is named by
+# its import path.
 ServoTuning-v0:
   n_envs: 8
   n_timesteps: !!float 3e5
@@ -13,4 +19,4 @@ ServoTuning-v0:
   train_freq: 1
   gradient_steps: 2
   ent_coef: auto
-  policy_kwargs: "dict(features_extractor_class=SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=[256, 256])"
+  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.features').SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=[256, 256])"

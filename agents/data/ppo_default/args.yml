@@ -1,10 +1,10 @@
 algo: ppo
 checkpoint_freq: 200000
 eval_freq: 50000
-hyperparams: /tmp/ppo4.yml
 n_envs: null
 no_progress: true
 out: runs/ppo_lin
 resume: null
 seed: 1
 timesteps: null
+conf_file: null

@@ -1,0 +1,471 @@
+"""Benchmark tuning policies on a held-out scenario set of ServoTuning-v0.
+
+    servo-evaluate --scenarios test --out report/ \\
+        --policies conventional,fixed,zone-table,zone-oracle,ppo:runs/NAME/model.zip
+    servo-evaluate --policies last=runs/A/model.zip,best=runs/A/best/best_model.zip
+
+Policies: ``conventional`` (the reference configuration itself: zone margin 0
+by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
+100 psi, ``x0`` 0.379, ``p_r`` 0.1, held), ``zone-table`` (the thesis's method,
+looked up, condition estimated from observations), ``zone-oracle`` (true
+condition and full atlas), ``ALGO:PATH`` for a saved SB3 model (``ppo``,
+``sac``, ``recurrentppo``) of a run folder (``agents/runs.py``; rl-zoo3's runs too), and
+``NAME=POLICY`` to label any of these (``NAME=PATH`` takes the algorithm from the run), so
+that two runs of one algorithm get two rows.  A saved model runs in the env options it was
+trained with, under its run's frame stack and ``VecNormalize`` statistics (those saved with
+that very model); ``--env-kwargs KEY:VALUE ...`` sets options for every policy (over a
+run's own).  A relative PATH that is not found from the working directory is looked up in
+the installed package (``agents/data/ppo_default/model.zip``, the default, works anywhere).
+``--scenarios`` is ``test`` (default), ``val`` or a scenario file.  Every policy runs the
+same episodes: env ``i`` on scenario ``i``, seed ``EVAL_SEED + i`` (initial tuning, sensor
+noise), through one loop.
+
+Every argument is checked before any policy runs and before ``--out`` is created (an
+argparse message and exit code 2 otherwise); the files below are first removed from an
+existing ``--out`` (no stale plot survives a run that does not draw it), then each is
+written atomically.
+
+Writes ``OUT/results.md`` and ``OUT/results.csv`` (per policy and group --
+nominal oil, drifting oil, all: mean episode reward, time in zone %, mean zone
+margin, gain advantage and peak margin dB, worst peak excess dB, set-point
+travel, each with a 95 % confidence interval over episodes), ``OUT/traces.png``
+(one episode per policy) and ``OUT/tunings.png`` (the tunings chosen, over the
+master graph).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from agents import scenario_sets
+from agents.controllers import FixedTuning, ZoneTableController
+from agents.train import StoreDict, positive_int, writable_dir
+from servo_env.fileio import atomic_write, atomic_write_text
+
+EVAL_SEED = 2026
+METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
+           "peak_margin_db", "worst_peak_excess_db", "travel")
+ALGOS = ("ppo", "sac", "recurrentppo")
+BASELINES = ("conventional", "fixed", "zone-table", "zone-oracle")
+OUTPUTS = ("results.md", "results.csv", "traces.png", "tunings.png")
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
+LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
+
+
+@dataclass
+class Spec:
+    """One ``--policies`` item: a baseline or a saved model, under its row label."""
+    label: str
+    kind: str                         # a baseline's name, or "learned"
+    algo: str | None = None
+    path: Path | None = None
+    policy: object = None             # agents.rl.LearnedPolicy, loaded at the door
+    env_kwargs: dict = field(default_factory=dict)
+
+
+def find_path(text: str) -> Path:
+    """``text`` from the working directory, else from the installed package (so the
+    shipped policy's relative path works from anywhere); ``.zip`` may be left out."""
+    p = Path(text)
+    for cand in (p, PACKAGE_ROOT / p) if not p.is_absolute() else (p,):
+        for c in (cand, cand.with_name(cand.name + ".zip")):
+            if c.is_file():
+                return c
+        if cand.is_dir() and (cand / "model.zip").is_file():
+            return cand / "model.zip"
+    return p
+
+
+def parse_spec(item: str) -> Spec:
+    """``NAME=POLICY`` / ``POLICY``, POLICY a baseline, ``ALGO:PATH`` or (named) ``PATH``;
+    ``ValueError`` with the reason."""
+    label, eq, rest = item.partition("=")
+    if not eq:
+        label, rest = None, item
+    elif not LABEL.match(label):
+        raise ValueError(f"{item!r}: label {label!r} may hold only letters, digits and _.+-")
+    if rest in BASELINES:
+        return Spec(label or rest, rest)
+    algo, colon, path = rest.partition(":")
+    if colon and algo in ALGOS and path:
+        return Spec(label or algo, "learned", algo, find_path(path))
+    if label and rest and not colon:
+        return Spec(label, "learned", None, find_path(rest))
+    raise ValueError(f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
+                     f"ALGO in {ALGOS}, or NAME=POLICY / NAME=PATH")
+
+
+def make_policy(spec, venv):
+    """The policy object for a :class:`Spec` (or a spec string) on ``venv``."""
+    if isinstance(spec, str):
+        spec = parse_spec(spec)
+    if spec.kind == "fixed":
+        return FixedTuning(venv)
+    if spec.kind == "zone-table":
+        return ZoneTableController(venv)
+    if spec.kind == "zone-oracle":
+        return ZoneTableController(venv, oracle=True)
+    if spec.policy is None:
+        from agents.rl import LearnedPolicy
+
+        spec.policy = LearnedPolicy.load(spec.path, spec.algo)
+    return spec.policy
+
+
+def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
+    """The vector env of the benchmark: env ``i`` runs scenario ``i`` for ``horizon`` steps."""
+    from servo_env.sb3_vec_env import ServoTuningVecEnv
+
+    return ServoTuningVecEnv(num_envs=len(scenarios), max_episode_steps=horizon,
+                             scenarios=scenarios, **(env_kwargs or {}))
+
+
+def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
+    """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
+    per-step arrays ``(n, horizon)``.  A learned policy steps ``venv`` through its run's
+    wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
+    ``desc``: label of a progress bar over the steps (None: no bar)."""
+    from tqdm.auto import tqdm
+
+    n = venv.num_envs
+    wrap = getattr(policy, "wrap", None)
+    env = wrap(venv) if wrap else venv
+    venv.seed(EVAL_SEED)
+    venv.set_options([{"scenario": i} for i in range(n)])
+    obs = env.reset()
+    observe = getattr(policy, "observe_infos", None)
+    if observe:
+        observe(venv.reset_infos)
+    keys = ("reward", "in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+            "travel", "x0", "p_r", "v_off", "v_amp", "t_l", "temperature", "est_v_off",
+            "est_v_amp", "est_t_l")
+    rec = {k: np.full((n, horizon), np.nan) for k in keys}
+    rec["phi"] = np.zeros((n, horizon, venv.config.n_samples))
+    rec["cmd"] = np.zeros((n, horizon, venv.config.n_samples))
+    starts = np.ones(n, dtype=bool)
+    state = None
+    for k in tqdm(range(horizon), desc=desc, leave=False, disable=desc is None):
+        act, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
+        est = getattr(policy, "last_estimate", None)
+        obs, reward, dones, infos = env.step(act)
+        starts = dones
+        rec["reward"][:, k] = reward
+        for name in ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+                     "travel"):
+            rec[name][:, k] = [i[name] for i in infos]
+        for name in ("x0", "p_r"):
+            rec[name][:, k] = [i["tuning"][name] for i in infos]
+        for name in ("v_off", "v_amp", "t_l", "temperature"):
+            rec[name][:, k] = [i["condition"][name] for i in infos]
+        if est is not None and "t_l" in est and not getattr(policy, "oracle", False):
+            for name in ("v_off", "v_amp", "t_l"):
+                rec[f"est_{name}"][:, k] = est[name]
+        core = venv.core
+        rec["phi"][:, k] = core.readings[:, :, 0]
+        rec["cmd"][:, k] = core.cmd
+        if observe:
+            observe(infos)
+    return rec
+
+
+def episode_metrics(rec: dict) -> dict:
+    """Per-episode metrics (arrays ``(n,)``)."""
+    from agents.rl import domain_metrics
+
+    return {"episode_reward": rec["reward"].sum(axis=1),
+            **domain_metrics(rec["in_zone"], rec["zone_margin_db"], rec["gain_advantage_db"],
+                             rec["peak_margin_db"], rec["travel"], axis=1)}
+
+
+def conventional_metrics(n: int) -> dict:
+    """The reference itself: on the zone's boundary by definition (``G = G_c``, ``P = P_c``)."""
+    z = np.zeros(n)
+    return {"episode_reward": z, "time_in_zone_pct": np.full(n, 100.0), "zone_margin_db": z,
+            "gain_advantage_db": z, "peak_margin_db": z, "worst_peak_excess_db": z, "travel": z}
+
+
+def ci95(x: np.ndarray) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % Student-t confidence interval."""
+    x = np.asarray(x, float)
+    if len(x) < 2 or np.all(x == x[0]):
+        return float(np.mean(x)), 0.0
+    return float(np.mean(x)), float(stats.t.ppf(0.975, len(x) - 1) * stats.sem(x))
+
+
+def summarise(per_policy: dict, groups: list[str]) -> list[dict]:
+    rows = []
+    g = np.array(groups)
+    for name, m in per_policy.items():
+        for group in ("nominal", "drift", "all"):
+            sel = np.ones(len(g), bool) if group == "all" else g == group
+            if not sel.any():
+                continue
+            row = {"policy": name, "group": group, "episodes": int(sel.sum())}
+            for k in METRICS:
+                mean, half = ci95(m[k][sel])
+                row[k], row[f"{k}_ci95"] = round(mean, 4), round(half, 4)
+            rows.append(row)
+    return rows
+
+
+def verdicts(rows: list[dict], ref: str = "zone-table",
+             baselines: tuple = BASELINES) -> list[str]:
+    """The benchmark's question, answered per learned policy and group, in words."""
+    by = {(r["policy"], r["group"]): r for r in rows}
+    out = []
+    for (pol, group), r in by.items():
+        base = by.get((ref, group))
+        if pol in baselines or base is None:
+            continue
+        parts = []
+        for k, unit in (("time_in_zone_pct", " %"), ("zone_margin_db", " dB")):
+            a, b = r[k], base[k]
+            word = "higher" if a > b else ("equal" if a == b else "LOWER")
+            # Overlapping 95 % intervals: the difference is not significant.
+            sig = abs(a - b) > r[k + "_ci95"] + base[k + "_ci95"]
+            parts.append(f"{k} {a:.2f}{unit} vs {b:.2f}{unit} ({word}"
+                         f"{'' if sig else ', within the confidence intervals'})")
+        out.append(f"{pol} vs {ref}, {group}: " + "; ".join(parts))
+    return out
+
+
+def write_tables(rows: list[dict], out: Path, notes: list[str]) -> None:
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(out / "results.csv", buf.getvalue())
+    heads = ["policy", "group", "n", "episode reward", "time in zone %", "zone margin dB",
+             "gain adv. dB", "peak margin dB", "worst peak excess dB", "travel"]
+    lines = ["# ServoTuning-v0 benchmark", "", "Mean +- 95 % CI over episodes.", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for r in rows:
+        cells = [r["policy"], r["group"], str(r["episodes"])]
+        cells += [f"{r[k]:.2f} +- {r[k + '_ci95']:.2f}" for k in METRICS]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", *notes, ""]
+    atomic_write_text(out / "results.md", "\n".join(lines))
+
+
+def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    any_rec = next(iter(recs.values()))
+    t = dt * np.arange(1, any_rec["reward"].shape[1] + 1)
+    fig, ax = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
+    c = any_rec
+    ax[0].plot(t, c["v_off"][episode], label="v_off")
+    ax[0].plot(t, c["v_amp"][episode], label="v_amp")
+    ax[0].plot(t, c["t_l"][episode], label="t_l")
+    a2 = ax[0].twinx()
+    a2.plot(t, c["temperature"][episode], "k--", lw=0.8, label="oil degC")
+    a2.set_ylabel("oil temperature [degC]")
+    ax[0].legend(loc="upper left", fontsize=7)
+    ax[0].set_ylabel("condition")
+    m = c["phi"].shape[2]
+    ts = (np.arange(len(t) * m) + 1) * dt / m
+    ax[1].plot(ts, c["cmd"][episode].ravel(), lw=0.6, color="gray", label="command v_i")
+    for name, r in recs.items():
+        ax[1].plot(ts, r["phi"][episode].ravel(), lw=0.6, label=f"phi ({name})")
+        ax[2].plot(t, r["x0"][episode], label=name)
+        ax[3].plot(t, r["p_r"][episode], label=name)
+        ax[4].plot(t, r["zone_margin_db"][episode], label=name)
+    ax[1].set_ylabel("speed, command")
+    ax[1].legend(fontsize=6, ncol=3)
+    ax[2].set_ylabel("x0")
+    ax[2].set_yscale("log")
+    ax[3].set_ylabel("p_r")
+    ax[4].set_ylabel("zone margin [dB]")
+    ax[4].axhline(0, color="k", lw=0.8)
+    ax[4].set_ylim(-6, 3)
+    ax[4].set_xlabel("time [s]")
+    ax[2].legend(fontsize=7, ncol=3)
+    fig.suptitle(f"episode {episode}: every policy on the same scenario", fontsize=10)
+    fig.tight_layout()
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def plot_tunings(recs: dict, path: Path) -> None:
+    """The tunings each policy chose, over the master graph of the thesis's standard input."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from servo_env.zone import find_zone
+
+    z = find_zone(0.15, 0.1, 0.058, np.linspace(0, 0.5, 11), x0_range=(0.05, 1.5))
+    fig, ax = plt.subplots(figsize=(7, 5))
+    p_r = np.array(z.p_r)
+    lo = np.array([np.nan if v is None else v for v in z.lower])
+    up = np.array([1.5 if v is None else v for v in z.upper])
+    ex = np.array(z.exists)
+    ax.fill_between(p_r, np.where(ex, lo, np.nan), np.where(ex, up, np.nan), color="tab:green",
+                    alpha=0.25, label="zone at 0.15 + 0.1 sin, t_l 0.058, 45 degC")
+    rng = np.random.default_rng(0)
+    for name, r in recs.items():
+        x, p = r["x0"].ravel(), r["p_r"].ravel()
+        k = rng.choice(len(x), min(len(x), 1500), replace=False)
+        ax.scatter(p[k] + rng.normal(0, 0.002, len(k)), x[k], s=4, alpha=0.4, label=name)
+    ax.set_yscale("log")
+    ax.set_xlabel("p_r")
+    ax.set_ylabel("x0")
+    ax.set_title("tunings chosen on the test set (conditions vary; the zone drawn is the "
+                 "thesis's)", fontsize=8)
+    ax.legend(fontsize=7, markerscale=3)
+    fig.tight_layout()
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="servo-evaluate",
+                                 description="Benchmark tuning policies on ServoTuning-v0.")
+    ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-oracle,"
+                                          f"ppo:{SHIPPED}",
+                    help="comma-separated: conventional, fixed, zone-table, zone-oracle, "
+                         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)")
+    ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
+    ap.add_argument("--out", default="report")
+    ap.add_argument("--horizon", type=positive_int, default=200, help="steps per episode")
+    ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
+    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE",
+                    help="env options for every policy, over a run's own (rl-zoo3's syntax)")
+    return ap
+
+
+def check_env_options(kwargs: dict, scen) -> str | None:
+    """Why the env cannot be built with ``kwargs``, or None (a one-env build: cheap)."""
+    from servo_env.sb3_vec_env import ServoTuningVecEnv
+
+    try:
+        ServoTuningVecEnv(num_envs=1, scenarios=scen[:1], **kwargs).close()
+    except Exception as e:
+        return f"{type(e).__name__}: {e}"
+    return None
+
+
+def _door(args, ap):
+    """Every check of the module docstring; ``ap.error`` (exit 2) on the first failure."""
+    from agents import runs
+
+    try:
+        scen, groups = scenario_sets.load(args.scenarios)
+    except Exception as e:
+        ap.error(f"--scenarios {args.scenarios}: {type(e).__name__}: {e}")
+    if args.episode is not None and not 0 <= args.episode < len(scen):
+        ap.error(f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
+                 f"(0-{len(scen) - 1})")
+    items = [s.strip() for s in args.policies.split(",") if s.strip()]
+    if not items:
+        ap.error("--policies is empty")
+    specs = []
+    for item in items:
+        try:
+            specs.append(parse_spec(item))
+        except ValueError as e:
+            ap.error(f"--policies: {e}")
+    labels = [s.label for s in specs]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        ap.error(f"--policies: label(s) {', '.join(dup)} given twice; name each as NAME=POLICY "
+                 f"(e.g. a=ppo:runs/A/model.zip,b=ppo:runs/B/model.zip)")
+    for sp in specs:
+        if sp.kind != "learned":
+            sp.env_kwargs = dict(args.env_kwargs)
+            continue
+        if not sp.path.is_file():
+            ap.error(f"--policies: {sp.label}: no model at {sp.path}")
+        try:
+            make_policy(sp, None)
+        except runs.RunError as e:
+            ap.error(f"--policies: {sp.label}: {e}")
+        sp.env_kwargs = {**sp.policy.env_kwargs, **args.env_kwargs}
+    for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
+        why = check_env_options(json.loads(kw), scen)
+        if why:
+            ap.error(f"env options {kw}: {why}")
+    for sp in specs:
+        if sp.kind == "learned":
+            try:
+                sp.policy.wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
+            except Exception as e:
+                ap.error(f"--policies: {sp.label}: its run's wrappers do not fit the env: {e}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out: {out} exists and is not a folder")
+    why = writable_dir(out)
+    if why:
+        ap.error(f"--out: {why}")
+    return scen, groups, specs, out
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    scen, groups, specs, out = _door(args, ap)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+    metrics, recs, notes, seconds = {}, {}, [], {}
+    for sp in specs:
+        name = sp.label
+        if sp.kind == "conventional":
+            metrics[name] = conventional_metrics(len(scen))
+            continue
+        t0 = time.perf_counter()
+        venv = make_eval_env(scen, args.horizon, sp.env_kwargs)
+        rec = run_policy(make_policy(sp, venv), venv, args.horizon, desc=name)
+        seconds[name] = round(time.perf_counter() - t0, 1)
+        print(f"{name}: {seconds[name]} s, mean episode reward "
+              f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
+              f"{100 * np.nanmean(rec['in_zone']):.1f} %")
+        recs[name] = rec
+        metrics[name] = episode_metrics(rec)
+        if np.isfinite(rec["est_t_l"]).any():
+            err = {k: float(np.nanmean(np.abs(rec[f"est_{k}"] - rec[k])))
+                   for k in ("v_off", "v_amp", "t_l")}
+            notes.append(f"{name} condition estimator, mean |error| over all steps: " +
+                         ", ".join(f"{k} {v:.4f}" for k, v in err.items()))
+    rows = summarise(metrics, groups)
+    baselines = tuple(sp.label for sp in specs if sp.kind != "learned")
+    ref = next((sp.label for sp in specs if sp.kind == "zone-table"), "zone-table")
+    notes.extend(verdicts(rows, ref=ref, baselines=baselines))
+    notes.insert(0, "conventional: the reference configuration; by the zone's definition its "
+                    "margins are 0 and it sits on the zone's boundary (counted in zone).")
+    for sp in specs:
+        if sp.kind == "learned":
+            notes.append(f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
+                         f"{json.dumps(sp.env_kwargs, sort_keys=True)}")
+    if args.env_kwargs:
+        notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
+    notes.append("seconds per policy: " + json.dumps(seconds))
+    write_tables(rows, out, notes)
+    if recs:
+        ep = args.episode if args.episode is not None else (
+            groups.index("drift") if "drift" in groups else 0)
+        plot_traces(recs, ep, out / "traces.png", 0.1)
+        plot_tunings(recs, out / "tunings.png")
+    print((out / "results.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
