@@ -245,12 +245,13 @@ def model_set(path) -> ModelSet:
         kind = "best" if p.stem == "best_model" else "final"
         return ModelSet(p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind,
                         "zoo")
-    if folder.name == "checkpoints" and m:
+    own = (folder / "config.yml").is_file()  # a run may itself be named best/checkpoints
+    if folder.name == "checkpoints" and m and not own:
         pre, n = m["prefix"], m["steps"]
         return ModelSet(p, folder / f"{pre}_vecnormalize_{n}_steps.pkl",
                         folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder.parent,
                         "checkpoint", _layout(folder.parent))
-    if folder.name == "best":
+    if folder.name == "best" and not own:
         return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl",
                         folder.parent, "best", _layout(folder.parent))
     return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder,

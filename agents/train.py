@@ -97,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=nonneg_int, default=1)
     ap.add_argument("--n-envs", type=positive_int, default=None, help="default: the YAML's n_envs")
     ap.add_argument("--out", default=None,
-                    help="run folder, new or empty (default runs/ALGO_sSEED; on --resume, the "
-                         "resumed run's own folder)")
+                    help="run folder, new or without models (default runs/ALGO_sSEED; on "
+                         "--resume, the resumed run's own folder)")
     ap.add_argument("-conf", "--conf-file", default=None,
                     help="hyperparameter YAML in rl-zoo3's format (default: the package's "
                          "agents/hyperparams/ALGO.yml); a run's config.yml works too")
@@ -202,8 +202,8 @@ def _plan(args, ap):
     else:
         out = Path(args.out or f"runs/{algo}_s{args.seed}")
         same = checked is not None and out.resolve() == checked.ms.run.resolve()
-        if not same and out.exists() and (not out.is_dir() or any(out.iterdir())):
-            ap.error(f"--out: {out} exists and is not an empty folder (runs are not mixed: "
+        if not same and out.is_dir() and any(out.rglob("*.zip")):
+            ap.error(f"--out: {out} already holds a run's models (runs are not mixed: "
                      f"continue it with --resume {out}, or choose another --out)")
     why = writable_dir(out)
     if why:

@@ -1,0 +1,558 @@
+"""servo-train / servo-evaluate as a researcher uses them (issue 11, and issue 12's checkpoints).
+
+Two tiny runs are shared by the module (PPO with an env option, SAC with a replay buffer);
+every training here is a few thousand steps on one torch thread.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import agents.train as agents_train
+import evaluate
+import train
+from agents import runs
+from agents.rl import LearnedPolicy, ServoMonitor, make_vec_env
+from servo_env.sb3_vec_env import ServoTuningVecEnv
+
+torch.set_num_threads(1)
+REPO = Path(__file__).resolve().parent.parent
+PY = sys.executable
+EXTRACTOR = "importlib.import_module('agents.features').SignalStats"
+TINY_PPO = {"ServoTuning-v0": {
+    "n_envs": 4, "n_timesteps": 2048, "policy": "MlpPolicy", "frame_stack": 4,
+    "normalize": "dict(norm_obs=True, norm_reward=False)", "n_steps": 64, "batch_size": 128,
+    "n_epochs": 1, "gamma": 0.3, "learning_rate": "lin_5e-4",
+    "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
+                     f"dict(n_samples=16, features_dim=32), net_arch=dict(pi=[32], vf=[32]))"}}
+TINY_SAC = {"ServoTuning-v0": {
+    "n_envs": 2, "n_timesteps": 1024, "policy": "MlpPolicy", "frame_stack": 4,
+    "normalize": "dict(norm_obs=True, norm_reward=False)", "buffer_size": 4000,
+    "learning_starts": 256, "batch_size": 64, "gamma": 0.3, "train_freq": 1,
+    "gradient_steps": 1, "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, "
+                                          f"features_extractor_kwargs=dict(n_samples=16, "
+                                          f"features_dim=32), net_arch=[32])"}}
+
+
+def _conf(tmp, doc, name):
+    p = tmp / name
+    p.write_text(yaml.safe_dump(doc))
+    return p
+
+
+def _exit_code(fn, argv, capsys=None):
+    with pytest.raises(SystemExit) as e:
+        fn(argv)
+    return e.value.code
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ppo")
+    out = tmp / "run"
+    assert train.main(["--algo", "ppo", "-conf", str(_conf(tmp, TINY_PPO, "ppo.yml")),
+                       "--out", str(out), "--eval-freq", "1024", "--checkpoint-freq", "512",
+                       "--env-kwargs", "sensors:'rig'", "--no-progress"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sac")
+    out = tmp / "run"
+    assert train.main(["--algo", "sac", "-conf", str(_conf(tmp, TINY_SAC, "sac.yml")),
+                       "--out", str(out), "--eval-freq", "512", "--checkpoint-freq", "512",
+                       "--no-progress"]) == 0
+    return out
+
+
+def _count(pkl) -> float:
+    with open(pkl, "rb") as f:
+        return float(pickle.load(f).obs_rms.count)
+
+
+def _steps(run) -> int:
+    return int(__import__("json").loads((Path(run) / "train_stats.json").read_text())
+               ["timesteps"])
+
+
+# --- the run folder ------------------------------------------------------------------
+
+def test_run_folder_is_self_contained_and_its_config_loads_back(ppo_run, sac_run):
+    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.pkl", "evaluations.npz",
+                 "best/best_model.zip", "best/vecnormalize.pkl",
+                 "checkpoints/ppo_1024_steps.zip", "checkpoints/ppo_vecnormalize_1024_steps.pkl"):
+        assert (ppo_run / name).is_file(), name
+    for name in ("replay_buffer.pkl", "best/replay_buffer.pkl",
+                 "checkpoints/sac_replay_buffer_512_steps.pkl"):
+        assert (sac_run / name).is_file(), name
+    raw = runs.read_hyperparams(ppo_run / "config.yml")
+    # the strings as given, not <function ...> / <class ...>
+    assert raw["learning_rate"] == "lin_5e-4"
+    assert EXTRACTOR in raw["policy_kwargs"]
+    assert raw["env_kwargs"] == {"sensors": "rig"}
+    res = runs.resolve(raw)
+    assert res.model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ == "SignalStats"
+    assert res.model_kwargs["learning_rate"](0.25) == pytest.approx(1.25e-4)
+    assert yaml.safe_load((ppo_run / "args.yml").read_text())["algo"] == "ppo"
+
+
+def test_tensorboard_has_validation_and_domain_metrics(ppo_run, sac_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    for run, algo in ((ppo_run, "ppo"), (sac_run, "sac")):
+        ea = EventAccumulator(str(next((run / "tb").glob(f"{algo}_*"))))
+        ea.Reload()
+        tags = set(ea.Tags()["scalars"])
+        for k in ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+                  "worst_peak_excess_db", "travel"):
+            assert f"rollout/{k}" in tags, (algo, k)
+            assert f"eval/{k}" in tags, (algo, k)
+        assert "eval/mean_reward" in tags
+        tz = [e.value for e in ea.Scalars("eval/time_in_zone_pct")]
+        assert len(tz) >= 2 and all(0 <= v <= 100 for v in tz)
+
+
+def test_monitor_metrics_are_the_benchmarks(tmp_path):
+    """ServoMonitor's per-episode metrics (TensorBoard's) equal evaluate.episode_metrics."""
+    from agents.evaluate import episode_metrics, make_eval_env, run_policy
+    from agents.scenario_sets import load
+
+    scen, _ = load("val")
+    scen = scen[:3]
+
+    class Const:
+        def predict(self, obs, **kw):
+            return np.tile([0.3, -0.4], (len(obs), 1)).astype(np.float32), None
+
+    rec = run_policy(Const(), make_eval_env(scen, 12), 12)
+    ref = episode_metrics(rec)
+    base = make_eval_env(scen, 12)
+    mon = ServoMonitor(base)
+    base.seed(evaluate.EVAL_SEED)
+    base.set_options([{"scenario": i} for i in range(3)])
+    obs = mon.reset()
+    for _ in range(12):
+        obs, _, dones, infos = mon.step(Const().predict(obs)[0])
+    assert dones.all()
+    for k in ("time_in_zone_pct", "zone_margin_db", "worst_peak_excess_db", "travel"):
+        np.testing.assert_allclose([i["episode"][k] for i in infos], ref[k], rtol=1e-9,
+                                   atol=1e-12, err_msg=k)
+
+
+def test_learned_policy_runs_the_training_stack(ppo_run):
+    """LearnedPolicy.wrap on a raw env gives the observations (and so the actions) the
+    training stack gives: VecNormalize.load + VecFrameStack in the run's order."""
+    pol = LearnedPolicy.load(ppo_run / "model.zip")
+    assert pol.algo == "ppo" and pol.frame_stack == 4 and pol.env_kwargs == {"sensors": "rig"}
+    train_stack = make_vec_env(3, 11, frame_stack=4, training=False,
+                               vecnormalize=ppo_run / "vecnormalize.pkl",
+                               env_kwargs={"sensors": "rig"})
+    raw = ServoTuningVecEnv(num_envs=3, sensors="rig")
+    raw.seed(11)
+    wrapped = pol.wrap(raw)
+    a, b = train_stack.reset(), wrapped.reset()
+    rng = np.random.default_rng(0)
+    for k in range(6):
+        np.testing.assert_allclose(a, b, atol=1e-6, err_msg=f"step {k}")
+        np.testing.assert_allclose(pol.predict(a)[0], pol.model.predict(b, deterministic=True)[0],
+                                   atol=1e-6)
+        act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+        a, _, _, _ = train_stack.step(act)
+        b, _, _, _ = wrapped.step(act)
+
+
+# --- resume ----------------------------------------------------------------------------
+
+def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_path):
+    """Each resume continues that model's own VecNormalize (obs_rms.count), and --timesteps
+    is the run's total.  Both resumed runs are then evaluated under their own labels, in
+    their own env options (inherited from the run: sensors 'rig')."""
+    outs = {}
+    for label, src in (("ckpt", ppo_run / "checkpoints" / "ppo_1024_steps.zip"),
+                       ("best", ppo_run / "best" / "best_model.zip")):
+        ms = runs.model_set(src)
+        before, done = _count(ms.vecnormalize), runs.zip_timesteps(src)
+        out = tmp_path / label
+        assert train.main(["--resume", str(src), "--out", str(out), "--timesteps", "2560",
+                           "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]) == 0
+        assert _steps(out) == 2560
+        # one reset (n_envs observations) plus every step since the model's own count
+        assert _count(out / "vecnormalize.pkl") == pytest.approx(before + 2560 - done + 4)
+        outs[label] = out
+    rep = tmp_path / "rep"
+    assert evaluate.main(["--policies", f"ckpt={outs['ckpt']}/model.zip,"
+                          f"best=ppo:{outs['best']}/model.zip,fixed", "--scenarios", "val",
+                          "--horizon", "8", "--out", str(rep)]) == 0
+    import csv
+
+    with open(rep / "results.csv") as f:
+        rows = {(r["policy"], r["group"]) for r in csv.DictReader(f)}
+    assert {("ckpt", "all"), ("best", "all"), ("fixed", "all")} <= rows
+    md = (rep / "results.md").read_text()
+    assert 'ckpt: ppo' in md and '"sensors": "rig"' in md
+
+
+def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_path, capsys):
+    run = tmp_path / "copy"
+    shutil.copytree(ppo_run, run)
+    (run / "best" / "vecnormalize.pkl").unlink()
+    out = tmp_path / "never"
+    cases = [
+        ["--resume", str(run / "best" / "best_model.zip"), "--out", str(out)],
+        ["--resume", str(run / "model.zip"), "--out", str(out), "--algo", "sac"],
+        ["--resume", str(run / "model.zip"), "--out", str(out), "--n-envs", "2"],
+        ["--resume", str(run / "model.zip"), "--out", str(out), "-conf", "x.yml"],
+        ["--resume", str(run / "model.zip"), "--out", str(out)],  # already at its total
+        ["--resume", str(run / "model.zip"), "--out", str(ppo_run), "--timesteps", "4096"],
+    ]
+    msgs = []
+    for argv in cases:
+        assert _exit_code(train.main, argv) == 2, argv
+        msgs.append(capsys.readouterr().err)
+        assert not out.exists()
+    assert "statistics" in msgs[0] and "missing" in msgs[0]
+    assert "trained with ppo" in msgs[1]
+    assert "already has 2048 steps" in msgs[4]
+    assert "already holds" in msgs[5]
+
+
+def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
+    """SB3 calls callbacks before it stores the step's transition, so a checkpoint at 512
+    steps holds 512 - n_envs transitions (SB3's own CheckpointCallback does the same); the
+    resumed run keeps them, bit for bit, and adds its own."""
+    src = sac_run / "checkpoints" / "sac_512_steps.zip"
+    ms = runs.model_set(src)
+    with open(ms.replay_buffer, "rb") as f:
+        rb = pickle.load(f)
+    n = rb.size()
+    assert n * rb.n_envs == 512 - 2
+    out = tmp_path / "sac"
+    assert train.main(["--resume", str(src), "--out", str(out), "--timesteps", "768",
+                       "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]) == 0
+    with open(out / "replay_buffer.pkl", "rb") as f:
+        after = pickle.load(f)
+    assert after.size() * after.n_envs == 512 - 2 + 256
+    np.testing.assert_array_equal(after.observations[:n], rb.observations[:n])
+
+
+# --- flags ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--timesteps", "0"], "positive integer"),
+    (["--timesteps", "1.5"], "positive integer"),
+    (["--n-envs", "0"], "positive integer"),
+    (["--checkpoint-freq", "0"], "-1 to disable"),
+    (["--checkpoint-freq", "-5"], "-1 to disable"),
+    (["--eval-freq", "0"], "-1 to disable"),
+    (["--seed", "-1"], ">= 0"),
+    (["--resume", "/nonexistent/model.zip"], "does not exist"),
+    (["-conf", "/nonexistent.yml"], "does not exist"),
+    (["-params", "bogus"], "KEY:VALUE"),
+    (["-params", "learning_rate:exp_1e-3"], "schedule"),
+    (["-params", "n_steps:0"], "cannot build"),
+    (["--env-kwargs", "no_such_option:1"], "cannot build"),
+])
+def test_train_refuses_bad_arguments_before_writing(tmp_path, capsys, argv, needle):
+    out = tmp_path / "out"
+    assert _exit_code(train.main, ["--out", str(out), "--timesteps", "64", *argv]) == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_train_refuses_an_unwritable_out(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert _exit_code(train.main, ["--out", str(tmp_path / "file" / "run")]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_default_frequencies_give_a_short_run_validation_and_checkpoints():
+    args = train.build_parser().parse_args([])
+    assert agents_train._eval_freq(args, 20_000) == 2_000
+    assert agents_train._checkpoint_freq(args, 20_000) == 4_000
+    assert agents_train._eval_freq(args, 2_200_000) == 50_000
+    assert agents_train._checkpoint_freq(args, 2_200_000) == 200_000
+    assert "counted from its start" in train.build_parser().format_help()
+
+
+def test_minus_one_disables_checkpoints_and_validation(tmp_path):
+    out = tmp_path / "r"
+    assert train.main(["-conf", str(_conf(tmp_path, TINY_PPO, "p.yml")), "--out", str(out),
+                       "--timesteps", "256", "--eval-freq", "-1", "--checkpoint-freq", "-1",
+                       "--no-progress"]) == 0
+    assert (out / "model.zip").is_file()
+    assert not (out / "checkpoints").exists() and not (out / "best").exists()
+
+
+# --- corrupt checkpoints (issue 12) ------------------------------------------------------
+
+def _truncate(p):
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+
+
+def _strip_policy(p):
+    with zipfile.ZipFile(p) as z:
+        members = {n: z.read(n) for n in z.namelist() if n != "policy.pth"}
+    with zipfile.ZipFile(p, "w") as z:
+        for n, b in members.items():
+            z.writestr(n, b)
+
+
+CORRUPTIONS = {
+    "truncated zip": lambda ms: _truncate(ms.model),
+    "empty zip": lambda ms: ms.model.write_bytes(b""),
+    "garbage zip": lambda ms: ms.model.write_bytes(os.urandom(4096)),
+    "zip without policy": lambda ms: _strip_policy(ms.model),
+    "missing statistics": lambda ms: ms.vecnormalize.unlink(),
+    "truncated statistics": lambda ms: _truncate(ms.vecnormalize),
+    "empty statistics": lambda ms: ms.vecnormalize.write_bytes(b""),
+}
+
+
+@pytest.mark.parametrize("what", list(CORRUPTIONS))
+def test_corrupt_newest_checkpoint_is_skipped_and_refused(ppo_run, tmp_path, capsys, what):
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copytree(ppo_run / "checkpoints", run / "checkpoints")
+    for name in ("config.yml", "args.yml"):
+        shutil.copy(ppo_run / name, run)
+    # an atomic write cut short by SIGKILL leaves a hidden temporary file: never a candidate
+    (run / "checkpoints" / ".ppo_4096_steps.zip.abc123.zip").write_bytes(b"PK\x03\x04")
+    newest = runs.model_set(run / "checkpoints" / "ppo_2048_steps.zip")
+    CORRUPTIONS[what](newest)
+    picked = runs.newest_complete(run, log=lambda s: None)
+    assert picked.ms.model.name == "ppo_1536_steps.zip"
+    assert picked.timesteps == 1536
+    assert _exit_code(train.main, ["--resume", str(newest.model), "--out",
+                                   str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "2048" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_no_complete_model_is_a_clear_refusal(tmp_path, capsys):
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yml").write_text(yaml.safe_dump(TINY_PPO))
+    (run / "checkpoints" / "ppo_512_steps.zip").write_bytes(b"")
+    assert _exit_code(train.main, ["--resume", str(run)]) == 2
+    assert "no complete model to resume" in capsys.readouterr().err
+
+
+# --- evaluate at the door ----------------------------------------------------------------
+
+@pytest.fixture()
+def door_cases(ppo_run, sac_run, tmp_path):
+    return [
+        (["--policies", "nope"], "unknown policy"),
+        (["--policies", "ppo:/nonexistent/model.zip"], "no model at"),
+        (["--policies", "fixed", "--episode", "999"], "--episode 999"),
+        (["--policies", f"ppo:{ppo_run}/model.zip,ppo:{ppo_run}/best/best_model.zip"],
+         "given twice"),
+        (["--policies", f"ppo:{sac_run}/model.zip"], "trained with sac"),
+        (["--policies", "fixed", "--env-kwargs", "no_such_option:1"], "env options"),
+        (["--policies", "fixed", "--horizon", "0"], "positive integer"),
+    ]
+
+
+def test_evaluate_refuses_bad_input_before_creating_out(door_cases, tmp_path, capsys):
+    out = tmp_path / "rep"
+    for argv, needle in door_cases:
+        assert _exit_code(evaluate.main, [*argv, "--scenarios", "val", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and "Traceback" not in err, (argv, err)
+        assert not out.exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc (read-only for root)")
+def test_evaluate_refuses_an_unwritable_out(capsys):
+    assert _exit_code(evaluate.main, ["--policies", "fixed", "--out", "/proc/servo-rep"]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path):
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "traces.png").write_bytes(b"stale")
+    (out / "keep.txt").write_text("not ours")
+    assert evaluate.main(["--policies", "conventional", "--scenarios", "val", "--out",
+                          str(out)]) == 0
+    assert not (out / "traces.png").exists()  # this run draws none: no stale plot left
+    assert (out / "keep.txt").exists() and (out / "results.md").exists()
+    assert evaluate.main(["--policies", f"sac:{sac_run}/best/best_model.zip", "--scenarios",
+                          "val", "--horizon", "6", "--out", str(out)]) == 0
+    assert (out / "traces.png").stat().st_size > 1000
+
+
+def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert evaluate.main(["--policies", "ppo:agents/data/ppo_default/model.zip",
+                          "--scenarios", "val", "--horizon", "4", "--out", "rep"]) == 0
+    assert (tmp_path / "rep" / "results.csv").is_file()
+
+
+def test_shipped_folder_reads_as_a_run():
+    pol = LearnedPolicy.load(REPO / "agents" / "data" / "ppo_default" / "model.zip")
+    assert pol.algo == "ppo" and pol.frame_stack == 4
+    raw = runs.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
+    assert raw["learning_rate"] == "lin_5e-4"
+    assert runs.resolve(raw).model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ \
+        == "SignalStats"
+
+
+def test_legacy_folder_is_read_and_migrated(tmp_path):
+    """A first-generation folder (stringified callables in config.yml) evaluates as it is,
+    and migrate_legacy rewrites it into the current, loadable format."""
+    run = tmp_path / "old"
+    shutil.copytree(REPO / "agents" / "data" / "ppo_default", run)
+    legacy = {"algo": "ppo", "env_id": "ServoTuning-v0", "frame_stack": 4, "n_envs": 32,
+              "n_timesteps": 2200000, "policy": "MlpPolicy", "env_kwargs": {},
+              "normalize": {"norm_obs": True, "norm_reward": False}, "gamma": 0.3,
+              "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
+              "policy_kwargs": {"features_extractor_class": "<class 'agents.features.SignalStats'>",
+                                "features_extractor_kwargs": {"features_dim": 256,
+                                                              "n_samples": 16}}}
+    (run / "config.yml").write_text(yaml.safe_dump(legacy))
+    (run / "args.yml").write_text(yaml.safe_dump({"hyperparams": "/tmp/ppo4.yml"}))
+    assert runs.model_set(run / "model.zip").layout == "legacy"
+    assert LearnedPolicy.load(run / "model.zip").frame_stack == 4
+    assert runs.migrate_legacy(run)
+    assert runs.model_set(run / "model.zip").layout == "ours"
+    raw = runs.read_hyperparams(run / "config.yml")
+    assert raw["learning_rate"] == "lin_5e-4" and "hyperparams" not in yaml.safe_load(
+        (run / "args.yml").read_text())
+    assert not runs.migrate_legacy(run)
+
+
+# --- slow: kill test, rl-zoo3, the wheel -------------------------------------------------
+
+def _env():
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    env.pop("PYTHONPATH", None)
+    return env
+
+
+@pytest.mark.slow
+def test_train_survives_random_interrupts_and_resumes(tmp_path):
+    """Interrupt train.py at random moments with SIGINT, SIGTERM or SIGKILL, resume each
+    time from the newest complete model, and reach the run's total."""
+    conf = _conf(tmp_path, TINY_PPO, "p.yml")
+    run = tmp_path / "run"
+    total = 12288
+    fresh = [PY, str(REPO / "train.py"), "-conf", str(conf), "--out", str(run), "--timesteps",
+             str(total), "--checkpoint-freq", "512", "--eval-freq", "4096", "--no-progress"]
+    resume = [PY, str(REPO / "train.py"), "--resume", str(run), "--no-progress",
+              "--checkpoint-freq", "512", "--eval-freq", "4096"]
+    rng = np.random.default_rng(11)
+    sigs = [signal.SIGINT, signal.SIGTERM, signal.SIGKILL, signal.SIGINT]
+    for k, sig in enumerate(sigs):
+        argv = resume if runs.candidates(run) else fresh
+        p = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        time.sleep(float(rng.uniform(2.0, 6.0)))
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=60)
+        if p.returncode == 0:  # finished before the signal: nothing left to interrupt
+            break
+        if sig != signal.SIGKILL:
+            assert p.returncode == 128 + sig, (k, p.returncode, err[-2000:])
+            assert "Traceback" not in err, err[-2000:]
+            if "saved" in out:
+                runs.check_set(runs.model_set(run / "model.zip"))
+    final = subprocess.run(resume if runs.candidates(run) else fresh, cwd=tmp_path, env=_env(),
+                           capture_output=True, text=True, timeout=120)
+    assert final.returncode == 0, final.stderr[-3000:]
+    assert _steps(run) == total
+    assert runs.newest_complete(run, log=lambda s: None).timesteps == total
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    logs = tmp_path / "logs"
+    cmd = [PY, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ServoTuning-v0",
+           "--gym-packages", "servo_env", "-conf", str(REPO / "agents/hyperparams/ppo.yml"),
+           "-n", "512", "-f", str(logs), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
+           "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1",
+           "--env-kwargs", "sensors:'rig'"]
+    r = subprocess.run(cmd, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-3000:]
+    run = logs / "ppo" / "ServoTuning-v0_1"
+    model = run / "ServoTuning-v0.zip"
+    pol = LearnedPolicy.load(model)
+    assert type(pol.model.policy.features_extractor).__name__ == "SignalStats"
+    assert pol.model.policy.features_extractor.features_dim == 256  # ppo.yml's, not zoo's
+    assert pol.frame_stack == 4 and pol.env_kwargs == {"sensors": "rig"}
+    assert pol.model.learning_rate(0.5) == pytest.approx(2.5e-4)  # lin_5e-4
+    rep = tmp_path / "rep"
+    assert evaluate.main(["--policies", f"zoo={model},fixed", "--scenarios", "val",
+                          "--horizon", "6", "--out", str(rep)]) == 0
+    assert "zoo: ppo" in (rep / "results.md").read_text()
+
+
+def _tracked_copy(dst: Path) -> Path:
+    files = subprocess.run(["git", "-C", str(REPO), "ls-files"], capture_output=True,
+                           text=True)
+    names = files.stdout.split() if files.returncode == 0 and files.stdout else None
+    if names is None:
+        shutil.copytree(REPO, dst, ignore=shutil.ignore_patterns(".venv", "runs", "report",
+                                                                 "__pycache__", ".git"))
+        return dst
+    for n in names:
+        (dst / n).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / n, dst / n)
+    return dst
+
+
+@pytest.mark.slow
+def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
+    """Build the wheel (no repo on the path afterwards), unpack it, and from an empty
+    directory load the YAMLs and benchmark the shipped policy with the installed code."""
+    src = _tracked_copy(tmp_path / "src")
+    dist = tmp_path / "dist"
+    r = subprocess.run([PY, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation",
+                        "-q", "-w", str(dist)], cwd=src, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    wheel = next(dist.glob("servo_tune-*.whl"))
+    site = tmp_path / "site"
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+        z.extractall(site)
+    for need in ("agents/hyperparams/ppo.yml", "agents/hyperparams/sac.yml",
+                 "agents/data/ppo_default/model.zip", "agents/data/ppo_default/vecnormalize.pkl",
+                 "agents/data/ppo_default/config.yml", "servo_env/data/atlas.npz"):
+        assert need in names, need
+    meta = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
+    eps = (site / meta).read_text()
+    for script in ("servo-train", "servo-evaluate", "servo-zone", "servo-bode", "servo-atlas"):
+        assert f"{script} =" in eps, script
+    assert any(n.endswith("licenses/LICENSE") or n.endswith("/LICENSE") for n in names)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    code = ("import agents, sys; from pathlib import Path; "
+            f"assert Path(agents.__file__).is_relative_to({str(site)!r}), agents.__file__; "
+            "from agents.rl import load_hyperparams; "
+            "assert load_hyperparams('ppo')['n_envs'] == 32; "
+            "from agents.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
+            "agents/data/ppo_default/model.zip', '--scenarios', 'val', '--horizon', '4', "
+            "'--out', 'rep']))")
+    env = dict(_env(), PYTHONPATH=str(site))
+    r = subprocess.run([PY, "-c", code], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=180)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "| ppo | all |" in (work / "rep" / "results.md").read_text()
