@@ -12,7 +12,7 @@ import evaluate
 import train
 from agents import scenario_sets
 from agents.controllers import FixedTuning, ZoneTableController
-from agents.rl import SB3Policy, make_vec_env
+from agents.rl import LearnedPolicy
 from agents.tables import ZoneTable, best_tunings, candidates
 from servo_env.atlas import Atlas
 from servo_env.sb3_vec_env import ServoTuningVecEnv
@@ -118,51 +118,6 @@ def test_oracle_needs_infos_and_stays_in_zone_on_a_steady_scenario():
     assert np.min(margins) > 0
 
 
-def _tiny_run(tmp_path, algo="ppo", extra=()):
-    out = tmp_path / f"run_{algo}"
-    train.main(["--algo", algo, "--timesteps", "1024", "--n-envs", "4", "--out", str(out),
-                "--eval-freq", "512", "--checkpoint-freq", "512", "--no-progress", *extra])
-    return out
-
-
-@pytest.mark.slow
-def test_train_writes_a_run_folder_and_sb3policy_reproduces_the_training_stack(tmp_path):
-    """train.py's run folder has what rl-zoo3's has; SB3Policy on raw observations gives
-    the actions the model gives on the training wrappers' observations."""
-    out = _tiny_run(tmp_path)
-    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.pkl", "tb", "best"):
-        assert (out / name).exists(), name
-    assert list((out / "checkpoints").glob("*.zip"))
-    pol = SB3Policy.load(out / "model.zip")
-    wrapped = make_vec_env(3, 11, frame_stack=pol.frame_stack, training=False,
-                           vecnormalize=out / "vecnormalize.pkl")
-    raw_env = ServoTuningVecEnv(num_envs=3)
-    raw_env.seed(11)
-    obs_w, obs_r = wrapped.reset(), raw_env.reset()
-    starts = np.ones(3, bool)
-    rng = np.random.default_rng(0)
-    for k in range(12):
-        a_model, _ = pol.model.predict(obs_w, deterministic=True)
-        a_pol, _ = pol.predict(obs_r, episode_start=starts, deterministic=True)
-        np.testing.assert_allclose(a_pol, a_model, atol=1e-5, err_msg=f"step {k}")
-        act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
-        obs_w, _, _, _ = wrapped.step(act)
-        obs_r, _, starts, _ = raw_env.step(act)
-
-
-@pytest.mark.slow
-def test_train_resumes_from_a_checkpoint(tmp_path):
-    out = _tiny_run(tmp_path)
-    ckpt = max((out / "checkpoints").glob("ppo_*_steps.zip"),
-               key=lambda p: int(p.stem.split("_")[-2]))
-    done = int(ckpt.stem.split("_")[-2])
-    out2 = tmp_path / "resumed"
-    train.main(["--algo", "ppo", "--timesteps", "512", "--n-envs", "4", "--out", str(out2),
-                "--resume", str(ckpt), "--no-progress", "--eval-freq", "100000"])
-    stats = json.loads((out2 / "train_stats.json").read_text())
-    assert stats["timesteps"] == done + 512  # continued from the checkpoint's count
-
-
 @pytest.mark.slow
 def test_evaluate_end_to_end(tmp_path):
     """Every policy through one loop on the same episodes; tables and plots written."""
@@ -207,19 +162,20 @@ def test_shipped_table_is_the_one_the_atlas_gives(atlas):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["sac", "recurrentppo"])
-def test_other_algorithms_train_and_run_through_sb3policy(tmp_path, algo):
-    """SAC (replay buffer behind VecNormalize and the frame stack) and RecurrentPPO (LSTM
-    state through predict) train from their YAML and evaluate through the same wrapper."""
-    out = tmp_path / algo
-    train.main(["--algo", algo, "--timesteps", "1024", "--n-envs", "2", "--out", str(out),
-                "--eval-freq", "100000", "--checkpoint-freq", "100000", "--no-progress"])
-    pol = SB3Policy.load(out / "model.zip")
-    env = ServoTuningVecEnv(num_envs=2)
-    env.seed(0)
+def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
+    """RecurrentPPO (sb3-contrib) trains from its YAML and evaluates through the same
+    wrapper, its LSTM state carried by predict (PPO and SAC: tests/test_tools.py)."""
+    out = tmp_path / "rppo"
+    train.main(["--algo", "recurrentppo", "--timesteps", "512", "--n-envs", "2", "--out",
+                str(out), "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress",
+                "-params", "n_steps:64", "batch_size:64", "n_epochs:1"])
+    pol = LearnedPolicy.load(out / "model.zip")
+    raw = ServoTuningVecEnv(num_envs=2)
+    raw.seed(0)
+    env = pol.wrap(raw)
     obs, state, starts = env.reset(), None, np.ones(2, bool)
     for _ in range(5):
         act, state = pol.predict(obs, state=state, episode_start=starts)
         assert act.shape == (2, 2) and np.all(np.abs(act) <= 1)
         obs, _, starts, _ = env.step(act)
-    assert (state is not None) == (algo == "recurrentppo")
+    assert state is not None

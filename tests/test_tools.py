@@ -476,8 +476,9 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
     final = subprocess.run(resume if runs.candidates(run) else fresh, cwd=tmp_path, env=_env(),
                            capture_output=True, text=True, timeout=120)
     assert final.returncode == 0, final.stderr[-3000:]
-    assert _steps(run) == total
-    assert runs.newest_complete(run, log=lambda s: None).timesteps == total
+    # SB3 completes the rollout under way (4 envs x 64 steps), as in any run
+    assert total <= _steps(run) < total + 256
+    assert runs.newest_complete(run, log=lambda s: None).timesteps == _steps(run)
 
 
 @pytest.mark.slow
