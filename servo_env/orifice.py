@@ -1,6 +1,6 @@
 """Turbulent orifice flow, regularised at zero pressure drop.
 
-The thesis's orifices pass ``q = sqrt(2) x sqrt(dp)`` (dimensionless, ``MODEL.md``).
+The thesis's orifices pass ``q = sqrt(2) x sqrt(dp)`` (dimensionless, ``docs/model.md``).
 ``sqrt`` has infinite slope at ``dp = 0``, which makes the model infinitely stiff
 wherever a pressure drop vanishes (the null region, a relief valve at its setting).
 Two choices the thesis leaves open are made here:

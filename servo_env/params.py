@@ -1,7 +1,7 @@
 """Parameters of the plant: the SI rig, its dimensionless model, and the valve calibrations.
 
 Everything here follows Leung (1989), section 5.6 and appendix I.1, as restated in
-``MODEL.md``.  Two levels:
+``docs/model.md``.  Two levels:
 
 * :class:`RigParams` -- the physical rig in SI units, with the derived scales
   ``omega_h``, ``omega_max``, ``Q_s``, ``A_vmax``, ``I_max`` and ``V_imax``.
@@ -55,7 +55,7 @@ def check_finite(name: str, value, lo: float = -math.inf, hi: float = math.inf,
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Dimensionless parameters of the motor and its load (``MODEL.md``, section 5.6).
+    """Dimensionless parameters of the motor and its load (``docs/model.md``, section 5.6).
 
     Attributes
     ----------

@@ -4,7 +4,7 @@ The tuner observes the motor speed ``phi`` (tachometer) and the chamber pressure
 ``p1``, ``p2`` (transducers) at the sample times of each control interval.  A
 :class:`SensorModel` turns the plant's true samples into readings:
 
-* **Tachometer ripple** (``MODEL.md``: the rig's tachometer showed a ripple at
+* **Tachometer ripple** (``docs/model.md``: the rig's tachometer showed a ripple at
   seven times the shaft speed): ``phi_m = phi (1 + ripple sin(order * theta))``,
   with ``theta`` the shaft angle.  The amplitude is proportional to the reading,
   as a commutator ripple is.  ``theta`` is accumulated from the samples by the

@@ -1,6 +1,6 @@
 """Parameters, calibrations, the oil model and argument validation.
 
-Reference numbers are those of ``MODEL.md`` (Leung 1989, section 5.6 and appendix I.1).
+Reference numbers are those of ``docs/model.md`` (Leung 1989, section 5.6 and appendix I.1).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def test_rig_derived_scales_match_section_5_6():
     """omega_h, omega_max, Q_s and A_vmax recomputed from the rig's SI inputs.
 
     omega_h and omega_max are printed to 4 digits (138.7, 237.6): 0.1 %.  Q_s is
-    printed as 6.7e-4 (6.66e-4 unrounded) and A_vmax as 1.235e-5, which MODEL.md
+    printed as 6.7e-4 (6.66e-4 unrounded) and A_vmax as 1.235e-5, which docs/model.md
     notes the thesis's own inputs give as ~1.224e-5; we check the unrounded values.
     """
     r = RigParams()
@@ -71,11 +71,11 @@ def test_seconds_to_tstar():
 
 
 def test_rig_to_plant_within_4_percent_of_printed():
-    """MODEL.md: a conversion from the SI rig lands within about 4 % of the printed values."""
+    """docs/model.md: a conversion from the SI rig lands within about 4 % of the printed values."""
     conv = RigParams().to_plant()
     for name, printed in PRINTED_PLANT.items():
         assert rel(getattr(conv, name), printed) < 0.04, name
-    # The thesis's own inputs give alpha ~8.22 and c_l ~0.077 (MODEL.md).
+    # The thesis's own inputs give alpha ~8.22 and c_l ~0.077 (docs/model.md).
     assert conv.alpha == pytest.approx(8.22, abs=0.01)
     assert conv.c_l == pytest.approx(0.077, abs=0.001)
     # The leakage split follows the rig's C_im : C_em ratio in both.
