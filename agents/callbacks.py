@@ -28,18 +28,17 @@ from servo_env.fileio import atomic_write
 
 
 def _means(episodes) -> dict:
+    """Means over episodes of the per-episode metrics: the benchmark table's statistic."""
     out = {}
     for k in DOMAIN_METRICS:
         vals = [e[k] for e in episodes if k in e]
         if vals:
-            out[k] = float(np.max(vals) if k == "worst_peak_excess_db" else np.mean(vals))
+            out[k] = float(np.mean(vals))
     return out
 
 
 class DomainMetricsCallback(BaseCallback):
-    """``rollout/<metric>`` over the episodes SB3 keeps for ``rollout/ep_rew_mean``.
-
-    ``worst_peak_excess_db`` is the worst over those episodes; the others are means."""
+    """``rollout/<metric>``: means over the episodes SB3 keeps for ``rollout/ep_rew_mean``."""
 
     def _on_step(self) -> bool:
         return True
@@ -140,9 +139,15 @@ class StopOnSignal(BaseCallback):
         self.signum: int | None = None
 
     def install(self) -> StopOnSignal:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(s, self._handler)
+        self._previous = {s: signal.signal(s, self._handler)
+                          for s in (signal.SIGINT, signal.SIGTERM)}
         return self
+
+    def uninstall(self) -> None:
+        """Give the process its handlers back (``train.main`` may run inside a test)."""
+        for s, h in getattr(self, "_previous", {}).items():
+            signal.signal(s, h)
+        self._previous = {}
 
     def _handler(self, signum, frame):
         if self.signum is not None:

@@ -243,6 +243,7 @@ def model_set(path) -> ModelSet:
                             folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder, "checkpoint",
                             "zoo")
         kind = "best" if p.stem == "best_model" else "final"
+        # rl-zoo3 keeps one vecnormalize.pkl, refreshed at each new best and at the end
         return ModelSet(p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind,
                         "zoo")
     own = (folder / "config.yml").is_file()  # a run may itself be named best/checkpoints

@@ -78,7 +78,9 @@ class StoreDict(argparse.Action):
         for item in values:
             key, sep, value = item.partition(":")
             if not sep or not key:
-                parser.error(f"{option_string} takes KEY:VALUE items; got {item!r}")
+                hint = (" (a hyperparameter file is -conf FILE)"
+                        if option_string in ("-params", "--hyperparams") else "")
+                parser.error(f"{option_string} takes KEY:VALUE items; got {item!r}{hint}")
             try:
                 out[key] = ast.literal_eval(value)
             except (ValueError, SyntaxError):
@@ -223,6 +225,13 @@ def _checkpoint_freq(args, total):
 
 def main(argv=None) -> int:
     stop = StopOnSignal().install()  # first: a signal during the slow imports still counts
+    try:
+        return _main(argv, stop)
+    finally:
+        stop.uninstall()
+
+
+def _main(argv, stop: StopOnSignal) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     algo, raw, res, checked, out = _plan(args, ap)
@@ -265,7 +274,7 @@ def main(argv=None) -> int:
         else:
             model = cls(res.policy, venv, seed=seed, device="cpu", verbose=0,
                         tensorboard_log=str(out / "tb"), **res.model_kwargs)
-    except (TypeError, ValueError, KeyError, AssertionError) as e:
+    except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
     if stop.stopped:
         print(f"interrupted by signal {stop.signum} before training; nothing written")

@@ -183,7 +183,8 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
     their own env options (inherited from the run: sensors 'rig')."""
     outs = {}
     for label, src in (("ckpt", ppo_run / "checkpoints" / "ppo_1024_steps.zip"),
-                       ("best", ppo_run / "best" / "best_model.zip")):
+                       ("best", ppo_run / "best" / "best_model.zip"),
+                       ("final", ppo_run / "model.zip")):
         ms = runs.model_set(src)
         before, done = _count(ms.vecnormalize), runs.zip_timesteps(src)
         out = tmp_path / label
@@ -196,14 +197,17 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
     rep = tmp_path / "rep"
     assert evaluate.main(["--policies", f"ckpt={outs['ckpt']}/model.zip,"
                           f"best=ppo:{outs['best']}/model.zip,fixed", "--scenarios", "val",
-                          "--horizon", "8", "--out", str(rep)]) == 0
+                          "--horizon", "8", "--out", str(rep),
+                          "--env-kwargs", "relief_sag:0.03"]) == 0
     import csv
 
     with open(rep / "results.csv") as f:
         rows = {(r["policy"], r["group"]) for r in csv.DictReader(f)}
     assert {("ckpt", "all"), ("best", "all"), ("fixed", "all")} <= rows
     md = (rep / "results.md").read_text()
-    assert 'ckpt: ppo' in md and '"sensors": "rig"' in md
+    # each run in its own options, with --env-kwargs over them; the baseline in --env-kwargs
+    assert 'ckpt: ppo' in md and '{"relief_sag": 0.03, "sensors": "rig"}' in md
+    assert 'env options of every policy: {"relief_sag": 0.03}' in md
 
 
 def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_path, capsys):
@@ -288,13 +292,28 @@ def test_default_frequencies_give_a_short_run_validation_and_checkpoints():
     assert "counted from its start" in train.build_parser().format_help()
 
 
-def test_minus_one_disables_checkpoints_and_validation(tmp_path):
+def test_minus_one_disables_checkpoints_and_validation(tmp_path, capsys):
+    before = signal.getsignal(signal.SIGINT)
     out = tmp_path / "r"
     assert train.main(["-conf", str(_conf(tmp_path, TINY_PPO, "p.yml")), "--out", str(out),
                        "--timesteps", "256", "--eval-freq", "-1", "--checkpoint-freq", "-1",
                        "--no-progress"]) == 0
     assert (out / "model.zip").is_file()
     assert not (out / "checkpoints").exists() and not (out / "best").exists()
+    assert "eval at" not in capsys.readouterr().out
+    assert signal.getsignal(signal.SIGINT) is before  # train.main gave the handler back
+
+
+def test_no_progress_prints_progress_and_each_validation(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert train.main(["-conf", str(_conf(tmp_path, TINY_PPO, "p.yml")), "--out", str(out),
+                       "--timesteps", "512", "--eval-freq", "256", "--checkpoint-freq", "-1",
+                       "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "eval at 256 steps: mean return" in text and "eval at 512 steps" in text
+    assert "time in zone" in text and "steps/s" in text
+    ev = np.load(out / "evaluations.npz")
+    assert list(ev["timesteps"]) == [256, 512] and ev["time_in_zone_pct"].shape == (2, 16)
 
 
 # --- corrupt checkpoints (issue 12) ------------------------------------------------------
@@ -384,7 +403,7 @@ def test_evaluate_refuses_an_unwritable_out(capsys):
     assert "--out" in capsys.readouterr().err
 
 
-def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path):
+def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path, capsys):
     out = tmp_path / "rep"
     out.mkdir()
     (out / "traces.png").write_bytes(b"stale")
@@ -393,9 +412,13 @@ def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path):
                           str(out)]) == 0
     assert not (out / "traces.png").exists()  # this run draws none: no stale plot left
     assert (out / "keep.txt").exists() and (out / "results.md").exists()
+    capsys.readouterr()
     assert evaluate.main(["--policies", f"sac:{sac_run}/best/best_model.zip", "--scenarios",
                           "val", "--horizon", "6", "--out", str(out)]) == 0
     assert (out / "traces.png").stat().st_size > 1000
+    cap = capsys.readouterr()
+    assert "sac:" in cap.err and "/6 [" in cap.err  # a progress bar: the oracle is not silent
+    assert "sac: " in cap.out and "time in zone" in cap.out
 
 
 def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypatch):
@@ -448,8 +471,12 @@ def _env():
 
 @pytest.mark.slow
 def test_train_survives_random_interrupts_and_resumes(tmp_path):
-    """Interrupt train.py at random moments with SIGINT, SIGTERM or SIGKILL, resume each
-    time from the newest complete model, and reach the run's total."""
+    """Interrupt train.py several times -- SIGINT/SIGTERM at a random moment of training,
+    SIGKILL at a random moment of the process -- resuming each time from the newest
+    complete model, and reach the run's total.  A graceful stop must leave a complete
+    model.zip, its statistics and the signal in train_stats.json."""
+    import json
+
     conf = _conf(tmp_path, TINY_PPO, "p.yml")
     run = tmp_path / "run"
     total = 12288
@@ -458,23 +485,36 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
     resume = [PY, str(REPO / "train.py"), "--resume", str(run), "--no-progress",
               "--checkpoint-freq", "512", "--eval-freq", "4096"]
     rng = np.random.default_rng(11)
-    sigs = [signal.SIGINT, signal.SIGTERM, signal.SIGKILL, signal.SIGINT]
-    for k, sig in enumerate(sigs):
+    graceful = 0
+    for k, sig in enumerate([signal.SIGINT, signal.SIGKILL, signal.SIGTERM]):
         argv = resume if runs.candidates(run) else fresh
         p = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
-        time.sleep(float(rng.uniform(2.0, 6.0)))
+        if sig == signal.SIGKILL:
+            time.sleep(float(rng.uniform(1.0, 4.5)))
+        else:  # wait until training runs, then a random moment into it
+            for line in p.stdout:
+                if line.startswith(("training", "resuming")):
+                    break
+            time.sleep(float(rng.uniform(0.0, 0.8)))
         p.send_signal(sig)
         out, err = p.communicate(timeout=60)
         if p.returncode == 0:  # finished before the signal: nothing left to interrupt
             break
-        if sig != signal.SIGKILL:
-            assert p.returncode == 128 + sig, (k, p.returncode, err[-2000:])
-            assert "Traceback" not in err, err[-2000:]
-            if "saved" in out:
-                runs.check_set(runs.model_set(run / "model.zip"))
-    final = subprocess.run(resume if runs.candidates(run) else fresh, cwd=tmp_path, env=_env(),
-                           capture_output=True, text=True, timeout=120)
+        if sig == signal.SIGKILL:
+            assert p.returncode == -signal.SIGKILL
+            continue
+        assert p.returncode == 128 + sig, (k, p.returncode, err[-2000:])
+        assert "Traceback" not in err, err[-2000:]
+        assert "saved" in out, out[-2000:]
+        checked = runs.check_set(runs.model_set(run / "model.zip"))
+        stats = json.loads((run / "train_stats.json").read_text())
+        assert stats["interrupted_by_signal"] == sig
+        assert stats["timesteps"] == checked.timesteps < total
+        graceful += 1
+    assert graceful >= 2
+    final = subprocess.run(resume, cwd=tmp_path, env=_env(), capture_output=True, text=True,
+                           timeout=120)
     assert final.returncode == 0, final.stderr[-3000:]
     # SB3 completes the rollout under way (4 envs x 64 steps), as in any run
     assert total <= _steps(run) < total + 256
