@@ -65,25 +65,37 @@ class ServoMonitor(VecMonitor):
     ``VecMonitor(info_keywords=...)`` copies only the last step's values, while the
     metrics are over the whole episode; SB3 keeps ``info["episode"]`` in
     ``model.ep_info_buffer``, where ``DomainMetricsCallback`` averages them per rollout.
+    Running sums per env (the definitions of :func:`domain_metrics`), so that the cost
+    per step is one pass over the infos.
     """
 
     def __init__(self, venv, **kwargs):
         super().__init__(venv, **kwargs)
-        self._steps: list[list[list[float]]] = [[] for _ in range(self.num_envs)]
+        self._zero()
+
+    def _zero(self):
+        n = self.num_envs
+        self._sum = np.zeros((n, len(_STEP_KEYS)))
+        self._worst = np.zeros(n)
+        self._count = np.zeros(n, dtype=np.int64)
 
     def reset(self):
-        self._steps = [[] for _ in range(self.num_envs)]
+        self._zero()
         return super().reset()
 
     def step_wait(self):
         obs, rewards, dones, infos = super().step_wait()
-        for i, info in enumerate(infos):
-            self._steps[i].append([float(info[k]) for k in _STEP_KEYS])
-            if dones[i]:
-                per_step = np.asarray(self._steps[i]).T
-                m = domain_metrics(*per_step)
-                info["episode"].update({k: float(v) for k, v in m.items()})
-                self._steps[i] = []
+        v = np.array([[info[k] for k in _STEP_KEYS] for info in infos], dtype=float)
+        self._sum += v
+        self._worst = np.maximum(self._worst, -v[:, 3])  # peak margin below 0: excess
+        self._count += 1
+        for i in np.flatnonzero(dones):
+            s, c = self._sum[i], self._count[i]
+            infos[i]["episode"].update({
+                "time_in_zone_pct": 100.0 * s[0] / c, "zone_margin_db": s[1] / c,
+                "gain_advantage_db": s[2] / c, "peak_margin_db": s[3] / c,
+                "worst_peak_excess_db": float(self._worst[i]), "travel": float(s[4])})
+            self._sum[i], self._worst[i], self._count[i] = 0.0, 0.0, 0
         return obs, rewards, dones, infos
 
 
