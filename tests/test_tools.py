@@ -522,12 +522,16 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
 
 
 @pytest.mark.slow
-def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path):
+def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsys):
+    """rl-zoo3 trains from agents/hyperparams/ppo.yml as it is (SignalStats, lin_5e-4, the
+    frame stack, the env options); servo-evaluate benchmarks its final and best models
+    under their own labels, and refuses its checkpoint, whose statistics zoo did not keep."""
     pytest.importorskip("rl_zoo3")
     logs = tmp_path / "logs"
     cmd = [PY, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ServoTuning-v0",
            "--gym-packages", "servo_env", "-conf", str(REPO / "agents/hyperparams/ppo.yml"),
-           "-n", "512", "-f", str(logs), "--seed", "0", "--eval-freq", "-1", "--device", "cpu",
+           "-n", "512", "-f", str(logs), "--seed", "0", "--device", "cpu",
+           "--eval-freq", "512", "--eval-episodes", "2", "--save-freq", "256",
            "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1",
            "--env-kwargs", "sensors:'rig'"]
     r = subprocess.run(cmd, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=180)
@@ -540,9 +544,17 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path):
     assert pol.frame_stack == 4 and pol.env_kwargs == {"sensors": "rig"}
     assert pol.model.learning_rate(0.5) == pytest.approx(2.5e-4)  # lin_5e-4
     rep = tmp_path / "rep"
-    assert evaluate.main(["--policies", f"zoo={model},fixed", "--scenarios", "val",
-                          "--horizon", "6", "--out", str(rep)]) == 0
-    assert "zoo: ppo" in (rep / "results.md").read_text()
+    assert evaluate.main(["--policies", f"zoo={model},zoo-best={run / 'best_model.zip'},fixed",
+                          "--scenarios", "val", "--horizon", "6", "--out", str(rep)]) == 0
+    md = (rep / "results.md").read_text()
+    assert "| zoo | all |" in md and "| zoo-best | all |" in md
+    assert '"sensors": "rig"' in md
+    capsys.readouterr()
+    ckpt = run / "rl_model_256_steps.zip"
+    assert ckpt.is_file()
+    assert _exit_code(evaluate.main, ["--policies", f"z={ckpt}", "--out", str(tmp_path / "x")]
+                      ) == 2
+    assert "statistics" in capsys.readouterr().err
 
 
 def _tracked_copy(dst: Path) -> Path:
@@ -565,9 +577,14 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     directory load the YAMLs and benchmark the shipped policy with the installed code."""
     src = _tracked_copy(tmp_path / "src")
     dist = tmp_path / "dist"
-    r = subprocess.run([PY, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation",
-                        "-q", "-w", str(dist)], cwd=src, capture_output=True, text=True,
-                       timeout=300)
+    # The venv's own setuptools (torch and tensorboard pull in a recent one) saves a
+    # download; a machine where it is too old for pyproject builds in isolation.
+    for isolation in (["--no-build-isolation"], []):
+        r = subprocess.run([PY, "-m", "pip", "wheel", ".", "--no-deps", *isolation, "-q",
+                            "-w", str(dist)], cwd=src, capture_output=True, text=True,
+                           timeout=300)
+        if r.returncode == 0:
+            break
     assert r.returncode == 0, r.stderr[-3000:]
     wheel = next(dist.glob("servo_tune-*.whl"))
     site = tmp_path / "site"
