@@ -129,12 +129,18 @@ class Resolved:
 
 MODEL_KEYS_WITH_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 ENV_KEYS = ("n_envs", "n_timesteps", "policy", "frame_stack", "normalize", "env_kwargs")
+ZOO_ONLY = ("env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs", "noise_type",
+            "noise_std")
 
 
 def resolve(raw: dict) -> Resolved:
     """Turn one env's hyperparameters (a dict of an rl-zoo3 YAML) into objects, the way
     ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any problem."""
     raw = dict(raw)
+    unsupported = sorted(set(raw) & set(ZOO_ONLY))
+    if unsupported:
+        raise RunError(f"{', '.join(unsupported)}: rl-zoo3 keys servo-train does not apply "
+                       f"(train such a config with python -m rl_zoo3.train)")
     hp = {k: v for k, v in raw.items() if k not in ENV_KEYS}
     for key in MODEL_KEYS_WITH_SCHEDULES:
         if key in hp:

@@ -301,9 +301,11 @@ def _main(argv, stop: StopOnSignal) -> int:
                                            deterministic=True, verbose=0))
     if args.no_progress:
         callbacks.append(ProgressPrinter(total))
+    # callbacks count vector steps: the effective frequencies are multiples of n_envs
+    every = {f: (str(max(f // n, 1) * n) if f > 0 else "-") for f in (eval_freq, ckpt_freq)}
     print(f"{'resuming' if checked else 'training'} {algo} in {out}: {done} -> {total} steps, "
-          f"{n} envs, validation every {eval_freq if eval_freq > 0 else '-'} and checkpoints "
-          f"every {ckpt_freq if ckpt_freq > 0 else '-'} env steps"
+          f"{n} envs, validation every {every[eval_freq]} and checkpoints every "
+          f"{every[ckpt_freq]} env steps"
           + (f", from {checked.ms.model}" if checked else ""))
     t0 = time.perf_counter()
     model.learn(total_timesteps=total - done, callback=callbacks,

@@ -268,6 +268,7 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
     (["-params", "bogus"], "KEY:VALUE"),
     (["-params", "learning_rate:exp_1e-3"], "schedule"),
     (["-params", "n_steps:0"], "cannot build"),
+    (["-params", "env_wrapper:'gymnasium.wrappers.ClipAction'"], "does not apply"),
     (["--env-kwargs", "no_such_option:1"], "cannot build"),
 ])
 def test_train_refuses_bad_arguments_before_writing(tmp_path, capsys, argv, needle):
