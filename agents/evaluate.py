@@ -398,6 +398,8 @@ def _door(args, ap):
         except runs.RunError as e:
             ap.error(f"--policies: {sp.label}: {e}")
         sp.env_kwargs = {**sp.policy.env_kwargs, **args.env_kwargs}
+        if sp.policy.caveat:
+            print(f"note: {sp.label}: {sp.policy.caveat}")
     for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
         why = check_env_options(json.loads(kw), scen)
         if why:
@@ -454,6 +456,8 @@ def main(argv=None) -> int:
         if sp.kind == "learned":
             notes.append(f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
                          f"{json.dumps(sp.env_kwargs, sort_keys=True)}")
+            if sp.policy.caveat:
+                notes.append(f"{sp.label}: {sp.policy.caveat}")
     if args.env_kwargs:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
     notes.append("seconds per policy: " + json.dumps(seconds))

@@ -172,6 +172,13 @@ class LearnedPolicy:
         self.frame_stack = checked.info.resolved.frame_stack
         self.env_kwargs = dict(checked.info.resolved.env_kwargs)
         self._recurrent = "Recurrent" in type(model.policy).__name__
+        ms = checked.ms
+        # rl-zoo3 keeps one vecnormalize.pkl for its best and final models, rewritten at
+        # the end: a best model older than the end runs with later statistics.
+        self.caveat = (f"{ms.model.name}: rl-zoo3 keeps no statistics of its own for its best "
+                       f"model; using {ms.vecnormalize} (the last ones zoo saved)"
+                       if ms.layout == "zoo" and ms.kind == "best" and checked.vecnormalize
+                       is not None else None)
 
     @classmethod
     def load(cls, path, algo: str | None = None) -> LearnedPolicy:

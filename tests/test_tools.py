@@ -550,6 +550,7 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     md = (rep / "results.md").read_text()
     assert "| zoo | all |" in md and "| zoo-best | all |" in md
     assert '"sensors": "rig"' in md
+    assert "zoo-best: best_model.zip: rl-zoo3 keeps no statistics of its own" in md
     capsys.readouterr()
     ckpt = run / "rl_model_256_steps.zip"
     assert ckpt.is_file()
