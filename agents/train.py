@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timesteps", type=positive_int, default=None,
                     help="total env steps of the run, counted from its start: a resumed model's "
                          "steps count towards it (default: the YAML's n_timesteps)")
-    ap.add_argument("--seed", type=nonneg_int, default=1)
+    ap.add_argument("--seed", type=nonneg_int, default=None,
+                    help="default 1; on --resume, the run's")
     ap.add_argument("--n-envs", type=positive_int, default=None, help="default: the YAML's n_envs")
     ap.add_argument("--out", default=None,
                     help="run folder, new or without models (default runs/ALGO_sSEED; on "
@@ -199,6 +200,8 @@ def _plan(args, ap):
     if done >= res.n_timesteps:
         ap.error(f"--resume: {checked.ms.model} already has {done} steps, the run's total "
                  f"is {res.n_timesteps}: raise --timesteps to continue it")
+    if args.seed is None:
+        args.seed = int((checked.info.args.get("seed") if checked else None) or 1)
     if args.resume and args.out is None:
         out = checked.ms.run
     else:
@@ -207,10 +210,26 @@ def _plan(args, ap):
         if not same and out.is_dir() and any(out.rglob("*.zip")):
             ap.error(f"--out: {out} already holds a run's models (runs are not mixed: "
                      f"continue it with --resume {out}, or choose another --out)")
+    # --resume RUN chose the newest complete model itself (newer broken ones are debris)
+    if checked and not Path(args.resume).is_dir() and out.resolve() == checked.ms.run.resolve():
+        newest = max((runs.zip_timesteps(m.model) for m in runs.candidates(out)
+                      if _readable(m)), default=0)
+        if done < newest:
+            ap.error(f"--resume: {checked.ms.model} ({done} steps) is older than the run's "
+                     f"newest model ({newest} steps); continuing it in place would mix two "
+                     f"histories in one folder: give a new --out")
     why = writable_dir(out)
     if why:
         ap.error(f"--out: {why}")
     return algo, raw, res, checked, out
+
+
+def _readable(ms) -> bool:
+    try:
+        runs.zip_timesteps(ms.model)
+    except runs.RunError:
+        return False
+    return True
 
 
 def _eval_freq(args, total):

@@ -222,6 +222,7 @@ def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_pat
         ["--resume", str(run / "model.zip"), "--out", str(out), "-conf", "x.yml"],
         ["--resume", str(run / "model.zip"), "--out", str(out)],  # already at its total
         ["--resume", str(run / "model.zip"), "--out", str(ppo_run), "--timesteps", "4096"],
+        ["--resume", str(run / "checkpoints" / "ppo_1024_steps.zip"), "--timesteps", "4096"],
     ]
     msgs = []
     for argv in cases:
@@ -232,6 +233,7 @@ def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_pat
     assert "trained with ppo" in msgs[1]
     assert "already has 2048 steps" in msgs[4]
     assert "already holds" in msgs[5]
+    assert "older than the run's newest model (2048 steps)" in msgs[6]
 
 
 def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
@@ -454,7 +456,7 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     (run / "args.yml").write_text(yaml.safe_dump({"hyperparams": "/tmp/ppo4.yml"}))
     assert runs.model_set(run / "model.zip").layout == "legacy"
     assert LearnedPolicy.load(run / "model.zip").frame_stack == 4
-    assert runs.migrate_legacy(run)
+    assert runs.main(["migrate", str(run)]) == 0
     assert runs.model_set(run / "model.zip").layout == "ours"
     raw = runs.read_hyperparams(run / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4" and "hyperparams" not in yaml.safe_load(
