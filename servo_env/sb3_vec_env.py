@@ -8,7 +8,9 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .tuning_env import EnvConfig, TuningCore, info_dicts
+from .checks import check_actions, check_seed
+from .env_config import EnvConfig
+from .tuning_core import TuningCore, info_dicts
 from .vec_env import make_core
 
 
@@ -26,6 +28,16 @@ class ServoTuningVecEnv(VecEnv):
     ``float32``.  ``seed(s)`` seeds environment ``i`` with ``s + i`` at the next
     ``reset()``, as ``DummyVecEnv`` does; ``set_options`` likewise.  Infos are the
     single environment's dicts.  Wrap in ``VecMonitor`` for episode statistics.
+
+    Validation: ``seed`` (``None`` or an integer >= 0) and ``set_options`` (``None``,
+    one dict for all or a list of ``num_envs`` dicts, with the keys and values
+    ``reset(options=...)`` of the single env takes) check their argument when called
+    and store nothing on a refusal, so a refused value cannot make a later
+    ``reset()`` fail.  ``step_async`` checks the actions (real, finite, shape
+    exactly ``(num_envs, 2)``: a transposed array is refused, not reshaped).
+    ``reset()`` and ``step_wait()`` change all environments or none: a failure
+    (``plant.IntegrationError``) leaves them, and the stored seeds and options, as
+    they were.
     """
 
     def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200, atlas=None,
@@ -45,38 +57,61 @@ class ServoTuningVecEnv(VecEnv):
     def core(self) -> TuningCore:
         return self._core
 
+    def seed(self, seed: int | None = None):
+        """Seeds ``seed + i`` for the next ``reset()`` (``None``: a random base, as SB3 does)."""
+        return super().seed(check_seed(seed))
+
+    def set_options(self, options=None) -> None:
+        """Options for the next ``reset()``: ``None``, one dict for all, or one per environment.
+
+        Validated now, against this env (keys, scenario indices, initial tunings).
+        """
+        if options is None:
+            options = {}
+        if isinstance(options, dict):
+            per = [options] * self.num_envs
+        elif isinstance(options, (list, tuple)):
+            if len(options) != self.num_envs:
+                raise ValueError(f"options must be None, a dict or a list of {self.num_envs} "
+                                 f"dicts (one per environment); got a list of {len(options)}")
+            per = list(options)
+        else:
+            raise ValueError(f"options must be None, a dict or a list of {self.num_envs} "
+                             f"dicts; got {type(options).__name__} {options!r}")
+        self._core.check_reset_options(self._all, per)  # raises on anything invalid
+        super().set_options([dict(o) for o in per])
+
     def reset(self):
         core = self._core
-        opts = self._options
-        if all(not o for o in opts):
-            _, _, _, _, info = core.reset(self._all, self._seeds)
-            self.reset_infos = info_dicts(info)
-        else:
-            for b in range(self.num_envs):
-                _, _, _, _, info = core.reset(self._all[b:b + 1], self._seeds[b:b + 1], opts[b])
-                self.reset_infos[b] = info_dicts(info)[0]
+        opts = self._options if any(self._options) else None
+        _, _, _, _, info = core.reset(self._all, self._seeds, opts)
+        self.reset_infos = info_dicts(info)
         self._reset_seeds()
         self._reset_options()
         return core.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = actions
+        self._actions = check_actions(actions, (self.num_envs, 2))
 
     def step_wait(self):
         core = self._core
-        _, reward, term, trunc, info = core.step(self._actions)
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(actions)")
+        ps = core.prepare_step(self._actions)
+        obs_s, reward, term, trunc, info = ps.out
+        done = term | trunc
+        pr = core.prepare_reset(np.flatnonzero(done)) if done.any() else None
+        terminal = {int(b): obs_s[b].copy() for b in np.flatnonzero(done)}
+        core.commit(ps, pr)
+        self._actions = None
         obs = core.obs.copy()
         infos = info_dicts(info)
-        done = term | trunc
         for b in range(self.num_envs):
             infos[b]["TimeLimit.truncated"] = bool(trunc[b] and not term[b])
-        if done.any():
-            didx = np.flatnonzero(done)
-            for b in didx:
-                infos[b]["terminal_observation"] = obs[b].copy()
-            _, _, _, _, rinfo = core.reset(didx)
-            obs[didx] = core.obs[didx]
-            for b, d in zip(didx, info_dicts(rinfo), strict=True):
+        if pr is not None:
+            for b, t_obs in terminal.items():
+                infos[b]["terminal_observation"] = t_obs
+            for b, d in zip(terminal, info_dicts(pr.out[4]), strict=True):
                 self.reset_infos[b] = d
         return obs, reward.astype(np.float32), done, infos
 

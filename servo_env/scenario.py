@@ -48,21 +48,32 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from itertools import pairwise
+from os import PathLike
 from pathlib import Path
 
 import numpy as np
 
+from .checks import check_pair, is_real
+from .fileio import atomic_write_text
 from .oil import T_NOMINAL, T_RANGE
 
 SCENARIO_FORMAT = 1
 WAVEFORMS = ("sine", "square", "two_step")
+SCHEDULE_FIELDS = ("times", "v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate",
+                   "temp_times", "temp_values")
+SCALAR_FIELDS = ("duration", "w", "phase", "hold")
 CHANNELS = ("v_off", "v_amp", "ratio", "t_l", "temperature")  # ratio = v_amp / v_off
 
 
-def _floats(v) -> tuple[float, ...]:
-    if isinstance(v, np.ndarray) and v.ndim == 1:
-        return tuple(v.astype(float).tolist())  # the generators' path, without numpy per item
-    return tuple(float(x) for x in np.atleast_1d(np.asarray(v, dtype=float)))
+def _floats(name, v) -> tuple[float, ...]:
+    """A schedule field as a tuple of floats: a number, or a sequence or 1-D array of them."""
+    if isinstance(v, np.ndarray) and v.ndim <= 1 and v.dtype.kind in "fiu":
+        return tuple(np.atleast_1d(v).astype(float).tolist())  # the generators' path
+    if is_real(v):
+        return (float(v),)
+    if isinstance(v, (list, tuple)) and all(is_real(x) for x in v):
+        return tuple(float(x) for x in v)
+    raise ValueError(f"scenario {name} must be a number or a list of numbers; got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -108,15 +119,19 @@ class Scenario:
     _arr: dict = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        for name in ("times", "v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate",
-                     "temp_times", "temp_values"):
-            object.__setattr__(self, name, _floats(getattr(self, name)))
-        for name in ("duration", "w", "phase", "hold"):
-            object.__setattr__(self, name, float(getattr(self, name)))
+        for name in SCHEDULE_FIELDS:
+            object.__setattr__(self, name, _floats(name, getattr(self, name)))
+        for name in SCALAR_FIELDS:
+            v = getattr(self, name)
+            if not is_real(v):
+                raise ValueError(f"scenario {name} must be a number; got {v!r}")
+            object.__setattr__(self, name, float(v))
+        for name in ("waveform", "name"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"scenario {name} must be a string; got "
+                                 f"{getattr(self, name)!r}")
         self.validate()
-        arr = {k: np.asarray(getattr(self, k)) for k in
-               ("times", "v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate",
-                "temp_times", "temp_values")}
+        arr = {k: np.asarray(getattr(self, k)) for k in SCHEDULE_FIELDS}
         object.__setattr__(self, "_arr", arr)
 
     def validate(self) -> None:
@@ -237,25 +252,115 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, d: dict) -> Scenario:
+        """A scenario from :meth:`to_dict`'s form; ``ValueError`` naming the bad field.
+
+        Strict: every field without a default must be present, no others; numbers
+        must be JSON numbers (``"20"`` is refused), schedules lists of them.
+        """
+        if not isinstance(d, dict):
+            raise ValueError(f"scenario must be a dict of fields; got {type(d).__name__}")
+        missing = [k for k in REQUIRED_FIELDS if k not in d]
+        if missing:
+            raise ValueError(f"scenario is missing field(s) {missing}")
+        extra = [k for k in d if k not in ALL_FIELDS]
+        if extra:
+            raise ValueError(f"scenario has unknown field(s) {extra}; valid: {list(ALL_FIELDS)}")
+        for k in SCHEDULE_FIELDS:
+            v = d[k]
+            if not (isinstance(v, list) and v and all(is_real(x) for x in v)):
+                raise ValueError(f"scenario field {k!r} must be a non-empty list of numbers; "
+                                 f"got {v!r}")
+        for k in SCALAR_FIELDS:
+            if k in d and not is_real(d[k]):
+                raise ValueError(f"scenario field {k!r} must be a number; got {d[k]!r}")
+        for k in ("waveform", "name"):
+            if k in d and not isinstance(d[k], str):
+                raise ValueError(f"scenario field {k!r} must be a string; got {d[k]!r}")
         return cls(**d)
 
 
+ALL_FIELDS = ("duration", *SCHEDULE_FIELDS, "waveform", "w", "phase", "hold", "name")
+REQUIRED_FIELDS = ("duration", *SCHEDULE_FIELDS)
+_TOP_KEYS = ("format", "meta", "scenarios")
+
+
 def save_scenarios(path, scenarios: Sequence[Scenario], meta: dict | None = None) -> None:
-    """Write a scenario set to a JSON file (``format``, ``meta``, ``scenarios``)."""
+    """Write a scenario set to a JSON file (``format``, ``meta``, ``scenarios``), atomically.
+
+    The file is strict JSON (``meta`` with a NaN or inf, or anything JSON cannot
+    hold, raises ``ValueError`` and writes nothing) and is replaced only once the
+    new one is complete (``fileio.atomic_write``): a failed save leaves an existing
+    file as it was.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    scenarios = list(scenarios)
+    bad = [i for i, s in enumerate(scenarios) if not isinstance(s, Scenario)]
+    if bad:
+        raise ValueError(f"scenario file {path}: scenario {bad[0]} is not a Scenario "
+                         f"({type(scenarios[bad[0]]).__name__})")
+    if meta is not None and not isinstance(meta, dict):
+        raise ValueError(f"scenario file {path}: meta must be None or a dict; "
+                         f"got {type(meta).__name__}")
     doc = {"format": SCENARIO_FORMAT, "meta": meta or {},
            "scenarios": [s.to_dict() for s in scenarios]}
-    path.write_text(json.dumps(doc, indent=1))
+    try:
+        text = json.dumps(doc, indent=1, allow_nan=False)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"scenario file {path}: meta must be strict JSON (finite numbers, "
+                         f"strings, lists, dicts with string keys): {e}") from None
+    atomic_write_text(path, text)
+
+
+def _no_constant(name):
+    raise ValueError(f"{name} is not strict JSON")
 
 
 def load_scenarios(path) -> list[Scenario]:
-    """Read a scenario set written by :func:`save_scenarios` (checks the format version)."""
-    doc = json.loads(Path(path).read_text())
-    if doc.get("format") != SCENARIO_FORMAT:
-        raise ValueError(f"scenario file {path} has format {doc.get('format')}; this code reads "
-                         f"{SCENARIO_FORMAT}")
-    return [Scenario.from_dict(d) for d in doc["scenarios"]]
+    """Read a scenario set written by :func:`save_scenarios`.
+
+    Every malformation -- not JSON, a top level other than a dict with ``format``
+    (exactly the integer 1), ``scenarios`` (a list) and optional ``meta`` (a dict),
+    a scenario with a missing, extra, mistyped or invalid field -- raises one
+    ``ValueError`` naming the file, the scenario's index and the field.  A
+    directory is refused with ``ValueError``; a missing file raises
+    ``FileNotFoundError``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"scenario file {path} is a directory, not a scenario file")
+    data = path.read_bytes()
+    try:
+        doc = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"scenario file {path} is not a strict UTF-8 JSON document: {e}") \
+            from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"scenario file {path}: the top level must be a JSON object with keys "
+                         f"{list(_TOP_KEYS)}; got {type(doc).__name__}")
+    extra = [k for k in doc if k not in _TOP_KEYS]
+    missing = [k for k in ("format", "scenarios") if k not in doc]
+    if missing or extra:
+        raise ValueError(f"scenario file {path}: top-level keys must be 'format', 'scenarios' "
+                         f"and optionally 'meta'; missing {missing}, unknown {extra}")
+    fmt = doc["format"]
+    if type(fmt) is not int or fmt != SCENARIO_FORMAT:
+        raise ValueError(f"scenario file {path}: 'format' must be the integer "
+                         f"{SCENARIO_FORMAT}, the only version this code reads; got {fmt!r} "
+                         f"({type(fmt).__name__})")
+    if not isinstance(doc.get("meta", {}), dict):
+        raise ValueError(f"scenario file {path}: 'meta' must be an object; "
+                         f"got {type(doc['meta']).__name__}")
+    items = doc["scenarios"]
+    if not isinstance(items, list):
+        raise ValueError(f"scenario file {path}: 'scenarios' must be a list; "
+                         f"got {type(items).__name__}")
+    out = []
+    for i, d in enumerate(items):
+        try:
+            out.append(Scenario.from_dict(d))
+        except ValueError as e:
+            raise ValueError(f"scenario file {path}, scenario {i}: {e}") from None
+    return out
 
 
 # ---------------------------------------------------------------------- generators
@@ -286,7 +391,8 @@ class ScenarioGenerator(ABC):
 
 
 def _range(name, v, lo, hi):
-    a, b = (float(v), float(v)) if np.isscalar(v) else (float(v[0]), float(v[1]))
+    """A number ``v`` as ``(v, v)``, or a ``(min, max)`` pair, within ``[lo, hi]``."""
+    a, b = (float(v), float(v)) if is_real(v) else check_pair(name, v)
     if not (math.isfinite(a) and math.isfinite(b)) or a > b or a < lo or b > hi:
         raise ValueError(f"{name} must be a value or (min, max) range within [{lo:g}, {hi:g}]; "
                          f"got {v!r}")
@@ -341,16 +447,18 @@ class RandomScenarios(ScenarioGenerator):
         self.temp_step = _range("temp_step", temp_step, -50.0, 50.0)
         for name, v in (("temp_knot", temp_knot), ("segment_mean", segment_mean),
                         ("min_segment", min_segment), ("hold", hold)):
-            if not (np.isscalar(v) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be in (0, inf) s; got {v!r}")
         self.temp_knot, self.segment_mean = float(temp_knot), float(segment_mean)
         self.min_segment, self.hold = float(min_segment), float(hold)
-        if not (p_hold >= 0 and p_jump >= 0 and p_hold + p_jump <= 1):
+        if not (is_real(p_hold) and is_real(p_jump) and p_hold >= 0 and p_jump >= 0
+                and p_hold + p_jump <= 1):
             raise ValueError(f"p_hold, p_jump must be in [0, 1] with sum <= 1; "
                              f"got {p_hold!r}, {p_jump!r}")
         self.p = np.array([p_hold, p_jump, 1.0 - p_hold - p_jump])
-        wf = (waveform,) if isinstance(waveform, str) else tuple(waveform)
-        if not wf or any(x not in WAVEFORMS for x in wf):
+        wf = (waveform,) if isinstance(waveform, str) else waveform
+        wf = tuple(wf) if isinstance(wf, (tuple, list)) else ()
+        if not wf or any(not isinstance(x, str) or x not in WAVEFORMS for x in wf):
             raise ValueError(f"waveform must be one of {WAVEFORMS} (or a tuple of them); "
                              f"got {waveform!r}")
         self.waveforms = wf
@@ -447,7 +555,7 @@ class FixedScenarios(ScenarioGenerator):
     """
 
     def __init__(self, scenarios):
-        if isinstance(scenarios, (str, Path)):
+        if isinstance(scenarios, (str, PathLike)):
             scenarios = load_scenarios(scenarios)
         self.scenarios = list(scenarios)
         if not self.scenarios or not all(isinstance(s, Scenario) for s in self.scenarios):
@@ -489,12 +597,13 @@ def make_generator(spec, *, waveform=None, frequency=None) -> ScenarioGenerator:
         raise ValueError("waveform and frequency apply only to scenarios='random' or 'nominal'")
     if isinstance(spec, ScenarioGenerator):
         return spec
-    if isinstance(spec, (str, Path)):
-        if not Path(spec).exists():
+    if isinstance(spec, (str, PathLike)):
+        if not Path(spec).is_file():
             raise ValueError(f"scenarios must be one of {sorted(GENERATORS)}, a "
-                             f"ScenarioGenerator, a list of Scenario or a file; got {spec!r}")
+                             f"ScenarioGenerator, a list of Scenario or a file; got {spec!r} "
+                             f"({'a directory' if Path(spec).is_dir() else 'no such file'})")
         return FixedScenarios(spec)
-    if isinstance(spec, Sequence) and not isinstance(spec, str):
+    if isinstance(spec, (list, tuple)):
         return FixedScenarios(spec)
     raise ValueError(f"scenarios must be one of {sorted(GENERATORS)}, a ScenarioGenerator, "
                      f"a list of Scenario or a file; got {spec!r}")

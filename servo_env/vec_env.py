@@ -30,7 +30,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .tuning_env import INFO_CONDITION, INFO_FLAT, INFO_TUNING, EnvConfig, TuningCore
+from .checks import check_actions, check_int, check_options, check_seed, is_int
+from .env_config import EnvConfig
+from .tuning_core import INFO_CONDITION, INFO_FLAT, INFO_TUNING, RESET_OPTIONS, TuningCore
 
 
 def make_core(num_envs, max_episode_steps, atlas, options) -> TuningCore:
@@ -40,29 +42,30 @@ def make_core(num_envs, max_episode_steps, atlas, options) -> TuningCore:
         raise ValueError(f"unknown argument(s) {sorted(unknown)}; valid: "
                          f"{['num_envs', 'max_episode_steps', 'atlas', *EnvConfig.names()]}")
     if max_episode_steps is not None and not (
-            isinstance(max_episode_steps, (int, np.integer)) and not isinstance(max_episode_steps,
-                                                                                 bool)
-            and 1 <= max_episode_steps <= 10**6):
+            is_int(max_episode_steps) and 1 <= max_episode_steps <= 10**6):
         raise ValueError(f"max_episode_steps must be None or an integer in [1, 1000000]; "
                          f"got {max_episode_steps!r}")
     options = dict(options)
     options.setdefault("horizon", int(max_episode_steps) if max_episode_steps else 200)
-    if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool)
-            and num_envs >= 1):
-        raise ValueError(f"num_envs must be an integer in [1, inf); got {num_envs!r}")
+    check_int("num_envs", num_envs, 1, 1 << 20)
     return TuningCore(int(num_envs), EnvConfig(**options), atlas, max_steps=max_episode_steps)
 
 
 def per_env_seeds(seed, n) -> list:
-    """Gymnasium's convention: ``None``, ``s`` -> ``s + i``, or a list of ``n`` seeds."""
+    """Gymnasium's convention: ``None``, ``s`` -> ``s + i``, or a list of ``n`` seeds.
+
+    Every seed is ``None`` or an integer >= 0 (Python or numpy); anything else
+    raises ``checks.SeedError`` (a ``ValueError``) naming the environment.
+    """
     if seed is None:
         return [None] * n
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + i for i in range(n)]
-    seeds = list(seed)
-    if len(seeds) != n:
-        raise ValueError(f"seed must be None, an int or a list of {n} seeds; got {seed!r}")
-    return seeds
+    if isinstance(seed, (list, tuple, np.ndarray)):
+        if len(seed) != n:
+            raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} seeds (one "
+                             f"per environment); got a list of {len(seed)}")
+        return [check_seed(s, f"seed[{i}] (environment {i})") for i, s in enumerate(seed)]
+    s = check_seed(seed)
+    return [s + i for i in range(n)]
 
 
 class ServoTuningVectorEnv(VectorEnv):
@@ -139,32 +142,40 @@ class ServoTuningVectorEnv(VectorEnv):
         return out
 
     def reset(self, *, seed=None, options=None):
-        options = dict(options or {})
+        """Reset all environments, or those of ``options["reset_mask"]``, all or nothing.
+
+        ``seed``: ``None``, an integer >= 0 (environment ``i`` gets ``seed + i``) or a
+        list of ``num_envs`` seeds (``None`` or integers >= 0).  ``options``: ``None``
+        or a dict with ``"reset_mask"`` (a bool array of shape ``(num_envs,)``, at
+        least one true), ``"scenario"`` and ``"initial_tuning"`` (``TuningCore``).
+        Any invalid value raises ``ValueError`` and a failure (``IntegrationError``)
+        propagates, both with every environment as before the call.
+        """
+        options = check_options(options, (*RESET_OPTIONS, "reset_mask"))
         reset_mask = options.pop("reset_mask", None)
         seeds = per_env_seeds(seed, self.num_envs)
         if reset_mask is None:
             idx = self._all
         else:
-            reset_mask = np.asarray(reset_mask, dtype=bool)
-            if reset_mask.shape != (self.num_envs,):
+            m = np.asarray(reset_mask)
+            if m.dtype != np.bool_ or m.shape != (self.num_envs,) or not m.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape "
-                                 f"({self.num_envs},)")
-            idx = np.flatnonzero(reset_mask)
+                                 f"({self.num_envs},) with at least one True; got "
+                                 f"{reset_mask!r}")
+            idx = np.flatnonzero(m)
             seeds = [seeds[i] for i in idx]
         _, _, _, _, info = self._core.reset(idx, seeds, options)
-        if isinstance(seed, (int, np.integer)):
+        if seed is not None and not isinstance(seed, (list, tuple, np.ndarray)):
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         self._autoreset[idx] = False
         return self._core.obs.copy(), self._vinfo([(idx, info)])
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64)
-        if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2); got {actions.shape}")
-        if not np.isfinite(actions).all():
-            bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
-            raise ValueError(f"action must be finite (NaN or inf in environment(s) "
-                             f"{bad[:10].tolist()}); nothing was changed")
+        """Step all environments (autoresetting per ``autoreset_mode``), all or nothing.
+
+        ``actions``: real numbers of shape exactly ``(num_envs, 2)``, finite.
+        """
+        actions = check_actions(actions, (self.num_envs, 2))
         core = self._core
         n = self.num_envs
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
@@ -174,38 +185,43 @@ class ServoTuningVectorEnv(VectorEnv):
             term = np.zeros(n, dtype=bool)
             trunc = np.zeros(n, dtype=bool)
             parts = []
+            ps = None
             if sidx.size:
-                _, r, te, tr, sinfo = core.step(actions[sidx], sidx)
+                ps = core.prepare_step(actions[sidx], sidx)
+                _, r, te, tr, sinfo = ps.out
                 reward[sidx], term[sidx], trunc[sidx] = r, te, tr
                 parts.append((sidx, sinfo))
-            _, _, _, _, rinfo = core.reset(ridx)
-            parts.append((ridx, rinfo))
+            pr = core.prepare_reset(ridx)
+            core.commit(ps, pr)
+            parts.append((ridx, pr.out[4]))
             self._autoreset = term | trunc
             return core.obs.copy(), reward, term, trunc, self._vinfo(parts)
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
             raise RuntimeError("autoreset_mode Disabled: reset the finished environments with "
                                "reset(options={'reset_mask': mask}) before stepping")
-        _, reward, term, trunc, info = core.step(actions)
+        ps = core.prepare_step(actions)
+        _, reward, term, trunc, info = ps.out
         done = term | trunc
-        obs = core.obs.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             didx = np.flatnonzero(done)
             kidx = np.flatnonzero(~done)
             final_obs = np.full(n, None, dtype=object)
             for b in didx:
-                final_obs[b] = obs[b].copy()
+                final_obs[b] = ps.out[0][b].copy()  # before the reset's commit overwrites it
             final_info = self._vinfo([(didx, {k: v[didx] for k, v in info.items()})])
-            _, _, _, _, rinfo = core.reset(didx)
-            obs[didx] = core.obs[didx]
-            parts = [(didx, rinfo)]
+            pr = core.prepare_reset(didx)
+            core.commit(ps, pr)
+            obs = core.obs.copy()
+            parts = [(didx, pr.out[4])]
             if kidx.size:
                 parts.append((kidx, {k: v[kidx] for k, v in info.items()}))
             vinfo = self._vinfo(parts)
             vinfo["final_obs"], vinfo["_final_obs"] = final_obs, done.copy()
             vinfo["final_info"], vinfo["_final_info"] = final_info, done.copy()
             return obs, reward, term, trunc, vinfo
+        core.commit(ps)
         self._autoreset = done
-        return obs, reward, term, trunc, self._vinfo([(self._all, info)])
+        return core.obs.copy(), reward, term, trunc, self._vinfo([(self._all, info)])
 
     def close_extras(self, **kwargs):
         pass

@@ -615,7 +615,7 @@ def test_invalid_reset_option_changes_nothing(atlas_path):  # noqa: F811
 
 
 def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatch):  # noqa: F811
-    import servo_env.tuning_env as te
+    import servo_env.tuning_core as te  # where the core calls the plant
     from servo_env.plant import IntegrationError
 
     env = ServoTuningEnv(atlas=atlas_path)
