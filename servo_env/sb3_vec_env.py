@@ -10,7 +10,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from .checks import check_actions, check_seed
 from .env_config import EnvConfig
-from .tuning_core import TuningCore, info_dicts
+from .layout import info_dicts
+from .tuning_core import TuningCore
 from .vec_env import make_core
 
 

@@ -23,9 +23,9 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from .atlas import AXES, Atlas
-from .checks import ResetNeededError, check_actions, check_options, check_seed
+from .checks import ResetNeededError, check_actions
 from .checks import check_int as _int
-from .env_config import EnvConfig, check_initial_tuning
+from .env_config import EnvConfig
 from .equilibrium import equilibrium
 from .interval_table import (
     C_AMP,
@@ -41,6 +41,16 @@ from .interval_table import (
     C_VOFF,
     N_COL,
     build_table,
+)
+from .layout import (
+    CMD_CENTRE,
+    CMD_SCALE,
+    OBS_BOUND,
+    P_CENTRE,
+    P_SCALE,
+    PHI_CENTRE,
+    PHI_SCALE,
+    T_SCALE,
 )
 from .lookup import AtlasLookup
 from .oil import T_NOMINAL
@@ -63,8 +73,9 @@ from .plant import (
     pack_params,
     simulate,
 )
+from .reset_request import check_seeds, reset_options
 from .reward import RewardFunction, make_reward
-from .scenario import FixedScenarios, Scenario, ScenarioGenerator, make_generator
+from .scenario import Scenario, ScenarioGenerator, make_generator
 from .sensors import SensorModel, make_sensors
 from .signals import (
     CONST,
@@ -84,21 +95,7 @@ from .signals import (
 RIG = RigParams()
 OMEGA_H = RIG.omega_h
 
-# Observation normalisation: element = (value - centre) / scale.
-PHI_CENTRE, PHI_SCALE = 0.25, 0.25  # speed phi in [0, 0.5] -> [-1, 1]
-P_CENTRE, P_SCALE = 0.5, 0.5  # pressure p in [0, 1] -> [-1, 1]
-CMD_CENTRE, CMD_SCALE = 0.2, 0.25  # command i in [-0.05, 0.45] -> [-1, 1]
-T_SCALE = 15.0  # temperature (T - 45) / 15: 30-60 degC -> [-1, 1]
-OBS_BOUND = 10.0  # observations are clipped to [-10, 10] (never reached by default)
-
 NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
-
-RESET_OPTIONS = ("scenario", "initial_tuning")
-
-INFO_CONDITION = ("v_off", "v_amp", "t_l", "temperature")
-INFO_TUNING = ("x0", "p_r", "p_r_effective")
-INFO_FLAT = ("in_zone", "gain_advantage_db", "peak_margin_db", "zone_margin_db", "travel",
-             "action_clipped", "n_clipped", "time", "step")
 
 _ATLAS_CACHE: dict = {}
 
@@ -355,7 +352,7 @@ class TuningCore:
         """
         idx = self.check_idx(idx)
         count = len(idx)
-        seeds = self._check_seeds(idx, seeds)
+        seeds = check_seeds(idx, seeds)
         scen_list, tuning_list = self.check_reset_options(idx, options)
         rows = self.table.shape[1]
         u0 = np.empty((count, 2))
@@ -415,76 +412,10 @@ class TuningCore:
         p.tables = tables
         return p
 
-    def _check_seeds(self, idx, seeds) -> list:
-        if seeds is None:
-            return [None] * len(idx)
-        if not isinstance(seeds, (list, tuple, np.ndarray)) or len(seeds) != len(idx):
-            raise ValueError(f"seeds must be None or a list of one seed per environment reset "
-                             f"({len(idx)}); got {seeds!r}")
-        return [check_seed(s, f"seed for environment {b}") for s, b in zip(seeds, idx,
-                                                                        strict=True)]
-
     def check_reset_options(self, idx, options):
-        """Per-index scenario (``None``: draw one) and initial tuning, all validated."""
-        n = len(idx)
-        cfg = self.cfg
-        if isinstance(options, (list, tuple)):
-            if len(options) != n:
-                raise ValueError(f"options must be one dict for all or a list of one dict per "
-                                 f"environment reset ({n}); got a list of {len(options)}")
-            per = [check_options(o, RESET_OPTIONS, f"options[{b}]")
-                   for o, b in zip(options, idx, strict=True)]
-            scen = [self._resolve_scenario(o.get("scenario"), f"options[{b}]['scenario']", b)
-                    for o, b in zip(per, idx, strict=True)]
-            tun = [check_initial_tuning(o["initial_tuning"], cfg.x0_range, cfg.p_r_range,
-                                        f"options[{b}]['initial_tuning'] (environment {b})")
-                   if "initial_tuning" in o else cfg.initial_tuning
-                   for o, b in zip(per, idx, strict=True)]
-            return scen, tun
-        opts = check_options(options, RESET_OPTIONS, "options")
-        sc = opts.get("scenario")
-        if isinstance(sc, (list, tuple)):
-            if len(sc) != n:
-                raise ValueError(f"options['scenario'] list must have one entry per "
-                                 f"environment reset ({n}); got {len(sc)}")
-            scen = [self._resolve_scenario(s, f"options['scenario'][{j}]", b)
-                    for j, (s, b) in enumerate(zip(sc, idx, strict=True))]
-        else:
-            one = self._resolve_scenario(sc, "options['scenario']", None)
-            scen = [one] * n
-        t = cfg.initial_tuning
-        if "initial_tuning" in opts:
-            t = check_initial_tuning(opts["initial_tuning"], cfg.x0_range, cfg.p_r_range,
-                                     "options['initial_tuning']")
-        return scen, [t] * n
-
-    def _resolve_scenario(self, sc, name, b):
-        """``None`` (draw one), or a validated ``Scenario`` from a scenario or an index."""
-        where = "" if b is None else f" (environment {b})"
-        if sc is None:
-            return None
-        if isinstance(sc, (int, np.integer)) and not isinstance(sc, bool):
-            if not isinstance(self.generator, FixedScenarios):
-                raise ValueError(f"{name}{where} may be an index only with a fixed "
-                                 "scenario set")
-            if not 0 <= sc < len(self.generator):
-                raise ValueError(f"{name}{where} must be in [0, "
-                                 f"{len(self.generator) - 1}]; got {sc}")
-            sc = self.generator[int(sc)]
-        elif not isinstance(sc, Scenario):
-            raise ValueError(f"{name}{where} must be None, a Scenario or an index; got {sc!r}")
-        self._check_scenario(sc, f"{name}{where}")
-        return sc
-
-    def _check_scenario(self, sc: Scenario, name="scenario"):
-        b = self.atlas.bounds
-        env = sc.envelope()
-        for ch in (*AXES[2:], "v_amp"):
-            lo, hi = env[ch]
-            if lo < b[ch][0] - 1e-9 or hi > b[ch][1] + 1e-9:
-                raise ValueError(f"{name}: scenario {sc.name!r}: {ch} ranges over "
-                                 f"[{lo:g}, {hi:g}], outside the atlas's "
-                                 f"[{b[ch][0]:g}, {b[ch][1]:g}]")
+        """Per-index scenario (``None``: draw one) and initial tuning, validated
+        (``reset_request.reset_options``)."""
+        return reset_options(self, idx, options)
 
     # ------------------------------------------------------------------ step
     def _prm_rows(self, sel, row, x0, pr):
@@ -615,19 +546,3 @@ class TuningCore:
                 "n_clipped": n_clipped}
         return Pending(sel, rows, (st.y, st.aux, st.t), (obs, reward, terminated, truncated,
                                                          info))
-
-
-def info_dicts(info: dict) -> list[dict]:
-    """Per-environment info dicts from the core's info arrays.
-
-    Keys: ``in_zone``, ``gain_advantage_db``, ``peak_margin_db``,
-    ``zone_margin_db``, ``travel``, ``action_clipped`` (components clipped this
-    step), ``n_clipped`` (this episode), ``time`` (s), ``step``, and two dicts:
-    ``condition`` (``v_off``, ``v_amp``, ``t_l``, ``temperature``) and ``tuning``
-    (``x0``, ``p_r``, ``p_r_effective``).
-    """
-    cols = {k: np.asarray(v).tolist() for k, v in info.items()}
-    n = len(cols["in_zone"])
-    return [{**{k: cols[k][b] for k in INFO_FLAT},
-             "condition": {k: cols[k][b] for k in INFO_CONDITION},
-             "tuning": {k: cols[k][b] for k in INFO_TUNING}} for b in range(n)]

@@ -64,25 +64,27 @@ from .interval_table import (  # noqa: F401  (re-exported: the module's public n
     C_VOFF,
     N_COL,
 )
-from .scenario import Scenario
-from .tuning_core import (  # noqa: F401  (re-exported: the module's public names)
+from .layout import (  # noqa: F401  (re-exported: the module's public names)
     CMD_CENTRE,
     CMD_SCALE,
     INFO_CONDITION,
     INFO_FLAT,
     INFO_TUNING,
-    NOMINAL_TUNING,
     OBS_BOUND,
-    OMEGA_H,
     P_CENTRE,
     P_SCALE,
     PHI_CENTRE,
     PHI_SCALE,
-    RESET_OPTIONS,
-    RIG,
     T_SCALE,
-    TuningCore,
     info_dicts,
+)
+from .reset_request import RESET_OPTIONS
+from .scenario import Scenario
+from .tuning_core import (  # noqa: F401  (re-exported: the module's public names)
+    NOMINAL_TUNING,
+    OMEGA_H,
+    RIG,
+    TuningCore,
     resolve_atlas,
 )
 

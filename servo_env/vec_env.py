@@ -32,7 +32,9 @@ from gymnasium.vector.utils import batch_space
 
 from .checks import check_actions, check_int, check_options, check_seed, is_int
 from .env_config import EnvConfig
-from .tuning_core import INFO_CONDITION, INFO_FLAT, INFO_TUNING, RESET_OPTIONS, TuningCore
+from .layout import INFO_CONDITION, INFO_FLAT, INFO_TUNING
+from .reset_request import RESET_OPTIONS
+from .tuning_core import TuningCore
 
 
 def make_core(num_envs, max_episode_steps, atlas, options) -> TuningCore:
