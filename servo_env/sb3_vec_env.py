@@ -95,16 +95,18 @@ class ServoTuningVecEnv(VecEnv):
         self._actions = check_actions(actions, (self.num_envs, 2))
 
     def step_wait(self):
-        core = self._core
-        if self._actions is None:
+        # The actions are consumed by the attempt, as by a successful step: a failed
+        # step_wait leaves the env as before step_async, with nothing queued.
+        actions, self._actions = self._actions, None
+        if actions is None:
             raise RuntimeError("step_wait() without step_async(actions)")
-        ps = core.prepare_step(self._actions)
+        core = self._core
+        ps = core.prepare_step(actions)
         obs_s, reward, term, trunc, info = ps.out
         done = term | trunc
         pr = core.prepare_reset(np.flatnonzero(done)) if done.any() else None
         terminal = {int(b): obs_s[b].copy() for b in np.flatnonzero(done)}
         core.commit(ps, pr)
-        self._actions = None
         obs = core.obs.copy()
         infos = info_dicts(info)
         for b in range(self.num_envs):
