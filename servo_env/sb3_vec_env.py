@@ -102,10 +102,11 @@ class ServoTuningVecEnv(VecEnv):
             raise RuntimeError("step_wait() without step_async(actions)")
         core = self._core
         ps = core.prepare_step(actions)
-        obs_s, reward, term, trunc, info = ps.out
+        _, reward, term, trunc, info = ps.out
         done = term | trunc
         pr = core.prepare_reset(np.flatnonzero(done)) if done.any() else None
-        terminal = {int(b): obs_s[b].copy() for b in np.flatnonzero(done)}
+        core.observe(ps)  # the sensors' draws, only now that nothing can fail
+        terminal = {int(b): ps.out[0][b].copy() for b in np.flatnonzero(done)}
         core.commit(ps, pr)
         obs = core.obs.copy()
         infos = info_dicts(info)

@@ -6,10 +6,13 @@ vector envs (``tuning_env.py`` states the design choices).  Every call is
 :meth:`TuningCore.prepare_reset` validate their arguments and compute the new
 rows of every array (plant state, tunings, tables, generators) into a
 :class:`Pending` without touching the core; :meth:`TuningCore.commit` then applies
-one or several of them with plain assignments.  A refused call or a failure in
-the middle (``plant.IntegrationError``, a reward function that raises) therefore
-leaves the core exactly as it was, generators included, and a vector env can
-step some environments and reset others as one all-or-nothing call.
+one or several of them with plain assignments, after :meth:`TuningCore.observe`
+has taken each one's sensor readings (the only draws from the environments' own
+generators, and nothing after them can fail).  A refused call or a failure in
+the middle (``plant.IntegrationError``, a reward function or scenario generator
+that raises) therefore leaves the core exactly as it was, generators included,
+and a vector env can step some environments and reset others as one
+all-or-nothing call.
 """
 
 from __future__ import annotations
@@ -145,14 +148,16 @@ class Pending:
     ``(y, aux, t)`` rows, ``lists`` the per-environment objects (generators,
     scenarios) a reset replaces, ``tables`` a reset's scenario tables and
     ``table`` a step's grown table (or ``None``).  ``out`` is the call's result
-    ``(obs, reward, terminated, truncated, info)``.
+    ``(obs, reward, terminated, truncated, info)``; ``obs`` is ``None`` until
+    :meth:`TuningCore.observe` has taken the readings.
     """
 
-    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out")
+    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
 
     def __init__(self, sel, rows, state, out):
         self.sel, self.rows, self.state, self.out = sel, rows, state, out
         self.lists, self.tables, self.table, self.warned = None, None, None, False
+        self.sensed = None  # what TuningCore.observe needs, until it has run
 
 
 class TuningCore:
@@ -301,10 +306,11 @@ class TuningCore:
         environments, except that a reset may follow a step of the same
         environments (a same-step autoreset): the reset's rows then win.
         """
+        pending = [p for p in pending if p is not None]
+        for p in pending:
+            self.observe(p)
         out = None
         for p in pending:
-            if p is None:
-                continue
             sel = p.sel
             full = isinstance(sel, slice)
             if p.table is not None:
@@ -480,10 +486,9 @@ class TuningCore:
         """Advance private copies of rows ``sel`` by one interval; a :class:`Pending`.
 
         ``y, aux, t, angle, inp`` must be private (they are written); ``row`` is the
-        interval's table row.  The order matters for all-or-nothing: the plant and
-        the reward (which can raise) come before the sensor noise, whose draws are
-        the only thing that advances a committed generator and after which nothing
-        can fail.
+        interval's table row.  Everything here may raise (the plant, the reward
+        function) and touches nothing of the core; the sensor readings, whose noise
+        draws advance the environments' generators, are left to :meth:`observe`.
         """
         cfg = self.cfg
         m = self.m
@@ -508,21 +513,6 @@ class TuningCore:
              "margin": np.minimum(ab[:, 0], ab[:, 1])}
         count = len(ab)
         reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
-        if self.sensors.enabled:
-            readings = self.sensors.measure(samples, prev_phi, angle, self.dt_star / m,
-                                            noise_rngs)
-        else:
-            readings = samples[:, :, [PHI, P1, P2]]
-        obs = np.empty((count, self.obs_dim), np.float32)
-        obs[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
-        obs[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
-        obs[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
-        obs[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
-        obs[:, 4 * m] = u[:, 0]
-        obs[:, 4 * m + 1] = u[:, 1]
-        if cfg.observe_temperature:
-            obs[:, 4 * m + 2] = (row[:, C_TEMP] - T_NOMINAL) / T_SCALE
-        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
         terminated = np.zeros(count, dtype=bool)
         if self.max_steps is None or warmup:
             truncated = np.zeros(count, dtype=bool)
@@ -542,7 +532,39 @@ class TuningCore:
             "time": k * self.dt, "step": k.copy(),
         }
         rows = {"x0": x0, "pr": pr, "u": u, "prm": prm, "inp": inp, "samples": samples,
-                "cmd": cmd, "readings": readings, "obs": obs, "angle": angle, "k": k,
-                "n_clipped": n_clipped}
-        return Pending(sel, rows, (st.y, st.aux, st.t), (obs, reward, terminated, truncated,
-                                                         info))
+                "cmd": cmd, "angle": angle, "k": k, "n_clipped": n_clipped}
+        p = Pending(sel, rows, (st.y, st.aux, st.t), (None, reward, terminated, truncated, info))
+        p.sensed = (prev_phi, noise_rngs, row)
+        return p
+
+    def observe(self, p: Pending) -> None:
+        """Take ``p``'s readings and make its observations (done by :meth:`commit` if not yet).
+
+        This is where the sensor noise is drawn from the environments' own generators:
+        it cannot fail, so it is done only once every pending call of a commit has been
+        computed (a vector step that autoresets prepares the step, then the resets,
+        then observes: a reset that fails leaves the noise generators untouched).
+        """
+        if p.sensed is None:
+            return
+        prev_phi, noise_rngs, row = p.sensed
+        m = self.m
+        samples, cmd, u = p.rows["samples"], p.rows["cmd"], p.rows["u"]
+        if self.sensors.enabled:
+            readings = self.sensors.measure(samples, prev_phi, p.rows["angle"],
+                                            self.dt_star / m, noise_rngs)
+        else:
+            readings = samples[:, :, [PHI, P1, P2]]
+        obs = np.empty((len(samples), self.obs_dim), np.float32)
+        obs[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
+        obs[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
+        obs[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
+        obs[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
+        obs[:, 4 * m] = u[:, 0]
+        obs[:, 4 * m + 1] = u[:, 1]
+        if self.cfg.observe_temperature:
+            obs[:, 4 * m + 2] = (row[:, C_TEMP] - T_NOMINAL) / T_SCALE
+        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        p.rows["readings"], p.rows["obs"] = readings, obs
+        p.out = (obs, *p.out[1:])
+        p.sensed = None

@@ -207,11 +207,12 @@ class ServoTuningVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             didx = np.flatnonzero(done)
             kidx = np.flatnonzero(~done)
+            final_info = self._vinfo([(didx, {k: v[didx] for k, v in info.items()})])
+            pr = core.prepare_reset(didx)
+            core.observe(ps)  # the sensors' draws, only now that nothing can fail
             final_obs = np.full(n, None, dtype=object)
             for b in didx:
                 final_obs[b] = ps.out[0][b].copy()  # before the reset's commit overwrites it
-            final_info = self._vinfo([(didx, {k: v[didx] for k, v in info.items()})])
-            pr = core.prepare_reset(didx)
             core.commit(ps, pr)
             obs = core.obs.copy()
             parts = [(didx, pr.out[4])]
