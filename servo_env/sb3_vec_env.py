@@ -101,7 +101,7 @@ class ServoTuningVecEnv(VecEnv):
         if actions is None:
             raise RuntimeError("step_wait() without step_async(actions)")
         core = self._core
-        ps = core.prepare_step(actions)
+        ps = core.prepare_step(actions, checked=True)
         _, reward, term, trunc, info = ps.out
         done = term | trunc
         pr = core.prepare_reset(np.flatnonzero(done)) if done.any() else None

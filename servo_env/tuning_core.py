@@ -436,21 +436,23 @@ class TuningCore:
         prm[:, P_PR] = pr * sag
         return prm
 
-    def prepare_step(self, actions, idx=None) -> Pending:
+    def prepare_step(self, actions, idx=None, *, checked=False) -> Pending:
         """One interval for the environments ``idx`` (default all), computed, not applied.
 
         ``actions`` real numbers of shape exactly ``(len(idx), 2)`` (``(n, 2)`` for
         all), finite; out-of-box values are clipped and counted.  Anything else
         raises ``ValueError``, a step before the environment's first reset
         ``checks.ResetNeededError``.  The committed ``obs`` is the core's own array
-        for the full batch (copy it before keeping it).
+        for the full batch (copy it before keeping it).  ``checked=True`` skips the
+        action check for a caller (the vector envs) that has just made it.
         """
         if idx is None:
             sel, count = slice(None), self.n
         else:
             sel = self.check_idx(idx)
             count = len(sel)
-        a = check_actions(actions, (count, 2))
+        # ``checked``: a float64 array the caller has just passed through check_actions.
+        a = actions if checked else check_actions(actions, (count, 2))
         if not self.started[sel].all():
             raise ResetNeededError("reset() must be called before step()")
         ac = np.clip(a, -1.0, 1.0)

@@ -1,11 +1,19 @@
 """ServoTuning-v0: online tuning of the new configuration, single and batched.
 
-:class:`TuningCore` is the one implementation: ``n`` environments held in numpy
-arrays, advanced by one call of the plant core (``plant.simulate``) per step and
-scored by one batched atlas lookup.  :class:`ServoTuningEnv` is the Gymnasium
-environment (a core with ``n = 1``); ``vec_env.ServoTuningVectorEnv`` and
-``sb3_vec_env.ServoTuningVecEnv`` are the vector environments (a core with
-``n = num_envs``).  The options common to all three are :class:`EnvConfig`.
+:class:`TuningCore` (``tuning_core.py``) is the one implementation: ``n``
+environments held in numpy arrays, advanced by one call of the plant core
+(``plant.simulate``) per step and scored by one batched atlas lookup.
+:class:`ServoTuningEnv` (here) is the Gymnasium environment (a core with
+``n = 1``); ``vec_env.ServoTuningVectorEnv`` and ``sb3_vec_env.ServoTuningVecEnv``
+are the vector environments (a core with ``n = num_envs``).  The options common
+to all three are :class:`EnvConfig` (``env_config.py``).  This module still
+exports every name it always did (``EnvConfig``, ``TuningCore``, the
+observation constants, ``info_dicts``, ...).
+
+Every public entry point checks all its arguments before it changes anything
+(``checks.py``: real numbers, exact shapes, seeds that are integers >= 0), and a
+failure in the middle of a call (``plant.IntegrationError``) leaves everything as
+it was, generators included (``tuning_core.py``: compute, then commit).
 
 Design choices (each also stated where it is implemented):
 
@@ -116,7 +124,9 @@ class ServoTuningEnv(gym.Env):
     ``x0 = exp(log x0_min + (a[0] + 1)/2 (log x0_max - log x0_min))`` (default
     0.05-1.5, log-uniform); ``a[1]`` the relief setting,
     ``p_r = p_r_min + (a[1] + 1)/2 (p_r_max - p_r_min)`` (default 0-0.5).  Actions
-    outside the box are clipped (counted in ``info``); a NaN or inf raises
+    outside the box are clipped (counted in ``info``).  An action must be real
+    numbers (a list or an array of a float or integer dtype; no strings, complex
+    numbers or bools) of shape exactly ``(2,)``, all finite; anything else raises
     ``ValueError`` and changes nothing.  With ``rate_limits`` each set-point moves
     at most ``rate * control_interval`` per step towards its target.
 
@@ -187,7 +197,11 @@ class ServoTuningEnv(gym.Env):
     ``dcv_delay`` (0), ``initial_tuning`` ("random"), ``observe_temperature``
     (False), ``rtol``, ``atol``, ``num_threads`` (1).  ``reset(seed=..., options={"scenario": s})``
     runs a given ``Scenario`` (or index of a fixed set); ``"initial_tuning"``
-    overrides the start tuning.
+    overrides the start tuning.  ``seed`` is ``None`` or an integer >= 0 (Python or
+    numpy; ``checks.SeedError``, a ``ValueError`` and a ``gymnasium.error.Error``,
+    otherwise); ``options`` ``None`` or a dict with only those two keys.  A reset
+    that raises has changed nothing, ``np_random`` included.  ``render()`` before
+    the first ``reset()`` raises ``gymnasium.error.ResetNeeded``.
 
     ## Version History
 
@@ -253,7 +267,8 @@ class ServoTuningEnv(gym.Env):
 
     def step(self, action):
         a = check_actions(action, (2,))
-        obs, reward, terminated, truncated, info = self._core.step(a[None, :])
+        obs, reward, terminated, truncated, info = self._core.commit(
+            self._core.prepare_step(a[None, :], checked=True))
         info = info_dicts(info)[0]
         r = float(reward[0])
         if self.render_mode is not None:

@@ -189,7 +189,7 @@ class ServoTuningVectorEnv(VectorEnv):
             parts = []
             ps = None
             if sidx.size:
-                ps = core.prepare_step(actions[sidx], sidx)
+                ps = core.prepare_step(actions[sidx], sidx, checked=True)
                 _, r, te, tr, sinfo = ps.out
                 reward[sidx], term[sidx], trunc[sidx] = r, te, tr
                 parts.append((sidx, sinfo))
@@ -201,7 +201,7 @@ class ServoTuningVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
             raise RuntimeError("autoreset_mode Disabled: reset the finished environments with "
                                "reset(options={'reset_mask': mask}) before stepping")
-        ps = core.prepare_step(actions)
+        ps = core.prepare_step(actions, checked=True)
         _, reward, term, trunc, info = ps.out
         done = term | trunc
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
