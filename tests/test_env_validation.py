@@ -356,7 +356,6 @@ def test_rtol_floor_is_the_documented_one():
         EnvConfig(horizon=10**6, rtol=5e-7)
 
 
-@pytest.mark.slow
 def test_the_tightest_admitted_tolerances_are_met(atlas_path):  # noqa: F811
     """At the floor for 200 steps, every waveform: the integrator meets it to the end."""
     scen = RandomScenarios(waveform=("sine", "square", "two_step"), w=(0.05, 3.0),
@@ -376,7 +375,7 @@ def test_a_tolerance_below_the_floor_does_fail(atlas_path):  # noqa: F811
     """The floor is not arbitrary: at a tenth of it the integrator gives up within the episode."""
     scen = RandomScenarios(waveform="square", w=(0.05, 3.0), min_segment=0.2, segment_mean=1.0)
     v = ServoTuningVectorEnv(8, max_episode_steps=200, atlas=atlas_path, scenarios=scen)
-    force_tolerances(v.core, 1e-12, 1e-14)
+    force_tolerances(v.core, rtol_floor(200, 0.1) / 10, 1e-14)
     v.reset(seed=0)
     with pytest.raises(IntegrationError):
         for _ in range(200):
