@@ -476,7 +476,7 @@ class TuningCore:
         st = self.state
         p = self._compute(sel, row, x0_new, pr_new, u_new, travel, nclip, kk,
                           self.n_clipped[sel] + nclip, _rows(st.y, sel), _rows(st.aux, sel),
-                          _rows(st.t, sel), _rows(self.angle, sel),
+                          st.t[sel], _rows(self.angle, sel),
                           [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled
                           else None, _rows(self.inp, sel), warmup=False)
         if table is not self.table:
@@ -487,8 +487,8 @@ class TuningCore:
                  noise_rngs, inp, warmup):
         """Advance private copies of rows ``sel`` by one interval; a :class:`Pending`.
 
-        ``y, aux, t, angle, inp`` must be private (they are written); ``row`` is the
-        interval's table row.  Everything here may raise (the plant, the reward
+        ``y, aux, angle, inp`` must be private (they are written; ``t`` is only read);
+        ``row`` is the interval's table row.  Everything here may raise (the plant, the reward
         function) and touches nothing of the core; the sensor readings, whose noise
         draws advance the environments' generators, are left to :meth:`observe`.
         """
@@ -528,8 +528,8 @@ class TuningCore:
             "v_off": row[:, C_VOFF], "v_amp": row[:, C_VAMP], "t_l": row[:, C_TL],
             "temperature": row[:, C_TEMP],
             "x0": prm[:, P_X0].copy(), "p_r": np.array(pr, dtype=np.float64),
-            "p_r_effective": prm[:, P_PR].copy(), "travel": travel.copy(),
-            "action_clipped": nclip.copy(),
+            # travel and nclip are fresh arrays that nothing else holds: no copies
+            "p_r_effective": prm[:, P_PR].copy(), "travel": travel, "action_clipped": nclip,
             "n_clipped": n_clipped.copy(),
             "time": k * self.dt, "step": k.copy(),
         }
