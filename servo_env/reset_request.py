@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .atlas import AXES
+from .atlas_source import check_scenario
 from .checks import check_options, check_seed, is_int
 from .env_config import check_initial_tuning
 from .scenario import FixedScenarios, Scenario
@@ -79,14 +79,3 @@ def resolve_scenario(core, sc, name, b):
         raise ValueError(f"{name}{where} must be None, a Scenario or an index; got {sc!r}")
     check_scenario(core.atlas, sc, f"{name}{where}")
     return sc
-
-
-def check_scenario(atlas, sc: Scenario, name="scenario"):
-    """``ValueError`` unless ``sc`` stays within the atlas, where the reward is known."""
-    b = atlas.bounds
-    env = sc.envelope()
-    for ch in (*AXES[2:], "v_amp"):
-        lo, hi = env[ch]
-        if lo < b[ch][0] - 1e-9 or hi > b[ch][1] + 1e-9:
-            raise ValueError(f"{name}: scenario {sc.name!r}: {ch} ranges over [{lo:g}, {hi:g}], "
-                             f"outside the atlas's [{b[ch][0]:g}, {b[ch][1]:g}]")

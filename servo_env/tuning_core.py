@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 
-from .atlas import AXES, Atlas
+from .atlas import AXES
+from .atlas_source import resolve_atlas
 from .checks import ResetNeededError, check_actions
 from .checks import check_int as _int
 from .env_config import EnvConfig
@@ -99,34 +99,6 @@ RIG = RigParams()
 OMEGA_H = RIG.omega_h
 
 NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
-
-_ATLAS_CACHE: dict = {}
-
-
-def resolve_atlas(atlas) -> Atlas:
-    """An :class:`Atlas` from ``None`` (the shipped one), a path (``str`` or ``os.PathLike``)
-    or an ``Atlas``; anything else, a missing file or a directory raises ``ValueError``.
-
-    Loaded files are cached by path and modification time (an atlas is read-only).
-    """
-    if isinstance(atlas, Atlas):
-        return atlas
-    from .atlas import default_path
-
-    if atlas is not None and not isinstance(atlas, (str, Path)) and not hasattr(atlas,
-                                                                                "__fspath__"):
-        raise ValueError(f"atlas must be None (the shipped one), a path or an Atlas; "
-                         f"got {type(atlas).__name__} {atlas!r}")
-    path = default_path() if atlas is None else Path(atlas)
-    if not path.is_file():
-        what = "is a directory" if path.is_dir() else "does not exist"
-        raise ValueError(f"atlas file {path} {what} (build it with "
-                         "`python -m servo_env.atlas`, or pass atlas=<path or Atlas>)")
-    key = (str(path.resolve()), path.stat().st_mtime_ns)
-    if key not in _ATLAS_CACHE:
-        _ATLAS_CACHE[key] = Atlas.load(path)
-    return _ATLAS_CACHE[key]
-
 
 def _rows(arr, sel):
     """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
