@@ -223,7 +223,8 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
         lines += ["", "## Against the oracle", "",
                   "Mean over runs and episodes as a fraction of the oracle's; targets: time "
                   "in zone >= 95 %, margin >= 85 %.", "",
-                  "| policy | group | time in zone / oracle | margin / oracle |", "|---|---|---|---|"]
+                  "| policy | group | time in zone / oracle | margin / oracle |",
+                  "|---|---|---|---|"]
         for r in tables["oracle"]:
             t, m = r["time_in_zone_pct_of_oracle"], r["zone_margin_db_of_oracle"]
             lines.append(f"| {r['policy']} | {r['group']} | {100 * t:.1f} % "
