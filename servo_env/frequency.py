@@ -1,4 +1,4 @@
-"""Frequency response by sine dwell (``MODEL.md``, section 5.5), batched.
+"""Frequency response by sine dwell (``docs/model.md``, section 5.5), batched.
 
 Input ``v_i = v_off + v_amp sin(w t*)``.  Each plant of a batch (its own
 parameters, tuning and frequency) starts at the static equilibrium for ``v_off``

@@ -1,6 +1,6 @@
 """The batched plant core: both configurations, one set of equations, one integrator.
 
-State ``y = (x_v, p1, p2, phi)`` of each plant, in ``t* = omega_h t`` (``MODEL.md``,
+State ``y = (x_v, p1, p2, phi)`` of each plant, in ``t* = omega_h t`` (``docs/model.md``,
 equations 5.34-5.37 and 5.40)::
 
     dx_v/dt* = (i - x_v) / tau_v

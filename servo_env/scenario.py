@@ -8,7 +8,7 @@ operating zone for:
   ``v_i = v_off + v_amp s(t)``;
 * ``t_l`` -- the load-torque factor;
 * ``temperature`` -- the oil temperature (degC), which moves ``gamma``, ``c_im`` and
-  ``c_em`` through ``oil.params_at_temperature`` (``MODEL.md``, "Parameter drift");
+  ``c_em`` through ``oil.params_at_temperature`` (``docs/model.md``, "Parameter drift");
 
 and of the waveform ``s`` (``waveform``, frequency ``w`` in ``w* = omega_r/omega_h``,
 ``phase``).

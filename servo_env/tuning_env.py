@@ -42,7 +42,7 @@ Design choices (each also stated where it is implemented):
   ``x0_range`` (gain and peak are smooth in ``log x0``) and to ``p_r`` linearly
   on ``p_r_range``; optional rate limits move each set-point by at most
   ``rate * dt`` per step; the applied set-point holds through the interval.
-* **Relief sag** (optional, ``MODEL.md``: the setting sagged about 6 % under an
+* **Relief sag** (optional, ``docs/model.md``: the setting sagged about 6 % under an
   oscillating flow): while ``v_amp > 0`` the relief valve opens at
   ``(1 - relief_sag) p_r``; plant and reward both see the sagged value.
 * **Reward condition.**  The reward and ``info`` use the condition at the
@@ -116,7 +116,7 @@ class ServoTuningEnv(gym.Env):
     and two-step inputs as options) against a load torque ``t_l``, while a
     scenario (``scenario.py``) moves ``v_off``, ``v_amp`` and ``t_l`` by jumps and
     slow ramps and the oil temperature drifts, changing the plant's damping and
-    leakage (``MODEL.md``, "Parameter drift").  The agent is the thesis's proposed
+    leakage (``docs/model.md``, "Parameter drift").  The agent is the thesis's proposed
     on-line computer: every control interval it sets ``x0`` and ``p_r`` to keep
     the tuning in the operating zone -- steady-state gain at least, and
     resonance peak at most, the conventional configuration's for the same
