@@ -61,13 +61,23 @@ def env_atlas(env) -> Atlas:
 
 
 class ActionMap:
-    """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``)."""
+    """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``).
+
+    The atlas's best tunings are *effective* settings; with the env's relief sag
+    (``EnvConfig.relief_sag``: the valve opens at ``(1 - sag) p_r``) a tuner that
+    knows its valve sets ``p_r / (1 - sag)`` to get them (``effective=True``,
+    the default); ``effective=False`` sets the dial value as given (the thesis's
+    fixed 100 psi).
+    """
 
     def __init__(self, cfg: EnvConfig):
         self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
         self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+        self.sag = float(cfg.relief_sag)
 
-    def action(self, x0, p_r) -> np.ndarray:
+    def action(self, x0, p_r, effective: bool = True) -> np.ndarray:
+        if effective:
+            p_r = np.asarray(p_r) / (1.0 - self.sag)
         ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
         up = 2.0 * (np.asarray(p_r) - self.pr[0]) / (self.pr[1] - self.pr[0]) - 1.0
         return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
@@ -97,7 +107,8 @@ class FixedTuning(_Policy):
         self.x0, self.p_r = x0, p_r
 
     def _act(self, obs, episode_start):
-        return np.repeat(self.map.action(self.x0, self.p_r)[None], len(obs), axis=0)
+        return np.repeat(self.map.action(self.x0, self.p_r, effective=False)[None], len(obs),
+                         axis=0)
 
 
 class ZoneTableController(_Policy):

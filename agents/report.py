@@ -53,13 +53,15 @@ SPARE = ("tab:green", "tab:red", "tab:purple", "tab:pink", "tab:olive", "tab:cya
 
 
 def colour_map(names) -> dict:
-    out, k = {}, 0
+    """A colour per label; the seeds ``NAME.sN`` of a policy share its colour."""
+    out, base_col, k = {}, dict(COLOURS), 0
     for n in names:
-        if n in COLOURS:
-            out[n] = COLOURS[n]
-        else:
-            out[n] = SPARE[k % len(SPARE)]
+        m = SEED.match(n)
+        base = m["base"] if m else n
+        if base not in base_col:
+            base_col[base] = SPARE[k % len(SPARE)]
             k += 1
+        out[n] = base_col[base]
     return out
 
 
@@ -131,7 +133,8 @@ def paired_rows(pooled: dict, groups, refs=REFS) -> list[dict]:
                 for k in KEY_METRICS:
                     r = paired(m[k][:, sel], pooled[ref][k][:, sel])
                     rows.append({"policy": n, "vs": ref, "group": group, "metric": k,
-                                 **{f: (round(v, 6) if isinstance(v, float) else v)
+                                 **{f: (round(v, 6) if isinstance(v, float)
+                                        and f != "p_wilcoxon" else v)
                                     for f, v in r.items()}})
     return rows
 
@@ -288,11 +291,14 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
     plt.close(fig)
 
 
+JUMP = {"v_off": 0.015, "v_amp": 0.015, "t_l": 0.03}  # per step: faster than any ramp
+
+
 def _jumps(rec, episode):
-    """Steps where the condition jumps (more than a ramp's step changes it)."""
-    c = np.stack([rec[k][episode] for k in ("v_off", "v_amp", "t_l")], axis=1)
-    d = np.abs(np.diff(c, axis=0)).max(axis=1)
-    return np.flatnonzero(d > 5 * np.median(d) + 1e-6) + 1
+    """Steps where the condition jumps: a channel moves more in one step than a ramp does
+    (the random scenarios' ramps move ``v_off`` by at most ~0.007 a step)."""
+    d = np.stack([np.abs(np.diff(rec[k][episode])) > v for k, v in JUMP.items()])
+    return np.flatnonzero(d.any(axis=0)) + 1
 
 
 def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
