@@ -216,3 +216,77 @@ def train_student(model, venv, *, objective: str = "margin", rounds: int = 6,
         log(f"{objective} round {r}: beta {beta:.2f}, {len(data['obs'])} samples, "
             f"loss {loss:.4f} ({history[-1]['seconds']} s)")
     return history
+
+
+def main(argv=None) -> int:
+    """``python -m agents.imitation``: train a student of the oracle into a run folder.
+
+    The folder has the layout of ``servo-train``'s (``agents/runs.py``): ``model.zip``
+    with its ``vecnormalize.pkl``, ``config.yml`` (the PPO YAML the student's network
+    comes from, with the env options) and ``args.yml``, so ``servo-evaluate`` and
+    ``servo-train --resume`` (RL fine-tuning from the student) take it as they take any
+    PPO run.
+    """
+    import argparse
+    import json
+    from pathlib import Path
+
+    import torch
+
+    from servo_env import ENV_ID
+    from servo_env.fileio import atomic_write_text
+
+    from . import runs
+    from .rl import algo_class, make_vec_env
+    from .train import StoreDict, positive_int, writable_dir
+
+    ap = argparse.ArgumentParser(prog="python -m agents.imitation",
+                                 description="DAgger student of the oracle (module docstring).")
+    ap.add_argument("--out", required=True, help="run folder to write")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--objective", choices=("margin", "imitate"), default="margin")
+    ap.add_argument("--rounds", type=positive_int, default=6)
+    ap.add_argument("--steps-per-round", type=positive_int, default=800,
+                    help="vector steps per DAgger round (x n_envs samples)")
+    ap.add_argument("--epochs", type=positive_int, default=8)
+    ap.add_argument("--conf-file", default=None,
+                    help="PPO YAML (default agents/hyperparams/ppo.yml)")
+    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE")
+    args = ap.parse_args(argv)
+    if args.seed < 0:
+        ap.error(f"--seed must be >= 0; got {args.seed}")
+    out = Path(args.out)
+    if why := writable_dir(out):
+        ap.error(f"--out: {why}")
+    if out.is_dir() and any(out.glob("*.zip")):
+        ap.error(f"--out: {out} already holds a model")
+    conf = Path(args.conf_file) if args.conf_file else Path(__file__).with_name(
+        "hyperparams") / "ppo.yml"
+    try:
+        raw = runs.read_hyperparams(conf)
+        if args.env_kwargs:
+            raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args.env_kwargs}
+        res = runs.resolve(raw)
+    except runs.RunError as e:
+        ap.error(str(e))
+    torch.set_num_threads(1)
+    venv = make_vec_env(res.n_envs, args.seed, frame_stack=res.frame_stack,
+                        normalize=res.normalize, env_kwargs=res.env_kwargs)
+    model = algo_class("ppo")(res.policy, venv, seed=args.seed, device="cpu", verbose=0,
+                              **res.model_kwargs)
+    t0 = time.perf_counter()
+    history = train_student(model, venv, objective=args.objective, rounds=args.rounds,
+                            steps_per_round=args.steps_per_round, epochs=args.epochs,
+                            seed=args.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    runs.save_model_set(model, runs.model_set(out / "model.zip"), replay_buffer=False)
+    atomic_write_text(out / "config.yml", runs.dump_yaml({ENV_ID: raw}))
+    atomic_write_text(out / "args.yml", runs.dump_yaml({**vars(args), "algo": "ppo"}))
+    atomic_write_text(out / "train_stats.json", json.dumps(
+        {"seconds": round(time.perf_counter() - t0, 1), "rounds": history}, indent=1))
+    print(f"wrote {out / 'model.zip'} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

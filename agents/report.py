@@ -370,7 +370,8 @@ def plot_tunings(recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0
     a1.set_ylabel("log(x0 / oracle's x0)")
     a1.set_title("tuning relative to the oracle's at the same step (0, 0: the oracle's)",
                  fontsize=8)
-    a1.legend(fontsize=7, markerscale=4)
+    if a1.get_legend_handles_labels()[0]:  # no oracle among the policies: nothing drawn
+        a1.legend(fontsize=7, markerscale=4)
     a2.set_xscale("log")
     for v in x0_range:
         a2.axvline(v, color="k", lw=0.8, ls="--")
