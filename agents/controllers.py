@@ -36,28 +36,30 @@ from .tables import DEFAULT_TABLE, ZoneTable
 from .tuning_search import TuningSearch
 
 
+def _env_attr(env, name: str, kind):
+    """The ``kind`` attribute ``name`` of a ServoTuning-v0 env, wrapped or not, single or
+    vector (SB3 wrappers hold it in ``venv``, Gymnasium's in ``unwrapped``, cores in
+    ``core``/``_core``)."""
+    unwrapped = getattr(env, "unwrapped", None)
+    for obj in (env, unwrapped, getattr(env, "venv", None), getattr(env, "core", None),
+                getattr(unwrapped, "_core", None)):
+        v = getattr(obj, name, None)
+        if isinstance(v, kind):
+            return v
+    if hasattr(env, "venv"):
+        return _env_attr(env.venv, name, kind)
+    raise ValueError(f"env must be a ServoTuning-v0 env or vector env (no {kind.__name__} "
+                     "found)")
+
+
 def env_config(env) -> EnvConfig:
     """The :class:`EnvConfig` of a single env (wrapped or not) or a vector env."""
-    for obj in (env, getattr(env, "unwrapped", None), getattr(env, "venv", None)):
-        cfg = getattr(obj, "config", None)
-        if isinstance(cfg, EnvConfig):
-            return cfg
-    if hasattr(env, "venv"):
-        return env_config(env.venv)
-    raise ValueError("env must be a ServoTuning-v0 env or vector env (no EnvConfig found)")
+    return _env_attr(env, "config", EnvConfig)
 
 
 def env_atlas(env) -> Atlas:
     """The :class:`Atlas` that scores a ServoTuning-v0 env (wrapped or not) or vector env."""
-    for obj in (env, getattr(env, "unwrapped", None), getattr(env, "venv", None),
-                getattr(env, "core", None), getattr(getattr(env, "unwrapped", None), "_core",
-                                                    None)):
-        a = getattr(obj, "atlas", None)
-        if isinstance(a, Atlas):
-            return a
-    if hasattr(env, "venv"):
-        return env_atlas(env.venv)
-    raise ValueError("env must be a ServoTuning-v0 env or vector env (no atlas found)")
+    return _env_attr(env, "atlas", Atlas)
 
 
 class ActionMap:

@@ -7,7 +7,7 @@
         --space learning_rate=loguniform:1e-4:1e-3 --space gamma=uniform:0.2:0.6
 
 Each trial runs ``train.py`` as a subprocess with its documented flags
-(``--algo --seed --out --timesteps --n-envs --hyperparams --eval-freq
+(``--algo --seed --out --timesteps --n-envs --conf-file --eval-freq
 --no-progress``), so the trial's folder ``OUT/TRIAL/run`` is a normal run folder.
 A variant is ``NAME:key=value,key=value`` (values read as YAML); ``--hp``
 overrides the algorithm's YAML entry, ``--env`` its ``env_kwargs``; the trial's
@@ -93,7 +93,7 @@ def trial_yaml(algo: str, hp: dict, env: dict) -> dict:
 
 def last_return(run: Path) -> float | None:
     """Mean return of the run's last validation evaluation (None if it never evaluated)."""
-    f = run / "eval" / "evaluations.npz"
+    f = run / "evaluations.npz"  # servo-train's run folder (agents/runs.py)
     if not f.is_file():
         return None
     with np.load(f) as z:
@@ -112,7 +112,7 @@ def _trainable(config: dict) -> None:
     yml = out / "hyperparams.yml"
     yml.write_text(yaml.safe_dump(trial_yaml(config["algo"], hp, config["env"])))
     argv = [sys.executable, str(TRAIN), "--algo", config["algo"], "--seed", str(config["seed"]),
-            "--out", str(run), "--timesteps", str(config["timesteps"]), "--hyperparams",
+            "--out", str(run), "--timesteps", str(config["timesteps"]), "--conf-file",
             str(yml), "--eval-freq", str(config["eval_freq"]), "--no-progress"]
     if config.get("n_envs"):
         argv += ["--n-envs", str(config["n_envs"])]

@@ -179,11 +179,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from tqdm.auto import tqdm
 
-    from .fileio import atomic_write_text, unwritable_reason
+    from .fileio import atomic_write_text, refuse_unwritable
 
-    for p in (args.md, args.json):
-        if p is not None and (why := unwritable_reason(p)):
-            ap.error(f"cannot write {p}: {why}")
+    refuse_unwritable(ap, args.md, args.json)
     t0 = time.perf_counter()
     rows = {name: chapter_numbers(m) for name, m in
             tqdm(VARIANTS.items(), desc="ablation", unit="variant")}

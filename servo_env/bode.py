@@ -157,11 +157,9 @@ def main(argv=None) -> int:
     ap.add_argument("--png", default=None, help="write the figure here")
     ap.add_argument("--json", default=None, help="write the data here")
     args = ap.parse_args(argv)
-    from .fileio import atomic_write, atomic_write_text, unwritable_reason
+    from .fileio import atomic_write, atomic_write_text, refuse_unwritable
 
-    for p in (args.png, args.json):
-        if p is not None and (why := unwritable_reason(p)):
-            ap.error(f"cannot write {p}: {why}")
+    refuse_unwritable(ap, args.png, args.json)
     try:
         curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
         w = parse_w(args.w)

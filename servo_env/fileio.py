@@ -83,3 +83,11 @@ def unwritable_reason(path) -> str | None:
     if not os.access(parent, os.W_OK | os.X_OK):
         return f"{parent} is not writable"
     return None
+
+
+def refuse_unwritable(ap, *paths) -> None:
+    """``ap.error`` (an argparse usage error, exit 2) for the first of ``paths`` (``None``
+    skipped) that cannot be written: CLIs call it before any work."""
+    for p in paths:
+        if p is not None and (why := unwritable_reason(p)):
+            ap.error(f"cannot write {p}: {why}")

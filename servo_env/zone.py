@@ -281,11 +281,9 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default=None, help="write the master graph (PNG) here")
     args = ap.parse_args(argv)
 
-    from .fileio import atomic_write, atomic_write_text, unwritable_reason
+    from .fileio import atomic_write, atomic_write_text, refuse_unwritable
 
-    for p in (args.json, args.plot):
-        if p is not None and (why := unwritable_reason(p)):
-            ap.error(f"cannot write {p}: {why}")
+    refuse_unwritable(ap, args.json, args.plot)
     try:
         x0_range = tuple(float(v) for v in args.x0_range.split(","))
         if len(x0_range) != 2:
