@@ -205,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
                          "zone-oracle, "
                          "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)")
+    ap.add_argument("--sweep", action="append", default=[], metavar="DIR",
+                    help="add every finished trial of an agents.sweep directory (its "
+                         "sweep.json), labelled HP_ENV.sSEED so that seeds pool per variant")
     ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
     ap.add_argument("--out", default="report")
     ap.add_argument("--horizon", type=positive_int, default=200, help="steps per episode")
@@ -225,6 +228,29 @@ def check_env_options(kwargs: dict, scen) -> str | None:
     return None
 
 
+def sweep_items(root: Path) -> list[str]:
+    """``--policies`` items for the finished trials of a sweep (``agents/sweep.py``'s
+    ``sweep.json``): ``HP_ENV.sSEED=ALGO:ROOT/RUN/model.zip``."""
+    index = root / "sweep.json"
+    if not index.is_file():
+        raise ValueError("no sweep.json (is it an agents.sweep directory?)")
+    try:
+        doc = json.loads(index.read_text())
+        algo, trials = doc["algo"], doc["trials"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{index}: not a sweep index ({e})") from None
+    out = []
+    for t in trials:
+        if t.get("status") != "ok":
+            continue
+        base = re.sub(r"[^A-Za-z0-9_+-]", "-", "_".join(map(str, t.get("labels") or
+                                                            [t["name"]])))
+        out.append(f"{base}.s{int(t['seed'])}={algo}:{root / t['run'] / 'model.zip'}")
+    if not out:
+        raise ValueError(f"{index} lists no finished trial")
+    return out
+
+
 def _door(args, ap):
     """Every check of the module docstring; ``ap.error`` (exit 2) on the first failure."""
     from agents import runs
@@ -237,6 +263,11 @@ def _door(args, ap):
         ap.error(f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
                  f"(0-{len(scen) - 1})")
     items = [s.strip() for s in args.policies.split(",") if s.strip()]
+    for d in args.sweep:
+        try:
+            items += sweep_items(Path(d))
+        except ValueError as e:
+            ap.error(f"--sweep {d}: {e}")
     if not items:
         ap.error("--policies is empty")
     specs = []

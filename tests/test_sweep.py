@@ -46,3 +46,12 @@ def test_four_trial_sweep_end_to_end(tmp_path):
         assert (run / "train_stats.json").is_file()
         assert isinstance(t["score"], float)
     assert {t["hp"].get("gamma") for t in index["trials"]} == {None, 0.5}
+    # evaluate takes the whole sweep: one row per variant, its two seeds pooled.
+    import evaluate
+
+    rep = tmp_path / "rep"
+    assert evaluate.main(["--sweep", str(tmp_path), "--policies", "fixed", "--scenarios",
+                          "val", "--horizon", "4", "--out", str(rep)]) == 0
+    md = (rep / "results.md").read_text()
+    assert "| base_default | all | 2 |" in md and "| g5_default | all | 2 |" in md
+    assert "Pooled runs: base_default: base_default.s1, base_default.s2" in md
