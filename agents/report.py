@@ -43,7 +43,12 @@ HEADS = ("episode reward", "time in zone %", "zone margin dB", "gain adv. dB",
          "peak margin dB", "worst peak excess dB", "travel")
 KEY_METRICS = ("time_in_zone_pct", "zone_margin_db")
 REFERENCE = "conventional"
-REFS = ("zone-table", "zone-oracle")
+# Paired comparisons: each learned policy against every reference; among the baselines,
+# the on-line computer against the table, and both against the oracle.
+REFS = ("zone-table", "zone-adaptive", "zone-oracle")
+BASELINE_PAIRS = {"zone-table": ("zone-adaptive",), "zone-adaptive": (),
+                  "zone-oracle": ("zone-table", "zone-adaptive")}
+BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
 # One colour per policy in every figure; learned policies take the rest in order.
@@ -128,7 +133,7 @@ def paired_rows(pooled: dict, groups, refs=REFS) -> list[dict]:
             if ref not in pooled:
                 continue
             for n, m in pooled.items():
-                if n in (REFERENCE, ref) or n in REFS[REFS.index(ref):] or n == "fixed":
+                if n == ref or (n in BASELINES and n not in BASELINE_PAIRS[ref]):
                     continue
                 for k in KEY_METRICS:
                     r = paired(m[k][:, sel], pooled[ref][k][:, sel])
@@ -152,9 +157,10 @@ def oracle_rows(pooled: dict, groups, oracle: str = "zone-oracle") -> list[dict]
                 continue
             row = {"policy": n, "group": group}
             for k in KEY_METRICS:
-                frac = float(m[k][:, sel].mean() / ref[k]) if ref[k] else float("nan")
-                row[f"{k}_of_oracle"] = round(frac, 4)
-                row[f"{k}_target_met"] = bool(frac >= TARGETS[k])
+                # A fraction of a margin that is not positive means nothing: left out.
+                frac = float(m[k][:, sel].mean() / ref[k]) if ref[k] > 0 else None
+                row[f"{k}_of_oracle"] = None if frac is None else round(frac, 4)
+                row[f"{k}_target_met"] = None if frac is None else bool(frac >= TARGETS[k])
             rows.append(row)
     return rows
 
@@ -228,12 +234,17 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
                   "in zone >= 95 %, margin >= 85 %.", "",
                   "| policy | group | time in zone / oracle | margin / oracle |",
                   "|---|---|---|---|"]
+        def cell(r, k):
+            f = r[f"{k}_of_oracle"]
+            if f is None:
+                return "n/a (the oracle's is <= 0)"
+            return f"{100 * f:.1f} % {'(met)' if r[f'{k}_target_met'] else '(missed)'}"
+
         for r in tables["oracle"]:
-            t, m = r["time_in_zone_pct_of_oracle"], r["zone_margin_db_of_oracle"]
-            lines.append(f"| {r['policy']} | {r['group']} | {100 * t:.1f} % "
-                         f"{'(met)' if r['time_in_zone_pct_target_met'] else '(missed)'} | "
-                         f"{100 * m:.1f} % "
-                         f"{'(met)' if r['zone_margin_db_target_met'] else '(missed)'} |")
+            if r["policy"] == "fixed":
+                continue  # a fraction of the oracle for a tuning that never adapts: noise
+            lines.append(f"| {r['policy']} | {r['group']} | {cell(r, KEY_METRICS[0])} | "
+                         f"{cell(r, KEY_METRICS[1])} |")
     runs = {b: labels for b, labels in members.items() if len(labels) > 1}
     if runs:
         lines += ["", "Pooled runs: " + "; ".join(f"{b}: {', '.join(v)}" for b, v in

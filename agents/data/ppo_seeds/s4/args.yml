@@ -1,0 +1,12 @@
+algo: ppo
+timesteps: null
+seed: 4
+n_envs: null
+out: runs/ppo_s4
+conf_file: null
+hyperparams: {}
+env_kwargs: {}
+eval_freq: null
+checkpoint_freq: null
+resume: null
+no_progress: true
