@@ -93,6 +93,8 @@ def paired(a, b, reps: int = REPS) -> dict:
     if np.allclose(d, 0.0):
         lo = hi = 0.0
         p = 1.0
+    elif len(d) < 2:  # one episode: no spread to resample, nothing to test
+        lo = hi = p = float("nan")
     else:
         res = stats.bootstrap((d,), np.mean, n_resamples=reps, confidence_level=0.95,
                               random_state=np.random.default_rng(SEED), method="percentile")

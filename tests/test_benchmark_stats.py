@@ -36,6 +36,8 @@ def test_paired_test_sees_a_small_consistent_gain_that_unpaired_intervals_miss()
     assert paired(b, b)["p_wilcoxon"] == 1.0
     with pytest.raises(ValueError, match="same episodes"):
         paired(a, b[:10])
+    one = paired(a[:1], b[:1])  # a group of one episode: a difference, no interval or test
+    assert one["diff"] == pytest.approx(a[0] - b[0]) and np.isnan(one["p_wilcoxon"])
 
 
 def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
