@@ -47,3 +47,35 @@ def test_student_run_folder_trains_and_evaluates(tmp_path):
     assert "| student | all |" in (rep / "results.md").read_text()
     with pytest.raises(SystemExit):
         main(["--out", str(out)])  # already holds a model
+
+
+def test_identified_signals_reads_load_and_damping_from_the_stacked_window():
+    """The extractor's least squares on a 4-frame window of steady scenarios: gamma within
+    12 % (the oil's effect on it is a factor of 1.6 over 30-60 degC), t_l within 0.02,
+    offset and amplitude within 0.005; the features are finite."""
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from agents.features import IdentifiedSignals
+    from servo_env.oil import params_at_temperature
+    from servo_env.scenario import Scenario
+
+    conds = [(0.15, 0.10, 0.058, 45.0, 0.5), (0.25, 0.10, 0.15, 33.0, 0.3),
+             (0.12, 0.08, 0.0, 58.0, 0.9)]
+    scen = [Scenario.constant(v_off=a, v_amp=b, t_l=c, temperature=t, w=w)
+            for a, b, c, t, w in conds]
+    base = ServoTuningVecEnv(num_envs=3, scenarios=scen, initial_tuning="nominal")
+    base.seed(0)
+    base.set_options([{"scenario": i} for i in range(3)])
+    env = VecFrameStack(base, 4)
+    obs = env.reset()
+    for _ in range(6):
+        obs, *_ = env.step(np.zeros((3, 2), np.float32))
+    ext = IdentifiedSignals(env.observation_space, n_samples=16, features_dim=8)
+    x = torch.as_tensor(obs)
+    est = ext.identify(x).numpy()
+    gamma = params_at_temperature(np.array([c[3] for c in conds])).gamma
+    np.testing.assert_allclose(est[:, 0], gamma, rtol=0.12)
+    np.testing.assert_allclose(est[:, 1], [c[2] for c in conds], atol=0.02)
+    np.testing.assert_allclose(est[:, 2], [c[0] for c in conds], atol=0.005)
+    np.testing.assert_allclose(est[:, 3], [c[1] for c in conds], atol=0.005)
+    assert torch.isfinite(ext(x)).all()
