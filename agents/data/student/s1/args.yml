@@ -1,0 +1,9 @@
+out: runs/student_ident
+seed: 1
+objective: margin
+rounds: 6
+steps_per_round: 800
+epochs: 8
+conf_file: agents/hyperparams/ppo_identified.yml
+env_kwargs: {}
+algo: ppo
