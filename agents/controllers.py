@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from servo_env.atlas import Atlas
+from servo_env.atlas_source import resolve_atlas
 from servo_env.tuning_env import NOMINAL_TUNING, OMEGA_H, EnvConfig
 
 from .estimator import ConditionEstimator
@@ -139,7 +140,7 @@ class ZoneTableController(_Policy):
                 # atlas (a user's, or the floored model's) gets a table of its own.
                 shipped = ZoneTable.load(DEFAULT_TABLE)
                 table = shipped if (shipped.model == self.atlas.model.as_dict()
-                                    and self.atlas.meta == Atlas.load().meta) \
+                                    and self.atlas.meta == resolve_atlas(None).meta) \
                     else ZoneTable.build(self.atlas)
             elif not isinstance(table, ZoneTable):
                 table = ZoneTable.load(table)
@@ -159,15 +160,24 @@ class ZoneTableController(_Policy):
             self._cond = {k: np.array([i["condition"][k] for i in infos]) for k in
                           ("v_off", "v_amp", "t_l", "temperature")}
 
+    def oracle_actions(self, infos) -> np.ndarray:
+        """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
+        self.observe_infos(infos)
+        return self._oracle()
+
+    def _oracle(self) -> np.ndarray:
+        x0, pr, _ = self._search(*(self._cond[k] for k in
+                                   ("v_off", "v_amp", "t_l", "temperature")))
+        self.last_estimate = self._cond
+        return self.map.action(x0, pr)
+
     def _act(self, obs, episode_start):
         n = len(obs)
         if self.oracle:
             if self._cond is None or len(self._cond["v_off"]) != n:
                 raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
                                    "first) before predict")
-            x0, pr, _ = self._search(*(self._cond[k] for k in
-                                       ("v_off", "v_amp", "t_l", "temperature")))
-            self.last_estimate = self._cond
+            return self._oracle()
         else:
             if self._est is None or self._est.n != n:
                 self._est = ConditionEstimator(n, self._m, self._dt_star, self.window)

@@ -51,8 +51,6 @@ from agents.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableCon
 from agents.train import StoreDict, positive_int, writable_dir
 
 EVAL_SEED = 2026
-METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
-           "peak_margin_db", "worst_peak_excess_db", "travel")
 ALGOS = ("ppo", "sac", "recurrentppo")
 BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
 OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png",
@@ -342,7 +340,7 @@ def main(argv=None) -> int:
             notes.append(f"{name} condition identification, mean |error| over all steps: " +
                          ", ".join(f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}"
                                    for k, v in err.items()))
-        hi = sp.env_kwargs.get("x0_range", (0.05, 1.5))[1]
+        hi = venv.config.x0_range[1]
         notes.append(f"{name}: x0 at its upper limit ({hi:g}) on "
                      f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps")
     for sp in specs:

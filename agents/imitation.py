@@ -26,32 +26,21 @@ import time
 
 import numpy as np
 
-from .controllers import ActionMap, env_atlas, env_config
+from .controllers import ZoneTableController, env_atlas, env_config
 from .tuning_search import TuningSearch
 
 
-def _base_env(venv):
-    """The innermost ServoTuningVecEnv of a wrapped SB3 stack."""
-    while hasattr(venv, "venv"):
-        venv = venv.venv
-    return venv
-
-
 class OracleTeacher:
-    """The oracle's action for the condition each env is in (true condition, full atlas)."""
+    """The oracle's action for the condition each env is in: the ``zone-oracle`` controller
+    (true condition, full atlas) fed the infos directly."""
 
     def __init__(self, base_env):
-        cfg = env_config(base_env)
-        self.map = ActionMap(cfg)
-        self.search = TuningSearch(env_atlas(base_env))
-        self.m = cfg.n_samples
-        self.frame = 4 * cfg.n_samples + 2 + (1 if cfg.observe_temperature else 0)
+        self.oracle = ZoneTableController(base_env, oracle=True)
+        self.m = env_config(base_env).n_samples
+        self.frame = int(base_env.observation_space.shape[0])  # one unstacked observation
 
     def __call__(self, infos) -> np.ndarray:
-        cond = [np.array([i["condition"][k] for i in infos])
-                for k in ("v_off", "v_amp", "t_l", "temperature")]
-        x0, pr, _ = self.search(*cond)
-        return self.map.action(x0, pr)
+        return self.oracle.oracle_actions(infos)
 
 
 def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Generator,
@@ -64,7 +53,7 @@ def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Gene
     faced (``v_off, v_amp, t_l, T``: what the reward scores it against) and ``u_prev``
     the set-points applied before it.  ``state`` carries the episode across calls.
     """
-    base = _base_env(venv)
+    base = venv.unwrapped
     if "obs" not in state:
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
@@ -194,7 +183,7 @@ def train_student(model, venv, *, objective: str = "margin", rounds: int = 6,
     if objective not in ("imitate", "margin"):
         raise ValueError(f"objective must be 'imitate' or 'margin'; got {objective!r}")
     rng = np.random.default_rng(seed)
-    base = _base_env(venv)
+    base = venv.unwrapped
     teacher = OracleTeacher(base)
     reward_model = MarginObjective(base) if objective == "margin" else None
     state: dict = {}
