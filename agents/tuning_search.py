@@ -3,23 +3,25 @@
 The oracle and ``zone-adaptive`` controllers need, at every step and for every
 environment, the tuning ``(x0, p_r)`` of largest zone margin
 ``min(A, B)`` (``A = G - G_c``, ``B = P_c - P``) at that step's condition
-``(v_off, v_amp, t_l, T)``.  The atlas interpolates ``A`` and ``B`` with a
-tensor-product cubic B-spline over ``(log x0, p_r, v_off, ratio, t_l, T)``::
+``(v_off, v_amp, t_l, T)``.  The atlas interpolates ``A`` and ``-P`` with a
+tensor-product B-spline over ``(log x0, p_r, v_off, ratio, t_l, T)``, and the
+reference's ``P_c`` with its own spline over the condition (``B = P_c + (-P)``)::
 
     F(u) = sum_{a,b,c,d,e,f} C[a,b,c,d,e,f] B_a(log x0) B_b(p_r) B_c(v_off) B_d(ratio)
                                            B_e(t_l) B_f(T)
 
 For a fixed condition the last four sums collapse into a 2-D spline in the tuning,
 ``S[a, b] = sum_{c..f} C[a,b,c,d,e,f] B_c B_d B_e B_f`` -- one contraction per
-condition -- and on a fixed candidate grid the margins of every candidate are two
-small matrix products, ``Bx S Bp^T``, with the candidates' basis matrices
-``Bx``, ``Bp`` computed once.  :class:`TuningSearch` does exactly that for the
-same 48 x 26 candidates as ``tables.best_tunings`` (``log x0`` x ``p_r`` over the
-atlas's range; the same argmax, the margins equal to rounding), then refines
-``rounds`` times on a ``local`` x ``local`` grid one candidate cell either side of
-the best point, each round a third of the last.  The interpolant is the atlas's own
-(``Atlas._spline``: knots, coefficients and the clipping of coordinates onto the
-grid are read from it, nothing refitted); agreement with ``Atlas.margin`` is tested.
+condition, plus ``P_c`` on every ``-P`` coefficient -- and on a fixed candidate grid
+the margins of every candidate are two small matrix products, ``Bx S Bp^T``, with
+the candidates' basis matrices ``Bx``, ``Bp`` computed once. :class:`TuningSearch`
+does exactly that for the same 48 x 26 candidates as ``tables.best_tunings`` (``log
+x0`` x ``p_r`` over the atlas's range; the same argmax, the margins equal to
+rounding), then refines ``rounds`` times on a ``local`` x ``local`` grid one
+candidate cell either side of the best point, each round a third of the last. The
+interpolant is the atlas's own (``Atlas._spline``: knots, coefficients and the
+clipping of coordinates onto the grid are read from it, nothing refitted); agreement
+with ``Atlas.margin`` is tested.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from scipy.interpolate import BSpline
 from servo_env.atlas import Atlas
 
 N_X0, N_PR = 48, 26  # as tables.candidates
-FIELDS = (0, 1)  # gain advantage, peak margin: the atlas spline's first two columns
+FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
 
 
 def _design(x, t, k) -> np.ndarray:
@@ -69,7 +71,11 @@ class TuningSearch:
         n = len(pts)
         outer = (w[0][:, :, None, None, None] * w[1][:, None, :, None, None]
                  * w[2][:, None, None, :, None] * w[3][:, None, None, None, :])
-        return (outer.reshape(n, -1) @ self.cmat).reshape(n, 2, *self.tshape)
+        s = (outer.reshape(n, -1) @ self.cmat).reshape(n, 2, *self.tshape)
+        # B = P_c - P: the B-splines sum to one, so adding the condition's reference
+        # peak to every coefficient of the -P slice adds it to the function.
+        s[:, 1] += self.atlas._ref_spline(pts)[:, 1][:, None, None]
+        return s
 
     def __call__(self, v_off, v_amp, t_l, temperature):
         """Best ``(x0, p_r, margin)``, arrays over the (broadcast) conditions."""

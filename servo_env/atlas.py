@@ -1,6 +1,8 @@
 """Zone atlas: gain, peak and zone margin of every tuning over a grid of conditions.
 
-Axes (all regular; ``x0`` is gridded in ``log x0``, where gain and peak are smooth):
+Axes (``x0`` is gridded in ``log x0``, where gain and peak are smooth; the nodes of an
+axis need not be evenly spaced, and ``DEFAULT_GRID`` puts them closer where the
+interpolation error was largest):
 
     x0, p_r                     -- the tuning of the new configuration
     v_off, ratio, t_l, T (degC) -- the condition: input offset, amplitude as a
@@ -16,7 +18,7 @@ the thesis's standard input (``0.15 + 0.1 sin``, ratio 0.67).  Queries take
 
 For each condition the conventional reference ``G_c``, ``P_c`` is computed too
 (``zone.conventional``), and for each tuning the gain ``G`` and peak ``P``
-(``zone.evaluate``).  The atlas interpolates
+(``zone.evaluate``), the peak by ``ATLAS_METHOD``.  The atlas interpolates
 
     A = G - G_c     (gain advantage, dB)
     B = P_c - P     (peak margin, dB)
@@ -57,18 +59,46 @@ from .params import PlantParams
 from .zone import conventional, evaluate
 
 # 3: meta["model"] holds the model options (version 2 files predate the option and
-# were computed with the vacuum floor).
-FORMAT_VERSION = 3
+# were computed with the vacuum floor).  4: the reference on its own grid
+# (``ref_axis_*``, ``ref_table``) and the spline degrees in ``meta``; version 3 files
+# (cubic, the reference at the grid's nodes) still load and interpolate as built.
+FORMAT_VERSION = 4
+READABLE_VERSIONS = (3, 4)
 AXES = ("x0", "p_r", "v_off", "ratio", "t_l", "temperature")
 QUERY_ARGS = ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")  # what queries take
 # Interpolation error bounds of the shipped atlas against direct computation
 # (tests/test_atlas.py, tests/test_env.py): the zone margin -- the reward -- and
 # its two components.  The components' worst errors sit where the other one sets
-# the margin (e.g. a peak error at a tuning whose gain is 6 dB short).
-ATLAS_TOL_DB = 0.1
+# the margin (e.g. a peak error at a tuning whose gain is 6 dB short).  Measured at
+# 1,000 random points; the floored model's atlas (coarse grid) is not held to them.
+ATLAS_TOL_DB = 0.03  # worst margin error
+ATLAS_P99_DB = 0.01  # its 99th percentile
 COMPONENT_TOL_DB = 0.2
 
+# The default grid (849,420 tuning-condition pairs).  Each axis was refined where
+# the per-axis interpolation error of the peak measured largest (600 random points,
+# 1-D splines through each axis's nodes at the point's other coordinates):
+#
+# * ``x0``: 16 -> 26 nodes.  Along ``x0`` the resonance hops from the conventional-like
+#   hump (``w*`` ~0.87) to the metered one (~0.42) and the peak has a kink there;
+#   16 nodes left 0.039 dB, 26 leave ~0.02.
+# * ``v_off`` 6 -> 11 and ``ratio`` 6 -> 9, closer together at small offset and large
+#   ratio: where the command's trough ``v_off - v_amp`` falls to ~0.04 both circuits'
+#   peaks break (a kink along the curve ``v_off (1 - ratio) = const``), 0.07-0.12 dB of
+#   the coarse grid's error (0.03 of the new configuration's peak, the rest the
+#   conventional reference's).
+# * ``temperature`` 4 -> 6: a cubic through four points left 0.028 dB.
+# * ``p_r`` and ``t_l`` stay (0.007 and 0.006 dB already).
 DEFAULT_GRID = {
+    "x0": np.geomspace(0.05, 1.5, 26),
+    "p_r": np.linspace(0.0, 0.5, 11),
+    "v_off": np.array([0.10, 0.115, 0.13, 0.145, 0.16, 0.18, 0.20, 0.225, 0.25, 0.275, 0.30]),
+    "ratio": np.array([0.25, 0.34, 0.43, 0.50, 0.56, 0.60, 0.635, 0.665, 0.70]),
+    "t_l": np.linspace(0.0, 0.232, 5),
+    "temperature": np.linspace(30.0, 60.0, 6),
+}
+# The grid before (126,720 pairs): kept for the build-time benchmark and comparisons.
+COARSE_GRID = {
     "x0": np.geomspace(0.05, 1.5, 16),
     "p_r": np.linspace(0.0, 0.5, 11),
     "v_off": np.linspace(0.10, 0.30, 6),
@@ -86,11 +116,27 @@ QUICK_GRID = {
 }
 
 
-# Spline degree per axis: cubic along all six.  Linear along p_r, t_l and T
-# (half the terms) left 0.13-0.16 dB errors where the gain falls steeply at high
-# back pressure and load; cubic brings the margin's worst error at 400 random
-# points to 0.07 dB (tests/test_atlas.py measures it).
-DEGREES = (3, 3, 3, 3, 3, 3)
+# Spline degree per axis: cubic, but quadratic along ``v_off`` and ``ratio``.  Along
+# those two the peak breaks where the command's trough nears the null region, and a
+# cubic's ringing around the break spreads over the neighbouring intervals: on the
+# default grid, at 1,000 random points (four seeds), cubic left the margin's worst
+# error at 0.021-0.036 dB, quadratic there 0.017-0.020 dB (both with the reference
+# below).  The reference's own spline is cubic on its finer grid.
+DEGREES = (3, 3, 2, 2, 3, 3)
+REF_DEGREES = (3, 3, 3, 3)
+
+# The conventional reference's own grid over the condition axes.  One plant a
+# condition, so it can be far finer than the tunings' grid: on the condition nodes
+# of DEFAULT_GRID its peak, interpolated, was 0.028 dB off at worst (the kinks where
+# its resonance leaves the range or the trough nears null); this grid costs a few
+# per cent of the build.
+REF_GRID = {
+    "v_off": np.linspace(0.10, 0.30, 41),
+    "ratio": np.linspace(0.25, 0.70, 37),
+    "t_l": np.linspace(0.0, 0.232, 9),
+    "temperature": np.linspace(30.0, 60.0, 7),
+}
+COND_AXES = AXES[2:]
 
 
 def _tensor_spline(points, values, degrees=DEGREES) -> NdBSpline:
@@ -135,8 +181,7 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
     X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
     nt = X0.size
     pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
-    c = conventional(pp, cs[:, 0], cs[:, 1], model=model, method=method)
-    ref = np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
+    ref = compute_reference(cs, base, model, method)
     ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
                         ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
     r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
@@ -145,20 +190,49 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
     return r.gain_db.reshape(shape), r.peak_db.reshape(shape), r.w_peak.reshape(shape), ref
 
 
+def compute_reference(cs: np.ndarray, base: PlantParams, model: ModelOptions,
+                      method: str | None = None) -> np.ndarray:
+    """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions
+    ``cs`` (rows ``(v_off, v_amp, t_l, T)``), in one batch; any split gives the same bits."""
+    pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
+    c = conventional(pp, cs[:, 0], cs[:, 1], model=model, method=method)
+    return np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
+
+
+# The atlas's peak search: the one-period map warm-started along frequency
+# (``periodic.resonance``, its full grid sweep), not the analyses' cold-start dwell.
+# It is 2.8x faster on the coarse grid (69 s against 195 s), and it is the more
+# faithful of the two to the definition of the peak, the largest amplitude ratio over
+# ``frequency.W_GRID``'s range: at 1,408 pairs of the default grid its peaks differ
+# from the dwell's by up to 0.071 dB, all at tunings without a resonance in range,
+# where the dwell's refinement probes below the range (``w*`` 0.102) and the sweep
+# returns ``AR(0.12)``, which a dense 120-frequency dwell reproduces to 0.0002 dB.
+ATLAS_METHOD = "periodic"
+
 # Conditions per batch: the dwell's batches were already full at 4 x 176 plants; the
 # climbed search's later calls hold a few per cent of the plants, and 16 conditions
 # keep those calls' lanes busy.
 CHUNK = {"dwell": 4, "periodic": 16}
+REF_CHUNK = 2048  # reference conditions per batch (one plant each)
+
+
+def _ref_conditions(ref_grid: dict) -> np.ndarray:
+    """Every condition ``(v_off, v_amp, t_l, T)`` of a reference grid, C order."""
+    return np.array([(vo, r * vo, tl, T) for vo, r, tl, T in
+                     itertools.product(*(ref_grid[k] for k in COND_AXES))])
 
 
 def compute(grid: dict | None = None, params: PlantParams | None = None, *,
             model: ModelOptions | dict | None = None, chunk: int | None = None,
             progress: bool = True, method: str | None = None, ray: bool = False,
-            ray_address: str | None = None) -> Atlas:
+            ray_address: str | None = None, ref_grid: dict | None = None) -> Atlas:
     """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
 
     ``model``: the plant's model options (default the thesis's equations).
-    ``method``: the peak search (``frequency.resonance``; default ``"dwell"``).
+    ``method``: the peak search (``frequency.resonance``; default ``ATLAS_METHOD``).
+    ``ref_grid``: the conventional reference's own grid over the four condition axes
+    (same ranges as ``grid``'s); default ``REF_GRID`` for the default grid, else the
+    grid's own condition nodes (no extra plants).
     Conditions are evaluated ``chunk`` at a time, every tuning of a chunk in one
     batch (the plant core runs the batch in parallel over the cores).  ``ray``:
     each chunk is a Ray task instead (``servo_env.cluster``), on a local Ray
@@ -166,39 +240,54 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     """
     from tqdm.auto import tqdm
 
-    from .frequency import DEFAULT_METHOD
-
-    method = DEFAULT_METHOD if method is None else method
+    method = ATLAS_METHOD if method is None else method
     chunk = CHUNK.get(method, 4) if chunk is None else int(chunk)
     model = ModelOptions.coerce(model)
+    if ref_grid is None and (grid is None or grid is DEFAULT_GRID):
+        ref_grid = REF_GRID
     grid = {k: np.asarray(v, float) for k, v in (grid or DEFAULT_GRID).items()}
+    if ref_grid is not None:
+        ref_grid = {k: np.asarray(ref_grid[k], float) for k in COND_AXES}
+        _check_ref_grid(grid, ref_grid)
     base = PlantParams() if params is None else params
     conds = _conditions(grid)
+    rconds = _ref_conditions(ref_grid) if ref_grid is not None else conds[:0]
     nt = len(grid["x0"]) * len(grid["p_r"])
     gain = np.empty((len(conds), nt))
     peak = np.empty((len(conds), nt))
     wpk = np.empty((len(conds), nt))
     ref = np.empty((len(conds), 3))
+    rtab = np.empty((len(rconds), 3))
     t0 = time.perf_counter()
-    bar = tqdm(total=len(conds), desc="zone atlas", unit="cond", disable=not progress)
     starts = range(0, len(conds), chunk)
+    rstarts = range(0, len(rconds), REF_CHUNK)
+    jobs = [("pairs", conds[s:s + chunk]) for s in starts] + \
+        [("reference", rconds[s:s + REF_CHUNK]) for s in rstarts]
+    # Progress in plants: a pairs job holds every tuning of its conditions.
+    plants = [len(cs) * (nt + 1) if kind == "pairs" else len(cs) for kind, cs in jobs]
+    bar = tqdm(total=sum(plants), desc="zone atlas", unit="plant", unit_scale=True,
+               disable=not progress)
     if ray:
         from .cluster import map_chunks
 
-        results = map_chunks([conds[s:s + chunk] for s in starts], grid, base, model, method,
-                             address=ray_address, on_done=bar.update)
+        results = map_chunks(jobs, grid, base, model, method, address=ray_address,
+                             on_done=lambda i: bar.update(plants[i]))
     else:
         def serial():
-            for s in starts:
-                out = compute_conditions(conds[s:s + chunk], grid, base, model, method)
-                bar.update(len(out[3]))
+            for (kind, cs), m in zip(jobs, plants, strict=True):
+                out = compute_conditions(cs, grid, base, model, method) if kind == "pairs" \
+                    else compute_reference(cs, base, model, method)
+                bar.update(m)
                 yield out
         results = serial()
-    for s, (gn, pk, wp, rf) in zip(starts, results, strict=True):
+    results = list(results)
+    for s, (gn, pk, wp, rf) in zip(starts, results[:len(starts)], strict=True):
         gain[s:s + len(rf)], peak[s:s + len(rf)], wpk[s:s + len(rf)] = gn, pk, wp
         ref[s:s + len(rf)] = rf
+    for s, rt in zip(rstarts, results[len(starts):], strict=True):
+        rtab[s:s + len(rt)] = rt
     bar.close()
-    cshape = tuple(len(grid[k]) for k in AXES[2:])
+    cshape = tuple(len(grid[k]) for k in COND_AXES)
     tshape = (len(grid["x0"]), len(grid["p_r"]))
 
     def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, ratio, t_l, T)
@@ -206,10 +295,25 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
 
     meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(),
             "model": model.as_dict(), "input": "sine", "method": method,
+            "degrees": list(DEGREES), "ref_degrees": list(REF_DEGREES),
             "seconds": round(time.perf_counter() - t0, 1)}
+    ref_table = None if ref_grid is None else \
+        rtab.reshape(tuple(len(ref_grid[k]) for k in COND_AXES) + (3,))
     return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
                  ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
-                 ref_w=ref[:, 2].reshape(cshape), meta=meta)
+                 ref_w=ref[:, 2].reshape(cshape), meta=meta, ref_grid=ref_grid,
+                 ref_table=ref_table)
+
+
+def _check_ref_grid(grid: dict, ref_grid: dict) -> None:
+    """A reference grid spans exactly the condition ranges of ``grid``, increasing."""
+    for k in COND_AXES:
+        r = ref_grid[k]
+        if r.ndim != 1 or len(r) < 2 or np.any(np.diff(r) <= 0):
+            raise ValueError(f"ref_grid[{k!r}] must be increasing with at least 2 nodes")
+        if not (np.isclose(r[0], grid[k][0]) and np.isclose(r[-1], grid[k][-1])):
+            raise ValueError(f"ref_grid[{k!r}] must span [{grid[k][0]:g}, {grid[k][-1]:g}] "
+                             f"as the grid does; got [{r[0]:g}, {r[-1]:g}]")
 
 
 @dataclass
@@ -220,19 +324,47 @@ class Atlas:
     gain: np.ndarray  # (x0, p_r, v_off, ratio, t_l, T)
     peak: np.ndarray
     w_peak: np.ndarray
-    ref_gain: np.ndarray  # (v_off, ratio, t_l, T)
+    ref_gain: np.ndarray  # (v_off, ratio, t_l, T): the reference at the grid's conditions
     ref_peak: np.ndarray
     ref_w: np.ndarray
     meta: dict
+    # The reference on its own grid (``REF_GRID``): ``(G_c, P_c, w_c)`` per node.  None:
+    # the grid's condition nodes (``ref_gain``, ``ref_peak``, ``ref_w``), as in format 3.
+    ref_grid: dict | None = None
+    ref_table: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.ref_grid is None:
+            self.ref_grid = {k: self.grid[k] for k in COND_AXES}
+            self.ref_table = np.stack([self.ref_gain, self.ref_peak, self.ref_w], axis=-1)
+        self.ref_grid = {k: np.asarray(self.ref_grid[k], float) for k in COND_AXES}
+        _check_ref_grid(self.grid, self.ref_grid)
         pts = [np.log(self.grid["x0"])] + [self.grid[k] for k in AXES[1:]]
-        adv = self.gain - self.ref_gain[None, None]
-        pmar = self.ref_peak[None, None] - self.peak
         self._lo = np.array([p[0] for p in pts])
         self._hi = np.array([p[-1] for p in pts])
-        self._spline = _tensor_spline(pts, np.stack([adv, pmar, self.gain, self.peak,
-                                                     self.w_peak], axis=-1))
+        # Columns: A = G - G_c (the reference at the grid's own nodes: G and G_c share
+        # their smooth variation, which cancels), -P, G, w_peak.  B = P_c - P adds the
+        # reference's own spline to -P (the reference is constant along the tunings, so
+        # this is the 6-D spline of P_c - P whenever the two grids coincide).
+        adv = self.gain - self.ref_gain[None, None]
+        self._spline = _tensor_spline(pts, np.stack([adv, -self.peak, self.gain, self.w_peak],
+                                                    axis=-1), tuple(self.degrees))
+        self._ref_spline = _tensor_spline([self.ref_grid[k] for k in COND_AXES],
+                                          self.ref_table, tuple(self.ref_degrees))
+
+    @property
+    def degrees(self) -> tuple:
+        """Spline degree per axis (format 3 files: cubic throughout, as built)."""
+        return tuple(self.meta.get("degrees", (3,) * len(AXES)))
+
+    @property
+    def ref_degrees(self) -> tuple:
+        return tuple(self.meta.get("ref_degrees", self.degrees[2:]))
+
+    def reference(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
+        """Interpolated ``(G_c, P_c, w_c)`` ``(..., 3)`` of the conventional reference."""
+        pts = self.points(self._lo[0], self._lo[1], v_off, v_amp, t_l, temperature)
+        return self._ref_spline(pts[..., 2:])
 
     @property
     def bounds(self) -> dict:
@@ -265,18 +397,20 @@ class Atlas:
         """
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
         v = self._spline(pts)
-        out = {k: v[..., j] for j, k in enumerate(("gain_advantage", "peak_margin", "gain",
-                                                   "peak", "w_peak"))}
+        r = self._ref_spline(pts[..., 2:])
+        out = {"gain_advantage": v[..., 0], "peak_margin": r[..., 1] + v[..., 1],
+               "gain": v[..., 2], "peak": -v[..., 1], "w_peak": v[..., 3]}
         out["margin"] = np.minimum(out["gain_advantage"], out["peak_margin"])
         out["in_zone"] = out["margin"] >= 0
         out["ref_gain"] = out["gain"] - out["gain_advantage"]
-        out["ref_peak"] = out["peak"] + out["peak_margin"]
+        out["ref_peak"] = r[..., 1]
         return out
 
     def margin(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
         """Zone margin ``min(G - G_c, P_c - P)`` in dB (interpolated)."""
-        v = self._spline(self.points(x0, p_r, v_off, v_amp, t_l, temperature))
-        return np.minimum(v[..., 0], v[..., 1])
+        pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
+        v = self._spline(pts)
+        return np.minimum(v[..., 0], self._ref_spline(pts[..., 2:])[..., 1] + v[..., 1])
 
     def save(self, path) -> None:
         """Write the atlas to ``path`` (``.npz``) atomically: never a half-written file."""
@@ -284,7 +418,9 @@ class Atlas:
             np.savez_compressed(tmp, **{f"axis_{k}": v for k, v in self.grid.items()},
                                 gain=self.gain, peak=self.peak, w_peak=self.w_peak,
                                 ref_gain=self.ref_gain, ref_peak=self.ref_peak,
-                                ref_w=self.ref_w, meta=json.dumps(self.meta))
+                                ref_w=self.ref_w, ref_table=self.ref_table,
+                                **{f"ref_axis_{k}": v for k, v in self.ref_grid.items()},
+                                meta=json.dumps(self.meta))
 
     @classmethod
     def load(cls, path=None) -> Atlas:
@@ -292,14 +428,17 @@ class Atlas:
         path = default_path() if path is None else Path(path)
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))
-            if meta.get("format_version") != FORMAT_VERSION:
+            if meta.get("format_version") not in READABLE_VERSIONS:
                 raise ValueError(f"atlas {path} has format_version "
                                  f"{meta.get('format_version')}; this code reads "
-                                 f"{FORMAT_VERSION}: rebuild it with python -m servo_env.atlas")
+                                 f"{READABLE_VERSIONS}: rebuild it with python -m servo_env.atlas")
             ModelOptions.from_dict(meta["model"])  # refuses unknown or invalid options
             grid = {k: z[f"axis_{k}"] for k in AXES}
+            own = "ref_table" in z.files
             return cls(grid=grid, gain=z["gain"], peak=z["peak"], w_peak=z["w_peak"],
-                       ref_gain=z["ref_gain"], ref_peak=z["ref_peak"], ref_w=z["ref_w"], meta=meta)
+                       ref_gain=z["ref_gain"], ref_peak=z["ref_peak"], ref_w=z["ref_w"], meta=meta,
+                       ref_grid={k: z[f"ref_axis_{k}"] for k in COND_AXES} if own else None,
+                       ref_table=z["ref_table"] if own else None)
 
     def params(self) -> PlantParams:
         return PlantParams(**self.meta["params"])
@@ -357,9 +496,11 @@ def main(argv=None) -> int:
                     help="allow --out to be one of the atlases the package ships")
     ap.add_argument("--check", type=int, default=0, metavar="N",
                     help="measure interpolation error at N random points of --out")
-    ap.add_argument("--method", choices=("dwell", "periodic"), default="dwell",
-                    help="peak search: dwell (default, cold-start sine dwells) or periodic "
-                         "(one-period map warm-started along frequency, faster)")
+    ap.add_argument("--method", choices=("dwell", "periodic"), default=ATLAS_METHOD,
+                    help="peak search: periodic (default: the one-period map warm-started "
+                         "along frequency) or dwell (the analyses' cold-start sine dwells)")
+    ap.add_argument("--coarse", action="store_true",
+                    help="the grid before the refinement (126,720 pairs; for benchmarks)")
     ap.add_argument("--ray", action="store_true",
                     help="run the chunks of conditions as Ray tasks (pip install "
                          "'servo-tune[cluster]'); same bits as the serial build")
@@ -390,7 +531,10 @@ def main(argv=None) -> int:
             require_ray()
         except ImportError as e:
             ap.error(str(e))
-    atlas = compute(QUICK_GRID if args.quick else DEFAULT_GRID,
+    if args.quick and args.coarse:
+        ap.error("--quick and --coarse are two grids: give one")
+    grid = QUICK_GRID if args.quick else COARSE_GRID if args.coarse else DEFAULT_GRID
+    atlas = compute(grid,
                     model=ModelOptions(cavitation=args.cavitation), method=args.method,
                     ray=args.ray, ray_address=args.ray_address)
     atlas.save(args.out)

@@ -6,10 +6,11 @@ install command.  ``ray.init()`` starts a local Ray when no address is given;
 ``address=`` joins an existing cluster (``ray start --head`` on one machine,
 ``ray start --address HEAD:6379`` on the others).
 
-Each task computes one chunk of conditions (``atlas.compute_conditions``) with one
-numba thread, so Ray's CPU count is the parallelism.  A plant's result does not
-depend on its batch nor on the thread count, so the assembled atlas is the same
-bits as the serial build (``tests/test_cluster.py``).
+Each task computes one chunk of conditions with one numba thread: every tuning of
+them (``atlas.compute_conditions``) or the conventional reference on its own grid
+(``atlas.compute_reference``), so Ray's CPU count is the parallelism.  A plant's
+result does not depend on its batch nor on the thread count, so the assembled atlas
+is the same bits as the serial build (``tests/test_cluster.py``).
 """
 
 from __future__ import annotations
@@ -36,21 +37,26 @@ def init(address: str | None = None, num_cpus: int | None = None):
     return ray
 
 
-def _chunk_task(cs, grid, base, model, method):
+def _chunk_task(kind, cs, grid, base, model, method):
     import numba
 
-    from .atlas import compute_conditions
+    from .atlas import compute_conditions, compute_reference
 
     # One thread per task: Ray's CPUs are the parallelism (the bits do not depend on it).
     numba.set_num_threads(1)
-    return compute_conditions(cs, grid, base, model, method)
+    if kind == "pairs":
+        return compute_conditions(cs, grid, base, model, method)
+    return compute_reference(cs, base, model, method)
 
 
-def map_chunks(chunks, grid, base, model, method, *, address=None, on_done=None):
-    """``atlas.compute_conditions`` of every chunk as Ray tasks; results in chunk order."""
+def map_chunks(jobs, grid, base, model, method, *, address=None, on_done=None):
+    """Every job ``(kind, conditions)`` as a Ray task, results in job order: ``"pairs"``
+    is ``atlas.compute_conditions`` (every tuning of the conditions), ``"reference"``
+    ``atlas.compute_reference``.  ``on_done(i)`` is called with each finished job's
+    index."""
     ray = init(address)
     task = ray.remote(num_cpus=1)(_chunk_task)
-    refs = [task.remote(cs, grid, base, model, method) for cs in chunks]
+    refs = [task.remote(kind, cs, grid, base, model, method) for kind, cs in jobs]
     index = {r: i for i, r in enumerate(refs)}
     out = [None] * len(refs)
     pending = list(refs)
@@ -59,5 +65,5 @@ def map_chunks(chunks, grid, base, model, method, *, address=None, on_done=None)
         for r in done:
             out[index[r]] = ray.get(r)
             if on_done is not None:
-                on_done(len(out[index[r]][3]))
+                on_done(index[r])
     return out

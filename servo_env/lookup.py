@@ -4,10 +4,11 @@ The reward needs two atlas fields, the gain advantage ``A = G - G_c`` and the
 peak margin ``B = P_c - P``, at ``n`` points per step.  :meth:`Atlas.query`
 evaluates all five fields with scipy (about 40 us for one point, 400 us for 64 on
 the shipped atlas), which would be a fifth of a vector step.  :class:`AtlasLookup`
-evaluates the atlas's *own* interpolant -- its tensor-product B-spline
+evaluates the atlas's *own* interpolants -- its tensor-product B-splines
 (``scipy.interpolate.NdBSpline``: knots, coefficients and degrees are read from
-it, nothing is refitted) -- for the two fields only, in one compiled loop, with
-the same clipping of coordinates onto the grid.
+them, nothing is refitted) -- for the two fields only, in compiled loops, with
+the same clipping of coordinates onto the grid: the 6-axis spline's ``A`` and
+``-P`` and the reference's 4-axis ``P_c``, so ``B = P_c + (-P)``.
 
 It is exact to rounding, and checked: at construction it compares itself with
 ``Atlas.query`` at 64 random points and, should the atlas interpolate some other
@@ -26,7 +27,7 @@ from numba import njit
 from .atlas import AXES, QUERY_ARGS, Atlas, random_points
 
 FIELDS = ("gain_advantage", "peak_margin")
-FIELD_INDEX = (0, 1)  # columns of the atlas spline's coefficient array
+FIELD_INDEX = (0, 1)  # columns of the atlas spline's coefficient array: A and -P
 MATCH_TOL = 1e-9
 
 
@@ -50,12 +51,12 @@ def _combos(basis, first, cnt, cstrides, a0, a1, w, off):
 
 
 @njit(cache=True, fastmath={"reassoc", "contract", "nsz"}, error_model="numpy")
-def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, out):
+def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, out, log0):
     """Evaluate a tensor-product B-spline with two value columns at points ``cols``.
 
-    ``cols`` ``(d, n)``: coordinate ``a`` of every point (axis 0 is ``x0``, taken to
-    ``log``); each is clipped to ``[lo[a], hi[a]]`` (the base interval).  ``knots``
-    all axes' knot vectors concatenated (axis ``a`` at ``kstart[a]``, length
+    ``cols`` ``(d, n)``: coordinate ``a`` of every point (axis 0 taken to ``log`` if
+    ``log0``: the atlas's ``x0``); each is clipped to ``[lo[a], hi[a]]`` (the base
+    interval).  ``knots`` all axes' knot vectors concatenated (axis ``a`` at ``kstart[a]``, length
     ``klen[a]``); ``coef`` flat ``(prod(ncoef), 2)`` in C order, axis strides
     ``cstrides``.  Returns ``False`` (and leaves ``out`` unspecified) on a
     non-finite coordinate.
@@ -85,7 +86,7 @@ def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, 
             x = cols[a, i]
             if not math.isfinite(x):
                 return False
-            if a == 0:
+            if a == 0 and log0:
                 x = math.log(x) if x > 0.0 else lo[0]
             x = min(max(x, lo[a]), hi[a])
             k = degrees[a]
@@ -163,21 +164,12 @@ class AtlasLookup:
             self.fast = False
 
     def _setup(self, spline):
-        t = [np.asarray(v, dtype=float) for v in spline.t]
-        k = np.asarray(spline.k, dtype=np.int64)
-        c = np.asarray(spline.c, dtype=float)
-        if len(t) != len(AXES) or c.ndim != len(AXES) + 1 or np.any(k > 7) or np.any(k < 0):
-            raise ValueError("atlas interpolant is not a 6-axis vector-valued NdBSpline")
-        self.knots = np.concatenate(t)
-        self.klen = np.array([len(v) for v in t], dtype=np.int64)
-        self.kstart = np.concatenate([[0], np.cumsum(self.klen)[:-1]]).astype(np.int64)
-        self.degrees = k
-        shape = c.shape[:-1]
-        self.coef = np.ascontiguousarray(c[..., list(FIELD_INDEX)].reshape(-1, len(FIELD_INDEX)))
-        strides = np.ones(len(shape), dtype=np.int64)
-        for a in range(len(shape) - 2, -1, -1):
-            strides[a] = strides[a + 1] * shape[a + 1]
-        self.cstrides = strides
+        ref = getattr(self.atlas, "_ref_spline", None)
+        if ref is None:
+            raise AttributeError("atlas has no reference spline")
+        self._main = _packed(spline, len(AXES), FIELD_INDEX)
+        # The reference's columns (G_c, P_c, w_c): P_c first, G_c to fill the pair.
+        self._ref = _packed(ref, len(AXES) - 2, (1, 0))
 
     def __call__(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
         if not self.fast:
@@ -188,7 +180,30 @@ class AtlasLookup:
         ratio = np.asarray(v_amp, dtype=float) / np.maximum(v_off, 1e-300)
         cols = np.array([x0, p_r, v_off, ratio, t_l, temperature], dtype=float)
         out = np.empty((cols.shape[1], len(FIELDS)))
-        if not _tensor_bspline(self.knots, self.kstart, self.klen, self.degrees, self.coef,
-                               self.cstrides, self.lo, self.hi, cols, out):
+        ref = np.empty((cols.shape[1], 2))
+        if not (_tensor_bspline(*self._main, self.lo, self.hi, cols, out, True)
+                and _tensor_bspline(*self._ref, self.lo[2:], self.hi[2:],
+                                    np.ascontiguousarray(cols[2:]), ref, False)):
             raise ValueError("atlas lookup coordinates must be finite")
+        # Column 1 of the main spline is -P: the peak margin is P_c - P.
+        out[:, 1] += ref[:, 0]
         return out
+
+
+def _packed(spline, d: int, columns: tuple) -> tuple:
+    """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis vector-valued
+    ``NdBSpline`` for :func:`_tensor_bspline`, value columns ``columns`` (two)."""
+    t = [np.asarray(v, dtype=float) for v in spline.t]
+    k = np.asarray(spline.k, dtype=np.int64)
+    c = np.asarray(spline.c, dtype=float)
+    if len(t) != d or c.ndim != d + 1 or np.any(k > 7) or np.any(k < 0):
+        raise ValueError(f"atlas interpolant is not a {d}-axis vector-valued NdBSpline")
+    knots = np.concatenate(t)
+    klen = np.array([len(v) for v in t], dtype=np.int64)
+    kstart = np.concatenate([[0], np.cumsum(klen)[:-1]]).astype(np.int64)
+    shape = c.shape[:-1]
+    coef = np.ascontiguousarray(c[..., list(columns)].reshape(-1, len(columns)))
+    strides = np.ones(len(shape), dtype=np.int64)
+    for a in range(len(shape) - 2, -1, -1):
+        strides[a] = strides[a + 1] * shape[a + 1]
+    return knots, kstart, klen, k, coef, strides

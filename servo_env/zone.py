@@ -58,7 +58,8 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
 
     ``model``: the plant's model options (``model_options.ModelOptions``; default the
     thesis's equations, no pressure floor).  ``method``: the peak search of
-    ``frequency.resonance`` (default ``"periodic"``; ``"dwell"`` for today's).
+    ``frequency.resonance`` (default ``frequency.DEFAULT_METHOD``, the dwell;
+    ``"periodic"`` for the one-period map, the atlas's).
     """
     model = ModelOptions.coerce(model)
     b = np.broadcast_arrays(np.asarray(x0, float), np.asarray(p_r, float),

@@ -7,8 +7,11 @@ import pytest
 
 from servo_env import atlas as atlas_mod
 from servo_env.atlas import (
+    ATLAS_METHOD,
+    ATLAS_P99_DB,
     ATLAS_TOL_DB,
     COMPONENT_TOL_DB,
+    DEFAULT_GRID,
     QUICK_GRID,
     Atlas,
     compute,
@@ -24,23 +27,31 @@ def shipped():
 
 @pytest.fixture(scope="module")
 def errors(shipped):
-    """|interpolated - direct| (dB) at 160 random points of the shipped atlas's domain."""
-    pts = random_points(shipped, 160, np.random.default_rng(2026))
+    """|interpolated - direct| (dB) at 1,000 random points of the shipped atlas's domain,
+    the direct values by the atlas's own peak search (``meta["method"]``)."""
+    pts = random_points(shipped, 1000, np.random.default_rng(2026))
     d = direct(shipped, pts)
     q = shipped.query(**pts)
     return {k: np.abs(q[k] - d[k]) for k in ("gain_advantage", "peak_margin", "margin")}
 
 
 def test_margin_interpolation_error_within_reward_bound(errors):
-    """The reward is the zone margin: it must match a direct frequency response to 0.1 dB."""
+    """The reward is the zone margin: the tuners compete on 0.1-0.3 dB, so its
+    interpolation error must stay a small fraction of that."""
     assert errors["margin"].max() <= ATLAS_TOL_DB
-    # and typically far better: a bound that only outliers approach
-    assert np.percentile(errors["margin"], 90) <= ATLAS_TOL_DB / 2
+    assert np.percentile(errors["margin"], 99) <= ATLAS_P99_DB
 
 
 def test_component_interpolation_error(errors):
+    """Each component's worst error sits where the other one sets the margin."""
     assert errors["gain_advantage"].max() <= COMPONENT_TOL_DB
     assert errors["peak_margin"].max() <= COMPONENT_TOL_DB
+
+
+def test_shipped_atlas_is_the_default_grid_and_method(shipped):
+    for k, v in DEFAULT_GRID.items():
+        np.testing.assert_allclose(shipped.grid[k], v, rtol=0, atol=1e-12)
+    assert shipped.meta["method"] == ATLAS_METHOD
 
 
 def test_nodes_are_reproduced_exactly(shipped):
@@ -54,6 +65,33 @@ def test_nodes_are_reproduced_exactly(shipped):
     assert float(q["gain"]) == pytest.approx(shipped.gain[idx], abs=1e-9)
     assert float(q["peak"]) == pytest.approx(shipped.peak[idx], abs=1e-9)
     assert float(q["ref_gain"]) == pytest.approx(shipped.ref_gain[idx[2:]], abs=1e-9)
+    # The reference's own spline passes through its own nodes.
+    r = shipped.ref_grid
+    j = (7, 30, 4, 3)
+    ref = shipped.reference(r["v_off"][j[0]], r["ratio"][j[1]] * r["v_off"][j[0]],
+                            r["t_l"][j[2]], r["temperature"][j[3]])
+    np.testing.assert_allclose(ref, shipped.ref_table[j], rtol=0, atol=1e-9)
+
+
+def test_format_3_atlas_interpolates_as_built():
+    """A format-3 file (the floored model's) has the reference at the grid's own nodes
+    and cubic splines; its peak margin at a node is still ``P_c - P`` there."""
+    a = Atlas.load(atlas_mod.default_path(cavitation=True))
+    assert a.meta["format_version"] == 3 and a.degrees == (3,) * 6
+    g = a.grid
+    idx = (5, 2, 1, 4, 2, 1)
+    q = a.query(g["x0"][idx[0]], g["p_r"][idx[1]], g["v_off"][idx[2]],
+                g["ratio"][idx[3]] * g["v_off"][idx[2]], g["t_l"][idx[4]],
+                g["temperature"][idx[5]])
+    assert float(q["peak_margin"]) == pytest.approx(a.ref_peak[idx[2:]] - a.peak[idx], abs=1e-9)
+
+
+def test_reference_grid_must_span_the_conditions():
+    grid = {k: v[:2] for k, v in QUICK_GRID.items()}
+    ref_grid = {"v_off": np.array([0.1, 0.15]), "ratio": grid["ratio"], "t_l": grid["t_l"],
+                "temperature": grid["temperature"]}
+    with pytest.raises(ValueError, match=r"ref_grid\['v_off'\] must span \[0.1, 0.2\]"):
+        compute(grid, progress=False, ref_grid=ref_grid)
 
 
 def test_thesis_tunings_in_the_atlas(shipped):

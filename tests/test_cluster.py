@@ -22,11 +22,15 @@ def test_ray_atlas_same_bits_as_serial():
     ray = pytest.importorskip("ray")
     grid = {k: v[:2] for k, v in QUICK_GRID.items()}
     grid["x0"] = QUICK_GRID["x0"][::2]
-    serial = compute(grid, progress=False, chunk=2)
+    # The reference on a grid of its own, finer than the tunings', as the default atlas's.
+    ref_grid = {"v_off": np.linspace(0.1, 0.2, 3), "ratio": np.linspace(0.3, 0.7, 3),
+                "t_l": grid["t_l"], "temperature": grid["temperature"]}
+    serial = compute(grid, progress=False, chunk=2, ref_grid=ref_grid)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        par = compute(grid, progress=False, chunk=3, ray=True)
+        par = compute(grid, progress=False, chunk=3, ray=True, ref_grid=ref_grid)
     finally:
         ray.shutdown()
-    for f in ("gain", "peak", "w_peak", "ref_gain", "ref_peak", "ref_w"):
+    for f in ("gain", "peak", "w_peak", "ref_gain", "ref_peak", "ref_w", "ref_table"):
         np.testing.assert_array_equal(getattr(par, f), getattr(serial, f))
+    assert serial.ref_table.shape == (3, 3, 2, 2, 3)

@@ -98,6 +98,9 @@ def test_atlas_cli_requires_out_and_protects_the_package(capsys):
         with pytest.raises(SystemExit) as e:
             atlas.main(["--out", str(default_path(cav)), "--quick"])
         assert e.value.code == 2 and "--overwrite-package" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        atlas.main(["--out", "x.npz", "--quick", "--coarse"])
+    assert e.value.code == 2 and "give one" in capsys.readouterr().err
 
 
 @pytest.mark.slow
