@@ -1,4 +1,4 @@
-out: runs/student_ident
+out: agents/data/student/s1
 seed: 1
 objective: margin
 rounds: 6

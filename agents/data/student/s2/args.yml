@@ -1,4 +1,4 @@
-out: runs/student_s2
+out: agents/data/student/s2
 seed: 2
 objective: margin
 rounds: 6

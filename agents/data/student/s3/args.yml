@@ -1,4 +1,4 @@
-out: runs/student_s3
+out: agents/data/student/s3
 seed: 3
 objective: margin
 rounds: 6

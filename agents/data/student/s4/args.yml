@@ -1,4 +1,4 @@
-out: runs/student_s4
+out: agents/data/student/s4
 seed: 4
 objective: margin
 rounds: 6

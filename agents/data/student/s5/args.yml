@@ -1,4 +1,4 @@
-out: runs/student_s5
+out: agents/data/student/s5
 seed: 5
 objective: margin
 rounds: 6
