@@ -125,11 +125,12 @@ def main() -> str:
               f"{os.getloadavg()[0]:.2f} at the end, median of {args.rounds} alternating rounds."]
     table = "\n".join(lines)
     print(table)
-    write_result("bench_atlas", {"pairs": n, "times_s": times, "median_s": med,
-                                 "peak_diff_max_db": float(diff.max()),
-                                 "peak_diff_resonant_max_db": float(diff[resonant].max()),
-                                 "dense_err_max_db": {m: float(err[m].max()) for m in METHODS},
-                                 "full_build_s": full})
+    name = "bench_atlas_full" if args.full else "bench_atlas"  # a quick run keeps the full one
+    write_result(name, {"pairs": n, "times_s": times, "median_s": med,
+                        "peak_diff_max_db": float(diff.max()),
+                        "peak_diff_resonant_max_db": float(diff[resonant].max()),
+                        "dense_err_max_db": {m: float(err[m].max()) for m in METHODS},
+                        "full_build_s": full})
     return table
 
 
