@@ -20,13 +20,15 @@ For each condition the conventional reference ``G_c``, ``P_c`` is computed too
 (``zone.conventional``), and for each tuning the gain ``G`` and peak ``P``
 (``zone.evaluate``), the peak by ``ATLAS_METHOD``.  The atlas interpolates
 
-    A = G - G_c     (gain advantage, dB)
-    B = P_c - P     (peak margin, dB)
+    A = G - G_c     (gain advantage, dB): a 6-axis spline through the nodes' A
+    B = P_c - P     (peak margin, dB):    P_c(condition) + (-P)(tuning, condition)
 
-over all six axes (a tensor-product cubic spline, ``scipy.interpolate.NdBSpline``)
-and returns ``margin = min(A, B)``: interpolating ``A`` and
-``B`` separately keeps the ``min``'s kink exact instead of smearing it.  The
-interpolation error against direct computation at random points is measured
+with tensor-product splines (``scipy.interpolate.NdBSpline``, degrees
+``DEGREES``): ``-P`` over all six axes, ``P_c`` over the four condition axes on the
+reference's own, finer grid (``REF_GRID``: one plant a condition), so neither
+circuit's kinks blur the other's.  It returns ``margin = min(A, B)``: interpolating
+``A`` and ``B`` separately keeps the ``min``'s kink exact instead of smearing it.
+The interpolation error against direct computation at random points is measured
 in ``tests/test_atlas.py`` (and printed by ``python -m servo_env.atlas --check``).
 
 The file is a versioned ``.npz`` (``FORMAT_VERSION``) holding the axes, the
@@ -34,8 +36,9 @@ fields and the plant parameters and model options (``meta["model"]``,
 ``model_options.ModelOptions``) it was computed with.  The package ships two:
 ``data/atlas.npz`` for the thesis's equations (the default) and
 ``data/atlas_cavitation.npz`` for the vacuum-floored model (``cavitation=True``).
-``python -m servo_env.atlas --out FILE [--cavitation]`` computes one (minutes, with
-a progress bar; ``--quick`` for a coarse one); overwriting a shipped file needs
+``python -m servo_env.atlas --out FILE [--cavitation]`` computes one (about 9
+minutes here, with a progress bar; ``--coarse`` for the last release's grid, about
+75 s, ``--quick`` for trying things out); overwriting a shipped file needs
 ``--overwrite-package``.
 """
 
