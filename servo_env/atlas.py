@@ -85,10 +85,16 @@ READABLE_VERSIONS = (3, 4)
 # (tests/test_atlas.py, tests/test_env.py): the zone margin -- the reward -- and
 # its two components.  The components' worst errors sit where the other one sets
 # the margin (e.g. a peak error at a tuning whose gain is 6 dB short).  Measured at
-# 1,000 random points; the floored model's atlas (coarse grid) is not held to them.
+# 1,000 random points (seeds 2026 and 0): thesis's model margin max 0.023 / 0.026 dB,
+# p99 0.0029 / 0.0043; peak margin max 0.023 / 0.027, gain advantage 0.003.
 ATLAS_TOL_DB = 0.03  # worst margin error
 ATLAS_P99_DB = 0.01  # its 99th percentile
-COMPONENT_TOL_DB = 0.05  # measured: peak margin 0.023-0.027, gain advantage 0.003
+COMPONENT_TOL_DB = 0.05
+# The vacuum-floored model's atlas, same grid: margin max 0.037 / 0.028 dB, p99
+# 0.0088 / 0.0133 (the floor clips the inlet chamber near resonance and adds kinks
+# of its own); held to its own, looser bounds.
+FLOOR_TOL_DB = 0.05
+FLOOR_P99_DB = 0.02
 
 
 def _tensor_spline(points, values, degrees=DEGREES) -> NdBSpline:

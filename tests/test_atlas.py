@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -12,7 +14,10 @@ from servo_env.atlas import (
     ATLAS_TOL_DB,
     COMPONENT_TOL_DB,
     DEFAULT_GRID,
+    FLOOR_P99_DB,
+    FLOOR_TOL_DB,
     QUICK_GRID,
+    REF_GRID,
     Atlas,
     compute,
     direct,
@@ -25,21 +30,30 @@ def shipped():
     return Atlas.load()
 
 
+@pytest.fixture(scope="module", params=[False, True], ids=["thesis", "floor"])
+def each_shipped(request):
+    """Both shipped atlases: the thesis's model's and the vacuum-floored one's."""
+    return Atlas.load(atlas_mod.default_path(cavitation=request.param))
+
+
 @pytest.fixture(scope="module")
-def errors(shipped):
-    """|interpolated - direct| (dB) at 1,000 random points of the shipped atlas's domain,
-    the direct values by the atlas's own peak search (``meta["method"]``)."""
-    pts = random_points(shipped, 1000, np.random.default_rng(2026))
-    d = direct(shipped, pts)
-    q = shipped.query(**pts)
+def errors(each_shipped):
+    """|interpolated - direct| (dB) at 1,000 random points of a shipped atlas's domain,
+    the direct values by the atlas's own peak search (``meta["method"]``) and model."""
+    pts = random_points(each_shipped, 1000, np.random.default_rng(2026))
+    d = direct(each_shipped, pts)
+    q = each_shipped.query(**pts)
     return {k: np.abs(q[k] - d[k]) for k in ("gain_advantage", "peak_margin", "margin")}
 
 
-def test_margin_interpolation_error_within_reward_bound(errors):
+def test_margin_interpolation_error_within_reward_bound(errors, each_shipped):
     """The reward is the zone margin: the tuners compete on 0.1-0.3 dB, so its
-    interpolation error must stay a small fraction of that."""
-    assert errors["margin"].max() <= ATLAS_TOL_DB
-    assert np.percentile(errors["margin"], 99) <= ATLAS_P99_DB
+    interpolation error must stay a small fraction of that (the floored model's
+    atlas: its own, looser bounds, ``atlas.FLOOR_TOL_DB``)."""
+    floor = each_shipped.model.cavitation
+    tol, p99 = (FLOOR_TOL_DB, FLOOR_P99_DB) if floor else (ATLAS_TOL_DB, ATLAS_P99_DB)
+    assert errors["margin"].max() <= tol
+    assert np.percentile(errors["margin"], 99) <= p99
 
 
 def test_component_interpolation_error(errors):
@@ -48,10 +62,13 @@ def test_component_interpolation_error(errors):
     assert errors["peak_margin"].max() <= COMPONENT_TOL_DB
 
 
-def test_shipped_atlas_is_the_default_grid_and_method(shipped):
+def test_shipped_atlases_are_the_default_grid_and_method(each_shipped):
     for k, v in DEFAULT_GRID.items():
-        np.testing.assert_allclose(shipped.grid[k], v, rtol=0, atol=1e-12)
-    assert shipped.meta["method"] == ATLAS_METHOD
+        np.testing.assert_allclose(each_shipped.grid[k], v, rtol=0, atol=1e-12)
+    for k, v in REF_GRID.items():
+        np.testing.assert_allclose(each_shipped.ref_grid[k], v, rtol=0, atol=1e-12)
+    assert each_shipped.meta["method"] == ATLAS_METHOD
+    assert each_shipped.meta["format_version"] == atlas_mod.FORMAT_VERSION
 
 
 def test_nodes_are_reproduced_exactly(shipped):
@@ -73,17 +90,27 @@ def test_nodes_are_reproduced_exactly(shipped):
     np.testing.assert_allclose(ref, shipped.ref_table[j], rtol=0, atol=1e-9)
 
 
-def test_format_3_atlas_interpolates_as_built():
-    """A format-3 file (the floored model's) has the reference at the grid's own nodes
-    and cubic splines; its peak margin at a node is still ``P_c - P`` there."""
-    a = Atlas.load(atlas_mod.default_path(cavitation=True))
-    assert a.meta["format_version"] == 3 and a.degrees == (3,) * 6
-    g = a.grid
-    idx = (5, 2, 1, 4, 2, 1)
-    q = a.query(g["x0"][idx[0]], g["p_r"][idx[1]], g["v_off"][idx[2]],
+def test_format_3_atlas_interpolates_as_built(tmp_path):
+    """A format-3 file (the last release's) has the reference at the grid's own nodes
+    and was built cubic; it loads as built, and its peak margin at a node is still
+    ``P_c - P`` there."""
+    grid = {k: v[:2] for k, v in QUICK_GRID.items()}
+    grid["p_r"] = QUICK_GRID["p_r"][:4]
+    a = compute(grid, progress=False)
+    meta = {k: v for k, v in a.meta.items() if k not in ("degrees", "ref_degrees")}
+    meta["format_version"] = 3
+    np.savez(tmp_path / "v3.npz", **{f"axis_{k}": v for k, v in a.grid.items()},
+             gain=a.gain, peak=a.peak, w_peak=a.w_peak, ref_gain=a.ref_gain,
+             ref_peak=a.ref_peak, ref_w=a.ref_w, meta=json.dumps(meta))
+    b = Atlas.load(tmp_path / "v3.npz")
+    assert b.degrees == (3,) * 6  # as built (the spline caps them at two nodes an axis)
+    g = b.grid
+    idx = (1, 2, 0, 1, 1, 0)
+    q = b.query(g["x0"][idx[0]], g["p_r"][idx[1]], g["v_off"][idx[2]],
                 g["ratio"][idx[3]] * g["v_off"][idx[2]], g["t_l"][idx[4]],
                 g["temperature"][idx[5]])
-    assert float(q["peak_margin"]) == pytest.approx(a.ref_peak[idx[2:]] - a.peak[idx], abs=1e-9)
+    assert float(q["peak_margin"]) == pytest.approx(b.ref_peak[idx[2:]] - b.peak[idx], abs=1e-9)
+    np.testing.assert_array_equal(b.ref_table[..., 1], a.ref_peak)
 
 
 def test_reference_grid_must_span_the_conditions():

@@ -57,19 +57,28 @@ def test_env_refuses_an_atlas_of_the_other_model():
 
 
 def test_floored_env_runs_its_own_plant_and_atlas():
-    """cavitation=True: the floored plant (its column set) scored by its own atlas; the
-    same seed and actions give a different reward than the thesis model's env."""
+    """cavitation=True: the floored plant (its column set) scored by its own atlas.  At a
+    wide tuning (peak margin binding) the same seed and actions give a different
+    reward: the floor lowers the resonance peak (by 0.026 dB here).  The gain
+    advantage is the same to 1e-6 dB: the static characteristic stays above the
+    floor, and both atlases share their grid."""
     envs = {c: gym.make("ServoTuning-v0", cavitation=c, initial_tuning=(0.513, 0.1))
             for c in (False, True)}
-    rewards = {}
+    out = {}
     for c, env in envs.items():
         core = env.unwrapped._core
         assert core.atlas.model.cavitation is c
         assert core.prm[0, servo_env.plant.P_CAVITATION] == float(c)
         env.reset(seed=3)
-        rewards[c] = [env.step(np.array([0.2, -0.6], np.float32))[1] for _ in range(3)]
-    assert np.all(np.isfinite(rewards[True]))
-    assert rewards[True] != rewards[False]
+        steps = [env.step(np.array([0.9, -0.6], np.float32)) for _ in range(3)]
+        out[c] = {k: np.array([st[4][k] for st in steps])
+                  for k in ("gain_advantage_db", "peak_margin_db")}
+        out[c]["reward"] = np.array([st[1] for st in steps])
+    assert np.all(np.isfinite(out[True]["reward"]))
+    np.testing.assert_allclose(out[True]["gain_advantage_db"], out[False]["gain_advantage_db"],
+                               rtol=0, atol=1e-6)
+    assert np.all(out[True]["peak_margin_db"] - out[False]["peak_margin_db"] > 0.01)
+    assert np.all(out[True]["reward"] != out[False]["reward"])
 
 
 def test_bode_cli_tags_and_validation(tmp_path, capsys):
