@@ -139,7 +139,7 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
     X0, PR = np.meshgrid(grid["x0"], grid["p_r"], indexing="ij")
     nt = X0.size
     pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
-    ref = compute_reference(cs, base, model, method)
+    ref = _reference(pp, cs, model, method)
     ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
                         ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
     r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
@@ -152,11 +152,22 @@ def compute_reference(cs: np.ndarray, base: PlantParams, model: ModelOptions,
                       method: str | None = None) -> np.ndarray:
     """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions
     ``cs`` (rows ``(v_off, v_amp, t_l, T)``), in one batch; any split gives the same bits."""
-    pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
+    return _reference(params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2])), cs,
+                      model, method)
+
+
+def _reference(pp: PlantParams, cs: np.ndarray, model: ModelOptions, method) -> np.ndarray:
     c = conventional(pp, cs[:, 0], cs[:, 1], model=model, method=method)
     return np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
 
 
+def compute_job(kind: str, cs: np.ndarray, grid: dict, base: PlantParams,
+                model: ModelOptions, method: str | None):
+    """One chunk of an atlas build: ``"pairs"`` (:func:`compute_conditions`, every
+    tuning of ``cs``) or ``"reference"`` (:func:`compute_reference`)."""
+    if kind == "pairs":
+        return compute_conditions(cs, grid, base, model, method)
+    return compute_reference(cs, base, model, method)
 
 
 def _ref_conditions(ref_grid: dict) -> np.ndarray:
@@ -218,8 +229,7 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     else:
         def serial():
             for (kind, cs), m in zip(jobs, plants, strict=True):
-                out = compute_conditions(cs, grid, base, model, method) if kind == "pairs" \
-                    else compute_reference(cs, base, model, method)
+                out = compute_job(kind, cs, grid, base, model, method)
                 bar.update(m)
                 yield out
         results = serial()
@@ -306,7 +316,8 @@ class Atlas:
 
     def reference(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
         """Interpolated ``(G_c, P_c, w_c)`` ``(..., 3)`` of the conventional reference."""
-        pts = self.points(self._lo[0], self._lo[1], v_off, v_amp, t_l, temperature)
+        pts = self.points(self.grid["x0"][0], self.grid["p_r"][0], v_off, v_amp, t_l,
+                          temperature)  # the tuning is not used
         return self._ref_spline(pts[..., 2:])
 
     @property

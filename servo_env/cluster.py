@@ -40,20 +40,16 @@ def init(address: str | None = None, num_cpus: int | None = None):
 def _chunk_task(kind, cs, grid, base, model, method):
     import numba
 
-    from .atlas import compute_conditions, compute_reference
+    from .atlas import compute_job
 
     # One thread per task: Ray's CPUs are the parallelism (the bits do not depend on it).
     numba.set_num_threads(1)
-    if kind == "pairs":
-        return compute_conditions(cs, grid, base, model, method)
-    return compute_reference(cs, base, model, method)
+    return compute_job(kind, cs, grid, base, model, method)
 
 
 def map_chunks(jobs, grid, base, model, method, *, address=None, on_done=None):
-    """Every job ``(kind, conditions)`` as a Ray task, results in job order: ``"pairs"``
-    is ``atlas.compute_conditions`` (every tuning of the conditions), ``"reference"``
-    ``atlas.compute_reference``.  ``on_done(i)`` is called with each finished job's
-    index."""
+    """Every job ``(kind, conditions)`` as a Ray task (``atlas.compute_job``), results in
+    job order.  ``on_done(i)`` is called with each finished job's index."""
     ray = init(address)
     task = ray.remote(num_cpus=1)(_chunk_task)
     refs = [task.remote(kind, cs, grid, base, model, method) for kind, cs in jobs]

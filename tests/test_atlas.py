@@ -23,17 +23,18 @@ from servo_env.atlas import (
     direct,
     random_points,
 )
+from servo_env.atlas_source import resolve_atlas
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    return Atlas.load()
+    return resolve_atlas(None)  # loaded once per process, as the envs load it
 
 
 @pytest.fixture(scope="module", params=[False, True], ids=["thesis", "floor"])
 def each_shipped(request):
     """Both shipped atlases: the thesis's model's and the vacuum-floored one's."""
-    return Atlas.load(atlas_mod.default_path(cavitation=request.param))
+    return resolve_atlas(None, cavitation=request.param)
 
 
 @pytest.fixture(scope="module")
