@@ -182,8 +182,8 @@ class AtlasLookup:
         out = np.empty((cols.shape[1], len(FIELDS)))
         ref = np.empty((cols.shape[1], 2))
         if not (_tensor_bspline(*self._main, self.lo, self.hi, cols, out, True)
-                and _tensor_bspline(*self._ref, self.lo[2:], self.hi[2:],
-                                    np.ascontiguousarray(cols[2:]), ref, False)):
+                and _tensor_bspline(*self._ref, self.lo[2:], self.hi[2:], cols[2:], ref,
+                                    False)):
             raise ValueError("atlas lookup coordinates must be finite")
         # Column 1 of the main spline is -P: the peak margin is P_c - P.
         out[:, 1] += ref[:, 0]
