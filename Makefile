@@ -17,15 +17,15 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS) --out report
 	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip $(REALISTIC) --out report/realistic
-	$(BIN)/python -m servo_env.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
-	$(BIN)/python -m servo_env.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
-	$(BIN)/python -m servo_env.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
-	$(BIN)/python -m servo_env.ablation --md report/ablation.md --json report/ablation.json
+	$(BIN)/python -m servo_env.analysis.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
+	$(BIN)/python -m servo_env.analysis.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
+	$(BIN)/python -m servo_env.analysis.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
+	$(BIN)/python -m servo_env.analysis.ablation --md report/ablation.md --json report/ablation.json
 
 BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-oracle
 # Five training seeds of the default PPO run (seed 1 is the shipped policy).
 PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_default/model.zip,ppo.s2=ppo:agents/data/ppo_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_seeds/s5/model.zip
-# Five seeds of the oracle's student (python -m agents.imitation --conf-file agents/hyperparams/ppo_identified.yml).
+# Five seeds of the oracle's student (python -m agents.learning.imitation --conf-file agents/hyperparams/ppo_identified.yml).
 STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:agents/data/student/s2/model.zip,student.s3=ppo:agents/data/student/s3/model.zip,student.s4=ppo:agents/data/student/s4/model.zip,student.s5=ppo:agents/data/student/s5/model.zip
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
@@ -35,8 +35,8 @@ FLOOR_CURVES := --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1
 
 # The figures the README shows (docs/figures/), regenerated from the shipped code.
 figures: $(STAMP)
-	$(BIN)/python -m servo_env.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
-	$(BIN)/python -m servo_env.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
+	$(BIN)/python -m servo_env.analysis.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
+	$(BIN)/python -m servo_env.analysis.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .

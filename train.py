@@ -1,7 +1,7 @@
-"""``python train.py`` is ``servo-train``: the code is ``agents/train.py`` (in the wheel)."""
+"""``python train.py`` is ``servo-train``: the code is ``agents/learning/train.py`` (in the wheel)."""
 
-from agents.train import *  # noqa: F403 (tests and scripts use train.main etc.)
-from agents.train import main
+from agents.learning.train import *  # noqa: F403 (tests and scripts use train.main etc.)
+from agents.learning.train import main
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -25,7 +25,8 @@ import numba
 import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
-from servo_env.atlas import (
+from servo_env.analysis.frequency import W_GRID, sine_dwell
+from servo_env.atlas.query import (
     ATLAS_METHOD,
     COARSE_GRID,
     DEFAULT_GRID,
@@ -33,11 +34,10 @@ from servo_env.atlas import (
     compute,
     compute_conditions,
 )
-from servo_env.frequency import W_GRID, sine_dwell
-from servo_env.model_options import ModelOptions
-from servo_env.oil import params_at_temperature
-from servo_env.params import PlantParams
-from servo_env.plant import pack_params
+from servo_env.model.oil import params_at_temperature
+from servo_env.model.options import ModelOptions
+from servo_env.model.params import PlantParams
+from servo_env.model.plant import pack_params
 
 METHODS = ("dwell", "periodic")
 

@@ -20,8 +20,8 @@ import numba
 import numpy as np
 from _report import RESULTS, write_result  # noqa: I001  (bench/ is on sys.path)
 
-from servo_env.atlas import COARSE_GRID, Atlas, compute, default_path
-from servo_env.vec_env import ServoTuningVectorEnv
+from servo_env.atlas.query import COARSE_GRID, Atlas, compute, default_path
+from servo_env.envs.vector import ServoTuningVectorEnv
 
 STEPS = 300
 

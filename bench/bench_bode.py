@@ -16,7 +16,8 @@ import numba
 import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
-from servo_env import frequency, plant
+from servo_env.analysis import frequency
+from servo_env.model import plant
 
 N_FREQ = 40
 W = np.geomspace(0.05, 3.0, N_FREQ)

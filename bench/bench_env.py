@@ -51,7 +51,7 @@ import numba
 import numpy as np
 
 import servo_env  # noqa: F401  (registers ServoTuning-v0)
-from servo_env.plant import simulate
+from servo_env.model.plant import simulate
 
 TARGETS = {"single": 2000.0, "vector": 10000.0, "ratio": 20.0}
 
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
         os.sched_setaffinity(0, {min(all_cpus)})
         pinned = True
 
-    from servo_env.sb3_vec_env import ServoTuningVecEnv
+    from servo_env.envs.sb3 import ServoTuningVecEnv
 
     single = _single_runner(atlas)
     vec, vec_env = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n,

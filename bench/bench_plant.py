@@ -21,7 +21,7 @@ import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 from scipy.integrate import solve_ivp
 
-from servo_env import equilibrium, plant, signals
+from servo_env.model import equilibrium, plant, signals
 
 N_BATCH = 1024
 N_SCIPY = 8

@@ -1,8 +1,8 @@
 """servo-tune: a reference environment for learning to tune an electrohydraulic servo.
 
 Importing the package registers ``ServoTuning-v0`` with Gymnasium (entry point
-``servo_env.tuning_env:ServoTuningEnv``, vector entry point
-``servo_env.vec_env:ServoTuningVectorEnv``, ``max_episode_steps=200``)::
+``servo_env.envs.single:ServoTuningEnv``, vector entry point
+``servo_env.envs.vector:ServoTuningVectorEnv``, ``max_episode_steps=200``)::
 
     import gymnasium as gym
     import servo_env  # noqa: F401
@@ -26,8 +26,8 @@ MAX_EPISODE_STEPS = 200
 if ENV_ID not in registry:
     register(
         id=ENV_ID,
-        entry_point="servo_env.tuning_env:ServoTuningEnv",
-        vector_entry_point="servo_env.vec_env:ServoTuningVectorEnv",
+        entry_point="servo_env.envs.single:ServoTuningEnv",
+        vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

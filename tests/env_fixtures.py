@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_env.atlas import QUICK_GRID, Atlas, compute, default_path
+from servo_env.atlas.query import QUICK_GRID, Atlas, compute, default_path
 
 
 @pytest.fixture(scope="session")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.reward import ZoneMarginReward
-from servo_env.scenario import FixedScenarios, RandomScenarios, Scenario
+from servo_env.envs.reward import ZoneMarginReward
+from servo_env.scenarios.scenario import FixedScenarios, RandomScenarios, Scenario
 
 CORE_ARRAYS = ("u", "x0", "pr", "k", "n_clipped", "angle", "obs", "samples", "cmd", "readings",
                "prm", "inp", "table", "started")

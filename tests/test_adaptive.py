@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.controllers import ZoneAdaptiveController, ZoneTableController
-from agents.identification import ConditionIdentifier, temperature_from_ratio
-from agents.tables import best_tunings
-from agents.tuning_search import TuningSearch
-from servo_env.atlas import Atlas, random_points
-from servo_env.lookup import AtlasLookup
-from servo_env.oil import viscosity_ratio
-from servo_env.sb3_vec_env import ServoTuningVecEnv
-from servo_env.scenario import Scenario
-from servo_env.tuning_env import OMEGA_H
+from agents.baselines.controllers import ZoneAdaptiveController, ZoneTableController
+from agents.baselines.identification import ConditionIdentifier, temperature_from_ratio
+from agents.baselines.search import TuningSearch
+from agents.baselines.tables import best_tunings
+from servo_env.atlas.lookup import AtlasLookup
+from servo_env.atlas.query import Atlas, random_points
+from servo_env.envs.sb3 import ServoTuningVecEnv
+from servo_env.envs.single import OMEGA_H
+from servo_env.model.oil import viscosity_ratio
+from servo_env.scenarios.scenario import Scenario
 
 
 @pytest.fixture(scope="module")

@@ -10,14 +10,14 @@ import pytest
 
 import evaluate
 import train
-from agents import scenario_sets
-from agents.controllers import FixedTuning, ZoneTableController
-from agents.rl import LearnedPolicy
-from agents.tables import ZoneTable, best_tunings, candidates
-from servo_env.atlas import Atlas
-from servo_env.sb3_vec_env import ServoTuningVecEnv
-from servo_env.scenario import Scenario
-from servo_env.tuning_env import ServoTuningEnv
+from agents.baselines.controllers import FixedTuning, ZoneTableController
+from agents.baselines.tables import ZoneTable, best_tunings, candidates
+from agents.common import scenario_sets
+from agents.learning.rl import LearnedPolicy
+from servo_env.atlas.query import Atlas
+from servo_env.envs.sb3 import ServoTuningVecEnv
+from servo_env.envs.single import ServoTuningEnv
+from servo_env.scenarios.scenario import Scenario
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_evaluate_end_to_end(tmp_path):
     """Every policy through one loop on the same episodes; tables and plots written."""
     scen, groups = scenario_sets.load("val")
     path = tmp_path / "two.json"
-    from servo_env.scenario import save_scenarios
+    from servo_env.scenarios.scenario import save_scenarios
 
     save_scenarios(path, [scen[0], scen[-1]], {"groups": [groups[0], groups[-1]]})
     out = tmp_path / "rep"
@@ -153,7 +153,7 @@ def test_scenario_sets_are_fixed_and_split():
 
 def test_shipped_table_is_the_one_the_atlas_gives(atlas):
     """agents/data/zone_table.json is ZoneTable.build of the shipped atlas (not stale)."""
-    from agents.tables import DEFAULT_TABLE
+    from agents.baselines.tables import DEFAULT_TABLE
 
     shipped = ZoneTable.load(DEFAULT_TABLE)
     fresh = ZoneTable.build(atlas)

@@ -7,8 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from servo_env import atlas as atlas_mod
-from servo_env.atlas import (
+from servo_env.atlas.query import (
     ATLAS_METHOD,
     ATLAS_P99_DB,
     ATLAS_TOL_DB,
@@ -23,7 +22,8 @@ from servo_env.atlas import (
     direct,
     random_points,
 )
-from servo_env.atlas_source import resolve_atlas
+from servo_env.atlas.query import query as atlas_mod
+from servo_env.atlas.source import resolve_atlas
 
 
 @pytest.fixture(scope="module")

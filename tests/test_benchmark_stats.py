@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.benchmark_stats import aggregate, iqm, paired
+from agents.benchmark.stats import aggregate, iqm, paired
 
 
 def test_iqm_ignores_the_outer_quartiles():
@@ -47,8 +47,8 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
     import csv
 
     import evaluate
-    from agents import scenario_sets
-    from servo_env.scenario import save_scenarios
+    from agents.common import scenario_sets
+    from servo_env.scenarios.scenario import save_scenarios
 
     scen, _ = scenario_sets.load("val")
     path = tmp_path / "set.json"

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from servo_env import cluster
-from servo_env.atlas import QUICK_GRID, compute
+from servo_env.atlas.query import QUICK_GRID, compute
+from servo_env.common import cluster
 
 
 def test_without_ray_the_message_says_how_to_install(monkeypatch):

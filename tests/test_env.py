@@ -12,13 +12,21 @@ import pytest
 from env_fixtures import atlas, atlas_path, random_actions, rollout  # noqa: F401
 
 import servo_env
-from servo_env import atlas as atlas_mod
-from servo_env.atlas import QUERY_ARGS, random_points
-from servo_env.lookup import AtlasLookup
-from servo_env.oil import params_at_temperature
-from servo_env.plant import P_GAMMA, P_PR, P_X0
-from servo_env.reward import GainSubjectToPeakReward, ZoneMarginReward
-from servo_env.scenario import (
+from servo_env.atlas.lookup import AtlasLookup
+from servo_env.atlas.query import QUERY_ARGS, random_points
+from servo_env.atlas.query import query as atlas_mod
+from servo_env.envs.reward import GainSubjectToPeakReward, ZoneMarginReward
+from servo_env.envs.single import (
+    CMD_CENTRE,
+    CMD_SCALE,
+    OMEGA_H,
+    EnvConfig,
+    ServoTuningEnv,
+)
+from servo_env.envs.vector import ServoTuningVectorEnv
+from servo_env.model.oil import params_at_temperature
+from servo_env.model.plant import P_GAMMA, P_PR, P_X0
+from servo_env.scenarios.scenario import (
     FixedScenarios,
     RandomScenarios,
     Scenario,
@@ -26,14 +34,6 @@ from servo_env.scenario import (
     nominal_scenarios,
     save_scenarios,
 )
-from servo_env.tuning_env import (
-    CMD_CENTRE,
-    CMD_SCALE,
-    OMEGA_H,
-    EnvConfig,
-    ServoTuningEnv,
-)
-from servo_env.vec_env import ServoTuningVectorEnv
 
 ATLAS_TOL_DB = atlas_mod.ATLAS_TOL_DB
 COMPONENT_TOL_DB = atlas_mod.COMPONENT_TOL_DB
@@ -156,7 +156,7 @@ def test_same_step_autoreset_equals_sync(atlas_path):  # noqa: F811
 def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):  # noqa: F811
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from servo_env.sb3_vec_env import ServoTuningVecEnv
+    from servo_env.envs.sb3 import ServoTuningVecEnv
 
     n, horizon = 3, 5
     dummy = DummyVecEnv([lambda: gym.make("ServoTuning-v0", atlas=atlas_path,
@@ -550,7 +550,7 @@ def test_reward_uses_the_sagged_relief_setting(atlas_path):  # noqa: F811
 @pytest.mark.slow
 def test_reward_matches_direct_frequency_response(atlas):  # noqa: F811
     """|atlas margin - direct| <= ATLAS_TOL_DB at random env steps; components COMPONENT_TOL_DB."""
-    from servo_env.atlas import default_path, direct
+    from servo_env.atlas.query import default_path, direct
 
     if not default_path().exists():
         pytest.skip("the shipped atlas servo_env/data/atlas.npz is not built yet")
@@ -615,8 +615,8 @@ def test_invalid_reset_option_changes_nothing(atlas_path):  # noqa: F811
 
 
 def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatch):  # noqa: F811
-    import servo_env.tuning_core as te  # where the core calls the plant
-    from servo_env.plant import IntegrationError
+    import servo_env.envs.core as te  # where the core calls the plant
+    from servo_env.model.plant import IntegrationError
 
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)

@@ -28,9 +28,9 @@ from env_fixtures import atlas_path  # noqa: F401
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from servo_env.plant import P1, P2, P_CAV, PHI
-from servo_env.scenario import RandomScenarios
-from servo_env.vec_env import ServoTuningVectorEnv
+from servo_env.envs.vector import ServoTuningVectorEnv
+from servo_env.model.plant import P1, P2, P_CAV, PHI
+from servo_env.scenarios.scenario import RandomScenarios
 
 ALPHA = 8.30
 PHI_MAX = 0.5

@@ -30,10 +30,10 @@ from env_twins import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from servo_env.plant import IntegrationError
-from servo_env.scenario import Scenario
-from servo_env.tuning_env import ServoTuningEnv
-from servo_env.vec_env import ServoTuningVectorEnv
+from servo_env.envs.single import ServoTuningEnv
+from servo_env.envs.vector import ServoTuningVectorEnv
+from servo_env.model.plant import IntegrationError
+from servo_env.scenarios.scenario import Scenario
 
 REFUSED = (ValueError, gym.error.Error)
 FAILED = (IntegrationError, Sabotage)
@@ -205,7 +205,7 @@ SB3_SABOTAGED = [
 
 
 def make_sb3(atlas_path):  # noqa: F811
-    from servo_env.sb3_vec_env import ServoTuningVecEnv
+    from servo_env.envs.sb3 import ServoTuningVecEnv
 
     return ServoTuningVecEnv(N, max_episode_steps=3, atlas=atlas_path, sensors="rig",
                              reward=FlakyReward(), scenarios=FlakyFixed(SCS))

@@ -20,16 +20,16 @@ from env_twins import (
     snapshot,
 )
 
-from servo_env.checks import ResetNeededError, SeedError
-from servo_env.env_config import EnvConfig, rtol_floor
-from servo_env.plant import IntegrationError
-from servo_env.scenario import RandomScenarios, Scenario
-from servo_env.tuning_env import ServoTuningEnv
-from servo_env.vec_env import ServoTuningVectorEnv
+from servo_env.common.checks import ResetNeededError, SeedError
+from servo_env.envs.config import EnvConfig, rtol_floor
+from servo_env.envs.single import ServoTuningEnv
+from servo_env.envs.vector import ServoTuningVectorEnv
+from servo_env.model.plant import IntegrationError
+from servo_env.scenarios.scenario import RandomScenarios, Scenario
 
 
 def sb3_env(n, atlas_path, **kw):  # noqa: F811
-    from servo_env.sb3_vec_env import ServoTuningVecEnv
+    from servo_env.envs.sb3 import ServoTuningVecEnv
 
     return ServoTuningVecEnv(n, atlas=atlas_path, **kw)
 
@@ -127,7 +127,7 @@ def test_sb3_set_options_validates_now_and_stores_nothing_bad(atlas_path):  # no
 
 def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatch):  # noqa: F811
     """The integrator fails on env 3's scenario: envs 0-2 must not have been reset either."""
-    import servo_env.tuning_core as tc
+    import servo_env.envs.core as tc
 
     scs = fixed_set(4)
     odd = Scenario.constant(0.2, 0.1, w=0.777, duration=2.0)
@@ -139,7 +139,7 @@ def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatc
     real = tc.simulate
 
     def failing_on_odd(state, prm, inp, *args, **kwargs):
-        from servo_env.signals import IN_W
+        from servo_env.model.signals import IN_W
 
         if np.any(inp[:, IN_W] == 0.777):
             raise IntegrationError("integration failed for plants [3]; state unchanged")

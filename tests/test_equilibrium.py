@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from servo_env import equilibrium, plant, signals
-from servo_env.params import PlantParams
+from servo_env.model import equilibrium, plant, signals
+from servo_env.model.params import PlantParams
 
 TUNINGS = [(0.098, 0.0), (0.379, 0.1), (0.513, 0.4), (0.92, 0.1), (1.5, 0.0)]
 COMMANDS = [-0.6, -0.15, -0.02, 0.05, 0.15, 0.25, 0.6, 1.0]

@@ -2,7 +2,7 @@
 
 import pytest
 
-from servo_env.fileio import atomic_write, atomic_write_text
+from servo_env.common.fileio import atomic_write, atomic_write_text
 
 
 def test_atomic_write_replaces_on_success(tmp_path):

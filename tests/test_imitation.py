@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents.imitation import MarginObjective, main
-from servo_env.atlas import Atlas
-from servo_env.sb3_vec_env import ServoTuningVecEnv
+from agents.learning.imitation import MarginObjective, main
+from servo_env.atlas.query import Atlas
+from servo_env.envs.sb3 import ServoTuningVecEnv
 
 
 def test_margin_objective_is_the_env_reward_of_the_action():
@@ -55,9 +55,9 @@ def test_identified_signals_reads_load_and_damping_from_the_stacked_window():
     offset and amplitude within 0.005; the features are finite."""
     from stable_baselines3.common.vec_env import VecFrameStack
 
-    from agents.features import IdentifiedSignals
-    from servo_env.oil import params_at_temperature
-    from servo_env.scenario import Scenario
+    from agents.learning.features import IdentifiedSignals
+    from servo_env.model.oil import params_at_temperature
+    from servo_env.scenarios.scenario import Scenario
 
     conds = [(0.15, 0.10, 0.058, 45.0, 0.5), (0.25, 0.10, 0.15, 33.0, 0.3),
              (0.12, 0.08, 0.0, 58.0, 0.9)]

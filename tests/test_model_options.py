@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 import servo_env  # noqa: F401  (registers ServoTuning-v0)
-from servo_env import ablation, atlas, bode
-from servo_env.atlas import Atlas, default_path
-from servo_env.model_options import ModelOptions
+from servo_env.analysis import ablation, bode
+from servo_env.atlas.query import Atlas, default_path
+from servo_env.atlas.query import query as atlas
+from servo_env.model.options import ModelOptions
 
 
 def test_defaults_are_the_thesis_model():
@@ -68,7 +69,7 @@ def test_floored_env_runs_its_own_plant_and_atlas():
     for c, env in envs.items():
         core = env.unwrapped._core
         assert core.atlas.model.cavitation is c
-        assert core.prm[0, servo_env.plant.P_CAVITATION] == float(c)
+        assert core.prm[0, servo_env.model.plant.P_CAVITATION] == float(c)
         env.reset(seed=3)
         steps = [env.step(np.array([0.9, -0.6], np.float32)) for _ in range(3)]
         out[c] = {k: np.array([st[4][k] for st in steps])

@@ -11,8 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from servo_env import frequency, oil, plant, signals
-from servo_env.params import (
+from servo_env.analysis import frequency
+from servo_env.model import oil, plant, signals
+from servo_env.model.params import (
     PSI,
     PlantParams,
     RigParams,

@@ -1,14 +1,14 @@
-"""The one-period-map steady state (``servo_env.periodic``) against today's sine dwell."""
+"""The one-period-map steady state (``servo_env.analysis.periodic``) against today's sine dwell."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from servo_env import frequency, periodic
-from servo_env.oil import params_at_temperature
-from servo_env.params import PlantParams
-from servo_env.plant import pack_params
+from servo_env.analysis import frequency, periodic
+from servo_env.model.oil import params_at_temperature
+from servo_env.model.params import PlantParams
+from servo_env.model.plant import pack_params
 
 
 def _spread(n, cavitation, seed):

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from servo_env import equilibrium, frequency, orifice, plant, signals
-from servo_env.params import PlantParams
+from servo_env.analysis import frequency
+from servo_env.model import equilibrium, orifice, plant, signals
+from servo_env.model.params import PlantParams
 
 CONFIGS = {
     "conventional": {"config": "conventional"},

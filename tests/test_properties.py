@@ -11,8 +11,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from servo_env import equilibrium, plant, signals
-from servo_env.params import PlantParams
+from servo_env.model import equilibrium, plant, signals
+from servo_env.model.params import PlantParams
 
 SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])

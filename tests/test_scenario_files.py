@@ -13,8 +13,8 @@ import re
 
 import pytest
 
-import servo_env.fileio as fileio
-from servo_env.scenario import RandomScenarios, Scenario, load_scenarios, save_scenarios
+import servo_env.common.fileio as fileio
+from servo_env.scenarios.scenario import RandomScenarios, Scenario, load_scenarios, save_scenarios
 
 
 @pytest.fixture

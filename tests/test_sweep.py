@@ -1,4 +1,4 @@
-"""agents.sweep: variants parse; a 4-trial sweep runs end to end on a local 2-CPU Ray."""
+"""agents.learning.sweep: variants parse; a 4-trial sweep runs end to end on a local 2-CPU Ray."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from agents import sweep
+from agents.learning import sweep
 
 
 def test_parse_variant():

@@ -5,7 +5,7 @@ numbers are read off plots, so each check asserts the thesis's value with a
 tolerance of the plot's reading resolution (stated per test) or, where the thesis
 states only a direction, the direction.  Where the model still differs from a
 reading, the test pins what the model does and its docstring gives the size of the
-difference and what the ablation says moves it (``python -m servo_env.ablation``;
+difference and what the ablation says moves it (``python -m servo_env.analysis.ablation``;
 README, "Where the model and the thesis differ").  Input 0.15 + 0.1 sin unless
 stated.
 
@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_env import frequency, plant
+from servo_env.analysis import frequency
+from servo_env.model import plant
 
 X0_SERIES = np.array([0.166, 0.294, 0.379, 0.513, 0.920])  # 2, 4, 5, 6, 8 turns
 PR_SERIES = np.array([0.1, 0.2, 0.3, 0.4])  # 100 ... 400 psi

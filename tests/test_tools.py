@@ -21,17 +21,18 @@ import pytest
 import torch
 import yaml
 
-import agents.train as agents_train
+import agents.learning.train as agents_train
 import evaluate
 import train
-from agents import runs
-from agents.rl import LearnedPolicy, ServoMonitor, make_vec_env
-from servo_env.sb3_vec_env import ServoTuningVecEnv
+from agents.learning.rl import LearnedPolicy, ServoMonitor, make_vec_env
+from agents.runs import __main__ as runs_cli
+from agents.runs import hyperparams, migrate, model_set
+from servo_env.envs.sb3 import ServoTuningVecEnv
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
-EXTRACTOR = "importlib.import_module('agents.features').SignalStats"
+EXTRACTOR = "importlib.import_module('agents.learning.features').SignalStats"
 TINY_PPO = {"ServoTuning-v0": {
     "n_envs": 4, "n_timesteps": 2048, "policy": "MlpPolicy", "frame_stack": 4,
     "normalize": "dict(norm_obs=True, norm_reward=False)", "n_steps": 64, "batch_size": 128,
@@ -99,12 +100,12 @@ def test_run_folder_is_self_contained_and_its_config_loads_back(ppo_run, sac_run
     for name in ("replay_buffer.pkl", "best/replay_buffer.pkl",
                  "checkpoints/sac_replay_buffer_512_steps.pkl"):
         assert (sac_run / name).is_file(), name
-    raw = runs.read_hyperparams(ppo_run / "config.yml")
+    raw = hyperparams.read_hyperparams(ppo_run / "config.yml")
     # the strings as given, not <function ...> / <class ...>
     assert raw["learning_rate"] == "lin_5e-4"
     assert EXTRACTOR in raw["policy_kwargs"]
     assert raw["env_kwargs"] == {"sensors": "rig"}
-    res = runs.resolve(raw)
+    res = hyperparams.resolve(raw)
     assert res.model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ == "SignalStats"
     assert res.model_kwargs["learning_rate"](0.25) == pytest.approx(1.25e-4)
     assert yaml.safe_load((ppo_run / "args.yml").read_text())["algo"] == "ppo"
@@ -128,8 +129,8 @@ def test_tensorboard_has_validation_and_domain_metrics(ppo_run, sac_run):
 
 def test_monitor_metrics_are_the_benchmarks(tmp_path):
     """ServoMonitor's per-episode metrics (TensorBoard's) equal evaluate.episode_metrics."""
-    from agents.evaluate import episode_metrics, make_eval_env, run_policy
-    from agents.scenario_sets import load
+    from agents.benchmark.evaluate import episode_metrics, make_eval_env, run_policy
+    from agents.common.scenario_sets import load
 
     scen, _ = load("val")
     scen = scen[:3]
@@ -185,8 +186,8 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
     for label, src in (("ckpt", ppo_run / "checkpoints" / "ppo_1024_steps.zip"),
                        ("best", ppo_run / "best" / "best_model.zip"),
                        ("final", ppo_run / "model.zip")):
-        ms = runs.model_set(src)
-        before, done = _count(ms.vecnormalize), runs.zip_timesteps(src)
+        ms = model_set.model_set(src)
+        before, done = _count(ms.vecnormalize), model_set.zip_timesteps(src)
         out = tmp_path / label
         assert train.main(["--resume", str(src), "--out", str(out), "--timesteps", "2560",
                            "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]) == 0
@@ -241,7 +242,7 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
     steps holds 512 - n_envs transitions (SB3's own CheckpointCallback does the same); the
     resumed run keeps them, bit for bit, and adds its own."""
     src = sac_run / "checkpoints" / "sac_512_steps.zip"
-    ms = runs.model_set(src)
+    ms = model_set.model_set(src)
     with open(ms.replay_buffer, "rb") as f:
         rb = pickle.load(f)
     n = rb.size()
@@ -354,9 +355,9 @@ def test_corrupt_newest_checkpoint_is_skipped_and_refused(ppo_run, tmp_path, cap
         shutil.copy(ppo_run / name, run)
     # an atomic write cut short by SIGKILL leaves a hidden temporary file: never a candidate
     (run / "checkpoints" / ".ppo_4096_steps.zip.abc123.zip").write_bytes(b"PK\x03\x04")
-    newest = runs.model_set(run / "checkpoints" / "ppo_2048_steps.zip")
+    newest = model_set.model_set(run / "checkpoints" / "ppo_2048_steps.zip")
     CORRUPTIONS[what](newest)
-    picked = runs.newest_complete(run, log=lambda s: None)
+    picked = model_set.newest_complete(run, log=lambda s: None)
     assert picked.ms.model.name == "ppo_1536_steps.zip"
     assert picked.timesteps == 1536
     assert _exit_code(train.main, ["--resume", str(newest.model), "--out",
@@ -434,9 +435,9 @@ def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypa
 def test_shipped_folder_reads_as_a_run():
     pol = LearnedPolicy.load(REPO / "agents" / "data" / "ppo_default" / "model.zip")
     assert pol.algo == "ppo" and pol.frame_stack == 4
-    raw = runs.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
+    raw = hyperparams.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4"
-    assert runs.resolve(raw).model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ \
+    assert hyperparams.resolve(raw).model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ \
         == "SignalStats"
 
 
@@ -449,19 +450,19 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
               "n_timesteps": 2200000, "policy": "MlpPolicy", "env_kwargs": {},
               "normalize": {"norm_obs": True, "norm_reward": False}, "gamma": 0.3,
               "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
-              "policy_kwargs": {"features_extractor_class": "<class 'agents.features.SignalStats'>",
+              "policy_kwargs": {"features_extractor_class": "<class 'agents.learning.features.SignalStats'>",
                                 "features_extractor_kwargs": {"features_dim": 256,
                                                               "n_samples": 16}}}
     (run / "config.yml").write_text(yaml.safe_dump(legacy))
     (run / "args.yml").write_text(yaml.safe_dump({"hyperparams": "/tmp/ppo4.yml"}))
-    assert runs.model_set(run / "model.zip").layout == "legacy"
+    assert model_set.model_set(run / "model.zip").layout == "legacy"
     assert LearnedPolicy.load(run / "model.zip").frame_stack == 4
-    assert runs.main(["migrate", str(run)]) == 0
-    assert runs.model_set(run / "model.zip").layout == "ours"
-    raw = runs.read_hyperparams(run / "config.yml")
+    assert runs_cli.main(["migrate", str(run)]) == 0
+    assert model_set.model_set(run / "model.zip").layout == "ours"
+    raw = hyperparams.read_hyperparams(run / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4" and "hyperparams" not in yaml.safe_load(
         (run / "args.yml").read_text())
-    assert not runs.migrate_legacy(run)
+    assert not migrate.migrate_legacy(run)
 
 
 # --- slow: kill test, rl-zoo3, the wheel -------------------------------------------------
@@ -490,7 +491,7 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
     rng = np.random.default_rng(11)
     graceful = 0
     for k, sig in enumerate([signal.SIGINT, signal.SIGKILL, signal.SIGTERM]):
-        argv = resume if runs.candidates(run) else fresh
+        argv = resume if model_set.candidates(run) else fresh
         p = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
         if sig == signal.SIGKILL:
@@ -510,7 +511,7 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
         assert p.returncode == 128 + sig, (k, p.returncode, err[-2000:])
         assert "Traceback" not in err, err[-2000:]
         assert "saved" in out, out[-2000:]
-        checked = runs.check_set(runs.model_set(run / "model.zip"))
+        checked = model_set.check_set(model_set.model_set(run / "model.zip"))
         stats = json.loads((run / "train_stats.json").read_text())
         assert stats["interrupted_by_signal"] == sig
         assert stats["timesteps"] == checked.timesteps < total
@@ -521,7 +522,7 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
     assert final.returncode == 0, final.stderr[-3000:]
     # SB3 completes the rollout under way (4 envs x 64 steps), as in any run
     assert total <= _steps(run) < total + 256
-    assert runs.newest_complete(run, log=lambda s: None).timesteps == _steps(run)
+    assert model_set.newest_complete(run, log=lambda s: None).timesteps == _steps(run)
 
 
 @pytest.mark.slow
@@ -608,9 +609,9 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     work.mkdir()
     code = ("import agents, sys; from pathlib import Path; "
             f"assert Path(agents.__file__).is_relative_to({str(site)!r}), agents.__file__; "
-            "from agents.rl import load_hyperparams; "
+            "from agents.learning.rl import load_hyperparams; "
             "assert load_hyperparams('ppo')['n_envs'] == 32; "
-            "from agents.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
+            "from agents.benchmark.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
             "agents/data/ppo_default/model.zip', '--scenarios', 'val', '--horizon', '4', "
             "'--out', 'rep']))")
     env = dict(_env(), PYTHONPATH=str(site))

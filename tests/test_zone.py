@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from servo_env import zone as zmod
-from servo_env.params import PlantParams
-from servo_env.zone import find_zone, parse_range
+from servo_env.analysis import zone as zmod
+from servo_env.analysis.zone import find_zone, parse_range
+from servo_env.model.params import PlantParams
 
 P_R = parse_range("0:0.45:0.05")
 

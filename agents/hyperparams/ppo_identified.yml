@@ -1,7 +1,7 @@
-# The student of agents/imitation.py (python -m agents.imitation --conf-file THIS): PPO's
+# The student of agents/learning/imitation.py (python -m agents.learning.imitation --conf-file THIS): PPO's
 # network and training keys, so the run is a PPO run folder that servo-evaluate loads and
 # servo-train --resume can fine-tune.  The features extractor adds the torque balance's
-# least-squares identification (agents/features.py: IdentifiedSignals) to the window
+# least-squares identification (agents/learning/features.py: IdentifiedSignals) to the window
 # statistics; it reads the env-scaled observation, hence no VecNormalize.
 ServoTuning-v0:
   n_envs: 32
@@ -18,4 +18,4 @@ ServoTuning-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.features').IdentifiedSignals, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"
+  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.learning.features').IdentifiedSignals, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"

@@ -19,4 +19,4 @@ ServoTuning-v0:
   train_freq: 1
   gradient_steps: 2
   ent_coef: auto
-  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.features').SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=[256, 256])"
+  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.learning.features').SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=[256, 256])"

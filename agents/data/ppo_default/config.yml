@@ -15,6 +15,6 @@ ServoTuning-v0:
   n_timesteps: 2200000
   normalize: dict(norm_obs=True, norm_reward=False)
   policy: MlpPolicy
-  policy_kwargs: dict(features_extractor_class=importlib.import_module('agents.features').SignalStats,
+  policy_kwargs: dict(features_extractor_class=importlib.import_module('agents.learning.features').SignalStats,
     features_extractor_kwargs=dict(features_dim=256, n_samples=16), log_std_init=-1.5,
     net_arch=dict(pi=[256, 256], vf=[256, 256]))

@@ -13,6 +13,6 @@ ServoTuning-v0:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: dict(features_extractor_class=importlib.import_module('agents.features').SignalStats,
+  policy_kwargs: dict(features_extractor_class=importlib.import_module('agents.learning.features').SignalStats,
     features_extractor_kwargs=dict(n_samples=16, features_dim=256), net_arch=dict(pi=[256,
     256], vf=[256, 256]), log_std_init=-1.5)

@@ -1,0 +1,225 @@
+"""Baseline tuners with the SB3 policy interface ``predict(obs, state, episode_start)``.
+
+* :class:`FixedTuning` -- one tuning held all episode (``fixed``: the thesis's
+  desirable 5 turns / 100 psi, ``x0`` 0.379, ``p_r`` 0.1).
+* :class:`ZoneTableController` -- the thesis's own method, looked up: a
+  :class:`agents.baselines.tables.ZoneTable` of the best tuning per ``(v_off, v_amp, t_l)``
+  made offline from the zone atlas of the *nominal* plant (45 degC), indexed
+  online by the condition that :class:`agents.baselines.estimator.ConditionEstimator`
+  reads off the observations.  ``oracle=True`` instead reads the true
+  condition, oil temperature included, from the env's ``info`` and searches the
+  full atlas for the best tuning at it (:class:`agents.baselines.search.TuningSearch`):
+  an upper bound showing what estimation and the nominal-plant assumption cost.
+* :class:`ZoneAdaptiveController` (``zone-adaptive``) -- the thesis's on-line
+  computer done properly: it identifies the full condition, load and oil
+  temperature included, from the observations alone
+  (:class:`agents.baselines.identification.ConditionIdentifier`: least squares on the motor's
+  torque balance) and takes the atlas's best tuning at it, as the oracle does.
+
+Every policy works on a single env (``obs`` of shape ``(obs_dim,)``) and on a
+vector env (``(n, obs_dim)``).  Policies that need the env's ``info`` (the oracle)
+expose ``observe_infos(infos)``; the evaluation loop calls it after every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agents.baselines.estimator import ConditionEstimator
+from agents.baselines.identification import ConditionIdentifier
+from agents.baselines.search import TuningSearch
+from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
+from servo_env.atlas.query import Atlas
+from servo_env.atlas.source import resolve_atlas
+from servo_env.envs.single import NOMINAL_TUNING, OMEGA_H, EnvConfig
+
+
+def _env_attr(env, name: str, kind):
+    """The ``kind`` attribute ``name`` of a ServoTuning-v0 env, wrapped or not, single or
+    vector (SB3 wrappers hold it in ``venv``, Gymnasium's in ``unwrapped``, cores in
+    ``core``/``_core``)."""
+    unwrapped = getattr(env, "unwrapped", None)
+    for obj in (env, unwrapped, getattr(env, "venv", None), getattr(env, "core", None),
+                getattr(unwrapped, "_core", None)):
+        v = getattr(obj, name, None)
+        if isinstance(v, kind):
+            return v
+    if hasattr(env, "venv"):
+        return _env_attr(env.venv, name, kind)
+    raise ValueError(f"env must be a ServoTuning-v0 env or vector env (no {kind.__name__} "
+                     "found)")
+
+
+def env_config(env) -> EnvConfig:
+    """The :class:`EnvConfig` of a single env (wrapped or not) or a vector env."""
+    return _env_attr(env, "config", EnvConfig)
+
+
+def env_atlas(env) -> Atlas:
+    """The :class:`Atlas` that scores a ServoTuning-v0 env (wrapped or not) or vector env."""
+    return _env_attr(env, "atlas", Atlas)
+
+
+class ActionMap:
+    """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``).
+
+    The atlas's best tunings are *effective* settings; with the env's relief sag
+    (``EnvConfig.relief_sag``: the valve opens at ``(1 - sag) p_r``) a tuner that
+    knows its valve sets ``p_r / (1 - sag)`` to get them (``effective=True``,
+    the default); ``effective=False`` sets the dial value as given (the thesis's
+    fixed 100 psi).
+    """
+
+    def __init__(self, cfg: EnvConfig):
+        self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
+        self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+        self.sag = float(cfg.relief_sag)
+
+    def action(self, x0, p_r, effective: bool = True) -> np.ndarray:
+        if effective:
+            p_r = np.asarray(p_r) / (1.0 - self.sag)
+        ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
+        up = 2.0 * (np.asarray(p_r) - self.pr[0]) / (self.pr[1] - self.pr[0]) - 1.0
+        return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
+
+
+class _Policy:
+    """Shared batching of ``predict``: single observations are promoted to a batch of one."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(obs, dtype=float)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if episode_start is None:
+            episode_start = np.zeros(len(batch), dtype=bool)
+        act = self._act(batch, np.atleast_1d(np.asarray(episode_start, bool)))
+        return (act[0] if single else act), state
+
+    def _act(self, obs, episode_start) -> np.ndarray:
+        raise NotImplementedError
+
+
+class FixedTuning(_Policy):
+    """Hold one tuning, ``(x0, p_r)``, whatever happens."""
+
+    def __init__(self, env, x0: float = NOMINAL_TUNING[0], p_r: float = NOMINAL_TUNING[1]):
+        self.map = ActionMap(env_config(env))
+        self.x0, self.p_r = x0, p_r
+
+    def _act(self, obs, episode_start):
+        return np.repeat(self.map.action(self.x0, self.p_r, effective=False)[None], len(obs),
+                         axis=0)
+
+
+class ZoneTableController(_Policy):
+    """Look the tuning up in a zone table (module docstring).
+
+    Arguments: ``env`` (to read its action ranges and sampling); ``table`` a
+    :class:`ZoneTable`, a path, or ``None``: the shipped table
+    (``agents/data/zone_table.json``), or one built from ``atlas`` at the nominal
+    temperature if an atlas is given; ``atlas`` (default the shipped one); ``oracle``;
+    ``window`` of the estimator in control intervals.
+    """
+
+    def __init__(self, env, table=None, atlas=None, *, oracle: bool = False, window: int = 4):
+        cfg = env_config(env)
+        self.map = ActionMap(cfg)
+        if atlas is None:  # the env's own: the one that scores it, of the env's model
+            atlas = env_atlas(env)
+        self.atlas = atlas if isinstance(atlas, Atlas) else Atlas.load(atlas)
+        self.oracle = oracle
+        if oracle:
+            self._search = TuningSearch(self.atlas)
+            self._cond = None
+        else:
+            if table is None:
+                # The shipped table was made from the shipped thesis-model atlas; any other
+                # atlas (a user's, or the floored model's) gets a table of its own.
+                shipped = ZoneTable.load(DEFAULT_TABLE)
+                table = shipped if (shipped.model == self.atlas.model.as_dict()
+                                    and self.atlas.meta == resolve_atlas(None).meta) \
+                    else ZoneTable.build(self.atlas)
+            elif not isinstance(table, ZoneTable):
+                table = ZoneTable.load(table)
+            if table.model != self.atlas.model.as_dict():
+                raise ValueError(f"the zone table was made for model {table.model}, the env's "
+                                 f"atlas for {self.atlas.model.as_dict()}")
+            self.table = table
+            self.window = window
+            self._est = None
+            self._m = cfg.n_samples
+            self._dt_star = OMEGA_H * cfg.control_interval
+        self.last_estimate: dict | None = None
+
+    def observe_infos(self, infos) -> None:
+        """The true condition of the interval just run (used only when ``oracle``)."""
+        if self.oracle:
+            self._cond = {k: np.array([i["condition"][k] for i in infos]) for k in
+                          ("v_off", "v_amp", "t_l", "temperature")}
+
+    def oracle_actions(self, infos) -> np.ndarray:
+        """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
+        self.observe_infos(infos)
+        return self._oracle()
+
+    def _oracle(self) -> np.ndarray:
+        x0, pr, _ = self._search(*(self._cond[k] for k in
+                                   ("v_off", "v_amp", "t_l", "temperature")))
+        self.last_estimate = self._cond
+        return self.map.action(x0, pr)
+
+    def _act(self, obs, episode_start):
+        n = len(obs)
+        if self.oracle:
+            if self._cond is None or len(self._cond["v_off"]) != n:
+                raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
+                                   "first) before predict")
+            return self._oracle()
+        else:
+            if self._est is None or self._est.n != n:
+                self._est = ConditionEstimator(n, self._m, self._dt_star, self.window)
+                episode_start = np.ones(n, dtype=bool)
+            self._est.reset(episode_start)
+            est = self._est.update(obs)
+            self.last_estimate = est
+            x0, pr = self.table.lookup(est["v_off"], est["v_amp"], est["t_l"])
+        return self.map.action(x0, pr)
+
+
+class ZoneAdaptiveController(_Policy):
+    """Identify the full condition online, then take the atlas's best tuning at it.
+
+    Arguments: ``env`` (action ranges, sampling and the atlas that scores it);
+    ``atlas`` (default the env's); ``window`` of the identifier in control intervals.
+    ``last_estimate`` holds the identified ``v_off``, ``v_amp``, ``t_l``, ``gamma`` and
+    ``temperature`` of the last call (``evaluate.py`` reports their errors).
+    """
+
+    def __init__(self, env, atlas=None, *, window: int = 4):
+        cfg = env_config(env)
+        self.map = ActionMap(cfg)
+        self.atlas = env_atlas(env) if atlas is None else (
+            atlas if isinstance(atlas, Atlas) else Atlas.load(atlas))
+        self._search = TuningSearch(self.atlas)
+        self.window = window
+        self._m = cfg.n_samples
+        self._dt_star = OMEGA_H * cfg.control_interval
+        self._ident: ConditionIdentifier | None = None
+        b = self.atlas.bounds
+        self._t_range = b["temperature"]
+        self.last_estimate: dict | None = None
+
+    def _act(self, obs, episode_start):
+        n = len(obs)
+        if self._ident is None or self._ident.n != n:
+            self._ident = ConditionIdentifier(n, self._m, self._dt_star, self.window,
+                                              params=self.atlas.params(),
+                                              t_range=self._t_range)
+            episode_start = np.ones(n, dtype=bool)
+        self._ident.reset(episode_start)
+        est = self._ident.update(obs)
+        self.last_estimate = est
+        x0, pr, _ = self._search(est["v_off"], est["v_amp"], est["t_l"], est["temperature"])
+        return self.map.action(x0, pr)

@@ -1,0 +1,147 @@
+"""The best tuning for a condition, searched in the zone atlas: fast enough for every step.
+
+The oracle and ``zone-adaptive`` controllers need, at every step and for every
+environment, the tuning ``(x0, p_r)`` of largest zone margin
+``min(A, B)`` (``A = G - G_c``, ``B = P_c - P``) at that step's condition
+``(v_off, v_amp, t_l, T)``.  The atlas interpolates ``A`` and ``-P`` with a
+tensor-product B-spline over ``(log x0, p_r, v_off, ratio, t_l, T)``, and the
+reference's ``P_c`` with its own spline over the condition (``B = P_c + (-P)``)::
+
+    F(u) = sum_{a,b,c,d,e,f} C[a,b,c,d,e,f] B_a(log x0) B_b(p_r) B_c(v_off) B_d(ratio)
+                                           B_e(t_l) B_f(T)
+
+For a fixed condition the last four sums collapse into a 2-D spline in the tuning,
+``S[a, b] = sum_{c..f} C[a,b,c,d,e,f] B_c B_d B_e B_f`` -- one contraction per
+condition, plus ``P_c`` on every ``-P`` coefficient -- and on a fixed candidate grid
+the margins of every candidate are two small matrix products, ``Bx S Bp^T``, with
+the candidates' basis matrices ``Bx``, ``Bp`` computed once. :class:`TuningSearch`
+does exactly that for the same 48 x 26 candidates as ``tables.best_tunings`` (``log
+x0`` x ``p_r`` over the atlas's range; the same argmax, the margins equal to
+rounding), then refines ``rounds`` times on a ``local`` x ``local`` grid one
+candidate cell either side of the best point, each round a third of the last. The
+interpolant is the atlas's own (``Atlas._spline``: knots, coefficients and the
+clipping of coordinates onto the grid are read from it, nothing refitted); agreement
+with ``Atlas.margin`` is tested.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from servo_env.atlas.query import Atlas
+
+N_X0, N_PR = 48, 26  # as tables.candidates
+FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
+
+
+def _design(x, t, k) -> np.ndarray:
+    """Dense B-spline design matrix ``(len(x), n_coef)`` of points ``x`` inside the knots."""
+    return BSpline.design_matrix(np.asarray(x, float), t, k).toarray()
+
+
+class TuningSearch:
+    """Best ``(x0, p_r, margin)`` per condition in ``atlas`` (module docstring)."""
+
+    def __init__(self, atlas: Atlas, *, local: int = 7, rounds: int = 2):
+        self.atlas = atlas
+        sp = atlas._spline
+        self.t, self.k = sp.t, [int(v) for v in sp.k]
+        c = sp.c[..., list(FIELDS)]  # (n_x0, n_pr, n_voff, n_ratio, n_tl, n_T, 2)
+        self.tshape = c.shape[:2]
+        # (condition coefficients, field x tuning coefficients): a slice is one matmul.
+        self.cmat = np.ascontiguousarray(np.transpose(c, (2, 3, 4, 5, 6, 0, 1)).reshape(
+            int(np.prod(c.shape[2:6])), -1))
+        self.lo, self.hi = atlas._lo, atlas._hi
+        self.lx = np.linspace(self.lo[0], self.hi[0], N_X0)
+        self.pr = np.linspace(self.lo[1], self.hi[1], N_PR)
+        self.bx = _design(self.lx, self.t[0], self.k[0])
+        self.bp = _design(self.pr, self.t[1], self.k[1])
+        self.local, self.rounds = local, rounds
+
+    def slices(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
+        """``S`` ``(n, 2, n_x0_coef, n_pr_coef)``: the 2-D tuning spline of each condition."""
+        v_off = np.asarray(v_off, float)
+        pts = np.stack([v_off, np.asarray(v_amp, float) / np.maximum(v_off, 1e-300),
+                        np.asarray(t_l, float), np.asarray(temperature, float)], axis=-1)
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("conditions must be finite")
+        pts = np.clip(pts, self.lo[2:], self.hi[2:])
+        w = [_design(pts[:, j], self.t[2 + j], self.k[2 + j]) for j in range(4)]
+        n = len(pts)
+        outer = (w[0][:, :, None, None, None] * w[1][:, None, :, None, None]
+                 * w[2][:, None, None, :, None] * w[3][:, None, None, None, :])
+        s = (outer.reshape(n, -1) @ self.cmat).reshape(n, 2, *self.tshape)
+        # B = P_c - P: the B-splines sum to one, so adding the condition's reference
+        # peak to every coefficient of the -P slice adds it to the function.
+        s[:, 1] += self.atlas._ref_spline(pts)[:, 1][:, None, None]
+        return s
+
+    def __call__(self, v_off, v_amp, t_l, temperature):
+        """Best ``(x0, p_r, margin)``, arrays over the (broadcast) conditions."""
+        b = np.broadcast_arrays(*(np.asarray(v, float).ravel() for v in
+                                  (v_off, v_amp, t_l, temperature)))
+        n = b[0].size
+        s = self.slices(*b)
+        vals = self.bx @ s @ self.bp.T  # (n, 2, N_X0, N_PR)
+        m = np.minimum(vals[:, 0], vals[:, 1]).reshape(n, -1)
+        k = np.argmax(m, axis=1)
+        r = np.arange(n)
+        best_lx = self.lx[k // N_PR]
+        best_pr = self.pr[k % N_PR]
+        best_m = m[r, k]
+        hx = self.lx[1] - self.lx[0]
+        hp = self.pr[1] - self.pr[0]
+        u = np.linspace(-1.0, 1.0, self.local)
+        for _ in range(self.rounds):
+            lx = np.clip(best_lx[:, None] + hx * u[None], self.lo[0], self.hi[0])
+            pr = np.clip(best_pr[:, None] + hp * u[None], self.lo[1], self.hi[1])
+            bx = _design(lx.ravel(), self.t[0], self.k[0]).reshape(n, self.local, -1)
+            bp = _design(pr.ravel(), self.t[1], self.k[1]).reshape(n, self.local, -1)
+            v = bx[:, None] @ s @ np.swapaxes(bp, 1, 2)[:, None]  # (n, 2, local, local)
+            mm = np.minimum(v[:, 0], v[:, 1]).reshape(n, -1)
+            j = np.argmax(mm, axis=1)
+            better = mm[r, j] > best_m
+            best_lx = np.where(better, lx[r, j // self.local], best_lx)
+            best_pr = np.where(better, pr[r, j % self.local], best_pr)
+            best_m = np.where(better, mm[r, j], best_m)
+            hx, hp = hx / 3, hp / 3
+        return np.exp(best_lx), best_pr, best_m
+
+
+def bspline_basis_torch(x, t: np.ndarray, k: int):
+    """All B-spline basis values ``(len(x), len(t) - k - 1)`` at ``x`` (a torch tensor).
+
+    Cox-de Boor recursion on the knots ``t`` (those of the atlas's axis), for ``x``
+    inside ``[t[k], t[-k-1]]``; the right end belongs to the last interval, as in
+    ``scipy.interpolate.BSpline.design_matrix``.  Differentiable in ``x``.
+    """
+    import torch
+
+    tt = torch.as_tensor(t, dtype=x.dtype)
+    n = len(t) - k - 1
+    x = x.clamp(tt[k], tt[n])
+    x_ = x[:, None]
+    # Degree 0: the knot interval holding x (the last non-empty one for x = t[n]).
+    b = ((x_ >= tt[None, :-1]) & (x_ < tt[None, 1:])).to(x.dtype)
+    last = torch.nonzero(tt[:-1] < tt[1:]).max()
+    b[:, last] = torch.where(x == tt[n], torch.ones_like(x), b[:, last])
+    for d in range(1, k + 1):
+        left_den = tt[d:-1] - tt[:-d - 1]
+        right_den = tt[d + 1:] - tt[1:-d]
+        left = torch.where(left_den > 0, (x_ - tt[None, :-d - 1]) / torch.where(
+            left_den > 0, left_den, torch.ones_like(left_den)), torch.zeros(1, dtype=x.dtype))
+        right = torch.where(right_den > 0, (tt[None, d + 1:] - x_) / torch.where(
+            right_den > 0, right_den, torch.ones_like(right_den)), torch.zeros(1, dtype=x.dtype))
+        b = left * b[:, :-1] + right * b[:, 1:]
+    return b[:, :n]
+
+
+def margin_torch(search: TuningSearch, slices, log_x0, p_r):
+    """``(A, B)`` of each sample's 2-D tuning spline ``slices`` ``(n, 2, nx, np)`` at
+    ``(log x0, p_r)`` (torch tensors, clipped onto the atlas's range as the atlas
+    does): the atlas's own interpolant, differentiable in the tuning."""
+    bx = bspline_basis_torch(log_x0, search.t[0], search.k[0])
+    bp = bspline_basis_torch(p_r, search.t[1], search.k[1])
+    v = (bx[:, None, :, None] * slices * bp[:, None, None, :]).sum(dim=(2, 3))
+    return v[:, 0], v[:, 1]

@@ -1,0 +1,368 @@
+"""Benchmark tuning policies on a held-out scenario set of ServoTuning-v0.
+
+    servo-evaluate --scenarios test --out report/ \\
+        --policies conventional,fixed,zone-table,zone-oracle,ppo:runs/NAME/model.zip
+    servo-evaluate --policies last=runs/A/model.zip,best=runs/A/best/best_model.zip
+
+Policies: ``conventional`` (the reference configuration itself: zone margin 0
+by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
+100 psi, ``x0`` 0.379, ``p_r`` 0.1, held), ``zone-table`` (the thesis's method,
+looked up, condition estimated from observations), ``zone-adaptive`` (the
+on-line computer: load and oil identified from the observations, the atlas's best
+tuning at them), ``zone-oracle`` (true condition and full atlas), ``ALGO:PATH``
+for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
+(``agents/runs/model_set.py``; rl-zoo3's runs too), and
+``NAME=POLICY`` to label any of these (``NAME=PATH`` takes the algorithm from the run), so
+that two runs of one algorithm get two rows.  A saved model runs in the env options it was
+trained with, under its run's frame stack and ``VecNormalize`` statistics (those saved with
+that very model); ``--env-kwargs KEY:VALUE ...`` sets options for every policy (over a
+run's own).  A relative PATH that is not found from the working directory is looked up in
+the installed package (``agents/data/ppo_default/model.zip``, the default, works anywhere).
+``--scenarios`` is ``test`` (default), ``val`` or a scenario file.  Every policy runs the
+same episodes: env ``i`` on scenario ``i``, seed ``EVAL_SEED + i`` (initial tuning, sensor
+noise), through one loop.
+
+Every argument is checked before any policy runs and before ``--out`` is created (an
+argparse message and exit code 2 otherwise); the files below are first removed from an
+existing ``--out`` (no stale plot survives a run that does not draw it), then each is
+written atomically.
+
+Writes ``OUT/results.md`` and ``OUT/results.csv`` (per policy and group --
+nominal oil, drifting oil, all: mean episode reward, time in zone %, mean zone
+margin, gain advantage and peak margin dB, worst peak excess dB, set-point
+travel, each with a 95 % confidence interval over episodes), ``OUT/traces.png``
+(one episode per policy) and ``OUT/tunings.png`` (the tunings chosen, over the
+master graph).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
+from agents.benchmark import report
+from agents.common import scenario_sets
+from agents.common.paths import PACKAGE_ROOT
+from agents.learning.train import StoreDict, positive_int, writable_dir
+
+EVAL_SEED = 2026
+ALGOS = ("ppo", "sac", "recurrentppo")
+BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
+OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png",
+           "episodes.png")
+SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
+LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
+
+
+@dataclass
+class Spec:
+    """One ``--policies`` item: a baseline or a saved model, under its row label."""
+    label: str
+    kind: str                         # a baseline's name, or "learned"
+    algo: str | None = None
+    path: Path | None = None
+    policy: object = None             # agents.learning.rl.LearnedPolicy, loaded at the door
+    env_kwargs: dict = field(default_factory=dict)
+
+
+def find_path(text: str) -> Path:
+    """``text`` from the working directory, else from the installed package (so the
+    shipped policy's relative path works from anywhere); ``.zip`` may be left out."""
+    p = Path(text)
+    for cand in (p, PACKAGE_ROOT / p) if not p.is_absolute() else (p,):
+        for c in (cand, cand.with_name(cand.name + ".zip")):
+            if c.is_file():
+                return c
+        if cand.is_dir() and (cand / "model.zip").is_file():
+            return cand / "model.zip"
+    return p
+
+
+def parse_spec(item: str) -> Spec:
+    """``NAME=POLICY`` / ``POLICY``, POLICY a baseline, ``ALGO:PATH`` or (named) ``PATH``;
+    ``ValueError`` with the reason."""
+    label, eq, rest = item.partition("=")
+    if not eq:
+        label, rest = None, item
+    elif not LABEL.match(label):
+        raise ValueError(f"{item!r}: label {label!r} may hold only letters, digits and _.+-")
+    if rest in BASELINES:
+        return Spec(label or rest, rest)
+    algo, colon, path = rest.partition(":")
+    if colon and algo in ALGOS and path:
+        return Spec(label or algo, "learned", algo, find_path(path))
+    if label and rest and not colon:
+        return Spec(label, "learned", None, find_path(rest))
+    raise ValueError(f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
+                     f"ALGO in {ALGOS}, or NAME=POLICY / NAME=PATH")
+
+
+def make_policy(spec, venv):
+    """The policy object for a :class:`Spec` (or a spec string) on ``venv``."""
+    if isinstance(spec, str):
+        spec = parse_spec(spec)
+    if spec.kind == "fixed":
+        return FixedTuning(venv)
+    if spec.kind == "zone-table":
+        return ZoneTableController(venv)
+    if spec.kind == "zone-oracle":
+        return ZoneTableController(venv, oracle=True)
+    if spec.kind == "zone-adaptive":
+        return ZoneAdaptiveController(venv)
+    if spec.policy is None:
+        from agents.learning.rl import LearnedPolicy
+
+        spec.policy = LearnedPolicy.load(spec.path, spec.algo)
+    return spec.policy
+
+
+def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
+    """The vector env of the benchmark: env ``i`` runs scenario ``i`` for ``horizon`` steps."""
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+
+    return ServoTuningVecEnv(num_envs=len(scenarios), max_episode_steps=horizon,
+                             scenarios=scenarios, **(env_kwargs or {}))
+
+
+def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
+    """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
+    per-step arrays ``(n, horizon)``.  A learned policy steps ``venv`` through its run's
+    wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
+    ``desc``: label of a progress bar over the steps (None: no bar)."""
+    from tqdm.auto import tqdm
+
+    n = venv.num_envs
+    wrap = getattr(policy, "wrap", None)
+    env = wrap(venv) if wrap else venv
+    venv.seed(EVAL_SEED)
+    venv.set_options([{"scenario": i} for i in range(n)])
+    obs = env.reset()
+    observe = getattr(policy, "observe_infos", None)
+    if observe:
+        observe(venv.reset_infos)
+    keys = ("reward", "in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+            "travel", "x0", "p_r", "v_off", "v_amp", "t_l", "temperature", "est_v_off",
+            "est_v_amp", "est_t_l", "est_temperature")
+    rec = {k: np.full((n, horizon), np.nan) for k in keys}
+    rec["phi"] = np.zeros((n, horizon, venv.config.n_samples))
+    rec["cmd"] = np.zeros((n, horizon, venv.config.n_samples))
+    starts = np.ones(n, dtype=bool)
+    state = None
+    for k in tqdm(range(horizon), desc=desc, leave=False, disable=desc is None):
+        act, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
+        est = getattr(policy, "last_estimate", None)
+        obs, reward, dones, infos = env.step(act)
+        starts = dones
+        rec["reward"][:, k] = reward
+        for name in ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+                     "travel"):
+            rec[name][:, k] = [i[name] for i in infos]
+        for name in ("x0", "p_r"):
+            rec[name][:, k] = [i["tuning"][name] for i in infos]
+        for name in ("v_off", "v_amp", "t_l", "temperature"):
+            rec[name][:, k] = [i["condition"][name] for i in infos]
+        if est is not None and "t_l" in est and not getattr(policy, "oracle", False):
+            for name in ("v_off", "v_amp", "t_l", "temperature"):
+                if name in est:
+                    rec[f"est_{name}"][:, k] = est[name]
+        core = venv.core
+        rec["phi"][:, k] = core.readings[:, :, 0]
+        rec["cmd"][:, k] = core.cmd
+        if observe:
+            observe(infos)
+    return rec
+
+
+def episode_metrics(rec: dict) -> dict:
+    """Per-episode metrics (arrays ``(n,)``)."""
+    from agents.learning.rl import domain_metrics
+
+    return {"episode_reward": rec["reward"].sum(axis=1),
+            **domain_metrics(rec["in_zone"], rec["zone_margin_db"], rec["gain_advantage_db"],
+                             rec["peak_margin_db"], rec["travel"], axis=1)}
+
+
+def conventional_metrics(n: int) -> dict:
+    """The reference itself: on the zone's boundary by definition (``G = G_c``, ``P = P_c``)."""
+    z = np.zeros(n)
+    return {"episode_reward": z, "time_in_zone_pct": np.full(n, 100.0), "zone_margin_db": z,
+            "gain_advantage_db": z, "peak_margin_db": z, "worst_peak_excess_db": z, "travel": z}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="servo-evaluate",
+                                 description="Benchmark tuning policies on ServoTuning-v0.")
+    ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,"
+                                          f"zone-oracle,ppo:{SHIPPED}",
+                    help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
+                         "zone-oracle, "
+                         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)")
+    ap.add_argument("--sweep", action="append", default=[], metavar="DIR",
+                    help="add every finished trial of an agents.learning.sweep directory (its "
+                         "sweep.json), labelled HP_ENV.sSEED so that seeds pool per variant")
+    ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
+    ap.add_argument("--out", default="report")
+    ap.add_argument("--horizon", type=positive_int, default=200, help="steps per episode")
+    ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
+    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE",
+                    help="env options for every policy, over a run's own (rl-zoo3's syntax)")
+    return ap
+
+
+def check_env_options(kwargs: dict, scen) -> str | None:
+    """Why the env cannot be built with ``kwargs``, or None (a one-env build: cheap)."""
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+
+    try:
+        ServoTuningVecEnv(num_envs=1, scenarios=scen[:1], **kwargs).close()
+    except Exception as e:
+        return f"{type(e).__name__}: {e}"
+    return None
+
+
+def sweep_items(root: Path) -> list[str]:
+    """``--policies`` items for the finished trials of a sweep (``agents/learning/sweep.py``'s
+    ``sweep.json``): ``HP_ENV.sSEED=ALGO:ROOT/RUN/model.zip``."""
+    index = root / "sweep.json"
+    if not index.is_file():
+        raise ValueError("no sweep.json (is it an agents.learning.sweep directory?)")
+    try:
+        doc = json.loads(index.read_text())
+        algo, trials = doc["algo"], doc["trials"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{index}: not a sweep index ({e})") from None
+    out = []
+    for t in trials:
+        if t.get("status") != "ok":
+            continue
+        base = re.sub(r"[^A-Za-z0-9_+-]", "-", "_".join(map(str, t.get("labels") or
+                                                            [t["name"]])))
+        out.append(f"{base}.s{int(t['seed'])}={algo}:{root / t['run'] / 'model.zip'}")
+    if not out:
+        raise ValueError(f"{index} lists no finished trial")
+    return out
+
+
+def _door(args, ap):
+    """Every check of the module docstring; ``ap.error`` (exit 2) on the first failure."""
+    from agents.runs import errors
+
+    try:
+        scen, groups = scenario_sets.load(args.scenarios)
+    except Exception as e:
+        ap.error(f"--scenarios {args.scenarios}: {type(e).__name__}: {e}")
+    if args.episode is not None and not 0 <= args.episode < len(scen):
+        ap.error(f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
+                 f"(0-{len(scen) - 1})")
+    items = [s.strip() for s in args.policies.split(",") if s.strip()]
+    for d in args.sweep:
+        try:
+            items += sweep_items(Path(d))
+        except ValueError as e:
+            ap.error(f"--sweep {d}: {e}")
+    if not items:
+        ap.error("--policies is empty")
+    specs = []
+    for item in items:
+        try:
+            specs.append(parse_spec(item))
+        except ValueError as e:
+            ap.error(f"--policies: {e}")
+    labels = [s.label for s in specs]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        ap.error(f"--policies: label(s) {', '.join(dup)} given twice; name each as NAME=POLICY "
+                 f"(e.g. a=ppo:runs/A/model.zip,b=ppo:runs/B/model.zip)")
+    for sp in specs:
+        if sp.kind != "learned":
+            sp.env_kwargs = dict(args.env_kwargs)
+            continue
+        if not sp.path.is_file():
+            ap.error(f"--policies: {sp.label}: no model at {sp.path}")
+        try:
+            make_policy(sp, None)
+        except errors.RunError as e:
+            ap.error(f"--policies: {sp.label}: {e}")
+        sp.env_kwargs = {**sp.policy.env_kwargs, **args.env_kwargs}
+        if sp.policy.caveat:
+            print(f"note: {sp.label}: {sp.policy.caveat}")
+    for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
+        why = check_env_options(json.loads(kw), scen)
+        if why:
+            ap.error(f"env options {kw}: {why}")
+    for sp in specs:
+        if sp.kind == "learned":
+            try:
+                sp.policy.wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
+            except Exception as e:
+                ap.error(f"--policies: {sp.label}: its run's wrappers do not fit the env: {e}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out: {out} exists and is not a folder")
+    why = writable_dir(out)
+    if why:
+        ap.error(f"--out: {why}")
+    return scen, groups, specs, out
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    scen, groups, specs, out = _door(args, ap)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+    metrics, recs, notes, seconds = {}, {}, [], {}
+    for sp in specs:
+        name = sp.label
+        if sp.kind == "conventional":
+            metrics[name] = conventional_metrics(len(scen))
+            continue
+        t0 = time.perf_counter()
+        venv = make_eval_env(scen, args.horizon, sp.env_kwargs)
+        rec = run_policy(make_policy(sp, venv), venv, args.horizon, desc=name)
+        seconds[name] = round(time.perf_counter() - t0, 1)
+        print(f"{name}: {seconds[name]} s, mean episode reward "
+              f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
+              f"{100 * np.nanmean(rec['in_zone']):.1f} %")
+        recs[name] = rec
+        metrics[name] = episode_metrics(rec)
+        if np.isfinite(rec["est_t_l"]).any():
+            chans = [k for k in ("v_off", "v_amp", "t_l", "temperature")
+                     if np.isfinite(rec[f"est_{k}"]).any()]
+            err = {k: float(np.nanmean(np.abs(rec[f"est_{k}"] - rec[k]))) for k in chans}
+            notes.append(f"{name} condition identification, mean |error| over all steps: " +
+                         ", ".join(f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}"
+                                   for k, v in err.items()))
+        hi = venv.config.x0_range[1]
+        notes.append(f"{name}: x0 at its upper limit ({hi:g}) on "
+                     f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps")
+    for sp in specs:
+        if sp.kind == "learned":
+            notes.append(f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
+                         f"{json.dumps(sp.env_kwargs, sort_keys=True)}")
+            if sp.policy.caveat:
+                notes.append(f"{sp.label}: {sp.policy.caveat}")
+    if args.env_kwargs:
+        notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
+    notes.append("seconds per policy: " + json.dumps(seconds))
+    report.write(out, metrics, groups, notes)
+    report.plot_episodes(metrics, groups, out / "episodes.png")
+    if recs:
+        ep = args.episode if args.episode is not None else (
+            groups.index("drift") if "drift" in groups else 0)
+        report.plot_traces(recs, ep, out / "traces.png", 0.1)
+        report.plot_tunings(recs, out / "tunings.png")
+    print((out / "results.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,280 @@
+"""A learned tuner taught by the oracle: DAgger on ServoTuning-v0, then optional RL.
+
+The tuning problem is nearly a contextual bandit with a privileged simulator: the
+oracle (``agents.baselines.controllers.ZoneTableController(oracle=True)``) knows the true
+condition and takes the atlas's best tuning at it, and the student sees only what a
+deployed tuner sees, the stacked observations.  Behaviour cloning of the oracle
+alone trains on the oracle's own state distribution; DAgger (Ross, Gordon and
+Bagnell, AISTATS 2011) instead rolls out a mixture ``beta_i`` teacher / ``1 - beta_i``
+student (``beta`` 1, 0.5, 0.25, 0, ... over the rounds), labels *every* visited
+observation with the teacher's action, aggregates all rounds and refits, so the
+student learns to act on the states its own mistakes lead to.
+
+The student is the policy network of an SB3 model (the same class, features
+extractor and network as ``train.py`` builds from the YAML), fitted by minimising
+the squared error between its Gaussian's mean and the teacher's action,
+``L = mean ||mu(o) - a*||^2`` -- the targets lie in ``[-1, 1]``, so the mean stays
+inside the action box, unlike PPO's, which drifts past the ``x0`` bound where the
+clipped action no longer carries a gradient (README, "Training").  Observations
+are stored raw (as ``VecNormalize.get_original_obs`` gives them) and normalised at
+fit time with the final statistics, so early rounds are not scored with stale ones.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from agents.baselines.controllers import ZoneTableController, env_atlas, env_config
+from agents.baselines.search import TuningSearch
+from agents.common.paths import HYPERPARAMS
+
+
+class OracleTeacher:
+    """The oracle's action for the condition each env is in: the ``zone-oracle`` controller
+    (true condition, full atlas) fed the infos directly."""
+
+    def __init__(self, base_env):
+        self.oracle = ZoneTableController(base_env, oracle=True)
+        self.m = env_config(base_env).n_samples
+        self.frame = int(base_env.observation_space.shape[0])  # one unstacked observation
+
+    def __call__(self, infos) -> np.ndarray:
+        return self.oracle.oracle_actions(infos)
+
+
+def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Generator,
+            state: dict, noise: float = 0.0) -> dict:
+    """Roll out ``n_steps`` vector steps of the ``beta`` teacher / student mixture.
+
+    The student acts on its mean plus Gaussian ``noise`` (action units).  Returns per
+    visited sample: ``obs`` the raw stacked observation, ``teacher`` the teacher's
+    action for it, ``cond`` ``(4,)`` the true condition of the interval the action then
+    faced (``v_off, v_amp, t_l, T``: what the reward scores it against) and ``u_prev``
+    the set-points applied before it.  ``state`` carries the episode across calls.
+    """
+    base = venv.unwrapped
+    if "obs" not in state:
+        state["obs"] = venv.reset()
+        state["infos"] = base.reset_infos
+    keys = ("v_off", "v_amp", "t_l", "temperature")
+    out = {"obs": [], "teacher": [], "cond": [], "u_prev": []}
+    for _ in range(n_steps):
+        raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
+        target = teacher(state["infos"])
+        out["obs"].append(np.array(raw, dtype=np.float32))
+        out["teacher"].append(target)
+        j = raw.shape[1] - teacher.frame + 4 * teacher.m  # the newest frame's set-points
+        out["u_prev"].append(np.array(raw[:, j:j + 2], np.float32))
+        student, _ = model.predict(state["obs"], deterministic=True)
+        if noise > 0:
+            student = np.clip(student + rng.normal(0.0, noise, student.shape), -1, 1)
+        use_teacher = rng.random(len(target)) < beta
+        action = np.where(use_teacher[:, None], target, student).astype(np.float32)
+        state["obs"], _, dones, infos = venv.step(action)
+        out["cond"].append(np.array([[i["condition"][k] for k in keys] for i in infos]))
+        # After an auto-reset the next action's condition is the new episode's.
+        state["infos"] = [base.reset_infos[i] if d else info
+                          for i, (d, info) in enumerate(zip(dones, infos, strict=True))]
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int, lr: float,
+              rng: np.random.Generator) -> float:
+    import torch
+
+    policy = model.policy
+    obs = data["obs"]
+    norm = venv.normalize_obs(obs) if hasattr(venv, "normalize_obs") else obs
+    x = torch.as_tensor(np.asarray(norm, np.float32))
+    params = [p for n, p in policy.named_parameters() if not n.startswith(("value_net",
+                                                                           "log_std"))]
+    opt = torch.optim.Adam(params, lr=lr)
+    policy.set_training_mode(True)
+    loss_v = float("nan")
+    for _ in range(epochs):
+        perm = rng.permutation(len(x))
+        total, count = 0.0, 0
+        for s in range(0, len(x), batch_size):
+            idx = perm[s:s + batch_size]
+            mu = policy.get_distribution(x[torch.as_tensor(idx)]).distribution.mean
+            loss = loss_fn(mu, idx)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss) * len(idx)
+            count += len(idx)
+        loss_v = total / count
+    policy.set_training_mode(False)
+    return loss_v
+
+
+def fit_imitation(model, venv, data: dict, *, epochs: int, batch_size: int = 1024,
+                  lr: float = 1e-3, rng: np.random.Generator) -> float:
+    """Behaviour cloning: ``mean ||mu(o) - a_teacher||^2``; returns the last epoch's loss."""
+    import torch
+
+    y = torch.as_tensor(np.asarray(data["teacher"], np.float32))
+
+    def loss(mu, idx):
+        return ((mu - y[torch.as_tensor(idx)]) ** 2).sum(dim=1).mean()
+
+    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr,
+                     rng=rng)
+
+
+class MarginObjective:
+    """The env's reward as a differentiable function of the action, for the true condition.
+
+    ``r(mu) = clip(min(A, B), -10, 3) - 0.1 (|u_x0 - u_x0'| + |u_pr - u_pr'|) / 2`` with
+    ``A``, ``B`` the atlas's interpolant at the set-points ``mu`` maps to (the env's own
+    map: ``x0`` log-uniform, ``p_r`` linear, relief sag applied) and the condition the
+    action faced; plus ``(|mu| - 1)_+^2`` so the mean stays inside the action box (the
+    env clips there, and past it the reward has no gradient).  The privileged part --
+    the true condition -- is used only to train; the student acts on observations.
+    """
+
+    def __init__(self, base_env, travel_weight: float = 0.1):
+        cfg = env_config(base_env)
+        self.search = TuningSearch(env_atlas(base_env))
+        self.lx = (np.log(cfg.x0_range[0]), np.log(cfg.x0_range[1]))
+        self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+        self.sag = float(cfg.relief_sag)
+        self.travel_weight = travel_weight
+
+    def __call__(self, mu, cond: np.ndarray, u_prev):
+        import torch
+
+        from agents.baselines.search import margin_torch
+
+        s = torch.as_tensor(self.search.slices(*cond.T), dtype=mu.dtype)
+        u = mu.clamp(-1.0, 1.0)
+        lx = self.lx[0] + 0.5 * (u[:, 0] + 1.0) * (self.lx[1] - self.lx[0])
+        pr = (self.pr[0] + 0.5 * (u[:, 1] + 1.0) * (self.pr[1] - self.pr[0])) * (1 - self.sag)
+        a, b = margin_torch(self.search, s, lx, pr)
+        reward = torch.minimum(a, b).clamp(-10.0, 3.0)
+        travel = 0.5 * (u - u_prev).abs().sum(dim=1)
+        box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
+        return (-reward + self.travel_weight * travel + box).mean()
+
+
+def fit_margin(model, venv, data: dict, objective: MarginObjective, *, epochs: int,
+               batch_size: int = 1024, lr: float = 3e-4, rng: np.random.Generator) -> float:
+    """Maximise the reward model :class:`MarginObjective` over the visited observations."""
+    import torch
+
+    u_prev = torch.as_tensor(data["u_prev"])
+
+    def loss(mu, idx):
+        return objective(mu, data["cond"][idx], u_prev[torch.as_tensor(idx)])
+
+    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr,
+                     rng=rng)
+
+
+def train_student(model, venv, *, objective: str = "margin", rounds: int = 6,
+                  steps_per_round: int = 800, epochs: int = 8, betas=(1.0, 0.5, 0.25),
+                  noise: float = 0.1, seed: int = 0, log=print) -> list[dict]:
+    """DAgger rounds on ``model``'s policy over ``venv`` (the training stack).
+
+    ``objective``: ``"imitate"`` (squared error to the oracle's action) or ``"margin"``
+    (the reward model, :class:`MarginObjective`).  Returns per-round statistics.
+    """
+    if objective not in ("imitate", "margin"):
+        raise ValueError(f"objective must be 'imitate' or 'margin'; got {objective!r}")
+    rng = np.random.default_rng(seed)
+    base = venv.unwrapped
+    teacher = OracleTeacher(base)
+    reward_model = MarginObjective(base) if objective == "margin" else None
+    state: dict = {}
+    parts, history = [], []
+    if hasattr(venv, "training"):
+        venv.training = True  # the statistics follow the data the student will see
+    for r in range(rounds):
+        t0 = time.perf_counter()
+        beta = betas[r] if r < len(betas) else 0.0
+        parts.append(collect(model, venv, teacher, steps_per_round, beta, rng, state,
+                             noise=noise))
+        data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        if reward_model is None:
+            loss = fit_imitation(model, venv, data, epochs=epochs, rng=rng)
+        else:
+            loss = fit_margin(model, venv, data, reward_model, epochs=epochs, rng=rng)
+        history.append({"round": r, "beta": beta, "samples": len(data["obs"]),
+                        "loss": round(loss, 5), "seconds": round(time.perf_counter() - t0, 1)})
+        log(f"{objective} round {r}: beta {beta:.2f}, {len(data['obs'])} samples, "
+            f"loss {loss:.4f} ({history[-1]['seconds']} s)")
+    return history
+
+
+def main(argv=None) -> int:
+    """``python -m agents.learning.imitation``: train a student of the oracle into a run folder.
+
+    The folder has the layout of ``servo-train``'s (``agents/runs/model_set.py``): ``model.zip``
+    with its ``vecnormalize.pkl``, ``config.yml`` (the PPO YAML the student's network
+    comes from, with the env options) and ``args.yml``, so ``servo-evaluate`` and
+    ``servo-train --resume`` (RL fine-tuning from the student) take it as they take any
+    PPO run.
+    """
+    import argparse
+    import json
+    from pathlib import Path
+
+    import torch
+
+    from agents.learning.rl import algo_class, make_vec_env
+    from agents.learning.train import StoreDict, positive_int, writable_dir
+    from agents.runs import errors, hyperparams, model_set, zoo_yaml
+    from servo_env import ENV_ID
+    from servo_env.common.fileio import atomic_write_text
+
+    ap = argparse.ArgumentParser(prog="python -m agents.learning.imitation",
+                                 description="DAgger student of the oracle (module docstring).")
+    ap.add_argument("--out", required=True, help="run folder to write")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--objective", choices=("margin", "imitate"), default="margin")
+    ap.add_argument("--rounds", type=positive_int, default=6)
+    ap.add_argument("--steps-per-round", type=positive_int, default=800,
+                    help="vector steps per DAgger round (x n_envs samples)")
+    ap.add_argument("--epochs", type=positive_int, default=8)
+    ap.add_argument("--conf-file", default=None,
+                    help="PPO YAML (default agents/hyperparams/ppo.yml)")
+    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE")
+    args = ap.parse_args(argv)
+    if args.seed < 0:
+        ap.error(f"--seed must be >= 0; got {args.seed}")
+    out = Path(args.out)
+    if why := writable_dir(out):
+        ap.error(f"--out: {why}")
+    if out.is_dir() and any(out.glob("*.zip")):
+        ap.error(f"--out: {out} already holds a model")
+    conf = Path(args.conf_file) if args.conf_file else HYPERPARAMS / "ppo.yml"
+    try:
+        raw = hyperparams.read_hyperparams(conf)
+        if args.env_kwargs:
+            raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args.env_kwargs}
+        res = hyperparams.resolve(raw)
+    except errors.RunError as e:
+        ap.error(str(e))
+    torch.set_num_threads(1)
+    venv = make_vec_env(res.n_envs, args.seed, frame_stack=res.frame_stack,
+                        normalize=res.normalize, env_kwargs=res.env_kwargs)
+    model = algo_class("ppo")(res.policy, venv, seed=args.seed, device="cpu", verbose=0,
+                              **res.model_kwargs)
+    t0 = time.perf_counter()
+    history = train_student(model, venv, objective=args.objective, rounds=args.rounds,
+                            steps_per_round=args.steps_per_round, epochs=args.epochs,
+                            seed=args.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    model_set.save_model_set(model, model_set.model_set(out / "model.zip"), replay_buffer=False)
+    atomic_write_text(out / "config.yml", zoo_yaml.dump_yaml({ENV_ID: raw}))
+    atomic_write_text(out / "args.yml", zoo_yaml.dump_yaml({**vars(args), "algo": "ppo"}))
+    atomic_write_text(out / "train_stats.json", json.dumps(
+        {"seconds": round(time.perf_counter() - t0, 1), "rounds": history}, indent=1))
+    print(f"wrote {out / 'model.zip'} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

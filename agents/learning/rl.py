@@ -1,0 +1,245 @@
+"""RL tuning policies on ServoTuning-v0 with Stable-Baselines3.
+
+Training stack (``make_vec_env``), innermost first::
+
+    ServoTuningVecEnv   the native batched env (one plant-core call per step)
+    ServoMonitor        SB3's VecMonitor, whose ``info["episode"]`` also carries the episode's
+                        domain metrics (``DOMAIN_METRICS``), the benchmark's definitions
+    VecFrameStack       the last ``frame_stack`` observations: the condition (input,
+                        load, oil) is only partly visible in one 0.1 s interval
+    VecNormalize        observation normalisation (rewards left in dB); outermost, as
+                        SB3's off-policy replay buffer expects
+
+Run folders are described in ``agents/runs/model_set.py``.  :class:`LearnedPolicy` evaluates a saved
+model of any run on a raw env by wrapping it as the run was wrapped: SB3's own
+``VecFrameStack`` and ``VecNormalize.load(path, venv)`` with ``training=False`` and
+``norm_reward=False``, in the run's order (this project stacks then normalises; rl-zoo3
+normalises then stacks).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
+
+from agents.common.paths import HYPERPARAMS
+from agents.runs import errors, hyperparams, model_set
+from agents.runs.legacy import moved_custom_objects
+from servo_env import ENV_ID
+
+ALGOS = ("ppo", "sac", "recurrentppo")
+DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
+                  "worst_peak_excess_db", "travel")
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
+    """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML (default: the
+    package's ``hyperparams/ALGO.yml``), raw: strings stay strings (``hyperparams.resolve``)."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
+    return hyperparams.read_hyperparams(Path(path) if path else HYPERPARAMS / f"{algo}.yml", env_id)
+
+
+def domain_metrics(in_zone, zone_margin, gain_adv, peak_margin, travel, axis=-1) -> dict:
+    """An episode's domain metrics from its per-step values (the benchmark's definitions,
+    shared by ``ServoMonitor`` and ``agents.benchmark.evaluate.episode_metrics``)."""
+    return {
+        "time_in_zone_pct": 100.0 * np.mean(in_zone, axis=axis),
+        "zone_margin_db": np.mean(zone_margin, axis=axis),
+        "gain_advantage_db": np.mean(gain_adv, axis=axis),
+        "peak_margin_db": np.mean(peak_margin, axis=axis),
+        "worst_peak_excess_db": np.maximum(0.0, -np.asarray(peak_margin)).max(axis=axis),
+        "travel": np.sum(travel, axis=axis),
+    }
+
+
+_STEP_KEYS = ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db", "travel")
+
+
+class ServoMonitor(VecMonitor):
+    """``VecMonitor`` whose ``info["episode"]`` also holds :data:`DOMAIN_METRICS`.
+
+    ``VecMonitor(info_keywords=...)`` copies only the last step's values, while the
+    metrics are over the whole episode; SB3 keeps ``info["episode"]`` in
+    ``model.ep_info_buffer``, where ``DomainMetricsCallback`` averages them per rollout.
+    Running sums per env (the definitions of :func:`domain_metrics`), so that the cost
+    per step is one pass over the infos.
+    """
+
+    def __init__(self, venv, **kwargs):
+        super().__init__(venv, **kwargs)
+        self._zero()
+
+    def _zero(self):
+        n = self.num_envs
+        self._sum = np.zeros((n, len(_STEP_KEYS)))
+        self._worst = np.zeros(n)
+        self._count = np.zeros(n, dtype=np.int64)
+
+    def reset(self):
+        self._zero()
+        return super().reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = super().step_wait()
+        v = np.array([[info[k] for k in _STEP_KEYS] for info in infos], dtype=float)
+        self._sum += v
+        self._worst = np.maximum(self._worst, -v[:, 3])  # peak margin below 0: excess
+        self._count += 1
+        for i in np.flatnonzero(dones):
+            s, c = self._sum[i], self._count[i]
+            infos[i]["episode"].update({
+                "time_in_zone_pct": 100.0 * s[0] / c, "zone_margin_db": s[1] / c,
+                "gain_advantage_db": s[2] / c, "peak_margin_db": s[3] / c,
+                "worst_peak_excess_db": float(self._worst[i]), "travel": float(s[4])})
+            self._sum[i], self._worst[i], self._count[i] = 0.0, 0.0, 0
+        return obs, rewards, dones, infos
+
+
+def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dict | None = None,
+                 env_kwargs: dict | None = None, training: bool = True, vecnormalize=None,
+                 fixed_scenarios: bool = False):
+    """The training (or evaluation) stack of the module docstring.
+
+    ``vecnormalize``: statistics to continue from, a path or an unpickled ``VecNormalize``
+    (``model_set.check_set`` loads them); their ``norm_reward`` is kept when ``training`` and
+    turned off otherwise.  ``fixed_scenarios``: reset env ``i`` onto scenario ``i`` of the
+    env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`, innermost so that
+    SB3's ``sync_envs_normalization`` sees matching wrapper stacks).
+    """
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+
+    venv = ServoTuningVecEnv(num_envs=n_envs, **(env_kwargs or {}))
+    venv.seed(seed)
+    if fixed_scenarios:
+        venv = FixedScenarioEval(venv, seed)
+    venv = ServoMonitor(venv)
+    if frame_stack > 1:
+        venv = VecFrameStack(venv, frame_stack)
+    if vecnormalize is not None:
+        if isinstance(vecnormalize, str | Path):
+            venv = VecNormalize.load(str(vecnormalize), venv)
+        else:
+            vecnormalize.set_venv(venv)
+            venv = vecnormalize
+        venv.training = training
+        if not training:
+            venv.norm_reward = False
+    elif normalize is not None:
+        venv = VecNormalize(venv, training=training, **normalize)
+    return venv
+
+
+class FixedScenarioEval(VecEnvWrapper):
+    """Every ``reset()`` puts env ``i`` on scenario ``i`` of the env's fixed set, seed ``seed + i``.
+
+    SB3's ``evaluate_policy`` resets the env once and counts episodes per env;
+    with ``num_envs`` equal to the number of scenarios and ``n_eval_episodes``
+    the same, every evaluation runs the same episodes.
+    """
+
+    def __init__(self, venv, seed: int):
+        super().__init__(venv)
+        self.eval_seed = seed
+
+    def reset(self):
+        self.venv.seed(self.eval_seed)
+        self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
+        return self.venv.reset()
+
+    def step_wait(self):
+        return self.venv.step_wait()
+
+
+class LearnedPolicy:
+    """A saved SB3 model of a run folder (any layout of ``agents.runs.folders``), as a policy.
+
+    ``LearnedPolicy.load(path, algo)`` checks the run at once (``errors.RunError`` saying
+    what is wrong).  ``wrap(venv)`` puts a raw ``ServoTuningVecEnv`` into the run's frame
+    stack and normalisation; ``predict`` then takes the wrapper's observations.
+    ``env_kwargs`` are the env options the run was trained with.
+    """
+
+    def __init__(self, model, checked: model_set.Checked, algo: str):
+        self.model = model
+        self.checked = checked
+        self.algo = algo
+        self.frame_stack = checked.info.resolved.frame_stack
+        self.env_kwargs = dict(checked.info.resolved.env_kwargs)
+        self._recurrent = "Recurrent" in type(model.policy).__name__
+        ms = checked.ms
+        # rl-zoo3 keeps one vecnormalize.pkl for its best and final models, rewritten at
+        # the end: a best model older than the end runs with later statistics.
+        self.caveat = (f"{ms.model.name}: rl-zoo3 keeps no statistics of its own for its best "
+                       f"model; using {ms.vecnormalize} (the last ones zoo saved)"
+                       if ms.layout == "zoo" and ms.kind == "best" and checked.vecnormalize
+                       is not None else None)
+
+    @classmethod
+    def load(cls, path, algo: str | None = None) -> LearnedPolicy:
+        ms = model_set.model_set(path)
+        checked = model_set.check_set(ms, need_replay_buffer=False)
+        trained = checked.info.algo
+        if algo is not None and trained is not None and algo != trained:
+            raise errors.RunError(f"{ms.model} was trained with {trained}, not {algo} (its run's "
+                                f"args.yml); name it {trained}:{path}")
+        algo = algo or trained
+        if algo not in ALGOS:
+            raise errors.RunError(f"{ms.model}: its run records no algorithm; give it as "
+                                f"ALGO:PATH with ALGO in {ALGOS}")
+        try:
+            model = algo_class(algo).load(str(ms.model), device="cpu",
+                                          custom_objects=moved_custom_objects(ms.model))
+        except Exception as e:
+            raise errors.RunError(f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"
+                                ) from None
+        return cls(model, checked, algo)
+
+    def wrap(self, venv):
+        from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+        vn_path = self.checked.ms.vecnormalize if self.checked.vecnormalize is not None else None
+        single = venv.observation_space.shape[-1]
+        k = self.frame_stack
+        if vn_path is not None:
+            dim = np.shape(self.checked.vecnormalize.obs_rms.mean)[-1]
+            if k > 1 and dim == single:  # rl-zoo3's order: normalise each frame, then stack
+                vn = VecNormalize.load(str(vn_path), venv)
+                vn.training, vn.norm_reward = False, False
+                return VecFrameStack(vn, k)
+            if dim != single * k:
+                raise errors.RunError(f"{vn_path} normalises {dim} values; the env gives {single} "
+                                    f"per frame with frame_stack {k}")
+        if k > 1:
+            venv = VecFrameStack(venv, k)
+        if vn_path is not None:
+            venv = VecNormalize.load(str(vn_path), venv)
+            venv.training, venv.norm_reward = False, False
+        return venv
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if self._recurrent:
+            return self.model.predict(obs, state=state, episode_start=episode_start,
+                                      deterministic=deterministic)
+        act, _ = self.model.predict(obs, deterministic=deterministic)
+        return act, None
+
+
+def algo_class(algo: str):
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    if algo == "sac":
+        from stable_baselines3 import SAC
+
+        return SAC
+    if algo == "recurrentppo":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")

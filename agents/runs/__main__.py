@@ -1,0 +1,39 @@
+"""``python -m agents.runs``: migrate first-generation run folders, or name a run's newest
+complete model."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from agents.runs.errors import RunError
+from agents.runs.migrate import migrate_legacy
+from agents.runs.model_set import newest_complete
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.runs",
+                                 description="Run-folder tools.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    mig = sub.add_parser("migrate", help="rewrite first-generation run folders in place")
+    mig.add_argument("runs", nargs="+")
+    show = sub.add_parser("newest", help="print the newest complete model of a run")
+    show.add_argument("run")
+    args = ap.parse_args(argv)
+    if args.cmd == "migrate":
+        for r in args.runs:
+            if not (Path(r) / "config.yml").is_file():
+                ap.error(f"{r} is not a run folder (no config.yml)")
+        for r in args.runs:
+            print(f"{r}: {'migrated' if migrate_legacy(r) else 'already current'}")
+        return 0
+    try:
+        c = newest_complete(args.run)
+    except RunError as e:
+        ap.error(str(e))
+    print(f"{c.ms.model} ({c.timesteps} steps)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

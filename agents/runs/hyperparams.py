@@ -1,0 +1,133 @@
+"""Hyperparameters in rl-zoo3's format: schedules, ``policy_kwargs`` and the env stack.
+
+A hyperparameter file maps an env id to one dict, as rl-zoo3's ``hyperparams/*.yml``;
+:func:`resolve` splits it into the model's constructor arguments and the env stack the
+way ``rl_zoo3.exp_manager`` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from agents.runs.errors import RunError
+from agents.runs.zoo_yaml import read_yaml
+from servo_env import ENV_ID
+
+
+def policy_kwargs_scope() -> dict:
+    """The names a ``policy_kwargs`` string may use: rl-zoo3's (it ``eval``s the string in
+    ``rl_zoo3.exp_manager``, where ``nn``, ``th`` and ``importlib`` are imported), so one
+    YAML means the same in both tools.  Our extractors are named by import path,
+    ``importlib.import_module('agents.learning.features').SignalStats``."""
+    import importlib
+
+    import torch
+    from torch import nn
+
+    return {"dict": dict, "nn": nn, "th": torch, "importlib": importlib}
+
+
+def schedule(value, key: str):
+    """rl-zoo3's schedule strings, as SB3 objects: ``lin_X`` -> ``LinearSchedule(X, 0, 1)``
+    (what zoo's ``SimpleLinearSchedule(X)`` computes: ``X`` times the remaining progress);
+    numbers are left to SB3, which makes them constant schedules itself."""
+    if not isinstance(value, str):
+        return value
+    kind, _, x = value.partition("_")
+    if kind != "lin":
+        raise RunError(f"{key}: {value!r} is not a schedule rl-zoo3 knows (lin_X)")
+    try:
+        start = float(x)
+    except ValueError:
+        raise RunError(f"{key}: {value!r}: {x!r} is not a number") from None
+    from stable_baselines3.common.utils import LinearSchedule
+
+    return LinearSchedule(start, 0.0, 1.0)
+
+
+@dataclass
+class Resolved:
+    """Hyperparameters split as rl-zoo3 splits them: what goes to the model's constructor,
+    and what builds the env stack around it."""
+    raw: dict                      # as given (strings kept), for config.yml
+    model_kwargs: dict             # for ALGO(policy, env, **model_kwargs)
+    policy: str = "MlpPolicy"
+    n_envs: int = 8
+    n_timesteps: int = 0
+    frame_stack: int = 1
+    normalize: dict | None = None
+    env_kwargs: dict = field(default_factory=dict)
+
+
+MODEL_KEYS_WITH_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
+ENV_KEYS = ("n_envs", "n_timesteps", "policy", "frame_stack", "normalize", "env_kwargs")
+ZOO_ONLY = ("env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs", "noise_type",
+            "noise_std")
+
+
+def resolve(raw: dict) -> Resolved:
+    """Turn one env's hyperparameters (a dict of an rl-zoo3 YAML) into objects, the way
+    ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any problem."""
+    raw = dict(raw)
+    unsupported = sorted(set(raw) & set(ZOO_ONLY))
+    if unsupported:
+        raise RunError(f"{', '.join(unsupported)}: rl-zoo3 keys servo-train does not apply "
+                       f"(train such a config with python -m rl_zoo3.train)")
+    hp = {k: v for k, v in raw.items() if k not in ENV_KEYS}
+    for key in MODEL_KEYS_WITH_SCHEDULES:
+        if key in hp:
+            hp[key] = schedule(hp[key], key)
+    if isinstance(hp.get("policy_kwargs"), str):
+        try:
+            hp["policy_kwargs"] = eval(hp["policy_kwargs"], policy_kwargs_scope())  # noqa: S307
+        except Exception as e:
+            raise RunError(f"policy_kwargs {raw['policy_kwargs']!r}: {type(e).__name__}: {e}"
+                           ) from None
+    if "train_freq" in hp and isinstance(hp["train_freq"], list):
+        hp["train_freq"] = tuple(hp["train_freq"])  # as zoo does: YAML has no tuples
+    norm = raw.get("normalize")
+    if isinstance(norm, str):
+        try:
+            norm = eval(norm, {"dict": dict})  # noqa: S307 (zoo's convention)
+        except Exception as e:
+            raise RunError(f"normalize {raw['normalize']!r}: {e}") from None
+    if norm is True:
+        norm = {}
+    if norm is False:
+        norm = None
+    if norm is not None and not isinstance(norm, dict):
+        raise RunError(f"normalize must be a bool, a dict or a dict(...) string; got {norm!r}")
+    if norm is not None and "gamma" in raw:
+        norm = {**norm, "gamma": raw["gamma"]}  # zoo: the normaliser discounts as the algo
+    env_kwargs = raw.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
+    out = Resolved(raw=raw, model_kwargs=hp, policy=str(raw.get("policy", "MlpPolicy")),
+                   frame_stack=int(raw.get("frame_stack", 1) or 1), normalize=norm,
+                   env_kwargs=dict(env_kwargs))
+    for key in ("n_envs", "n_timesteps"):
+        if key in raw:
+            v = raw[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or v < 1:
+                raise RunError(f"{key} must be a positive integer; got {v!r}")
+            setattr(out, key, int(v))
+    if out.frame_stack < 1:
+        raise RunError(f"frame_stack must be >= 1; got {out.frame_stack}")
+    return out
+
+
+def read_hyperparams(path, env_id: str = ENV_ID) -> dict:
+    """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``)."""
+    path = Path(path)
+    try:
+        doc = read_yaml(path)
+    except (OSError, yaml.YAMLError) as e:
+        raise RunError(f"cannot read hyperparameters {path}: {e}") from None
+    if not isinstance(doc, dict) or env_id not in doc or not isinstance(doc[env_id], dict):
+        raise RunError(f"{path} has no entry for {env_id}")
+    return dict(doc[env_id])
+
+

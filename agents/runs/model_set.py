@@ -1,0 +1,281 @@
+"""Run folders: what a training run leaves behind, and how every tool reads it back.
+
+A run folder written by ``servo-train`` (``agents/learning/train.py``)::
+
+    RUN/config.yml         {ENV_ID: hyperparameters}, exactly as given (schedules such as
+                           ``lin_5e-4`` and ``policy_kwargs`` stay the strings they were),
+                           with the CLI's overrides and ``env_kwargs`` (the env options)
+                           folded in: loadable by ``servo-train --conf-file`` and by
+                           ``python -m rl_zoo3.train -conf``
+    RUN/args.yml           the command line (algo, seed, frequencies, ...)
+    RUN/model.zip          the final model (or the one saved on SIGINT/SIGTERM)
+    RUN/vecnormalize.pkl   its VecNormalize statistics
+    RUN/replay_buffer.pkl  its replay buffer (off-policy algorithms)
+    RUN/best/              best_model.zip + the same companions, at the best validation
+    RUN/checkpoints/       ALGO_N_steps.zip + ALGO_vecnormalize_N_steps.pkl
+                           (+ ALGO_replay_buffer_N_steps.pkl): SB3's CheckpointCallback names
+    RUN/evaluations.npz    validation returns (EvalCallback's keys)
+    RUN/train_stats.json   wall time, steps, steps/s, whether interrupted
+    RUN/tb/                TensorBoard
+
+Every model is saved by :func:`save_model_set`: companions first, the model's zip last,
+each through ``servo_env.common.fileio.atomic_write``.  A model's zip therefore exists only once
+its companions are complete, and nothing is ever half-written: a kill at any moment leaves
+the previous set intact (the newest *complete* set is what :func:`newest_complete` finds).
+
+:func:`model_set` maps any model of a run -- final, ``best/``, ``checkpoints/`` -- to the
+statistics saved with *that* model.  It also reads rl-zoo3's layout
+(``logs/ALGO/ENV_1/{ENV.zip, best_model.zip, rl_model_N_steps.zip, ENV/config.yml,
+ENV/vecnormalize.pkl}``) and the first-generation folders of this project (``config.yml``
+with ``algo`` at its top, stringified callables; :func:`migrate_legacy` rewrites them).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from agents.runs.errors import RunError
+from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
+from agents.runs.legacy import legacy_hyperparams
+from agents.runs.zoo_yaml import read_yaml
+from servo_env import ENV_ID
+from servo_env.common.fileio import atomic_write
+
+OFF_POLICY = ("sac",)
+CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
+
+
+@dataclass
+class ModelSet:
+    """One saved model and the files that belong to it."""
+    model: Path
+    vecnormalize: Path
+    replay_buffer: Path
+    run: Path                      # the run folder
+    kind: str                      # final / best / checkpoint
+    layout: str                    # ours / zoo / legacy
+
+    @property
+    def exists(self) -> bool:
+        return self.model.is_file()
+
+
+@dataclass
+class RunInfo:
+    """What a run folder says about how its models were trained."""
+    run: Path
+    layout: str
+    algo: str | None
+    hyperparams: dict              # raw, as given
+    resolved: Resolved
+    args: dict
+
+    @property
+    def normalized(self) -> bool:
+        return self.resolved.normalize is not None
+
+
+def _zoo_params_dir(root: Path) -> Path | None:
+    d = root / ENV_ID
+    return d if (d / "config.yml").is_file() else None
+
+
+def model_set(path) -> ModelSet:
+    """The :class:`ModelSet` of a model file (``.zip`` may be left out) of any layout."""
+    p = Path(path)
+    if p.suffix != ".zip" and not p.exists() and p.with_suffix(".zip").exists():
+        p = p.with_suffix(".zip")
+    folder = p.parent
+    m = CHECKPOINT.match(p.stem)
+    # rl-zoo3: models at the log folder's root, parameters in ENV_ID/
+    zoo = _zoo_params_dir(folder)
+    if zoo is not None and not (folder / "args.yml").is_file():
+        if m:
+            pre, n = m["prefix"], m["steps"]
+            return ModelSet(p, folder / f"{pre}_vecnormalize_{n}_steps.pkl",
+                            folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder, "checkpoint",
+                            "zoo")
+        kind = "best" if p.stem == "best_model" else "final"
+        # rl-zoo3 keeps one vecnormalize.pkl, refreshed at each new best and at the end
+        return ModelSet(p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind,
+                        "zoo")
+    own = (folder / "config.yml").is_file()  # a run may itself be named best/checkpoints
+    if folder.name == "checkpoints" and m and not own:
+        pre, n = m["prefix"], m["steps"]
+        return ModelSet(p, folder / f"{pre}_vecnormalize_{n}_steps.pkl",
+                        folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder.parent,
+                        "checkpoint", layout_of(folder.parent))
+    if folder.name == "best" and not own:
+        return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl",
+                        folder.parent, "best", layout_of(folder.parent))
+    return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder,
+                    "final", layout_of(folder))
+
+
+def layout_of(run: Path) -> str:
+    cfg = run / "config.yml"
+    if not cfg.is_file():
+        return "ours"
+    try:
+        doc = read_yaml(cfg)
+    except (OSError, yaml.YAMLError):
+        return "ours"
+    return "legacy" if isinstance(doc, dict) and "algo" in doc and ENV_ID not in doc else "ours"
+
+
+def read_run(ms: ModelSet) -> RunInfo:
+    """The run's hyperparameters and arguments; :class:`RunError` if they are unreadable."""
+    run = ms.run
+    if ms.layout == "zoo":
+        params = run / ENV_ID
+        cfg = read_yaml(params / "config.yml")
+        args = read_yaml(params / "args.yml") if (params / "args.yml").is_file() else {}
+        raw = dict(cfg)
+        if args.get("env_kwargs"):
+            raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args["env_kwargs"]}
+        return RunInfo(run, "zoo", args.get("algo"), raw, resolve(raw), dict(args))
+    cfg_path = run / "config.yml"
+    if not cfg_path.is_file():
+        raise RunError(f"{ms.model} is not in a run folder: no config.yml in {run} (a run "
+                       f"folder holds config.yml beside model.zip, best/ and checkpoints/)")
+    args = read_yaml(run / "args.yml") if (run / "args.yml").is_file() else {}
+    if ms.layout == "legacy":
+        raw = legacy_hyperparams(read_yaml(cfg_path))
+        return RunInfo(run, "legacy", read_yaml(cfg_path).get("algo"), raw, resolve(raw),
+                       dict(args or {}))
+    raw = read_hyperparams(cfg_path)
+    return RunInfo(run, "ours", (args or {}).get("algo"), raw, resolve(raw), dict(args or {}))
+
+
+def zip_timesteps(path) -> int:
+    """``num_timesteps`` of an SB3 model zip, read without loading torch; :class:`RunError`
+    naming the file if it is not a complete SB3 zip (truncated, empty, not a zip, or
+    missing its ``data`` or ``policy.pth`` member, or failing its CRC check)."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            missing = {"data", "policy.pth"} - names
+            if missing:
+                raise RunError(f"{path} is not a complete SB3 model: no {sorted(missing)}")
+            bad = z.testzip()
+            if bad is not None:
+                raise RunError(f"{path} is corrupt (CRC error in {bad})")
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError, ValueError) as e:
+        if isinstance(e, RunError):
+            raise
+        raise RunError(f"{path} is not a readable SB3 model zip ({type(e).__name__}: {e})"
+                       ) from None
+    n = data.get("num_timesteps")
+    if not isinstance(n, int):
+        raise RunError(f"{path}: its data has no num_timesteps")
+    return n
+
+
+def load_pickle(path, what: str):
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return pickle.load(f)  # noqa: S301 (the run's own files, as SB3 loads them)
+    except FileNotFoundError:
+        raise RunError(f"missing {what}: {path}") from None
+    except Exception as e:
+        raise RunError(f"{what} {path} is corrupt ({type(e).__name__}: {e})") from None
+
+
+@dataclass
+class Checked:
+    """A model set that passed :func:`check_set`, with its statistics already loaded."""
+    ms: ModelSet
+    info: RunInfo
+    timesteps: int
+    vecnormalize: object | None    # the unpickled VecNormalize (venv not set)
+    replay_buffer: object | None
+
+
+def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checked:
+    """Everything a resume or an evaluation needs from ``ms``, loaded and checked, or a
+    :class:`RunError` saying what is missing or corrupt.  The replay buffer is loaded
+    for off-policy runs unless ``need_replay_buffer`` is False."""
+    if not ms.model.is_file():
+        raise RunError(f"no model at {ms.model}")
+    info = read_run(ms)
+    steps = zip_timesteps(ms.model)
+    vn = None
+    if info.normalized:
+        if not ms.vecnormalize.is_file():
+            raise RunError(
+                f"{ms.model} was trained with VecNormalize but its statistics "
+                f"{ms.vecnormalize} are missing; without them the policy would see "
+                f"observations on another scale (refusing rather than starting fresh ones)")
+        vn = load_pickle(ms.vecnormalize, "VecNormalize statistics")
+        if not hasattr(vn, "obs_rms"):
+            raise RunError(f"{ms.vecnormalize} holds no VecNormalize statistics")
+    rb = None
+    if need_replay_buffer is None:
+        need_replay_buffer = (info.algo or "") in OFF_POLICY
+    if need_replay_buffer:
+        rb = load_pickle(ms.replay_buffer, "replay buffer")
+        if not hasattr(rb, "observations"):
+            raise RunError(f"{ms.replay_buffer} holds no replay buffer")
+    return Checked(ms, info, steps, vn, rb)
+
+
+def candidates(run) -> list[ModelSet]:
+    """Every model set of a run folder, newest (most timesteps) first; unreadable zips
+    sort last.  Hidden files (``.NAME.XXXX.zip``: an atomic write cut short) are skipped."""
+    run = Path(run)
+    sets = []
+    if (run / "model.zip").is_file():
+        sets.append(model_set(run / "model.zip"))
+    for p in sorted((run / "checkpoints").glob("*_steps.zip")):
+        if not p.name.startswith("."):
+            sets.append(model_set(p))
+    if (run / "best" / "best_model.zip").is_file():
+        sets.append(model_set(run / "best" / "best_model.zip"))
+
+    def key(ms):
+        try:
+            return (zip_timesteps(ms.model), ms.kind != "best")
+        except RunError:
+            return (-1, False)
+
+    return sorted(sets, key=key, reverse=True)
+
+
+def newest_complete(run, *, log=print) -> Checked:
+    """The newest model set of ``run`` whose model and companions are all readable,
+    skipping (and reporting through ``log``) incomplete or corrupt ones."""
+    problems = []
+    for ms in candidates(run):
+        try:
+            return check_set(ms)
+        except RunError as e:
+            problems.append(str(e))
+            log(f"skipping {ms.model}: {e}")
+    detail = "; ".join(problems) if problems else "it holds no model.zip, best/ or checkpoints/"
+    raise RunError(f"no complete model to resume in {run}: {detail}")
+
+
+def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
+    """Save ``model`` (and its VecNormalize, replay buffer) as the set ``ms``, atomically,
+    companions first so that the zip's existence vouches for them (module docstring)."""
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        with atomic_write(ms.vecnormalize) as tmp:
+            vn.save(str(tmp))
+    if replay_buffer and getattr(model, "replay_buffer", None) is not None:
+        with atomic_write(ms.replay_buffer) as tmp:
+            model.save_replay_buffer(str(tmp))
+    with atomic_write(ms.model) as tmp:
+        model.save(str(tmp))
+
+

@@ -1,0 +1,549 @@
+"""The batched core of ServoTuning-v0: ``n`` environments held in numpy arrays.
+
+:class:`TuningCore` is the one implementation behind the single env and both
+vector envs (``tuning_env.py`` states the design choices).  Every call is
+**compute, then commit**: :meth:`TuningCore.prepare_step` and
+:meth:`TuningCore.prepare_reset` validate their arguments and compute the new
+rows of every array (plant state, tunings, tables, generators) into a
+:class:`Pending` without touching the core; :meth:`TuningCore.commit` then applies
+one or several of them with plain assignments, after :meth:`TuningCore.observe`
+has taken each one's sensor readings (the only draws from the environments' own
+generators, and nothing after them can fail).  A refused call or a failure in
+the middle (``plant.IntegrationError``, a reward function or scenario generator
+that raises) therefore leaves the core exactly as it was, generators included,
+and a vector env can step some environments and reset others as one
+all-or-nothing call.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+from servo_env.atlas.lookup import AtlasLookup
+from servo_env.atlas.query import AXES
+from servo_env.atlas.source import resolve_atlas
+from servo_env.common.checks import ResetNeededError, check_actions
+from servo_env.common.checks import check_int as _int
+from servo_env.envs.config import EnvConfig
+from servo_env.envs.interface import (
+    CMD_CENTRE,
+    CMD_SCALE,
+    OBS_BOUND,
+    P_CENTRE,
+    P_SCALE,
+    PHI_CENTRE,
+    PHI_SCALE,
+    T_SCALE,
+)
+from servo_env.envs.intervals import (
+    C_AMP,
+    C_AMP_RATE,
+    C_CEM,
+    C_CIM,
+    C_GAMMA,
+    C_OFF,
+    C_OFF_RATE,
+    C_TEMP,
+    C_TL,
+    C_VAMP,
+    C_VOFF,
+    N_COL,
+    build_table,
+)
+from servo_env.envs.reset import check_seeds, reset_options
+from servo_env.envs.reward import RewardFunction, make_reward
+from servo_env.model.equilibrium import equilibrium
+from servo_env.model.oil import T_NOMINAL
+from servo_env.model.params import RigParams
+from servo_env.model.plant import (
+    A_H,
+    A_ROUTE,
+    A_TIMER,
+    P1,
+    P2,
+    P_CEM,
+    P_CIM,
+    P_GAMMA,
+    P_PR,
+    P_TL,
+    P_X0,
+    PHI,
+    X_V,
+    PlantState,
+    pack_params,
+    simulate,
+)
+from servo_env.model.sensors import SensorModel, make_sensors
+from servo_env.model.signals import (
+    CONST,
+    IN_AMP,
+    IN_AMP_RATE,
+    IN_KIND,
+    IN_OFF,
+    IN_OFF_RATE,
+    IN_PHASE,
+    IN_T_REF,
+    IN_W,
+    KINDS,
+    command_batch,
+    pack_input,
+)
+from servo_env.scenarios.scenario import Scenario, ScenarioGenerator, make_generator
+
+RIG = RigParams()
+OMEGA_H = RIG.omega_h
+
+NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
+
+def _rows(arr, sel):
+    """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
+    return arr.copy() if isinstance(sel, slice) else arr[sel]
+
+
+def _clone(g: np.random.Generator) -> np.random.Generator:
+    """An independent generator in the same state (drawing from it leaves ``g`` alone)."""
+    bg = g.bit_generator
+    c = np.random.Generator(type(bg)(0))
+    c.bit_generator.state = bg.state
+    return c
+
+
+class Pending:
+    """A computed, not yet applied call of the core: new values for the environments ``sel``.
+
+    ``rows`` maps core array names to their new rows, ``state`` holds the plant's
+    ``(y, aux, t)`` rows, ``lists`` the per-environment objects (generators,
+    scenarios) a reset replaces, ``tables`` a reset's scenario tables and
+    ``table`` a step's grown table (or ``None``).  ``out`` is the call's result
+    ``(obs, reward, terminated, truncated, info)``; ``obs`` is ``None`` until
+    :meth:`TuningCore.observe` has taken the readings.
+    """
+
+    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
+
+    def __init__(self, sel, rows, state, out):
+        self.sel, self.rows, self.state, self.out = sel, rows, state, out
+        self.lists, self.tables, self.table, self.warned = None, None, None, False
+        self.sensed = None  # what TuningCore.observe needs, until it has run
+
+
+class TuningCore:
+    """``n`` tuning environments in numpy arrays: the single implementation behind every API.
+
+    ``reset(idx, seeds, options)`` starts new episodes for the environments ``idx``;
+    ``step(actions, idx=None)`` advances the environments ``idx`` (default all)
+    by one control interval with one ``plant.simulate`` call and one atlas
+    lookup, returning observations, rewards and per-environment info arrays.
+    Each is ``commit(prepare_...(...))`` (module docstring): a call that raises
+    has changed nothing.
+
+    Seeding: environment ``b`` owns a generator ``rngs[b]`` made exactly as
+    Gymnasium makes ``Env.np_random`` (``gymnasium.utils.seeding.np_random``).
+    Each reset draws 256 bits from it into a ``SeedSequence`` and spawns three
+    children: the scenario, the initial tuning and shaft angle, and the sensor
+    noise.  An environment's episodes therefore depend only on its own seed,
+    whatever the batch it runs in.
+    """
+
+    def __init__(self, n: int, config: EnvConfig, atlas=None, *, max_steps: int | None = None):
+        self.n = _int("num_envs", n, 1, 1 << 20)
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"config must be an EnvConfig; got {type(config).__name__}")
+        self.cfg = cfg = config
+        self.atlas = resolve_atlas(atlas, cfg.cavitation)
+        if self.atlas.model.cavitation != cfg.cavitation:
+            raise ValueError(
+                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
+                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
+                "the reward would score another plant.  Pass an atlas of the same model "
+                "(python -m servo_env.atlas.query --out FILE"
+                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None")
+        self.lookup = AtlasLookup(self.atlas)
+        self.max_steps = max_steps
+        self.reward_fn: RewardFunction = make_reward(cfg.reward)
+        self.sensors: SensorModel = make_sensors(cfg.sensors)
+        self.generator: ScenarioGenerator = make_generator(cfg.scenarios, waveform=cfg.waveform,
+                                                           frequency=cfg.frequency)
+        self._check_bounds()
+        self.dt = cfg.control_interval
+        self.dt_star = OMEGA_H * self.dt
+        self.m = m = cfg.n_samples
+        self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
+        self.pr_lim = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+        if cfg.rate_limits is None:
+            self.rate = None
+        else:
+            self.rate = (float(cfg.rate_limits[0]) * self.dt, float(cfg.rate_limits[1]) * self.dt)
+        base = self.atlas.params()
+        self.prm = pack_params(n, base, config="new", x0=NOMINAL_TUNING[0], p_r=NOMINAL_TUNING[1],
+                               t_dcv=OMEGA_H * cfg.dcv_delay, **self.atlas.model.pack_kwargs())
+        self.base = base
+        self.inp = pack_input(n)
+        self.state = PlantState(np.zeros((n, 4)))
+        self.obs_dim = 4 * m + 2 + (1 if cfg.observe_temperature else 0)
+        self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
+        self.samples = np.zeros((n, m, 4))
+        self.cmd = np.zeros((n, m))
+        self.readings = np.zeros((n, m, 3))
+        self.k = np.zeros(n, dtype=np.int64)
+        self.u = np.zeros((n, 2))
+        self.x0 = np.full(n, NOMINAL_TUNING[0])
+        self.pr = np.full(n, NOMINAL_TUNING[1])
+        self.n_clipped = np.zeros(n, dtype=np.int64)
+        self.angle = np.zeros(n)
+        self.table = np.zeros((n, cfg.horizon + 1, N_COL))
+        self.scenarios: list[Scenario | None] = [None] * n
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        self.noise_rngs: list[np.random.Generator | None] = [None] * n
+        self.started = np.zeros(n, dtype=bool)
+        self._offsets = (np.arange(1, m + 1) * (self.dt_star / m))
+        self._ar = np.arange(n)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    # ------------------------------------------------------------------ setup helpers
+    def _check_bounds(self):
+        b = self.atlas.bounds
+        cfg = self.cfg
+        tol = 1e-9
+        for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
+            alo, ahi = b[name[:-6]]
+            if lo < alo - tol or hi > ahi + tol:
+                raise ValueError(f"{name} must lie within the atlas's [{alo:g}, {ahi:g}] "
+                                 f"(the reward is only known there); got {(lo, hi)}")
+        gb = self.generator.bounds()
+        for ch in (*AXES[2:], "v_amp"):
+            if ch not in gb:
+                raise ValueError(f"scenario generator bounds() must give {ch!r}")
+            lo, hi = gb[ch]
+            alo, ahi = b[ch]
+            if lo < alo - tol or hi > ahi + tol:
+                raise ValueError(f"scenarios: {ch} ranges over [{lo:g}, {hi:g}], outside the "
+                                 f"atlas's [{alo:g}, {ahi:g}] where the reward is known")
+
+    def x0_of(self, u):
+        """Action coordinate -> ``x0`` (log-uniform on ``x0_range``)."""
+        return np.exp(self.lx[0] + 0.5 * (np.asarray(u) + 1.0) * (self.lx[1] - self.lx[0]))
+
+    def pr_of(self, u):
+        """Action coordinate -> ``p_r`` (linear on ``p_r_range``)."""
+        lo, hi = self.pr_lim
+        return lo + 0.5 * (np.asarray(u) + 1.0) * (hi - lo)
+
+    def u_of(self, x0, pr):
+        """``(x0, p_r)`` -> action coordinates."""
+        ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
+        up = 2.0 * (np.asarray(pr) - self.pr_lim[0]) / (self.pr_lim[1] - self.pr_lim[0]) - 1.0
+        return ux, up
+
+    def _build_table(self, sc: Scenario, rows: int) -> np.ndarray:
+        """Rows ``0..rows-1`` for intervals ``k = -1, 0, ...`` (row 0: the warm-up)."""
+        return build_table(sc, rows, self.dt, self.base)
+
+    def _grown_table(self, need: int) -> np.ndarray:
+        """The scenario tables grown to ``need`` rows (an episode run past its horizon)."""
+        new = max(need, 2 * self.table.shape[1])
+        if not getattr(self, "_warned_horizon", False):
+            warnings.warn(f"episode ran past horizon={self.cfg.horizon} steps; the scenario's "
+                          "final condition holds (pass horizon= to match max_episode_steps)",
+                          stacklevel=4)
+        table = np.zeros((self.n, new, N_COL))
+        for b in range(self.n):
+            if self.scenarios[b] is not None:
+                table[b] = self._build_table(self.scenarios[b], new)
+        return table
+
+    def check_idx(self, idx) -> np.ndarray:
+        """``idx`` as distinct environment indices in ``[0, n)``, at least one; or ValueError."""
+        a = np.asarray(idx)
+        if a.ndim != 1 or a.size == 0 or a.dtype.kind not in "iu" or a.min() < 0 \
+                or a.max() >= self.n or np.unique(a).size != a.size:
+            raise ValueError(f"environment indices must be distinct integers in [0, {self.n - 1}]"
+                             f", at least one; got {idx!r}")
+        return a.astype(np.int64, copy=False)
+
+    # ------------------------------------------------------------------ public calls
+    def reset(self, idx, seeds=None, options=None):
+        """Start new episodes for the environments ``idx``; see :meth:`prepare_reset`."""
+        return self.commit(self.prepare_reset(idx, seeds, options))
+
+    def step(self, actions, idx=None):
+        """Advance the environments ``idx`` (default all); see :meth:`prepare_step`."""
+        return self.commit(self.prepare_step(actions, idx))
+
+    def commit(self, *pending: Pending | None):
+        """Apply computed calls in order (assignments only); returns the last one's ``out``.
+
+        Pending calls made from the same core state must concern disjoint
+        environments, except that a reset may follow a step of the same
+        environments (a same-step autoreset): the reset's rows then win.
+        """
+        pending = [p for p in pending if p is not None]
+        for p in pending:
+            self.observe(p)
+        out = None
+        for p in pending:
+            sel = p.sel
+            full = isinstance(sel, slice)
+            if p.table is not None:
+                self.table = p.table
+            if p.warned:
+                self._warned_horizon = True
+            for name, v in p.rows.items():
+                if full:
+                    setattr(self, name, v)
+                else:
+                    getattr(self, name)[sel] = v
+            st = self.state
+            y, aux, t = p.state
+            if full:
+                st.y, st.aux, st.t = y, aux, t
+            else:
+                st.y[sel], st.aux[sel], st.t[sel] = y, aux, t
+            if p.lists is not None:
+                ids = self._ar[sel]
+                for name, vals in p.lists.items():
+                    target = getattr(self, name)
+                    for b, v in zip(ids, vals, strict=True):
+                        target[b] = v
+            if p.tables is not None:
+                tabs = p.tables
+                if tabs.shape[1] != self.table.shape[1]:  # a step in this commit grew them
+                    tabs = np.stack([self._build_table(sc, self.table.shape[1])
+                                     for sc in p.lists["scenarios"]])
+                self.table[sel] = tabs
+            out = p.out
+        return out
+
+    # ------------------------------------------------------------------ reset
+    def prepare_reset(self, idx, seeds=None, options=None, rngs=None) -> Pending:
+        """New episodes for the environments ``idx`` (distinct indices), computed, not applied.
+
+        ``seeds``: ``None`` or one seed per index, each ``None`` or an integer >= 0
+        (``checks.SeedError`` otherwise).  ``options``: ``None``, one dict for all
+        (``"scenario"``: a ``Scenario``, an index into a fixed set, ``None`` or a list
+        of those, one per index; ``"initial_tuning"`` as in :class:`EnvConfig`) or a
+        list of such dicts, one per index, each with a single scenario.  ``rngs``:
+        the generators to draw from where a seed is ``None`` (default the core's
+        own; the single env passes its ``np_random``).  Nothing is drawn from them:
+        the draws are made on clones, which the commit installs.
+        """
+        idx = self.check_idx(idx)
+        count = len(idx)
+        seeds = check_seeds(idx, seeds)
+        scen_list, tuning_list = self.check_reset_options(idx, options)
+        rows = self.table.shape[1]
+        u0 = np.empty((count, 2))
+        angle = np.empty(count)
+        tables = np.empty((count, rows, N_COL))
+        inp = self.inp[idx]
+        new_rngs, new_noise, new_scen = [], [], []
+        for j, b in enumerate(idx):
+            if seeds[j] is not None:
+                g = seeding.np_random(seeds[j])[0]
+            else:
+                base = self.rngs[b] if rngs is None else rngs[j]
+                g = seeding.np_random()[0] if base is None else _clone(base)
+            ss = np.random.SeedSequence(
+                [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)])
+            s_scen, s_init, s_noise = ss.spawn(3)
+            sc = scen_list[j]
+            if sc is None:
+                sc = self.generator.sample(np.random.default_rng(s_scen),
+                                           self.cfg.horizon * self.dt, self.dt)
+            init = np.random.default_rng(s_init)
+            ur = init.uniform(-1.0, 1.0, 2)
+            angle[j] = init.uniform(0.0, 2 * np.pi)
+            # The noise stream is spawned either way (so the other two do not depend on
+            # the sensors); its generator is built only if something draws from it.
+            new_noise.append(np.random.default_rng(s_noise) if self.sensors.enabled else None)
+            t_opt = tuning_list[j]
+            if isinstance(t_opt, str):
+                u0[j] = ur if t_opt == "random" else self.u_of(*NOMINAL_TUNING)
+            else:
+                u0[j] = self.u_of(t_opt[0], t_opt[1])
+            tables[j] = self._build_table(sc, rows)
+            inp[j, IN_KIND] = CONST if sc.waveform == "two_step" else KINDS[sc.waveform]
+            inp[j, IN_W] = sc.w
+            inp[j, IN_PHASE] = sc.phase
+            new_rngs.append(g)
+            new_scen.append(sc)
+        u0 = np.clip(u0, -1.0, 1.0)
+        x0, pr = self.x0_of(u0[:, 0]), self.pr_of(u0[:, 1])
+        sel = slice(None) if count == self.n and np.array_equal(idx, self._ar) else idx
+        row = tables[:, 0]
+        # Rest at the equilibrium for the warm-up's offset, at t* = -dt*.  One batched
+        # solve (closed form where Newton fails): ``equilibrium`` gives each plant the same
+        # bits in any batch, so a start does not depend on batch-mates.
+        y0 = equilibrium(self._prm_rows(sel, row, x0, pr), row[:, C_OFF],
+                         on_failure="closed_form")
+        aux = self.state.aux[idx]
+        aux[:, A_ROUTE] = np.where(y0[:, X_V] >= 0, 1.0, -1.0)
+        aux[:, A_TIMER] = 0.0
+        aux[:, A_H] = 0.0
+        # Distinct arrays: a commit of the whole batch adopts them as the core's own.
+        p = self._compute(sel, row, x0, pr, u0, np.zeros(count), np.zeros(count, np.int64),
+                          np.zeros(count, np.int64), np.zeros(count, np.int64), y0, aux,
+                          np.full(count, -self.dt_star), angle, new_noise, inp, warmup=True)
+        p.rows["started"] = np.ones(count, dtype=bool)
+        p.lists = {"rngs": new_rngs, "noise_rngs": new_noise, "scenarios": new_scen}
+        p.tables = tables
+        return p
+
+    def check_reset_options(self, idx, options):
+        """Per-index scenario (``None``: draw one) and initial tuning, validated
+        (``reset_request.reset_options``)."""
+        return reset_options(self, idx, options)
+
+    # ------------------------------------------------------------------ step
+    def _prm_rows(self, sel, row, x0, pr):
+        """New parameter rows for ``sel``: ``row``'s condition, tuning ``(x0, pr)``, sag."""
+        prm = _rows(self.prm, sel)
+        prm[:, P_GAMMA] = row[:, C_GAMMA]
+        prm[:, P_CIM] = row[:, C_CIM]
+        prm[:, P_CEM] = row[:, C_CEM]
+        prm[:, P_TL] = row[:, C_TL]
+        prm[:, P_X0] = x0
+        sag = np.where(row[:, C_VAMP] > 0.0, 1.0 - self.cfg.relief_sag, 1.0)
+        prm[:, P_PR] = pr * sag
+        return prm
+
+    def prepare_step(self, actions, idx=None, *, checked=False) -> Pending:
+        """One interval for the environments ``idx`` (default all), computed, not applied.
+
+        ``actions`` real numbers of shape exactly ``(len(idx), 2)`` (``(n, 2)`` for
+        all), finite; out-of-box values are clipped and counted.  Anything else
+        raises ``ValueError``, a step before the environment's first reset
+        ``checks.ResetNeededError``.  The committed ``obs`` is the core's own array
+        for the full batch (copy it before keeping it).  ``checked=True`` skips the
+        action check for a caller (the vector envs) that has just made it.
+        """
+        if idx is None:
+            sel, count = slice(None), self.n
+        else:
+            sel = self.check_idx(idx)
+            count = len(sel)
+        # ``checked``: a float64 array the caller has just passed through check_actions.
+        a = actions if checked else check_actions(actions, (count, 2))
+        if not self.started[sel].all():
+            raise ResetNeededError("reset() must be called before step()")
+        ac = np.clip(a, -1.0, 1.0)
+        nclip = np.count_nonzero(ac != a, axis=1)
+        u_old = self.u[sel]
+        if self.rate is None:
+            x0_new = self.x0_of(ac[:, 0])
+            pr_new = self.pr_of(ac[:, 1])
+            u_new = ac
+        else:
+            x0_old, pr_old = self.x0[sel], self.pr[sel]
+            x0_new = x0_old + np.clip(self.x0_of(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0])
+            pr_new = pr_old + np.clip(self.pr_of(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1])
+            u_new = np.stack(self.u_of(x0_new, pr_new), axis=1)
+        travel = 0.5 * np.abs(u_new - u_old).sum(axis=1)
+        kk = self.k[sel] + 1
+        table = self.table
+        if int(kk.max()) + 1 > table.shape[1]:
+            table = self._grown_table(int(kk.max()) + 1)
+        row = table[self._ar[sel], kk]
+        st = self.state
+        p = self._compute(sel, row, x0_new, pr_new, u_new, travel, nclip, kk,
+                          self.n_clipped[sel] + nclip, _rows(st.y, sel), _rows(st.aux, sel),
+                          st.t[sel], _rows(self.angle, sel),
+                          [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled
+                          else None, _rows(self.inp, sel), warmup=False)
+        if table is not self.table:
+            p.table, p.warned = table, True
+        return p
+
+    def _compute(self, sel, row, x0, pr, u, travel, nclip, k, n_clipped, y, aux, t, angle,
+                 noise_rngs, inp, warmup):
+        """Advance private copies of rows ``sel`` by one interval; a :class:`Pending`.
+
+        ``y, aux, angle, inp`` must be private (they are written; ``t`` is only read);
+        ``row`` is the interval's table row.  Everything here may raise (the plant, the reward
+        function) and touches nothing of the core; the sensor readings, whose noise
+        draws advance the environments' generators, are left to :meth:`observe`.
+        """
+        cfg = self.cfg
+        m = self.m
+        prm = self._prm_rows(sel, row, x0, pr)
+        inp[:, IN_OFF] = row[:, C_OFF]
+        inp[:, IN_OFF_RATE] = row[:, C_OFF_RATE]
+        inp[:, IN_AMP] = row[:, C_AMP]
+        inp[:, IN_AMP_RATE] = row[:, C_AMP_RATE]
+        inp[:, IN_T_REF] = t
+        st = PlantState.__new__(PlantState)
+        st.y, st.aux, st.t = y, aux, t.copy()
+        prev_phi = y[:, PHI].copy()
+        samples = simulate(st, prm, inp, self.dt_star, m, rtol=cfg.rtol, atol=cfg.atol,
+                           num_threads=cfg.num_threads)
+        ts = t[:, None] + self._offsets[None, :]
+        ts[:, -1] = t + m * (self.dt_star / m)
+        cmd = command_batch(ts, inp)
+        # Reward: one atlas lookup for all, at the true condition and the applied tuning.
+        ab = self.lookup(prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP],
+                         row[:, C_TL], row[:, C_TEMP])
+        q = {"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
+             "margin": np.minimum(ab[:, 0], ab[:, 1])}
+        count = len(ab)
+        reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
+        terminated = np.zeros(count, dtype=bool)
+        if self.max_steps is None or warmup:
+            truncated = np.zeros(count, dtype=bool)
+        else:
+            truncated = k >= self.max_steps
+        info = {
+            "in_zone": q["margin"] >= 0.0,
+            "gain_advantage_db": q["gain_advantage"],
+            "peak_margin_db": q["peak_margin"],
+            "zone_margin_db": q["margin"],
+            "v_off": row[:, C_VOFF], "v_amp": row[:, C_VAMP], "t_l": row[:, C_TL],
+            "temperature": row[:, C_TEMP],
+            "x0": prm[:, P_X0].copy(), "p_r": np.array(pr, dtype=np.float64),
+            # travel and nclip are fresh arrays that nothing else holds: no copies
+            "p_r_effective": prm[:, P_PR].copy(), "travel": travel, "action_clipped": nclip,
+            "n_clipped": n_clipped.copy(),
+            "time": k * self.dt, "step": k.copy(),
+        }
+        rows = {"x0": x0, "pr": pr, "u": u, "prm": prm, "inp": inp, "samples": samples,
+                "cmd": cmd, "angle": angle, "k": k, "n_clipped": n_clipped}
+        p = Pending(sel, rows, (st.y, st.aux, st.t), (None, reward, terminated, truncated, info))
+        p.sensed = (prev_phi, noise_rngs, row)
+        return p
+
+    def observe(self, p: Pending) -> None:
+        """Take ``p``'s readings and make its observations (done by :meth:`commit` if not yet).
+
+        This is where the sensor noise is drawn from the environments' own generators:
+        it cannot fail, so it is done only once every pending call of a commit has been
+        computed (a vector step that autoresets prepares the step, then the resets,
+        then observes: a reset that fails leaves the noise generators untouched).
+        """
+        if p.sensed is None:
+            return
+        prev_phi, noise_rngs, row = p.sensed
+        m = self.m
+        samples, cmd, u = p.rows["samples"], p.rows["cmd"], p.rows["u"]
+        if self.sensors.enabled:
+            readings = self.sensors.measure(samples, prev_phi, p.rows["angle"],
+                                            self.dt_star / m, noise_rngs)
+        else:
+            readings = samples[:, :, [PHI, P1, P2]]
+        obs = np.empty((len(samples), self.obs_dim), np.float32)
+        obs[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
+        obs[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
+        obs[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
+        obs[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
+        obs[:, 4 * m] = u[:, 0]
+        obs[:, 4 * m + 1] = u[:, 1]
+        if self.cfg.observe_temperature:
+            obs[:, 4 * m + 2] = (row[:, C_TEMP] - T_NOMINAL) / T_SCALE
+        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        p.rows["readings"], p.rows["obs"] = readings, obs
+        p.out = (obs, *p.out[1:])
+        p.sensed = None

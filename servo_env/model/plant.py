@@ -1,0 +1,654 @@
+"""The batched plant core: both configurations, one set of equations, one integrator.
+
+State ``y = (x_v, p1, p2, phi)`` of each plant, in ``t* = omega_h t`` (``docs/model.md``,
+equations 5.34-5.37 and 5.40)::
+
+    dx_v/dt* = (i - x_v) / tau_v
+    dp1/dt*  = (alpha/2) ( q1 - phi - (c_im/alpha)(p1 - p2) - (c_em/alpha) p1 )
+    dp2/dt*  = (alpha/2) (-q2 + phi + (c_im/alpha)(p1 - p2) - (c_em/alpha) p2 )
+    dphi/dt* = (p1 - p2 - gamma phi - t_l tanh(phi / phi_eps)) / alpha
+
+Flows (``orifice.py``; ``a = |x_v|``):
+
+* conventional, ``x_v >= 0``: ``q1 = sqrt2 x_v s(1 - p1)``, ``q2 = sqrt2 x_v s(p2)``;
+  ``x_v < 0``: ``q1 = sqrt2 x_v s(p1)``, ``q2 = sqrt2 x_v s(1 - p2)``.
+* new, DCV routing to chamber 1 (``route = +1``): ``q1 = sqrt2 a s(1 - p1)``,
+  ``q2 = sqrt2 x0 s+(p2 - p_r)``; to chamber 2: ``q1 = -sqrt2 x0 s+(p1 - p_r)``,
+  ``q2 = -sqrt2 a s(1 - p2)``.  With ``route = sign(x_v)`` this is the thesis's table;
+  both servovalve ports feed the one supply line, so the line receives
+  ``sqrt2 |x_v| s(1 - p)`` whichever way the spool moves.
+
+Modelling choices the thesis leaves open (each a column of the parameter array,
+so it can be varied and shown not to matter):
+
+* ``delta`` -- regularisation of ``sqrt`` near zero drop, ``orifice.DELTA``.
+* reverse flow -- servovalve edges pass it, the relief valve does not (``orifice.py``).
+* ``t_l`` opposes motion: the load is the rig's Coulomb friction, regularised as
+  ``t_l tanh(phi/phi_eps)`` (``phi_eps`` = 1e-3, i.e. 0.24 rad/s).  For
+  ``phi >> phi_eps`` (all of the thesis's runs) it is the thesis's constant ``t_l``;
+  in the null region it keeps a stopped motor stopped instead of driving it backwards.
+* pressures below tank pressure -- the thesis's equations have no floor, and the
+  default (``cavitation=False``) is those equations exactly: near the new
+  configuration's resonance the inlet chamber dips to -0.1 to -0.25 ``P_s``
+  (README, "Where the model and the thesis differ").  ``cavitation=True`` is an
+  option, off by default, that floors both chambers at vacuum: below tank
+  pressure the oil releases air and its effective bulk modulus collapses, so a
+  *falling* pressure's rate is scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``
+  and can never pass ``p_cav = -14.7 psi / P_s``; a step that overshoots it by
+  truncation error is projected back onto it.  Pressures above 0 are untouched.
+  It lowers the new configuration's resonance from ``w*`` ~0.46 to ~0.33 at the
+  thesis's input.  Off is exactly off: the rates are not scaled at all.
+* ``t_dcv`` -- DCV switching delay (appendix I.6: 4-12 ms, about 8 ms =
+  ``t*`` 1.11).  0 (default) is the thesis's ideal switch, ``route = sign(x_v)``.
+  Otherwise the route follows ``sign(x_v)`` once it has differed for ``t_dcv``
+  (timed over accepted steps, capped at ``t_dcv / 4``: the switch lands within
+  one step, i.e. 25 % of the delay, of its exact time);
+  meanwhile the servovalve still feeds the old chamber, and the pressure shock at
+  the change-over (appendix III) follows from the equations.
+
+Integration: an adaptive Dormand-Prince 5(4) method per plant (FSAL, elementary
+step control), compiled with numba.  Each thread takes a chunk of the batch and
+integrates 8 to 16 of its plants side by side (``LANES``): every lane has its own
+step, error test and samples, but the stages of all lanes are evaluated in one loop
+that LLVM vectorises (AVX2/AVX-512), and a lane whose plant is done takes the next.  That
+needs the right-hand side to be branch-free (``rhs_core``: selects, no calls) and
+the command's ``sin`` to come from the lane's ``sin``/``cos`` by angle addition
+(``_sincos_small``); the scalar :func:`rhs` evaluates the same ``rhs_core``.  No
+reassociation is allowed, so a plant's result is the same bits whichever lane
+(vector body or scalar remainder) it runs in.  Samples between steps come from
+cubic Hermite interpolation.  Accuracy against ``scipy.integrate.solve_ivp``
+(Radau, rtol 1e-9) is a test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from servo_env.model.orifice import DELTA, orifice_flow, relief_drop
+from servo_env.model.params import PlantParams, check_finite
+from servo_env.model.signals import (
+    IN_AMP,
+    IN_AMP_RATE,
+    IN_KIND,
+    IN_OFF,
+    IN_OFF_RATE,
+    IN_PHASE,
+    IN_T_REF,
+    IN_W,
+    N_INPUT,
+    command,
+    command_value,
+)
+
+CONVENTIONAL, NEW = 0, 1
+CONFIGS = {"conventional": CONVENTIONAL, "new": NEW}
+
+# Parameter-array columns.
+(P_ALPHA, P_GAMMA, P_CIM, P_CEM, P_TL, P_TAUV, P_X0, P_PR, P_CONFIG, P_DELTA,
+ P_PHI_EPS, P_TDCV, P_PCAV, P_CAVITATION) = range(14)
+N_PARAM = 14
+# State columns.
+X_V, P1, P2, PHI = range(4)
+N_STATE = 4
+# Auxiliary (discrete) state columns: DCV route, time the route has been wrong, last step.
+A_ROUTE, A_TIMER, A_H = range(3)
+N_AUX = 3
+
+# LLVM may contract a*b+c into FMAs and use reciprocals; it may NOT assume finite values
+# (no "nnan"/"ninf"), so the non-finite checks stay real, nor reassociate ("reassoc"),
+# which would let a vectorised lane round differently from a scalar one.
+FASTMATH = {"contract", "arcp", "nsz", "afn"}
+
+PHI_EPS = 1e-3
+P_CAV = -14.6959 / 1000.0  # vacuum, as a fraction of P_s = 1000 psi (gauge)
+
+
+def config_code(config) -> np.ndarray:
+    """``'conventional'``/``'new'`` (or codes 0/1, or an array of either) -> float codes."""
+    if isinstance(config, str):
+        if config not in CONFIGS:
+            raise ValueError(f"config must be one of {sorted(CONFIGS)}; got {config!r}")
+        return np.asarray(float(CONFIGS[config]))
+    arr = np.asarray(config)
+    if arr.dtype.kind in "US":
+        bad = [c for c in np.unique(arr) if c not in CONFIGS]
+        if bad:
+            raise ValueError(f"config must be one of {sorted(CONFIGS)}; got {bad[0]!r}")
+        return np.vectorize(CONFIGS.get, otypes=[float])(arr)
+    arr = arr.astype(float)
+    if not np.all(np.isin(arr, [0.0, 1.0])):
+        raise ValueError("config codes must be 0 (conventional) or 1 (new)")
+    return arr
+
+
+def pack_params(n: int, params: PlantParams | None = None, *, config="new", x0=0.379,
+                p_r=0.1, delta=DELTA, phi_eps=PHI_EPS, t_dcv=0.0, cavitation=False,
+                p_cav=P_CAV) -> np.ndarray:
+    """Build a validated ``(n, N_PARAM)`` parameter array; every field broadcasts over ``n``.
+
+    ``cavitation`` (a bool, or an array of them): floor the chamber pressures at
+    ``p_cav`` (module docstring); ``False`` (default) is the thesis's equations,
+    with no floor, and then ``p_cav`` is unused.  Valid ranges (``ValueError``
+    otherwise, naming the argument): ``x0 > 0``, ``0 <= p_r < 1``, ``delta > 0``,
+    ``phi_eps > 0``, ``t_dcv >= 0``, ``p_cav < 0``, and those of :class:`PlantParams`.
+    """
+    params = PlantParams() if params is None else params
+    params.validate()
+    out = np.empty((n, N_PARAM))
+    out[:, P_ALPHA] = params.alpha
+    out[:, P_GAMMA] = params.gamma
+    out[:, P_CIM] = params.c_im
+    out[:, P_CEM] = params.c_em
+    out[:, P_TL] = params.t_l
+    out[:, P_TAUV] = params.tau_v
+    out[:, P_X0] = check_finite("x0", x0, 0.0, lo_open=True)
+    out[:, P_PR] = check_finite("p_r", p_r, 0.0, 1.0, hi_open=True)
+    out[:, P_CONFIG] = config_code(config)
+    out[:, P_DELTA] = check_finite("delta", delta, 0.0, 0.1, lo_open=True)
+    out[:, P_PHI_EPS] = check_finite("phi_eps", phi_eps, 0.0, 0.1, lo_open=True)
+    out[:, P_TDCV] = check_finite("t_dcv", t_dcv, 0.0, 10.0)
+    out[:, P_PCAV] = check_finite("p_cav", p_cav, -1.0, 0.0, hi_open=True)
+    out[:, P_CAVITATION] = cavitation_code(cavitation)
+    return out
+
+
+def cavitation_code(cavitation) -> np.ndarray:
+    """``cavitation`` (bool or an array of bools) -> 0.0/1.0; anything else is refused."""
+    arr = np.asarray(cavitation)
+    if arr.dtype != np.bool_:
+        raise ValueError(f"cavitation must be a bool (or an array of bools); got {cavitation!r}")
+    return arr.astype(float)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def coulomb_sign(phi: float, phi_eps: float) -> float:
+    """``tanh(phi / phi_eps)``, the regularised sign of the Coulomb load.
+
+    ``tanh`` is 1.0 in double precision once ``|phi / phi_eps| > 19.1``, so off the
+    null region the call (and the division) is skipped.
+    """
+    lim = 20.0 * phi_eps
+    return 1.0 if phi > lim else (-1.0 if phi < -lim else math.tanh(phi / phi_eps))
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def rhs_core(xv, p1, p2, phi, i, sat, alpha, gamma, c_im, c_em, t_l, tau_v, x0, p_r,
+             config, delta, t_dcv, p_cav, cav, route):
+    """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
+
+    ``i`` is the command at this time and ``sat = coulomb_sign(phi, phi_eps)``; both
+    are passed in so that this function holds no call LLVM cannot vectorise.  Each
+    chamber's flow is one orifice, ``q = sqrt2 c s(d)``, whose coefficient ``c`` and
+    drop ``d`` are selected from the table in the module docstring (a relief valve's
+    drop is ``max(p - p_r, 0)``), so every branch is a select.  ``cav > 0`` applies
+    the optional vacuum floor (:func:`cavitation`); otherwise the rates are the
+    thesis's, untouched.
+    """
+    if t_dcv <= 0.0:
+        route = 1.0 if xv >= 0.0 else -1.0
+    a = abs(xv)
+    if config == CONVENTIONAL:
+        c1 = xv
+        c2 = xv
+        d1 = 1.0 - p1 if xv >= 0.0 else p1
+        d2 = p2 if xv >= 0.0 else 1.0 - p2
+    else:
+        c1 = a if route > 0.0 else -x0
+        c2 = x0 if route > 0.0 else -a
+        d1 = 1.0 - p1 if route > 0.0 else relief_drop(p1 - p_r)
+        d2 = relief_drop(p2 - p_r) if route > 0.0 else 1.0 - p2
+    q1 = orifice_flow(c1, d1, delta)
+    q2 = orifice_flow(c2, d2, delta)
+    # (alpha/2)(q - phi - (c_im/alpha) dp - (c_em/alpha) p), multiplied out: this runs
+    # ~10^9 times a training run, and divisions cost.
+    leak_i = c_im * (p1 - p2)
+    r1 = 0.5 * (alpha * (q1 - phi) - leak_i - c_em * p1)
+    r2 = 0.5 * (alpha * (phi - q2) + leak_i - c_em * p2)
+    if cav > 0.0:
+        r1 = cavitation(r1, p1, p_cav)
+        r2 = cavitation(r2, p2, p_cav)
+    return ((i - xv) / tau_v, r1, r2, (p1 - p2 - gamma * phi - t_l * sat) / alpha)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def cavitation(rate: float, p: float, p_cav: float) -> float:
+    """A falling pressure's rate, scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``."""
+    f = min(max((p - p_cav) / (-p_cav), 0.0), 1.0)
+    return rate * f if rate < 0.0 else rate
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def rhs(t, y, prm, inp, route, dy):
+    """Right-hand side ``dy/dt*`` of one plant (module docstring); writes ``dy``.
+
+    ``prm`` and ``inp`` are one row of the parameter and input arrays; ``route`` is the
+    DCV route (+1/-1), used only if ``t_dcv > 0``.
+    """
+    d = rhs_core(y[X_V], y[P1], y[P2], y[PHI], command(t, inp),
+                 coulomb_sign(y[PHI], prm[P_PHI_EPS]), prm[P_ALPHA], prm[P_GAMMA],
+                 prm[P_CIM], prm[P_CEM], prm[P_TL], prm[P_TAUV], prm[P_X0], prm[P_PR],
+                 prm[P_CONFIG], prm[P_DELTA], prm[P_TDCV], prm[P_PCAV], prm[P_CAVITATION],
+                 route)
+    dy[X_V], dy[P1], dy[P2], dy[PHI] = d
+
+
+@njit(cache=True)
+def rhs_batch(t, y, prm, inp, route):
+    """``dy/dt*`` for a batch: ``y`` ``(n, 4)``; ``route`` ``(n,)`` used only if ``t_dcv > 0``."""
+    dy = np.empty_like(y)
+    for b in range(y.shape[0]):
+        rhs(t[b], y[b], prm[b], inp[b], route[b], dy[b])
+    return dy
+
+
+# Dormand-Prince 5(4) tableau.  Row s of _A gives stage s's state y + h sum_r A[s, r] k_r;
+# row 6 is the 5th-order solution (FSAL: stage 6 is f at the new point).  _E are the
+# weights of the embedded error estimate.
+_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
+
+# Plants integrated side by side in one thread's lane loops: 8 to 16 doubles, one or two
+# AVX-512 registers.  More lanes hide more latency; but when the queue runs dry, lanes
+# idle until the chunk's slowest plant is done, so a chunk gives each lane at least
+# PLANTS_PER_LANE plants (64 env plants: 8 lanes, 51k env-steps/s against 48.6k with
+# 16; 512 plants: 16 lanes, 131-135 ms against 149 ms with 8).
+LANES_MIN, LANES = 8, 16
+PLANTS_PER_LANE = 8
+
+
+# A step never turns the input's phase by more than 2 pi / 24 (see _load_lane).
+_CYCLE_STEPS = 24.0
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def _sincos_small(x: float):
+    """``(sin x, cos x)`` by their Taylor series, for ``|x| <= 2 pi / 24``.
+
+    The first omitted terms, ``x**15 / 15!`` and ``x**16 / 16!``, are below 3e-21 there,
+    far under the rounding error of the result.  ``math.sin`` is a libm call, which LLVM
+    cannot vectorise; this polynomial it can.
+    """
+    x2 = x * x
+    s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (
+        1.0 - x2 / 110.0 * (1.0 - x2 / 156.0 * (1.0 - x2 / 210.0)))))))
+    c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (
+        1.0 - x2 / 90.0 * (1.0 - x2 / 132.0 * (1.0 - x2 / 182.0 * (1.0 - x2 / 240.0)))))))
+    return s, c
+
+
+# Rows of a chunk's per-lane scalar work array.
+(_W_T, _W_H, _W_SIN, _W_COS, _W_SAT, _W_ROUTE, _W_ERR, _W_TEND, _W_HMAX, _W_HMIN,
+ _W_TIMER) = range(11)
+_N_W = 11
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _lane_k0(ln, b, Y, K, lw, prm, inp):
+    """``K[0] = f(t, y)`` of one lane by the scalar ``rhs``: at a load, or after ``y``
+    or the route jumped (a projection onto vacuum, a DCV change-over)."""
+    yv = np.empty(N_STATE)
+    dy = np.empty(N_STATE)
+    for q in range(N_STATE):
+        yv[q] = Y[q, ln]
+    rhs(lw[_W_T, ln], yv, prm[b], inp[b], lw[_W_ROUTE, ln], dy)
+    for q in range(N_STATE):
+        K[0, q, ln] = dy[q]
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _load_lane(ln, b, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In):
+    """Put plant ``b`` into lane ``ln``: its state, parameters, input and first stage."""
+    for q in range(N_STATE):
+        Y[q, ln] = y[b, q]
+    for c in range(N_PARAM):
+        P[c, ln] = prm[b, c]
+    for c in range(N_INPUT):
+        In[c, ln] = inp[b, c]
+    t = t0[b]
+    t_end = t + m * dt[b]
+    hmax = hmax_user
+    w = abs(inp[b, IN_W])
+    if w > 0.0:
+        # Resolve the input's own cycle; this also keeps _sincos_small in range.
+        hmax = min(hmax, 2.0 * math.pi / w / _CYCLE_STEPS)
+    t_dcv = prm[b, P_TDCV]
+    if t_dcv > 0.0:
+        hmax = min(hmax, 0.25 * t_dcv)
+    h = aux[b, A_H]
+    if not (h > 0.0):
+        h = 0.01
+    theta = inp[b, IN_W] * t + inp[b, IN_PHASE]
+    lw[_W_T, ln] = t
+    lw[_W_H, ln] = min(h, hmax)
+    lw[_W_SIN, ln] = math.sin(theta)
+    lw[_W_COS, ln] = math.cos(theta)
+    lw[_W_ROUTE, ln] = aux[b, A_ROUTE]
+    lw[_W_TEND, ln] = t_end
+    lw[_W_HMAX, ln] = hmax
+    lw[_W_HMIN, ln] = 1e-12 * max(1.0, abs(t_end))
+    lw[_W_TIMER, ln] = aux[b, A_TIMER]
+    _lane_k0(ln, b, Y, K, lw, prm, inp)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, out, stats):
+    """Integrate plants ``lo..hi-1``, each from ``t0`` to ``t0 + m dt``, in up to ``LANES`` lanes.
+
+    Each lane runs its own adaptive Dormand-Prince 5(4) integration (its own step,
+    error test and samples); the lanes share only the loops that evaluate the stages,
+    which LLVM vectorises across them.  A lane whose plant is done takes the next one,
+    so lanes stay busy however different the plants' step counts are.  The hot loops
+    call no function that takes an array: numba would reference-count it, with atomic
+    instructions, at every call.
+    """
+    n = N_STATE
+    nl = min(hi - lo, max(LANES_MIN, min(LANES, (hi - lo) // PLANTS_PER_LANE)))
+    Y = np.empty((n, nl))
+    YT = np.empty((n, nl))  # a stage's state; after stage 6, the new solution
+    K = np.empty((7, n, nl))
+    P = np.empty((N_PARAM, nl))
+    In = np.empty((N_INPUT, nl))
+    lw = np.zeros((_N_W, nl))
+    plant_of = np.full(nl, -1, dtype=np.int64)
+    jnext = np.zeros(nl, dtype=np.int64)
+    nxt = lo
+    for ln in range(nl):
+        _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In)
+        plant_of[ln] = nxt
+        nxt += 1
+    active = nl
+    while active > 0:
+        for ln in range(nl):
+            if lw[_W_T, ln] + lw[_W_H, ln] >= lw[_W_TEND, ln]:
+                lw[_W_H, ln] = lw[_W_TEND, ln] - lw[_W_T, ln]
+        for s in range(1, 7):
+            # Stage s's state, y + h sum_r A[s, r] k_r: one loop nest per stage (a loop
+            # per term would cost a loop entry, with its alias checks, per term).
+            if s == 1:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[1, 0] * K[0, q, ln])
+            elif s == 2:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[2, 0] * K[0, q, ln]
+                                                             + _A[2, 1] * K[1, q, ln])
+            elif s == 3:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[3, 0] * K[0, q, ln]
+                                                             + _A[3, 1] * K[1, q, ln]
+                                                             + _A[3, 2] * K[2, q, ln])
+            elif s == 4:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[4, 0] * K[0, q, ln]
+                                                             + _A[4, 1] * K[1, q, ln]
+                                                             + _A[4, 2] * K[2, q, ln]
+                                                             + _A[4, 3] * K[3, q, ln])
+            elif s == 5:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[5, 0] * K[0, q, ln]
+                                                             + _A[5, 1] * K[1, q, ln]
+                                                             + _A[5, 2] * K[2, q, ln]
+                                                             + _A[5, 3] * K[3, q, ln]
+                                                             + _A[5, 4] * K[4, q, ln])
+            else:
+                for q in range(n):
+                    for ln in range(nl):
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[6, 0] * K[0, q, ln]
+                                                             + _A[6, 2] * K[2, q, ln]
+                                                             + _A[6, 3] * K[3, q, ln]
+                                                             + _A[6, 4] * K[4, q, ln]
+                                                             + _A[6, 5] * K[5, q, ln])
+            for ln in range(nl):
+                lw[_W_SAT, ln] = coulomb_sign(YT[PHI, ln], P[P_PHI_EPS, ln])
+            c = _C[s]
+            for ln in range(nl):
+                # sin(w (t + c h) + phase) by angle addition from the lane's sin, cos at t.
+                tau = c * lw[_W_H, ln]
+                sx, cx = _sincos_small(In[IN_W, ln] * tau)
+                i = command_value(lw[_W_T, ln] + tau, lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx,
+                                  In[IN_KIND, ln], In[IN_OFF, ln], In[IN_AMP, ln],
+                                  In[IN_OFF_RATE, ln], In[IN_AMP_RATE, ln], In[IN_T_REF, ln])
+                d0, d1, d2, d3 = rhs_core(
+                    YT[X_V, ln], YT[P1, ln], YT[P2, ln], YT[PHI, ln], i, lw[_W_SAT, ln],
+                    P[P_ALPHA, ln], P[P_GAMMA, ln], P[P_CIM, ln], P[P_CEM, ln], P[P_TL, ln],
+                    P[P_TAUV, ln], P[P_X0, ln], P[P_PR, ln], P[P_CONFIG, ln],
+                    P[P_DELTA, ln], P[P_TDCV, ln], P[P_PCAV, ln], P[P_CAVITATION, ln],
+                    lw[_W_ROUTE, ln])
+                K[s, X_V, ln] = d0
+                K[s, P1, ln] = d1
+                K[s, P2, ln] = d2
+                K[s, PHI, ln] = d3
+        for ln in range(nl):
+            err = 0.0
+            for q in range(n):
+                e = lw[_W_H, ln] * (_E[0] * K[0, q, ln] + _E[2] * K[2, q, ln]
+                                    + _E[3] * K[3, q, ln] + _E[4] * K[4, q, ln]
+                                    + _E[5] * K[5, q, ln] + _E[6] * K[6, q, ln])
+                sc = atol + rtol * max(abs(Y[q, ln]), abs(YT[q, ln]))
+                err += (e / sc) ** 2
+            err = math.sqrt(err / n)
+            lw[_W_ERR, ln] = err if math.isfinite(err) else 1e10
+        # Accept or reject each lane's step (scalar code: branches, samples, switching).
+        for ln in range(nl):
+            b = plant_of[ln]
+            if b < 0:
+                continue
+            err = lw[_W_ERR, ln]
+            h = lw[_W_H, ln]
+            done = False
+            if err > 1.0:
+                stats[b, 2] += 1
+                h = h * max(0.1, 0.9 * err ** -0.2)
+                lw[_W_H, ln] = h
+                if h < lw[_W_HMIN, ln]:
+                    stats[b, 0] = FAIL_STEP
+                    done = True
+            else:
+                t = lw[_W_T, ln]
+                t_end = lw[_W_TEND, ln]
+                # Without the vacuum floor no pressure is clipped (-inf is no floor).
+                pc = P[P_PCAV, ln] if P[P_CAVITATION, ln] > 0.0 else -math.inf
+                hit_end = t + h >= t_end
+                t_new = t_end if hit_end else t + h
+                # With the floor the exact solution never passes vacuum (the rate vanishes
+                # there); a step can, by its truncation error (~1e-6), so the state is
+                # projected back.
+                refresh = YT[P1, ln] < pc or YT[P2, ln] < pc
+                YT[P1, ln] = max(YT[P1, ln], pc)
+                YT[P2, ln] = max(YT[P2, ln], pc)
+                # Samples inside (t, t_new]: cubic Hermite through y, k0 and ynew, k6.
+                j = jnext[ln]
+                while j < m:
+                    ts = t_end if j == m - 1 else t0[b] + (j + 1) * dt[b]
+                    if ts > t_new:
+                        break
+                    u = (ts - t) / h
+                    h00 = (1 + 2 * u) * (1 - u) ** 2
+                    h10 = u * (1 - u) ** 2
+                    h01 = u * u * (3 - 2 * u)
+                    h11 = u * u * (u - 1)
+                    for q in range(n):
+                        out[b, j, q] = (h00 * Y[q, ln] + h10 * h * K[0, q, ln]
+                                        + h01 * YT[q, ln] + h11 * h * K[6, q, ln])
+                    out[b, j, P1] = max(out[b, j, P1], pc)
+                    out[b, j, P2] = max(out[b, j, P2], pc)
+                    j += 1
+                jnext[ln] = j
+                # The input's phase turns by w h: sin and cos at t_new by angle addition,
+                # renormalised (a Newton step to sin^2 + cos^2 = 1) against drift.
+                sx, cx = _sincos_small(In[IN_W, ln] * h)
+                sn = lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx
+                cs = lw[_W_COS, ln] * cx - lw[_W_SIN, ln] * sx
+                f = 1.5 - 0.5 * (sn * sn + cs * cs)
+                lw[_W_SIN, ln] = sn * f
+                lw[_W_COS, ln] = cs * f
+                lw[_W_T, ln] = t_new
+                for q in range(n):
+                    Y[q, ln] = YT[q, ln]
+                    K[0, q, ln] = K[6, q, ln]
+                stats[b, 1] += 1
+                target = 1.0 if Y[X_V, ln] >= 0.0 else -1.0
+                t_dcv = P[P_TDCV, ln]
+                if t_dcv <= 0.0:
+                    lw[_W_ROUTE, ln] = target
+                elif target != lw[_W_ROUTE, ln]:
+                    lw[_W_TIMER, ln] += h
+                    if lw[_W_TIMER, ln] >= t_dcv:
+                        lw[_W_ROUTE, ln] = target
+                        lw[_W_TIMER, ln] = 0.0
+                        refresh = True
+                else:
+                    lw[_W_TIMER, ln] = 0.0
+                if refresh:
+                    _lane_k0(ln, b, Y, K, lw, prm, inp)
+                fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
+                h_next = h * min(5.0, max(0.2, fac))
+                if not hit_end:
+                    aux[b, A_H] = h_next
+                lw[_W_H, ln] = min(h_next, lw[_W_HMAX, ln])
+                done = j >= m
+            if done:
+                for q in range(n):
+                    y[b, q] = Y[q, ln]
+                    if not math.isfinite(Y[q, ln]):
+                        stats[b, 0] = FAIL_NONFINITE
+                aux[b, A_ROUTE] = lw[_W_ROUTE, ln]
+                aux[b, A_TIMER] = lw[_W_TIMER, ln]
+                if nxt < hi:
+                    _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw,
+                               P, In)
+                    plant_of[ln] = nxt
+                    jnext[ln] = 0
+                    nxt += 1
+                else:
+                    plant_of[ln] = -1
+                    lw[_W_H, ln] = 0.0
+                    active -= 1
+
+
+@njit(cache=True, parallel=True)
+def _simulate_batch(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax, out, stats, n_chunks):
+    n = y.shape[0]
+    for c in prange(n_chunks):
+        _simulate_chunk(c * n // n_chunks, (c + 1) * n // n_chunks, y, aux, t0, dt, m, prm,
+                        inp, rtol, atol, hmax, out, stats)
+
+
+class IntegrationError(RuntimeError):
+    """The integrator could not advance a plant (step collapse or a non-finite state)."""
+
+
+class PlantState:
+    """State of a batch of plants: continuous ``y`` ``(n, 4)``, discrete ``aux``, time ``t``.
+
+    ``y`` columns are ``x_v, p1, p2, phi``; ``aux`` holds the DCV route (+1/-1), its
+    switching timer and the integrator's last step size (a warm start).
+    """
+
+    def __init__(self, y, t=0.0):
+        y = np.array(y, dtype=float, ndmin=2)
+        if y.shape[1] != N_STATE:
+            raise ValueError(f"y must have shape (n, {N_STATE}); got {y.shape}")
+        check_finite("y", y)
+        self.y = y
+        self.t = np.broadcast_to(np.asarray(t, dtype=float), (len(y),)).copy()
+        self.aux = np.zeros((len(y), N_AUX))
+        self.aux[:, A_ROUTE] = np.where(y[:, X_V] >= 0, 1.0, -1.0)
+
+    def __len__(self):
+        return len(self.y)
+
+    def copy(self) -> PlantState:
+        s = PlantState.__new__(PlantState)
+        s.y, s.t, s.aux = self.y.copy(), self.t.copy(), self.aux.copy()
+        return s
+
+    def take(self, idx) -> PlantState:
+        s = PlantState.__new__(PlantState)
+        s.y, s.t, s.aux = self.y[idx].copy(), self.t[idx].copy(), self.aux[idx].copy()
+        return s
+
+
+RTOL, ATOL = 1e-7, 1e-9
+
+
+def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_samples: int,
+             *, rtol: float = RTOL, atol: float = ATOL, hmax: float = 0.5,
+             out: np.ndarray | None = None, stats: np.ndarray | None = None,
+             num_threads: int | None = None) -> np.ndarray:
+    """Advance every plant of ``state`` by ``duration`` (t*), in place, in parallel.
+
+    Returns samples ``(n, n_samples, 4)`` of ``y`` at ``t + (j + 1) duration / n_samples``
+    (the last one is the new state).  ``duration`` may differ per plant.  Raises
+    :class:`IntegrationError` naming the plants whose state could not be advanced;
+    their state is then left as it was.  ``stats``, an optional ``(n, 3)`` int64 array,
+    receives per plant the failure code (``FAIL_*``), accepted and rejected steps.
+    ``num_threads`` (1 to ``numba.config.NUMBA_NUM_THREADS``) caps the threads of this
+    call; ``None`` takes ``numba.get_num_threads()``.  The result does not depend on it.
+    """
+    if num_threads is not None and not (
+            isinstance(num_threads, (int, np.integer)) and not isinstance(num_threads, bool)
+            and 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):
+        raise ValueError(f"num_threads must be None or an int in [1, "
+                         f"{numba.config.NUMBA_NUM_THREADS}]; got {num_threads!r}")
+    n = len(state)
+    if prm.shape != (n, N_PARAM) or inp.shape != (n, N_INPUT):
+        raise ValueError(f"prm must be ({n}, {N_PARAM}) and inp ({n}, {N_INPUT}); "
+                         f"got {prm.shape} and {inp.shape}")
+    if n_samples < 1:
+        raise ValueError(f"n_samples must be >= 1; got {n_samples}")
+    dur = check_finite("duration", np.broadcast_to(duration, (n,)), 0.0, lo_open=True)
+    if out is None:
+        out = np.empty((n, n_samples, N_STATE))
+    if stats is None:
+        stats = np.zeros((n, 3), dtype=np.int64)
+    elif stats.shape != (n, 3) or stats.dtype != np.int64:
+        raise ValueError(f"stats must be an int64 array of shape ({n}, 3); "
+                         f"got {stats.dtype} {stats.shape}")
+    else:
+        stats[:] = 0
+    y_new = state.y.copy()
+    aux_new = state.aux.copy()
+    # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
+    threads = numba.get_num_threads() if num_threads is None else int(num_threads)
+    n_chunks = max(1, min(threads, n // LANES_MIN))
+    args = (y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol, hmax,
+            out, stats)
+    if n_chunks == 1:  # no thread pool to wake, nor its thread count to read or set
+        _simulate_chunk(0, n, *args)
+    else:
+        before = threads if num_threads is None else numba.get_num_threads()
+        if before != n_chunks:
+            numba.set_num_threads(n_chunks)
+        try:
+            _simulate_batch(*args, n_chunks)
+        finally:
+            if before != n_chunks:
+                numba.set_num_threads(before)
+    bad = np.flatnonzero(stats[:, 0] != FAIL_OK)
+    if bad.size:
+        raise IntegrationError(f"integration failed for plants {bad[:10].tolist()} "
+                               f"(codes {stats[bad[:10], 0].tolist()}); state unchanged")
+    state.y[:] = y_new
+    state.aux[:] = aux_new
+    state.t += dur
+    return out
