@@ -26,14 +26,8 @@ import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
 from servo_env.analysis.frequency import W_GRID, sine_dwell
-from servo_env.atlas.query import (
-    ATLAS_METHOD,
-    COARSE_GRID,
-    DEFAULT_GRID,
-    _conditions,
-    compute,
-    compute_conditions,
-)
+from servo_env.atlas.build import _conditions, compute, compute_conditions
+from servo_env.atlas.grid import ATLAS_METHOD, COARSE_GRID, DEFAULT_GRID
 from servo_env.model.oil import params_at_temperature
 from servo_env.model.options import ModelOptions
 from servo_env.model.params import PlantParams

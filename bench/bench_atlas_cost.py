@@ -20,7 +20,9 @@ import numba
 import numpy as np
 from _report import RESULTS, write_result  # noqa: I001  (bench/ is on sys.path)
 
-from servo_env.atlas.query import COARSE_GRID, Atlas, compute, default_path
+from servo_env.atlas.atlas import Atlas, default_path
+from servo_env.atlas.build import compute
+from servo_env.atlas.grid import COARSE_GRID
 from servo_env.envs.vector import ServoTuningVectorEnv
 
 STEPS = 300

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_env.atlas.query import QUICK_GRID, Atlas, compute, default_path
+from servo_env.atlas.atlas import Atlas, default_path
+from servo_env.atlas.build import compute
+from servo_env.atlas.grid import QUICK_GRID
 
 
 @pytest.fixture(scope="session")

@@ -9,8 +9,8 @@ from agents.baselines.controllers import ZoneAdaptiveController, ZoneTableContro
 from agents.baselines.identification import ConditionIdentifier, temperature_from_ratio
 from agents.baselines.search import TuningSearch
 from agents.baselines.tables import best_tunings
+from servo_env.atlas.atlas import Atlas, random_points
 from servo_env.atlas.lookup import AtlasLookup
-from servo_env.atlas.query import Atlas, random_points
 from servo_env.envs.sb3 import ServoTuningVecEnv
 from servo_env.envs.single import OMEGA_H
 from servo_env.model.oil import viscosity_ratio

@@ -14,7 +14,7 @@ from agents.baselines.controllers import FixedTuning, ZoneTableController
 from agents.baselines.tables import ZoneTable, best_tunings, candidates
 from agents.common import scenario_sets
 from agents.learning.rl import LearnedPolicy
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 from servo_env.envs.sb3 import ServoTuningVecEnv
 from servo_env.envs.single import ServoTuningEnv
 from servo_env.scenarios.scenario import Scenario

@@ -7,23 +7,20 @@ import json
 import numpy as np
 import pytest
 
-from servo_env.atlas.query import (
-    ATLAS_METHOD,
+from servo_env.atlas import atlas as atlas_mod
+from servo_env.atlas.atlas import (
     ATLAS_P99_DB,
     ATLAS_TOL_DB,
     COMPONENT_TOL_DB,
-    DEFAULT_GRID,
     FLOOR_P99_DB,
     FLOOR_TOL_DB,
-    QUICK_GRID,
-    REF_GRID,
     Atlas,
-    compute,
-    direct,
     random_points,
 )
-from servo_env.atlas.query import query as atlas_mod
+from servo_env.atlas.build import compute
+from servo_env.atlas.grid import ATLAS_METHOD, DEFAULT_GRID, QUICK_GRID, REF_GRID
 from servo_env.atlas.source import resolve_atlas
+from servo_env.atlas.verify import direct
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from servo_env.atlas.query import QUICK_GRID, compute
+from servo_env.atlas.build import compute
+from servo_env.atlas.grid import QUICK_GRID
 from servo_env.common import cluster
 
 

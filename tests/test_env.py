@@ -12,9 +12,10 @@ import pytest
 from env_fixtures import atlas, atlas_path, random_actions, rollout  # noqa: F401
 
 import servo_env
+from servo_env.atlas import atlas as atlas_mod
+from servo_env.atlas.atlas import random_points
+from servo_env.atlas.grid import QUERY_ARGS
 from servo_env.atlas.lookup import AtlasLookup
-from servo_env.atlas.query import QUERY_ARGS, random_points
-from servo_env.atlas.query import query as atlas_mod
 from servo_env.envs.reward import GainSubjectToPeakReward, ZoneMarginReward
 from servo_env.envs.single import (
     CMD_CENTRE,
@@ -550,7 +551,8 @@ def test_reward_uses_the_sagged_relief_setting(atlas_path):  # noqa: F811
 @pytest.mark.slow
 def test_reward_matches_direct_frequency_response(atlas):  # noqa: F811
     """|atlas margin - direct| <= ATLAS_TOL_DB at random env steps; components COMPONENT_TOL_DB."""
-    from servo_env.atlas.query import default_path, direct
+    from servo_env.atlas.atlas import default_path
+    from servo_env.atlas.verify import direct
 
     if not default_path().exists():
         pytest.skip("the shipped atlas servo_env/data/atlas.npz is not built yet")

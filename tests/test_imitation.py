@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from agents.learning.imitation import MarginObjective, main
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
 

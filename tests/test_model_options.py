@@ -14,8 +14,8 @@ import pytest
 
 import servo_env  # noqa: F401  (registers ServoTuning-v0)
 from servo_env.analysis import ablation, bode
-from servo_env.atlas.query import Atlas, default_path
-from servo_env.atlas.query import query as atlas
+from servo_env.atlas.atlas import Atlas, default_path
+from servo_env.cli import atlas as atlas_mod
 from servo_env.model.options import ModelOptions
 
 
@@ -102,14 +102,14 @@ def test_bode_cli_tags_and_validation(tmp_path, capsys):
 
 def test_atlas_cli_requires_out_and_protects_the_package(capsys):
     with pytest.raises(SystemExit) as e:
-        atlas.main([])
+        atlas_mod.main([])
     assert e.value.code == 2
     for cav in (False, True):
         with pytest.raises(SystemExit) as e:
-            atlas.main(["--out", str(default_path(cav)), "--quick"])
+            atlas_mod.main(["--out", str(default_path(cav)), "--quick"])
         assert e.value.code == 2 and "--overwrite-package" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
-        atlas.main(["--out", "x.npz", "--quick", "--coarse"])
+        atlas_mod.main(["--out", "x.npz", "--quick", "--coarse"])
     assert e.value.code == 2 and "give one" in capsys.readouterr().err
 
 

@@ -31,7 +31,7 @@ from agents.baselines.estimator import ConditionEstimator
 from agents.baselines.identification import ConditionIdentifier
 from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 from servo_env.atlas.source import resolve_atlas
 from servo_env.envs.single import NOMINAL_TUNING, OMEGA_H, EnvConfig
 

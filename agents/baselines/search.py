@@ -19,9 +19,9 @@ does exactly that for the same 48 x 26 candidates as ``tables.best_tunings`` (``
 x0`` x ``p_r`` over the atlas's range; the same argmax, the margins equal to
 rounding), then refines ``rounds`` times on a ``local`` x ``local`` grid one
 candidate cell either side of the best point, each round a third of the last. The
-interpolant is the atlas's own (``Atlas._spline``: knots, coefficients and the
+interpolant is the atlas's own (``Atlas.interpolant``: knots, coefficients and the
 clipping of coordinates onto the grid are read from it, nothing refitted); agreement
-with ``Atlas.margin`` is tested.
+with ``Atlas.margin``, the env's compiled lookup and :func:`margin_torch` is tested.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import BSpline
 
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 
 N_X0, N_PR = 48, 26  # as tables.candidates
 FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
@@ -45,14 +45,16 @@ class TuningSearch:
 
     def __init__(self, atlas: Atlas, *, local: int = 7, rounds: int = 2):
         self.atlas = atlas
-        sp = atlas._spline
-        self.t, self.k = sp.t, [int(v) for v in sp.k]
-        c = sp.c[..., list(FIELDS)]  # (n_x0, n_pr, n_voff, n_ratio, n_tl, n_T, 2)
+        interp = atlas.interpolant
+        sp = interp.tuning
+        self.reference = interp.reference
+        self.t, self.k = sp.knots, [int(v) for v in sp.degrees]
+        c = sp.coefficients[..., list(FIELDS)]  # (n_x0, n_pr, n_voff, n_ratio, n_tl, n_T, 2)
         self.tshape = c.shape[:2]
         # (condition coefficients, field x tuning coefficients): a slice is one matmul.
         self.cmat = np.ascontiguousarray(np.transpose(c, (2, 3, 4, 5, 6, 0, 1)).reshape(
             int(np.prod(c.shape[2:6])), -1))
-        self.lo, self.hi = atlas._lo, atlas._hi
+        self.lo, self.hi = interp.lower, interp.upper
         self.lx = np.linspace(self.lo[0], self.hi[0], N_X0)
         self.pr = np.linspace(self.lo[1], self.hi[1], N_PR)
         self.bx = _design(self.lx, self.t[0], self.k[0])
@@ -74,7 +76,7 @@ class TuningSearch:
         s = (outer.reshape(n, -1) @ self.cmat).reshape(n, 2, *self.tshape)
         # B = P_c - P: the B-splines sum to one, so adding the condition's reference
         # peak to every coefficient of the -P slice adds it to the function.
-        s[:, 1] += self.atlas._ref_spline(pts)[:, 1][:, None, None]
+        s[:, 1] += self.reference(pts)[:, 1][:, None, None]
         return s
 
     def __call__(self, v_off, v_amp, t_l, temperature):

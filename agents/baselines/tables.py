@@ -26,7 +26,7 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from agents.common.paths import DATA
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 from servo_env.common.fileio import atomic_write_text
 from servo_env.model.oil import T_NOMINAL
 from servo_env.model.options import ModelOptions

@@ -4,11 +4,11 @@ The reward needs two atlas fields, the gain advantage ``A = G - G_c`` and the
 peak margin ``B = P_c - P``, at ``n`` points per step.  :meth:`Atlas.query`
 evaluates all five fields with scipy (about 40 us for one point, 400 us for 64 on
 the shipped atlas), which would be a fifth of a vector step.  :class:`AtlasLookup`
-evaluates the atlas's *own* interpolants -- its tensor-product B-splines
-(``scipy.interpolate.NdBSpline``: knots, coefficients and degrees are read from
-them, nothing is refitted) -- for the two fields only, in compiled loops, with
-the same clipping of coordinates onto the grid: the 6-axis spline's ``A`` and
-``-P`` and the reference's 4-axis ``P_c``, so ``B = P_c + (-P)``.
+evaluates the atlas's *own* interpolant (``Atlas.interpolant``,
+``servo_env.atlas.interpolant``: its knots, coefficients and degrees are read, nothing
+is refitted) for the two fields only, in compiled loops, with the same clipping of
+coordinates onto the grid: the 6-axis spline's ``A`` and ``-P`` and the reference's
+4-axis ``P_c``, so ``B = P_c + (-P)``.
 
 It is exact to rounding, and checked: at construction it compares itself with
 ``Atlas.query`` at 64 random points and, should the atlas interpolate some other
@@ -24,7 +24,9 @@ import warnings
 import numpy as np
 from numba import njit
 
-from servo_env.atlas.query import AXES, QUERY_ARGS, Atlas, random_points
+from servo_env.atlas.atlas import Atlas, random_points
+from servo_env.atlas.grid import AXES, QUERY_ARGS
+from servo_env.atlas.interpolant import AtlasInterpolant, TensorSpline
 
 FIELDS = ("gain_advantage", "peak_margin")
 FIELD_INDEX = (0, 1)  # columns of the atlas spline's coefficient array: A and -P
@@ -147,9 +149,9 @@ class AtlasLookup:
         b = atlas.bounds
         self.lo = np.array([np.log(b["x0"][0])] + [b[k][0] for k in AXES[1:]])
         self.hi = np.array([np.log(b["x0"][1])] + [b[k][1] for k in AXES[1:]])
-        spline = getattr(atlas, "_spline", None)
+        interp = getattr(atlas, "interpolant", None)
         try:
-            self._setup(spline)
+            self._setup(interp)
             pts = random_points(atlas, 64, np.random.default_rng(0))
             args = [pts[k] for k in QUERY_ARGS]
             q = atlas.query(*args)
@@ -159,17 +161,16 @@ class AtlasLookup:
             if not err <= MATCH_TOL:
                 raise ValueError(f"fast atlas lookup differs from Atlas.query by {err:g} dB")
         except (AttributeError, TypeError, ValueError, IndexError) as e:
-            if self.fast or spline is not None:
+            if self.fast or interp is not None:
                 warnings.warn(f"AtlasLookup: using Atlas.query ({e})", stacklevel=2)
             self.fast = False
 
-    def _setup(self, spline):
-        ref = getattr(self.atlas, "_ref_spline", None)
-        if ref is None:
-            raise AttributeError("atlas has no reference spline")
-        self._main = _packed(spline, len(AXES), FIELD_INDEX)
+    def _setup(self, interp: AtlasInterpolant | None):
+        if not isinstance(interp, AtlasInterpolant):
+            raise AttributeError("atlas has no AtlasInterpolant")
+        self._main = _packed(interp.tuning, len(AXES), FIELD_INDEX)
         # The reference's columns (G_c, P_c, w_c): P_c first, G_c to fill the pair.
-        self._ref = _packed(ref, len(AXES) - 2, (1, 0))
+        self._ref = _packed(interp.reference, len(AXES) - 2, (1, 0))
 
     def __call__(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
         if not self.fast:
@@ -190,14 +191,14 @@ class AtlasLookup:
         return out
 
 
-def _packed(spline, d: int, columns: tuple) -> tuple:
-    """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis vector-valued
-    ``NdBSpline`` for :func:`_tensor_bspline`, value columns ``columns`` (two)."""
-    t = [np.asarray(v, dtype=float) for v in spline.t]
-    k = np.asarray(spline.k, dtype=np.int64)
-    c = np.asarray(spline.c, dtype=float)
+def _packed(spline: TensorSpline, d: int, columns: tuple) -> tuple:
+    """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis
+    :class:`TensorSpline` for :func:`_tensor_bspline`, value columns ``columns`` (two)."""
+    t = [np.asarray(v, dtype=float) for v in spline.knots]
+    k = np.asarray(spline.degrees, dtype=np.int64)
+    c = np.asarray(spline.coefficients, dtype=float)
     if len(t) != d or c.ndim != d + 1 or np.any(k > 7) or np.any(k < 0):
-        raise ValueError(f"atlas interpolant is not a {d}-axis vector-valued NdBSpline")
+        raise ValueError(f"atlas interpolant is not a {d}-axis vector-valued spline")
     knots = np.concatenate(t)
     klen = np.array([len(v) for v in t], dtype=np.int64)
     kstart = np.concatenate([[0], np.cumsum(klen)[:-1]]).astype(np.int64)

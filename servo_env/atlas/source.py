@@ -1,17 +1,15 @@
 """The zone atlas an environment scores with: where it comes from and what it covers.
 
-The reward is the atlas's interpolated zone margin, known only inside its grid:
-:func:`resolve_atlas` finds the atlas (the shipped file by default, cached by
-path and modification time) and :func:`check_scenario` refuses a scenario that
-leaves the grid.
+The reward is the atlas's interpolated zone margin, known only inside its grid
+(``Atlas.require_within``): :func:`resolve_atlas` finds the atlas (the shipped file by
+default, cached by path and modification time).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from servo_env.atlas.query import AXES, Atlas
-from servo_env.scenarios.scenario import Scenario
+from servo_env.atlas.atlas import Atlas, default_path
 
 _ATLAS_CACHE: dict = {}
 
@@ -25,8 +23,6 @@ def resolve_atlas(atlas, cavitation: bool = False) -> Atlas:
     """
     if isinstance(atlas, Atlas):
         return atlas
-    from servo_env.atlas.query import default_path
-
     if atlas is not None and not isinstance(atlas, (str, Path)) and not hasattr(atlas,
                                                                                 "__fspath__"):
         raise ValueError(f"atlas must be None (the shipped one), a path or an Atlas; "
@@ -35,19 +31,8 @@ def resolve_atlas(atlas, cavitation: bool = False) -> Atlas:
     if not path.is_file():
         what = "is a directory" if path.is_dir() else "does not exist"
         raise ValueError(f"atlas file {path} {what} (build it with "
-                         "`python -m servo_env.atlas.query`, or pass atlas=<path or Atlas>)")
+                         "`python -m servo_env.cli.atlas`, or pass atlas=<path or Atlas>)")
     key = (str(path.resolve()), path.stat().st_mtime_ns)
     if key not in _ATLAS_CACHE:
         _ATLAS_CACHE[key] = Atlas.load(path)
     return _ATLAS_CACHE[key]
-
-
-def check_scenario(atlas, sc: Scenario, name="scenario"):
-    """``ValueError`` unless ``sc`` stays within the atlas, where the reward is known."""
-    b = atlas.bounds
-    env = sc.envelope()
-    for ch in (*AXES[2:], "v_amp"):
-        lo, hi = env[ch]
-        if lo < b[ch][0] - 1e-9 or hi > b[ch][1] + 1e-9:
-            raise ValueError(f"{name}: scenario {sc.name!r}: {ch} ranges over [{lo:g}, {hi:g}], "
-                             f"outside the atlas's [{b[ch][0]:g}, {b[ch][1]:g}]")

@@ -1,4 +1,4 @@
-"""Ray as the engine for work beyond one process: atlas chunks as tasks.
+"""Ray as the engine for work beyond one process: any module-level function's calls as tasks.
 
 Ray is optional (``pip install 'servo-tune[cluster]'``).  Without it everything
 else works as before, and the Ray paths raise :class:`ImportError` with the
@@ -6,11 +6,9 @@ install command.  ``ray.init()`` starts a local Ray when no address is given;
 ``address=`` joins an existing cluster (``ray start --head`` on one machine,
 ``ray start --address HEAD:6379`` on the others).
 
-Each task computes one chunk of conditions with one numba thread: every tuning of
-them (``atlas.compute_conditions``) or the conventional reference on its own grid
-(``atlas.compute_reference``), so Ray's CPU count is the parallelism.  A plant's
-result does not depend on its batch nor on the thread count, so the assembled atlas
-is the same bits as the serial build (``tests/test_cluster.py``).
+Users: the atlas build (``servo_env.atlas.build``: one task a chunk of conditions, the
+same bits as the serial build, ``tests/test_cluster.py``) and the training sweeps
+(``agents.learning.sweep``, through Ray Tune).
 """
 
 from __future__ import annotations
@@ -37,22 +35,13 @@ def init(address: str | None = None, num_cpus: int | None = None):
     return ray
 
 
-def _chunk_task(kind, cs, grid, base, model, method):
-    import numba
-
-    from servo_env.atlas.query import compute_job
-
-    # One thread per task: Ray's CPUs are the parallelism (the bits do not depend on it).
-    numba.set_num_threads(1)
-    return compute_job(kind, cs, grid, base, model, method)
-
-
-def map_chunks(jobs, grid, base, model, method, *, address=None, on_done=None):
-    """Every job ``(kind, conditions)`` as a Ray task (``atlas.compute_job``), results in
-    job order.  ``on_done(i)`` is called with each finished job's index."""
+def map_tasks(fn, jobs, *, address=None, on_done=None) -> list:
+    """``[fn(*args) for args in jobs]``, each call a Ray task of one CPU, results in job
+    order.  ``fn`` must be a module-level function (Ray pickles it by reference);
+    ``on_done(i)`` is called as each job ``i`` finishes."""
     ray = init(address)
-    task = ray.remote(num_cpus=1)(_chunk_task)
-    refs = [task.remote(kind, cs, grid, base, model, method) for kind, cs in jobs]
+    task = ray.remote(num_cpus=1)(fn)
+    refs = [task.remote(*args) for args in jobs]
     index = {r: i for i, r in enumerate(refs)}
     out = [None] * len(refs)
     pending = list(refs)

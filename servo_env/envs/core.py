@@ -24,8 +24,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 
+from servo_env.atlas.grid import AXES
 from servo_env.atlas.lookup import AtlasLookup
-from servo_env.atlas.query import AXES
 from servo_env.atlas.source import resolve_atlas
 from servo_env.common.checks import ResetNeededError, check_actions
 from servo_env.common.checks import check_int as _int
@@ -161,7 +161,7 @@ class TuningCore:
                 f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
                 f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
                 "the reward would score another plant.  Pass an atlas of the same model "
-                "(python -m servo_env.atlas.query --out FILE"
+                "(python -m servo_env.cli.atlas --out FILE"
                 f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None")
         self.lookup = AtlasLookup(self.atlas)
         self.max_steps = max_steps
@@ -208,23 +208,14 @@ class TuningCore:
 
     # ------------------------------------------------------------------ setup helpers
     def _check_bounds(self):
-        b = self.atlas.bounds
         cfg = self.cfg
-        tol = 1e-9
         for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
-            alo, ahi = b[name[:-6]]
-            if lo < alo - tol or hi > ahi + tol:
-                raise ValueError(f"{name} must lie within the atlas's [{alo:g}, {ahi:g}] "
-                                 f"(the reward is only known there); got {(lo, hi)}")
+            self.atlas.require_within(name[:-6], lo, hi, name)
         gb = self.generator.bounds()
         for ch in (*AXES[2:], "v_amp"):
             if ch not in gb:
                 raise ValueError(f"scenario generator bounds() must give {ch!r}")
-            lo, hi = gb[ch]
-            alo, ahi = b[ch]
-            if lo < alo - tol or hi > ahi + tol:
-                raise ValueError(f"scenarios: {ch} ranges over [{lo:g}, {hi:g}], outside the "
-                                 f"atlas's [{alo:g}, {ahi:g}] where the reward is known")
+            self.atlas.require_within(ch, *gb[ch], "scenarios")
 
     def x0_of(self, u):
         """Action coordinate -> ``x0`` (log-uniform on ``x0_range``)."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.atlas.source import check_scenario
+from servo_env.atlas.grid import AXES
 from servo_env.common.checks import check_options, check_seed, is_int
 from servo_env.envs.config import check_initial_tuning
 from servo_env.scenarios.scenario import FixedScenarios, Scenario
@@ -77,5 +77,7 @@ def resolve_scenario(core, sc, name, b):
         sc = gen[int(sc)]
     elif not isinstance(sc, Scenario):
         raise ValueError(f"{name}{where} must be None, a Scenario or an index; got {sc!r}")
-    check_scenario(core.atlas, sc, f"{name}{where}")
+    env = sc.envelope()
+    for ch in (*AXES[2:], "v_amp"):
+        core.atlas.require_within(ch, *env[ch], f"{name}{where}: scenario {sc.name!r}")
     return sc

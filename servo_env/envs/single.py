@@ -59,7 +59,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from servo_env.atlas.query import Atlas
+from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import ResetNeededError, check_actions, check_options, check_seed
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import (  # noqa: F401  (re-exported: the module's public names)

@@ -1,0 +1,622 @@
+"""Generate the docs' data pages and the README's benchmark table from measured data.
+
+    .venv/bin/python docs/generate.py           # snapshot report/ (if there), write the pages
+    .venv/bin/python docs/generate.py --check   # exit 1 if a generated file is out of date
+
+Inputs:
+
+* ``report/`` (written by ``make run``).  When ``report/results.csv`` exists, the tables'
+  data are first copied into the committed snapshot ``docs/data/``
+  (``results.csv``, ``results.md``, ``realistic_results.csv``, ``realistic_results.md``,
+  ``ablation.md``; the line of ``results.md`` that times each policy is left out, as it
+  changes from run to run) and the figures into ``docs/figures/``.  Without ``report/``
+  (CI runs ``make test``, not ``make run``) the snapshot is used as it is.
+* ``bench/results/*.json`` (written by ``make bench``).
+* ``agents/data/ppo_default/train_stats.json`` (written by the training run).
+
+Outputs: every ``docs/templates/NAME.md`` rendered into ``docs/NAME.md``, and the table
+between ``<!-- benchmark:start -->`` and ``<!-- benchmark:end -->`` in ``README.md``.
+A template holds ``{{ name arg ... }}`` placeholders, each replaced by a figure or a
+table from the data above (see ``Data`` and ``FUNCTIONS``); nothing else is changed.
+``tests/test_docs.py`` fails when a generated file differs from what this script makes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import difflib
+import json
+import re
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+DATA = DOCS / "data"
+FIGURES = DOCS / "figures"
+TEMPLATES = DOCS / "templates"
+REPORT = ROOT / "report"
+BENCH = ROOT / "bench" / "results"
+README = ROOT / "README.md"
+START, END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
+
+# report/ file -> snapshot file name
+SNAPSHOT = {"results.csv": "results.csv", "results.md": "results.md",
+            "realistic/results.csv": "realistic_results.csv",
+            "realistic/results.md": "realistic_results.md", "ablation.md": "ablation.md"}
+FIGURE_FILES = ("zone.png", "bode.png", "bode_floor.png", "episodes.png", "traces.png",
+                "tunings.png")
+VOLATILE = re.compile(r"^seconds per policy: ")  # wall times of the run, not results
+
+METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
+           "peak_margin_db", "worst_peak_excess_db", "travel")
+HEADS = ("episode reward", "time in zone %", "zone margin dB", "gain adv. dB",
+         "peak margin dB", "worst peak excess dB", "travel")
+REFERENCE = "conventional"
+GROUP_TITLES = {"all": "all episodes", "nominal": "oil at 45 degC",
+                "drift": "oil drifting over 30-60 degC"}
+PAIRED_FIELDS = {"difference": 0, "lo": 1, "hi": 2}
+X0_LIMIT = re.compile(r"^(?P<label>\S+): x0 at its upper limit \((?P<limit>[\d.]+)\) on "
+                      r"(?P<pct>[\d.]+) % of steps$")
+IDENT = re.compile(r"^(?P<policy>\S+) condition identification, mean \|error\| over all "
+                   r"steps: (?P<rest>.*)$")
+
+
+class GenerateError(ValueError):
+    """A template asks for data the snapshot or the bench results do not hold."""
+
+
+# --------------------------------------------------------------------------- snapshot
+
+def snapshot(report: Path = REPORT) -> list[Path]:
+    """Copy the tables' data and the figures of ``report`` into ``docs/``; the paths written."""
+    if not (report / "results.csv").is_file():
+        return []
+    DATA.mkdir(exist_ok=True)
+    FIGURES.mkdir(exist_ok=True)
+    written = []
+    for src, dst in SNAPSHOT.items():
+        if (report / src).is_file():
+            text = (report / src).read_text(encoding="utf-8")
+            if src.endswith(".md"):
+                text = "".join(ln for ln in text.splitlines(keepends=True)
+                               if not VOLATILE.match(ln))
+            _write_if_changed(DATA / dst, text)
+            written.append(DATA / dst)
+    for name in FIGURE_FILES:
+        if (report / name).is_file():
+            if not (FIGURES / name).is_file() or \
+                    (FIGURES / name).read_bytes() != (report / name).read_bytes():
+                shutil.copyfile(report / name, FIGURES / name)
+            written.append(FIGURES / name)
+    return written
+
+
+def _write_if_changed(path: Path, text: str) -> bool:
+    if path.is_file() and path.read_text(encoding="utf-8") == text:
+        return False
+    path.write_text(text, encoding="utf-8")
+    return True
+
+
+# --------------------------------------------------------------------------- reading
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def md_tables(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
+    """``{section heading: rows of cells}`` (first table of each section, header first),
+    and the lines after the last table (the run's notes)."""
+    tables: dict[str, list[list[str]]] = {}
+    section, rows, notes = "", None, []
+    for line in text.splitlines():
+        if line.startswith("## "):
+            section, rows = line[3:].strip(), None
+            notes = []
+            continue
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if rows is None:
+                rows = tables.setdefault(section, [])
+                if rows:  # a second table in the section: keep it under a numbered key
+                    k = 2
+                    while f"{section} ({k})" in tables:
+                        k += 1
+                    rows = tables.setdefault(f"{section} ({k})", [])
+            if not all(set(c) <= set("-:") for c in cells):
+                rows.append(cells)
+            notes = []
+        else:
+            rows = None
+            if line.strip():
+                notes.append(line.strip())
+    return tables, notes
+
+
+def md_table(header, rows, align=None) -> str:
+    """A Markdown table; ``align`` one of ``l``/``r`` per column (default left)."""
+    align = align or "l" * len(header)
+    sep = ["---:" if a == "r" else "---" for a in align]
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(sep) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _dig(doc, key: str):
+    for part in key.split("."):
+        if isinstance(doc, list):
+            doc = doc[int(part)]
+        elif isinstance(doc, dict) and part in doc:
+            doc = doc[part]
+        else:
+            raise GenerateError(f"no {key!r} (at {part!r})")
+    return doc
+
+
+class Data:
+    """The snapshot and the bench results, as the templates' functions read them."""
+
+    def __init__(self, data: Path = DATA, bench: Path = BENCH, root: Path = ROOT):
+        self.root, self.bench_dir = root, bench
+        self.summary = {"": read_csv(data / "results.csv"),
+                        "realistic": read_csv(data / "realistic_results.csv")}
+        self.md = {"": md_tables((data / "results.md").read_text(encoding="utf-8")),
+                   "realistic": md_tables((data / "realistic_results.md")
+                                          .read_text(encoding="utf-8"))}
+        ablation = md_tables((data / "ablation.md").read_text(encoding="utf-8"))
+        self.ablation_tables = list(ablation[0].values())
+        self.ablation_notes = ablation[1]
+        text = (data / "ablation.md").read_text(encoding="utf-8")
+        self.ablation_footnote = [ln for ln in text.splitlines() if ln.startswith("✗")]
+        self._bench: dict[str, dict] = {}
+
+    # ---- benchmark tables
+    def row(self, policy, group, setting=""):
+        for r in self.summary[setting]:
+            if r["policy"] == policy and r["group"] == group:
+                return r
+        raise GenerateError(f"no summary row {policy!r} / {group!r} ({setting or 'default'})")
+
+    def groups(self, setting=""):
+        return list(dict.fromkeys(r["group"] for r in self.summary[setting]))
+
+    def section(self, heading, setting=""):
+        tables = self.md[setting][0]
+        for name, rows in tables.items():
+            if name.startswith(heading):
+                return rows
+        raise GenerateError(f"no section {heading!r} in results.md ({setting or 'default'})")
+
+    def first_table(self, setting=""):
+        return self.md[setting][0][""]
+
+    def notes(self, setting=""):
+        return self.md[setting][1]
+
+    def bench(self, name):
+        if name not in self._bench:
+            path = self.bench_dir / name
+            if not path.is_file():
+                raise GenerateError(f"no bench result {path}")
+            self._bench[name] = json.loads(path.read_text(encoding="utf-8"))
+        return self._bench[name]
+
+    def json(self, rel):
+        return json.loads((self.root / rel).read_text(encoding="utf-8"))
+
+
+# --------------------------------------------------------------------------- formatting
+
+def fmt(value, spec: str = "") -> str:
+    if spec.startswith("%"):  # a fraction as a percentage
+        return format(100 * float(value), spec[1:]) + " %"
+    return format(float(value), spec) if spec else str(value)
+
+
+def pm(row, metric, digits=2) -> str:
+    return f"{float(row[metric]):.{digits}f} ± {float(row[metric + '_ci95']):.{digits}f}"
+
+
+def policy_name(p):
+    return f"{p} (reference)" if p == REFERENCE else p
+
+
+def summary_table(d: Data, group="all", setting="") -> str:
+    rows = [[policy_name(r["policy"]), r["runs"], r["episodes"], *(pm(r, m) for m in METRICS)]
+            for r in d.summary[setting] if r["group"] == group]
+    if not rows:
+        raise GenerateError(f"no summary rows for group {group!r}")
+    return md_table(["policy", "runs", "n", *HEADS], rows, "llrrrrrrrrr")
+
+
+def oracle_fraction(d: Data, policy, group, metric="time", setting=""):
+    rows = d.section("Against the oracle", setting)
+    col = 2 if metric == "time" else 3
+    for r in rows[1:]:
+        if r[0] == policy and r[1] == group:
+            return r[col].split(" (")[0]
+    raise GenerateError(f"no oracle row {policy!r} / {group!r}")
+
+
+def headline_table(d: Data) -> str:
+    rows = []
+    for r in d.summary[""]:
+        if r["group"] != "all":
+            continue
+        p = r["policy"]
+        frac = "" if p in (REFERENCE, "zone-oracle") else oracle_fraction(d, p, "all")
+        if p == "fixed":
+            frac = ""
+        rows.append([policy_name(p), r["runs"], pm(r, "time_in_zone_pct"),
+                     pm(r, "zone_margin_db"), pm(r, "travel"), frac])
+    return md_table(["policy", "runs", "time in zone %", "zone margin dB", "travel",
+                     "time in zone / oracle's"], rows, "lrrrrr")
+
+
+def copied_table(rows, keep=None, align=None) -> str:
+    body = [r for r in rows[1:] if keep is None or keep(r)]
+    return md_table(rows[0], body, align)
+
+
+def paired_table(d: Data, group="all", setting="") -> str:
+    rows = d.section("Paired comparisons", setting)
+    return copied_table(rows, lambda r: r[2] == group, "llllrrrr")
+
+
+def aggregate_table(d: Data, group="all", setting="") -> str:
+    rows = d.section("Aggregates", setting)
+    return copied_table(rows, lambda r: r[1] == group, "llrrrr")
+
+
+def oracle_table(d: Data, setting="") -> str:
+    rows = d.section("Against the oracle", setting)
+    return copied_table(rows, None, "llrr")
+
+
+def x0_limits(d: Data, setting="") -> dict[str, float]:
+    out = {}
+    for line in d.notes(setting):
+        m = X0_LIMIT.match(line)
+        if m:
+            out[m["label"]] = float(m["pct"])
+    return out
+
+
+def x0_limit(d: Data, prefix, setting="") -> str:
+    """The share of steps at ``x0``'s upper limit: one label's, or the range over a
+    policy's seeds (``ppo`` matches ``ppo`` and ``ppo.sN``)."""
+    lim = x0_limits(d, setting)
+    vals = [v for k, v in lim.items() if k == prefix or k.startswith(prefix + ".s")]
+    if not vals:
+        raise GenerateError(f"no x0-limit note for {prefix!r}")
+    lo, hi = min(vals), max(vals)
+    return f"{lo:.1f} %" if lo == hi else f"{lo:.1f}-{hi:.1f} %"
+
+
+def x0_limit_table(d: Data, setting="") -> str:
+    lim = x0_limits(d, setting)
+    bases = list(dict.fromkeys(k.split(".s")[0] for k in lim))
+    rows = [[b, x0_limit(d, b, setting)] for b in bases]
+    return md_table(["policy", "steps at x0's upper limit (range over seeds)"], rows, "lr")
+
+
+def ident(d: Data, policy, key, setting="") -> str:
+    for line in d.notes(setting):
+        m = IDENT.match(line)
+        if m and m["policy"] == policy:
+            for part in m["rest"].split(", "):
+                name, _, value = part.partition(" ")
+                if name == key:
+                    return value.split(" ")[0]
+    raise GenerateError(f"no identification note {policy!r} / {key!r}")
+
+
+def paired_value(d: Data, policy, vs, group, metric, field, setting="") -> str:
+    rows = d.section("Paired comparisons", setting)
+    for r in rows[1:]:
+        if r[:4] == [policy, vs, group, metric]:
+            if field in PAIRED_FIELDS:
+                nums = re.findall(r"[+-]?[\d.]+(?:e[+-]?\d+)?", r[4])
+                return nums[PAIRED_FIELDS[field]]
+            if field == "interval":
+                return r[4]
+            if field == "p":
+                return r[5]
+            if field == "pbetter":
+                return r[6]
+            won, tied, lost = (x.strip() for x in r[7].split("/"))
+            return {"won": won, "tied": tied, "lost": lost}[field]
+    raise GenerateError(f"no paired row {policy} vs {vs} / {group} / {metric}")
+
+
+def ablation_table(d: Data, k) -> str:
+    rows = d.ablation_tables[int(k)]
+    text = copied_table(rows)
+    if int(k) == 0 and d.ablation_footnote:
+        text += "\n\n" + "\n".join(d.ablation_footnote)
+    return text
+
+
+# --------------------------------------------------------------------------- speed
+
+def _when(doc) -> str:
+    m = doc.get("machine", {})
+    when = doc.get("time", "")[:10]
+    cpus = m.get("cpus")
+    load = m.get("loadavg_1min")
+    if load is None and isinstance(m.get("loadavg_at_end"), list):
+        load = m["loadavg_at_end"][0]
+    bits = [when] if when else []
+    if cpus:
+        bits.append(f"{cpus} CPUs")
+    if load is not None:
+        bits.append(f"load {load:.1f}")
+    return ", ".join(bits)
+
+
+def _range(xs, spec) -> str:
+    lo, hi = min(xs), max(xs)
+    return format(lo, spec) if format(lo, spec) == format(hi, spec) else \
+        f"{format(lo, spec)}-{format(hi, spec)}"
+
+
+def speed_env_table(d: Data) -> str:
+    e = d.bench("env.json")
+    t, rounds = e["throughput"], e.get("rounds", {})
+    n = e.get("num_envs", 64)
+    labels = {"single": "single env, `gym.make`, one core", "vector":
+              f"native vector env (`gym.make_vec`), {n} envs, one core",
+              "sb3_vecenv": f"native SB3 `ServoTuningVecEnv`, {n} envs, one core",
+              "sync": f"`SyncVectorEnv` of {n} single envs, one core",
+              "vector_all_cores": f"native vector env, {n} envs, all cores"}
+    rows = []
+    for k, label in labels.items():
+        if k not in t:
+            continue
+        r = rounds.get(k)
+        rows.append([label, f"{t[k]:,.0f}", _range(r, ",.0f") if r else ""])
+    rows.append([f"vector / Sync, {n} envs", f"{e['ratio_vector_over_sync']:.1f}x", ""])
+    return md_table(["what", "env-steps/s (median round)", "rounds"], rows, "lrr")
+
+
+def speed_decomp_table(d: Data) -> str:
+    r = d.bench("env.json")["ratio_decomposition"]
+    rows = [["`P1`: the plant alone, per env-step", f"{r['plant_alone_us_per_env']:.1f} us"],
+            ["`Pv`: the plant in the 64-plant batch, per env-step",
+             f"{r['plant_batch_us_per_env']:.1f} us"],
+            ["`S`: a Sync env-step", f"{r['sync_us_per_env']:.1f} us"],
+            ["`V`: a vector env-step", f"{r['vector_us_per_env']:.1f} us"],
+            ["`Rp = P1 / Pv`: the plant's batch gain", f"{r['plant_gain']:.1f}x"],
+            ["`Ro = (S - P1) / (V - Pv)`: everything else's gain", f"{r['rest_gain']:.1f}x"],
+            ["`s = P1 / S`: the plant's share of a Sync step",
+             f"{100 * r['plant_share_of_sync']:.0f} %"],
+            ["`S / Pv`: vector / Sync if the vector env cost nothing but its plant",
+             f"{d.bench('env.json')['amdahl_ratio_bound']:.1f}x"]]
+    return md_table(["", "measured"], rows, "lr")
+
+
+def speed_analysis_table(d: Data) -> str:
+    z, b = d.bench("bench_zone.json"), d.bench("bench_bode.json")
+    rows = [["master graph: 10 `p_r`, both boundaries, `0.15 + 0.1 sin`, `t_l` 0.058, "
+             "computed in a warm process (`bench_zone.py`)",
+             f"{z['median_s']:.2f} s", _range(z["times_s"], ".2f") + " s", _when(z)]]
+    if "process_times_s" in z:  # the CLI as a whole process: what the user waits for
+        rows.insert(0, ["`python -m servo_env.cli.zone`, the master-graph command as a whole "
+                        "process (start-up, imports, numba cache, compute)",
+                        f"{z['process_median_s']:.2f} s",
+                        _range(z["process_times_s"], ".2f") + " s", _when(z)])
+    c = b["config"]
+    rows.append([f"Bode sweep, {c['n_freq']} frequencies `w*` {c['w_min']:g}-{c['w_max']:g}, "
+                 "conventional, in a warm process (`bench_bode.py`)",
+                 f"{b['median_s'] * 1000:.1f} ms",
+                 _range([t * 1000 for t in b["times_s"]], ".1f") + " ms", _when(b)])
+    return md_table(["what", "median", "runs", "measured"], rows, "lrrl")
+
+
+def speed_plant_table(d: Data) -> str:
+    p = d.bench("bench_plant.json")
+    rows = []
+    for r in p["rows"]:
+        if r["plants"] == p["config"]["n_batch"] and r["speedup_of_batch"] == 1.0:
+            base = r
+    for r in p["rows"]:
+        rows.append([r["method"], f"{r['wall_per_plant_ms']:.3f} ms",
+                     f"{base['plant_tstar_per_s'] / r['plant_tstar_per_s']:.0f}x"
+                     if r is not base else "1x"])
+    return md_table(["integration", "wall time per plant",
+                     "batch (all threads) faster by"], rows, "lrr")
+
+
+def speed_atlas_table(d: Data) -> str:
+    full = d.bench("bench_atlas_full.json")
+    names = {"coarse": "coarse grid", "default": "default grid (shipped)"}
+    rows = []
+    for key, s in full.get("full_build_s", {}).items():
+        grid, method, model = key.split("/")
+        model = {"thesis": "thesis's equations", "floor": "vacuum floor"}.get(model, model)
+        rows.append([names.get(grid, grid), method, model, f"{s:.0f} s"])
+    return md_table(["atlas", "peak search", "model", "build, serial"], rows, "lllr") + \
+        f"\n\nMeasured {_when(full)} (`bench_atlas.py --full`)."
+
+
+def speed_atlas_pairs_table(d: Data) -> str:
+    a = d.bench("bench_atlas.json")
+    rows = [[m, f"{a['median_s'][m]:.2f} s", f"{1000 * a['median_s'][m] / a['pairs']:.2f} ms",
+             f"{a['dense_err_max_db'][m]:.4f} dB"] for m in a["median_s"]]
+    return md_table(["peak search", f"{a['pairs']:,} pairs (median)", "per pair",
+                     "peak vs dense dwell, worst"], rows, "lrrr")
+
+
+def speed_cost_table(d: Data) -> str:
+    c = d.bench("bench_atlas_cost.json")
+    rows = [[f"{k} atlas ({c['pairs'][k]:,} pairs)", f"{c['median'][k]:,.0f}",
+             _range(c["rates"][k], ",.0f")] for k in c["median"]]
+    return md_table(["vector env, 64 envs, one core, scored by", "env-steps/s (median)",
+                     "rounds"], rows, "lrr")
+
+
+TABLES = {
+    "headline": lambda d: headline_table(d),
+    "summary": lambda d, g="all": summary_table(d, g),
+    "realistic": lambda d, g="all": summary_table(d, g, "realistic"),
+    "aggregate": lambda d, g="all": aggregate_table(d, g),
+    "paired": lambda d, g="all": paired_table(d, g),
+    "realistic_paired": lambda d, g="all": paired_table(d, g, "realistic"),
+    "oracle": lambda d: oracle_table(d),
+    "realistic_oracle": lambda d: oracle_table(d, "realistic"),
+    "x0_limits": lambda d: x0_limit_table(d),
+    "realistic_x0_limits": lambda d: x0_limit_table(d, "realistic"),
+    "ablation": ablation_table,
+    "speed_env": speed_env_table,
+    "speed_decomposition": speed_decomp_table,
+    "speed_analysis": speed_analysis_table,
+    "speed_plant": speed_plant_table,
+    "speed_atlas": speed_atlas_table,
+    "speed_atlas_pairs": speed_atlas_pairs_table,
+    "speed_atlas_cost": speed_cost_table,
+}
+
+
+def _table(d, name, *args):
+    if name not in TABLES:
+        raise GenerateError(f"unknown table {name!r}; known: {sorted(TABLES)}")
+    return TABLES[name](d, *args)
+
+
+def _bench_value(d, name, key, spec="", scale="1"):
+    return fmt(float(_dig(d.bench(name), key)) * float(scale), spec)
+
+
+def _bench_range(d, name, key, spec="", scale="1"):
+    return _range([float(x) * float(scale) for x in _dig(d.bench(name), key)], spec)
+
+
+def _bench_ratio(d, name, num, den, spec=".1f"):
+    doc = d.bench(name)
+    return fmt(float(_dig(doc, num)) / float(_dig(doc, den)), spec)
+
+
+def _bench_change(d, name, new, old, spec=".1f"):
+    """``new`` relative to ``old`` in per cent, signed."""
+    doc = d.bench(name)
+    return format(100 * (float(_dig(doc, new)) / float(_dig(doc, old)) - 1), "+" + spec) + " %"
+
+
+FUNCTIONS = {
+    # {{ table NAME [ARG] }}: a whole table
+    "table": _table,
+    # {{ s POLICY GROUP METRIC [FMT] }}: a summary mean (results.csv); rs: realistic setting
+    "s": lambda d, p, g, m, spec="": fmt(d.row(p, g)[m], spec),
+    "rs": lambda d, p, g, m, spec="": fmt(d.row(p, g, "realistic")[m], spec),
+    # {{ n POLICY GROUP }}: episodes; {{ runs POLICY }}
+    "n": lambda d, p, g: d.row(p, g)["episodes"],
+    "runs": lambda d, p: d.row(p, "all")["runs"],
+    # {{ p POLICY VS GROUP METRIC FIELD }}: a paired comparison (results.md)
+    "p": lambda d, *a: paired_value(d, *a),
+    "rp": lambda d, *a: paired_value(d, *a, setting="realistic"),
+    # {{ o POLICY GROUP time|margin }}: fraction of the oracle's (results.md)
+    "o": lambda d, p, g, m="time": oracle_fraction(d, p, g, m),
+    "ro": lambda d, p, g, m="time": oracle_fraction(d, p, g, m, "realistic"),
+    # {{ x0lim POLICY }}: steps at x0's upper limit (a range over seeds)
+    "x0lim": lambda d, p: x0_limit(d, p),
+    "rx0lim": lambda d, p: x0_limit(d, p, "realistic"),
+    # {{ ident POLICY KEY }}: the run's condition-identification error
+    "ident": lambda d, p, k: ident(d, p, k),
+    # {{ b FILE KEY [FMT] [SCALE] }}, {{ brange ... }}, {{ bratio FILE NUM DEN [FMT] }},
+    # {{ bchange FILE NEW OLD [FMT] }}, {{ bwhen FILE }}: bench/results/FILE
+    "b": _bench_value,
+    "brange": _bench_range,
+    "bratio": _bench_ratio,
+    "bchange": _bench_change,
+    "bwhen": lambda d, name: _when(d.bench(name)),
+    # {{ j PATH KEY [FMT] [SCALE] }}: a JSON file of the repository
+    "j": lambda d, path, key, spec="", scale="1": fmt(float(_dig(d.json(path), key))
+                                                      * float(scale), spec),
+}
+PLACEHOLDER = re.compile(r"\{\{\s*(.*?)\s*\}\}")
+
+
+def render(text: str, d: Data, where: str = "") -> str:
+    def sub(m):
+        name, *args = m[1].split()
+        if name not in FUNCTIONS:
+            raise GenerateError(f"{where}: unknown placeholder {m[0]!r}")
+        try:
+            value = str(FUNCTIONS[name](d, *args))
+        except (GenerateError, KeyError, IndexError, TypeError, ValueError) as exc:
+            raise GenerateError(f"{where}: {m[0]}: {exc}") from exc
+        # A placeholder alone on an indented line (a tab's content) indents all its lines.
+        before = m.string[m.string.rfind("\n", 0, m.start()) + 1:m.start()]
+        if before and not before.strip():
+            value = value.replace("\n", "\n" + before)
+        return value
+
+    return PLACEHOLDER.sub(sub, text)
+
+
+# --------------------------------------------------------------------------- outputs
+
+def banner(template: Path) -> str:
+    rel = template.relative_to(ROOT).as_posix()
+    return (f"<!-- Generated by docs/generate.py from {rel} and the data it names: edit "
+            "those, then run `make docs`. -->\n\n")
+
+
+def readme_text(d: Data, current: str) -> str:
+    if START not in current or END not in current:
+        raise GenerateError(f"README.md lacks the markers {START} / {END}")
+    head, rest = current.split(START, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{START}\n{headline_table(d)}\n{END}{tail}"
+
+
+def outputs(d: Data | None = None) -> dict[Path, str]:
+    """Every generated file and the text it should hold."""
+    d = d or Data()
+    out = {}
+    for t in sorted(TEMPLATES.glob("*.md")):
+        out[DOCS / t.name] = banner(t) + render(t.read_text(encoding="utf-8"), d, t.name)
+    out[README] = readme_text(d, README.read_text(encoding="utf-8"))
+    return out
+
+
+def stale(d: Data | None = None) -> dict[Path, str]:
+    """The generated files that differ from what ``outputs`` makes: ``{path: diff}``."""
+    bad = {}
+    for path, text in outputs(d).items():
+        have = path.read_text(encoding="utf-8") if path.is_file() else ""
+        if have != text:
+            bad[path] = "".join(difflib.unified_diff(
+                have.splitlines(keepends=True), text.splitlines(keepends=True),
+                str(path.relative_to(ROOT)), "generated", n=1))
+    return bad
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 if a generated file is out of date")
+    args = ap.parse_args(argv)
+    if args.check:
+        bad = stale()
+        for diff in bad.values():
+            sys.stdout.write(diff)
+        if bad:
+            print(f"out of date: {', '.join(str(p.relative_to(ROOT)) for p in bad)}; "
+                  "run `make docs`")
+        return 1 if bad else 0
+    copied = snapshot()
+    print(f"snapshot: {len(copied)} files from report/" if copied
+          else "snapshot: report/ not found, docs/data/ used as it is")
+    for path, text in outputs().items():
+        if _write_if_changed(path, text):
+            print(f"wrote {path.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Command-line tools: ``python -m servo_env.cli.NAME`` (``servo-NAME`` once installed)."""
