@@ -4,12 +4,12 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test lint bench figures clean
+.PHONY: install run test lint bench figures docs clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster]"
+	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster,docs]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -41,6 +41,13 @@ figures: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+# The generated docs pages and README table (from report/ if there, else docs/data/), then
+# the site into build/site/.
+docs: $(STAMP)
+	$(BIN)/python docs/generate.py
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 bench: $(STAMP)
 	$(BIN)/python bench/run_all.py

@@ -140,6 +140,8 @@ def md_tables(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
 def md_table(header, rows, align=None) -> str:
     """A Markdown table; ``align`` one of ``l``/``r`` per column (default left)."""
     align = align or "l" * len(header)
+    if len(align) != len(header):
+        raise GenerateError(f"table alignment {align!r} does not fit {len(header)} columns")
     sep = ["---:" if a == "r" else "---" for a in align]
     out = ["| " + " | ".join(header) + " |", "|" + "|".join(sep) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
@@ -226,11 +228,13 @@ def policy_name(p):
 
 
 def summary_table(d: Data, group="all", setting="") -> str:
-    rows = [[policy_name(r["policy"]), r["runs"], r["episodes"], *(pm(r, m) for m in METRICS)]
+    """One group's rows of ``results.csv`` (the number of episodes is the section's title's,
+    the runs are the tuners table's)."""
+    rows = [[policy_name(r["policy"]), *(pm(r, m) for m in METRICS)]
             for r in d.summary[setting] if r["group"] == group]
     if not rows:
         raise GenerateError(f"no summary rows for group {group!r}")
-    return md_table(["policy", "runs", "n", *HEADS], rows, "llrrrrrrrrr")
+    return md_table(["policy", *HEADS], rows, "l" + "r" * len(HEADS))
 
 
 def oracle_fraction(d: Data, policy, group, metric="time", setting=""):
@@ -248,9 +252,8 @@ def headline_table(d: Data) -> str:
         if r["group"] != "all":
             continue
         p = r["policy"]
-        frac = "" if p in (REFERENCE, "zone-oracle") else oracle_fraction(d, p, "all")
-        if p == "fixed":
-            frac = ""
+        # results.md leaves out the reference, the oracle itself and the fixed tuning
+        frac = "" if p in (REFERENCE, "zone-oracle", "fixed") else oracle_fraction(d, p, "all")
         rows.append([policy_name(p), r["runs"], pm(r, "time_in_zone_pct"),
                      pm(r, "zone_margin_db"), pm(r, "travel"), frac])
     return md_table(["policy", "runs", "time in zone %", "zone margin dB", "travel",
@@ -424,9 +427,9 @@ def speed_plant_table(d: Data) -> str:
         if r["plants"] == p["config"]["n_batch"] and r["speedup_of_batch"] == 1.0:
             base = r
     for r in p["rows"]:
+        ratio = base["plant_tstar_per_s"] / r["plant_tstar_per_s"]
         rows.append([r["method"], f"{r['wall_per_plant_ms']:.3f} ms",
-                     f"{base['plant_tstar_per_s'] / r['plant_tstar_per_s']:.0f}x"
-                     if r is not base else "1x"])
+                     f"{ratio:.1f}x" if ratio < 10 else f"{ratio:.0f}x"])
     return md_table(["integration", "wall time per plant",
                      "batch (all threads) faster by"], rows, "lrr")
 
@@ -453,7 +456,8 @@ def speed_atlas_pairs_table(d: Data) -> str:
 
 def speed_cost_table(d: Data) -> str:
     c = d.bench("bench_atlas_cost.json")
-    rows = [[f"{k} atlas ({c['pairs'][k]:,} pairs)", f"{c['median'][k]:,.0f}",
+    names = {"shipped": "the shipped atlas", "other": f"`{Path(c.get('other', 'other')).name}`"}
+    rows = [[f"{names.get(k, k)} ({c['pairs'][k]:,} pairs)", f"{c['median'][k]:,.0f}",
              _range(c["rates"][k], ",.0f")] for k in c["median"]]
     return md_table(["vector env, 64 envs, one core, scored by", "env-steps/s (median)",
                      "rounds"], rows, "lrr")
