@@ -30,8 +30,8 @@ from servo_env.atlas.build import _conditions, compute, compute_conditions
 from servo_env.atlas.grid import ATLAS_METHOD, COARSE_GRID, DEFAULT_GRID
 from servo_env.model.oil import params_at_temperature
 from servo_env.model.options import ModelOptions
+from servo_env.model.packing import pack_params
 from servo_env.model.params import PlantParams
-from servo_env.model.plant import pack_params
 
 METHODS = ("dwell", "periodic")
 

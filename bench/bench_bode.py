@@ -17,7 +17,7 @@ import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
 from servo_env.analysis import frequency
-from servo_env.model import plant
+from servo_env.model import packing
 
 N_FREQ = 40
 W = np.geomspace(0.05, 3.0, N_FREQ)
@@ -26,7 +26,7 @@ TARGET_S = 0.5
 
 
 def sweep():
-    prm = plant.pack_params(N_FREQ, config="conventional")
+    prm = packing.pack_params(N_FREQ, config="conventional")
     return frequency.sine_dwell(prm, W, v_off=0.15, v_amp=0.1)
 
 

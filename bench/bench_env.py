@@ -51,7 +51,7 @@ import numba
 import numpy as np
 
 import servo_env  # noqa: F401  (registers ServoTuning-v0)
-from servo_env.model.plant import simulate
+from servo_env.model.integrator import simulate
 
 TARGETS = {"single": 2000.0, "vector": 10000.0, "ratio": 20.0}
 

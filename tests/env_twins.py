@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from servo_env.envs.reward import ZoneMarginReward
-from servo_env.scenarios.scenario import FixedScenarios, RandomScenarios, Scenario
+from servo_env.scenarios.generators import FixedScenarios, RandomScenarios
+from servo_env.scenarios.scenario import Scenario
 
 CORE_ARRAYS = ("u", "x0", "pr", "k", "n_clipped", "angle", "obs", "samples", "cmd", "readings",
                "prm", "inp", "table", "started")

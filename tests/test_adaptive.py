@@ -11,8 +11,8 @@ from agents.baselines.search import TuningSearch
 from agents.baselines.tables import best_tunings
 from servo_env.atlas.atlas import Atlas, random_points
 from servo_env.atlas.lookup import AtlasLookup
+from servo_env.envs.interface import OMEGA_H, ObservationLayout
 from servo_env.envs.sb3 import ServoTuningVecEnv
-from servo_env.envs.single import OMEGA_H
 from servo_env.model.oil import viscosity_ratio
 from servo_env.scenarios.scenario import Scenario
 
@@ -52,7 +52,8 @@ def _run(conds, steps, sensors=None, tuning=(0.379, 0.1)):
     env.set_options([{"scenario": i} for i in range(len(scen))])
     obs = env.reset()
     cfg = env.config
-    ident = ConditionIdentifier(len(scen), cfg.n_samples, OMEGA_H * cfg.control_interval)
+    ident = ConditionIdentifier(len(scen), ObservationLayout.from_config(cfg),
+                                OMEGA_H * cfg.control_interval)
     ident.reset(np.ones(len(scen), bool))
     for _ in range(steps):
         obs, _, _, infos = env.step(np.zeros((len(scen), 2), np.float32))

@@ -123,7 +123,7 @@ def test_evaluate_end_to_end(tmp_path):
     """Every policy through one loop on the same episodes; tables and plots written."""
     scen, groups = scenario_sets.load("val")
     path = tmp_path / "two.json"
-    from servo_env.scenarios.scenario import save_scenarios
+    from servo_env.scenarios.file import save_scenarios
 
     save_scenarios(path, [scen[0], scen[-1]], {"groups": [groups[0], groups[-1]]})
     out = tmp_path / "rep"

@@ -48,7 +48,7 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
 
     import evaluate
     from agents.common import scenario_sets
-    from servo_env.scenarios.scenario import save_scenarios
+    from servo_env.scenarios.file import save_scenarios
 
     scen, _ = scenario_sets.load("val")
     path = tmp_path / "set.json"

@@ -26,15 +26,10 @@ from servo_env.envs.single import (
 )
 from servo_env.envs.vector import ServoTuningVectorEnv
 from servo_env.model.oil import params_at_temperature
-from servo_env.model.plant import P_GAMMA, P_PR, P_X0
-from servo_env.scenarios.scenario import (
-    FixedScenarios,
-    RandomScenarios,
-    Scenario,
-    load_scenarios,
-    nominal_scenarios,
-    save_scenarios,
-)
+from servo_env.model.packing import P_GAMMA, P_PR, P_X0
+from servo_env.scenarios.file import load_scenarios, save_scenarios
+from servo_env.scenarios.generators import FixedScenarios, RandomScenarios, nominal_scenarios
+from servo_env.scenarios.scenario import Scenario
 
 ATLAS_TOL_DB = atlas_mod.ATLAS_TOL_DB
 COMPONENT_TOL_DB = atlas_mod.COMPONENT_TOL_DB
@@ -618,7 +613,7 @@ def test_invalid_reset_option_changes_nothing(atlas_path):  # noqa: F811
 
 def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatch):  # noqa: F811
     import servo_env.envs.core as te  # where the core calls the plant
-    from servo_env.model.plant import IntegrationError
+    from servo_env.model.integrator import IntegrationError
 
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)

@@ -29,8 +29,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from servo_env.envs.vector import ServoTuningVectorEnv
-from servo_env.model.plant import P1, P2, P_CAV, PHI
-from servo_env.scenarios.scenario import RandomScenarios
+from servo_env.model.packing import P1, P2, P_CAV, PHI
+from servo_env.scenarios.generators import RandomScenarios
 
 ALPHA = 8.30
 PHI_MAX = 0.5

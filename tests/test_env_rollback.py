@@ -32,7 +32,7 @@ from hypothesis import strategies as st
 
 from servo_env.envs.single import ServoTuningEnv
 from servo_env.envs.vector import ServoTuningVectorEnv
-from servo_env.model.plant import IntegrationError
+from servo_env.model.integrator import IntegrationError
 from servo_env.scenarios.scenario import Scenario
 
 REFUSED = (ValueError, gym.error.Error)

@@ -24,8 +24,9 @@ from servo_env.common.checks import ResetNeededError, SeedError
 from servo_env.envs.config import EnvConfig, rtol_floor
 from servo_env.envs.single import ServoTuningEnv
 from servo_env.envs.vector import ServoTuningVectorEnv
-from servo_env.model.plant import IntegrationError
-from servo_env.scenarios.scenario import RandomScenarios, Scenario
+from servo_env.model.integrator import IntegrationError
+from servo_env.scenarios.generators import RandomScenarios
+from servo_env.scenarios.scenario import Scenario
 
 
 def sb3_env(n, atlas_path, **kw):  # noqa: F811

@@ -21,7 +21,8 @@ def test_margin_objective_is_the_env_reward_of_the_action():
     mu = torch.tensor([[0.3, -0.5], [-0.2, 0.1]], dtype=torch.float64, requires_grad=True)
     u_prev = torch.tensor([[0.3, -0.5], [0.0, 0.0]], dtype=torch.float64)
     loss = obj(mu, cond, u_prev)
-    x0 = np.exp(obj.lx[0] + 0.5 * (mu.detach().numpy()[:, 0] + 1) * (obj.lx[1] - obj.lx[0]))
+    lo, hi = np.log(0.05), np.log(1.5)  # the env's x0_range, log-uniform
+    x0 = np.exp(lo + 0.5 * (mu.detach().numpy()[:, 0] + 1) * (hi - lo))
     pr = 0.5 * (mu.detach().numpy()[:, 1] + 1) * 0.5 * (1 - 0.06)
     m = np.clip(atlas.margin(x0, pr, *cond.T), -10, 3)
     travel = 0.5 * np.abs(mu.detach().numpy() - u_prev.numpy()).sum(axis=1)
@@ -29,6 +30,38 @@ def test_margin_objective_is_the_env_reward_of_the_action():
     loss.backward()
     step = mu.detach() - 0.05 * mu.grad / mu.grad.norm()
     assert float(obj(step, cond, u_prev)) < float(loss)
+
+
+def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
+    """With reward="gain_subject_to_peak" the objective is that reward (not the zone
+    margin's); a reward without torch support is refused, naming it."""
+    from servo_env.envs.reward import RewardFunction
+
+    env = ServoTuningVecEnv(num_envs=2, reward="gain_subject_to_peak")
+    obj = MarginObjective(env)
+    atlas = Atlas.load()
+    cond = np.array([[0.15, 0.1, 0.058, 45.0], [0.2, 0.12, 0.1, 55.0]])
+    mu = torch.tensor([[0.3, -0.5], [-0.2, 0.1]], dtype=torch.float64)
+    lo, hi = np.log(0.05), np.log(1.5)
+    x0 = np.exp(lo + 0.5 * (mu.numpy()[:, 0] + 1) * (hi - lo))
+    pr = 0.5 * (mu.numpy()[:, 1] + 1) * 0.5
+    q = atlas.query(x0, pr, *cond.T)
+    r = np.clip(np.where(q["peak_margin"] >= 0, q["gain_advantage"], q["peak_margin"]),
+                -10, 6)
+    assert float(obj(mu, cond, mu)) == pytest.approx(float(np.mean(-r)), abs=1e-9)
+
+    class NumpyOnly(RewardFunction):
+        name = "numpy_only"
+
+        def __call__(self, q, travel):
+            return np.asarray(q["margin"]) - travel
+
+        @property
+        def reward_range(self):
+            return (-np.inf, np.inf)
+
+    with pytest.raises(ValueError, match="NumpyOnly.*not differentiable"):
+        MarginObjective(ServoTuningVecEnv(num_envs=1, reward=NumpyOnly()))
 
 
 @pytest.mark.slow

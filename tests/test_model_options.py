@@ -69,7 +69,7 @@ def test_floored_env_runs_its_own_plant_and_atlas():
     for c, env in envs.items():
         core = env.unwrapped._core
         assert core.atlas.model.cavitation is c
-        assert core.prm[0, servo_env.model.plant.P_CAVITATION] == float(c)
+        assert core.prm[0, servo_env.model.packing.P_CAVITATION] == float(c)
         env.reset(seed=3)
         steps = [env.step(np.array([0.9, -0.6], np.float32)) for _ in range(3)]
         out[c] = {k: np.array([st[4][k] for st in steps])

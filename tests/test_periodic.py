@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_env.analysis import frequency, periodic
+from servo_env.analysis import frequency, periodic, resonance
 from servo_env.model.oil import params_at_temperature
+from servo_env.model.packing import pack_params
 from servo_env.model.params import PlantParams
-from servo_env.model.plant import pack_params
 
 
 def _spread(n, cavitation, seed):
@@ -47,7 +47,7 @@ def test_periodic_resonance_matches_dwell_at_interior_points():
     error against a dense search is up to 0.0023 dB): measured max 0.0049 dB (one kinked
     peak), 90th percentile 0.0008 dB."""
     prm, _, v_off, v_amp = _spread(64, False, 3)
-    ref = frequency.resonance(prm, v_off, v_amp, method="dwell")
+    ref = resonance.resonance(prm, v_off, v_amp, method="dwell")
     for search in ("sweep", "climb"):
         r = periodic.resonance(prm, v_off, v_amp, search=search)
         res = ref.resonant
@@ -74,4 +74,4 @@ def test_periodic_resonance_batch_independent(search):
 def test_method_is_validated():
     prm = pack_params(1)
     with pytest.raises(ValueError, match="method"):
-        frequency.resonance(prm, method="shooting")
+        resonance.resonance(prm, method="shooting")

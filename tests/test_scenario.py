@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from servo_env.scenarios.scenario import RandomScenarios, Scenario
+from servo_env.scenarios.generators import RandomScenarios
+from servo_env.scenarios.scenario import Scenario
 
 BASE = dict(duration=4.0, times=(0.0, 2.0), v_off=(0.2, 0.2), v_off_rate=(0.0, 0.0),
             v_amp=(0.1, 0.1), v_amp_rate=(0.0, 0.0), t_l=(0.058, 0.058),

@@ -14,7 +14,9 @@ import re
 import pytest
 
 import servo_env.common.fileio as fileio
-from servo_env.scenarios.scenario import RandomScenarios, Scenario, load_scenarios, save_scenarios
+from servo_env.scenarios.file import load_scenarios, save_scenarios
+from servo_env.scenarios.generators import RandomScenarios
+from servo_env.scenarios.scenario import Scenario
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ difference and what the ablation says moves it (``python -m servo_env.analysis.a
 README, "Where the model and the thesis differ").  Input 0.15 + 0.1 sin unless
 stated.
 
-One batched ``frequency.resonance`` call (module fixture) serves every test.
+One batched ``resonance.resonance`` call (module fixture) serves every test.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_env.analysis import frequency
-from servo_env.model import plant
+from servo_env.analysis import frequency, resonance
+from servo_env.model import packing
 
 X0_SERIES = np.array([0.166, 0.294, 0.379, 0.513, 0.920])  # 2, 4, 5, 6, 8 turns
 PR_SERIES = np.array([0.1, 0.2, 0.3, 0.4])  # 100 ... 400 psi
@@ -32,7 +32,7 @@ def curves():
     rows = []  # (key, prm row, v_off, v_amp)
 
     def add(key, v_off=0.15, v_amp=0.1, **kw):
-        rows.append((key, plant.pack_params(1, **kw), v_off, v_amp))
+        rows.append((key, packing.pack_params(1, **kw), v_off, v_amp))
 
     for vo in OFF_SERIES:
         add(("conv", vo), v_off=vo, config="conventional")
@@ -46,7 +46,7 @@ def curves():
     prm = np.concatenate([r[1] for r in rows])
     v_off = np.array([r[2] for r in rows])
     v_amp = np.array([r[3] for r in rows])
-    res = frequency.resonance(prm, v_off, v_amp)
+    res = resonance.resonance(prm, v_off, v_amp)
     gain = frequency.steady_state_gain_db(prm, v_off, v_amp)
     out = {}
     for k, (key, *_ ) in enumerate(rows):
@@ -64,9 +64,9 @@ def series(curves, name, keys):
 @pytest.fixture(scope="module")
 def phases():
     """First-harmonic phase (deg, negative = lag) at w* = 0.2 and 0.5 along both series."""
-    prm = np.concatenate([plant.pack_params(len(X0_SERIES), config="new", x0=X0_SERIES,
+    prm = np.concatenate([packing.pack_params(len(X0_SERIES), config="new", x0=X0_SERIES,
                                             p_r=0.1),
-                          plant.pack_params(len(PR_SERIES), config="new", x0=0.513,
+                          packing.pack_params(len(PR_SERIES), config="new", x0=0.513,
                                             p_r=PR_SERIES)])
     n = len(prm)
     d = frequency.sine_dwell(np.concatenate([prm, prm]), np.repeat([0.2, 0.5], n))
@@ -258,7 +258,7 @@ PLANTS = [{"config": "conventional"}, {"config": "new", "x0": 0.166, "p_r": 0.1}
 
 
 def _prm(specs):
-    return np.concatenate([plant.pack_params(1, **s) for s in specs])
+    return np.concatenate([packing.pack_params(1, **s) for s in specs])
 
 
 def test_low_frequency_dwell_equals_static_gain():

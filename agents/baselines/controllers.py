@@ -23,8 +23,6 @@ expose ``observe_infos(infos)``; the evaluation loop calls it after every step.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from agents.baselines.estimator import ConditionEstimator
@@ -33,56 +31,7 @@ from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
 from servo_env.atlas.atlas import Atlas
 from servo_env.atlas.source import resolve_atlas
-from servo_env.envs.single import NOMINAL_TUNING, OMEGA_H, EnvConfig
-
-
-def _env_attr(env, name: str, kind):
-    """The ``kind`` attribute ``name`` of a ServoTuning-v0 env, wrapped or not, single or
-    vector (SB3 wrappers hold it in ``venv``, Gymnasium's in ``unwrapped``, cores in
-    ``core``/``_core``)."""
-    unwrapped = getattr(env, "unwrapped", None)
-    for obj in (env, unwrapped, getattr(env, "venv", None), getattr(env, "core", None),
-                getattr(unwrapped, "_core", None)):
-        v = getattr(obj, name, None)
-        if isinstance(v, kind):
-            return v
-    if hasattr(env, "venv"):
-        return _env_attr(env.venv, name, kind)
-    raise ValueError(f"env must be a ServoTuning-v0 env or vector env (no {kind.__name__} "
-                     "found)")
-
-
-def env_config(env) -> EnvConfig:
-    """The :class:`EnvConfig` of a single env (wrapped or not) or a vector env."""
-    return _env_attr(env, "config", EnvConfig)
-
-
-def env_atlas(env) -> Atlas:
-    """The :class:`Atlas` that scores a ServoTuning-v0 env (wrapped or not) or vector env."""
-    return _env_attr(env, "atlas", Atlas)
-
-
-class ActionMap:
-    """``(x0, p_r)`` <-> action coordinates, as the env maps them (``tuning_env``).
-
-    The atlas's best tunings are *effective* settings; with the env's relief sag
-    (``EnvConfig.relief_sag``: the valve opens at ``(1 - sag) p_r``) a tuner that
-    knows its valve sets ``p_r / (1 - sag)`` to get them (``effective=True``,
-    the default); ``effective=False`` sets the dial value as given (the thesis's
-    fixed 100 psi).
-    """
-
-    def __init__(self, cfg: EnvConfig):
-        self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
-        self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
-        self.sag = float(cfg.relief_sag)
-
-    def action(self, x0, p_r, effective: bool = True) -> np.ndarray:
-        if effective:
-            p_r = np.asarray(p_r) / (1.0 - self.sag)
-        ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
-        up = 2.0 * (np.asarray(p_r) - self.pr[0]) / (self.pr[1] - self.pr[0]) - 1.0
-        return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
+from servo_env.envs.interface import NOMINAL_TUNING, interface_of
 
 
 class _Policy:
@@ -105,7 +54,7 @@ class FixedTuning(_Policy):
     """Hold one tuning, ``(x0, p_r)``, whatever happens."""
 
     def __init__(self, env, x0: float = NOMINAL_TUNING[0], p_r: float = NOMINAL_TUNING[1]):
-        self.map = ActionMap(env_config(env))
+        self.map = interface_of(env).actions
         self.x0, self.p_r = x0, p_r
 
     def _act(self, obs, episode_start):
@@ -124,10 +73,10 @@ class ZoneTableController(_Policy):
     """
 
     def __init__(self, env, table=None, atlas=None, *, oracle: bool = False, window: int = 4):
-        cfg = env_config(env)
-        self.map = ActionMap(cfg)
+        iface = interface_of(env)
+        self.map = iface.actions
         if atlas is None:  # the env's own: the one that scores it, of the env's model
-            atlas = env_atlas(env)
+            atlas = iface.atlas
         self.atlas = atlas if isinstance(atlas, Atlas) else Atlas.load(atlas)
         self.oracle = oracle
         if oracle:
@@ -149,8 +98,8 @@ class ZoneTableController(_Policy):
             self.table = table
             self.window = window
             self._est = None
-            self._m = cfg.n_samples
-            self._dt_star = OMEGA_H * cfg.control_interval
+            self._layout = iface.observations
+            self._dt_star = iface.dt_star
         self.last_estimate: dict | None = None
 
     def observe_infos(self, infos) -> None:
@@ -179,7 +128,7 @@ class ZoneTableController(_Policy):
             return self._oracle()
         else:
             if self._est is None or self._est.n != n:
-                self._est = ConditionEstimator(n, self._m, self._dt_star, self.window)
+                self._est = ConditionEstimator(n, self._layout, self._dt_star, self.window)
                 episode_start = np.ones(n, dtype=bool)
             self._est.reset(episode_start)
             est = self._est.update(obs)
@@ -198,14 +147,14 @@ class ZoneAdaptiveController(_Policy):
     """
 
     def __init__(self, env, atlas=None, *, window: int = 4):
-        cfg = env_config(env)
-        self.map = ActionMap(cfg)
-        self.atlas = env_atlas(env) if atlas is None else (
+        iface = interface_of(env)
+        self.map = iface.actions
+        self.atlas = iface.atlas if atlas is None else (
             atlas if isinstance(atlas, Atlas) else Atlas.load(atlas))
         self._search = TuningSearch(self.atlas)
         self.window = window
-        self._m = cfg.n_samples
-        self._dt_star = OMEGA_H * cfg.control_interval
+        self._layout = iface.observations
+        self._dt_star = iface.dt_star
         self._ident: ConditionIdentifier | None = None
         b = self.atlas.bounds
         self._t_range = b["temperature"]
@@ -214,7 +163,7 @@ class ZoneAdaptiveController(_Policy):
     def _act(self, obs, episode_start):
         n = len(obs)
         if self._ident is None or self._ident.n != n:
-            self._ident = ConditionIdentifier(n, self._m, self._dt_star, self.window,
+            self._ident = ConditionIdentifier(n, self._layout, self._dt_star, self.window,
                                               params=self.atlas.params(),
                                               t_range=self._t_range)
             episode_start = np.ones(n, dtype=bool)

@@ -25,25 +25,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.envs.single import (
-    CMD_CENTRE,
-    CMD_SCALE,
-    P_CENTRE,
-    P_SCALE,
-    PHI_CENTRE,
-    PHI_SCALE,
-)
+from servo_env.envs.interface import ObservationLayout
 from servo_env.model.params import PlantParams
 
 
 class ConditionEstimator:
     """Sliding-window estimator of ``(v_off, v_amp, t_l)`` for ``n`` environments."""
 
-    def __init__(self, n: int, n_samples: int, dt_star: float, window: int = 4,
+    def __init__(self, n: int, layout: ObservationLayout, dt_star: float, window: int = 4,
                  params: PlantParams | None = None):
         if window < 1:
             raise ValueError(f"window must be >= 1 interval; got {window}")
-        self.n, self.m, self.window = n, n_samples, window
+        n_samples = layout.n_samples
+        self.n, self.m, self.window, self.layout = n, n_samples, window, layout
         self.dt_s = dt_star / n_samples  # t* between samples
         p = PlantParams() if params is None else params
         self.alpha, self.gamma = float(p.alpha), float(p.gamma)
@@ -60,11 +54,8 @@ class ConditionEstimator:
     def update(self, obs: np.ndarray) -> dict:
         """Take one observation ``(n, obs_dim)``; return the estimates (arrays ``(n,)``)."""
         m = self.m
-        obs = np.asarray(obs, dtype=float)
-        phi = obs[:, 0:m] * PHI_SCALE + PHI_CENTRE
-        p1 = obs[:, m:2 * m] * P_SCALE + P_CENTRE
-        p2 = obs[:, 2 * m:3 * m] * P_SCALE + P_CENTRE
-        cmd = obs[:, 3 * m:4 * m] * CMD_SCALE + CMD_CENTRE
+        sig = self.layout.decode(np.asarray(obs, dtype=float))
+        phi, p1, p2, cmd = sig["phi"], sig["p1"], sig["p2"], sig["cmd"]
         for buf, new in ((self.cmd, cmd), (self.phi, phi),
                          (self.torque, p1 - p2 - self.gamma * phi)):
             buf[:, :-m] = buf[:, m:]

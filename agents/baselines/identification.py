@@ -10,15 +10,9 @@ command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
   (as ``estimator.ConditionEstimator``);
 * **load and damping**, from the motor's torque balance
   ``alpha dphi/dt* = p1 - p2 - gamma phi - t_l`` (``alpha`` is the rig's inertia
-  factor, which the oil does not move), integrated from the window's first sample
-  ``0`` to each sample ``k`` (trapezoids) so that no derivative of a noisy signal is
-  taken::
-
-      alpha (phi_k - phi_0) - int_0^k (p1 - p2) dt*  =  c - gamma int_0^k phi dt* - t_l t_k
-
-  a linear least-squares problem in ``(c, gamma, t_l)`` per environment; the
-  intercept ``c`` absorbs the noise of the reference sample ``phi_0``.  The input
-  keeps ``phi`` moving, which is what separates ``gamma phi`` from ``t_l``;
+  factor, which the oil does not move), integrated over the window and solved by
+  least squares (``agents.baselines.torque_balance``).  The input keeps ``phi``
+  moving, which is what separates ``gamma phi`` from ``t_l``;
 * **oil temperature**, from ``gamma = gamma_nom nu(T) / nu(T_nom)`` (``oil.py``,
   ASTM D341), inverted by bisection on the atlas's temperature range;
 * **leakage cross-check** (:meth:`leakage_scale`): the inlet chamber's pressure
@@ -37,16 +31,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.envs.single import (
-    CMD_CENTRE,
-    CMD_SCALE,
-    P_CENTRE,
-    P_SCALE,
-    PHI_CENTRE,
-    PHI_SCALE,
-)
+from agents.baselines.torque_balance import cumtrapz, lstsq, torque_balance
+from servo_env.envs.interface import ObservationLayout
 from servo_env.model.oil import T_NOMINAL, viscosity_ratio
 from servo_env.model.params import PlantParams
+
+RIDGE = 1e-12  # of the torque balance's normal equations, in float64
 
 
 def temperature_from_ratio(r, t_range=(30.0, 60.0), iters: int = 48) -> np.ndarray:
@@ -69,11 +59,12 @@ def temperature_from_ratio(r, t_range=(30.0, 60.0), iters: int = 48) -> np.ndarr
 class ConditionIdentifier:
     """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs."""
 
-    def __init__(self, n: int, n_samples: int, dt_star: float, window: int = 4,
+    def __init__(self, n: int, layout: ObservationLayout, dt_star: float, window: int = 4,
                  params: PlantParams | None = None, t_range=(30.0, 60.0)):
         if not (isinstance(window, int) and window >= 1):
             raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
-        self.n, self.m, self.window = n, n_samples, window
+        n_samples = layout.n_samples
+        self.n, self.m, self.window, self.layout = n, n_samples, window, layout
         self.h = dt_star / n_samples
         p = PlantParams() if params is None else params
         self.params = p
@@ -90,10 +81,8 @@ class ConditionIdentifier:
     def push(self, obs: np.ndarray) -> None:
         """Take one observation ``(n, obs_dim)`` into the window."""
         m = self.m
-        obs = np.asarray(obs, dtype=float)
-        new = (obs[:, 0:m] * PHI_SCALE + PHI_CENTRE, obs[:, m:2 * m] * P_SCALE + P_CENTRE,
-               obs[:, 2 * m:3 * m] * P_SCALE + P_CENTRE,
-               obs[:, 3 * m:4 * m] * CMD_SCALE + CMD_CENTRE)
+        sig = self.layout.decode(np.asarray(obs, dtype=float))
+        new = (sig["phi"], sig["p1"], sig["p2"], sig["cmd"])
         self.buf[:, :, :-m] = self.buf[:, :, m:]
         for q in range(4):
             self.buf[q, :, -m:] = new[q]
@@ -108,23 +97,6 @@ class ConditionIdentifier:
         w = self.buf.shape[2]
         return np.arange(w)[None, :] >= (w - self.count)[:, None]
 
-    def _cumtrapz(self, x, valid):
-        """``int_0^k x dt*`` from each env's first valid sample (0 before it)."""
-        xz = np.where(valid, x, 0.0)
-        seg = 0.5 * self.h * (xz[:, 1:] + xz[:, :-1]) * valid[:, :-1]
-        return np.concatenate([np.zeros((len(x), 1)), np.cumsum(seg, axis=1)], axis=1)
-
-    def _lstsq(self, cols, y, valid):
-        """Per-env least squares ``y ~ cols @ beta`` over the valid samples; ``(n, k)``."""
-        A = np.stack(cols, axis=-1) * valid[..., None]
-        b = y * valid
-        ata = np.einsum("nwi,nwj->nij", A, A)
-        atb = np.einsum("nwi,nw->ni", A, b)
-        # Too few samples (just after a reset) make ata singular: regularise slightly so
-        # the solve is defined; those envs fall back to nominal below.
-        ata += 1e-12 * np.eye(A.shape[-1])[None]
-        return np.linalg.solve(ata, atb[..., None])[..., 0]
-
     def estimate(self) -> dict:
         """Estimates (arrays ``(n,)``): ``v_off``, ``v_amp``, ``t_l``, ``gamma``, ``temperature``.
 
@@ -137,11 +109,10 @@ class ConditionIdentifier:
         rows = np.arange(self.n)
         big = np.where(valid, cmd, -np.inf).max(axis=1)
         small = np.where(valid, cmd, np.inf).min(axis=1)
-        t = (np.arange(self.buf.shape[2])[None, :] - first[:, None]) * self.h
-        y = self.alpha * (phi - phi[rows, first][:, None]) - self._cumtrapz(p1 - p2, valid)
-        i_phi = self._cumtrapz(phi, valid)
-        c, neg_gamma, neg_tl = self._lstsq([np.ones_like(t), i_phi, t], y, valid).T
-        gamma, t_l = -neg_gamma, -neg_tl
+        # Too few samples (just after a reset) make the normal equations singular: the
+        # ridge keeps the solve defined; those envs fall back to nominal below.
+        tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first)
+        gamma, t_l, y, i_phi, t = tb["gamma"], tb["t_l"], tb["y"], tb["i_phi"], tb["t"]
         enough = self.count >= 2 * self.m
         lo, hi = (float(viscosity_ratio(T)) for T in self.t_range[::-1])
         ratio = np.clip(gamma / self.gamma_nom, lo, hi)
@@ -164,7 +135,8 @@ class ConditionIdentifier:
         (the return orifice sets nothing in chamber 1 while the spool is open, but
         the core needs a full parameter row).
         """
-        from servo_env.model.plant import pack_params, rhs_batch
+        from servo_env.model.equations import rhs_batch
+        from servo_env.model.packing import pack_params
         from servo_env.model.signals import pack_input
 
         phi, p1, p2, cmd = self.buf
@@ -192,8 +164,9 @@ class ConditionIdentifier:
         r0 = rhs_batch(np.zeros(n * w), y, dry, inp, route)[:, 1].reshape(n, w)
         leak = r0 - rhs_batch(np.zeros(n * w), y, full, inp, route)[:, 1].reshape(n, w)
         rows_ = np.arange(n)
-        lhs = p1 - p1[rows_, first][:, None] - self._cumtrapz(r0, valid)
-        _, neg_s = self._lstsq([np.ones_like(p1), self._cumtrapz(leak, valid)], lhs, valid).T
+        lhs = p1 - p1[rows_, first][:, None] - cumtrapz(r0, self.h, valid)
+        _, neg_s = lstsq([np.ones_like(p1), cumtrapz(leak, self.h, valid)], lhs, RIDGE,
+                         valid).T
         s = -neg_s
         lo, hi = (1.0 / float(viscosity_ratio(T)) for T in self.t_range)
         temperature = temperature_from_ratio(1.0 / np.clip(s, lo, hi), self.t_range)

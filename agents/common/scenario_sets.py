@@ -15,12 +15,8 @@ from pathlib import Path
 
 from agents.common.paths import DATA
 from servo_env import MAX_EPISODE_STEPS
-from servo_env.scenarios.scenario import (
-    RandomScenarios,
-    load_scenarios,
-    nominal_scenarios,
-    save_scenarios,
-)
+from servo_env.scenarios.file import load_scenarios, save_scenarios
+from servo_env.scenarios.generators import RandomScenarios, nominal_scenarios
 
 SEEDS = {"val": 7_000_000, "test": 9_000_000}
 SIZES = {"val": 8, "test": 24}  # per half

@@ -25,10 +25,12 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import torch
 
-from agents.baselines.controllers import ZoneTableController, env_atlas, env_config
-from agents.baselines.search import TuningSearch
+from agents.baselines.controllers import ZoneTableController
+from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
+from servo_env.envs.interface import interface_of
 
 
 class OracleTeacher:
@@ -37,8 +39,7 @@ class OracleTeacher:
 
     def __init__(self, base_env):
         self.oracle = ZoneTableController(base_env, oracle=True)
-        self.m = env_config(base_env).n_samples
-        self.frame = int(base_env.observation_space.shape[0])  # one unstacked observation
+        self.layout = interface_of(base_env).observations
 
     def __call__(self, infos) -> np.ndarray:
         return self.oracle.oracle_actions(infos)
@@ -65,7 +66,8 @@ def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Gene
         target = teacher(state["infos"])
         out["obs"].append(np.array(raw, dtype=np.float32))
         out["teacher"].append(target)
-        j = raw.shape[1] - teacher.frame + 4 * teacher.m  # the newest frame's set-points
+        # The newest frame's set-points.
+        j = raw.shape[1] - teacher.layout.frame_size + teacher.layout.setpoints.start
         out["u_prev"].append(np.array(raw[:, j:j + 2], np.float32))
         student, _ = model.predict(state["obs"], deterministic=True)
         if noise > 0:
@@ -82,8 +84,6 @@ def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Gene
 
 def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int, lr: float,
               rng: np.random.Generator) -> float:
-    import torch
-
     policy = model.policy
     obs = data["obs"]
     norm = venv.normalize_obs(obs) if hasattr(venv, "normalize_obs") else obs
@@ -113,8 +113,6 @@ def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int,
 def fit_imitation(model, venv, data: dict, *, epochs: int, batch_size: int = 1024,
                   lr: float = 1e-3, rng: np.random.Generator) -> float:
     """Behaviour cloning: ``mean ||mu(o) - a_teacher||^2``; returns the last epoch's loss."""
-    import torch
-
     y = torch.as_tensor(np.asarray(data["teacher"], np.float32))
 
     def loss(mu, idx):
@@ -125,45 +123,49 @@ def fit_imitation(model, venv, data: dict, *, epochs: int, batch_size: int = 102
 
 
 class MarginObjective:
-    """The env's reward as a differentiable function of the action, for the true condition.
+    """The env's own reward as a differentiable function of the action, for the true
+    condition.
 
-    ``r(mu) = clip(min(A, B), -10, 3) - 0.1 (|u_x0 - u_x0'| + |u_pr - u_pr'|) / 2`` with
-    ``A``, ``B`` the atlas's interpolant at the set-points ``mu`` maps to (the env's own
-    map: ``x0`` log-uniform, ``p_r`` linear, relief sag applied) and the condition the
-    action faced; plus ``(|mu| - 1)_+^2`` so the mean stays inside the action box (the
-    env clips there, and past it the reward has no gradient).  The privileged part --
-    the true condition -- is used only to train; the student acts on observations.
+    ``loss(mu) = mean(-R(q(mu), travel(mu)) + (|mu| - 1)_+^2)`` with ``R`` the env's
+    reward object (``EnvInterface.reward``: its clip, weights and form, whatever the
+    env was made with), ``q`` the atlas's interpolant (``A``, ``B`` and ``min(A, B)``)
+    at the set-points ``mu`` maps to through the env's ``ActionMap`` (``x0``
+    log-uniform, ``p_r`` linear, relief sag applied) and the condition the action
+    faced, and ``travel = (|u_x0 - u_x0'| + |u_pr - u_pr'|) / 2``; the box term keeps
+    the mean inside the action box (the env clips there, and past it the reward has
+    no gradient).  The privileged part -- the true condition -- is used only to
+    train; the student acts on observations.  A reward that is not
+    ``differentiable`` is refused.
     """
 
-    def __init__(self, base_env, travel_weight: float = 0.1):
-        cfg = env_config(base_env)
-        self.search = TuningSearch(env_atlas(base_env))
-        self.lx = (np.log(cfg.x0_range[0]), np.log(cfg.x0_range[1]))
-        self.pr = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
-        self.sag = float(cfg.relief_sag)
-        self.travel_weight = travel_weight
+    def __init__(self, base_env):
+        iface = interface_of(base_env)
+        if not getattr(iface.reward, "differentiable", False):
+            raise ValueError(
+                f"the student's margin objective differentiates the env's reward, and "
+                f"{type(iface.reward).__name__} ({iface.reward.name!r}) is not "
+                "differentiable: use objective='imitation', or a RewardFunction with "
+                "differentiable = True whose __call__ takes torch tensors")
+        self.reward = iface.reward
+        self.actions = iface.actions
+        self.search = TuningSearch(iface.atlas)
 
     def __call__(self, mu, cond: np.ndarray, u_prev):
-        import torch
-
-        from agents.baselines.search import margin_torch
-
         s = torch.as_tensor(self.search.slices(*cond.T), dtype=mu.dtype)
         u = mu.clamp(-1.0, 1.0)
-        lx = self.lx[0] + 0.5 * (u[:, 0] + 1.0) * (self.lx[1] - self.lx[0])
-        pr = (self.pr[0] + 0.5 * (u[:, 1] + 1.0) * (self.pr[1] - self.pr[0])) * (1 - self.sag)
+        lx = self.actions.log_x0(u[:, 0])
+        pr = self.actions.p_r(u[:, 1]) * (1 - self.actions.relief_sag)
         a, b = margin_torch(self.search, s, lx, pr)
-        reward = torch.minimum(a, b).clamp(-10.0, 3.0)
         travel = 0.5 * (u - u_prev).abs().sum(dim=1)
+        reward = self.reward({"gain_advantage": a, "peak_margin": b,
+                              "margin": torch.minimum(a, b)}, travel)
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
-        return (-reward + self.travel_weight * travel + box).mean()
+        return (-reward + box).mean()
 
 
 def fit_margin(model, venv, data: dict, objective: MarginObjective, *, epochs: int,
                batch_size: int = 1024, lr: float = 3e-4, rng: np.random.Generator) -> float:
     """Maximise the reward model :class:`MarginObjective` over the visited observations."""
-    import torch
-
     u_prev = torch.as_tensor(data["u_prev"])
 
     def loss(mu, idx):
@@ -220,8 +222,6 @@ def main(argv=None) -> int:
     import argparse
     import json
     from pathlib import Path
-
-    import torch
 
     from agents.learning.rl import algo_class, make_vec_env
     from agents.learning.train import StoreDict, positive_int, writable_dir

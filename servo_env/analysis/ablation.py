@@ -37,12 +37,13 @@ import time
 
 import numpy as np
 
-from servo_env.analysis.frequency import resonance, sine_dwell
+from servo_env.analysis.frequency import sine_dwell
+from servo_env.analysis.resonance import resonance
 from servo_env.analysis.zone import conventional, evaluate, find_zone
 from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
+from servo_env.model.packing import P1, P2, PHI, X_V, pack_params
 from servo_env.model.params import PlantParams
-from servo_env.model.plant import P1, P2, PHI, X_V, pack_params
 
 STANDARD = {"v_off": 0.15, "v_amp": 0.1, "t_l": 0.058}
 P_R_GRAPH = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)

@@ -22,11 +22,12 @@ import time
 
 import numpy as np
 
-from servo_env.analysis.frequency import resonance, sine_dwell, steady_state_gain_db
+from servo_env.analysis.frequency import sine_dwell, steady_state_gain_db
+from servo_env.analysis.resonance import resonance
 from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
+from servo_env.model.packing import pack_params
 from servo_env.model.params import PlantParams
-from servo_env.model.plant import pack_params
 
 MODEL_TAGS = {"thesis": ModelOptions(), "floor": ModelOptions(cavitation=True)}
 

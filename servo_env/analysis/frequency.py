@@ -25,68 +25,33 @@ static characteristic (``equilibrium.py``), exact and cheap; a test shows a
 dwell at ``w* = 0.01`` lands within 0.05 dB of it.
 
 **Peak** ``P`` is the largest ``AR`` over frequency and ``w_d*`` where it is.
-``resonance(method="dwell")``: a log-spaced coarse grid of dwells, then three
-rounds of batched bracket refinement around the best point and a final parabola
-in ``log w`` (the default).  ``method="periodic"`` (``periodic.py``) finds the
-peak from the one-period map warm-started along frequency, with fewer cycles.
+:func:`dwell_resonance`: a log-spaced coarse grid of dwells, then three rounds of
+batched bracket refinement around the best point and a final parabola in ``log w``
+(``resonance.resonance``'s default; ``periodic.py`` finds the peak from the
+one-period map warm-started along frequency, with fewer cycles).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from servo_env.model.equilibrium import equilibrium, static_speed
+from servo_env.analysis.cycle import (
+    METRICS,
+    N_PER_CYCLE,
+    TOL,
+    W_GRID,
+    DwellResult,
+    Resonance,
+    cycle_metrics,
+    drive,
+    equilibria,
+    parabola_peak,
+)
+from servo_env.model.equilibrium import static_speed
+from servo_env.model.integrator import PlantState, simulate
+from servo_env.model.packing import PHI
 from servo_env.model.params import check_finite
-from servo_env.model.plant import PHI, PlantState, simulate
 from servo_env.model.signals import pack_input
-
-N_PER_CYCLE = 64
-TOL = 1e-4
-W_GRID = np.geomspace(0.12, 2.0, 18)
-
-
-@dataclass
-class DwellResult:
-    """Steady-state response of each plant of a batch (arrays of shape ``(n,)``)."""
-
-    w: np.ndarray
-    ar_db: np.ndarray  # thesis's peak-to-peak amplitude ratio, dB
-    gain1_db: np.ndarray  # first-harmonic gain, dB
-    phase_deg: np.ndarray  # first-harmonic phase of phi behind v_i, degrees (negative = lag)
-    thd: np.ndarray  # harmonic distortion, ratio
-    mean_phi: np.ndarray  # mean speed over the cycle
-    cycles: np.ndarray  # cycles integrated
-    converged: np.ndarray  # bool: steady by the criterion above
-    last_cycle: np.ndarray | None = None  # (n, n_per_cycle, 4) states, with keep_cycle
-
-
-def _refined_extrema(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Max and min of periodic samples ``x`` ``(n, m)``, parabola-refined."""
-    def peak(v):
-        k = np.argmax(v, axis=1)
-        r = np.arange(len(v))
-        m = v.shape[1]
-        a, b, c = v[r, (k - 1) % m], v[r, k], v[r, (k + 1) % m]
-        den = a - 2 * b + c
-        off = np.where(den < 0, 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
-        return b - 0.25 * (a - c) * off
-    return peak(x), -peak(-x)
-
-
-def _cycle_metrics(phi: np.ndarray, v_amp: np.ndarray):
-    m = phi.shape[1]
-    hi, lo = _refined_extrema(phi)
-    ar = (hi - lo) / (2 * v_amp)
-    # Samples sit at t_s + (j+1) T/m with t_s a whole number of cycles.
-    k = np.arange(11)
-    spec = np.fft.rfft(phi, axis=1)[:, :11] * (2.0 / m) * np.exp(-1j * k * 2 * np.pi / m)
-    x1 = spec[:, 1]
-    g1 = np.abs(x1) / v_amp
-    ph = np.angle(1j * x1)
-    thd = np.sqrt(np.sum(np.abs(spec[:, 2:]) ** 2, axis=1)) / np.maximum(np.abs(x1), 1e-300)
-    return ar, g1, ph, thd, phi.mean(axis=1)
 
 
 def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
@@ -99,14 +64,11 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
     Raises ``ValueError`` for ``w <= 0``, ``v_amp <= 0`` or NaN (naming the argument).
     """
     n = len(prm)
-    w = np.broadcast_to(check_finite("w", w, 0.0, lo_open=True), (n,)).astype(float)
-    v_amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True), (n,))
-    v_off = np.broadcast_to(check_finite("v_off", v_off, -1.5, 1.5), (n,))
-    v_amp = v_amp.astype(float)
+    w, v_off, v_amp = drive(n, w, v_off, v_amp)
     inp = pack_input(n, kind="sine", v_off=v_off, v_amp=v_amp, w=w)
-    state = PlantState(_equilibria(prm, v_off))
+    state = PlantState(equilibria(prm, v_off))
     period = 2 * np.pi / w
-    res = {k: np.full(n, np.nan) for k in ("ar", "g1", "ph", "thd", "mean")}
+    res = {k: np.full(n, np.nan) for k in METRICS}
     prev = np.full((n, 3), np.nan)
     d_prev = np.full(n, np.nan)
     cycles = np.zeros(n, dtype=int)
@@ -133,7 +95,7 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         state.y[active], state.aux[active], state.t[active] = sub.y, sub.aux, sub.t
         if keep_cycle:
             last[active] = samples
-        ar, g1, ph, thd, mean = _cycle_metrics(samples[:, :, PHI], v_amp[active])
+        ar, g1, ph, thd, mean = cycle_metrics(samples[:, :, PHI], v_amp[active])
         cur = np.stack([ar, g1, ph], axis=1)
         p = prev[active]
         d = np.max(np.abs(np.stack([(cur[:, 0] - p[:, 0]) / cur[:, 0],
@@ -145,22 +107,12 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         done = (cycles[active] >= min_cycles) & (remaining < tol) & np.isfinite(d)
         prev[active] = cur
         d_prev[active] = d
-        for key, val in zip(("ar", "g1", "ph", "thd", "mean"), (ar, g1, ph, thd, mean),
-                            strict=True):
+        for key, val in zip(METRICS, (ar, g1, ph, thd, mean), strict=True):
             res[key][active] = val
         converged[active[done]] = True
         keep = ~done & (cycles[active] < max_cycles)
         active = active[keep]
-    return DwellResult(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
-                       phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
-                       cycles=cycles, converged=converged, last_cycle=last)
-
-
-def _equilibria(prm: np.ndarray, i: np.ndarray) -> np.ndarray:
-    """Equilibria for many rows, solving each distinct (row, i) once."""
-    key = np.concatenate([prm, np.asarray(i, dtype=float)[:, None]], axis=1)
-    uniq, inv = np.unique(key, axis=0, return_inverse=True)
-    return equilibrium(uniq[:, :-1], uniq[:, -1])[inv.ravel()]
+    return DwellResult.assemble(w, res, cycles, converged, last)
 
 
 def steady_state_gain_db(prm: np.ndarray, v_off=0.15, v_amp=0.1) -> np.ndarray:
@@ -173,38 +125,10 @@ def steady_state_gain_db(prm: np.ndarray, v_off=0.15, v_amp=0.1) -> np.ndarray:
     return 20 * np.log10((phi[:n] - phi[n:]) / (2 * v_amp))
 
 
-@dataclass
-class Resonance:
-    """Peak of the amplitude ratio over frequency, per plant."""
-
-    peak_db: np.ndarray
-    w_peak: np.ndarray
-    resonant: np.ndarray  # False where the maximum sits at the grid's lowest frequency
-
-
-METHODS = ("periodic", "dwell")
-DEFAULT_METHOD = "dwell"
-
-
-def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int | None = None,
-              tol: float = TOL, method: str | None = None) -> Resonance:
-    """Peak ``AR`` (dB) and ``w_d*`` of each plant, all plants batched.
-
-    ``method``: ``"dwell"`` (default: the module docstring's search, cold-start sine
-    dwells at every grid frequency and three refinement rounds) or ``"periodic"``
-    (``periodic.resonance``: the one-period map warm-started along frequency, 2.5-5x
-    cheaper; not the default because at the domain's corners its peak differs from
-    the dwell's by up to 0.02 dB, see ``periodic.py``).
-    """
-    method = DEFAULT_METHOD if method is None else method
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}; got {method!r}")
-    if method == "periodic":
-        from servo_env.analysis.periodic import resonance as periodic_resonance
-
-        return periodic_resonance(prm, v_off, v_amp, w_grid=w_grid, tol=tol,
-                                  **({} if rounds is None else {"rounds": rounds}))
-    rounds = 3 if rounds is None else rounds
+def dwell_resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID,
+                    rounds: int = 3, tol: float = TOL) -> Resonance:
+    """Peak ``AR`` (dB) and ``w_d*`` of each plant by sine dwells (module docstring):
+    cold-start dwells at every grid frequency, ``rounds`` rounds of bracket refinement."""
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, dtype=float), (n,))
     v_amp = np.broadcast_to(np.asarray(v_amp, dtype=float), (n,))
@@ -232,14 +156,12 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: 
         # Parabola through the best point and its neighbours (uniform spacing step/3).
         jj = np.clip(j, 1, 3)
         a, b, c = allv[r, jj - 1], allv[r, jj], allv[r, jj + 1]
-        den = a - 2 * b + c
         h = step / 3
-        with np.errstate(divide="ignore", invalid="ignore"):
-            off = np.where(den < 0, 0.5 * (a - c) / den, 0.0)
+        off, _, concave = parabola_peak(a, b, c)
         off = np.clip(off, -1, 1)
         fit_val = b - 0.25 * (a - c) * off
         fit_lw = alll[r, jj] + off * h
-        use_fit = (den < 0) & (fit_val >= allv[r, j])
+        use_fit = concave & (fit_val >= allv[r, j])
         best = np.where(use_fit, fit_val, allv[r, j])
         best_lw = np.where(use_fit, fit_lw, alll[r, j])
         step = h

@@ -17,7 +17,7 @@ orbit instead of from the equilibrium:
   by the **periodicity defect**: ``|z - z*| <= |F(z) - z| / (1 - rho)``, ``rho``
   the contraction per period (measured from consecutive defects, else assumed
   ``RHO_UNKNOWN``).  A cycle is accepted when ``DEFECT_GAIN`` times that bound,
-  relative to the half swing of ``phi``, is below ``tol`` (``frequency.TOL``,
+  relative to the half swing of ``phi``, is below ``tol`` (``cycle.TOL``,
   about 0.001 dB on the amplitude ratio); ``DEFECT_GAIN`` is the measured worst
   ratio of the cycle's relative amplitude-ratio error to that bound, with margin.
 * **Continuation in frequency.**  Each frequency of a plant starts from its
@@ -59,27 +59,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from servo_env.analysis.frequency import (
+from servo_env.analysis.cycle import (
+    METRICS,
     N_PER_CYCLE,
     TOL,
     W_GRID,
     DwellResult,
     Resonance,
-    _cycle_metrics,
-    _equilibria,
+    cycle_metrics,
+    drive,
+    equilibria,
+    parabola_vertex,
 )
-from servo_env.model.params import check_finite
-from servo_env.model.plant import (
-    CONVENTIONAL,
-    N_AUX,
-    N_STATE,
-    P_CONFIG,
-    PHI,
-    X_V,
-    PlantState,
-    rhs_batch,
-    simulate,
-)
+from servo_env.model.equations import rhs_batch
+from servo_env.model.integrator import PlantState, simulate
+from servo_env.model.packing import CONVENTIONAL, N_AUX, N_STATE, P_CONFIG, PHI, X_V
 from servo_env.model.signals import pack_input
 
 # Contraction per period assumed for a cycle whose predecessor was not measured.
@@ -117,20 +111,17 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
     accepted cycle) and the orbit's start state, to warm-start a neighbour.
     """
     n = len(prm)
-    w = np.broadcast_to(check_finite("w", w, 0.0, lo_open=True), (n,)).astype(float)
-    v_amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True),
-                            (n,)).astype(float)
-    v_off = np.broadcast_to(check_finite("v_off", v_off, -1.5, 1.5), (n,)).astype(float)
+    w, v_off, v_amp = drive(n, w, v_off, v_amp)
     inp = pack_input(n, kind="sine", v_off=v_off, v_amp=v_amp, w=w)
     period = 2 * np.pi / w
     if start is None:
-        state = PlantState(_equilibria(prm, v_off))
+        state = PlantState(equilibria(prm, v_off))
         rho_prev = np.full(n, np.nan)
     else:
         state = PlantState(start.y)
         state.aux[:] = start.aux
         rho_prev = start.rho.copy()
-    res = {k: np.full(n, np.nan) for k in ("ar", "g1", "ph", "thd", "mean")}
+    res = {k: np.full(n, np.nan) for k in METRICS}
     cycles = np.zeros(n, dtype=int)
     converged = np.zeros(n, dtype=bool)
     d_prev = np.full(n, np.nan)  # previous cycle's periodicity defect
@@ -146,7 +137,7 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         samples = simulate(sub, prm[active], inp[active], period[active], n_per_cycle,
                            rtol=rtol)
         cycles[active] += 1
-        ar, g1, ph, thd, mean = _cycle_metrics(samples[:, :, PHI], v_amp[active])
+        ar, g1, ph, thd, mean = cycle_metrics(samples[:, :, PHI], v_amp[active])
         # Defect relative to phi's half swing, (max phi - min phi) / 2 = AR v_amp.
         d = np.max(np.abs(sub.y - z_start), axis=1) / (ar * v_amp[active])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -166,8 +157,7 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         # A first cycle is accepted only if its start was already (nearly) periodic.
         by_defect = ~measured & (DEFECT_GAIN * d / (1.0 - RHO_UNKNOWN) < tol)
         done = (by_change | by_defect) & np.isfinite(d)
-        for key, val in zip(("ar", "g1", "ph", "thd", "mean"), (ar, g1, ph, thd, mean),
-                            strict=True):
+        for key, val in zip(METRICS, (ar, g1, ph, thd, mean), strict=True):
             res[key][active] = val
         if keep_cycle:
             last[active] = samples
@@ -178,9 +168,7 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         state.y[active], state.aux[active] = sub.y, sub.aux
         converged[active[done]] = True
         active = active[~done & (cycles[active] < max_cycles)]
-    out = DwellResult(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
-                      phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
-                      cycles=cycles, converged=converged, last_cycle=last)
+    out = DwellResult.assemble(w, res, cycles, converged, last)
     # The accepted cycle's end is one more step of the map: the orbit's best estimate.
     return out, Orbit(state.y.copy(), state.aux.copy(), rho)
 
@@ -213,7 +201,7 @@ def linearise(prm: np.ndarray, v_off) -> Linearisation:
     differences of ``plant.rhs_batch``: starting guesses only, never a result."""
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, float), (n,))
-    y = _equilibria(prm, v_off)
+    y = equilibria(prm, v_off)
     route = np.where(y[:, X_V] >= 0, 1.0, -1.0)
     t = np.zeros(n)
     eps = 1e-6
@@ -237,28 +225,13 @@ def linear_gain(prm: np.ndarray, v_off, w) -> np.ndarray:
     return np.abs(linearise(prm, v_off).response(w)[..., PHI])
 
 
-def _vertex(xs: np.ndarray, fs: np.ndarray):
-    """Vertex ``(x, f)`` of the parabola through three points per row; concave flag."""
-    x1, x2, x3 = xs.T
-    f1, f2, f3 = fs.T
-    d12, d23, d13 = x1 - x2, x2 - x3, x1 - x3
-    # Newton form: f = f1 + s1 (x - x1) + c (x - x1)(x - x2).
-    s1 = (f1 - f2) / d12
-    c = (s1 - (f2 - f3) / d23) / d13
-    concave = c < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xv = np.where(concave, 0.5 * (x1 + x2) - 0.5 * s1 / c, x2)
-    fv = f1 + s1 * (xv - x1) + c * (xv - x1) * (xv - x2)
-    return xv, fv, concave
-
-
 def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: float = TOL,
               rounds: int = 2, rtol: float = RTOL, search: str = "sweep") -> Resonance:
     """Peak ``AR`` (dB) and ``w_d*`` of each plant by the climbed search (module docstring).
 
     The peak is the largest ``AR`` over ``[w_grid[0], w_grid[-1]]``; ``resonant`` is
     False where the grid's maximum is its lowest frequency, as in
-    ``frequency.resonance(method="dwell")``.
+    ``frequency.dwell_resonance``.
     """
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, dtype=float), (n,))
@@ -323,7 +296,7 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
     resonant = best > 0
     kc = np.clip(best, 1, g - 2)
     ks = np.stack([kc - 1, kc, kc + 1], axis=1)
-    xv, _, concave = _vertex(lw[ks], ar[allr[:, None], ks])
+    xv, _, concave = parabola_vertex(lw[ks], ar[allr[:, None], ks])
     peak = ar[allr, best]
     w_pk = lw[best].copy()
     # Refine where the grid's parabola peaks inside the range (else the range's end is
@@ -339,7 +312,7 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
         start = _interpolated(zs, auxs, rhos, r3, np.repeat(kr, 3, axis=0), lw, pts.ravel())
         val, _ = run(r3, pts.ravel(), start)
         val = val.reshape(-1, 3)
-        xv_r, fv_r, conc_r = _vertex(pts, val)
+        xv_r, fv_r, conc_r = parabola_vertex(pts, val)
         j = np.argmax(val, axis=1)
         top = val[np.arange(len(rows)), j]
         inside = conc_r & (xv_r > pts[:, 0]) & (xv_r < pts[:, 2])

@@ -33,11 +33,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import elementwise
 
-from servo_env.analysis.frequency import resonance, steady_state_gain_db
+from servo_env.analysis.frequency import steady_state_gain_db
+from servo_env.analysis.resonance import resonance
 from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
+from servo_env.model.packing import pack_params
 from servo_env.model.params import PlantParams, check_finite
-from servo_env.model.plant import pack_params
 
 X0_RANGE = (0.05, 2.0)
 
@@ -58,7 +59,7 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
 
     ``model``: the plant's model options (``model_options.ModelOptions``; default the
     thesis's equations, no pressure floor).  ``method``: the peak search of
-    ``frequency.resonance`` (default ``frequency.DEFAULT_METHOD``, the dwell;
+    ``resonance.resonance`` (default ``resonance.DEFAULT_METHOD``, the dwell;
     ``"periodic"`` for the one-period map, the atlas's).
     """
     model = ModelOptions.coerce(model)

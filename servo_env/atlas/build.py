@@ -104,7 +104,7 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
 
     ``model``: the plant's model options (default the thesis's equations).
-    ``method``: the peak search (``frequency.resonance``; default ``ATLAS_METHOD``).
+    ``method``: the peak search (``analysis.resonance.resonance``; default ``ATLAS_METHOD``).
     ``ref_grid``: the conventional reference's own grid over the four condition axes
     (same ranges as ``grid``'s); default ``REF_GRID`` for the default grid, else the
     grid's own condition nodes (no extra plants).

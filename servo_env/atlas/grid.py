@@ -83,7 +83,7 @@ COND_AXES = AXES[2:]
 # (``periodic.resonance``, its full grid sweep), not the analyses' cold-start dwell.
 # It is 2.8x faster on the coarse grid (69 s against 195 s), and it is the more
 # faithful of the two to the definition of the peak, the largest amplitude ratio over
-# ``frequency.W_GRID``'s range: at 1,408 pairs of the coarse grid its peaks differ
+# ``cycle.W_GRID``'s range: at 1,408 pairs of the coarse grid its peaks differ
 # from the dwell's by up to 0.071 dB, all at tunings without a resonance in range,
 # where the dwell's refinement probes below the range (``w*`` 0.102) and the sweep
 # returns ``AR(0.12)``, which a dense 120-frequency dwell reproduces to 0.0002 dB.

@@ -18,12 +18,13 @@ from servo_env.common.checks import check_int, check_pair, check_real, is_real
 from servo_env.envs.reward import make_reward
 from servo_env.model.params import RigParams
 from servo_env.model.sensors import make_sensors
-from servo_env.scenarios.scenario import WAVEFORMS, Scenario, ScenarioGenerator, make_generator
+from servo_env.scenarios.generators import ScenarioGenerator, make_generator
+from servo_env.scenarios.scenario import WAVEFORMS, Scenario
 
 OMEGA_H = RigParams().omega_h
 
 # Integrator tolerances the plant core can meet (measured, tests/test_env_validation.py).
-# The core's Dormand-Prince step has a floor hmin = 1e-12 max(1, t*) (plant.py: a step
+# The core's Dormand-Prince step has a floor hmin = 1e-12 max(1, t*) (model/integrator.py: a step
 # must stay resolvable in the absolute time t*), while a square input's edge inside a
 # step asks for a step of about 33 rtol.  So a run fails once t* passes about
 # 3.3e13 rtol: measured at rtol 1e-10 after 241-428 steps of 0.1 s (t* 3,300-5,900),
@@ -135,7 +136,7 @@ class EnvConfig:
     observe_temperature : append the oil temperature to the observation (a
         ``bool``; default ``False``: the tuner must infer the drift from the response).
     cavitation : ``False`` (default): the thesis's equations, no pressure floor;
-        ``True``: both chambers floored at vacuum (``plant.py``), scored by the
+        ``True``: both chambers floored at vacuum (``model/equations.py``), scored by the
         atlas of that model (``servo_env/data/atlas_cavitation.npz`` by default).
     rtol, atol : integrator tolerances; defaults 1e-6 and 1e-8.  ``rtol`` in
         [``rtol_floor(horizon, control_interval)``, 1e-2], the floor being

@@ -17,7 +17,6 @@ all-or-nothing call.
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
@@ -31,14 +30,12 @@ from servo_env.common.checks import ResetNeededError, check_actions
 from servo_env.common.checks import check_int as _int
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.interface import (
-    CMD_CENTRE,
-    CMD_SCALE,
+    NOMINAL_TUNING,
     OBS_BOUND,
-    P_CENTRE,
-    P_SCALE,
-    PHI_CENTRE,
-    PHI_SCALE,
-    T_SCALE,
+    OMEGA_H,
+    ActionMap,
+    EnvInterface,
+    ObservationLayout,
 )
 from servo_env.envs.intervals import (
     C_AMP,
@@ -58,9 +55,8 @@ from servo_env.envs.intervals import (
 from servo_env.envs.reset import check_seeds, reset_options
 from servo_env.envs.reward import RewardFunction, make_reward
 from servo_env.model.equilibrium import equilibrium
-from servo_env.model.oil import T_NOMINAL
-from servo_env.model.params import RigParams
-from servo_env.model.plant import (
+from servo_env.model.integrator import PlantState, simulate
+from servo_env.model.packing import (
     A_H,
     A_ROUTE,
     A_TIMER,
@@ -74,9 +70,7 @@ from servo_env.model.plant import (
     P_X0,
     PHI,
     X_V,
-    PlantState,
     pack_params,
-    simulate,
 )
 from servo_env.model.sensors import SensorModel, make_sensors
 from servo_env.model.signals import (
@@ -93,12 +87,9 @@ from servo_env.model.signals import (
     command_batch,
     pack_input,
 )
-from servo_env.scenarios.scenario import Scenario, ScenarioGenerator, make_generator
+from servo_env.scenarios.generators import ScenarioGenerator, make_generator
+from servo_env.scenarios.scenario import Scenario
 
-RIG = RigParams()
-OMEGA_H = RIG.omega_h
-
-NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
 
 def _rows(arr, sel):
     """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
@@ -173,8 +164,10 @@ class TuningCore:
         self.dt = cfg.control_interval
         self.dt_star = OMEGA_H * self.dt
         self.m = m = cfg.n_samples
-        self.lx = (math.log(cfg.x0_range[0]), math.log(cfg.x0_range[1]))
-        self.pr_lim = (float(cfg.p_r_range[0]), float(cfg.p_r_range[1]))
+        self.actions = ActionMap.from_config(cfg)
+        self.layout = ObservationLayout.from_config(cfg)
+        self.interface = EnvInterface(cfg, self.actions, self.layout, self.reward_fn,
+                                      self.atlas)
         if cfg.rate_limits is None:
             self.rate = None
         else:
@@ -185,7 +178,7 @@ class TuningCore:
         self.base = base
         self.inp = pack_input(n)
         self.state = PlantState(np.zeros((n, 4)))
-        self.obs_dim = 4 * m + 2 + (1 if cfg.observe_temperature else 0)
+        self.obs_dim = self.layout.frame_size
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self.samples = np.zeros((n, m, 4))
         self.cmd = np.zeros((n, m))
@@ -216,21 +209,6 @@ class TuningCore:
             if ch not in gb:
                 raise ValueError(f"scenario generator bounds() must give {ch!r}")
             self.atlas.require_within(ch, *gb[ch], "scenarios")
-
-    def x0_of(self, u):
-        """Action coordinate -> ``x0`` (log-uniform on ``x0_range``)."""
-        return np.exp(self.lx[0] + 0.5 * (np.asarray(u) + 1.0) * (self.lx[1] - self.lx[0]))
-
-    def pr_of(self, u):
-        """Action coordinate -> ``p_r`` (linear on ``p_r_range``)."""
-        lo, hi = self.pr_lim
-        return lo + 0.5 * (np.asarray(u) + 1.0) * (hi - lo)
-
-    def u_of(self, x0, pr):
-        """``(x0, p_r)`` -> action coordinates."""
-        ux = 2.0 * (np.log(x0) - self.lx[0]) / (self.lx[1] - self.lx[0]) - 1.0
-        up = 2.0 * (np.asarray(pr) - self.pr_lim[0]) / (self.pr_lim[1] - self.pr_lim[0]) - 1.0
-        return ux, up
 
     def _build_table(self, sc: Scenario, rows: int) -> np.ndarray:
         """Rows ``0..rows-1`` for intervals ``k = -1, 0, ...`` (row 0: the warm-up)."""
@@ -355,9 +333,9 @@ class TuningCore:
             new_noise.append(np.random.default_rng(s_noise) if self.sensors.enabled else None)
             t_opt = tuning_list[j]
             if isinstance(t_opt, str):
-                u0[j] = ur if t_opt == "random" else self.u_of(*NOMINAL_TUNING)
+                u0[j] = ur if t_opt == "random" else self.actions.coordinates(*NOMINAL_TUNING)
             else:
-                u0[j] = self.u_of(t_opt[0], t_opt[1])
+                u0[j] = self.actions.coordinates(t_opt[0], t_opt[1])
             tables[j] = self._build_table(sc, rows)
             inp[j, IN_KIND] = CONST if sc.waveform == "two_step" else KINDS[sc.waveform]
             inp[j, IN_W] = sc.w
@@ -365,7 +343,7 @@ class TuningCore:
             new_rngs.append(g)
             new_scen.append(sc)
         u0 = np.clip(u0, -1.0, 1.0)
-        x0, pr = self.x0_of(u0[:, 0]), self.pr_of(u0[:, 1])
+        x0, pr = self.actions.x0(u0[:, 0]), self.actions.p_r(u0[:, 1])
         sel = slice(None) if count == self.n and np.array_equal(idx, self._ar) else idx
         row = tables[:, 0]
         # Rest at the equilibrium for the warm-up's offset, at t* = -dt*.  One batched
@@ -400,8 +378,7 @@ class TuningCore:
         prm[:, P_CEM] = row[:, C_CEM]
         prm[:, P_TL] = row[:, C_TL]
         prm[:, P_X0] = x0
-        sag = np.where(row[:, C_VAMP] > 0.0, 1.0 - self.cfg.relief_sag, 1.0)
-        prm[:, P_PR] = pr * sag
+        prm[:, P_PR] = pr * self.actions.sag_factor(row[:, C_VAMP])
         return prm
 
     def prepare_step(self, actions, idx=None, *, checked=False) -> Pending:
@@ -427,14 +404,14 @@ class TuningCore:
         nclip = np.count_nonzero(ac != a, axis=1)
         u_old = self.u[sel]
         if self.rate is None:
-            x0_new = self.x0_of(ac[:, 0])
-            pr_new = self.pr_of(ac[:, 1])
+            x0_new = self.actions.x0(ac[:, 0])
+            pr_new = self.actions.p_r(ac[:, 1])
             u_new = ac
         else:
             x0_old, pr_old = self.x0[sel], self.pr[sel]
-            x0_new = x0_old + np.clip(self.x0_of(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0])
-            pr_new = pr_old + np.clip(self.pr_of(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1])
-            u_new = np.stack(self.u_of(x0_new, pr_new), axis=1)
+            x0_new = x0_old + np.clip(self.actions.x0(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0])
+            pr_new = pr_old + np.clip(self.actions.p_r(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1])
+            u_new = np.stack(self.actions.coordinates(x0_new, pr_new), axis=1)
         travel = 0.5 * np.abs(u_new - u_old).sum(axis=1)
         kk = self.k[sel] + 1
         table = self.table
@@ -525,16 +502,8 @@ class TuningCore:
                                             self.dt_star / m, noise_rngs)
         else:
             readings = samples[:, :, [PHI, P1, P2]]
-        obs = np.empty((len(samples), self.obs_dim), np.float32)
-        obs[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
-        obs[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
-        obs[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
-        obs[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
-        obs[:, 4 * m] = u[:, 0]
-        obs[:, 4 * m + 1] = u[:, 1]
-        if self.cfg.observe_temperature:
-            obs[:, 4 * m + 2] = (row[:, C_TEMP] - T_NOMINAL) / T_SCALE
-        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        obs = self.layout.encode(readings, cmd, u, row[:, C_TEMP],
+                                 np.empty((len(samples), self.obs_dim), np.float32))
         p.rows["readings"], p.rows["obs"] = readings, obs
         p.out = (obs, *p.out[1:])
         p.sensed = None

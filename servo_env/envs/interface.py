@@ -1,13 +1,42 @@
-"""What ServoTuning-v0 shows the tuner and the user: observation scaling and info keys.
+"""The env's interface, defined once: what a tuner sends, sees and is paid.
 
-An observation element is ``(value - centre) / scale`` (the env's docstring has the
-table); the core's info is a dict of per-environment arrays, which
-:func:`info_dicts` turns into the single env's nested dicts.
+Every agent reads the env through this module (``agents.*`` hold no copy of it):
+
+* :class:`ActionMap` -- action ``u`` in ``[-1, 1]^2`` <-> set-points ``(x0, p_r)``:
+  ``x0 = exp(l_0 + (u_0 + 1)/2 (l_1 - l_0))`` with ``l = log(x0_range)`` (log-uniform),
+  ``p_r = a + (u_1 + 1)/2 (b - a)`` with ``(a, b) = p_r_range`` (linear); the relief
+  valve's sag: under oscillating flow (``v_amp > 0``) the valve opens at
+  ``(1 - relief_sag) p_r``.
+* :class:`ObservationLayout` -- the observation ``[phi(m), p1(m), p2(m), v_i(m), u_x0,
+  u_p_r(, T)]``, each element ``(value - centre) / scale`` with the constants below,
+  clipped to ``[-OBS_BOUND, OBS_BOUND]``; ``frame_size = 4 m + 2 (+ 1)``.
+* :class:`EnvInterface` -- the two maps, the env's reward object
+  (``servo_env.envs.reward``: its parameters are its attributes), the atlas that
+  scores the env, its config and ``dt* = omega_h * control_interval``;
+  :func:`interface_of` finds it on any ServoTuning env, wrapped or not.
+* the rig constants agents need (``RIG``, ``OMEGA_H``, ``NOMINAL_TUNING``) and the
+  info keys (:func:`info_dicts`).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
+
+from servo_env.atlas.atlas import Atlas
+from servo_env.envs.config import EnvConfig
+from servo_env.envs.reward import RewardFunction
+from servo_env.model.oil import T_NOMINAL
+from servo_env.model.params import PlantParams, RigParams
+
+RIG = RigParams()
+OMEGA_H = RIG.omega_h  # rig time t (s) -> dimensionless t* = OMEGA_H t
+NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
+ALPHA = PlantParams().alpha  # the motor's inertia factor (the oil does not move it)
+DEFAULT_DT_STAR = OMEGA_H * EnvConfig().control_interval  # t* of one default interval
+DEFAULT_N_SAMPLES = EnvConfig().n_samples
 
 # Observation normalisation: element = (value - centre) / scale.
 PHI_CENTRE, PHI_SCALE = 0.25, 0.25  # speed phi in [0, 0.5] -> [-1, 1]
@@ -15,6 +44,163 @@ P_CENTRE, P_SCALE = 0.5, 0.5  # pressure p in [0, 1] -> [-1, 1]
 CMD_CENTRE, CMD_SCALE = 0.2, 0.25  # command i in [-0.05, 0.45] -> [-1, 1]
 T_SCALE = 15.0  # temperature (T - 45) / 15: 30-60 degC -> [-1, 1]
 OBS_BOUND = 10.0  # observations are clipped to [-10, 10] (never reached by default)
+
+
+
+@dataclass(frozen=True)
+class ActionMap:
+    """Action coordinates ``u`` <-> set-points ``(x0, p_r)`` (module docstring for the map).
+
+    The arithmetic works on numpy arrays and on torch tensors alike (:meth:`log_x0`,
+    :meth:`p_r`), so a differentiable objective maps actions as the env does.
+    """
+
+    x0_range: tuple[float, float]
+    p_r_range: tuple[float, float]
+    relief_sag: float = 0.0
+
+    @classmethod
+    def from_config(cls, cfg: EnvConfig) -> ActionMap:
+        """The map of an env's :class:`EnvConfig`."""
+        return cls((float(cfg.x0_range[0]), float(cfg.x0_range[1])),
+                   (float(cfg.p_r_range[0]), float(cfg.p_r_range[1])), float(cfg.relief_sag))
+
+    @property
+    def log_x0_range(self) -> tuple[float, float]:
+        """``(log x0_min, log x0_max)``."""
+        return math.log(self.x0_range[0]), math.log(self.x0_range[1])
+
+    def log_x0(self, u):
+        """``log x0`` of action coordinate ``u`` (numpy or torch)."""
+        lo, hi = self.log_x0_range
+        return lo + 0.5 * (u + 1.0) * (hi - lo)
+
+    def x0(self, u) -> np.ndarray:
+        """``x0`` of action coordinate ``u`` (log-uniform on ``x0_range``)."""
+        return np.exp(self.log_x0(np.asarray(u)))
+
+    def p_r(self, u):
+        """``p_r`` (the dial) of action coordinate ``u`` (linear on ``p_r_range``)."""
+        lo, hi = self.p_r_range
+        return lo + 0.5 * (u + 1.0) * (hi - lo)
+
+    def sag_factor(self, v_amp) -> np.ndarray:
+        """What the relief valve opens at, per unit of its dial: ``1 - relief_sag`` under
+        oscillating flow (``v_amp > 0``), else 1."""
+        return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
+
+    def coordinates(self, x0, p_r) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_x0, u_p_r)`` of set-points ``(x0, p_r)`` (the dial), not clipped."""
+        lo, hi = self.log_x0_range
+        ux = 2.0 * (np.log(x0) - lo) / (hi - lo) - 1.0
+        up = 2.0 * (np.asarray(p_r) - self.p_r_range[0]) / (self.p_r_range[1]
+                                                            - self.p_r_range[0]) - 1.0
+        return ux, up
+
+    def action(self, x0, p_r, effective: bool = True) -> np.ndarray:
+        """The action ``(..., 2)`` (float32, clipped to the box) that sets ``(x0, p_r)``.
+
+        ``effective=True`` (the default): ``p_r`` is the pressure the valve should open
+        at, as the atlas's best tunings are, so the dial is set to ``p_r / (1 - sag)``;
+        ``effective=False`` sets the dial to ``p_r`` (the thesis's fixed 100 psi).
+        """
+        if effective:
+            p_r = np.asarray(p_r) / (1.0 - self.relief_sag)
+        ux, up = self.coordinates(x0, p_r)
+        return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Where each signal sits in an observation (module docstring), and its scaling.
+
+    ``n_samples`` ``m`` per signal per interval; ``observe_temperature`` appends the
+    oil temperature.  :meth:`decode` works on numpy arrays and torch tensors, on one
+    frame ``(..., frame_size)``.
+    """
+
+    n_samples: int
+    observe_temperature: bool = False
+
+    @classmethod
+    def from_config(cls, cfg: EnvConfig) -> ObservationLayout:
+        """The layout of an env's :class:`EnvConfig`."""
+        return cls(int(cfg.n_samples), bool(cfg.observe_temperature))
+
+    @property
+    def frame_size(self) -> int:
+        """Elements of one observation: ``4 m + 2``, plus one with the temperature."""
+        return 4 * self.n_samples + 2 + (1 if self.observe_temperature else 0)
+
+    def signal(self, q: int) -> slice:
+        """Slice of signal ``q`` (0 speed, 1 ``p1``, 2 ``p2``, 3 command) in a frame."""
+        m = self.n_samples
+        return slice(q * m, (q + 1) * m)
+
+    @property
+    def setpoints(self) -> slice:
+        """Slice of the applied set-points ``(u_x0, u_p_r)``."""
+        m = self.n_samples
+        return slice(4 * m, 4 * m + 2)
+
+    def encode(self, readings, cmd, u, temperature, out: np.ndarray) -> np.ndarray:
+        """Write observations into ``out`` ``(n, frame_size)`` float32 and return it.
+
+        ``readings`` ``(n, m, 3)``: speed, ``p1``, ``p2`` as sensed; ``cmd`` ``(n, m)``;
+        ``u`` ``(n, 2)`` the applied set-points; ``temperature`` ``(n,)`` (used only with
+        ``observe_temperature``).
+        """
+        m = self.n_samples
+        out[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
+        out[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
+        out[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
+        out[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
+        out[:, 4 * m] = u[:, 0]
+        out[:, 4 * m + 1] = u[:, 1]
+        if self.observe_temperature:
+            out[:, 4 * m + 2] = (temperature - T_NOMINAL) / T_SCALE
+        np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        return out
+
+    def decode(self, obs) -> dict:
+        """Physical signals of frames ``obs`` ``(..., frame_size)``: ``phi``, ``p1``, ``p2``,
+        ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)`` (numpy or torch)."""
+        out = {name: obs[..., self.signal(q)] * scale + centre for q, (name, centre, scale)
+               in enumerate((("phi", PHI_CENTRE, PHI_SCALE), ("p1", P_CENTRE, P_SCALE),
+                             ("p2", P_CENTRE, P_SCALE), ("cmd", CMD_CENTRE, CMD_SCALE)))}
+        out["u"] = obs[..., self.setpoints]
+        return out
+
+
+@dataclass(frozen=True)
+class EnvInterface:
+    """Everything a tuner may know of an env without looking inside it (module docstring)."""
+
+    config: EnvConfig
+    actions: ActionMap
+    observations: ObservationLayout
+    reward: RewardFunction
+    atlas: Atlas
+
+    @property
+    def dt_star(self) -> float:
+        """One control interval in ``t*``."""
+        return OMEGA_H * self.config.control_interval
+
+
+def interface_of(env) -> EnvInterface:
+    """The :class:`EnvInterface` of a ServoTuning env: single or vector (Gymnasium's or
+    SB3's), bare or wrapped (Gymnasium wrappers via ``unwrapped``, SB3's via ``venv``)."""
+    seen = env
+    while seen is not None:
+        for obj in (seen, getattr(seen, "unwrapped", None)):
+            v = getattr(obj, "interface", None)
+            if isinstance(v, EnvInterface):
+                return v
+        seen = getattr(seen, "venv", None)
+    raise ValueError(f"env must be a ServoTuning env or vector env, wrapped or not; got "
+                     f"{type(env).__name__} (no EnvInterface found)")
+
 
 INFO_CONDITION = ("v_off", "v_amp", "t_l", "temperature")
 INFO_TUNING = ("x0", "p_r", "p_r_effective")

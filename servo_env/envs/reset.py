@@ -14,7 +14,8 @@ import numpy as np
 from servo_env.atlas.grid import AXES
 from servo_env.common.checks import check_options, check_seed, is_int
 from servo_env.envs.config import check_initial_tuning
-from servo_env.scenarios.scenario import FixedScenarios, Scenario
+from servo_env.scenarios.generators import FixedScenarios
+from servo_env.scenarios.scenario import Scenario
 
 RESET_OPTIONS = ("scenario", "initial_tuning")
 

@@ -19,6 +19,9 @@ and ``travel`` the set-point travel of the step in action units,
 ``(|du_x0| + |du_p_r|) / 2`` in ``[0, 2]`` (``u`` the set-points in the ``[-1, 1]``
 action coordinates, after clipping and rate limits).
 
+The shipped rewards take numpy arrays or torch tensors alike (``differentiable``), so
+a learner can optimise the env's own reward object.
+
 ``A`` and ``B`` are frequency-domain properties (gain and peak over all
 frequencies, ``zone.py``) of the tuning and the condition, not of the input
 waveform or frequency the plant is currently driven with: the reward scores the
@@ -31,6 +34,8 @@ import math
 from abc import ABC, abstractmethod
 
 import numpy as np
+
+from servo_env.common.arrays import namespace
 
 
 def _clip_pair(name, clip):
@@ -52,9 +57,15 @@ def _weight(name, v):
 
 
 class RewardFunction(ABC):
-    """Base class: see the module docstring for the call contract."""
+    """Base class: see the module docstring for the call contract.
+
+    ``differentiable``: whether ``__call__`` also takes torch tensors and is
+    differentiable almost everywhere, so that a learner may optimise it directly (the
+    imitation student's objective does; it refuses a reward that is not).
+    """
 
     name = "reward"
+    differentiable = False
 
     @abstractmethod
     def __call__(self, q: dict, travel: np.ndarray) -> np.ndarray:
@@ -80,13 +91,15 @@ class ZoneMarginReward(RewardFunction):
     """
 
     name = "zone_margin"
+    differentiable = True
 
     def __init__(self, clip=(-10.0, 3.0), travel_weight=0.1):
         self.clip = _clip_pair("clip", clip)
         self.travel_weight = _weight("travel_weight", travel_weight)
 
     def __call__(self, q, travel):
-        return np.clip(q["margin"], *self.clip) - self.travel_weight * travel
+        m = q["margin"]
+        return namespace(m).clip(m, *self.clip) - self.travel_weight * travel
 
     @property
     def reward_range(self):
@@ -106,6 +119,7 @@ class GainSubjectToPeakReward(RewardFunction):
     """
 
     name = "gain_subject_to_peak"
+    differentiable = True
 
     def __init__(self, clip=(-10.0, 6.0), peak_weight=1.0, travel_weight=0.1):
         self.clip = _clip_pair("clip", clip)
@@ -114,8 +128,9 @@ class GainSubjectToPeakReward(RewardFunction):
 
     def __call__(self, q, travel):
         a, b = q["gain_advantage"], q["peak_margin"]
-        raw = np.where(b >= 0, a, self.peak_weight * b)
-        return np.clip(raw, *self.clip) - self.travel_weight * travel
+        xp = namespace(a)
+        raw = xp.where(b >= 0, a, self.peak_weight * b)
+        return xp.clip(raw, *self.clip) - self.travel_weight * travel
 
     @property
     def reward_range(self):

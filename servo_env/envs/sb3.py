@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from servo_env.common.checks import check_actions, check_seed
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import info_dicts
+from servo_env.envs.interface import EnvInterface, info_dicts
 from servo_env.envs.vector import make_core
 
 
@@ -53,6 +53,12 @@ class ServoTuningVecEnv(VecEnv):
         self._actions = None
         self._all = np.arange(self._core.n)
         super().__init__(self._core.n, self._core.observation_space, self._core.action_space)
+
+    @property
+    def interface(self) -> EnvInterface:
+        """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
+        observation layout, reward, atlas and config."""
+        return self._core.interface
 
     @property
     def core(self) -> TuningCore:
@@ -132,8 +138,8 @@ class ServoTuningVecEnv(VecEnv):
             return [self.render_mode for _ in idx]
         if attr_name == "scenario":
             return [self._core.scenarios[b] for b in idx]
-        if attr_name in ("config", "atlas", "observation_space", "action_space"):
-            src = self if attr_name != "atlas" else self._core
+        if attr_name in ("config", "atlas", "interface", "observation_space", "action_space"):
+            src = self if attr_name not in ("atlas", "interface") else self._core
             return [getattr(src, attr_name) for _ in idx]
         if attr_name in EnvConfig.names():
             return [getattr(self.config, attr_name) for _ in idx]

@@ -1,19 +1,18 @@
 """ServoTuning-v0: online tuning of the new configuration, single and batched.
 
-:class:`TuningCore` (``tuning_core.py``) is the one implementation: ``n``
+:class:`TuningCore` (``envs/core.py``) is the one implementation: ``n``
 environments held in numpy arrays, advanced by one call of the plant core
-(``plant.simulate``) per step and scored by one batched atlas lookup.
+(``model.integrator.simulate``) per step and scored by one batched atlas lookup.
 :class:`ServoTuningEnv` (here) is the Gymnasium environment (a core with
-``n = 1``); ``vec_env.ServoTuningVectorEnv`` and ``sb3_vec_env.ServoTuningVecEnv``
+``n = 1``); ``envs.vector.ServoTuningVectorEnv`` and ``envs.sb3.ServoTuningVecEnv``
 are the vector environments (a core with ``n = num_envs``).  The options common
-to all three are :class:`EnvConfig` (``env_config.py``).  This module still
-exports every name it always did (``EnvConfig``, ``TuningCore``, the
-observation constants, ``info_dicts``, ...).
+to all three are :class:`EnvConfig` (``envs/config.py``); what a tuner sends, sees
+and is paid is defined once in ``envs/interface.py``.
 
 Every public entry point checks all its arguments before it changes anything
 (``checks.py``: real numbers, exact shapes, seeds that are integers >= 0), and a
 failure in the middle of a call (``plant.IntegrationError``) leaves everything as
-it was, generators included (``tuning_core.py``: compute, then commit).
+it was, generators included (``envs/core.py``: compute, then commit).
 
 Design choices (each also stated where it is implemented):
 
@@ -62,45 +61,12 @@ from gymnasium.utils import seeding
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import ResetNeededError, check_actions, check_options, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import (  # noqa: F401  (re-exported: the module's public names)
-    NOMINAL_TUNING,
-    OMEGA_H,
-    RIG,
-    TuningCore,
-    resolve_atlas,
-)
-from servo_env.envs.interface import (  # noqa: F401  (re-exported: the module's public names)
-    CMD_CENTRE,
-    CMD_SCALE,
-    INFO_CONDITION,
-    INFO_FLAT,
-    INFO_TUNING,
-    OBS_BOUND,
-    P_CENTRE,
-    P_SCALE,
-    PHI_CENTRE,
-    PHI_SCALE,
-    T_SCALE,
-    info_dicts,
-)
-from servo_env.envs.intervals import (  # noqa: F401  (re-exported: the module's public names)
-    C_AMP,
-    C_AMP_RATE,
-    C_CEM,
-    C_CIM,
-    C_GAMMA,
-    C_OFF,
-    C_OFF_RATE,
-    C_TEMP,
-    C_TL,
-    C_VAMP,
-    C_VOFF,
-    N_COL,
-)
+from servo_env.envs.core import TuningCore
+from servo_env.envs.interface import EnvInterface, info_dicts
 from servo_env.envs.reset import RESET_OPTIONS
 from servo_env.scenarios.scenario import Scenario
 
-__all__ = ["EnvConfig", "ServoTuningEnv", "TuningCore", "info_dicts", "resolve_atlas"]
+__all__ = ["ServoTuningEnv"]
 
 
 class ServoTuningEnv(gym.Env):
@@ -234,6 +200,12 @@ class ServoTuningEnv(gym.Env):
         self._history = None
         self._viewer = None
         self._all = np.zeros(1, dtype=np.int64)
+
+    @property
+    def interface(self) -> EnvInterface:
+        """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
+        observation layout, reward, atlas and config."""
+        return self._core.interface
 
     @property
     def atlas(self) -> Atlas:

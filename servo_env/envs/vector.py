@@ -33,7 +33,7 @@ from gymnasium.vector.utils import batch_space
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_FLAT, INFO_TUNING
+from servo_env.envs.interface import INFO_CONDITION, INFO_FLAT, INFO_TUNING, EnvInterface
 from servo_env.envs.reset import RESET_OPTIONS
 
 
@@ -109,6 +109,12 @@ class ServoTuningVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
+
+    @property
+    def interface(self) -> EnvInterface:
+        """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
+        observation layout, reward, atlas and config."""
+        return self._core.interface
 
     @property
     def core(self) -> TuningCore:
@@ -228,11 +234,3 @@ class ServoTuningVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs):
         pass
-
-
-def __getattr__(name):
-    if name == "ServoTuningVecEnv":
-        from servo_env.envs.sb3 import ServoTuningVecEnv
-
-        return ServoTuningVecEnv
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

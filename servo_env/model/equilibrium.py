@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.model.params import check_finite
-from servo_env.model.plant import (
+from servo_env.model.equations import rhs_batch
+from servo_env.model.packing import (
     CONVENTIONAL,
     N_STATE,
     P1,
@@ -33,8 +33,8 @@ from servo_env.model.plant import (
     P_X0,
     PHI,
     X_V,
-    rhs_batch,
 )
+from servo_env.model.params import check_finite
 from servo_env.model.signals import pack_input
 
 
@@ -131,7 +131,7 @@ def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60,
     y, r = _newton(prm, inp, closed_form_guess(prm, i), tol, max_iter)
     bad = np.flatnonzero(~_accepted(prm, y, r, tol))
     if bad.size:
-        from servo_env.model.plant import PlantState, simulate
+        from servo_env.model.integrator import PlantState, simulate
 
         st = PlantState(closed_form_guess(prm[bad], i[bad]))
         simulate(st, prm[bad], inp[bad], 400.0, 1)

@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from servo_env.model.orifice import DELTA
+from servo_env.model.packing import PHI_EPS
 from servo_env.model.params import check_finite
-from servo_env.model.plant import PHI_EPS
 
 
 @dataclass(frozen=True)

@@ -66,7 +66,7 @@ class PlantParams:
         ``c_l = c_im + c_em / 2 = 0.08``; it is split in the rig's ratio
         ``C_im : C_em = 8.62 : 0.854``.
     t_l : load-torque factor ``T_l / (P_s D_m)``, >= 0 (thesis 0.058, the friction
-        torque).  The load opposes motion (Coulomb), see ``plant.py``.
+        torque).  The load opposes motion (Coulomb), see ``model/equations.py``.
     tau_v : servovalve time constant ``omega_h tau_v`` in units of ``1/omega_h``, > 0.
     """
 

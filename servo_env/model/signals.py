@@ -46,7 +46,7 @@ def command_value(t: float, sin_theta: float, kind: float, off: float, amp: floa
 
     ``sin_theta = sin(w t + phase)`` is passed in: :func:`command` takes it from
     ``math.sin``; the plant core's lanes carry it from step to step by the
-    angle-addition formula (``plant.py``), which LLVM can vectorise and ``sin`` not.
+    angle-addition formula (``model/equations.py``), which LLVM can vectorise and ``sin`` not.
     """
     dt = t - t_ref
     return (off + off_rate * dt) + (amp + amp_rate * dt) * waveform(kind, sin_theta)

@@ -13,42 +13,9 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from servo_env.common.checks import is_real
 from servo_env.common.fileio import atomic_write_text
-from servo_env.scenarios.scenario import SCALAR_FIELDS, SCENARIO_FORMAT, SCHEDULE_FIELDS, Scenario
+from servo_env.scenarios.scenario import SCENARIO_FORMAT, Scenario
 
-
-def check_fields(d) -> dict:
-    """``d`` if it has the form of ``Scenario.to_dict()``; else ``ValueError`` naming the field.
-
-    Strict: every field without a default must be present, no others; numbers
-    must be JSON numbers (``"20"`` is refused), schedules non-empty lists of them,
-    ``waveform`` and ``name`` strings.  The values themselves are ``Scenario``'s to check.
-    """
-    if not isinstance(d, dict):
-        raise ValueError(f"scenario must be a dict of fields; got {type(d).__name__}")
-    missing = [k for k in REQUIRED_FIELDS if k not in d]
-    if missing:
-        raise ValueError(f"scenario is missing field(s) {missing}")
-    extra = [k for k in d if k not in ALL_FIELDS]
-    if extra:
-        raise ValueError(f"scenario has unknown field(s) {extra}; valid: {list(ALL_FIELDS)}")
-    for k in SCHEDULE_FIELDS:
-        v = d[k]
-        if not (isinstance(v, list) and v and all(is_real(x) for x in v)):
-            raise ValueError(f"scenario field {k!r} must be a non-empty list of numbers; "
-                             f"got {v!r}")
-    for k in SCALAR_FIELDS:
-        if k in d and not is_real(d[k]):
-            raise ValueError(f"scenario field {k!r} must be a number; got {d[k]!r}")
-    for k in ("waveform", "name"):
-        if k in d and not isinstance(d[k], str):
-            raise ValueError(f"scenario field {k!r} must be a string; got {d[k]!r}")
-    return d
-
-
-ALL_FIELDS = ("duration", *SCHEDULE_FIELDS, "waveform", "w", "phase", "hold", "name")
-REQUIRED_FIELDS = ("duration", *SCHEDULE_FIELDS)
 _TOP_KEYS = ("format", "meta", "scenarios")
 
 

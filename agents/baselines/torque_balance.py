@@ -1,0 +1,73 @@
+"""The motor's torque balance, identified by least squares: one kernel, numpy and torch.
+
+From ``alpha dphi/dt* = p1 - p2 - gamma phi - t_l``, integrated from a window's
+first sample ``0`` to each sample ``k`` (trapezoids, samples ``h`` apart in ``t*``) so
+that no derivative of a noisy signal is taken::
+
+    alpha (phi_k - phi_0) - int_0^k (p1 - p2) dt*  =  c - gamma int_0^k phi dt* - t_l t_k
+
+a linear least-squares problem in ``(c, gamma, t_l)`` per row, solved through the
+normal equations with a ridge ``r``: ``(A^T A + r I) beta = A^T y``.  The intercept ``c``
+absorbs the noise of the reference sample ``phi_0``.
+
+:func:`torque_balance` works on numpy arrays (``ConditionIdentifier``, with a mask of
+the valid samples of a partly filled window) and on torch tensors (the
+``IdentifiedSignals`` features extractor, a full window), through
+``servo_env.common.arrays.namespace``.
+"""
+
+from __future__ import annotations
+
+from servo_env.common.arrays import namespace
+
+
+def cumtrapz(x, h: float, valid=None):
+    """``int_0^k x dt*`` ``(n, w)`` by trapezoids, from each row's first valid sample
+    (0 before it; ``valid`` ``(n, w)`` bool, default all)."""
+    xp = namespace(x)
+    if valid is None:
+        seg = 0.5 * h * (x[:, 1:] + x[:, :-1])
+    else:
+        xz = xp.where(valid, x, 0.0)
+        seg = 0.5 * h * (xz[:, 1:] + xz[:, :-1]) * valid[:, :-1]
+    return xp.concat([xp.zeros_like(x[:, :1]), xp.cumsum(seg, axis=1)], axis=1)
+
+
+def lstsq(cols, y, ridge: float, valid=None):
+    """Per-row least squares ``y ~ stack(cols) @ beta`` over the valid samples, ``(n, k)``.
+
+    ``ridge`` keeps the normal equations solvable when a row has too few samples (just
+    after a reset); its size is the dtype's business (1e-12 in float64, 1e-9 in float32).
+    """
+    xp = namespace(y)
+    a = xp.stack(cols, axis=-1)
+    if valid is not None:
+        a = a * valid[..., None]
+        y = y * valid
+    at = xp.swapaxes(a, -1, -2)
+    ata = at @ a + ridge * xp.eye(a.shape[-1], dtype=a.dtype)
+    return xp.linalg.solve(ata, at @ y[..., None])[..., 0]
+
+
+def torque_balance(phi, p1, p2, h: float, alpha: float, ridge: float, valid=None,
+                   first=None) -> dict:
+    """``gamma``, ``t_l`` (and ``c``) per row of the window ``(n, w)`` (module docstring).
+
+    ``valid``/``first``: the valid samples of each row and the index of its first one
+    (default: the whole window).  Also returns the regression's ``y``, ``i_phi``
+    (``int phi``) and ``t`` (time since each row's first sample).
+    """
+    xp = namespace(phi)
+    w = phi.shape[1]
+    if first is None:
+        t = xp.arange(w, dtype=phi.dtype) * h
+        t = t[None, :] + xp.zeros_like(phi)
+        phi0 = phi[:, :1]
+    else:
+        t = (xp.arange(w)[None, :] - first[:, None]) * h
+        phi0 = phi[xp.arange(len(phi)), first][:, None]
+    y = alpha * (phi - phi0) - cumtrapz(p1 - p2, h, valid)
+    i_phi = cumtrapz(phi, h, valid)
+    beta = lstsq([xp.ones_like(t), i_phi, t], y, ridge, valid)
+    return {"c": beta[:, 0], "gamma": -beta[:, 1], "t_l": -beta[:, 2], "y": y,
+            "i_phi": i_phi, "t": t}
