@@ -17,10 +17,10 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS) --out report
 	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip $(REALISTIC) --out report/realistic
-	$(BIN)/python -m servo_env.analysis.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
-	$(BIN)/python -m servo_env.analysis.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
-	$(BIN)/python -m servo_env.analysis.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
-	$(BIN)/python -m servo_env.analysis.ablation --md report/ablation.md --json report/ablation.json
+	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
+	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
+	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
+	$(BIN)/python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json
 
 BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-oracle
 # Five training seeds of the default PPO run (seed 1 is the shipped policy).
@@ -35,11 +35,12 @@ FLOOR_CURVES := --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1
 
 # The figures the README shows (docs/figures/), regenerated from the shipped code.
 figures: $(STAMP)
-	$(BIN)/python -m servo_env.analysis.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
-	$(BIN)/python -m servo_env.analysis.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
+	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
+	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 

@@ -1,4 +1,4 @@
-"""Throughput of ServoTuning-v0: single env, native vector envs, SyncVectorEnv, side by side.
+"""Throughput of servo_env/ServoTuning-v1: single env, native vector envs, SyncVectorEnv, side by side.
 
     .venv/bin/python bench/bench_env.py [--envs 64] [--seconds 1.5] [--rounds 3] [--atlas PATH]
 
@@ -7,9 +7,9 @@ scenarios and uniformly random actions, episodes of 200 steps reset as they end)
 Measured, in alternating rounds so that load from other processes hits all alike
 (the median round is reported):
 
-* ``single``: ``gymnasium.make("ServoTuning-v0")`` (with its TimeLimit,
+* ``single``: ``gymnasium.make("servo_env/ServoTuning-v1")`` (with its TimeLimit,
   OrderEnforcing and checker wrappers), steps/s;
-* ``vector``: ``gymnasium.make_vec("ServoTuning-v0", num_envs=N)`` (the native
+* ``vector``: ``gymnasium.make_vec("servo_env/ServoTuning-v1", num_envs=N)`` (the native
   ``ServoTuningVectorEnv``), env-steps/s;
 * ``sb3_vecenv``: the native SB3 ``ServoTuningVecEnv``, env-steps/s;
 * ``sync``: ``gymnasium.vector.SyncVectorEnv`` of N single envs, env-steps/s;
@@ -50,7 +50,7 @@ import gymnasium as gym
 import numba
 import numpy as np
 
-import servo_env  # noqa: F401  (registers ServoTuning-v0)
+import servo_env  # noqa: F401  (registers servo_env/ServoTuning-v1)
 from servo_env.model.integrator import simulate
 
 TARGETS = {"single": 2000.0, "vector": 10000.0, "ratio": 20.0}
@@ -74,7 +74,7 @@ def _timed(step, block, per_step):
 
 
 def _single_runner(atlas):
-    env = gym.make("ServoTuning-v0", atlas=atlas)
+    env = gym.make("servo_env/ServoTuning-v1", atlas=atlas)
     env.reset(seed=0)
     acts = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
 
@@ -179,10 +179,10 @@ def main(argv=None) -> int:
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     single = _single_runner(atlas)
-    vec, vec_env = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n,
+    vec, vec_env = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
                                                        atlas=atlas), n)
     sb3, _ = _vector_runner(lambda: ServoTuningVecEnv(n, atlas=atlas), n, sb3=True)
-    sync, _ = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n, atlas=atlas,
+    sync, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas,
                                                   vectorization_mode="sync"), n)
     runners = {"single": single, "vector": vec, "sb3_vecenv": sb3, "sync": sync}
     for r in runners.values():  # warm-up: JIT caches, first episodes
@@ -192,14 +192,14 @@ def main(argv=None) -> int:
         for k, r in runners.items():
             rounds[k].append(r(args.seconds))
     res = {k: statistics.median(v) for k, v in rounds.items()}
-    probe = gym.make("ServoTuning-v0", atlas=atlas).unwrapped
+    probe = gym.make("servo_env/ServoTuning-v1", atlas=atlas).unwrapped
     probe.reset(seed=0)
     for _ in range(5):
         probe.step(np.zeros(2))
     costs = _component_costs(vec_env, probe._core)
     if pinned:
         os.sched_setaffinity(0, all_cpus)
-    allc, _ = _vector_runner(lambda: gym.make_vec("ServoTuning-v0", num_envs=n, atlas=atlas,
+    allc, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas,
                                                   num_threads=None), n)
     allc(0.3)
     res["vector_all_cores"] = statistics.median(allc(args.seconds) for _ in range(args.rounds))
@@ -227,7 +227,7 @@ def main(argv=None) -> int:
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=1))
     c1, cn = costs["1"], costs[str(n)]
-    print(f"ServoTuning-v0 throughput ({'one core' if pinned else 'unpinned'}, {n} envs, "
+    print(f"servo_env/ServoTuning-v1 throughput ({'one core' if pinned else 'unpinned'}, {n} envs, "
           f"median of {args.rounds} rounds; load avg {os.getloadavg()[0]:.2f})\n")
     print("| measurement | steps/s | target |")
     print("|---|---:|---:|")

@@ -17,7 +17,8 @@ import numba
 import numpy as np
 from _report import write_result  # noqa: I001  (bench/ is on sys.path)
 
-from servo_env.analysis.zone import find_zone, parse_range
+from servo_env.analysis.zone import find_zone
+from servo_env.cli.zone import parse_range
 
 P_R = parse_range("0:0.45:0.05")
 REPEATS = 3

@@ -1,17 +1,20 @@
 """servo-tune: a reference environment for learning to tune an electrohydraulic servo.
 
-Importing the package registers ``ServoTuning-v0`` with Gymnasium (entry point
-``servo_env.envs.single:ServoTuningEnv``, vector entry point
+Importing the package registers ``servo_env/ServoTuning-v1`` with Gymnasium (entry
+point ``servo_env.envs.single:ServoTuningEnv``, vector entry point
 ``servo_env.envs.vector:ServoTuningVectorEnv``, ``max_episode_steps=200``)::
 
     import gymnasium as gym
     import servo_env  # noqa: F401
 
-    env = gym.make("ServoTuning-v0")
-    venv = gym.make_vec("ServoTuning-v0", num_envs=64)
+    env = gym.make("servo_env/ServoTuning-v1")
+    venv = gym.make_vec("servo_env/ServoTuning-v1", num_envs=64)
 
-The public classes are exported lazily (``servo_env.ServoTuningEnv`` etc.), so
-that importing the package costs only the registration.
+``ServoTuning-v0``, the same environment under its previous id, is registered too
+for one release and warns (``servo_env.envs.deprecated``).
+
+The public classes are exported lazily (``servo_env.ServoTuningEnv`` etc.), so that
+importing the package costs only the registration.
 """
 
 from __future__ import annotations
@@ -20,38 +23,45 @@ import importlib
 
 from gymnasium.envs.registration import register, registry
 
-ENV_ID = "ServoTuning-v0"
+__version__ = "0.2.0"
+
+ENV_ID = "servo_env/ServoTuning-v1"
+LEGACY_ENV_ID = "ServoTuning-v0"  # deprecated alias of ENV_ID (removed in 0.3)
 MAX_EPISODE_STEPS = 200
 
 if ENV_ID not in registry:
-    register(
-        id=ENV_ID,
-        entry_point="servo_env.envs.single:ServoTuningEnv",
-        vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+    register(id=ENV_ID, entry_point="servo_env.envs.single:ServoTuningEnv",
+             vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
+             max_episode_steps=MAX_EPISODE_STEPS)
+if LEGACY_ENV_ID not in registry:
+    register(id=LEGACY_ENV_ID, entry_point="servo_env.envs.deprecated:make_v0",
+             vector_entry_point="servo_env.envs.deprecated:make_v0_vector",
+             max_episode_steps=MAX_EPISODE_STEPS)
 
 _EXPORTS = {
-    "ServoTuningEnv": "tuning_env",
-    "EnvConfig": "tuning_env",
-    "TuningCore": "tuning_env",
-    "ServoTuningVectorEnv": "vec_env",
-    "ServoTuningVecEnv": "sb3_vec_env",
-    "Scenario": "scenario",
-    "ScenarioGenerator": "scenario",
-    "RandomScenarios": "scenario",
-    "FixedScenarios": "scenario",
-    "nominal_scenarios": "scenario",
-    "save_scenarios": "scenario",
-    "load_scenarios": "scenario",
-    "RewardFunction": "reward",
-    "ZoneMarginReward": "reward",
-    "GainSubjectToPeakReward": "reward",
-    "SensorModel": "sensors",
+    "ServoTuningEnv": "envs.single",
+    "EnvConfig": "envs.config",
+    "EnvInterface": "envs.interface",
+    "interface_of": "envs.interface",
+    "ServoTuningVectorEnv": "envs.vector",
+    "ServoTuningVecEnv": "envs.sb3",
+    "Scenario": "scenarios.scenario",
+    "ScenarioGenerator": "scenarios.generators",
+    "RandomScenarios": "scenarios.generators",
+    "FixedScenarios": "scenarios.generators",
+    "nominal_scenarios": "scenarios.generators",
+    "save_scenarios": "scenarios.file",
+    "load_scenarios": "scenarios.file",
+    "RewardFunction": "envs.reward",
+    "ZoneMarginReward": "envs.reward",
+    "GainSubjectToPeakReward": "envs.reward",
+    "SensorModel": "model.sensors",
+    "Atlas": "atlas.atlas",
 }
 
 # ServoTuningVecEnv is importable by name but kept out of ``*``: it imports SB3 and torch.
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", *(k for k in _EXPORTS if k != "ServoTuningVecEnv")]
+__all__ = ["ENV_ID", "LEGACY_ENV_ID", "MAX_EPISODE_STEPS", "__version__",
+           *(k for k in _EXPORTS if k != "ServoTuningVecEnv")]
 
 
 def __getattr__(name):

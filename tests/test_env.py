@@ -1,4 +1,4 @@
-"""ServoTuning-v0: API conventions, seeding, single/vector equivalence, bad input, reward."""
+"""servo_env/ServoTuning-v1: API conventions, seeding, single/vector equivalence, bad input, reward."""
 
 from __future__ import annotations
 
@@ -16,14 +16,10 @@ from servo_env.atlas import atlas as atlas_mod
 from servo_env.atlas.atlas import random_points
 from servo_env.atlas.grid import QUERY_ARGS
 from servo_env.atlas.lookup import AtlasLookup
+from servo_env.envs.config import EnvConfig
+from servo_env.envs.interface import CMD_CENTRE, CMD_SCALE, OMEGA_H
 from servo_env.envs.reward import GainSubjectToPeakReward, ZoneMarginReward
-from servo_env.envs.single import (
-    CMD_CENTRE,
-    CMD_SCALE,
-    OMEGA_H,
-    EnvConfig,
-    ServoTuningEnv,
-)
+from servo_env.envs.single import ServoTuningEnv
 from servo_env.envs.vector import ServoTuningVectorEnv
 from servo_env.model.oil import params_at_temperature
 from servo_env.model.packing import P_GAMMA, P_PR, P_X0
@@ -40,16 +36,16 @@ def same(a, b):
 
 
 def make(atlas_path, **kw):  # noqa: F811
-    return gym.make("ServoTuning-v0", atlas=atlas_path, **kw)
+    return gym.make("servo_env/ServoTuning-v1", atlas=atlas_path, **kw)
 
 
 # ----------------------------------------------------------------------------- conventions
 def test_registered_with_time_limit_and_vector_entry_point(atlas_path):  # noqa: F811
     env = make(atlas_path)
-    assert env.spec.id == "ServoTuning-v0"
+    assert env.spec.id == "servo_env/ServoTuning-v1"
     assert env.spec.max_episode_steps == servo_env.MAX_EPISODE_STEPS == 200
     assert isinstance(env.unwrapped, ServoTuningEnv)
-    venv = gym.make_vec("ServoTuning-v0", num_envs=3, atlas=atlas_path)
+    venv = gym.make_vec("servo_env/ServoTuning-v1", num_envs=3, atlas=atlas_path)
     assert isinstance(venv.unwrapped, ServoTuningVectorEnv)
     assert venv.num_envs == 3 and venv.unwrapped.max_episode_steps == 200
     assert venv.observation_space.shape == (3, 66)
@@ -111,9 +107,9 @@ def test_reset_without_seed_continues_the_stream(atlas_path):  # noqa: F811
 def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):  # noqa: F811
     n, horizon = 4, 6
     kw = dict(atlas=atlas_path, max_episode_steps=horizon)
-    sync = gym.make_vec("ServoTuning-v0", num_envs=n, vectorization_mode="sync",
+    sync = gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, vectorization_mode="sync",
                         horizon=horizon, **kw)
-    nat = gym.make_vec("ServoTuning-v0", num_envs=n, **kw)
+    nat = gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, **kw)
     assert isinstance(nat.unwrapped, ServoTuningVectorEnv)
     o1, i1 = sync.reset(seed=11)
     o2, i2 = nat.reset(seed=11)
@@ -133,7 +129,7 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):  # noqa: 
 def test_same_step_autoreset_equals_sync(atlas_path):  # noqa: F811
     n, horizon = 3, 4
     sync = gym.vector.SyncVectorEnv(
-        [lambda: gym.make("ServoTuning-v0", atlas=atlas_path, max_episode_steps=horizon,
+        [lambda: gym.make("servo_env/ServoTuning-v1", atlas=atlas_path, max_episode_steps=horizon,
                           horizon=horizon)] * n, autoreset_mode="SameStep")
     nat = ServoTuningVectorEnv(n, max_episode_steps=horizon, autoreset_mode="SameStep",
                                atlas=atlas_path)
@@ -155,7 +151,7 @@ def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):  # noqa: F811
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     n, horizon = 3, 5
-    dummy = DummyVecEnv([lambda: gym.make("ServoTuning-v0", atlas=atlas_path,
+    dummy = DummyVecEnv([lambda: gym.make("servo_env/ServoTuning-v1", atlas=atlas_path,
                                           max_episode_steps=horizon, horizon=horizon)] * n)
     nat = ServoTuningVecEnv(n, max_episode_steps=horizon, atlas=atlas_path)
     dummy.seed(21)

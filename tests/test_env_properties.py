@@ -1,4 +1,4 @@
-"""Property tests of ServoTuning-v0: 10^5 random steps stay finite and physical.
+"""Property tests of servo_env/ServoTuning-v1: 10^5 random steps stay finite and physical.
 
 Bounds asserted on every sample of speed and pressure (not only the observed ones):
 

@@ -12,10 +12,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import servo_env  # noqa: F401  (registers ServoTuning-v0)
-from servo_env.analysis import ablation, bode
+import servo_env  # noqa: F401  (registers servo_env/ServoTuning-v1)
+from servo_env.analysis import ablation
 from servo_env.atlas.atlas import Atlas, default_path
 from servo_env.cli import atlas as atlas_mod
+from servo_env.cli import bode
 from servo_env.model.options import ModelOptions
 
 
@@ -50,11 +51,11 @@ def test_shipped_atlases_name_their_models():
 
 def test_env_refuses_an_atlas_of_the_other_model():
     with pytest.raises(ValueError, match="atlas was computed with cavitation=False"):
-        gym.make("ServoTuning-v0", cavitation=True, atlas=str(default_path(False)))
+        gym.make("servo_env/ServoTuning-v1", cavitation=True, atlas=str(default_path(False)))
     with pytest.raises(ValueError, match="atlas was computed with cavitation=True"):
-        gym.make("ServoTuning-v0", atlas=str(default_path(True)))
+        gym.make("servo_env/ServoTuning-v1", atlas=str(default_path(True)))
     with pytest.raises(ValueError, match="cavitation must be a bool"):
-        gym.make("ServoTuning-v0", cavitation=1)
+        gym.make("servo_env/ServoTuning-v1", cavitation=1)
 
 
 def test_floored_env_runs_its_own_plant_and_atlas():
@@ -63,7 +64,7 @@ def test_floored_env_runs_its_own_plant_and_atlas():
     reward: the floor lowers the resonance peak (by 0.026 dB here).  The gain
     advantage is the same to 1e-6 dB: the static characteristic stays above the
     floor, and both atlases share their grid."""
-    envs = {c: gym.make("ServoTuning-v0", cavitation=c, initial_tuning=(0.513, 0.1))
+    envs = {c: gym.make("servo_env/ServoTuning-v1", cavitation=c, initial_tuning=(0.513, 0.1))
             for c in (False, True)}
     out = {}
     for c, env in envs.items():

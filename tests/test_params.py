@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from servo_env.analysis import frequency
-from servo_env.model import oil, plant, signals
+from servo_env.model import oil, packing, signals
 from servo_env.model.params import (
     PSI,
     PlantParams,
@@ -231,14 +231,14 @@ def test_plant_params_array_fields_validated_elementwise():
 ])
 def test_pack_params_rejects(kwargs, name):
     with pytest.raises(ValueError, match=name):
-        plant.pack_params(3, **kwargs)
+        packing.pack_params(3, **kwargs)
 
 
 def test_pack_params_broadcasts():
-    prm = plant.pack_params(3, config=["conventional", "new", "new"], x0=[0.2, 0.3, 0.4])
-    np.testing.assert_array_equal(prm[:, plant.P_CONFIG], [0, 1, 1])
-    np.testing.assert_array_equal(prm[:, plant.P_X0], [0.2, 0.3, 0.4])
-    assert prm.shape == (3, plant.N_PARAM)
+    prm = packing.pack_params(3, config=["conventional", "new", "new"], x0=[0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(prm[:, packing.P_CONFIG], [0, 1, 1])
+    np.testing.assert_array_equal(prm[:, packing.P_X0], [0.2, 0.3, 0.4])
+    assert prm.shape == (3, packing.N_PARAM)
 
 
 @pytest.mark.parametrize(("kwargs", "name"), [
@@ -266,6 +266,6 @@ def test_pack_input_const_accepts_zero_frequency():
     ({"w": 0.5, "v_off": math.nan}, "v_off"),
 ])
 def test_sine_dwell_rejects(kwargs, name):
-    prm = plant.pack_params(1, config="conventional")
+    prm = packing.pack_params(1, config="conventional")
     with pytest.raises(ValueError, match=rf"^{name} "):
         frequency.sine_dwell(prm, **kwargs)

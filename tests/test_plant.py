@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from servo_env.analysis import frequency
-from servo_env.model import equilibrium, orifice, plant, signals
+from servo_env.model import equations, equilibrium, integrator, orifice, packing, signals
 from servo_env.model.params import PlantParams
 
 CONFIGS = {
@@ -19,21 +19,21 @@ CONFIGS = {
 
 def start(prm, i):
     """State at the static equilibrium of command ``i`` (the Bode test's initial state)."""
-    return plant.PlantState(equilibrium.equilibrium(prm, i))
+    return integrator.PlantState(equilibrium.equilibrium(prm, i))
 
 
 def run(prm, inp, y0, duration, n_samples, **kw):
-    st = plant.PlantState(np.array(y0, dtype=float))
-    out = plant.simulate(st, prm, inp, duration, n_samples, **kw)
+    st = integrator.PlantState(np.array(y0, dtype=float))
+    out = integrator.simulate(st, prm, inp, duration, n_samples, **kw)
     return out, st
 
 
 def reference(prm_row, inp_row, y0, t_eval):
     """Radau at rtol 1e-9 on the plant's own rhs (t_dcv = 0, so the route is ignored)."""
-    dy = np.empty(plant.N_STATE)
+    dy = np.empty(packing.N_STATE)
 
     def f(t, y):
-        plant.rhs(t, y, prm_row, inp_row, 1.0, dy)
+        equations.rhs(t, y, prm_row, inp_row, 1.0, dy)
         return dy.copy()
 
     sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="Radau", rtol=1e-9, atol=1e-11,
@@ -55,7 +55,7 @@ def test_integrator_matches_radau(cfg, w):
     not just step ends).  Measured error is ~1e-6, so 1e-4 leaves margin for platforms
     while still catching a wrong tableau or interpolant (errors ~1e-2).
     """
-    prm = plant.pack_params(1, **CONFIGS[cfg])
+    prm = packing.pack_params(1, **CONFIGS[cfg])
     inp = signals.pack_input(1, kind="sine", v_off=0.15, v_amp=0.1, w=w)
     y0 = equilibrium.equilibrium(prm, 0.15)[0]
     duration = 3 * 2 * np.pi / w
@@ -64,10 +64,10 @@ def test_integrator_matches_radau(cfg, w):
     t_eval = duration * np.arange(1, m + 1) / m
     ref = reference(prm[0], inp[0], y0, t_eval)
     err = np.abs(out[0] - ref).max(axis=0)
-    assert err[[plant.P1, plant.P2, plant.PHI]].max() < 1e-4, err
-    assert err[plant.X_V] < 1e-4, err
+    assert err[[packing.P1, packing.P2, packing.PHI]].max() < 1e-4, err
+    assert err[packing.X_V] < 1e-4, err
     # The motor really moved: the run is not trivially at rest.
-    assert np.ptp(out[0, :, plant.PHI]) > 0.05
+    assert np.ptp(out[0, :, packing.PHI]) > 0.05
     # The last sample is the new state and the clock advanced.
     np.testing.assert_array_equal(out[0, -1], st.y[0])
     assert st.t[0] == pytest.approx(duration)
@@ -75,12 +75,12 @@ def test_integrator_matches_radau(cfg, w):
 
 def test_chunked_equals_one_call():
     """Advancing in pieces (warm-started step size) gives the same trajectory to ~tolerance."""
-    prm = plant.pack_params(1, **CONFIGS["new"])
+    prm = packing.pack_params(1, **CONFIGS["new"])
     inp = signals.pack_input(1, kind="sine", v_off=0.15, v_amp=0.1, w=0.5)
     y0 = equilibrium.equilibrium(prm, 0.15)
     whole, _ = run(prm, inp, y0, 20.0, 20)
-    st = plant.PlantState(y0)
-    pieces = np.concatenate([plant.simulate(st, prm, inp, 1.0, 1) for _ in range(20)], axis=1)
+    st = integrator.PlantState(y0)
+    pieces = np.concatenate([integrator.simulate(st, prm, inp, 1.0, 1) for _ in range(20)], axis=1)
     np.testing.assert_allclose(pieces, whole, atol=1e-5)
 
 
@@ -100,9 +100,9 @@ def test_regularisation_insensitive(cfg):
     where phi's trough comes closest to zero).
     """
     n = len(W_REG)
-    base = plant.pack_params(n, **CONFIGS[cfg])
-    half_delta = plant.pack_params(n, **CONFIGS[cfg], delta=orifice.DELTA / 2)
-    half_eps = plant.pack_params(n, **CONFIGS[cfg], phi_eps=plant.PHI_EPS / 2)
+    base = packing.pack_params(n, **CONFIGS[cfg])
+    half_delta = packing.pack_params(n, **CONFIGS[cfg], delta=orifice.DELTA / 2)
+    half_eps = packing.pack_params(n, **CONFIGS[cfg], phi_eps=packing.PHI_EPS / 2)
     res = frequency.sine_dwell(np.concatenate([base, half_delta, half_eps]), np.tile(W_REG, 3))
     assert res.converged.all()
     ar = res.ar_db.reshape(3, n)
@@ -137,7 +137,7 @@ def _crossings(t, x):
 
 
 def _zero_crossing_run(t_dcv, duration=3 * 2 * np.pi / W_X, m=4000, cavitation=False):
-    prm = plant.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv,
+    prm = packing.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv,
                             cavitation=cavitation)
     inp = signals.pack_input(1, kind="sine", v_off=0.0, v_amp=0.3, w=W_X)
     out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), duration, m)
@@ -146,7 +146,7 @@ def _zero_crossing_run(t_dcv, duration=3 * 2 * np.pi / W_X, m=4000, cavitation=F
 
 
 def test_dcv_delay_default_off():
-    assert plant.pack_params(1)[0, plant.P_TDCV] == 0.0
+    assert packing.pack_params(1)[0, packing.P_TDCV] == 0.0
 
 
 def test_dcv_delay_lags_motor_reversal():
@@ -160,9 +160,9 @@ def test_dcv_delay_lags_motor_reversal():
     t, a, _ = _zero_crossing_run(0.0)
     _, b, st = _zero_crossing_run(T_DCV)
     assert np.isfinite(b).all() and np.isfinite(st.y).all()
-    xa, xb = _crossings(t, a[:, plant.X_V]), _crossings(t, b[:, plant.X_V])
+    xa, xb = _crossings(t, a[:, packing.X_V]), _crossings(t, b[:, packing.X_V])
     np.testing.assert_allclose(xa, xb, atol=1e-6)  # the spool does not care about the DCV
-    pa, pb = _crossings(t, a[:, plant.PHI]), _crossings(t, b[:, plant.PHI])
+    pa, pb = _crossings(t, a[:, packing.PHI]), _crossings(t, b[:, packing.PHI])
     assert len(pa) == len(pb) == len(xa) == 5
     extra = (pb - xb) - (pa - xa)
     assert np.all(extra > 0.3), extra
@@ -170,7 +170,7 @@ def test_dcv_delay_lags_motor_reversal():
 
 
 def _fastest_pressure_change(out, t):
-    return np.abs(np.diff(out[:, plant.P1:plant.P2 + 1], axis=0)).max() / (t[1] - t[0])
+    return np.abs(np.diff(out[:, packing.P1:packing.P2 + 1], axis=0)).max() / (t[1] - t[0])
 
 
 def test_dcv_delay_shock_needs_the_vacuum_floor():
@@ -198,29 +198,29 @@ def test_dcv_delay_shock_needs_the_vacuum_floor():
 def test_dcv_route_state_lags_spool():
     """The route held in PlantState.aux changes t_dcv after x_v changes sign, not before."""
     t, a, _ = _zero_crossing_run(0.0)
-    t_x = _crossings(t, a[:, plant.X_V])[0]  # first x_v crossing, positive -> negative
+    t_x = _crossings(t, a[:, packing.X_V])[0]  # first x_v crossing, positive -> negative
     for t_dcv, before, after in ((0.0, -1.0, -1.0), (T_DCV, 1.0, -1.0)):
-        prm = plant.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv)
+        prm = packing.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv)
         inp = signals.pack_input(1, kind="sine", v_off=0.0, v_amp=0.3, w=W_X)
         st = start(prm, 0.0)
-        plant.simulate(st, prm, inp, t_x + 0.6 * T_DCV, 1)
-        assert st.y[0, plant.X_V] < 0
-        assert st.aux[0, plant.A_ROUTE] == before
+        integrator.simulate(st, prm, inp, t_x + 0.6 * T_DCV, 1)
+        assert st.y[0, packing.X_V] < 0
+        assert st.aux[0, packing.A_ROUTE] == before
         # 1.4 t_dcv after the crossing.  (The timer credits whole steps, steps are at most
         # t_dcv / 4, so the switch time is t_dcv to within a quarter of it.)
-        plant.simulate(st, prm, inp, 0.8 * T_DCV, 1)
-        assert st.aux[0, plant.A_ROUTE] == after
+        integrator.simulate(st, prm, inp, 0.8 * T_DCV, 1)
+        assert st.aux[0, packing.A_ROUTE] == after
 
 
 def test_dcv_delay_irrelevant_without_zero_crossing():
     """The thesis's 0.15 + 0.1 sin never reverses the spool, so the DCV never switches."""
     outs = []
     for t_dcv in (0.0, T_DCV):
-        prm = plant.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv)
+        prm = packing.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv)
         inp = signals.pack_input(1, kind="sine", v_off=0.15, v_amp=0.1, w=0.5)
         out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.15), 3 * 4 * np.pi, 200)
-        assert (out[0, :, plant.X_V] > 0).all()
-        assert st.aux[0, plant.A_ROUTE] == 1.0
+        assert (out[0, :, packing.X_V] > 0).all()
+        assert st.aux[0, packing.A_ROUTE] == 1.0
         outs.append(out)
     assert np.abs(outs[0] - outs[1]).max() < 1e-9
 
@@ -245,14 +245,14 @@ def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
     exercised; at x0 = 0.05 the new config never goes below 0 (recorded too).
     Pressures above supply (pumping against the inertia) are bounded by 1.3 here.
     """
-    prm = plant.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv, cavitation=True)
+    prm = packing.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=w)
     out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-    p = out[0, :, plant.P1:plant.P2 + 1]
+    p = out[0, :, packing.P1:packing.P2 + 1]
     assert np.isfinite(out).all()
-    assert p.min() >= plant.P_CAV - 1e-9, p.min() - plant.P_CAV
+    assert p.min() >= packing.P_CAV - 1e-9, p.min() - packing.P_CAV
     if cfg == "conventional" or x0 > 0.1:
-        assert p.min() < plant.P_CAV + 1e-4  # the clamp was engaged
+        assert p.min() < packing.P_CAV + 1e-4  # the clamp was engaged
     else:
         assert p.min() > -1e-9  # relief + tiny orifice: never below tank pressure
     assert p.max() < 1.3
@@ -264,21 +264,21 @@ def test_cavitation_floor_large_orifice_default_tolerance():
     """New config, x0 = 2, square +-1 at w = 1.5: the falling rate near vacuum has a time
     constant ~1e-3 t*; at default tolerances a DP5 step overshot the floor by 3.65e-6
     until the core projected accepted states back onto it."""
-    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
+    prm = packing.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-    assert out[0, :, plant.P1:plant.P2 + 1].min() >= plant.P_CAV - 1e-9
+    assert out[0, :, packing.P1:packing.P2 + 1].min() >= packing.P_CAV - 1e-9
 
 
 def test_cavitation_floor_large_orifice_tight_tolerance():
     """The same run at rtol 1e-9 respects the floor: the overshoot is integration error."""
-    prm = plant.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
+    prm = packing.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000, rtol=1e-9,
                  atol=1e-11)
-    p = out[0, :, plant.P1:plant.P2 + 1]
-    assert p.min() >= plant.P_CAV - 1e-9
-    assert p.min() < plant.P_CAV + 1e-4
+    p = out[0, :, packing.P1:packing.P2 + 1]
+    assert p.min() >= packing.P_CAV - 1e-9
+    assert p.min() < packing.P_CAV + 1e-4
 
 
 def test_cavitation_off_by_default_and_exactly_off():
@@ -286,7 +286,7 @@ def test_cavitation_off_by_default_and_exactly_off():
     tank pressure are the unscaled formulas of the module docstring, computed here
     independently of rhs_core (new config, route +1, so q1 = sqrt2 x_v s(1 - p1),
     q2 = sqrt2 x0 s(max(p2 - p_r, 0)))."""
-    assert plant.pack_params(1)[0, plant.P_CAVITATION] == 0.0
+    assert packing.pack_params(1)[0, packing.P_CAVITATION] == 0.0
     pp = PlantParams()
     rng = np.random.default_rng(3)
     y = np.column_stack([rng.uniform(0.05, 0.3, 50), rng.uniform(-0.6, -0.001, 50),
@@ -303,23 +303,23 @@ def test_cavitation_off_by_default_and_exactly_off():
     dp1 = 0.5 * (pp.alpha * (q1 - y[:, 3]) - leak - pp.c_em * y[:, 1])
     dp2 = 0.5 * (pp.alpha * (y[:, 3] - q2) + leak - pp.c_em * y[:, 2])
     route = np.ones(50)
-    thesis = plant.rhs_batch(np.zeros(50), y, plant.pack_params(50, x0=x0, p_r=p_r), inp, route)
-    np.testing.assert_allclose(thesis[:, plant.P1], dp1, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(thesis[:, plant.P2], dp2, rtol=1e-12, atol=1e-14)
-    floored = plant.rhs_batch(np.zeros(50), y, plant.pack_params(50, x0=x0, p_r=p_r,
+    thesis = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r), inp, route)
+    np.testing.assert_allclose(thesis[:, packing.P1], dp1, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(thesis[:, packing.P2], dp2, rtol=1e-12, atol=1e-14)
+    floored = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r,
                                                                  cavitation=True), inp, route)
     # The floor scales falling rates below tank pressure (and only those).
     below_falling = (y[:, 1] < 0) & (dp1 < 0)
     assert below_falling.sum() > 10
-    assert np.all(np.abs(floored[below_falling, plant.P1]) < np.abs(dp1[below_falling]))
-    np.testing.assert_array_equal(floored[~below_falling, plant.P1],
-                                  thesis[~below_falling, plant.P1])
+    assert np.all(np.abs(floored[below_falling, packing.P1]) < np.abs(dp1[below_falling]))
+    np.testing.assert_array_equal(floored[~below_falling, packing.P1],
+                                  thesis[~below_falling, packing.P1])
 
 
 @pytest.mark.parametrize("bad", [1, 0.0, "yes", None, np.array([1.0])])
 def test_cavitation_must_be_bool(bad):
     with pytest.raises(ValueError, match="cavitation must be a bool"):
-        plant.pack_params(1, cavitation=bad)
+        packing.pack_params(1, cavitation=bad)
 
 
 def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
@@ -330,15 +330,15 @@ def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=0.5)
     lows = {}
     for cav in (False, True):
-        prm = plant.pack_params(1, config="conventional", cavitation=cav)
+        prm = packing.pack_params(1, config="conventional", cavitation=cav)
         out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-        p = out[0, :, plant.P1:plant.P2 + 1]
-        bound = np.sqrt(2 + PlantParams().alpha ** 2 * np.abs(out[0, :, plant.PHI]).max() ** 2
+        p = out[0, :, packing.P1:packing.P2 + 1]
+        bound = np.sqrt(2 + PlantParams().alpha ** 2 * np.abs(out[0, :, packing.PHI]).max() ** 2
                         / 2)
         assert np.isfinite(out).all() and np.abs(p).max() <= bound
         assert p[-1000:].max() > 0.5
         lows[cav] = p.min()
-    assert lows[True] >= plant.P_CAV - 1e-9
+    assert lows[True] >= packing.P_CAV - 1e-9
     assert lows[False] < -0.1, lows
 
 
@@ -353,7 +353,7 @@ def test_batched_equals_one_by_one(threads):
     130 plants fill one chunk of 16 vectorised lanes (1 thread) or two of 8 (2
     threads), while a plant alone runs in the scalar remainder loop: each plant has its
     own step control,
-    and with no reassociation allowed (``plant.FASTMATH``) a lane rounds exactly as a
+    and with no reassociation allowed (``equations.FASTMATH``) a lane rounds exactly as a
     scalar does.  The single env and the vector env rely on this.
     """
     rng = np.random.default_rng(7)
@@ -362,7 +362,7 @@ def test_batched_equals_one_by_one(threads):
                      c_im=rng.uniform(0, 0.15, n), t_l=rng.uniform(0, 0.1, n),
                      tau_v=rng.uniform(0.3, 0.8, n))
     cfg = np.where(np.arange(n) % 3 == 0, "conventional", "new")
-    prm = plant.pack_params(n, pp, config=cfg, x0=rng.uniform(0.1, 1.5, n),
+    prm = packing.pack_params(n, pp, config=cfg, x0=rng.uniform(0.1, 1.5, n),
                             p_r=rng.uniform(0, 0.5, n), t_dcv=np.where(np.arange(n) % 4 == 1,
                                                                        T_DCV, 0.0))
     kinds = np.resize([signals.SINE, signals.SQUARE, signals.CONST], n).astype(float)
@@ -391,21 +391,21 @@ def test_num_threads_caps_one_call_only():
     argument and its range when it is out of range."""
     n = 64
     rng = np.random.default_rng(3)
-    prm = plant.pack_params(n, x0=rng.uniform(0.1, 1.5, n), p_r=rng.uniform(0, 0.5, n))
+    prm = packing.pack_params(n, x0=rng.uniform(0.1, 1.5, n), p_r=rng.uniform(0, 0.5, n))
     inp = signals.pack_input(n, v_off=0.2, v_amp=0.1, w=rng.uniform(0.2, 1.0, n))
     y0 = equilibrium.equilibrium(prm, np.full(n, 0.2))
     before = numba.get_num_threads()
     outs = []
     for k in sorted({1, numba.config.NUMBA_NUM_THREADS}):
-        st = plant.PlantState(y0)
-        outs.append(plant.simulate(st, prm, inp, 13.87, 16, rtol=1e-6, atol=1e-8,
+        st = integrator.PlantState(y0)
+        outs.append(integrator.simulate(st, prm, inp, 13.87, 16, rtol=1e-6, atol=1e-8,
                                    num_threads=k))
         assert numba.get_num_threads() == before
     np.testing.assert_array_equal(outs[0], outs[-1])
     for bad in (0, numba.config.NUMBA_NUM_THREADS + 1, 1.5, True, "2"):
-        st = plant.PlantState(y0)
+        st = integrator.PlantState(y0)
         with pytest.raises(ValueError, match=r"num_threads must be None or an int in \[1, "):
-            plant.simulate(st, prm, inp, 1.0, 4, num_threads=bad)
+            integrator.simulate(st, prm, inp, 1.0, 4, num_threads=bad)
         np.testing.assert_array_equal(st.y, y0)
 
 
@@ -419,13 +419,13 @@ def test_command_phase_does_not_drift_over_long_runs():
     (2e-6; 5.6e-7 measured, the integrator's own error) holds at the end as at the start.
     """
     w, tau = 2.5, PlantParams().tau_v
-    prm = plant.pack_params(2, config=["new", "conventional"])
+    prm = packing.pack_params(2, config=["new", "conventional"])
     inp = signals.pack_input(2, kind="sine", v_off=0.15, v_amp=0.1, w=w, phase=0.4)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.15), 3000.0, 3000)
     t = np.arange(1, 3001) * 1.0
     exact = 0.15 + 0.1 / np.hypot(1.0, w * tau) * np.sin(w * t + 0.4 - np.arctan(w * tau))
     settled = t > 50.0
-    err = np.abs(out[:, settled, plant.X_V] - exact[settled])
+    err = np.abs(out[:, settled, packing.X_V] - exact[settled])
     assert err.max() < 2e-6
     assert err[:, -500:].max() < 2e-6
 
@@ -441,7 +441,7 @@ def test_const_input_equals_step_of_v_off():
 
 
 def _plants(n=2):
-    prm = plant.pack_params(n, **CONFIGS["new"])
+    prm = packing.pack_params(n, **CONFIGS["new"])
     inp = signals.pack_input(n, kind="sine", v_off=0.15, v_amp=0.1, w=0.5)
     return prm, inp, start(prm, 0.15)
 
@@ -458,7 +458,7 @@ def test_simulate_rejects_bad_shapes(bad):
     else:
         inp = inp[:, :-1]
     with pytest.raises(ValueError, match="prm must be"):
-        plant.simulate(st, prm, inp, 1.0, 1)
+        integrator.simulate(st, prm, inp, 1.0, 1)
 
 
 @pytest.mark.parametrize("duration", [0.0, -1.0, np.nan, np.inf, [1.0, 0.0]])
@@ -466,41 +466,41 @@ def test_simulate_rejects_bad_duration(duration):
     prm, inp, st = _plants()
     y = st.y.copy()
     with pytest.raises(ValueError, match="duration"):
-        plant.simulate(st, prm, inp, duration, 1)
+        integrator.simulate(st, prm, inp, duration, 1)
     np.testing.assert_array_equal(st.y, y)
 
 
 def test_simulate_rejects_bad_samples_and_state():
     prm, inp, st = _plants()
     with pytest.raises(ValueError, match="n_samples"):
-        plant.simulate(st, prm, inp, 1.0, 0)
+        integrator.simulate(st, prm, inp, 1.0, 0)
     with pytest.raises(ValueError, match="shape"):
-        plant.PlantState(np.zeros((2, 3)))
+        integrator.PlantState(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="y"):
-        plant.PlantState([[0.0, np.nan, 0.0, 0.0]])
+        integrator.PlantState([[0.0, np.nan, 0.0, 0.0]])
 
 
 def test_simulate_reports_step_statistics():
     """``stats`` receives per plant (code, accepted, rejected): a stiffer plant (larger
     x0, the return chamber relaxing faster) takes more steps; a wrong array is refused."""
-    prm = plant.pack_params(2, config="new", x0=[0.2, 1.5], p_r=0.25)
+    prm = packing.pack_params(2, config="new", x0=[0.2, 1.5], p_r=0.25)
     inp = signals.pack_input(2, kind="sine", v_off=0.2, v_amp=0.1, w=0.5)
-    st = plant.PlantState(equilibrium.equilibrium(prm, 0.2))
+    st = integrator.PlantState(equilibrium.equilibrium(prm, 0.2))
     stats = np.full((2, 3), -1, dtype=np.int64)
-    plant.simulate(st, prm, inp, 13.87, 16, stats=stats)
-    assert (stats[:, 0] == plant.FAIL_OK).all() and (stats[:, 2] >= 0).all()
+    integrator.simulate(st, prm, inp, 13.87, 16, stats=stats)
+    assert (stats[:, 0] == integrator.FAIL_OK).all() and (stats[:, 2] >= 0).all()
     assert 13.87 / 0.5 <= stats[0, 1] < stats[1, 1]  # hmax 0.5 bounds the count below
     with pytest.raises(ValueError, match="stats"):
-        plant.simulate(st, prm, inp, 1.0, 2, stats=np.zeros((2, 3)))
+        integrator.simulate(st, prm, inp, 1.0, 2, stats=np.zeros((2, 3)))
 
 
 def test_integration_error_leaves_state_unchanged():
     """An impossible tolerance collapses the step: IntegrationError, state untouched."""
     prm, inp, st = _plants()
     before = st.copy()
-    with pytest.raises(plant.IntegrationError, match=r"plants \[0, 1\]"):
+    with pytest.raises(integrator.IntegrationError, match=r"plants \[0, 1\]"):
         # rtol below double precision's epsilon: no step can meet it.
-        plant.simulate(st, prm, inp, 10.0, 5, rtol=1e-18, atol=1e-30)
+        integrator.simulate(st, prm, inp, 10.0, 5, rtol=1e-18, atol=1e-30)
     np.testing.assert_array_equal(st.y, before.y)
     np.testing.assert_array_equal(st.t, before.t)
     np.testing.assert_array_equal(st.aux, before.aux)
@@ -509,9 +509,9 @@ def test_integration_error_leaves_state_unchanged():
 def test_integration_error_names_only_failing_plant():
     """A non-finite parameter row (bypassing pack_params) fails only that plant."""
     prm, inp, st = _plants(3)
-    prm[1, plant.P_ALPHA] = np.nan
+    prm[1, packing.P_ALPHA] = np.nan
     before = st.copy()
-    with pytest.raises(plant.IntegrationError, match=r"plants \[1\]"):
-        plant.simulate(st, prm, inp, 5.0, 1)
+    with pytest.raises(integrator.IntegrationError, match=r"plants \[1\]"):
+        integrator.simulate(st, prm, inp, 5.0, 1)
     np.testing.assert_array_equal(st.y, before.y)
     np.testing.assert_array_equal(st.t, before.t)

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from servo_env.model import equilibrium, plant, signals
+from servo_env.model import equations, equilibrium, integrator, packing, signals
 from servo_env.model.params import PlantParams
 
 SETTINGS = settings(max_examples=40, deadline=None,
@@ -67,13 +67,13 @@ def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2, 
     |p|_max / bound <= 0.81 over 24,000 random runs with the floor (worst p_max 4.46,
     at alpha ~18 with a square input).
     """
-    prm = plant.pack_params(1, pp, config=config, x0=x0, p_r=p_r, cavitation=cavitation)
+    prm = packing.pack_params(1, pp, config=config, x0=x0, p_r=p_r, cavitation=cavitation)
     inp = signals.pack_input(1, kind=kind, v_off=v_off, v_amp=v_amp, w=w)
-    state = plant.PlantState([[0.0, p1, p2, 0.0]])
-    out = plant.simulate(state, prm, inp, 30.0, 300)[0]
+    state = integrator.PlantState([[0.0, p1, p2, 0.0]])
+    out = integrator.simulate(state, prm, inp, 30.0, 300)[0]
     assert np.isfinite(out).all()
-    p = out[:, plant.P1:plant.P2 + 1]
-    phi_max = np.abs(out[:, plant.PHI]).max()
+    p = out[:, packing.P1:packing.P2 + 1]
+    phi_max = np.abs(out[:, packing.PHI]).max()
     bound = np.sqrt(2.0 + pp.alpha**2 * phi_max**2 / 2)
     WORST["p_max"] = max(WORST["p_max"], p.max())
     WORST["|p|_max / energy bound"] = max(WORST["|p|_max / energy bound"],
@@ -81,15 +81,15 @@ def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2, 
     assert np.abs(p).max() <= bound
     if cavitation:
         WORST["p_min - P_CAV (floored)"] = min(WORST["p_min - P_CAV (floored)"],
-                                               p.min() - plant.P_CAV)
-        assert p.min() >= plant.P_CAV - CAV_TOL
+                                               p.min() - packing.P_CAV)
+        assert p.min() >= packing.P_CAV - CAV_TOL
     else:
         WORST["p_min (thesis)"] = min(WORST["p_min (thesis)"], p.min())
     # The spool follows the command: |x_v| never exceeds the command's own range by more
     # than the integrator's error scale (SPOOL_SLACK).
     rng_cmd = abs(v_off) + v_amp
-    slack = SPOOL_SLACK * (plant.ATOL + plant.RTOL * rng_cmd)
-    assert np.abs(out[:, plant.X_V]).max() <= rng_cmd + slack
+    slack = SPOOL_SLACK * (integrator.ATOL + integrator.RTOL * rng_cmd)
+    assert np.abs(out[:, packing.X_V]).max() <= rng_cmd + slack
 
 
 # |i| >= 1e-6: below ~1e-12 the plant's pressure level is undetermined when c_em = 0 (no
@@ -107,13 +107,13 @@ def test_equilibrium_is_fixed_point(pp, config, x0, p_r, i):
 
     (Newton aims at 1e-12 and accepts 1e-6; measured worst here ~1e-12.)
     """
-    prm = plant.pack_params(1, pp, config=config, x0=x0, p_r=p_r)
+    prm = packing.pack_params(1, pp, config=config, x0=x0, p_r=p_r)
     y = equilibrium.equilibrium(prm, i)
     inp = signals.pack_input(1, kind="const", v_off=i, v_amp=0.0)
-    r = plant.rhs_batch(np.zeros(1), y, prm, inp, np.array([1.0 if i >= 0 else -1.0]))
+    r = equations.rhs_batch(np.zeros(1), y, prm, inp, np.array([1.0 if i >= 0 else -1.0]))
     WORST["rhs at equilibrium"] = max(WORST["rhs at equilibrium"], np.abs(r).max())
     assert np.abs(r).max() < 1e-8
-    assert y[0, plant.X_V] == i
-    p = y[0, plant.P1:plant.P2 + 1]
-    assert p.min() >= plant.P_CAV and p.max() <= 1.0 + 1e-12
-    assert y[0, plant.PHI] * np.sign(i) >= -1e-15
+    assert y[0, packing.X_V] == i
+    p = y[0, packing.P1:packing.P2 + 1]
+    assert p.min() >= packing.P_CAV and p.max() <= 1.0 + 1e-12
+    assert y[0, packing.PHI] * np.sign(i) >= -1e-15

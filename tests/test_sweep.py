@@ -20,7 +20,7 @@ def test_parse_variant():
 
 def test_trial_yaml_applies_overrides():
     doc = sweep.trial_yaml("ppo", {"gamma": 0.5}, {"cavitation": True})
-    entry = doc["ServoTuning-v0"]
+    entry = doc["servo_env/ServoTuning-v1"]
     assert entry["gamma"] == 0.5 and entry["env_kwargs"]["cavitation"] is True
     assert entry["n_steps"] == 128  # the rest of the YAML is kept
 

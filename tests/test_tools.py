@@ -33,13 +33,13 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
 EXTRACTOR = "importlib.import_module('agents.learning.features').SignalStats"
-TINY_PPO = {"ServoTuning-v0": {
+TINY_PPO = {"servo_env/ServoTuning-v1": {
     "n_envs": 4, "n_timesteps": 2048, "policy": "MlpPolicy", "frame_stack": 4,
     "normalize": "dict(norm_obs=True, norm_reward=False)", "n_steps": 64, "batch_size": 128,
     "n_epochs": 1, "gamma": 0.3, "learning_rate": "lin_5e-4",
     "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
                      f"dict(n_samples=16, features_dim=32), net_arch=dict(pi=[32], vf=[32]))"}}
-TINY_SAC = {"ServoTuning-v0": {
+TINY_SAC = {"servo_env/ServoTuning-v1": {
     "n_envs": 2, "n_timesteps": 1024, "policy": "MlpPolicy", "frame_stack": 4,
     "normalize": "dict(norm_obs=True, norm_reward=False)", "buffer_size": 4000,
     "learning_starts": 256, "batch_size": 64, "gamma": 0.3, "train_freq": 1,
@@ -446,7 +446,7 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     and migrate_legacy rewrites it into the current, loadable format."""
     run = tmp_path / "old"
     shutil.copytree(REPO / "agents" / "data" / "ppo_default", run)
-    legacy = {"algo": "ppo", "env_id": "ServoTuning-v0", "frame_stack": 4, "n_envs": 32,
+    legacy = {"algo": "ppo", "env_id": "servo_env/ServoTuning-v1", "frame_stack": 4, "n_envs": 32,
               "n_timesteps": 2200000, "policy": "MlpPolicy", "env_kwargs": {},
               "normalize": {"norm_obs": True, "norm_reward": False}, "gamma": 0.3,
               "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
@@ -532,7 +532,7 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     under their own labels, and refuses its checkpoint, whose statistics zoo did not keep."""
     pytest.importorskip("rl_zoo3")
     logs = tmp_path / "logs"
-    cmd = [PY, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "ServoTuning-v0",
+    cmd = [PY, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "servo_env/ServoTuning-v1",
            "--gym-packages", "servo_env", "-conf", str(REPO / "agents/hyperparams/ppo.yml"),
            "-n", "512", "-f", str(logs), "--seed", "0", "--device", "cpu",
            "--eval-freq", "512", "--eval-episodes", "2", "--save-freq", "256",
@@ -540,8 +540,8 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
            "--env-kwargs", "sensors:'rig'"]
     r = subprocess.run(cmd, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr[-3000:]
-    run = logs / "ppo" / "ServoTuning-v0_1"
-    model = run / "ServoTuning-v0.zip"
+    run = logs / "ppo" / "servo_env-ServoTuning-v1_1"
+    model = run / "servo_env-ServoTuning-v1.zip"
     pol = LearnedPolicy.load(model)
     assert type(pol.model.policy.features_extractor).__name__ == "SignalStats"
     assert pol.model.policy.features_extractor.features_dim == 256  # ppo.yml's, not zoo's

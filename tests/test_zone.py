@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from servo_env.analysis import zone as zmod
-from servo_env.analysis.zone import find_zone, parse_range
+from servo_env.analysis.zone import find_zone
+from servo_env.cli import zone as zone_cli
+from servo_env.cli.zone import parse_range
 from servo_env.model.params import PlantParams
 
 P_R = parse_range("0:0.45:0.05")
@@ -136,7 +138,7 @@ def test_zone_margin_sign_matches_boundaries(zones):
 
 def test_cli_writes_only_what_it_is_asked(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert zmod.main(["--p-r", "0.1"]) == 0
+    assert zone_cli.main(["--p-r", "0.1"]) == 0
     assert list(tmp_path.iterdir()) == []
     out = capsys.readouterr().out
     assert "model: thesis" in out and "computed in" in out
@@ -153,7 +155,7 @@ def test_cli_writes_only_what_it_is_asked(tmp_path, monkeypatch, capsys):
 ])
 def test_cli_refuses_bad_grids_with_usage_error(args, msg, capsys, tmp_path):
     with pytest.raises(SystemExit) as e:
-        zmod.main([*args, "--json", str(tmp_path / "z.json")])
+        zone_cli.main([*args, "--json", str(tmp_path / "z.json")])
     assert e.value.code == 2
     assert msg in capsys.readouterr().err
     assert not (tmp_path / "z.json").exists()
@@ -162,14 +164,14 @@ def test_cli_refuses_bad_grids_with_usage_error(args, msg, capsys, tmp_path):
 def test_cli_refuses_unwritable_output_before_work(tmp_path, capsys):
     (tmp_path / "d").mkdir()
     with pytest.raises(SystemExit) as e:
-        zmod.main(["--json", str(tmp_path / "d")])
+        zone_cli.main(["--json", str(tmp_path / "d")])
     assert e.value.code == 2 and "is a directory" in capsys.readouterr().err
 
 
 def test_cli_cavitation_flag_is_the_floored_model(capsys):
     """--cavitation: the vacuum-floored plant, whose upper boundary at p_r 0.1 lies at
     x0 ~0.52 (6 turns inside), against the thesis model's 0.43."""
-    assert zmod.main(["--p-r", "0.1", "--cavitation"]) == 0
+    assert zone_cli.main(["--p-r", "0.1", "--cavitation"]) == 0
     out = capsys.readouterr().out
     assert "model: vacuum floor" in out
     row = [ln for ln in out.splitlines() if ln.strip().startswith("0.100")][0].split()
@@ -178,7 +180,7 @@ def test_cli_cavitation_flag_is_the_floored_model(capsys):
 
 def test_cli_writes_json_and_plot(tmp_path):
     js, png = tmp_path / "zone.json", tmp_path / "zone.png"
-    assert zmod.main(["--v-off", "0.15", "--v-amp", "0.1", "--t-l", "0.058", "--p-r",
+    assert zone_cli.main(["--v-off", "0.15", "--v-amp", "0.1", "--t-l", "0.058", "--p-r",
                       "0:0.1:0.05", "--json", str(js), "--plot", str(png)]) == 0
     data = json.loads(js.read_text())
     for key in ("conventional", "p_r", "lower", "upper", "w_d_lower", "w_d_upper"):

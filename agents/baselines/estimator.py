@@ -1,4 +1,4 @@
-"""Estimate the operating condition from ServoTuning-v0 observations alone.
+"""Estimate the operating condition from servo_env/ServoTuning-v1 observations alone.
 
 The zone-table controller needs ``(v_off, v_amp, t_l)``; the observation holds,
 per control interval, ``m`` samples of speed ``phi``, pressures ``p1``, ``p2`` and

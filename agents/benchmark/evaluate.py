@@ -1,4 +1,4 @@
-"""Benchmark tuning policies on a held-out scenario set of ServoTuning-v0.
+"""Benchmark tuning policies on a held-out scenario set of servo_env/ServoTuning-v1.
 
     servo-evaluate --scenarios test --out report/ \\
         --policies conventional,fixed,zone-table,zone-oracle,ppo:runs/NAME/model.zip
@@ -50,11 +50,10 @@ from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, Zo
 from agents.benchmark import report
 from agents.common import scenario_sets
 from agents.common.paths import PACKAGE_ROOT
+from agents.common.registry import ALGOS, BASELINES
 from agents.learning.train import StoreDict, positive_int, writable_dir
 
 EVAL_SEED = 2026
-ALGOS = ("ppo", "sac", "recurrentppo")
-BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
 OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png",
            "episodes.png")
 SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
@@ -198,7 +197,7 @@ def conventional_metrics(n: int) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="servo-evaluate",
-                                 description="Benchmark tuning policies on ServoTuning-v0.")
+                                 description="Benchmark tuning policies on servo_env/ServoTuning-v1.")
     ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,"
                                           f"zone-oracle,ppo:{SHIPPED}",
                     help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "

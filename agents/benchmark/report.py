@@ -34,6 +34,7 @@ import numpy as np
 from scipy import stats
 
 from agents.benchmark.stats import aggregate, paired
+from agents.common.registry import BASELINES
 from servo_env.common.fileio import atomic_write, atomic_write_text
 
 METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
@@ -47,7 +48,6 @@ REFERENCE = "conventional"
 REFS = ("zone-table", "zone-adaptive", "zone-oracle")
 BASELINE_PAIRS = {"zone-table": ("zone-adaptive",), "zone-adaptive": (),
                   "zone-oracle": ("zone-table", "zone-adaptive")}
-BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
 # One colour per policy in every figure; learned policies take the rest in order.
@@ -190,7 +190,7 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
               "paired": paired_rows(pooled, groups), "oracle": oracle_rows(pooled, groups)}
     atomic_write_text(out / "results.csv", _csv(tables["summary"]))
     atomic_write_text(out / "episodes.csv", _csv(episode_rows(metrics, groups)))
-    lines = ["# ServoTuning-v0 benchmark", "",
+    lines = ["# servo_env/ServoTuning-v1 benchmark", "",
              "Per policy and group: mean +- 95 % CI over episodes (of the run mean where a "
              "policy has several training runs).  `conventional` is the reference circuit: "
              "its 100 % and 0 dB hold by the zone's definition (not a result).", "",

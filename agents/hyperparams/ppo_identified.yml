@@ -3,7 +3,7 @@
 # servo-train --resume can fine-tune.  The features extractor adds the torque balance's
 # least-squares identification (agents/learning/features.py: IdentifiedSignals) to the window
 # statistics; it reads the env-scaled observation, hence no VecNormalize.
-ServoTuning-v0:
+servo_env/ServoTuning-v1:
   n_envs: 32
   n_timesteps: 2200000
   policy: MlpPolicy

@@ -1,4 +1,4 @@
-"""A features extractor that reads ServoTuning-v0 observations as signals.
+"""A features extractor that reads servo_env/ServoTuning-v1 observations as signals.
 
 A stacked observation is ``frame_stack`` copies of ``[phi(m), p1(m), p2(m),
 v_i(m), u_x0, u_p_r]`` (``servo_env.envs.interface.ObservationLayout``).  The condition a tuner must

@@ -1,4 +1,4 @@
-"""A learned tuner taught by the oracle: DAgger on ServoTuning-v0, then optional RL.
+"""A learned tuner taught by the oracle: DAgger on servo_env/ServoTuning-v1, then optional RL.
 
 The tuning problem is nearly a contextual bandit with a privileged simulator: the
 oracle (``agents.baselines.controllers.ZoneTableController(oracle=True)``) knows the true

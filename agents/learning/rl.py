@@ -1,4 +1,4 @@
-"""RL tuning policies on ServoTuning-v0 with Stable-Baselines3.
+"""RL tuning policies on servo_env/ServoTuning-v1 with Stable-Baselines3.
 
 Training stack (``make_vec_env``), innermost first::
 
@@ -25,11 +25,11 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from agents.common.paths import HYPERPARAMS
+from agents.common.registry import ALGOS
 from agents.runs import errors, hyperparams, model_set
 from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID
 
-ALGOS = ("ppo", "sac", "recurrentppo")
 DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
                   "worst_peak_excess_db", "travel")
 
@@ -64,8 +64,8 @@ class ServoMonitor(VecMonitor):
     ``VecMonitor(info_keywords=...)`` copies only the last step's values, while the
     metrics are over the whole episode; SB3 keeps ``info["episode"]`` in
     ``model.ep_info_buffer``, where ``DomainMetricsCallback`` averages them per rollout.
-    Running sums per env (the definitions of :func:`domain_metrics`), so that the cost
-    per step is one pass over the infos.
+    Each env's per-step values are kept until its episode ends, then
+    :func:`domain_metrics` (the benchmark's definitions) summarises them.
     """
 
     def __init__(self, venv, **kwargs):
@@ -73,10 +73,7 @@ class ServoMonitor(VecMonitor):
         self._zero()
 
     def _zero(self):
-        n = self.num_envs
-        self._sum = np.zeros((n, len(_STEP_KEYS)))
-        self._worst = np.zeros(n)
-        self._count = np.zeros(n, dtype=np.int64)
+        self._steps: list[list] = [[] for _ in range(self.num_envs)]
 
     def reset(self):
         self._zero()
@@ -84,17 +81,12 @@ class ServoMonitor(VecMonitor):
 
     def step_wait(self):
         obs, rewards, dones, infos = super().step_wait()
-        v = np.array([[info[k] for k in _STEP_KEYS] for info in infos], dtype=float)
-        self._sum += v
-        self._worst = np.maximum(self._worst, -v[:, 3])  # peak margin below 0: excess
-        self._count += 1
+        for i, info in enumerate(infos):
+            self._steps[i].append([info[k] for k in _STEP_KEYS])
         for i in np.flatnonzero(dones):
-            s, c = self._sum[i], self._count[i]
-            infos[i]["episode"].update({
-                "time_in_zone_pct": 100.0 * s[0] / c, "zone_margin_db": s[1] / c,
-                "gain_advantage_db": s[2] / c, "peak_margin_db": s[3] / c,
-                "worst_peak_excess_db": float(self._worst[i]), "travel": float(s[4])})
-            self._sum[i], self._worst[i], self._count[i] = 0.0, 0.0, 0
+            v = np.asarray(self._steps[i], dtype=float).T
+            infos[i]["episode"].update({k: float(x) for k, x in domain_metrics(*v).items()})
+            self._steps[i] = []
         return obs, rewards, dones, infos
 
 

@@ -35,7 +35,8 @@ import numpy as np
 import yaml
 
 from agents.common.paths import HYPERPARAMS, PACKAGE_ROOT
-from agents.learning.rl import ALGOS, ENV_ID
+from agents.common.registry import ALGOS
+from servo_env import ENV_ID
 from servo_env.common.cluster import require_ray
 from servo_env.common.fileio import atomic_write_text
 

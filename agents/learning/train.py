@@ -1,4 +1,4 @@
-"""Train an RL tuning policy on ServoTuning-v0 (``servo-train``, ``python train.py``).
+"""Train an RL tuning policy on servo_env/ServoTuning-v1 (``servo-train``, ``python train.py``).
 
     servo-train --algo ppo --seed 1 --out runs/ppo_default
     servo-train --resume runs/ppo_default            # newest complete model of the run
@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from agents.common.paths import HYPERPARAMS
+from agents.common.registry import ALGOS
 from agents.learning.callbacks import StopOnSignal
 from agents.runs import errors, hyperparams, model_set, zoo_yaml
 from agents.runs.legacy import moved_custom_objects
@@ -35,7 +36,6 @@ from servo_env import ENV_ID
 from servo_env.common.fileio import atomic_write_text
 
 EVAL_SEED = 123
-ALGOS = ("ppo", "sac", "recurrentppo")
 
 
 def positive_int(text: str) -> int:
@@ -92,7 +92,7 @@ class StoreDict(argparse.Action):
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="servo-train",
-                                 description="Train an RL tuning policy on ServoTuning-v0.")
+                                 description="Train an RL tuning policy on servo_env/ServoTuning-v1.")
     ap.add_argument("--algo", default=None, choices=ALGOS,
                     help="default ppo; on --resume, the run's (a different one is refused)")
     ap.add_argument("--timesteps", type=positive_int, default=None,

@@ -14,7 +14,7 @@ import yaml
 
 from agents.runs.errors import RunError
 from agents.runs.zoo_yaml import read_yaml
-from servo_env import ENV_ID
+from servo_env import ENV_ID, LEGACY_ENV_ID
 
 
 def policy_kwargs_scope() -> dict:
@@ -120,12 +120,15 @@ def resolve(raw: dict) -> Resolved:
 
 
 def read_hyperparams(path, env_id: str = ENV_ID) -> dict:
-    """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``)."""
+    """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``);
+    a file keyed by the pre-0.2 id ``ServoTuning-v0`` is read as the same env's."""
     path = Path(path)
     try:
         doc = read_yaml(path)
     except (OSError, yaml.YAMLError) as e:
         raise RunError(f"cannot read hyperparameters {path}: {e}") from None
+    if isinstance(doc, dict) and env_id == ENV_ID and env_id not in doc:
+        env_id = LEGACY_ENV_ID  # a file written before 0.2, keyed by the old id
     if not isinstance(doc, dict) or env_id not in doc or not isinstance(doc[env_id], dict):
         raise RunError(f"{path} has no entry for {env_id}")
     return dict(doc[env_id])

@@ -45,7 +45,7 @@ from agents.runs.errors import RunError
 from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
 from agents.runs.legacy import legacy_hyperparams
 from agents.runs.zoo_yaml import read_yaml
-from servo_env import ENV_ID
+from servo_env import ENV_ID, LEGACY_ENV_ID
 from servo_env.common.fileio import atomic_write
 
 OFF_POLICY = ("sac",)
@@ -82,9 +82,17 @@ class RunInfo:
         return self.resolved.normalize is not None
 
 
+# rl-zoo3 names its folders after the env id with "/" made "-" (huggingface_sb3's
+# EnvironmentName); runs made before 0.2 used the id ServoTuning-v0.
+ZOO_NAMES = (ENV_ID.replace("/", "-"), LEGACY_ENV_ID)
+
+
 def _zoo_params_dir(root: Path) -> Path | None:
-    d = root / ENV_ID
-    return d if (d / "config.yml").is_file() else None
+    for name in ZOO_NAMES:
+        d = root / name
+        if (d / "config.yml").is_file():
+            return d
+    return None
 
 
 def model_set(path) -> ModelSet:
@@ -127,14 +135,15 @@ def layout_of(run: Path) -> str:
         doc = read_yaml(cfg)
     except (OSError, yaml.YAMLError):
         return "ours"
-    return "legacy" if isinstance(doc, dict) and "algo" in doc and ENV_ID not in doc else "ours"
+    return "legacy" if isinstance(doc, dict) and "algo" in doc and ENV_ID not in doc \
+        and LEGACY_ENV_ID not in doc else "ours"
 
 
 def read_run(ms: ModelSet) -> RunInfo:
     """The run's hyperparameters and arguments; :class:`RunError` if they are unreadable."""
     run = ms.run
     if ms.layout == "zoo":
-        params = run / ENV_ID
+        params = _zoo_params_dir(run)
         cfg = read_yaml(params / "config.yml")
         args = read_yaml(params / "args.yml") if (params / "args.yml").is_file() else {}
         raw = dict(cfg)

@@ -25,15 +25,11 @@ circuit nearly stops its motor at resonance, at 1.3 ``phi_eps``, which is why
 opening (the DCV switches only below 0) -- and the lowest inlet pressure ``p1``,
 which is where the thesis's equations go below tank pressure.
 
-``python -m servo_env.analysis.ablation --md report/ablation.md --json report/ablation.json``
-prints both tables (about a minute).
+``python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json``
+prints both tables.
 """
 
 from __future__ import annotations
-
-import argparse
-import json
-import time
 
 import numpy as np
 
@@ -170,35 +166,3 @@ def markdown(rows: dict, eng: list) -> str:
         out.append(f"| {head} | {e['w_d']:.3f} | {e['p1_min']:+.3f} | {drop} | "
                    f"{e['phi_over_eps_min']:.1f} | {e['x_v_min']:.3f} |")
     return "\n".join(out) + "\n"
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m servo_env.analysis.ablation",
-                                 description=__doc__.split("\n")[0])
-    ap.add_argument("--md", default=None, help="write both tables as Markdown here")
-    ap.add_argument("--json", default=None, help="write the numbers as JSON here")
-    args = ap.parse_args(argv)
-    from tqdm.auto import tqdm
-
-    from servo_env.common.fileio import atomic_write_text, refuse_unwritable
-
-    refuse_unwritable(ap, args.md, args.json)
-    t0 = time.perf_counter()
-    rows = {name: chapter_numbers(m) for name, m in
-            tqdm(VARIANTS.items(), desc="ablation", unit="variant")}
-    eng = engagement()
-    text = markdown(rows, eng)
-    print(text, end="")
-    if args.md:
-        atomic_write_text(args.md, text)
-    if args.json:
-        atomic_write_text(args.json, json.dumps(
-            {"standard_input": STANDARD, "thesis": {k: v[0] for k, v in THESIS.items()},
-             "variants": {n: {"model": VARIANTS[n].as_dict(), **r} for n, r in rows.items()},
-             "engagement": eng}, indent=1, allow_nan=False))
-    print(f"({time.perf_counter() - t0:.1f} s)")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

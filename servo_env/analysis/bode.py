@@ -1,72 +1,25 @@
-"""Bode plots of the plant by sine dwell: ``python -m servo_env.analysis.bode``.
+"""Bode plots of the plant by sine dwell: every curve and frequency in one batch.
 
-Each ``--curve`` is one configuration and tuning, ``conventional`` or
-``new:X0:P_R`` (e.g. ``new:0.379:0.1``); every curve shares the input
-``--v-off + --v-amp sin(w t*)``, the frequencies and the plant parameters.
-All curves and frequencies run as one batch.  Writes the thesis-style figure
-(amplitude ratio in dB and phase against ``w*``, one line per curve) and the data
-(JSON: per curve, ``w``, ``ar_db``, ``gain1_db``, ``phase_deg``, ``thd``, plus the
-quasi-static steady-state gain, the refined peak and ``w_d*``).
-
-Example, the thesis's figure of ``x0`` at ``p_r`` = 0.1 against the conventional::
-
-    python -m servo_env.analysis.bode --curve conventional --curve new:0.166:0.1 \\
-        --curve new:0.379:0.1 --curve new:0.920:0.1 --png bode.png --json bode.json
+Each curve is one configuration and tuning, ``("conventional",)`` or
+``("new", x0, p_r)``; every curve shares the input ``v_off + v_amp sin(w t*)``, the
+frequencies and the plant parameters.  :func:`bode` returns per curve ``w``,
+``ar_db``, ``gain1_db``, ``phase_deg``, ``thd``, plus the quasi-static steady-state
+gain, the refined peak and ``w_d*``; :func:`plot_bode` draws the thesis-style figure
+(amplitude ratio in dB and phase against ``w*``).  The command line is
+``servo_env.cli.bode``.
 """
 
 from __future__ import annotations
-
-import argparse
-import json
-import time
 
 import numpy as np
 
 from servo_env.analysis.frequency import sine_dwell, steady_state_gain_db
 from servo_env.analysis.resonance import resonance
-from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import pack_params
 from servo_env.model.params import PlantParams
 
 MODEL_TAGS = {"thesis": ModelOptions(), "floor": ModelOptions(cavitation=True)}
-
-
-def parse_curve(text: str) -> tuple:
-    """``conventional[:MODEL]`` or ``new:X0:P_R[:MODEL]`` -> ``(config, x0, p_r[, model])``.
-
-    ``MODEL`` is ``thesis`` (no pressure floor) or ``floor`` (vacuum floor); without
-    it the curve takes the command line's ``--cavitation`` choice.
-    """
-    parts = text.split(":")
-    model = ()
-    if parts[-1] in MODEL_TAGS:
-        model = (MODEL_TAGS[parts.pop()],)
-    if parts == ["conventional"]:
-        return ("conventional", 1.0, 0.0, *model)
-    if len(parts) != 3 or parts[0] != "new":
-        raise ValueError(f"--curve must be 'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]' with "
-                         f"MODEL one of {sorted(MODEL_TAGS)}; got {text!r}")
-    try:
-        x0, p_r = float(parts[1]), float(parts[2])
-    except ValueError:
-        raise ValueError(f"--curve new:X0:P_R needs numbers; got {text!r}") from None
-    return ("new", x0, p_r, *model)
-
-
-def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
-    """``START:STOP:N`` -> ``N`` log-spaced frequencies; ``0 < START < STOP``, ``2 <= N``."""
-    try:
-        a, b, n = text.split(":")
-        a, b, n = float(a), float(b), int(n)
-    except ValueError:
-        raise ValueError(f"--w must be START:STOP:N (numbers, N an integer); got {text!r}") \
-            from None
-    if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
-        raise ValueError(f"--w needs 0 < START < STOP (finite); got {text!r}")
-    if not 2 <= n <= max_points:
-        raise ValueError(f"--w needs N in [2, {max_points}]; got {n}")
-    return np.geomspace(a, b, n)
 
 
 def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None, *,
@@ -138,58 +91,3 @@ def plot_bode(data: list[dict], path: str, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m servo_env.analysis.bode",
-                                 description="Sine-dwell Bode plot of the servo model.")
-    ap.add_argument("--curve", action="append", default=None,
-                    help="'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]', MODEL 'thesis' or "
-                         "'floor' (repeatable)")
-    ap.add_argument("--v-off", type=float, default=0.15)
-    ap.add_argument("--v-amp", type=float, default=0.1)
-    ap.add_argument("--w", default="0.05:3:40", help="START:STOP:N, log-spaced")
-    ap.add_argument("--temperature", type=float, default=T_NOMINAL, help="oil temperature, degC")
-    ap.add_argument("--cavitation", action="store_true",
-                    help="floor the chamber pressures at vacuum in curves without a MODEL tag "
-                         "(default: the thesis's equations, no floor)")
-    for f in ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v"):
-        ap.add_argument(f"--{f.replace('_', '-')}", type=float, default=getattr(PlantParams, f))
-    ap.add_argument("--png", default=None, help="write the figure here")
-    ap.add_argument("--json", default=None, help="write the data here")
-    args = ap.parse_args(argv)
-    from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_unwritable
-
-    refuse_unwritable(ap, args.png, args.json)
-    try:
-        curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
-        w = parse_w(args.w)
-        base = PlantParams(args.alpha, args.gamma, args.c_im, args.c_em, args.t_l, args.tau_v)
-        params = params_at_temperature(args.temperature, base)
-        t0 = time.perf_counter()
-        data = bode(curves, w, args.v_off, args.v_amp, params,
-                    model=ModelOptions(cavitation=args.cavitation))
-    except ValueError as e:
-        ap.error(str(e))
-    seconds = time.perf_counter() - t0
-    if args.json:
-        atomic_write_text(args.json, json.dumps(
-            {"v_off": args.v_off, "v_amp": args.v_amp, "temperature": args.temperature,
-             "params": params.as_dict(), "curves": data}, indent=1))
-    if args.png:
-        models = sorted({ModelOptions.from_dict(c["model"]).label() for c in data})
-        with atomic_write(args.png) as tmp:
-            plot_bode(data, str(tmp), f"sine dwell {args.v_off:g} + {args.v_amp:g} sin(w t*), "
-                                      f"{args.temperature:g} degC; model: "
-                                      f"{' vs '.join(models)}"
-                                      f"{' (dashed: vacuum floor)' if len(models) > 1 else ''}")
-    for c in data:
-        print(f"{c['label']:44s} gain {c['steady_state_gain_db']:7.3f} dB  "
-              f"peak {c['peak_db']:7.3f} dB at w* {c['w_peak']:.3f}")
-    wrote = [p for p in (args.png, args.json) if p]
-    print(f"{'wrote ' + ' and '.join(wrote) if wrote else 'computed'} ({seconds:.2f} s)")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

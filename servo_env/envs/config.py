@@ -1,4 +1,4 @@
-"""The options of ServoTuning-v0 (single and vector envs) and their validation.
+"""The options of servo_env/ServoTuning-v1 (single and vector envs) and their validation.
 
 :class:`EnvConfig` checks every field when it is made, so that an environment
 never starts from a value it would later misread: numbers are real numbers (not
@@ -16,12 +16,10 @@ import numba
 
 from servo_env.common.checks import check_int, check_pair, check_real, is_real
 from servo_env.envs.reward import make_reward
-from servo_env.model.params import RigParams
+from servo_env.model.params import OMEGA_H
 from servo_env.model.sensors import make_sensors
 from servo_env.scenarios.generators import ScenarioGenerator, make_generator
 from servo_env.scenarios.scenario import WAVEFORMS, Scenario
-
-OMEGA_H = RigParams().omega_h
 
 # Integrator tolerances the plant core can meet (measured, tests/test_env_validation.py).
 # The core's Dormand-Prince step has a floor hmin = 1e-12 max(1, t*) (model/integrator.py: a step
@@ -93,7 +91,7 @@ def _check_scenarios(spec, waveform, frequency):
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Options of ServoTuning-v0 (single and vector); invalid values raise ``ValueError``.
+    """Options of servo_env/ServoTuning-v1 (single and vector); invalid values raise ``ValueError``.
 
     Numbers must be real numbers (``int``, ``float`` or numpy scalars; never ``bool``
     or strings); pairs are lists, tuples or 1-D arrays of exactly two numbers and

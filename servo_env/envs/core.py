@@ -1,4 +1,4 @@
-"""The batched core of ServoTuning-v0: ``n`` environments held in numpy arrays.
+"""The batched core of servo_env/ServoTuning-v1: ``n`` environments held in numpy arrays.
 
 :class:`TuningCore` is the one implementation behind the single env and both
 vector envs (``tuning_env.py`` states the design choices).  Every call is

@@ -29,10 +29,9 @@ from servo_env.atlas.atlas import Atlas
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.reward import RewardFunction
 from servo_env.model.oil import T_NOMINAL
-from servo_env.model.params import PlantParams, RigParams
+from servo_env.model.params import OMEGA_H, PlantParams, RigParams
 
 RIG = RigParams()
-OMEGA_H = RIG.omega_h  # rig time t (s) -> dimensionless t* = OMEGA_H t
 NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
 ALPHA = PlantParams().alpha  # the motor's inertia factor (the oil does not move it)
 DEFAULT_DT_STAR = OMEGA_H * EnvConfig().control_interval  # t* of one default interval

@@ -12,10 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from servo_env.model.oil import viscosity_ratio
-from servo_env.model.params import PlantParams, RigParams
+from servo_env.model.params import OMEGA_H, PlantParams
 from servo_env.scenarios.scenario import Scenario
-
-OMEGA_H = RigParams().omega_h
 
 (C_OFF, C_OFF_RATE, C_AMP, C_AMP_RATE, C_VOFF, C_VAMP, C_TL, C_TEMP, C_GAMMA, C_CIM,
  C_CEM) = range(11)

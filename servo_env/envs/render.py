@@ -1,4 +1,4 @@
-"""Drawing an episode of ServoTuning-v0: speed, pressures, command, tuning, zone margin.
+"""Drawing an episode of servo_env/ServoTuning-v1: speed, pressures, command, tuning, zone margin.
 
 :class:`EpisodeHistory` collects, per step, the samples the tuner observed and
 the step's ``info``; :func:`draw_episode` draws them with matplotlib (Agg, no
@@ -80,7 +80,7 @@ def draw_episode(h: EpisodeHistory, size=(800, 720), dpi=100) -> np.ndarray:
     if mg.size:
         lo = float(np.nanmin(mg))
         axs[4].set_ylim(max(lo, -12.0) - 0.5, max(1.0, float(np.nanmax(mg))) + 0.5)
-    fig.suptitle(f"ServoTuning-v0, step {len(h) - 1}", fontsize=9)
+    fig.suptitle(f"servo_env/ServoTuning-v1, step {len(h) - 1}", fontsize=9)
     fig.tight_layout()
     canvas.draw()
     img = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()

@@ -1,4 +1,4 @@
-"""ServoTuning-v0 as a native Stable-Baselines3 ``VecEnv`` (see ``vec_env.py``).
+"""servo_env/ServoTuning-v1 as a native Stable-Baselines3 ``VecEnv`` (see ``vec_env.py``).
 
 Kept in its own module because importing Stable-Baselines3 imports torch.
 """
@@ -16,7 +16,7 @@ from servo_env.envs.vector import make_core
 
 
 class ServoTuningVecEnv(VecEnv):
-    """ServoTuning-v0 batched for Stable-Baselines3: one core, ``num_envs`` environments.
+    """servo_env/ServoTuning-v1 batched for Stable-Baselines3: one core, ``num_envs`` environments.
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
     scenarios' ``horizon`` defaults to it), ``render_mode`` (only ``None``),

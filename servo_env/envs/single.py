@@ -1,4 +1,4 @@
-"""ServoTuning-v0: online tuning of the new configuration, single and batched.
+"""servo_env/ServoTuning-v1: online tuning of the new configuration, single and batched.
 
 :class:`TuningCore` (``envs/core.py``) is the one implementation: ``n``
 environments held in numpy arrays, advanced by one call of the plant core
@@ -157,7 +157,7 @@ class ServoTuningEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("ServoTuning-v0", render_mode=None, atlas=None, **options)``:
+    ``gymnasium.make("servo_env/ServoTuning-v1", render_mode=None, atlas=None, **options)``:
     ``render_mode`` ``None``, ``"rgb_array"`` or ``"human"``; ``atlas`` a path or
     ``Atlas`` (default the shipped one of the env's model: ``servo_env/data/atlas.npz``,
     or ``atlas_cavitation.npz`` with ``cavitation=True``); ``options`` the

@@ -1,12 +1,12 @@
-"""Vector environments of ServoTuning-v0: all environments advanced in one call.
+"""Vector environments of servo_env/ServoTuning-v1: all environments advanced in one call.
 
 Both are thin adapters over one :class:`tuning_env.TuningCore` holding
 ``num_envs`` environments, so every step is one ``plant.simulate`` call and one
 atlas lookup for the whole batch -- no loop over single environments:
 
 * :class:`ServoTuningVectorEnv` -- a ``gymnasium.vector.VectorEnv``, the
-  registered ``vector_entry_point`` of ServoTuning-v0
-  (``gymnasium.make_vec("ServoTuning-v0", num_envs=64)``).  Autoreset mode
+  registered ``vector_entry_point`` of servo_env/ServoTuning-v1
+  (``gymnasium.make_vec("servo_env/ServoTuning-v1", num_envs=64)``).  Autoreset mode
   ``NextStep`` by default (as ``SyncVectorEnv``), ``SameStep`` (``final_obs`` and
   ``final_info`` in the info) or ``Disabled`` (reset with
   ``options={"reset_mask": mask}``).
@@ -71,7 +71,7 @@ def per_env_seeds(seed, n) -> list:
 
 
 class ServoTuningVectorEnv(VectorEnv):
-    """ServoTuning-v0 batched: a native ``gymnasium.vector.VectorEnv`` (module docstring).
+    """servo_env/ServoTuning-v1 batched: a native ``gymnasium.vector.VectorEnv`` (module docstring).
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
     scenarios' ``horizon`` defaults to it), ``autoreset_mode`` (``"NextStep"``,

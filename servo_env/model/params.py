@@ -203,3 +203,7 @@ def psi_to_pr(psi, P_s: float = 1000 * PSI):
 def pr_to_psi(p_r, P_s: float = 1000 * PSI):
     """``p_r`` -> relief-valve setting in psi."""
     return np.asarray(p_r, dtype=float) * P_s / PSI
+
+
+# rig time t (s) -> dimensionless t* = OMEGA_H t, for the rig of the thesis
+OMEGA_H = RigParams().omega_h

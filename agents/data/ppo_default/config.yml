@@ -1,5 +1,5 @@
 # migrated by python -m agents.runs migrate
-ServoTuning-v0:
+servo_env/ServoTuning-v1:
   batch_size: 1024
   clip_range: 0.2
   ent_coef: 0.0

@@ -1,4 +1,4 @@
-ServoTuning-v0:
+servo_env/ServoTuning-v1:
   n_envs: 32
   n_timesteps: 2200000.0
   policy: MlpPolicy
