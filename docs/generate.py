@@ -2,6 +2,7 @@
 
     .venv/bin/python docs/generate.py           # snapshot report/ (if there), write the pages
     .venv/bin/python docs/generate.py --check   # exit 1 if a generated file is out of date
+    .venv/bin/python docs/generate.py --no-snapshot   # the pages from docs/data/ as it is
 
 Inputs:
 
@@ -604,6 +605,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--check", action="store_true",
                     help="write nothing; exit 1 if a generated file is out of date")
+    ap.add_argument("--no-snapshot", action="store_true",
+                    help="leave docs/data/ as it is, even if report/ exists")
     args = ap.parse_args(argv)
     if args.check:
         bad = stale()
@@ -613,9 +616,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"out of date: {', '.join(str(p.relative_to(ROOT)) for p in bad)}; "
                   "run `make docs`")
         return 1 if bad else 0
-    copied = snapshot()
+    copied = [] if args.no_snapshot else snapshot()
     print(f"snapshot: {len(copied)} files from report/" if copied
-          else "snapshot: report/ not found, docs/data/ used as it is")
+          else "snapshot: docs/data/ used as it is")
     for path, text in outputs().items():
         if _write_if_changed(path, text):
             print(f"wrote {path.relative_to(ROOT)}")
