@@ -4,22 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.interpolate import BSpline
 
 from agents.baselines.controllers import ZoneAdaptiveController, ZoneTableController
 from agents.baselines.identification import ConditionIdentifier, temperature_from_ratio
 from agents.baselines.search import TuningSearch
-from agents.baselines.tables import best_tunings
-from servo_env.atlas.atlas import Atlas, random_points
+from servo_env.atlas.atlas import random_points
 from servo_env.atlas.lookup import AtlasLookup
 from servo_env.envs.interface import OMEGA_H, ObservationLayout
 from servo_env.envs.sb3 import ServoTuningVecEnv
 from servo_env.model.oil import viscosity_ratio
 from servo_env.scenarios.scenario import Scenario
-
-
-@pytest.fixture(scope="module")
-def atlas():
-    return Atlas.load()
 
 
 def test_temperature_inverts_the_viscosity_law():
@@ -30,13 +25,20 @@ def test_temperature_inverts_the_viscosity_law():
 
 
 def test_search_is_the_atlas_interpolant_and_at_least_the_dense_search(atlas):
-    """Same candidates as tables.best_tunings: the same best margin (to 1e-12 dB); the local
-    refinement only improves it (measured on 480 random conditions: mean +0.015, at most
-    +0.074 dB); the margin it reports is Atlas.margin at the tuning it returns."""
+    """Without refinement the search is the exhaustive argmax over its 48 x 26 candidates,
+    evaluated by the env's compiled lookup (to 1e-12 dB); the local refinement only
+    improves it (measured on 480 random conditions: mean +0.015, at most +0.074 dB); the
+    margin it reports is Atlas.margin at the tuning it returns."""
     pts = random_points(atlas, 200, np.random.default_rng(1))
     cond = [pts[k] for k in ("v_off", "v_amp", "t_l", "temperature")]
-    _, _, dense = best_tunings(atlas, *cond, lookup=AtlasLookup(atlas))
-    _, _, same = TuningSearch(atlas, rounds=0)(*cond)
+    search = TuningSearch(atlas, rounds=0)
+    cx, cp = search.candidates()
+    lookup = AtlasLookup(atlas)
+    shape = (len(cond[0]), len(cx))
+    ab = lookup(*(np.broadcast_to(v, shape).ravel() for v in
+                  (cx[None], cp[None], *(c[:, None] for c in cond))))
+    dense = np.minimum(ab[:, 0], ab[:, 1]).reshape(shape).max(axis=1)
+    _, _, same = search(*cond)
     np.testing.assert_allclose(same, dense, atol=1e-12)
     x0, pr, m = TuningSearch(atlas)(*cond)
     assert np.all(m >= dense - 1e-12) and (m - dense).max() > 0.01
@@ -118,3 +120,30 @@ def test_zone_adaptive_tracks_the_oracle_on_drifted_oil(atlas):
                 pol.observe_infos(infos)
         margins[name] = np.array([i["zone_margin_db"] for i in infos])
     assert np.all(margins["adaptive"] > margins["oracle"] - 0.05), margins
+
+
+def test_every_evaluator_of_the_atlas_interpolant_agrees(atlas):
+    """Atlas.query (scipy), the env's compiled lookup (numba), the oracle's slices
+    (design matrices) and the student's torch margin evaluate one interpolant
+    (Atlas.interpolant): at 500 random points they agree to 1e-9 dB on both components."""
+    import torch
+
+    from agents.baselines.search import margin_torch
+
+    pts = random_points(atlas, 500, np.random.default_rng(7))
+    args = [pts[k] for k in ("x0", "p_r", "v_off", "v_amp", "t_l", "temperature")]
+    q = atlas.query(*args)
+    ref = np.stack([q["gain_advantage"], q["peak_margin"]], axis=1)
+    fast = AtlasLookup(atlas)
+    assert fast.fast
+    search = TuningSearch(atlas)
+    s = search.slices(*args[2:])
+    bx = np.stack([BSpline.design_matrix([v], search.t[0], search.k[0]).toarray()[0]
+                   for v in np.log(args[0])])
+    bp = np.stack([BSpline.design_matrix([v], search.t[1], search.k[1]).toarray()[0]
+                   for v in args[1]])
+    sliced = np.einsum("ni,nfij,nj->nf", bx, s, bp)
+    a, b = margin_torch(search, torch.as_tensor(s), torch.as_tensor(np.log(args[0])),
+                        torch.as_tensor(args[1]))
+    for got in (fast(*args), sliced, torch.stack([a, b], dim=1).numpy()):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)

@@ -11,18 +11,13 @@ import pytest
 import evaluate
 import train
 from agents.baselines.controllers import FixedTuning, ZoneTableController
-from agents.baselines.tables import ZoneTable, best_tunings, candidates
+from agents.baselines.search import TuningSearch
+from agents.baselines.tables import ZoneTable
 from agents.common import scenario_sets
 from agents.learning.rl import LearnedPolicy
-from servo_env.atlas.atlas import Atlas
 from servo_env.envs.sb3 import ServoTuningVecEnv
 from servo_env.envs.single import ServoTuningEnv
 from servo_env.scenarios.scenario import Scenario
-
-
-@pytest.fixture(scope="module")
-def atlas():
-    return Atlas.load()
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +36,9 @@ def _constant_env(conds, **kw):
 def test_best_tuning_is_the_best_candidate_and_in_the_zone(atlas):
     """At the thesis's standard condition the best tuning lies in the zone, and no
     candidate beats it."""
-    x0, pr, m = best_tunings(atlas, 0.15, 0.1, 0.058, 45.0)
-    cx, cp = candidates(atlas)
+    search = TuningSearch(atlas, rounds=0)
+    x0, pr, m = search(0.15, 0.1, 0.058, 45.0)
+    cx, cp = search.candidates()
     all_m = atlas.margin(cx, cp, 0.15, 0.1, 0.058, 45.0)
     assert m[0] == pytest.approx(all_m.max())
     assert m[0] > 0.1

@@ -9,7 +9,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_fixtures import atlas, atlas_path, random_actions, rollout  # noqa: F401
+from env_helpers import random_actions, rollout
 
 import servo_env
 from servo_env.atlas import atlas as atlas_mod

@@ -24,7 +24,6 @@ import math
 
 import numpy as np
 import pytest
-from env_fixtures import atlas_path  # noqa: F401
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

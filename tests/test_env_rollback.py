@@ -16,7 +16,6 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_fixtures import atlas_path  # noqa: F401
 from env_twins import (
     FlakyFixed,
     FlakyRandom,

@@ -11,7 +11,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_fixtures import atlas_path, random_actions  # noqa: F401
+from env_helpers import random_actions
 from env_twins import (
     FlakyFixed,
     assert_same_snapshot,

@@ -15,9 +15,8 @@ For a fixed condition the last four sums collapse into a 2-D spline in the tunin
 condition, plus ``P_c`` on every ``-P`` coefficient -- and on a fixed candidate grid
 the margins of every candidate are two small matrix products, ``Bx S Bp^T``, with
 the candidates' basis matrices ``Bx``, ``Bp`` computed once. :class:`TuningSearch`
-does exactly that for the same 48 x 26 candidates as ``tables.best_tunings`` (``log
-x0`` x ``p_r`` over the atlas's range; the same argmax, the margins equal to
-rounding), then refines ``rounds`` times on a ``local`` x ``local`` grid one
+does exactly that for 48 x 26 candidates (``log x0`` x ``p_r`` over the atlas's
+range; the zone table is this search without refinement), then refines ``rounds`` times on a ``local`` x ``local`` grid one
 candidate cell either side of the best point, each round a third of the last. The
 interpolant is the atlas's own (``Atlas.interpolant``: knots, coefficients and the
 clipping of coordinates onto the grid are read from it, nothing refitted); agreement
@@ -31,7 +30,7 @@ from scipy.interpolate import BSpline
 
 from servo_env.atlas.atlas import Atlas
 
-N_X0, N_PR = 48, 26  # as tables.candidates
+N_X0, N_PR = 48, 26  # candidates: log x0 x p_r over the atlas's range
 FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
 
 
@@ -60,6 +59,11 @@ class TuningSearch:
         self.bx = _design(self.lx, self.t[0], self.k[0])
         self.bp = _design(self.pr, self.t[1], self.k[1])
         self.local, self.rounds = local, rounds
+
+    def candidates(self) -> tuple[np.ndarray, np.ndarray]:
+        """The candidate tunings ``(x0, p_r)``, ``N_X0 * N_PR`` of them, ``x0``-major."""
+        lx, pr = np.meshgrid(self.lx, self.pr, indexing="ij")
+        return np.exp(lx.ravel()), pr.ravel()
 
     def slices(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
         """``S`` ``(n, 2, n_x0_coef, n_pr_coef)``: the 2-D tuning spline of each condition."""

@@ -4,10 +4,10 @@ The thesis proposes an on-line computer that keeps the new configuration in
 its operating zone; the straightforward way to build it is a table, computed
 offline from the master graphs, of the tuning to use for each condition.
 
-``best_tunings`` searches a dense candidate set of tunings (``log x0`` x ``p_r``,
-the atlas's own ranges) for the one of largest **zone margin**
-``min(G - G_c, P_c - P)`` -- the env's default reward objective, before clipping --
-at every condition of a grid.  ``ZoneTable`` stores the result for a grid of
+``agents.baselines.search.TuningSearch`` (the oracle's search, without its local
+refinement) finds in a candidate set of tunings (48 ``log x0`` x 26 ``p_r``, the
+atlas's own ranges) the one of largest **zone margin** ``min(G - G_c, P_c - P)`` --
+the env's default reward objective, before clipping -- at every condition of a grid.  ``ZoneTable`` stores the result for a grid of
 ``(v_off, v_amp, t_l)`` at the nominal oil temperature (what a table made from
 the thesis's nominal-plant master graphs knows) and interpolates it
 multilinearly (in ``log x0``).  Like the atlas, the table grids the amplitude as a
@@ -25,50 +25,14 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
+from agents.baselines.search import TuningSearch
 from agents.common.paths import DATA
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.fileio import atomic_write_text
 from servo_env.model.oil import T_NOMINAL
 from servo_env.model.options import ModelOptions
 
-N_X0, N_PR = 48, 26
 DEFAULT_TABLE = DATA / "zone_table.json"
-
-
-def candidates(atlas: Atlas, n_x0: int = N_X0, n_pr: int = N_PR) -> tuple[np.ndarray, ...]:
-    """Candidate tunings: ``n_x0`` log-spaced ``x0`` by ``n_pr`` ``p_r`` over the atlas range."""
-    b = atlas.bounds
-    x0 = np.geomspace(*b["x0"], n_x0)
-    pr = np.linspace(*b["p_r"], n_pr)
-    X, P = np.meshgrid(x0, pr, indexing="ij")
-    return X.ravel(), P.ravel()
-
-
-def best_tunings(atlas: Atlas, v_off, v_amp, t_l, temperature, *, chunk: int = 64,
-                 lookup=None):
-    """Best ``(x0, p_r, margin)`` by zone margin for each condition (arrays broadcast).
-
-    ``lookup``: a ``servo_env.atlas.lookup.AtlasLookup`` of ``atlas`` to evaluate the
-    margin with (the compiled path, for per-step use); default ``atlas.margin``.
-    """
-    cx, cp = candidates(atlas)
-    if lookup is None:
-        margin = atlas.margin
-    else:
-        def margin(x0, p_r, *cond):  # x0, p_r (1, candidates); cond (conditions, 1)
-            shape = (len(cond[0]), x0.shape[1])
-            ab = lookup(*(np.broadcast_to(v, shape).ravel() for v in (x0, p_r, *cond)))
-            return np.minimum(ab[:, 0], ab[:, 1]).reshape(shape)
-    b = np.broadcast_arrays(*(np.asarray(v, float).ravel() for v in
-                              (v_off, v_amp, t_l, temperature)))
-    n = b[0].size
-    x0, pr, mar = np.empty(n), np.empty(n), np.empty(n)
-    for s in range(0, n, chunk):
-        sl = slice(s, min(n, s + chunk))
-        m = margin(cx[None, :], cp[None, :], *(v[sl, None] for v in b))
-        k = np.argmax(m, axis=1)
-        x0[sl], pr[sl], mar[sl] = cx[k], cp[k], m[np.arange(len(k)), k]
-    return x0, pr, mar
 
 
 @dataclass
@@ -92,11 +56,12 @@ class ZoneTable:
 
     @classmethod
     def build(cls, atlas: Atlas, n: int = 9, temperature: float = T_NOMINAL) -> ZoneTable:
-        """Tabulate ``best_tunings`` on an ``n``-point grid per axis over the atlas's range."""
+        """Tabulate the best candidate tuning (``TuningSearch`` without refinement: the
+        48 x 26 candidate grid) on an ``n``-point grid per axis over the atlas's range."""
         b = atlas.bounds
         axes = [np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l")]
         V, R, L = np.meshgrid(*axes, indexing="ij")
-        x0, pr, m = best_tunings(atlas, V, R * V, L, temperature)
+        x0, pr, m = TuningSearch(atlas, rounds=0)(V, R * V, L, temperature)
         shape = V.shape
         return cls(*axes, x0.reshape(shape), pr.reshape(shape), m.reshape(shape), temperature,
                    atlas.model.as_dict())

@@ -34,13 +34,12 @@ orbit instead of from the equilibrium:
   frequencies a plant instead of 30); the conventional circuit, whose curve at
   large amplitudes falls, dips and rises to its resonance, is always swept.
 
-Measured against the dwell, side by side: at 704
-tuning-condition pairs of the coarse grid (``atlas.COARSE_GRID``) the climb is 3.5-4.8x faster (5.8x
-fewer steps), and its peaks are within 0.0005 dB of a dense search where the
-dwell's three rounds are within 0.0023 dB.  At the quick grid's corners (``t_l``
+Measured against the dwell, side by side (``bench/bench_atlas.py``; its speed is on
+the docs' speed page): at 704 tuning-condition pairs of the coarse grid
+(``atlas.grid.COARSE_GRID``) the climb takes 5.8x fewer steps, and its peaks are
+within 0.0005 dB of a dense search where the dwell's three rounds are within 0.0023 dB.  At the quick grid's corners (``t_l``
 0.232, ``v_amp / v_off`` 0.7, ``x0`` 0.05) the curves have two maxima: the
-climb can miss the higher one (0.17 dB), the sweep cannot (2.5x faster there)
-but its peaks still differ from the dwell's by up to 0.018 dB on kinked peaks.
+climb can miss the higher one (0.17 dB), the sweep cannot, but its peaks still differ from the dwell's by up to 0.018 dB on kinked peaks.
 A tuning without resonance in range (grid maximum at its lowest frequency) gets
 ``P = AR(w_grid[0])``, where the dwell's refinement wanders to ``w*`` ~0.10 (up
 to 0.13 dB higher) than the largest ``AR`` in range.  So the dwell stays the default of

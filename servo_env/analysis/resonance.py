@@ -3,9 +3,9 @@
 ``resonance(prm, v_off, v_amp, method=...)``: ``"dwell"`` (the default:
 ``frequency.dwell_resonance``, cold-start sine dwells at every grid frequency and three
 refinement rounds) or ``"periodic"`` (``periodic.resonance``: the one-period map
-warm-started along frequency, 2.5-5x cheaper; not the default because at the
-domain's corners its peak differs from the dwell's by up to 0.02 dB, see
-``periodic.py``).  The analyses of chapters 5-7 use the dwell; the atlas uses the
+warm-started along frequency, cheaper (``bench/bench_atlas.py``); not the default
+because at the domain's corners its peak differs from the dwell's by up to 0.02 dB,
+see ``periodic.py``).  The analyses of chapters 5-7 use the dwell; the atlas uses the
 periodic search (``atlas.grid.ATLAS_METHOD``).
 """
 

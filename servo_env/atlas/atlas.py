@@ -35,10 +35,10 @@ fields and the plant parameters and model options (``meta["model"]``,
 ``model_options.ModelOptions``) it was computed with.  The package ships two:
 ``data/atlas.npz`` for the thesis's equations (the default) and
 ``data/atlas_cavitation.npz`` for the vacuum-floored model (``cavitation=True``).
-``python -m servo_env.cli.atlas --out FILE [--cavitation]`` computes one (about 9
-minutes here, with a progress bar; ``--coarse`` for the last release's grid, about
-75 s, ``--quick`` for trying things out); overwriting a shipped file needs
-``--overwrite-package``.
+``python -m servo_env.cli.atlas --out FILE [--cavitation]`` computes one (with a
+progress bar; ``--coarse`` for the previous release's grid, ``--quick`` for trying
+things out; build times are on the docs' speed page); overwriting a shipped file
+needs ``--overwrite-package``.
 """
 
 from __future__ import annotations

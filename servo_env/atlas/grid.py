@@ -81,7 +81,7 @@ COND_AXES = AXES[2:]
 
 # The atlas's peak search: the one-period map warm-started along frequency
 # (``periodic.resonance``, its full grid sweep), not the analyses' cold-start dwell.
-# It is 2.8x faster on the coarse grid (69 s against 195 s), and it is the more
+# It is the faster of the two (bench/bench_atlas.py), and it is the more
 # faithful of the two to the definition of the peak, the largest amplitude ratio over
 # ``cycle.W_GRID``'s range: at 1,408 pairs of the coarse grid its peaks differ
 # from the dwell's by up to 0.071 dB, all at tunings without a resonance in range,

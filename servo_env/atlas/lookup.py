@@ -2,8 +2,8 @@
 
 The reward needs two atlas fields, the gain advantage ``A = G - G_c`` and the
 peak margin ``B = P_c - P``, at ``n`` points per step.  :meth:`Atlas.query`
-evaluates all five fields with scipy (about 40 us for one point, 400 us for 64 on
-the shipped atlas), which would be a fifth of a vector step.  :class:`AtlasLookup`
+evaluates all five fields with scipy, which would be a large share of a vector
+step (``bench/bench_env.py`` measures both).  :class:`AtlasLookup`
 evaluates the atlas's *own* interpolant (``Atlas.interpolant``,
 ``servo_env.atlas.interpolant``: its knots, coefficients and degrees are read, nothing
 is refitted) for the two fields only, in compiled loops, with the same clipping of
@@ -117,8 +117,7 @@ def _tensor_bspline(knots, kstart, klen, degrees, coef, cstrides, lo, hi, cols, 
             cnt[a] = k + 1
         np_ = _combos(basis, first, cnt, cstrides, 0, half, wp, op)
         nq = _combos(basis, first, cnt, cstrides, half, d, wq, oq)
-        # Both fields in one pass over the coefficients (reading the block once per
-        # field instead cost 285 us against 215 us for 64 points).
+        # Both fields in one pass over the coefficients: the block is read once.
         acc0 = 0.0
         acc1 = 0.0
         for p in range(np_):

@@ -150,10 +150,9 @@ class EnvConfig:
     num_threads : numba threads the plant core may use for this batch, an integer in
         [1, ``numba.config.NUMBA_NUM_THREADS``] or ``None`` (whatever
         ``numba.get_num_threads()`` says at each step).  Default 1: numba's OpenMP
-        layer stalls when a core is busy (measured on 2 cores with one loaded: 7 ms
-        instead of 34 us per plant call), which is the usual case in training, where
+        layer stalls when a core is busy, which is the usual case in training, where
         the policy's torch threads share the cores; a wide batch on otherwise idle
-        cores gains up to the core count from ``num_threads=None``.
+        cores gains up to the core count from ``num_threads=None`` (``bench/``).
     """
 
     control_interval: float = 0.1

@@ -52,6 +52,7 @@ from servo_env.envs.intervals import (
     N_COL,
     build_table,
 )
+from servo_env.envs.pending import Pending, clone_generator, copy_rows
 from servo_env.envs.reset import check_seeds, reset_options
 from servo_env.envs.reward import RewardFunction, make_reward
 from servo_env.model.equilibrium import equilibrium
@@ -89,38 +90,6 @@ from servo_env.model.signals import (
 )
 from servo_env.scenarios.generators import ScenarioGenerator, make_generator
 from servo_env.scenarios.scenario import Scenario
-
-
-def _rows(arr, sel):
-    """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
-    return arr.copy() if isinstance(sel, slice) else arr[sel]
-
-
-def _clone(g: np.random.Generator) -> np.random.Generator:
-    """An independent generator in the same state (drawing from it leaves ``g`` alone)."""
-    bg = g.bit_generator
-    c = np.random.Generator(type(bg)(0))
-    c.bit_generator.state = bg.state
-    return c
-
-
-class Pending:
-    """A computed, not yet applied call of the core: new values for the environments ``sel``.
-
-    ``rows`` maps core array names to their new rows, ``state`` holds the plant's
-    ``(y, aux, t)`` rows, ``lists`` the per-environment objects (generators,
-    scenarios) a reset replaces, ``tables`` a reset's scenario tables and
-    ``table`` a step's grown table (or ``None``).  ``out`` is the call's result
-    ``(obs, reward, terminated, truncated, info)``; ``obs`` is ``None`` until
-    :meth:`TuningCore.observe` has taken the readings.
-    """
-
-    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
-
-    def __init__(self, sel, rows, state, out):
-        self.sel, self.rows, self.state, self.out = sel, rows, state, out
-        self.lists, self.tables, self.table, self.warned = None, None, None, False
-        self.sensed = None  # what TuningCore.observe needs, until it has run
 
 
 class TuningCore:
@@ -317,7 +286,7 @@ class TuningCore:
                 g = seeding.np_random(seeds[j])[0]
             else:
                 base = self.rngs[b] if rngs is None else rngs[j]
-                g = seeding.np_random()[0] if base is None else _clone(base)
+                g = seeding.np_random()[0] if base is None else clone_generator(base)
             ss = np.random.SeedSequence(
                 [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)])
             s_scen, s_init, s_noise = ss.spawn(3)
@@ -372,7 +341,7 @@ class TuningCore:
     # ------------------------------------------------------------------ step
     def _prm_rows(self, sel, row, x0, pr):
         """New parameter rows for ``sel``: ``row``'s condition, tuning ``(x0, pr)``, sag."""
-        prm = _rows(self.prm, sel)
+        prm = copy_rows(self.prm, sel)
         prm[:, P_GAMMA] = row[:, C_GAMMA]
         prm[:, P_CIM] = row[:, C_CIM]
         prm[:, P_CEM] = row[:, C_CEM]
@@ -420,10 +389,10 @@ class TuningCore:
         row = table[self._ar[sel], kk]
         st = self.state
         p = self._compute(sel, row, x0_new, pr_new, u_new, travel, nclip, kk,
-                          self.n_clipped[sel] + nclip, _rows(st.y, sel), _rows(st.aux, sel),
-                          st.t[sel], _rows(self.angle, sel),
+                          self.n_clipped[sel] + nclip, copy_rows(st.y, sel), copy_rows(st.aux, sel),
+                          st.t[sel], copy_rows(self.angle, sel),
                           [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled
-                          else None, _rows(self.inp, sel), warmup=False)
+                          else None, copy_rows(self.inp, sel), warmup=False)
         if table is not self.table:
             p.table, p.warned = table, True
         return p

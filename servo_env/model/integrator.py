@@ -88,8 +88,7 @@ FAIL_OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
 # Plants integrated side by side in one thread's lane loops: 8 to 16 doubles, one or two
 # AVX-512 registers.  More lanes hide more latency; but when the queue runs dry, lanes
 # idle until the chunk's slowest plant is done, so a chunk gives each lane at least
-# PLANTS_PER_LANE plants (64 env plants: 8 lanes, 51k env-steps/s against 48.6k with
-# 16; 512 plants: 16 lanes, 131-135 ms against 149 ms with 8).
+# PLANTS_PER_LANE plants (the lane counts were chosen by bench/bench_plant.py).
 LANES_MIN, LANES = 8, 16
 PLANTS_PER_LANE = 8
 

@@ -125,7 +125,7 @@ class Scenario:
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and its valid range."""
         # Plain Python over the (short) tuples: an env draws a scenario at every reset,
-        # and numpy's per-call overhead on arrays of a few elements made this 61 us.
+        # and numpy's per-call overhead dominates on arrays of a few elements.
         def finite(name, v):
             if not all(math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
                 raise ValueError(f"scenario {name} must be finite; got {v!r}")

@@ -1,0 +1,43 @@
+"""A computed, not yet applied call of the batched core: the core's compute-then-commit.
+
+``TuningCore.prepare_step``/``prepare_reset`` compute every new row into a
+:class:`Pending` without touching the core; ``TuningCore.commit`` applies it with
+plain assignments.  The helpers here make the private copies that keeps honest:
+:func:`copy_rows` (an array's rows) and :func:`clone_generator` (a generator in the same state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def copy_rows(arr, sel):
+    """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
+    return arr.copy() if isinstance(sel, slice) else arr[sel]
+
+
+def clone_generator(g: np.random.Generator) -> np.random.Generator:
+    """An independent generator in the same state (drawing from it leaves ``g`` alone)."""
+    bg = g.bit_generator
+    c = np.random.Generator(type(bg)(0))
+    c.bit_generator.state = bg.state
+    return c
+
+
+class Pending:
+    """A computed, not yet applied call of the core: new values for the environments ``sel``.
+
+    ``rows`` maps core array names to their new rows, ``state`` holds the plant's
+    ``(y, aux, t)`` rows, ``lists`` the per-environment objects (generators,
+    scenarios) a reset replaces, ``tables`` a reset's scenario tables and
+    ``table`` a step's grown table (or ``None``).  ``out`` is the call's result
+    ``(obs, reward, terminated, truncated, info)``; ``obs`` is ``None`` until
+    :meth:`TuningCore.observe` has taken the readings.
+    """
+
+    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
+
+    def __init__(self, sel, rows, state, out):
+        self.sel, self.rows, self.state, self.out = sel, rows, state, out
+        self.lists, self.tables, self.table, self.warned = None, None, None, False
+        self.sensed = None  # what TuningCore.observe needs, until it has run
