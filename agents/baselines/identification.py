@@ -17,7 +17,7 @@ command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
   ASTM D341), inverted by bisection on the atlas's temperature range;
 * **leakage cross-check** (:meth:`leakage_scale`): the inlet chamber's pressure
   equation, evaluated through the plant core's own right-hand side
-  (``plant.rhs_batch``, with the spool ``x_v`` rebuilt from the command through its
+  (``equations.rhs_batch``, with the spool ``x_v`` rebuilt from the command through its
   first-order lag), gives the leakage's scale ``s`` relative to nominal; laminar
   leakage goes as ``1 / nu``, so ``s`` names a temperature of its own that should
   agree with the damping's.
@@ -128,7 +128,7 @@ class ConditionIdentifier:
     def leakage_scale(self, x0, p_r) -> dict:
         """Leakage scale ``s`` (1 at the nominal oil) and the temperature it implies.
 
-        From the inlet chamber's equation through ``plant.rhs_batch``: with ``r_0`` the
+        From the inlet chamber's equation through ``equations.rhs_batch``: with ``r_0`` the
         rate without leakage and ``L`` the nominal leakage's contribution (the rates with
         and without the nominal ``c_im``, ``c_em``), ``p1_k - p1_0 - int r_0 = c - s int L``,
         least squares over the window.  ``x0``, ``p_r``: the applied tuning per env

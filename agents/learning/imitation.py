@@ -103,7 +103,7 @@ def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int,
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
             count += len(idx)
         loss_v = total / count
     policy.set_training_mode(False)

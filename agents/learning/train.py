@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={},
                     metavar="KEY:VALUE", help="override hyperparameters, as rl-zoo3's -params")
     ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={},
-                    metavar="KEY:VALUE", help="env options (tuning_env.EnvConfig), as rl-zoo3's")
+                    metavar="KEY:VALUE", help="env options (envs.config.EnvConfig), as rl-zoo3's")
     ap.add_argument("--eval-freq", type=frequency, default=None,
                     help="env steps between validations on the 16 validation scenarios; -1: "
                          "none (default: a tenth of the run, at most 50,000)")

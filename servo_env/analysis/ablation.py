@@ -1,7 +1,7 @@
 """Ablation of the model's open choices against the thesis's chapter 5-7 results.
 
 The default plant is the thesis's equations; every choice the thesis leaves open
-(``model_options.ModelOptions``, and the relief valve's no-reverse-flow rule in
+(``model.options.ModelOptions``, and the relief valve's no-reverse-flow rule in
 ``orifice.py``) is varied here one at a time, and the numbers the thesis reports
 are recomputed for each variant at its standard input ``0.15 + 0.1 sin``, ``t_l``
 0.058, 45 degC:

@@ -27,7 +27,7 @@ def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None, *,
     """Sine-dwell data for each ``(config, x0, p_r)`` of ``curves`` at frequencies ``w``.
 
     ``curves`` may also hold ``(config, x0, p_r, model)`` entries, each curve with its
-    own model options (``model_options.ModelOptions``); the others take ``model``
+    own model options (``model.options.ModelOptions``); the others take ``model``
     (default: the thesis's equations, no pressure floor).
     """
     params = PlantParams() if params is None else params

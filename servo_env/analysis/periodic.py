@@ -4,7 +4,7 @@ The sine dwell (``frequency.sine_dwell``) starts every frequency from the static
 equilibrium and integrates ~40 ``t*`` of transient plus at least two compared
 cycles.  Here a plant's steady cycle is the fixed point ``z* = F(z*)`` of its
 one-period map ``F`` (the state at input phase 0, integrated one period by
-``plant.simulate``: no second copy of the equations), found from a nearby
+``integrator.simulate``: no second copy of the equations), found from a nearby
 orbit instead of from the equilibrium:
 
 * **Shooting without the monodromy.**  Newton on ``F(z) - z`` would step
@@ -25,7 +25,7 @@ orbit instead of from the equilibrium:
   are known, so most frequencies need one period, not a transient and two.
 * **A peak search with fewer cycles.**  ``search="sweep"`` (default) evaluates the
   dwell's whole coarse grid outwards from the linearised plant's resonance
-  (``A``, ``b`` by finite differences of ``plant.rhs_batch`` at the equilibrium)
+  (``A``, ``b`` by finite differences of ``equations.rhs_batch`` at the equilibrium)
   and its two neighbours, each grid point from its neighbour's orbit; then two
   rounds of three points at a third and a ninth of the grid step around the
   parabola's vertex (starts interpolated from the grid's orbits) and the final
@@ -48,7 +48,7 @@ largest ``AR`` in range, and which must be built for every rig and model option 
 uses the sweep (``atlas.ATLAS_METHOD``; ``bench/bench_atlas.py`` measures both).
 
 Each plant's sequence of frequencies, start states and accepted cycles depends
-only on its own values, and ``plant.simulate`` integrates a plant the same bits
+only on its own values, and ``integrator.simulate`` integrates a plant the same bits
 in any batch: a plant's result is the same bits alone or in any batch (tested).
 """
 
@@ -197,7 +197,7 @@ class Linearisation:
 
 def linearise(prm: np.ndarray, v_off) -> Linearisation:
     """``A = df/dy`` and ``b = df/di`` at the static equilibrium, by central finite
-    differences of ``plant.rhs_batch``: starting guesses only, never a result."""
+    differences of ``equations.rhs_batch``: starting guesses only, never a result."""
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, float), (n,))
     y = equilibria(prm, v_off)

@@ -51,7 +51,7 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
              method: str | None = None) -> TuningResponse:
     """Steady-state gain, peak and ``w_d*`` of every plant; arguments broadcast together.
 
-    ``model``: the plant's model options (``model_options.ModelOptions``; default the
+    ``model``: the plant's model options (``model.options.ModelOptions``; default the
     thesis's equations, no pressure floor).  ``method``: the peak search of
     ``resonance.resonance`` (default ``resonance.DEFAULT_METHOD``, the dwell;
     ``"periodic"`` for the one-period map, the atlas's).

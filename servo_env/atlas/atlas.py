@@ -32,7 +32,7 @@ in ``tests/test_atlas.py`` (and printed by ``python -m servo_env.cli.atlas --che
 
 The file is a versioned ``.npz`` (``FORMAT_VERSION``) holding the axes, the
 fields and the plant parameters and model options (``meta["model"]``,
-``model_options.ModelOptions``) it was computed with.  The package ships two:
+``model.options.ModelOptions``) it was computed with.  The package ships two:
 ``data/atlas.npz`` for the thesis's equations (the default) and
 ``data/atlas_cavitation.npz`` for the vacuum-floored model (``cavitation=True``).
 ``python -m servo_env.cli.atlas --out FILE [--cavitation]`` computes one (with a

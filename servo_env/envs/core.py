@@ -1,7 +1,7 @@
 """The batched core of servo_env/ServoTuning-v1: ``n`` environments held in numpy arrays.
 
 :class:`TuningCore` is the one implementation behind the single env and both
-vector envs (``tuning_env.py`` states the design choices).  Every call is
+vector envs (``envs/single.py`` states the design choices).  Every call is
 **compute, then commit**: :meth:`TuningCore.prepare_step` and
 :meth:`TuningCore.prepare_reset` validate their arguments and compute the new
 rows of every array (plant state, tunings, tables, generators) into a
@@ -97,7 +97,7 @@ class TuningCore:
 
     ``reset(idx, seeds, options)`` starts new episodes for the environments ``idx``;
     ``step(actions, idx=None)`` advances the environments ``idx`` (default all)
-    by one control interval with one ``plant.simulate`` call and one atlas
+    by one control interval with one ``integrator.simulate`` call and one atlas
     lookup, returning observations, rewards and per-environment info arrays.
     Each is ``commit(prepare_...(...))`` (module docstring): a call that raises
     has changed nothing.
@@ -335,7 +335,7 @@ class TuningCore:
 
     def check_reset_options(self, idx, options):
         """Per-index scenario (``None``: draw one) and initial tuning, validated
-        (``reset_request.reset_options``)."""
+        (``envs.reset.reset_options``)."""
         return reset_options(self, idx, options)
 
     # ------------------------------------------------------------------ step

@@ -1,4 +1,4 @@
-"""servo_env/ServoTuning-v1 as a native Stable-Baselines3 ``VecEnv`` (see ``vec_env.py``).
+"""servo_env/ServoTuning-v1 as a native Stable-Baselines3 ``VecEnv`` (see ``envs/vector.py``).
 
 Kept in its own module because importing Stable-Baselines3 imports torch.
 """
@@ -20,7 +20,7 @@ class ServoTuningVecEnv(VecEnv):
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
     scenarios' ``horizon`` defaults to it), ``render_mode`` (only ``None``),
-    ``atlas``, and the options of ``tuning_env.EnvConfig``.
+    ``atlas``, and the options of ``envs.config.EnvConfig``.
 
     SB3 conventions: ``step_wait`` resets finished environments in the same step
     and returns the new episode's first observation, with the last one in

@@ -32,7 +32,7 @@ Design choices (each also stated where it is implemented):
 * **Plant parameters** are held constant over an interval at the interval's
   midpoint values: ``t_l`` and, through the oil temperature,
   ``gamma``, ``c_im``, ``c_em`` (``oil.params_at_temperature``); ``alpha``,
-  ``tau_v`` and the model options (``model_options.ModelOptions``: the pressure
+  ``tau_v`` and the model options (``model.options.ModelOptions``: the pressure
   floor, ``delta``, ``phi_eps``) are those the atlas was computed with.  The
   default model is the thesis's equations (no pressure floor);
   ``cavitation=True`` takes the vacuum-floored plant and its own shipped atlas,
@@ -177,9 +177,13 @@ class ServoTuningEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.  Since the ``cavitation`` option, the default plant is the
-      thesis's equations (no pressure floor); the earlier default, both chambers
-      floored at vacuum, is ``cavitation=True``.
+    * v1 (``servo_env/ServoTuning-v1``, servo-tune 0.2): the same environment as v0
+      under Gymnasium's namespaced id, registered so that v0's change of default plant
+      has a version of its own.
+    * v0 (``ServoTuning-v0``): initial version.  Since the ``cavitation`` option
+      (servo-tune 0.1), the default plant is the thesis's equations (no pressure
+      floor); the earlier default, both chambers floored at vacuum, is
+      ``cavitation=True``.  Deprecated in 0.2 (a warning), removed in 0.3.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

@@ -1,7 +1,7 @@
 """Vector environments of servo_env/ServoTuning-v1: all environments advanced in one call.
 
-Both are thin adapters over one :class:`tuning_env.TuningCore` holding
-``num_envs`` environments, so every step is one ``plant.simulate`` call and one
+Both are thin adapters over one :class:`envs.core.TuningCore` holding
+``num_envs`` environments, so every step is one ``integrator.simulate`` call and one
 atlas lookup for the whole batch -- no loop over single environments:
 
 * :class:`ServoTuningVectorEnv` -- a ``gymnasium.vector.VectorEnv``, the
@@ -11,8 +11,8 @@ atlas lookup for the whole batch -- no loop over single environments:
   ``final_info`` in the info) or ``Disabled`` (reset with
   ``options={"reset_mask": mask}``).
 * ``ServoTuningVecEnv`` -- a native Stable-Baselines3 ``VecEnv``
-  (``sb3_vec_env.py``, re-exported here lazily so that importing this module
-  does not import SB3 and torch): same-step autoreset, ``terminal_observation``
+  (``envs/sb3.py``, its own module so that importing this one does not import SB3
+  and torch): same-step autoreset, ``terminal_observation``
   and ``TimeLimit.truncated`` in the infos.  SB3 does not wrap a ``VecEnv`` in a
   ``Monitor``: wrap it in ``VecMonitor`` to log episode returns.
 
@@ -77,7 +77,7 @@ class ServoTuningVectorEnv(VectorEnv):
     scenarios' ``horizon`` defaults to it), ``autoreset_mode`` (``"NextStep"``,
     ``"SameStep"`` or ``"Disabled"``), ``render_mode`` (only ``None``: draw an
     episode with the single ``ServoTuningEnv``), ``atlas``, and the options of
-    ``tuning_env.EnvConfig``.  Spaces, reward, observation and info are those of
+    ``envs.config.EnvConfig``.  Spaces, reward, observation and info are those of
     ``ServoTuningEnv``, batched; info values are arrays with ``_key`` masks as
     ``SyncVectorEnv`` returns them (``condition`` and ``tuning`` nested).
     """

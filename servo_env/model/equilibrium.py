@@ -2,9 +2,9 @@
 
 For a constant command ``i`` the fixed point has ``x_v = i`` and ``(p1, p2, phi)``
 solving ``dp1/dt* = dp2/dt* = dphi/dt* = 0`` of the plant core's own right-hand
-side (``plant.rhs``: no second copy of the equations).  The batch is solved by a
+side (``equations.rhs``: no second copy of the equations).  The batch is solved by a
 damped Newton iteration on all plants at once (finite-difference Jacobian of
-``plant.rhs_batch``), started from the leak-free closed form:
+``equations.rhs_batch``), started from the leak-free closed form:
 
 * conventional, ``i > 0``: ``phi**2 / i**2 + gamma phi + t_l - 1 = 0``,
   ``p1 = 1 - phi**2 / (2 i**2)``, ``p2 = 1 - p1``;
