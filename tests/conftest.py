@@ -1,4 +1,10 @@
-"""Shared fixtures (the atlas) and the Hypothesis profiles.
+"""Shared fixtures (the atlas, where the tools write), and the Hypothesis profiles.
+
+**Nothing outside pytest's temporary folders**: Stable-Baselines3's loggers
+(``SB3_LOGDIR``, else a ``SB3-date`` folder in the system's temp directory), Ray's
+session folders (``RAY_TMPDIR``, else ``/tmp/ray``) and Ray's auth token
+(``RAY_AUTH_TOKEN_PATH``, else ``~/.ray/auth_token``) are pointed into the session's
+temporary folder, which pytest deletes at the end (``tmp_path_retention_policy``).
 
 **Hypothesis profiles**: CI cannot go red by chance.
 
@@ -8,6 +14,9 @@ database is read or written, so a fresh clone and a developer's checkout test th
 same cases.  ``explore`` draws new random examples each run, for hunting
 counterexamples by hand: ``pytest --hypothesis-profile=explore``.
 """
+
+import os
+import secrets
 
 import pytest
 from hypothesis import settings
@@ -36,3 +45,24 @@ def atlas_path(tmp_path_factory):
 def atlas(atlas_path):
     """The atlas the environment tests score with (the shipped one)."""
     return Atlas.load(atlas_path)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _tools_write_into_the_session_folder(tmp_path_factory):
+    """SB3's logs, Ray's sessions and Ray's token inside pytest's temporary folder (the
+    environment variables reach the subprocesses the tests start too)."""
+    base = tmp_path_factory.mktemp("tools")
+    saved = {k: os.environ.get(k) for k in ("SB3_LOGDIR", "RAY_TMPDIR", "RAY_AUTH_TOKEN_PATH")}
+    os.environ["SB3_LOGDIR"] = str(base / "sb3")
+    os.environ["RAY_TMPDIR"] = str(base / "ray")
+    # Ray creates a token only at its default path: the throwaway local cluster's own.
+    token = base / "ray_auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    yield
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v

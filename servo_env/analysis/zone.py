@@ -56,20 +56,32 @@ def evaluate(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
     ``resonance.resonance`` (default ``resonance.DEFAULT_METHOD``, the dwell;
     ``"periodic"`` for the one-period map, the atlas's).
     """
+    prm, v_off, v_amp, shape = _plants(params, config, x0, p_r, v_off, v_amp, model)
+    gain = steady_state_gain_db(prm, v_off, v_amp)
+    res = resonance(prm, v_off, v_amp, method=method)
+    return TuningResponse(gain.reshape(shape), res.peak_db.reshape(shape),
+                          res.w_peak.reshape(shape))
+
+
+def gain_db(params: PlantParams, config, x0, p_r, v_off=0.15, v_amp=0.1, *,
+            model: ModelOptions | dict | None = None) -> np.ndarray:
+    """The steady-state gain ``G`` (dB) of :func:`evaluate`, alone: no peak search."""
+    prm, v_off, v_amp, shape = _plants(params, config, x0, p_r, v_off, v_amp, model)
+    return steady_state_gain_db(prm, v_off, v_amp).reshape(shape)
+
+
+def _plants(params, config, x0, p_r, v_off, v_amp, model):
+    """Parameter rows, drive and shape of the broadcast tunings and conditions."""
     model = ModelOptions.coerce(model)
     b = np.broadcast_arrays(np.asarray(x0, float), np.asarray(p_r, float),
                             np.asarray(v_off, float), np.asarray(v_amp, float),
                             *[np.asarray(getattr(params, f), float) for f in
                               ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")])
-    shape = b[0].shape
     flat = [a.ravel() for a in b]
-    n = flat[0].size
     pp = PlantParams(*flat[4:])
-    prm = pack_params(n, pp, config=config, x0=flat[0], p_r=flat[1], **model.pack_kwargs())
-    gain = steady_state_gain_db(prm, flat[2], flat[3])
-    res = resonance(prm, flat[2], flat[3], method=method)
-    return TuningResponse(gain.reshape(shape), res.peak_db.reshape(shape),
-                          res.w_peak.reshape(shape))
+    prm = pack_params(flat[0].size, pp, config=config, x0=flat[0], p_r=flat[1],
+                      **model.pack_kwargs())
+    return prm, flat[2], flat[3], b[0].shape
 
 
 def conventional(params: PlantParams, v_off=0.15, v_amp=0.1, *,
@@ -127,12 +139,17 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
         raise ValueError(f"x0_range must be increasing; got {x0_range}")
     base = PlantParams() if params is None else params
     pp = params_at_temperature(temperature, base.replace(t_l=t_l))
-    ref = conventional(pp, v_off, v_amp, model=model)
-    g_c, p_c = float(ref.gain_db), float(ref.peak_db)
-
     grid = np.geomspace(lo_x, hi_x, n_grid)
     X, R = np.meshgrid(grid, p_r)  # (n_pr, n_grid)
-    resp = evaluate(pp, "new", X, R, v_off, v_amp, model=model)
+    # The reference and the grid in one batch (a plant's result does not depend on its
+    # batch): the conventional circuit is row 0, as conventional() packs it.
+    configs = np.array(["conventional"] + ["new"] * X.size)
+    both = evaluate(pp, configs, np.concatenate([[1.0], X.ravel()]),
+                    np.concatenate([[0.0], R.ravel()]), v_off, v_amp, model=model)
+    ref = TuningResponse(both.gain_db[0], both.peak_db[0], both.w_peak[0])
+    resp = TuningResponse(*(v[1:].reshape(X.shape) for v in
+                            (both.gain_db, both.peak_db, both.w_peak)))
+    g_c, p_c = float(ref.gain_db), float(ref.peak_db)
     a = resp.gain_db - g_c  # rises with x0
     b = resp.peak_db - p_c  # rises with x0
 
@@ -145,8 +162,11 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
         rows = np.flatnonzero(has)
         if rows.size:
             def f(lx, pr):
+                # The lower boundary needs only the gain: no peak search for it.
+                if field == "gain_db":
+                    return gain_db(pp, "new", np.exp(lx), pr, v_off, v_amp, model=model) - g_c
                 r = evaluate(pp, "new", np.exp(lx), pr, v_off, v_amp, model=model)
-                return getattr(r, field) - (g_c if field == "gain_db" else p_c)
+                return r.peak_db - p_c
 
             res = elementwise.find_root(
                 f, (np.log(grid[k[rows]]), np.log(grid[k[rows] + 1])), args=(p_r[rows],),
@@ -183,16 +203,17 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
 
 def plot_zone(zone: Zone, path: str, title: str | None = None) -> None:
     """The master graph: ``x0`` against ``p_r``, zone shaded, ``w_d*`` marked on the boundaries."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # The figure without pyplot: no GUI backend machinery to import (the CLI's start-up).
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     p_r = np.array(zone.p_r)
     lo = np.array([np.nan if v is None else v for v in zone.lower])
     up = np.array([np.nan if v is None else v for v in zone.upper])
     hi_x = zone.x0_range[1]
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     m = np.array(zone.grid_margin)
     if len(p_r) > 1:
         # +-3 dB shows the zone's neighbourhood; the far field saturates.
@@ -227,4 +248,3 @@ def plot_zone(zone: Zone, path: str, title: str | None = None) -> None:
     ax.set_ylim(zone.x0_range[0], hi_x)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
