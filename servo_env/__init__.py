@@ -20,6 +20,7 @@ importing the package costs only the registration.
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
@@ -64,7 +65,7 @@ __all__ = ["ENV_ID", "LEGACY_ENV_ID", "MAX_EPISODE_STEPS", "__version__",
            *(k for k in _EXPORTS if k != "ServoTuningVecEnv")]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,6 +31,8 @@ prints both tables.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from servo_env.analysis.frequency import sine_dwell
@@ -127,7 +129,8 @@ def engagement(x0=(0.294, 0.379, 0.44, 0.513, 0.92), p_r=(0.0, 0.1, 0.2, 0.3),
     prm = pack_params(len(X), pp, config=cfg, x0=X, p_r=R, **model.pack_kwargs())
     vo, va = STANDARD["v_off"], STANDARD["v_amp"]
     w = resonance(prm, vo, va).w_peak
-    cyc = sine_dwell(prm, w, vo, va, n_per_cycle=256, keep_cycle=True).last_cycle
+    cyc = cast(np.ndarray, sine_dwell(prm, w, vo, va, n_per_cycle=256,  # keep_cycle: an array
+                                      keep_cycle=True).last_cycle)
     new = cfg == "new"
     return [{"x0": float(X[k]) if new[k] else None, "p_r": float(R[k]) if new[k] else None,
              "w_d": float(w[k]), "p1_min": float(cyc[k, :, P1].min()),

@@ -11,6 +11,8 @@ gain, the refined peak and ``w_d*``; :func:`plot_bode` draws the thesis-style fi
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from servo_env.analysis.frequency import sine_dwell, steady_state_gain_db
@@ -70,7 +72,7 @@ def plot_bode(data: list[dict], path: str, title: str = "") -> None:
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
     # One colour per tuning; the vacuum-floored model dashed beside the thesis's solid.
-    colours = {}
+    colours: dict[tuple[str, float, float], Any] = {}
     for c in data:
         key = (c["config"], c["x0"], c["p_r"])
         colours.setdefault(key, f"C{len(colours)}")

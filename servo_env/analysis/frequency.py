@@ -93,7 +93,7 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         samples = simulate(sub, prm[active], inp[active], period[active], n_per_cycle)
         cycles[active] += 1
         state.y[active], state.aux[active], state.t[active] = sub.y, sub.aux, sub.t
-        if keep_cycle:
+        if last is not None:  # keep_cycle
             last[active] = samples
         ar, g1, ph, thd, mean = cycle_metrics(samples[:, :, PHI], v_amp[active])
         cur = np.stack([ar, g1, ph], axis=1)

@@ -158,7 +158,7 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         done = (by_change | by_defect) & np.isfinite(d)
         for key, val in zip(METRICS, (ar, g1, ph, thd, mean), strict=True):
             res[key][active] = val
-        if keep_cycle:
+        if last is not None:  # keep_cycle
             last[active] = samples
         rho[active] = np.where(measured, r, rho[active])
         d_prev[active] = d
@@ -190,8 +190,7 @@ class Linearisation:
     def orbit_start(self, w, v_amp) -> np.ndarray:
         """State at input phase 0 of the linear steady response to ``v_amp sin(w t)``."""
         w = np.broadcast_to(np.asarray(w, float), (len(self.y_eq),))
-        x = np.stack([self.response(wi)[j, 0] for j, wi in enumerate(w)]) \
-            if w.ndim else None
+        x = np.stack([self.response(wi)[j, 0] for j, wi in enumerate(w)])  # w is 1-D
         return self.y_eq + np.asarray(v_amp, float)[..., None] * x.imag
 
 

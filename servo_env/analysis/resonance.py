@@ -11,6 +11,8 @@ periodic search (``atlas.grid.ATLAS_METHOD``).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from servo_env.analysis.cycle import TOL, W_GRID, Resonance
@@ -28,7 +30,7 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: 
     method = DEFAULT_METHOD if method is None else method
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}; got {method!r}")
-    kw = {} if rounds is None else {"rounds": rounds}
+    kw: dict[str, Any] = {} if rounds is None else {"rounds": rounds}
     if method == "periodic":
         return periodic_resonance(prm, v_off, v_amp, w_grid=w_grid, tol=tol, **kw)
     return dwell_resonance(prm, v_off, v_amp, w_grid=w_grid, tol=tol, **kw)

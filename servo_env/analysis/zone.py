@@ -178,11 +178,11 @@ def find_zone(v_off=0.15, v_amp=0.1, t_l=0.058, p_r=(0, .05, .1, .15, .2, .25, .
 
     lower = boundary(a, "gain_db")
     upper = boundary(b, "peak_db")
-    both = np.concatenate([lower, upper])
-    ok = np.isfinite(both)
-    w_d = np.full(both.shape, np.nan)
+    edges = np.concatenate([lower, upper])  # (``both`` above is the batch's response)
+    ok = np.isfinite(edges)
+    w_d = np.full(edges.shape, np.nan)
     if ok.any():
-        w_d[ok] = evaluate(pp, "new", both[ok], np.concatenate([p_r, p_r])[ok], v_off,
+        w_d[ok] = evaluate(pp, "new", edges[ok], np.concatenate([p_r, p_r])[ok], v_off,
                            v_amp, model=model).w_peak
     exists = np.isfinite(lower) & (~np.isfinite(upper) | (upper > lower))
 

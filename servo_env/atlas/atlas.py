@@ -44,11 +44,14 @@ needs ``--overwrite-package``.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
+from os import PathLike
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servo_env.atlas.grid import AXES, COND_AXES, QUERY_ARGS
 from servo_env.atlas.interpolant import AtlasInterpolant, TensorSpline
@@ -84,7 +87,7 @@ def default_path(cavitation: bool = False) -> Path:
     return Path(str(resources.files("servo_env") / "data" / name))
 
 
-def _check_ref_grid(grid: dict, ref_grid: dict) -> None:
+def _check_ref_grid(grid: dict[str, np.ndarray], ref_grid: dict[str, np.ndarray]) -> None:
     """A reference grid spans exactly the condition ranges of ``grid``, increasing."""
     for k in COND_AXES:
         r = ref_grid[k]
@@ -103,20 +106,22 @@ class Atlas:
     evaluates; the arrays below are the computed nodes they interpolate.
     """
 
-    grid: dict
+    grid: dict[str, np.ndarray]  # axis name -> its nodes (AXES)
     gain: np.ndarray  # (x0, p_r, v_off, ratio, t_l, T)
     peak: np.ndarray
     w_peak: np.ndarray
     ref_gain: np.ndarray  # (v_off, ratio, t_l, T): the reference at the grid's conditions
     ref_peak: np.ndarray
     ref_w: np.ndarray
-    meta: dict
+    meta: dict[str, Any]
     # The reference on its own grid (``REF_GRID``): ``(G_c, P_c, w_c)`` per node.  None:
     # the grid's condition nodes (``ref_gain``, ``ref_peak``, ``ref_w``), as in format 3.
-    ref_grid: dict | None = None
+    ref_grid: dict[str, np.ndarray] | None = None
     ref_table: np.ndarray | None = None
+    # The two splines, made by __post_init__ from the arrays above.
+    interpolant: AtlasInterpolant = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.ref_grid is None:
             self.ref_grid = {k: self.grid[k] for k in COND_AXES}
             self.ref_table = np.stack([self.ref_gain, self.ref_peak, self.ref_w], axis=-1)
@@ -130,27 +135,29 @@ class Atlas:
         adv = self.gain - self.ref_gain[None, None]
         tuning = TensorSpline.fit(pts, np.stack([adv, -self.peak, self.gain, self.w_peak],
                                                 axis=-1), tuple(self.degrees))
-        reference = TensorSpline.fit([self.ref_grid[k] for k in COND_AXES], self.ref_table,
-                                     tuple(self.ref_degrees))
+        # ref_table comes with ref_grid (load, build) or was made above
+        reference = TensorSpline.fit([self.ref_grid[k] for k in COND_AXES],
+                                     cast(np.ndarray, self.ref_table), tuple(self.ref_degrees))
         self.interpolant = AtlasInterpolant(tuning, reference)
 
     @property
-    def degrees(self) -> tuple:
+    def degrees(self) -> tuple[int, ...]:
         """Spline degree per axis (format 3 files: cubic throughout, as built)."""
         return tuple(self.meta.get("degrees", (3,) * len(AXES)))
 
     @property
-    def ref_degrees(self) -> tuple:
+    def ref_degrees(self) -> tuple[int, ...]:
         return tuple(self.meta.get("ref_degrees", self.degrees[2:]))
 
-    def reference(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
+    def reference(self, v_off: ArrayLike, v_amp: ArrayLike, t_l: ArrayLike,
+                  temperature: ArrayLike) -> np.ndarray:
         """Interpolated ``(G_c, P_c, w_c)`` ``(..., 3)`` of the conventional reference."""
         pts = self.points(self.grid["x0"][0], self.grid["p_r"][0], v_off, v_amp, t_l,
                           temperature)  # the tuning is not used
         return self.interpolant.reference(pts[..., 2:])
 
     @property
-    def bounds(self) -> dict:
+    def bounds(self) -> dict[str, tuple[float, float]]:
         """Valid range of each axis (queries outside are clipped onto the grid).
 
         ``v_amp`` is added for convenience: its range at the extreme offsets,
@@ -169,12 +176,14 @@ class Atlas:
             raise ValueError(f"{what}: {channel} ranges over [{lo:g}, {hi:g}], outside the "
                              f"atlas's [{alo:g}, {ahi:g}] where the reward is known")
 
-    def points(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+    def points(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
+               t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """Stack and clip query coordinates into the grid, ``log x0`` first
         (:meth:`AtlasInterpolant.coordinates`)."""
         return self.interpolant.coordinates(x0, p_r, v_off, v_amp, t_l, temperature)
 
-    def query(self, x0, p_r, v_off, v_amp, t_l, temperature) -> dict:
+    def query(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
+              t_l: ArrayLike, temperature: ArrayLike) -> dict[str, np.ndarray]:
         """Interpolated ``gain_advantage``, ``peak_margin``, ``margin`` (dB) and more.
 
         ``margin = min(gain_advantage, peak_margin)``; ``in_zone = margin >= 0``;
@@ -191,24 +200,27 @@ class Atlas:
         out["ref_peak"] = r[..., 1]
         return out
 
-    def margin(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+    def margin(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
+               t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """Zone margin ``min(G - G_c, P_c - P)`` in dB (interpolated)."""
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
         v, r = self.interpolant.components(pts)
         return np.minimum(v[..., 0], r[..., 1] + v[..., 1])
 
-    def save(self, path) -> None:
+    def save(self, path: str | PathLike[str]) -> None:
         """Write the atlas to ``path`` (``.npz``) atomically: never a half-written file."""
+        ref_grid = cast("dict[str, np.ndarray]", self.ref_grid)  # set by __post_init__
         with atomic_write(path, suffix=".npz") as tmp:
-            np.savez_compressed(tmp, **{f"axis_{k}": v for k, v in self.grid.items()},
+            # numpy's stub types **kwds against allow_pickle: bool; arrays are what it takes
+            np.savez_compressed(tmp, **{f"axis_{k}": v for k, v in self.grid.items()},  # type: ignore[arg-type]
                                 gain=self.gain, peak=self.peak, w_peak=self.w_peak,
                                 ref_gain=self.ref_gain, ref_peak=self.ref_peak,
-                                ref_w=self.ref_w, ref_table=self.ref_table,
-                                **{f"ref_axis_{k}": v for k, v in self.ref_grid.items()},
+                                ref_w=self.ref_w, ref_table=cast(np.ndarray, self.ref_table),
+                                **{f"ref_axis_{k}": v for k, v in ref_grid.items()},  # type: ignore[arg-type]
                                 meta=json.dumps(self.meta))
 
     @classmethod
-    def load(cls, path=None) -> Atlas:
+    def load(cls, path: str | PathLike[str] | None = None) -> Atlas:
         """Load an atlas file (default: the shipped one); checks the format version."""
         path = default_path() if path is None else Path(path)
         with np.load(path) as z:
@@ -226,6 +238,7 @@ class Atlas:
                        ref_table=z["ref_table"] if own else None)
 
     def params(self) -> PlantParams:
+        """The plant parameters the atlas was computed with."""
         return PlantParams(**self.meta["params"])
 
     @property
@@ -234,7 +247,7 @@ class Atlas:
         return ModelOptions.from_dict(self.meta["model"])
 
 
-def random_points(atlas: Atlas, n: int, rng: np.random.Generator) -> dict:
+def random_points(atlas: Atlas, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """``n`` uniform random points inside the atlas (log-uniform in ``x0``)."""
     b = atlas.bounds
     pts = {k: rng.uniform(*b[k], n) for k in AXES[1:]}

@@ -29,9 +29,11 @@ margin ``min(A, B)``.  :meth:`AtlasInterpolant.coordinates` maps a query
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import NdBSpline, make_interp_spline
 
 TUNING_FIELDS = ("gain_advantage", "neg_peak", "gain", "w_peak")
@@ -54,7 +56,7 @@ class TensorSpline:
     upper: np.ndarray
     _spline: NdBSpline = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         d = len(self.knots)
         if not (len(self.degrees) == d == len(self.lower) == len(self.upper)
                 and self.coefficients.ndim == d + 1):
@@ -64,7 +66,8 @@ class TensorSpline:
                                                       tuple(self.degrees)))
 
     @classmethod
-    def fit(cls, points, values, degrees) -> TensorSpline:
+    def fit(cls, points: Sequence[np.ndarray], values: np.ndarray,
+            degrees: Sequence[int]) -> TensorSpline:
         """The interpolating spline through ``values`` ``(len(p_1), ..., len(p_d), f)`` at
         the nodes ``points`` (one increasing array per axis), built one axis at a time.
 
@@ -116,7 +119,8 @@ class AtlasInterpolant:
         """Upper bounds of ``(log x0, p_r, v_off, ratio, t_l, T)``."""
         return self.tuning.upper
 
-    def coordinates(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+    def coordinates(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
+                    t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` ``(..., 6)``, clipped onto the
         grid; the arguments broadcast together.  ``ValueError`` if any is not finite."""
         b = np.broadcast_arrays(*(np.asarray(v, float) for v in

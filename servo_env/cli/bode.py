@@ -36,7 +36,7 @@ def parse_curve(text: str) -> tuple:
     it the curve takes the command line's ``--cavitation`` choice.
     """
     parts = text.split(":")
-    model = ()
+    model: tuple[ModelOptions, ...] = ()
     if parts[-1] in MODEL_TAGS:
         model = (MODEL_TAGS[parts.pop()],)
     if parts == ["conventional"]:
@@ -54,8 +54,8 @@ def parse_curve(text: str) -> tuple:
 def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
     """``START:STOP:N`` -> ``N`` log-spaced frequencies; ``0 < START < STOP``, ``2 <= N``."""
     try:
-        a, b, n = text.split(":")
-        a, b, n = float(a), float(b), int(n)
+        sa, sb, sn = text.split(":")
+        a, b, n = float(sa), float(sb), int(sn)
     except ValueError:
         raise ValueError(f"--w must be START:STOP:N (numbers, N an integer); got {text!r}") \
             from None

@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import sys
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
+# A numpy array or a torch tensor: what the code written for both takes and returns.
+# (Any, since torch is optional and its Tensor cannot be named without importing it.)
+ArrayOrTensor = Any
 
-def namespace(x) -> ModuleType:
+
+def namespace(x: Any) -> ModuleType:
     """``torch`` if ``x`` is a torch tensor, else ``numpy``."""
     if type(x).__module__.split(".")[0] == "torch":
         return sys.modules["torch"]

@@ -11,7 +11,8 @@ list, tuple or 1-D array of exactly two such numbers.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
+from typing import Any
 
 import numpy as np
 from gymnasium import error as gym_error
@@ -27,17 +28,18 @@ class ResetNeededError(gym_error.ResetNeeded, RuntimeError):
     """``step`` or ``render`` before ``reset``: Gymnasium's ``ResetNeeded``, a ``RuntimeError``."""
 
 
-def is_real(v) -> bool:
+def is_real(v: object) -> bool:
     """A real scalar of Python or numpy type, not a ``bool``."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
-def is_int(v) -> bool:
+def is_int(v: object) -> bool:
     """A Python or numpy integer, not a ``bool``."""
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def check_real(name, v, lo=-math.inf, hi=math.inf, *, lo_open=False, hi_open=False) -> float:
+def check_real(name: str, v: Any, lo: float = -math.inf, hi: float = math.inf, *,
+               lo_open: bool = False, hi_open: bool = False) -> float:
     """``v`` as a float if it is a finite real in the interval; else ``ValueError``."""
     ok = is_real(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo) \
         and (v < hi if hi_open else v <= hi)
@@ -47,13 +49,14 @@ def check_real(name, v, lo=-math.inf, hi=math.inf, *, lo_open=False, hi_open=Fal
     return float(v)
 
 
-def check_int(name, v, lo, hi) -> int:
+def check_int(name: str, v: Any, lo: int, hi: int) -> int:
     if not (is_int(v) and lo <= v <= hi):
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {v!r}")
     return int(v)
 
 
-def check_pair(name, v, *, allow_inf=False, what="(min, max)") -> tuple[float, float]:
+def check_pair(name: str, v: Any, *, allow_inf: bool = False,
+               what: str = "(min, max)") -> tuple[float, float]:
     """A list, tuple or 1-D array of exactly two real numbers, as floats.
 
     Finite unless ``allow_inf`` (then ``+-inf`` pass, NaN never).  A string is refused
@@ -75,7 +78,7 @@ def check_pair(name, v, *, allow_inf=False, what="(min, max)") -> tuple[float, f
     return a, b
 
 
-def check_seed(seed, name="seed"):
+def check_seed(seed: Any, name: str = "seed") -> int | None:
     """``None`` or an integer >= 0 (Python or numpy) as a Python int; else :class:`SeedError`."""
     if seed is None:
         return None
@@ -85,7 +88,8 @@ def check_seed(seed, name="seed"):
     return int(seed)
 
 
-def check_options(options, valid, name="options") -> dict:
+def check_options(options: Any, valid: Collection[str],
+                  name: str = "options") -> dict[str, Any]:
     """``None`` or a mapping whose keys are all in ``valid``, as a new dict."""
     if options is None:
         return {}
@@ -98,7 +102,7 @@ def check_options(options, valid, name="options") -> dict:
     return dict(options)
 
 
-def check_actions(actions, shape) -> np.ndarray:
+def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Actions of exactly ``shape``, real and finite, as a float64 array.
 
     Whole-array checks only (this runs every step).  An array must have a real

@@ -10,6 +10,7 @@ untouched.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import tempfile
@@ -18,7 +19,7 @@ from pathlib import Path
 
 
 @contextlib.contextmanager
-def atomic_write(path, *, suffix: str | None = None) -> Iterator[Path]:
+def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` on success.
 
     ``suffix`` (default: ``path``'s own) is the temporary file's suffix, for writers
@@ -27,10 +28,10 @@ def atomic_write(path, *, suffix: str | None = None) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix if suffix is None
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix if suffix is None
                                else suffix, dir=path.parent)
     os.close(fd)
-    tmp = Path(tmp)
+    tmp = Path(tmp_name)
     try:
         yield tmp
         with open(tmp, "rb+") as f:
@@ -54,19 +55,19 @@ def _target_mode(path: Path) -> int:
         return 0o666 & ~umask
 
 
-def atomic_write_text(path, text: str, encoding: str = "utf-8") -> None:
+def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "utf-8") -> None:
     """Write ``text`` to ``path`` atomically (:func:`atomic_write`)."""
     with atomic_write(path) as tmp:
         tmp.write_text(text, encoding=encoding)
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (:func:`atomic_write`)."""
     with atomic_write(path) as tmp:
         tmp.write_bytes(data)
 
 
-def unwritable_reason(path) -> str | None:
+def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     """Why ``path`` cannot be written (``None`` if it can), checked before any work.
 
     The nearest existing ancestor must be a writable directory (missing ones are
@@ -85,7 +86,8 @@ def unwritable_reason(path) -> str | None:
     return None
 
 
-def refuse_unwritable(ap, *paths) -> None:
+def refuse_unwritable(ap: argparse.ArgumentParser,
+                      *paths: str | os.PathLike[str] | None) -> None:
     """``ap.error`` (an argparse usage error, exit 2) for the first of ``paths`` (``None``
     skipped) that cannot be written: CLIs call it before any work."""
     for p in paths:

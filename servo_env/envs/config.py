@@ -8,16 +8,18 @@ tolerances are ones the plant core can meet over the configured horizon.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numba
 
 from servo_env.common.checks import check_int, check_pair, check_real, is_real
-from servo_env.envs.reward import make_reward
+from servo_env.envs.reward import RewardFunction, make_reward
 from servo_env.model.params import OMEGA_H
-from servo_env.model.sensors import make_sensors
+from servo_env.model.sensors import SensorModel, make_sensors
 from servo_env.scenarios.generators import ScenarioGenerator, make_generator
 from servo_env.scenarios.scenario import WAVEFORMS, Scenario
 
@@ -39,7 +41,8 @@ def rtol_floor(horizon: int, control_interval: float) -> float:
     return max(RTOL_MIN, RTOL_PER_TSTAR * horizon * control_interval * OMEGA_H)
 
 
-def check_initial_tuning(v, x0_range, p_r_range, name="initial_tuning"):
+def check_initial_tuning(v: Any, x0_range: tuple[float, float], p_r_range: tuple[float, float],
+                         name: str = "initial_tuning") -> str | tuple[float, float]:
     """``"random"``, ``"nominal"`` or an ``(x0, p_r)`` pair of floats within the ranges."""
     if isinstance(v, str):
         if v in ("random", "nominal"):
@@ -57,7 +60,7 @@ def check_initial_tuning(v, x0_range, p_r_range, name="initial_tuning"):
     return (x, p)
 
 
-def _check_scenarios(spec, waveform, frequency):
+def _check_scenarios(spec: Any, waveform: Any, frequency: Any) -> None:
     """The form of ``scenarios``, ``waveform`` and ``frequency`` (a file is read by the core)."""
     if waveform is not None:
         wf = (waveform,) if isinstance(waveform, str) else waveform
@@ -158,26 +161,26 @@ class EnvConfig:
     control_interval: float = 0.1
     n_samples: int = 16
     horizon: int = 200
-    scenarios: object = "random"
-    waveform: object = None
-    frequency: object = None
-    reward: object = "zone_margin"
-    x0_range: tuple = (0.05, 1.5)
-    p_r_range: tuple = (0.0, 0.5)
-    rate_limits: object = None
-    sensors: object = None
+    scenarios: str | PathLike[str] | ScenarioGenerator | Sequence[Scenario] = "random"
+    waveform: str | Sequence[str] | None = None
+    frequency: float | tuple[float, float] | None = None
+    reward: str | RewardFunction = "zone_margin"
+    x0_range: tuple[float, float] = (0.05, 1.5)
+    p_r_range: tuple[float, float] = (0.0, 0.5)
+    rate_limits: tuple[float, float] | None = None
+    sensors: str | dict[str, float] | SensorModel | None = None
     relief_sag: float = 0.0
     dcv_delay: float = 0.0
-    initial_tuning: object = "random"
+    initial_tuning: str | tuple[float, float] = "random"
     observe_temperature: bool = False
     cavitation: bool = False
     rtol: float = 1e-6
     atol: float = 1e-8
-    num_threads: object = 1
+    num_threads: int | None = 1
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # Canonical forms are stored (pairs as float tuples), so every reader sees one type.
-        def put(name, value):
+        def put(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
 
         dt = check_real("control_interval", self.control_interval, 0.0, 1.0, lo_open=True)
@@ -215,7 +218,8 @@ class EnvConfig:
         it = check_initial_tuning(self.initial_tuning, (xa, xb), (pa, pb))
         put("initial_tuning", it)
         if self.num_threads is not None:
-            check_int("num_threads", self.num_threads, 1, numba.config.NUMBA_NUM_THREADS)
+            check_int("num_threads", self.num_threads, 1,
+                      numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at import
         make_reward(self.reward)
         if isinstance(self.sensors, dict):
             for k, v in self.sensors.items():

@@ -18,6 +18,7 @@ all-or-nothing call.
 from __future__ import annotations
 
 import warnings
+from typing import cast
 
 import numpy as np
 from gymnasium import spaces
@@ -192,8 +193,9 @@ class TuningCore:
                           stacklevel=4)
         table = np.zeros((self.n, new, N_COL))
         for b in range(self.n):
-            if self.scenarios[b] is not None:
-                table[b] = self._build_table(self.scenarios[b], new)
+            sc = self.scenarios[b]
+            if sc is not None:
+                table[b] = self._build_table(sc, new)
         return table
 
     def check_idx(self, idx) -> np.ndarray:
@@ -221,11 +223,11 @@ class TuningCore:
         environments, except that a reset may follow a step of the same
         environments (a same-step autoreset): the reset's rows then win.
         """
-        pending = [p for p in pending if p is not None]
-        for p in pending:
+        calls = [p for p in pending if p is not None]
+        for p in calls:
             self.observe(p)
         out = None
-        for p in pending:
+        for p in calls:
             sel = p.sel
             full = isinstance(sel, slice)
             if p.table is not None:
@@ -252,8 +254,10 @@ class TuningCore:
             if p.tables is not None:
                 tabs = p.tables
                 if tabs.shape[1] != self.table.shape[1]:  # a step in this commit grew them
+                    # a reset's pending call sets lists with tables
+                    scens = cast("dict[str, list[Scenario]]", p.lists)["scenarios"]
                     tabs = np.stack([self._build_table(sc, self.table.shape[1])
-                                     for sc in p.lists["scenarios"]])
+                                     for sc in scens])
                 self.table[sel] = tabs
             out = p.out
         return out
@@ -360,6 +364,7 @@ class TuningCore:
         for the full batch (copy it before keeping it).  ``checked=True`` skips the
         action check for a caller (the vector envs) that has just made it.
         """
+        sel: slice | np.ndarray
         if idx is None:
             sel, count = slice(None), self.n
         else:

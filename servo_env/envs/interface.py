@@ -22,10 +22,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servo_env.atlas.atlas import Atlas
+from servo_env.common.arrays import ArrayOrTensor
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.reward import RewardFunction
 from servo_env.model.oil import T_NOMINAL
@@ -69,26 +72,26 @@ class ActionMap:
         """``(log x0_min, log x0_max)``."""
         return math.log(self.x0_range[0]), math.log(self.x0_range[1])
 
-    def log_x0(self, u):
+    def log_x0(self, u: ArrayOrTensor) -> ArrayOrTensor:
         """``log x0`` of action coordinate ``u`` (numpy or torch)."""
         lo, hi = self.log_x0_range
         return lo + 0.5 * (u + 1.0) * (hi - lo)
 
-    def x0(self, u) -> np.ndarray:
+    def x0(self, u: ArrayLike) -> np.ndarray:
         """``x0`` of action coordinate ``u`` (log-uniform on ``x0_range``)."""
         return np.exp(self.log_x0(np.asarray(u)))
 
-    def p_r(self, u):
+    def p_r(self, u: ArrayOrTensor) -> ArrayOrTensor:
         """``p_r`` (the dial) of action coordinate ``u`` (linear on ``p_r_range``)."""
         lo, hi = self.p_r_range
         return lo + 0.5 * (u + 1.0) * (hi - lo)
 
-    def sag_factor(self, v_amp) -> np.ndarray:
+    def sag_factor(self, v_amp: ArrayLike) -> np.ndarray:
         """What the relief valve opens at, per unit of its dial: ``1 - relief_sag`` under
         oscillating flow (``v_amp > 0``), else 1."""
         return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
 
-    def coordinates(self, x0, p_r) -> tuple[np.ndarray, np.ndarray]:
+    def coordinates(self, x0: ArrayLike, p_r: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(u_x0, u_p_r)`` of set-points ``(x0, p_r)`` (the dial), not clipped."""
         lo, hi = self.log_x0_range
         ux = 2.0 * (np.log(x0) - lo) / (hi - lo) - 1.0
@@ -96,7 +99,7 @@ class ActionMap:
                                                             - self.p_r_range[0]) - 1.0
         return ux, up
 
-    def action(self, x0, p_r, effective: bool = True) -> np.ndarray:
+    def action(self, x0: ArrayLike, p_r: ArrayLike, effective: bool = True) -> np.ndarray:
         """The action ``(..., 2)`` (float32, clipped to the box) that sets ``(x0, p_r)``.
 
         ``effective=True`` (the default): ``p_r`` is the pressure the valve should open
@@ -142,7 +145,8 @@ class ObservationLayout:
         m = self.n_samples
         return slice(4 * m, 4 * m + 2)
 
-    def encode(self, readings, cmd, u, temperature, out: np.ndarray) -> np.ndarray:
+    def encode(self, readings: np.ndarray, cmd: np.ndarray, u: np.ndarray,
+               temperature: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write observations into ``out`` ``(n, frame_size)`` float32 and return it.
 
         ``readings`` ``(n, m, 3)``: speed, ``p1``, ``p2`` as sensed; ``cmd`` ``(n, m)``;
@@ -161,7 +165,7 @@ class ObservationLayout:
         np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
         return out
 
-    def decode(self, obs) -> dict:
+    def decode(self, obs: ArrayOrTensor) -> dict[str, ArrayOrTensor]:
         """Physical signals of frames ``obs`` ``(..., frame_size)``: ``phi``, ``p1``, ``p2``,
         ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)`` (numpy or torch)."""
         out = {name: obs[..., self.signal(q)] * scale + centre for q, (name, centre, scale)
@@ -187,7 +191,7 @@ class EnvInterface:
         return OMEGA_H * self.config.control_interval
 
 
-def interface_of(env) -> EnvInterface:
+def interface_of(env: Any) -> EnvInterface:
     """The :class:`EnvInterface` of a ServoTuning env: single or vector (Gymnasium's or
     SB3's), bare or wrapped (Gymnasium wrappers via ``unwrapped``, SB3's via ``venv``)."""
     seen = env
@@ -207,7 +211,7 @@ INFO_FLAT = ("in_zone", "gain_advantage_db", "peak_margin_db", "zone_margin_db",
              "action_clipped", "n_clipped", "time", "step")
 
 
-def info_dicts(info: dict) -> list[dict]:
+def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """Per-environment info dicts from the core's info arrays.
 
     Keys: ``in_zone``, ``gain_advantage_db``, ``peak_margin_db``,

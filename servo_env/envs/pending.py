@@ -8,10 +8,12 @@ plain assignments.  The helpers here make the private copies that keeps honest:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
-def copy_rows(arr, sel):
+def copy_rows(arr: np.ndarray, sel: slice | np.ndarray) -> np.ndarray:
     """A private copy of ``arr``'s rows ``sel`` (a slice gives a view, an index array a copy)."""
     return arr.copy() if isinstance(sel, slice) else arr[sel]
 
@@ -37,7 +39,18 @@ class Pending:
 
     __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
 
-    def __init__(self, sel, rows, state, out):
+    sel: slice | np.ndarray
+    rows: dict[str, np.ndarray]
+    state: tuple[np.ndarray, np.ndarray, np.ndarray]
+    lists: dict[str, list[Any]] | None
+    tables: np.ndarray | None
+    table: np.ndarray | None
+    warned: bool
+    out: tuple[Any, ...]
+    sensed: tuple[Any, ...] | None
+
+    def __init__(self, sel: slice | np.ndarray, rows: dict[str, np.ndarray],
+                 state: tuple[np.ndarray, np.ndarray, np.ndarray], out: tuple[Any, ...]) -> None:
         self.sel, self.rows, self.state, self.out = sel, rows, state, out
         self.lists, self.tables, self.table, self.warned = None, None, None, False
         self.sensed = None  # what TuningCore.observe needs, until it has run

@@ -15,18 +15,30 @@ display needed) into an RGB ``uint8`` array of shape ``(H, W, 3)``:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
 class EpisodeHistory:
     """Per-step record of one episode (time in rig seconds)."""
 
-    def __init__(self, dt: float):
+    def __init__(self, dt: float) -> None:
         self.dt = dt
-        self.t, self.phi, self.p1, self.p2, self.cmd = [], [], [], [], []
-        self.step_t, self.x0, self.p_r, self.margin, self.reward = [], [], [], [], []
+        # per step: the samples' times and readings (arrays of m), then one value each
+        self.t: list[np.ndarray] = []
+        self.phi: list[np.ndarray] = []
+        self.p1: list[np.ndarray] = []
+        self.p2: list[np.ndarray] = []
+        self.cmd: list[np.ndarray] = []
+        self.step_t: list[float] = []
+        self.x0: list[float] = []
+        self.p_r: list[float] = []
+        self.margin: list[float] = []
+        self.reward: list[float] = []
 
-    def append(self, k: int, readings: np.ndarray, cmd: np.ndarray, info: dict, reward):
+    def append(self, k: int, readings: np.ndarray, cmd: np.ndarray, info: dict[str, Any],
+               reward: float | None) -> None:
         m = len(cmd)
         t = (k - 1 + np.arange(1, m + 1) / m) * self.dt
         self.t.append(t)
@@ -40,7 +52,7 @@ class EpisodeHistory:
         self.margin.append(info["zone_margin_db"])
         self.reward.append(np.nan if reward is None else reward)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.step_t)
 
 

@@ -32,13 +32,15 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from servo_env.common.arrays import namespace
 
 
-def _clip_pair(name, clip):
+def _clip_pair(name: str, clip: Any) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in clip)
     except (TypeError, ValueError):
@@ -50,8 +52,9 @@ def _clip_pair(name, clip):
     return lo, hi
 
 
-def _weight(name, v):
-    if not (np.isscalar(v) and math.isfinite(v) and v >= 0):
+def _weight(name: str, v: Any) -> float:
+    scalar = bool(np.isscalar(v))  # not a TypeGuard: it would type v as str | bytes | ...
+    if not (scalar and math.isfinite(v) and v >= 0):
         raise ValueError(f"{name} must be in [0, inf); got {v!r}")
     return float(v)
 
@@ -64,11 +67,11 @@ class RewardFunction(ABC):
     imitation student's objective does; it refuses a reward that is not).
     """
 
-    name = "reward"
-    differentiable = False
+    name: str = "reward"
+    differentiable: bool = False
 
     @abstractmethod
-    def __call__(self, q: dict, travel: np.ndarray) -> np.ndarray:
+    def __call__(self, q: Mapping[str, np.ndarray], travel: np.ndarray) -> np.ndarray:
         """Rewards ``(n,)`` from the atlas values ``q`` and the set-point ``travel``."""
 
     @property
@@ -93,16 +96,17 @@ class ZoneMarginReward(RewardFunction):
     name = "zone_margin"
     differentiable = True
 
-    def __init__(self, clip=(-10.0, 3.0), travel_weight=0.1):
+    def __init__(self, clip: tuple[float, float] = (-10.0, 3.0),
+                 travel_weight: float = 0.1) -> None:
         self.clip = _clip_pair("clip", clip)
         self.travel_weight = _weight("travel_weight", travel_weight)
 
-    def __call__(self, q, travel):
+    def __call__(self, q: Mapping[str, np.ndarray], travel: np.ndarray) -> np.ndarray:
         m = q["margin"]
         return namespace(m).clip(m, *self.clip) - self.travel_weight * travel
 
     @property
-    def reward_range(self):
+    def reward_range(self) -> tuple[float, float]:
         return (self.clip[0] - 2 * self.travel_weight, self.clip[1])
 
 
@@ -121,26 +125,28 @@ class GainSubjectToPeakReward(RewardFunction):
     name = "gain_subject_to_peak"
     differentiable = True
 
-    def __init__(self, clip=(-10.0, 6.0), peak_weight=1.0, travel_weight=0.1):
+    def __init__(self, clip: tuple[float, float] = (-10.0, 6.0), peak_weight: float = 1.0,
+                 travel_weight: float = 0.1) -> None:
         self.clip = _clip_pair("clip", clip)
         self.peak_weight = _weight("peak_weight", peak_weight)
         self.travel_weight = _weight("travel_weight", travel_weight)
 
-    def __call__(self, q, travel):
+    def __call__(self, q: Mapping[str, np.ndarray], travel: np.ndarray) -> np.ndarray:
         a, b = q["gain_advantage"], q["peak_margin"]
         xp = namespace(a)
         raw = xp.where(b >= 0, a, self.peak_weight * b)
         return xp.clip(raw, *self.clip) - self.travel_weight * travel
 
     @property
-    def reward_range(self):
+    def reward_range(self) -> tuple[float, float]:
         return (self.clip[0] - 2 * self.travel_weight, self.clip[1])
 
 
-REWARDS = {"zone_margin": ZoneMarginReward, "gain_subject_to_peak": GainSubjectToPeakReward}
+REWARDS: dict[str, type[RewardFunction]] = {"zone_margin": ZoneMarginReward,
+                                            "gain_subject_to_peak": GainSubjectToPeakReward}
 
 
-def make_reward(spec) -> RewardFunction:
+def make_reward(spec: str | RewardFunction) -> RewardFunction:
     """A reward from a :class:`RewardFunction` or one of the names in ``REWARDS``."""
     if isinstance(spec, RewardFunction):
         return spec

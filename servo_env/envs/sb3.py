@@ -5,9 +5,18 @@ Kept in its own module because importing Stable-Baselines3 imports torch.
 
 from __future__ import annotations
 
-import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+from collections.abc import Sequence
+from typing import Any
 
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvStepReturn,
+)
+
+from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_seed
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import TuningCore
@@ -41,8 +50,9 @@ class ServoTuningVecEnv(VecEnv):
     they were.
     """
 
-    def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200, atlas=None,
-                 render_mode=None, **options):
+    def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200,
+                 atlas: str | Atlas | None = None, render_mode: str | None = None,
+                 **options: Any) -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode must be None for the vector env (render an episode "
                              f"with ServoTuningEnv); got {render_mode!r}")
@@ -50,7 +60,7 @@ class ServoTuningVecEnv(VecEnv):
         self.config: EnvConfig = self._core.cfg
         self.max_episode_steps = max_episode_steps
         self.render_mode = None
-        self._actions = None
+        self._actions: np.ndarray | None = None
         self._all = np.arange(self._core.n)
         super().__init__(self._core.n, self._core.observation_space, self._core.action_space)
 
@@ -62,13 +72,15 @@ class ServoTuningVecEnv(VecEnv):
 
     @property
     def core(self) -> TuningCore:
+        """The batched core that all the environments share."""
         return self._core
 
-    def seed(self, seed: int | None = None):
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seeds ``seed + i`` for the next ``reset()`` (``None``: a random base, as SB3 does)."""
         return super().seed(check_seed(seed))
 
-    def set_options(self, options=None) -> None:
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None
+                    ) -> None:
         """Options for the next ``reset()``: ``None``, one dict for all, or one per environment.
 
         Validated now, against this env (keys, scenario indices, initial tunings).
@@ -88,7 +100,8 @@ class ServoTuningVecEnv(VecEnv):
         self._core.check_reset_options(self._all, per)  # raises on anything invalid
         super().set_options([dict(o) for o in per])
 
-    def reset(self):
+    def reset(self) -> np.ndarray:
+        """Reset every environment (with the seeds and options set since the last reset)."""
         core = self._core
         opts = self._options if any(self._options) else None
         _, _, _, _, info = core.reset(self._all, self._seeds, opts)
@@ -98,9 +111,11 @@ class ServoTuningVecEnv(VecEnv):
         return core.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Check and queue ``actions`` ``(num_envs, 2)`` for :meth:`step_wait`."""
         self._actions = check_actions(actions, (self.num_envs, 2))
 
-    def step_wait(self):
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step every environment with the queued actions; finished ones reset (SB3's way)."""
         # The actions are consumed by the attempt, as by a successful step: a failed
         # step_wait leaves the env as before step_async, with nothing queued.
         actions, self._actions = self._actions, None
@@ -126,12 +141,12 @@ class ServoTuningVecEnv(VecEnv):
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:
-        pass
+        """Nothing to release: the core holds only arrays."""
 
-    def _targets(self, indices):
+    def _targets(self, indices: VecEnvIndices) -> list[int]:
         return list(self._get_indices(indices))
 
-    def get_attr(self, attr_name: str, indices=None) -> list:
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Attributes: ``render_mode``, ``config`` fields, ``scenario`` (per environment)."""
         idx = self._targets(indices)
         if attr_name == "render_mode":
@@ -145,15 +160,21 @@ class ServoTuningVecEnv(VecEnv):
             return [getattr(self.config, attr_name) for _ in idx]
         raise AttributeError(f"ServoTuningVecEnv has no per-environment attribute {attr_name!r}")
 
-    def set_attr(self, attr_name: str, value, indices=None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Refused: the attributes are fixed at construction (``AttributeError``)."""
         raise AttributeError(f"ServoTuningVecEnv attributes are fixed at construction; cannot set "
                              f"{attr_name!r} (make a new env with the option instead)")
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        """Refused: there are no per-environment objects to call (``AttributeError``)."""
         raise AttributeError(f"ServoTuningVecEnv has no per-environment method {method_name!r}")
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
+                       indices: VecEnvIndices = None) -> list[bool]:
+        """``False`` for each: the environments are never wrapped one by one."""
         return [False for _ in self._targets(indices)]
 
-    def get_images(self):
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """``None`` for each: render an episode with the single ``ServoTuningEnv``."""
         return [None for _ in range(self.num_envs)]

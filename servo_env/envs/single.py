@@ -54,6 +54,8 @@ Design choices (each also stated where it is implemented):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
@@ -65,6 +67,9 @@ from servo_env.envs.core import TuningCore
 from servo_env.envs.interface import EnvInterface, info_dicts
 from servo_env.envs.reset import RESET_OPTIONS
 from servo_env.scenarios.scenario import Scenario
+
+if TYPE_CHECKING:  # render imports matplotlib: only when rendering
+    from servo_env.envs.render import EpisodeHistory, HumanViewer
 
 __all__ = ["ServoTuningEnv"]
 
@@ -186,9 +191,10 @@ class ServoTuningEnv(gym.Env):
       ``cavitation=True``.  Deprecated in 0.2 (a warning), removed in 0.3.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, atlas=None, **options):
+    def __init__(self, render_mode: str | None = None, atlas: str | Atlas | None = None,
+                 **options: Any) -> None:
         unknown = set(options) - set(EnvConfig.names())
         if unknown:
             raise ValueError(f"unknown argument(s) {sorted(unknown)}; valid: "
@@ -201,8 +207,8 @@ class ServoTuningEnv(gym.Env):
         self._core = TuningCore(1, self.config, atlas)
         self.observation_space = self._core.observation_space
         self.action_space = self._core.action_space
-        self._history = None
-        self._viewer = None
+        self._history: EpisodeHistory | None = None
+        self._viewer: HumanViewer | None = None
         self._all = np.zeros(1, dtype=np.int64)
 
     @property
@@ -213,6 +219,7 @@ class ServoTuningEnv(gym.Env):
 
     @property
     def atlas(self) -> Atlas:
+        """The zone atlas that scores the env's reward."""
         return self._core.atlas
 
     @property
@@ -220,7 +227,8 @@ class ServoTuningEnv(gym.Env):
         """The current episode's scenario."""
         return self._core.scenarios[0]
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         # Gymnasium's ``super().reset(seed=...)`` would reseed before the options are
         # checked; here the new generator is installed only once the whole reset worked.
         seed = check_seed(seed)
@@ -249,7 +257,7 @@ class ServoTuningEnv(gym.Env):
                 self.render()
         return obs[0].copy(), info
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = check_actions(action, (2,))
         obs, reward, terminated, truncated, info = self._core.commit(
             self._core.prepare_step(a[None, :], checked=True))
@@ -261,11 +269,12 @@ class ServoTuningEnv(gym.Env):
                 self.render()
         return obs[0].copy(), r, bool(terminated[0]), bool(truncated[0]), info
 
-    def _record(self, info, reward):
+    def _record(self, info: dict[str, Any], reward: float | None) -> None:
         c = self._core
-        self._history.append(c.k[0], c.readings[0], c.cmd[0], info, reward)
+        cast("EpisodeHistory", self._history).append(  # reset has made it
+            c.k[0], c.readings[0], c.cmd[0], info, reward)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode="
                             "'rgb_array' or 'human' to the constructor")
@@ -282,7 +291,7 @@ class ServoTuningEnv(gym.Env):
         self._viewer.show(img)
         return None
 
-    def close(self):
+    def close(self) -> None:
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None

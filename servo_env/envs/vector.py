@@ -25,11 +25,15 @@ without a seed after each episode (``tests/test_env.py``).  Truncation at
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any, cast
+
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import TuningCore
@@ -37,7 +41,8 @@ from servo_env.envs.interface import INFO_CONDITION, INFO_FLAT, INFO_TUNING, Env
 from servo_env.envs.reset import RESET_OPTIONS
 
 
-def make_core(num_envs, max_episode_steps, atlas, options) -> TuningCore:
+def make_core(num_envs: int, max_episode_steps: int | None, atlas: str | Atlas | None,
+              options: Mapping[str, Any]) -> TuningCore:
     """The shared core of a vector environment; validates every argument."""
     unknown = set(options) - set(EnvConfig.names())
     if unknown:
@@ -53,7 +58,8 @@ def make_core(num_envs, max_episode_steps, atlas, options) -> TuningCore:
     return TuningCore(int(num_envs), EnvConfig(**options), atlas, max_steps=max_episode_steps)
 
 
-def per_env_seeds(seed, n) -> list:
+def per_env_seeds(seed: int | list[int | None] | tuple[int | None, ...] | np.ndarray | None,
+                  n: int) -> list[int | None]:
     """Gymnasium's convention: ``None``, ``s`` -> ``s + i``, or a list of ``n`` seeds.
 
     Every seed is ``None`` or an integer >= 0 (Python or numpy); anything else
@@ -66,7 +72,7 @@ def per_env_seeds(seed, n) -> list:
             raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} seeds (one "
                              f"per environment); got a list of {len(seed)}")
         return [check_seed(s, f"seed[{i}] (environment {i})") for i, s in enumerate(seed)]
-    s = check_seed(seed)
+    s = cast(int, check_seed(seed))  # an int: seed is not None
     return [s + i for i in range(n)]
 
 
@@ -82,11 +88,12 @@ class ServoTuningVectorEnv(VectorEnv):
     ``SyncVectorEnv`` returns them (``condition`` and ``tuning`` nested).
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200,
-                 autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None, atlas=None,
-                 **options):
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 render_mode: str | None = None, atlas: str | Atlas | None = None,
+                 **options: Any) -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode must be None for the vector env (render an episode "
                              f"with ServoTuningEnv); got {render_mode!r}")
@@ -118,18 +125,19 @@ class ServoTuningVectorEnv(VectorEnv):
 
     @property
     def core(self) -> TuningCore:
+        """The batched core that all the environments share."""
         return self._core
 
-    def _vinfo(self, parts) -> dict:
+    def _vinfo(self, parts: list[tuple[np.ndarray, dict[str, np.ndarray]]]) -> dict[str, Any]:
         """Vector info (arrays + ``_key`` masks) from ``[(idx, core_info), ...]``."""
         n = self.num_envs
         mask = np.zeros(n, dtype=bool)
         for idx, _ in parts:
             mask[idx] = True
-        out = {}
+        out: dict[str, Any] = {}
         whole = len(parts) == 1 and parts[0][0] is self._all  # every step without a reset
 
-        def fill(key, dtype):
+        def fill(key: str, dtype: Any) -> np.ndarray:
             if whole:
                 return np.array(parts[0][1][key], dtype=dtype)  # a copy, as below
             arr = np.zeros(n, dtype=dtype)
@@ -141,7 +149,7 @@ class ServoTuningVectorEnv(VectorEnv):
             out[key] = fill(key, parts[0][1][key].dtype)
             out["_" + key] = mask.copy()
         for group, keys in (("condition", INFO_CONDITION), ("tuning", INFO_TUNING)):
-            sub = {}
+            sub: dict[str, np.ndarray] = {}
             for key in keys:
                 sub[key] = fill(key, np.float64)
                 sub["_" + key] = mask.copy()
@@ -149,7 +157,8 @@ class ServoTuningVectorEnv(VectorEnv):
             out["_" + group] = mask.copy()
         return out
 
-    def reset(self, *, seed=None, options=None):
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all environments, or those of ``options["reset_mask"]``, all or nothing.
 
         ``seed``: ``None``, an integer >= 0 (environment ``i`` gets ``seed + i``) or a
@@ -178,7 +187,8 @@ class ServoTuningVectorEnv(VectorEnv):
         self._autoreset[idx] = False
         return self._core.obs.copy(), self._vinfo([(idx, info)])
 
-    def step(self, actions):
+    def step(self, actions: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step all environments (autoresetting per ``autoreset_mode``), all or nothing.
 
         ``actions``: real numbers of shape exactly ``(num_envs, 2)``, finite.
@@ -232,5 +242,5 @@ class ServoTuningVectorEnv(VectorEnv):
         self._autoreset = done
         return core.obs.copy(), reward, term, trunc, self._vinfo([(self._all, info)])
 
-    def close_extras(self, **kwargs):
+    def close_extras(self, **kwargs: Any) -> None:
         pass

@@ -429,9 +429,10 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     """
     if num_threads is not None and not (
             isinstance(num_threads, (int, np.integer)) and not isinstance(num_threads, bool)
-            and 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):
+            and 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):  # type: ignore[attr-defined]
+        # (numba.config sets its options at import time: its stub does not list them)
         raise ValueError(f"num_threads must be None or an int in [1, "
-                         f"{numba.config.NUMBA_NUM_THREADS}]; got {num_threads!r}")
+                         f"{numba.config.NUMBA_NUM_THREADS}]; got {num_threads!r}")  # type: ignore[attr-defined]
     n = len(state)
     if prm.shape != (n, N_PARAM) or inp.shape != (n, N_INPUT):
         raise ValueError(f"prm must be ({n}, {N_PARAM}) and inp ({n}, {N_INPUT}); "

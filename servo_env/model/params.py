@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 PSI = 6894.757293168  # Pa per psi
 
@@ -29,7 +31,7 @@ METERING_TURNS = np.array([1.0, 2.0, 4.0, 5.0, 6.0, 8.0])
 METERING_X0 = np.array([0.098, 0.166, 0.294, 0.379, 0.513, 0.920])
 
 
-def check_finite(name: str, value, lo: float = -math.inf, hi: float = math.inf,
+def check_finite(name: str, value: ArrayLike, lo: float = -math.inf, hi: float = math.inf,
                  lo_open: bool = False, hi_open: bool = False) -> np.ndarray:
     """Return ``value`` as a float array after checking it is finite and within a range.
 
@@ -38,7 +40,7 @@ def check_finite(name: str, value, lo: float = -math.inf, hi: float = math.inf,
     """
     arr = np.asarray(value, dtype=float)
 
-    def rng():  # formatted only for a message: this check runs at every env step
+    def rng() -> str:  # formatted only for a message: this check runs at every env step
         lb = "(" if lo_open else "["
         rb = ")" if hi_open or hi == math.inf else "]"
         return f"{lb}{lo:g}, {hi:g}{rb}"
@@ -68,16 +70,19 @@ class PlantParams:
     t_l : load-torque factor ``T_l / (P_s D_m)``, >= 0 (thesis 0.058, the friction
         torque).  The load opposes motion (Coulomb), see ``model/equations.py``.
     tau_v : servovalve time constant ``omega_h tau_v`` in units of ``1/omega_h``, > 0.
+
+    Each field is a number, or an array for a batch of plants (one element each, as
+    ``oil.params_at_temperature`` and the atlas's builder make them).
     """
 
-    alpha: float = 8.30
-    gamma: float = 0.942
-    c_im: float = 0.08 * 8.62 / (8.62 + 0.854 / 2)
-    c_em: float = 0.08 * 0.854 / (8.62 + 0.854 / 2)
-    t_l: float = 0.058
-    tau_v: float = 0.441
+    alpha: float | np.ndarray = 8.30
+    gamma: float | np.ndarray = 0.942
+    c_im: float | np.ndarray = 0.08 * 8.62 / (8.62 + 0.854 / 2)
+    c_em: float | np.ndarray = 0.08 * 0.854 / (8.62 + 0.854 / 2)
+    t_l: float | np.ndarray = 0.058
+    tau_v: float | np.ndarray = 0.441
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.validate()
 
     def validate(self) -> None:
@@ -90,15 +95,15 @@ class PlantParams:
         check_finite("tau_v", self.tau_v, 0.0, lo_open=True)
 
     @property
-    def c_l(self):
+    def c_l(self) -> float | np.ndarray:
         """Total leakage coefficient ``c_l = c_im + c_em / 2``."""
         return self.c_im + self.c_em / 2
 
-    def replace(self, **changes) -> PlantParams:
+    def replace(self, **changes: float | np.ndarray) -> PlantParams:
         """A copy with some fields changed (validated)."""
         return replace(self, **changes)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in fields(self)}
 
 
@@ -179,7 +184,7 @@ class RigParams:
         )
 
 
-def turns_to_x0(turns):
+def turns_to_x0(turns: ArrayLike) -> np.ndarray:
     """Metering-valve turns open -> ``x0`` by the appendix I.1 calibration.
 
     Piecewise-linear through the measured points (0 turns -> 0); valid for
@@ -189,18 +194,18 @@ def turns_to_x0(turns):
     return np.interp(t, np.r_[0.0, METERING_TURNS], np.r_[0.0, METERING_X0])
 
 
-def x0_to_turns(x0):
+def x0_to_turns(x0: ArrayLike) -> np.ndarray:
     """Inverse of :func:`turns_to_x0`, valid for 0 <= x0 <= 0.920."""
     x = check_finite("x0", x0, 0.0, float(METERING_X0[-1]))
     return np.interp(x, np.r_[0.0, METERING_X0], np.r_[0.0, METERING_TURNS])
 
 
-def psi_to_pr(psi, P_s: float = 1000 * PSI):
+def psi_to_pr(psi: ArrayLike, P_s: float = 1000 * PSI) -> np.ndarray:
     """Relief-valve setting in psi -> ``p_r = P_r / P_s`` (100 psi -> 0.1 on the rig)."""
     return np.asarray(psi, dtype=float) * PSI / P_s
 
 
-def pr_to_psi(p_r, P_s: float = 1000 * PSI):
+def pr_to_psi(p_r: ArrayLike, P_s: float = 1000 * PSI) -> np.ndarray:
     """``p_r`` -> relief-valve setting in psi."""
     return np.asarray(p_r, dtype=float) * P_s / PSI
 

@@ -24,7 +24,9 @@ never the reward, which is computed from the true condition.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -43,10 +45,12 @@ class SensorModel:
     ripple: float = 0.0
     ripple_order: int = 7
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("speed_noise", "pressure_noise", "ripple"):
             v = getattr(self, name)
-            if not (np.isscalar(v) and math.isfinite(v) and 0 <= v <= 1):
+            # a plain bool, not np.isscalar's TypeGuard (whose union types v as str | bytes ...)
+            scalar = bool(np.isscalar(v))
+            if not (scalar and math.isfinite(v) and 0 <= v <= 1):
                 raise ValueError(f"sensors.{name} must be in [0, 1]; got {v!r}")
         if not (isinstance(self.ripple_order, (int, np.integer)) and self.ripple_order >= 1):
             raise ValueError(f"sensors.ripple_order must be an integer >= 1; "
@@ -71,7 +75,7 @@ class SensorModel:
         return self.noisy or self.ripple > 0
 
     def measure(self, samples: np.ndarray, prev_phi: np.ndarray, angle: np.ndarray,
-                dt_sample: float, rngs) -> np.ndarray:
+                dt_sample: float, rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """Readings ``(n, m, 3)`` of ``phi, p1, p2`` from true ``samples`` ``(n, m, 4)``.
 
         ``prev_phi`` ``(n,)`` is the speed at the start of the interval, ``angle``
@@ -94,7 +98,7 @@ class SensorModel:
         return out
 
 
-def make_sensors(spec) -> SensorModel:
+def make_sensors(spec: str | dict[str, Any] | SensorModel | None) -> SensorModel:
     """``None``/``"ideal"``, ``"rig"``, a dict of fields or a :class:`SensorModel`."""
     if spec is None or spec == "ideal":
         return SensorModel.ideal()

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from os import PathLike
 from pathlib import Path
+from typing import Any, NoReturn
 
 from servo_env.common.fileio import atomic_write_text
 from servo_env.scenarios.scenario import SCENARIO_FORMAT, Scenario
@@ -19,7 +21,8 @@ from servo_env.scenarios.scenario import SCENARIO_FORMAT, Scenario
 _TOP_KEYS = ("format", "meta", "scenarios")
 
 
-def save_scenarios(path, scenarios: Sequence[Scenario], meta: dict | None = None) -> None:
+def save_scenarios(path: str | PathLike[str], scenarios: Sequence[Scenario],
+                   meta: dict[str, Any] | None = None) -> None:
     """Write a scenario set to a JSON file (``format``, ``meta``, ``scenarios``), atomically.
 
     The file is strict JSON (``meta`` with a NaN or inf, or anything JSON cannot
@@ -46,11 +49,11 @@ def save_scenarios(path, scenarios: Sequence[Scenario], meta: dict | None = None
     atomic_write_text(path, text)
 
 
-def _no_constant(name):
+def _no_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not strict JSON")
 
 
-def load_scenarios(path) -> list[Scenario]:
+def load_scenarios(path: str | PathLike[str]) -> list[Scenario]:
     """Read a scenario set written by :func:`save_scenarios`.
 
     Every malformation -- not JSON, a top level other than a dict with ``format``

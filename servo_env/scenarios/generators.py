@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
 from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +23,8 @@ from servo_env.common.checks import check_pair, is_real
 from servo_env.model.oil import T_NOMINAL, T_RANGE
 from servo_env.scenarios.file import load_scenarios
 from servo_env.scenarios.scenario import CHANNELS, WAVEFORMS, Scenario
+
+Range = float | tuple[float, float]  # a value v, read as (v, v), or a (min, max) range
 
 
 class ScenarioGenerator(ABC):
@@ -39,7 +43,7 @@ class ScenarioGenerator(ABC):
         """One scenario; breakpoints are placed on multiples of ``dt`` when given."""
 
     @abstractmethod
-    def bounds(self) -> dict:
+    def bounds(self) -> dict[str, tuple[float, float]]:
         """``{channel: (min, max)}`` for ``v_off``, ``v_amp``, ``t_l``, ``temperature``."""
 
     def sample_many(self, n: int, seed: int, duration: float,
@@ -49,7 +53,7 @@ class ScenarioGenerator(ABC):
         return [self.sample(np.random.default_rng(s), duration, dt) for s in kids]
 
 
-def _range(name, v, lo, hi):
+def _range(name: str, v: Any, lo: float, hi: float) -> tuple[float, float]:
     """A number ``v`` as ``(v, v)``, or a ``(min, max)`` pair, within ``[lo, hi]``."""
     a, b = (float(v), float(v)) if is_real(v) else check_pair(name, v)
     if not (math.isfinite(a) and math.isfinite(b)) or a > b or a < lo or b > hi:
@@ -89,10 +93,13 @@ class RandomScenarios(ScenarioGenerator):
       ``hold`` (0.5 s) for ``"two_step"``.
     """
 
-    def __init__(self, *, v_off=(0.10, 0.30), v_amp=(0.05, 0.15), amp_ratio=(0.25, 0.70),
-                 t_l=(0.0, 0.232), temperature=(30.0, 60.0), temp_step=(-1.0, 2.0),
-                 temp_knot=2.0, segment_mean=4.0, min_segment=1.0, p_hold=1 / 3,
-                 p_jump=1 / 3, waveform="sine", w=(0.2, 1.0), hold=0.5):
+    def __init__(self, *, v_off: Range = (0.10, 0.30), v_amp: Range = (0.05, 0.15),
+                 amp_ratio: Range = (0.25, 0.70), t_l: Range = (0.0, 0.232),
+                 temperature: Range = (30.0, 60.0), temp_step: Range = (-1.0, 2.0),
+                 temp_knot: float = 2.0, segment_mean: float = 4.0, min_segment: float = 1.0,
+                 p_hold: float = 1 / 3, p_jump: float = 1 / 3,
+                 waveform: str | Sequence[str] = "sine", w: Range = (0.2, 1.0),
+                 hold: float = 0.5) -> None:
         self.v_off = _range("v_off", v_off, -1.5, 1.5)
         self.v_amp = _range("v_amp", v_amp, 0.0, 1.5)
         self.amp_ratio = _range("amp_ratio", amp_ratio, 0.0, 10.0)
@@ -123,7 +130,7 @@ class RandomScenarios(ScenarioGenerator):
         self.waveforms = wf
         self.w = _range("w", w, 1e-3, 100.0)
 
-    def bounds(self) -> dict:
+    def bounds(self) -> dict[str, tuple[float, float]]:
         amp_hi = min(self.v_amp[1], self.amp_ratio[1] * max(abs(self.v_off[0]),
                                                              abs(self.v_off[1])))
         amp_lo = max(self.v_amp[0], self.amp_ratio[0] * min(abs(self.v_off[0]),
@@ -131,23 +138,24 @@ class RandomScenarios(ScenarioGenerator):
         return {"v_off": self.v_off, "v_amp": (min(amp_lo, amp_hi), amp_hi),
                 "ratio": self.amp_ratio, "t_l": self.t_l, "temperature": self.temperature}
 
-    def _amp_clamp(self, amp, off):
+    def _amp_clamp(self, amp: float, off: float) -> float:
         return min(max(amp, self.amp_ratio[0] * abs(off)), self.amp_ratio[1] * abs(off))
 
-    def sample(self, rng, duration, dt=None) -> Scenario:
+    def sample(self, rng: np.random.Generator, duration: float,
+               dt: float | None = None) -> Scenario:
         duration = float(duration)
         if not duration > 0:
             raise ValueError(f"duration must be in (0, inf) s; got {duration}")
-        times = [0.0]
+        starts_t = [0.0]
         t = 0.0
         while True:
             t += max(self.min_segment, rng.exponential(self.segment_mean))
             if dt:
-                t = max(round(t / dt), round(times[-1] / dt) + 1) * dt
+                t = max(round(t / dt), round(starts_t[-1] / dt) + 1) * dt
             if t >= duration - 1e-9:
                 break
-            times.append(t)
-        times = np.array(times)
+            starts_t.append(t)
+        times = np.array(starts_t)
         n = len(times)
         seg = np.append(times[1:], duration) - times
         off0 = rng.uniform(*self.v_off)
@@ -191,14 +199,16 @@ class RandomScenarios(ScenarioGenerator):
         if self.w[0] == self.w[1]:
             w = self.w[0]  # exactly the value asked for
         phase = float(rng.uniform(0.0, 2 * np.pi))
-        return Scenario(duration=duration, times=times, v_off=starts["v_off"],
-                        v_off_rate=rates["v_off"], v_amp=starts["v_amp"],
-                        v_amp_rate=rates["v_amp"], t_l=starts["t_l"], t_l_rate=rates["t_l"],
-                        temp_times=kt, temp_values=T, waveform=waveform, w=w, phase=phase,
+        # Arrays, which Scenario.__post_init__ stores as its tuple[float, ...] schedules.
+        schedule: dict[str, Any] = dict(
+            times=times, v_off=starts["v_off"], v_off_rate=rates["v_off"], v_amp=starts["v_amp"],
+            v_amp_rate=rates["v_amp"], t_l=starts["t_l"], t_l_rate=rates["t_l"],
+            temp_times=kt, temp_values=T)
+        return Scenario(duration=duration, **schedule, waveform=waveform, w=w, phase=phase,
                         hold=self.hold)
 
 
-def nominal_scenarios(**kwargs) -> RandomScenarios:
+def nominal_scenarios(**kwargs: Any) -> RandomScenarios:
     """:class:`RandomScenarios` with the oil held at the nominal 45 degC (no drift)."""
     kwargs.setdefault("temperature", (T_NOMINAL, T_NOMINAL))
     return RandomScenarios(**kwargs)
@@ -213,31 +223,35 @@ class FixedScenarios(ScenarioGenerator):
     its last condition.
     """
 
-    def __init__(self, scenarios):
+    def __init__(self, scenarios: str | PathLike[str] | Sequence[Scenario]) -> None:
         if isinstance(scenarios, (str, PathLike)):
             scenarios = load_scenarios(scenarios)
         self.scenarios = list(scenarios)
         if not self.scenarios or not all(isinstance(s, Scenario) for s in self.scenarios):
             raise ValueError("scenarios must be a non-empty list of Scenario (or a file of them)")
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.scenarios)
 
-    def __getitem__(self, k) -> Scenario:
+    def __getitem__(self, k: int) -> Scenario:
         return self.scenarios[k]
 
-    def sample(self, rng, duration, dt=None) -> Scenario:
+    def sample(self, rng: np.random.Generator, duration: float,
+               dt: float | None = None) -> Scenario:
         return self.scenarios[int(rng.integers(len(self.scenarios)))]
 
-    def bounds(self) -> dict:
+    def bounds(self) -> dict[str, tuple[float, float]]:
         envs = [s.envelope() for s in self.scenarios]
         return {c: (min(e[c][0] for e in envs), max(e[c][1] for e in envs)) for c in CHANNELS}
 
 
-GENERATORS = {"random": RandomScenarios, "nominal": nominal_scenarios}
+GENERATORS: dict[str, Callable[..., ScenarioGenerator]] = {"random": RandomScenarios,
+                                                           "nominal": nominal_scenarios}
 
 
-def make_generator(spec, *, waveform=None, frequency=None) -> ScenarioGenerator:
+def make_generator(spec: str | PathLike[str] | ScenarioGenerator | Sequence[Scenario], *,
+                   waveform: str | Sequence[str] | None = None,
+                   frequency: float | tuple[float, float] | None = None) -> ScenarioGenerator:
     """A generator from a spec.
 
     ``spec``: a :class:`ScenarioGenerator`; ``"random"`` or ``"nominal"``; a list of
@@ -246,7 +260,7 @@ def make_generator(spec, *, waveform=None, frequency=None) -> ScenarioGenerator:
     generators and are rejected with any other spec.
     """
     if isinstance(spec, str) and spec in GENERATORS:
-        kw = {}
+        kw: dict[str, Any] = {}
         if waveform is not None:
             kw["waveform"] = waveform
         if frequency is not None:

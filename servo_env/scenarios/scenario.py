@@ -39,8 +39,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from itertools import pairwise
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from servo_env.common.checks import is_real
 from servo_env.model.oil import T_NOMINAL, T_RANGE
@@ -53,7 +55,7 @@ SCALAR_FIELDS = ("duration", "w", "phase", "hold")
 CHANNELS = ("v_off", "v_amp", "ratio", "t_l", "temperature")  # ratio = v_amp / v_off
 
 
-def _floats(name, v) -> tuple[float, ...]:
+def _floats(name: str, v: Any) -> tuple[float, ...]:
     """A schedule field as a tuple of floats: a number, or a sequence or 1-D array of them."""
     if isinstance(v, np.ndarray) and v.ndim <= 1 and v.dtype.kind in "fiu":
         return tuple(np.atleast_1d(v).astype(float).tolist())  # the generators' path
@@ -89,24 +91,27 @@ class Scenario:
     linear in between, so that bounds the whole schedule).
     """
 
+    # The schedules are stored as tuples of floats; __post_init__ also takes a number, a
+    # list or a 1-D array for each (the generators pass arrays).
     duration: float
-    times: tuple
-    v_off: tuple
-    v_off_rate: tuple
-    v_amp: tuple
-    v_amp_rate: tuple
-    t_l: tuple
-    t_l_rate: tuple
-    temp_times: tuple
-    temp_values: tuple
+    times: tuple[float, ...]
+    v_off: tuple[float, ...]
+    v_off_rate: tuple[float, ...]
+    v_amp: tuple[float, ...]
+    v_amp_rate: tuple[float, ...]
+    t_l: tuple[float, ...]
+    t_l_rate: tuple[float, ...]
+    temp_times: tuple[float, ...]
+    temp_values: tuple[float, ...]
     waveform: str = "sine"
     w: float = 0.5
     phase: float = 0.0
     hold: float = 0.5
     name: str = ""
-    _arr: dict = field(default=None, init=False, repr=False, compare=False)
+    # The schedules as arrays, for the vectorised evaluation; set by __post_init__.
+    _arr: dict[str, np.ndarray] = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in SCHEDULE_FIELDS:
             object.__setattr__(self, name, _floats(name, getattr(self, name)))
         for name in SCALAR_FIELDS:
@@ -126,7 +131,7 @@ class Scenario:
         """Raise ``ValueError`` naming the first invalid field and its valid range."""
         # Plain Python over the (short) tuples: an env draws a scenario at every reset,
         # and numpy's per-call overhead dominates on arrays of a few elements.
-        def finite(name, v):
+        def finite(name: str, v: float | tuple[float, ...]) -> None:
             if not all(math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
                 raise ValueError(f"scenario {name} must be finite; got {v!r}")
 
@@ -160,7 +165,8 @@ class Scenario:
             raise ValueError(f"scenario hold must be in (0, inf) s; got {self.hold}")
         seg = [e - t for e, t in zip((*times[1:], self.duration), times, strict=True)]
 
-        def knots(name):  # each channel at the start and at the end of every segment
+        # each channel at the start and at the end of every segment
+        def knots(name: str) -> tuple[float, ...]:
             v = getattr(self, name)
             return (*v, *(x + r * g for x, r, g in zip(v, getattr(self, name + "_rate"), seg,
                                                          strict=True)))
@@ -181,7 +187,7 @@ class Scenario:
                              f"degC; got {bad[0]:g}")
 
     # ------------------------------------------------------------------ evaluation
-    def values(self, t) -> dict:
+    def values(self, t: ArrayLike) -> dict[str, np.ndarray]:
         """``v_off``, ``v_amp``, ``t_l`` and ``temperature`` at times ``t`` (s, array)."""
         a = self._arr
         tc = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
@@ -194,7 +200,7 @@ class Scenario:
             "temperature": np.interp(tc, a["temp_times"], a["temp_values"]),
         }
 
-    def rates(self, t) -> dict:
+    def rates(self, t: ArrayLike) -> dict[str, np.ndarray]:
         """Slopes (per s) of ``v_off`` and ``v_amp`` on the segment holding ``t``; 0 outside."""
         a = self._arr
         t = np.asarray(t, dtype=float)
@@ -203,7 +209,7 @@ class Scenario:
         return {"v_off": np.where(inside, a["v_off_rate"][k], 0.0),
                 "v_amp": np.where(inside, a["v_amp_rate"][k], 0.0)}
 
-    def envelope(self) -> dict:
+    def envelope(self) -> dict[str, tuple[float, float]]:
         """``(min, max)`` of each channel over the whole schedule."""
         ends = np.append(self._arr["times"][1:], self.duration)
         seg = ends - self._arr["times"]
@@ -224,27 +230,28 @@ class Scenario:
 
     # ------------------------------------------------------------------ construction / IO
     @classmethod
-    def constant(cls, v_off=0.15, v_amp=0.1, t_l=0.058, temperature=T_NOMINAL, *,
-                 duration=20.0, waveform="sine", w=0.5, phase=0.0, hold=0.5,
-                 name="") -> Scenario:
+    def constant(cls, v_off: float = 0.15, v_amp: float = 0.1, t_l: float = 0.058,
+                 temperature: float = T_NOMINAL, *, duration: float = 20.0,
+                 waveform: str = "sine", w: float = 0.5, phase: float = 0.0, hold: float = 0.5,
+                 name: str = "") -> Scenario:
         """A scenario holding one condition (the thesis's ``0.15 + 0.1 sin`` by default)."""
         return cls(duration=duration, times=(0.0,), v_off=(v_off,), v_off_rate=(0.0,),
                    v_amp=(v_amp,), v_amp_rate=(0.0,), t_l=(t_l,), t_l_rate=(0.0,),
                    temp_times=(0.0,), temp_values=(temperature,), waveform=waveform, w=w,
                    phase=phase, hold=hold, name=name)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("_arr", None)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> Scenario:
+    def from_dict(cls, d: dict[str, Any]) -> Scenario:
         """A scenario from :meth:`to_dict`'s form, strictly (:func:`check_fields`)."""
         return cls(**check_fields(d))
 
 
-def check_fields(d) -> dict:
+def check_fields(d: Any) -> dict[str, Any]:
     """``d`` if it has the form of ``Scenario.to_dict()``; else ``ValueError`` naming the field.
 
     Strict: every field without a default must be present, no others; numbers
