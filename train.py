@@ -1,4 +1,4 @@
-"""``python train.py`` is ``servo-train``: the code is ``agents/learning/train.py`` (in the wheel)."""
+"""``python train.py`` is ``servo-train``: the code is ``agents/learning/train.py``."""
 
 from agents.learning.train import *  # noqa: F403 (tests and scripts use train.main etc.)
 from agents.learning.train import main

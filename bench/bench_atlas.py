@@ -23,7 +23,7 @@ import time
 
 import numba
 import numpy as np
-from _report import write_result  # noqa: I001  (bench/ is on sys.path)
+from _report import write_result
 
 from servo_env.analysis.frequency import W_GRID, sine_dwell
 from servo_env.atlas.build import _conditions, compute, compute_conditions

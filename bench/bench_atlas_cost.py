@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _report import RESULTS, write_result  # noqa: I001  (bench/ is on sys.path)
+from _report import RESULTS, write_result
 
 from servo_env.atlas.atlas import Atlas, default_path
 from servo_env.atlas.build import compute

@@ -14,7 +14,7 @@ import time
 
 import numba
 import numpy as np
-from _report import write_result  # noqa: I001  (bench/ is on sys.path)
+from _report import write_result
 
 from servo_env.analysis import frequency
 from servo_env.model import packing

@@ -1,4 +1,4 @@
-"""Throughput of servo_env/ServoTuning-v1: single env, native vector envs, SyncVectorEnv, side by side.
+"""Throughput of ServoTuning-v1: single env, native vector envs, SyncVectorEnv, side by side.
 
     .venv/bin/python bench/bench_env.py [--envs 64] [--seconds 1.5] [--rounds 3] [--atlas PATH]
 
@@ -182,8 +182,8 @@ def main(argv=None) -> int:
     vec, vec_env = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
                                                        atlas=atlas), n)
     sb3, _ = _vector_runner(lambda: ServoTuningVecEnv(n, atlas=atlas), n, sb3=True)
-    sync, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas,
-                                                  vectorization_mode="sync"), n)
+    sync, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
+                                                  atlas=atlas, vectorization_mode="sync"), n)
     runners = {"single": single, "vector": vec, "sb3_vecenv": sb3, "sync": sync}
     for r in runners.values():  # warm-up: JIT caches, first episodes
         r(0.3)
@@ -199,8 +199,8 @@ def main(argv=None) -> int:
     costs = _component_costs(vec_env, probe._core)
     if pinned:
         os.sched_setaffinity(0, all_cpus)
-    allc, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas,
-                                                  num_threads=None), n)
+    allc, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
+                                                  atlas=atlas, num_threads=None), n)
     allc(0.3)
     res["vector_all_cores"] = statistics.median(allc(args.seconds) for _ in range(args.rounds))
     ratio = res["vector"] / res["sync"]

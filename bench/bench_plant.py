@@ -18,7 +18,7 @@ import time
 
 import numba
 import numpy as np
-from _report import write_result  # noqa: I001  (bench/ is on sys.path)
+from _report import write_result
 from scipy.integrate import solve_ivp
 
 from servo_env.model import equilibrium, plant, signals

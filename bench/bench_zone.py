@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from _report import write_result  # noqa: I001  (bench/ is on sys.path)
+from _report import write_result
 
 from servo_env.analysis.zone import find_zone
 from servo_env.cli.zone import parse_range

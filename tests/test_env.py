@@ -1,4 +1,4 @@
-"""servo_env/ServoTuning-v1: API conventions, seeding, single/vector equivalence, bad input, reward."""
+"""ServoTuning-v1: API conventions, seeding, single/vector equivalence, bad input, reward."""
 
 from __future__ import annotations
 
@@ -35,12 +35,12 @@ def same(a, b):
     return np.array_equal(np.asarray(a), np.asarray(b))
 
 
-def make(atlas_path, **kw):  # noqa: F811
+def make(atlas_path, **kw):
     return gym.make("servo_env/ServoTuning-v1", atlas=atlas_path, **kw)
 
 
 # ----------------------------------------------------------------------------- conventions
-def test_registered_with_time_limit_and_vector_entry_point(atlas_path):  # noqa: F811
+def test_registered_with_time_limit_and_vector_entry_point(atlas_path):
     env = make(atlas_path)
     assert env.spec.id == "servo_env/ServoTuning-v1"
     assert env.spec.max_episode_steps == servo_env.MAX_EPISODE_STEPS == 200
@@ -51,7 +51,7 @@ def test_registered_with_time_limit_and_vector_entry_point(atlas_path):  # noqa:
     assert venv.observation_space.shape == (3, 66)
 
 
-def test_gymnasium_check_env(atlas_path):  # noqa: F811
+def test_gymnasium_check_env(atlas_path):
     from gymnasium.utils.env_checker import check_env
 
     for mode in (None, "rgb_array"):
@@ -62,7 +62,7 @@ def test_gymnasium_check_env(atlas_path):  # noqa: F811
         assert not w, [str(x.message) for x in w]
 
 
-def test_sb3_check_env(atlas_path):  # noqa: F811
+def test_sb3_check_env(atlas_path):
     from stable_baselines3.common.env_checker import check_env
 
     with warnings.catch_warnings(record=True) as w:
@@ -71,7 +71,7 @@ def test_sb3_check_env(atlas_path):  # noqa: F811
     assert not w, [str(x.message) for x in w]
 
 
-def test_spaces_and_docstring(atlas_path):  # noqa: F811
+def test_spaces_and_docstring(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
     assert env.observation_space.shape == (4 * 16 + 2,)
@@ -84,7 +84,7 @@ def test_spaces_and_docstring(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- seeding
-def test_same_seed_same_episode_bit_for_bit(atlas_path):  # noqa: F811
+def test_same_seed_same_episode_bit_for_bit(atlas_path):
     acts = random_actions(40, seed=1, lo=-1.2, hi=1.2)
     a = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=7)
     b = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=7)
@@ -94,7 +94,7 @@ def test_same_seed_same_episode_bit_for_bit(atlas_path):  # noqa: F811
     assert not same(a[5][0], c[5][0])
 
 
-def test_reset_without_seed_continues_the_stream(atlas_path):  # noqa: F811
+def test_reset_without_seed_continues_the_stream(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     o1, _ = env.reset(seed=3)
     o2, _ = env.reset()
@@ -104,7 +104,7 @@ def test_reset_without_seed_continues_the_stream(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- single == vector
-def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):  # noqa: F811
+def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):
     n, horizon = 4, 6
     kw = dict(atlas=atlas_path, max_episode_steps=horizon)
     sync = gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, vectorization_mode="sync",
@@ -126,7 +126,7 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):  # noqa: 
         assert same(r1[4]["tuning"]["x0"], r2[4]["tuning"]["x0"])
 
 
-def test_same_step_autoreset_equals_sync(atlas_path):  # noqa: F811
+def test_same_step_autoreset_equals_sync(atlas_path):
     n, horizon = 3, 4
     sync = gym.vector.SyncVectorEnv(
         [lambda: gym.make("servo_env/ServoTuning-v1", atlas=atlas_path, max_episode_steps=horizon,
@@ -145,7 +145,7 @@ def test_same_step_autoreset_equals_sync(atlas_path):  # noqa: F811
                         r2[4]["final_info"]["zone_margin_db"][r1[3]])
 
 
-def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):  # noqa: F811
+def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from servo_env.envs.sb3 import ServoTuningVecEnv
@@ -174,7 +174,7 @@ def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):  # noqa: F811
     assert saw_end
 
 
-def test_sb3_ppo_trains_on_native_vec_env(atlas_path):  # noqa: F811
+def test_sb3_ppo_trains_on_native_vec_env(atlas_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
 
@@ -203,7 +203,7 @@ def _assert_same_snapshot(before, after):
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_non_finite_action_raises_and_changes_nothing(atlas_path, bad):  # noqa: F811
+def test_non_finite_action_raises_and_changes_nothing(atlas_path, bad):
     env = ServoTuningEnv(atlas=atlas_path, sensors="rig")
     ref = ServoTuningEnv(atlas=atlas_path, sensors="rig")
     env.reset(seed=1)
@@ -221,7 +221,7 @@ def test_non_finite_action_raises_and_changes_nothing(atlas_path, bad):  # noqa:
         assert same(r1[0], r2[0]) and r1[1] == r2[1]
 
 
-def test_vector_non_finite_action_raises_and_changes_nothing(atlas_path):  # noqa: F811
+def test_vector_non_finite_action_raises_and_changes_nothing(atlas_path):
     v = ServoTuningVectorEnv(4, atlas=atlas_path)
     v.reset(seed=0)
     v.step(np.zeros((4, 2)))
@@ -233,7 +233,7 @@ def test_vector_non_finite_action_raises_and_changes_nothing(atlas_path):  # noq
     _assert_same_snapshot(before, _snapshot(v.core))
 
 
-def test_out_of_range_actions_clipped_and_counted(atlas_path):  # noqa: F811
+def test_out_of_range_actions_clipped_and_counted(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([3.0, -2.0]))
@@ -276,12 +276,12 @@ def test_out_of_range_actions_clipped_and_counted(atlas_path):  # noqa: F811
     ({"render_mode": "video"}, "render_mode"),
     ({"speed": 3}, "unknown argument"),
 ])
-def test_invalid_constructor_argument_names_itself(atlas_path, kwargs, name):  # noqa: F811
+def test_invalid_constructor_argument_names_itself(atlas_path, kwargs, name):
     with pytest.raises(ValueError, match=name):
         ServoTuningEnv(atlas=atlas_path, **kwargs)
 
 
-def test_invalid_vector_arguments(atlas_path):  # noqa: F811
+def test_invalid_vector_arguments(atlas_path):
     with pytest.raises(ValueError, match="num_envs"):
         ServoTuningVectorEnv(0, atlas=atlas_path)
     with pytest.raises(ValueError, match="max_episode_steps"):
@@ -293,7 +293,7 @@ def test_invalid_vector_arguments(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- info, limits
-def test_info_every_step(atlas_path):  # noqa: F811
+def test_info_every_step(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, relief_sag=0.06)
     _, info = env.reset(seed=2)
     keys = {"in_zone", "gain_advantage_db", "peak_margin_db", "zone_margin_db", "condition",
@@ -314,7 +314,7 @@ def test_info_every_step(atlas_path):  # noqa: F811
         assert info["step"] == k + 1 and info["time"] == pytest.approx(0.1 * (k + 1))
 
 
-def test_truncation_at_the_limit_and_never_termination(atlas_path):  # noqa: F811
+def test_truncation_at_the_limit_and_never_termination(atlas_path):
     env = make(atlas_path, max_episode_steps=5, horizon=5)
     env.reset(seed=0)
     for k in range(5):
@@ -329,7 +329,7 @@ def test_truncation_at_the_limit_and_never_termination(atlas_path):  # noqa: F81
     assert not trunc.any() and np.all(r == 0.0) and np.all(info["step"] == 0)
 
 
-def test_running_past_the_horizon_holds_the_condition(atlas_path):  # noqa: F811
+def test_running_past_the_horizon_holds_the_condition(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, horizon=3)
     env.reset(seed=5)
     infos = []
@@ -339,7 +339,7 @@ def test_running_past_the_horizon_holds_the_condition(atlas_path):  # noqa: F811
     assert infos[-1]["condition"] == infos[-2]["condition"]
 
 
-def test_vector_reset_mask_and_disabled_autoreset(atlas_path):  # noqa: F811
+def test_vector_reset_mask_and_disabled_autoreset(atlas_path):
     v = ServoTuningVectorEnv(3, max_episode_steps=2, autoreset_mode="Disabled", atlas=atlas_path)
     v.reset(seed=1)
     v.step(np.zeros((3, 2)))
@@ -351,7 +351,7 @@ def test_vector_reset_mask_and_disabled_autoreset(atlas_path):  # noqa: F811
     v.step(np.zeros((3, 2)))
 
 
-def test_render_rgb_array(atlas_path):  # noqa: F811
+def test_render_rgb_array(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, render_mode="rgb_array")
     env.reset(seed=0)
     for a in random_actions(4, seed=0):
@@ -364,7 +364,7 @@ def test_render_rgb_array(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- scenarios
-def test_scenario_set_round_trip_and_fixed_replay(atlas_path, tmp_path):  # noqa: F811
+def test_scenario_set_round_trip_and_fixed_replay(atlas_path, tmp_path):
     gen = RandomScenarios(waveform=("sine", "square", "two_step"))
     scs = gen.sample_many(5, seed=3, duration=20.0, dt=0.1)
     assert scs == gen.sample_many(5, seed=3, duration=20.0, dt=0.1)
@@ -384,7 +384,7 @@ def test_scenario_set_round_trip_and_fixed_replay(atlas_path, tmp_path):  # noqa
         assert same(env.step(a)[0], other.step(a)[0])
 
 
-def test_scenario_generators(atlas):  # noqa: F811
+def test_scenario_generators(atlas):
     rng = np.random.default_rng(0)
     gen = RandomScenarios()
     for _ in range(50):
@@ -408,7 +408,7 @@ def test_scenario_generators(atlas):  # noqa: F811
                  temp_times=(0,), temp_values=(45,))
 
 
-def test_ramps_and_temperature_drive_the_plant(atlas_path):  # noqa: F811
+def test_ramps_and_temperature_drive_the_plant(atlas_path):
     sc = Scenario(duration=2.0, times=(0.0, 1.0), v_off=(0.15, 0.25), v_off_rate=(0.0, -0.05),
                   v_amp=(0.1, 0.1), v_amp_rate=(0.0, 0.02), t_l=(0.058, 0.1),
                   t_l_rate=(0.0, 0.0), temp_times=(0.0, 2.0), temp_values=(35.0, 55.0),
@@ -436,7 +436,7 @@ def test_ramps_and_temperature_drive_the_plant(atlas_path):  # noqa: F811
         assert np.allclose(obs[3 * m:4 * m], (cmd - CMD_CENTRE) / CMD_SCALE, atol=1e-5)
 
 
-def test_two_step_and_square_inputs(atlas_path):  # noqa: F811
+def test_two_step_and_square_inputs(atlas_path):
     sc = Scenario.constant(0.2, 0.1, waveform="two_step", hold=0.3, phase=0.0, duration=2.0)
     env = ServoTuningEnv(atlas=atlas_path, horizon=20)
     env.reset(seed=0, options={"scenario": sc})
@@ -457,7 +457,7 @@ def test_two_step_and_square_inputs(atlas_path):  # noqa: F811
     assert set(np.round(cmd.astype(float) * CMD_SCALE + CMD_CENTRE, 5).tolist()) == {0.1, 0.3}
 
 
-def test_sensor_noise_and_ripple(atlas_path):  # noqa: F811
+def test_sensor_noise_and_ripple(atlas_path):
     acts = random_actions(5, seed=3)
     ideal = rollout(ServoTuningEnv(atlas=atlas_path), acts, seed=4)
     rig = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=4)
@@ -473,7 +473,7 @@ def test_sensor_noise_and_ripple(atlas_path):  # noqa: F811
         assert np.abs(rel).max() <= 0.05 + 1e-5 and np.abs(rel).max() > 0.005
 
 
-def test_rate_limits(atlas_path):  # noqa: F811
+def test_rate_limits(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, rate_limits=(0.5, 0.25), initial_tuning="nominal")
     _, info = env.reset(seed=0)
     x0, pr = info["tuning"]["x0"], info["tuning"]["p_r"]
@@ -487,7 +487,7 @@ def test_rate_limits(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- reward
-def test_lookup_reproduces_atlas_query(atlas):  # noqa: F811
+def test_lookup_reproduces_atlas_query(atlas):
     lk = AtlasLookup(atlas)
     assert lk.fast
     p = random_points(atlas, 3000, np.random.default_rng(5))
@@ -502,7 +502,7 @@ def test_lookup_reproduces_atlas_query(atlas):  # noqa: F811
         lk(*[np.array([np.nan])] * 6)
 
 
-def test_reward_formulas(atlas_path):  # noqa: F811
+def test_reward_formulas(atlas_path):
     acts = random_actions(30, seed=8, lo=-1.3, hi=1.3)
     for rew in (ZoneMarginReward(), GainSubjectToPeakReward(), ZoneMarginReward((-2, 0.1), 1.0),
                 GainSubjectToPeakReward((-3, 3), peak_weight=2.0, travel_weight=0.5)):
@@ -527,7 +527,7 @@ def test_reward_formulas(atlas_path):  # noqa: F811
             u_prev = u
 
 
-def test_reward_uses_the_sagged_relief_setting(atlas_path):  # noqa: F811
+def test_reward_uses_the_sagged_relief_setting(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, relief_sag=0.06)
     env.reset(seed=3)
     _, _, _, _, info = env.step(np.array([0.2, 0.4]))
@@ -540,7 +540,7 @@ def test_reward_uses_the_sagged_relief_setting(atlas_path):  # noqa: F811
 
 
 @pytest.mark.slow
-def test_reward_matches_direct_frequency_response(atlas):  # noqa: F811
+def test_reward_matches_direct_frequency_response(atlas):
     """|atlas margin - direct| <= ATLAS_TOL_DB at random env steps; components COMPONENT_TOL_DB."""
     from servo_env.atlas.atlas import default_path
     from servo_env.atlas.verify import direct
@@ -578,7 +578,7 @@ def test_config_names_cover_the_docstring():
         assert name in ServoTuningEnv.__doc__
 
 
-def test_reset_options(atlas_path):  # noqa: F811
+def test_reset_options(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     _, info = env.reset(seed=0, options={"initial_tuning": (0.5, 0.2)})
     assert (info["tuning"]["x0"], info["tuning"]["p_r"]) == pytest.approx((0.5, 0.2))
@@ -596,7 +596,7 @@ def test_reset_options(atlas_path):  # noqa: F811
     assert np.allclose(info["condition"]["v_off"], [0.15, 0.25])
 
 
-def test_invalid_reset_option_changes_nothing(atlas_path):  # noqa: F811
+def test_invalid_reset_option_changes_nothing(atlas_path):
     v = ServoTuningVectorEnv(3, atlas=atlas_path)
     v.reset(seed=0)
     v.step(np.zeros((3, 2)))
@@ -607,7 +607,7 @@ def test_invalid_reset_option_changes_nothing(atlas_path):  # noqa: F811
     _assert_same_snapshot(before, _snapshot(v.core))
 
 
-def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatch):  # noqa: F811
+def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatch):
     import servo_env.envs.core as te  # where the core calls the plant
     from servo_env.model.integrator import IntegrationError
 
@@ -625,7 +625,7 @@ def test_integration_error_propagates_and_changes_nothing(atlas_path, monkeypatc
     _assert_same_snapshot(before, _snapshot(env._core))
 
 
-def test_an_environment_does_not_depend_on_its_batch(atlas_path):  # noqa: F811
+def test_an_environment_does_not_depend_on_its_batch(atlas_path):
     """Env 1 of a batch whose env 0 starts in the null region equals env 1 alone."""
     null = Scenario.constant(0.10, 0.07, waveform="two_step", hold=0.3)  # trough at i = 0.03
     normal = Scenario.constant(0.2, 0.1)

@@ -86,7 +86,7 @@ def _check_step(v, obs, reward, info):
 
 
 @pytest.mark.slow
-def test_1e5_random_steps_finite_and_in_bounds(atlas_path):  # noqa: F811
+def test_1e5_random_steps_finite_and_in_bounds(atlas_path):
     rng = np.random.default_rng(2024)
     n_envs, n_steps, n_cfg = 64, 400, 4
     total = 0
@@ -114,7 +114,7 @@ def test_1e5_random_steps_finite_and_in_bounds(atlas_path):  # noqa: F811
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**31 - 1), actions=st.sampled_from(["uniform", "bang", "still"]))
-def test_any_configuration_runs_physically(atlas_path, seed, actions):  # noqa: F811
+def test_any_configuration_runs_physically(atlas_path, seed, actions):
     rng = np.random.default_rng(seed)
     # A third of the draws run the vacuum-floored model on its own shipped atlas.
     cav = bool(rng.random() < 1 / 3)

@@ -110,7 +110,7 @@ SINGLE_SABOTAGED = [
 ]
 
 
-def make_single(atlas_path):  # noqa: F811
+def make_single(atlas_path):
     return ServoTuningEnv(atlas=atlas_path, horizon=4, sensors="rig", reward=FlakyReward(),
                           scenarios=FlakyRandom(), rate_limits=(2.0, 1.0))
 
@@ -162,7 +162,7 @@ VECTOR_SABOTAGED = [
 ]
 
 
-def make_vector(atlas_path, mode):  # noqa: F811
+def make_vector(atlas_path, mode):
     return ServoTuningVectorEnv(N, max_episode_steps=3, autoreset_mode=mode, atlas=atlas_path,
                                 sensors="rig", reward=FlakyReward(), scenarios=FlakyRandom())
 
@@ -203,7 +203,7 @@ SB3_SABOTAGED = [
 ]
 
 
-def make_sb3(atlas_path):  # noqa: F811
+def make_sb3(atlas_path):
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     return ServoTuningVecEnv(N, max_episode_steps=3, atlas=atlas_path, sensors="rig",
@@ -251,7 +251,7 @@ def _quiet():
 @pytest.mark.slow
 @SETTINGS
 @given(program=program_st)
-def test_single_env_refused_calls_leave_no_trace(atlas_path, program):  # noqa: F811
+def test_single_env_refused_calls_leave_no_trace(atlas_path, program):
     run_against_twin(make_single(atlas_path), make_single(atlas_path),
                      lambda e: e.reset(seed=0), SINGLE_VALID, SINGLE_INVALID, SINGLE_SABOTAGED,
                      program)
@@ -260,7 +260,7 @@ def test_single_env_refused_calls_leave_no_trace(atlas_path, program):  # noqa: 
 @pytest.mark.slow
 @SETTINGS
 @given(program=program_st, mode=st.sampled_from(["NextStep", "SameStep"]))
-def test_vector_env_refused_calls_leave_no_trace(atlas_path, program, mode):  # noqa: F811
+def test_vector_env_refused_calls_leave_no_trace(atlas_path, program, mode):
     run_against_twin(make_vector(atlas_path, mode), make_vector(atlas_path, mode),
                      lambda e: e.reset(seed=0), VECTOR_VALID, VECTOR_INVALID, VECTOR_SABOTAGED,
                      program)
@@ -269,7 +269,7 @@ def test_vector_env_refused_calls_leave_no_trace(atlas_path, program, mode):  # 
 @pytest.mark.slow
 @SETTINGS
 @given(program=program_st)
-def test_sb3_vec_env_refused_calls_leave_no_trace(atlas_path, program):  # noqa: F811
+def test_sb3_vec_env_refused_calls_leave_no_trace(atlas_path, program):
     def start(e):
         e.seed(0)
         return e.reset()
@@ -278,7 +278,7 @@ def test_sb3_vec_env_refused_calls_leave_no_trace(atlas_path, program):  # noqa:
                      SB3_SABOTAGED, program)
 
 
-def test_every_kind_of_call_is_exercised(atlas_path):  # noqa: F811
+def test_every_kind_of_call_is_exercised(atlas_path):
     """A fixed program through every op of each env: the property's catalogue is reachable."""
     for make, start, lists in (
             (lambda: make_single(atlas_path), lambda e: e.reset(seed=0),

@@ -29,7 +29,7 @@ from servo_env.scenarios.generators import RandomScenarios
 from servo_env.scenarios.scenario import Scenario
 
 
-def sb3_env(n, atlas_path, **kw):  # noqa: F811
+def sb3_env(n, atlas_path, **kw):
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     return ServoTuningVecEnv(n, atlas=atlas_path, **kw)
@@ -42,7 +42,7 @@ def force_tolerances(core, rtol, atol):
 
 
 # ----------------------------------------------------------------------------- seeds
-def test_vector_reset_with_a_bad_seed_in_the_list_changes_nothing(atlas_path):  # noqa: F811
+def test_vector_reset_with_a_bad_seed_in_the_list_changes_nothing(atlas_path):
     v = ServoTuningVectorEnv(4, atlas=atlas_path)
     twin = ServoTuningVectorEnv(4, atlas=atlas_path)
     v.reset(seed=0)
@@ -60,7 +60,7 @@ def test_vector_reset_with_a_bad_seed_in_the_list_changes_nothing(atlas_path):  
         same_result(v.step(a), twin.step(a))
 
 
-def test_float_seeds_are_refused_not_truncated(atlas_path):  # noqa: F811
+def test_float_seeds_are_refused_not_truncated(atlas_path):
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
     with pytest.raises(ValueError, match=r"seed\[1\] \(environment 1\) must be None or an "
                                          r"integer >= 0; got 2.9"):
@@ -77,7 +77,7 @@ def test_float_seeds_are_refused_not_truncated(atlas_path):  # noqa: F811
     v.reset(seed=[np.uint32(4), None])
 
 
-def test_single_env_bad_options_do_not_reseed(atlas_path):  # noqa: F811
+def test_single_env_bad_options_do_not_reseed(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     twin = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=1)
@@ -95,7 +95,7 @@ def test_single_env_bad_options_do_not_reseed(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- SB3 VecEnv
-def test_sb3_set_options_validates_now_and_stores_nothing_bad(atlas_path):  # noqa: F811
+def test_sb3_set_options_validates_now_and_stores_nothing_bad(atlas_path):
     scs = fixed_set(8)
     v = sb3_env(4, atlas_path, scenarios=scs)
     twin = sb3_env(4, atlas_path, scenarios=scs)
@@ -126,7 +126,7 @@ def test_sb3_set_options_validates_now_and_stores_nothing_bad(atlas_path):  # no
     assert [s for s in v.get_attr("scenario")] == scs[:4]
 
 
-def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatch):  # noqa: F811
+def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatch):
     """The integrator fails on env 3's scenario: envs 0-2 must not have been reset either."""
     import servo_env.envs.core as tc
 
@@ -162,7 +162,7 @@ def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatc
     assert v.get_attr("scenario") == scs
 
 
-def test_sb3_refuses_a_transposed_action_array(atlas_path):  # noqa: F811
+def test_sb3_refuses_a_transposed_action_array(atlas_path):
     v = sb3_env(4, atlas_path)
     v.seed(0)
     v.reset()
@@ -175,7 +175,7 @@ def test_sb3_refuses_a_transposed_action_array(atlas_path):  # noqa: F811
     v.step(a)
 
 
-def test_sb3_step_with_autoreset_is_all_or_nothing(atlas_path):  # noqa: F811
+def test_sb3_step_with_autoreset_is_all_or_nothing(atlas_path):
     scs = fixed_set(4)
     gen, gen2 = FlakyFixed(scs), FlakyFixed(scs)
     v = sb3_env(3, atlas_path, scenarios=gen, max_episode_steps=2)
@@ -197,7 +197,7 @@ def test_sb3_step_with_autoreset_is_all_or_nothing(atlas_path):  # noqa: F811
 
 
 # ----------------------------------------------------------------------------- single env
-def test_single_env_refuses_wrong_shapes_and_non_real_actions(atlas_path):  # noqa: F811
+def test_single_env_refuses_wrong_shapes_and_non_real_actions(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)
     before = snapshot(env)
@@ -211,7 +211,7 @@ def test_single_env_refuses_wrong_shapes_and_non_real_actions(atlas_path):  # no
     env.step(np.array([1, 0], dtype=np.int32))
 
 
-def test_vector_env_refuses_non_real_actions(atlas_path):  # noqa: F811
+def test_vector_env_refuses_non_real_actions(atlas_path):
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
     v.reset(seed=0)
     before = snapshot(v)
@@ -222,7 +222,7 @@ def test_vector_env_refuses_non_real_actions(atlas_path):  # noqa: F811
         assert_same_snapshot(before, snapshot(v))
 
 
-def test_non_dict_options_raise_value_error(atlas_path):  # noqa: F811
+def test_non_dict_options_raise_value_error(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
     for call in (lambda: env.reset(options="nominal"), lambda: env.reset(options=[1]),
@@ -232,7 +232,7 @@ def test_non_dict_options_raise_value_error(atlas_path):  # noqa: F811
             call()
 
 
-def test_render_before_reset_names_the_fix(atlas_path):  # noqa: F811
+def test_render_before_reset_names_the_fix(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, render_mode="rgb_array")
     with pytest.raises(gym.error.ResetNeeded, match="reset"):
         env.render()
@@ -240,7 +240,7 @@ def test_render_before_reset_names_the_fix(atlas_path):  # noqa: F811
         env.step(np.zeros(2))
 
 
-def test_integration_error_during_reset_rolls_back(atlas_path):  # noqa: F811
+def test_integration_error_during_reset_rolls_back(atlas_path):
     """Absurd tolerances: the warm-up of the reset really fails; nothing may change."""
     env = ServoTuningEnv(atlas=atlas_path)
     force_tolerances(env._core, 1e-30, 1e-30)
@@ -321,7 +321,7 @@ def test_config_pairs_are_stored_as_float_tuples():
     assert all(type(x) is float for x in (*cfg.x0_range, *cfg.p_r_range))
 
 
-def test_scenarios_directory_and_atlas_of_wrong_type(atlas_path, tmp_path):  # noqa: F811
+def test_scenarios_directory_and_atlas_of_wrong_type(atlas_path, tmp_path):
     with pytest.raises(ValueError, match="scenarios.*a directory"):
         ServoTuningEnv(atlas=atlas_path, scenarios=str(tmp_path))
     with pytest.raises(ValueError, match="scenarios.*a directory"):
@@ -332,7 +332,7 @@ def test_scenarios_directory_and_atlas_of_wrong_type(atlas_path, tmp_path):  # n
         ServoTuningEnv(atlas=tmp_path)
 
 
-def test_vector_constructor_and_mask_checks(atlas_path):  # noqa: F811
+def test_vector_constructor_and_mask_checks(atlas_path):
     with pytest.raises(ValueError, match="num_envs"):
         ServoTuningVectorEnv(2.0, atlas=atlas_path)
     with pytest.raises(ValueError, match="max_episode_steps"):
@@ -357,7 +357,7 @@ def test_rtol_floor_is_the_documented_one():
         EnvConfig(horizon=10**6, rtol=5e-7)
 
 
-def test_the_tightest_admitted_tolerances_are_met(atlas_path):  # noqa: F811
+def test_the_tightest_admitted_tolerances_are_met(atlas_path):
     """At the floor for 200 steps, every waveform: the integrator meets it to the end."""
     scen = RandomScenarios(waveform=("sine", "square", "two_step"), w=(0.05, 3.0),
                            min_segment=0.2, segment_mean=1.0)
@@ -372,7 +372,7 @@ def test_the_tightest_admitted_tolerances_are_met(atlas_path):  # noqa: F811
     assert np.all(v.core.k == 200)
 
 
-def test_a_tolerance_below_the_floor_does_fail(atlas_path):  # noqa: F811
+def test_a_tolerance_below_the_floor_does_fail(atlas_path):
     """The floor is not arbitrary: at a tenth of it the integrator gives up within the episode."""
     scen = RandomScenarios(waveform="square", w=(0.05, 3.0), min_segment=0.2, segment_mean=1.0)
     v = ServoTuningVectorEnv(8, max_episode_steps=200, atlas=atlas_path, scenarios=scen)

@@ -64,7 +64,8 @@ def test_making_the_env_loads_no_analysis_builder_or_cli():
     """``import servo_env; gym.make(...)``: only the model, scenarios, the atlas's file and
     query and the env are loaded (a fresh interpreter, so nothing else imported them)."""
     code = ("import sys, gymnasium as gym, servo_env\n"
-            "env = gym.make(servo_env.ENV_ID); env.reset(seed=0); env.step(env.action_space.sample())\n"
+            "env = gym.make(servo_env.ENV_ID); env.reset(seed=0)\n"
+            "env.step(env.action_space.sample())\n"
             "print(' '.join(sorted(m for m in sys.modules if m.startswith('servo_env'))))")
     mods = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True).stdout.split()

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import servo_env  # noqa: F401  (registers servo_env/ServoTuning-v1)
+import servo_env
 from servo_env.analysis import ablation
 from servo_env.atlas.atlas import Atlas, default_path
 from servo_env.cli import atlas as atlas_mod

@@ -303,7 +303,8 @@ def test_cavitation_off_by_default_and_exactly_off():
     dp1 = 0.5 * (pp.alpha * (q1 - y[:, 3]) - leak - pp.c_em * y[:, 1])
     dp2 = 0.5 * (pp.alpha * (y[:, 3] - q2) + leak - pp.c_em * y[:, 2])
     route = np.ones(50)
-    thesis = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r), inp, route)
+    thesis = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r), inp,
+                                 route)
     np.testing.assert_allclose(thesis[:, packing.P1], dp1, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(thesis[:, packing.P2], dp2, rtol=1e-12, atol=1e-14)
     floored = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r,

@@ -378,7 +378,7 @@ def test_no_complete_model_is_a_clear_refusal(tmp_path, capsys):
 
 # --- evaluate at the door ----------------------------------------------------------------
 
-@pytest.fixture()
+@pytest.fixture
 def door_cases(ppo_run, sac_run, tmp_path):
     return [
         (["--policies", "nope"], "unknown policy"),
@@ -437,8 +437,8 @@ def test_shipped_folder_reads_as_a_run():
     assert pol.algo == "ppo" and pol.frame_stack == 4
     raw = hyperparams.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4"
-    assert hyperparams.resolve(raw).model_kwargs["policy_kwargs"]["features_extractor_class"].__name__ \
-        == "SignalStats"
+    kwargs = hyperparams.resolve(raw).model_kwargs["policy_kwargs"]
+    assert kwargs["features_extractor_class"].__name__ == "SignalStats"
 
 
 def test_legacy_folder_is_read_and_migrated(tmp_path):
@@ -450,7 +450,8 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
               "n_timesteps": 2200000, "policy": "MlpPolicy", "env_kwargs": {},
               "normalize": {"norm_obs": True, "norm_reward": False}, "gamma": 0.3,
               "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
-              "policy_kwargs": {"features_extractor_class": "<class 'agents.learning.features.SignalStats'>",
+              "policy_kwargs": {"features_extractor_class":
+                                "<class 'agents.learning.features.SignalStats'>",
                                 "features_extractor_kwargs": {"features_dim": 256,
                                                               "n_samples": 16}}}
     (run / "config.yml").write_text(yaml.safe_dump(legacy))

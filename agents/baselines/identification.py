@@ -1,4 +1,4 @@
-"""On-line identification of the full operating condition from servo_env/ServoTuning-v1 observations.
+"""On-line identification of the full operating condition from ServoTuning-v1 observations.
 
 The thesis's on-line computer needs the condition the zone depends on: the input
 ``(v_off, v_amp)``, the load ``t_l`` and -- through the oil's viscosity -- the oil

@@ -16,7 +16,8 @@ condition, plus ``P_c`` on every ``-P`` coefficient -- and on a fixed candidate 
 the margins of every candidate are two small matrix products, ``Bx S Bp^T``, with
 the candidates' basis matrices ``Bx``, ``Bp`` computed once. :class:`TuningSearch`
 does exactly that for 48 x 26 candidates (``log x0`` x ``p_r`` over the atlas's
-range; the zone table is this search without refinement), then refines ``rounds`` times on a ``local`` x ``local`` grid one
+range; the zone table is this search without refinement), then refines ``rounds`` times
+on a ``local`` x ``local`` grid one
 candidate cell either side of the best point, each round a third of the last. The
 interpolant is the atlas's own (``Atlas.interpolant``: knots, coefficients and the
 clipping of coordinates onto the grid are read from it, nothing refitted); agreement
@@ -146,7 +147,8 @@ def bspline_basis_torch(x, t: np.ndarray, k: int):
 def margin_torch(search: TuningSearch, slices, log_x0, p_r):
     """``(A, B)`` of each sample's 2-D tuning spline ``slices`` ``(n, 2, nx, np)`` at
     ``(log x0, p_r)`` (torch tensors, clipped onto the atlas's range as the atlas
-    does): the atlas's own interpolant, differentiable in the tuning."""
+    does): the atlas's own interpolant, differentiable in the tuning.
+    """
     bx = bspline_basis_torch(log_x0, search.t[0], search.k[0])
     bp = bspline_basis_torch(p_r, search.t[1], search.k[1])
     v = (bx[:, None, :, None] * slices * bp[:, None, None, :]).sum(dim=(2, 3))

@@ -7,7 +7,8 @@ offline from the master graphs, of the tuning to use for each condition.
 ``agents.baselines.search.TuningSearch`` (the oracle's search, without its local
 refinement) finds in a candidate set of tunings (48 ``log x0`` x 26 ``p_r``, the
 atlas's own ranges) the one of largest **zone margin** ``min(G - G_c, P_c - P)`` --
-the env's default reward objective, before clipping -- at every condition of a grid.  ``ZoneTable`` stores the result for a grid of
+the env's default reward objective, before clipping -- at every condition of a grid.
+``ZoneTable`` stores the result for a grid of
 ``(v_off, v_amp, t_l)`` at the nominal oil temperature (what a table made from
 the thesis's nominal-plant master graphs knows) and interpolates it
 multilinearly (in ``log x0``).  Like the atlas, the table grids the amplitude as a
@@ -57,7 +58,8 @@ class ZoneTable:
     @classmethod
     def build(cls, atlas: Atlas, n: int = 9, temperature: float = T_NOMINAL) -> ZoneTable:
         """Tabulate the best candidate tuning (``TuningSearch`` without refinement: the
-        48 x 26 candidate grid) on an ``n``-point grid per axis over the atlas's range."""
+        48 x 26 candidate grid) on an ``n``-point grid per axis over the atlas's range.
+        """
         b = atlas.bounds
         axes = [np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l")]
         V, R, L = np.meshgrid(*axes, indexing="ij")

@@ -23,7 +23,8 @@ from servo_env.common.arrays import namespace
 
 def cumtrapz(x, h: float, valid=None):
     """``int_0^k x dt*`` ``(n, w)`` by trapezoids, from each row's first valid sample
-    (0 before it; ``valid`` ``(n, w)`` bool, default all)."""
+    (0 before it; ``valid`` ``(n, w)`` bool, default all).
+    """
     xp = namespace(x)
     if valid is None:
         seg = 0.5 * h * (x[:, 1:] + x[:, :-1])

@@ -196,8 +196,8 @@ def conventional_metrics(n: int) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="servo-evaluate",
-                                 description="Benchmark tuning policies on servo_env/ServoTuning-v1.")
+    ap = argparse.ArgumentParser(
+        prog="servo-evaluate", description="Benchmark tuning policies on servo_env/ServoTuning-v1.")
     ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,"
                                           f"zone-oracle,ppo:{SHIPPED}",
                     help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "

@@ -51,7 +51,8 @@ class SignalStats(BaseFeaturesExtractor):
 
     def _signals(self, obs):
         """The frames ``(b, k, frame)`` and the four signals over the window ``(b, 4, k m)``
-        (as observed: scaled)."""
+        (as observed: scaled).
+        """
         b = obs.shape[0]
         frames = obs.reshape(b, self.k, self.frame)
         sig = frames[:, :, :4 * self.m].reshape(b, self.k, 4, self.m)

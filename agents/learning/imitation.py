@@ -35,7 +35,8 @@ from servo_env.envs.interface import interface_of
 
 class OracleTeacher:
     """The oracle's action for the condition each env is in: the ``zone-oracle`` controller
-    (true condition, full atlas) fed the infos directly."""
+    (true condition, full atlas) fed the infos directly.
+    """
 
     def __init__(self, base_env):
         self.oracle = ZoneTableController(base_env, oracle=True)

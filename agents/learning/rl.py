@@ -36,7 +36,8 @@ DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "pe
 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
     """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML (default: the
-    package's ``hyperparams/ALGO.yml``), raw: strings stay strings (``hyperparams.resolve``)."""
+    package's ``hyperparams/ALGO.yml``), raw: strings stay strings (``hyperparams.resolve``).
+    """
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
     return hyperparams.read_hyperparams(Path(path) if path else HYPERPARAMS / f"{algo}.yml", env_id)
@@ -44,7 +45,8 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
 
 def domain_metrics(in_zone, zone_margin, gain_adv, peak_margin, travel, axis=-1) -> dict:
     """An episode's domain metrics from its per-step values (the benchmark's definitions,
-    shared by ``ServoMonitor`` and ``agents.benchmark.evaluate.episode_metrics``)."""
+    shared by ``ServoMonitor`` and ``agents.benchmark.evaluate.episode_metrics``).
+    """
     return {
         "time_in_zone_pct": 100.0 * np.mean(in_zone, axis=axis),
         "zone_margin_db": np.mean(zone_margin, axis=axis),

@@ -120,7 +120,9 @@ def _trainable(config: dict) -> None:
         argv += ["--n-envs", str(config["n_envs"])]
     t0 = time.perf_counter()
     with open(out / "train.log", "w") as log:
-        rc = subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT, cwd=TRAIN.parent)
+        # our own train.py with the sweep's own arguments, no shell
+        rc = subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT,  # noqa: S603
+                             cwd=TRAIN.parent)
     score = last_return(run)
     tune.report({"score": float("nan") if score is None else score, "returncode": rc,
                  "seconds": round(time.perf_counter() - t0, 1)})
@@ -129,7 +131,8 @@ def _trainable(config: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m agents.learning.sweep", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m agents.learning.sweep",
+                                 description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="sweep directory (trials and sweep.json)")
     ap.add_argument("--algo", default="ppo", choices=ALGOS)
     ap.add_argument("--seeds", default="1", help="comma list of seeds")

@@ -91,8 +91,8 @@ class StoreDict(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="servo-train",
-                                 description="Train an RL tuning policy on servo_env/ServoTuning-v1.")
+    ap = argparse.ArgumentParser(
+        prog="servo-train", description="Train an RL tuning policy on servo_env/ServoTuning-v1.")
     ap.add_argument("--algo", default=None, choices=ALGOS,
                     help="default ppo; on --resume, the run's (a different one is refused)")
     ap.add_argument("--timesteps", type=positive_int, default=None,
@@ -334,7 +334,8 @@ def _main(argv, stop: StopOnSignal) -> int:
                 progress_bar=not args.no_progress, reset_num_timesteps=checked is None,
                 tb_log_name=algo)
     seconds = time.perf_counter() - t0
-    model_set.save_model_set(model, model_set.model_set(out / "model.zip"), replay_buffer=off_policy)
+    model_set.save_model_set(model, model_set.model_set(out / "model.zip"),
+                             replay_buffer=off_policy)
     steps = int(model.num_timesteps)
     atomic_write_text(out / "train_stats.json", json.dumps(
         {"seconds": round(seconds, 1), "timesteps": steps,

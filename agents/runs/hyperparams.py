@@ -21,7 +21,8 @@ def policy_kwargs_scope() -> dict:
     """The names a ``policy_kwargs`` string may use: rl-zoo3's (it ``eval``s the string in
     ``rl_zoo3.exp_manager``, where ``nn``, ``th`` and ``importlib`` are imported), so one
     YAML means the same in both tools.  Our extractors are named by import path,
-    ``importlib.import_module('agents.learning.features').SignalStats``."""
+    ``importlib.import_module('agents.learning.features').SignalStats``.
+    """
     import importlib
 
     import torch
@@ -33,7 +34,8 @@ def policy_kwargs_scope() -> dict:
 def schedule(value, key: str):
     """rl-zoo3's schedule strings, as SB3 objects: ``lin_X`` -> ``LinearSchedule(X, 0, 1)``
     (what zoo's ``SimpleLinearSchedule(X)`` computes: ``X`` times the remaining progress);
-    numbers are left to SB3, which makes them constant schedules itself."""
+    numbers are left to SB3, which makes them constant schedules itself.
+    """
     if not isinstance(value, str):
         return value
     kind, _, x = value.partition("_")
@@ -51,7 +53,9 @@ def schedule(value, key: str):
 @dataclass
 class Resolved:
     """Hyperparameters split as rl-zoo3 splits them: what goes to the model's constructor,
-    and what builds the env stack around it."""
+    and what builds the env stack around it.
+    """
+
     raw: dict                      # as given (strings kept), for config.yml
     model_kwargs: dict             # for ALGO(policy, env, **model_kwargs)
     policy: str = "MlpPolicy"
@@ -70,7 +74,8 @@ ZOO_ONLY = ("env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs", "noi
 
 def resolve(raw: dict) -> Resolved:
     """Turn one env's hyperparameters (a dict of an rl-zoo3 YAML) into objects, the way
-    ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any problem."""
+    ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any problem.
+    """
     raw = dict(raw)
     unsupported = sorted(set(raw) & set(ZOO_ONLY))
     if unsupported:
@@ -121,7 +126,8 @@ def resolve(raw: dict) -> Resolved:
 
 def read_hyperparams(path, env_id: str = ENV_ID) -> dict:
     """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``);
-    a file keyed by the pre-0.2 id ``ServoTuning-v0`` is read as the same env's."""
+    a file keyed by the pre-0.2 id ``ServoTuning-v0`` is read as the same env's.
+    """
     path = Path(path)
     try:
         doc = read_yaml(path)

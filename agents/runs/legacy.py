@@ -1,8 +1,8 @@
 """First-generation run folders of this project, and models saved before the re-layout.
 
 A first-generation ``config.yml`` has ``algo`` at its top and callables stringified;
-:func:`agents.runs.migrate.migrate_legacy` rewrites such a folder in the current format.  Models saved
-before 0.2 pickled their features extractor under its old module path
+:func:`agents.runs.migrate.migrate_legacy` rewrites such a folder in the current format.
+Models saved before 0.2 pickled their features extractor under its old module path
 (``agents.features``); :func:`moved_custom_objects` reads such a zip's
 ``policy_kwargs`` with the module renamed, for SB3's ``load(custom_objects=...)``.
 """
@@ -30,7 +30,8 @@ class _RenamingUnpickler(pickle.Unpickler):
 
 def moved_custom_objects(path) -> dict:
     """``{"policy_kwargs": ...}`` for a model zip whose ``policy_kwargs`` name a module in
-    :data:`MOVED_MODULES`, unpickled with the new path; ``{}`` for any other zip."""
+    :data:`MOVED_MODULES`, unpickled with the new path; ``{}`` for any other zip.
+    """
     with zipfile.ZipFile(path) as z:
         data = json.loads(z.read("data"))
     pk = data.get("policy_kwargs")
@@ -39,7 +40,7 @@ def moved_custom_objects(path) -> dict:
     raw = base64.b64decode(pk[":serialized:"].encode())
     if not any(old.encode() in raw for old in MOVED_MODULES):
         return {}
-    return {"policy_kwargs": _RenamingUnpickler(io.BytesIO(raw)).load()}  # noqa: S301
+    return {"policy_kwargs": _RenamingUnpickler(io.BytesIO(raw)).load()}
 
 
 def legacy_hyperparams(cfg: dict) -> dict:
@@ -49,7 +50,8 @@ def legacy_hyperparams(cfg: dict) -> dict:
     A stringified schedule becomes ``lin_X`` with ``X`` from the project's YAML for that
     algo (the only schedule the first generation wrote), and a stringified class in
     ``policy_kwargs`` becomes the import-path expression; both are checked against the
-    model file when it loads (SB3 restores the policy from the zip itself)."""
+    model file when it loads (SB3 restores the policy from the zip itself).
+    """
     cfg = dict(cfg)
     algo = cfg.pop("algo", "ppo")
     for k in ("env_id",):

@@ -55,6 +55,7 @@ CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
 @dataclass
 class ModelSet:
     """One saved model and the files that belong to it."""
+
     model: Path
     vecnormalize: Path
     replay_buffer: Path
@@ -70,6 +71,7 @@ class ModelSet:
 @dataclass
 class RunInfo:
     """What a run folder says about how its models were trained."""
+
     run: Path
     layout: str
     algo: str | None
@@ -166,7 +168,8 @@ def read_run(ms: ModelSet) -> RunInfo:
 def zip_timesteps(path) -> int:
     """``num_timesteps`` of an SB3 model zip, read without loading torch; :class:`RunError`
     naming the file if it is not a complete SB3 zip (truncated, empty, not a zip, or
-    missing its ``data`` or ``policy.pth`` member, or failing its CRC check)."""
+    missing its ``data`` or ``policy.pth`` member, or failing its CRC check).
+    """
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as z:
@@ -203,6 +206,7 @@ def load_pickle(path, what: str):
 @dataclass
 class Checked:
     """A model set that passed :func:`check_set`, with its statistics already loaded."""
+
     ms: ModelSet
     info: RunInfo
     timesteps: int
@@ -213,7 +217,8 @@ class Checked:
 def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checked:
     """Everything a resume or an evaluation needs from ``ms``, loaded and checked, or a
     :class:`RunError` saying what is missing or corrupt.  The replay buffer is loaded
-    for off-policy runs unless ``need_replay_buffer`` is False."""
+    for off-policy runs unless ``need_replay_buffer`` is False.
+    """
     if not ms.model.is_file():
         raise RunError(f"no model at {ms.model}")
     info = read_run(ms)
@@ -240,7 +245,8 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
 
 def candidates(run) -> list[ModelSet]:
     """Every model set of a run folder, newest (most timesteps) first; unreadable zips
-    sort last.  Hidden files (``.NAME.XXXX.zip``: an atomic write cut short) are skipped."""
+    sort last.  Hidden files (``.NAME.XXXX.zip``: an atomic write cut short) are skipped.
+    """
     run = Path(run)
     sets = []
     if (run / "model.zip").is_file():
@@ -262,7 +268,8 @@ def candidates(run) -> list[ModelSet]:
 
 def newest_complete(run, *, log=print) -> Checked:
     """The newest model set of ``run`` whose model and companions are all readable,
-    skipping (and reporting through ``log``) incomplete or corrupt ones."""
+    skipping (and reporting through ``log``) incomplete or corrupt ones.
+    """
     problems = []
     for ms in candidates(run):
         try:
@@ -276,7 +283,8 @@ def newest_complete(run, *, log=print) -> Checked:
 
 def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
     """Save ``model`` (and its VecNormalize, replay buffer) as the set ``ms``, atomically,
-    companions first so that the zip's existence vouches for them (module docstring)."""
+    companions first so that the zip's existence vouches for them (module docstring).
+    """
     vn = model.get_vec_normalize_env()
     if vn is not None:
         with atomic_write(ms.vecnormalize) as tmp:

@@ -11,7 +11,8 @@ import yaml
 
 class _ZooLoader(yaml.SafeLoader):
     """Safe loading plus the one tag rl-zoo3 writes: its ``config.yml``/``args.yml`` are
-    ``yaml.dump`` of an ``OrderedDict``.  Nothing else is constructed."""
+    ``yaml.dump`` of an ``OrderedDict``.  Nothing else is constructed.
+    """
 
 
 def _ordered_dict(loader, node):

@@ -38,7 +38,8 @@ class DwellResult:
     @classmethod
     def assemble(cls, w, res: dict, cycles, converged, last) -> DwellResult:
         """From the per-plant metrics ``res`` (``ar``, ``g1``, ``ph``, ``thd``, ``mean``:
-        ratios and radians, as :func:`cycle_metrics` gives them), in dB and degrees."""
+        ratios and radians, as :func:`cycle_metrics` gives them), in dB and degrees.
+        """
         return cls(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
                    phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
                    cycles=cycles, converged=converged, last_cycle=last)
@@ -88,7 +89,8 @@ def parabola_peak(a, b, c):
 
 def parabola_vertex(xs: np.ndarray, fs: np.ndarray):
     """Vertex ``(x, f)`` of the parabola through three points per row (any spacing),
-    and a concave flag."""
+    and a concave flag.
+    """
     x1, x2, x3 = xs.T
     f1, f2, f3 = fs.T
     d12, d23, d13 = x1 - x2, x2 - x3, x1 - x3

@@ -37,9 +37,10 @@ orbit instead of from the equilibrium:
 Measured against the dwell, side by side (``bench/bench_atlas.py``; its speed is on
 the docs' speed page): at 704 tuning-condition pairs of the coarse grid
 (``atlas.grid.COARSE_GRID``) the climb takes 5.8x fewer steps, and its peaks are
-within 0.0005 dB of a dense search where the dwell's three rounds are within 0.0023 dB.  At the quick grid's corners (``t_l``
-0.232, ``v_amp / v_off`` 0.7, ``x0`` 0.05) the curves have two maxima: the
-climb can miss the higher one (0.17 dB), the sweep cannot, but its peaks still differ from the dwell's by up to 0.018 dB on kinked peaks.
+within 0.0005 dB of a dense search where the dwell's three rounds are within 0.0023 dB.
+At the quick grid's corners (``t_l`` 0.232, ``v_amp / v_off`` 0.7, ``x0`` 0.05) the
+curves have two maxima: the climb can miss the higher one (0.17 dB), the sweep cannot,
+but its peaks still differ from the dwell's by up to 0.018 dB on kinked peaks.
 A tuning without resonance in range (grid maximum at its lowest frequency) gets
 ``P = AR(w_grid[0])``, where the dwell's refinement wanders to ``w*`` ~0.10 (up
 to 0.13 dB higher) than the largest ``AR`` in range.  So the dwell stays the default of
@@ -196,7 +197,8 @@ class Linearisation:
 
 def linearise(prm: np.ndarray, v_off) -> Linearisation:
     """``A = df/dy`` and ``b = df/di`` at the static equilibrium, by central finite
-    differences of ``equations.rhs_batch``: starting guesses only, never a result."""
+    differences of ``equations.rhs_batch``: starting guesses only, never a result.
+    """
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, float), (n,))
     y = equilibria(prm, v_off)
@@ -325,7 +327,8 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
 
 def _extrapolated(zs, auxs, rhos, rows, k_from, k_to) -> Orbit:
     """Start each row's grid point ``k_to`` from its ``k_from`` orbit, extrapolated
-    linearly in ``log w`` through the point on the far side when that is known."""
+    linearly in ``log w`` through the point on the far side when that is known.
+    """
     g = zs.shape[1]
     y = zs[rows, k_from].copy()
     kb = 2 * k_from - k_to
@@ -337,7 +340,8 @@ def _extrapolated(zs, auxs, rhos, rows, k_from, k_to) -> Orbit:
 
 def _interpolated(zs, auxs, rhos, rows, ks, lw, x) -> Orbit:
     """Start at ``log w = x`` interpolated quadratically from three grid orbits ``ks``
-    (uniform spacing in ``log w``)."""
+    (uniform spacing in ``log w``).
+    """
     u = (x - lw[ks[:, 1]]) / (lw[1] - lw[0])
     wts = np.stack([0.5 * u * (u - 1), (1 - u) * (1 + u), 0.5 * u * (u + 1)], axis=1)
     y = np.einsum("nk,nkj->nj", wts, zs[rows[:, None], ks])

@@ -17,13 +17,15 @@ the thesis's standard input (``0.15 + 0.1 sin``, ratio 0.67).  Queries take
 ``v_amp`` and convert.
 
 For each condition the conventional reference ``G_c``, ``P_c`` is computed too
-(``analysis.zone.conventional``, by ``build.compute``), and for each tuning the gain ``G`` and peak ``P``
+(``analysis.zone.conventional``, by ``build.compute``), and for each tuning the gain
+``G`` and peak ``P``
 (``analysis.zone.evaluate``), the peak by ``ATLAS_METHOD``.  The atlas interpolates
 
     A = G - G_c     (gain advantage, dB): a 6-axis spline through the nodes' A
     B = P_c - P     (peak margin, dB):    P_c(condition) + (-P)(tuning, condition)
 
-with tensor-product splines (``interpolant.TensorSpline``, degrees ``DEGREES``): ``-P`` over all six axes, ``P_c`` over the four condition axes on the
+with tensor-product splines (``interpolant.TensorSpline``, degrees ``DEGREES``): ``-P``
+over all six axes, ``P_c`` over the four condition axes on the
 reference's own, finer grid (``REF_GRID``: one plant a condition), so neither
 circuit's kinks blur the other's.  It returns ``margin = min(A, B)``: interpolating
 ``A`` and ``B`` separately keeps the ``min``'s kink exact instead of smearing it.
@@ -170,7 +172,8 @@ class Atlas:
 
     def require_within(self, channel: str, lo: float, hi: float, what: str) -> None:
         """``ValueError`` naming ``what`` unless ``[lo, hi]`` lies within :attr:`bounds`
-        ``[channel]`` (to 1e-9): outside the grid the reward is not known."""
+        ``[channel]`` (to 1e-9): outside the grid the reward is not known.
+        """
         alo, ahi = self.bounds[channel]
         if lo < alo - 1e-9 or hi > ahi + 1e-9:
             raise ValueError(f"{what}: {channel} ranges over [{lo:g}, {hi:g}], outside the "
@@ -179,7 +182,8 @@ class Atlas:
     def points(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
                t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """Stack and clip query coordinates into the grid, ``log x0`` first
-        (:meth:`AtlasInterpolant.coordinates`)."""
+        (:meth:`AtlasInterpolant.coordinates`).
+        """
         return self.interpolant.coordinates(x0, p_r, v_off, v_amp, t_l, temperature)
 
     def query(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
@@ -228,7 +232,8 @@ class Atlas:
             if meta.get("format_version") not in READABLE_VERSIONS:
                 raise ValueError(f"atlas {path} has format_version "
                                  f"{meta.get('format_version')}; this code reads "
-                                 f"{READABLE_VERSIONS}: rebuild it with python -m servo_env.cli.atlas")
+                                 f"{READABLE_VERSIONS}: rebuild it with "
+                                 "python -m servo_env.cli.atlas")
             ModelOptions.from_dict(meta["model"])  # refuses unknown or invalid options
             grid = {k: z[f"axis_{k}"] for k in AXES}
             own = "ref_table" in z.files

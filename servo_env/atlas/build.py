@@ -64,7 +64,8 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
 def compute_reference(cs: np.ndarray, base: PlantParams, model: ModelOptions,
                       method: str | None = None) -> np.ndarray:
     """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions
-    ``cs`` (rows ``(v_off, v_amp, t_l, T)``), in one batch; any split gives the same bits."""
+    ``cs`` (rows ``(v_off, v_amp, t_l, T)``), in one batch; any split gives the same bits.
+    """
     return _reference(params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2])), cs,
                       model, method)
 
@@ -77,7 +78,8 @@ def _reference(pp: PlantParams, cs: np.ndarray, model: ModelOptions, method) -> 
 def compute_job(kind: str, cs: np.ndarray, grid: dict, base: PlantParams,
                 model: ModelOptions, method: str | None):
     """One chunk of an atlas build: ``"pairs"`` (:func:`compute_conditions`, every
-    tuning of ``cs``) or ``"reference"`` (:func:`compute_reference`)."""
+    tuning of ``cs``) or ``"reference"`` (:func:`compute_reference`).
+    """
     if kind == "pairs":
         return compute_conditions(cs, grid, base, model, method)
     return compute_reference(cs, base, model, method)

@@ -98,7 +98,8 @@ class TensorSpline:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """``F(x)`` ``(..., f)`` at points ``x`` ``(..., d)`` inside the box (see :meth:`clip`;
-        outside it the spline extrapolates)."""
+        outside it the spline extrapolates).
+        """
         return self._spline(x)
 
 
@@ -122,7 +123,8 @@ class AtlasInterpolant:
     def coordinates(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
                     t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
         """``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` ``(..., 6)``, clipped onto the
-        grid; the arguments broadcast together.  ``ValueError`` if any is not finite."""
+        grid; the arguments broadcast together.  ``ValueError`` if any is not finite.
+        """
         b = np.broadcast_arrays(*(np.asarray(v, float) for v in
                                   (x0, p_r, v_off, v_amp, t_l, temperature)))
         if not all(np.all(np.isfinite(v)) for v in b):

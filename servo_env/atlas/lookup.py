@@ -193,7 +193,8 @@ class AtlasLookup:
 
 def _packed(spline: TensorSpline, d: int, columns: tuple) -> tuple:
     """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis
-    :class:`TensorSpline` for :func:`_tensor_bspline`, value columns ``columns`` (two)."""
+    :class:`TensorSpline` for :func:`_tensor_bspline`, value columns ``columns`` (two).
+    """
     t = [np.asarray(v, dtype=float) for v in spline.knots]
     k = np.asarray(spline.degrees, dtype=np.int64)
     c = np.asarray(spline.coefficients, dtype=float)

@@ -1,5 +1,6 @@
 """``python -m servo_env.cli.ablation``: the model's open choices against chapters 5-7
-(``servo_env.analysis.ablation``), as Markdown and JSON."""
+(``servo_env.analysis.ablation``), as Markdown and JSON.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ from servo_env.common.fileio import atomic_write_text, refuse_unwritable
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.ablation",
-                                 description="Ablation of the model's open choices against the thesis's chapter 5-7 results.")
+                                 description="Ablation of the model's open choices against "
+                                             "the thesis's chapter 5-7 results.")
     ap.add_argument("--md", default=None, help="write both tables as Markdown here")
     ap.add_argument("--json", default=None, help="write the numbers as JSON here")
     args = ap.parse_args(argv)

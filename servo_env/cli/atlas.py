@@ -1,5 +1,6 @@
 """``python -m servo_env.cli.atlas``: compute a zone atlas, or check one against direct
-computation (``servo-atlas``)."""
+computation (``servo-atlas``).
+"""
 
 from __future__ import annotations
 

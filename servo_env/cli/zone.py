@@ -52,7 +52,8 @@ def parse_range(text: str, max_points: int = MAX_POINTS) -> np.ndarray:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.zone",
-                                 description="The operating zone of the new configuration and its master graph.")
+                                 description="The operating zone of the new configuration "
+                                             "and its master graph.")
     ap.add_argument("--v-off", type=float, default=0.15)
     ap.add_argument("--v-amp", type=float, default=0.1)
     ap.add_argument("--t-l", type=float, default=PlantParams.t_l)

@@ -89,7 +89,8 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
 def refuse_unwritable(ap: argparse.ArgumentParser,
                       *paths: str | os.PathLike[str] | None) -> None:
     """``ap.error`` (an argparse usage error, exit 2) for the first of ``paths`` (``None``
-    skipped) that cannot be written: CLIs call it before any work."""
+    skipped) that cannot be written: CLIs call it before any work.
+    """
     for p in paths:
         if p is not None and (why := unwritable_reason(p)):
             ap.error(f"cannot write {p}: {why}")

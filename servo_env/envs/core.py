@@ -339,7 +339,8 @@ class TuningCore:
 
     def check_reset_options(self, idx, options):
         """Per-index scenario (``None``: draw one) and initial tuning, validated
-        (``envs.reset.reset_options``)."""
+        (``envs.reset.reset_options``).
+        """
         return reset_options(self, idx, options)
 
     # ------------------------------------------------------------------ step
@@ -383,8 +384,10 @@ class TuningCore:
             u_new = ac
         else:
             x0_old, pr_old = self.x0[sel], self.pr[sel]
-            x0_new = x0_old + np.clip(self.actions.x0(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0])
-            pr_new = pr_old + np.clip(self.actions.p_r(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1])
+            x0_new = x0_old + np.clip(self.actions.x0(ac[:, 0]) - x0_old,
+                                      -self.rate[0], self.rate[0])
+            pr_new = pr_old + np.clip(self.actions.p_r(ac[:, 1]) - pr_old,
+                                      -self.rate[1], self.rate[1])
             u_new = np.stack(self.actions.coordinates(x0_new, pr_new), axis=1)
         travel = 0.5 * np.abs(u_new - u_old).sum(axis=1)
         kk = self.k[sel] + 1

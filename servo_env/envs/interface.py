@@ -88,7 +88,8 @@ class ActionMap:
 
     def sag_factor(self, v_amp: ArrayLike) -> np.ndarray:
         """What the relief valve opens at, per unit of its dial: ``1 - relief_sag`` under
-        oscillating flow (``v_amp > 0``), else 1."""
+        oscillating flow (``v_amp > 0``), else 1.
+        """
         return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
 
     def coordinates(self, x0: ArrayLike, p_r: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -167,7 +168,8 @@ class ObservationLayout:
 
     def decode(self, obs: ArrayOrTensor) -> dict[str, ArrayOrTensor]:
         """Physical signals of frames ``obs`` ``(..., frame_size)``: ``phi``, ``p1``, ``p2``,
-        ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)`` (numpy or torch)."""
+        ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)`` (numpy or torch).
+        """
         out = {name: obs[..., self.signal(q)] * scale + centre for q, (name, centre, scale)
                in enumerate((("phi", PHI_CENTRE, PHI_SCALE), ("p1", P_CENTRE, P_SCALE),
                              ("p2", P_CENTRE, P_SCALE), ("cmd", CMD_CENTRE, CMD_SCALE)))}
@@ -193,7 +195,8 @@ class EnvInterface:
 
 def interface_of(env: Any) -> EnvInterface:
     """The :class:`EnvInterface` of a ServoTuning env: single or vector (Gymnasium's or
-    SB3's), bare or wrapped (Gymnasium wrappers via ``unwrapped``, SB3's via ``venv``)."""
+    SB3's), bare or wrapped (Gymnasium wrappers via ``unwrapped``, SB3's via ``venv``).
+    """
     seen = env
     while seen is not None:
         for obj in (seen, getattr(seen, "unwrapped", None)):

@@ -37,7 +37,7 @@ class Pending:
     :meth:`TuningCore.observe` has taken the readings.
     """
 
-    __slots__ = ("sel", "rows", "state", "lists", "tables", "table", "warned", "out", "sensed")
+    __slots__ = ("lists", "out", "rows", "sel", "sensed", "state", "table", "tables", "warned")
 
     sel: slice | np.ndarray
     rows: dict[str, np.ndarray]

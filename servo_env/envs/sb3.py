@@ -67,7 +67,8 @@ class ServoTuningVecEnv(VecEnv):
     @property
     def interface(self) -> EnvInterface:
         """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
-        observation layout, reward, atlas and config."""
+        observation layout, reward, atlas and config.
+        """
         return self._core.interface
 
     @property

@@ -191,7 +191,9 @@ class ServoTuningEnv(gym.Env):
       ``cavitation=True``.  Deprecated in 0.2 (a warning), removed in 0.3.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    # gymnasium.Env declares metadata an attribute of the instance, not a ClassVar
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"],  # noqa: RUF012
+                                "render_fps": 10}
 
     def __init__(self, render_mode: str | None = None, atlas: str | Atlas | None = None,
                  **options: Any) -> None:
@@ -214,7 +216,8 @@ class ServoTuningEnv(gym.Env):
     @property
     def interface(self) -> EnvInterface:
         """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
-        observation layout, reward, atlas and config."""
+        observation layout, reward, atlas and config.
+        """
         return self._core.interface
 
     @property

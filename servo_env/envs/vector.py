@@ -88,7 +88,9 @@ class ServoTuningVectorEnv(VectorEnv):
     ``SyncVectorEnv`` returns them (``condition`` and ``tuning`` nested).
     """
 
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # VectorEnv declares metadata an attribute of the instance, not a ClassVar
+    metadata: dict[str, Any] = {"render_modes": [],  # noqa: RUF012
+                                "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
@@ -120,7 +122,8 @@ class ServoTuningVectorEnv(VectorEnv):
     @property
     def interface(self) -> EnvInterface:
         """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
-        observation layout, reward, atlas and config."""
+        observation layout, reward, atlas and config.
+        """
         return self._core.interface
 
     @property
