@@ -1,0 +1,1 @@
+"""Tuners of servo_env/ServoTuning-v1: baselines, learned policies, their benchmark and runs."""

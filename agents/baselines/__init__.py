@@ -1,0 +1,1 @@
+"""The non-learned tuners: zone tables, atlas search, condition estimators and identification."""

@@ -50,6 +50,7 @@ class ZoneTable:
     model: dict | None = None  # the atlas's model options (ModelOptions.as_dict())
 
     def __post_init__(self):
+        """Set up the grid's bounds and the interpolant of ``(log x0, p_r)`` over it."""
         axes = (self.v_off, self.ratio, self.t_l)
         self._lo = np.array([a[0] for a in axes])
         self._hi = np.array([a[-1] for a in axes])
@@ -78,6 +79,7 @@ class ZoneTable:
         return np.exp(v[..., 0]), v[..., 1]
 
     def save(self, path) -> None:
+        """Write the table to ``path`` as JSON (format 3), atomically."""
         d = {k: np.asarray(getattr(self, k)).tolist() for k in
              ("v_off", "ratio", "t_l", "x0", "p_r", "margin")}
         d["temperature"] = self.temperature
@@ -87,6 +89,7 @@ class ZoneTable:
 
     @classmethod
     def load(cls, path) -> ZoneTable:
+        """The table :meth:`save` wrote at ``path``; a ``ValueError`` unless its format is 3."""
         d = json.loads(Path(path).read_text())
         if d.get("format_version") != 3:
             raise ValueError(f"{path}: zone-table format {d.get('format_version')!r}; this "

@@ -1,0 +1,1 @@
+"""The benchmark of tuning policies: evaluation on the held-out set, statistics and report."""

@@ -99,6 +99,11 @@ def _ci95(x):
 
 
 def summary_rows(pooled: dict, groups) -> list[dict]:
+    """Per policy and group: each metric's mean and 95 % Student-t half-width.
+
+    Over episodes (of the run mean, for a pooled policy), rounded to 4 places; with the
+    numbers of runs and episodes.
+    """
     rows = []
     for name, m in pooled.items():
         for group in group_names(groups):
@@ -113,6 +118,10 @@ def summary_rows(pooled: dict, groups) -> list[dict]:
 
 
 def aggregate_rows(pooled: dict, groups) -> list[dict]:
+    """Per policy (not the reference), group and key metric: ``aggregate``'s IQM and mean.
+
+    With their 95 % intervals over runs and episodes, rounded to 4 places.
+    """
     rows = []
     for group in group_names(groups):
         sel = _sel(groups, group)
@@ -125,6 +134,11 @@ def aggregate_rows(pooled: dict, groups) -> list[dict]:
 
 
 def paired_rows(pooled: dict, groups, refs=REFS) -> list[dict]:
+    """Per policy, reference of ``refs``, group and key metric: ``paired`` against it.
+
+    On the same episodes; a baseline only against its ``BASELINE_PAIRS``.  Floats are
+    rounded to 6 places, ``p_wilcoxon`` left whole.
+    """
     rows = []
     for group in group_names(groups):
         sel = _sel(groups, group)
@@ -173,6 +187,11 @@ def _csv(rows) -> str:
 
 
 def episode_rows(metrics: dict, groups) -> list[dict]:
+    """One row per label and episode: policy, run, group and every metric.
+
+    The policy pools seeds (``NAME.sN`` is run ``N`` of ``NAME``, else run 0); metrics
+    are rounded to 6 places.
+    """
     rows = []
     for label, m in metrics.items():
         s = SEED.match(label)

@@ -30,6 +30,11 @@ def path_of(name: str) -> Path:
 
 
 def build(name: str):
+    """The scenarios of set ``name`` and each one's group (``nominal``/``drift``).
+
+    ``SIZES[name]`` nominal scenarios (seed ``SEEDS[name]``), then as many drifting ones
+    (``SEEDS[name] + 1``).
+    """
     n = SIZES[name]
     nominal = nominal_scenarios().sample_many(n, SEEDS[name], DURATION, CONTROL_INTERVAL)
     drift = RandomScenarios().sample_many(n, SEEDS[name] + 1, DURATION, CONTROL_INTERVAL)
@@ -45,6 +50,7 @@ def load(name: str) -> tuple[list, list[str]]:
 
 
 def main() -> int:
+    """Rewrite every set's file in ``agents/data/`` (seed and groups in its ``meta``); 0."""
     DATA.mkdir(parents=True, exist_ok=True)
     for name in SEEDS:
         scen, groups = build(name)

@@ -139,6 +139,7 @@ class StopOnSignal(BaseCallback):
         self.signum: int | None = None
 
     def install(self) -> StopOnSignal:
+        """Catch SIGINT and SIGTERM (previous handlers kept for :meth:`uninstall`); ``self``."""
         self._previous = {s: signal.signal(s, self._handler)
                           for s in (signal.SIGINT, signal.SIGTERM)}
         return self
@@ -156,6 +157,7 @@ class StopOnSignal(BaseCallback):
 
     @property
     def stopped(self) -> bool:
+        """Whether a signal has come (``learn`` then ends at the next env step)."""
         return self.signum is not None
 
     def _on_step(self) -> bool:

@@ -59,6 +59,10 @@ class SignalStats(BaseFeaturesExtractor):
         return frames, sig.permute(0, 2, 1, 3).reshape(b, 4, self.k * self.m)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The features: ``net`` of the window statistics and the newest frame.
+
+        Statistics of the four signals and ``p1 - p2`` (module docstring).
+        """
         frames, sig = self._signals(obs)
         dp = (sig[:, 1] - sig[:, 2]).unsqueeze(1)
         s = torch.cat([sig, dp], dim=1)
@@ -101,6 +105,10 @@ class IdentifiedSignals(SignalStats):
                             0.5 * (cmd.amax(-1) - cmd.amin(-1))], dim=1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The features: ``net`` of the statistics, newest frame and identified condition.
+
+        The identified ``(gamma, t_l, v_off, v_amp)`` are each scaled to about [-1, 1].
+        """
         frames, sig = self._signals(obs)
         g = self.identify(obs)
         # Each estimate scaled to about [-1, 1] over the atlas's conditions.

@@ -43,6 +43,7 @@ class OracleTeacher:
         self.layout = interface_of(base_env).observations
 
     def __call__(self, infos) -> np.ndarray:
+        """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
         return self.oracle.oracle_actions(infos)
 
 
@@ -152,6 +153,11 @@ class MarginObjective:
         self.search = TuningSearch(iface.atlas)
 
     def __call__(self, mu, cond: np.ndarray, u_prev):
+        """The loss of the class docstring, a scalar tensor.
+
+        For means ``mu`` ``(b, 2)``, true conditions ``cond`` ``(b, 4)`` and the set-points
+        applied before, ``u_prev``.
+        """
         s = torch.as_tensor(self.search.slices(*cond.T), dtype=mu.dtype)
         u = mu.clamp(-1.0, 1.0)
         lx = self.actions.log_x0(u[:, 0])

@@ -78,10 +78,12 @@ class ServoMonitor(VecMonitor):
         self._steps: list[list] = [[] for _ in range(self.num_envs)]
 
     def reset(self):
+        """Reset the envs, forgetting every env's per-step values."""
         self._zero()
         return super().reset()
 
     def step_wait(self):
+        """Step the envs; an ending episode's ``info["episode"]`` gains its domain metrics."""
         obs, rewards, dones, infos = super().step_wait()
         for i, info in enumerate(infos):
             self._steps[i].append([info[k] for k in _STEP_KEYS])
@@ -141,11 +143,13 @@ class FixedScenarioEval(VecEnvWrapper):
         self.eval_seed = seed
 
     def reset(self):
+        """Seed ``seed + i`` and reset env ``i`` onto scenario ``i`` of the fixed set."""
         self.venv.seed(self.eval_seed)
         self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
         return self.venv.reset()
 
     def step_wait(self):
+        """Step the wrapped envs, unchanged."""
         return self.venv.step_wait()
 
 
@@ -175,6 +179,11 @@ class LearnedPolicy:
 
     @classmethod
     def load(cls, path, algo: str | None = None) -> LearnedPolicy:
+        """The model at ``path``, its run checked; ``algo`` defaults to the run's.
+
+        A ``RunError`` if ``algo`` is not the run's, no algorithm is known, or the model does
+        not load.
+        """
         ms = model_set.model_set(path)
         checked = model_set.check_set(ms, need_replay_buffer=False)
         trained = checked.info.algo
@@ -194,6 +203,10 @@ class LearnedPolicy:
         return cls(model, checked, algo)
 
     def wrap(self, venv):
+        """``venv`` in the run's frame stack and ``VecNormalize``, in the run's order.
+
+        The statistics are frozen and rewards left raw.
+        """
         from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
         vn_path = self.checked.ms.vecnormalize if self.checked.vecnormalize is not None else None
@@ -216,6 +229,7 @@ class LearnedPolicy:
         return venv
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        """Actions for ``obs`` (deterministic by default) and the recurrent state or ``None``."""
         if self._recurrent:
             return self.model.predict(obs, state=state, episode_start=episode_start,
                                       deterministic=deterministic)
@@ -224,6 +238,7 @@ class LearnedPolicy:
 
 
 def algo_class(algo: str):
+    """The SB3 class of ``algo`` (``ppo``, ``sac``, ``recurrentppo``), else ``ValueError``."""
     if algo == "ppo":
         from stable_baselines3 import PPO
 

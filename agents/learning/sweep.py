@@ -131,6 +131,7 @@ def _trainable(config: dict) -> None:
 
 
 def main(argv=None) -> int:
+    """Run the sweep of the module docstring; 0 if every trial is ok, else 1."""
     ap = argparse.ArgumentParser(prog="python -m agents.learning.sweep",
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="sweep directory (trials and sweep.json)")

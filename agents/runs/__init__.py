@@ -1,0 +1,1 @@
+"""Run folders: their layout, hyperparameters in rl-zoo3's format, and legacy migration."""

@@ -13,6 +13,7 @@ from agents.runs.model_set import newest_complete
 
 
 def main(argv=None) -> int:
+    """``migrate RUN...`` or ``newest RUN`` (module docstring); 0 (argparse exits on errors)."""
     ap = argparse.ArgumentParser(prog="python -m agents.runs",
                                  description="Run-folder tools.")
     sub = ap.add_subparsers(dest="cmd", required=True)

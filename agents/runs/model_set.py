@@ -65,6 +65,7 @@ class ModelSet:
 
     @property
     def exists(self) -> bool:
+        """Whether the model's zip exists."""
         return self.model.is_file()
 
 
@@ -81,6 +82,7 @@ class RunInfo:
 
     @property
     def normalized(self) -> bool:
+        """Whether the run normalised with ``VecNormalize`` (``normalize`` set)."""
         return self.resolved.normalize is not None
 
 
@@ -130,6 +132,10 @@ def model_set(path) -> ModelSet:
 
 
 def layout_of(run: Path) -> str:
+    """``legacy`` for a first-generation run folder, else ``ours``.
+
+    First-generation: a ``config.yml`` with ``algo`` at its top and no env id.
+    """
     cfg = run / "config.yml"
     if not cfg.is_file():
         return "ours"
@@ -193,6 +199,7 @@ def zip_timesteps(path) -> int:
 
 
 def load_pickle(path, what: str):
+    """The unpickled ``path``, or a ``RunError`` naming ``what`` if it is missing or corrupt."""
     path = Path(path)
     try:
         with open(path, "rb") as f:

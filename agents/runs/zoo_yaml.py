@@ -27,10 +27,12 @@ _ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.Or
 
 
 def read_yaml(path) -> object:
+    """The YAML file at ``path``, loaded safely plus rl-zoo3's ``OrderedDict`` tag."""
     return yaml.load(Path(path).read_text(), Loader=_ZooLoader)  # noqa: S506 (safe subclass)
 
 
 def dump_yaml(data) -> str:
+    """``data`` as safe YAML in key order, by way of JSON (tuples become lists)."""
     return yaml.safe_dump(json.loads(json.dumps(data)), sort_keys=False)
 
 

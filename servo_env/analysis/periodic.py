@@ -98,6 +98,7 @@ class Orbit:
     rho: np.ndarray  # (n,) contraction per period last measured (nan if never)
 
     def take(self, idx) -> Orbit:
+        """The plants ``idx`` (any numpy index) of the orbit, copied."""
         return Orbit(self.y[idx].copy(), self.aux[idx].copy(), self.rho[idx].copy())
 
 

@@ -118,6 +118,7 @@ class Zone:
     seconds: float
 
     def to_json(self) -> dict:
+        """The zone as a JSON-ready dict (``dataclasses.asdict``)."""
         return asdict(self)
 
 

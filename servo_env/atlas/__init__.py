@@ -1,0 +1,1 @@
+"""The zone atlas: its grids, building, B-spline interpolant, lookup and verification."""

@@ -124,6 +124,7 @@ class Atlas:
     interpolant: AtlasInterpolant = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check ``ref_grid`` (default: the grid's condition nodes) and fit the two splines."""
         if self.ref_grid is None:
             self.ref_grid = {k: self.grid[k] for k in COND_AXES}
             self.ref_table = np.stack([self.ref_gain, self.ref_peak, self.ref_w], axis=-1)
@@ -149,6 +150,7 @@ class Atlas:
 
     @property
     def ref_degrees(self) -> tuple[int, ...]:
+        """The reference spline's degrees: ``meta["ref_degrees"]``, else ``degrees[2:]``."""
         return tuple(self.meta.get("ref_degrees", self.degrees[2:]))
 
     def reference(self, v_off: ArrayLike, v_amp: ArrayLike, t_l: ArrayLike,

@@ -57,6 +57,7 @@ class TensorSpline:
     _spline: NdBSpline = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check that the axes agree (``ValueError``) and build the ``NdBSpline``."""
         d = len(self.knots)
         if not (len(self.degrees) == d == len(self.lower) == len(self.upper)
                 and self.coefficients.ndim == d + 1):

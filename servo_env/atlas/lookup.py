@@ -172,6 +172,7 @@ class AtlasLookup:
         self._ref = _packed(interp.reference, len(AXES) - 2, (1, 0))
 
     def __call__(self, x0, p_r, v_off, v_amp, t_l, temperature) -> np.ndarray:
+        """Gain advantage ``A`` and peak margin ``B`` (dB), ``(n, 2)``, per tuning and condition."""
         if not self.fast:
             q = self.atlas.query(x0, p_r, v_off, v_amp, t_l, temperature)
             return np.stack([q[k] for k in FIELDS], axis=1)

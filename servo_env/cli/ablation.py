@@ -22,6 +22,7 @@ from servo_env.common.fileio import atomic_write_text, refuse_unwritable
 
 
 def main(argv=None) -> int:
+    """Print the ablation tables (and write ``--md``, ``--json``); 0."""
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.ablation",
                                  description="Ablation of the model's open choices against "
                                              "the thesis's chapter 5-7 results.")

@@ -18,6 +18,7 @@ from servo_env.model.options import ModelOptions
 
 
 def main(argv=None) -> int:
+    """Compute the atlas into ``--out``, or with ``--check N`` print its errors; 0."""
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.atlas",
                                  description="Compute (or check) a zone atlas.")
     ap.add_argument("--out", required=True, help="atlas file to write (or, with --check, read)")

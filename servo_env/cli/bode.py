@@ -67,6 +67,7 @@ def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
 
 
 def main(argv=None) -> int:
+    """Compute the Bode curves, print their summaries (write ``--png``, ``--json``); 0."""
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.bode",
                                  description="Sine-dwell Bode plot of the servo model.")
     ap.add_argument("--curve", action="append", default=None,

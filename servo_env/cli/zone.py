@@ -51,6 +51,7 @@ def parse_range(text: str, max_points: int = MAX_POINTS) -> np.ndarray:
 
 
 def main(argv=None) -> int:
+    """Compute and print the zone and master graph (write ``--json``, ``--plot``); 0."""
     ap = argparse.ArgumentParser(prog="python -m servo_env.cli.zone",
                                  description="The operating zone of the new configuration "
                                              "and its master graph.")

@@ -1,0 +1,1 @@
+"""Shared helpers: array namespaces, argument checks, Ray cluster tasks and atomic file writes."""

@@ -50,6 +50,7 @@ def check_real(name: str, v: Any, lo: float = -math.inf, hi: float = math.inf, *
 
 
 def check_int(name: str, v: Any, lo: int, hi: int) -> int:
+    """``v`` as an ``int`` if an integer in ``[lo, hi]``, else a ``ValueError`` naming it."""
     if not (is_int(v) and lo <= v <= hi):
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}]; got {v!r}")
     return int(v)

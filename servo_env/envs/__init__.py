@@ -1,0 +1,1 @@
+"""The environments: config, batched core, single and vector envs, reward, reset and rendering."""

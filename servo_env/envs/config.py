@@ -179,6 +179,7 @@ class EnvConfig:
     num_threads: int | None = 1
 
     def __post_init__(self) -> None:
+        """Validate every option (``ValueError``) and store the canonical forms."""
         # Canonical forms are stored (pairs as float tuples), so every reader sees one type.
         def put(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
@@ -234,5 +235,6 @@ class EnvConfig:
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
+        """The options' names, in field order."""
         return tuple(f.name for f in fields(cls))
 

@@ -39,6 +39,11 @@ class EpisodeHistory:
 
     def append(self, k: int, readings: np.ndarray, cmd: np.ndarray, info: dict[str, Any],
                reward: float | None) -> None:
+        """Record step ``k``: its samples, at ``(k - 1 + i / m) dt`` for ``i = 1..m``, and info.
+
+        ``readings`` holds ``phi, p1, p2`` as columns; ``reward`` ``None`` (at reset) is kept
+        as nan.
+        """
         m = len(cmd)
         t = (k - 1 + np.arange(1, m + 1) / m) * self.dt
         self.t.append(t)
@@ -53,6 +58,7 @@ class EpisodeHistory:
         self.reward.append(np.nan if reward is None else reward)
 
     def __len__(self) -> int:
+        """The number of steps recorded."""
         return len(self.step_t)
 
 
@@ -112,6 +118,7 @@ class HumanViewer:
         self.im = None
 
     def show(self, img: np.ndarray):
+        """Show ``img``, in place of the previous frame."""
         if self.im is None:
             self.im = self.ax.imshow(img)
         else:
@@ -120,4 +127,5 @@ class HumanViewer:
         self._plt.pause(0.001)
 
     def close(self):
+        """Close the window."""
         self._plt.close(self.fig)

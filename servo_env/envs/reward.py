@@ -102,11 +102,13 @@ class ZoneMarginReward(RewardFunction):
         self.travel_weight = _weight("travel_weight", travel_weight)
 
     def __call__(self, q: Mapping[str, np.ndarray], travel: np.ndarray) -> np.ndarray:
+        """``clip(min(A, B), *clip) - travel_weight * travel``, on numpy or torch arrays."""
         m = q["margin"]
         return namespace(m).clip(m, *self.clip) - self.travel_weight * travel
 
     @property
     def reward_range(self) -> tuple[float, float]:
+        """``(clip_low - 2 travel_weight, clip_high)``: a step's travel is at most 2."""
         return (self.clip[0] - 2 * self.travel_weight, self.clip[1])
 
 
@@ -132,6 +134,7 @@ class GainSubjectToPeakReward(RewardFunction):
         self.travel_weight = _weight("travel_weight", travel_weight)
 
     def __call__(self, q: Mapping[str, np.ndarray], travel: np.ndarray) -> np.ndarray:
+        """``clip(A if B >= 0 else peak_weight * B, *clip) - travel_weight * travel``."""
         a, b = q["gain_advantage"], q["peak_margin"]
         xp = namespace(a)
         raw = xp.where(b >= 0, a, self.peak_weight * b)
@@ -139,6 +142,7 @@ class GainSubjectToPeakReward(RewardFunction):
 
     @property
     def reward_range(self) -> tuple[float, float]:
+        """``(clip_low - 2 travel_weight, clip_high)``: a step's travel is at most 2."""
         return (self.clip[0] - 2 * self.travel_weight, self.clip[1])
 
 

@@ -232,6 +232,11 @@ class ServoTuningEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: ``(obs, info)``; ``seed`` and ``options`` are checked first.
+
+        ``options`` may hold ``scenario`` and ``initial_tuning``; nothing changes (not even
+        the generator) unless the whole reset succeeds.
+        """
         # Gymnasium's ``super().reset(seed=...)`` would reseed before the options are
         # checked; here the new generator is installed only once the whole reset worked.
         seed = check_seed(seed)
@@ -261,6 +266,7 @@ class ServoTuningEnv(gym.Env):
         return obs[0].copy(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` ``(2,)`` for one control interval: Gymnasium's five-tuple."""
         a = check_actions(action, (2,))
         obs, reward, terminated, truncated, info = self._core.commit(
             self._core.prepare_step(a[None, :], checked=True))
@@ -278,6 +284,7 @@ class ServoTuningEnv(gym.Env):
             c.k[0], c.readings[0], c.cmd[0], info, reward)
 
     def render(self) -> np.ndarray | None:
+        """The episode so far as an RGB ``uint8`` image (``rgb_array``), or shown (``human``)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode="
                             "'rgb_array' or 'human' to the constructor")
@@ -295,6 +302,7 @@ class ServoTuningEnv(gym.Env):
         return None
 
     def close(self) -> None:
+        """Close the ``human`` window, if one is open."""
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None

@@ -246,4 +246,5 @@ class ServoTuningVectorEnv(VectorEnv):
         return core.obs.copy(), reward, term, trunc, self._vinfo([(self._all, info)])
 
     def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release: the envs hold no outside resources."""
         pass

@@ -1,0 +1,1 @@
+"""The plant model: parameters, orifices, signals, the equations and their integrator."""

@@ -398,14 +398,17 @@ class PlantState:
         self.aux[:, A_ROUTE] = np.where(y[:, X_V] >= 0, 1.0, -1.0)
 
     def __len__(self):
+        """The number of plants."""
         return len(self.y)
 
     def copy(self) -> PlantState:
+        """A copy, every array copied."""
         s = PlantState.__new__(PlantState)
         s.y, s.t, s.aux = self.y.copy(), self.t.copy(), self.aux.copy()
         return s
 
     def take(self, idx) -> PlantState:
+        """The plants ``idx`` (any numpy index), copied."""
         s = PlantState.__new__(PlantState)
         s.y, s.t, s.aux = self.y[idx].copy(), self.t[idx].copy(), self.aux[idx].copy()
         return s

@@ -35,6 +35,7 @@ class ModelOptions:
     phi_eps: float = PHI_EPS
 
     def __post_init__(self):
+        """Validate the options (``ValueError``) and store ``delta``, ``phi_eps`` as floats."""
         if not isinstance(self.cavitation, bool):
             raise ValueError(f"cavitation must be True or False; got {self.cavitation!r}")
         for name, hi in (("delta", 0.1), ("phi_eps", 0.1)):
@@ -48,6 +49,7 @@ class ModelOptions:
         return asdict(self)
 
     def as_dict(self) -> dict:
+        """The options as a dict of their fields (:meth:`from_dict` reads it back)."""
         return asdict(self)
 
     @classmethod

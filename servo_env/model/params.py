@@ -83,6 +83,7 @@ class PlantParams:
     tau_v: float | np.ndarray = 0.441
 
     def __post_init__(self) -> None:
+        """Validate the parameters (:meth:`validate`)."""
         self.validate()
 
     def validate(self) -> None:
@@ -104,6 +105,7 @@ class PlantParams:
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict (arrays as lists)."""
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in fields(self)}
 
 
@@ -134,18 +136,22 @@ class RigParams:
 
     @property
     def omega_h(self) -> float:
+        """Hydraulic natural frequency ``sqrt(2 beta D_m**2 / (J V))``, rad/s."""
         return math.sqrt(2 * self.beta * self.D_m**2 / (self.J * self.V))
 
     @property
     def omega_max(self) -> float:
+        """Maximum speed ``(P_s D_m - T_c) / B``, rad/s."""
         return (self.P_s * self.D_m - self.T_c) / self.B
 
     @property
     def Q_s(self) -> float:
+        """Flow at the maximum speed, ``D_m omega_max``, m^3/s."""
         return self.D_m * self.omega_max
 
     @property
     def A_vmax(self) -> float:
+        """Valve area passing ``Q_s`` at ``P_s``, ``Q_s / (C_d sqrt(P_s / rho))``, m^2."""
         return self.Q_s / (self.C_d * math.sqrt(self.P_s / self.rho))
 
     @property

@@ -46,6 +46,7 @@ class SensorModel:
     ripple_order: int = 7
 
     def __post_init__(self) -> None:
+        """Validate the fields (``ValueError``)."""
         for name in ("speed_noise", "pressure_noise", "ripple"):
             v = getattr(self, name)
             # a plain bool, not np.isscalar's TypeGuard (whose union types v as str | bytes ...)
@@ -68,10 +69,12 @@ class SensorModel:
 
     @property
     def noisy(self) -> bool:
+        """Whether speed or pressure noise is on."""
         return self.speed_noise > 0 or self.pressure_noise > 0
 
     @property
     def enabled(self) -> bool:
+        """Whether any sensor effect (noise or ripple) is on."""
         return self.noisy or self.ripple > 0
 
     def measure(self, samples: np.ndarray, prev_phi: np.ndarray, angle: np.ndarray,

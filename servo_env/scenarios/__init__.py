@@ -1,0 +1,1 @@
+"""Scenarios: what happens during an episode, their generators and scenario files."""

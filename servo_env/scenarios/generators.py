@@ -131,6 +131,7 @@ class RandomScenarios(ScenarioGenerator):
         self.w = _range("w", w, 1e-3, 100.0)
 
     def bounds(self) -> dict[str, tuple[float, float]]:
+        """``{channel: (min, max)}`` the scenarios keep to, ``ratio`` included."""
         amp_hi = min(self.v_amp[1], self.amp_ratio[1] * max(abs(self.v_off[0]),
                                                              abs(self.v_off[1])))
         amp_lo = max(self.v_amp[0], self.amp_ratio[0] * min(abs(self.v_off[0]),
@@ -143,6 +144,7 @@ class RandomScenarios(ScenarioGenerator):
 
     def sample(self, rng: np.random.Generator, duration: float,
                dt: float | None = None) -> Scenario:
+        """One scenario (class docstring); breakpoints on multiples of ``dt`` when given."""
         duration = float(duration)
         if not duration > 0:
             raise ValueError(f"duration must be in (0, inf) s; got {duration}")
@@ -231,16 +233,20 @@ class FixedScenarios(ScenarioGenerator):
             raise ValueError("scenarios must be a non-empty list of Scenario (or a file of them)")
 
     def __len__(self) -> int:
+        """The number of scenarios."""
         return len(self.scenarios)
 
     def __getitem__(self, k: int) -> Scenario:
+        """Scenario ``k``."""
         return self.scenarios[k]
 
     def sample(self, rng: np.random.Generator, duration: float,
                dt: float | None = None) -> Scenario:
+        """One of the set, uniformly at random (``duration`` and ``dt`` are not used)."""
         return self.scenarios[int(rng.integers(len(self.scenarios)))]
 
     def bounds(self) -> dict[str, tuple[float, float]]:
+        """``{channel: (min, max)}`` over the envelopes of all the scenarios."""
         envs = [s.envelope() for s in self.scenarios]
         return {c: (min(e[c][0] for e in envs), max(e[c][1] for e in envs)) for c in CHANNELS}
 

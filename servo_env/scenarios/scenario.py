@@ -112,6 +112,7 @@ class Scenario:
     _arr: dict[str, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Store the fields as floats (``ValueError`` if not numbers or strings) and validate."""
         for name in SCHEDULE_FIELDS:
             object.__setattr__(self, name, _floats(name, getattr(self, name)))
         for name in SCALAR_FIELDS:
@@ -241,6 +242,7 @@ class Scenario:
                    phase=phase, hold=hold, name=name)
 
     def to_dict(self) -> dict[str, Any]:
+        """The scenario as a JSON-ready dict (tuples as lists; :meth:`from_dict` reads it)."""
         d = asdict(self)
         d.pop("_arr", None)
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
