@@ -1,6 +1,5 @@
-"""``python evaluate.py`` is ``servo-evaluate``: the code is ``agents/benchmark/evaluate.py``."""
+"""``python evaluate.py``: the same as ``servo-evaluate`` (``agents.benchmark.evaluate``)."""
 
-from agents.benchmark.evaluate import *  # noqa: F403 (tests and scripts use evaluate.main etc.)
 from agents.benchmark.evaluate import main
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
     episode; the aggregate, paired and oracle sections are written."""
     import csv
 
-    import evaluate
+    from agents.benchmark import evaluate
     from agents.common import scenario_sets
     from servo_env.scenarios.file import save_scenarios
 

@@ -67,7 +67,7 @@ def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
 @pytest.mark.slow
 def test_student_run_folder_trains_and_evaluates(tmp_path):
     """A tiny DAgger run writes a run folder that servo-evaluate loads as a PPO run."""
-    import evaluate
+    from agents.benchmark import evaluate
 
     out = tmp_path / "student"
     assert main(["--out", str(out), "--rounds", "2", "--steps-per-round", "6", "--epochs",

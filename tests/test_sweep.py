@@ -47,7 +47,7 @@ def test_four_trial_sweep_end_to_end(tmp_path):
         assert isinstance(t["score"], float)
     assert {t["hp"].get("gamma") for t in index["trials"]} == {None, 0.5}
     # evaluate takes the whole sweep: one row per variant, its two seeds pooled.
-    import evaluate
+    from agents.benchmark import evaluate
 
     rep = tmp_path / "rep"
     assert evaluate.main(["--sweep", str(tmp_path), "--policies", "fixed", "--scenarios",

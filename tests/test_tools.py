@@ -21,9 +21,8 @@ import pytest
 import torch
 import yaml
 
-import agents.learning.train as agents_train
-import evaluate
-import train
+from agents.benchmark import evaluate
+from agents.learning import train
 from agents.learning.rl import LearnedPolicy, ServoMonitor, make_vec_env
 from agents.runs import __main__ as runs_cli
 from agents.runs import hyperparams, migrate, model_set
@@ -289,10 +288,10 @@ def test_train_refuses_an_unwritable_out(tmp_path, capsys):
 
 def test_default_frequencies_give_a_short_run_validation_and_checkpoints():
     args = train.build_parser().parse_args([])
-    assert agents_train._eval_freq(args, 20_000) == 2_000
-    assert agents_train._checkpoint_freq(args, 20_000) == 4_000
-    assert agents_train._eval_freq(args, 2_200_000) == 50_000
-    assert agents_train._checkpoint_freq(args, 2_200_000) == 200_000
+    assert train._eval_freq(args, 20_000) == 2_000
+    assert train._checkpoint_freq(args, 20_000) == 4_000
+    assert train._eval_freq(args, 2_200_000) == 50_000
+    assert train._checkpoint_freq(args, 2_200_000) == 200_000
     assert "counted from its start" in train.build_parser().format_help()
 
 
