@@ -145,9 +145,10 @@ def bspline_basis_torch(x, t: np.ndarray, k: int):
 
 
 def margin_torch(search: TuningSearch, slices, log_x0, p_r):
-    """``(A, B)`` of each sample's 2-D tuning spline ``slices`` ``(n, 2, nx, np)`` at
-    ``(log x0, p_r)`` (torch tensors, clipped onto the atlas's range as the atlas
-    does): the atlas's own interpolant, differentiable in the tuning.
+    """``(A, B)`` of each sample's 2-D tuning spline ``slices`` at ``(log x0, p_r)``.
+
+    ``slices`` is ``(n, 2, nx, np)``; torch tensors, clipped onto the atlas's range as the
+    atlas does: the atlas's own interpolant, differentiable in the tuning.
     """
     bx = bspline_basis_torch(log_x0, search.t[0], search.k[0])
     bp = bspline_basis_torch(p_r, search.t[1], search.k[1])

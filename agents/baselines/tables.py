@@ -58,8 +58,9 @@ class ZoneTable:
 
     @classmethod
     def build(cls, atlas: Atlas, n: int = 9, temperature: float = T_NOMINAL) -> ZoneTable:
-        """Tabulate the best candidate tuning (``TuningSearch`` without refinement: the
-        48 x 26 candidate grid) on an ``n``-point grid per axis over the atlas's range.
+        """Tabulate the best candidate tuning on an ``n``-point grid per axis of the atlas's range.
+
+        The candidates are ``TuningSearch`` without refinement: the 48 x 26 candidate grid.
         """
         b = atlas.bounds
         axes = [np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l")]

@@ -22,8 +22,9 @@ from servo_env.common.arrays import namespace
 
 
 def cumtrapz(x, h: float, valid=None):
-    """``int_0^k x dt*`` ``(n, w)`` by trapezoids, from each row's first valid sample
-    (0 before it; ``valid`` ``(n, w)`` bool, default all).
+    """``int_0^k x dt*`` ``(n, w)`` by trapezoids, from each row's first valid sample.
+
+    0 before it; ``valid`` ``(n, w)`` bool, default all.
     """
     xp = namespace(x)
     if valid is None:

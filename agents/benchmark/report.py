@@ -324,8 +324,9 @@ JUMP = {"v_off": 0.015, "v_amp": 0.015, "t_l": 0.03}  # per step: faster than an
 
 
 def _jumps(rec, episode):
-    """Steps where the condition jumps: a channel moves more in one step than a ramp does
-    (the random scenarios' ramps move ``v_off`` by at most ~0.007 a step).
+    """Steps where the condition jumps: a channel moves more in one step than a ramp does.
+
+    The random scenarios' ramps move ``v_off`` by at most ~0.007 a step.
     """
     d = np.stack([np.abs(np.diff(rec[k][episode])) > v for k, v in JUMP.items()])
     return np.flatnonzero(d.any(axis=0)) + 1

@@ -165,8 +165,9 @@ class StopOnSignal(BaseCallback):
 
 
 class ProgressPrinter(BaseCallback):
-    """A line every ``every`` seconds (and at 10 % steps of the run): steps, steps/s, the
-    mean return and time in zone of the last episodes.
+    """A line every ``every`` seconds (and at 10 % steps of the run).
+
+    Steps, steps/s, the mean return and time in zone of the last episodes.
     """
 
     def __init__(self, total: int, every: float = 30.0, printer=print):

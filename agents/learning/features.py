@@ -50,8 +50,9 @@ class SignalStats(BaseFeaturesExtractor):
         self.net = torch.nn.Sequential(torch.nn.Linear(n_in, features_dim), torch.nn.ReLU())
 
     def _signals(self, obs):
-        """The frames ``(b, k, frame)`` and the four signals over the window ``(b, 4, k m)``
-        (as observed: scaled).
+        """The frames ``(b, k, frame)`` and the four signals over the window ``(b, 4, k m)``.
+
+        As observed: scaled.
         """
         b = obs.shape[0]
         frames = obs.reshape(b, self.k, self.frame)

@@ -34,8 +34,9 @@ from servo_env.envs.interface import interface_of
 
 
 class OracleTeacher:
-    """The oracle's action for the condition each env is in: the ``zone-oracle`` controller
-    (true condition, full atlas) fed the infos directly.
+    """The oracle's action for the condition each env is in.
+
+    The ``zone-oracle`` controller (true condition, full atlas) fed the infos directly.
     """
 
     def __init__(self, base_env):
@@ -125,8 +126,7 @@ def fit_imitation(model, venv, data: dict, *, epochs: int, batch_size: int = 102
 
 
 class MarginObjective:
-    """The env's own reward as a differentiable function of the action, for the true
-    condition.
+    """The env's own reward as a differentiable function of the action, for the true condition.
 
     ``loss(mu) = mean(-R(q(mu), travel(mu)) + (|mu| - 1)_+^2)`` with ``R`` the env's
     reward object (``EnvInterface.reward``: its clip, weights and form, whatever the

@@ -35,8 +35,10 @@ DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "pe
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
-    """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML (default: the
-    package's ``hyperparams/ALGO.yml``), raw: strings stay strings (``hyperparams.resolve``).
+    """The hyperparameters for ``env_id`` from an rl-zoo3-style YAML, raw.
+
+    Default: the package's ``hyperparams/ALGO.yml``.  Raw: strings stay strings
+    (``hyperparams.resolve``).
     """
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
@@ -44,8 +46,10 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
 
 
 def domain_metrics(in_zone, zone_margin, gain_adv, peak_margin, travel, axis=-1) -> dict:
-    """An episode's domain metrics from its per-step values (the benchmark's definitions,
-    shared by ``ServoMonitor`` and ``agents.benchmark.evaluate.episode_metrics``).
+    """An episode's domain metrics from its per-step values.
+
+    The benchmark's definitions, shared by ``ServoMonitor`` and
+    ``agents.benchmark.evaluate.episode_metrics``.
     """
     return {
         "time_in_zone_pct": 100.0 * np.mean(in_zone, axis=axis),

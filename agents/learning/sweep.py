@@ -1,9 +1,9 @@
-"""Training sweeps as Ray Tune trials: seeds x hyperparameter variants x env variants.
+r"""Training sweeps as Ray Tune trials: seeds x hyperparameter variants x env variants.
 
-    python -m agents.learning.sweep --out runs/sweep1 --seeds 1,2,3 \\
-        --hp base: --hp lr3e4:learning_rate=3e-4 \\
+    python -m agents.learning.sweep --out runs/sweep1 --seeds 1,2,3 \
+        --hp base: --hp lr3e4:learning_rate=3e-4 \
         --env nominal: --env floor:cavitation=true --timesteps 200000 [--ray-address ADDR]
-    python -m agents.learning.sweep --out runs/sweep2 --seeds 1 --optuna 8 \\
+    python -m agents.learning.sweep --out runs/sweep2 --seeds 1 --optuna 8 \
         --space learning_rate=loguniform:1e-4:1e-3 --space gamma=uniform:0.2:0.6
 
 Each trial runs ``train.py`` as a subprocess with its documented flags

@@ -1,5 +1,6 @@
-"""``python -m agents.runs``: migrate first-generation run folders, or name a run's newest
-complete model.
+"""``python -m agents.runs``: the run-folder tools ``migrate`` and ``newest``.
+
+Migrate first-generation run folders, or name a run's newest complete model.
 """
 
 from __future__ import annotations

@@ -18,9 +18,11 @@ from servo_env import ENV_ID, LEGACY_ENV_ID
 
 
 def policy_kwargs_scope() -> dict:
-    """The names a ``policy_kwargs`` string may use: rl-zoo3's (it ``eval``s the string in
-    ``rl_zoo3.exp_manager``, where ``nn``, ``th`` and ``importlib`` are imported), so one
-    YAML means the same in both tools.  Our extractors are named by import path,
+    """The names a ``policy_kwargs`` string may use: rl-zoo3's.
+
+    rl-zoo3 ``eval``s the string in ``rl_zoo3.exp_manager``, where ``nn``, ``th`` and
+    ``importlib`` are imported, so one YAML means the same in both tools.  Our extractors
+    are named by import path,
     ``importlib.import_module('agents.learning.features').SignalStats``.
     """
     import importlib
@@ -32,9 +34,11 @@ def policy_kwargs_scope() -> dict:
 
 
 def schedule(value, key: str):
-    """rl-zoo3's schedule strings, as SB3 objects: ``lin_X`` -> ``LinearSchedule(X, 0, 1)``
-    (what zoo's ``SimpleLinearSchedule(X)`` computes: ``X`` times the remaining progress);
-    numbers are left to SB3, which makes them constant schedules itself.
+    """rl-zoo3's schedule strings, as SB3 objects.
+
+    ``lin_X`` -> ``LinearSchedule(X, 0, 1)`` (what zoo's ``SimpleLinearSchedule(X)``
+    computes: ``X`` times the remaining progress); numbers are left to SB3, which makes
+    them constant schedules itself.
     """
     if not isinstance(value, str):
         return value
@@ -52,8 +56,9 @@ def schedule(value, key: str):
 
 @dataclass
 class Resolved:
-    """Hyperparameters split as rl-zoo3 splits them: what goes to the model's constructor,
-    and what builds the env stack around it.
+    """Hyperparameters split as rl-zoo3 splits them.
+
+    What goes to the model's constructor, and what builds the env stack around it.
     """
 
     raw: dict                      # as given (strings kept), for config.yml
@@ -73,8 +78,10 @@ ZOO_ONLY = ("env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs", "noi
 
 
 def resolve(raw: dict) -> Resolved:
-    """Turn one env's hyperparameters (a dict of an rl-zoo3 YAML) into objects, the way
-    ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any problem.
+    """Turn one env's hyperparameters (a dict of an rl-zoo3 YAML) into objects.
+
+    The way ``rl_zoo3.exp_manager`` does; raises :class:`RunError` naming the key on any
+    problem.
     """
     raw = dict(raw)
     unsupported = sorted(set(raw) & set(ZOO_ONLY))
@@ -125,8 +132,9 @@ def resolve(raw: dict) -> Resolved:
 
 
 def read_hyperparams(path, env_id: str = ENV_ID) -> dict:
-    """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``);
-    a file keyed by the pre-0.2 id ``ServoTuning-v0`` is read as the same env's.
+    """The entry for ``env_id`` of an rl-zoo3-style YAML (or of a run's ``config.yml``).
+
+    A file keyed by the pre-0.2 id ``ServoTuning-v0`` is read as the same env's.
     """
     path = Path(path)
     try:

@@ -29,8 +29,10 @@ class _RenamingUnpickler(pickle.Unpickler):
 
 
 def moved_custom_objects(path) -> dict:
-    """``{"policy_kwargs": ...}`` for a model zip whose ``policy_kwargs`` name a module in
-    :data:`MOVED_MODULES`, unpickled with the new path; ``{}`` for any other zip.
+    """``{"policy_kwargs": ...}`` for a model zip whose ``policy_kwargs`` name a moved module.
+
+    The modules are :data:`MOVED_MODULES`; the kwargs are unpickled with the new path.
+    ``{}`` for any other zip.
     """
     with zipfile.ZipFile(path) as z:
         data = json.loads(z.read("data"))
@@ -44,8 +46,10 @@ def moved_custom_objects(path) -> dict:
 
 
 def legacy_hyperparams(cfg: dict) -> dict:
-    """The hyperparameters of a first-generation ``config.yml`` (``algo`` at the top,
-    callables stringified as ``<function ...>``/``<class ...>``), as loadable strings.
+    """The hyperparameters of a first-generation ``config.yml``, as loadable strings.
+
+    A first-generation ``config.yml`` has ``algo`` at the top and callables stringified
+    as ``<function ...>``/``<class ...>``.
 
     A stringified schedule becomes ``lin_X`` with ``X`` from the project's YAML for that
     algo (the only schedule the first generation wrote), and a stringified class in

@@ -13,8 +13,9 @@ from servo_env.common.fileio import atomic_write_text
 
 
 def migrate_legacy(run) -> bool:
-    """Rewrite a first-generation run folder in the current format, in place (atomic
-    writes).  Returns False if it already is current.  The model and statistics files are
+    """Rewrite a first-generation run folder in the current format, in place (atomic writes).
+
+    Returns False if it already is current.  The model and statistics files are
     untouched: only ``config.yml`` and ``args.yml`` change.
     """
     run = Path(run)

@@ -172,9 +172,10 @@ def read_run(ms: ModelSet) -> RunInfo:
 
 
 def zip_timesteps(path) -> int:
-    """``num_timesteps`` of an SB3 model zip, read without loading torch; :class:`RunError`
-    naming the file if it is not a complete SB3 zip (truncated, empty, not a zip, or
-    missing its ``data`` or ``policy.pth`` member, or failing its CRC check).
+    """``num_timesteps`` of an SB3 model zip, read without loading torch.
+
+    :class:`RunError` naming the file if it is not a complete SB3 zip (truncated, empty,
+    not a zip, or missing its ``data`` or ``policy.pth`` member, or failing its CRC check).
     """
     path = Path(path)
     try:
@@ -222,8 +223,9 @@ class Checked:
 
 
 def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checked:
-    """Everything a resume or an evaluation needs from ``ms``, loaded and checked, or a
-    :class:`RunError` saying what is missing or corrupt.  The replay buffer is loaded
+    """Everything a resume or an evaluation needs from ``ms``, loaded and checked.
+
+    Or a :class:`RunError` saying what is missing or corrupt.  The replay buffer is loaded
     for off-policy runs unless ``need_replay_buffer`` is False.
     """
     if not ms.model.is_file():
@@ -251,8 +253,10 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
 
 
 def candidates(run) -> list[ModelSet]:
-    """Every model set of a run folder, newest (most timesteps) first; unreadable zips
-    sort last.  Hidden files (``.NAME.XXXX.zip``: an atomic write cut short) are skipped.
+    """Every model set of a run folder, newest (most timesteps) first.
+
+    Unreadable zips sort last.  Hidden files (``.NAME.XXXX.zip``: an atomic write cut
+    short) are skipped.
     """
     run = Path(run)
     sets = []
@@ -274,8 +278,9 @@ def candidates(run) -> list[ModelSet]:
 
 
 def newest_complete(run, *, log=print) -> Checked:
-    """The newest model set of ``run`` whose model and companions are all readable,
-    skipping (and reporting through ``log``) incomplete or corrupt ones.
+    """The newest model set of ``run`` whose model and companions are all readable.
+
+    Incomplete or corrupt ones are skipped (and reported through ``log``).
     """
     problems = []
     for ms in candidates(run):
@@ -289,8 +294,9 @@ def newest_complete(run, *, log=print) -> Checked:
 
 
 def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
-    """Save ``model`` (and its VecNormalize, replay buffer) as the set ``ms``, atomically,
-    companions first so that the zip's existence vouches for them (module docstring).
+    """Save ``model`` (and its VecNormalize, replay buffer) as the set ``ms``, atomically.
+
+    Companions first, so that the zip's existence vouches for them (module docstring).
     """
     vn = model.get_vec_normalize_env()
     if vn is not None:

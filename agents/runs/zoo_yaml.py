@@ -10,8 +10,10 @@ import yaml
 
 
 class _ZooLoader(yaml.SafeLoader):
-    """Safe loading plus the one tag rl-zoo3 writes: its ``config.yml``/``args.yml`` are
-    ``yaml.dump`` of an ``OrderedDict``.  Nothing else is constructed.
+    """Safe loading plus the one tag rl-zoo3 writes.
+
+    Its ``config.yml``/``args.yml`` are ``yaml.dump`` of an ``OrderedDict``.  Nothing else
+    is constructed.
     """
 
 

@@ -37,8 +37,10 @@ class DwellResult:
 
     @classmethod
     def assemble(cls, w, res: dict, cycles, converged, last) -> DwellResult:
-        """From the per-plant metrics ``res`` (``ar``, ``g1``, ``ph``, ``thd``, ``mean``:
-        ratios and radians, as :func:`cycle_metrics` gives them), in dB and degrees.
+        """From the per-plant metrics ``res``, in dB and degrees.
+
+        ``res`` holds ``ar``, ``g1``, ``ph``, ``thd``, ``mean``: ratios and radians, as
+        :func:`cycle_metrics` gives them.
         """
         return cls(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
                    phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
@@ -88,8 +90,9 @@ def parabola_peak(a, b, c):
 
 
 def parabola_vertex(xs: np.ndarray, fs: np.ndarray):
-    """Vertex ``(x, f)`` of the parabola through three points per row (any spacing),
-    and a concave flag.
+    """Vertex ``(x, f)`` of the parabola through three points per row, and a concave flag.
+
+    The points may have any spacing.
     """
     x1, x2, x3 = xs.T
     f1, f2, f3 = fs.T

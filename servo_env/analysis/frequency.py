@@ -127,8 +127,9 @@ def steady_state_gain_db(prm: np.ndarray, v_off=0.15, v_amp=0.1) -> np.ndarray:
 
 def dwell_resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID,
                     rounds: int = 3, tol: float = TOL) -> Resonance:
-    """Peak ``AR`` (dB) and ``w_d*`` of each plant by sine dwells (module docstring):
-    cold-start dwells at every grid frequency, ``rounds`` rounds of bracket refinement.
+    """Peak ``AR`` (dB) and ``w_d*`` of each plant by sine dwells (module docstring).
+
+    Cold-start dwells at every grid frequency, ``rounds`` rounds of bracket refinement.
     """
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, dtype=float), (n,))

@@ -197,8 +197,10 @@ class Linearisation:
 
 
 def linearise(prm: np.ndarray, v_off) -> Linearisation:
-    """``A = df/dy`` and ``b = df/di`` at the static equilibrium, by central finite
-    differences of ``equations.rhs_batch``: starting guesses only, never a result.
+    """``A = df/dy`` and ``b = df/di`` at the static equilibrium.
+
+    By central finite differences of ``equations.rhs_batch``: starting guesses only,
+    never a result.
     """
     n = len(prm)
     v_off = np.broadcast_to(np.asarray(v_off, float), (n,))
@@ -327,8 +329,10 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
 
 
 def _extrapolated(zs, auxs, rhos, rows, k_from, k_to) -> Orbit:
-    """Start each row's grid point ``k_to`` from its ``k_from`` orbit, extrapolated
-    linearly in ``log w`` through the point on the far side when that is known.
+    """Start each row's grid point ``k_to`` from its ``k_from`` orbit.
+
+    Extrapolated linearly in ``log w`` through the point on the far side when that is
+    known.
     """
     g = zs.shape[1]
     y = zs[rows, k_from].copy()
@@ -340,8 +344,9 @@ def _extrapolated(zs, auxs, rhos, rows, k_from, k_to) -> Orbit:
 
 
 def _interpolated(zs, auxs, rhos, rows, ks, lw, x) -> Orbit:
-    """Start at ``log w = x`` interpolated quadratically from three grid orbits ``ks``
-    (uniform spacing in ``log w``).
+    """Start at ``log w = x`` interpolated quadratically from three grid orbits ``ks``.
+
+    The orbits are uniformly spaced in ``log w``.
     """
     u = (x - lw[ks[:, 1]]) / (lw[1] - lw[0])
     wts = np.stack([0.5 * u * (u - 1), (1 - u) * (1 + u), 0.5 * u * (u + 1)], axis=1)

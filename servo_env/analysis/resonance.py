@@ -25,8 +25,9 @@ DEFAULT_METHOD = "dwell"
 
 def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int | None = None,
               tol: float = TOL, method: str | None = None) -> Resonance:
-    """Peak ``AR`` (dB) and ``w_d*`` of each plant, all plants batched, by ``method``
-    (module docstring); ``rounds`` of refinement (default: the method's own).
+    """Peak ``AR`` (dB) and ``w_d*`` of each plant, all plants batched, by ``method``.
+
+    See the module docstring; ``rounds`` of refinement (default: the method's own).
     """
     method = DEFAULT_METHOD if method is None else method
     if method not in METHODS:

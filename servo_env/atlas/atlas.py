@@ -173,8 +173,9 @@ class Atlas:
         return b
 
     def require_within(self, channel: str, lo: float, hi: float, what: str) -> None:
-        """``ValueError`` naming ``what`` unless ``[lo, hi]`` lies within :attr:`bounds`
-        ``[channel]`` (to 1e-9): outside the grid the reward is not known.
+        """``ValueError`` naming ``what`` unless ``[lo, hi]`` lies within ``bounds[channel]``.
+
+        To 1e-9 (:attr:`bounds`): outside the grid the reward is not known.
         """
         alo, ahi = self.bounds[channel]
         if lo < alo - 1e-9 or hi > ahi + 1e-9:
@@ -183,8 +184,9 @@ class Atlas:
 
     def points(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
                t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
-        """Stack and clip query coordinates into the grid, ``log x0`` first
-        (:meth:`AtlasInterpolant.coordinates`).
+        """Stack and clip query coordinates into the grid, ``log x0`` first.
+
+        See :meth:`AtlasInterpolant.coordinates`.
         """
         return self.interpolant.coordinates(x0, p_r, v_off, v_amp, t_l, temperature)
 

@@ -43,8 +43,10 @@ def _conditions(grid: dict) -> np.ndarray:
 
 def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: ModelOptions,
                        method: str | None = None) -> tuple[np.ndarray, ...]:
-    """Gain, peak, ``w_d*`` ``(len(cs), tunings)`` and the reference ``(len(cs), 3)`` of
-    every tuning of ``grid`` at conditions ``cs``, all in one batch.
+    """Gain, peak, ``w_d*`` and the reference of every tuning of ``grid`` at conditions ``cs``.
+
+    Shapes ``(len(cs), tunings)`` and, for the reference, ``(len(cs), 3)``; all in one
+    batch.
 
     A plant's result does not depend on its batch, so any split of the conditions
     (serial chunks, Ray tasks) gives the same bits.
@@ -63,8 +65,10 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
 
 def compute_reference(cs: np.ndarray, base: PlantParams, model: ModelOptions,
                       method: str | None = None) -> np.ndarray:
-    """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions
-    ``cs`` (rows ``(v_off, v_amp, t_l, T)``), in one batch; any split gives the same bits.
+    """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions ``cs``.
+
+    ``cs`` has rows ``(v_off, v_amp, t_l, T)``; one batch, and any split gives the same
+    bits.
     """
     return _reference(params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2])), cs,
                       model, method)
@@ -77,8 +81,10 @@ def _reference(pp: PlantParams, cs: np.ndarray, model: ModelOptions, method) -> 
 
 def compute_job(kind: str, cs: np.ndarray, grid: dict, base: PlantParams,
                 model: ModelOptions, method: str | None):
-    """One chunk of an atlas build: ``"pairs"`` (:func:`compute_conditions`, every
-    tuning of ``cs``) or ``"reference"`` (:func:`compute_reference`).
+    """One chunk of an atlas build: ``"pairs"`` or ``"reference"``.
+
+    ``"pairs"``: :func:`compute_conditions`, every tuning of ``cs``; ``"reference"``:
+    :func:`compute_reference`.
     """
     if kind == "pairs":
         return compute_conditions(cs, grid, base, model, method)

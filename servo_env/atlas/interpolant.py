@@ -69,8 +69,10 @@ class TensorSpline:
     @classmethod
     def fit(cls, points: Sequence[np.ndarray], values: np.ndarray,
             degrees: Sequence[int]) -> TensorSpline:
-        """The interpolating spline through ``values`` ``(len(p_1), ..., len(p_d), f)`` at
-        the nodes ``points`` (one increasing array per axis), built one axis at a time.
+        """The interpolating spline through ``values`` at the nodes ``points``, one axis at a time.
+
+        ``values`` is ``(len(p_1), ..., len(p_d), f)``; ``points`` one increasing array per
+        axis.
 
         Interpolation is linear and separable, so fitting 1-D splines along each axis in
         turn (``make_interp_spline``, not-a-knot ends) yields the tensor-product
@@ -98,8 +100,9 @@ class TensorSpline:
         return np.clip(x, self.lower, self.upper)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """``F(x)`` ``(..., f)`` at points ``x`` ``(..., d)`` inside the box (see :meth:`clip`;
-        outside it the spline extrapolates).
+        """``F(x)`` ``(..., f)`` at points ``x`` ``(..., d)`` inside the box.
+
+        See :meth:`clip`; outside the box the spline extrapolates.
         """
         return self._spline(x)
 
@@ -123,8 +126,9 @@ class AtlasInterpolant:
 
     def coordinates(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
                     t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
-        """``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` ``(..., 6)``, clipped onto the
-        grid; the arguments broadcast together.  ``ValueError`` if any is not finite.
+        """``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` ``(..., 6)``, clipped onto the grid.
+
+        The arguments broadcast together.  ``ValueError`` if any is not finite.
         """
         b = np.broadcast_arrays(*(np.asarray(v, float) for v in
                                   (x0, p_r, v_off, v_amp, t_l, temperature)))

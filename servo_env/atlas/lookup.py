@@ -193,8 +193,9 @@ class AtlasLookup:
 
 
 def _packed(spline: TensorSpline, d: int, columns: tuple) -> tuple:
-    """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis
-    :class:`TensorSpline` for :func:`_tensor_bspline`, value columns ``columns`` (two).
+    """``(knots, kstart, klen, degrees, coef, cstrides)`` of a ``d``-axis :class:`TensorSpline`.
+
+    For :func:`_tensor_bspline`, value columns ``columns`` (two).
     """
     t = [np.asarray(v, dtype=float) for v in spline.knots]
     k = np.asarray(spline.degrees, dtype=np.int64)

@@ -15,9 +15,11 @@ _ATLAS_CACHE: dict = {}
 
 
 def resolve_atlas(atlas, cavitation: bool = False) -> Atlas:
-    """An :class:`Atlas` from ``None`` (the shipped one of the model: ``cavitation`` picks
-    which), a path (``str`` or ``os.PathLike``) or an ``Atlas``; anything else, a missing
-    file or a directory raises ``ValueError``.
+    """An :class:`Atlas` from ``None``, a path or an ``Atlas``.
+
+    ``None``: the shipped one of the model (``cavitation`` picks which); a path: ``str``
+    or ``os.PathLike``.  Anything else, a missing file or a directory raises
+    ``ValueError``.
 
     Loaded files are cached by path and modification time (an atlas is read-only).
     """

@@ -1,5 +1,6 @@
-"""``python -m servo_env.cli.ablation``: the model's open choices against chapters 5-7
-(``servo_env.analysis.ablation``), as Markdown and JSON.
+"""``python -m servo_env.cli.ablation``: the model's open choices against chapters 5-7.
+
+From ``servo_env.analysis.ablation``, as Markdown and JSON.
 """
 
 from __future__ import annotations

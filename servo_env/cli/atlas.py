@@ -1,5 +1,6 @@
-"""``python -m servo_env.cli.atlas``: compute a zone atlas, or check one against direct
-computation (``servo-atlas``).
+"""``python -m servo_env.cli.atlas`` (``servo-atlas``): compute a zone atlas, or check one.
+
+A check compares the atlas against direct computation.
 """
 
 from __future__ import annotations

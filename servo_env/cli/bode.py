@@ -1,4 +1,4 @@
-"""``python -m servo_env.cli.bode`` (``servo-bode``): Bode plots of the plant by sine dwell.
+r"""``python -m servo_env.cli.bode`` (``servo-bode``): Bode plots of the plant by sine dwell.
 
 Each ``--curve`` is one configuration and tuning, ``conventional`` or
 ``new:X0:P_R`` (e.g. ``new:0.379:0.1``); every curve shares the input
@@ -10,7 +10,7 @@ quasi-static steady-state gain, the refined peak and ``w_d*``).
 
 Example, the thesis's figure of ``x0`` at ``p_r`` = 0.1 against the conventional::
 
-    python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 \\
+    python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 \
         --curve new:0.379:0.1 --curve new:0.920:0.1 --png report/bode.png --json report/bode.json
 """
 

@@ -1,9 +1,9 @@
-"""``python -m servo_env.cli.zone`` (``servo-zone``): the operating zone and its master graph.
+r"""``python -m servo_env.cli.zone`` (``servo-zone``): the operating zone and its master graph.
 
 Prints the boundaries; writes the JSON and the master graph only if asked
 (``--cavitation`` for the vacuum-floored model)::
 
-    python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 \\
+    python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 \
         --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 """
 

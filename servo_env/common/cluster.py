@@ -36,9 +36,10 @@ def init(address: str | None = None, num_cpus: int | None = None):
 
 
 def map_tasks(fn, jobs, *, address=None, on_done=None) -> list:
-    """``[fn(*args) for args in jobs]``, each call a Ray task of one CPU, results in job
-    order.  ``fn`` must be a module-level function (Ray pickles it by reference);
-    ``on_done(i)`` is called as each job ``i`` finishes.
+    """``[fn(*args) for args in jobs]``, each call a Ray task of one CPU, results in job order.
+
+    ``fn`` must be a module-level function (Ray pickles it by reference); ``on_done(i)``
+    is called as each job ``i`` finishes.
     """
     ray = init(address)
     task = ray.remote(num_cpus=1)(fn)

@@ -88,8 +88,9 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
 
 def refuse_unwritable(ap: argparse.ArgumentParser,
                       *paths: str | os.PathLike[str] | None) -> None:
-    """``ap.error`` (an argparse usage error, exit 2) for the first of ``paths`` (``None``
-    skipped) that cannot be written: CLIs call it before any work.
+    """``ap.error`` (an argparse usage error, exit 2) for the first unwritable of ``paths``.
+
+    ``None`` paths are skipped.  CLIs call it before any work.
     """
     for p in paths:
         if p is not None and (why := unwritable_reason(p)):

@@ -338,8 +338,9 @@ class TuningCore:
         return p
 
     def check_reset_options(self, idx, options):
-        """Per-index scenario (``None``: draw one) and initial tuning, validated
-        (``envs.reset.reset_options``).
+        """Per-index scenario (``None``: draw one) and initial tuning, validated.
+
+        See ``envs.reset.reset_options``.
         """
         return reset_options(self, idx, options)
 

@@ -87,8 +87,9 @@ class ActionMap:
         return lo + 0.5 * (u + 1.0) * (hi - lo)
 
     def sag_factor(self, v_amp: ArrayLike) -> np.ndarray:
-        """What the relief valve opens at, per unit of its dial: ``1 - relief_sag`` under
-        oscillating flow (``v_amp > 0``), else 1.
+        """What the relief valve opens at, per unit of its dial.
+
+        ``1 - relief_sag`` under oscillating flow (``v_amp > 0``), else 1.
         """
         return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
 
@@ -167,8 +168,9 @@ class ObservationLayout:
         return out
 
     def decode(self, obs: ArrayOrTensor) -> dict[str, ArrayOrTensor]:
-        """Physical signals of frames ``obs`` ``(..., frame_size)``: ``phi``, ``p1``, ``p2``,
-        ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)`` (numpy or torch).
+        """Physical signals of frames ``obs`` ``(..., frame_size)`` (numpy or torch).
+
+        ``phi``, ``p1``, ``p2``, ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)``.
         """
         out = {name: obs[..., self.signal(q)] * scale + centre for q, (name, centre, scale)
                in enumerate((("phi", PHI_CENTRE, PHI_SCALE), ("p1", P_CENTRE, P_SCALE),
@@ -194,8 +196,10 @@ class EnvInterface:
 
 
 def interface_of(env: Any) -> EnvInterface:
-    """The :class:`EnvInterface` of a ServoTuning env: single or vector (Gymnasium's or
-    SB3's), bare or wrapped (Gymnasium wrappers via ``unwrapped``, SB3's via ``venv``).
+    """The :class:`EnvInterface` of a ServoTuning env, however it is made or wrapped.
+
+    Single or vector (Gymnasium's or SB3's), bare or wrapped (Gymnasium wrappers via
+    ``unwrapped``, SB3's via ``venv``).
     """
     seen = env
     while seen is not None:

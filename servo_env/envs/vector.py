@@ -121,8 +121,9 @@ class ServoTuningVectorEnv(VectorEnv):
 
     @property
     def interface(self) -> EnvInterface:
-        """The env's :class:`~servo_env.envs.interface.EnvInterface`: action map,
-        observation layout, reward, atlas and config.
+        """The env's :class:`~servo_env.envs.interface.EnvInterface`.
+
+        Action map, observation layout, reward, atlas and config.
         """
         return self._core.interface
 

@@ -121,8 +121,10 @@ _N_W = 11
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _lane_k0(ln, b, Y, K, lw, prm, inp):
-    """``K[0] = f(t, y)`` of one lane by the scalar ``rhs``: at a load, or after ``y``
-    or the route jumped (a projection onto vacuum, a DCV change-over).
+    """``K[0] = f(t, y)`` of one lane by the scalar ``rhs``.
+
+    At a load, or after ``y`` or the route jumped (a projection onto vacuum, a DCV
+    change-over).
     """
     yv = np.empty(N_STATE)
     dy = np.empty(N_STATE)
