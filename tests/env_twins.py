@@ -79,8 +79,11 @@ def assert_same_snapshot(a: dict, b: dict):
     for k in a:
         x, y = a[k], b[k]
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            assert isinstance(x, np.ndarray) and isinstance(y, np.ndarray), k
-            assert x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y), k
+            assert isinstance(x, np.ndarray), k
+            assert isinstance(y, np.ndarray), k
+            assert x.shape == y.shape, k
+            assert x.dtype == y.dtype, k
+            assert np.array_equal(x, y), k
         else:
             assert x == y, k
 
@@ -88,7 +91,8 @@ def assert_same_snapshot(a: dict, b: dict):
 def same_result(r1, r2):
     """Bit-for-bit equality of two step/reset results (arrays, numbers, nested infos)."""
     if isinstance(r1, (tuple, list)):
-        assert type(r1) is type(r2) and len(r1) == len(r2)
+        assert type(r1) is type(r2)
+        assert len(r1) == len(r2)
         for a, b in zip(r1, r2, strict=True):
             same_result(a, b)
     elif isinstance(r1, dict):
@@ -96,7 +100,8 @@ def same_result(r1, r2):
         for k in r1:
             same_result(r1[k], r2[k])
     elif isinstance(r1, np.ndarray):
-        assert r1.dtype == r2.dtype and r1.shape == r2.shape
+        assert r1.dtype == r2.dtype
+        assert r1.shape == r2.shape
         if r1.dtype == object:
             for a, b in zip(r1.ravel(), r2.ravel(), strict=True):
                 same_result(a, b)

@@ -41,7 +41,8 @@ def test_search_is_the_atlas_interpolant_and_at_least_the_dense_search(atlas):
     _, _, same = search(*cond)
     np.testing.assert_allclose(same, dense, atol=1e-12)
     x0, pr, m = TuningSearch(atlas)(*cond)
-    assert np.all(m >= dense - 1e-12) and (m - dense).max() > 0.01
+    assert np.all(m >= dense - 1e-12)
+    assert (m - dense).max() > 0.01
     np.testing.assert_allclose(atlas.margin(x0, pr, *cond), m, atol=1e-12)
 
 

@@ -80,7 +80,8 @@ def test_controllers_on_single_and_vector_env(table):
     obs, _ = env.reset(seed=3)
     for pol in (FixedTuning(env), ZoneTableController(env, table=table)):
         a, _ = pol.predict(obs, episode_start=True)
-        assert a.shape == (2,) and np.all(np.abs(a) <= 1)
+        assert a.shape == (2,)
+        assert np.all(np.abs(a) <= 1)
         assert env.action_space.contains(a)
     venv = ServoTuningVecEnv(num_envs=3)
     venv.seed(1)
@@ -140,7 +141,8 @@ def test_evaluate_end_to_end(tmp_path):
 def test_scenario_sets_are_fixed_and_split():
     test, groups = scenario_sets.load("test")
     val, _ = scenario_sets.load("val")
-    assert len(test) == 48 and groups.count("nominal") == groups.count("drift") == 24
+    assert len(test) == 48
+    assert groups.count("nominal") == groups.count("drift") == 24
     nominal = [s for s, g in zip(test, groups, strict=True) if g == "nominal"]
     assert all(min(s.temp_values) == max(s.temp_values) == 45.0 for s in nominal)
     assert {json.dumps(s.to_dict()) for s in test}.isdisjoint(
@@ -172,6 +174,7 @@ def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
     obs, state, starts = env.reset(), None, np.ones(2, bool)
     for _ in range(5):
         act, state = pol.predict(obs, state=state, episode_start=starts)
-        assert act.shape == (2, 2) and np.all(np.abs(act) <= 1)
+        assert act.shape == (2, 2)
+        assert np.all(np.abs(act) <= 1)
         obs, _, starts, _ = env.step(act)
     assert state is not None

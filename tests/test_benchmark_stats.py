@@ -17,7 +17,8 @@ def test_intervals_cover_the_truth_and_shrink_with_runs():
     one = aggregate({"p": rng.normal(1.0, 1.0, (1, 48))})["p"]
     five = aggregate({"p": rng.normal(1.0, 1.0, (5, 48))})["p"]
     for r in (one, five):
-        assert r["iqm_lo"] < 1.0 < r["iqm_hi"] and r["mean_lo"] < 1.0 < r["mean_hi"]
+        assert r["iqm_lo"] < 1.0 < r["iqm_hi"]
+        assert r["mean_lo"] < 1.0 < r["mean_hi"]
     assert five["mean_hi"] - five["mean_lo"] < one["mean_hi"] - one["mean_lo"]
     const = aggregate({"c": np.zeros(48)})["c"]
     assert const["iqm_lo"] == const["iqm_hi"] == 0.0
@@ -32,12 +33,15 @@ def test_paired_test_sees_a_small_consistent_gain_that_unpaired_intervals_miss()
     agg = aggregate({"a": a, "b": b})
     assert agg["a"]["mean_lo"] < agg["b"]["mean_hi"]  # overlapping intervals
     r = paired(a, b)
-    assert r["p_wilcoxon"] < 1e-6 and r["diff_lo"] > 0.05 and r["wins"] == 48
+    assert r["p_wilcoxon"] < 1e-6
+    assert r["diff_lo"] > 0.05
+    assert r["wins"] == 48
     assert paired(b, b)["p_wilcoxon"] == 1.0
     with pytest.raises(ValueError, match="same episodes"):
         paired(a, b[:10])
     one = paired(a[:1], b[:1])  # a group of one episode: a difference, no interval or test
-    assert one["diff"] == pytest.approx(a[0] - b[0]) and np.isnan(one["p_wilcoxon"])
+    assert one["diff"] == pytest.approx(a[0] - b[0])
+    assert np.isnan(one["p_wilcoxon"])
 
 
 def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):

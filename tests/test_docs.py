@@ -141,7 +141,8 @@ def test_tables_are_well_formed():
 
 def test_every_placeholder_is_filled():
     for path, text in gen.outputs().items():
-        assert "{{" not in text and "}}" not in text, path
+        assert "{{" not in text, path
+        assert "}}" not in text, path
 
 
 def test_readme_is_a_front_page():
@@ -191,9 +192,11 @@ def test_commands_write_only_to_ignored_paths():
 def test_known_command_pitfalls():
     cmds = [c for _, c in _code_blocks()]
     zoo = [c for c in cmds if "rl_zoo3.train" in c]
-    assert zoo and all("--num-threads 1" in c and " -f " in c for c in zoo)
+    assert zoo
+    assert all("--num-threads 1" in c and " -f " in c for c in zoo)
     installs = [c for c in cmds if re.search(r"pip install .*(\.whl|-e \")", c)]
-    assert installs and all("-c constraints-cpu.txt" in c for c in installs)
+    assert installs
+    assert all("-c constraints-cpu.txt" in c for c in installs)
     assert not [c for c in cmds if re.search(r"servo_env\.(analysis|atlas)\.\w+ ", c)
                 and " -m " in c], "run the command-line tools as servo_env.cli.*"
 

@@ -47,7 +47,8 @@ def test_registered_with_time_limit_and_vector_entry_point(atlas_path):
     assert isinstance(env.unwrapped, ServoTuningEnv)
     venv = gym.make_vec("servo_env/ServoTuning-v1", num_envs=3, atlas=atlas_path)
     assert isinstance(venv.unwrapped, ServoTuningVectorEnv)
-    assert venv.num_envs == 3 and venv.unwrapped.max_episode_steps == 200
+    assert venv.num_envs == 3
+    assert venv.unwrapped.max_episode_steps == 200
     assert venv.observation_space.shape == (3, 66)
 
 
@@ -89,7 +90,9 @@ def test_same_seed_same_episode_bit_for_bit(atlas_path):
     a = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=7)
     b = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=7)
     for x, y in zip(a, b, strict=True):
-        assert same(x[0], y[0]) and x[1] == y[1] and x[4] == y[4]
+        assert same(x[0], y[0])
+        assert x[1] == y[1]
+        assert x[4] == y[4]
     c = rollout(ServoTuningEnv(atlas=atlas_path, sensors="rig"), acts, seed=8)
     assert not same(a[5][0], c[5][0])
 
@@ -100,7 +103,8 @@ def test_reset_without_seed_continues_the_stream(atlas_path):
     o2, _ = env.reset()
     env.reset(seed=3)
     o3, _ = env.reset()
-    assert same(o2, o3) and not same(o1, o2)
+    assert same(o2, o3)
+    assert not same(o1, o2)
 
 
 # ----------------------------------------------------------------------------- single == vector
@@ -113,7 +117,8 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):
     assert isinstance(nat.unwrapped, ServoTuningVectorEnv)
     o1, i1 = sync.reset(seed=11)
     o2, i2 = nat.reset(seed=11)
-    assert same(o1, o2) and same(i1["zone_margin_db"], i2["zone_margin_db"])
+    assert same(o1, o2)
+    assert same(i1["zone_margin_db"], i2["zone_margin_db"])
     acts = random_actions(3 * horizon + 3, seed=2, shape=(n, 2), lo=-1.3, hi=1.3)
     for a in acts:
         r1, r2 = sync.step(a), nat.step(a)
@@ -161,7 +166,9 @@ def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):
     for a in random_actions(2 * horizon + 2, seed=5, shape=(n, 2)):
         o1, r1, d1, i1 = dummy.step(a)
         o2, r2, d2, i2 = nat.step(a)
-        assert same(o1, o2) and same(r1, r2) and same(d1, d2)
+        assert same(o1, o2)
+        assert same(r1, r2)
+        assert same(d1, d2)
         assert r2.dtype == np.float32
         for x, y in zip(i1, i2, strict=True):
             assert x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
@@ -218,7 +225,8 @@ def test_non_finite_action_raises_and_changes_nothing(atlas_path, bad):
     _assert_same_snapshot(before, _snapshot(env._core))
     for a in acts[3:]:
         r1, r2 = env.step(a), ref.step(a)
-        assert same(r1[0], r2[0]) and r1[1] == r2[1]
+        assert same(r1[0], r2[0])
+        assert r1[1] == r2[1]
 
 
 def test_vector_non_finite_action_raises_and_changes_nothing(atlas_path):
@@ -237,18 +245,22 @@ def test_out_of_range_actions_clipped_and_counted(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([3.0, -2.0]))
-    assert info["action_clipped"] == 2 and info["n_clipped"] == 2
-    assert info["tuning"]["x0"] == pytest.approx(1.5) and info["tuning"]["p_r"] == 0.0
+    assert info["action_clipped"] == 2
+    assert info["n_clipped"] == 2
+    assert info["tuning"]["x0"] == pytest.approx(1.5)
+    assert info["tuning"]["p_r"] == 0.0
     _, _, _, _, info = env.step(np.array([0.5, 1.0 + 1e-3]))
-    assert info["action_clipped"] == 1 and info["n_clipped"] == 3
+    assert info["action_clipped"] == 1
+    assert info["n_clipped"] == 3
     _, _, _, _, info = env.step(np.array([0.5, 0.5]))
-    assert info["action_clipped"] == 0 and info["n_clipped"] == 3
+    assert info["action_clipped"] == 0
+    assert info["n_clipped"] == 3
     env.reset()
     _, _, _, _, info = env.step(np.array([0.0, 0.0]))
     assert info["n_clipped"] == 0
 
 
-@pytest.mark.parametrize("kwargs, name", [
+@pytest.mark.parametrize(("kwargs", "name"), [
     ({"control_interval": 0.0}, "control_interval"),
     ({"control_interval": 2.0}, "control_interval"),
     ({"n_samples": 0}, "n_samples"),
@@ -302,7 +314,9 @@ def test_info_every_step(atlas_path):
     b = env._core.generator.bounds()
     for k, a in enumerate(random_actions(10, seed=4)):
         _, r, term, trunc, info = env.step(a)
-        assert keys <= set(info) and not term and not trunc
+        assert keys <= set(info)
+        assert not term
+        assert not trunc
         c, t = info["condition"], info["tuning"]
         for ch in ("v_off", "v_amp", "t_l", "temperature"):
             assert b[ch][0] - 1e-12 <= c[ch] <= b[ch][1] + 1e-12
@@ -311,7 +325,8 @@ def test_info_every_step(atlas_path):
         assert t["x0"] == pytest.approx(0.05 * 30 ** ((a[0] + 1) / 2), rel=1e-6)
         assert t["p_r"] == pytest.approx(0.25 * (a[1] + 1), abs=1e-7)
         assert t["p_r_effective"] == pytest.approx(0.94 * t["p_r"], rel=1e-12)
-        assert info["step"] == k + 1 and info["time"] == pytest.approx(0.1 * (k + 1))
+        assert info["step"] == k + 1
+        assert info["time"] == pytest.approx(0.1 * (k + 1))
 
 
 def test_truncation_at_the_limit_and_never_termination(atlas_path):
@@ -319,23 +334,25 @@ def test_truncation_at_the_limit_and_never_termination(atlas_path):
     env.reset(seed=0)
     for k in range(5):
         _, _, term, trunc, _ = env.step(env.action_space.sample())
-        assert not term and trunc == (k == 4)
+        assert not term
+        assert trunc == (k == 4)
     v = ServoTuningVectorEnv(2, max_episode_steps=5, atlas=atlas_path)
     v.reset(seed=0)
     for k in range(5):
         _, _, term, trunc, _ = v.step(np.zeros((2, 2)))
-        assert not term.any() and trunc.all() == (k == 4)
+        assert not term.any()
+        assert trunc.all() == (k == 4)
     _, r, term, trunc, info = v.step(np.zeros((2, 2)))  # NextStep: the reset step
-    assert not trunc.any() and np.all(r == 0.0) and np.all(info["step"] == 0)
+    assert not trunc.any()
+    assert np.all(r == 0.0)
+    assert np.all(info["step"] == 0)
 
 
 def test_running_past_the_horizon_holds_the_condition(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, horizon=3)
     env.reset(seed=5)
-    infos = []
     with pytest.warns(UserWarning, match="horizon"):
-        for _ in range(6):
-            infos.append(env.step(np.zeros(2))[4])
+        infos = [env.step(np.zeros(2))[4] for _ in range(6)]
     assert infos[-1]["condition"] == infos[-2]["condition"]
 
 
@@ -347,7 +364,8 @@ def test_vector_reset_mask_and_disabled_autoreset(atlas_path):
     with pytest.raises(RuntimeError, match="reset_mask"):
         v.step(np.zeros((3, 2)))
     obs, info = v.reset(options={"reset_mask": np.array([True, True, True])})
-    assert np.all(info["step"] == 0) and info["_step"].all()
+    assert np.all(info["step"] == 0)
+    assert info["_step"].all()
     v.step(np.zeros((3, 2)))
 
 
@@ -357,8 +375,11 @@ def test_render_rgb_array(atlas_path):
     for a in random_actions(4, seed=0):
         env.step(a)
     img = env.render()
-    assert isinstance(img, np.ndarray) and img.dtype == np.uint8
-    assert img.ndim == 3 and img.shape[2] == 3 and img.shape[0] > 100
+    assert isinstance(img, np.ndarray)
+    assert img.dtype == np.uint8
+    assert img.ndim == 3
+    assert img.shape[2] == 3
+    assert img.shape[0] > 100
     assert img.std() > 5
     env.close()
 
@@ -450,7 +471,8 @@ def test_two_step_and_square_inputs(atlas_path):
     assert levels == [0.3] * 3 + [0.1] * 3 + [0.3] * 3 + [0.1] * 3
     env2 = ServoTuningEnv(atlas=atlas_path, waveform="square", frequency=0.4)
     env2.reset(seed=1)
-    assert env2.scenario.waveform == "square" and env2.scenario.w == 0.4
+    assert env2.scenario.waveform == "square"
+    assert env2.scenario.w == 0.4
     env2.reset(seed=1, options={"scenario": Scenario.constant(0.2, 0.1, waveform="square",
                                                               w=0.4)})
     cmd = np.concatenate([env2.step(np.zeros(2))[0][3 * m:4 * m] for _ in range(4)])
@@ -470,7 +492,8 @@ def test_sensor_noise_and_ripple(atlas_path):
         assert same(a[0][m:3 * m], c[0][m:3 * m])  # ripple touches only the speed
         phi, phi_r = a[0][:m] * 0.25 + 0.25, c[0][:m] * 0.25 + 0.25
         rel = phi_r / phi - 1
-        assert np.abs(rel).max() <= 0.05 + 1e-5 and np.abs(rel).max() > 0.005
+        assert np.abs(rel).max() <= 0.05 + 1e-5
+        assert np.abs(rel).max() > 0.005
 
 
 def test_rate_limits(atlas_path):

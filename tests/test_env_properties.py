@@ -66,7 +66,9 @@ def _config(rng):
 def _check_step(v, obs, reward, info):
     core = v.core
     s = core.samples
-    assert np.isfinite(s).all() and np.isfinite(obs).all() and np.isfinite(reward).all()
+    assert np.isfinite(s).all()
+    assert np.isfinite(obs).all()
+    assert np.isfinite(reward).all()
     p = s[:, :, [P1, P2]]
     assert p.min() >= (P_MIN_FLOORED if core.cfg.cavitation else P_MIN), p.min()
     assert p.max() <= P_MAX, p.max()

@@ -290,4 +290,5 @@ def test_every_kind_of_call_is_exercised(atlas_path):
         total = sum(len(x) for x in lists)
         program = [(i, 1000 + i) for i in range(total)] + [(0, 7), (0, 8), (0, 9)]
         counts = run_against_twin(make(), make(), start, *lists, program)
-        assert counts["invalid"] == len(lists[1]) and counts["failed"] >= 3, counts
+        assert counts["invalid"] == len(lists[1]), counts
+        assert counts["failed"] >= 3, counts

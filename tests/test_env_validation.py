@@ -69,7 +69,8 @@ def test_float_seeds_are_refused_not_truncated(atlas_path):
     for bad in (2.0, np.float64(3), "7", True, -1, [1]):
         with pytest.raises(SeedError, match="seed must be None or an integer >= 0"):
             env.reset(seed=bad)
-    assert env._np_random is None and not env._core.started.any()
+    assert env._np_random is None
+    assert not env._core.started.any()
     # numpy integers are integers
     o1, _ = env.reset(seed=np.int64(5))
     o2, _ = ServoTuningEnv(atlas=atlas_path).reset(seed=5)
@@ -246,7 +247,8 @@ def test_integration_error_during_reset_rolls_back(atlas_path):
     force_tolerances(env._core, 1e-30, 1e-30)
     with pytest.raises(IntegrationError):
         env.reset(seed=0)
-    assert not env._core.started.any() and env._np_random is None
+    assert not env._core.started.any()
+    assert env._np_random is None
     with pytest.raises(ResetNeededError):
         env.step(np.zeros(2))  # was accepted after the failed reset
     env2 = ServoTuningEnv(atlas=atlas_path, sensors="rig")
@@ -270,7 +272,7 @@ def test_integration_error_during_reset_rolls_back(atlas_path):
 
 
 # ----------------------------------------------------------------------------- config
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     ({"initial_tuning": "10"}, "initial_tuning"),
     ({"initial_tuning": (0.5,)}, "initial_tuning"),
     ({"initial_tuning": (0.5, "0.1")}, "initial_tuning"),
@@ -315,8 +317,10 @@ def test_config_refuses_what_it_used_to_misread(kwargs, match):
 def test_config_pairs_are_stored_as_float_tuples():
     cfg = EnvConfig(x0_range=np.array([0.1, 1.0]), p_r_range=[0, 0.4], rate_limits=[1, math.inf],
                     initial_tuning=[0.5, 0.2], frequency=[0.3, 0.6])
-    assert cfg.x0_range == (0.1, 1.0) and cfg.p_r_range == (0.0, 0.4)
-    assert cfg.rate_limits == (1.0, math.inf) and cfg.initial_tuning == (0.5, 0.2)
+    assert cfg.x0_range == (0.1, 1.0)
+    assert cfg.p_r_range == (0.0, 0.4)
+    assert cfg.rate_limits == (1.0, math.inf)
+    assert cfg.initial_tuning == (0.5, 0.2)
     assert cfg.frequency == (0.3, 0.6)
     assert all(type(x) is float for x in (*cfg.x0_range, *cfg.p_r_range))
 
@@ -378,6 +382,10 @@ def test_a_tolerance_below_the_floor_does_fail(atlas_path):
     v = ServoTuningVectorEnv(8, max_episode_steps=200, atlas=atlas_path, scenarios=scen)
     force_tolerances(v.core, rtol_floor(200, 0.1) / 10, 1e-14)
     v.reset(seed=0)
-    with pytest.raises(IntegrationError):
+
+    def run_episode():
         for _ in range(200):
             v.step(np.random.default_rng(1).uniform(-1, 1, (8, 2)))
+
+    with pytest.raises(IntegrationError):
+        run_episode()

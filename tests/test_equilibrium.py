@@ -94,7 +94,8 @@ def test_residual_and_physical_range():
     r = equations.rhs_batch(np.zeros(len(i)), y, prm, inp, np.where(i >= 0, 1.0, -1.0))
     assert np.abs(r).max() < 1e-10
     p = y[:, packing.P1:packing.P2 + 1]
-    assert p.min() >= packing.P_CAV and p.max() <= 1.0
+    assert p.min() >= packing.P_CAV
+    assert p.max() <= 1.0
     # The motor turns the way it is commanded, and no faster than the unloaded limit.
     assert np.all(np.sign(y[:, packing.PHI]) == np.sign(i))
     assert np.abs(y[:, packing.PHI]).max() < 1.0
@@ -248,4 +249,5 @@ def test_null_region_without_external_leakage_stays_physical():
     """
     prm = packing.pack_params(1, PlantParams(c_em=0.0), config="conventional")
     p = equilibrium.equilibrium(prm, 0.0)[0, packing.P1:packing.P2 + 1]
-    assert p.min() >= packing.P_CAV and p.max() <= 1.0
+    assert p.min() >= packing.P_CAV
+    assert p.max() <= 1.0

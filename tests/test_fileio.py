@@ -16,9 +16,14 @@ def test_atomic_write_replaces_on_success(tmp_path):
 def test_failed_write_keeps_old_file(tmp_path):
     p = tmp_path / "a.json"
     p.write_text("old and valid")
-    with pytest.raises(OSError, match="disk full"), atomic_write(p) as tmp:
-        tmp.write_text("half")
-        raise OSError("disk full")
+
+    def write_half():
+        with atomic_write(p) as tmp:
+            tmp.write_text("half")
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_half()
     assert p.read_text() == "old and valid"
     assert [x.name for x in tmp_path.iterdir()] == ["a.json"]
 
@@ -26,9 +31,14 @@ def test_failed_write_keeps_old_file(tmp_path):
 def test_interrupt_keeps_old_file(tmp_path):
     p = tmp_path / "m.zip"
     p.write_bytes(b"PK-old")
-    with pytest.raises(KeyboardInterrupt), atomic_write(p) as tmp:
-        tmp.write_bytes(b"PK-partial")
-        raise KeyboardInterrupt
+
+    def write_partial():
+        with atomic_write(p) as tmp:
+            tmp.write_bytes(b"PK-partial")
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_partial()
     assert p.read_bytes() == b"PK-old"
     assert [x.name for x in tmp_path.iterdir()] == ["m.zip"]
 

@@ -22,7 +22,8 @@ from servo_env.model.options import ModelOptions
 
 def test_defaults_are_the_thesis_model():
     m = ModelOptions()
-    assert m.cavitation is False and m.label() == "thesis"
+    assert m.cavitation is False
+    assert m.label() == "thesis"
     assert ModelOptions(cavitation=True).label() == "vacuum floor"
     assert ModelOptions(delta=5e-4).label() == "thesis, delta 0.0005"
 
@@ -96,7 +97,8 @@ def test_bode_cli_tags_and_validation(tmp_path, capsys):
                      ("0:3:10", "START < STOP"), ("a:b:c", "START:STOP:N")):
         with pytest.raises(SystemExit) as e:
             bode.main(["--w", bad])
-        assert e.value.code == 2 and msg in capsys.readouterr().err
+        assert e.value.code == 2
+        assert msg in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bode.main(["--curve", "new:0.5:0.1:vacuum"])
 
@@ -108,10 +110,12 @@ def test_atlas_cli_requires_out_and_protects_the_package(capsys):
     for cav in (False, True):
         with pytest.raises(SystemExit) as e:
             atlas_mod.main(["--out", str(default_path(cav)), "--quick"])
-        assert e.value.code == 2 and "--overwrite-package" in capsys.readouterr().err
+        assert e.value.code == 2
+        assert "--overwrite-package" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
         atlas_mod.main(["--out", "x.npz", "--quick", "--coarse"])
-    assert e.value.code == 2 and "give one" in capsys.readouterr().err
+    assert e.value.code == 2
+    assert "give one" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -159,7 +159,8 @@ def test_dcv_delay_lags_motor_reversal():
     """
     t, a, _ = _zero_crossing_run(0.0)
     _, b, st = _zero_crossing_run(T_DCV)
-    assert np.isfinite(b).all() and np.isfinite(st.y).all()
+    assert np.isfinite(b).all()
+    assert np.isfinite(st.y).all()
     xa, xb = _crossings(t, a[:, packing.X_V]), _crossings(t, b[:, packing.X_V])
     np.testing.assert_allclose(xa, xb, atol=1e-6)  # the spool does not care about the DCV
     pa, pb = _crossings(t, a[:, packing.PHI]), _crossings(t, b[:, packing.PHI])
@@ -336,7 +337,8 @@ def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
         p = out[0, :, packing.P1:packing.P2 + 1]
         bound = np.sqrt(2 + PlantParams().alpha ** 2 * np.abs(out[0, :, packing.PHI]).max() ** 2
                         / 2)
-        assert np.isfinite(out).all() and np.abs(p).max() <= bound
+        assert np.isfinite(out).all()
+        assert np.abs(p).max() <= bound
         assert p[-1000:].max() > 0.5
         lows[cav] = p.min()
     assert lows[True] >= packing.P_CAV - 1e-9
@@ -489,7 +491,8 @@ def test_simulate_reports_step_statistics():
     st = integrator.PlantState(equilibrium.equilibrium(prm, 0.2))
     stats = np.full((2, 3), -1, dtype=np.int64)
     integrator.simulate(st, prm, inp, 13.87, 16, stats=stats)
-    assert (stats[:, 0] == integrator.FAIL_OK).all() and (stats[:, 2] >= 0).all()
+    assert (stats[:, 0] == integrator.FAIL_OK).all()
+    assert (stats[:, 2] >= 0).all()
     assert 13.87 / 0.5 <= stats[0, 1] < stats[1, 1]  # hmax 0.5 bounds the count below
     with pytest.raises(ValueError, match="stats"):
         integrator.simulate(st, prm, inp, 1.0, 2, stats=np.zeros((2, 3)))

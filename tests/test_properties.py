@@ -115,5 +115,6 @@ def test_equilibrium_is_fixed_point(pp, config, x0, p_r, i):
     assert np.abs(r).max() < 1e-8
     assert y[0, packing.X_V] == i
     p = y[0, packing.P1:packing.P2 + 1]
-    assert p.min() >= packing.P_CAV and p.max() <= 1.0 + 1e-12
+    assert p.min() >= packing.P_CAV
+    assert p.max() <= 1.0 + 1e-12
     assert y[0, packing.PHI] * np.sign(i) >= -1e-15

@@ -12,7 +12,7 @@ BASE = dict(duration=4.0, times=(0.0, 2.0), v_off=(0.2, 0.2), v_off_rate=(0.0, 0
             t_l_rate=(0.0, 0.0), temp_times=(0.0, 4.0), temp_values=(40.0, 50.0))
 
 
-@pytest.mark.parametrize("change, match", [
+@pytest.mark.parametrize(("change", "match"), [
     ({"duration": 0.0}, r"duration must be in \(0, inf\)"),
     ({"v_off": (0.2, math.nan)}, "v_off must be finite"),
     ({"phase": math.inf}, "phase must be finite"),

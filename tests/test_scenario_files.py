@@ -52,7 +52,7 @@ def test_round_trip_is_strict_json(good):
     json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict {c}"))
 
 
-@pytest.mark.parametrize("top, match", [
+@pytest.mark.parametrize(("top", "match"), [
     ([], "top level must be a JSON object"),
     (5, "top level must be a JSON object"),
     ('"scenarios"', "top level must be a JSON object"),  # raw JSON text: a string
@@ -74,15 +74,17 @@ def test_malformed_top_level(tmp_path, top, match):
 def test_format_must_be_exactly_the_integer_1(tmp_path, fmt):
     path = tmp_path / "bad.json"
     _write(path, {"format": fmt, "scenarios": []})
-    with pytest.raises(ValueError) as e:
+    with pytest.raises(ValueError, match="'format' must be the integer 1") as e:
         load_scenarios(path)
     msg = str(e.value)
-    assert str(path) in msg and "'format' must be the integer 1" in msg
+    assert str(path) in msg
+    assert "'format' must be the integer 1" in msg
     assert "has format 1; this code reads 1" not in msg
-    assert repr(fmt) in msg and type(fmt).__name__ in msg
+    assert repr(fmt) in msg
+    assert type(fmt).__name__ in msg
 
 
-@pytest.mark.parametrize("i, change, field", [
+@pytest.mark.parametrize(("i", "change", "field"), [
     (1, {"duration": "20"}, "duration"),
     (0, {"duration": _DELETE}, "duration"),
     (2, {"temp_values": _DELETE}, "temp_values"),
@@ -106,7 +108,7 @@ def test_malformed_scenario_names_file_index_and_field(good, i, change, field):
     if "temp_values" in change and change["temp_values"] is not _DELETE:
         change = {"temp_values": [130.0] * len(doc["scenarios"][i]["temp_values"])}
     _write(path, _edit(doc, i, **change))
-    with pytest.raises(ValueError) as e:
+    with pytest.raises(ValueError, match=re.escape(f"scenario file {path}, scenario {i}: ")) as e:
         load_scenarios(path)
     msg = str(e.value)
     assert msg.startswith(f"scenario file {path}, scenario {i}: "), msg
@@ -121,7 +123,7 @@ def test_scenario_entry_that_is_not_an_object(good):
         load_scenarios(path)
 
 
-@pytest.mark.parametrize("text, match", [
+@pytest.mark.parametrize(("text", "match"), [
     ("", "not a strict UTF-8 JSON document"),
     ("{\"format\": 1, ", "not a strict UTF-8 JSON document"),
     ('{"format": 1, "scenarios": [], "meta": {"x": NaN}}', "NaN is not strict JSON"),

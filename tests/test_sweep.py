@@ -14,14 +14,15 @@ def test_parse_variant():
     assert sweep.parse_variant("lr:learning_rate=3e-4,gamma=0.5") == (
         "lr", {"learning_rate": 3e-4, "gamma": 0.5})
     for bad in ("nocolon", ":x=1", "a:b", "a b:x=1"):
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=r"^variant (item )?must be "):
             sweep.parse_variant(bad)
 
 
 def test_trial_yaml_applies_overrides():
     doc = sweep.trial_yaml("ppo", {"gamma": 0.5}, {"cavitation": True})
     entry = doc["servo_env/ServoTuning-v1"]
-    assert entry["gamma"] == 0.5 and entry["env_kwargs"]["cavitation"] is True
+    assert entry["gamma"] == 0.5
+    assert entry["env_kwargs"]["cavitation"] is True
     assert entry["n_steps"] == 128  # the rest of the YAML is kept
 
 
@@ -42,7 +43,8 @@ def test_four_trial_sweep_end_to_end(tmp_path):
     for t in index["trials"]:
         run = tmp_path / t["run"]
         assert t["status"] == "ok"
-        assert (run / "model.zip").is_file() and (run / "config.yml").is_file()
+        assert (run / "model.zip").is_file()
+        assert (run / "config.yml").is_file()
         assert (run / "train_stats.json").is_file()
         assert isinstance(t["score"], float)
     assert {t["hp"].get("gamma") for t in index["trials"]} == {None, 0.5}
@@ -53,5 +55,6 @@ def test_four_trial_sweep_end_to_end(tmp_path):
     assert evaluate.main(["--sweep", str(tmp_path), "--policies", "fixed", "--scenarios",
                           "val", "--horizon", "4", "--out", str(rep)]) == 0
     md = (rep / "results.md").read_text()
-    assert "| base_default | all | 2 |" in md and "| g5_default | all | 2 |" in md
+    assert "| base_default | all | 2 |" in md
+    assert "| g5_default | all | 2 |" in md
     assert "Pooled runs: base_default: base_default.s1, base_default.s2" in md

@@ -166,7 +166,8 @@ def test_new_back_pressure_phase(phases):
     assert np.all(np.diff(lag05) > 0), lag05
     np.testing.assert_allclose(lag02, [19.46, 19.93, 20.53, 21.28], atol=0.5)
     np.testing.assert_allclose(lag05, [62.50, 63.58, 64.85, 66.36], atol=0.5)
-    assert np.ptp(lag02) < 4.0 and np.ptp(lag05) < 4.0
+    assert np.ptp(lag02) < 4.0
+    assert np.ptp(lag05) < 4.0
 
 
 # --------------------------------------------------------------------------- operating zone

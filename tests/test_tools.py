@@ -123,7 +123,8 @@ def test_tensorboard_has_validation_and_domain_metrics(ppo_run, sac_run):
             assert f"eval/{k}" in tags, (algo, k)
         assert "eval/mean_reward" in tags
         tz = [e.value for e in ea.Scalars("eval/time_in_zone_pct")]
-        assert len(tz) >= 2 and all(0 <= v <= 100 for v in tz)
+        assert len(tz) >= 2
+        assert all(0 <= v <= 100 for v in tz)
 
 
 def test_monitor_metrics_are_the_benchmarks(tmp_path):
@@ -157,7 +158,9 @@ def test_learned_policy_runs_the_training_stack(ppo_run):
     """LearnedPolicy.wrap on a raw env gives the observations (and so the actions) the
     training stack gives: VecNormalize.load + VecFrameStack in the run's order."""
     pol = LearnedPolicy.load(ppo_run / "model.zip")
-    assert pol.algo == "ppo" and pol.frame_stack == 4 and pol.env_kwargs == {"sensors": "rig"}
+    assert pol.algo == "ppo"
+    assert pol.frame_stack == 4
+    assert pol.env_kwargs == {"sensors": "rig"}
     train_stack = make_vec_env(3, 11, frame_stack=4, training=False,
                                vecnormalize=ppo_run / "vecnormalize.pkl",
                                env_kwargs={"sensors": "rig"})
@@ -206,7 +209,8 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
     assert {("ckpt", "all"), ("best", "all"), ("fixed", "all")} <= rows
     md = (rep / "results.md").read_text()
     # each run in its own options, with --env-kwargs over them; the baseline in --env-kwargs
-    assert 'ckpt: ppo' in md and '{"relief_sag": 0.03, "sensors": "rig"}' in md
+    assert 'ckpt: ppo' in md
+    assert '{"relief_sag": 0.03, "sensors": "rig"}' in md
     assert 'env options of every policy: {"relief_sag": 0.03}' in md
 
 
@@ -229,7 +233,8 @@ def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_pat
         assert _exit_code(train.main, argv) == 2, argv
         msgs.append(capsys.readouterr().err)
         assert not out.exists()
-    assert "statistics" in msgs[0] and "missing" in msgs[0]
+    assert "statistics" in msgs[0]
+    assert "missing" in msgs[0]
     assert "trained with ppo" in msgs[1]
     assert "already has 2048 steps" in msgs[4]
     assert "already holds" in msgs[5]
@@ -257,7 +262,7 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
 
 # --- flags ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("argv, needle", [
+@pytest.mark.parametrize(("argv", "needle"), [
     (["--timesteps", "0"], "positive integer"),
     (["--timesteps", "1.5"], "positive integer"),
     (["--n-envs", "0"], "positive integer"),
@@ -302,7 +307,8 @@ def test_minus_one_disables_checkpoints_and_validation(tmp_path, capsys):
                        "--timesteps", "256", "--eval-freq", "-1", "--checkpoint-freq", "-1",
                        "--no-progress"]) == 0
     assert (out / "model.zip").is_file()
-    assert not (out / "checkpoints").exists() and not (out / "best").exists()
+    assert not (out / "checkpoints").exists()
+    assert not (out / "best").exists()
     assert "eval at" not in capsys.readouterr().out
     assert signal.getsignal(signal.SIGINT) is before  # train.main gave the handler back
 
@@ -313,10 +319,13 @@ def test_no_progress_prints_progress_and_each_validation(tmp_path, capsys):
                        "--timesteps", "512", "--eval-freq", "256", "--checkpoint-freq", "-1",
                        "--no-progress"]) == 0
     text = capsys.readouterr().out
-    assert "eval at 256 steps: mean return" in text and "eval at 512 steps" in text
-    assert "time in zone" in text and "steps/s" in text
+    assert "eval at 256 steps: mean return" in text
+    assert "eval at 512 steps" in text
+    assert "time in zone" in text
+    assert "steps/s" in text
     ev = np.load(out / "evaluations.npz")
-    assert list(ev["timesteps"]) == [256, 512] and ev["time_in_zone_pct"].shape == (2, 16)
+    assert list(ev["timesteps"]) == [256, 512]
+    assert ev["time_in_zone_pct"].shape == (2, 16)
 
 
 # --- corrupt checkpoints (issue 12) ------------------------------------------------------
@@ -362,7 +371,8 @@ def test_corrupt_newest_checkpoint_is_skipped_and_refused(ppo_run, tmp_path, cap
     assert _exit_code(train.main, ["--resume", str(newest.model), "--out",
                                    str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "Traceback" not in err and "2048" in err, err
+    assert "Traceback" not in err, err
+    assert "2048" in err, err
     assert not (tmp_path / "o").exists()
 
 
@@ -396,7 +406,8 @@ def test_evaluate_refuses_bad_input_before_creating_out(door_cases, tmp_path, ca
     for argv, needle in door_cases:
         assert _exit_code(evaluate.main, [*argv, "--scenarios", "val", "--out", str(out)]) == 2
         err = capsys.readouterr().err
-        assert needle in err and "Traceback" not in err, (argv, err)
+        assert needle in err, (argv, err)
+        assert "Traceback" not in err, (argv, err)
         assert not out.exists()
 
 
@@ -414,14 +425,17 @@ def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path, capsys):
     assert evaluate.main(["--policies", "conventional", "--scenarios", "val", "--out",
                           str(out)]) == 0
     assert not (out / "traces.png").exists()  # this run draws none: no stale plot left
-    assert (out / "keep.txt").exists() and (out / "results.md").exists()
+    assert (out / "keep.txt").exists()
+    assert (out / "results.md").exists()
     capsys.readouterr()
     assert evaluate.main(["--policies", f"sac:{sac_run}/best/best_model.zip", "--scenarios",
                           "val", "--horizon", "6", "--out", str(out)]) == 0
     assert (out / "traces.png").stat().st_size > 1000
     cap = capsys.readouterr()
-    assert "sac:" in cap.err and "/6 [" in cap.err  # a progress bar: the oracle is not silent
-    assert "sac: " in cap.out and "time in zone" in cap.out
+    assert "sac:" in cap.err
+    assert "/6 [" in cap.err
+    assert "sac: " in cap.out
+    assert "time in zone" in cap.out
 
 
 def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypatch):
@@ -433,7 +447,8 @@ def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypa
 
 def test_shipped_folder_reads_as_a_run():
     pol = LearnedPolicy.load(REPO / "agents" / "data" / "ppo_default" / "model.zip")
-    assert pol.algo == "ppo" and pol.frame_stack == 4
+    assert pol.algo == "ppo"
+    assert pol.frame_stack == 4
     raw = hyperparams.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4"
     kwargs = hyperparams.resolve(raw).model_kwargs["policy_kwargs"]
@@ -460,7 +475,8 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     assert runs_cli.main(["migrate", str(run)]) == 0
     assert model_set.model_set(run / "model.zip").layout == "ours"
     raw = hyperparams.read_hyperparams(run / "config.yml")
-    assert raw["learning_rate"] == "lin_5e-4" and "hyperparams" not in yaml.safe_load(
+    assert raw["learning_rate"] == "lin_5e-4"
+    assert "hyperparams" not in yaml.safe_load(
         (run / "args.yml").read_text())
     assert not migrate.migrate_legacy(run)
 
@@ -545,13 +561,15 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     pol = LearnedPolicy.load(model)
     assert type(pol.model.policy.features_extractor).__name__ == "SignalStats"
     assert pol.model.policy.features_extractor.features_dim == 256  # ppo.yml's, not zoo's
-    assert pol.frame_stack == 4 and pol.env_kwargs == {"sensors": "rig"}
+    assert pol.frame_stack == 4
+    assert pol.env_kwargs == {"sensors": "rig"}
     assert pol.model.learning_rate(0.5) == pytest.approx(2.5e-4)  # lin_5e-4
     rep = tmp_path / "rep"
     assert evaluate.main(["--policies", f"zoo={model},zoo-best={run / 'best_model.zip'},fixed",
                           "--scenarios", "val", "--horizon", "6", "--out", str(rep)]) == 0
     md = (rep / "results.md").read_text()
-    assert "| zoo | all |" in md and "| zoo-best | all |" in md
+    assert "| zoo | all |" in md
+    assert "| zoo-best | all |" in md
     assert '"sensors": "rig"' in md
     assert "zoo-best: best_model.zip: rl-zoo3 keeps no statistics of its own" in md
     capsys.readouterr()

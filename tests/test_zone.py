@@ -29,7 +29,9 @@ def _arr(v):
 
 
 def test_parse_range_includes_stop():
-    assert len(P_R) == 10 and P_R[0] == 0.0 and P_R[-1] == pytest.approx(0.45)
+    assert len(P_R) == 10
+    assert P_R[0] == 0.0
+    assert P_R[-1] == pytest.approx(0.45)
     with pytest.raises(ValueError, match="step"):
         parse_range("0:0.4:-0.1")
 
@@ -67,7 +69,9 @@ def test_master_graph_matches_fig_7_1(zones):
     assert z.lower[k] == pytest.approx(lo, abs=tlo)
     assert z.upper[k] == pytest.approx(up, abs=tup)
     k30, k40 = z.p_r.index(0.3), z.p_r.index(0.4)
-    assert z.lower[k30] is not None and z.upper[k30] is None and z.exists[k30]
+    assert z.lower[k30] is not None
+    assert z.upper[k30] is None
+    assert z.exists[k30]
     assert not z.exists[k40]
     wlo, whi, tol = FIG_7_1["w_d"]
     w = np.concatenate([_arr(z.w_d_lower), _arr(z.w_d_upper)])
@@ -92,7 +96,8 @@ def test_master_graph_shape(zones):
     z = zones["std"]
     lo, up = _arr(z.lower), _arr(z.upper)
     ex = np.array(z.exists)
-    assert ex[:3].all() and not ex[-1]
+    assert ex[:3].all()
+    assert not ex[-1]
     have = np.isfinite(lo)
     assert np.all(np.diff(lo[have]) > 0)
     # Some p_r has a lower boundary but no upper one (peak never reaches P_c).
@@ -141,7 +146,8 @@ def test_cli_writes_only_what_it_is_asked(tmp_path, monkeypatch, capsys):
     assert zone_cli.main(["--p-r", "0.1"]) == 0
     assert list(tmp_path.iterdir()) == []
     out = capsys.readouterr().out
-    assert "model: thesis" in out and "computed in" in out
+    assert "model: thesis" in out
+    assert "computed in" in out
 
 
 @pytest.mark.parametrize(("args", "msg"), [
@@ -165,7 +171,8 @@ def test_cli_refuses_unwritable_output_before_work(tmp_path, capsys):
     (tmp_path / "d").mkdir()
     with pytest.raises(SystemExit) as e:
         zone_cli.main(["--json", str(tmp_path / "d")])
-    assert e.value.code == 2 and "is a directory" in capsys.readouterr().err
+    assert e.value.code == 2
+    assert "is a directory" in capsys.readouterr().err
 
 
 def test_cli_cavitation_flag_is_the_floored_model(capsys):
@@ -186,7 +193,8 @@ def test_cli_writes_json_and_plot(tmp_path):
     for key in ("conventional", "p_r", "lower", "upper", "w_d_lower", "w_d_upper"):
         assert key in data
     assert set(data["conventional"]) >= {"gain_db", "peak_db", "w_peak"}
-    assert len(data["p_r"]) == 3 and png.stat().st_size > 10_000
+    assert len(data["p_r"]) == 3
+    assert png.stat().st_size > 10_000
 
 
 def test_bad_input_is_named():
