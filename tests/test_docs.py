@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import itertools
 import re
 import shlex
 import shutil
@@ -183,7 +184,7 @@ def test_commands_write_only_to_ignored_paths():
     for page, cmd in _code_blocks():
         for part in cmd.split("&&"):
             words = shlex.split(part)
-            for flag, value in zip(words, words[1:], strict=False):
+            for flag, value in itertools.pairwise(words):
                 if flag in OUT_FLAGS and not (flag == "--out" and value.endswith(".npz")
                                               and value.startswith("servo_env/data/")):
                     assert value.startswith(ALLOWED_OUT), f"{page}: {cmd!r} writes {value}"

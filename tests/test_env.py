@@ -313,7 +313,7 @@ def test_info_every_step(atlas_path):
     assert keys <= set(info)
     b = env._core.generator.bounds()
     for k, a in enumerate(random_actions(10, seed=4)):
-        _, r, term, trunc, info = env.step(a)
+        _, _r, term, trunc, info = env.step(a)
         assert keys <= set(info)
         assert not term
         assert not trunc
@@ -363,7 +363,7 @@ def test_vector_reset_mask_and_disabled_autoreset(atlas_path):
     v.step(np.zeros((3, 2)))
     with pytest.raises(RuntimeError, match="reset_mask"):
         v.step(np.zeros((3, 2)))
-    obs, info = v.reset(options={"reset_mask": np.array([True, True, True])})
+    _obs, info = v.reset(options={"reset_mask": np.array([True, True, True])})
     assert np.all(info["step"] == 0)
     assert info["_step"].all()
     v.step(np.zeros((3, 2)))
@@ -502,7 +502,7 @@ def test_rate_limits(atlas_path):
     x0, pr = info["tuning"]["x0"], info["tuning"]["p_r"]
     assert (x0, pr) == pytest.approx((0.379, 0.1))
     for a in [np.array([1.0, 1.0])] * 5 + [np.array([-1.0, -1.0])] * 5:
-        obs, r, _, _, info = env.step(a)
+        _obs, _r, _, _, info = env.step(a)
         assert abs(info["tuning"]["x0"] - x0) <= 0.05 + 1e-12
         assert abs(info["tuning"]["p_r"] - pr) <= 0.025 + 1e-12
         x0, pr = info["tuning"]["x0"], info["tuning"]["p_r"]

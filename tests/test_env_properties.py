@@ -103,7 +103,7 @@ def test_1e5_random_steps_finite_and_in_bounds(atlas_path):
                 a = np.sign(a)  # bang-bang: the harshest set-point moves
             if k % 50 == 7:
                 a[:4] *= 1e6  # far out of range: clipped
-            obs, reward, term, trunc, info = v.step(a)
+            obs, reward, term, _trunc, info = v.step(a)
             assert not term.any()
             lo, hi, ph = _check_step(v, obs, reward, info)
             extremes = [min(extremes[0], lo), max(extremes[1], hi), max(extremes[2], ph)]

@@ -138,7 +138,7 @@ VECTOR_INVALID = [
     lambda env, r: env.step(np.zeros((N, 2), complex)),
     lambda env, r: env.step(np.zeros((N, 2), bool)),
     lambda env, r: env.step(np.full((N, 2), "0")),
-    lambda env, r: env.step(np.where(r.random((N, 2)) < 0.2, np.inf, 0.0) + [[0, np.nan]]),
+    lambda env, r: env.step(np.where(r.random((N, 2)) < 0.2, np.inf, 0.0) + np.array([0, np.nan])),
     lambda env, r: env.reset(seed=[10, 11, -1]),
     lambda env, r: env.reset(seed=[2, 2.9, 3]),
     lambda env, r: env.reset(seed=[1, "x", 3]),

@@ -326,13 +326,13 @@ def test_config_pairs_are_stored_as_float_tuples():
 
 
 def test_scenarios_directory_and_atlas_of_wrong_type(atlas_path, tmp_path):
-    with pytest.raises(ValueError, match="scenarios.*a directory"):
+    with pytest.raises(ValueError, match=r"scenarios.*a directory"):
         ServoTuningEnv(atlas=atlas_path, scenarios=str(tmp_path))
-    with pytest.raises(ValueError, match="scenarios.*a directory"):
+    with pytest.raises(ValueError, match=r"scenarios.*a directory"):
         ServoTuningEnv(atlas=atlas_path, scenarios=tmp_path)
-    with pytest.raises(ValueError, match="atlas must be None.*got int 5"):
+    with pytest.raises(ValueError, match=r"atlas must be None.*got int 5"):
         ServoTuningEnv(atlas=5)
-    with pytest.raises(ValueError, match="atlas file .* is a directory"):
+    with pytest.raises(ValueError, match=r"atlas file .* is a directory"):
         ServoTuningEnv(atlas=tmp_path)
 
 

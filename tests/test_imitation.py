@@ -60,7 +60,7 @@ def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
         def reward_range(self):
             return (-np.inf, np.inf)
 
-    with pytest.raises(ValueError, match="NumpyOnly.*not differentiable"):
+    with pytest.raises(ValueError, match=r"NumpyOnly.*not differentiable"):
         MarginObjective(ServoTuningVecEnv(num_envs=1, reward=NumpyOnly()))
 
 

@@ -145,5 +145,5 @@ def test_relief_rule_and_dcv_never_act_at_the_thesis_input():
     eng = ablation.engagement(x0=(0.379, 0.513), p_r=(0.1,))
     new = [e for e in eng if e["x0"] is not None]
     assert all(e["relief_drop_min"] > 0 and e["x_v_min"] > 0.05 for e in new)
-    six = [e for e in new if e["x0"] == 0.513][0]
+    six = next(e for e in new if e["x0"] == 0.513)
     assert six["p1_min"] == pytest.approx(-0.19, abs=0.02)

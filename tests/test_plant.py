@@ -248,7 +248,7 @@ def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
     """
     prm = packing.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=w)
-    out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
+    out, _st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
     p = out[0, :, packing.P1:packing.P2 + 1]
     assert np.isfinite(out).all()
     assert p.min() >= packing.P_CAV - 1e-9, p.min() - packing.P_CAV

@@ -102,7 +102,7 @@ def test_format_must_be_exactly_the_integer_1(tmp_path, fmt):
     (0, {"temp_values": [130.0] * 3}, "temperature"),
 ])
 def test_malformed_scenario_names_file_index_and_field(good, i, change, field):
-    path, scs, doc = good
+    path, _scs, doc = good
     if "v_amp" in change:
         change = {"v_amp": [-0.1] * len(doc["scenarios"][i]["v_amp"])}
     if "temp_values" in change and change["temp_values"] is not _DELETE:

@@ -33,8 +33,7 @@ def test_four_trial_sweep_end_to_end(tmp_path):
     try:
         rc = sweep.main(["--out", str(tmp_path), "--seeds", "1,2", "--hp", "base:",
                          "--hp", "g5:gamma=0.5", "--timesteps", "256", "--n-envs", "4",
-                         "--eval-freq", "128"]
-                        + ["--max-concurrent", "2"])
+                         "--eval-freq", "128", "--max-concurrent", "2"])
     finally:
         ray.shutdown()
     assert rc == 0

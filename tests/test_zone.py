@@ -181,7 +181,7 @@ def test_cli_cavitation_flag_is_the_floored_model(capsys):
     assert zone_cli.main(["--p-r", "0.1", "--cavitation"]) == 0
     out = capsys.readouterr().out
     assert "model: vacuum floor" in out
-    row = [ln for ln in out.splitlines() if ln.strip().startswith("0.100")][0].split()
+    row = next(ln for ln in out.splitlines() if ln.strip().startswith("0.100")).split()
     assert float(row[2]) == pytest.approx(0.521, abs=0.01)
 
 

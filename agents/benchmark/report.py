@@ -83,7 +83,7 @@ def pool(metrics: dict) -> tuple[dict, dict]:
 def group_names(groups) -> list[str]:
     """The scenario file's groups in order of appearance, then ``all`` (if more than one)."""
     names = list(dict.fromkeys(groups))
-    return names + ["all"] if len(names) > 1 else names
+    return [*names, "all"] if len(names) > 1 else names
 
 
 def _sel(groups, group):

@@ -186,7 +186,7 @@ class Linearisation:
         """Complex steady response of the state per unit command, ``(n, len(w), 4)``."""
         w = np.atleast_1d(np.asarray(w, float))
         m = 1j * w[None, :, None, None] * np.eye(N_STATE) - self.a[:, None]
-        rhs = np.broadcast_to(self.b[:, None, :, None], m.shape[:-1] + (1,))
+        rhs = np.broadcast_to(self.b[:, None, :, None], (*m.shape[:-1], 1))
         return np.linalg.solve(m, rhs)[..., 0]
 
     def orbit_start(self, w, v_amp) -> np.ndarray:

@@ -179,7 +179,7 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
             "degrees": list(DEGREES), "ref_degrees": list(REF_DEGREES),
             "seconds": round(time.perf_counter() - t0, 1)}
     ref_table = None if ref_grid is None else \
-        rtab.reshape(tuple(len(ref_grid[k]) for k in COND_AXES) + (3,))
+        rtab.reshape((*(len(ref_grid[k]) for k in COND_AXES), 3))
     return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
                  ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
                  ref_w=ref[:, 2].reshape(cshape), meta=meta, ref_grid=ref_grid,
