@@ -17,10 +17,17 @@ def write_result(name: str, payload: dict) -> Path:
     """Write ``results/NAME.json``: ``payload`` plus the time and the machine it ran on."""
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{name}.json"
-    doc = {"name": name, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-           "machine": {"cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-                       "python": platform.python_version(), "platform": platform.platform(),
-                       "loadavg_1min": os.getloadavg()[0]},
-           **payload}
+    doc = {
+        "name": name,
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "numba_threads": numba.get_num_threads(),
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "loadavg_1min": os.getloadavg()[0],
+        },
+        **payload,
+    }
     path.write_text(json.dumps(doc, indent=2))
     return path

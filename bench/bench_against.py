@@ -49,12 +49,19 @@ def worker(n: int) -> float:
 
 
 def _run(root: Path, n: int) -> float:
-    code = (f"import sys; sys.path.insert(0, {str(root)!r}); "
-            f"sys.path.insert(1, {str(Path(__file__).parent)!r}); "
-            f"import bench_against; print(bench_against.worker({n}))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=root, check=True,
-                         capture_output=True, text=True,
-                         env={**os.environ, "PYTHONPATH": str(root)})
+    code = (
+        f"import sys; sys.path.insert(0, {str(root)!r}); "
+        f"sys.path.insert(1, {str(Path(__file__).parent)!r}); "
+        f"import bench_against; print(bench_against.worker({n}))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=root,
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
     return float(out.stdout.split()[-1])
 
 
@@ -70,18 +77,23 @@ def main(argv: list[str] | None = None) -> str:
         for r in roots:
             rates[str(r)].append(_run(r, args.envs))
     med = {r: statistics.median(v) for r, v in rates.items()}
-    rows = [f"| {'this checkout' if r == str(REPO) else r} | {m:,.0f} | {min(rates[r]):,.0f} | "
-            f"{max(rates[r]):,.0f} |" for r, m in med.items()]
-    table = "\n".join([
-        f"### bench_against: native vector env, {args.envs} envs, one core, env-steps/s",
-        "",
-        "| checkout | median | min | max |",
-        "|---|---:|---:|---:|",
-        *rows,
-        "",
-        f"{args.rounds} alternating rounds, a fresh process each; load average "
-        f"{os.getloadavg()[0]:.2f} at the end.",
-    ])
+    rows = [
+        f"| {'this checkout' if r == str(REPO) else r} | {m:,.0f} | {min(rates[r]):,.0f} | "
+        f"{max(rates[r]):,.0f} |"
+        for r, m in med.items()
+    ]
+    table = "\n".join(
+        [
+            f"### bench_against: native vector env, {args.envs} envs, one core, env-steps/s",
+            "",
+            "| checkout | median | min | max |",
+            "|---|---:|---:|---:|",
+            *rows,
+            "",
+            f"{args.rounds} alternating rounds, a fresh process each; load average "
+            f"{os.getloadavg()[0]:.2f} at the end.",
+        ]
+    )
     print(table)
     write_result("against", {"envs": args.envs, "rounds": rates, "median": med})
     return table

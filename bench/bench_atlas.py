@@ -91,9 +91,11 @@ def main() -> str:
         "|---|---:|---:|---:|---:|---:|",
     ]
     for m in METHODS:
-        lines.append(f"| {m} | {med[m]:.2f} | {1e3 * med[m] / n:.3f} | "
-                     f"{med['dwell'] / med[m]:.2f}x | {err[m].max():.4f} | "
-                     f"{err_res[m].max() if err_res[m].size else float('nan'):.4f} |")
+        lines.append(
+            f"| {m} | {med[m]:.2f} | {1e3 * med[m] / n:.3f} | "
+            f"{med['dwell'] / med[m]:.2f}x | {err[m].max():.4f} | "
+            f"{err_res[m].max() if err_res[m].size else float('nan'):.4f} |"
+        )
     lines += [
         "",
         f"periodic vs dwell, peak: max {diff.max():.4f} dB over all {n} pairs; "
@@ -104,27 +106,44 @@ def main() -> str:
     full = {}
     if args.full:
         # The floored model last: the 807 s (dwell) was measured with it.
-        for name, m, cav in (("coarse", "periodic", False), ("coarse", "dwell", False),
-                             ("default", ATLAS_METHOD, False), ("coarse", "periodic", True)):
+        for name, m, cav in (
+            ("coarse", "periodic", False),
+            ("coarse", "dwell", False),
+            ("default", ATLAS_METHOD, False),
+            ("coarse", "periodic", True),
+        ):
             grid = COARSE_GRID if name == "coarse" else None  # None: with REF_GRID
             a = compute(grid, method=m, model=ModelOptions(cavitation=cav))
             full[f"{name}/{m}/{'floor' if cav else 'thesis'}"] = a.meta["seconds"]
-        lines += ["", "| whole atlas | pairs | method | model | build [s] |",
-                  "|---|---:|---|---|---:|"]
+        lines += [
+            "",
+            "| whole atlas | pairs | method | model | build [s] |",
+            "|---|---:|---|---|---:|",
+        ]
         for key, sec in full.items():
             name, m, mod = key.split("/")
             g = COARSE_GRID if name == "coarse" else DEFAULT_GRID
             lines.append(f"| {name} | {pairs(g):,} | {m} | {mod} | {sec:.1f} |")
-    lines += ["", f"numba threads {numba.get_num_threads()}, load average "
-              f"{os.getloadavg()[0]:.2f} at the end, median of {args.rounds} alternating rounds."]
+    lines += [
+        "",
+        f"numba threads {numba.get_num_threads()}, load average "
+        f"{os.getloadavg()[0]:.2f} at the end, median of {args.rounds} alternating rounds.",
+    ]
     table = "\n".join(lines)
     print(table)
     name = "bench_atlas_full" if args.full else "bench_atlas"  # a quick run keeps the full one
-    write_result(name, {"pairs": n, "times_s": times, "median_s": med,
-                        "peak_diff_max_db": float(diff.max()),
-                        "peak_diff_resonant_max_db": float(diff[resonant].max()),
-                        "dense_err_max_db": {m: float(err[m].max()) for m in METHODS},
-                        "full_build_s": full})
+    write_result(
+        name,
+        {
+            "pairs": n,
+            "times_s": times,
+            "median_s": med,
+            "peak_diff_max_db": float(diff.max()),
+            "peak_diff_resonant_max_db": float(diff[resonant].max()),
+            "dense_err_max_db": {m: float(err[m].max()) for m in METHODS},
+            "full_build_s": full,
+        },
+    )
     return table
 
 

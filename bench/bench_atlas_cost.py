@@ -41,8 +41,9 @@ def main() -> str:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     numba.set_num_threads(1)
     paths = {"shipped": default_path(), "other": other}
-    pairs = {k: int(np.prod([len(v) for v in Atlas.load(p).grid.values()]))
-             for k, p in paths.items()}
+    pairs = {
+        k: int(np.prod([len(v) for v in Atlas.load(p).grid.values()])) for k, p in paths.items()
+    }
     envs = {k: ServoTuningVectorEnv(64, atlas=str(p)) for k, p in paths.items()}
     acts = np.random.default_rng(0).uniform(-1, 1, (STEPS, 64, 2))
     for e in envs.values():  # warm-up: numba cache, atlas lookups
@@ -58,20 +59,27 @@ def main() -> str:
                 e.step(a)
             rates[k].append(64 * STEPS / (time.perf_counter() - t0))
     med = {k: float(np.median(v)) for k, v in rates.items()}
-    table = "\n".join([
-        "### bench_atlas_cost: native vector env, 64 envs, one core, two atlases side by side",
-        "",
-        "| atlas | pairs | env-steps/s (median) | rounds |",
-        "|---|---:|---:|---|",
-        *(f"| {k} ({paths[k].name}) | {pairs[k]:,} | {med[k]:,.0f} | "
-          f"{', '.join(f'{x:,.0f}' for x in rates[k])} |" for k in envs),
-        "",
-        f"shipped / other: {med['shipped'] / med['other'] - 1:+.1%}; load average "
-        f"{os.getloadavg()[0]:.2f} at the end, {args.rounds} alternating rounds of {STEPS} steps.",
-    ])
+    table = "\n".join(
+        [
+            "### bench_atlas_cost: native vector env, 64 envs, one core, two atlases side by side",
+            "",
+            "| atlas | pairs | env-steps/s (median) | rounds |",
+            "|---|---:|---:|---|",
+            *(
+                f"| {k} ({paths[k].name}) | {pairs[k]:,} | {med[k]:,.0f} | "
+                f"{', '.join(f'{x:,.0f}' for x in rates[k])} |"
+                for k in envs
+            ),
+            "",
+            f"shipped / other: {med['shipped'] / med['other'] - 1:+.1%}; load average "
+            f"{os.getloadavg()[0]:.2f} at the end, {args.rounds} alternating rounds of "
+            f"{STEPS} steps.",
+        ]
+    )
     print(table)
-    write_result("bench_atlas_cost", {"rates": rates, "median": med, "pairs": pairs,
-                                      "other": str(other)})
+    write_result(
+        "bench_atlas_cost", {"rates": rates, "median": med, "pairs": pairs, "other": str(other)}
+    )
     return table
 
 

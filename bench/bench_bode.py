@@ -55,13 +55,26 @@ def main() -> str:
     ]
     table = "\n".join(lines)
     print(table)
-    write_result("bench_bode", {
-        "config": {"n_freq": N_FREQ, "w_min": float(W[0]), "w_max": float(W[-1]),
-                   "v_off": 0.15, "v_amp": 0.1, "repeats": REPEATS},
-        "times_s": times, "median_s": med, "target_s": TARGET_S,
-        "cycles_total": int(res.cycles.sum()), "converged": int(res.converged.sum()),
-        "ar_db": res.ar_db.tolist(), "w": W.tolist(),
-    })
+    write_result(
+        "bench_bode",
+        {
+            "config": {
+                "n_freq": N_FREQ,
+                "w_min": float(W[0]),
+                "w_max": float(W[-1]),
+                "v_off": 0.15,
+                "v_amp": 0.1,
+                "repeats": REPEATS,
+            },
+            "times_s": times,
+            "median_s": med,
+            "target_s": TARGET_S,
+            "cycles_total": int(res.cycles.sum()),
+            "converged": int(res.converged.sum()),
+            "ar_db": res.ar_db.tolist(),
+            "w": W.tolist(),
+        },
+    )
     return table
 
 

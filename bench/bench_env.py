@@ -115,8 +115,11 @@ def _plant_workload(venv, n_snapshots=32, every=5):
 def _plant_costs(core, snaps, rounds=3):
     """Microseconds per step of the plant, over ``snaps``: the batch in one call, and
     each plant in a call of its own (as each env of the Sync baseline integrates)."""
-    kw = {"rtol": core.cfg.rtol, "atol": core.cfg.atol,
-          "num_threads": core.cfg.num_threads}  # as the env calls it
+    kw = {
+        "rtol": core.cfg.rtol,
+        "atol": core.cfg.atol,
+        "num_threads": core.cfg.num_threads,
+    }  # as the env calls it
     batch, alone = [], []
     for _ in range(rounds):
         t0 = time.perf_counter()
@@ -126,7 +129,7 @@ def _plant_costs(core, snaps, rounds=3):
         t0 = time.perf_counter()
         for st, prm, inp in snaps:
             for b in range(core.n):
-                simulate(st.take([b]), prm[b:b + 1], inp[b:b + 1], core.dt_star, core.m, **kw)
+                simulate(st.take([b]), prm[b : b + 1], inp[b : b + 1], core.dt_star, core.m, **kw)
         alone.append((time.perf_counter() - t0) / len(snaps) / core.n * 1e6)
     return statistics.median(batch), statistics.median(alone)
 
@@ -140,8 +143,14 @@ def _reward_costs(core, reps=200):
     t0 = time.perf_counter()
     for _ in range(reps):
         ab = core.lookup(*args)
-        core.reward_fn({"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
-                        "margin": np.minimum(ab[:, 0], ab[:, 1])}, travel)
+        core.reward_fn(
+            {
+                "gain_advantage": ab[:, 0],
+                "peak_margin": ab[:, 1],
+                "margin": np.minimum(ab[:, 0], ab[:, 1]),
+            },
+            travel,
+        )
     reward = (time.perf_counter() - t0) / reps * 1e6
     t0 = time.perf_counter()
     for _ in range(20):
@@ -179,11 +188,16 @@ def main(argv=None) -> int:
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     single = _single_runner(atlas)
-    vec, vec_env = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
-                                                       atlas=atlas), n)
+    vec, vec_env = _vector_runner(
+        lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas), n
+    )
     sb3, _ = _vector_runner(lambda: ServoTuningVecEnv(n, atlas=atlas), n, sb3=True)
-    sync, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
-                                                  atlas=atlas, vectorization_mode="sync"), n)
+    sync, _ = _vector_runner(
+        lambda: gym.make_vec(
+            "servo_env/ServoTuning-v1", num_envs=n, atlas=atlas, vectorization_mode="sync"
+        ),
+        n,
+    )
     runners = {"single": single, "vector": vec, "sb3_vecenv": sb3, "sync": sync}
     for r in runners.values():  # warm-up: JIT caches, first episodes
         r(0.3)
@@ -199,8 +213,10 @@ def main(argv=None) -> int:
     costs = _component_costs(vec_env, probe._core)
     if pinned:
         os.sched_setaffinity(0, all_cpus)
-    allc, _ = _vector_runner(lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n,
-                                                  atlas=atlas, num_threads=None), n)
+    allc, _ = _vector_runner(
+        lambda: gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, atlas=atlas, num_threads=None),
+        n,
+    )
     allc(0.3)
     res["vector_all_cores"] = statistics.median(allc(args.seconds) for _ in range(args.rounds))
     ratio = res["vector"] / res["sync"]
@@ -208,27 +224,43 @@ def main(argv=None) -> int:
     single_step_us = 1e6 / res["single"]
     sync_us, vec_us = 1e6 / res["sync"], 1e6 / res["vector"]  # per env-step
     p1 = costs["1"]["plant_us"]
-    decomp = {"plant_alone_us_per_env": p1, "plant_batch_us_per_env": per_env_plant,
-              "sync_us_per_env": sync_us, "vector_us_per_env": vec_us,
-              "plant_share_of_sync": p1 / sync_us, "plant_gain": p1 / per_env_plant,
-              "rest_gain": (sync_us - p1) / (vec_us - per_env_plant)}
+    decomp = {
+        "plant_alone_us_per_env": p1,
+        "plant_batch_us_per_env": per_env_plant,
+        "sync_us_per_env": sync_us,
+        "vector_us_per_env": vec_us,
+        "plant_share_of_sync": p1 / sync_us,
+        "plant_gain": p1 / per_env_plant,
+        "rest_gain": (sync_us - p1) / (vec_us - per_env_plant),
+    }
     doc = {
-        "throughput": res, "rounds": rounds, "ratio_vector_over_sync": ratio,
+        "throughput": res,
+        "rounds": rounds,
+        "ratio_vector_over_sync": ratio,
         "ratio_vector_all_cores_over_sync": res["vector_all_cores"] / res["sync"],
         "component_us_per_step": costs,
         "amdahl_ratio_bound": sync_us / per_env_plant,
         "ratio_decomposition": decomp,
-        "targets": TARGETS, "num_envs": n, "pinned_to_one_core": pinned,
-        "machine": {"cpus": os.cpu_count(), "loadavg_at_end": os.getloadavg(),
-                    "python": platform.python_version(), "numba": numba.__version__,
-                    "numba_threads_default": numba.config.NUMBA_NUM_THREADS,
-                    "numpy": np.__version__, "gymnasium": gym.__version__},
+        "targets": TARGETS,
+        "num_envs": n,
+        "pinned_to_one_core": pinned,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "loadavg_at_end": os.getloadavg(),
+            "python": platform.python_version(),
+            "numba": numba.__version__,
+            "numba_threads_default": numba.config.NUMBA_NUM_THREADS,
+            "numpy": np.__version__,
+            "gymnasium": gym.__version__,
+        },
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(doc, indent=1))
     c1, cn = costs["1"], costs[str(n)]
-    print(f"servo_env/ServoTuning-v1 throughput ({'one core' if pinned else 'unpinned'}, {n} envs, "
-          f"median of {args.rounds} rounds; load avg {os.getloadavg()[0]:.2f})\n")
+    print(
+        f"servo_env/ServoTuning-v1 throughput ({'one core' if pinned else 'unpinned'}, {n} envs, "
+        f"median of {args.rounds} rounds; load avg {os.getloadavg()[0]:.2f})\n"
+    )
     print("| measurement | steps/s | target |")
     print("|---|---:|---:|")
     print(f"| single env (`gym.make`) | {res['single']:,.0f} | >= 2,000 |")
@@ -236,26 +268,37 @@ def main(argv=None) -> int:
     print(f"| native SB3 VecEnv, {n} envs | {res['sb3_vecenv']:,.0f} | |")
     print(f"| SyncVectorEnv of {n} single envs | {res['sync']:,.0f} | |")
     print(f"| vector / Sync | {ratio:.1f}x | >= 20x |")
-    print(f"| native vector env, {n} envs, all cores (`num_threads=None`) | "
-          f"{res['vector_all_cores']:,.0f} | |")
+    print(
+        f"| native vector env, {n} envs, all cores (`num_threads=None`) | "
+        f"{res['vector_all_cores']:,.0f} | |"
+    )
     print(f"\n| per step | 1 env | {n} envs |")
     print("|---|---:|---:|")
-    print(f"| plant integration (`plant.simulate`) | {c1['plant_us']:.0f} us | "
-          f"{cn['plant_us']:.0f} us |")
-    print(f"| reward (atlas lookup + reward) | {c1['reward_us']:.1f} us | "
-          f"{cn['reward_us']:.1f} us |")
-    print(f"| (`Atlas.query`, for comparison) | {c1['atlas_query_us']:.0f} us | "
-          f"{cn['atlas_query_us']:.0f} us |")
+    print(
+        f"| plant integration (`plant.simulate`) | {c1['plant_us']:.0f} us | "
+        f"{cn['plant_us']:.0f} us |"
+    )
+    print(
+        f"| reward (atlas lookup + reward) | {c1['reward_us']:.1f} us | {cn['reward_us']:.1f} us |"
+    )
+    print(
+        f"| (`Atlas.query`, for comparison) | {c1['atlas_query_us']:.0f} us | "
+        f"{cn['atlas_query_us']:.0f} us |"
+    )
     print(f"| whole step | {single_step_us:.0f} us | {n * vec_us:.0f} us |")
-    print(f"\nAmdahl bound on vector/Sync: Sync step per env / plant per env = "
-          f"{doc['amdahl_ratio_bound']:.1f}x")
+    print(
+        f"\nAmdahl bound on vector/Sync: Sync step per env / plant per env = "
+        f"{doc['amdahl_ratio_bound']:.1f}x"
+    )
     share = decomp["plant_share_of_sync"]
-    print(f"\nvector/Sync decomposed (per env-step; module docstring): plant alone "
-          f"{p1:.1f} us, in the batch {per_env_plant:.1f} us, so the plant's batch gain "
-          f"Rp = {decomp['plant_gain']:.1f}x; everything else {sync_us - p1:.0f} us against "
-          f"{vec_us - per_env_plant:.1f} us, Ro = {decomp['rest_gain']:.1f}x; the plant is "
-          f"s = {100 * share:.0f} % of the Sync step: 1 / (s / Rp + (1 - s) / Ro) = "
-          f"vector / Sync = {ratio:.1f}x")
+    print(
+        f"\nvector/Sync decomposed (per env-step; module docstring): plant alone "
+        f"{p1:.1f} us, in the batch {per_env_plant:.1f} us, so the plant's batch gain "
+        f"Rp = {decomp['plant_gain']:.1f}x; everything else {sync_us - p1:.0f} us against "
+        f"{vec_us - per_env_plant:.1f} us, Ro = {decomp['rest_gain']:.1f}x; the plant is "
+        f"s = {100 * share:.0f} % of the Sync step: 1 / (s / Rp + (1 - s) / Ro) = "
+        f"vector / Sync = {ratio:.1f}x"
+    )
     print(f"wrote {args.out}")
     return 0
 

@@ -32,8 +32,9 @@ REPEATS = 5
 
 def workload(n: int, seed: int = 0):
     rng = np.random.default_rng(seed)
-    prm = plant.pack_params(n, config="new", x0=rng.uniform(0.1, 1.0, n),
-                            p_r=rng.uniform(0.0, 0.4, n))
+    prm = plant.pack_params(
+        n, config="new", x0=rng.uniform(0.1, 1.0, n), p_r=rng.uniform(0.0, 0.4, n)
+    )
     inp = signals.pack_input(n, kind="sine", v_off=0.15, v_amp=0.1, w=0.5)
     y0 = equilibrium.equilibrium(prm, 0.15)
     return prm, inp, y0
@@ -57,8 +58,9 @@ def run_scipy(prm, inp, y0, method):
             plant.rhs(t, y, row_p, row_i, 1.0, dy)
             return dy.copy()
 
-        sol = solve_ivp(f, (0.0, DURATION), y0[k], method=method, rtol=1e-7, atol=1e-9,
-                        t_eval=t_eval)
+        sol = solve_ivp(
+            f, (0.0, DURATION), y0[k], method=method, rtol=1e-7, atol=1e-9, t_eval=t_eval
+        )
         if not sol.success:
             raise RuntimeError(f"solve_ivp {method} failed on plant {k}: {sol.message}")
         outs.append(sol.y.T)
@@ -93,14 +95,26 @@ def main() -> str:
     # hits all of them; each figure is the median over rounds, each speedup the median of
     # the per-round ratios.
     cases = {
-        "batch": (f"plant.simulate, batch of {N_BATCH} (numba DP5, parallel)", N_BATCH,
-                  lambda: run_batch(prm, inp, y0)),
-        "batch_1t": (f"plant.simulate, batch of {N_BATCH}, 1 numba thread", N_BATCH,
-                     lambda: batch_one_thread(prm, inp, y0)),
-        "RK45": (f"scipy solve_ivp RK45, one plant at a time ({N_SCIPY} plants)", N_SCIPY,
-                 lambda: run_scipy(prm[sub], inp[sub], y0[sub], "RK45")),
-        "LSODA": (f"scipy solve_ivp LSODA, one plant at a time ({N_SCIPY} plants)", N_SCIPY,
-                  lambda: run_scipy(prm[sub], inp[sub], y0[sub], "LSODA")),
+        "batch": (
+            f"plant.simulate, batch of {N_BATCH} (numba DP5, parallel)",
+            N_BATCH,
+            lambda: run_batch(prm, inp, y0),
+        ),
+        "batch_1t": (
+            f"plant.simulate, batch of {N_BATCH}, 1 numba thread",
+            N_BATCH,
+            lambda: batch_one_thread(prm, inp, y0),
+        ),
+        "RK45": (
+            f"scipy solve_ivp RK45, one plant at a time ({N_SCIPY} plants)",
+            N_SCIPY,
+            lambda: run_scipy(prm[sub], inp[sub], y0[sub], "RK45"),
+        ),
+        "LSODA": (
+            f"scipy solve_ivp LSODA, one plant at a time ({N_SCIPY} plants)",
+            N_SCIPY,
+            lambda: run_scipy(prm[sub], inp[sub], y0[sub], "LSODA"),
+        ),
     }
     walls = {k: [] for k in cases}
     last = {}
@@ -114,13 +128,17 @@ def main() -> str:
     for key, (label, plants, _) in cases.items():
         out, count = last[key]
         wall = float(np.median(walls[key]))
-        row = {"method": label, "plants": plants, "wall_s": wall,
-               "wall_s_rounds": walls[key], "wall_per_plant_ms": 1e3 * wall / plants,
-               "plant_tstar_per_s": float(np.median(thr[key])),
-               "speedup_of_batch": float(np.median(thr["batch"] / thr[key])),
-               "max_abs_diff_vs_batch": float(np.abs(out - out_batch[:plants]).max())}
-        row["steps_per_plant" if key.startswith("batch") else "nfev_per_plant"] = \
-            count / plants
+        row = {
+            "method": label,
+            "plants": plants,
+            "wall_s": wall,
+            "wall_s_rounds": walls[key],
+            "wall_per_plant_ms": 1e3 * wall / plants,
+            "plant_tstar_per_s": float(np.median(thr[key])),
+            "speedup_of_batch": float(np.median(thr["batch"] / thr[key])),
+            "max_abs_diff_vs_batch": float(np.abs(out - out_batch[:plants]).max()),
+        }
+        row["steps_per_plant" if key.startswith("batch") else "nfev_per_plant"] = count / plants
         rows.append(row)
     speedup_rk45 = float(np.median(thr["batch"] / thr["RK45"]))
     per_core = float(np.median(thr["batch_1t"] / thr["RK45"]))
@@ -133,24 +151,40 @@ def main() -> str:
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
-        lines.append(f"| {r['method']} | {r['plants']} | {r['wall_s']:.3f} | "
-                     f"{r['wall_per_plant_ms']:.3f} | {r['plant_tstar_per_s']:.4g} | "
-                     f"{r['speedup_of_batch']:.0f}x | {r['max_abs_diff_vs_batch']:.1e} |")
-    lines += ["", f"Speedup over scipy RK45 at equal tolerance: {speedup_rk45:.0f}x "
-                  f"(target >= 300x): {'met' if speedup_rk45 >= 300 else 'NOT met'}; "
-                  f"per core (1 thread vs scipy's 1): {per_core:.0f}x.",
-              f"numba threads {numba.get_num_threads()}, cpus {os.cpu_count()}, "
-              f"load average {os.getloadavg()[0]:.2f} at the end, "
-              f"median of {REPEATS} alternating rounds after warm-up."]
+        lines.append(
+            f"| {r['method']} | {r['plants']} | {r['wall_s']:.3f} | "
+            f"{r['wall_per_plant_ms']:.3f} | {r['plant_tstar_per_s']:.4g} | "
+            f"{r['speedup_of_batch']:.0f}x | {r['max_abs_diff_vs_batch']:.1e} |"
+        )
+    lines += [
+        "",
+        f"Speedup over scipy RK45 at equal tolerance: {speedup_rk45:.0f}x "
+        f"(target >= 300x): {'met' if speedup_rk45 >= 300 else 'NOT met'}; "
+        f"per core (1 thread vs scipy's 1): {per_core:.0f}x.",
+        f"numba threads {numba.get_num_threads()}, cpus {os.cpu_count()}, "
+        f"load average {os.getloadavg()[0]:.2f} at the end, "
+        f"median of {REPEATS} alternating rounds after warm-up.",
+    ]
     table = "\n".join(lines)
     print(table)
-    write_result("bench_plant", {
-        "config": {"n_batch": N_BATCH, "n_scipy": N_SCIPY, "duration_tstar": DURATION,
-                   "n_samples": N_SAMPLES, "repeats": REPEATS, "rtol": plant.RTOL,
-                   "atol": plant.ATOL},
-        "rows": rows, "speedup_vs_rk45": speedup_rk45, "speedup_vs_rk45_per_core": per_core,
-        "target_speedup": 300,
-    })
+    write_result(
+        "bench_plant",
+        {
+            "config": {
+                "n_batch": N_BATCH,
+                "n_scipy": N_SCIPY,
+                "duration_tstar": DURATION,
+                "n_samples": N_SAMPLES,
+                "repeats": REPEATS,
+                "rtol": plant.RTOL,
+                "atol": plant.ATOL,
+            },
+            "rows": rows,
+            "speedup_vs_rk45": speedup_rk45,
+            "speedup_vs_rk45_per_core": per_core,
+            "target_speedup": 300,
+        },
+    )
     return table
 
 

@@ -51,8 +51,13 @@ def process_times(roots: list[Path], runs: int = PROCESS_RUNS) -> dict[str, list
         for k in range(runs + 1):  # run 0 warms each checkout's numba cache
             for r in roots:
                 t0 = time.perf_counter()
-                subprocess.run(_command(r, Path(tmp) / "zone.png"), cwd=r, check=True,
-                               capture_output=True, env={**os.environ, "PYTHONPATH": str(r)})
+                subprocess.run(
+                    _command(r, Path(tmp) / "zone.png"),
+                    cwd=r,
+                    check=True,
+                    capture_output=True,
+                    env={**os.environ, "PYTHONPATH": str(r)},
+                )
                 if k:
                     out[str(r)].append(time.perf_counter() - t0)
     return out
@@ -73,33 +78,47 @@ def main(argv: list[str] | None = None) -> str:
     proc = process_times(roots)
     pmed = {r: float(np.median(t)) for r, t in proc.items()}
     own = pmed[str(REPO)]
-    rows = [f"| {'this checkout' if r == str(REPO) else r} | {m:.2f} | "
-            f"{min(proc[r]):.2f} | {max(proc[r]):.2f} |" for r, m in pmed.items()]
-    table = "\n".join([
-        "### bench_zone: master graph, 10 p_r values, 0.15 + 0.1 sin, t_l 0.058",
-        "",
-        "| median [s] | min [s] | max [s] | p_r with a zone | target |",
-        "|---:|---:|---:|---:|---|",
-        f"| {med:.2f} | {min(times):.2f} | {max(times):.2f} | {sum(z.exists)}/{len(P_R)} | "
-        f"< {TARGET_S:g} s: {'met' if med < TARGET_S else 'NOT met'} |",
-        "",
-        f"numba threads {numba.get_num_threads()}, load average {os.getloadavg()[0]:.2f} "
-        f"at the end, median of {REPEATS} runs after warm-up.",
-        "",
-        "The master-graph command with --plot as a whole process (median of "
-        f"{PROCESS_RUNS}, warm numba cache; target <= {PROCESS_TARGET_S:g} s: "
-        f"{'met' if own <= PROCESS_TARGET_S else 'NOT met'}):",
-        "",
-        "| checkout | median [s] | min [s] | max [s] |",
-        "|---|---:|---:|---:|",
-        *rows,
-    ])
+    rows = [
+        f"| {'this checkout' if r == str(REPO) else r} | {m:.2f} | "
+        f"{min(proc[r]):.2f} | {max(proc[r]):.2f} |"
+        for r, m in pmed.items()
+    ]
+    table = "\n".join(
+        [
+            "### bench_zone: master graph, 10 p_r values, 0.15 + 0.1 sin, t_l 0.058",
+            "",
+            "| median [s] | min [s] | max [s] | p_r with a zone | target |",
+            "|---:|---:|---:|---:|---|",
+            f"| {med:.2f} | {min(times):.2f} | {max(times):.2f} | {sum(z.exists)}/{len(P_R)} | "
+            f"< {TARGET_S:g} s: {'met' if med < TARGET_S else 'NOT met'} |",
+            "",
+            f"numba threads {numba.get_num_threads()}, load average {os.getloadavg()[0]:.2f} "
+            f"at the end, median of {REPEATS} runs after warm-up.",
+            "",
+            "The master-graph command with --plot as a whole process (median of "
+            f"{PROCESS_RUNS}, warm numba cache; target <= {PROCESS_TARGET_S:g} s: "
+            f"{'met' if own <= PROCESS_TARGET_S else 'NOT met'}):",
+            "",
+            "| checkout | median [s] | min [s] | max [s] |",
+            "|---|---:|---:|---:|",
+            *rows,
+        ]
+    )
     print(table)
-    write_result("bench_zone", {"times_s": times, "median_s": med, "target_s": TARGET_S,
-                                "lower": z.lower, "upper": z.upper,
-                                "process_times_s": proc[str(REPO)], "process_median_s": own,
-                                "process_target_s": PROCESS_TARGET_S,
-                                "against": {r: t for r, t in proc.items() if r != str(REPO)}})
+    write_result(
+        "bench_zone",
+        {
+            "times_s": times,
+            "median_s": med,
+            "target_s": TARGET_S,
+            "lower": z.lower,
+            "upper": z.upper,
+            "process_times_s": proc[str(REPO)],
+            "process_median_s": own,
+            "process_target_s": PROCESS_TARGET_S,
+            "against": {r: t for r, t in proc.items() if r != str(REPO)},
+        },
+    )
     return table
 
 

@@ -42,8 +42,7 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(result, str):
                 tables.append(result)
             else:  # a bench that prints its own report and returns an exit code
-                tables.append(f"### {path.stem}: see its output above "
-                              f"(main() returned {result!r})")
+                tables.append(f"### {path.stem}: see its output above (main() returned {result!r})")
                 if result not in (None, 0):
                     failed.append(path.name)
         except (Exception, SystemExit) as exc:  # keep going: report every bench

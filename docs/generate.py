@@ -44,25 +44,56 @@ README = ROOT / "README.md"
 START, END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
 
 # report/ file -> snapshot file name
-SNAPSHOT = {"results.csv": "results.csv", "results.md": "results.md",
-            "realistic/results.csv": "realistic_results.csv",
-            "realistic/results.md": "realistic_results.md", "ablation.md": "ablation.md"}
-FIGURE_FILES = ("zone.png", "bode.png", "bode_floor.png", "episodes.png", "traces.png",
-                "tunings.png")
+SNAPSHOT = {
+    "results.csv": "results.csv",
+    "results.md": "results.md",
+    "realistic/results.csv": "realistic_results.csv",
+    "realistic/results.md": "realistic_results.md",
+    "ablation.md": "ablation.md",
+}
+FIGURE_FILES = (
+    "zone.png",
+    "bode.png",
+    "bode_floor.png",
+    "episodes.png",
+    "traces.png",
+    "tunings.png",
+)
 VOLATILE = re.compile(r"^seconds per policy: ")  # wall times of the run, not results
 
-METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
-           "peak_margin_db", "worst_peak_excess_db", "travel")
-HEADS = ("episode reward", "time in zone %", "zone margin dB", "gain adv. dB",
-         "peak margin dB", "worst peak excess dB", "travel")
+METRICS = (
+    "episode_reward",
+    "time_in_zone_pct",
+    "zone_margin_db",
+    "gain_advantage_db",
+    "peak_margin_db",
+    "worst_peak_excess_db",
+    "travel",
+)
+HEADS = (
+    "episode reward",
+    "time in zone %",
+    "zone margin dB",
+    "gain adv. dB",
+    "peak margin dB",
+    "worst peak excess dB",
+    "travel",
+)
 REFERENCE = "conventional"
-GROUP_TITLES = {"all": "all episodes", "nominal": "oil at 45 degC",
-                "drift": "oil drifting over 30-60 degC"}
+GROUP_TITLES = {
+    "all": "all episodes",
+    "nominal": "oil at 45 degC",
+    "drift": "oil drifting over 30-60 degC",
+}
 PAIRED_FIELDS = {"difference": 0, "lo": 1, "hi": 2}
-X0_LIMIT = re.compile(r"^(?P<label>\S+): x0 at its upper limit \((?P<limit>[\d.]+)\) on "
-                      r"(?P<pct>[\d.]+) % of steps$")
-IDENT = re.compile(r"^(?P<policy>\S+) condition identification, mean \|error\| over all "
-                   r"steps: (?P<rest>.*)$")
+X0_LIMIT = re.compile(
+    r"^(?P<label>\S+): x0 at its upper limit \((?P<limit>[\d.]+)\) on "
+    r"(?P<pct>[\d.]+) % of steps$"
+)
+IDENT = re.compile(
+    r"^(?P<policy>\S+) condition identification, mean \|error\| over all "
+    r"steps: (?P<rest>.*)$"
+)
 
 
 class GenerateError(ValueError):
@@ -70,6 +101,7 @@ class GenerateError(ValueError):
 
 
 # --------------------------------------------------------------------------- snapshot
+
 
 def snapshot(report: Path = REPORT) -> list[Path]:
     """Copy the tables' data and the figures of ``report`` into ``docs/``; the paths written."""
@@ -82,14 +114,17 @@ def snapshot(report: Path = REPORT) -> list[Path]:
         if (report / src).is_file():
             text = (report / src).read_text(encoding="utf-8")
             if src.endswith(".md"):
-                text = "".join(ln for ln in text.splitlines(keepends=True)
-                               if not VOLATILE.match(ln))
+                text = "".join(
+                    ln for ln in text.splitlines(keepends=True) if not VOLATILE.match(ln)
+                )
             _write_if_changed(DATA / dst, text)
             written.append(DATA / dst)
     for name in FIGURE_FILES:
         if (report / name).is_file():
-            if not (FIGURES / name).is_file() or \
-                    (FIGURES / name).read_bytes() != (report / name).read_bytes():
+            if (
+                not (FIGURES / name).is_file()
+                or (FIGURES / name).read_bytes() != (report / name).read_bytes()
+            ):
                 shutil.copyfile(report / name, FIGURES / name)
             written.append(FIGURES / name)
     return written
@@ -103,6 +138,7 @@ def _write_if_changed(path: Path, text: str) -> bool:
 
 
 # --------------------------------------------------------------------------- reading
+
 
 def read_csv(path: Path) -> list[dict]:
     with path.open(newline="", encoding="utf-8") as f:
@@ -165,11 +201,14 @@ class Data:
 
     def __init__(self, data: Path = DATA, bench: Path = BENCH, root: Path = ROOT):
         self.root, self.bench_dir = root, bench
-        self.summary = {"": read_csv(data / "results.csv"),
-                        "realistic": read_csv(data / "realistic_results.csv")}
-        self.md = {"": md_tables((data / "results.md").read_text(encoding="utf-8")),
-                   "realistic": md_tables((data / "realistic_results.md")
-                                          .read_text(encoding="utf-8"))}
+        self.summary = {
+            "": read_csv(data / "results.csv"),
+            "realistic": read_csv(data / "realistic_results.csv"),
+        }
+        self.md = {
+            "": md_tables((data / "results.md").read_text(encoding="utf-8")),
+            "realistic": md_tables((data / "realistic_results.md").read_text(encoding="utf-8")),
+        }
         ablation = md_tables((data / "ablation.md").read_text(encoding="utf-8"))
         self.ablation_tables = list(ablation[0].values())
         self.ablation_notes = ablation[1]
@@ -214,6 +253,7 @@ class Data:
 
 # --------------------------------------------------------------------------- formatting
 
+
 def fmt(value, spec: str = "") -> str:
     if spec.startswith("%"):  # a fraction as a percentage
         return format(100 * float(value), spec[1:]) + " %"
@@ -231,8 +271,11 @@ def policy_name(p):
 def summary_table(d: Data, group="all", setting="") -> str:
     """One group's rows of ``results.csv`` (the number of episodes is the section's title's,
     the runs are the tuners table's)."""
-    rows = [[policy_name(r["policy"]), *(pm(r, m) for m in METRICS)]
-            for r in d.summary[setting] if r["group"] == group]
+    rows = [
+        [policy_name(r["policy"]), *(pm(r, m) for m in METRICS)]
+        for r in d.summary[setting]
+        if r["group"] == group
+    ]
     if not rows:
         raise GenerateError(f"no summary rows for group {group!r}")
     return md_table(["policy", *HEADS], rows, "l" + "r" * len(HEADS))
@@ -255,10 +298,21 @@ def headline_table(d: Data) -> str:
         p = r["policy"]
         # results.md leaves out the reference, the oracle itself and the fixed tuning
         frac = "" if p in (REFERENCE, "zone-oracle", "fixed") else oracle_fraction(d, p, "all")
-        rows.append([policy_name(p), r["runs"], pm(r, "time_in_zone_pct"),
-                     pm(r, "zone_margin_db"), pm(r, "travel"), frac])
-    return md_table(["policy", "runs", "time in zone %", "zone margin dB", "travel",
-                     "time in zone / oracle's"], rows, "lrrrrr")
+        rows.append(
+            [
+                policy_name(p),
+                r["runs"],
+                pm(r, "time_in_zone_pct"),
+                pm(r, "zone_margin_db"),
+                pm(r, "travel"),
+                frac,
+            ]
+        )
+    return md_table(
+        ["policy", "runs", "time in zone %", "zone margin dB", "travel", "time in zone / oracle's"],
+        rows,
+        "lrrrrr",
+    )
 
 
 def copied_table(rows, keep=None, align=None) -> str:
@@ -347,6 +401,7 @@ def ablation_table(d: Data, k) -> str:
 
 # --------------------------------------------------------------------------- speed
 
+
 def _when(doc) -> str:
     m = doc.get("machine", {})
     when = doc.get("time", "")[:10]
@@ -364,19 +419,24 @@ def _when(doc) -> str:
 
 def _range(xs, spec) -> str:
     lo, hi = min(xs), max(xs)
-    return format(lo, spec) if format(lo, spec) == format(hi, spec) else \
-        f"{format(lo, spec)}-{format(hi, spec)}"
+    return (
+        format(lo, spec)
+        if format(lo, spec) == format(hi, spec)
+        else f"{format(lo, spec)}-{format(hi, spec)}"
+    )
 
 
 def speed_env_table(d: Data) -> str:
     e = d.bench("env.json")
     t, rounds = e["throughput"], e.get("rounds", {})
     n = e.get("num_envs", 64)
-    labels = {"single": "single env, `gym.make`, one core", "vector":
-              f"native vector env (`gym.make_vec`), {n} envs, one core",
-              "sb3_vecenv": f"native SB3 `ServoTuningVecEnv`, {n} envs, one core",
-              "sync": f"`SyncVectorEnv` of {n} single envs, one core",
-              "vector_all_cores": f"native vector env, {n} envs, all cores"}
+    labels = {
+        "single": "single env, `gym.make`, one core",
+        "vector": f"native vector env (`gym.make_vec`), {n} envs, one core",
+        "sb3_vecenv": f"native SB3 `ServoTuningVecEnv`, {n} envs, one core",
+        "sync": f"`SyncVectorEnv` of {n} single envs, one core",
+        "vector_all_cores": f"native vector env, {n} envs, all cores",
+    }
     rows = []
     for k, label in labels.items():
         if k not in t:
@@ -389,35 +449,60 @@ def speed_env_table(d: Data) -> str:
 
 def speed_decomp_table(d: Data) -> str:
     r = d.bench("env.json")["ratio_decomposition"]
-    rows = [["`P1`: the plant alone, per env-step", f"{r['plant_alone_us_per_env']:.1f} us"],
-            ["`Pv`: the plant in the 64-plant batch, per env-step",
-             f"{r['plant_batch_us_per_env']:.1f} us"],
-            ["`S`: a Sync env-step", f"{r['sync_us_per_env']:.1f} us"],
-            ["`V`: a vector env-step", f"{r['vector_us_per_env']:.1f} us"],
-            ["`Rp = P1 / Pv`: the plant's batch gain", f"{r['plant_gain']:.1f}x"],
-            ["`Ro = (S - P1) / (V - Pv)`: everything else's gain", f"{r['rest_gain']:.1f}x"],
-            ["`s = P1 / S`: the plant's share of a Sync step",
-             f"{100 * r['plant_share_of_sync']:.0f} %"],
-            ["`S / Pv`: vector / Sync if the vector env cost nothing but its plant",
-             f"{d.bench('env.json')['amdahl_ratio_bound']:.1f}x"]]
+    rows = [
+        ["`P1`: the plant alone, per env-step", f"{r['plant_alone_us_per_env']:.1f} us"],
+        [
+            "`Pv`: the plant in the 64-plant batch, per env-step",
+            f"{r['plant_batch_us_per_env']:.1f} us",
+        ],
+        ["`S`: a Sync env-step", f"{r['sync_us_per_env']:.1f} us"],
+        ["`V`: a vector env-step", f"{r['vector_us_per_env']:.1f} us"],
+        ["`Rp = P1 / Pv`: the plant's batch gain", f"{r['plant_gain']:.1f}x"],
+        ["`Ro = (S - P1) / (V - Pv)`: everything else's gain", f"{r['rest_gain']:.1f}x"],
+        [
+            "`s = P1 / S`: the plant's share of a Sync step",
+            f"{100 * r['plant_share_of_sync']:.0f} %",
+        ],
+        [
+            "`S / Pv`: vector / Sync if the vector env cost nothing but its plant",
+            f"{d.bench('env.json')['amdahl_ratio_bound']:.1f}x",
+        ],
+    ]
     return md_table(["", "measured"], rows, "lr")
 
 
 def speed_analysis_table(d: Data) -> str:
     z, b = d.bench("bench_zone.json"), d.bench("bench_bode.json")
-    rows = [["master graph: 10 `p_r`, both boundaries, `0.15 + 0.1 sin`, `t_l` 0.058, "
-             "computed in a warm process (`bench_zone.py`)",
-             f"{z['median_s']:.2f} s", _range(z["times_s"], ".2f") + " s", _when(z)]]
+    rows = [
+        [
+            "master graph: 10 `p_r`, both boundaries, `0.15 + 0.1 sin`, `t_l` 0.058, "
+            "computed in a warm process (`bench_zone.py`)",
+            f"{z['median_s']:.2f} s",
+            _range(z["times_s"], ".2f") + " s",
+            _when(z),
+        ]
+    ]
     if "process_times_s" in z:  # the CLI as a whole process: what the user waits for
-        rows.insert(0, ["`python -m servo_env.cli.zone`, the master-graph command as a whole "
-                        "process (start-up, imports, numba cache, compute)",
-                        f"{z['process_median_s']:.2f} s",
-                        _range(z["process_times_s"], ".2f") + " s", _when(z)])
+        rows.insert(
+            0,
+            [
+                "`python -m servo_env.cli.zone`, the master-graph command as a whole "
+                "process (start-up, imports, numba cache, compute)",
+                f"{z['process_median_s']:.2f} s",
+                _range(z["process_times_s"], ".2f") + " s",
+                _when(z),
+            ],
+        )
     c = b["config"]
-    rows.append([f"Bode sweep, {c['n_freq']} frequencies `w*` {c['w_min']:g}-{c['w_max']:g}, "
-                 "conventional, in a warm process (`bench_bode.py`)",
-                 f"{b['median_s'] * 1000:.1f} ms",
-                 _range([t * 1000 for t in b["times_s"]], ".1f") + " ms", _when(b)])
+    rows.append(
+        [
+            f"Bode sweep, {c['n_freq']} frequencies `w*` {c['w_min']:g}-{c['w_max']:g}, "
+            "conventional, in a warm process (`bench_bode.py`)",
+            f"{b['median_s'] * 1000:.1f} ms",
+            _range([t * 1000 for t in b["times_s"]], ".1f") + " ms",
+            _when(b),
+        ]
+    )
     return md_table(["what", "median", "runs", "measured"], rows, "lrrl")
 
 
@@ -429,10 +514,16 @@ def speed_plant_table(d: Data) -> str:
             base = r
     for r in p["rows"]:
         ratio = base["plant_tstar_per_s"] / r["plant_tstar_per_s"]
-        rows.append([r["method"], f"{r['wall_per_plant_ms']:.3f} ms",
-                     f"{ratio:.1f}x" if ratio < 10 else f"{ratio:.0f}x"])
-    return md_table(["integration", "wall time per plant",
-                     "batch (all threads) faster by"], rows, "lrr")
+        rows.append(
+            [
+                r["method"],
+                f"{r['wall_per_plant_ms']:.3f} ms",
+                f"{ratio:.1f}x" if ratio < 10 else f"{ratio:.0f}x",
+            ]
+        )
+    return md_table(
+        ["integration", "wall time per plant", "batch (all threads) faster by"], rows, "lrr"
+    )
 
 
 def speed_atlas_table(d: Data) -> str:
@@ -443,25 +534,44 @@ def speed_atlas_table(d: Data) -> str:
         grid, method, model = key.split("/")
         model = {"thesis": "thesis's equations", "floor": "vacuum floor"}.get(model, model)
         rows.append([names.get(grid, grid), method, model, f"{s:.0f} s"])
-    return md_table(["atlas", "peak search", "model", "build, serial"], rows, "lllr") + \
-        f"\n\nMeasured {_when(full)} (`bench_atlas.py --full`)."
+    return (
+        md_table(["atlas", "peak search", "model", "build, serial"], rows, "lllr")
+        + f"\n\nMeasured {_when(full)} (`bench_atlas.py --full`)."
+    )
 
 
 def speed_atlas_pairs_table(d: Data) -> str:
     a = d.bench("bench_atlas.json")
-    rows = [[m, f"{a['median_s'][m]:.2f} s", f"{1000 * a['median_s'][m] / a['pairs']:.2f} ms",
-             f"{a['dense_err_max_db'][m]:.4f} dB"] for m in a["median_s"]]
-    return md_table(["peak search", f"{a['pairs']:,} pairs (median)", "per pair",
-                     "peak vs dense dwell, worst"], rows, "lrrr")
+    rows = [
+        [
+            m,
+            f"{a['median_s'][m]:.2f} s",
+            f"{1000 * a['median_s'][m] / a['pairs']:.2f} ms",
+            f"{a['dense_err_max_db'][m]:.4f} dB",
+        ]
+        for m in a["median_s"]
+    ]
+    return md_table(
+        ["peak search", f"{a['pairs']:,} pairs (median)", "per pair", "peak vs dense dwell, worst"],
+        rows,
+        "lrrr",
+    )
 
 
 def speed_cost_table(d: Data) -> str:
     c = d.bench("bench_atlas_cost.json")
     names = {"shipped": "the shipped atlas", "other": f"`{Path(c.get('other', 'other')).name}`"}
-    rows = [[f"{names.get(k, k)} ({c['pairs'][k]:,} pairs)", f"{c['median'][k]:,.0f}",
-             _range(c["rates"][k], ",.0f")] for k in c["median"]]
-    return md_table(["vector env, 64 envs, one core, scored by", "env-steps/s (median)",
-                     "rounds"], rows, "lrr")
+    rows = [
+        [
+            f"{names.get(k, k)} ({c['pairs'][k]:,} pairs)",
+            f"{c['median'][k]:,.0f}",
+            _range(c["rates"][k], ",.0f"),
+        ]
+        for k in c["median"]
+    ]
+    return md_table(
+        ["vector env, 64 envs, one core, scored by", "env-steps/s (median)", "rounds"], rows, "lrr"
+    )
 
 
 TABLES = {
@@ -539,8 +649,9 @@ FUNCTIONS = {
     "bchange": _bench_change,
     "bwhen": lambda d, name: _when(d.bench(name)),
     # {{ j PATH KEY [FMT] [SCALE] }}: a JSON file of the repository
-    "j": lambda d, path, key, spec="", scale="1": fmt(float(_dig(d.json(path), key))
-                                                      * float(scale), spec),
+    "j": lambda d, path, key, spec="", scale="1": fmt(
+        float(_dig(d.json(path), key)) * float(scale), spec
+    ),
 }
 PLACEHOLDER = re.compile(r"\{\{\s*(.*?)\s*\}\}")
 
@@ -555,7 +666,7 @@ def render(text: str, d: Data, where: str = "") -> str:
         except (GenerateError, KeyError, IndexError, TypeError, ValueError) as exc:
             raise GenerateError(f"{where}: {m[0]}: {exc}") from exc
         # A placeholder alone on an indented line (a tab's content) indents all its lines.
-        before = m.string[m.string.rfind("\n", 0, m.start()) + 1:m.start()]
+        before = m.string[m.string.rfind("\n", 0, m.start()) + 1 : m.start()]
         if before and not before.strip():
             value = value.replace("\n", "\n" + before)
         return value
@@ -565,10 +676,13 @@ def render(text: str, d: Data, where: str = "") -> str:
 
 # --------------------------------------------------------------------------- outputs
 
+
 def banner(template: Path) -> str:
     rel = template.relative_to(ROOT).as_posix()
-    return (f"<!-- Generated by docs/generate.py from {rel} and the data it names: edit "
-            "those, then run `make docs`. -->\n\n")
+    return (
+        f"<!-- Generated by docs/generate.py from {rel} and the data it names: edit "
+        "those, then run `make docs`. -->\n\n"
+    )
 
 
 def readme_text(d: Data, current: str) -> str:
@@ -595,30 +709,46 @@ def stale(d: Data | None = None) -> dict[Path, str]:
     for path, text in outputs(d).items():
         have = path.read_text(encoding="utf-8") if path.is_file() else ""
         if have != text:
-            bad[path] = "".join(difflib.unified_diff(
-                have.splitlines(keepends=True), text.splitlines(keepends=True),
-                str(path.relative_to(ROOT)), "generated", n=1))
+            bad[path] = "".join(
+                difflib.unified_diff(
+                    have.splitlines(keepends=True),
+                    text.splitlines(keepends=True),
+                    str(path.relative_to(ROOT)),
+                    "generated",
+                    n=1,
+                )
+            )
     return bad
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--check", action="store_true",
-                    help="write nothing; exit 1 if a generated file is out of date")
-    ap.add_argument("--no-snapshot", action="store_true",
-                    help="leave docs/data/ as it is, even if report/ exists")
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="write nothing; exit 1 if a generated file is out of date",
+    )
+    ap.add_argument(
+        "--no-snapshot",
+        action="store_true",
+        help="leave docs/data/ as it is, even if report/ exists",
+    )
     args = ap.parse_args(argv)
     if args.check:
         bad = stale()
         for diff in bad.values():
             sys.stdout.write(diff)
         if bad:
-            print(f"out of date: {', '.join(str(p.relative_to(ROOT)) for p in bad)}; "
-                  "run `make docs`")
+            print(
+                f"out of date: {', '.join(str(p.relative_to(ROOT)) for p in bad)}; run `make docs`"
+            )
         return 1 if bad else 0
     copied = [] if args.no_snapshot else snapshot()
-    print(f"snapshot: {len(copied)} files from report/" if copied
-          else "snapshot: docs/data/ used as it is")
+    print(
+        f"snapshot: {len(copied)} files from report/"
+        if copied
+        else "snapshot: docs/data/ used as it is"
+    )
     for path, text in outputs().items():
         if _write_if_changed(path, text):
             print(f"wrote {path.relative_to(ROOT)}")

@@ -31,13 +31,19 @@ LEGACY_ENV_ID = "ServoTuning-v0"  # deprecated alias of ENV_ID (removed in 0.3)
 MAX_EPISODE_STEPS = 200
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="servo_env.envs.single:ServoTuningEnv",
-             vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
-             max_episode_steps=MAX_EPISODE_STEPS)
+    register(
+        id=ENV_ID,
+        entry_point="servo_env.envs.single:ServoTuningEnv",
+        vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
 if LEGACY_ENV_ID not in registry:
-    register(id=LEGACY_ENV_ID, entry_point="servo_env.envs.deprecated:make_v0",
-             vector_entry_point="servo_env.envs.deprecated:make_v0_vector",
-             max_episode_steps=MAX_EPISODE_STEPS)
+    register(
+        id=LEGACY_ENV_ID,
+        entry_point="servo_env.envs.deprecated:make_v0",
+        vector_entry_point="servo_env.envs.deprecated:make_v0_vector",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
 
 _EXPORTS = {
     "ServoTuningEnv": "envs.single",
@@ -61,8 +67,13 @@ _EXPORTS = {
 }
 
 # ServoTuningVecEnv is importable by name but kept out of ``*``: it imports SB3 and torch.
-__all__ = ["ENV_ID", "LEGACY_ENV_ID", "MAX_EPISODE_STEPS", "__version__",
-           *(k for k in _EXPORTS if k != "ServoTuningVecEnv")]
+__all__ = [
+    "ENV_ID",
+    "LEGACY_ENV_ID",
+    "MAX_EPISODE_STEPS",
+    "__version__",
+    *(k for k in _EXPORTS if k != "ServoTuningVecEnv"),
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -8,8 +8,22 @@ from servo_env.envs.reward import ZoneMarginReward
 from servo_env.scenarios.generators import FixedScenarios, RandomScenarios
 from servo_env.scenarios.scenario import Scenario
 
-CORE_ARRAYS = ("u", "x0", "pr", "k", "n_clipped", "angle", "obs", "samples", "cmd", "readings",
-               "prm", "inp", "table", "started")
+CORE_ARRAYS = (
+    "u",
+    "x0",
+    "pr",
+    "k",
+    "n_clipped",
+    "angle",
+    "obs",
+    "samples",
+    "cmd",
+    "readings",
+    "prm",
+    "inp",
+    "table",
+    "started",
+)
 
 
 class Sabotage(RuntimeError):

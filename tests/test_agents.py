@@ -124,15 +124,26 @@ def test_evaluate_end_to_end(tmp_path):
 
     save_scenarios(path, [scen[0], scen[-1]], {"groups": [groups[0], groups[-1]]})
     out = tmp_path / "rep"
-    evaluate.main(["--policies", "conventional,fixed,zone-table,zone-oracle", "--scenarios",
-                   str(path), "--out", str(out), "--horizon", "30"])
+    evaluate.main(
+        [
+            "--policies",
+            "conventional,fixed,zone-table,zone-oracle",
+            "--scenarios",
+            str(path),
+            "--out",
+            str(out),
+            "--horizon",
+            "30",
+        ]
+    )
     with open(out / "results.csv") as f:
         rows = list(csv.DictReader(f))
     by = {(r["policy"], r["group"]): r for r in rows}
     assert float(by[("conventional", "all")]["zone_margin_db"]) == 0.0
     # The oracle knows the condition: it is never worse than the fixed tuning.
-    assert (float(by[("zone-oracle", "all")]["zone_margin_db"])
-            >= float(by[("fixed", "all")]["zone_margin_db"]))
+    assert float(by[("zone-oracle", "all")]["zone_margin_db"]) >= float(
+        by[("fixed", "all")]["zone_margin_db"]
+    )
     for f in ("results.md", "traces.png", "tunings.png"):
         assert (out / f).stat().st_size > 1000
     assert "95 % CI" in (out / "results.md").read_text()
@@ -146,7 +157,8 @@ def test_scenario_sets_are_fixed_and_split():
     nominal = [s for s, g in zip(test, groups, strict=True) if g == "nominal"]
     assert all(min(s.temp_values) == max(s.temp_values) == 45.0 for s in nominal)
     assert {json.dumps(s.to_dict()) for s in test}.isdisjoint(
-        {json.dumps(s.to_dict()) for s in val})
+        {json.dumps(s.to_dict()) for s in val}
+    )
 
 
 def test_shipped_table_is_the_one_the_atlas_gives(atlas):
@@ -164,9 +176,27 @@ def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
     """RecurrentPPO (sb3-contrib) trains from its YAML and evaluates through the same
     wrapper, its LSTM state carried by predict (PPO and SAC: tests/test_tools.py)."""
     out = tmp_path / "rppo"
-    train.main(["--algo", "recurrentppo", "--timesteps", "512", "--n-envs", "2", "--out",
-                str(out), "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress",
-                "-params", "n_steps:64", "batch_size:64", "n_epochs:1"])
+    train.main(
+        [
+            "--algo",
+            "recurrentppo",
+            "--timesteps",
+            "512",
+            "--n-envs",
+            "2",
+            "--out",
+            str(out),
+            "--eval-freq",
+            "-1",
+            "--checkpoint-freq",
+            "-1",
+            "--no-progress",
+            "-params",
+            "n_steps:64",
+            "batch_size:64",
+            "n_epochs:1",
+        ]
+    )
     pol = LearnedPolicy.load(out / "model.zip")
     raw = ServoTuningVecEnv(num_envs=2)
     raw.seed(0)

@@ -73,9 +73,14 @@ def test_nodes_are_reproduced_exactly(shipped):
     """An interpolating spline passes through its data."""
     g = shipped.grid
     idx = (3, 4, 2, 1, 3, 2)
-    args = dict(x0=g["x0"][idx[0]], p_r=g["p_r"][idx[1]], v_off=g["v_off"][idx[2]],
-                v_amp=g["ratio"][idx[3]] * g["v_off"][idx[2]], t_l=g["t_l"][idx[4]],
-                temperature=g["temperature"][idx[5]])
+    args = dict(
+        x0=g["x0"][idx[0]],
+        p_r=g["p_r"][idx[1]],
+        v_off=g["v_off"][idx[2]],
+        v_amp=g["ratio"][idx[3]] * g["v_off"][idx[2]],
+        t_l=g["t_l"][idx[4]],
+        temperature=g["temperature"][idx[5]],
+    )
     q = shipped.query(**args)
     assert float(q["gain"]) == pytest.approx(shipped.gain[idx], abs=1e-9)
     assert float(q["peak"]) == pytest.approx(shipped.peak[idx], abs=1e-9)
@@ -83,8 +88,12 @@ def test_nodes_are_reproduced_exactly(shipped):
     # The reference's own spline passes through its own nodes.
     r = shipped.ref_grid
     j = (7, 30, 4, 3)
-    ref = shipped.reference(r["v_off"][j[0]], r["ratio"][j[1]] * r["v_off"][j[0]],
-                            r["t_l"][j[2]], r["temperature"][j[3]])
+    ref = shipped.reference(
+        r["v_off"][j[0]],
+        r["ratio"][j[1]] * r["v_off"][j[0]],
+        r["t_l"][j[2]],
+        r["temperature"][j[3]],
+    )
     np.testing.assert_allclose(ref, shipped.ref_table[j], rtol=0, atol=1e-9)
 
 
@@ -97,24 +106,41 @@ def test_format_3_atlas_interpolates_as_built(tmp_path):
     a = compute(grid, progress=False)
     meta = {k: v for k, v in a.meta.items() if k not in ("degrees", "ref_degrees")}
     meta["format_version"] = 3
-    np.savez(tmp_path / "v3.npz", **{f"axis_{k}": v for k, v in a.grid.items()},
-             gain=a.gain, peak=a.peak, w_peak=a.w_peak, ref_gain=a.ref_gain,
-             ref_peak=a.ref_peak, ref_w=a.ref_w, meta=json.dumps(meta))
+    np.savez(
+        tmp_path / "v3.npz",
+        **{f"axis_{k}": v for k, v in a.grid.items()},
+        gain=a.gain,
+        peak=a.peak,
+        w_peak=a.w_peak,
+        ref_gain=a.ref_gain,
+        ref_peak=a.ref_peak,
+        ref_w=a.ref_w,
+        meta=json.dumps(meta),
+    )
     b = Atlas.load(tmp_path / "v3.npz")
     assert b.degrees == (3,) * 6  # as built (the spline caps them at two nodes an axis)
     g = b.grid
     idx = (1, 2, 0, 1, 1, 0)
-    q = b.query(g["x0"][idx[0]], g["p_r"][idx[1]], g["v_off"][idx[2]],
-                g["ratio"][idx[3]] * g["v_off"][idx[2]], g["t_l"][idx[4]],
-                g["temperature"][idx[5]])
+    q = b.query(
+        g["x0"][idx[0]],
+        g["p_r"][idx[1]],
+        g["v_off"][idx[2]],
+        g["ratio"][idx[3]] * g["v_off"][idx[2]],
+        g["t_l"][idx[4]],
+        g["temperature"][idx[5]],
+    )
     assert float(q["peak_margin"]) == pytest.approx(b.ref_peak[idx[2:]] - b.peak[idx], abs=1e-9)
     np.testing.assert_array_equal(b.ref_table[..., 1], a.ref_peak)
 
 
 def test_reference_grid_must_span_the_conditions():
     grid = {k: v[:2] for k, v in QUICK_GRID.items()}
-    ref_grid = {"v_off": np.array([0.1, 0.15]), "ratio": grid["ratio"], "t_l": grid["t_l"],
-                "temperature": grid["temperature"]}
+    ref_grid = {
+        "v_off": np.array([0.1, 0.15]),
+        "ratio": grid["ratio"],
+        "t_l": grid["t_l"],
+        "temperature": grid["temperature"],
+    }
     with pytest.raises(ValueError, match=r"ref_grid\['v_off'\] must span \[0.1, 0.2\]"):
         compute(grid, progress=False, ref_grid=ref_grid)
 

@@ -24,8 +24,13 @@ DATA = REPO / "docs" / "data"
 def _evaluate_commands() -> list[list[str]]:
     """The ``evaluate.py`` command lines of ``make run``, variables expanded."""
     # -o: the install stamp counts as made, so make prints and never runs the install.
-    out = subprocess.run(["make", "-n", "-s", "run", "-o", ".venv/.installed"], cwd=REPO,
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        ["make", "-n", "-s", "run", "-o", ".venv/.installed"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     return [shlex.split(line) for line in out.splitlines() if " evaluate.py " in line]
 
 
@@ -36,7 +41,7 @@ def test_make_run_reproduces_the_snapshot(tmp_path):
     for cmd, snap in zip(cmds, ("results.csv", "realistic_results.csv"), strict=True):
         i = cmd.index("--out")
         out = tmp_path / snap.removesuffix(".csv")
-        cmd = [sys.executable, *cmd[1:i + 1], str(out), *cmd[i + 2:]]
+        cmd = [sys.executable, *cmd[1 : i + 1], str(out), *cmd[i + 2 :]]
         subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
         fresh = (out / "results.csv").read_text().splitlines()
         kept = (DATA / snap).read_text().splitlines()

@@ -58,22 +58,44 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
     path = tmp_path / "set.json"
     save_scenarios(path, scen[:4], {"groups": ["cold", "cold", "hot", "hot"]})
     out = tmp_path / "rep"
-    assert evaluate.main(["--policies", "conventional,zone-table,a.s1=fixed,a.s2=fixed,"
-                          "zone-adaptive,zone-oracle", "--scenarios", str(path), "--out",
-                          str(out), "--horizon", "12"]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                "conventional,zone-table,a.s1=fixed,a.s2=fixed,zone-adaptive,zone-oracle",
+                "--scenarios",
+                str(path),
+                "--out",
+                str(out),
+                "--horizon",
+                "12",
+            ]
+        )
+        == 0
+    )
     with open(out / "results.csv") as f:
         rows = list(csv.DictReader(f))
     assert {(r["policy"], r["group"]) for r in rows} >= {
-        ("a", "cold"), ("a", "hot"), ("a", "all"), ("zone-oracle", "hot")}
+        ("a", "cold"),
+        ("a", "hot"),
+        ("a", "all"),
+        ("zone-oracle", "hot"),
+    }
     assert {r["runs"] for r in rows if r["policy"] == "a"} == {"2"}
     with open(out / "episodes.csv") as f:
         eps = list(csv.DictReader(f))
     assert len([e for e in eps if e["policy"] == "a"]) == 2 * 4
     assert {e["run"] for e in eps if e["policy"] == "a"} == {"1", "2"}
     md = (out / "results.md").read_text()
-    for section in ("## Aggregates over runs and episodes", "## Paired comparisons",
-                    "Wilcoxon", "## Against the oracle", "Pooled runs: a: a.s1, a.s2",
-                    "conventional (reference)", "zone-adaptive condition identification"):
+    for section in (
+        "## Aggregates over runs and episodes",
+        "## Paired comparisons",
+        "Wilcoxon",
+        "## Against the oracle",
+        "Pooled runs: a: a.s1, a.s2",
+        "conventional (reference)",
+        "zone-adaptive condition identification",
+    ):
         assert section in md, section
     for f in ("episodes.png", "traces.png", "tunings.png"):
         assert (out / f).stat().st_size > 1000

@@ -24,8 +24,12 @@ def test_ray_atlas_same_bits_as_serial():
     grid = {k: v[:2] for k, v in QUICK_GRID.items()}
     grid["x0"] = QUICK_GRID["x0"][::2]
     # The reference on a grid of its own, finer than the tunings', as the default atlas's.
-    ref_grid = {"v_off": np.linspace(0.1, 0.2, 3), "ratio": np.linspace(0.3, 0.7, 3),
-                "t_l": grid["t_l"], "temperature": grid["temperature"]}
+    ref_grid = {
+        "v_off": np.linspace(0.1, 0.2, 3),
+        "ratio": np.linspace(0.3, 0.7, 3),
+        "t_l": grid["t_l"],
+        "temperature": grid["temperature"],
+    }
     serial = compute(grid, progress=False, chunk=2, ref_grid=ref_grid)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:

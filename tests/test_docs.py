@@ -60,8 +60,10 @@ def test_snapshot_is_committed_data():
 
 def test_generated_files_are_up_to_date():
     stale = gen.stale()
-    assert not stale, ("generated files differ from docs/generate.py's output (run make "
-                       "docs):\n" + "\n".join(stale.values()))
+    assert not stale, (
+        "generated files differ from docs/generate.py's output (run make "
+        "docs):\n" + "\n".join(stale.values())
+    )
 
 
 def test_readme_table_is_the_snapshot():
@@ -75,8 +77,11 @@ def test_readme_table_is_the_snapshot():
     for r in body:
         row = summary[(r[0].removesuffix(" (reference)"), "all")]
         assert r[1] == row["runs"]
-        for col, metric in (("time in zone %", "time_in_zone_pct"),
-                            ("zone margin dB", "zone_margin_db"), ("travel", "travel")):
+        for col, metric in (
+            ("time in zone %", "time_in_zone_pct"),
+            ("zone margin dB", "zone_margin_db"),
+            ("travel", "travel"),
+        ):
             mean, ci = _mean_ci(r[header.index(col)])
             assert mean == pytest.approx(float(row[metric]), abs=0.0051), (r[0], metric)
             assert ci == pytest.approx(float(row[metric + "_ci95"]), abs=0.0051), (r[0], metric)
@@ -88,8 +93,15 @@ def test_benchmark_page_tables_are_the_snapshot():
     seen = set()
     for section in re.split(r"^### ", text, flags=re.M)[1:]:
         title = section.splitlines()[0]
-        group = ("all" if title.startswith("All") else
-                 "nominal" if "45 degC" in title else "drift" if "drifting" in title else None)
+        group = (
+            "all"
+            if title.startswith("All")
+            else "nominal"
+            if "45 degC" in title
+            else "drift"
+            if "drifting" in title
+            else None
+        )
         if group is None:
             continue
         rows = _table_rows(section.split("\n## ")[0])
@@ -154,8 +166,11 @@ def test_readme_is_a_front_page():
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
 
-@pytest.mark.parametrize("page", [README, *sorted(DOCS.glob("*.md")), *sorted(
-    (DOCS / "api").glob("*.md"))], ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(
+    "page",
+    [README, *sorted(DOCS.glob("*.md")), *sorted((DOCS / "api").glob("*.md"))],
+    ids=lambda p: str(p.relative_to(ROOT)),
+)
 def test_relative_links_resolve(page):
     for target in LINK.findall(page.read_text(encoding="utf-8")):
         if "://" in target:
@@ -185,8 +200,11 @@ def test_commands_write_only_to_ignored_paths():
         for part in cmd.split("&&"):
             words = shlex.split(part)
             for flag, value in itertools.pairwise(words):
-                if flag in OUT_FLAGS and not (flag == "--out" and value.endswith(".npz")
-                                              and value.startswith("servo_env/data/")):
+                if flag in OUT_FLAGS and not (
+                    flag == "--out"
+                    and value.endswith(".npz")
+                    and value.startswith("servo_env/data/")
+                ):
                     assert value.startswith(ALLOWED_OUT), f"{page}: {cmd!r} writes {value}"
 
 
@@ -198,8 +216,9 @@ def test_known_command_pitfalls():
     installs = [c for c in cmds if re.search(r"pip install .*(\.whl|-e \")", c)]
     assert installs
     assert all("-c constraints-cpu.txt" in c for c in installs)
-    assert not [c for c in cmds if re.search(r"servo_env\.(analysis|atlas)\.\w+ ", c)
-                and " -m " in c], "run the command-line tools as servo_env.cli.*"
+    assert not [
+        c for c in cmds if re.search(r"servo_env\.(analysis|atlas)\.\w+ ", c) and " -m " in c
+    ], "run the command-line tools as servo_env.cli.*"
 
 
 def _resolves(dotted: str) -> bool:
@@ -212,8 +231,11 @@ def _resolves(dotted: str) -> bool:
                 if not rest:
                     return True
                 src = module.read_text(encoding="utf-8")
-                return len(rest) == 1 and re.search(
-                    rf"^(class|def) {rest[0]}\b|^{rest[0]}\s*[:=]", src, re.M) is not None
+                return (
+                    len(rest) == 1
+                    and re.search(rf"^(class|def) {rest[0]}\b|^{rest[0]}\s*[:=]", src, re.M)
+                    is not None
+                )
     return False
 
 

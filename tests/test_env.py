@@ -77,11 +77,20 @@ def test_spaces_and_docstring(atlas_path):
     assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
     assert env.observation_space.shape == (4 * 16 + 2,)
     assert env.observation_space.dtype == np.float32
-    for section in ("## Description", "## Action Space", "## Observation Space", "## Rewards",
-                    "## Starting State", "## Episode End", "## Arguments", "## Version History"):
+    for section in (
+        "## Description",
+        "## Action Space",
+        "## Observation Space",
+        "## Rewards",
+        "## Starting State",
+        "## Episode End",
+        "## Arguments",
+        "## Version History",
+    ):
         assert section in ServoTuningEnv.__doc__
-    assert ServoTuningEnv(atlas=atlas_path, observe_temperature=True,
-                          n_samples=4).observation_space.shape == (4 * 4 + 3,)
+    assert ServoTuningEnv(
+        atlas=atlas_path, observe_temperature=True, n_samples=4
+    ).observation_space.shape == (4 * 4 + 3,)
 
 
 # ----------------------------------------------------------------------------- seeding
@@ -111,8 +120,9 @@ def test_reset_without_seed_continues_the_stream(atlas_path):
 def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):
     n, horizon = 4, 6
     kw = dict(atlas=atlas_path, max_episode_steps=horizon)
-    sync = gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, vectorization_mode="sync",
-                        horizon=horizon, **kw)
+    sync = gym.make_vec(
+        "servo_env/ServoTuning-v1", num_envs=n, vectorization_mode="sync", horizon=horizon, **kw
+    )
     nat = gym.make_vec("servo_env/ServoTuning-v1", num_envs=n, **kw)
     assert isinstance(nat.unwrapped, ServoTuningVectorEnv)
     o1, i1 = sync.reset(seed=11)
@@ -124,8 +134,14 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):
         r1, r2 = sync.step(a), nat.step(a)
         for j in range(4):
             assert same(r1[j], r2[j]), j
-        for key in ("zone_margin_db", "gain_advantage_db", "in_zone", "action_clipped",
-                    "n_clipped", "step"):
+        for key in (
+            "zone_margin_db",
+            "gain_advantage_db",
+            "in_zone",
+            "action_clipped",
+            "n_clipped",
+            "step",
+        ):
             assert same(r1[4][key], r2[4][key]), key
         assert same(r1[4]["condition"]["temperature"], r2[4]["condition"]["temperature"])
         assert same(r1[4]["tuning"]["x0"], r2[4]["tuning"]["x0"])
@@ -134,10 +150,20 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(atlas_path):
 def test_same_step_autoreset_equals_sync(atlas_path):
     n, horizon = 3, 4
     sync = gym.vector.SyncVectorEnv(
-        [lambda: gym.make("servo_env/ServoTuning-v1", atlas=atlas_path, max_episode_steps=horizon,
-                          horizon=horizon)] * n, autoreset_mode="SameStep")
-    nat = ServoTuningVectorEnv(n, max_episode_steps=horizon, autoreset_mode="SameStep",
-                               atlas=atlas_path)
+        [
+            lambda: gym.make(
+                "servo_env/ServoTuning-v1",
+                atlas=atlas_path,
+                max_episode_steps=horizon,
+                horizon=horizon,
+            )
+        ]
+        * n,
+        autoreset_mode="SameStep",
+    )
+    nat = ServoTuningVectorEnv(
+        n, max_episode_steps=horizon, autoreset_mode="SameStep", atlas=atlas_path
+    )
     assert same(sync.reset(seed=4)[0], nat.reset(seed=4)[0])
     for a in random_actions(2 * horizon + 1, seed=3, shape=(n, 2)):
         r1, r2 = sync.step(a), nat.step(a)
@@ -146,8 +172,10 @@ def test_same_step_autoreset_equals_sync(atlas_path):
         if r1[3].any():
             for b in np.flatnonzero(r1[3]):
                 assert same(r1[4]["final_obs"][b], r2[4]["final_obs"][b])
-            assert same(r1[4]["final_info"]["zone_margin_db"][r1[3]],
-                        r2[4]["final_info"]["zone_margin_db"][r1[3]])
+            assert same(
+                r1[4]["final_info"]["zone_margin_db"][r1[3]],
+                r2[4]["final_info"]["zone_margin_db"][r1[3]],
+            )
 
 
 def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):
@@ -156,8 +184,17 @@ def test_sb3_vec_env_equals_dummy_vec_env(atlas_path):
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     n, horizon = 3, 5
-    dummy = DummyVecEnv([lambda: gym.make("servo_env/ServoTuning-v1", atlas=atlas_path,
-                                          max_episode_steps=horizon, horizon=horizon)] * n)
+    dummy = DummyVecEnv(
+        [
+            lambda: gym.make(
+                "servo_env/ServoTuning-v1",
+                atlas=atlas_path,
+                max_episode_steps=horizon,
+                horizon=horizon,
+            )
+        ]
+        * n
+    )
     nat = ServoTuningVecEnv(n, max_episode_steps=horizon, atlas=atlas_path)
     dummy.seed(21)
     nat.seed(21)
@@ -188,17 +225,24 @@ def test_sb3_ppo_trains_on_native_vec_env(atlas_path):
     from servo_env import ServoTuningVecEnv
 
     venv = VecMonitor(ServoTuningVecEnv(8, max_episode_steps=16, atlas=atlas_path))
-    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, seed=0,
-                device="cpu")
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(256)
     assert len(model.ep_info_buffer) > 0
 
 
 # ----------------------------------------------------------------------------- bad input
 def _snapshot(core):
-    return (core.state.y.copy(), core.state.t.copy(), core.state.aux.copy(), core.u.copy(),
-            core.x0.copy(), core.pr.copy(), core.k.copy(), core.obs.copy(),
-            [r.bit_generator.state for r in core.rngs])
+    return (
+        core.state.y.copy(),
+        core.state.t.copy(),
+        core.state.aux.copy(),
+        core.u.copy(),
+        core.x0.copy(),
+        core.pr.copy(),
+        core.k.copy(),
+        core.obs.copy(),
+        [r.bit_generator.state for r in core.rngs],
+    )
 
 
 def _assert_same_snapshot(before, after):
@@ -260,34 +304,37 @@ def test_out_of_range_actions_clipped_and_counted(atlas_path):
     assert info["n_clipped"] == 0
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [
-    ({"control_interval": 0.0}, "control_interval"),
-    ({"control_interval": 2.0}, "control_interval"),
-    ({"n_samples": 0}, "n_samples"),
-    ({"n_samples": 2.5}, "n_samples"),
-    ({"horizon": 0}, "horizon"),
-    ({"relief_sag": 0.7}, "relief_sag"),
-    ({"dcv_delay": -0.001}, "dcv_delay"),
-    ({"rate_limits": (0.0, 1.0)}, "rate_limits"),
-    ({"rate_limits": "fast"}, "rate_limits"),
-    ({"x0_range": (0.01, 1.5)}, "x0_range"),
-    ({"x0_range": (1.0, 0.5)}, "x0_range"),
-    ({"p_r_range": (0.0, 0.9)}, "p_r_range"),
-    ({"initial_tuning": (5.0, 0.1)}, "initial_tuning"),
-    ({"initial_tuning": "best"}, "initial_tuning"),
-    ({"reward": "speed"}, "reward"),
-    ({"sensors": "perfect"}, "sensors"),
-    ({"sensors": {"ripple": 2.0}}, "sensors.ripple"),
-    ({"scenarios": "chaos"}, "scenarios"),
-    ({"scenarios": RandomScenarios(t_l=(0.0, 0.5))}, "t_l"),
-    ({"waveform": "triangle"}, "waveform"),
-    ({"frequency": -1.0}, "w"),
-    ({"observe_temperature": "yes"}, "observe_temperature"),
-    ({"num_threads": 0}, "num_threads"),
-    ({"rtol": 0.5}, "rtol"),
-    ({"render_mode": "video"}, "render_mode"),
-    ({"speed": 3}, "unknown argument"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"control_interval": 0.0}, "control_interval"),
+        ({"control_interval": 2.0}, "control_interval"),
+        ({"n_samples": 0}, "n_samples"),
+        ({"n_samples": 2.5}, "n_samples"),
+        ({"horizon": 0}, "horizon"),
+        ({"relief_sag": 0.7}, "relief_sag"),
+        ({"dcv_delay": -0.001}, "dcv_delay"),
+        ({"rate_limits": (0.0, 1.0)}, "rate_limits"),
+        ({"rate_limits": "fast"}, "rate_limits"),
+        ({"x0_range": (0.01, 1.5)}, "x0_range"),
+        ({"x0_range": (1.0, 0.5)}, "x0_range"),
+        ({"p_r_range": (0.0, 0.9)}, "p_r_range"),
+        ({"initial_tuning": (5.0, 0.1)}, "initial_tuning"),
+        ({"initial_tuning": "best"}, "initial_tuning"),
+        ({"reward": "speed"}, "reward"),
+        ({"sensors": "perfect"}, "sensors"),
+        ({"sensors": {"ripple": 2.0}}, "sensors.ripple"),
+        ({"scenarios": "chaos"}, "scenarios"),
+        ({"scenarios": RandomScenarios(t_l=(0.0, 0.5))}, "t_l"),
+        ({"waveform": "triangle"}, "waveform"),
+        ({"frequency": -1.0}, "w"),
+        ({"observe_temperature": "yes"}, "observe_temperature"),
+        ({"num_threads": 0}, "num_threads"),
+        ({"rtol": 0.5}, "rtol"),
+        ({"render_mode": "video"}, "render_mode"),
+        ({"speed": 3}, "unknown argument"),
+    ],
+)
 def test_invalid_constructor_argument_names_itself(atlas_path, kwargs, name):
     with pytest.raises(ValueError, match=name):
         ServoTuningEnv(atlas=atlas_path, **kwargs)
@@ -308,8 +355,19 @@ def test_invalid_vector_arguments(atlas_path):
 def test_info_every_step(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path, relief_sag=0.06)
     _, info = env.reset(seed=2)
-    keys = {"in_zone", "gain_advantage_db", "peak_margin_db", "zone_margin_db", "condition",
-            "tuning", "travel", "action_clipped", "n_clipped", "time", "step"}
+    keys = {
+        "in_zone",
+        "gain_advantage_db",
+        "peak_margin_db",
+        "zone_margin_db",
+        "condition",
+        "tuning",
+        "travel",
+        "action_clipped",
+        "n_clipped",
+        "time",
+        "step",
+    }
     assert keys <= set(info)
     b = env._core.generator.bounds()
     for k, a in enumerate(random_actions(10, seed=4)):
@@ -424,16 +482,35 @@ def test_scenario_generators(atlas):
     with pytest.raises(ValueError, match="v_amp"):
         Scenario.constant(v_amp=-0.1)
     with pytest.raises(ValueError, match="times"):
-        Scenario(duration=5, times=(0.0, 6.0), v_off=(0.1, 0.1), v_off_rate=(0, 0),
-                 v_amp=(0.1, 0.1), v_amp_rate=(0, 0), t_l=(0, 0), t_l_rate=(0, 0),
-                 temp_times=(0,), temp_values=(45,))
+        Scenario(
+            duration=5,
+            times=(0.0, 6.0),
+            v_off=(0.1, 0.1),
+            v_off_rate=(0, 0),
+            v_amp=(0.1, 0.1),
+            v_amp_rate=(0, 0),
+            t_l=(0, 0),
+            t_l_rate=(0, 0),
+            temp_times=(0,),
+            temp_values=(45,),
+        )
 
 
 def test_ramps_and_temperature_drive_the_plant(atlas_path):
-    sc = Scenario(duration=2.0, times=(0.0, 1.0), v_off=(0.15, 0.25), v_off_rate=(0.0, -0.05),
-                  v_amp=(0.1, 0.1), v_amp_rate=(0.0, 0.02), t_l=(0.058, 0.1),
-                  t_l_rate=(0.0, 0.0), temp_times=(0.0, 2.0), temp_values=(35.0, 55.0),
-                  w=0.5, phase=0.3)
+    sc = Scenario(
+        duration=2.0,
+        times=(0.0, 1.0),
+        v_off=(0.15, 0.25),
+        v_off_rate=(0.0, -0.05),
+        v_amp=(0.1, 0.1),
+        v_amp_rate=(0.0, 0.02),
+        t_l=(0.058, 0.1),
+        t_l_rate=(0.0, 0.0),
+        temp_times=(0.0, 2.0),
+        temp_values=(35.0, 55.0),
+        w=0.5,
+        phase=0.3,
+    )
     env = ServoTuningEnv(atlas=atlas_path, horizon=20)
     obs, _ = env.reset(seed=0, options={"scenario": sc})
     core = env._core
@@ -442,8 +519,9 @@ def test_ramps_and_temperature_drive_the_plant(atlas_path):
         t_start = k * 0.1
         obs, _, _, _, info = env.step(np.zeros(2))
         tm = t_start + 0.05
-        assert info["condition"]["v_off"] == pytest.approx(0.15 if tm < 1 else
-                                                           0.25 - 0.05 * (tm - 1))
+        assert info["condition"]["v_off"] == pytest.approx(
+            0.15 if tm < 1 else 0.25 - 0.05 * (tm - 1)
+        )
         assert info["condition"]["temperature"] == pytest.approx(35 + 10 * tm)
         gamma = params_at_temperature(info["condition"]["temperature"]).gamma
         assert core.prm[0, P_GAMMA] == pytest.approx(gamma, rel=1e-12)
@@ -454,7 +532,7 @@ def test_ramps_and_temperature_drive_the_plant(atlas_path):
         else:
             off, amp = np.full(m, 0.15), np.full(m, 0.1)
         cmd = off + amp * np.sin(0.5 * OMEGA_H * ts + 0.3)
-        assert np.allclose(obs[3 * m:4 * m], (cmd - CMD_CENTRE) / CMD_SCALE, atol=1e-5)
+        assert np.allclose(obs[3 * m : 4 * m], (cmd - CMD_CENTRE) / CMD_SCALE, atol=1e-5)
 
 
 def test_two_step_and_square_inputs(atlas_path):
@@ -465,7 +543,7 @@ def test_two_step_and_square_inputs(atlas_path):
     levels = []
     for _ in range(12):
         obs = env.step(np.zeros(2))[0]
-        cmd = obs[3 * m:4 * m] * CMD_SCALE + CMD_CENTRE
+        cmd = obs[3 * m : 4 * m] * CMD_SCALE + CMD_CENTRE
         assert np.ptp(cmd) < 1e-6  # constant within an interval
         levels.append(round(float(cmd[0]), 4))
     assert levels == [0.3] * 3 + [0.1] * 3 + [0.3] * 3 + [0.1] * 3
@@ -473,9 +551,8 @@ def test_two_step_and_square_inputs(atlas_path):
     env2.reset(seed=1)
     assert env2.scenario.waveform == "square"
     assert env2.scenario.w == 0.4
-    env2.reset(seed=1, options={"scenario": Scenario.constant(0.2, 0.1, waveform="square",
-                                                              w=0.4)})
-    cmd = np.concatenate([env2.step(np.zeros(2))[0][3 * m:4 * m] for _ in range(4)])
+    env2.reset(seed=1, options={"scenario": Scenario.constant(0.2, 0.1, waveform="square", w=0.4)})
+    cmd = np.concatenate([env2.step(np.zeros(2))[0][3 * m : 4 * m] for _ in range(4)])
     assert set(np.round(cmd.astype(float) * CMD_SCALE + CMD_CENTRE, 5).tolist()) == {0.1, 0.3}
 
 
@@ -486,10 +563,10 @@ def test_sensor_noise_and_ripple(atlas_path):
     ripple = rollout(ServoTuningEnv(atlas=atlas_path, sensors={"ripple": 0.05}), acts, seed=4)
     m = 16
     for a, b, c in zip(ideal[1:], rig[1:], ripple[1:], strict=True):
-        assert not same(a[0][:3 * m], b[0][:3 * m])
-        assert same(a[0][3 * m:], b[0][3 * m:])  # command and set-points are exact
+        assert not same(a[0][: 3 * m], b[0][: 3 * m])
+        assert same(a[0][3 * m :], b[0][3 * m :])  # command and set-points are exact
         assert a[1] == b[1]  # the reward never sees the noise
-        assert same(a[0][m:3 * m], c[0][m:3 * m])  # ripple touches only the speed
+        assert same(a[0][m : 3 * m], c[0][m : 3 * m])  # ripple touches only the speed
         phi, phi_r = a[0][:m] * 0.25 + 0.25, c[0][:m] * 0.25 + 0.25
         rel = phi_r / phi - 1
         assert np.abs(rel).max() <= 0.05 + 1e-5
@@ -527,12 +604,20 @@ def test_lookup_reproduces_atlas_query(atlas):
 
 def test_reward_formulas(atlas_path):
     acts = random_actions(30, seed=8, lo=-1.3, hi=1.3)
-    for rew in (ZoneMarginReward(), GainSubjectToPeakReward(), ZoneMarginReward((-2, 0.1), 1.0),
-                GainSubjectToPeakReward((-3, 3), peak_weight=2.0, travel_weight=0.5)):
+    for rew in (
+        ZoneMarginReward(),
+        GainSubjectToPeakReward(),
+        ZoneMarginReward((-2, 0.1), 1.0),
+        GainSubjectToPeakReward((-3, 3), peak_weight=2.0, travel_weight=0.5),
+    ):
         env = ServoTuningEnv(atlas=atlas_path, reward=rew)
         _, info = env.reset(seed=9)
-        u_prev = np.array([2 * math.log(info["tuning"]["x0"] / 0.05) / math.log(30) - 1,
-                           4 * info["tuning"]["p_r"] - 1])
+        u_prev = np.array(
+            [
+                2 * math.log(info["tuning"]["x0"] / 0.05) / math.log(30) - 1,
+                4 * info["tuning"]["p_r"] - 1,
+            ]
+        )
         lo, hi = rew.reward_range
         for a in acts:
             _, r, _, _, info = env.step(a)
@@ -557,8 +642,9 @@ def test_reward_uses_the_sagged_relief_setting(atlas_path):
     core = env._core
     assert core.prm[0, P_PR] == pytest.approx(0.94 * info["tuning"]["p_r"])
     c = info["condition"]
-    q = core.atlas.query(core.prm[0, P_X0], core.prm[0, P_PR], c["v_off"], c["v_amp"], c["t_l"],
-                         c["temperature"])
+    q = core.atlas.query(
+        core.prm[0, P_X0], core.prm[0, P_PR], c["v_off"], c["v_amp"], c["t_l"], c["temperature"]
+    )
     assert info["zone_margin_db"] == pytest.approx(float(q["margin"]), abs=1e-9)
 
 
@@ -588,8 +674,11 @@ def test_reward_matches_direct_frequency_response(atlas):
                     got[key].append(info[key])
     pts = {k: np.array(v) for k, v in pts.items()}
     d = direct(env.atlas, pts)
-    for key, dkey in (("gain_advantage_db", "gain_advantage"), ("peak_margin_db", "peak_margin"),
-                      ("zone_margin_db", "margin")):
+    for key, dkey in (
+        ("gain_advantage_db", "gain_advantage"),
+        ("peak_margin_db", "peak_margin"),
+        ("zone_margin_db", "margin"),
+    ):
         err = np.abs(np.array(got[key]) - d[dkey])
         tol = ATLAS_TOL_DB if key == "zone_margin_db" else COMPONENT_TOL_DB
         assert err.max() <= tol, (key, err.max(), tol)

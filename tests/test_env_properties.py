@@ -46,8 +46,11 @@ def _config(rng):
         # region and DCV switching are exercised on the plant itself (test_plant.py).
         amp_ratio=(0.25, float(rng.choice([0.5, 0.7]))),
         waveform=("sine", "square", "two_step") if wave == "mixed" else str(wave),
-        w=(0.05, 3.0), segment_mean=float(rng.choice([1.0, 4.0])), min_segment=0.2,
-        hold=float(rng.choice([0.1, 0.5])))
+        w=(0.05, 3.0),
+        segment_mean=float(rng.choice([1.0, 4.0])),
+        min_segment=0.2,
+        hold=float(rng.choice([0.1, 0.5])),
+    )
     return dict(
         scenarios=scen,
         control_interval=float(rng.choice([0.05, 0.1, 0.2])),
@@ -55,8 +58,9 @@ def _config(rng):
         sensors=rng.choice([None, "rig"]),
         relief_sag=float(rng.choice([0.0, 0.06])),
         dcv_delay=float(rng.choice([0.0, 0.004, 0.008, 0.012])),
-        rate_limits=None if rng.random() < 0.5 else (float(rng.uniform(0.2, 3.0)),
-                                                     float(rng.uniform(0.1, 1.0))),
+        rate_limits=None
+        if rng.random() < 0.5
+        else (float(rng.uniform(0.2, 3.0)), float(rng.uniform(0.1, 1.0))),
         reward=str(rng.choice(["zone_margin", "gain_subject_to_peak"])),
         initial_tuning=str(rng.choice(["random", "nominal"])),
         observe_temperature=bool(rng.random() < 0.5),
@@ -94,8 +98,12 @@ def test_1e5_random_steps_finite_and_in_bounds(atlas_path):
     total = 0
     extremes = [np.inf, -np.inf, 0.0]
     for _ in range(n_cfg):
-        v = ServoTuningVectorEnv(n_envs, max_episode_steps=int(rng.choice([50, 100, 200])),
-                                 atlas=atlas_path, **_config(rng))
+        v = ServoTuningVectorEnv(
+            n_envs,
+            max_episode_steps=int(rng.choice([50, 100, 200])),
+            atlas=atlas_path,
+            **_config(rng),
+        )
         v.reset(seed=int(rng.integers(1 << 31)))
         for k in range(n_steps):
             a = rng.uniform(-1.5, 1.5, (n_envs, 2))
@@ -109,19 +117,24 @@ def test_1e5_random_steps_finite_and_in_bounds(atlas_path):
             extremes = [min(extremes[0], lo), max(extremes[1], hi), max(extremes[2], ph)]
             total += n_envs
     assert total >= 10**5
-    print(f"\n{total} steps: p in [{extremes[0]:.6f}, {extremes[1]:.3f}], |phi| <= "
-          f"{extremes[2]:.3f}")
+    print(
+        f"\n{total} steps: p in [{extremes[0]:.6f}, {extremes[1]:.3f}], |phi| <= {extremes[2]:.3f}"
+    )
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=12,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(seed=st.integers(0, 2**31 - 1), actions=st.sampled_from(["uniform", "bang", "still"]))
 def test_any_configuration_runs_physically(atlas_path, seed, actions):
     rng = np.random.default_rng(seed)
     # A third of the draws run the vacuum-floored model on its own shipped atlas.
     cav = bool(rng.random() < 1 / 3)
-    v = ServoTuningVectorEnv(8, max_episode_steps=10, atlas=None if cav else atlas_path,
-                             cavitation=cav, **_config(rng))
+    v = ServoTuningVectorEnv(
+        8, max_episode_steps=10, atlas=None if cav else atlas_path, cavitation=cav, **_config(rng)
+    )
     v.reset(seed=seed)
     for _ in range(25):
         if actions == "uniform":

@@ -36,8 +36,13 @@ from servo_env.scenarios.scenario import Scenario
 
 REFUSED = (ValueError, gym.error.Error)
 FAILED = (IntegrationError, Sabotage)
-SETTINGS = settings(max_examples=40, derandomize=True, database=None, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=40,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 N = 3
 
 
@@ -48,6 +53,7 @@ def _tol(core, rtol, atol):
 
 def sabotaged(kind):
     """A call made while one component of the env fails (``kind``), restored afterwards."""
+
     def wrap(call):
         def run(env, r):
             core = env._core
@@ -63,15 +69,22 @@ def sabotaged(kind):
                 _tol(core, 1e-6, 1e-8)
                 core.reward_fn.fail = False
                 core.generator.fail = False
+
         return run
+
     return wrap
 
 
 def _scenario(r):
     v_off = float(r.uniform(0.12, 0.25))
-    return Scenario.constant(v_off, 0.4 * v_off, float(r.uniform(0.0, 0.2)),
-                             float(r.uniform(35, 55)), w=float(r.uniform(0.3, 0.9)),
-                             duration=1.0)
+    return Scenario.constant(
+        v_off,
+        0.4 * v_off,
+        float(r.uniform(0.0, 0.2)),
+        float(r.uniform(35, 55)),
+        w=float(r.uniform(0.3, 0.9)),
+        duration=1.0,
+    )
 
 
 # ----------------------------------------------------------------------------- single env
@@ -80,7 +93,10 @@ def _s_step(env, r):
 
 
 SINGLE_VALID = [
-    _s_step, _s_step, _s_step, _s_step,
+    _s_step,
+    _s_step,
+    _s_step,
+    _s_step,
     lambda env, r: env.step(r.uniform(-1, 1, 2).tolist()),
     lambda env, r: env.reset(seed=int(r.integers(1000))),
     lambda env, r: env.reset(),
@@ -111,8 +127,14 @@ SINGLE_SABOTAGED = [
 
 
 def make_single(atlas_path):
-    return ServoTuningEnv(atlas=atlas_path, horizon=4, sensors="rig", reward=FlakyReward(),
-                          scenarios=FlakyRandom(), rate_limits=(2.0, 1.0))
+    return ServoTuningEnv(
+        atlas=atlas_path,
+        horizon=4,
+        sensors="rig",
+        reward=FlakyReward(),
+        scenarios=FlakyRandom(),
+        rate_limits=(2.0, 1.0),
+    )
 
 
 # ----------------------------------------------------------------------------- vector env
@@ -127,7 +149,11 @@ def _v_step(env, r):
 
 
 VECTOR_VALID = [
-    _v_step, _v_step, _v_step, _v_step, _v_step,
+    _v_step,
+    _v_step,
+    _v_step,
+    _v_step,
+    _v_step,
     lambda env, r: env.reset(seed=int(r.integers(1000))),
     lambda env, r: env.reset(seed=[int(s) for s in r.integers(1000, size=N)]),
     lambda env, r: env.reset(options={"reset_mask": _mask(r)}),
@@ -148,23 +174,33 @@ VECTOR_INVALID = [
     lambda env, r: env.reset(options={"reset_mask": [1, 0, 1]}),
     lambda env, r: env.reset(options={"reset_mask": np.zeros(N, bool)}),
     lambda env, r: env.reset(options={"scenario": [_scenario(r)] * (N - 1)}),
-    lambda env, r: env.reset(options={"scenario": [_scenario(r), _scenario(r),
-                                                   Scenario.constant(t_l=0.5)]}),
+    lambda env, r: env.reset(
+        options={"scenario": [_scenario(r), _scenario(r), Scenario.constant(t_l=0.5)]}
+    ),
 ]
 VECTOR_SABOTAGED = [
     sabotaged("tolerance")(_v_step),
     sabotaged("reward")(_v_step),
     sabotaged("generator")(_v_step),  # fails only when the step autoresets an environment
-    sabotaged("tolerance")(lambda env, r: env.reset(seed=[int(s) for s in
-                                                          r.integers(1000, size=N)])),
-    sabotaged("generator")(lambda env, r: env.reset(options={"reset_mask":
-                                                             np.array([True, False, True])})),
+    sabotaged("tolerance")(
+        lambda env, r: env.reset(seed=[int(s) for s in r.integers(1000, size=N)])
+    ),
+    sabotaged("generator")(
+        lambda env, r: env.reset(options={"reset_mask": np.array([True, False, True])})
+    ),
 ]
 
 
 def make_vector(atlas_path, mode):
-    return ServoTuningVectorEnv(N, max_episode_steps=3, autoreset_mode=mode, atlas=atlas_path,
-                                sensors="rig", reward=FlakyReward(), scenarios=FlakyRandom())
+    return ServoTuningVectorEnv(
+        N,
+        max_episode_steps=3,
+        autoreset_mode=mode,
+        atlas=atlas_path,
+        sensors="rig",
+        reward=FlakyReward(),
+        scenarios=FlakyRandom(),
+    )
 
 
 # ----------------------------------------------------------------------------- SB3 VecEnv
@@ -180,9 +216,16 @@ def _b_reseed(env, r):
     env.set_options([{"scenario": int(i)} for i in r.integers(8, size=N)])
 
 
-SB3_VALID = [_b_step, _b_step, _b_step, _b_step, _b_reseed, lambda env, r: env.reset(),
-             lambda env, r: env.reset(), lambda env, r: env.set_options(
-                 {"initial_tuning": "nominal"})]
+SB3_VALID = [
+    _b_step,
+    _b_step,
+    _b_step,
+    _b_step,
+    _b_reseed,
+    lambda env, r: env.reset(),
+    lambda env, r: env.reset(),
+    lambda env, r: env.set_options({"initial_tuning": "nominal"}),
+]
 SB3_INVALID = [
     lambda env, r: env.step_async(np.zeros((2, N))),
     lambda env, r: env.step(np.zeros(2 * N)),
@@ -206,23 +249,33 @@ SB3_SABOTAGED = [
 def make_sb3(atlas_path):
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
-    return ServoTuningVecEnv(N, max_episode_steps=3, atlas=atlas_path, sensors="rig",
-                             reward=FlakyReward(), scenarios=FlakyFixed(SCS))
+    return ServoTuningVecEnv(
+        N,
+        max_episode_steps=3,
+        atlas=atlas_path,
+        sensors="rig",
+        reward=FlakyReward(),
+        scenarios=FlakyFixed(SCS),
+    )
 
 
 # ----------------------------------------------------------------------------- the property
 def run_against_twin(env, twin, start, valid, invalid, sabotage, program):
     """Drive ``env`` with ``program`` and ``twin`` with only its successful calls."""
     same_result(start(env), start(twin))
-    ops = [("valid", f) for f in valid] + [("invalid", f) for f in invalid] + \
-        [("sabotage", f) for f in sabotage]
+    ops = (
+        [("valid", f) for f in valid]
+        + [("invalid", f) for f in invalid]
+        + [("sabotage", f) for f in sabotage]
+    )
     counts = {"valid": 0, "invalid": 0, "sabotage": 0, "failed": 0}
     for which, seed in program:
         kind, call = ops[which % len(ops)]
         counts[kind] += 1
         if kind == "valid":
-            same_result(call(env, np.random.default_rng(seed)),
-                        call(twin, np.random.default_rng(seed)))
+            same_result(
+                call(env, np.random.default_rng(seed)), call(twin, np.random.default_rng(seed))
+            )
         elif kind == "invalid":
             with pytest.raises(REFUSED):
                 call(env, np.random.default_rng(seed))
@@ -237,8 +290,9 @@ def run_against_twin(env, twin, start, valid, invalid, sabotage, program):
     return counts
 
 
-program_st = st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 2**31)), min_size=4,
-                      max_size=14)
+program_st = st.lists(
+    st.tuples(st.integers(0, 10**6), st.integers(0, 2**31)), min_size=4, max_size=14
+)
 
 
 @pytest.fixture(autouse=True)
@@ -252,18 +306,30 @@ def _quiet():
 @SETTINGS
 @given(program=program_st)
 def test_single_env_refused_calls_leave_no_trace(atlas_path, program):
-    run_against_twin(make_single(atlas_path), make_single(atlas_path),
-                     lambda e: e.reset(seed=0), SINGLE_VALID, SINGLE_INVALID, SINGLE_SABOTAGED,
-                     program)
+    run_against_twin(
+        make_single(atlas_path),
+        make_single(atlas_path),
+        lambda e: e.reset(seed=0),
+        SINGLE_VALID,
+        SINGLE_INVALID,
+        SINGLE_SABOTAGED,
+        program,
+    )
 
 
 @pytest.mark.slow
 @SETTINGS
 @given(program=program_st, mode=st.sampled_from(["NextStep", "SameStep"]))
 def test_vector_env_refused_calls_leave_no_trace(atlas_path, program, mode):
-    run_against_twin(make_vector(atlas_path, mode), make_vector(atlas_path, mode),
-                     lambda e: e.reset(seed=0), VECTOR_VALID, VECTOR_INVALID, VECTOR_SABOTAGED,
-                     program)
+    run_against_twin(
+        make_vector(atlas_path, mode),
+        make_vector(atlas_path, mode),
+        lambda e: e.reset(seed=0),
+        VECTOR_VALID,
+        VECTOR_INVALID,
+        VECTOR_SABOTAGED,
+        program,
+    )
 
 
 @pytest.mark.slow
@@ -274,19 +340,36 @@ def test_sb3_vec_env_refused_calls_leave_no_trace(atlas_path, program):
         e.seed(0)
         return e.reset()
 
-    run_against_twin(make_sb3(atlas_path), make_sb3(atlas_path), start, SB3_VALID, SB3_INVALID,
-                     SB3_SABOTAGED, program)
+    run_against_twin(
+        make_sb3(atlas_path),
+        make_sb3(atlas_path),
+        start,
+        SB3_VALID,
+        SB3_INVALID,
+        SB3_SABOTAGED,
+        program,
+    )
 
 
 def test_every_kind_of_call_is_exercised(atlas_path):
     """A fixed program through every op of each env: the property's catalogue is reachable."""
     for make, start, lists in (
-            (lambda: make_single(atlas_path), lambda e: e.reset(seed=0),
-             (SINGLE_VALID, SINGLE_INVALID, SINGLE_SABOTAGED)),
-            (lambda: make_vector(atlas_path, "NextStep"), lambda e: e.reset(seed=0),
-             (VECTOR_VALID, VECTOR_INVALID, VECTOR_SABOTAGED)),
-            (lambda: make_sb3(atlas_path), lambda e: (e.seed(0), e.reset())[1],
-             (SB3_VALID, SB3_INVALID, SB3_SABOTAGED))):
+        (
+            lambda: make_single(atlas_path),
+            lambda e: e.reset(seed=0),
+            (SINGLE_VALID, SINGLE_INVALID, SINGLE_SABOTAGED),
+        ),
+        (
+            lambda: make_vector(atlas_path, "NextStep"),
+            lambda e: e.reset(seed=0),
+            (VECTOR_VALID, VECTOR_INVALID, VECTOR_SABOTAGED),
+        ),
+        (
+            lambda: make_sb3(atlas_path),
+            lambda e: (e.seed(0), e.reset())[1],
+            (SB3_VALID, SB3_INVALID, SB3_SABOTAGED),
+        ),
+    ):
         total = sum(len(x) for x in lists)
         program = [(i, 1000 + i) for i in range(total)] + [(0, 7), (0, 8), (0, 9)]
         counts = run_against_twin(make(), make(), start, *lists, program)

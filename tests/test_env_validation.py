@@ -50,8 +50,12 @@ def test_vector_reset_with_a_bad_seed_in_the_list_changes_nothing(atlas_path):
     acts = random_actions(6, seed=1, shape=(4, 2))
     same_result(v.step(acts[0]), twin.step(acts[0]))
     before = snapshot(v)
-    for bad, what in (([10, 11, 12, -1], "environment 3"), ([10, "x", 12, 13], "environment 1"),
-                      ([2, 2.9, 1, 0], "environment 1"), ([0, True, 1, 2], "environment 1")):
+    for bad, what in (
+        ([10, 11, 12, -1], "environment 3"),
+        ([10, "x", 12, 13], "environment 1"),
+        ([2, 2.9, 1, 0], "environment 1"),
+        ([0, True, 1, 2], "environment 1"),
+    ):
         with pytest.raises(ValueError, match=what) as e:
             v.reset(seed=bad)
         assert isinstance(e.value, gym.error.Error)  # what Gymnasium's seeding raises
@@ -62,8 +66,11 @@ def test_vector_reset_with_a_bad_seed_in_the_list_changes_nothing(atlas_path):
 
 def test_float_seeds_are_refused_not_truncated(atlas_path):
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
-    with pytest.raises(ValueError, match=r"seed\[1\] \(environment 1\) must be None or an "
-                                         r"integer >= 0; got 2.9"):
+    with pytest.raises(
+        ValueError,
+        match=r"seed\[1\] \(environment 1\) must be None or an "
+        r"integer >= 0; got 2.9",
+    ):
         v.reset(seed=[2, 2.9])
     env = ServoTuningEnv(atlas=atlas_path)
     for bad in (2.0, np.float64(3), "7", True, -1, [1]):
@@ -86,8 +93,14 @@ def test_single_env_bad_options_do_not_reseed(atlas_path):
     env.step(np.zeros(2))
     twin.step(np.zeros(2))
     before = snapshot(env)
-    for bad in ({"initial_tuning": (9.0, 0.2)}, {"scenario": 0}, {"senario": None}, "nominal",
-                ["scenario"], {"initial_tuning": "10"}):
+    for bad in (
+        {"initial_tuning": (9.0, 0.2)},
+        {"scenario": 0},
+        {"senario": None},
+        "nominal",
+        ["scenario"],
+        {"initial_tuning": "10"},
+    ):
         with pytest.raises(ValueError, match="options"):
             env.reset(seed=2, options=bad)
         assert_same_snapshot(before, snapshot(env))
@@ -105,8 +118,11 @@ def test_sb3_set_options_validates_now_and_stores_nothing_bad(atlas_path):
         e.reset()
         e.step(np.zeros((4, 2)))
     before = snapshot(v)
-    with pytest.raises(ValueError, match=r"options\[3\]\['scenario'\] \(environment 3\) must be "
-                                         r"in \[0, 7\]; got 99"):
+    with pytest.raises(
+        ValueError,
+        match=r"options\[3\]\['scenario'\] \(environment 3\) must be "
+        r"in \[0, 7\]; got 99",
+    ):
         v.set_options([{"scenario": 5}] * 3 + [{"scenario": 99}])
     with pytest.raises(ValueError, match="list of 4 dicts"):
         v.set_options([{"scenario": 1}] * 3)  # was an IndexError at reset()
@@ -156,7 +172,8 @@ def test_sb3_reset_with_per_env_options_is_all_or_nothing(atlas_path, monkeypatc
     assert_same_snapshot(stored, snapshot(v))  # seeds and options kept for a retry
     assert_same_snapshot(
         {k: x for k, x in before.items() if k not in ("_seeds", "_options")},
-        {k: x for k, x in snapshot(v).items() if k not in ("_seeds", "_options")})
+        {k: x for k, x in snapshot(v).items() if k not in ("_seeds", "_options")},
+    )
     monkeypatch.setattr(tc, "simulate", real)
     v.set_options([{"scenario": i} for i in range(4)])
     v.reset()
@@ -202,9 +219,18 @@ def test_single_env_refuses_wrong_shapes_and_non_real_actions(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     env.reset(seed=0)
     before = snapshot(env)
-    for bad in (np.zeros((2, 1)), np.zeros((1, 2)), np.zeros(3), 0.5, ["0.1", "0.2"],
-                np.array([0.1 + 1j, 0.2]), np.array([True, False]), [True, 0.5], [None, 0.1],
-                "ab"):
+    for bad in (
+        np.zeros((2, 1)),
+        np.zeros((1, 2)),
+        np.zeros(3),
+        0.5,
+        ["0.1", "0.2"],
+        np.array([0.1 + 1j, 0.2]),
+        np.array([True, False]),
+        [True, 0.5],
+        [None, 0.1],
+        "ab",
+    ):
         with pytest.raises(ValueError, match="actions"):
             env.step(bad)
         assert_same_snapshot(before, snapshot(env))
@@ -216,8 +242,13 @@ def test_vector_env_refuses_non_real_actions(atlas_path):
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
     v.reset(seed=0)
     before = snapshot(v)
-    for bad in (np.zeros((2, 2), complex), np.zeros((2, 2), bool), np.full((2, 2), "0.1"),
-                np.zeros((2, 2)).T[:1], [[0.1, 0.2], [True, 0.1]]):
+    for bad in (
+        np.zeros((2, 2), complex),
+        np.zeros((2, 2), bool),
+        np.full((2, 2), "0.1"),
+        np.zeros((2, 2)).T[:1],
+        [[0.1, 0.2], [True, 0.1]],
+    ):
         with pytest.raises(ValueError, match="actions"):
             v.step(bad)
         assert_same_snapshot(before, snapshot(v))
@@ -226,9 +257,13 @@ def test_vector_env_refuses_non_real_actions(atlas_path):
 def test_non_dict_options_raise_value_error(atlas_path):
     env = ServoTuningEnv(atlas=atlas_path)
     v = ServoTuningVectorEnv(2, atlas=atlas_path)
-    for call in (lambda: env.reset(options="nominal"), lambda: env.reset(options=[1]),
-                 lambda: v.reset(options=5), lambda: v.reset(options={"reset_mask": [1, 0]}),
-                 lambda: v.reset(options={"reset_mask": np.zeros(2, bool)})):
+    for call in (
+        lambda: env.reset(options="nominal"),
+        lambda: env.reset(options=[1]),
+        lambda: v.reset(options=5),
+        lambda: v.reset(options={"reset_mask": [1, 0]}),
+        lambda: v.reset(options={"reset_mask": np.zeros(2, bool)}),
+    ):
         with pytest.raises(ValueError, match="options"):
             call()
 
@@ -272,51 +307,59 @@ def test_integration_error_during_reset_rolls_back(atlas_path):
 
 
 # ----------------------------------------------------------------------------- config
-@pytest.mark.parametrize(("kwargs", "match"), [
-    ({"initial_tuning": "10"}, "initial_tuning"),
-    ({"initial_tuning": (0.5,)}, "initial_tuning"),
-    ({"initial_tuning": (0.5, "0.1")}, "initial_tuning"),
-    ({"initial_tuning": (math.nan, 0.1)}, "initial_tuning"),
-    ({"rate_limits": "12"}, "rate_limits"),
-    ({"rate_limits": (1.0, 2.0, 3.0)}, "rate_limits"),
-    ({"rate_limits": (math.nan, 1.0)}, "rate_limits"),
-    ({"rate_limits": (True, 1.0)}, "rate_limits"),
-    ({"x0_range": "ab"}, "x0_range"),
-    ({"x0_range": (0.1, math.inf)}, "x0_range"),
-    ({"p_r_range": [0.0]}, "p_r_range"),
-    ({"frequency": (0.5,)}, "frequency"),
-    ({"frequency": (0.5, 0.6, 0.7)}, "frequency"),
-    ({"frequency": "0.5"}, "frequency"),
-    ({"frequency": (0.9, 0.5)}, "w must be a value or"),
-    ({"waveform": 5}, "waveform"),
-    ({"waveform": ("sine", 3)}, "waveform"),
-    ({"waveform": ()}, "waveform"),
-    ({"control_interval": "0.1"}, "control_interval"),
-    ({"control_interval": True}, "control_interval"),
-    ({"relief_sag": math.nan}, "relief_sag"),
-    ({"relief_sag": 0.5}, "relief_sag"),
-    ({"dcv_delay": "0"}, "dcv_delay"),
-    ({"horizon": 200.0}, "horizon"),
-    ({"n_samples": True}, "n_samples"),
-    ({"observe_temperature": 1}, "observe_temperature"),
-    ({"num_threads": 1.0}, "num_threads"),
-    ({"rtol": 1e-30, "atol": 1e-30}, "rtol"),
-    ({"rtol": "1e-6"}, "rtol"),
-    ({"atol": 1e-30}, "atol"),
-    ({"atol": 0.5}, "atol"),
-    ({"sensors": {"ripple": "0.1"}}, "sensors.ripple"),
-    ({"scenarios": 5}, "scenarios"),
-    ({"scenarios": []}, "scenarios"),
-    ({"scenarios": [Scenario.constant(), "x"]}, "scenarios"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"initial_tuning": "10"}, "initial_tuning"),
+        ({"initial_tuning": (0.5,)}, "initial_tuning"),
+        ({"initial_tuning": (0.5, "0.1")}, "initial_tuning"),
+        ({"initial_tuning": (math.nan, 0.1)}, "initial_tuning"),
+        ({"rate_limits": "12"}, "rate_limits"),
+        ({"rate_limits": (1.0, 2.0, 3.0)}, "rate_limits"),
+        ({"rate_limits": (math.nan, 1.0)}, "rate_limits"),
+        ({"rate_limits": (True, 1.0)}, "rate_limits"),
+        ({"x0_range": "ab"}, "x0_range"),
+        ({"x0_range": (0.1, math.inf)}, "x0_range"),
+        ({"p_r_range": [0.0]}, "p_r_range"),
+        ({"frequency": (0.5,)}, "frequency"),
+        ({"frequency": (0.5, 0.6, 0.7)}, "frequency"),
+        ({"frequency": "0.5"}, "frequency"),
+        ({"frequency": (0.9, 0.5)}, "w must be a value or"),
+        ({"waveform": 5}, "waveform"),
+        ({"waveform": ("sine", 3)}, "waveform"),
+        ({"waveform": ()}, "waveform"),
+        ({"control_interval": "0.1"}, "control_interval"),
+        ({"control_interval": True}, "control_interval"),
+        ({"relief_sag": math.nan}, "relief_sag"),
+        ({"relief_sag": 0.5}, "relief_sag"),
+        ({"dcv_delay": "0"}, "dcv_delay"),
+        ({"horizon": 200.0}, "horizon"),
+        ({"n_samples": True}, "n_samples"),
+        ({"observe_temperature": 1}, "observe_temperature"),
+        ({"num_threads": 1.0}, "num_threads"),
+        ({"rtol": 1e-30, "atol": 1e-30}, "rtol"),
+        ({"rtol": "1e-6"}, "rtol"),
+        ({"atol": 1e-30}, "atol"),
+        ({"atol": 0.5}, "atol"),
+        ({"sensors": {"ripple": "0.1"}}, "sensors.ripple"),
+        ({"scenarios": 5}, "scenarios"),
+        ({"scenarios": []}, "scenarios"),
+        ({"scenarios": [Scenario.constant(), "x"]}, "scenarios"),
+    ],
+)
 def test_config_refuses_what_it_used_to_misread(kwargs, match):
     with pytest.raises(ValueError, match=match):
         EnvConfig(**kwargs)
 
 
 def test_config_pairs_are_stored_as_float_tuples():
-    cfg = EnvConfig(x0_range=np.array([0.1, 1.0]), p_r_range=[0, 0.4], rate_limits=[1, math.inf],
-                    initial_tuning=[0.5, 0.2], frequency=[0.3, 0.6])
+    cfg = EnvConfig(
+        x0_range=np.array([0.1, 1.0]),
+        p_r_range=[0, 0.4],
+        rate_limits=[1, math.inf],
+        initial_tuning=[0.5, 0.2],
+        frequency=[0.3, 0.6],
+    )
     assert cfg.x0_range == (0.1, 1.0)
     assert cfg.p_r_range == (0.0, 0.4)
     assert cfg.rate_limits == (1.0, math.inf)
@@ -363,11 +406,19 @@ def test_rtol_floor_is_the_documented_one():
 
 def test_the_tightest_admitted_tolerances_are_met(atlas_path):
     """At the floor for 200 steps, every waveform: the integrator meets it to the end."""
-    scen = RandomScenarios(waveform=("sine", "square", "two_step"), w=(0.05, 3.0),
-                           min_segment=0.2, segment_mean=1.0)
+    scen = RandomScenarios(
+        waveform=("sine", "square", "two_step"), w=(0.05, 3.0), min_segment=0.2, segment_mean=1.0
+    )
     lo = rtol_floor(200, 0.1)
-    v = ServoTuningVectorEnv(8, max_episode_steps=200, atlas=atlas_path, scenarios=scen,
-                             rtol=lo, atol=1e-14, dcv_delay=0.008)
+    v = ServoTuningVectorEnv(
+        8,
+        max_episode_steps=200,
+        atlas=atlas_path,
+        scenarios=scen,
+        rtol=lo,
+        atol=1e-14,
+        dcv_delay=0.008,
+    )
     v.reset(seed=0)
     rng = np.random.default_rng(0)
     for k in range(200):

@@ -18,8 +18,9 @@ LOADS = [PlantParams(), PlantParams(t_l=0.116, gamma=1.5), PlantParams(alpha=4.0
 
 def _cases():
     rows = []
-    for pp, cfg, (x0, pr), i in itertools.product(LOADS, ("conventional", "new"), TUNINGS,
-                                                  COMMANDS):
+    for pp, cfg, (x0, pr), i in itertools.product(
+        LOADS, ("conventional", "new"), TUNINGS, COMMANDS
+    ):
         if cfg == "conventional" and (x0, pr) != TUNINGS[0]:
             continue  # x0 and p_r do not enter the conventional plant
         rows.append((pp, cfg, x0, pr, i))
@@ -30,8 +31,9 @@ CASES = _cases()
 
 
 def _batch(cases):
-    prm = np.concatenate([packing.pack_params(1, pp, config=cfg, x0=x0, p_r=pr)
-                          for pp, cfg, x0, pr, _ in cases])
+    prm = np.concatenate(
+        [packing.pack_params(1, pp, config=cfg, x0=x0, p_r=pr) for pp, cfg, x0, pr, _ in cases]
+    )
     i = np.array([c[-1] for c in cases])
     return prm, i
 
@@ -54,7 +56,7 @@ def test_matches_scipy_root():
             equations.rhs(0.0, np.r_[i[k], z], prm[k], inp[k], route, dy)
             return dy[1:].copy()
 
-        guess = equilibrium.closed_form_guess(prm[k:k + 1], i[k:k + 1])[0, 1:]
+        guess = equilibrium.closed_form_guess(prm[k : k + 1], i[k : k + 1])[0, 1:]
         sol = root(f, guess, method="hybr", tol=1e-13)
         assert np.abs(f(sol.x)).max() < 1e-12, (CASES[k], sol.message)
         worst = max(worst, np.abs(sol.x - y[k, 1:]).max())
@@ -93,7 +95,7 @@ def test_residual_and_physical_range():
     inp = signals.pack_input(len(i), kind="const", v_off=i, v_amp=0.0)
     r = equations.rhs_batch(np.zeros(len(i)), y, prm, inp, np.where(i >= 0, 1.0, -1.0))
     assert np.abs(r).max() < 1e-10
-    p = y[:, packing.P1:packing.P2 + 1]
+    p = y[:, packing.P1 : packing.P2 + 1]
     assert p.min() >= packing.P_CAV
     assert p.max() <= 1.0
     # The motor turns the way it is commanded, and no faster than the unloaded limit.
@@ -111,8 +113,9 @@ def test_leak_free_closed_form():
     The residual gap is the regularisations (delta/dp)**2 and exp(-phi/phi_eps).
     """
     pp = PlantParams(c_im=0.0, c_em=0.0)
-    cases = [(pp, cfg, x0, pr, i) for _, cfg, x0, pr, i in CASES
-             if abs(i) >= 0.05 and _ is LOADS[0]]
+    cases = [
+        (pp, cfg, x0, pr, i) for _, cfg, x0, pr, i in CASES if abs(i) >= 0.05 and _ is LOADS[0]
+    ]
     prm, i = _batch(cases)
     prm[:, packing.P_DELTA] = 1e-6
     prm[:, packing.P_PHI_EPS] = 1e-6
@@ -186,12 +189,20 @@ def test_validates_command():
 # active plant.  G ends at |rhs| 3.4e-7 (accepted: the threshold is sqrt(tol) = 1e-6),
 # 5e-6 away from its own equilibrium.  In a random 2,000-plant batch at i = 0.005, 524
 # plants end this way and the call takes 4 s (a regular 20,000-plant batch: 0.2 s).
-_S = packing.pack_params(1, PlantParams(alpha=10.35, gamma=1.325, c_im=0.2903, c_em=0.04617,
-                                      t_l=0.272, tau_v=0.9973), config="new", x0=0.3253,
-                       p_r=0.2035)
-_G = packing.pack_params(1, PlantParams(alpha=16.49, gamma=0.6672, c_im=0.1345, c_em=0.02889,
-                                      t_l=0.1567, tau_v=0.4885), config="new", x0=0.4268,
-                       p_r=0.4049)
+_S = packing.pack_params(
+    1,
+    PlantParams(alpha=10.35, gamma=1.325, c_im=0.2903, c_em=0.04617, t_l=0.272, tau_v=0.9973),
+    config="new",
+    x0=0.3253,
+    p_r=0.2035,
+)
+_G = packing.pack_params(
+    1,
+    PlantParams(alpha=16.49, gamma=0.6672, c_im=0.1345, c_em=0.02889, t_l=0.1567, tau_v=0.4885),
+    config="new",
+    x0=0.4268,
+    p_r=0.4049,
+)
 
 
 def test_known_issue_plants_converge_alone():
@@ -212,13 +223,14 @@ def test_batch_does_not_couple_plants():
     rng = np.random.default_rng(3)
     n = 40
     pp = PlantParams(gamma=rng.uniform(0.6, 1.3, n), t_l=rng.uniform(0.0, 0.12, n))
-    rand = packing.pack_params(n, pp, config="new", x0=rng.uniform(0.05, 1.5, n),
-                             p_r=rng.uniform(0.0, 0.5, n))
+    rand = packing.pack_params(
+        n, pp, config="new", x0=rng.uniform(0.05, 1.5, n), p_r=rng.uniform(0.0, 0.5, n)
+    )
     prm = np.concatenate([_S, _G, rand])
     i = np.concatenate([[0.005, 0.005], rng.choice([0.0, 0.004, 0.05, 0.3], n)])
     y = equilibrium.equilibrium(prm, i, on_failure="closed_form")
     for k in range(len(prm)):
-        alone = equilibrium.equilibrium(prm[k:k + 1], i[k:k + 1], on_failure="closed_form")
+        alone = equilibrium.equilibrium(prm[k : k + 1], i[k : k + 1], on_failure="closed_form")
         np.testing.assert_array_equal(y[k], alone[0])
 
 
@@ -228,8 +240,9 @@ def test_on_failure_closed_form_replaces_only_failing_plants():
     # Conventional, alpha = 2, gamma = 1, c_im = 0.25, c_em = 0, t_l = 0.25 at i = 0:
     # without external leakage the pressure level is free, and Newton ends outside the
     # physical range (as measured; compare test_null_region_... above).
-    bad = packing.pack_params(1, PlantParams(alpha=2.0, gamma=1.0, c_im=0.25, c_em=0.0,
-                                           t_l=0.25), config="conventional")
+    bad = packing.pack_params(
+        1, PlantParams(alpha=2.0, gamma=1.0, c_im=0.25, c_em=0.0, t_l=0.25), config="conventional"
+    )
     with pytest.raises(RuntimeError):
         equilibrium.equilibrium(bad, 0.0)
     prm = np.concatenate([bad, _G])
@@ -248,6 +261,6 @@ def test_null_region_without_external_leakage_stays_physical():
     2.95e8 at i = 0 and -403 at i = 1e-12; with c_im = 0 too, RuntimeError.
     """
     prm = packing.pack_params(1, PlantParams(c_em=0.0), config="conventional")
-    p = equilibrium.equilibrium(prm, 0.0)[0, packing.P1:packing.P2 + 1]
+    p = equilibrium.equilibrium(prm, 0.0)[0, packing.P1 : packing.P2 + 1]
     assert p.min() >= packing.P_CAV
     assert p.max() <= 1.0

@@ -46,8 +46,7 @@ def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
     x0 = np.exp(lo + 0.5 * (mu.numpy()[:, 0] + 1) * (hi - lo))
     pr = 0.5 * (mu.numpy()[:, 1] + 1) * 0.5
     q = atlas.query(x0, pr, *cond.T)
-    r = np.clip(np.where(q["peak_margin"] >= 0, q["gain_advantage"], q["peak_margin"]),
-                -10, 6)
+    r = np.clip(np.where(q["peak_margin"] >= 0, q["gain_advantage"], q["peak_margin"]), -10, 6)
     assert float(obj(mu, cond, mu)) == pytest.approx(float(np.mean(-r)), abs=1e-9)
 
     class NumpyOnly(RewardFunction):
@@ -70,13 +69,41 @@ def test_student_run_folder_trains_and_evaluates(tmp_path):
     from agents.benchmark import evaluate
 
     out = tmp_path / "student"
-    assert main(["--out", str(out), "--rounds", "2", "--steps-per-round", "6", "--epochs",
-                 "1", "--seed", "3"]) == 0
+    assert (
+        main(
+            [
+                "--out",
+                str(out),
+                "--rounds",
+                "2",
+                "--steps-per-round",
+                "6",
+                "--epochs",
+                "1",
+                "--seed",
+                "3",
+            ]
+        )
+        == 0
+    )
     for f in ("model.zip", "vecnormalize.pkl", "config.yml", "args.yml", "train_stats.json"):
         assert (out / f).is_file(), f
     rep = tmp_path / "rep"
-    assert evaluate.main(["--policies", f"student=ppo:{out}/model.zip", "--scenarios", "val",
-                          "--horizon", "5", "--out", str(rep)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                f"student=ppo:{out}/model.zip",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "5",
+                "--out",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     assert "| student | all |" in (rep / "results.md").read_text()
     with pytest.raises(SystemExit):
         main(["--out", str(out)])  # already holds a model
@@ -92,10 +119,14 @@ def test_identified_signals_reads_load_and_damping_from_the_stacked_window():
     from servo_env.model.oil import params_at_temperature
     from servo_env.scenarios.scenario import Scenario
 
-    conds = [(0.15, 0.10, 0.058, 45.0, 0.5), (0.25, 0.10, 0.15, 33.0, 0.3),
-             (0.12, 0.08, 0.0, 58.0, 0.9)]
-    scen = [Scenario.constant(v_off=a, v_amp=b, t_l=c, temperature=t, w=w)
-            for a, b, c, t, w in conds]
+    conds = [
+        (0.15, 0.10, 0.058, 45.0, 0.5),
+        (0.25, 0.10, 0.15, 33.0, 0.3),
+        (0.12, 0.08, 0.0, 58.0, 0.9),
+    ]
+    scen = [
+        Scenario.constant(v_off=a, v_amp=b, t_l=c, temperature=t, w=w) for a, b, c, t, w in conds
+    ]
     base = ServoTuningVecEnv(num_envs=3, scenarios=scen, initial_tuning="nominal")
     base.seed(0)
     base.set_options([{"scenario": i} for i in range(3)])

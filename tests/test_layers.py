@@ -63,13 +63,26 @@ def test_cycle_finder_finds_a_cycle():
 def test_making_the_env_loads_no_analysis_builder_or_cli():
     """``import servo_env; gym.make(...)``: only the model, scenarios, the atlas's file and
     query and the env are loaded (a fresh interpreter, so nothing else imported them)."""
-    code = ("import sys, gymnasium as gym, servo_env\n"
-            "env = gym.make(servo_env.ENV_ID); env.reset(seed=0)\n"
-            "env.step(env.action_space.sample())\n"
-            "print(' '.join(sorted(m for m in sys.modules if m.startswith('servo_env'))))")
-    mods = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          check=True).stdout.split()
+    code = (
+        "import sys, gymnasium as gym, servo_env\n"
+        "env = gym.make(servo_env.ENV_ID); env.reset(seed=0)\n"
+        "env.step(env.action_space.sample())\n"
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith('servo_env'))))"
+    )
+    mods = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert "servo_env.envs.single" in mods
-    bad = [m for m in mods if m.startswith(("servo_env.analysis", "servo_env.cli",
-                                            "servo_env.atlas.build", "servo_env.atlas.verify"))]
+    bad = [
+        m
+        for m in mods
+        if m.startswith(
+            (
+                "servo_env.analysis",
+                "servo_env.cli",
+                "servo_env.atlas.build",
+                "servo_env.atlas.verify",
+            )
+        )
+    ]
     assert bad == []

@@ -28,12 +28,17 @@ def test_defaults_are_the_thesis_model():
     assert ModelOptions(delta=5e-4).label() == "thesis, delta 0.0005"
 
 
-@pytest.mark.parametrize(("kw", "msg"), [
-    ({"cavitation": 1}, "cavitation must be True or False"),
-    ({"cavitation": "yes"}, "cavitation must be True or False"),
-    ({"delta": 0.0}, "delta"), ({"delta": "1e-3"}, "delta must be a number"),
-    ({"phi_eps": -1.0}, "phi_eps"), ({"phi_eps": True}, "phi_eps must be a number"),
-])
+@pytest.mark.parametrize(
+    ("kw", "msg"),
+    [
+        ({"cavitation": 1}, "cavitation must be True or False"),
+        ({"cavitation": "yes"}, "cavitation must be True or False"),
+        ({"delta": 0.0}, "delta"),
+        ({"delta": "1e-3"}, "delta must be a number"),
+        ({"phi_eps": -1.0}, "phi_eps"),
+        ({"phi_eps": True}, "phi_eps must be a number"),
+    ],
+)
 def test_bad_options_are_named(kw, msg):
     with pytest.raises(ValueError, match=msg):
         ModelOptions(**kw)
@@ -65,8 +70,10 @@ def test_floored_env_runs_its_own_plant_and_atlas():
     reward: the floor lowers the resonance peak (by 0.026 dB here).  The gain
     advantage is the same to 1e-6 dB: the static characteristic stays above the
     floor, and both atlases share their grid."""
-    envs = {c: gym.make("servo_env/ServoTuning-v1", cavitation=c, initial_tuning=(0.513, 0.1))
-            for c in (False, True)}
+    envs = {
+        c: gym.make("servo_env/ServoTuning-v1", cavitation=c, initial_tuning=(0.513, 0.1))
+        for c in (False, True)
+    }
     out = {}
     for c, env in envs.items():
         core = env.unwrapped._core
@@ -74,27 +81,46 @@ def test_floored_env_runs_its_own_plant_and_atlas():
         assert core.prm[0, servo_env.model.packing.P_CAVITATION] == float(c)
         env.reset(seed=3)
         steps = [env.step(np.array([0.9, -0.6], np.float32)) for _ in range(3)]
-        out[c] = {k: np.array([st[4][k] for st in steps])
-                  for k in ("gain_advantage_db", "peak_margin_db")}
+        out[c] = {
+            k: np.array([st[4][k] for st in steps]) for k in ("gain_advantage_db", "peak_margin_db")
+        }
         out[c]["reward"] = np.array([st[1] for st in steps])
     assert np.all(np.isfinite(out[True]["reward"]))
-    np.testing.assert_allclose(out[True]["gain_advantage_db"], out[False]["gain_advantage_db"],
-                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(
+        out[True]["gain_advantage_db"], out[False]["gain_advantage_db"], rtol=0, atol=1e-6
+    )
     assert np.all(out[True]["peak_margin_db"] - out[False]["peak_margin_db"] > 0.01)
     assert np.all(out[True]["reward"] != out[False]["reward"])
 
 
 def test_bode_cli_tags_and_validation(tmp_path, capsys):
     js = tmp_path / "b.json"
-    assert bode.main(["--curve", "new:0.513:0.1", "--curve", "new:0.513:0.1:floor",
-                      "--w", "0.3:0.6:4", "--json", str(js)]) == 0
+    assert (
+        bode.main(
+            [
+                "--curve",
+                "new:0.513:0.1",
+                "--curve",
+                "new:0.513:0.1:floor",
+                "--w",
+                "0.3:0.6:4",
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
     curves = json.loads(js.read_text())["curves"]
     assert [c["model"]["cavitation"] for c in curves] == [False, True]
     assert "(vacuum floor)" in curves[1]["label"]
     # The floor lowers the 6-turn resonance (0.467 -> 0.315) and its peak.
     assert curves[1]["w_peak"] < curves[0]["w_peak"] - 0.1
-    for bad, msg in (("0.05:3:0", "N in"), ("3:0.05:10", "START < STOP"),
-                     ("0:3:10", "START < STOP"), ("a:b:c", "START:STOP:N")):
+    for bad, msg in (
+        ("0.05:3:0", "N in"),
+        ("3:0.05:10", "START < STOP"),
+        ("0:3:10", "START < STOP"),
+        ("a:b:c", "START:STOP:N"),
+    ):
         with pytest.raises(SystemExit) as e:
             bode.main(["--w", bad])
         assert e.value.code == 2

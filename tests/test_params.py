@@ -109,8 +109,7 @@ def test_turns_to_x0_calibration_points():
     """Appendix I.1: 5 turns -> 0.379, 8 -> 0.920 (and the other measured points)."""
     assert turns_to_x0(5) == pytest.approx(0.379, abs=1e-12)
     assert turns_to_x0(8) == pytest.approx(0.920, abs=1e-12)
-    np.testing.assert_allclose(turns_to_x0([1, 2, 4, 6]), [0.098, 0.166, 0.294, 0.513],
-                               atol=1e-12)
+    np.testing.assert_allclose(turns_to_x0([1, 2, 4, 6]), [0.098, 0.166, 0.294, 0.513], atol=1e-12)
     assert turns_to_x0(0) == 0.0
     # Monotone: more turns, more area.
     assert np.all(np.diff(turns_to_x0(np.linspace(0, 8, 81))) > 0)
@@ -156,8 +155,7 @@ def test_viscosity_decreases_with_temperature():
     # ASTM D341: log log (nu + 0.7) is exactly linear in log T_K.
     x = np.log10(T + 273.15)
     y = np.log10(np.log10(nu + 0.7))
-    np.testing.assert_allclose(np.diff(y) / np.diff(x), (y[-1] - y[0]) / (x[-1] - x[0]),
-                               rtol=1e-8)
+    np.testing.assert_allclose(np.diff(y) / np.diff(x), (y[-1] - y[0]) / (x[-1] - x[0]), rtol=1e-8)
     with pytest.raises(ValueError, match="temperature"):
         oil.viscosity_cst(200.0)
 
@@ -167,8 +165,7 @@ def test_params_at_temperature():
     base = PlantParams()
     nominal = oil.params_at_temperature(oil.T_NOMINAL)
     for f in dataclasses.fields(PlantParams):
-        assert float(getattr(nominal, f.name)) == pytest.approx(getattr(base, f.name),
-                                                                rel=1e-12)
+        assert float(getattr(nominal, f.name)) == pytest.approx(getattr(base, f.name), rel=1e-12)
     cold = oil.params_at_temperature(25.0)
     hot = oil.params_at_temperature(70.0)
     assert cold.gamma > base.gamma > hot.gamma
@@ -187,21 +184,34 @@ def test_params_at_temperature():
 def test_rig_at_temperature_consistent_with_dimensionless():
     """Converting the drifted SI rig on nominal scales gives params_at_temperature."""
     r = RigParams()
-    drifted = oil.rig_at_temperature(30.0, r).to_plant(omega_h=r.omega_h,
-                                                       omega_max=r.omega_max, T_l=r.T_c)
+    drifted = oil.rig_at_temperature(30.0, r).to_plant(
+        omega_h=r.omega_h, omega_max=r.omega_max, T_l=r.T_c
+    )
     direct = oil.params_at_temperature(30.0, r.to_plant())
     for name in ("gamma", "c_im", "c_em", "alpha", "t_l", "tau_v"):
-        assert float(getattr(drifted, name)) == pytest.approx(float(getattr(direct, name)),
-                                                              rel=1e-12), name
+        assert float(getattr(drifted, name)) == pytest.approx(
+            float(getattr(direct, name)), rel=1e-12
+        ), name
 
 
 # --------------------------------------------------------------------------- validation
 
 
-@pytest.mark.parametrize(("field", "value"), [
-    ("alpha", 0.0), ("alpha", -1.0), ("gamma", 0.0), ("gamma", -0.1), ("tau_v", 0.0),
-    ("tau_v", -0.2), ("c_im", -1e-3), ("c_em", -1e-3), ("t_l", -0.01), ("t_l", 1.0),
-])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("alpha", 0.0),
+        ("alpha", -1.0),
+        ("gamma", 0.0),
+        ("gamma", -0.1),
+        ("tau_v", 0.0),
+        ("tau_v", -0.2),
+        ("c_im", -1e-3),
+        ("c_em", -1e-3),
+        ("t_l", -0.01),
+        ("t_l", 1.0),
+    ],
+)
 def test_plant_params_out_of_range(field, value):
     with pytest.raises(ValueError, match=field):
         PlantParams(**{field: value})
@@ -223,12 +233,22 @@ def test_plant_params_array_fields_validated_elementwise():
         PlantParams().replace(alpha=np.array([1.0, np.nan]))
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [
-    ({"x0": 0.0}, "x0"), ({"x0": -0.1}, "x0"), ({"x0": math.nan}, "x0"),
-    ({"p_r": -0.01}, "p_r"), ({"p_r": 1.0}, "p_r"), ({"p_r": math.nan}, "p_r"),
-    ({"delta": 0.0}, "delta"), ({"phi_eps": 0.0}, "phi_eps"), ({"t_dcv": -1.0}, "t_dcv"),
-    ({"p_cav": 0.0}, "p_cav"), ({"config": "other"}, "config"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"x0": 0.0}, "x0"),
+        ({"x0": -0.1}, "x0"),
+        ({"x0": math.nan}, "x0"),
+        ({"p_r": -0.01}, "p_r"),
+        ({"p_r": 1.0}, "p_r"),
+        ({"p_r": math.nan}, "p_r"),
+        ({"delta": 0.0}, "delta"),
+        ({"phi_eps": 0.0}, "phi_eps"),
+        ({"t_dcv": -1.0}, "t_dcv"),
+        ({"p_cav": 0.0}, "p_cav"),
+        ({"config": "other"}, "config"),
+    ],
+)
 def test_pack_params_rejects(kwargs, name):
     with pytest.raises(ValueError, match=name):
         packing.pack_params(3, **kwargs)
@@ -241,14 +261,22 @@ def test_pack_params_broadcasts():
     assert prm.shape == (3, packing.N_PARAM)
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [
-    ({"v_amp": -0.1}, "v_amp"), ({"v_amp": math.nan}, "v_amp"),
-    ({"kind": "sine", "w": 0.0}, "w"), ({"kind": "sine", "w": -1.0}, "w"),
-    ({"kind": "square", "w": 0.0}, "w"), ({"w": math.nan}, "w"),
-    ({"v_off": math.nan}, "v_off"), ({"v_off": math.inf}, "v_off"),
-    ({"phase": math.nan}, "phase"), ({"kind": "triangle"}, "kind"),
-    ({"v_off": 1.0, "v_amp": 0.6}, "v_amp"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"v_amp": -0.1}, "v_amp"),
+        ({"v_amp": math.nan}, "v_amp"),
+        ({"kind": "sine", "w": 0.0}, "w"),
+        ({"kind": "sine", "w": -1.0}, "w"),
+        ({"kind": "square", "w": 0.0}, "w"),
+        ({"w": math.nan}, "w"),
+        ({"v_off": math.nan}, "v_off"),
+        ({"v_off": math.inf}, "v_off"),
+        ({"phase": math.nan}, "phase"),
+        ({"kind": "triangle"}, "kind"),
+        ({"v_off": 1.0, "v_amp": 0.6}, "v_amp"),
+    ],
+)
 def test_pack_input_rejects(kwargs, name):
     with pytest.raises(ValueError, match=rf"\b{name}\b"):
         signals.pack_input(2, **kwargs)
@@ -260,11 +288,17 @@ def test_pack_input_const_accepts_zero_frequency():
     assert inp[0, signals.IN_KIND] == signals.CONST
 
 
-@pytest.mark.parametrize(("kwargs", "name"), [
-    ({"w": 0.5, "v_amp": 0.0}, "v_amp"), ({"w": 0.5, "v_amp": -0.1}, "v_amp"),
-    ({"w": 0.0}, "w"), ({"w": -0.5}, "w"), ({"w": math.nan}, "w"),
-    ({"w": 0.5, "v_off": math.nan}, "v_off"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"w": 0.5, "v_amp": 0.0}, "v_amp"),
+        ({"w": 0.5, "v_amp": -0.1}, "v_amp"),
+        ({"w": 0.0}, "w"),
+        ({"w": -0.5}, "w"),
+        ({"w": math.nan}, "w"),
+        ({"w": 0.5, "v_off": math.nan}, "v_off"),
+    ],
+)
 def test_sine_dwell_rejects(kwargs, name):
     prm = packing.pack_params(1, config="conventional")
     with pytest.raises(ValueError, match=rf"^{name} "):

@@ -16,12 +16,18 @@ def _spread(n, cavitation, seed):
     rng = np.random.default_rng(seed)
     v_off = rng.uniform(0.10, 0.30, n)
     v_amp = v_off * rng.uniform(0.25, 0.70, n)
-    pp = params_at_temperature(rng.uniform(30, 60, n),
-                               PlantParams().replace(t_l=rng.uniform(0, 0.232, n)))
+    pp = params_at_temperature(
+        rng.uniform(30, 60, n), PlantParams().replace(t_l=rng.uniform(0, 0.232, n))
+    )
     conv = rng.uniform(size=n) < 0.2
-    prm = pack_params(n, pp, config=np.where(conv, "conventional", "new"),
-                      x0=np.where(conv, 1.0, np.exp(rng.uniform(np.log(0.05), np.log(1.5), n))),
-                      p_r=np.where(conv, 0.0, rng.uniform(0, 0.5, n)), cavitation=cavitation)
+    prm = pack_params(
+        n,
+        pp,
+        config=np.where(conv, "conventional", "new"),
+        x0=np.where(conv, 1.0, np.exp(rng.uniform(np.log(0.05), np.log(1.5), n))),
+        p_r=np.where(conv, 0.0, rng.uniform(0, 0.5, n)),
+        cavitation=cavitation,
+    )
     w = np.exp(rng.uniform(np.log(0.12), np.log(2.0), n))
     return prm, w, v_off, v_amp
 
@@ -66,7 +72,7 @@ def test_periodic_resonance_batch_independent(search):
     prm[::3] = _spread(24, True, 5)[0][::3]
     batch = periodic.resonance(prm, v_off, v_amp, search=search)
     for k in (0, 7, 13, 23):
-        alone = periodic.resonance(prm[k:k + 1], v_off[k], v_amp[k], search=search)
+        alone = periodic.resonance(prm[k : k + 1], v_off[k], v_amp[k], search=search)
         assert alone.peak_db[0] == batch.peak_db[k]
         assert alone.w_peak[0] == batch.w_peak[k]
 

@@ -36,8 +36,7 @@ def reference(prm_row, inp_row, y0, t_eval):
         equations.rhs(t, y, prm_row, inp_row, 1.0, dy)
         return dy.copy()
 
-    sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="Radau", rtol=1e-9, atol=1e-11,
-                    t_eval=t_eval)
+    sol = solve_ivp(f, (0.0, t_eval[-1]), y0, method="Radau", rtol=1e-9, atol=1e-11, t_eval=t_eval)
     assert sol.success, sol.message
     return sol.y.T
 
@@ -137,8 +136,9 @@ def _crossings(t, x):
 
 
 def _zero_crossing_run(t_dcv, duration=3 * 2 * np.pi / W_X, m=4000, cavitation=False):
-    prm = packing.pack_params(1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv,
-                            cavitation=cavitation)
+    prm = packing.pack_params(
+        1, config="new", x0=0.379, p_r=0.1, t_dcv=t_dcv, cavitation=cavitation
+    )
     inp = signals.pack_input(1, kind="sine", v_off=0.0, v_amp=0.3, w=W_X)
     out, st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), duration, m)
     t = duration * np.arange(1, m + 1) / m
@@ -171,7 +171,7 @@ def test_dcv_delay_lags_motor_reversal():
 
 
 def _fastest_pressure_change(out, t):
-    return np.abs(np.diff(out[:, packing.P1:packing.P2 + 1], axis=0)).max() / (t[1] - t[0])
+    return np.abs(np.diff(out[:, packing.P1 : packing.P2 + 1], axis=0)).max() / (t[1] - t[0])
 
 
 def test_dcv_delay_shock_needs_the_vacuum_floor():
@@ -229,13 +229,16 @@ def test_dcv_delay_irrelevant_without_zero_crossing():
 # --------------------------------------------------------------------------- cavitation
 
 
-@pytest.mark.parametrize(("cfg", "x0", "p_r", "w", "t_dcv"), [
-    ("conventional", 0.05, 0.1, 0.5, 0.0),
-    ("conventional", 0.05, 0.1, 0.2, 0.0),
-    ("new", 0.05, 0.1, 0.5, 0.0),
-    ("new", 0.05, 0.1, 0.5, T_DCV),
-    ("new", 0.379, 0.0, 0.2, 0.0),
-])
+@pytest.mark.parametrize(
+    ("cfg", "x0", "p_r", "w", "t_dcv"),
+    [
+        ("conventional", 0.05, 0.1, 0.5, 0.0),
+        ("conventional", 0.05, 0.1, 0.2, 0.0),
+        ("new", 0.05, 0.1, 0.5, 0.0),
+        ("new", 0.05, 0.1, 0.5, T_DCV),
+        ("new", 0.379, 0.0, 0.2, 0.0),
+    ],
+)
 def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
     """cavitation=True, square +-1 reversals: no pressure below vacuum P_CAV (1e-9), and
     none stuck there.
@@ -249,7 +252,7 @@ def test_cavitation_floor(cfg, x0, p_r, w, t_dcv):
     prm = packing.pack_params(1, config=cfg, x0=x0, p_r=p_r, t_dcv=t_dcv, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=w)
     out, _st = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-    p = out[0, :, packing.P1:packing.P2 + 1]
+    p = out[0, :, packing.P1 : packing.P2 + 1]
     assert np.isfinite(out).all()
     assert p.min() >= packing.P_CAV - 1e-9, p.min() - packing.P_CAV
     if cfg == "conventional" or x0 > 0.1:
@@ -268,16 +271,15 @@ def test_cavitation_floor_large_orifice_default_tolerance():
     prm = packing.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
     out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-    assert out[0, :, packing.P1:packing.P2 + 1].min() >= packing.P_CAV - 1e-9
+    assert out[0, :, packing.P1 : packing.P2 + 1].min() >= packing.P_CAV - 1e-9
 
 
 def test_cavitation_floor_large_orifice_tight_tolerance():
     """The same run at rtol 1e-9 respects the floor: the overshoot is integration error."""
     prm = packing.pack_params(1, config="new", x0=2.0, p_r=0.0, cavitation=True)
     inp = signals.pack_input(1, kind="square", v_off=0.0, v_amp=1.0, w=1.5)
-    out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000, rtol=1e-9,
-                 atol=1e-11)
-    p = out[0, :, packing.P1:packing.P2 + 1]
+    out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000, rtol=1e-9, atol=1e-11)
+    p = out[0, :, packing.P1 : packing.P2 + 1]
     assert p.min() >= packing.P_CAV - 1e-9
     assert p.min() < packing.P_CAV + 1e-4
 
@@ -290,8 +292,14 @@ def test_cavitation_off_by_default_and_exactly_off():
     assert packing.pack_params(1)[0, packing.P_CAVITATION] == 0.0
     pp = PlantParams()
     rng = np.random.default_rng(3)
-    y = np.column_stack([rng.uniform(0.05, 0.3, 50), rng.uniform(-0.6, -0.001, 50),
-                         rng.uniform(-0.3, 0.6, 50), rng.uniform(-0.1, 0.5, 50)])
+    y = np.column_stack(
+        [
+            rng.uniform(0.05, 0.3, 50),
+            rng.uniform(-0.6, -0.001, 50),
+            rng.uniform(-0.3, 0.6, 50),
+            rng.uniform(-0.1, 0.5, 50),
+        ]
+    )
     x0, p_r, d = 0.513, 0.1, orifice.DELTA
     inp = signals.pack_input(50, kind="const", v_off=0.2, v_amp=0.0)
 
@@ -304,18 +312,21 @@ def test_cavitation_off_by_default_and_exactly_off():
     dp1 = 0.5 * (pp.alpha * (q1 - y[:, 3]) - leak - pp.c_em * y[:, 1])
     dp2 = 0.5 * (pp.alpha * (y[:, 3] - q2) + leak - pp.c_em * y[:, 2])
     route = np.ones(50)
-    thesis = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r), inp,
-                                 route)
+    thesis = equations.rhs_batch(
+        np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r), inp, route
+    )
     np.testing.assert_allclose(thesis[:, packing.P1], dp1, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(thesis[:, packing.P2], dp2, rtol=1e-12, atol=1e-14)
-    floored = equations.rhs_batch(np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r,
-                                                                 cavitation=True), inp, route)
+    floored = equations.rhs_batch(
+        np.zeros(50), y, packing.pack_params(50, x0=x0, p_r=p_r, cavitation=True), inp, route
+    )
     # The floor scales falling rates below tank pressure (and only those).
     below_falling = (y[:, 1] < 0) & (dp1 < 0)
     assert below_falling.sum() > 10
     assert np.all(np.abs(floored[below_falling, packing.P1]) < np.abs(dp1[below_falling]))
-    np.testing.assert_array_equal(floored[~below_falling, packing.P1],
-                                  thesis[~below_falling, packing.P1])
+    np.testing.assert_array_equal(
+        floored[~below_falling, packing.P1], thesis[~below_falling, packing.P1]
+    )
 
 
 @pytest.mark.parametrize("bad", [1, 0.0, "yes", None, np.array([1.0])])
@@ -334,9 +345,10 @@ def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
     for cav in (False, True):
         prm = packing.pack_params(1, config="conventional", cavitation=cav)
         out, _ = run(prm, inp, equilibrium.equilibrium(prm, 0.0), 60.0, 6000)
-        p = out[0, :, packing.P1:packing.P2 + 1]
-        bound = np.sqrt(2 + PlantParams().alpha ** 2 * np.abs(out[0, :, packing.PHI]).max() ** 2
-                        / 2)
+        p = out[0, :, packing.P1 : packing.P2 + 1]
+        bound = np.sqrt(
+            2 + PlantParams().alpha ** 2 * np.abs(out[0, :, packing.PHI]).max() ** 2 / 2
+        )
         assert np.isfinite(out).all()
         assert np.abs(p).max() <= bound
         assert p[-1000:].max() > 0.5
@@ -361,17 +373,32 @@ def test_batched_equals_one_by_one(threads):
     """
     rng = np.random.default_rng(7)
     n = 130
-    pp = PlantParams(alpha=rng.uniform(4, 12, n), gamma=rng.uniform(0.5, 1.5, n),
-                     c_im=rng.uniform(0, 0.15, n), t_l=rng.uniform(0, 0.1, n),
-                     tau_v=rng.uniform(0.3, 0.8, n))
+    pp = PlantParams(
+        alpha=rng.uniform(4, 12, n),
+        gamma=rng.uniform(0.5, 1.5, n),
+        c_im=rng.uniform(0, 0.15, n),
+        t_l=rng.uniform(0, 0.1, n),
+        tau_v=rng.uniform(0.3, 0.8, n),
+    )
     cfg = np.where(np.arange(n) % 3 == 0, "conventional", "new")
-    prm = packing.pack_params(n, pp, config=cfg, x0=rng.uniform(0.1, 1.5, n),
-                            p_r=rng.uniform(0, 0.5, n), t_dcv=np.where(np.arange(n) % 4 == 1,
-                                                                       T_DCV, 0.0))
+    prm = packing.pack_params(
+        n,
+        pp,
+        config=cfg,
+        x0=rng.uniform(0.1, 1.5, n),
+        p_r=rng.uniform(0, 0.5, n),
+        t_dcv=np.where(np.arange(n) % 4 == 1, T_DCV, 0.0),
+    )
     kinds = np.resize([signals.SINE, signals.SQUARE, signals.CONST], n).astype(float)
     v_off = rng.uniform(-0.2, 0.2, n)
-    inp = signals.pack_input(n, kind=kinds, v_off=v_off, v_amp=rng.uniform(0, 0.3, n),
-                             w=rng.uniform(0.1, 2.0, n), off_rate=rng.uniform(-0.01, 0.01, n))
+    inp = signals.pack_input(
+        n,
+        kind=kinds,
+        v_off=v_off,
+        v_amp=rng.uniform(0, 0.3, n),
+        w=rng.uniform(0.1, 2.0, n),
+        off_rate=rng.uniform(-0.01, 0.01, n),
+    )
     y0 = equilibrium.equilibrium(prm, v_off)
     durations = rng.uniform(10, 30, n)
     before = numba.get_num_threads()
@@ -381,7 +408,7 @@ def test_batched_equals_one_by_one(threads):
     finally:
         numba.set_num_threads(before)
     for k in range(n):
-        alone, st_k = run(prm[k:k + 1], inp[k:k + 1], y0[k:k + 1], durations[k], 50)
+        alone, st_k = run(prm[k : k + 1], inp[k : k + 1], y0[k : k + 1], durations[k], 50)
         np.testing.assert_array_equal(batch[k], alone[0])
         np.testing.assert_array_equal(st.y[k], st_k.y[0])
         np.testing.assert_array_equal(st.aux[k], st_k.aux[0])
@@ -401,8 +428,9 @@ def test_num_threads_caps_one_call_only():
     outs = []
     for k in sorted({1, numba.config.NUMBA_NUM_THREADS}):
         st = integrator.PlantState(y0)
-        outs.append(integrator.simulate(st, prm, inp, 13.87, 16, rtol=1e-6, atol=1e-8,
-                                   num_threads=k))
+        outs.append(
+            integrator.simulate(st, prm, inp, 13.87, 16, rtol=1e-6, atol=1e-8, num_threads=k)
+        )
         assert numba.get_num_threads() == before
     np.testing.assert_array_equal(outs[0], outs[-1])
     for bad in (0, numba.config.NUMBA_NUM_THREADS + 1, 1.5, True, "2"):

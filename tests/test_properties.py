@@ -14,8 +14,7 @@ from hypothesis import strategies as st
 from servo_env.model import equations, equilibrium, integrator, packing, signals
 from servo_env.model.params import PlantParams
 
-SETTINGS = settings(max_examples=40, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 # With the vacuum floor (cavitation=True) the exact solution cannot pass P_CAV (the
 # falling rate vanishes there); DP5 steps overshot it by up to 4.3e-6 (24,000 random
@@ -29,8 +28,13 @@ CAV_TOL = 1e-12
 # v_amp 7.9e-7; 1.05e-9 = 1.05 atol at v_off 0).  Ten times the scale is the slack.
 SPOOL_SLACK = 10.0
 
-WORST = {"p_min - P_CAV (floored)": np.inf, "p_min (thesis)": np.inf, "p_max": -np.inf,
-         "|p|_max / energy bound": 0.0, "rhs at equilibrium": 0.0}
+WORST = {
+    "p_min - P_CAV (floored)": np.inf,
+    "p_min (thesis)": np.inf,
+    "p_max": -np.inf,
+    "|p|_max / energy bound": 0.0,
+    "rhs at equilibrium": 0.0,
+}
 
 
 def teardown_module(module):
@@ -41,16 +45,32 @@ def fl(lo, hi):
     return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
 
 
-plant_params = st.builds(PlantParams, alpha=fl(2, 20), gamma=fl(0.2, 3), c_im=fl(0, 0.3),
-                         c_em=fl(0, 0.05), t_l=fl(0, 0.3), tau_v=fl(0.1, 1.5))
+plant_params = st.builds(
+    PlantParams,
+    alpha=fl(2, 20),
+    gamma=fl(0.2, 3),
+    c_im=fl(0, 0.3),
+    c_em=fl(0, 0.05),
+    t_l=fl(0, 0.3),
+    tau_v=fl(0.1, 1.5),
+)
 configs = st.sampled_from(["conventional", "new"])
 
 
 @SETTINGS
-@given(pp=plant_params, config=configs, x0=fl(0.05, 2.0), p_r=fl(0.0, 0.6),
-       kind=st.sampled_from(["sine", "square", "const"]), v_off=fl(-0.5, 0.5),
-       v_amp=fl(0.0, 0.5), w=fl(0.05, 3.0), p1=fl(0.0, 1.0), p2=fl(0.0, 1.0),
-       cavitation=st.booleans())
+@given(
+    pp=plant_params,
+    config=configs,
+    x0=fl(0.05, 2.0),
+    p_r=fl(0.0, 0.6),
+    kind=st.sampled_from(["sine", "square", "const"]),
+    v_off=fl(-0.5, 0.5),
+    v_amp=fl(0.0, 0.5),
+    w=fl(0.05, 3.0),
+    p1=fl(0.0, 1.0),
+    p2=fl(0.0, 1.0),
+    cavitation=st.booleans(),
+)
 def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2, cavitation):
     """30 t* from rest at arbitrary chamber pressures: finite, |p| within the energy bound,
     and with the vacuum floor never below vacuum.
@@ -72,16 +92,16 @@ def test_simulation_bounded(pp, config, x0, p_r, kind, v_off, v_amp, w, p1, p2, 
     state = integrator.PlantState([[0.0, p1, p2, 0.0]])
     out = integrator.simulate(state, prm, inp, 30.0, 300)[0]
     assert np.isfinite(out).all()
-    p = out[:, packing.P1:packing.P2 + 1]
+    p = out[:, packing.P1 : packing.P2 + 1]
     phi_max = np.abs(out[:, packing.PHI]).max()
     bound = np.sqrt(2.0 + pp.alpha**2 * phi_max**2 / 2)
     WORST["p_max"] = max(WORST["p_max"], p.max())
-    WORST["|p|_max / energy bound"] = max(WORST["|p|_max / energy bound"],
-                                          np.abs(p).max() / bound)
+    WORST["|p|_max / energy bound"] = max(WORST["|p|_max / energy bound"], np.abs(p).max() / bound)
     assert np.abs(p).max() <= bound
     if cavitation:
-        WORST["p_min - P_CAV (floored)"] = min(WORST["p_min - P_CAV (floored)"],
-                                               p.min() - packing.P_CAV)
+        WORST["p_min - P_CAV (floored)"] = min(
+            WORST["p_min - P_CAV (floored)"], p.min() - packing.P_CAV
+        )
         assert p.min() >= packing.P_CAV - CAV_TOL
     else:
         WORST["p_min (thesis)"] = min(WORST["p_min (thesis)"], p.min())
@@ -114,7 +134,7 @@ def test_equilibrium_is_fixed_point(pp, config, x0, p_r, i):
     WORST["rhs at equilibrium"] = max(WORST["rhs at equilibrium"], np.abs(r).max())
     assert np.abs(r).max() < 1e-8
     assert y[0, packing.X_V] == i
-    p = y[0, packing.P1:packing.P2 + 1]
+    p = y[0, packing.P1 : packing.P2 + 1]
     assert p.min() >= packing.P_CAV
     assert p.max() <= 1.0 + 1e-12
     assert y[0, packing.PHI] * np.sign(i) >= -1e-15

@@ -21,9 +21,9 @@ from servo_env.scenarios.scenario import Scenario
 
 @pytest.fixture
 def good(tmp_path):
-    scs = RandomScenarios(waveform=("sine", "square", "two_step")).sample_many(3, seed=1,
-                                                                              duration=4.0,
-                                                                              dt=0.1)
+    scs = RandomScenarios(waveform=("sine", "square", "two_step")).sample_many(
+        3, seed=1, duration=4.0, dt=0.1
+    )
     path = tmp_path / "set.json"
     save_scenarios(path, scs, meta={"purpose": "test"})
     return path, scs, json.loads(path.read_text())
@@ -52,16 +52,19 @@ def test_round_trip_is_strict_json(good):
     json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict {c}"))
 
 
-@pytest.mark.parametrize(("top", "match"), [
-    ([], "top level must be a JSON object"),
-    (5, "top level must be a JSON object"),
-    ('"scenarios"', "top level must be a JSON object"),  # raw JSON text: a string
-    ({"format": 1}, r"missing \['scenarios'\]"),
-    ({"scenarios": []}, r"missing \['format'\]"),
-    ({"format": 1, "scenarios": [], "extra": 1}, r"unknown \['extra'\]"),
-    ({"format": 1, "scenarios": {}}, "'scenarios' must be a list"),
-    ({"format": 1, "scenarios": [], "meta": []}, "'meta' must be an object"),
-])
+@pytest.mark.parametrize(
+    ("top", "match"),
+    [
+        ([], "top level must be a JSON object"),
+        (5, "top level must be a JSON object"),
+        ('"scenarios"', "top level must be a JSON object"),  # raw JSON text: a string
+        ({"format": 1}, r"missing \['scenarios'\]"),
+        ({"scenarios": []}, r"missing \['format'\]"),
+        ({"format": 1, "scenarios": [], "extra": 1}, r"unknown \['extra'\]"),
+        ({"format": 1, "scenarios": {}}, "'scenarios' must be a list"),
+        ({"format": 1, "scenarios": [], "meta": []}, "'meta' must be an object"),
+    ],
+)
 def test_malformed_top_level(tmp_path, top, match):
     path = tmp_path / "bad.json"
     _write(path, top)
@@ -84,23 +87,26 @@ def test_format_must_be_exactly_the_integer_1(tmp_path, fmt):
     assert type(fmt).__name__ in msg
 
 
-@pytest.mark.parametrize(("i", "change", "field"), [
-    (1, {"duration": "20"}, "duration"),
-    (0, {"duration": _DELETE}, "duration"),
-    (2, {"temp_values": _DELETE}, "temp_values"),
-    (1, {"colour": "red"}, "colour"),
-    (0, {"times": "0"}, "times"),
-    (0, {"times": []}, "times"),
-    (2, {"v_off": [0.1, "0.2"]}, "v_off"),
-    (1, {"w": True}, "w"),
-    (1, {"phase": None}, "phase"),
-    (0, {"waveform": 5}, "waveform"),
-    (0, {"waveform": "triangle"}, "waveform"),
-    (2, {"name": 3}, "name"),
-    (1, {"duration": -1.0}, "duration"),
-    (2, {"v_amp": [-0.1] * 8}, "v_amp"),
-    (0, {"temp_values": [130.0] * 3}, "temperature"),
-])
+@pytest.mark.parametrize(
+    ("i", "change", "field"),
+    [
+        (1, {"duration": "20"}, "duration"),
+        (0, {"duration": _DELETE}, "duration"),
+        (2, {"temp_values": _DELETE}, "temp_values"),
+        (1, {"colour": "red"}, "colour"),
+        (0, {"times": "0"}, "times"),
+        (0, {"times": []}, "times"),
+        (2, {"v_off": [0.1, "0.2"]}, "v_off"),
+        (1, {"w": True}, "w"),
+        (1, {"phase": None}, "phase"),
+        (0, {"waveform": 5}, "waveform"),
+        (0, {"waveform": "triangle"}, "waveform"),
+        (2, {"name": 3}, "name"),
+        (1, {"duration": -1.0}, "duration"),
+        (2, {"v_amp": [-0.1] * 8}, "v_amp"),
+        (0, {"temp_values": [130.0] * 3}, "temperature"),
+    ],
+)
 def test_malformed_scenario_names_file_index_and_field(good, i, change, field):
     path, _scs, doc = good
     if "v_amp" in change:
@@ -123,12 +129,15 @@ def test_scenario_entry_that_is_not_an_object(good):
         load_scenarios(path)
 
 
-@pytest.mark.parametrize(("text", "match"), [
-    ("", "not a strict UTF-8 JSON document"),
-    ("{\"format\": 1, ", "not a strict UTF-8 JSON document"),
-    ('{"format": 1, "scenarios": [], "meta": {"x": NaN}}', "NaN is not strict JSON"),
-    ('{"format": 1, "scenarios": [], "meta": {"x": Infinity}}', "Infinity is not strict JSON"),
-])
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("", "not a strict UTF-8 JSON document"),
+        ('{"format": 1, ', "not a strict UTF-8 JSON document"),
+        ('{"format": 1, "scenarios": [], "meta": {"x": NaN}}', "NaN is not strict JSON"),
+        ('{"format": 1, "scenarios": [], "meta": {"x": Infinity}}', "Infinity is not strict JSON"),
+    ],
+)
 def test_not_strict_json(tmp_path, text, match):
     path = tmp_path / "bad.json"
     path.write_text(text)
@@ -151,8 +160,9 @@ def test_nan_in_meta_refused_and_nothing_written(good):
     path, scs, _ = good
     old = path.read_bytes()
     for meta in ({"x": math.nan}, {"x": [1.0, math.inf]}, {"x": object()}, {1: {2: set()}}):
-        with pytest.raises(ValueError, match=f"scenario file {re.escape(str(path))}: meta must "
-                                             "be strict JSON"):
+        with pytest.raises(
+            ValueError, match=f"scenario file {re.escape(str(path))}: meta must be strict JSON"
+        ):
             save_scenarios(path, scs, meta=meta)
         assert path.read_bytes() == old
     with pytest.raises(ValueError, match="meta must be None or a dict"):
@@ -177,6 +187,7 @@ def test_failed_save_keeps_the_old_file(good, monkeypatch, where):
 
         monkeypatch.setattr(fileio.Path, "write_text", half)
     else:
+
         def boom(*a, **k):
             raise OSError(28, "No space left on device")
 
@@ -191,7 +202,14 @@ def test_failed_save_keeps_the_old_file(good, monkeypatch, where):
 
 def test_scenario_constructor_refuses_strings():
     base = Scenario.constant().to_dict()
-    for k, v in (("duration", "20"), ("times", "0"), ("v_off", ["0.15"]), ("w", "0.5"),
-                 ("waveform", 1), ("name", None), ("hold", True)):
+    for k, v in (
+        ("duration", "20"),
+        ("times", "0"),
+        ("v_off", ["0.15"]),
+        ("w", "0.5"),
+        ("waveform", 1),
+        ("name", None),
+        ("hold", True),
+    ):
         with pytest.raises(ValueError, match=k):
             Scenario(**{**base, k: v})

@@ -12,7 +12,9 @@ from agents.learning import sweep
 def test_parse_variant():
     assert sweep.parse_variant("base:") == ("base", {})
     assert sweep.parse_variant("lr:learning_rate=3e-4,gamma=0.5") == (
-        "lr", {"learning_rate": 3e-4, "gamma": 0.5})
+        "lr",
+        {"learning_rate": 3e-4, "gamma": 0.5},
+    )
     for bad in ("nocolon", ":x=1", "a:b", "a b:x=1"):
         with pytest.raises(ValueError, match=r"^variant (item )?must be "):
             sweep.parse_variant(bad)
@@ -31,9 +33,26 @@ def test_four_trial_sweep_end_to_end(tmp_path):
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        rc = sweep.main(["--out", str(tmp_path), "--seeds", "1,2", "--hp", "base:",
-                         "--hp", "g5:gamma=0.5", "--timesteps", "256", "--n-envs", "4",
-                         "--eval-freq", "128", "--max-concurrent", "2"])
+        rc = sweep.main(
+            [
+                "--out",
+                str(tmp_path),
+                "--seeds",
+                "1,2",
+                "--hp",
+                "base:",
+                "--hp",
+                "g5:gamma=0.5",
+                "--timesteps",
+                "256",
+                "--n-envs",
+                "4",
+                "--eval-freq",
+                "128",
+                "--max-concurrent",
+                "2",
+            ]
+        )
     finally:
         ray.shutdown()
     assert rc == 0
@@ -51,8 +70,23 @@ def test_four_trial_sweep_end_to_end(tmp_path):
     from agents.benchmark import evaluate
 
     rep = tmp_path / "rep"
-    assert evaluate.main(["--sweep", str(tmp_path), "--policies", "fixed", "--scenarios",
-                          "val", "--horizon", "4", "--out", str(rep)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--sweep",
+                str(tmp_path),
+                "--policies",
+                "fixed",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "4",
+                "--out",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     md = (rep / "results.md").read_text()
     assert "| base_default | all | 2 |" in md
     assert "| g5_default | all | 2 |" in md

@@ -49,9 +49,13 @@ def curves():
     res = resonance.resonance(prm, v_off, v_amp)
     gain = frequency.steady_state_gain_db(prm, v_off, v_amp)
     out = {}
-    for k, (key, *_ ) in enumerate(rows):
-        out[key] = {"gain": gain[k], "peak": res.peak_db[k], "w": res.w_peak[k],
-                    "resonant": bool(res.resonant[k])}
+    for k, (key, *_) in enumerate(rows):
+        out[key] = {
+            "gain": gain[k],
+            "peak": res.peak_db[k],
+            "w": res.w_peak[k],
+            "resonant": bool(res.resonant[k]),
+        }
     out[("pr", 0.1)] = out[("x0", 0.513)]
     assert all(v["resonant"] for v in out.values())  # every peak is interior to the grid
     return out
@@ -64,10 +68,12 @@ def series(curves, name, keys):
 @pytest.fixture(scope="module")
 def phases():
     """First-harmonic phase (deg, negative = lag) at w* = 0.2 and 0.5 along both series."""
-    prm = np.concatenate([packing.pack_params(len(X0_SERIES), config="new", x0=X0_SERIES,
-                                            p_r=0.1),
-                          packing.pack_params(len(PR_SERIES), config="new", x0=0.513,
-                                            p_r=PR_SERIES)])
+    prm = np.concatenate(
+        [
+            packing.pack_params(len(X0_SERIES), config="new", x0=X0_SERIES, p_r=0.1),
+            packing.pack_params(len(PR_SERIES), config="new", x0=0.513, p_r=PR_SERIES),
+        ]
+    )
     n = len(prm)
     d = frequency.sine_dwell(np.concatenate([prm, prm]), np.repeat([0.2, 0.5], n))
     assert d.converged.all()
@@ -199,8 +205,9 @@ def test_six_turns_peaks_too_high(curves):
     assert conv["peak"] == pytest.approx(0.303, abs=0.02)
     assert six["peak"] > conv["peak"] + 0.25
     assert six["gain"] > conv["gain"]
-    assert curves[("x0", 0.379)]["peak"] < conv["peak"] < six["peak"] < \
-        curves[("x0", 0.920)]["peak"]
+    assert (
+        curves[("x0", 0.379)]["peak"] < conv["peak"] < six["peak"] < curves[("x0", 0.920)]["peak"]
+    )
 
 
 # --------------------------------------------------------------------------- resonance
@@ -253,9 +260,13 @@ def test_new_resonance_back_pressure_matches_thesis(curves):
 # --------------------------------------------------------------------------- the dwell itself
 
 
-PLANTS = [{"config": "conventional"}, {"config": "new", "x0": 0.166, "p_r": 0.1},
-          {"config": "new", "x0": 0.379, "p_r": 0.1}, {"config": "new", "x0": 0.92, "p_r": 0.1},
-          {"config": "new", "x0": 0.513, "p_r": 0.4}]
+PLANTS = [
+    {"config": "conventional"},
+    {"config": "new", "x0": 0.166, "p_r": 0.1},
+    {"config": "new", "x0": 0.379, "p_r": 0.1},
+    {"config": "new", "x0": 0.92, "p_r": 0.1},
+    {"config": "new", "x0": 0.513, "p_r": 0.4},
+]
 
 
 def _prm(specs):

@@ -32,19 +32,40 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
 EXTRACTOR = "importlib.import_module('agents.learning.features').SignalStats"
-TINY_PPO = {"servo_env/ServoTuning-v1": {
-    "n_envs": 4, "n_timesteps": 2048, "policy": "MlpPolicy", "frame_stack": 4,
-    "normalize": "dict(norm_obs=True, norm_reward=False)", "n_steps": 64, "batch_size": 128,
-    "n_epochs": 1, "gamma": 0.3, "learning_rate": "lin_5e-4",
-    "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
-                     f"dict(n_samples=16, features_dim=32), net_arch=dict(pi=[32], vf=[32]))"}}
-TINY_SAC = {"servo_env/ServoTuning-v1": {
-    "n_envs": 2, "n_timesteps": 1024, "policy": "MlpPolicy", "frame_stack": 4,
-    "normalize": "dict(norm_obs=True, norm_reward=False)", "buffer_size": 4000,
-    "learning_starts": 256, "batch_size": 64, "gamma": 0.3, "train_freq": 1,
-    "gradient_steps": 1, "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, "
-                                          f"features_extractor_kwargs=dict(n_samples=16, "
-                                          f"features_dim=32), net_arch=[32])"}}
+TINY_PPO = {
+    "servo_env/ServoTuning-v1": {
+        "n_envs": 4,
+        "n_timesteps": 2048,
+        "policy": "MlpPolicy",
+        "frame_stack": 4,
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "n_steps": 64,
+        "batch_size": 128,
+        "n_epochs": 1,
+        "gamma": 0.3,
+        "learning_rate": "lin_5e-4",
+        "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
+        f"dict(n_samples=16, features_dim=32), net_arch=dict(pi=[32], vf=[32]))",
+    }
+}
+TINY_SAC = {
+    "servo_env/ServoTuning-v1": {
+        "n_envs": 2,
+        "n_timesteps": 1024,
+        "policy": "MlpPolicy",
+        "frame_stack": 4,
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "buffer_size": 4000,
+        "learning_starts": 256,
+        "batch_size": 64,
+        "gamma": 0.3,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, "
+        f"features_extractor_kwargs=dict(n_samples=16, "
+        f"features_dim=32), net_arch=[32])",
+    }
+}
 
 
 def _conf(tmp, doc, name):
@@ -63,9 +84,26 @@ def _exit_code(fn, argv, capsys=None):
 def ppo_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ppo")
     out = tmp / "run"
-    assert train.main(["--algo", "ppo", "-conf", str(_conf(tmp, TINY_PPO, "ppo.yml")),
-                       "--out", str(out), "--eval-freq", "1024", "--checkpoint-freq", "512",
-                       "--env-kwargs", "sensors:'rig'", "--no-progress"]) == 0
+    assert (
+        train.main(
+            [
+                "--algo",
+                "ppo",
+                "-conf",
+                str(_conf(tmp, TINY_PPO, "ppo.yml")),
+                "--out",
+                str(out),
+                "--eval-freq",
+                "1024",
+                "--checkpoint-freq",
+                "512",
+                "--env-kwargs",
+                "sensors:'rig'",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -73,9 +111,24 @@ def ppo_run(tmp_path_factory):
 def sac_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sac")
     out = tmp / "run"
-    assert train.main(["--algo", "sac", "-conf", str(_conf(tmp, TINY_SAC, "sac.yml")),
-                       "--out", str(out), "--eval-freq", "512", "--checkpoint-freq", "512",
-                       "--no-progress"]) == 0
+    assert (
+        train.main(
+            [
+                "--algo",
+                "sac",
+                "-conf",
+                str(_conf(tmp, TINY_SAC, "sac.yml")),
+                "--out",
+                str(out),
+                "--eval-freq",
+                "512",
+                "--checkpoint-freq",
+                "512",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -85,19 +138,30 @@ def _count(pkl) -> float:
 
 
 def _steps(run) -> int:
-    return int(__import__("json").loads((Path(run) / "train_stats.json").read_text())
-               ["timesteps"])
+    return int(__import__("json").loads((Path(run) / "train_stats.json").read_text())["timesteps"])
 
 
 # --- the run folder ------------------------------------------------------------------
 
+
 def test_run_folder_is_self_contained_and_its_config_loads_back(ppo_run, sac_run):
-    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.pkl", "evaluations.npz",
-                 "best/best_model.zip", "best/vecnormalize.pkl",
-                 "checkpoints/ppo_1024_steps.zip", "checkpoints/ppo_vecnormalize_1024_steps.pkl"):
+    for name in (
+        "config.yml",
+        "args.yml",
+        "model.zip",
+        "vecnormalize.pkl",
+        "evaluations.npz",
+        "best/best_model.zip",
+        "best/vecnormalize.pkl",
+        "checkpoints/ppo_1024_steps.zip",
+        "checkpoints/ppo_vecnormalize_1024_steps.pkl",
+    ):
         assert (ppo_run / name).is_file(), name
-    for name in ("replay_buffer.pkl", "best/replay_buffer.pkl",
-                 "checkpoints/sac_replay_buffer_512_steps.pkl"):
+    for name in (
+        "replay_buffer.pkl",
+        "best/replay_buffer.pkl",
+        "checkpoints/sac_replay_buffer_512_steps.pkl",
+    ):
         assert (sac_run / name).is_file(), name
     raw = hyperparams.read_hyperparams(ppo_run / "config.yml")
     # the strings as given, not <function ...> / <class ...>
@@ -117,8 +181,14 @@ def test_tensorboard_has_validation_and_domain_metrics(ppo_run, sac_run):
         ea = EventAccumulator(str(next((run / "tb").glob(f"{algo}_*"))))
         ea.Reload()
         tags = set(ea.Tags()["scalars"])
-        for k in ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
-                  "worst_peak_excess_db", "travel"):
+        for k in (
+            "time_in_zone_pct",
+            "zone_margin_db",
+            "gain_advantage_db",
+            "peak_margin_db",
+            "worst_peak_excess_db",
+            "travel",
+        ):
             assert f"rollout/{k}" in tags, (algo, k)
             assert f"eval/{k}" in tags, (algo, k)
         assert "eval/mean_reward" in tags
@@ -150,8 +220,9 @@ def test_monitor_metrics_are_the_benchmarks(tmp_path):
         obs, _, dones, infos = mon.step(Const().predict(obs)[0])
     assert dones.all()
     for k in ("time_in_zone_pct", "zone_margin_db", "worst_peak_excess_db", "travel"):
-        np.testing.assert_allclose([i["episode"][k] for i in infos], ref[k], rtol=1e-9,
-                                   atol=1e-12, err_msg=k)
+        np.testing.assert_allclose(
+            [i["episode"][k] for i in infos], ref[k], rtol=1e-9, atol=1e-12, err_msg=k
+        )
 
 
 def test_learned_policy_runs_the_training_stack(ppo_run):
@@ -161,9 +232,14 @@ def test_learned_policy_runs_the_training_stack(ppo_run):
     assert pol.algo == "ppo"
     assert pol.frame_stack == 4
     assert pol.env_kwargs == {"sensors": "rig"}
-    train_stack = make_vec_env(3, 11, frame_stack=4, training=False,
-                               vecnormalize=ppo_run / "vecnormalize.pkl",
-                               env_kwargs={"sensors": "rig"})
+    train_stack = make_vec_env(
+        3,
+        11,
+        frame_stack=4,
+        training=False,
+        vecnormalize=ppo_run / "vecnormalize.pkl",
+        env_kwargs={"sensors": "rig"},
+    )
     raw = ServoTuningVecEnv(num_envs=3, sensors="rig")
     raw.seed(11)
     wrapped = pol.wrap(raw)
@@ -171,8 +247,9 @@ def test_learned_policy_runs_the_training_stack(ppo_run):
     rng = np.random.default_rng(0)
     for k in range(6):
         np.testing.assert_allclose(a, b, atol=1e-6, err_msg=f"step {k}")
-        np.testing.assert_allclose(pol.predict(a)[0], pol.model.predict(b, deterministic=True)[0],
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            pol.predict(a)[0], pol.model.predict(b, deterministic=True)[0], atol=1e-6
+        )
         act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
         a, _, _, _ = train_stack.step(act)
         b, _, _, _ = wrapped.step(act)
@@ -180,28 +257,60 @@ def test_learned_policy_runs_the_training_stack(ppo_run):
 
 # --- resume ----------------------------------------------------------------------------
 
+
 def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_path):
     """Each resume continues that model's own VecNormalize (obs_rms.count), and --timesteps
     is the run's total.  Both resumed runs are then evaluated under their own labels, in
     their own env options (inherited from the run: sensors 'rig')."""
     outs = {}
-    for label, src in (("ckpt", ppo_run / "checkpoints" / "ppo_1024_steps.zip"),
-                       ("best", ppo_run / "best" / "best_model.zip"),
-                       ("final", ppo_run / "model.zip")):
+    for label, src in (
+        ("ckpt", ppo_run / "checkpoints" / "ppo_1024_steps.zip"),
+        ("best", ppo_run / "best" / "best_model.zip"),
+        ("final", ppo_run / "model.zip"),
+    ):
         ms = model_set.model_set(src)
         before, done = _count(ms.vecnormalize), model_set.zip_timesteps(src)
         out = tmp_path / label
-        assert train.main(["--resume", str(src), "--out", str(out), "--timesteps", "2560",
-                           "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]) == 0
+        assert (
+            train.main(
+                [
+                    "--resume",
+                    str(src),
+                    "--out",
+                    str(out),
+                    "--timesteps",
+                    "2560",
+                    "--eval-freq",
+                    "-1",
+                    "--checkpoint-freq",
+                    "-1",
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
         assert _steps(out) == 2560
         # one reset (n_envs observations) plus every step since the model's own count
         assert _count(out / "vecnormalize.pkl") == pytest.approx(before + 2560 - done + 4)
         outs[label] = out
     rep = tmp_path / "rep"
-    assert evaluate.main(["--policies", f"ckpt={outs['ckpt']}/model.zip,"
-                          f"best=ppo:{outs['best']}/model.zip,fixed", "--scenarios", "val",
-                          "--horizon", "8", "--out", str(rep),
-                          "--env-kwargs", "relief_sag:0.03"]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                f"ckpt={outs['ckpt']}/model.zip,best=ppo:{outs['best']}/model.zip,fixed",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "8",
+                "--out",
+                str(rep),
+                "--env-kwargs",
+                "relief_sag:0.03",
+            ]
+        )
+        == 0
+    )
     import csv
 
     with open(rep / "results.csv") as f:
@@ -209,7 +318,7 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
     assert {("ckpt", "all"), ("best", "all"), ("fixed", "all")} <= rows
     md = (rep / "results.md").read_text()
     # each run in its own options, with --env-kwargs over them; the baseline in --env-kwargs
-    assert 'ckpt: ppo' in md
+    assert "ckpt: ppo" in md
     assert '{"relief_sag": 0.03, "sensors": "rig"}' in md
     assert 'env options of every policy: {"relief_sag": 0.03}' in md
 
@@ -252,8 +361,24 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
     n = rb.size()
     assert n * rb.n_envs == 512 - 2
     out = tmp_path / "sac"
-    assert train.main(["--resume", str(src), "--out", str(out), "--timesteps", "768",
-                       "--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]) == 0
+    assert (
+        train.main(
+            [
+                "--resume",
+                str(src),
+                "--out",
+                str(out),
+                "--timesteps",
+                "768",
+                "--eval-freq",
+                "-1",
+                "--checkpoint-freq",
+                "-1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     with open(out / "replay_buffer.pkl", "rb") as f:
         after = pickle.load(f)
     assert after.size() * after.n_envs == 512 - 2 + 256
@@ -262,22 +387,26 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
 
 # --- flags ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize(("argv", "needle"), [
-    (["--timesteps", "0"], "positive integer"),
-    (["--timesteps", "1.5"], "positive integer"),
-    (["--n-envs", "0"], "positive integer"),
-    (["--checkpoint-freq", "0"], "-1 to disable"),
-    (["--checkpoint-freq", "-5"], "-1 to disable"),
-    (["--eval-freq", "0"], "-1 to disable"),
-    (["--seed", "-1"], ">= 0"),
-    (["--resume", "/nonexistent/model.zip"], "does not exist"),
-    (["-conf", "/nonexistent.yml"], "does not exist"),
-    (["-params", "bogus"], "KEY:VALUE"),
-    (["-params", "learning_rate:exp_1e-3"], "schedule"),
-    (["-params", "n_steps:0"], "cannot build"),
-    (["-params", "env_wrapper:'gymnasium.wrappers.ClipAction'"], "does not apply"),
-    (["--env-kwargs", "no_such_option:1"], "cannot build"),
-])
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--timesteps", "0"], "positive integer"),
+        (["--timesteps", "1.5"], "positive integer"),
+        (["--n-envs", "0"], "positive integer"),
+        (["--checkpoint-freq", "0"], "-1 to disable"),
+        (["--checkpoint-freq", "-5"], "-1 to disable"),
+        (["--eval-freq", "0"], "-1 to disable"),
+        (["--seed", "-1"], ">= 0"),
+        (["--resume", "/nonexistent/model.zip"], "does not exist"),
+        (["-conf", "/nonexistent.yml"], "does not exist"),
+        (["-params", "bogus"], "KEY:VALUE"),
+        (["-params", "learning_rate:exp_1e-3"], "schedule"),
+        (["-params", "n_steps:0"], "cannot build"),
+        (["-params", "env_wrapper:'gymnasium.wrappers.ClipAction'"], "does not apply"),
+        (["--env-kwargs", "no_such_option:1"], "cannot build"),
+    ],
+)
 def test_train_refuses_bad_arguments_before_writing(tmp_path, capsys, argv, needle):
     out = tmp_path / "out"
     assert _exit_code(train.main, ["--out", str(out), "--timesteps", "64", *argv]) == 2
@@ -303,9 +432,24 @@ def test_default_frequencies_give_a_short_run_validation_and_checkpoints():
 def test_minus_one_disables_checkpoints_and_validation(tmp_path, capsys):
     before = signal.getsignal(signal.SIGINT)
     out = tmp_path / "r"
-    assert train.main(["-conf", str(_conf(tmp_path, TINY_PPO, "p.yml")), "--out", str(out),
-                       "--timesteps", "256", "--eval-freq", "-1", "--checkpoint-freq", "-1",
-                       "--no-progress"]) == 0
+    assert (
+        train.main(
+            [
+                "-conf",
+                str(_conf(tmp_path, TINY_PPO, "p.yml")),
+                "--out",
+                str(out),
+                "--timesteps",
+                "256",
+                "--eval-freq",
+                "-1",
+                "--checkpoint-freq",
+                "-1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert (out / "model.zip").is_file()
     assert not (out / "checkpoints").exists()
     assert not (out / "best").exists()
@@ -315,9 +459,24 @@ def test_minus_one_disables_checkpoints_and_validation(tmp_path, capsys):
 
 def test_no_progress_prints_progress_and_each_validation(tmp_path, capsys):
     out = tmp_path / "r"
-    assert train.main(["-conf", str(_conf(tmp_path, TINY_PPO, "p.yml")), "--out", str(out),
-                       "--timesteps", "512", "--eval-freq", "256", "--checkpoint-freq", "-1",
-                       "--no-progress"]) == 0
+    assert (
+        train.main(
+            [
+                "-conf",
+                str(_conf(tmp_path, TINY_PPO, "p.yml")),
+                "--out",
+                str(out),
+                "--timesteps",
+                "512",
+                "--eval-freq",
+                "256",
+                "--checkpoint-freq",
+                "-1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "eval at 256 steps: mean return" in text
     assert "eval at 512 steps" in text
@@ -329,6 +488,7 @@ def test_no_progress_prints_progress_and_each_validation(tmp_path, capsys):
 
 
 # --- corrupt checkpoints (issue 12) ------------------------------------------------------
+
 
 def _truncate(p):
     data = p.read_bytes()
@@ -368,8 +528,9 @@ def test_corrupt_newest_checkpoint_is_skipped_and_refused(ppo_run, tmp_path, cap
     picked = model_set.newest_complete(run, log=lambda s: None)
     assert picked.ms.model.name == "ppo_1536_steps.zip"
     assert picked.timesteps == 1536
-    assert _exit_code(train.main, ["--resume", str(newest.model), "--out",
-                                   str(tmp_path / "o")]) == 2
+    assert (
+        _exit_code(train.main, ["--resume", str(newest.model), "--out", str(tmp_path / "o")]) == 2
+    )
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
     assert "2048" in err, err
@@ -387,14 +548,17 @@ def test_no_complete_model_is_a_clear_refusal(tmp_path, capsys):
 
 # --- evaluate at the door ----------------------------------------------------------------
 
+
 @pytest.fixture
 def door_cases(ppo_run, sac_run, tmp_path):
     return [
         (["--policies", "nope"], "unknown policy"),
         (["--policies", "ppo:/nonexistent/model.zip"], "no model at"),
         (["--policies", "fixed", "--episode", "999"], "--episode 999"),
-        (["--policies", f"ppo:{ppo_run}/model.zip,ppo:{ppo_run}/best/best_model.zip"],
-         "given twice"),
+        (
+            ["--policies", f"ppo:{ppo_run}/model.zip,ppo:{ppo_run}/best/best_model.zip"],
+            "given twice",
+        ),
         (["--policies", f"ppo:{sac_run}/model.zip"], "trained with sac"),
         (["--policies", "fixed", "--env-kwargs", "no_such_option:1"], "env options"),
         (["--policies", "fixed", "--horizon", "0"], "positive integer"),
@@ -422,14 +586,28 @@ def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path, capsys):
     out.mkdir()
     (out / "traces.png").write_bytes(b"stale")
     (out / "keep.txt").write_text("not ours")
-    assert evaluate.main(["--policies", "conventional", "--scenarios", "val", "--out",
-                          str(out)]) == 0
+    assert (
+        evaluate.main(["--policies", "conventional", "--scenarios", "val", "--out", str(out)]) == 0
+    )
     assert not (out / "traces.png").exists()  # this run draws none: no stale plot left
     assert (out / "keep.txt").exists()
     assert (out / "results.md").exists()
     capsys.readouterr()
-    assert evaluate.main(["--policies", f"sac:{sac_run}/best/best_model.zip", "--scenarios",
-                          "val", "--horizon", "6", "--out", str(out)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                f"sac:{sac_run}/best/best_model.zip",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "6",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert (out / "traces.png").stat().st_size > 1000
     cap = capsys.readouterr()
     assert "sac:" in cap.err
@@ -440,8 +618,21 @@ def test_evaluate_sac_best_and_cleans_stale_outputs(sac_run, tmp_path, capsys):
 
 def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert evaluate.main(["--policies", "ppo:agents/data/ppo_default/model.zip",
-                          "--scenarios", "val", "--horizon", "4", "--out", "rep"]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                "ppo:agents/data/ppo_default/model.zip",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "4",
+                "--out",
+                "rep",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "rep" / "results.csv").is_file()
 
 
@@ -460,14 +651,22 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     and migrate_legacy rewrites it into the current, loadable format."""
     run = tmp_path / "old"
     shutil.copytree(REPO / "agents" / "data" / "ppo_default", run)
-    legacy = {"algo": "ppo", "env_id": "servo_env/ServoTuning-v1", "frame_stack": 4, "n_envs": 32,
-              "n_timesteps": 2200000, "policy": "MlpPolicy", "env_kwargs": {},
-              "normalize": {"norm_obs": True, "norm_reward": False}, "gamma": 0.3,
-              "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
-              "policy_kwargs": {"features_extractor_class":
-                                "<class 'agents.learning.features.SignalStats'>",
-                                "features_extractor_kwargs": {"features_dim": 256,
-                                                              "n_samples": 16}}}
+    legacy = {
+        "algo": "ppo",
+        "env_id": "servo_env/ServoTuning-v1",
+        "frame_stack": 4,
+        "n_envs": 32,
+        "n_timesteps": 2200000,
+        "policy": "MlpPolicy",
+        "env_kwargs": {},
+        "normalize": {"norm_obs": True, "norm_reward": False},
+        "gamma": 0.3,
+        "learning_rate": "<function linear_schedule.<locals>.value at 0x7f613d6b7f60>",
+        "policy_kwargs": {
+            "features_extractor_class": "<class 'agents.learning.features.SignalStats'>",
+            "features_extractor_kwargs": {"features_dim": 256, "n_samples": 16},
+        },
+    }
     (run / "config.yml").write_text(yaml.safe_dump(legacy))
     (run / "args.yml").write_text(yaml.safe_dump({"hyperparams": "/tmp/ppo4.yml"}))
     assert model_set.model_set(run / "model.zip").layout == "legacy"
@@ -476,12 +675,12 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     assert model_set.model_set(run / "model.zip").layout == "ours"
     raw = hyperparams.read_hyperparams(run / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4"
-    assert "hyperparams" not in yaml.safe_load(
-        (run / "args.yml").read_text())
+    assert "hyperparams" not in yaml.safe_load((run / "args.yml").read_text())
     assert not migrate.migrate_legacy(run)
 
 
 # --- slow: kill test, rl-zoo3, the wheel -------------------------------------------------
+
 
 def _env():
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
@@ -500,16 +699,44 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
     conf = _conf(tmp_path, TINY_PPO, "p.yml")
     run = tmp_path / "run"
     total = 12288
-    fresh = [PY, str(REPO / "train.py"), "-conf", str(conf), "--out", str(run), "--timesteps",
-             str(total), "--checkpoint-freq", "512", "--eval-freq", "4096", "--no-progress"]
-    resume = [PY, str(REPO / "train.py"), "--resume", str(run), "--no-progress",
-              "--checkpoint-freq", "512", "--eval-freq", "4096"]
+    fresh = [
+        PY,
+        str(REPO / "train.py"),
+        "-conf",
+        str(conf),
+        "--out",
+        str(run),
+        "--timesteps",
+        str(total),
+        "--checkpoint-freq",
+        "512",
+        "--eval-freq",
+        "4096",
+        "--no-progress",
+    ]
+    resume = [
+        PY,
+        str(REPO / "train.py"),
+        "--resume",
+        str(run),
+        "--no-progress",
+        "--checkpoint-freq",
+        "512",
+        "--eval-freq",
+        "4096",
+    ]
     rng = np.random.default_rng(11)
     graceful = 0
     for k, sig in enumerate([signal.SIGINT, signal.SIGKILL, signal.SIGTERM]):
         argv = resume if model_set.candidates(run) else fresh
-        p = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            argv,
+            cwd=tmp_path,
+            env=_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         if sig == signal.SIGKILL:
             time.sleep(float(rng.uniform(1.0, 4.5)))
         else:  # wait until training runs, then a random moment into it
@@ -533,8 +760,9 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
         assert stats["timesteps"] == checked.timesteps < total
         graceful += 1
     assert graceful >= 2
-    final = subprocess.run(resume, cwd=tmp_path, env=_env(), capture_output=True, text=True,
-                           timeout=120)
+    final = subprocess.run(
+        resume, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120
+    )
     assert final.returncode == 0, final.stderr[-3000:]
     # SB3 completes the rollout under way (4 envs x 64 steps), as in any run
     assert total <= _steps(run) < total + 256
@@ -548,12 +776,40 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     under their own labels, and refuses its checkpoint, whose statistics zoo did not keep."""
     pytest.importorskip("rl_zoo3")
     logs = tmp_path / "logs"
-    cmd = [PY, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "servo_env/ServoTuning-v1",
-           "--gym-packages", "servo_env", "-conf", str(REPO / "agents/hyperparams/ppo.yml"),
-           "-n", "512", "-f", str(logs), "--seed", "0", "--device", "cpu",
-           "--eval-freq", "512", "--eval-episodes", "2", "--save-freq", "256",
-           "-params", "n_envs:2", "n_steps:128", "batch_size:128", "n_epochs:1",
-           "--env-kwargs", "sensors:'rig'"]
+    cmd = [
+        PY,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        "servo_env/ServoTuning-v1",
+        "--gym-packages",
+        "servo_env",
+        "-conf",
+        str(REPO / "agents/hyperparams/ppo.yml"),
+        "-n",
+        "512",
+        "-f",
+        str(logs),
+        "--seed",
+        "0",
+        "--device",
+        "cpu",
+        "--eval-freq",
+        "512",
+        "--eval-episodes",
+        "2",
+        "--save-freq",
+        "256",
+        "-params",
+        "n_envs:2",
+        "n_steps:128",
+        "batch_size:128",
+        "n_epochs:1",
+        "--env-kwargs",
+        "sensors:'rig'",
+    ]
     r = subprocess.run(cmd, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr[-3000:]
     run = logs / "ppo" / "servo_env-ServoTuning-v1_1"
@@ -565,8 +821,21 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     assert pol.env_kwargs == {"sensors": "rig"}
     assert pol.model.learning_rate(0.5) == pytest.approx(2.5e-4)  # lin_5e-4
     rep = tmp_path / "rep"
-    assert evaluate.main(["--policies", f"zoo={model},zoo-best={run / 'best_model.zip'},fixed",
-                          "--scenarios", "val", "--horizon", "6", "--out", str(rep)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policies",
+                f"zoo={model},zoo-best={run / 'best_model.zip'},fixed",
+                "--scenarios",
+                "val",
+                "--horizon",
+                "6",
+                "--out",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     md = (rep / "results.md").read_text()
     assert "| zoo | all |" in md
     assert "| zoo-best | all |" in md
@@ -575,18 +844,19 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     capsys.readouterr()
     ckpt = run / "rl_model_256_steps.zip"
     assert ckpt.is_file()
-    assert _exit_code(evaluate.main, ["--policies", f"z={ckpt}", "--out", str(tmp_path / "x")]
-                      ) == 2
+    assert _exit_code(evaluate.main, ["--policies", f"z={ckpt}", "--out", str(tmp_path / "x")]) == 2
     assert "statistics" in capsys.readouterr().err
 
 
 def _tracked_copy(dst: Path) -> Path:
-    files = subprocess.run(["git", "-C", str(REPO), "ls-files"], capture_output=True,
-                           text=True)
+    files = subprocess.run(["git", "-C", str(REPO), "ls-files"], capture_output=True, text=True)
     names = files.stdout.split() if files.returncode == 0 and files.stdout else None
     if names is None:
-        shutil.copytree(REPO, dst, ignore=shutil.ignore_patterns(".venv", "runs", "report",
-                                                                 "__pycache__", ".git"))
+        shutil.copytree(
+            REPO,
+            dst,
+            ignore=shutil.ignore_patterns(".venv", "runs", "report", "__pycache__", ".git"),
+        )
         return dst
     for n in names:
         (dst / n).parent.mkdir(parents=True, exist_ok=True)
@@ -603,9 +873,13 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     # The venv's own setuptools (torch and tensorboard pull in a recent one) saves a
     # download; a machine where it is too old for pyproject builds in isolation.
     for isolation in (["--no-build-isolation"], []):
-        r = subprocess.run([PY, "-m", "pip", "wheel", ".", "--no-deps", *isolation, "-q",
-                            "-w", str(dist)], cwd=src, capture_output=True, text=True,
-                           timeout=300)
+        r = subprocess.run(
+            [PY, "-m", "pip", "wheel", ".", "--no-deps", *isolation, "-q", "-w", str(dist)],
+            cwd=src,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         if r.returncode == 0:
             break
     assert r.returncode == 0, r.stderr[-3000:]
@@ -614,9 +888,14 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
         z.extractall(site)
-    for need in ("agents/hyperparams/ppo.yml", "agents/hyperparams/sac.yml",
-                 "agents/data/ppo_default/model.zip", "agents/data/ppo_default/vecnormalize.pkl",
-                 "agents/data/ppo_default/config.yml", "servo_env/data/atlas.npz"):
+    for need in (
+        "agents/hyperparams/ppo.yml",
+        "agents/hyperparams/sac.yml",
+        "agents/data/ppo_default/model.zip",
+        "agents/data/ppo_default/vecnormalize.pkl",
+        "agents/data/ppo_default/config.yml",
+        "servo_env/data/atlas.npz",
+    ):
         assert need in names, need
     meta = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     eps = (site / meta).read_text()
@@ -625,15 +904,18 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     assert any(n.endswith("licenses/LICENSE") or n.endswith("/LICENSE") for n in names)
     work = tmp_path / "elsewhere"
     work.mkdir()
-    code = ("import agents, sys; from pathlib import Path; "
-            f"assert Path(agents.__file__).is_relative_to({str(site)!r}), agents.__file__; "
-            "from agents.learning.rl import load_hyperparams; "
-            "assert load_hyperparams('ppo')['n_envs'] == 32; "
-            "from agents.benchmark.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
-            "agents/data/ppo_default/model.zip', '--scenarios', 'val', '--horizon', '4', "
-            "'--out', 'rep']))")
+    code = (
+        "import agents, sys; from pathlib import Path; "
+        f"assert Path(agents.__file__).is_relative_to({str(site)!r}), agents.__file__; "
+        "from agents.learning.rl import load_hyperparams; "
+        "assert load_hyperparams('ppo')['n_envs'] == 32; "
+        "from agents.benchmark.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
+        "agents/data/ppo_default/model.zip', '--scenarios', 'val', '--horizon', '4', "
+        "'--out', 'rep']))"
+    )
     env = dict(_env(), PYTHONPATH=str(site))
-    r = subprocess.run([PY, "-c", code], cwd=work, env=env, capture_output=True, text=True,
-                       timeout=180)
+    r = subprocess.run(
+        [PY, "-c", code], cwd=work, env=env, capture_output=True, text=True, timeout=180
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     assert "| ppo | all |" in (work / "rep" / "results.md").read_text()

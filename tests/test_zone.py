@@ -19,8 +19,13 @@ P_R = parse_range("0:0.45:0.05")
 @pytest.fixture(scope="module")
 def zones():
     base = dict(v_off=0.15, v_amp=0.1, t_l=0.058)
-    cases = {"std": {}, "off10": {"v_off": 0.10}, "off20": {"v_off": 0.20},
-             "load2": {"t_l": 0.116}, "load4": {"t_l": 0.232}}
+    cases = {
+        "std": {},
+        "off10": {"v_off": 0.10},
+        "off20": {"v_off": 0.20},
+        "load2": {"t_l": 0.116},
+        "load4": {"t_l": 0.232},
+    }
     return {k: find_zone(**{**base, **kw}, p_r=P_R) for k, kw in cases.items()}
 
 
@@ -150,15 +155,18 @@ def test_cli_writes_only_what_it_is_asked(tmp_path, monkeypatch, capsys):
     assert "computed in" in out
 
 
-@pytest.mark.parametrize(("args", "msg"), [
-    (["--p-r", "0:0.4:1e-9"], "at most 10000"),
-    (["--p-r", "0:0.4:0"], "step > 0"),
-    (["--p-r", "0.4:0:0.1"], "stop >= start"),
-    (["--p-r", "a,b"], "numbers"),
-    (["--p-r", "0:nan:0.1"], "finite"),
-    (["--x0-range", "0.1"], "x0-range"),
-    (["--v-amp", "0"], "v_amp"),
-])
+@pytest.mark.parametrize(
+    ("args", "msg"),
+    [
+        (["--p-r", "0:0.4:1e-9"], "at most 10000"),
+        (["--p-r", "0:0.4:0"], "step > 0"),
+        (["--p-r", "0.4:0:0.1"], "stop >= start"),
+        (["--p-r", "a,b"], "numbers"),
+        (["--p-r", "0:nan:0.1"], "finite"),
+        (["--x0-range", "0.1"], "x0-range"),
+        (["--v-amp", "0"], "v_amp"),
+    ],
+)
 def test_cli_refuses_bad_grids_with_usage_error(args, msg, capsys, tmp_path):
     with pytest.raises(SystemExit) as e:
         zone_cli.main([*args, "--json", str(tmp_path / "z.json")])
@@ -187,8 +195,25 @@ def test_cli_cavitation_flag_is_the_floored_model(capsys):
 
 def test_cli_writes_json_and_plot(tmp_path):
     js, png = tmp_path / "zone.json", tmp_path / "zone.png"
-    assert zone_cli.main(["--v-off", "0.15", "--v-amp", "0.1", "--t-l", "0.058", "--p-r",
-                      "0:0.1:0.05", "--json", str(js), "--plot", str(png)]) == 0
+    assert (
+        zone_cli.main(
+            [
+                "--v-off",
+                "0.15",
+                "--v-amp",
+                "0.1",
+                "--t-l",
+                "0.058",
+                "--p-r",
+                "0:0.1:0.05",
+                "--json",
+                str(js),
+                "--plot",
+                str(png),
+            ]
+        )
+        == 0
+    )
     data = json.loads(js.read_text())
     for key in ("conventional", "p_r", "lower", "upper", "w_d_lower", "w_d_upper"):
         assert key in data

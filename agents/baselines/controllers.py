@@ -58,8 +58,9 @@ class FixedTuning(_Policy):
         self.x0, self.p_r = x0, p_r
 
     def _act(self, obs, episode_start):
-        return np.repeat(self.map.action(self.x0, self.p_r, effective=False)[None], len(obs),
-                         axis=0)
+        return np.repeat(
+            self.map.action(self.x0, self.p_r, effective=False)[None], len(obs), axis=0
+        )
 
 
 class ZoneTableController(_Policy):
@@ -87,14 +88,21 @@ class ZoneTableController(_Policy):
                 # The shipped table was made from the shipped thesis-model atlas; any other
                 # atlas (a user's, or the floored model's) gets a table of its own.
                 shipped = ZoneTable.load(DEFAULT_TABLE)
-                table = shipped if (shipped.model == self.atlas.model.as_dict()
-                                    and self.atlas.meta == resolve_atlas(None).meta) \
+                table = (
+                    shipped
+                    if (
+                        shipped.model == self.atlas.model.as_dict()
+                        and self.atlas.meta == resolve_atlas(None).meta
+                    )
                     else ZoneTable.build(self.atlas)
+                )
             elif not isinstance(table, ZoneTable):
                 table = ZoneTable.load(table)
             if table.model != self.atlas.model.as_dict():
-                raise ValueError(f"the zone table was made for model {table.model}, the env's "
-                                 f"atlas for {self.atlas.model.as_dict()}")
+                raise ValueError(
+                    f"the zone table was made for model {table.model}, the env's "
+                    f"atlas for {self.atlas.model.as_dict()}"
+                )
             self.table = table
             self.window = window
             self._est = None
@@ -105,8 +113,10 @@ class ZoneTableController(_Policy):
     def observe_infos(self, infos) -> None:
         """The true condition of the interval just run (used only when ``oracle``)."""
         if self.oracle:
-            self._cond = {k: np.array([i["condition"][k] for i in infos]) for k in
-                          ("v_off", "v_amp", "t_l", "temperature")}
+            self._cond = {
+                k: np.array([i["condition"][k] for i in infos])
+                for k in ("v_off", "v_amp", "t_l", "temperature")
+            }
 
     def oracle_actions(self, infos) -> np.ndarray:
         """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
@@ -114,8 +124,7 @@ class ZoneTableController(_Policy):
         return self._oracle()
 
     def _oracle(self) -> np.ndarray:
-        x0, pr, _ = self._search(*(self._cond[k] for k in
-                                   ("v_off", "v_amp", "t_l", "temperature")))
+        x0, pr, _ = self._search(*(self._cond[k] for k in ("v_off", "v_amp", "t_l", "temperature")))
         self.last_estimate = self._cond
         return self.map.action(x0, pr)
 
@@ -123,8 +132,9 @@ class ZoneTableController(_Policy):
         n = len(obs)
         if self.oracle:
             if self._cond is None or len(self._cond["v_off"]) != n:
-                raise RuntimeError("oracle=True needs observe_infos(infos) (the reset infos "
-                                   "first) before predict")
+                raise RuntimeError(
+                    "oracle=True needs observe_infos(infos) (the reset infos first) before predict"
+                )
             return self._oracle()
         else:
             if self._est is None or self._est.n != n:
@@ -149,8 +159,11 @@ class ZoneAdaptiveController(_Policy):
     def __init__(self, env, atlas=None, *, window: int = 4):
         iface = interface_of(env)
         self.map = iface.actions
-        self.atlas = iface.atlas if atlas is None else (
-            atlas if isinstance(atlas, Atlas) else Atlas.load(atlas))
+        self.atlas = (
+            iface.atlas
+            if atlas is None
+            else (atlas if isinstance(atlas, Atlas) else Atlas.load(atlas))
+        )
         self._search = TuningSearch(self.atlas)
         self.window = window
         self._layout = iface.observations
@@ -163,9 +176,14 @@ class ZoneAdaptiveController(_Policy):
     def _act(self, obs, episode_start):
         n = len(obs)
         if self._ident is None or self._ident.n != n:
-            self._ident = ConditionIdentifier(n, self._layout, self._dt_star, self.window,
-                                              params=self.atlas.params(),
-                                              t_range=self._t_range)
+            self._ident = ConditionIdentifier(
+                n,
+                self._layout,
+                self._dt_star,
+                self.window,
+                params=self.atlas.params(),
+                t_range=self._t_range,
+            )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)
         est = self._ident.update(obs)

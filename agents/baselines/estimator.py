@@ -32,8 +32,14 @@ from servo_env.model.params import PlantParams
 class ConditionEstimator:
     """Sliding-window estimator of ``(v_off, v_amp, t_l)`` for ``n`` environments."""
 
-    def __init__(self, n: int, layout: ObservationLayout, dt_star: float, window: int = 4,
-                 params: PlantParams | None = None):
+    def __init__(
+        self,
+        n: int,
+        layout: ObservationLayout,
+        dt_star: float,
+        window: int = 4,
+        params: PlantParams | None = None,
+    ):
         if window < 1:
             raise ValueError(f"window must be >= 1 interval; got {window}")
         n_samples = layout.n_samples
@@ -56,8 +62,11 @@ class ConditionEstimator:
         m = self.m
         sig = self.layout.decode(np.asarray(obs, dtype=float))
         phi, p1, p2, cmd = sig["phi"], sig["p1"], sig["p2"], sig["cmd"]
-        for buf, new in ((self.cmd, cmd), (self.phi, phi),
-                         (self.torque, p1 - p2 - self.gamma * phi)):
+        for buf, new in (
+            (self.cmd, cmd),
+            (self.phi, phi),
+            (self.torque, p1 - p2 - self.gamma * phi),
+        ):
             buf[:, :-m] = buf[:, m:]
             buf[:, -m:] = new
         w = self.cmd.shape[1]
@@ -70,5 +79,8 @@ class ConditionEstimator:
         span = np.maximum(k - 1, 1) * self.dt_s
         mean_torque = np.where(valid, self.torque, 0.0).sum(axis=1) / k
         t_l = mean_torque - self.alpha * (self.phi[:, -1] - first) / span
-        return {"v_off": 0.5 * (big + small), "v_amp": 0.5 * (big - small),
-                "t_l": np.maximum(t_l, 0.0)}
+        return {
+            "v_off": 0.5 * (big + small),
+            "v_amp": 0.5 * (big - small),
+            "t_l": np.maximum(t_l, 0.0),
+        }

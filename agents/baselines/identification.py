@@ -59,8 +59,15 @@ def temperature_from_ratio(r, t_range=(30.0, 60.0), iters: int = 48) -> np.ndarr
 class ConditionIdentifier:
     """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs."""
 
-    def __init__(self, n: int, layout: ObservationLayout, dt_star: float, window: int = 4,
-                 params: PlantParams | None = None, t_range=(30.0, 60.0)):
+    def __init__(
+        self,
+        n: int,
+        layout: ObservationLayout,
+        dt_star: float,
+        window: int = 4,
+        params: PlantParams | None = None,
+        t_range=(30.0, 60.0),
+    ):
         if not (isinstance(window, int) and window >= 1):
             raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
         n_samples = layout.n_samples
@@ -122,8 +129,13 @@ class ConditionIdentifier:
         span = np.maximum(t[rows, -1], self.h)
         tl_nom = (-y[:, -1] - gamma * i_phi[:, -1]) / span
         t_l = np.where(enough, t_l, tl_nom)
-        return {"v_off": 0.5 * (big + small), "v_amp": 0.5 * (big - small),
-                "t_l": np.maximum(t_l, 0.0), "gamma": gamma, "temperature": temperature}
+        return {
+            "v_off": 0.5 * (big + small),
+            "v_amp": 0.5 * (big - small),
+            "t_l": np.maximum(t_l, 0.0),
+            "gamma": gamma,
+            "temperature": temperature,
+        }
 
     def leakage_scale(self, x0, p_r) -> dict:
         """Leakage scale ``s`` (1 at the nominal oil) and the temperature it implies.
@@ -150,13 +162,16 @@ class ConditionIdentifier:
         xv = np.empty_like(cmd)
         xv[:, 0] = cmd[:, 0]
         for k in range(1, w):
-            xv[:, k] = (e * xv[:, k - 1] + (1 - g) * cmd[:, k] + (g - e) * cmd[:, k - 1])
+            xv[:, k] = e * xv[:, k - 1] + (1 - g) * cmd[:, k] + (g - e) * cmd[:, k - 1]
             restart = first == k
             xv[restart, k] = cmd[restart, k]
         y = np.stack([xv, p1, p2, phi], axis=-1).reshape(-1, 4)
         pp = self.params
-        rows = dict(config="new", x0=np.repeat(np.asarray(x0, float), w),
-                    p_r=np.repeat(np.asarray(p_r, float), w))
+        rows = dict(
+            config="new",
+            x0=np.repeat(np.asarray(x0, float), w),
+            p_r=np.repeat(np.asarray(p_r, float), w),
+        )
         full = pack_params(n * w, pp, **rows)
         dry = pack_params(n * w, pp.replace(c_im=0.0, c_em=0.0), **rows)
         inp = pack_input(n * w, kind="const", v_off=cmd.reshape(-1), v_amp=0.0)
@@ -165,8 +180,7 @@ class ConditionIdentifier:
         leak = r0 - rhs_batch(np.zeros(n * w), y, full, inp, route)[:, 1].reshape(n, w)
         rows_ = np.arange(n)
         lhs = p1 - p1[rows_, first][:, None] - cumtrapz(r0, self.h, valid)
-        _, neg_s = lstsq([np.ones_like(p1), cumtrapz(leak, self.h, valid)], lhs, RIDGE,
-                         valid).T
+        _, neg_s = lstsq([np.ones_like(p1), cumtrapz(leak, self.h, valid)], lhs, RIDGE, valid).T
         s = -neg_s
         lo, hi = (1.0 / float(viscosity_ratio(T)) for T in self.t_range)
         temperature = temperature_from_ratio(1.0 / np.clip(s, lo, hi), self.t_range)

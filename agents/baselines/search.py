@@ -52,8 +52,9 @@ class TuningSearch:
         c = sp.coefficients[..., list(FIELDS)]  # (n_x0, n_pr, n_voff, n_ratio, n_tl, n_T, 2)
         self.tshape = c.shape[:2]
         # (condition coefficients, field x tuning coefficients): a slice is one matmul.
-        self.cmat = np.ascontiguousarray(np.transpose(c, (2, 3, 4, 5, 6, 0, 1)).reshape(
-            int(np.prod(c.shape[2:6])), -1))
+        self.cmat = np.ascontiguousarray(
+            np.transpose(c, (2, 3, 4, 5, 6, 0, 1)).reshape(int(np.prod(c.shape[2:6])), -1)
+        )
         self.lo, self.hi = interp.lower, interp.upper
         self.lx = np.linspace(self.lo[0], self.hi[0], N_X0)
         self.pr = np.linspace(self.lo[1], self.hi[1], N_PR)
@@ -69,15 +70,26 @@ class TuningSearch:
     def slices(self, v_off, v_amp, t_l, temperature) -> np.ndarray:
         """``S`` ``(n, 2, n_x0_coef, n_pr_coef)``: the 2-D tuning spline of each condition."""
         v_off = np.asarray(v_off, float)
-        pts = np.stack([v_off, np.asarray(v_amp, float) / np.maximum(v_off, 1e-300),
-                        np.asarray(t_l, float), np.asarray(temperature, float)], axis=-1)
+        pts = np.stack(
+            [
+                v_off,
+                np.asarray(v_amp, float) / np.maximum(v_off, 1e-300),
+                np.asarray(t_l, float),
+                np.asarray(temperature, float),
+            ],
+            axis=-1,
+        )
         if not np.all(np.isfinite(pts)):
             raise ValueError("conditions must be finite")
         pts = np.clip(pts, self.lo[2:], self.hi[2:])
         w = [_design(pts[:, j], self.t[2 + j], self.k[2 + j]) for j in range(4)]
         n = len(pts)
-        outer = (w[0][:, :, None, None, None] * w[1][:, None, :, None, None]
-                 * w[2][:, None, None, :, None] * w[3][:, None, None, None, :])
+        outer = (
+            w[0][:, :, None, None, None]
+            * w[1][:, None, :, None, None]
+            * w[2][:, None, None, :, None]
+            * w[3][:, None, None, None, :]
+        )
         s = (outer.reshape(n, -1) @ self.cmat).reshape(n, 2, *self.tshape)
         # B = P_c - P: the B-splines sum to one, so adding the condition's reference
         # peak to every coefficient of the -P slice adds it to the function.
@@ -86,8 +98,9 @@ class TuningSearch:
 
     def __call__(self, v_off, v_amp, t_l, temperature):
         """Best ``(x0, p_r, margin)``, arrays over the (broadcast) conditions."""
-        b = np.broadcast_arrays(*(np.asarray(v, float).ravel() for v in
-                                  (v_off, v_amp, t_l, temperature)))
+        b = np.broadcast_arrays(
+            *(np.asarray(v, float).ravel() for v in (v_off, v_amp, t_l, temperature))
+        )
         n = b[0].size
         s = self.slices(*b)
         vals = self.bx @ s @ self.bp.T  # (n, 2, N_X0, N_PR)
@@ -134,12 +147,20 @@ def bspline_basis_torch(x, t: np.ndarray, k: int):
     last = torch.nonzero(tt[:-1] < tt[1:]).max()
     b[:, last] = torch.where(x == tt[n], torch.ones_like(x), b[:, last])
     for d in range(1, k + 1):
-        left_den = tt[d:-1] - tt[:-d - 1]
-        right_den = tt[d + 1:] - tt[1:-d]
-        left = torch.where(left_den > 0, (x_ - tt[None, :-d - 1]) / torch.where(
-            left_den > 0, left_den, torch.ones_like(left_den)), torch.zeros(1, dtype=x.dtype))
-        right = torch.where(right_den > 0, (tt[None, d + 1:] - x_) / torch.where(
-            right_den > 0, right_den, torch.ones_like(right_den)), torch.zeros(1, dtype=x.dtype))
+        left_den = tt[d:-1] - tt[: -d - 1]
+        right_den = tt[d + 1 :] - tt[1:-d]
+        left = torch.where(
+            left_den > 0,
+            (x_ - tt[None, : -d - 1])
+            / torch.where(left_den > 0, left_den, torch.ones_like(left_den)),
+            torch.zeros(1, dtype=x.dtype),
+        )
+        right = torch.where(
+            right_den > 0,
+            (tt[None, d + 1 :] - x_)
+            / torch.where(right_den > 0, right_den, torch.ones_like(right_den)),
+            torch.zeros(1, dtype=x.dtype),
+        )
         b = left * b[:, :-1] + right * b[:, 1:]
     return b[:, :n]
 

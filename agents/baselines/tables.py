@@ -67,22 +67,32 @@ class ZoneTable:
         V, R, L = np.meshgrid(*axes, indexing="ij")
         x0, pr, m = TuningSearch(atlas, rounds=0)(V, R * V, L, temperature)
         shape = V.shape
-        return cls(*axes, x0.reshape(shape), pr.reshape(shape), m.reshape(shape), temperature,
-                   atlas.model.as_dict())
+        return cls(
+            *axes,
+            x0.reshape(shape),
+            pr.reshape(shape),
+            m.reshape(shape),
+            temperature,
+            atlas.model.as_dict(),
+        )
 
     def lookup(self, v_off, v_amp, t_l) -> tuple[np.ndarray, np.ndarray]:
         """Interpolated ``(x0, p_r)``; conditions outside the table are clipped onto it."""
-        v_off, v_amp, t_l = np.broadcast_arrays(*(np.asarray(v, float) for v in
-                                                  (v_off, v_amp, t_l)))
-        pts = np.clip(np.stack([v_off, v_amp / np.maximum(v_off, 1e-300), t_l], -1),
-                      self._lo, self._hi)
+        v_off, v_amp, t_l = np.broadcast_arrays(
+            *(np.asarray(v, float) for v in (v_off, v_amp, t_l))
+        )
+        pts = np.clip(
+            np.stack([v_off, v_amp / np.maximum(v_off, 1e-300), t_l], -1), self._lo, self._hi
+        )
         v = self._f(pts)
         return np.exp(v[..., 0]), v[..., 1]
 
     def save(self, path) -> None:
         """Write the table to ``path`` as JSON (format 3), atomically."""
-        d = {k: np.asarray(getattr(self, k)).tolist() for k in
-             ("v_off", "ratio", "t_l", "x0", "p_r", "margin")}
+        d = {
+            k: np.asarray(getattr(self, k)).tolist()
+            for k in ("v_off", "ratio", "t_l", "x0", "p_r", "margin")
+        }
         d["temperature"] = self.temperature
         d["model"] = self.model
         d["format_version"] = 3
@@ -93,20 +103,26 @@ class ZoneTable:
         """The table :meth:`save` wrote at ``path``; a ``ValueError`` unless its format is 3."""
         d = json.loads(Path(path).read_text())
         if d.get("format_version") != 3:
-            raise ValueError(f"{path}: zone-table format {d.get('format_version')!r}; this "
-                             "code reads 3 (rebuild it with python -m agents.baselines.tables)")
+            raise ValueError(
+                f"{path}: zone-table format {d.get('format_version')!r}; this "
+                "code reads 3 (rebuild it with python -m agents.baselines.tables)"
+            )
         ModelOptions.from_dict(d["model"])
-        return cls(*(np.asarray(d[k], float) for k in
-                     ("v_off", "ratio", "t_l", "x0", "p_r", "margin")), d["temperature"],
-                   d["model"])
+        return cls(
+            *(np.asarray(d[k], float) for k in ("v_off", "ratio", "t_l", "x0", "p_r", "margin")),
+            d["temperature"],
+            d["model"],
+        )
 
 
 def main() -> int:
     """``python -m agents.baselines.tables``: rebuild the shipped table from the shipped atlas."""
     table = ZoneTable.build(Atlas.load())
     table.save(DEFAULT_TABLE)
-    print(f"wrote {DEFAULT_TABLE}: {table.x0.size} conditions, best margin "
-          f"{table.margin.min():.2f} to {table.margin.max():.2f} dB")
+    print(
+        f"wrote {DEFAULT_TABLE}: {table.x0.size} conditions, best margin "
+        f"{table.margin.min():.2f} to {table.margin.max():.2f} dB"
+    )
     return 0
 
 

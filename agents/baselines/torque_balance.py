@@ -51,8 +51,9 @@ def lstsq(cols, y, ridge: float, valid=None):
     return xp.linalg.solve(ata, at @ y[..., None])[..., 0]
 
 
-def torque_balance(phi, p1, p2, h: float, alpha: float, ridge: float, valid=None,
-                   first=None) -> dict:
+def torque_balance(
+    phi, p1, p2, h: float, alpha: float, ridge: float, valid=None, first=None
+) -> dict:
     """``gamma``, ``t_l`` (and ``c``) per row of the window ``(n, w)`` (module docstring).
 
     ``valid``/``first``: the valid samples of each row and the index of its first one
@@ -71,5 +72,11 @@ def torque_balance(phi, p1, p2, h: float, alpha: float, ridge: float, valid=None
     y = alpha * (phi - phi0) - cumtrapz(p1 - p2, h, valid)
     i_phi = cumtrapz(phi, h, valid)
     beta = lstsq([xp.ones_like(t), i_phi, t], y, ridge, valid)
-    return {"c": beta[:, 0], "gamma": -beta[:, 1], "t_l": -beta[:, 2], "y": y,
-            "i_phi": i_phi, "t": t}
+    return {
+        "c": beta[:, 0],
+        "gamma": -beta[:, 1],
+        "t_l": -beta[:, 2],
+        "y": y,
+        "i_phi": i_phi,
+        "t": t,
+    }

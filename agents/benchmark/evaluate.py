@@ -54,8 +54,7 @@ from agents.common.registry import ALGOS, BASELINES
 from agents.learning.train import StoreDict, positive_int, writable_dir
 
 EVAL_SEED = 2026
-OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png",
-           "episodes.png")
+OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png", "episodes.png")
 SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
 LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
@@ -63,11 +62,12 @@ LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 @dataclass
 class Spec:
     """One ``--policies`` item: a baseline or a saved model, under its row label."""
+
     label: str
-    kind: str                         # a baseline's name, or "learned"
+    kind: str  # a baseline's name, or "learned"
     algo: str | None = None
     path: Path | None = None
-    policy: object = None             # agents.learning.rl.LearnedPolicy, loaded at the door
+    policy: object = None  # agents.learning.rl.LearnedPolicy, loaded at the door
     env_kwargs: dict = field(default_factory=dict)
 
 
@@ -99,8 +99,10 @@ def parse_spec(item: str) -> Spec:
         return Spec(label or algo, "learned", algo, find_path(path))
     if label and rest and not colon:
         return Spec(label, "learned", None, find_path(rest))
-    raise ValueError(f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
-                     f"ALGO in {ALGOS}, or NAME=POLICY / NAME=PATH")
+    raise ValueError(
+        f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
+        f"ALGO in {ALGOS}, or NAME=POLICY / NAME=PATH"
+    )
 
 
 def make_policy(spec, venv):
@@ -126,8 +128,12 @@ def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
     """The vector env of the benchmark: env ``i`` runs scenario ``i`` for ``horizon`` steps."""
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
-    return ServoTuningVecEnv(num_envs=len(scenarios), max_episode_steps=horizon,
-                             scenarios=scenarios, **(env_kwargs or {}))
+    return ServoTuningVecEnv(
+        num_envs=len(scenarios),
+        max_episode_steps=horizon,
+        scenarios=scenarios,
+        **(env_kwargs or {}),
+    )
 
 
 def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
@@ -146,9 +152,24 @@ def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
     observe = getattr(policy, "observe_infos", None)
     if observe:
         observe(venv.reset_infos)
-    keys = ("reward", "in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
-            "travel", "x0", "p_r", "v_off", "v_amp", "t_l", "temperature", "est_v_off",
-            "est_v_amp", "est_t_l", "est_temperature")
+    keys = (
+        "reward",
+        "in_zone",
+        "zone_margin_db",
+        "gain_advantage_db",
+        "peak_margin_db",
+        "travel",
+        "x0",
+        "p_r",
+        "v_off",
+        "v_amp",
+        "t_l",
+        "temperature",
+        "est_v_off",
+        "est_v_amp",
+        "est_t_l",
+        "est_temperature",
+    )
     rec = {k: np.full((n, horizon), np.nan) for k in keys}
     rec["phi"] = np.zeros((n, horizon, venv.config.n_samples))
     rec["cmd"] = np.zeros((n, horizon, venv.config.n_samples))
@@ -160,8 +181,7 @@ def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
         obs, reward, dones, infos = env.step(act)
         starts = dones
         rec["reward"][:, k] = reward
-        for name in ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
-                     "travel"):
+        for name in ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db", "travel"):
             rec[name][:, k] = [i[name] for i in infos]
         for name in ("x0", "p_r"):
             rec[name][:, k] = [i["tuning"][name] for i in infos]
@@ -183,35 +203,64 @@ def episode_metrics(rec: dict) -> dict:
     """Per-episode metrics (arrays ``(n,)``)."""
     from agents.learning.rl import domain_metrics
 
-    return {"episode_reward": rec["reward"].sum(axis=1),
-            **domain_metrics(rec["in_zone"], rec["zone_margin_db"], rec["gain_advantage_db"],
-                             rec["peak_margin_db"], rec["travel"], axis=1)}
+    return {
+        "episode_reward": rec["reward"].sum(axis=1),
+        **domain_metrics(
+            rec["in_zone"],
+            rec["zone_margin_db"],
+            rec["gain_advantage_db"],
+            rec["peak_margin_db"],
+            rec["travel"],
+            axis=1,
+        ),
+    }
 
 
 def conventional_metrics(n: int) -> dict:
     """The reference itself: on the zone's boundary by definition (``G = G_c``, ``P = P_c``)."""
     z = np.zeros(n)
-    return {"episode_reward": z, "time_in_zone_pct": np.full(n, 100.0), "zone_margin_db": z,
-            "gain_advantage_db": z, "peak_margin_db": z, "worst_peak_excess_db": z, "travel": z}
+    return {
+        "episode_reward": z,
+        "time_in_zone_pct": np.full(n, 100.0),
+        "zone_margin_db": z,
+        "gain_advantage_db": z,
+        "peak_margin_db": z,
+        "worst_peak_excess_db": z,
+        "travel": z,
+    }
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="servo-evaluate", description="Benchmark tuning policies on servo_env/ServoTuning-v1.")
-    ap.add_argument("--policies", default=f"conventional,fixed,zone-table,zone-adaptive,"
-                                          f"zone-oracle,ppo:{SHIPPED}",
-                    help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
-                         "zone-oracle, "
-                         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)")
-    ap.add_argument("--sweep", action="append", default=[], metavar="DIR",
-                    help="add every finished trial of an agents.learning.sweep directory (its "
-                         "sweep.json), labelled HP_ENV.sSEED so that seeds pool per variant")
+        prog="servo-evaluate", description="Benchmark tuning policies on servo_env/ServoTuning-v1."
+    )
+    ap.add_argument(
+        "--policies",
+        default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,ppo:{SHIPPED}",
+        help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
+        "zone-oracle, "
+        "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)",
+    )
+    ap.add_argument(
+        "--sweep",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="add every finished trial of an agents.learning.sweep directory (its "
+        "sweep.json), labelled HP_ENV.sSEED so that seeds pool per variant",
+    )
     ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
     ap.add_argument("--out", default="report")
     ap.add_argument("--horizon", type=positive_int, default=200, help="steps per episode")
     ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
-    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE",
-                    help="env options for every policy, over a run's own (rl-zoo3's syntax)")
+    ap.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        metavar="KEY:VALUE",
+        help="env options for every policy, over a run's own (rl-zoo3's syntax)",
+    )
     return ap
 
 
@@ -241,8 +290,7 @@ def sweep_items(root: Path) -> list[str]:
     for t in trials:
         if t.get("status") != "ok":
             continue
-        base = re.sub(r"[^A-Za-z0-9_+-]", "-", "_".join(map(str, t.get("labels") or
-                                                            [t["name"]])))
+        base = re.sub(r"[^A-Za-z0-9_+-]", "-", "_".join(map(str, t.get("labels") or [t["name"]])))
         out.append(f"{base}.s{int(t['seed'])}={algo}:{root / t['run'] / 'model.zip'}")
     if not out:
         raise ValueError(f"{index} lists no finished trial")
@@ -258,8 +306,10 @@ def _door(args, ap):
     except Exception as e:
         ap.error(f"--scenarios {args.scenarios}: {type(e).__name__}: {e}")
     if args.episode is not None and not 0 <= args.episode < len(scen):
-        ap.error(f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
-                 f"(0-{len(scen) - 1})")
+        ap.error(
+            f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
+            f"(0-{len(scen) - 1})"
+        )
     items = [s.strip() for s in args.policies.split(",") if s.strip()]
     for d in args.sweep:
         try:
@@ -277,8 +327,10 @@ def _door(args, ap):
     labels = [s.label for s in specs]
     dup = sorted({x for x in labels if labels.count(x) > 1})
     if dup:
-        ap.error(f"--policies: label(s) {', '.join(dup)} given twice; name each as NAME=POLICY "
-                 f"(e.g. a=ppo:runs/A/model.zip,b=ppo:runs/B/model.zip)")
+        ap.error(
+            f"--policies: label(s) {', '.join(dup)} given twice; name each as NAME=POLICY "
+            f"(e.g. a=ppo:runs/A/model.zip,b=ppo:runs/B/model.zip)"
+        )
     for sp in specs:
         if sp.kind != "learned":
             sp.env_kwargs = dict(args.env_kwargs)
@@ -328,25 +380,37 @@ def main(argv=None) -> int:
         venv = make_eval_env(scen, args.horizon, sp.env_kwargs)
         rec = run_policy(make_policy(sp, venv), venv, args.horizon, desc=name)
         seconds[name] = round(time.perf_counter() - t0, 1)
-        print(f"{name}: {seconds[name]} s, mean episode reward "
-              f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
-              f"{100 * np.nanmean(rec['in_zone']):.1f} %")
+        print(
+            f"{name}: {seconds[name]} s, mean episode reward "
+            f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
+            f"{100 * np.nanmean(rec['in_zone']):.1f} %"
+        )
         recs[name] = rec
         metrics[name] = episode_metrics(rec)
         if np.isfinite(rec["est_t_l"]).any():
-            chans = [k for k in ("v_off", "v_amp", "t_l", "temperature")
-                     if np.isfinite(rec[f"est_{k}"]).any()]
+            chans = [
+                k
+                for k in ("v_off", "v_amp", "t_l", "temperature")
+                if np.isfinite(rec[f"est_{k}"]).any()
+            ]
             err = {k: float(np.nanmean(np.abs(rec[f"est_{k}"] - rec[k]))) for k in chans}
-            notes.append(f"{name} condition identification, mean |error| over all steps: " +
-                         ", ".join(f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}"
-                                   for k, v in err.items()))
+            notes.append(
+                f"{name} condition identification, mean |error| over all steps: "
+                + ", ".join(
+                    f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}" for k, v in err.items()
+                )
+            )
         hi = venv.config.x0_range[1]
-        notes.append(f"{name}: x0 at its upper limit ({hi:g}) on "
-                     f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps")
+        notes.append(
+            f"{name}: x0 at its upper limit ({hi:g}) on "
+            f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps"
+        )
     for sp in specs:
         if sp.kind == "learned":
-            notes.append(f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
-                         f"{json.dumps(sp.env_kwargs, sort_keys=True)}")
+            notes.append(
+                f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
+                f"{json.dumps(sp.env_kwargs, sort_keys=True)}"
+            )
             if sp.policy.caveat:
                 notes.append(f"{sp.label}: {sp.policy.caveat}")
     if args.env_kwargs:
@@ -355,8 +419,11 @@ def main(argv=None) -> int:
     report.write(out, metrics, groups, notes)
     report.plot_episodes(metrics, groups, out / "episodes.png")
     if recs:
-        ep = args.episode if args.episode is not None else (
-            groups.index("drift") if "drift" in groups else 0)
+        ep = (
+            args.episode
+            if args.episode is not None
+            else (groups.index("drift") if "drift" in groups else 0)
+        )
         report.plot_traces(recs, ep, out / "traces.png", 0.1)
         report.plot_tunings(recs, out / "tunings.png")
     print((out / "results.md").read_text())

@@ -37,22 +37,44 @@ from agents.benchmark.stats import aggregate, paired
 from agents.common.registry import BASELINES
 from servo_env.common.fileio import atomic_write, atomic_write_text
 
-METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db", "gain_advantage_db",
-           "peak_margin_db", "worst_peak_excess_db", "travel")
-HEADS = ("episode reward", "time in zone %", "zone margin dB", "gain adv. dB",
-         "peak margin dB", "worst peak excess dB", "travel")
+METRICS = (
+    "episode_reward",
+    "time_in_zone_pct",
+    "zone_margin_db",
+    "gain_advantage_db",
+    "peak_margin_db",
+    "worst_peak_excess_db",
+    "travel",
+)
+HEADS = (
+    "episode reward",
+    "time in zone %",
+    "zone margin dB",
+    "gain adv. dB",
+    "peak margin dB",
+    "worst peak excess dB",
+    "travel",
+)
 KEY_METRICS = ("time_in_zone_pct", "zone_margin_db")
 REFERENCE = "conventional"
 # Paired comparisons: each learned policy against every reference; among the baselines,
 # the on-line computer against the table, and both against the oracle.
 REFS = ("zone-table", "zone-adaptive", "zone-oracle")
-BASELINE_PAIRS = {"zone-table": ("zone-adaptive",), "zone-adaptive": (),
-                  "zone-oracle": ("zone-table", "zone-adaptive")}
+BASELINE_PAIRS = {
+    "zone-table": ("zone-adaptive",),
+    "zone-adaptive": (),
+    "zone-oracle": ("zone-table", "zone-adaptive"),
+}
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
 # One colour per policy in every figure; learned policies take the rest in order.
-COLOURS = {"conventional": "0.5", "fixed": "tab:brown", "zone-table": "tab:blue",
-           "zone-adaptive": "tab:orange", "zone-oracle": "black"}
+COLOURS = {
+    "conventional": "0.5",
+    "fixed": "tab:brown",
+    "zone-table": "tab:blue",
+    "zone-adaptive": "tab:orange",
+    "zone-oracle": "black",
+}
 SPARE = ("tab:green", "tab:red", "tab:purple", "tab:pink", "tab:olive", "tab:cyan")
 
 
@@ -75,8 +97,10 @@ def pool(metrics: dict) -> tuple[dict, dict]:
     for label in metrics:
         m = SEED.match(label)
         members.setdefault(m["base"] if m else label, []).append(label)
-    pooled = {base: {k: np.stack([np.asarray(metrics[lb][k], float) for lb in labels])
-                     for k in METRICS} for base, labels in members.items()}
+    pooled = {
+        base: {k: np.stack([np.asarray(metrics[lb][k], float) for lb in labels]) for k in METRICS}
+        for base, labels in members.items()
+    }
     return pooled, members
 
 
@@ -108,8 +132,12 @@ def summary_rows(pooled: dict, groups) -> list[dict]:
     for name, m in pooled.items():
         for group in group_names(groups):
             sel = _sel(groups, group)
-            row = {"policy": name, "group": group, "runs": m[METRICS[0]].shape[0],
-                   "episodes": int(sel.sum())}
+            row = {
+                "policy": name,
+                "group": group,
+                "runs": m[METRICS[0]].shape[0],
+                "episodes": int(sel.sum()),
+            }
             for k in METRICS:
                 mean, half = _ci95(m[k][:, sel].mean(axis=0))
                 row[k], row[f"{k}_ci95"] = round(mean, 4), round(half, 4)
@@ -128,8 +156,14 @@ def aggregate_rows(pooled: dict, groups) -> list[dict]:
         for k in KEY_METRICS:
             agg = aggregate({n: m[k][:, sel] for n, m in pooled.items() if n != REFERENCE})
             for n, a in agg.items():
-                rows.append({"policy": n, "group": group, "metric": k, **{
-                    f: round(v, 4) for f, v in a.items()}})
+                rows.append(
+                    {
+                        "policy": n,
+                        "group": group,
+                        "metric": k,
+                        **{f: round(v, 4) for f, v in a.items()},
+                    }
+                )
     return rows
 
 
@@ -150,10 +184,20 @@ def paired_rows(pooled: dict, groups, refs=REFS) -> list[dict]:
                     continue
                 for k in KEY_METRICS:
                     r = paired(m[k][:, sel], pooled[ref][k][:, sel])
-                    rows.append({"policy": n, "vs": ref, "group": group, "metric": k,
-                                 **{f: (round(v, 6) if isinstance(v, float)
-                                        and f != "p_wilcoxon" else v)
-                                    for f, v in r.items()}})
+                    rows.append(
+                        {
+                            "policy": n,
+                            "vs": ref,
+                            "group": group,
+                            "metric": k,
+                            **{
+                                f: (
+                                    round(v, 6) if isinstance(v, float) and f != "p_wilcoxon" else v
+                                )
+                                for f, v in r.items()
+                            },
+                        }
+                    )
     return rows
 
 
@@ -196,62 +240,98 @@ def episode_rows(metrics: dict, groups) -> list[dict]:
     for label, m in metrics.items():
         s = SEED.match(label)
         for e in range(len(groups)):
-            rows.append({"policy": s["base"] if s else label,
-                         "run": int(s["seed"]) if s else 0, "label": label, "episode": e,
-                         "group": groups[e], **{k: round(float(m[k][e]), 6) for k in METRICS}})
+            rows.append(
+                {
+                    "policy": s["base"] if s else label,
+                    "run": int(s["seed"]) if s else 0,
+                    "label": label,
+                    "episode": e,
+                    "group": groups[e],
+                    **{k: round(float(m[k][e]), 6) for k in METRICS},
+                }
+            )
     return rows
 
 
 def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
     """Write ``results.md``, ``results.csv`` and ``episodes.csv``; returns the tables."""
     pooled, members = pool(metrics)
-    tables = {"summary": summary_rows(pooled, groups), "aggregate": aggregate_rows(pooled, groups),
-              "paired": paired_rows(pooled, groups), "oracle": oracle_rows(pooled, groups)}
+    tables = {
+        "summary": summary_rows(pooled, groups),
+        "aggregate": aggregate_rows(pooled, groups),
+        "paired": paired_rows(pooled, groups),
+        "oracle": oracle_rows(pooled, groups),
+    }
     atomic_write_text(out / "results.csv", _csv(tables["summary"]))
     atomic_write_text(out / "episodes.csv", _csv(episode_rows(metrics, groups)))
-    lines = ["# servo_env/ServoTuning-v1 benchmark", "",
-             "Per policy and group: mean +- 95 % CI over episodes (of the run mean where a "
-             "policy has several training runs).  `conventional` is the reference circuit: "
-             "its 100 % and 0 dB hold by the zone's definition (not a result).", "",
-             "| policy | group | runs | n | " + " | ".join(HEADS) + " |",
-             "|" + "---|" * (4 + len(HEADS))]
+    lines = [
+        "# servo_env/ServoTuning-v1 benchmark",
+        "",
+        "Per policy and group: mean +- 95 % CI over episodes (of the run mean where a "
+        "policy has several training runs).  `conventional` is the reference circuit: "
+        "its 100 % and 0 dB hold by the zone's definition (not a result).",
+        "",
+        "| policy | group | runs | n | " + " | ".join(HEADS) + " |",
+        "|" + "---|" * (4 + len(HEADS)),
+    ]
     for r in tables["summary"]:
         name = r["policy"] + (" (reference)" if r["policy"] == REFERENCE else "")
         cells = [name, r["group"], str(r["runs"]), str(r["episodes"])]
         cells += [f"{r[k]:.2f} +- {r[k + '_ci95']:.2f}" for k in METRICS]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "## Aggregates over runs and episodes", "",
-              "Interquartile mean (IQM) and mean with 95 % stratified-bootstrap intervals "
-              "(rliable; runs resampled within episodes and episodes resampled).", "",
-              "| policy | group | time in zone % IQM | mean | zone margin dB IQM | mean |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Aggregates over runs and episodes",
+        "",
+        "Interquartile mean (IQM) and mean with 95 % stratified-bootstrap intervals "
+        "(rliable; runs resampled within episodes and episodes resampled).",
+        "",
+        "| policy | group | time in zone % IQM | mean | zone margin dB IQM | mean |",
+        "|---|---|---|---|---|---|",
+    ]
     agg = {(r["policy"], r["group"], r["metric"]): r for r in tables["aggregate"]}
     for (pol, group, metric), r in agg.items():
         if metric != KEY_METRICS[0]:
             continue
         s = agg[(pol, group, KEY_METRICS[1])]
-        lines.append(f"| {pol} | {group} | {r['iqm']:.2f} [{r['iqm_lo']:.2f}, {r['iqm_hi']:.2f}]"
-                     f" | {r['mean']:.2f} [{r['mean_lo']:.2f}, {r['mean_hi']:.2f}] | "
-                     f"{s['iqm']:.3f} [{s['iqm_lo']:.3f}, {s['iqm_hi']:.3f}] | "
-                     f"{s['mean']:.3f} [{s['mean_lo']:.3f}, {s['mean_hi']:.3f}] |")
+        lines.append(
+            f"| {pol} | {group} | {r['iqm']:.2f} [{r['iqm_lo']:.2f}, {r['iqm_hi']:.2f}]"
+            f" | {r['mean']:.2f} [{r['mean_lo']:.2f}, {r['mean_hi']:.2f}] | "
+            f"{s['iqm']:.3f} [{s['iqm_lo']:.3f}, {s['iqm_hi']:.3f}] | "
+            f"{s['mean']:.3f} [{s['mean_lo']:.3f}, {s['mean_hi']:.3f}] |"
+        )
     if tables["paired"]:
-        lines += ["", "## Paired comparisons on the same episodes", "",
-                  "Mean per-episode difference (policy - reference) with a 95 % paired "
-                  "bootstrap interval; two-sided Wilcoxon signed-rank test; probability of "
-                  "improvement P(policy > reference) (rliable); episodes won / tied / lost.",
-                  "", "| policy | vs | group | metric | difference | Wilcoxon p | P(better) | "
-                  "won / tied / lost |", "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Paired comparisons on the same episodes",
+            "",
+            "Mean per-episode difference (policy - reference) with a 95 % paired "
+            "bootstrap interval; two-sided Wilcoxon signed-rank test; probability of "
+            "improvement P(policy > reference) (rliable); episodes won / tied / lost.",
+            "",
+            "| policy | vs | group | metric | difference | Wilcoxon p | P(better) | "
+            "won / tied / lost |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in tables["paired"]:
-            lines.append(f"| {r['policy']} | {r['vs']} | {r['group']} | {r['metric']} | "
-                         f"{r['diff']:+.3f} [{r['diff_lo']:+.3f}, {r['diff_hi']:+.3f}] | "
-                         f"{r['p_wilcoxon']:.2g} | {r['prob_improvement']:.2f} | "
-                         f"{r['wins']} / {r['ties']} / {r['losses']} |")
+            lines.append(
+                f"| {r['policy']} | {r['vs']} | {r['group']} | {r['metric']} | "
+                f"{r['diff']:+.3f} [{r['diff_lo']:+.3f}, {r['diff_hi']:+.3f}] | "
+                f"{r['p_wilcoxon']:.2g} | {r['prob_improvement']:.2f} | "
+                f"{r['wins']} / {r['ties']} / {r['losses']} |"
+            )
     if tables["oracle"]:
-        lines += ["", "## Against the oracle", "",
-                  "Mean over runs and episodes as a fraction of the oracle's; targets: time "
-                  "in zone >= 95 %, margin >= 85 %.", "",
-                  "| policy | group | time in zone / oracle | margin / oracle |",
-                  "|---|---|---|---|"]
+        lines += [
+            "",
+            "## Against the oracle",
+            "",
+            "Mean over runs and episodes as a fraction of the oracle's; targets: time "
+            "in zone >= 95 %, margin >= 85 %.",
+            "",
+            "| policy | group | time in zone / oracle | margin / oracle |",
+            "|---|---|---|---|",
+        ]
+
         def cell(r, k):
             f = r[f"{k}_of_oracle"]
             if f is None:
@@ -261,18 +341,20 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
         for r in tables["oracle"]:
             if r["policy"] == "fixed":
                 continue  # a fraction of the oracle for a tuning that never adapts: noise
-            lines.append(f"| {r['policy']} | {r['group']} | {cell(r, KEY_METRICS[0])} | "
-                         f"{cell(r, KEY_METRICS[1])} |")
+            lines.append(
+                f"| {r['policy']} | {r['group']} | {cell(r, KEY_METRICS[0])} | "
+                f"{cell(r, KEY_METRICS[1])} |"
+            )
     runs = {b: labels for b, labels in members.items() if len(labels) > 1}
     if runs:
-        lines += ["", "Pooled runs: " + "; ".join(f"{b}: {', '.join(v)}" for b, v in
-                                                  runs.items())]
+        lines += ["", "Pooled runs: " + "; ".join(f"{b}: {', '.join(v)}" for b, v in runs.items())]
     lines += ["", *notes, ""]
     atomic_write_text(out / "results.md", "\n".join(lines))
     return tables
 
 
 # --------------------------------------------------------------------------- figures
+
 
 def _save(fig, path):
     with atomic_write(path) as tmp:
@@ -292,17 +374,20 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
     gnames = [g for g in group_names(groups) if g != "all"] or ["all"]
     fig, axes = plt.subplots(2, 1, figsize=(max(7, 1.3 * len(names) * len(gnames)), 7))
     rng = np.random.default_rng(0)
-    for ax, k, lab in zip(axes, KEY_METRICS, ("time in zone [%]", "zone margin [dB]"),
-                          strict=True):
+    for ax, k, lab in zip(axes, KEY_METRICS, ("time in zone [%]", "zone margin [dB]"), strict=True):
         pos, ticks = 0, []
         for gi, g in enumerate(gnames):
             sel = _sel(groups, g)
             for n in names:
                 v = pooled[n][k][:, sel].mean(axis=0)
-                ax.boxplot([v], positions=[pos], widths=0.6, showfliers=False,
-                           medianprops={"color": col[n]})
-                ax.scatter(pos + rng.uniform(-0.2, 0.2, len(v)), v, s=9, color=col[n],
-                           alpha=0.7)
+                ax.boxplot(
+                    [v],
+                    positions=[pos],
+                    widths=0.6,
+                    showfliers=False,
+                    medianprops={"color": col[n]},
+                )
+                ax.scatter(pos + rng.uniform(-0.2, 0.2, len(v)), v, s=9, color=col[n], alpha=0.7)
                 ticks.append((pos, f"{n}\n{g}"))
                 pos += 1
             if gi < len(gnames) - 1:
@@ -313,8 +398,10 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
         if k == "zone_margin_db":
             ax.axhline(0, color="k", lw=0.8)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].set_title("per episode (mean over runs): the conventional reference is 100 % "
-                      "and 0 dB by definition", fontsize=9)
+    axes[0].set_title(
+        "per episode (mean over runs): the conventional reference is 100 % and 0 dB by definition",
+        fontsize=9,
+    )
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -343,8 +430,9 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
     c = next(iter(recs.values()))
     t = dt * np.arange(1, c["reward"].shape[1] + 1)
     jumps = _jumps(c, episode)
-    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True,
-                           gridspec_kw={"height_ratios": [1, 1, 1, 1.6]})
+    fig, ax = plt.subplots(
+        4, 1, figsize=(9, 10), sharex=True, gridspec_kw={"height_ratios": [1, 1, 1, 1.6]}
+    )
     for k in ("v_off", "v_amp", "t_l"):
         ax[0].plot(t, c[k][episode], label=k)
     a2 = ax[0].twinx()
@@ -368,15 +456,18 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
     for a in ax:
         for j in jumps:
             a.axvline(t[j], color="0.6", lw=0.6, ls=":")
-    fig.suptitle(f"episode {episode}: every policy on the same scenario (dotted: condition "
-                 "jumps)", fontsize=10)
+    fig.suptitle(
+        f"episode {episode}: every policy on the same scenario (dotted: condition jumps)",
+        fontsize=10,
+    )
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
 
 
-def plot_tunings(recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0.5),
-                 oracle: str = "zone-oracle") -> None:
+def plot_tunings(
+    recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0.5), oracle: str = "zone-oracle"
+) -> None:
     """Each step's tuning relative to the oracle's at the same step, and the x0 chosen."""
     import matplotlib
 
@@ -388,8 +479,15 @@ def plot_tunings(recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0
     rng = np.random.default_rng(0)
     bins = np.geomspace(*x0_range, 31)
     for name, r in recs.items():
-        a2.hist(r["x0"].ravel(), bins=bins, histtype="step", color=col[name], lw=1.4,
-                density=True, label=name)
+        a2.hist(
+            r["x0"].ravel(),
+            bins=bins,
+            histtype="step",
+            color=col[name],
+            lw=1.4,
+            density=True,
+            label=name,
+        )
         if oracle in recs and name != oracle:
             dx = np.log(r["x0"] / recs[oracle]["x0"]).ravel()
             dp = (r["p_r"] - recs[oracle]["p_r"]).ravel()
@@ -399,8 +497,9 @@ def plot_tunings(recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0
     a1.axvline(0, color="k", lw=0.6)
     a1.set_xlabel("p_r - oracle's p_r")
     a1.set_ylabel("log(x0 / oracle's x0)")
-    a1.set_title("tuning relative to the oracle's at the same step (0, 0: the oracle's)",
-                 fontsize=8)
+    a1.set_title(
+        "tuning relative to the oracle's at the same step (0, 0: the oracle's)", fontsize=8
+    )
     if a1.get_legend_handles_labels()[0]:  # no oracle among the policies: nothing drawn
         a1.legend(fontsize=7, markerscale=4)
     a2.set_xscale("log")

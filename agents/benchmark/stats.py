@@ -61,18 +61,22 @@ def aggregate(scores: dict, reps: int = REPS) -> dict:
         # seed is what makes the report reproducible.
         warnings.simplefilter("ignore", FutureWarning)
         point, ci = rly.get_interval_estimates(
-            data, both, task_bootstrap=True, reps=reps,
-            random_state=np.random.RandomState(SEED))
+            data, both, task_bootstrap=True, reps=reps, random_state=np.random.RandomState(SEED)
+        )
     out = {}
     for k in data:
         if np.ptp(data[k]) == 0:  # a constant (the conventional): no spread to resample
             v = float(data[k].flat[0])
-            out[k] = {"iqm": v, "iqm_lo": v, "iqm_hi": v, "mean": v, "mean_lo": v,
-                      "mean_hi": v}
+            out[k] = {"iqm": v, "iqm_lo": v, "iqm_hi": v, "mean": v, "mean_lo": v, "mean_hi": v}
             continue
-        out[k] = {"iqm": float(point[k][0]), "iqm_lo": float(ci[k][0, 0]),
-                  "iqm_hi": float(ci[k][1, 0]), "mean": float(point[k][1]),
-                  "mean_lo": float(ci[k][0, 1]), "mean_hi": float(ci[k][1, 1])}
+        out[k] = {
+            "iqm": float(point[k][0]),
+            "iqm_lo": float(ci[k][0, 0]),
+            "iqm_hi": float(ci[k][1, 0]),
+            "mean": float(point[k][1]),
+            "mean_lo": float(ci[k][0, 1]),
+            "mean_hi": float(ci[k][1, 1]),
+        }
     return out
 
 
@@ -87,8 +91,9 @@ def paired(a, b, reps: int = REPS) -> dict:
 
     a, b = _as_runs(a), _as_runs(b)
     if a.shape[1] != b.shape[1]:
-        raise ValueError(f"paired comparison needs the same episodes; got {a.shape[1]} "
-                         f"and {b.shape[1]}")
+        raise ValueError(
+            f"paired comparison needs the same episodes; got {a.shape[1]} and {b.shape[1]}"
+        )
     d = a.mean(axis=0) - b.mean(axis=0)
     if np.allclose(d, 0.0):
         lo = hi = 0.0
@@ -96,11 +101,23 @@ def paired(a, b, reps: int = REPS) -> dict:
     elif len(d) < 2:  # one episode: no spread to resample, nothing to test
         lo = hi = p = float("nan")
     else:
-        res = stats.bootstrap((d,), np.mean, n_resamples=reps, confidence_level=0.95,
-                              random_state=np.random.default_rng(SEED), method="percentile")
+        res = stats.bootstrap(
+            (d,),
+            np.mean,
+            n_resamples=reps,
+            confidence_level=0.95,
+            random_state=np.random.default_rng(SEED),
+            method="percentile",
+        )
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         p = float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
-    return {"diff": float(d.mean()), "diff_lo": lo, "diff_hi": hi, "p_wilcoxon": p,
-            "prob_improvement": float(metrics.probability_of_improvement(a, b)),
-            "wins": int((d > 1e-12).sum()), "ties": int((np.abs(d) <= 1e-12).sum()),
-            "losses": int((d < -1e-12).sum())}
+    return {
+        "diff": float(d.mean()),
+        "diff_lo": lo,
+        "diff_hi": hi,
+        "p_wilcoxon": p,
+        "prob_improvement": float(metrics.probability_of_improvement(a, b)),
+        "wins": int((d > 1e-12).sum()),
+        "ties": int((np.abs(d) <= 1e-12).sum()),
+        "losses": int((d < -1e-12).sum()),
+    }

@@ -54,8 +54,7 @@ def main() -> int:
     DATA.mkdir(parents=True, exist_ok=True)
     for name in SEEDS:
         scen, groups = build(name)
-        save_scenarios(path_of(name), scen, {"set": name, "seed": SEEDS[name],
-                                             "groups": groups})
+        save_scenarios(path_of(name), scen, {"set": name, "seed": SEEDS[name], "groups": groups})
         print(f"wrote {path_of(name)} ({len(scen)} scenarios)")
     return 0
 

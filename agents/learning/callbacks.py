@@ -72,12 +72,21 @@ class ServoEvalCallback(EvalCallback):
 
     def __init__(self, eval_env, *, run: Path, replay_buffer: bool, printer=print, **kw):
         self.run = Path(run)
-        super().__init__(eval_env, callback_on_new_best=SaveBestCallback(
-            self.run / "best", replay_buffer), log_path=None, best_model_save_path=None, **kw)
+        super().__init__(
+            eval_env,
+            callback_on_new_best=SaveBestCallback(self.run / "best", replay_buffer),
+            log_path=None,
+            best_model_save_path=None,
+            **kw,
+        )
         self.printer = printer
         self._episodes: list[dict] = []
-        self.history = {"timesteps": [], "results": [], "ep_lengths": [],
-                        **{k: [] for k in DOMAIN_METRICS}}
+        self.history = {
+            "timesteps": [],
+            "results": [],
+            "ep_lengths": [],
+            **{k: [] for k in DOMAIN_METRICS},
+        }
 
     def _log_success_callback(self, locals_, globals_) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -107,10 +116,12 @@ class ServoEvalCallback(EvalCallback):
             with atomic_write(self.run / "evaluations.npz") as tmp:
                 np.savez(tmp, **{k: np.asarray(v) for k, v in h.items()})
             best = " (new best)" if self.last_mean_reward >= self.best_mean_reward else ""
-            self.printer(f"eval at {self.num_timesteps} steps: mean return "
-                         f"{np.mean(rets):.2f} +- {np.std(rets):.2f} over {len(rets)} episodes, "
-                         f"time in zone {m.get('time_in_zone_pct', float('nan')):.1f} %, "
-                         f"zone margin {m.get('zone_margin_db', float('nan')):.3f} dB{best}")
+            self.printer(
+                f"eval at {self.num_timesteps} steps: mean return "
+                f"{np.mean(rets):.2f} +- {np.std(rets):.2f} over {len(rets)} episodes, "
+                f"time in zone {m.get('time_in_zone_pct', float('nan')):.1f} %, "
+                f"zone margin {m.get('zone_margin_db', float('nan')):.3f} dB{best}"
+            )
         return cont
 
 
@@ -140,8 +151,9 @@ class StopOnSignal(BaseCallback):
 
     def install(self) -> StopOnSignal:
         """Catch SIGINT and SIGTERM (previous handlers kept for :meth:`uninstall`); ``self``."""
-        self._previous = {s: signal.signal(s, self._handler)
-                          for s in (signal.SIGINT, signal.SIGTERM)}
+        self._previous = {
+            s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)
+        }
         return self
 
     def uninstall(self) -> None:
@@ -192,7 +204,9 @@ class ProgressPrinter(BaseCallback):
             eps = list(self.model.ep_info_buffer or [])
             ret = f"{np.mean([e['r'] for e in eps]):.2f}" if eps else "-"
             tz = _means(eps).get("time_in_zone_pct")
-            self.printer(f"{done}/{self.total} steps ({100 * done / self.total:.0f} %), "
-                         f"{rate:.0f} steps/s, episode return {ret}, time in zone "
-                         f"{'-' if tz is None else f'{tz:.1f} %'}")
+            self.printer(
+                f"{done}/{self.total} steps ({100 * done / self.total:.0f} %), "
+                f"{rate:.0f} steps/s, episode return {ret}, time in zone "
+                f"{'-' if tz is None else f'{tz:.1f} %'}"
+            )
         return True

@@ -35,16 +35,22 @@ class SignalStats(BaseFeaturesExtractor):
     signals' places come from the env's ``ObservationLayout``.
     """
 
-    def __init__(self, observation_space: spaces.Box, n_samples: int = DEFAULT_N_SAMPLES,
-                 features_dim: int = 128):
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_samples: int = DEFAULT_N_SAMPLES,
+        features_dim: int = 128,
+    ):
         super().__init__(observation_space, features_dim)
         self.layout = ObservationLayout(n_samples)
         self.m = n_samples
         self.frame = self.layout.frame_size
         total = int(observation_space.shape[0])
         if total % self.frame:
-            raise ValueError(f"observation of {total} values is not a stack of "
-                             f"{self.frame}-value frames (n_samples={n_samples})")
+            raise ValueError(
+                f"observation of {total} values is not a stack of "
+                f"{self.frame}-value frames (n_samples={n_samples})"
+            )
         self.k = total // self.frame
         n_in = 5 * 5 + 4 * n_samples + 2
         self.net = torch.nn.Sequential(torch.nn.Linear(n_in, features_dim), torch.nn.ReLU())
@@ -56,7 +62,7 @@ class SignalStats(BaseFeaturesExtractor):
         """
         b = obs.shape[0]
         frames = obs.reshape(b, self.k, self.frame)
-        sig = frames[:, :, :4 * self.m].reshape(b, self.k, 4, self.m)
+        sig = frames[:, :, : 4 * self.m].reshape(b, self.k, 4, self.m)
         return frames, sig.permute(0, 2, 1, 3).reshape(b, 4, self.k * self.m)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -67,8 +73,9 @@ class SignalStats(BaseFeaturesExtractor):
         frames, sig = self._signals(obs)
         dp = (sig[:, 1] - sig[:, 2]).unsqueeze(1)
         s = torch.cat([sig, dp], dim=1)
-        stats = torch.cat([s.mean(-1), s.std(-1), s.amin(-1), s.amax(-1),
-                           s[..., -1] - s[..., 0]], dim=1)
+        stats = torch.cat(
+            [s.mean(-1), s.std(-1), s.amin(-1), s.amax(-1), s[..., -1] - s[..., 0]], dim=1
+        )
         newest = frames[:, -1, :]
         return self.net(torch.cat([stats, newest], dim=1))
 
@@ -86,9 +93,14 @@ class IdentifiedSignals(SignalStats):
     default to the env's (``servo_env.envs.interface``).
     """
 
-    def __init__(self, observation_space: spaces.Box, n_samples: int = DEFAULT_N_SAMPLES,
-                 features_dim: int = 128, dt_star: float = DEFAULT_DT_STAR,
-                 alpha: float = ALPHA):
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_samples: int = DEFAULT_N_SAMPLES,
+        features_dim: int = 128,
+        dt_star: float = DEFAULT_DT_STAR,
+        alpha: float = ALPHA,
+    ):
         super().__init__(observation_space, n_samples, features_dim)
         self.h, self.alpha = dt_star / n_samples, alpha
         n_in = 5 * 5 + 4 * n_samples + 2 + 4
@@ -99,11 +111,17 @@ class IdentifiedSignals(SignalStats):
         b = obs.shape[0]
         frames = obs.reshape(b, self.k, self.frame)
         phys = self.layout.decode(frames)  # each (b, k, m)
-        phi, p1, p2, cmd = (phys[q].reshape(b, self.k * self.m)
-                            for q in ("phi", "p1", "p2", "cmd"))
+        phi, p1, p2, cmd = (phys[q].reshape(b, self.k * self.m) for q in ("phi", "p1", "p2", "cmd"))
         tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE)
-        return torch.stack([tb["gamma"], tb["t_l"], 0.5 * (cmd.amax(-1) + cmd.amin(-1)),
-                            0.5 * (cmd.amax(-1) - cmd.amin(-1))], dim=1)
+        return torch.stack(
+            [
+                tb["gamma"],
+                tb["t_l"],
+                0.5 * (cmd.amax(-1) + cmd.amin(-1)),
+                0.5 * (cmd.amax(-1) - cmd.amin(-1)),
+            ],
+            dim=1,
+        )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The features: ``net`` of the statistics, newest frame and identified condition.
@@ -113,10 +131,12 @@ class IdentifiedSignals(SignalStats):
         frames, sig = self._signals(obs)
         g = self.identify(obs)
         # Each estimate scaled to about [-1, 1] over the atlas's conditions.
-        ident = torch.stack([g[:, 0], 10.0 * g[:, 1], 10.0 * g[:, 2] - 1.0,
-                             20.0 * g[:, 3] - 1.0], dim=1)
+        ident = torch.stack(
+            [g[:, 0], 10.0 * g[:, 1], 10.0 * g[:, 2] - 1.0, 20.0 * g[:, 3] - 1.0], dim=1
+        )
         dp = (sig[:, 1] - sig[:, 2]).unsqueeze(1)
         s = torch.cat([sig, dp], dim=1)
-        stats = torch.cat([s.mean(-1), s.std(-1), s.amin(-1), s.amax(-1),
-                           s[..., -1] - s[..., 0]], dim=1)
+        stats = torch.cat(
+            [s.mean(-1), s.std(-1), s.amin(-1), s.amax(-1), s[..., -1] - s[..., 0]], dim=1
+        )
         return self.net(torch.cat([stats, frames[:, -1, :], ident], dim=1))

@@ -48,8 +48,16 @@ class OracleTeacher:
         return self.oracle.oracle_actions(infos)
 
 
-def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Generator,
-            state: dict, noise: float = 0.0) -> dict:
+def collect(
+    model,
+    venv,
+    teacher,
+    n_steps: int,
+    beta: float,
+    rng: np.random.Generator,
+    state: dict,
+    noise: float = 0.0,
+) -> dict:
     """Roll out ``n_steps`` vector steps of the ``beta`` teacher / student mixture.
 
     The student acts on its mean plus Gaussian ``noise`` (action units).  Returns per
@@ -71,7 +79,7 @@ def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Gene
         out["teacher"].append(target)
         # The newest frame's set-points.
         j = raw.shape[1] - teacher.layout.frame_size + teacher.layout.setpoints.start
-        out["u_prev"].append(np.array(raw[:, j:j + 2], np.float32))
+        out["u_prev"].append(np.array(raw[:, j : j + 2], np.float32))
         student, _ = model.predict(state["obs"], deterministic=True)
         if noise > 0:
             student = np.clip(student + rng.normal(0.0, noise, student.shape), -1, 1)
@@ -80,19 +88,29 @@ def collect(model, venv, teacher, n_steps: int, beta: float, rng: np.random.Gene
         state["obs"], _, dones, infos = venv.step(action)
         out["cond"].append(np.array([[i["condition"][k] for k in keys] for i in infos]))
         # After an auto-reset the next action's condition is the new episode's.
-        state["infos"] = [base.reset_infos[i] if d else info
-                          for i, (d, info) in enumerate(zip(dones, infos, strict=True))]
+        state["infos"] = [
+            base.reset_infos[i] if d else info
+            for i, (d, info) in enumerate(zip(dones, infos, strict=True))
+        ]
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
-def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int, lr: float,
-              rng: np.random.Generator) -> float:
+def _fit_loop(
+    model,
+    venv,
+    data: dict,
+    loss_fn,
+    *,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    rng: np.random.Generator,
+) -> float:
     policy = model.policy
     obs = data["obs"]
     norm = venv.normalize_obs(obs) if hasattr(venv, "normalize_obs") else obs
     x = torch.as_tensor(np.asarray(norm, np.float32))
-    params = [p for n, p in policy.named_parameters() if not n.startswith(("value_net",
-                                                                           "log_std"))]
+    params = [p for n, p in policy.named_parameters() if not n.startswith(("value_net", "log_std"))]
     opt = torch.optim.Adam(params, lr=lr)
     policy.set_training_mode(True)
     loss_v = float("nan")
@@ -100,7 +118,7 @@ def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int,
         perm = rng.permutation(len(x))
         total, count = 0.0, 0
         for s in range(0, len(x), batch_size):
-            idx = perm[s:s + batch_size]
+            idx = perm[s : s + batch_size]
             mu = policy.get_distribution(x[torch.as_tensor(idx)]).distribution.mean
             loss = loss_fn(mu, idx)
             opt.zero_grad()
@@ -113,16 +131,23 @@ def _fit_loop(model, venv, data: dict, loss_fn, *, epochs: int, batch_size: int,
     return loss_v
 
 
-def fit_imitation(model, venv, data: dict, *, epochs: int, batch_size: int = 1024,
-                  lr: float = 1e-3, rng: np.random.Generator) -> float:
+def fit_imitation(
+    model,
+    venv,
+    data: dict,
+    *,
+    epochs: int,
+    batch_size: int = 1024,
+    lr: float = 1e-3,
+    rng: np.random.Generator,
+) -> float:
     """Behaviour cloning: ``mean ||mu(o) - a_teacher||^2``; returns the last epoch's loss."""
     y = torch.as_tensor(np.asarray(data["teacher"], np.float32))
 
     def loss(mu, idx):
         return ((mu - y[torch.as_tensor(idx)]) ** 2).sum(dim=1).mean()
 
-    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr,
-                     rng=rng)
+    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr, rng=rng)
 
 
 class MarginObjective:
@@ -147,7 +172,8 @@ class MarginObjective:
                 f"the student's margin objective differentiates the env's reward, and "
                 f"{type(iface.reward).__name__} ({iface.reward.name!r}) is not "
                 "differentiable: use objective='imitation', or a RewardFunction with "
-                "differentiable = True whose __call__ takes torch tensors")
+                "differentiable = True whose __call__ takes torch tensors"
+            )
         self.reward = iface.reward
         self.actions = iface.actions
         self.search = TuningSearch(iface.atlas)
@@ -164,27 +190,46 @@ class MarginObjective:
         pr = self.actions.p_r(u[:, 1]) * (1 - self.actions.relief_sag)
         a, b = margin_torch(self.search, s, lx, pr)
         travel = 0.5 * (u - u_prev).abs().sum(dim=1)
-        reward = self.reward({"gain_advantage": a, "peak_margin": b,
-                              "margin": torch.minimum(a, b)}, travel)
+        reward = self.reward(
+            {"gain_advantage": a, "peak_margin": b, "margin": torch.minimum(a, b)}, travel
+        )
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
         return (-reward + box).mean()
 
 
-def fit_margin(model, venv, data: dict, objective: MarginObjective, *, epochs: int,
-               batch_size: int = 1024, lr: float = 3e-4, rng: np.random.Generator) -> float:
+def fit_margin(
+    model,
+    venv,
+    data: dict,
+    objective: MarginObjective,
+    *,
+    epochs: int,
+    batch_size: int = 1024,
+    lr: float = 3e-4,
+    rng: np.random.Generator,
+) -> float:
     """Maximise the reward model :class:`MarginObjective` over the visited observations."""
     u_prev = torch.as_tensor(data["u_prev"])
 
     def loss(mu, idx):
         return objective(mu, data["cond"][idx], u_prev[torch.as_tensor(idx)])
 
-    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr,
-                     rng=rng)
+    return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr, rng=rng)
 
 
-def train_student(model, venv, *, objective: str = "margin", rounds: int = 6,
-                  steps_per_round: int = 800, epochs: int = 8, betas=(1.0, 0.5, 0.25),
-                  noise: float = 0.1, seed: int = 0, log=print) -> list[dict]:
+def train_student(
+    model,
+    venv,
+    *,
+    objective: str = "margin",
+    rounds: int = 6,
+    steps_per_round: int = 800,
+    epochs: int = 8,
+    betas=(1.0, 0.5, 0.25),
+    noise: float = 0.1,
+    seed: int = 0,
+    log=print,
+) -> list[dict]:
     """DAgger rounds on ``model``'s policy over ``venv`` (the training stack).
 
     ``objective``: ``"imitate"`` (squared error to the oracle's action) or ``"margin"``
@@ -203,17 +248,25 @@ def train_student(model, venv, *, objective: str = "margin", rounds: int = 6,
     for r in range(rounds):
         t0 = time.perf_counter()
         beta = betas[r] if r < len(betas) else 0.0
-        parts.append(collect(model, venv, teacher, steps_per_round, beta, rng, state,
-                             noise=noise))
+        parts.append(collect(model, venv, teacher, steps_per_round, beta, rng, state, noise=noise))
         data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         if reward_model is None:
             loss = fit_imitation(model, venv, data, epochs=epochs, rng=rng)
         else:
             loss = fit_margin(model, venv, data, reward_model, epochs=epochs, rng=rng)
-        history.append({"round": r, "beta": beta, "samples": len(data["obs"]),
-                        "loss": round(loss, 5), "seconds": round(time.perf_counter() - t0, 1)})
-        log(f"{objective} round {r}: beta {beta:.2f}, {len(data['obs'])} samples, "
-            f"loss {loss:.4f} ({history[-1]['seconds']} s)")
+        history.append(
+            {
+                "round": r,
+                "beta": beta,
+                "samples": len(data["obs"]),
+                "loss": round(loss, 5),
+                "seconds": round(time.perf_counter() - t0, 1),
+            }
+        )
+        log(
+            f"{objective} round {r}: beta {beta:.2f}, {len(data['obs'])} samples, "
+            f"loss {loss:.4f} ({history[-1]['seconds']} s)"
+        )
     return history
 
 
@@ -236,17 +289,24 @@ def main(argv=None) -> int:
     from servo_env import ENV_ID
     from servo_env.common.fileio import atomic_write_text
 
-    ap = argparse.ArgumentParser(prog="python -m agents.learning.imitation",
-                                 description="DAgger student of the oracle (module docstring).")
+    ap = argparse.ArgumentParser(
+        prog="python -m agents.learning.imitation",
+        description="DAgger student of the oracle (module docstring).",
+    )
     ap.add_argument("--out", required=True, help="run folder to write")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--objective", choices=("margin", "imitate"), default="margin")
     ap.add_argument("--rounds", type=positive_int, default=6)
-    ap.add_argument("--steps-per-round", type=positive_int, default=800,
-                    help="vector steps per DAgger round (x n_envs samples)")
+    ap.add_argument(
+        "--steps-per-round",
+        type=positive_int,
+        default=800,
+        help="vector steps per DAgger round (x n_envs samples)",
+    )
     ap.add_argument("--epochs", type=positive_int, default=8)
-    ap.add_argument("--conf-file", default=None,
-                    help="PPO YAML (default agents/hyperparams/ppo.yml)")
+    ap.add_argument(
+        "--conf-file", default=None, help="PPO YAML (default agents/hyperparams/ppo.yml)"
+    )
     ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE")
     args = ap.parse_args(argv)
     if args.seed < 0:
@@ -265,20 +325,34 @@ def main(argv=None) -> int:
     except errors.RunError as e:
         ap.error(str(e))
     torch.set_num_threads(1)
-    venv = make_vec_env(res.n_envs, args.seed, frame_stack=res.frame_stack,
-                        normalize=res.normalize, env_kwargs=res.env_kwargs)
-    model = algo_class("ppo")(res.policy, venv, seed=args.seed, device="cpu", verbose=0,
-                              **res.model_kwargs)
+    venv = make_vec_env(
+        res.n_envs,
+        args.seed,
+        frame_stack=res.frame_stack,
+        normalize=res.normalize,
+        env_kwargs=res.env_kwargs,
+    )
+    model = algo_class("ppo")(
+        res.policy, venv, seed=args.seed, device="cpu", verbose=0, **res.model_kwargs
+    )
     t0 = time.perf_counter()
-    history = train_student(model, venv, objective=args.objective, rounds=args.rounds,
-                            steps_per_round=args.steps_per_round, epochs=args.epochs,
-                            seed=args.seed)
+    history = train_student(
+        model,
+        venv,
+        objective=args.objective,
+        rounds=args.rounds,
+        steps_per_round=args.steps_per_round,
+        epochs=args.epochs,
+        seed=args.seed,
+    )
     out.mkdir(parents=True, exist_ok=True)
     model_set.save_model_set(model, model_set.model_set(out / "model.zip"), replay_buffer=False)
     atomic_write_text(out / "config.yml", zoo_yaml.dump_yaml({ENV_ID: raw}))
     atomic_write_text(out / "args.yml", zoo_yaml.dump_yaml({**vars(args), "algo": "ppo"}))
-    atomic_write_text(out / "train_stats.json", json.dumps(
-        {"seconds": round(time.perf_counter() - t0, 1), "rounds": history}, indent=1))
+    atomic_write_text(
+        out / "train_stats.json",
+        json.dumps({"seconds": round(time.perf_counter() - t0, 1), "rounds": history}, indent=1),
+    )
     print(f"wrote {out / 'model.zip'} ({time.perf_counter() - t0:.0f} s)")
     return 0
 

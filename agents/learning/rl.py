@@ -30,8 +30,14 @@ from agents.runs import errors, hyperparams, model_set
 from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID
 
-DOMAIN_METRICS = ("time_in_zone_pct", "zone_margin_db", "gain_advantage_db", "peak_margin_db",
-                  "worst_peak_excess_db", "travel")
+DOMAIN_METRICS = (
+    "time_in_zone_pct",
+    "zone_margin_db",
+    "gain_advantage_db",
+    "peak_margin_db",
+    "worst_peak_excess_db",
+    "travel",
+)
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
@@ -98,9 +104,17 @@ class ServoMonitor(VecMonitor):
         return obs, rewards, dones, infos
 
 
-def make_vec_env(n_envs: int, seed: int, *, frame_stack: int = 4, normalize: dict | None = None,
-                 env_kwargs: dict | None = None, training: bool = True, vecnormalize=None,
-                 fixed_scenarios: bool = False):
+def make_vec_env(
+    n_envs: int,
+    seed: int,
+    *,
+    frame_stack: int = 4,
+    normalize: dict | None = None,
+    env_kwargs: dict | None = None,
+    training: bool = True,
+    vecnormalize=None,
+    fixed_scenarios: bool = False,
+):
     """The training (or evaluation) stack of the module docstring.
 
     ``vecnormalize``: statistics to continue from, a path or an unpickled ``VecNormalize``
@@ -176,10 +190,12 @@ class LearnedPolicy:
         ms = checked.ms
         # rl-zoo3 keeps one vecnormalize.pkl for its best and final models, rewritten at
         # the end: a best model older than the end runs with later statistics.
-        self.caveat = (f"{ms.model.name}: rl-zoo3 keeps no statistics of its own for its best "
-                       f"model; using {ms.vecnormalize} (the last ones zoo saved)"
-                       if ms.layout == "zoo" and ms.kind == "best" and checked.vecnormalize
-                       is not None else None)
+        self.caveat = (
+            f"{ms.model.name}: rl-zoo3 keeps no statistics of its own for its best "
+            f"model; using {ms.vecnormalize} (the last ones zoo saved)"
+            if ms.layout == "zoo" and ms.kind == "best" and checked.vecnormalize is not None
+            else None
+        )
 
     @classmethod
     def load(cls, path, algo: str | None = None) -> LearnedPolicy:
@@ -192,18 +208,24 @@ class LearnedPolicy:
         checked = model_set.check_set(ms, need_replay_buffer=False)
         trained = checked.info.algo
         if algo is not None and trained is not None and algo != trained:
-            raise errors.RunError(f"{ms.model} was trained with {trained}, not {algo} (its run's "
-                                f"args.yml); name it {trained}:{path}")
+            raise errors.RunError(
+                f"{ms.model} was trained with {trained}, not {algo} (its run's "
+                f"args.yml); name it {trained}:{path}"
+            )
         algo = algo or trained
         if algo not in ALGOS:
-            raise errors.RunError(f"{ms.model}: its run records no algorithm; give it as "
-                                f"ALGO:PATH with ALGO in {ALGOS}")
+            raise errors.RunError(
+                f"{ms.model}: its run records no algorithm; give it as "
+                f"ALGO:PATH with ALGO in {ALGOS}"
+            )
         try:
-            model = algo_class(algo).load(str(ms.model), device="cpu",
-                                          custom_objects=moved_custom_objects(ms.model))
+            model = algo_class(algo).load(
+                str(ms.model), device="cpu", custom_objects=moved_custom_objects(ms.model)
+            )
         except Exception as e:
-            raise errors.RunError(f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"
-                                ) from None
+            raise errors.RunError(
+                f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"
+            ) from None
         return cls(model, checked, algo)
 
     def wrap(self, venv):
@@ -223,8 +245,10 @@ class LearnedPolicy:
                 vn.training, vn.norm_reward = False, False
                 return VecFrameStack(vn, k)
             if dim != single * k:
-                raise errors.RunError(f"{vn_path} normalises {dim} values; the env gives {single} "
-                                    f"per frame with frame_stack {k}")
+                raise errors.RunError(
+                    f"{vn_path} normalises {dim} values; the env gives {single} "
+                    f"per frame with frame_stack {k}"
+                )
         if k > 1:
             venv = VecFrameStack(venv, k)
         if vn_path is not None:
@@ -235,8 +259,9 @@ class LearnedPolicy:
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         """Actions for ``obs`` (deterministic by default) and the recurrent state or ``None``."""
         if self._recurrent:
-            return self.model.predict(obs, state=state, episode_start=episode_start,
-                                      deterministic=deterministic)
+            return self.model.predict(
+                obs, state=state, episode_start=episode_start, deterministic=deterministic
+            )
         act, _ = self.model.predict(obs, deterministic=deterministic)
         return act, None
 

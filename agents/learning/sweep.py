@@ -80,8 +80,9 @@ def parse_space(text: str):
         return key, getattr(tune, kind)(lo, hi)
     if kind == "choice":
         return key, tune.choice([_value(v) for v in args.split("|")])
-    raise ValueError(f"--space must be key=loguniform:lo:hi, uniform:lo:hi or choice:a|b; "
-                     f"got {text!r}")
+    raise ValueError(
+        f"--space must be key=loguniform:lo:hi, uniform:lo:hi or choice:a|b; got {text!r}"
+    )
 
 
 def trial_yaml(algo: str, hp: dict, env: dict) -> dict:
@@ -113,41 +114,79 @@ def _trainable(config: dict) -> None:
         hp[key] = config[key]
     yml = out / "hyperparams.yml"
     yml.write_text(yaml.safe_dump(trial_yaml(config["algo"], hp, config["env"])))
-    argv = [sys.executable, str(TRAIN), "--algo", config["algo"], "--seed", str(config["seed"]),
-            "--out", str(run), "--timesteps", str(config["timesteps"]), "--conf-file",
-            str(yml), "--eval-freq", str(config["eval_freq"]), "--no-progress"]
+    argv = [
+        sys.executable,
+        str(TRAIN),
+        "--algo",
+        config["algo"],
+        "--seed",
+        str(config["seed"]),
+        "--out",
+        str(run),
+        "--timesteps",
+        str(config["timesteps"]),
+        "--conf-file",
+        str(yml),
+        "--eval-freq",
+        str(config["eval_freq"]),
+        "--no-progress",
+    ]
     if config.get("n_envs"):
         argv += ["--n-envs", str(config["n_envs"])]
     t0 = time.perf_counter()
     with open(out / "train.log", "w") as log:
         # our own train.py with the sweep's own arguments, no shell
-        rc = subprocess.call(argv, stdout=log, stderr=subprocess.STDOUT,  # noqa: S603
-                             cwd=TRAIN.parent)
+        rc = subprocess.call(  # noqa: S603
+            argv,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=TRAIN.parent,
+        )
     score = last_return(run)
-    tune.report({"score": float("nan") if score is None else score, "returncode": rc,
-                 "seconds": round(time.perf_counter() - t0, 1)})
+    tune.report(
+        {
+            "score": float("nan") if score is None else score,
+            "returncode": rc,
+            "seconds": round(time.perf_counter() - t0, 1),
+        }
+    )
     if rc != 0:
         raise RuntimeError(f"train.py exited with {rc}; see {out / 'train.log'}")
 
 
 def main(argv=None) -> int:
     """Run the sweep of the module docstring; 0 if every trial is ok, else 1."""
-    ap = argparse.ArgumentParser(prog="python -m agents.learning.sweep",
-                                 description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m agents.learning.sweep", description=__doc__.split("\n")[0]
+    )
     ap.add_argument("--out", required=True, help="sweep directory (trials and sweep.json)")
     ap.add_argument("--algo", default="ppo", choices=ALGOS)
     ap.add_argument("--seeds", default="1", help="comma list of seeds")
-    ap.add_argument("--hp", action="append", default=None, metavar="NAME:k=v,...",
-                    help="hyperparameter variant (repeatable; default base:)")
-    ap.add_argument("--env", action="append", default=None, metavar="NAME:k=v,...",
-                    help="env variant, env_kwargs overrides (repeatable; default default:)")
+    ap.add_argument(
+        "--hp",
+        action="append",
+        default=None,
+        metavar="NAME:k=v,...",
+        help="hyperparameter variant (repeatable; default base:)",
+    )
+    ap.add_argument(
+        "--env",
+        action="append",
+        default=None,
+        metavar="NAME:k=v,...",
+        help="env variant, env_kwargs overrides (repeatable; default default:)",
+    )
     ap.add_argument("--timesteps", type=int, default=None, help="default: the YAML's")
     ap.add_argument("--n-envs", type=int, default=None, help="default: the YAML's")
     ap.add_argument("--eval-freq", type=int, default=50_000)
     ap.add_argument("--max-concurrent", type=int, default=2)
-    ap.add_argument("--optuna", type=int, default=0, metavar="N",
-                    help="N Optuna trials over --space (per seed and env variant) instead of "
-                         "the --hp grid")
+    ap.add_argument(
+        "--optuna",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N Optuna trials over --space (per seed and env variant) instead of the --hp grid",
+    )
     ap.add_argument("--space", action="append", default=[], metavar="KEY=KIND:ARGS")
     ap.add_argument("--ray-address", default=None, help="join this Ray cluster (default local)")
     args = ap.parse_args(argv)
@@ -167,8 +206,12 @@ def main(argv=None) -> int:
     if not ray.is_initialized():
         kw = {"address": args.ray_address} if args.ray_address else {}
         ray.init(include_dashboard=False, log_to_driver=False, **kw)
-    common = {"algo": args.algo, "timesteps": args.timesteps or 0, "n_envs": args.n_envs,
-              "eval_freq": args.eval_freq}
+    common = {
+        "algo": args.algo,
+        "timesteps": args.timesteps or 0,
+        "n_envs": args.n_envs,
+        "eval_freq": args.eval_freq,
+    }
     if args.timesteps is None:
         common["timesteps"] = int(float(trial_yaml(args.algo, {}, {})[ENV_ID]["n_timesteps"]))
     t0 = time.perf_counter()
@@ -187,30 +230,55 @@ def main(argv=None) -> int:
 
             tuner = tune.Tuner(
                 tune.with_resources(named, {"cpu": 1}),
-                param_space={**common, **space, "seed": seed, "hp": {}, "env": ev,
-                             "space_keys": list(space), "labels": ["optuna", en]},
-                tune_config=tune.TuneConfig(search_alg=OptunaSearch(), metric="score", mode="max",
-                                            num_samples=args.optuna,
-                                            max_concurrent_trials=args.max_concurrent),
-                run_config=tune.RunConfig(storage_path=str(out / "_tune"), name=group))
+                param_space={
+                    **common,
+                    **space,
+                    "seed": seed,
+                    "hp": {},
+                    "env": ev,
+                    "space_keys": list(space),
+                    "labels": ["optuna", en],
+                },
+                tune_config=tune.TuneConfig(
+                    search_alg=OptunaSearch(),
+                    metric="score",
+                    mode="max",
+                    num_samples=args.optuna,
+                    max_concurrent_trials=args.max_concurrent,
+                ),
+                run_config=tune.RunConfig(storage_path=str(out / "_tune"), name=group),
+            )
             results += _collect(tuner.fit(), out)
     else:
-        trials = [{**common, "seed": s, "hp": hv, "env": ev, "labels": [hn, en],
-                   "dir": str(out / f"{hn}_{en}_s{s}")}
-                  for (hn, hv), (en, ev), s in itertools.product(hps, envs, seeds)]
+        trials = [
+            {
+                **common,
+                "seed": s,
+                "hp": hv,
+                "env": ev,
+                "labels": [hn, en],
+                "dir": str(out / f"{hn}_{en}_s{s}"),
+            }
+            for (hn, hv), (en, ev), s in itertools.product(hps, envs, seeds)
+        ]
         names = {len({t["dir"] for t in trials}), len(trials)}
         if len(names) != 1:
             ap.error("variant names must be unique")
         # Tune's grid search varies one key: the trial dict is unpacked by the wrapper.
-        tuner = tune.Tuner(tune.with_resources(_unpack, {"cpu": 1}),
-                           param_space={"trial": tune.grid_search(trials)},
-                           tune_config=tune.TuneConfig(max_concurrent_trials=args.max_concurrent),
-                           run_config=tune.RunConfig(storage_path=str(out / "_tune"),
-                                                     name="grid"))
+        tuner = tune.Tuner(
+            tune.with_resources(_unpack, {"cpu": 1}),
+            param_space={"trial": tune.grid_search(trials)},
+            tune_config=tune.TuneConfig(max_concurrent_trials=args.max_concurrent),
+            run_config=tune.RunConfig(storage_path=str(out / "_tune"), name="grid"),
+        )
         results = _collect(tuner.fit(), out)
     seconds = time.perf_counter() - t0
-    index = {"format": SWEEP_FORMAT, "algo": args.algo, "seconds": round(seconds, 1),
-             "trials": sorted(results, key=lambda r: r["name"])}
+    index = {
+        "format": SWEEP_FORMAT,
+        "algo": args.algo,
+        "seconds": round(seconds, 1),
+        "trials": sorted(results, key=lambda r: r["name"]),
+    }
     atomic_write_text(out / "sweep.json", json.dumps(index, indent=1))
     ok = sum(r["status"] == "ok" for r in results)
     print(f"{ok}/{len(results)} trials ok in {seconds:.0f} s -> {out / 'sweep.json'}")
@@ -227,13 +295,19 @@ def _collect(grid, out: Path) -> list[dict]:
         cfg = res.config.get("trial", res.config)
         d = Path(cfg["dir"])
         m = res.metrics or {}
-        rows.append({
-            "name": d.name, "run": str((d / "run").relative_to(out)), "seed": cfg["seed"],
-            "labels": cfg.get("labels", []),
-            "hp": {**cfg["hp"], **{k: cfg[k] for k in cfg.get("space_keys", ())}},
-            "env": cfg["env"],
-            "status": "ok" if res.error is None and m.get("returncode") == 0 else "failed",
-            "score": m.get("score"), "seconds": m.get("seconds")})
+        rows.append(
+            {
+                "name": d.name,
+                "run": str((d / "run").relative_to(out)),
+                "seed": cfg["seed"],
+                "labels": cfg.get("labels", []),
+                "hp": {**cfg["hp"], **{k: cfg[k] for k in cfg.get("space_keys", ())}},
+                "env": cfg["env"],
+                "status": "ok" if res.error is None and m.get("returncode") == 0 else "failed",
+                "score": m.get("score"),
+                "seconds": m.get("seconds"),
+            }
+        )
     return rows
 
 

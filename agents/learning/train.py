@@ -80,8 +80,11 @@ class StoreDict(argparse.Action):
         for item in values:
             key, sep, value = item.partition(":")
             if not sep or not key:
-                hint = (" (a hyperparameter file is -conf FILE)"
-                        if option_string in ("-params", "--hyperparams") else "")
+                hint = (
+                    " (a hyperparameter file is -conf FILE)"
+                    if option_string in ("-params", "--hyperparams")
+                    else ""
+                )
                 parser.error(f"{option_string} takes KEY:VALUE items; got {item!r}{hint}")
             try:
                 out[key] = ast.literal_eval(value)
@@ -92,37 +95,82 @@ class StoreDict(argparse.Action):
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="servo-train", description="Train an RL tuning policy on servo_env/ServoTuning-v1.")
-    ap.add_argument("--algo", default=None, choices=ALGOS,
-                    help="default ppo; on --resume, the run's (a different one is refused)")
-    ap.add_argument("--timesteps", type=positive_int, default=None,
-                    help="total env steps of the run, counted from its start: a resumed model's "
-                         "steps count towards it (default: the YAML's n_timesteps)")
-    ap.add_argument("--seed", type=nonneg_int, default=None,
-                    help="default 1; on --resume, the run's")
+        prog="servo-train", description="Train an RL tuning policy on servo_env/ServoTuning-v1."
+    )
+    ap.add_argument(
+        "--algo",
+        default=None,
+        choices=ALGOS,
+        help="default ppo; on --resume, the run's (a different one is refused)",
+    )
+    ap.add_argument(
+        "--timesteps",
+        type=positive_int,
+        default=None,
+        help="total env steps of the run, counted from its start: a resumed model's "
+        "steps count towards it (default: the YAML's n_timesteps)",
+    )
+    ap.add_argument(
+        "--seed", type=nonneg_int, default=None, help="default 1; on --resume, the run's"
+    )
     ap.add_argument("--n-envs", type=positive_int, default=None, help="default: the YAML's n_envs")
-    ap.add_argument("--out", default=None,
-                    help="run folder, new or without models (default runs/ALGO_sSEED; on "
-                         "--resume, the resumed run's own folder)")
-    ap.add_argument("-conf", "--conf-file", default=None,
-                    help="hyperparameter YAML in rl-zoo3's format (default: the package's "
-                         "agents/hyperparams/ALGO.yml); a run's config.yml works too")
-    ap.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={},
-                    metavar="KEY:VALUE", help="override hyperparameters, as rl-zoo3's -params")
-    ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={},
-                    metavar="KEY:VALUE", help="env options (envs.config.EnvConfig), as rl-zoo3's")
-    ap.add_argument("--eval-freq", type=frequency, default=None,
-                    help="env steps between validations on the 16 validation scenarios; -1: "
-                         "none (default: a tenth of the run, at most 50,000)")
-    ap.add_argument("--checkpoint-freq", type=frequency, default=None,
-                    help="env steps between checkpoints; -1: none (default: a fifth of the "
-                         "run, at most 200,000)")
-    ap.add_argument("--resume", default=None, metavar="MODEL_OR_RUN",
-                    help="continue from a model of a run (model.zip, best/best_model.zip, "
-                         "checkpoints/X.zip) with the statistics saved with it, or from a run "
-                         "folder's newest complete model")
-    ap.add_argument("--no-progress", action="store_true",
-                    help="print progress lines instead of the progress bar")
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="run folder, new or without models (default runs/ALGO_sSEED; on "
+        "--resume, the resumed run's own folder)",
+    )
+    ap.add_argument(
+        "-conf",
+        "--conf-file",
+        default=None,
+        help="hyperparameter YAML in rl-zoo3's format (default: the package's "
+        "agents/hyperparams/ALGO.yml); a run's config.yml works too",
+    )
+    ap.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        metavar="KEY:VALUE",
+        help="override hyperparameters, as rl-zoo3's -params",
+    )
+    ap.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        action=StoreDict,
+        default={},
+        metavar="KEY:VALUE",
+        help="env options (envs.config.EnvConfig), as rl-zoo3's",
+    )
+    ap.add_argument(
+        "--eval-freq",
+        type=frequency,
+        default=None,
+        help="env steps between validations on the 16 validation scenarios; -1: "
+        "none (default: a tenth of the run, at most 50,000)",
+    )
+    ap.add_argument(
+        "--checkpoint-freq",
+        type=frequency,
+        default=None,
+        help="env steps between checkpoints; -1: none (default: a fifth of the "
+        "run, at most 200,000)",
+    )
+    ap.add_argument(
+        "--resume",
+        default=None,
+        metavar="MODEL_OR_RUN",
+        help="continue from a model of a run (model.zip, best/best_model.zip, "
+        "checkpoints/X.zip) with the statistics saved with it, or from a run "
+        "folder's newest complete model",
+    )
+    ap.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="print progress lines instead of the progress bar",
+    )
     return ap
 
 
@@ -153,31 +201,42 @@ def _plan(args, ap):
         if not target.exists() and not target.with_suffix(".zip").exists():
             ap.error(f"--resume: {args.resume} does not exist")
         try:
-            checked = (model_set.newest_complete(target) if target.is_dir()
-                       else model_set.check_set(model_set.model_set(target)))
+            checked = (
+                model_set.newest_complete(target)
+                if target.is_dir()
+                else model_set.check_set(model_set.model_set(target))
+            )
         except errors.RunError as e:
             ap.error(f"--resume: {e}")
         if checked.info.layout == "zoo":
-            ap.error("--resume: an rl-zoo3 run resumes with rl-zoo3 (python -m rl_zoo3.train "
-                     "-i MODEL); servo-train resumes its own runs")
+            ap.error(
+                "--resume: an rl-zoo3 run resumes with rl-zoo3 (python -m rl_zoo3.train "
+                "-i MODEL); servo-train resumes its own runs"
+            )
         algo = checked.info.algo
         if algo not in ALGOS:
             ap.error(f"--resume: {checked.ms.run} records no algorithm in args.yml")
         if args.algo is not None and args.algo != algo:
             ap.error(f"--resume: the run was trained with {algo}, not --algo {args.algo}")
-        for flag, val in (("--conf-file", args.conf_file), ("-params", args.hyperparams),
-                          ("--env-kwargs", args.env_kwargs)):
+        for flag, val in (
+            ("--conf-file", args.conf_file),
+            ("-params", args.hyperparams),
+            ("--env-kwargs", args.env_kwargs),
+        ):
             if val:
-                ap.error(f"--resume: {flag} cannot change a resumed run; it keeps "
-                         f"{checked.ms.run / 'config.yml'}")
+                ap.error(
+                    f"--resume: {flag} cannot change a resumed run; it keeps "
+                    f"{checked.ms.run / 'config.yml'}"
+                )
         raw = dict(checked.info.hyperparams)
         if args.n_envs is not None and args.n_envs != raw.get("n_envs"):
-            ap.error(f"--resume: the run has n_envs {raw.get('n_envs')}; --n-envs "
-                     f"{args.n_envs} would not match its rollout/replay buffers")
+            ap.error(
+                f"--resume: the run has n_envs {raw.get('n_envs')}; --n-envs "
+                f"{args.n_envs} would not match its rollout/replay buffers"
+            )
     else:
         algo = args.algo or "ppo"
-        conf = Path(args.conf_file) if args.conf_file else (
-            HYPERPARAMS / f"{algo}.yml")
+        conf = Path(args.conf_file) if args.conf_file else (HYPERPARAMS / f"{algo}.yml")
         if not conf.is_file():
             ap.error(f"--conf-file: {conf} does not exist")
         try:
@@ -200,8 +259,10 @@ def _plan(args, ap):
         ap.error(f"hyperparameters: {e}")
     done = checked.timesteps if checked else 0
     if done >= res.n_timesteps:
-        ap.error(f"--resume: {checked.ms.model} already has {done} steps, the run's total "
-                 f"is {res.n_timesteps}: raise --timesteps to continue it")
+        ap.error(
+            f"--resume: {checked.ms.model} already has {done} steps, the run's total "
+            f"is {res.n_timesteps}: raise --timesteps to continue it"
+        )
     if args.seed is None:
         args.seed = int((checked.info.args.get("seed") if checked else None) or 1)
     if args.resume and args.out is None:
@@ -210,16 +271,22 @@ def _plan(args, ap):
         out = Path(args.out or f"runs/{algo}_s{args.seed}")
         same = checked is not None and out.resolve() == checked.ms.run.resolve()
         if not same and out.is_dir() and any(out.rglob("*.zip")):
-            ap.error(f"--out: {out} already holds a run's models (runs are not mixed: "
-                     f"continue it with --resume {out}, or choose another --out)")
+            ap.error(
+                f"--out: {out} already holds a run's models (runs are not mixed: "
+                f"continue it with --resume {out}, or choose another --out)"
+            )
     # --resume RUN chose the newest complete model itself (newer broken ones are debris)
     if checked and not Path(args.resume).is_dir() and out.resolve() == checked.ms.run.resolve():
-        newest = max((model_set.zip_timesteps(m.model) for m in model_set.candidates(out)
-                      if _readable(m)), default=0)
+        newest = max(
+            (model_set.zip_timesteps(m.model) for m in model_set.candidates(out) if _readable(m)),
+            default=0,
+        )
         if done < newest:
-            ap.error(f"--resume: {checked.ms.model} ({done} steps) is older than the run's "
-                     f"newest model ({newest} steps); continuing it in place would mix two "
-                     f"histories in one folder: give a new --out")
+            ap.error(
+                f"--resume: {checked.ms.model} ({done} steps) is older than the run's "
+                f"newest model ({newest} steps); continuing it in place would mix two "
+                f"histories in one folder: give a new --out"
+            )
     why = writable_dir(out)
     if why:
         ap.error(f"--out: {why}")
@@ -240,8 +307,11 @@ def _eval_freq(args, total):
 
 
 def _checkpoint_freq(args, total):
-    return (args.checkpoint_freq if args.checkpoint_freq is not None
-            else min(200_000, max(total // 5, 1)))
+    return (
+        args.checkpoint_freq
+        if args.checkpoint_freq is not None
+        else min(200_000, max(total // 5, 1))
+    )
 
 
 def main(argv=None) -> int:
@@ -277,25 +347,46 @@ def _main(argv, stop: StopOnSignal) -> int:
     # Build everything in memory first: a bad hyperparameter or env option is refused
     # before the run folder is touched.
     try:
-        venv = make_vec_env(res.n_envs, seed, frame_stack=res.frame_stack,
-                            normalize=res.normalize, env_kwargs=res.env_kwargs,
-                            vecnormalize=checked.vecnormalize if checked else None)
+        venv = make_vec_env(
+            res.n_envs,
+            seed,
+            frame_stack=res.frame_stack,
+            normalize=res.normalize,
+            env_kwargs=res.env_kwargs,
+            vecnormalize=checked.vecnormalize if checked else None,
+        )
         val, _ = scenario_sets.load("val")
-        eval_env = make_vec_env(len(val), EVAL_SEED, frame_stack=res.frame_stack,
-                                normalize=res.normalize,
-                                env_kwargs={**res.env_kwargs, "scenarios": val},
-                                training=False, fixed_scenarios=True)
+        eval_env = make_vec_env(
+            len(val),
+            EVAL_SEED,
+            frame_stack=res.frame_stack,
+            normalize=res.normalize,
+            env_kwargs={**res.env_kwargs, "scenarios": val},
+            training=False,
+            fixed_scenarios=True,
+        )
         cls = algo_class(algo)
         if checked:
-            model = cls.load(str(checked.ms.model), env=venv, device="cpu",
-                             tensorboard_log=str(out / "tb"),
-                             custom_objects=moved_custom_objects(checked.ms.model))
+            model = cls.load(
+                str(checked.ms.model),
+                env=venv,
+                device="cpu",
+                tensorboard_log=str(out / "tb"),
+                custom_objects=moved_custom_objects(checked.ms.model),
+            )
             if checked.replay_buffer is not None:
                 # what load_replay_buffer does, without reading a large file a second time
                 model.replay_buffer = checked.replay_buffer
         else:
-            model = cls(res.policy, venv, seed=seed, device="cpu", verbose=0,
-                        tensorboard_log=str(out / "tb"), **res.model_kwargs)
+            model = cls(
+                res.policy,
+                venv,
+                seed=seed,
+                device="cpu",
+                verbose=0,
+                tensorboard_log=str(out / "tb"),
+                **res.model_kwargs,
+            )
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
     if stop.stopped:
@@ -304,8 +395,9 @@ def _main(argv, stop: StopOnSignal) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     if not (checked and out.resolve() == checked.ms.run.resolve()):
-        atomic_write_text(out / "args.yml", zoo_yaml.dump_yaml(
-            {**vars(args), "algo": algo, "out": str(out)}))
+        atomic_write_text(
+            out / "args.yml", zoo_yaml.dump_yaml({**vars(args), "algo": algo, "out": str(out)})
+        )
     atomic_write_text(out / "config.yml", zoo_yaml.dump_yaml({ENV_ID: raw}))
 
     off_policy = algo in model_set.OFF_POLICY
@@ -313,38 +405,68 @@ def _main(argv, stop: StopOnSignal) -> int:
     callbacks = [stop, DomainMetricsCallback()]
     ckpt_freq, eval_freq = _checkpoint_freq(args, total), _eval_freq(args, total)
     if ckpt_freq > 0:
-        callbacks.append(AtomicCheckpointCallback(
-            max(ckpt_freq // n, 1), str(out / "checkpoints"), name_prefix=algo,
-            save_replay_buffer=off_policy, save_vecnormalize=True))
+        callbacks.append(
+            AtomicCheckpointCallback(
+                max(ckpt_freq // n, 1),
+                str(out / "checkpoints"),
+                name_prefix=algo,
+                save_replay_buffer=off_policy,
+                save_vecnormalize=True,
+            )
+        )
     if eval_freq > 0:
-        callbacks.append(ServoEvalCallback(eval_env, run=out, replay_buffer=off_policy,
-                                           n_eval_episodes=len(val),
-                                           eval_freq=max(eval_freq // n, 1),
-                                           deterministic=True, verbose=0))
+        callbacks.append(
+            ServoEvalCallback(
+                eval_env,
+                run=out,
+                replay_buffer=off_policy,
+                n_eval_episodes=len(val),
+                eval_freq=max(eval_freq // n, 1),
+                deterministic=True,
+                verbose=0,
+            )
+        )
     if args.no_progress:
         callbacks.append(ProgressPrinter(total))
     # callbacks count vector steps: the effective frequencies are multiples of n_envs
     every = {f: (str(max(f // n, 1) * n) if f > 0 else "-") for f in (eval_freq, ckpt_freq)}
-    print(f"{'resuming' if checked else 'training'} {algo} in {out}: {done} -> {total} steps, "
-          f"{n} envs, validation every {every[eval_freq]} and checkpoints every "
-          f"{every[ckpt_freq]} env steps"
-          + (f", from {checked.ms.model}" if checked else ""))
+    print(
+        f"{'resuming' if checked else 'training'} {algo} in {out}: {done} -> {total} steps, "
+        f"{n} envs, validation every {every[eval_freq]} and checkpoints every "
+        f"{every[ckpt_freq]} env steps" + (f", from {checked.ms.model}" if checked else "")
+    )
     t0 = time.perf_counter()
-    model.learn(total_timesteps=total - done, callback=callbacks,
-                progress_bar=not args.no_progress, reset_num_timesteps=checked is None,
-                tb_log_name=algo)
+    model.learn(
+        total_timesteps=total - done,
+        callback=callbacks,
+        progress_bar=not args.no_progress,
+        reset_num_timesteps=checked is None,
+        tb_log_name=algo,
+    )
     seconds = time.perf_counter() - t0
-    model_set.save_model_set(model, model_set.model_set(out / "model.zip"),
-                             replay_buffer=off_policy)
+    model_set.save_model_set(
+        model, model_set.model_set(out / "model.zip"), replay_buffer=off_policy
+    )
     steps = int(model.num_timesteps)
-    atomic_write_text(out / "train_stats.json", json.dumps(
-        {"seconds": round(seconds, 1), "timesteps": steps,
-         "steps_per_second": round((steps - done) / max(seconds, 1e-9), 1),
-         "resumed_from": str(checked.ms.model) if checked else None,
-         "resumed_timesteps": done, "interrupted_by_signal": stop.signum}, indent=1))
+    atomic_write_text(
+        out / "train_stats.json",
+        json.dumps(
+            {
+                "seconds": round(seconds, 1),
+                "timesteps": steps,
+                "steps_per_second": round((steps - done) / max(seconds, 1e-9), 1),
+                "resumed_from": str(checked.ms.model) if checked else None,
+                "resumed_timesteps": done,
+                "interrupted_by_signal": stop.signum,
+            },
+            indent=1,
+        ),
+    )
     if stop.stopped:
-        print(f"interrupted by signal {stop.signum} at {steps} steps; saved {out / 'model.zip'} "
-              f"with its statistics: continue with --resume {out}")
+        print(
+            f"interrupted by signal {stop.signum} at {steps} steps; saved {out / 'model.zip'} "
+            f"with its statistics: continue with --resume {out}"
+        )
         return 128 + stop.signum
     print(f"trained {algo} to {steps} steps in {seconds:.0f} s -> {out / 'model.zip'}")
     return 0

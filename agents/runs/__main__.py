@@ -15,8 +15,7 @@ from agents.runs.model_set import newest_complete
 
 def main(argv=None) -> int:
     """``migrate RUN...`` or ``newest RUN`` (module docstring); 0 (argparse exits on errors)."""
-    ap = argparse.ArgumentParser(prog="python -m agents.runs",
-                                 description="Run-folder tools.")
+    ap = argparse.ArgumentParser(prog="python -m agents.runs", description="Run-folder tools.")
     sub = ap.add_subparsers(dest="cmd", required=True)
     mig = sub.add_parser("migrate", help="rewrite first-generation run folders in place")
     mig.add_argument("runs", nargs="+")

@@ -61,8 +61,8 @@ class Resolved:
     What goes to the model's constructor, and what builds the env stack around it.
     """
 
-    raw: dict                      # as given (strings kept), for config.yml
-    model_kwargs: dict             # for ALGO(policy, env, **model_kwargs)
+    raw: dict  # as given (strings kept), for config.yml
+    model_kwargs: dict  # for ALGO(policy, env, **model_kwargs)
     policy: str = "MlpPolicy"
     n_envs: int = 8
     n_timesteps: int = 0
@@ -73,8 +73,14 @@ class Resolved:
 
 MODEL_KEYS_WITH_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 ENV_KEYS = ("n_envs", "n_timesteps", "policy", "frame_stack", "normalize", "env_kwargs")
-ZOO_ONLY = ("env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs", "noise_type",
-            "noise_std")
+ZOO_ONLY = (
+    "env_wrapper",
+    "vec_env_wrapper",
+    "callback",
+    "monitor_kwargs",
+    "noise_type",
+    "noise_std",
+)
 
 
 def resolve(raw: dict) -> Resolved:
@@ -86,8 +92,10 @@ def resolve(raw: dict) -> Resolved:
     raw = dict(raw)
     unsupported = sorted(set(raw) & set(ZOO_ONLY))
     if unsupported:
-        raise RunError(f"{', '.join(unsupported)}: rl-zoo3 keys servo-train does not apply "
-                       f"(train such a config with python -m rl_zoo3.train)")
+        raise RunError(
+            f"{', '.join(unsupported)}: rl-zoo3 keys servo-train does not apply "
+            f"(train such a config with python -m rl_zoo3.train)"
+        )
     hp = {k: v for k, v in raw.items() if k not in ENV_KEYS}
     for key in MODEL_KEYS_WITH_SCHEDULES:
         if key in hp:
@@ -96,8 +104,9 @@ def resolve(raw: dict) -> Resolved:
         try:
             hp["policy_kwargs"] = eval(hp["policy_kwargs"], policy_kwargs_scope())  # noqa: S307
         except Exception as e:
-            raise RunError(f"policy_kwargs {raw['policy_kwargs']!r}: {type(e).__name__}: {e}"
-                           ) from None
+            raise RunError(
+                f"policy_kwargs {raw['policy_kwargs']!r}: {type(e).__name__}: {e}"
+            ) from None
     if "train_freq" in hp and isinstance(hp["train_freq"], list):
         hp["train_freq"] = tuple(hp["train_freq"])  # as zoo does: YAML has no tuples
     norm = raw.get("normalize")
@@ -117,9 +126,14 @@ def resolve(raw: dict) -> Resolved:
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
-    out = Resolved(raw=raw, model_kwargs=hp, policy=str(raw.get("policy", "MlpPolicy")),
-                   frame_stack=int(raw.get("frame_stack", 1) or 1), normalize=norm,
-                   env_kwargs=dict(env_kwargs))
+    out = Resolved(
+        raw=raw,
+        model_kwargs=hp,
+        policy=str(raw.get("policy", "MlpPolicy")),
+        frame_stack=int(raw.get("frame_stack", 1) or 1),
+        normalize=norm,
+        env_kwargs=dict(env_kwargs),
+    )
     for key in ("n_envs", "n_timesteps"):
         if key in raw:
             v = raw[key]
@@ -146,5 +160,3 @@ def read_hyperparams(path, env_id: str = ENV_ID) -> dict:
     if not isinstance(doc, dict) or env_id not in doc or not isinstance(doc[env_id], dict):
         raise RunError(f"{path} has no entry for {env_id}")
     return dict(doc[env_id])
-
-

@@ -30,9 +30,9 @@ def migrate_legacy(run) -> bool:
     # The first generation recorded a scratch hyperparameter file; config.yml is the record.
     args.pop("hyperparams", None)
     args["conf_file"] = None
-    atomic_write_text(run / "config.yml", "# migrated by python -m agents.runs migrate\n"
-                      + dump_yaml({ENV_ID: raw}))
+    atomic_write_text(
+        run / "config.yml",
+        "# migrated by python -m agents.runs migrate\n" + dump_yaml({ENV_ID: raw}),
+    )
     atomic_write_text(run / "args.yml", dump_yaml(args))
     return True
-
-

@@ -59,9 +59,9 @@ class ModelSet:
     model: Path
     vecnormalize: Path
     replay_buffer: Path
-    run: Path                      # the run folder
-    kind: str                      # final / best / checkpoint
-    layout: str                    # ours / zoo / legacy
+    run: Path  # the run folder
+    kind: str  # final / best / checkpoint
+    layout: str  # ours / zoo / legacy
 
     @property
     def exists(self) -> bool:
@@ -76,7 +76,7 @@ class RunInfo:
     run: Path
     layout: str
     algo: str | None
-    hyperparams: dict              # raw, as given
+    hyperparams: dict  # raw, as given
     resolved: Resolved
     args: dict
 
@@ -111,24 +111,47 @@ def model_set(path) -> ModelSet:
     if zoo is not None and not (folder / "args.yml").is_file():
         if m:
             pre, n = m["prefix"], m["steps"]
-            return ModelSet(p, folder / f"{pre}_vecnormalize_{n}_steps.pkl",
-                            folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder, "checkpoint",
-                            "zoo")
+            return ModelSet(
+                p,
+                folder / f"{pre}_vecnormalize_{n}_steps.pkl",
+                folder / f"{pre}_replay_buffer_{n}_steps.pkl",
+                folder,
+                "checkpoint",
+                "zoo",
+            )
         kind = "best" if p.stem == "best_model" else "final"
         # rl-zoo3 keeps one vecnormalize.pkl, refreshed at each new best and at the end
-        return ModelSet(p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind,
-                        "zoo")
+        return ModelSet(
+            p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind, "zoo"
+        )
     own = (folder / "config.yml").is_file()  # a run may itself be named best/checkpoints
     if folder.name == "checkpoints" and m and not own:
         pre, n = m["prefix"], m["steps"]
-        return ModelSet(p, folder / f"{pre}_vecnormalize_{n}_steps.pkl",
-                        folder / f"{pre}_replay_buffer_{n}_steps.pkl", folder.parent,
-                        "checkpoint", layout_of(folder.parent))
+        return ModelSet(
+            p,
+            folder / f"{pre}_vecnormalize_{n}_steps.pkl",
+            folder / f"{pre}_replay_buffer_{n}_steps.pkl",
+            folder.parent,
+            "checkpoint",
+            layout_of(folder.parent),
+        )
     if folder.name == "best" and not own:
-        return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl",
-                        folder.parent, "best", layout_of(folder.parent))
-    return ModelSet(p, folder / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder,
-                    "final", layout_of(folder))
+        return ModelSet(
+            p,
+            folder / "vecnormalize.pkl",
+            folder / "replay_buffer.pkl",
+            folder.parent,
+            "best",
+            layout_of(folder.parent),
+        )
+    return ModelSet(
+        p,
+        folder / "vecnormalize.pkl",
+        folder / "replay_buffer.pkl",
+        folder,
+        "final",
+        layout_of(folder),
+    )
 
 
 def layout_of(run: Path) -> str:
@@ -143,8 +166,14 @@ def layout_of(run: Path) -> str:
         doc = read_yaml(cfg)
     except (OSError, yaml.YAMLError):
         return "ours"
-    return "legacy" if isinstance(doc, dict) and "algo" in doc and ENV_ID not in doc \
-        and LEGACY_ENV_ID not in doc else "ours"
+    return (
+        "legacy"
+        if isinstance(doc, dict)
+        and "algo" in doc
+        and ENV_ID not in doc
+        and LEGACY_ENV_ID not in doc
+        else "ours"
+    )
 
 
 def read_run(ms: ModelSet) -> RunInfo:
@@ -160,13 +189,16 @@ def read_run(ms: ModelSet) -> RunInfo:
         return RunInfo(run, "zoo", args.get("algo"), raw, resolve(raw), dict(args))
     cfg_path = run / "config.yml"
     if not cfg_path.is_file():
-        raise RunError(f"{ms.model} is not in a run folder: no config.yml in {run} (a run "
-                       f"folder holds config.yml beside model.zip, best/ and checkpoints/)")
+        raise RunError(
+            f"{ms.model} is not in a run folder: no config.yml in {run} (a run "
+            f"folder holds config.yml beside model.zip, best/ and checkpoints/)"
+        )
     args = read_yaml(run / "args.yml") if (run / "args.yml").is_file() else {}
     if ms.layout == "legacy":
         raw = legacy_hyperparams(read_yaml(cfg_path))
-        return RunInfo(run, "legacy", read_yaml(cfg_path).get("algo"), raw, resolve(raw),
-                       dict(args or {}))
+        return RunInfo(
+            run, "legacy", read_yaml(cfg_path).get("algo"), raw, resolve(raw), dict(args or {})
+        )
     raw = read_hyperparams(cfg_path)
     return RunInfo(run, "ours", (args or {}).get("algo"), raw, resolve(raw), dict(args or {}))
 
@@ -191,8 +223,9 @@ def zip_timesteps(path) -> int:
     except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError, ValueError) as e:
         if isinstance(e, RunError):
             raise
-        raise RunError(f"{path} is not a readable SB3 model zip ({type(e).__name__}: {e})"
-                       ) from None
+        raise RunError(
+            f"{path} is not a readable SB3 model zip ({type(e).__name__}: {e})"
+        ) from None
     n = data.get("num_timesteps")
     if not isinstance(n, int):
         raise RunError(f"{path}: its data has no num_timesteps")
@@ -218,7 +251,7 @@ class Checked:
     ms: ModelSet
     info: RunInfo
     timesteps: int
-    vecnormalize: object | None    # the unpickled VecNormalize (venv not set)
+    vecnormalize: object | None  # the unpickled VecNormalize (venv not set)
     replay_buffer: object | None
 
 
@@ -238,7 +271,8 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
             raise RunError(
                 f"{ms.model} was trained with VecNormalize but its statistics "
                 f"{ms.vecnormalize} are missing; without them the policy would see "
-                f"observations on another scale (refusing rather than starting fresh ones)")
+                f"observations on another scale (refusing rather than starting fresh ones)"
+            )
         vn = load_pickle(ms.vecnormalize, "VecNormalize statistics")
         if not hasattr(vn, "obs_rms"):
             raise RunError(f"{ms.vecnormalize} holds no VecNormalize statistics")
@@ -307,5 +341,3 @@ def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
             model.save_replay_buffer(str(tmp))
     with atomic_write(ms.model) as tmp:
         model.save(str(tmp))
-
-

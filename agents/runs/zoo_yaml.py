@@ -24,8 +24,9 @@ def _ordered_dict(loader, node):
     return OrderedDict((k, v) for k, v in pairs)
 
 
-_ZooLoader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
-                           _ordered_dict)
+_ZooLoader.add_constructor(
+    "tag:yaml.org,2002:python/object/apply:collections.OrderedDict", _ordered_dict
+)
 
 
 def read_yaml(path) -> object:
@@ -36,5 +37,3 @@ def read_yaml(path) -> object:
 def dump_yaml(data) -> str:
     """``data`` as safe YAML in key order, by way of JSON (tuples become lists)."""
     return yaml.safe_dump(json.loads(json.dumps(data)), sort_keys=False)
-
-

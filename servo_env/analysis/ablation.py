@@ -66,10 +66,16 @@ THESIS = {
     "w_d_range": ("0.47-0.48", (0.47, 0.48), 0.05),
 }
 COLUMNS = {
-    "conv_w": "conv. w_d*", "w_379": "w_d* 5 turns", "w_513": "w_d* 6 turns",
-    "w_920": "w_d* 8 turns", "six_over_pc": "6-turn P - P_c [dB]",
-    "lower_010": "lower @ 0.1", "upper_010": "upper @ 0.1", "upper_030": "upper @ 0.30",
-    "zone_040": "zone @ 0.40", "w_d_range": "w_d* on boundaries",
+    "conv_w": "conv. w_d*",
+    "w_379": "w_d* 5 turns",
+    "w_513": "w_d* 6 turns",
+    "w_920": "w_d* 8 turns",
+    "six_over_pc": "6-turn P - P_c [dB]",
+    "lower_010": "lower @ 0.1",
+    "upper_010": "upper @ 0.1",
+    "upper_030": "upper @ 0.30",
+    "zone_040": "zone @ 0.40",
+    "w_d_range": "w_d* on boundaries",
 }
 
 
@@ -84,11 +90,16 @@ def chapter_numbers(model: ModelOptions, params: PlantParams | None = None) -> d
     k10, k30, k40 = (z.p_r.index(v) for v in (0.1, 0.3, 0.4))
     w_d = [w for w in z.w_d_lower + z.w_d_upper if w is not None]
     return {
-        "conv_w": float(ref.w_peak), "w_379": float(r.w_peak[0]),
-        "w_513": float(r.w_peak[1]), "w_920": float(r.w_peak[2]),
+        "conv_w": float(ref.w_peak),
+        "w_379": float(r.w_peak[0]),
+        "w_513": float(r.w_peak[1]),
+        "w_920": float(r.w_peak[2]),
         "six_over_pc": float(r.peak_db[1] - ref.peak_db),
-        "lower_010": z.lower[k10], "upper_010": z.upper[k10], "upper_030": z.upper[k30],
-        "zone_040": bool(z.exists[k40]), "w_d_range": (min(w_d), max(w_d)),
+        "lower_010": z.lower[k10],
+        "upper_010": z.upper[k10],
+        "upper_030": z.upper[k30],
+        "zone_040": bool(z.exists[k40]),
+        "w_d_range": (min(w_d), max(w_d)),
     }
 
 
@@ -109,8 +120,12 @@ def agrees(key: str, value) -> bool:
     return abs(value - target) <= tol
 
 
-def engagement(x0=(0.294, 0.379, 0.44, 0.513, 0.92), p_r=(0.0, 0.1, 0.2, 0.3),
-               model: ModelOptions | None = None, params: PlantParams | None = None) -> list:
+def engagement(
+    x0=(0.294, 0.379, 0.44, 0.513, 0.92),
+    p_r=(0.0, 0.1, 0.2, 0.3),
+    model: ModelOptions | None = None,
+    params: PlantParams | None = None,
+) -> list:
     """Steady cycle at each tuning's own resonance: how near each addition comes to acting.
 
     Per tuning ``(x0, p_r)`` of the new configuration at the standard input, and first
@@ -122,21 +137,38 @@ def engagement(x0=(0.294, 0.379, 0.44, 0.513, 0.92), p_r=(0.0, 0.1, 0.2, 0.3),
     model = ModelOptions() if model is None else model
     base = PlantParams() if params is None else params
     pp = params_at_temperature(T_NOMINAL, base.replace(t_l=STANDARD["t_l"]))
-    X, R = (a.ravel() for a in np.meshgrid(np.asarray(x0, float), np.asarray(p_r, float),
-                                           indexing="ij"))
+    X, R = (
+        a.ravel() for a in np.meshgrid(np.asarray(x0, float), np.asarray(p_r, float), indexing="ij")
+    )
     cfg = np.array(["conventional"] + ["new"] * len(X))
     X, R = np.concatenate([[1.0], X]), np.concatenate([[0.0], R])
     prm = pack_params(len(X), pp, config=cfg, x0=X, p_r=R, **model.pack_kwargs())
     vo, va = STANDARD["v_off"], STANDARD["v_amp"]
     w = resonance(prm, vo, va).w_peak
-    cyc = cast(np.ndarray, sine_dwell(prm, w, vo, va, n_per_cycle=256,  # keep_cycle: an array
-                                      keep_cycle=True).last_cycle)
+    cyc = cast(
+        np.ndarray,
+        sine_dwell(
+            prm,
+            w,
+            vo,
+            va,
+            n_per_cycle=256,  # keep_cycle: an array
+            keep_cycle=True,
+        ).last_cycle,
+    )
     new = cfg == "new"
-    return [{"x0": float(X[k]) if new[k] else None, "p_r": float(R[k]) if new[k] else None,
-             "w_d": float(w[k]), "p1_min": float(cyc[k, :, P1].min()),
-             "relief_drop_min": float((cyc[k, :, P2] - R[k]).min()) if new[k] else None,
-             "phi_over_eps_min": float(cyc[k, :, PHI].min() / model.phi_eps),
-             "x_v_min": float(cyc[k, :, X_V].min())} for k in range(len(X))]
+    return [
+        {
+            "x0": float(X[k]) if new[k] else None,
+            "p_r": float(R[k]) if new[k] else None,
+            "w_d": float(w[k]),
+            "p1_min": float(cyc[k, :, P1].min()),
+            "relief_drop_min": float((cyc[k, :, P2] - R[k]).min()) if new[k] else None,
+            "phi_over_eps_min": float(cyc[k, :, PHI].min() / model.phi_eps),
+            "x_v_min": float(cyc[k, :, X_V].min()),
+        }
+        for k in range(len(X))
+    ]
 
 
 def _fmt(v) -> str:
@@ -152,20 +184,28 @@ def _fmt(v) -> str:
 def markdown(rows: dict, eng: list) -> str:
     """Both tables as Markdown: the ablation, then the engagement of each addition."""
     keys = list(COLUMNS)
-    out = ["| model | " + " | ".join(COLUMNS[k] for k in keys) + " |",
-           "|---|" + "---|" * len(keys),
-           "| **thesis reads** | " + " | ".join(THESIS[k][0] for k in keys) + " |"]
+    out = [
+        "| model | " + " | ".join(COLUMNS[k] for k in keys) + " |",
+        "|---|" + "---|" * len(keys),
+        "| **thesis reads** | " + " | ".join(THESIS[k][0] for k in keys) + " |",
+    ]
     for name, nums in rows.items():
         cells = [_fmt(nums[k]) + ("" if agrees(k, nums[k]) else " ✗") for k in keys]
         out.append(f"| {name} | " + " | ".join(cells) + " |")
-    out += ["", "✗: outside the thesis's reading by more than its tolerance "
-            "(w_d* 0.01-0.03, boundaries 0.025/0.035, w_d* on the boundaries 0.05).", "",
-            "| x0 | p_r | w_d* | min p1 | min (p2 - p_r) | min phi/phi_eps | min x_v |",
-            "|---:|---:|---:|---:|---:|---:|---:|"]
+    out += [
+        "",
+        "✗: outside the thesis's reading by more than its tolerance "
+        "(w_d* 0.01-0.03, boundaries 0.025/0.035, w_d* on the boundaries 0.05).",
+        "",
+        "| x0 | p_r | w_d* | min p1 | min (p2 - p_r) | min phi/phi_eps | min x_v |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for e in eng:
         conv = e["x0"] is None
         head = "conv. | - " if conv else f"{e['x0']:.3f} | {e['p_r']:.2f}"
         drop = "-" if conv else f"{e['relief_drop_min']:+.4f}"
-        out.append(f"| {head} | {e['w_d']:.3f} | {e['p1_min']:+.3f} | {drop} | "
-                   f"{e['phi_over_eps_min']:.1f} | {e['x_v_min']:.3f} |")
+        out.append(
+            f"| {head} | {e['w_d']:.3f} | {e['p1_min']:+.3f} | {drop} | "
+            f"{e['phi_over_eps_min']:.1f} | {e['x_v_min']:.3f} |"
+        )
     return "\n".join(out) + "\n"

@@ -24,8 +24,15 @@ from servo_env.model.params import PlantParams
 MODEL_TAGS = {"thesis": ModelOptions(), "floor": ModelOptions(cavitation=True)}
 
 
-def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None, *,
-         model: ModelOptions | dict | None = None) -> list[dict]:
+def bode(
+    curves,
+    w,
+    v_off=0.15,
+    v_amp=0.1,
+    params: PlantParams | None = None,
+    *,
+    model: ModelOptions | dict | None = None,
+) -> list[dict]:
     """Sine-dwell data for each ``(config, x0, p_r)`` of ``curves`` at frequencies ``w``.
 
     ``curves`` may also hold ``(config, x0, p_r, model)`` entries, each curve with its
@@ -40,8 +47,12 @@ def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None, *,
     cfg = [c[0] for c in curves]
     x0 = np.array([c[1] for c in curves])
     pr = np.array([c[2] for c in curves])
-    prm1 = np.concatenate([pack_params(1, params, config=c, x0=x, p_r=p, **m.pack_kwargs())
-                           for c, x, p, m in zip(cfg, x0, pr, models, strict=True)])
+    prm1 = np.concatenate(
+        [
+            pack_params(1, params, config=c, x0=x, p_r=p, **m.pack_kwargs())
+            for c, x, p, m in zip(cfg, x0, pr, models, strict=True)
+        ]
+    )
     d = sine_dwell(np.repeat(prm1, nw, axis=0), np.tile(w, nc), v_off, v_amp)
     gain = steady_state_gain_db(prm1, v_off, v_amp)
     res = resonance(prm1, v_off, v_amp)
@@ -52,14 +63,25 @@ def bode(curves, w, v_off=0.15, v_amp=0.1, params: PlantParams | None = None, *,
         label = "conventional" if c == "conventional" else f"new x0={x:g} p_r={p:g}"
         if len(tag) > 1:  # mixed models: say which is which
             label += f" ({models[k].label()})"
-        out.append({
-            "label": label, "config": c, "x0": x, "p_r": p, "model": models[k].as_dict(),
-            "w": w.tolist(), "ar_db": d.ar_db[sl].tolist(), "gain1_db": d.gain1_db[sl].tolist(),
-            "phase_deg": np.degrees(np.unwrap(np.radians(d.phase_deg[sl]))).tolist(),
-            "thd": d.thd[sl].tolist(), "cycles": d.cycles[sl].tolist(),
-            "steady_state_gain_db": float(gain[k]), "peak_db": float(res.peak_db[k]),
-            "w_peak": float(res.w_peak[k]), "resonant": bool(res.resonant[k]),
-        })
+        out.append(
+            {
+                "label": label,
+                "config": c,
+                "x0": x,
+                "p_r": p,
+                "model": models[k].as_dict(),
+                "w": w.tolist(),
+                "ar_db": d.ar_db[sl].tolist(),
+                "gain1_db": d.gain1_db[sl].tolist(),
+                "phase_deg": np.degrees(np.unwrap(np.radians(d.phase_deg[sl]))).tolist(),
+                "thd": d.thd[sl].tolist(),
+                "cycles": d.cycles[sl].tolist(),
+                "steady_state_gain_db": float(gain[k]),
+                "peak_db": float(res.peak_db[k]),
+                "w_peak": float(res.w_peak[k]),
+                "resonant": bool(res.resonant[k]),
+            }
+        )
     return out
 
 

@@ -42,9 +42,17 @@ class DwellResult:
         ``res`` holds ``ar``, ``g1``, ``ph``, ``thd``, ``mean``: ratios and radians, as
         :func:`cycle_metrics` gives them.
         """
-        return cls(w=w, ar_db=20 * np.log10(res["ar"]), gain1_db=20 * np.log10(res["g1"]),
-                   phase_deg=np.degrees(res["ph"]), thd=res["thd"], mean_phi=res["mean"],
-                   cycles=cycles, converged=converged, last_cycle=last)
+        return cls(
+            w=w,
+            ar_db=20 * np.log10(res["ar"]),
+            gain1_db=20 * np.log10(res["g1"]),
+            phase_deg=np.degrees(res["ph"]),
+            thd=res["thd"],
+            mean_phi=res["mean"],
+            cycles=cycles,
+            converged=converged,
+            last_cycle=last,
+        )
 
 
 METRICS = ("ar", "g1", "ph", "thd", "mean")  # what cycle_metrics returns, in order
@@ -70,8 +78,9 @@ def drive(n: int, w, v_off, v_amp) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ``v_off`` outside ``[-1.5, 1.5]`` or NaN.
     """
     w = np.broadcast_to(check_finite("w", w, 0.0, lo_open=True), (n,)).astype(float)
-    v_amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True),
-                            (n,)).astype(float)
+    v_amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True), (n,)).astype(
+        float
+    )
     v_off = np.broadcast_to(check_finite("v_off", v_off, -1.5, 1.5), (n,)).astype(float)
     return w, v_off, v_amp
 
@@ -109,11 +118,13 @@ def parabola_vertex(xs: np.ndarray, fs: np.ndarray):
 
 def refined_extrema(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Max and min of periodic samples ``x`` ``(n, m)``, parabola-refined."""
+
     def peak(v):
         k = np.argmax(v, axis=1)
         r = np.arange(len(v))
         m = v.shape[1]
         return parabola_peak(v[r, (k - 1) % m], v[r, k], v[r, (k + 1) % m])[1]
+
     return peak(x), -peak(-x)
 
 

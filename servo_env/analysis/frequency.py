@@ -54,9 +54,18 @@ from servo_env.model.params import check_finite
 from servo_env.model.signals import pack_input
 
 
-def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
-               n_per_cycle: int = N_PER_CYCLE, min_cycles: int = 3,
-               max_cycles: int = 600, keep_cycle: bool = False) -> DwellResult:
+def sine_dwell(
+    prm: np.ndarray,
+    w,
+    v_off=0.15,
+    v_amp=0.1,
+    *,
+    tol: float = TOL,
+    n_per_cycle: int = N_PER_CYCLE,
+    min_cycles: int = 3,
+    max_cycles: int = 600,
+    keep_cycle: bool = False,
+) -> DwellResult:
     """Steady sine-dwell response of ``n`` plants (``prm`` ``(n, N_PARAM)``) at frequencies ``w``.
 
     ``w``, ``v_off`` and ``v_amp`` broadcast over the batch.  ``keep_cycle``: also
@@ -98,10 +107,19 @@ def sine_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, *, tol: float = TOL,
         ar, g1, ph, thd, mean = cycle_metrics(samples[:, :, PHI], v_amp[active])
         cur = np.stack([ar, g1, ph], axis=1)
         p = prev[active]
-        d = np.max(np.abs(np.stack([(cur[:, 0] - p[:, 0]) / cur[:, 0],
-                                    (cur[:, 1] - p[:, 1]) / cur[:, 1],
-                                    np.angle(np.exp(1j * (cur[:, 2] - p[:, 2])))], axis=1)),
-                   axis=1)
+        d = np.max(
+            np.abs(
+                np.stack(
+                    [
+                        (cur[:, 0] - p[:, 0]) / cur[:, 0],
+                        (cur[:, 1] - p[:, 1]) / cur[:, 1],
+                        np.angle(np.exp(1j * (cur[:, 2] - p[:, 2]))),
+                    ],
+                    axis=1,
+                )
+            ),
+            axis=1,
+        )
         rho = np.clip(np.nan_to_num(d / d_prev[active], nan=0.95), 0.0, 0.95)
         remaining = d / (1.0 - rho)
         done = (cycles[active] >= min_cycles) & (remaining < tol) & np.isfinite(d)
@@ -125,8 +143,9 @@ def steady_state_gain_db(prm: np.ndarray, v_off=0.15, v_amp=0.1) -> np.ndarray:
     return 20 * np.log10((phi[:n] - phi[n:]) / (2 * v_amp))
 
 
-def dwell_resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID,
-                    rounds: int = 3, tol: float = TOL) -> Resonance:
+def dwell_resonance(
+    prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int = 3, tol: float = TOL
+) -> Resonance:
     """Peak ``AR`` (dB) and ``w_d*`` of each plant by sine dwells (module docstring).
 
     Cold-start dwells at every grid frequency, ``rounds`` rounds of bracket refinement.
@@ -137,8 +156,9 @@ def dwell_resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID,
     lw = np.log(np.asarray(w_grid, dtype=float))
     g = len(lw)
     rows = np.repeat(np.arange(n), g)
-    ar = sine_dwell(prm[rows], np.exp(np.tile(lw, n)), v_off[rows], v_amp[rows],
-                    tol=tol).ar_db.reshape(n, g)
+    ar = sine_dwell(
+        prm[rows], np.exp(np.tile(lw, n)), v_off[rows], v_amp[rows], tol=tol
+    ).ar_db.reshape(n, g)
     k = np.argmax(ar, axis=1)
     resonant = k > 0
     best_lw = lw[k]
@@ -149,8 +169,9 @@ def dwell_resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID,
     for _ in range(rounds):
         probe = best_lw[:, None] + step[:, None] * offsets[None, :]
         rows = np.repeat(np.arange(n), 4)
-        val = sine_dwell(prm[rows], np.exp(probe.ravel()), v_off[rows], v_amp[rows],
-                         tol=tol).ar_db.reshape(n, 4)
+        val = sine_dwell(
+            prm[rows], np.exp(probe.ravel()), v_off[rows], v_amp[rows], tol=tol
+        ).ar_db.reshape(n, 4)
         allv = np.concatenate([val[:, :2], best[:, None], val[:, 2:]], axis=1)
         alll = np.concatenate([probe[:, :2], best_lw[:, None], probe[:, 2:]], axis=1)
         j = np.argmax(allv, axis=1)

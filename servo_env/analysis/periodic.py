@@ -102,9 +102,19 @@ class Orbit:
         return Orbit(self.y[idx].copy(), self.aux[idx].copy(), self.rho[idx].copy())
 
 
-def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | None = None, *,
-                   tol: float = TOL, n_per_cycle: int = N_PER_CYCLE, max_cycles: int = 600,
-                   keep_cycle: bool = False, rtol: float = RTOL) -> tuple[DwellResult, Orbit]:
+def periodic_dwell(
+    prm: np.ndarray,
+    w,
+    v_off=0.15,
+    v_amp=0.1,
+    start: Orbit | None = None,
+    *,
+    tol: float = TOL,
+    n_per_cycle: int = N_PER_CYCLE,
+    max_cycles: int = 600,
+    keep_cycle: bool = False,
+    rtol: float = RTOL,
+) -> tuple[DwellResult, Orbit]:
     """Steady cycle of ``n`` plants at ``w`` by the one-period map (module docstring).
 
     ``start``: each plant's first iterate (default the static equilibrium at
@@ -135,8 +145,7 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         sub = state.take(active)
         sub.t[:] = 0.0  # every cycle starts at input phase 0 exactly
         z_start = sub.y.copy()
-        samples = simulate(sub, prm[active], inp[active], period[active], n_per_cycle,
-                           rtol=rtol)
+        samples = simulate(sub, prm[active], inp[active], period[active], n_per_cycle, rtol=rtol)
         cycles[active] += 1
         ar, g1, ph, thd, mean = cycle_metrics(samples[:, :, PHI], v_amp[active])
         # Defect relative to phi's half swing, (max phi - min phi) / 2 = AR v_amp.
@@ -147,8 +156,19 @@ def periodic_dwell(prm: np.ndarray, w, v_off=0.15, v_amp=0.1, start: Orbit | Non
         # This cycle's metrics against the last: the remaining change is the tail of a
         # geometric series of ratio rho.
         mp = m_prev[active]
-        dm = np.max(np.abs(np.stack([(ar - mp[:, 0]) / ar, (g1 - mp[:, 1]) / g1,
-                                     np.angle(np.exp(1j * (ph - mp[:, 2])))], axis=1)), axis=1)
+        dm = np.max(
+            np.abs(
+                np.stack(
+                    [
+                        (ar - mp[:, 0]) / ar,
+                        (g1 - mp[:, 1]) / g1,
+                        np.angle(np.exp(1j * (ph - mp[:, 2]))),
+                    ],
+                    axis=1,
+                )
+            ),
+            axis=1,
+        )
         # The metrics' own ratio too, once two changes are known: the state's defect can
         # shrink faster than a slow mode that still moves the amplitude ratio.
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -228,8 +248,17 @@ def linear_gain(prm: np.ndarray, v_off, w) -> np.ndarray:
     return np.abs(linearise(prm, v_off).response(w)[..., PHI])
 
 
-def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: float = TOL,
-              rounds: int = 2, rtol: float = RTOL, search: str = "sweep") -> Resonance:
+def resonance(
+    prm: np.ndarray,
+    v_off=0.15,
+    v_amp=0.1,
+    *,
+    w_grid=W_GRID,
+    tol: float = TOL,
+    rounds: int = 2,
+    rtol: float = RTOL,
+    search: str = "sweep",
+) -> Resonance:
     """Peak ``AR`` (dB) and ``w_d*`` of each plant by the climbed search (module docstring).
 
     The peak is the largest ``AR`` over ``[w_grid[0], w_grid[-1]]``; ``resonant`` is
@@ -249,8 +278,9 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
     allr = np.arange(n)
 
     def run(rows, x, start):
-        d, orb = periodic_dwell(prm[rows], np.exp(x), v_off[rows], v_amp[rows], start, tol=tol,
-                                rtol=rtol)
+        d, orb = periodic_dwell(
+            prm[rows], np.exp(x), v_off[rows], v_amp[rows], start, tol=tol, rtol=rtol
+        )
         return d.ar_db, orb
 
     def grid_point(rows, k, start):
@@ -278,8 +308,12 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
         best = np.nanargmax(ar, axis=1)
         known = np.isfinite(ar)
         top = np.argmin(np.concatenate([known, np.zeros((n, 1), bool)], axis=1), axis=1) - 1
-        flat = (best == 0) & (top >= 1) & (top < g - 1) & \
-            (ar[:, 0] - ar[allr, np.clip(top, 0, g - 1)] < FLAT_DB)
+        flat = (
+            (best == 0)
+            & (top >= 1)
+            & (top < g - 1)
+            & (ar[:, 0] - ar[allr, np.clip(top, 0, g - 1)] < FLAT_DB)
+        )
         todo = []
         if sweep:
             # The whole grid, outwards from the first points, each from its neighbour.
@@ -287,8 +321,11 @@ def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, tol: flo
             hi_k = g - 1 - np.argmax(known[:, ::-1], axis=1)
             todo.append((allr[lo_k > 0], lo_k[lo_k > 0] - 1, lo_k[lo_k > 0]))
             todo.append((allr[hi_k < g - 1], hi_k[hi_k < g - 1] + 1, hi_k[hi_k < g - 1]))
-        for nb, fk, cand in ((best - 1, best, best > 0), (best + 1, best, best < g - 1),
-                             (top + 1, top, flat)):
+        for nb, fk, cand in (
+            (best - 1, best, best > 0),
+            (best + 1, best, best < g - 1),
+            (top + 1, top, flat),
+        ):
             need = cand & ~known[allr, np.clip(nb, 0, g - 1)] & (not sweep)
             todo.append((allr[need], nb[need], fk[need]))
         rows, kk, kf = (np.concatenate(v) for v in zip(*todo, strict=True))

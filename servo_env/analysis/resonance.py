@@ -23,8 +23,16 @@ METHODS = ("periodic", "dwell")
 DEFAULT_METHOD = "dwell"
 
 
-def resonance(prm: np.ndarray, v_off=0.15, v_amp=0.1, *, w_grid=W_GRID, rounds: int | None = None,
-              tol: float = TOL, method: str | None = None) -> Resonance:
+def resonance(
+    prm: np.ndarray,
+    v_off=0.15,
+    v_amp=0.1,
+    *,
+    w_grid=W_GRID,
+    rounds: int | None = None,
+    tol: float = TOL,
+    method: str | None = None,
+) -> Resonance:
     """Peak ``AR`` (dB) and ``w_d*`` of each plant, all plants batched, by ``method``.
 
     See the module docstring; ``rounds`` of refinement (default: the method's own).

@@ -96,8 +96,10 @@ def _check_ref_grid(grid: dict[str, np.ndarray], ref_grid: dict[str, np.ndarray]
         if r.ndim != 1 or len(r) < 2 or np.any(np.diff(r) <= 0):
             raise ValueError(f"ref_grid[{k!r}] must be increasing with at least 2 nodes")
         if not (np.isclose(r[0], grid[k][0]) and np.isclose(r[-1], grid[k][-1])):
-            raise ValueError(f"ref_grid[{k!r}] must span [{grid[k][0]:g}, {grid[k][-1]:g}] "
-                             f"as the grid does; got [{r[0]:g}, {r[-1]:g}]")
+            raise ValueError(
+                f"ref_grid[{k!r}] must span [{grid[k][0]:g}, {grid[k][-1]:g}] "
+                f"as the grid does; got [{r[0]:g}, {r[-1]:g}]"
+            )
 
 
 @dataclass
@@ -136,11 +138,15 @@ class Atlas:
         # reference's own spline to -P (the reference is constant along the tunings, so
         # this is the 6-D spline of P_c - P whenever the two grids coincide).
         adv = self.gain - self.ref_gain[None, None]
-        tuning = TensorSpline.fit(pts, np.stack([adv, -self.peak, self.gain, self.w_peak],
-                                                axis=-1), tuple(self.degrees))
+        tuning = TensorSpline.fit(
+            pts, np.stack([adv, -self.peak, self.gain, self.w_peak], axis=-1), tuple(self.degrees)
+        )
         # ref_table comes with ref_grid (load, build) or was made above
-        reference = TensorSpline.fit([self.ref_grid[k] for k in COND_AXES],
-                                     cast(np.ndarray, self.ref_table), tuple(self.ref_degrees))
+        reference = TensorSpline.fit(
+            [self.ref_grid[k] for k in COND_AXES],
+            cast(np.ndarray, self.ref_table),
+            tuple(self.ref_degrees),
+        )
         self.interpolant = AtlasInterpolant(tuning, reference)
 
     @property
@@ -153,11 +159,13 @@ class Atlas:
         """The reference spline's degrees: ``meta["ref_degrees"]``, else ``degrees[2:]``."""
         return tuple(self.meta.get("ref_degrees", self.degrees[2:]))
 
-    def reference(self, v_off: ArrayLike, v_amp: ArrayLike, t_l: ArrayLike,
-                  temperature: ArrayLike) -> np.ndarray:
+    def reference(
+        self, v_off: ArrayLike, v_amp: ArrayLike, t_l: ArrayLike, temperature: ArrayLike
+    ) -> np.ndarray:
         """Interpolated ``(G_c, P_c, w_c)`` ``(..., 3)`` of the conventional reference."""
-        pts = self.points(self.grid["x0"][0], self.grid["p_r"][0], v_off, v_amp, t_l,
-                          temperature)  # the tuning is not used
+        pts = self.points(
+            self.grid["x0"][0], self.grid["p_r"][0], v_off, v_amp, t_l, temperature
+        )  # the tuning is not used
         return self.interpolant.reference(pts[..., 2:])
 
     @property
@@ -179,19 +187,35 @@ class Atlas:
         """
         alo, ahi = self.bounds[channel]
         if lo < alo - 1e-9 or hi > ahi + 1e-9:
-            raise ValueError(f"{what}: {channel} ranges over [{lo:g}, {hi:g}], outside the "
-                             f"atlas's [{alo:g}, {ahi:g}] where the reward is known")
+            raise ValueError(
+                f"{what}: {channel} ranges over [{lo:g}, {hi:g}], outside the "
+                f"atlas's [{alo:g}, {ahi:g}] where the reward is known"
+            )
 
-    def points(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
-               t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
+    def points(
+        self,
+        x0: ArrayLike,
+        p_r: ArrayLike,
+        v_off: ArrayLike,
+        v_amp: ArrayLike,
+        t_l: ArrayLike,
+        temperature: ArrayLike,
+    ) -> np.ndarray:
         """Stack and clip query coordinates into the grid, ``log x0`` first.
 
         See :meth:`AtlasInterpolant.coordinates`.
         """
         return self.interpolant.coordinates(x0, p_r, v_off, v_amp, t_l, temperature)
 
-    def query(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
-              t_l: ArrayLike, temperature: ArrayLike) -> dict[str, np.ndarray]:
+    def query(
+        self,
+        x0: ArrayLike,
+        p_r: ArrayLike,
+        v_off: ArrayLike,
+        v_amp: ArrayLike,
+        t_l: ArrayLike,
+        temperature: ArrayLike,
+    ) -> dict[str, np.ndarray]:
         """Interpolated ``gain_advantage``, ``peak_margin``, ``margin`` (dB) and more.
 
         ``margin = min(gain_advantage, peak_margin)``; ``in_zone = margin >= 0``;
@@ -200,16 +224,28 @@ class Atlas:
         """
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
         v, r = self.interpolant.components(pts)
-        out = {"gain_advantage": v[..., 0], "peak_margin": r[..., 1] + v[..., 1],
-               "gain": v[..., 2], "peak": -v[..., 1], "w_peak": v[..., 3]}
+        out = {
+            "gain_advantage": v[..., 0],
+            "peak_margin": r[..., 1] + v[..., 1],
+            "gain": v[..., 2],
+            "peak": -v[..., 1],
+            "w_peak": v[..., 3],
+        }
         out["margin"] = np.minimum(out["gain_advantage"], out["peak_margin"])
         out["in_zone"] = out["margin"] >= 0
         out["ref_gain"] = out["gain"] - out["gain_advantage"]
         out["ref_peak"] = r[..., 1]
         return out
 
-    def margin(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
-               t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
+    def margin(
+        self,
+        x0: ArrayLike,
+        p_r: ArrayLike,
+        v_off: ArrayLike,
+        v_amp: ArrayLike,
+        t_l: ArrayLike,
+        temperature: ArrayLike,
+    ) -> np.ndarray:
         """Zone margin ``min(G - G_c, P_c - P)`` in dB (interpolated)."""
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
         v, r = self.interpolant.components(pts)
@@ -220,12 +256,19 @@ class Atlas:
         ref_grid = cast("dict[str, np.ndarray]", self.ref_grid)  # set by __post_init__
         with atomic_write(path, suffix=".npz") as tmp:
             # numpy's stub types **kwds against allow_pickle: bool; arrays are what it takes
-            np.savez_compressed(tmp, **{f"axis_{k}": v for k, v in self.grid.items()},  # type: ignore[arg-type]
-                                gain=self.gain, peak=self.peak, w_peak=self.w_peak,
-                                ref_gain=self.ref_gain, ref_peak=self.ref_peak,
-                                ref_w=self.ref_w, ref_table=cast(np.ndarray, self.ref_table),
-                                **{f"ref_axis_{k}": v for k, v in ref_grid.items()},  # type: ignore[arg-type]
-                                meta=json.dumps(self.meta))
+            np.savez_compressed(
+                tmp,
+                **{f"axis_{k}": v for k, v in self.grid.items()},  # type: ignore[arg-type]
+                gain=self.gain,
+                peak=self.peak,
+                w_peak=self.w_peak,
+                ref_gain=self.ref_gain,
+                ref_peak=self.ref_peak,
+                ref_w=self.ref_w,
+                ref_table=cast(np.ndarray, self.ref_table),
+                **{f"ref_axis_{k}": v for k, v in ref_grid.items()},  # type: ignore[arg-type]
+                meta=json.dumps(self.meta),
+            )
 
     @classmethod
     def load(cls, path: str | PathLike[str] | None = None) -> Atlas:
@@ -234,17 +277,27 @@ class Atlas:
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("format_version") not in READABLE_VERSIONS:
-                raise ValueError(f"atlas {path} has format_version "
-                                 f"{meta.get('format_version')}; this code reads "
-                                 f"{READABLE_VERSIONS}: rebuild it with "
-                                 "python -m servo_env.cli.atlas")
+                raise ValueError(
+                    f"atlas {path} has format_version "
+                    f"{meta.get('format_version')}; this code reads "
+                    f"{READABLE_VERSIONS}: rebuild it with "
+                    "python -m servo_env.cli.atlas"
+                )
             ModelOptions.from_dict(meta["model"])  # refuses unknown or invalid options
             grid = {k: z[f"axis_{k}"] for k in AXES}
             own = "ref_table" in z.files
-            return cls(grid=grid, gain=z["gain"], peak=z["peak"], w_peak=z["w_peak"],
-                       ref_gain=z["ref_gain"], ref_peak=z["ref_peak"], ref_w=z["ref_w"], meta=meta,
-                       ref_grid={k: z[f"ref_axis_{k}"] for k in COND_AXES} if own else None,
-                       ref_table=z["ref_table"] if own else None)
+            return cls(
+                grid=grid,
+                gain=z["gain"],
+                peak=z["peak"],
+                w_peak=z["w_peak"],
+                ref_gain=z["ref_gain"],
+                ref_peak=z["ref_peak"],
+                ref_w=z["ref_w"],
+                meta=meta,
+                ref_grid={k: z[f"ref_axis_{k}"] for k in COND_AXES} if own else None,
+                ref_table=z["ref_table"] if own else None,
+            )
 
     def params(self) -> PlantParams:
         """The plant parameters the atlas was computed with."""

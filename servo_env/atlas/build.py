@@ -36,13 +36,19 @@ from servo_env.model.params import PlantParams
 
 def _conditions(grid: dict) -> np.ndarray:
     """Every condition ``(v_off, v_amp, t_l, T)`` of ``grid``, in the atlas's order."""
-    return np.array([(vo, r * vo, tl, T) for vo, r, tl, T in
-                     itertools.product(grid["v_off"], grid["ratio"], grid["t_l"],
-                                       grid["temperature"])])
+    return np.array(
+        [
+            (vo, r * vo, tl, T)
+            for vo, r, tl, T in itertools.product(
+                grid["v_off"], grid["ratio"], grid["t_l"], grid["temperature"]
+            )
+        ]
+    )
 
 
-def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: ModelOptions,
-                       method: str | None = None) -> tuple[np.ndarray, ...]:
+def compute_conditions(
+    cs: np.ndarray, grid: dict, base: PlantParams, model: ModelOptions, method: str | None = None
+) -> tuple[np.ndarray, ...]:
     """Gain, peak, ``w_d*`` and the reference of every tuning of ``grid`` at conditions ``cs``.
 
     Shapes ``(len(cs), tunings)`` and, for the reference, ``(len(cs), 3)``; all in one
@@ -55,23 +61,37 @@ def compute_conditions(cs: np.ndarray, grid: dict, base: PlantParams, model: Mod
     nt = X0.size
     pp = params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2]))
     ref = _reference(pp, cs, model, method)
-    ppt = PlantParams(*(np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt) for f in
-                        ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")))
-    r = evaluate(ppt, "new", np.tile(X0.ravel(), len(cs)), np.tile(PR.ravel(), len(cs)),
-                 np.repeat(cs[:, 0], nt), np.repeat(cs[:, 1], nt), model=model, method=method)
+    ppt = PlantParams(
+        *(
+            np.repeat(np.broadcast_to(getattr(pp, f), len(cs)), nt)
+            for f in ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v")
+        )
+    )
+    r = evaluate(
+        ppt,
+        "new",
+        np.tile(X0.ravel(), len(cs)),
+        np.tile(PR.ravel(), len(cs)),
+        np.repeat(cs[:, 0], nt),
+        np.repeat(cs[:, 1], nt),
+        model=model,
+        method=method,
+    )
     shape = (len(cs), nt)
     return r.gain_db.reshape(shape), r.peak_db.reshape(shape), r.w_peak.reshape(shape), ref
 
 
-def compute_reference(cs: np.ndarray, base: PlantParams, model: ModelOptions,
-                      method: str | None = None) -> np.ndarray:
+def compute_reference(
+    cs: np.ndarray, base: PlantParams, model: ModelOptions, method: str | None = None
+) -> np.ndarray:
     """The conventional reference ``(G_c, P_c, w_c)`` ``(len(cs), 3)`` at conditions ``cs``.
 
     ``cs`` has rows ``(v_off, v_amp, t_l, T)``; one batch, and any split gives the same
     bits.
     """
-    return _reference(params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2])), cs,
-                      model, method)
+    return _reference(
+        params_at_temperature(cs[:, 3], base.replace(t_l=cs[:, 2])), cs, model, method
+    )
 
 
 def _reference(pp: PlantParams, cs: np.ndarray, model: ModelOptions, method) -> np.ndarray:
@@ -79,8 +99,14 @@ def _reference(pp: PlantParams, cs: np.ndarray, model: ModelOptions, method) -> 
     return np.stack([c.gain_db, c.peak_db, c.w_peak], axis=1)
 
 
-def compute_job(kind: str, cs: np.ndarray, grid: dict, base: PlantParams,
-                model: ModelOptions, method: str | None):
+def compute_job(
+    kind: str,
+    cs: np.ndarray,
+    grid: dict,
+    base: PlantParams,
+    model: ModelOptions,
+    method: str | None,
+):
     """One chunk of an atlas build: ``"pairs"`` or ``"reference"``.
 
     ``"pairs"``: :func:`compute_conditions`, every tuning of ``cs``; ``"reference"``:
@@ -101,14 +127,26 @@ def _ray_job(kind, cs, grid, base, model, method):
 
 def _ref_conditions(ref_grid: dict) -> np.ndarray:
     """Every condition ``(v_off, v_amp, t_l, T)`` of a reference grid, C order."""
-    return np.array([(vo, r * vo, tl, T) for vo, r, tl, T in
-                     itertools.product(*(ref_grid[k] for k in COND_AXES))])
+    return np.array(
+        [
+            (vo, r * vo, tl, T)
+            for vo, r, tl, T in itertools.product(*(ref_grid[k] for k in COND_AXES))
+        ]
+    )
 
 
-def compute(grid: dict | None = None, params: PlantParams | None = None, *,
-            model: ModelOptions | dict | None = None, chunk: int | None = None,
-            progress: bool = True, method: str | None = None, ray: bool = False,
-            ray_address: str | None = None, ref_grid: dict | None = None) -> Atlas:
+def compute(
+    grid: dict | None = None,
+    params: PlantParams | None = None,
+    *,
+    model: ModelOptions | dict | None = None,
+    chunk: int | None = None,
+    progress: bool = True,
+    method: str | None = None,
+    ray: bool = False,
+    ray_address: str | None = None,
+    ref_grid: dict | None = None,
+) -> Atlas:
     """Compute an atlas over ``grid`` (dict of the six axes) for the base ``params``.
 
     ``model``: the plant's model options (default the thesis's equations).
@@ -144,29 +182,36 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     t0 = time.perf_counter()
     starts = range(0, len(conds), chunk)
     rstarts = range(0, len(rconds), REF_CHUNK)
-    jobs = [("pairs", conds[s:s + chunk]) for s in starts] + \
-        [("reference", rconds[s:s + REF_CHUNK]) for s in rstarts]
+    jobs = [("pairs", conds[s : s + chunk]) for s in starts] + [
+        ("reference", rconds[s : s + REF_CHUNK]) for s in rstarts
+    ]
     # Progress in plants: a pairs job holds every tuning of its conditions.
     plants = [len(cs) * (nt + 1) if kind == "pairs" else len(cs) for kind, cs in jobs]
-    bar = tqdm(total=sum(plants), desc="zone atlas", unit="plant", unit_scale=True,
-               disable=not progress)
+    bar = tqdm(
+        total=sum(plants), desc="zone atlas", unit="plant", unit_scale=True, disable=not progress
+    )
     if ray:
-        results = map_tasks(_ray_job, [(kind, cs, grid, base, model, method)
-                                       for kind, cs in jobs],
-                            address=ray_address, on_done=lambda i: bar.update(plants[i]))
+        results = map_tasks(
+            _ray_job,
+            [(kind, cs, grid, base, model, method) for kind, cs in jobs],
+            address=ray_address,
+            on_done=lambda i: bar.update(plants[i]),
+        )
     else:
+
         def serial():
             for (kind, cs), m in zip(jobs, plants, strict=True):
                 out = compute_job(kind, cs, grid, base, model, method)
                 bar.update(m)
                 yield out
+
         results = serial()
     results = list(results)
-    for s, (gn, pk, wp, rf) in zip(starts, results[:len(starts)], strict=True):
-        gain[s:s + len(rf)], peak[s:s + len(rf)], wpk[s:s + len(rf)] = gn, pk, wp
-        ref[s:s + len(rf)] = rf
-    for s, rt in zip(rstarts, results[len(starts):], strict=True):
-        rtab[s:s + len(rt)] = rt
+    for s, (gn, pk, wp, rf) in zip(starts, results[: len(starts)], strict=True):
+        gain[s : s + len(rf)], peak[s : s + len(rf)], wpk[s : s + len(rf)] = gn, pk, wp
+        ref[s : s + len(rf)] = rf
+    for s, rt in zip(rstarts, results[len(starts) :], strict=True):
+        rtab[s : s + len(rt)] = rt
     bar.close()
     cshape = tuple(len(grid[k]) for k in COND_AXES)
     tshape = (len(grid["x0"]), len(grid["p_r"]))
@@ -174,13 +219,28 @@ def compute(grid: dict | None = None, params: PlantParams | None = None, *,
     def tune_first(a):  # (cond, tuning) -> (x0, p_r, v_off, ratio, t_l, T)
         return np.moveaxis(a.reshape(cshape + tshape), (4, 5), (0, 1))
 
-    meta = {"format_version": FORMAT_VERSION, "params": base.as_dict(),
-            "model": model.as_dict(), "input": "sine", "method": method,
-            "degrees": list(DEGREES), "ref_degrees": list(REF_DEGREES),
-            "seconds": round(time.perf_counter() - t0, 1)}
-    ref_table = None if ref_grid is None else \
-        rtab.reshape((*(len(ref_grid[k]) for k in COND_AXES), 3))
-    return Atlas(grid=grid, gain=tune_first(gain), peak=tune_first(peak), w_peak=tune_first(wpk),
-                 ref_gain=ref[:, 0].reshape(cshape), ref_peak=ref[:, 1].reshape(cshape),
-                 ref_w=ref[:, 2].reshape(cshape), meta=meta, ref_grid=ref_grid,
-                 ref_table=ref_table)
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "params": base.as_dict(),
+        "model": model.as_dict(),
+        "input": "sine",
+        "method": method,
+        "degrees": list(DEGREES),
+        "ref_degrees": list(REF_DEGREES),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
+    ref_table = (
+        None if ref_grid is None else rtab.reshape((*(len(ref_grid[k]) for k in COND_AXES), 3))
+    )
+    return Atlas(
+        grid=grid,
+        gain=tune_first(gain),
+        peak=tune_first(peak),
+        w_peak=tune_first(wpk),
+        ref_gain=ref[:, 0].reshape(cshape),
+        ref_peak=ref[:, 1].reshape(cshape),
+        ref_w=ref[:, 2].reshape(cshape),
+        meta=meta,
+        ref_grid=ref_grid,
+        ref_table=ref_table,
+    )

@@ -59,16 +59,22 @@ class TensorSpline:
     def __post_init__(self) -> None:
         """Check that the axes agree (``ValueError``) and build the ``NdBSpline``."""
         d = len(self.knots)
-        if not (len(self.degrees) == d == len(self.lower) == len(self.upper)
-                and self.coefficients.ndim == d + 1):
-            raise ValueError(f"a {d}-axis spline needs {d} degrees, bounds and a "
-                             f"{d + 1}-dimensional coefficient array")
-        object.__setattr__(self, "_spline", NdBSpline(tuple(self.knots), self.coefficients,
-                                                      tuple(self.degrees)))
+        if not (
+            len(self.degrees) == d == len(self.lower) == len(self.upper)
+            and self.coefficients.ndim == d + 1
+        ):
+            raise ValueError(
+                f"a {d}-axis spline needs {d} degrees, bounds and a "
+                f"{d + 1}-dimensional coefficient array"
+            )
+        object.__setattr__(
+            self, "_spline", NdBSpline(tuple(self.knots), self.coefficients, tuple(self.degrees))
+        )
 
     @classmethod
-    def fit(cls, points: Sequence[np.ndarray], values: np.ndarray,
-            degrees: Sequence[int]) -> TensorSpline:
+    def fit(
+        cls, points: Sequence[np.ndarray], values: np.ndarray, degrees: Sequence[int]
+    ) -> TensorSpline:
         """The interpolating spline through ``values`` at the nodes ``points``, one axis at a time.
 
         ``values`` is ``(len(p_1), ..., len(p_d), f)``; ``points`` one increasing array per
@@ -87,8 +93,13 @@ class TensorSpline:
             knots.append(s.t)
             ks.append(k)
             c = np.moveaxis(s.c, 0, ax)
-        return cls(tuple(knots), c, tuple(ks), np.array([p[0] for p in points]),
-                   np.array([p[-1] for p in points]))
+        return cls(
+            tuple(knots),
+            c,
+            tuple(ks),
+            np.array([p[0] for p in points]),
+            np.array([p[-1] for p in points]),
+        )
 
     @property
     def ndim(self) -> int:
@@ -124,18 +135,35 @@ class AtlasInterpolant:
         """Upper bounds of ``(log x0, p_r, v_off, ratio, t_l, T)``."""
         return self.tuning.upper
 
-    def coordinates(self, x0: ArrayLike, p_r: ArrayLike, v_off: ArrayLike, v_amp: ArrayLike,
-                    t_l: ArrayLike, temperature: ArrayLike) -> np.ndarray:
+    def coordinates(
+        self,
+        x0: ArrayLike,
+        p_r: ArrayLike,
+        v_off: ArrayLike,
+        v_amp: ArrayLike,
+        t_l: ArrayLike,
+        temperature: ArrayLike,
+    ) -> np.ndarray:
         """``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` ``(..., 6)``, clipped onto the grid.
 
         The arguments broadcast together.  ``ValueError`` if any is not finite.
         """
-        b = np.broadcast_arrays(*(np.asarray(v, float) for v in
-                                  (x0, p_r, v_off, v_amp, t_l, temperature)))
+        b = np.broadcast_arrays(
+            *(np.asarray(v, float) for v in (x0, p_r, v_off, v_amp, t_l, temperature))
+        )
         if not all(np.all(np.isfinite(v)) for v in b):
             raise ValueError("atlas query coordinates must be finite")
-        pts = np.stack([np.log(np.maximum(b[0], 1e-300)), b[1], b[2],
-                        b[3] / np.maximum(b[2], 1e-300), b[4], b[5]], axis=-1)
+        pts = np.stack(
+            [
+                np.log(np.maximum(b[0], 1e-300)),
+                b[1],
+                b[2],
+                b[3] / np.maximum(b[2], 1e-300),
+                b[4],
+                b[5],
+            ],
+            axis=-1,
+        )
         return np.clip(pts, self.lower, self.upper)
 
     def components(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

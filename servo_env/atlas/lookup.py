@@ -183,9 +183,17 @@ class AtlasLookup:
         out = np.empty((cols.shape[1], len(FIELDS)))
         ref = np.empty((cols.shape[1], 2))
         # (numba's Dispatcher.__call__ stub takes no arguments beyond the first few)
-        if not (_tensor_bspline(*self._main, self.lo, self.hi, cols, out, True)  # type: ignore[call-arg]
-                and _tensor_bspline(*self._ref, self.lo[2:], self.hi[2:], cols[2:], ref,  # type: ignore[call-arg]
-                                    False)):
+        if not (
+            _tensor_bspline(*self._main, self.lo, self.hi, cols, out, True)  # type: ignore[call-arg]
+            and _tensor_bspline(
+                *self._ref,
+                self.lo[2:],
+                self.hi[2:],
+                cols[2:],
+                ref,  # type: ignore[call-arg]
+                False,
+            )
+        ):
             raise ValueError("atlas lookup coordinates must be finite")
         # Column 1 of the main spline is -P: the peak margin is P_c - P.
         out[:, 1] += ref[:, 0]

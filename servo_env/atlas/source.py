@@ -25,15 +25,22 @@ def resolve_atlas(atlas, cavitation: bool = False) -> Atlas:
     """
     if isinstance(atlas, Atlas):
         return atlas
-    if atlas is not None and not isinstance(atlas, (str, Path)) and not hasattr(atlas,
-                                                                                "__fspath__"):
-        raise ValueError(f"atlas must be None (the shipped one), a path or an Atlas; "
-                         f"got {type(atlas).__name__} {atlas!r}")
+    if (
+        atlas is not None
+        and not isinstance(atlas, (str, Path))
+        and not hasattr(atlas, "__fspath__")
+    ):
+        raise ValueError(
+            f"atlas must be None (the shipped one), a path or an Atlas; "
+            f"got {type(atlas).__name__} {atlas!r}"
+        )
     path = default_path(cavitation) if atlas is None else Path(atlas)
     if not path.is_file():
         what = "is a directory" if path.is_dir() else "does not exist"
-        raise ValueError(f"atlas file {path} {what} (build it with "
-                         "`python -m servo_env.cli.atlas`, or pass atlas=<path or Atlas>)")
+        raise ValueError(
+            f"atlas file {path} {what} (build it with "
+            "`python -m servo_env.cli.atlas`, or pass atlas=<path or Atlas>)"
+        )
     key = (str(path.resolve()), path.stat().st_mtime_ns)
     if key not in _ATLAS_CACHE:
         _ATLAS_CACHE[key] = Atlas.load(path)

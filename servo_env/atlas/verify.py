@@ -15,8 +15,16 @@ def direct(atlas: Atlas, pts: dict) -> dict:
     pp = params_at_temperature(pts["temperature"], base.replace(t_l=pts["t_l"]))
     method = atlas.meta.get("method", "dwell")  # files before the periodic search: dwell
     ref = conventional(pp, pts["v_off"], pts["v_amp"], model=atlas.model, method=method)
-    r = evaluate(pp, "new", pts["x0"], pts["p_r"], pts["v_off"], pts["v_amp"],
-                 model=atlas.model, method=method)
+    r = evaluate(
+        pp,
+        "new",
+        pts["x0"],
+        pts["p_r"],
+        pts["v_off"],
+        pts["v_amp"],
+        model=atlas.model,
+        method=method,
+    )
     adv = r.gain_db - ref.gain_db
     pm = ref.peak_db - r.peak_db
     return {"gain_advantage": adv, "peak_margin": pm, "margin": np.minimum(adv, pm)}
@@ -30,7 +38,10 @@ def check(atlas: Atlas, n: int = 200, seed: int = 0) -> dict:
     out = {}
     for k in ("gain_advantage", "peak_margin", "margin"):
         e = np.abs(q[k] - d[k])
-        out[k] = {"max": float(e.max()), "p99": float(np.percentile(e, 99)),
-                  "p95": float(np.percentile(e, 95)),
-                  "mean": float(e.mean())}
+        out[k] = {
+            "max": float(e.max()),
+            "p99": float(np.percentile(e, 99)),
+            "p95": float(np.percentile(e, 95)),
+            "mean": float(e.mean()),
+        }
     return out

@@ -42,8 +42,10 @@ def parse_curve(text: str) -> tuple:
     if parts == ["conventional"]:
         return ("conventional", 1.0, 0.0, *model)
     if len(parts) != 3 or parts[0] != "new":
-        raise ValueError(f"--curve must be 'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]' with "
-                         f"MODEL one of {sorted(MODEL_TAGS)}; got {text!r}")
+        raise ValueError(
+            f"--curve must be 'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]' with "
+            f"MODEL one of {sorted(MODEL_TAGS)}; got {text!r}"
+        )
     try:
         x0, p_r = float(parts[1]), float(parts[2])
     except ValueError:
@@ -57,8 +59,9 @@ def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
         sa, sb, sn = text.split(":")
         a, b, n = float(sa), float(sb), int(sn)
     except ValueError:
-        raise ValueError(f"--w must be START:STOP:N (numbers, N an integer); got {text!r}") \
-            from None
+        raise ValueError(
+            f"--w must be START:STOP:N (numbers, N an integer); got {text!r}"
+        ) from None
     if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
         raise ValueError(f"--w needs 0 < START < STOP (finite); got {text!r}")
     if not 2 <= n <= max_points:
@@ -68,18 +71,26 @@ def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
 
 def main(argv=None) -> int:
     """Compute the Bode curves, print their summaries (write ``--png``, ``--json``); 0."""
-    ap = argparse.ArgumentParser(prog="python -m servo_env.cli.bode",
-                                 description="Sine-dwell Bode plot of the servo model.")
-    ap.add_argument("--curve", action="append", default=None,
-                    help="'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]', MODEL 'thesis' or "
-                         "'floor' (repeatable)")
+    ap = argparse.ArgumentParser(
+        prog="python -m servo_env.cli.bode", description="Sine-dwell Bode plot of the servo model."
+    )
+    ap.add_argument(
+        "--curve",
+        action="append",
+        default=None,
+        help="'conventional[:MODEL]' or 'new:X0:P_R[:MODEL]', MODEL 'thesis' or "
+        "'floor' (repeatable)",
+    )
     ap.add_argument("--v-off", type=float, default=0.15)
     ap.add_argument("--v-amp", type=float, default=0.1)
     ap.add_argument("--w", default="0.05:3:40", help="START:STOP:N, log-spaced")
     ap.add_argument("--temperature", type=float, default=T_NOMINAL, help="oil temperature, degC")
-    ap.add_argument("--cavitation", action="store_true",
-                    help="floor the chamber pressures at vacuum in curves without a MODEL tag "
-                         "(default: the thesis's equations, no floor)")
+    ap.add_argument(
+        "--cavitation",
+        action="store_true",
+        help="floor the chamber pressures at vacuum in curves without a MODEL tag "
+        "(default: the thesis's equations, no floor)",
+    )
     for f in ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v"):
         ap.add_argument(f"--{f.replace('_', '-')}", type=float, default=getattr(PlantParams, f))
     ap.add_argument("--png", default=None, help="write the figure here")
@@ -93,25 +104,47 @@ def main(argv=None) -> int:
         base = PlantParams(args.alpha, args.gamma, args.c_im, args.c_em, args.t_l, args.tau_v)
         params = params_at_temperature(args.temperature, base)
         t0 = time.perf_counter()
-        data = bode(curves, w, args.v_off, args.v_amp, params,
-                    model=ModelOptions(cavitation=args.cavitation))
+        data = bode(
+            curves,
+            w,
+            args.v_off,
+            args.v_amp,
+            params,
+            model=ModelOptions(cavitation=args.cavitation),
+        )
     except ValueError as e:
         ap.error(str(e))
     seconds = time.perf_counter() - t0
     if args.json:
-        atomic_write_text(args.json, json.dumps(
-            {"v_off": args.v_off, "v_amp": args.v_amp, "temperature": args.temperature,
-             "params": params.as_dict(), "curves": data}, indent=1))
+        atomic_write_text(
+            args.json,
+            json.dumps(
+                {
+                    "v_off": args.v_off,
+                    "v_amp": args.v_amp,
+                    "temperature": args.temperature,
+                    "params": params.as_dict(),
+                    "curves": data,
+                },
+                indent=1,
+            ),
+        )
     if args.png:
         models = sorted({ModelOptions.from_dict(c["model"]).label() for c in data})
         with atomic_write(args.png) as tmp:
-            plot_bode(data, str(tmp), f"sine dwell {args.v_off:g} + {args.v_amp:g} sin(w t*), "
-                                      f"{args.temperature:g} degC; model: "
-                                      f"{' vs '.join(models)}"
-                                      f"{' (dashed: vacuum floor)' if len(models) > 1 else ''}")
+            plot_bode(
+                data,
+                str(tmp),
+                f"sine dwell {args.v_off:g} + {args.v_amp:g} sin(w t*), "
+                f"{args.temperature:g} degC; model: "
+                f"{' vs '.join(models)}"
+                f"{' (dashed: vacuum floor)' if len(models) > 1 else ''}",
+            )
     for c in data:
-        print(f"{c['label']:44s} gain {c['steady_state_gain_db']:7.3f} dB  "
-              f"peak {c['peak_db']:7.3f} dB at w* {c['w_peak']:.3f}")
+        print(
+            f"{c['label']:44s} gain {c['steady_state_gain_db']:7.3f} dB  "
+            f"peak {c['peak_db']:7.3f} dB at w* {c['w_peak']:.3f}"
+        )
     wrote = [p for p in (args.png, args.json) if p]
     print(f"{'wrote ' + ' and '.join(wrote) if wrote else 'computed'} ({seconds:.2f} s)")
     return 0

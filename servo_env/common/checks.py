@@ -38,14 +38,27 @@ def is_int(v: object) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def check_real(name: str, v: Any, lo: float = -math.inf, hi: float = math.inf, *,
-               lo_open: bool = False, hi_open: bool = False) -> float:
+def check_real(
+    name: str,
+    v: Any,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
     """``v`` as a float if it is a finite real in the interval; else ``ValueError``."""
-    ok = is_real(v) and math.isfinite(v) and (v > lo if lo_open else v >= lo) \
+    ok = (
+        is_real(v)
+        and math.isfinite(v)
+        and (v > lo if lo_open else v >= lo)
         and (v < hi if hi_open else v <= hi)
+    )
     if not ok:
-        raise ValueError(f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, "
-                         f"{hi:g}{')' if hi_open else ']'}; got {v!r}")
+        raise ValueError(
+            f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, "
+            f"{hi:g}{')' if hi_open else ']'}; got {v!r}"
+        )
     return float(v)
 
 
@@ -56,8 +69,9 @@ def check_int(name: str, v: Any, lo: int, hi: int) -> int:
     return int(v)
 
 
-def check_pair(name: str, v: Any, *, allow_inf: bool = False,
-               what: str = "(min, max)") -> tuple[float, float]:
+def check_pair(
+    name: str, v: Any, *, allow_inf: bool = False, what: str = "(min, max)"
+) -> tuple[float, float]:
     """A list, tuple or 1-D array of exactly two real numbers, as floats.
 
     Finite unless ``allow_inf`` (then ``+-inf`` pass, NaN never).  A string is refused
@@ -72,10 +86,10 @@ def check_pair(name: str, v: Any, *, allow_inf: bool = False,
     if items is None or len(items) != 2 or not all(is_real(x) for x in items):
         raise ValueError(f"{name} must be a {what} pair of numbers; got {v!r}")
     a, b = float(items[0]), float(items[1])
-    if math.isnan(a) or math.isnan(b) or not (allow_inf or (math.isfinite(a)
-                                                            and math.isfinite(b))):
-        raise ValueError(f"{name} must be a {what} pair of {'' if allow_inf else 'finite '}"
-                         f"numbers; got {v!r}")
+    if math.isnan(a) or math.isnan(b) or not (allow_inf or (math.isfinite(a) and math.isfinite(b))):
+        raise ValueError(
+            f"{name} must be a {what} pair of {'' if allow_inf else 'finite '}numbers; got {v!r}"
+        )
     return a, b
 
 
@@ -84,19 +98,21 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     if seed is None:
         return None
     if not (is_int(seed) and seed >= 0):
-        raise SeedError(f"{name} must be None or an integer >= 0; got {seed!r} "
-                        f"({type(seed).__name__})")
+        raise SeedError(
+            f"{name} must be None or an integer >= 0; got {seed!r} ({type(seed).__name__})"
+        )
     return int(seed)
 
 
-def check_options(options: Any, valid: Collection[str],
-                  name: str = "options") -> dict[str, Any]:
+def check_options(options: Any, valid: Collection[str], name: str = "options") -> dict[str, Any]:
     """``None`` or a mapping whose keys are all in ``valid``, as a new dict."""
     if options is None:
         return {}
     if not isinstance(options, Mapping):
-        raise ValueError(f"{name} must be None or a dict with keys from {sorted(valid)}; "
-                         f"got {type(options).__name__} {options!r}")
+        raise ValueError(
+            f"{name} must be None or a dict with keys from {sorted(valid)}; "
+            f"got {type(options).__name__} {options!r}"
+        )
     unknown = [k for k in options if k not in valid]
     if unknown:
         raise ValueError(f"{name} has unknown key(s) {unknown}; valid: {sorted(valid)}")
@@ -121,14 +137,19 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
             if any(isinstance(x, (bool, np.bool_)) for x in flat):
                 a = flat  # object dtype: refused below
     if a.dtype.kind not in _REAL_KINDS:
-        raise ValueError(f"actions must be real numbers of shape {shape}; got dtype "
-                         f"{a.dtype} ({type(actions).__name__})")
+        raise ValueError(
+            f"actions must be real numbers of shape {shape}; got dtype "
+            f"{a.dtype} ({type(actions).__name__})"
+        )
     if a.shape != shape:
-        raise ValueError(f"actions must have shape {shape} (environments, set-points); "
-                         f"got {a.shape}")
+        raise ValueError(
+            f"actions must have shape {shape} (environments, set-points); got {a.shape}"
+        )
     a = a.astype(np.float64, copy=False)
     if not np.isfinite(a).all():
         rows = np.flatnonzero(~np.isfinite(a.reshape(-1, 2)).all(axis=1))
-        raise ValueError(f"actions must be finite: NaN or inf in environment(s) "
-                         f"{rows[:10].tolist()}; nothing was changed")
+        raise ValueError(
+            f"actions must be finite: NaN or inf in environment(s) "
+            f"{rows[:10].tolist()}; nothing was changed"
+        )
     return a

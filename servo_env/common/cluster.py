@@ -13,8 +13,10 @@ same bits as the serial build, ``tests/test_cluster.py``) and the training sweep
 
 from __future__ import annotations
 
-INSTALL_HINT = ("Ray is not installed: pip install 'servo-tune[cluster]' "
-                "(or pip install 'ray[tune]>=2.9' optuna)")
+INSTALL_HINT = (
+    "Ray is not installed: pip install 'servo-tune[cluster]' "
+    "(or pip install 'ray[tune]>=2.9' optuna)"
+)
 
 
 def require_ray():

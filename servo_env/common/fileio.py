@@ -28,8 +28,9 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix if suffix is None
-                               else suffix, dir=path.parent)
+    fd, tmp_name = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=path.suffix if suffix is None else suffix, dir=path.parent
+    )
     os.close(fd)
     tmp = Path(tmp_name)
     try:
@@ -86,8 +87,7 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     return None
 
 
-def refuse_unwritable(ap: argparse.ArgumentParser,
-                      *paths: str | os.PathLike[str] | None) -> None:
+def refuse_unwritable(ap: argparse.ArgumentParser, *paths: str | os.PathLike[str] | None) -> None:
     """``ap.error`` (an argparse usage error, exit 2) for the first unwritable of ``paths``.
 
     ``None`` paths are skipped.  CLIs call it before any work.

@@ -41,8 +41,12 @@ def rtol_floor(horizon: int, control_interval: float) -> float:
     return max(RTOL_MIN, RTOL_PER_TSTAR * horizon * control_interval * OMEGA_H)
 
 
-def check_initial_tuning(v: Any, x0_range: tuple[float, float], p_r_range: tuple[float, float],
-                         name: str = "initial_tuning") -> str | tuple[float, float]:
+def check_initial_tuning(
+    v: Any,
+    x0_range: tuple[float, float],
+    p_r_range: tuple[float, float],
+    name: str = "initial_tuning",
+) -> str | tuple[float, float]:
     """``"random"``, ``"nominal"`` or an ``(x0, p_r)`` pair of floats within the ranges."""
     if isinstance(v, str):
         if v in ("random", "nominal"):
@@ -51,12 +55,15 @@ def check_initial_tuning(v: Any, x0_range: tuple[float, float], p_r_range: tuple
     try:
         x, p = check_pair(name, v, what="(x0, p_r)")
     except ValueError:
-        raise ValueError(f"{name} must be 'random', 'nominal' or an (x0, p_r) pair of finite "
-                         f"numbers; got {v!r}") from None
+        raise ValueError(
+            f"{name} must be 'random', 'nominal' or an (x0, p_r) pair of finite numbers; got {v!r}"
+        ) from None
     if not (x0_range[0] <= x <= x0_range[1] and p_r_range[0] <= p <= p_r_range[1]):
-        raise ValueError(f"{name} must be an (x0, p_r) pair within x0_range "
-                         f"[{x0_range[0]:g}, {x0_range[1]:g}] and p_r_range "
-                         f"[{p_r_range[0]:g}, {p_r_range[1]:g}]; got {v!r}")
+        raise ValueError(
+            f"{name} must be an (x0, p_r) pair within x0_range "
+            f"[{x0_range[0]:g}, {x0_range[1]:g}] and p_r_range "
+            f"[{p_r_range[0]:g}, {p_r_range[1]:g}]; got {v!r}"
+        )
     return (x, p)
 
 
@@ -64,31 +71,42 @@ def _check_scenarios(spec: Any, waveform: Any, frequency: Any) -> None:
     """The form of ``scenarios``, ``waveform`` and ``frequency`` (a file is read by the core)."""
     if waveform is not None:
         wf = (waveform,) if isinstance(waveform, str) else waveform
-        if not (isinstance(wf, (tuple, list)) and wf
-                and all(isinstance(w, str) and w in WAVEFORMS for w in wf)):
-            raise ValueError(f"waveform must be None, one of {WAVEFORMS} or a non-empty tuple "
-                             f"of them; got {waveform!r}")
+        if not (
+            isinstance(wf, (tuple, list))
+            and wf
+            and all(isinstance(w, str) and w in WAVEFORMS for w in wf)
+        ):
+            raise ValueError(
+                f"waveform must be None, one of {WAVEFORMS} or a non-empty tuple "
+                f"of them; got {waveform!r}"
+            )
     if frequency is not None and not is_real(frequency):
         check_pair("frequency (w*)", frequency)
-    if isinstance(spec, (str, PathLike)) and not (isinstance(spec, str)
-                                                 and spec in ("random", "nominal")):
+    if isinstance(spec, (str, PathLike)) and not (
+        isinstance(spec, str) and spec in ("random", "nominal")
+    ):
         p = Path(spec)
         if not p.is_file():
             what = "a directory" if p.is_dir() else "not an existing file"
-            raise ValueError(f"scenarios must be 'random', 'nominal', a ScenarioGenerator, a "
-                             f"list of Scenario or a scenario file; got {spec!r} ({what})")
+            raise ValueError(
+                f"scenarios must be 'random', 'nominal', a ScenarioGenerator, a "
+                f"list of Scenario or a scenario file; got {spec!r} ({what})"
+            )
         if waveform is not None or frequency is not None:
-            raise ValueError("waveform and frequency apply only to scenarios='random' or "
-                             "'nominal'")
+            raise ValueError("waveform and frequency apply only to scenarios='random' or 'nominal'")
         return
     if isinstance(spec, (list, tuple)):
         bad = [i for i, s in enumerate(spec) if not isinstance(s, Scenario)]
         if not spec or bad:
-            raise ValueError(f"scenarios must be a non-empty list of Scenario; item "
-                             f"{bad[0] if bad else 0} is not one")
+            raise ValueError(
+                f"scenarios must be a non-empty list of Scenario; item "
+                f"{bad[0] if bad else 0} is not one"
+            )
     elif not isinstance(spec, (str, ScenarioGenerator)):
-        raise ValueError(f"scenarios must be 'random', 'nominal', a ScenarioGenerator, a list "
-                         f"of Scenario or a scenario file; got {spec!r}")
+        raise ValueError(
+            f"scenarios must be 'random', 'nominal', a ScenarioGenerator, a list "
+            f"of Scenario or a scenario file; got {spec!r}"
+        )
     make_generator(spec, waveform=waveform, frequency=frequency)  # the ranges, the names
 
 
@@ -180,6 +198,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         """Validate every option (``ValueError``) and store the canonical forms."""
+
         # Canonical forms are stored (pairs as float tuples), so every reader sees one type.
         def put(name: str, value: object) -> None:
             object.__setattr__(self, name, value)
@@ -189,29 +208,35 @@ class EnvConfig:
         horizon = check_int("horizon", self.horizon, 1, 10**6)
         lo = rtol_floor(horizon, dt)
         if not (is_real(self.rtol) and lo <= self.rtol <= TOL_MAX):
-            raise ValueError(f"rtol must be a number in [{lo:.3g}, {TOL_MAX:g}] for horizon "
-                             f"{horizon} x control_interval {dt:g} s (the integrator cannot "
-                             f"meet a tighter one over the episode; EnvConfig docstring); "
-                             f"got {self.rtol!r}")
+            raise ValueError(
+                f"rtol must be a number in [{lo:.3g}, {TOL_MAX:g}] for horizon "
+                f"{horizon} x control_interval {dt:g} s (the integrator cannot "
+                f"meet a tighter one over the episode; EnvConfig docstring); "
+                f"got {self.rtol!r}"
+            )
         check_real("atol", self.atol, ATOL_MIN, TOL_MAX)
         check_real("relief_sag", self.relief_sag, 0.0, 0.5, hi_open=True)
         check_real("dcv_delay", self.dcv_delay, 0.0, 0.05)
         xa, xb = check_pair("x0_range", self.x0_range)
         if not 0 < xa < xb:
-            raise ValueError(f"x0_range must be a (min, max) pair with 0 < min < max; "
-                             f"got {self.x0_range!r}")
+            raise ValueError(
+                f"x0_range must be a (min, max) pair with 0 < min < max; got {self.x0_range!r}"
+            )
         pa, pb = check_pair("p_r_range", self.p_r_range)
         if not 0 <= pa < pb:
-            raise ValueError(f"p_r_range must be a (min, max) pair with 0 <= min < max; "
-                             f"got {self.p_r_range!r}")
+            raise ValueError(
+                f"p_r_range must be a (min, max) pair with 0 <= min < max; got {self.p_r_range!r}"
+            )
         put("x0_range", (xa, xb))
         put("p_r_range", (pa, pb))
         if self.rate_limits is not None:
             what = "(x0 per s, p_r per s)"
             rx, rp = check_pair("rate_limits", self.rate_limits, allow_inf=True, what=what)
             if not (rx > 0 and rp > 0):
-                raise ValueError(f"rate_limits must be None or {what}, each in (0, inf]; "
-                                 f"got {self.rate_limits!r}")
+                raise ValueError(
+                    f"rate_limits must be None or {what}, each in (0, inf]; "
+                    f"got {self.rate_limits!r}"
+                )
             put("rate_limits", (rx, rp))
         for name in ("observe_temperature", "cavitation"):
             if not isinstance(getattr(self, name), bool):
@@ -219,8 +244,7 @@ class EnvConfig:
         it = check_initial_tuning(self.initial_tuning, (xa, xb), (pa, pb))
         put("initial_tuning", it)
         if self.num_threads is not None:
-            check_int("num_threads", self.num_threads, 1,
-                      numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at import
+            check_int("num_threads", self.num_threads, 1, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at import
         make_reward(self.reward)
         if isinstance(self.sensors, dict):
             for k, v in self.sensors.items():
@@ -237,4 +261,3 @@ class EnvConfig:
     def names(cls) -> tuple[str, ...]:
         """The options' names, in field order."""
         return tuple(f.name for f in fields(cls))
-

@@ -123,28 +123,36 @@ class TuningCore:
                 f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
                 "the reward would score another plant.  Pass an atlas of the same model "
                 "(python -m servo_env.cli.atlas --out FILE"
-                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None")
+                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None"
+            )
         self.lookup = AtlasLookup(self.atlas)
         self.max_steps = max_steps
         self.reward_fn: RewardFunction = make_reward(cfg.reward)
         self.sensors: SensorModel = make_sensors(cfg.sensors)
-        self.generator: ScenarioGenerator = make_generator(cfg.scenarios, waveform=cfg.waveform,
-                                                           frequency=cfg.frequency)
+        self.generator: ScenarioGenerator = make_generator(
+            cfg.scenarios, waveform=cfg.waveform, frequency=cfg.frequency
+        )
         self._check_bounds()
         self.dt = cfg.control_interval
         self.dt_star = OMEGA_H * self.dt
         self.m = m = cfg.n_samples
         self.actions = ActionMap.from_config(cfg)
         self.layout = ObservationLayout.from_config(cfg)
-        self.interface = EnvInterface(cfg, self.actions, self.layout, self.reward_fn,
-                                      self.atlas)
+        self.interface = EnvInterface(cfg, self.actions, self.layout, self.reward_fn, self.atlas)
         if cfg.rate_limits is None:
             self.rate = None
         else:
             self.rate = (float(cfg.rate_limits[0]) * self.dt, float(cfg.rate_limits[1]) * self.dt)
         base = self.atlas.params()
-        self.prm = pack_params(n, base, config="new", x0=NOMINAL_TUNING[0], p_r=NOMINAL_TUNING[1],
-                               t_dcv=OMEGA_H * cfg.dcv_delay, **self.atlas.model.pack_kwargs())
+        self.prm = pack_params(
+            n,
+            base,
+            config="new",
+            x0=NOMINAL_TUNING[0],
+            p_r=NOMINAL_TUNING[1],
+            t_dcv=OMEGA_H * cfg.dcv_delay,
+            **self.atlas.model.pack_kwargs(),
+        )
         self.base = base
         self.inp = pack_input(n)
         self.state = PlantState(np.zeros((n, 4)))
@@ -164,7 +172,7 @@ class TuningCore:
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.noise_rngs: list[np.random.Generator | None] = [None] * n
         self.started = np.zeros(n, dtype=bool)
-        self._offsets = (np.arange(1, m + 1) * (self.dt_star / m))
+        self._offsets = np.arange(1, m + 1) * (self.dt_star / m)
         self._ar = np.arange(n)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -188,9 +196,11 @@ class TuningCore:
         """The scenario tables grown to ``need`` rows (an episode run past its horizon)."""
         new = max(need, 2 * self.table.shape[1])
         if not getattr(self, "_warned_horizon", False):
-            warnings.warn(f"episode ran past horizon={self.cfg.horizon} steps; the scenario's "
-                          "final condition holds (pass horizon= to match max_episode_steps)",
-                          stacklevel=4)
+            warnings.warn(
+                f"episode ran past horizon={self.cfg.horizon} steps; the scenario's "
+                "final condition holds (pass horizon= to match max_episode_steps)",
+                stacklevel=4,
+            )
         table = np.zeros((self.n, new, N_COL))
         for b in range(self.n):
             sc = self.scenarios[b]
@@ -201,10 +211,18 @@ class TuningCore:
     def check_idx(self, idx) -> np.ndarray:
         """``idx`` as distinct environment indices in ``[0, n)``, at least one; or ValueError."""
         a = np.asarray(idx)
-        if a.ndim != 1 or a.size == 0 or a.dtype.kind not in "iu" or a.min() < 0 \
-                or a.max() >= self.n or np.unique(a).size != a.size:
-            raise ValueError(f"environment indices must be distinct integers in [0, {self.n - 1}]"
-                             f", at least one; got {idx!r}")
+        if (
+            a.ndim != 1
+            or a.size == 0
+            or a.dtype.kind not in "iu"
+            or a.min() < 0
+            or a.max() >= self.n
+            or np.unique(a).size != a.size
+        ):
+            raise ValueError(
+                f"environment indices must be distinct integers in [0, {self.n - 1}]"
+                f", at least one; got {idx!r}"
+            )
         return a.astype(np.int64, copy=False)
 
     # ------------------------------------------------------------------ public calls
@@ -256,8 +274,7 @@ class TuningCore:
                 if tabs.shape[1] != self.table.shape[1]:  # a step in this commit grew them
                     # a reset's pending call sets lists with tables
                     scens = cast("dict[str, list[Scenario]]", p.lists)["scenarios"]
-                    tabs = np.stack([self._build_table(sc, self.table.shape[1])
-                                     for sc in scens])
+                    tabs = np.stack([self._build_table(sc, self.table.shape[1]) for sc in scens])
                 self.table[sel] = tabs
             out = p.out
         return out
@@ -292,12 +309,14 @@ class TuningCore:
                 base = self.rngs[b] if rngs is None else rngs[j]
                 g = seeding.np_random()[0] if base is None else clone_generator(base)
             ss = np.random.SeedSequence(
-                [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)])
+                [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)]
+            )
             s_scen, s_init, s_noise = ss.spawn(3)
             sc = scen_list[j]
             if sc is None:
-                sc = self.generator.sample(np.random.default_rng(s_scen),
-                                           self.cfg.horizon * self.dt, self.dt)
+                sc = self.generator.sample(
+                    np.random.default_rng(s_scen), self.cfg.horizon * self.dt, self.dt
+                )
             init = np.random.default_rng(s_init)
             ur = init.uniform(-1.0, 1.0, 2)
             angle[j] = init.uniform(0.0, 2 * np.pi)
@@ -322,16 +341,30 @@ class TuningCore:
         # Rest at the equilibrium for the warm-up's offset, at t* = -dt*.  One batched
         # solve (closed form where Newton fails): ``equilibrium`` gives each plant the same
         # bits in any batch, so a start does not depend on batch-mates.
-        y0 = equilibrium(self._prm_rows(sel, row, x0, pr), row[:, C_OFF],
-                         on_failure="closed_form")
+        y0 = equilibrium(self._prm_rows(sel, row, x0, pr), row[:, C_OFF], on_failure="closed_form")
         aux = self.state.aux[idx]
         aux[:, A_ROUTE] = np.where(y0[:, X_V] >= 0, 1.0, -1.0)
         aux[:, A_TIMER] = 0.0
         aux[:, A_H] = 0.0
         # Distinct arrays: a commit of the whole batch adopts them as the core's own.
-        p = self._compute(sel, row, x0, pr, u0, np.zeros(count), np.zeros(count, np.int64),
-                          np.zeros(count, np.int64), np.zeros(count, np.int64), y0, aux,
-                          np.full(count, -self.dt_star), angle, new_noise, inp, warmup=True)
+        p = self._compute(
+            sel,
+            row,
+            x0,
+            pr,
+            u0,
+            np.zeros(count),
+            np.zeros(count, np.int64),
+            np.zeros(count, np.int64),
+            np.zeros(count, np.int64),
+            y0,
+            aux,
+            np.full(count, -self.dt_star),
+            angle,
+            new_noise,
+            inp,
+            warmup=True,
+        )
         p.rows["started"] = np.ones(count, dtype=bool)
         p.lists = {"rngs": new_rngs, "noise_rngs": new_noise, "scenarios": new_scen}
         p.tables = tables
@@ -385,10 +418,12 @@ class TuningCore:
             u_new = ac
         else:
             x0_old, pr_old = self.x0[sel], self.pr[sel]
-            x0_new = x0_old + np.clip(self.actions.x0(ac[:, 0]) - x0_old,
-                                      -self.rate[0], self.rate[0])
-            pr_new = pr_old + np.clip(self.actions.p_r(ac[:, 1]) - pr_old,
-                                      -self.rate[1], self.rate[1])
+            x0_new = x0_old + np.clip(
+                self.actions.x0(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0]
+            )
+            pr_new = pr_old + np.clip(
+                self.actions.p_r(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1]
+            )
             u_new = np.stack(self.actions.coordinates(x0_new, pr_new), axis=1)
         travel = 0.5 * np.abs(u_new - u_old).sum(axis=1)
         kk = self.k[sel] + 1
@@ -397,17 +432,47 @@ class TuningCore:
             table = self._grown_table(int(kk.max()) + 1)
         row = table[self._ar[sel], kk]
         st = self.state
-        p = self._compute(sel, row, x0_new, pr_new, u_new, travel, nclip, kk,
-                          self.n_clipped[sel] + nclip, copy_rows(st.y, sel), copy_rows(st.aux, sel),
-                          st.t[sel], copy_rows(self.angle, sel),
-                          [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled
-                          else None, copy_rows(self.inp, sel), warmup=False)
+        p = self._compute(
+            sel,
+            row,
+            x0_new,
+            pr_new,
+            u_new,
+            travel,
+            nclip,
+            kk,
+            self.n_clipped[sel] + nclip,
+            copy_rows(st.y, sel),
+            copy_rows(st.aux, sel),
+            st.t[sel],
+            copy_rows(self.angle, sel),
+            [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled else None,
+            copy_rows(self.inp, sel),
+            warmup=False,
+        )
         if table is not self.table:
             p.table, p.warned = table, True
         return p
 
-    def _compute(self, sel, row, x0, pr, u, travel, nclip, k, n_clipped, y, aux, t, angle,
-                 noise_rngs, inp, warmup):
+    def _compute(
+        self,
+        sel,
+        row,
+        x0,
+        pr,
+        u,
+        travel,
+        nclip,
+        k,
+        n_clipped,
+        y,
+        aux,
+        t,
+        angle,
+        noise_rngs,
+        inp,
+        warmup,
+    ):
         """Advance private copies of rows ``sel`` by one interval; a :class:`Pending`.
 
         ``y, aux, angle, inp`` must be private (they are written; ``t`` is only read);
@@ -426,16 +491,21 @@ class TuningCore:
         st = PlantState.__new__(PlantState)
         st.y, st.aux, st.t = y, aux, t.copy()
         prev_phi = y[:, PHI].copy()
-        samples = simulate(st, prm, inp, self.dt_star, m, rtol=cfg.rtol, atol=cfg.atol,
-                           num_threads=cfg.num_threads)
+        samples = simulate(
+            st, prm, inp, self.dt_star, m, rtol=cfg.rtol, atol=cfg.atol, num_threads=cfg.num_threads
+        )
         ts = t[:, None] + self._offsets[None, :]
         ts[:, -1] = t + m * (self.dt_star / m)
         cmd = command_batch(ts, inp)
         # Reward: one atlas lookup for all, at the true condition and the applied tuning.
-        ab = self.lookup(prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP],
-                         row[:, C_TL], row[:, C_TEMP])
-        q = {"gain_advantage": ab[:, 0], "peak_margin": ab[:, 1],
-             "margin": np.minimum(ab[:, 0], ab[:, 1])}
+        ab = self.lookup(
+            prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
+        )
+        q = {
+            "gain_advantage": ab[:, 0],
+            "peak_margin": ab[:, 1],
+            "margin": np.minimum(ab[:, 0], ab[:, 1]),
+        }
         count = len(ab)
         reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
         terminated = np.zeros(count, dtype=bool)
@@ -448,16 +518,32 @@ class TuningCore:
             "gain_advantage_db": q["gain_advantage"],
             "peak_margin_db": q["peak_margin"],
             "zone_margin_db": q["margin"],
-            "v_off": row[:, C_VOFF], "v_amp": row[:, C_VAMP], "t_l": row[:, C_TL],
+            "v_off": row[:, C_VOFF],
+            "v_amp": row[:, C_VAMP],
+            "t_l": row[:, C_TL],
             "temperature": row[:, C_TEMP],
-            "x0": prm[:, P_X0].copy(), "p_r": np.array(pr, dtype=np.float64),
+            "x0": prm[:, P_X0].copy(),
+            "p_r": np.array(pr, dtype=np.float64),
             # travel and nclip are fresh arrays that nothing else holds: no copies
-            "p_r_effective": prm[:, P_PR].copy(), "travel": travel, "action_clipped": nclip,
+            "p_r_effective": prm[:, P_PR].copy(),
+            "travel": travel,
+            "action_clipped": nclip,
             "n_clipped": n_clipped.copy(),
-            "time": k * self.dt, "step": k.copy(),
+            "time": k * self.dt,
+            "step": k.copy(),
         }
-        rows = {"x0": x0, "pr": pr, "u": u, "prm": prm, "inp": inp, "samples": samples,
-                "cmd": cmd, "angle": angle, "k": k, "n_clipped": n_clipped}
+        rows = {
+            "x0": x0,
+            "pr": pr,
+            "u": u,
+            "prm": prm,
+            "inp": inp,
+            "samples": samples,
+            "cmd": cmd,
+            "angle": angle,
+            "k": k,
+            "n_clipped": n_clipped,
+        }
         p = Pending(sel, rows, (st.y, st.aux, st.t), (None, reward, terminated, truncated, info))
         p.sensed = (prev_phi, noise_rngs, row)
         return p
@@ -476,12 +562,14 @@ class TuningCore:
         m = self.m
         samples, cmd, u = p.rows["samples"], p.rows["cmd"], p.rows["u"]
         if self.sensors.enabled:
-            readings = self.sensors.measure(samples, prev_phi, p.rows["angle"],
-                                            self.dt_star / m, noise_rngs)
+            readings = self.sensors.measure(
+                samples, prev_phi, p.rows["angle"], self.dt_star / m, noise_rngs
+            )
         else:
             readings = samples[:, :, [PHI, P1, P2]]
-        obs = self.layout.encode(readings, cmd, u, row[:, C_TEMP],
-                                 np.empty((len(samples), self.obs_dim), np.float32))
+        obs = self.layout.encode(
+            readings, cmd, u, row[:, C_TEMP], np.empty((len(samples), self.obs_dim), np.float32)
+        )
         p.rows["readings"], p.rows["obs"] = readings, obs
         p.out = (obs, *p.out[1:])
         p.sensed = None

@@ -14,9 +14,11 @@ import warnings
 from servo_env.envs.single import ServoTuningEnv
 from servo_env.envs.vector import ServoTuningVectorEnv
 
-MESSAGE = ("ServoTuning-v0 is deprecated and will be removed in servo-tune 0.3: its default "
-           "plant changed to the thesis's equations (no vacuum floor) in 0.1 without a new "
-           "version. Use gym.make('servo_env/ServoTuning-v1'): the same environment.")
+MESSAGE = (
+    "ServoTuning-v0 is deprecated and will be removed in servo-tune 0.3: its default "
+    "plant changed to the thesis's equations (no vacuum floor) in 0.1 without a new "
+    "version. Use gym.make('servo_env/ServoTuning-v1'): the same environment."
+)
 
 
 def make_v0(**kwargs) -> ServoTuningEnv:

@@ -48,7 +48,6 @@ T_SCALE = 15.0  # temperature (T - 45) / 15: 30-60 degC -> [-1, 1]
 OBS_BOUND = 10.0  # observations are clipped to [-10, 10] (never reached by default)
 
 
-
 @dataclass(frozen=True)
 class ActionMap:
     """Action coordinates ``u`` <-> set-points ``(x0, p_r)`` (module docstring for the map).
@@ -64,8 +63,11 @@ class ActionMap:
     @classmethod
     def from_config(cls, cfg: EnvConfig) -> ActionMap:
         """The map of an env's :class:`EnvConfig`."""
-        return cls((float(cfg.x0_range[0]), float(cfg.x0_range[1])),
-                   (float(cfg.p_r_range[0]), float(cfg.p_r_range[1])), float(cfg.relief_sag))
+        return cls(
+            (float(cfg.x0_range[0]), float(cfg.x0_range[1])),
+            (float(cfg.p_r_range[0]), float(cfg.p_r_range[1])),
+            float(cfg.relief_sag),
+        )
 
     @property
     def log_x0_range(self) -> tuple[float, float]:
@@ -97,8 +99,10 @@ class ActionMap:
         """``(u_x0, u_p_r)`` of set-points ``(x0, p_r)`` (the dial), not clipped."""
         lo, hi = self.log_x0_range
         ux = 2.0 * (np.log(x0) - lo) / (hi - lo) - 1.0
-        up = 2.0 * (np.asarray(p_r) - self.p_r_range[0]) / (self.p_r_range[1]
-                                                            - self.p_r_range[0]) - 1.0
+        up = (
+            2.0 * (np.asarray(p_r) - self.p_r_range[0]) / (self.p_r_range[1] - self.p_r_range[0])
+            - 1.0
+        )
         return ux, up
 
     def action(self, x0: ArrayLike, p_r: ArrayLike, effective: bool = True) -> np.ndarray:
@@ -147,8 +151,14 @@ class ObservationLayout:
         m = self.n_samples
         return slice(4 * m, 4 * m + 2)
 
-    def encode(self, readings: np.ndarray, cmd: np.ndarray, u: np.ndarray,
-               temperature: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def encode(
+        self,
+        readings: np.ndarray,
+        cmd: np.ndarray,
+        u: np.ndarray,
+        temperature: np.ndarray,
+        out: np.ndarray,
+    ) -> np.ndarray:
         """Write observations into ``out`` ``(n, frame_size)`` float32 and return it.
 
         ``readings`` ``(n, m, 3)``: speed, ``p1``, ``p2`` as sensed; ``cmd`` ``(n, m)``;
@@ -157,9 +167,9 @@ class ObservationLayout:
         """
         m = self.n_samples
         out[:, 0:m] = (readings[:, :, 0] - PHI_CENTRE) / PHI_SCALE
-        out[:, m:2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
-        out[:, 2 * m:3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
-        out[:, 3 * m:4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
+        out[:, m : 2 * m] = (readings[:, :, 1] - P_CENTRE) / P_SCALE
+        out[:, 2 * m : 3 * m] = (readings[:, :, 2] - P_CENTRE) / P_SCALE
+        out[:, 3 * m : 4 * m] = (cmd - CMD_CENTRE) / CMD_SCALE
         out[:, 4 * m] = u[:, 0]
         out[:, 4 * m + 1] = u[:, 1]
         if self.observe_temperature:
@@ -172,9 +182,17 @@ class ObservationLayout:
 
         ``phi``, ``p1``, ``p2``, ``cmd`` ``(..., m)`` and the set-points ``u`` ``(..., 2)``.
         """
-        out = {name: obs[..., self.signal(q)] * scale + centre for q, (name, centre, scale)
-               in enumerate((("phi", PHI_CENTRE, PHI_SCALE), ("p1", P_CENTRE, P_SCALE),
-                             ("p2", P_CENTRE, P_SCALE), ("cmd", CMD_CENTRE, CMD_SCALE)))}
+        out = {
+            name: obs[..., self.signal(q)] * scale + centre
+            for q, (name, centre, scale) in enumerate(
+                (
+                    ("phi", PHI_CENTRE, PHI_SCALE),
+                    ("p1", P_CENTRE, P_SCALE),
+                    ("p2", P_CENTRE, P_SCALE),
+                    ("cmd", CMD_CENTRE, CMD_SCALE),
+                )
+            )
+        }
         out["u"] = obs[..., self.setpoints]
         return out
 
@@ -208,14 +226,25 @@ def interface_of(env: Any) -> EnvInterface:
             if isinstance(v, EnvInterface):
                 return v
         seen = getattr(seen, "venv", None)
-    raise ValueError(f"env must be a ServoTuning env or vector env, wrapped or not; got "
-                     f"{type(env).__name__} (no EnvInterface found)")
+    raise ValueError(
+        f"env must be a ServoTuning env or vector env, wrapped or not; got "
+        f"{type(env).__name__} (no EnvInterface found)"
+    )
 
 
 INFO_CONDITION = ("v_off", "v_amp", "t_l", "temperature")
 INFO_TUNING = ("x0", "p_r", "p_r_effective")
-INFO_FLAT = ("in_zone", "gain_advantage_db", "peak_margin_db", "zone_margin_db", "travel",
-             "action_clipped", "n_clipped", "time", "step")
+INFO_FLAT = (
+    "in_zone",
+    "gain_advantage_db",
+    "peak_margin_db",
+    "zone_margin_db",
+    "travel",
+    "action_clipped",
+    "n_clipped",
+    "time",
+    "step",
+)
 
 
 def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
@@ -229,6 +258,11 @@ def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """
     cols = {k: np.asarray(v).tolist() for k, v in info.items()}
     n = len(cols["in_zone"])
-    return [{**{k: cols[k][b] for k in INFO_FLAT},
-             "condition": {k: cols[k][b] for k in INFO_CONDITION},
-             "tuning": {k: cols[k][b] for k in INFO_TUNING}} for b in range(n)]
+    return [
+        {
+            **{k: cols[k][b] for k in INFO_FLAT},
+            "condition": {k: cols[k][b] for k in INFO_CONDITION},
+            "tuning": {k: cols[k][b] for k in INFO_TUNING},
+        }
+        for b in range(n)
+    ]

@@ -15,8 +15,9 @@ from servo_env.model.oil import viscosity_ratio
 from servo_env.model.params import OMEGA_H, PlantParams
 from servo_env.scenarios.scenario import Scenario
 
-(C_OFF, C_OFF_RATE, C_AMP, C_AMP_RATE, C_VOFF, C_VAMP, C_TL, C_TEMP, C_GAMMA, C_CIM,
- C_CEM) = range(11)
+(C_OFF, C_OFF_RATE, C_AMP, C_AMP_RATE, C_VOFF, C_VAMP, C_TL, C_TEMP, C_GAMMA, C_CIM, C_CEM) = range(
+    11
+)
 N_COL = 11
 
 

@@ -49,8 +49,13 @@ class Pending:
     out: tuple[Any, ...]
     sensed: tuple[Any, ...] | None
 
-    def __init__(self, sel: slice | np.ndarray, rows: dict[str, np.ndarray],
-                 state: tuple[np.ndarray, np.ndarray, np.ndarray], out: tuple[Any, ...]) -> None:
+    def __init__(
+        self,
+        sel: slice | np.ndarray,
+        rows: dict[str, np.ndarray],
+        state: tuple[np.ndarray, np.ndarray, np.ndarray],
+        out: tuple[Any, ...],
+    ) -> None:
         self.sel, self.rows, self.state, self.out = sel, rows, state, out
         self.lists, self.tables, self.table, self.warned = None, None, None, False
         self.sensed = None  # what TuningCore.observe needs, until it has run

@@ -37,8 +37,14 @@ class EpisodeHistory:
         self.margin: list[float] = []
         self.reward: list[float] = []
 
-    def append(self, k: int, readings: np.ndarray, cmd: np.ndarray, info: dict[str, Any],
-               reward: float | None) -> None:
+    def append(
+        self,
+        k: int,
+        readings: np.ndarray,
+        cmd: np.ndarray,
+        info: dict[str, Any],
+        reward: float | None,
+    ) -> None:
         """Record step ``k``: its samples, at ``(k - 1 + i / m) dt`` for ``i = 1..m``, and info.
 
         ``readings`` holds ``phi, p1, p2`` as columns; ``reward`` ``None`` (at reset) is kept

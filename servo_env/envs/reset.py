@@ -25,8 +25,10 @@ def check_seeds(idx, seeds) -> list:
     if seeds is None:
         return [None] * len(idx)
     if not isinstance(seeds, (list, tuple, np.ndarray)) or len(seeds) != len(idx):
-        raise ValueError(f"seeds must be None or a list of one seed per environment reset "
-                         f"({len(idx)}); got {seeds!r}")
+        raise ValueError(
+            f"seeds must be None or a list of one seed per environment reset "
+            f"({len(idx)}); got {seeds!r}"
+        )
     return [check_seed(s, f"seed for environment {b}") for s, b in zip(seeds, idx, strict=True)]
 
 
@@ -36,31 +38,49 @@ def reset_options(core, idx, options):
     cfg = core.cfg
     if isinstance(options, (list, tuple)):
         if len(options) != n:
-            raise ValueError(f"options must be one dict for all or a list of one dict per "
-                             f"environment reset ({n}); got a list of {len(options)}")
-        per = [check_options(o, RESET_OPTIONS, f"options[{b}]")
-               for o, b in zip(options, idx, strict=True)]
-        scen = [resolve_scenario(core, o.get("scenario"), f"options[{b}]['scenario']", b)
-                for o, b in zip(per, idx, strict=True)]
-        tun = [check_initial_tuning(o["initial_tuning"], cfg.x0_range, cfg.p_r_range,
-                                    f"options[{b}]['initial_tuning'] (environment {b})")
-               if "initial_tuning" in o else cfg.initial_tuning
-               for o, b in zip(per, idx, strict=True)]
+            raise ValueError(
+                f"options must be one dict for all or a list of one dict per "
+                f"environment reset ({n}); got a list of {len(options)}"
+            )
+        per = [
+            check_options(o, RESET_OPTIONS, f"options[{b}]")
+            for o, b in zip(options, idx, strict=True)
+        ]
+        scen = [
+            resolve_scenario(core, o.get("scenario"), f"options[{b}]['scenario']", b)
+            for o, b in zip(per, idx, strict=True)
+        ]
+        tun = [
+            check_initial_tuning(
+                o["initial_tuning"],
+                cfg.x0_range,
+                cfg.p_r_range,
+                f"options[{b}]['initial_tuning'] (environment {b})",
+            )
+            if "initial_tuning" in o
+            else cfg.initial_tuning
+            for o, b in zip(per, idx, strict=True)
+        ]
         return scen, tun
     opts = check_options(options, RESET_OPTIONS, "options")
     sc = opts.get("scenario")
     if isinstance(sc, (list, tuple)):
         if len(sc) != n:
-            raise ValueError(f"options['scenario'] list must have one entry per "
-                             f"environment reset ({n}); got {len(sc)}")
-        scen = [resolve_scenario(core, s, f"options['scenario'][{j}]", b)
-                for j, (s, b) in enumerate(zip(sc, idx, strict=True))]
+            raise ValueError(
+                f"options['scenario'] list must have one entry per "
+                f"environment reset ({n}); got {len(sc)}"
+            )
+        scen = [
+            resolve_scenario(core, s, f"options['scenario'][{j}]", b)
+            for j, (s, b) in enumerate(zip(sc, idx, strict=True))
+        ]
     else:
         scen = [resolve_scenario(core, sc, "options['scenario']", None)] * n
     t = cfg.initial_tuning
     if "initial_tuning" in opts:
-        t = check_initial_tuning(opts["initial_tuning"], cfg.x0_range, cfg.p_r_range,
-                                 "options['initial_tuning']")
+        t = check_initial_tuning(
+            opts["initial_tuning"], cfg.x0_range, cfg.p_r_range, "options['initial_tuning']"
+        )
     return scen, [t] * n
 
 

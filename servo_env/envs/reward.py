@@ -44,11 +44,13 @@ def _clip_pair(name: str, clip: Any) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in clip)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (low, high) pair with low < high; got {clip!r}") \
-            from None
+        raise ValueError(
+            f"{name} must be a (low, high) pair with low < high; got {clip!r}"
+        ) from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise ValueError(f"{name} must be a (low, high) pair of finite numbers with low < high; "
-                         f"got {clip!r}")
+        raise ValueError(
+            f"{name} must be a (low, high) pair of finite numbers with low < high; got {clip!r}"
+        )
     return lo, hi
 
 
@@ -96,8 +98,9 @@ class ZoneMarginReward(RewardFunction):
     name = "zone_margin"
     differentiable = True
 
-    def __init__(self, clip: tuple[float, float] = (-10.0, 3.0),
-                 travel_weight: float = 0.1) -> None:
+    def __init__(
+        self, clip: tuple[float, float] = (-10.0, 3.0), travel_weight: float = 0.1
+    ) -> None:
         self.clip = _clip_pair("clip", clip)
         self.travel_weight = _weight("travel_weight", travel_weight)
 
@@ -127,8 +130,12 @@ class GainSubjectToPeakReward(RewardFunction):
     name = "gain_subject_to_peak"
     differentiable = True
 
-    def __init__(self, clip: tuple[float, float] = (-10.0, 6.0), peak_weight: float = 1.0,
-                 travel_weight: float = 0.1) -> None:
+    def __init__(
+        self,
+        clip: tuple[float, float] = (-10.0, 6.0),
+        peak_weight: float = 1.0,
+        travel_weight: float = 0.1,
+    ) -> None:
         self.clip = _clip_pair("clip", clip)
         self.peak_weight = _weight("peak_weight", peak_weight)
         self.travel_weight = _weight("travel_weight", travel_weight)
@@ -146,8 +153,10 @@ class GainSubjectToPeakReward(RewardFunction):
         return (self.clip[0] - 2 * self.travel_weight, self.clip[1])
 
 
-REWARDS: dict[str, type[RewardFunction]] = {"zone_margin": ZoneMarginReward,
-                                            "gain_subject_to_peak": GainSubjectToPeakReward}
+REWARDS: dict[str, type[RewardFunction]] = {
+    "zone_margin": ZoneMarginReward,
+    "gain_subject_to_peak": GainSubjectToPeakReward,
+}
 
 
 def make_reward(spec: str | RewardFunction) -> RewardFunction:
@@ -156,5 +165,4 @@ def make_reward(spec: str | RewardFunction) -> RewardFunction:
         return spec
     if isinstance(spec, str) and spec in REWARDS:
         return REWARDS[spec]()
-    raise ValueError(f"reward must be one of {sorted(REWARDS)} or a RewardFunction; "
-                     f"got {spec!r}")
+    raise ValueError(f"reward must be one of {sorted(REWARDS)} or a RewardFunction; got {spec!r}")

@@ -50,12 +50,19 @@ class ServoTuningVecEnv(VecEnv):
     they were.
     """
 
-    def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200,
-                 atlas: str | Atlas | None = None, render_mode: str | None = None,
-                 **options: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 8,
+        max_episode_steps: int | None = 200,
+        atlas: str | Atlas | None = None,
+        render_mode: str | None = None,
+        **options: Any,
+    ) -> None:
         if render_mode is not None:
-            raise ValueError(f"render_mode must be None for the vector env (render an episode "
-                             f"with ServoTuningEnv); got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None for the vector env (render an episode "
+                f"with ServoTuningEnv); got {render_mode!r}"
+            )
         self._core: TuningCore = make_core(num_envs, max_episode_steps, atlas, options)
         self.config: EnvConfig = self._core.cfg
         self.max_episode_steps = max_episode_steps
@@ -81,8 +88,7 @@ class ServoTuningVecEnv(VecEnv):
         """Seeds ``seed + i`` for the next ``reset()`` (``None``: a random base, as SB3 does)."""
         return super().seed(check_seed(seed))
 
-    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None
-                    ) -> None:
+    def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
         """Options for the next ``reset()``: ``None``, one dict for all, or one per environment.
 
         Validated now, against this env (keys, scenario indices, initial tunings).
@@ -93,12 +99,16 @@ class ServoTuningVecEnv(VecEnv):
             per = [options] * self.num_envs
         elif isinstance(options, (list, tuple)):
             if len(options) != self.num_envs:
-                raise ValueError(f"options must be None, a dict or a list of {self.num_envs} "
-                                 f"dicts (one per environment); got a list of {len(options)}")
+                raise ValueError(
+                    f"options must be None, a dict or a list of {self.num_envs} "
+                    f"dicts (one per environment); got a list of {len(options)}"
+                )
             per = list(options)
         else:
-            raise ValueError(f"options must be None, a dict or a list of {self.num_envs} "
-                             f"dicts; got {type(options).__name__} {options!r}")
+            raise ValueError(
+                f"options must be None, a dict or a list of {self.num_envs} "
+                f"dicts; got {type(options).__name__} {options!r}"
+            )
         self._core.check_reset_options(self._all, per)  # raises on anything invalid
         super().set_options([dict(o) for o in per])
 
@@ -164,16 +174,24 @@ class ServoTuningVecEnv(VecEnv):
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Refused: the attributes are fixed at construction (``AttributeError``)."""
-        raise AttributeError(f"ServoTuningVecEnv attributes are fixed at construction; cannot set "
-                             f"{attr_name!r} (make a new env with the option instead)")
+        raise AttributeError(
+            f"ServoTuningVecEnv attributes are fixed at construction; cannot set "
+            f"{attr_name!r} (make a new env with the option instead)"
+        )
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
-                   **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
         """Refused: there are no per-environment objects to call (``AttributeError``)."""
         raise AttributeError(f"ServoTuningVecEnv has no per-environment method {method_name!r}")
 
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
-                       indices: VecEnvIndices = None) -> list[bool]:
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
         """``False`` for each: the environments are never wrapped one by one."""
         return [False for _ in self._targets(indices)]
 

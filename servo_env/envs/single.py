@@ -192,18 +192,25 @@ class ServoTuningEnv(gym.Env):
     """
 
     # gymnasium.Env declares metadata an attribute of the instance, not a ClassVar
-    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"],  # noqa: RUF012
-                                "render_fps": 10}
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+    }
 
-    def __init__(self, render_mode: str | None = None, atlas: str | Atlas | None = None,
-                 **options: Any) -> None:
+    def __init__(
+        self, render_mode: str | None = None, atlas: str | Atlas | None = None, **options: Any
+    ) -> None:
         unknown = set(options) - set(EnvConfig.names())
         if unknown:
-            raise ValueError(f"unknown argument(s) {sorted(unknown)}; valid: "
-                             f"{['render_mode', 'atlas', *EnvConfig.names()]}")
+            raise ValueError(
+                f"unknown argument(s) {sorted(unknown)}; valid: "
+                f"{['render_mode', 'atlas', *EnvConfig.names()]}"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of "
-                             f"{self.metadata['render_modes']}; got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None or one of "
+                f"{self.metadata['render_modes']}; got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self.config = EnvConfig(**options)
         self._core = TuningCore(1, self.config, atlas)
@@ -231,8 +238,9 @@ class ServoTuningEnv(gym.Env):
         """The current episode's scenario."""
         return self._core.scenarios[0]
 
-    def reset(self, *, seed: int | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: ``(obs, info)``; ``seed`` and ``options`` are checked first.
 
         ``options`` may hold ``scenario`` and ``initial_tuning``; nothing changes (not even
@@ -270,7 +278,8 @@ class ServoTuningEnv(gym.Env):
         """Apply ``action`` ``(2,)`` for one control interval: Gymnasium's five-tuple."""
         a = check_actions(action, (2,))
         obs, reward, terminated, truncated, info = self._core.commit(
-            self._core.prepare_step(a[None, :], checked=True))
+            self._core.prepare_step(a[None, :], checked=True)
+        )
         info = info_dicts(info)[0]
         r = float(reward[0])
         if self.render_mode is not None:
@@ -282,13 +291,16 @@ class ServoTuningEnv(gym.Env):
     def _record(self, info: dict[str, Any], reward: float | None) -> None:
         c = self._core
         cast("EpisodeHistory", self._history).append(  # reset has made it
-            c.k[0], c.readings[0], c.cmd[0], info, reward)
+            c.k[0], c.readings[0], c.cmd[0], info, reward
+        )
 
     def render(self) -> np.ndarray | None:
         """The episode so far as an RGB ``uint8`` image (``rgb_array``), or shown (``human``)."""
         if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode="
-                            "'rgb_array' or 'human' to the constructor")
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode="
+                "'rgb_array' or 'human' to the constructor"
+            )
             return None
         if self._history is None:
             raise ResetNeededError("render() needs an episode: call reset() first")

@@ -41,25 +41,35 @@ from servo_env.envs.interface import INFO_CONDITION, INFO_FLAT, INFO_TUNING, Env
 from servo_env.envs.reset import RESET_OPTIONS
 
 
-def make_core(num_envs: int, max_episode_steps: int | None, atlas: str | Atlas | None,
-              options: Mapping[str, Any]) -> TuningCore:
+def make_core(
+    num_envs: int,
+    max_episode_steps: int | None,
+    atlas: str | Atlas | None,
+    options: Mapping[str, Any],
+) -> TuningCore:
     """The shared core of a vector environment; validates every argument."""
     unknown = set(options) - set(EnvConfig.names())
     if unknown:
-        raise ValueError(f"unknown argument(s) {sorted(unknown)}; valid: "
-                         f"{['num_envs', 'max_episode_steps', 'atlas', *EnvConfig.names()]}")
+        raise ValueError(
+            f"unknown argument(s) {sorted(unknown)}; valid: "
+            f"{['num_envs', 'max_episode_steps', 'atlas', *EnvConfig.names()]}"
+        )
     if max_episode_steps is not None and not (
-            is_int(max_episode_steps) and 1 <= max_episode_steps <= 10**6):
-        raise ValueError(f"max_episode_steps must be None or an integer in [1, 1000000]; "
-                         f"got {max_episode_steps!r}")
+        is_int(max_episode_steps) and 1 <= max_episode_steps <= 10**6
+    ):
+        raise ValueError(
+            f"max_episode_steps must be None or an integer in [1, 1000000]; "
+            f"got {max_episode_steps!r}"
+        )
     options = dict(options)
     options.setdefault("horizon", int(max_episode_steps) if max_episode_steps else 200)
     check_int("num_envs", num_envs, 1, 1 << 20)
     return TuningCore(int(num_envs), EnvConfig(**options), atlas, max_steps=max_episode_steps)
 
 
-def per_env_seeds(seed: int | list[int | None] | tuple[int | None, ...] | np.ndarray | None,
-                  n: int) -> list[int | None]:
+def per_env_seeds(
+    seed: int | list[int | None] | tuple[int | None, ...] | np.ndarray | None, n: int
+) -> list[int | None]:
     """Gymnasium's convention: ``None``, ``s`` -> ``s + i``, or a list of ``n`` seeds.
 
     Every seed is ``None`` or an integer >= 0 (Python or numpy); anything else
@@ -69,8 +79,10 @@ def per_env_seeds(seed: int | list[int | None] | tuple[int | None, ...] | np.nda
         return [None] * n
     if isinstance(seed, (list, tuple, np.ndarray)):
         if len(seed) != n:
-            raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} seeds (one "
-                             f"per environment); got a list of {len(seed)}")
+            raise ValueError(
+                f"seed must be None, an integer >= 0 or a list of {n} seeds (one "
+                f"per environment); got a list of {len(seed)}"
+            )
         return [check_seed(s, f"seed[{i}] (environment {i})") for i, s in enumerate(seed)]
     s = cast(int, check_seed(seed))  # an int: seed is not None
     return [s + i for i in range(n)]
@@ -89,22 +101,32 @@ class ServoTuningVectorEnv(VectorEnv):
     """
 
     # VectorEnv declares metadata an attribute of the instance, not a ClassVar
-    metadata: dict[str, Any] = {"render_modes": [],  # noqa: RUF012
-                                "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": [],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
-    def __init__(self, num_envs: int = 8, max_episode_steps: int | None = 200,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, atlas: str | Atlas | None = None,
-                 **options: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int = 8,
+        max_episode_steps: int | None = 200,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        atlas: str | Atlas | None = None,
+        **options: Any,
+    ) -> None:
         if render_mode is not None:
-            raise ValueError(f"render_mode must be None for the vector env (render an episode "
-                             f"with ServoTuningEnv); got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None for the vector env (render an episode "
+                f"with ServoTuningEnv); got {render_mode!r}"
+            )
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
             valid = [m.value for m in AutoresetMode]
-            raise ValueError(f"autoreset_mode must be one of {valid}; "
-                             f"got {autoreset_mode!r}") from None
+            raise ValueError(
+                f"autoreset_mode must be one of {valid}; got {autoreset_mode!r}"
+            ) from None
         self._core = make_core(num_envs, max_episode_steps, atlas, options)
         self.config = self._core.cfg
         self.num_envs = self._core.n
@@ -161,8 +183,9 @@ class ServoTuningVectorEnv(VectorEnv):
             out["_" + group] = mask.copy()
         return out
 
-    def reset(self, *, seed: int | list[int | None] | None = None,
-              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all environments, or those of ``options["reset_mask"]``, all or nothing.
 
         ``seed``: ``None``, an integer >= 0 (environment ``i`` gets ``seed + i``) or a
@@ -180,9 +203,11 @@ class ServoTuningVectorEnv(VectorEnv):
         else:
             m = np.asarray(reset_mask)
             if m.dtype != np.bool_ or m.shape != (self.num_envs,) or not m.any():
-                raise ValueError(f"options['reset_mask'] must be a bool array of shape "
-                                 f"({self.num_envs},) with at least one True; got "
-                                 f"{reset_mask!r}")
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape "
+                    f"({self.num_envs},) with at least one True; got "
+                    f"{reset_mask!r}"
+                )
             idx = np.flatnonzero(m)
             seeds = [seeds[i] for i in idx]
         _, _, _, _, info = self._core.reset(idx, seeds, options)
@@ -191,8 +216,9 @@ class ServoTuningVectorEnv(VectorEnv):
         self._autoreset[idx] = False
         return self._core.obs.copy(), self._vinfo([(idx, info)])
 
-    def step(self, actions: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step all environments (autoresetting per ``autoreset_mode``), all or nothing.
 
         ``actions``: real numbers of shape exactly ``(num_envs, 2)``, finite.
@@ -219,8 +245,10 @@ class ServoTuningVectorEnv(VectorEnv):
             self._autoreset = term | trunc
             return core.obs.copy(), reward, term, trunc, self._vinfo(parts)
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
-            raise RuntimeError("autoreset_mode Disabled: reset the finished environments with "
-                               "reset(options={'reset_mask': mask}) before stepping")
+            raise RuntimeError(
+                "autoreset_mode Disabled: reset the finished environments with "
+                "reset(options={'reset_mask': mask}) before stepping"
+            )
         ps = core.prepare_step(actions, checked=True)
         _, reward, term, trunc, info = ps.out
         done = term | trunc

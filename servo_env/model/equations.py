@@ -85,6 +85,7 @@ from servo_env.model.signals import (
 # which would let a vectorised lane round differently from a scalar one.
 FASTMATH = {"contract", "arcp", "nsz", "afn"}
 
+
 @njit(cache=True, inline="always", error_model="numpy")
 def coulomb_sign(phi: float, phi_eps: float) -> float:
     """``tanh(phi / phi_eps)``, the regularised sign of the Coulomb load.
@@ -97,8 +98,28 @@ def coulomb_sign(phi: float, phi_eps: float) -> float:
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
-def rhs_core(xv, p1, p2, phi, i, sat, alpha, gamma, c_im, c_em, t_l, tau_v, x0, p_r,
-             config, delta, t_dcv, p_cav, cav, route):
+def rhs_core(
+    xv,
+    p1,
+    p2,
+    phi,
+    i,
+    sat,
+    alpha,
+    gamma,
+    c_im,
+    c_em,
+    t_l,
+    tau_v,
+    x0,
+    p_r,
+    config,
+    delta,
+    t_dcv,
+    p_cav,
+    cav,
+    route,
+):
     """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
 
     ``i`` is the command at this time and ``sat = coulomb_sign(phi, phi_eps)``; both
@@ -149,11 +170,28 @@ def rhs(t, y, prm, inp, route, dy):
     ``prm`` and ``inp`` are one row of the parameter and input arrays; ``route`` is the
     DCV route (+1/-1), used only if ``t_dcv > 0``.
     """
-    d = rhs_core(y[X_V], y[P1], y[P2], y[PHI], command(t, inp),
-                 coulomb_sign(y[PHI], prm[P_PHI_EPS]), prm[P_ALPHA], prm[P_GAMMA],
-                 prm[P_CIM], prm[P_CEM], prm[P_TL], prm[P_TAUV], prm[P_X0], prm[P_PR],
-                 prm[P_CONFIG], prm[P_DELTA], prm[P_TDCV], prm[P_PCAV], prm[P_CAVITATION],
-                 route)
+    d = rhs_core(
+        y[X_V],
+        y[P1],
+        y[P2],
+        y[PHI],
+        command(t, inp),
+        coulomb_sign(y[PHI], prm[P_PHI_EPS]),
+        prm[P_ALPHA],
+        prm[P_GAMMA],
+        prm[P_CIM],
+        prm[P_CEM],
+        prm[P_TL],
+        prm[P_TAUV],
+        prm[P_X0],
+        prm[P_PR],
+        prm[P_CONFIG],
+        prm[P_DELTA],
+        prm[P_TDCV],
+        prm[P_PCAV],
+        prm[P_CAVITATION],
+        route,
+    )
     dy[X_V], dy[P1], dy[P2], dy[PHI] = d
 
 

@@ -111,8 +111,9 @@ def _solve_one(jac, rhs):
         return np.linalg.lstsq(jac, rhs, rcond=None)[0]
 
 
-def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60,
-                on_failure: str = "raise") -> np.ndarray:
+def equilibrium(
+    prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60, on_failure: str = "raise"
+) -> np.ndarray:
     """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
 
     Newton from the closed-form guess; where that fails (near ``i = 0`` the relief
@@ -153,8 +154,9 @@ def equilibrium(prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60,
 def _accepted(prm, y, r, tol):
     """Converged, and physical: a static pressure lies between vacuum and supply."""
     p = y[:, 1:3]
-    return ((np.max(np.abs(r), axis=1) <= np.sqrt(tol))
-            & np.all((p >= prm[:, P_PCAV, None] - 1e-9) & (p <= 1.0 + 1e-9), axis=1))
+    return (np.max(np.abs(r), axis=1) <= np.sqrt(tol)) & np.all(
+        (p >= prm[:, P_PCAV, None] - 1e-9) & (p <= 1.0 + 1e-9), axis=1
+    )
 
 
 def static_speed(prm: np.ndarray, i) -> np.ndarray:

@@ -71,15 +71,17 @@ from servo_env.model.signals import (
 # Dormand-Prince 5(4) tableau.  Row s of _A gives stage s's state y + h sum_r A[s, r] k_r;
 # row 6 is the 5th-order solution (FSAL: stage 6 is f at the new point).  _E are the
 # weights of the embedded error estimate.
-_A = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
-    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
-    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
-    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-])
+_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+        [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+    ]
+)
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
 _E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
 
@@ -106,16 +108,45 @@ def _sincos_small(x: float):
     cannot vectorise; this polynomial it can.
     """
     x2 = x * x
-    s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (
-        1.0 - x2 / 110.0 * (1.0 - x2 / 156.0 * (1.0 - x2 / 210.0)))))))
-    c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (
-        1.0 - x2 / 90.0 * (1.0 - x2 / 132.0 * (1.0 - x2 / 182.0 * (1.0 - x2 / 240.0)))))))
+    s = x * (
+        1.0
+        - x2
+        / 6.0
+        * (
+            1.0
+            - x2
+            / 20.0
+            * (
+                1.0
+                - x2
+                / 42.0
+                * (1.0 - x2 / 72.0 * (1.0 - x2 / 110.0 * (1.0 - x2 / 156.0 * (1.0 - x2 / 210.0))))
+            )
+        )
+    )
+    c = 1.0 - x2 / 2.0 * (
+        1.0
+        - x2
+        / 12.0
+        * (
+            1.0
+            - x2
+            / 30.0
+            * (
+                1.0
+                - x2
+                / 56.0
+                * (1.0 - x2 / 90.0 * (1.0 - x2 / 132.0 * (1.0 - x2 / 182.0 * (1.0 - x2 / 240.0))))
+            )
+        )
+    )
     return s, c
 
 
 # Rows of a chunk's per-lane scalar work array.
-(_W_T, _W_H, _W_SIN, _W_COS, _W_SAT, _W_ROUTE, _W_ERR, _W_TEND, _W_HMAX, _W_HMIN,
- _W_TIMER) = range(11)
+(_W_T, _W_H, _W_SIN, _W_COS, _W_SAT, _W_ROUTE, _W_ERR, _W_TEND, _W_HMAX, _W_HMIN, _W_TIMER) = range(
+    11
+)
 _N_W = 11
 
 
@@ -211,37 +242,44 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
             elif s == 2:
                 for q in range(n):
                     for ln in range(nl):
-                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[2, 0] * K[0, q, ln]
-                                                             + _A[2, 1] * K[1, q, ln])
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (
+                            _A[2, 0] * K[0, q, ln] + _A[2, 1] * K[1, q, ln]
+                        )
             elif s == 3:
                 for q in range(n):
                     for ln in range(nl):
-                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[3, 0] * K[0, q, ln]
-                                                             + _A[3, 1] * K[1, q, ln]
-                                                             + _A[3, 2] * K[2, q, ln])
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (
+                            _A[3, 0] * K[0, q, ln] + _A[3, 1] * K[1, q, ln] + _A[3, 2] * K[2, q, ln]
+                        )
             elif s == 4:
                 for q in range(n):
                     for ln in range(nl):
-                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[4, 0] * K[0, q, ln]
-                                                             + _A[4, 1] * K[1, q, ln]
-                                                             + _A[4, 2] * K[2, q, ln]
-                                                             + _A[4, 3] * K[3, q, ln])
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (
+                            _A[4, 0] * K[0, q, ln]
+                            + _A[4, 1] * K[1, q, ln]
+                            + _A[4, 2] * K[2, q, ln]
+                            + _A[4, 3] * K[3, q, ln]
+                        )
             elif s == 5:
                 for q in range(n):
                     for ln in range(nl):
-                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[5, 0] * K[0, q, ln]
-                                                             + _A[5, 1] * K[1, q, ln]
-                                                             + _A[5, 2] * K[2, q, ln]
-                                                             + _A[5, 3] * K[3, q, ln]
-                                                             + _A[5, 4] * K[4, q, ln])
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (
+                            _A[5, 0] * K[0, q, ln]
+                            + _A[5, 1] * K[1, q, ln]
+                            + _A[5, 2] * K[2, q, ln]
+                            + _A[5, 3] * K[3, q, ln]
+                            + _A[5, 4] * K[4, q, ln]
+                        )
             else:
                 for q in range(n):
                     for ln in range(nl):
-                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (_A[6, 0] * K[0, q, ln]
-                                                             + _A[6, 2] * K[2, q, ln]
-                                                             + _A[6, 3] * K[3, q, ln]
-                                                             + _A[6, 4] * K[4, q, ln]
-                                                             + _A[6, 5] * K[5, q, ln])
+                        YT[q, ln] = Y[q, ln] + lw[_W_H, ln] * (
+                            _A[6, 0] * K[0, q, ln]
+                            + _A[6, 2] * K[2, q, ln]
+                            + _A[6, 3] * K[3, q, ln]
+                            + _A[6, 4] * K[4, q, ln]
+                            + _A[6, 5] * K[5, q, ln]
+                        )
             for ln in range(nl):
                 lw[_W_SAT, ln] = coulomb_sign(YT[PHI, ln], P[P_PHI_EPS, ln])
             c = _C[s]
@@ -249,15 +287,38 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                 # sin(w (t + c h) + phase) by angle addition from the lane's sin, cos at t.
                 tau = c * lw[_W_H, ln]
                 sx, cx = _sincos_small(In[IN_W, ln] * tau)
-                i = command_value(lw[_W_T, ln] + tau, lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx,
-                                  In[IN_KIND, ln], In[IN_OFF, ln], In[IN_AMP, ln],
-                                  In[IN_OFF_RATE, ln], In[IN_AMP_RATE, ln], In[IN_T_REF, ln])
+                i = command_value(
+                    lw[_W_T, ln] + tau,
+                    lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx,
+                    In[IN_KIND, ln],
+                    In[IN_OFF, ln],
+                    In[IN_AMP, ln],
+                    In[IN_OFF_RATE, ln],
+                    In[IN_AMP_RATE, ln],
+                    In[IN_T_REF, ln],
+                )
                 d0, d1, d2, d3 = rhs_core(
-                    YT[X_V, ln], YT[P1, ln], YT[P2, ln], YT[PHI, ln], i, lw[_W_SAT, ln],
-                    P[P_ALPHA, ln], P[P_GAMMA, ln], P[P_CIM, ln], P[P_CEM, ln], P[P_TL, ln],
-                    P[P_TAUV, ln], P[P_X0, ln], P[P_PR, ln], P[P_CONFIG, ln],
-                    P[P_DELTA, ln], P[P_TDCV, ln], P[P_PCAV, ln], P[P_CAVITATION, ln],
-                    lw[_W_ROUTE, ln])
+                    YT[X_V, ln],
+                    YT[P1, ln],
+                    YT[P2, ln],
+                    YT[PHI, ln],
+                    i,
+                    lw[_W_SAT, ln],
+                    P[P_ALPHA, ln],
+                    P[P_GAMMA, ln],
+                    P[P_CIM, ln],
+                    P[P_CEM, ln],
+                    P[P_TL, ln],
+                    P[P_TAUV, ln],
+                    P[P_X0, ln],
+                    P[P_PR, ln],
+                    P[P_CONFIG, ln],
+                    P[P_DELTA, ln],
+                    P[P_TDCV, ln],
+                    P[P_PCAV, ln],
+                    P[P_CAVITATION, ln],
+                    lw[_W_ROUTE, ln],
+                )
                 K[s, X_V, ln] = d0
                 K[s, P1, ln] = d1
                 K[s, P2, ln] = d2
@@ -265,9 +326,14 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
         for ln in range(nl):
             err = 0.0
             for q in range(n):
-                e = lw[_W_H, ln] * (_E[0] * K[0, q, ln] + _E[2] * K[2, q, ln]
-                                    + _E[3] * K[3, q, ln] + _E[4] * K[4, q, ln]
-                                    + _E[5] * K[5, q, ln] + _E[6] * K[6, q, ln])
+                e = lw[_W_H, ln] * (
+                    _E[0] * K[0, q, ln]
+                    + _E[2] * K[2, q, ln]
+                    + _E[3] * K[3, q, ln]
+                    + _E[4] * K[4, q, ln]
+                    + _E[5] * K[5, q, ln]
+                    + _E[6] * K[6, q, ln]
+                )
                 sc = atol + rtol * max(abs(Y[q, ln]), abs(YT[q, ln]))
                 err += (e / sc) ** 2
             err = math.sqrt(err / n)
@@ -282,7 +348,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
             done = False
             if err > 1.0:
                 stats[b, 2] += 1
-                h = h * max(0.1, 0.9 * err ** -0.2)
+                h = h * max(0.1, 0.9 * err**-0.2)
                 lw[_W_H, ln] = h
                 if h < lw[_W_HMIN, ln]:
                     stats[b, 0] = FAIL_STEP
@@ -312,8 +378,12 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     h01 = u * u * (3 - 2 * u)
                     h11 = u * u * (u - 1)
                     for q in range(n):
-                        out[b, j, q] = (h00 * Y[q, ln] + h10 * h * K[0, q, ln]
-                                        + h01 * YT[q, ln] + h11 * h * K[6, q, ln])
+                        out[b, j, q] = (
+                            h00 * Y[q, ln]
+                            + h10 * h * K[0, q, ln]
+                            + h01 * YT[q, ln]
+                            + h11 * h * K[6, q, ln]
+                        )
                     out[b, j, P1] = max(out[b, j, P1], pc)
                     out[b, j, P2] = max(out[b, j, P2], pc)
                     j += 1
@@ -345,7 +415,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     lw[_W_TIMER, ln] = 0.0
                 if refresh:
                     _lane_k0(ln, b, Y, K, lw, prm, inp)
-                fac = 0.9 * err ** -0.2 if err > 1e-10 else 5.0
+                fac = 0.9 * err**-0.2 if err > 1e-10 else 5.0
                 h_next = h * min(5.0, max(0.2, fac))
                 if not hit_end:
                     aux[b, A_H] = h_next
@@ -359,8 +429,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                 aux[b, A_ROUTE] = lw[_W_ROUTE, ln]
                 aux[b, A_TIMER] = lw[_W_TIMER, ln]
                 if nxt < hi:
-                    _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw,
-                               P, In)
+                    _load_lane(ln, nxt, y, aux, t0, dt, m, prm, inp, hmax_user, Y, K, lw, P, In)
                     plant_of[ln] = nxt
                     jnext[ln] = 0
                     nxt += 1
@@ -374,8 +443,22 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
 def _simulate_batch(y, aux, t0, dt, m, prm, inp, rtol, atol, hmax, out, stats, n_chunks):
     n = y.shape[0]
     for c in prange(n_chunks):
-        _simulate_chunk(c * n // n_chunks, (c + 1) * n // n_chunks, y, aux, t0, dt, m, prm,
-                        inp, rtol, atol, hmax, out, stats)
+        _simulate_chunk(
+            c * n // n_chunks,
+            (c + 1) * n // n_chunks,
+            y,
+            aux,
+            t0,
+            dt,
+            m,
+            prm,
+            inp,
+            rtol,
+            atol,
+            hmax,
+            out,
+            stats,
+        )
 
 
 class IntegrationError(RuntimeError):
@@ -419,10 +502,20 @@ class PlantState:
 RTOL, ATOL = 1e-7, 1e-9
 
 
-def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_samples: int,
-             *, rtol: float = RTOL, atol: float = ATOL, hmax: float = 0.5,
-             out: np.ndarray | None = None, stats: np.ndarray | None = None,
-             num_threads: int | None = None) -> np.ndarray:
+def simulate(
+    state: PlantState,
+    prm: np.ndarray,
+    inp: np.ndarray,
+    duration,
+    n_samples: int,
+    *,
+    rtol: float = RTOL,
+    atol: float = ATOL,
+    hmax: float = 0.5,
+    out: np.ndarray | None = None,
+    stats: np.ndarray | None = None,
+    num_threads: int | None = None,
+) -> np.ndarray:
     """Advance every plant of ``state`` by ``duration`` (t*), in place, in parallel.
 
     Returns samples ``(n, n_samples, 4)`` of ``y`` at ``t + (j + 1) duration / n_samples``
@@ -433,16 +526,22 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     ``num_threads`` (1 to ``numba.config.NUMBA_NUM_THREADS``) caps the threads of this
     call; ``None`` takes ``numba.get_num_threads()``.  The result does not depend on it.
     """
+    # numba.config sets its options at import time: its stub does not list them.
+    max_threads = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     if num_threads is not None and not (
-            isinstance(num_threads, (int, np.integer)) and not isinstance(num_threads, bool)
-            and 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS):  # type: ignore[attr-defined]
-        # (numba.config sets its options at import time: its stub does not list them)
-        raise ValueError(f"num_threads must be None or an int in [1, "
-                         f"{numba.config.NUMBA_NUM_THREADS}]; got {num_threads!r}")  # type: ignore[attr-defined]
+        isinstance(num_threads, (int, np.integer))
+        and not isinstance(num_threads, bool)
+        and 1 <= num_threads <= max_threads
+    ):
+        raise ValueError(
+            f"num_threads must be None or an int in [1, {max_threads}]; got {num_threads!r}"
+        )
     n = len(state)
     if prm.shape != (n, N_PARAM) or inp.shape != (n, N_INPUT):
-        raise ValueError(f"prm must be ({n}, {N_PARAM}) and inp ({n}, {N_INPUT}); "
-                         f"got {prm.shape} and {inp.shape}")
+        raise ValueError(
+            f"prm must be ({n}, {N_PARAM}) and inp ({n}, {N_INPUT}); "
+            f"got {prm.shape} and {inp.shape}"
+        )
     if n_samples < 1:
         raise ValueError(f"n_samples must be >= 1; got {n_samples}")
     dur = check_finite("duration", np.broadcast_to(duration, (n,)), 0.0, lo_open=True)
@@ -451,8 +550,9 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     if stats is None:
         stats = np.zeros((n, 3), dtype=np.int64)
     elif stats.shape != (n, 3) or stats.dtype != np.int64:
-        raise ValueError(f"stats must be an int64 array of shape ({n}, 3); "
-                         f"got {stats.dtype} {stats.shape}")
+        raise ValueError(
+            f"stats must be an int64 array of shape ({n}, 3); got {stats.dtype} {stats.shape}"
+        )
     else:
         stats[:] = 0
     y_new = state.y.copy()
@@ -460,8 +560,20 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
     # One chunk of lanes per thread: a chunk keeps its lanes full by refilling them.
     threads = numba.get_num_threads() if num_threads is None else int(num_threads)
     n_chunks = max(1, min(threads, n // LANES_MIN))
-    args = (y_new, aux_new, state.t, dur / n_samples, n_samples, prm, inp, rtol, atol, hmax,
-            out, stats)
+    args = (
+        y_new,
+        aux_new,
+        state.t,
+        dur / n_samples,
+        n_samples,
+        prm,
+        inp,
+        rtol,
+        atol,
+        hmax,
+        out,
+        stats,
+    )
     if n_chunks == 1:  # no thread pool to wake, nor its thread count to read or set
         _simulate_chunk(0, n, *args)
     else:
@@ -475,8 +587,10 @@ def simulate(state: PlantState, prm: np.ndarray, inp: np.ndarray, duration, n_sa
                 numba.set_num_threads(before)
     bad = np.flatnonzero(stats[:, 0] != FAIL_OK)
     if bad.size:
-        raise IntegrationError(f"integration failed for plants {bad[:10].tolist()} "
-                               f"(codes {stats[bad[:10], 0].tolist()}); state unchanged")
+        raise IntegrationError(
+            f"integration failed for plants {bad[:10].tolist()} "
+            f"(codes {stats[bad[:10], 0].tolist()}); state unchanged"
+        )
     state.y[:] = y_new
     state.aux[:] = aux_new
     state.t += dur

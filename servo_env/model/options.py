@@ -59,8 +59,10 @@ class ModelOptions:
             raise ValueError(f"model options must be a dict; got {type(d).__name__}")
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
-            raise ValueError(f"unknown model options {sorted(unknown)}; known: "
-                             f"{sorted(cls.__dataclass_fields__)}")
+            raise ValueError(
+                f"unknown model options {sorted(unknown)}; known: "
+                f"{sorted(cls.__dataclass_fields__)}"
+            )
         return cls(**d)
 
     @classmethod
@@ -76,6 +78,9 @@ class ModelOptions:
         """Short human-readable name: ``thesis`` or ``vacuum floor`` (plus changed knobs)."""
         parts = ["vacuum floor" if self.cavitation else "thesis"]
         default = ModelOptions(cavitation=self.cavitation)
-        parts += [f"{k} {v:g}" for k, v in asdict(self).items()
-                  if k != "cavitation" and v != getattr(default, k)]
+        parts += [
+            f"{k} {v:g}"
+            for k, v in asdict(self).items()
+            if k != "cavitation" and v != getattr(default, k)
+        ]
         return ", ".join(parts)

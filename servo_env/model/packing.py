@@ -17,8 +17,22 @@ CONVENTIONAL, NEW = 0, 1
 CONFIGS = {"conventional": CONVENTIONAL, "new": NEW}
 
 # Parameter-array columns.
-(P_ALPHA, P_GAMMA, P_CIM, P_CEM, P_TL, P_TAUV, P_X0, P_PR, P_CONFIG, P_DELTA,
- P_PHI_EPS, P_TDCV, P_PCAV, P_CAVITATION) = range(14)
+(
+    P_ALPHA,
+    P_GAMMA,
+    P_CIM,
+    P_CEM,
+    P_TL,
+    P_TAUV,
+    P_X0,
+    P_PR,
+    P_CONFIG,
+    P_DELTA,
+    P_PHI_EPS,
+    P_TDCV,
+    P_PCAV,
+    P_CAVITATION,
+) = range(14)
 N_PARAM = 14
 # State columns.
 X_V, P1, P2, PHI = range(4)
@@ -49,9 +63,19 @@ def config_code(config) -> np.ndarray:
     return arr
 
 
-def pack_params(n: int, params: PlantParams | None = None, *, config="new", x0=0.379,
-                p_r=0.1, delta=DELTA, phi_eps=PHI_EPS, t_dcv=0.0, cavitation=False,
-                p_cav=P_CAV) -> np.ndarray:
+def pack_params(
+    n: int,
+    params: PlantParams | None = None,
+    *,
+    config="new",
+    x0=0.379,
+    p_r=0.1,
+    delta=DELTA,
+    phi_eps=PHI_EPS,
+    t_dcv=0.0,
+    cavitation=False,
+    p_cav=P_CAV,
+) -> np.ndarray:
     """Build a validated ``(n, N_PARAM)`` parameter array; every field broadcasts over ``n``.
 
     ``cavitation`` (a bool, or an array of them): floor the chamber pressures at

@@ -31,8 +31,14 @@ METERING_TURNS = np.array([1.0, 2.0, 4.0, 5.0, 6.0, 8.0])
 METERING_X0 = np.array([0.098, 0.166, 0.294, 0.379, 0.513, 0.920])
 
 
-def check_finite(name: str, value: ArrayLike, lo: float = -math.inf, hi: float = math.inf,
-                 lo_open: bool = False, hi_open: bool = False) -> np.ndarray:
+def check_finite(
+    name: str,
+    value: ArrayLike,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> np.ndarray:
     """Return ``value`` as a float array after checking it is finite and within a range.
 
     Raises ``ValueError`` naming the argument and its valid range: NaN, inf or an
@@ -168,8 +174,13 @@ class RigParams:
         """Rig time in s -> dimensionless time ``t* = omega_h t``."""
         return self.omega_h * t
 
-    def to_plant(self, *, omega_h: float | None = None, omega_max: float | None = None,
-                 T_l: float | None = None) -> PlantParams:
+    def to_plant(
+        self,
+        *,
+        omega_h: float | None = None,
+        omega_max: float | None = None,
+        T_l: float | None = None,
+    ) -> PlantParams:
         """Dimensionless parameters of this rig.
 
         ``omega_h`` and ``omega_max`` default to this rig's own; pass the nominal

@@ -54,8 +54,9 @@ class SensorModel:
             if not (scalar and math.isfinite(v) and 0 <= v <= 1):
                 raise ValueError(f"sensors.{name} must be in [0, 1]; got {v!r}")
         if not (isinstance(self.ripple_order, (int, np.integer)) and self.ripple_order >= 1):
-            raise ValueError(f"sensors.ripple_order must be an integer >= 1; "
-                             f"got {self.ripple_order!r}")
+            raise ValueError(
+                f"sensors.ripple_order must be an integer >= 1; got {self.ripple_order!r}"
+            )
 
     @classmethod
     def ideal(cls) -> SensorModel:
@@ -77,8 +78,14 @@ class SensorModel:
         """Whether any sensor effect (noise or ripple) is on."""
         return self.noisy or self.ripple > 0
 
-    def measure(self, samples: np.ndarray, prev_phi: np.ndarray, angle: np.ndarray,
-                dt_sample: float, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    def measure(
+        self,
+        samples: np.ndarray,
+        prev_phi: np.ndarray,
+        angle: np.ndarray,
+        dt_sample: float,
+        rngs: Sequence[np.random.Generator],
+    ) -> np.ndarray:
         """Readings ``(n, m, 3)`` of ``phi, p1, p2`` from true ``samples`` ``(n, m, 4)``.
 
         ``prev_phi`` ``(n,)`` is the speed at the start of the interval, ``angle``
@@ -114,5 +121,4 @@ def make_sensors(spec: str | dict[str, Any] | SensorModel | None) -> SensorModel
             return SensorModel(**spec)
         except TypeError as e:
             raise ValueError(f"sensors: {e}") from None
-    raise ValueError(f"sensors must be None, 'ideal', 'rig', a dict or a SensorModel; "
-                     f"got {spec!r}")
+    raise ValueError(f"sensors must be None, 'ideal', 'rig', a dict or a SensorModel; got {spec!r}")

@@ -40,8 +40,16 @@ def waveform(kind: float, sin_theta: float) -> float:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def command_value(t: float, sin_theta: float, kind: float, off: float, amp: float,
-                  off_rate: float, amp_rate: float, t_ref: float) -> float:
+def command_value(
+    t: float,
+    sin_theta: float,
+    kind: float,
+    off: float,
+    amp: float,
+    off_rate: float,
+    amp_rate: float,
+    t_ref: float,
+) -> float:
     """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s``, ``dt = t - t_ref``.
 
     ``sin_theta = sin(w t + phase)`` is passed in: :func:`command` takes it from
@@ -55,9 +63,16 @@ def command_value(t: float, sin_theta: float, kind: float, off: float, amp: floa
 @njit(cache=True, inline="always", error_model="numpy")
 def command(t: float, inp) -> float:
     """``i(t) = (v_off + off_rate dt) + (v_amp + amp_rate dt) s(w t + phase)``, dt = t - t_ref."""
-    return command_value(t, math.sin(inp[IN_W] * t + inp[IN_PHASE]), inp[IN_KIND],
-                         inp[IN_OFF], inp[IN_AMP], inp[IN_OFF_RATE], inp[IN_AMP_RATE],
-                         inp[IN_T_REF])
+    return command_value(
+        t,
+        math.sin(inp[IN_W] * t + inp[IN_PHASE]),
+        inp[IN_KIND],
+        inp[IN_OFF],
+        inp[IN_AMP],
+        inp[IN_OFF_RATE],
+        inp[IN_AMP_RATE],
+        inp[IN_T_REF],
+    )
 
 
 @njit(cache=True)
@@ -70,8 +85,18 @@ def command_batch(t, inp):
     return out
 
 
-def pack_input(n: int, *, kind="sine", v_off=0.15, v_amp=0.1, w=0.5, phase=0.0,
-               off_rate=0.0, amp_rate=0.0, t_ref=0.0) -> np.ndarray:
+def pack_input(
+    n: int,
+    *,
+    kind="sine",
+    v_off=0.15,
+    v_amp=0.1,
+    w=0.5,
+    phase=0.0,
+    off_rate=0.0,
+    amp_rate=0.0,
+    t_ref=0.0,
+) -> np.ndarray:
     """Build a validated ``(n, N_INPUT)`` input array; every argument broadcasts over ``n``.
 
     Raises ``ValueError`` naming the argument: ``kind`` not one of ``sine``,

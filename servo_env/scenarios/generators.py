@@ -38,16 +38,18 @@ class ScenarioGenerator(ABC):
     """
 
     @abstractmethod
-    def sample(self, rng: np.random.Generator, duration: float,
-               dt: float | None = None) -> Scenario:
+    def sample(
+        self, rng: np.random.Generator, duration: float, dt: float | None = None
+    ) -> Scenario:
         """One scenario; breakpoints are placed on multiples of ``dt`` when given."""
 
     @abstractmethod
     def bounds(self) -> dict[str, tuple[float, float]]:
         """``{channel: (min, max)}`` for ``v_off``, ``v_amp``, ``t_l``, ``temperature``."""
 
-    def sample_many(self, n: int, seed: int, duration: float,
-                    dt: float | None = None) -> list[Scenario]:
+    def sample_many(
+        self, n: int, seed: int, duration: float, dt: float | None = None
+    ) -> list[Scenario]:
         """``n`` scenarios, scenario ``k`` drawn from child ``k`` of ``SeedSequence(seed)``."""
         kids = np.random.SeedSequence(seed).spawn(n)
         return [self.sample(np.random.default_rng(s), duration, dt) for s in kids]
@@ -57,8 +59,9 @@ def _range(name: str, v: Any, lo: float, hi: float) -> tuple[float, float]:
     """A number ``v`` as ``(v, v)``, or a ``(min, max)`` pair, within ``[lo, hi]``."""
     a, b = (float(v), float(v)) if is_real(v) else check_pair(name, v)
     if not (math.isfinite(a) and math.isfinite(b)) or a > b or a < lo or b > hi:
-        raise ValueError(f"{name} must be a value or (min, max) range within [{lo:g}, {hi:g}]; "
-                         f"got {v!r}")
+        raise ValueError(
+            f"{name} must be a value or (min, max) range within [{lo:g}, {hi:g}]; got {v!r}"
+        )
     return a, b
 
 
@@ -93,57 +96,84 @@ class RandomScenarios(ScenarioGenerator):
       ``hold`` (0.5 s) for ``"two_step"``.
     """
 
-    def __init__(self, *, v_off: Range = (0.10, 0.30), v_amp: Range = (0.05, 0.15),
-                 amp_ratio: Range = (0.25, 0.70), t_l: Range = (0.0, 0.232),
-                 temperature: Range = (30.0, 60.0), temp_step: Range = (-1.0, 2.0),
-                 temp_knot: float = 2.0, segment_mean: float = 4.0, min_segment: float = 1.0,
-                 p_hold: float = 1 / 3, p_jump: float = 1 / 3,
-                 waveform: str | Sequence[str] = "sine", w: Range = (0.2, 1.0),
-                 hold: float = 0.5) -> None:
+    def __init__(
+        self,
+        *,
+        v_off: Range = (0.10, 0.30),
+        v_amp: Range = (0.05, 0.15),
+        amp_ratio: Range = (0.25, 0.70),
+        t_l: Range = (0.0, 0.232),
+        temperature: Range = (30.0, 60.0),
+        temp_step: Range = (-1.0, 2.0),
+        temp_knot: float = 2.0,
+        segment_mean: float = 4.0,
+        min_segment: float = 1.0,
+        p_hold: float = 1 / 3,
+        p_jump: float = 1 / 3,
+        waveform: str | Sequence[str] = "sine",
+        w: Range = (0.2, 1.0),
+        hold: float = 0.5,
+    ) -> None:
         self.v_off = _range("v_off", v_off, -1.5, 1.5)
         self.v_amp = _range("v_amp", v_amp, 0.0, 1.5)
         self.amp_ratio = _range("amp_ratio", amp_ratio, 0.0, 10.0)
         if self.amp_ratio[1] <= 0:
             raise ValueError(f"amp_ratio must have max in (0, 10]; got {amp_ratio!r}")
         if max(abs(self.v_off[0]), abs(self.v_off[1])) + self.v_amp[1] > 1.5:
-            raise ValueError("|v_off| + v_amp must stay within [0, 1.5]; "
-                             f"got v_off {v_off!r}, v_amp {v_amp!r}")
+            raise ValueError(
+                f"|v_off| + v_amp must stay within [0, 1.5]; got v_off {v_off!r}, v_amp {v_amp!r}"
+            )
         self.t_l = _range("t_l", t_l, 0.0, 0.999)
         self.temperature = _range("temperature", temperature, *T_RANGE)
         self.temp_step = _range("temp_step", temp_step, -50.0, 50.0)
-        for name, v in (("temp_knot", temp_knot), ("segment_mean", segment_mean),
-                        ("min_segment", min_segment), ("hold", hold)):
+        for name, v in (
+            ("temp_knot", temp_knot),
+            ("segment_mean", segment_mean),
+            ("min_segment", min_segment),
+            ("hold", hold),
+        ):
             if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be in (0, inf) s; got {v!r}")
         self.temp_knot, self.segment_mean = float(temp_knot), float(segment_mean)
         self.min_segment, self.hold = float(min_segment), float(hold)
-        if not (is_real(p_hold) and is_real(p_jump) and p_hold >= 0 and p_jump >= 0
-                and p_hold + p_jump <= 1):
-            raise ValueError(f"p_hold, p_jump must be in [0, 1] with sum <= 1; "
-                             f"got {p_hold!r}, {p_jump!r}")
+        if not (
+            is_real(p_hold)
+            and is_real(p_jump)
+            and p_hold >= 0
+            and p_jump >= 0
+            and p_hold + p_jump <= 1
+        ):
+            raise ValueError(
+                f"p_hold, p_jump must be in [0, 1] with sum <= 1; got {p_hold!r}, {p_jump!r}"
+            )
         self.p = np.array([p_hold, p_jump, 1.0 - p_hold - p_jump])
         wf = (waveform,) if isinstance(waveform, str) else waveform
         wf = tuple(wf) if isinstance(wf, (tuple, list)) else ()
         if not wf or any(not isinstance(x, str) or x not in WAVEFORMS for x in wf):
-            raise ValueError(f"waveform must be one of {WAVEFORMS} (or a tuple of them); "
-                             f"got {waveform!r}")
+            raise ValueError(
+                f"waveform must be one of {WAVEFORMS} (or a tuple of them); got {waveform!r}"
+            )
         self.waveforms = wf
         self.w = _range("w", w, 1e-3, 100.0)
 
     def bounds(self) -> dict[str, tuple[float, float]]:
         """``{channel: (min, max)}`` the scenarios keep to, ``ratio`` included."""
-        amp_hi = min(self.v_amp[1], self.amp_ratio[1] * max(abs(self.v_off[0]),
-                                                             abs(self.v_off[1])))
-        amp_lo = max(self.v_amp[0], self.amp_ratio[0] * min(abs(self.v_off[0]),
-                                                             abs(self.v_off[1])))
-        return {"v_off": self.v_off, "v_amp": (min(amp_lo, amp_hi), amp_hi),
-                "ratio": self.amp_ratio, "t_l": self.t_l, "temperature": self.temperature}
+        amp_hi = min(self.v_amp[1], self.amp_ratio[1] * max(abs(self.v_off[0]), abs(self.v_off[1])))
+        amp_lo = max(self.v_amp[0], self.amp_ratio[0] * min(abs(self.v_off[0]), abs(self.v_off[1])))
+        return {
+            "v_off": self.v_off,
+            "v_amp": (min(amp_lo, amp_hi), amp_hi),
+            "ratio": self.amp_ratio,
+            "t_l": self.t_l,
+            "temperature": self.temperature,
+        }
 
     def _amp_clamp(self, amp: float, off: float) -> float:
         return min(max(amp, self.amp_ratio[0] * abs(off)), self.amp_ratio[1] * abs(off))
 
-    def sample(self, rng: np.random.Generator, duration: float,
-               dt: float | None = None) -> Scenario:
+    def sample(
+        self, rng: np.random.Generator, duration: float, dt: float | None = None
+    ) -> Scenario:
         """One scenario (class docstring); breakpoints on multiples of ``dt`` when given."""
         duration = float(duration)
         if not duration > 0:
@@ -203,11 +233,19 @@ class RandomScenarios(ScenarioGenerator):
         phase = float(rng.uniform(0.0, 2 * np.pi))
         # Arrays, which Scenario.__post_init__ stores as its tuple[float, ...] schedules.
         schedule: dict[str, Any] = dict(
-            times=times, v_off=starts["v_off"], v_off_rate=rates["v_off"], v_amp=starts["v_amp"],
-            v_amp_rate=rates["v_amp"], t_l=starts["t_l"], t_l_rate=rates["t_l"],
-            temp_times=kt, temp_values=T)
-        return Scenario(duration=duration, **schedule, waveform=waveform, w=w, phase=phase,
-                        hold=self.hold)
+            times=times,
+            v_off=starts["v_off"],
+            v_off_rate=rates["v_off"],
+            v_amp=starts["v_amp"],
+            v_amp_rate=rates["v_amp"],
+            t_l=starts["t_l"],
+            t_l_rate=rates["t_l"],
+            temp_times=kt,
+            temp_values=T,
+        )
+        return Scenario(
+            duration=duration, **schedule, waveform=waveform, w=w, phase=phase, hold=self.hold
+        )
 
 
 def nominal_scenarios(**kwargs: Any) -> RandomScenarios:
@@ -240,8 +278,9 @@ class FixedScenarios(ScenarioGenerator):
         """Scenario ``k``."""
         return self.scenarios[k]
 
-    def sample(self, rng: np.random.Generator, duration: float,
-               dt: float | None = None) -> Scenario:
+    def sample(
+        self, rng: np.random.Generator, duration: float, dt: float | None = None
+    ) -> Scenario:
         """One of the set, uniformly at random (``duration`` and ``dt`` are not used)."""
         return self.scenarios[int(rng.integers(len(self.scenarios)))]
 
@@ -251,13 +290,18 @@ class FixedScenarios(ScenarioGenerator):
         return {c: (min(e[c][0] for e in envs), max(e[c][1] for e in envs)) for c in CHANNELS}
 
 
-GENERATORS: dict[str, Callable[..., ScenarioGenerator]] = {"random": RandomScenarios,
-                                                           "nominal": nominal_scenarios}
+GENERATORS: dict[str, Callable[..., ScenarioGenerator]] = {
+    "random": RandomScenarios,
+    "nominal": nominal_scenarios,
+}
 
 
-def make_generator(spec: str | PathLike[str] | ScenarioGenerator | Sequence[Scenario], *,
-                   waveform: str | Sequence[str] | None = None,
-                   frequency: float | tuple[float, float] | None = None) -> ScenarioGenerator:
+def make_generator(
+    spec: str | PathLike[str] | ScenarioGenerator | Sequence[Scenario],
+    *,
+    waveform: str | Sequence[str] | None = None,
+    frequency: float | tuple[float, float] | None = None,
+) -> ScenarioGenerator:
     """A generator from a spec.
 
     ``spec``: a :class:`ScenarioGenerator`; ``"random"`` or ``"nominal"``; a list of
@@ -278,11 +322,15 @@ def make_generator(spec: str | PathLike[str] | ScenarioGenerator | Sequence[Scen
         return spec
     if isinstance(spec, (str, PathLike)):
         if not Path(spec).is_file():
-            raise ValueError(f"scenarios must be one of {sorted(GENERATORS)}, a "
-                             f"ScenarioGenerator, a list of Scenario or a file; got {spec!r} "
-                             f"({'a directory' if Path(spec).is_dir() else 'no such file'})")
+            raise ValueError(
+                f"scenarios must be one of {sorted(GENERATORS)}, a "
+                f"ScenarioGenerator, a list of Scenario or a file; got {spec!r} "
+                f"({'a directory' if Path(spec).is_dir() else 'no such file'})"
+            )
         return FixedScenarios(spec)
     if isinstance(spec, (list, tuple)):
         return FixedScenarios(spec)
-    raise ValueError(f"scenarios must be one of {sorted(GENERATORS)}, a ScenarioGenerator, "
-                     f"a list of Scenario or a file; got {spec!r}")
+    raise ValueError(
+        f"scenarios must be one of {sorted(GENERATORS)}, a ScenarioGenerator, "
+        f"a list of Scenario or a file; got {spec!r}"
+    )

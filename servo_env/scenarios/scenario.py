@@ -49,8 +49,17 @@ from servo_env.model.oil import T_NOMINAL, T_RANGE
 
 SCENARIO_FORMAT = 1
 WAVEFORMS = ("sine", "square", "two_step")
-SCHEDULE_FIELDS = ("times", "v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate",
-                   "temp_times", "temp_values")
+SCHEDULE_FIELDS = (
+    "times",
+    "v_off",
+    "v_off_rate",
+    "v_amp",
+    "v_amp_rate",
+    "t_l",
+    "t_l_rate",
+    "temp_times",
+    "temp_values",
+)
 SCALAR_FIELDS = ("duration", "w", "phase", "hold")
 CHANNELS = ("v_off", "v_amp", "ratio", "t_l", "temperature")  # ratio = v_amp / v_off
 
@@ -122,22 +131,35 @@ class Scenario:
             object.__setattr__(self, name, float(v))
         for name in ("waveform", "name"):
             if not isinstance(getattr(self, name), str):
-                raise ValueError(f"scenario {name} must be a string; got "
-                                 f"{getattr(self, name)!r}")
+                raise ValueError(f"scenario {name} must be a string; got {getattr(self, name)!r}")
         self.validate()
         arr = {k: np.asarray(getattr(self, k)) for k in SCHEDULE_FIELDS}
         object.__setattr__(self, "_arr", arr)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and its valid range."""
+
         # Plain Python over the (short) tuples: an env draws a scenario at every reset,
         # and numpy's per-call overhead dominates on arrays of a few elements.
         def finite(name: str, v: float | tuple[float, ...]) -> None:
             if not all(math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
                 raise ValueError(f"scenario {name} must be finite; got {v!r}")
 
-        for name in ("duration", "w", "phase", "hold", "times", "v_off", "v_off_rate", "v_amp",
-                     "v_amp_rate", "t_l", "t_l_rate", "temp_times", "temp_values"):
+        for name in (
+            "duration",
+            "w",
+            "phase",
+            "hold",
+            "times",
+            "v_off",
+            "v_off_rate",
+            "v_amp",
+            "v_amp_rate",
+            "t_l",
+            "t_l_rate",
+            "temp_times",
+            "temp_values",
+        ):
             finite(name, getattr(self, name))
         if not self.duration > 0:
             raise ValueError(f"scenario duration must be in (0, inf) s; got {self.duration}")
@@ -149,17 +171,19 @@ class Scenario:
             raise ValueError("scenario times must be strictly increasing and < duration")
         for name in ("v_off", "v_off_rate", "v_amp", "v_amp_rate", "t_l", "t_l_rate"):
             if len(getattr(self, name)) != n:
-                raise ValueError(f"scenario {name} must have one entry per segment ({n}); "
-                                 f"got {len(getattr(self, name))}")
+                raise ValueError(
+                    f"scenario {name} must have one entry per segment ({n}); "
+                    f"got {len(getattr(self, name))}"
+                )
         tt = self.temp_times
         if len(tt) < 1 or len(tt) != len(self.temp_values):
-            raise ValueError("scenario temp_times and temp_values must be non-empty and of "
-                             "equal length")
+            raise ValueError(
+                "scenario temp_times and temp_values must be non-empty and of equal length"
+            )
         if tt[0] != 0.0 or any(b - a <= 0 for a, b in pairwise(tt)):
             raise ValueError("scenario temp_times must start at 0 and increase strictly")
         if self.waveform not in WAVEFORMS:
-            raise ValueError(f"scenario waveform must be one of {WAVEFORMS}; "
-                             f"got {self.waveform!r}")
+            raise ValueError(f"scenario waveform must be one of {WAVEFORMS}; got {self.waveform!r}")
         if not self.w > 0:
             raise ValueError(f"scenario w must be in (0, inf); got {self.w}")
         if not self.hold > 0:
@@ -169,23 +193,29 @@ class Scenario:
         # each channel at the start and at the end of every segment
         def knots(name: str) -> tuple[float, ...]:
             v = getattr(self, name)
-            return (*v, *(x + r * g for x, r, g in zip(v, getattr(self, name + "_rate"), seg,
-                                                         strict=True)))
+            return (
+                *v,
+                *(x + r * g for x, r, g in zip(v, getattr(self, name + "_rate"), seg, strict=True)),
+            )
 
         off, amp, tl = knots("v_off"), knots("v_amp"), knots("t_l")
         if min(amp) < 0:
             raise ValueError(f"scenario v_amp must be in [0, 1.5]; got {min(amp):g}")
         worst = max(abs(o) + a for o, a in zip(off, amp, strict=True))
         if worst > 1.5 + 1e-12:
-            raise ValueError("scenario |v_off| + v_amp must be in [0, 1.5] "
-                             f"(servovalve rating + 50 %); got {worst:g}")
+            raise ValueError(
+                "scenario |v_off| + v_amp must be in [0, 1.5] "
+                f"(servovalve rating + 50 %); got {worst:g}"
+            )
         bad = [x for x in tl if not 0 <= x < 1]
         if bad:
             raise ValueError(f"scenario t_l must be in [0, 1); got {bad[0]:g}")
         bad = [x for x in self.temp_values if not T_RANGE[0] <= x <= T_RANGE[1]]
         if bad:
-            raise ValueError(f"scenario temperature must be in [{T_RANGE[0]:g}, {T_RANGE[1]:g}] "
-                             f"degC; got {bad[0]:g}")
+            raise ValueError(
+                f"scenario temperature must be in [{T_RANGE[0]:g}, {T_RANGE[1]:g}] "
+                f"degC; got {bad[0]:g}"
+            )
 
     # ------------------------------------------------------------------ evaluation
     def values(self, t: ArrayLike) -> dict[str, np.ndarray]:
@@ -207,8 +237,10 @@ class Scenario:
         t = np.asarray(t, dtype=float)
         k = np.searchsorted(a["times"], np.clip(t, 0.0, self.duration), side="right") - 1
         inside = (t >= 0.0) & (t < self.duration)
-        return {"v_off": np.where(inside, a["v_off_rate"][k], 0.0),
-                "v_amp": np.where(inside, a["v_amp_rate"][k], 0.0)}
+        return {
+            "v_off": np.where(inside, a["v_off_rate"][k], 0.0),
+            "v_amp": np.where(inside, a["v_amp_rate"][k], 0.0),
+        }
 
     def envelope(self) -> dict[str, tuple[float, float]]:
         """``(min, max)`` of each channel over the whole schedule."""
@@ -231,15 +263,38 @@ class Scenario:
 
     # ------------------------------------------------------------------ construction / IO
     @classmethod
-    def constant(cls, v_off: float = 0.15, v_amp: float = 0.1, t_l: float = 0.058,
-                 temperature: float = T_NOMINAL, *, duration: float = 20.0,
-                 waveform: str = "sine", w: float = 0.5, phase: float = 0.0, hold: float = 0.5,
-                 name: str = "") -> Scenario:
+    def constant(
+        cls,
+        v_off: float = 0.15,
+        v_amp: float = 0.1,
+        t_l: float = 0.058,
+        temperature: float = T_NOMINAL,
+        *,
+        duration: float = 20.0,
+        waveform: str = "sine",
+        w: float = 0.5,
+        phase: float = 0.0,
+        hold: float = 0.5,
+        name: str = "",
+    ) -> Scenario:
         """A scenario holding one condition (the thesis's ``0.15 + 0.1 sin`` by default)."""
-        return cls(duration=duration, times=(0.0,), v_off=(v_off,), v_off_rate=(0.0,),
-                   v_amp=(v_amp,), v_amp_rate=(0.0,), t_l=(t_l,), t_l_rate=(0.0,),
-                   temp_times=(0.0,), temp_values=(temperature,), waveform=waveform, w=w,
-                   phase=phase, hold=hold, name=name)
+        return cls(
+            duration=duration,
+            times=(0.0,),
+            v_off=(v_off,),
+            v_off_rate=(0.0,),
+            v_amp=(v_amp,),
+            v_amp_rate=(0.0,),
+            t_l=(t_l,),
+            t_l_rate=(0.0,),
+            temp_times=(0.0,),
+            temp_values=(temperature,),
+            waveform=waveform,
+            w=w,
+            phase=phase,
+            hold=hold,
+            name=name,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a JSON-ready dict (tuples as lists; :meth:`from_dict` reads it)."""
@@ -271,8 +326,7 @@ def check_fields(d: Any) -> dict[str, Any]:
     for k in SCHEDULE_FIELDS:
         v = d[k]
         if not (isinstance(v, list) and v and all(is_real(x) for x in v)):
-            raise ValueError(f"scenario field {k!r} must be a non-empty list of numbers; "
-                             f"got {v!r}")
+            raise ValueError(f"scenario field {k!r} must be a non-empty list of numbers; got {v!r}")
     for k in SCALAR_FIELDS:
         if k in d and not is_real(d[k]):
             raise ValueError(f"scenario field {k!r} must be a number; got {d[k]!r}")
