@@ -68,6 +68,7 @@ def _run(root: Path, n: int) -> float:
 def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--against", default=None, help="another checkout (default: none)")
+    ap.add_argument("--label", default=None, help="the other checkout's name in the table")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--envs", type=int, default=64)
     args = ap.parse_args(argv)
@@ -77,9 +78,11 @@ def main(argv: list[str] | None = None) -> str:
         for r in roots:
             rates[str(r)].append(_run(r, args.envs))
     med = {r: statistics.median(v) for r, v in rates.items()}
+    names = {str(REPO): "this checkout"} | (
+        {str(roots[1]): args.label or str(roots[1])} if args.against else {}
+    )
     rows = [
-        f"| {'this checkout' if r == str(REPO) else r} | {m:,.0f} | {min(rates[r]):,.0f} | "
-        f"{max(rates[r]):,.0f} |"
+        f"| {names[r]} | {m:,.0f} | {min(rates[r]):,.0f} | {max(rates[r]):,.0f} |"
         for r, m in med.items()
     ]
     table = "\n".join(
@@ -95,7 +98,14 @@ def main(argv: list[str] | None = None) -> str:
         ]
     )
     print(table)
-    write_result("against", {"envs": args.envs, "rounds": rates, "median": med})
+    write_result(
+        "against",
+        {
+            "envs": args.envs,
+            "rounds": {names[r]: v for r, v in rates.items()},
+            "median": {names[r]: v for r, v in med.items()},
+        },
+    )
     return table
 
 

@@ -2,9 +2,9 @@
 
 Workload: N_BATCH plants of the new configuration with random tunings (x0 0.1-1.0,
 p_r 0-0.4) under the thesis's input 0.15 + 0.1 sin(0.5 t*), each integrated for
-DURATION t* from its static equilibrium.  The batch runs through ``plant.simulate``;
+DURATION t* from its static equilibrium.  The batch runs through ``integrator.simulate``;
 a subset of N_SCIPY of the same plants is integrated one by one by
-``scipy.integrate.solve_ivp`` on the same right-hand side (``plant.rhs``) with RK45
+``scipy.integrate.solve_ivp`` on the same right-hand side (``equations.rhs``) with RK45
 at the core's own tolerances (rtol 1e-7, atol 1e-9) and with LSODA, and scaled per
 plant.  Figure of merit: plant-seconds of simulated time (t*) per wall second.
 
@@ -21,7 +21,7 @@ import numpy as np
 from _report import write_result
 from scipy.integrate import solve_ivp
 
-from servo_env.model import equilibrium, plant, signals
+from servo_env.model import equations, equilibrium, integrator, packing, signals
 
 N_BATCH = 1024
 N_SCIPY = 8
@@ -32,7 +32,7 @@ REPEATS = 5
 
 def workload(n: int, seed: int = 0):
     rng = np.random.default_rng(seed)
-    prm = plant.pack_params(
+    prm = packing.pack_params(
         n, config="new", x0=rng.uniform(0.1, 1.0, n), p_r=rng.uniform(0.0, 0.4, n)
     )
     inp = signals.pack_input(n, kind="sine", v_off=0.15, v_amp=0.1, w=0.5)
@@ -41,9 +41,9 @@ def workload(n: int, seed: int = 0):
 
 
 def run_batch(prm, inp, y0):
-    st = plant.PlantState(y0)
+    st = integrator.PlantState(y0)
     stats = np.zeros((len(prm), 3), dtype=np.int64)
-    out = plant.simulate(st, prm, inp, DURATION, N_SAMPLES, stats=stats)
+    out = integrator.simulate(st, prm, inp, DURATION, N_SAMPLES, stats=stats)
     return out, int(stats[:, 1].sum())
 
 
@@ -51,11 +51,11 @@ def run_scipy(prm, inp, y0, method):
     t_eval = DURATION * np.arange(1, N_SAMPLES + 1) / N_SAMPLES
     outs, nfev = [], 0
     for k in range(len(prm)):
-        dy = np.empty(plant.N_STATE)
+        dy = np.empty(packing.N_STATE)
         row_p, row_i = prm[k], inp[k]
 
         def f(t, y, row_p=row_p, row_i=row_i, dy=dy):
-            plant.rhs(t, y, row_p, row_i, 1.0, dy)
+            equations.rhs(t, y, row_p, row_i, 1.0, dy)
             return dy.copy()
 
         sol = solve_ivp(
@@ -96,12 +96,12 @@ def main() -> str:
     # the per-round ratios.
     cases = {
         "batch": (
-            f"plant.simulate, batch of {N_BATCH} (numba DP5, parallel)",
+            f"integrator.simulate, batch of {N_BATCH} (numba DP5, parallel)",
             N_BATCH,
             lambda: run_batch(prm, inp, y0),
         ),
         "batch_1t": (
-            f"plant.simulate, batch of {N_BATCH}, 1 numba thread",
+            f"integrator.simulate, batch of {N_BATCH}, 1 numba thread",
             N_BATCH,
             lambda: batch_one_thread(prm, inp, y0),
         ),
@@ -176,8 +176,8 @@ def main() -> str:
                 "duration_tstar": DURATION,
                 "n_samples": N_SAMPLES,
                 "repeats": REPEATS,
-                "rtol": plant.RTOL,
-                "atol": plant.ATOL,
+                "rtol": integrator.RTOL,
+                "atol": integrator.ATOL,
             },
             "rows": rows,
             "speedup_vs_rk45": speedup_rk45,

@@ -66,6 +66,7 @@ def process_times(roots: list[Path], runs: int = PROCESS_RUNS) -> dict[str, list
 def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--against", default=None, help="another checkout to time side by side")
+    ap.add_argument("--label", default=None, help="the other checkout's name in the table")
     args = ap.parse_args(argv)
     find_zone(0.15, 0.1, 0.058, P_R[:2])  # warm-up: numba cache load
     times, z = [], None
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> str:
             "process_times_s": proc[str(REPO)],
             "process_median_s": own,
             "process_target_s": PROCESS_TARGET_S,
-            "against": {r: t for r, t in proc.items() if r != str(REPO)},
+            "against": {(args.label or r): t for r, t in proc.items() if r != str(REPO)},
         },
     )
     return table

@@ -30,6 +30,7 @@ import difflib
 import json
 import re
 import shutil
+import statistics
 import sys
 from pathlib import Path
 
@@ -506,6 +507,31 @@ def speed_analysis_table(d: Data) -> str:
     return md_table(["what", "median", "runs", "measured"], rows, "lrrl")
 
 
+def speed_against_table(d: Data) -> str:
+    """This checkout against another, side by side: the vector env and the zone CLI."""
+    a, z = d.bench("against.json"), d.bench("bench_zone.json")
+    others = [k for k in a["median"] if k != "this checkout"]
+    rows = []
+    for name in ["this checkout", *others]:
+        r = a["rounds"][name]
+        proc = z["process_times_s"] if name == "this checkout" else z.get("against", {}).get(name)
+        rows.append(
+            [
+                name,
+                f"{a['median'][name]:,.0f}",
+                _range(r, ",.0f"),
+                "" if not proc else f"{statistics.median(proc):.2f} s",
+            ]
+        )
+    head = [
+        "checkout",
+        f"vector env, {a['envs']} envs, one core: env-steps/s (median)",
+        "rounds",
+        "`servo_env.cli.zone` master graph as a process (median)",
+    ]
+    return md_table(head, rows, "lrrr")
+
+
 def speed_plant_table(d: Data) -> str:
     p = d.bench("bench_plant.json")
     rows = []
@@ -590,6 +616,7 @@ TABLES = {
     "speed_decomposition": speed_decomp_table,
     "speed_analysis": speed_analysis_table,
     "speed_plant": speed_plant_table,
+    "speed_against": speed_against_table,
     "speed_atlas": speed_atlas_table,
     "speed_atlas_pairs": speed_atlas_pairs_table,
     "speed_atlas_cost": speed_cost_table,
