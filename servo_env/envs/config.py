@@ -127,7 +127,7 @@ class EnvConfig:
         time).  Equal to the registered ``max_episode_steps``; past it the
         condition holds.
     scenarios : the scenario generator: ``"random"`` (default,
-        ``scenario.RandomScenarios``), ``"nominal"`` (the same with the oil at
+        ``generators.RandomScenarios``), ``"nominal"`` (the same with the oil at
         45 degC), a ``ScenarioGenerator``, a non-empty list of ``Scenario`` or the
         path of a scenario file (a fixed set; a directory is refused).
     waveform : with ``"random"``/``"nominal"``: ``"sine"`` (default), ``"square"``,
@@ -163,7 +163,7 @@ class EnvConfig:
         omega_h`` (1.4e-10 for the default 200 steps of 0.1 s; 7e-7 for 10**6 such
         steps), because the integrator's smallest step grows with the absolute time
         ``t*`` and a square input's edge asks for a step proportional to ``rtol``: a
-        tighter ``rtol`` fails with ``plant.IntegrationError`` partway through the
+        tighter ``rtol`` fails with ``integrator.IntegrationError`` partway through the
         episode (measured: at ``t*`` of about 3.3e13 ``rtol``).  ``atol`` in
         [1e-14, 1e-2] (about 100 ulp of the unit-scale state: a component resting
         at zero must still be able to pass).  An episode run past the horizon can

@@ -9,7 +9,7 @@ rows of every array (plant state, tunings, tables, generators) into a
 one or several of them with plain assignments, after :meth:`TuningCore.observe`
 has taken each one's sensor readings (the only draws from the environments' own
 generators, and nothing after them can fail).  A refused call or a failure in
-the middle (``plant.IntegrationError``, a reward function or scenario generator
+the middle (``integrator.IntegrationError``, a reward function or scenario generator
 that raises) therefore leaves the core exactly as it was, generators included,
 and a vector env can step some environments and reset others as one
 all-or-nothing call.

@@ -46,7 +46,7 @@ class ServoTuningVecEnv(VecEnv):
     ``reset()`` fail.  ``step_async`` checks the actions (real, finite, shape
     exactly ``(num_envs, 2)``: a transposed array is refused, not reshaped).
     ``reset()`` and ``step_wait()`` change all environments or none: a failure
-    (``plant.IntegrationError``) leaves them, and the stored seeds and options, as
+    (``integrator.IntegrationError``) leaves them, and the stored seeds and options, as
     they were.
     """
 

@@ -10,8 +10,8 @@ to all three are :class:`EnvConfig` (``envs/config.py``); what a tuner sends, se
 and is paid is defined once in ``envs/interface.py``.
 
 Every public entry point checks all its arguments before it changes anything
-(``checks.py``: real numbers, exact shapes, seeds that are integers >= 0), and a
-failure in the middle of a call (``plant.IntegrationError``) leaves everything as
+(``common/checks.py``: real numbers, exact shapes, seeds that are integers >= 0), and a
+failure in the middle of a call (``integrator.IntegrationError``) leaves everything as
 it was, generators included (``envs/core.py``: compute, then commit).
 
 Design choices (each also stated where it is implemented):
@@ -85,7 +85,7 @@ class ServoTuningEnv(gym.Env):
     back pressure ``p_r``.  It is driven open-loop by a command
     ``v_i(t) = v_off + v_amp s(t)`` (``s`` a zero-mean unit sine by default; square
     and two-step inputs as options) against a load torque ``t_l``, while a
-    scenario (``scenario.py``) moves ``v_off``, ``v_amp`` and ``t_l`` by jumps and
+    scenario (``scenarios/``) moves ``v_off``, ``v_amp`` and ``t_l`` by jumps and
     slow ramps and the oil temperature drifts, changing the plant's damping and
     leakage (``docs/model.md``, "Parameter drift").  The agent is the thesis's proposed
     on-line computer: every control interval it sets ``x0`` and ``p_r`` to keep
@@ -121,27 +121,27 @@ class ServoTuningEnv(gym.Env):
     | ``4m+1`` | ``p_r`` set-point applied, in action coordinates | 0, 1 |
     | ``4m+2`` | oil temperature (only with ``observe_temperature``) | 45 degC, 15 |
 
-    Speed and pressures pass through the sensor model (``sensors.py``: optional
+    Speed and pressures pass through the sensor model (``model/sensors.py``: optional
     white noise and a tachometer ripple at seven times shaft speed); the
     set-points are the applied ones (after rate limits), not the sagged relief
     setting the plant sees.
 
     ## Rewards
 
-    Default ``reward.ZoneMarginReward``:
+    Default ``envs.reward.ZoneMarginReward``:
     ``r = clip(min(G - G_c, P_c - P), -10, 3) - 0.1 travel`` (dB), the zone margin
     of the applied tuning for the true condition of the interval (input offset and
     amplitude, load, oil temperature, relief sag) minus a penalty on set-point
     travel ``(|du_x0| + |du_p_r|)/2``.  ``reward="gain_subject_to_peak"``:
     ``r = clip(G - G_c if P <= P_c else P_c - P, -10, 6) - 0.1 travel``.  ``G``,
     ``P`` are the sine-input steady-state gain and resonance peak over all
-    frequencies (``zone.py``): a property of tuning and condition, not of the
+    frequencies (``analysis/zone.py``): a property of tuning and condition, not of the
     current input frequency or waveform.  They are interpolated from the zone atlas
-    (``atlas.py``), whose error against direct computation is tested.
+    (``atlas/atlas.py``), whose error against direct computation is tested.
 
     ## Starting State
 
-    Scenario drawn from the generator (default ``scenario.RandomScenarios``:
+    Scenario drawn from the generator (default ``generators.RandomScenarios``:
     ``v_off`` U(0.10, 0.30), ``v_amp`` U(0.05, 0.15) clamped to 0.25-0.70 ``v_off``, ``t_l``
     U(0, 0.232), oil 30-60 degC, sine with ``w*`` log-uniform 0.2-1.0 and a
     random phase).  Tuning uniform in the action box (``initial_tuning``).  The
@@ -157,7 +157,7 @@ class ServoTuningEnv(gym.Env):
     and about 2.3 ``P_s`` -- above supply when ``x0`` closes on the spinning motor,
     which then pumps its outlet -- and the speed below 0.5;
     ``tests/test_env_properties.py``), so ``terminated`` is always ``False``.  An
-    integrator failure raises ``plant.IntegrationError`` (a defect, not an outcome)
+    integrator failure raises ``integrator.IntegrationError`` (a defect, not an outcome)
     and leaves the state unchanged.
 
     ## Arguments
