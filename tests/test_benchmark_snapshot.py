@@ -3,9 +3,19 @@
 The README's and the docs' benchmark tables are generated from ``docs/data/``
 (``docs/generate.py``; ``tests/test_docs.py`` checks the generation).  This test runs
 the two evaluations of ``make run`` exactly as the Makefile spells them (``make -n``),
-writing into a temporary folder, and compares their ``results.csv`` with the snapshot
-digit for digit: a change of behaviour that moves a figure fails here until the
-snapshot (and with it every table) is regenerated.
+writing into a temporary folder, and compares their ``results.csv`` with the snapshot:
+a change of behaviour that moves a figure fails here until the snapshot (and with it
+every table) is regenerated.
+
+The non-learned tuners are numpy and numba, whose results do not depend on the CPU: their
+rows must agree digit for digit.  A learned policy runs torch, whose BLAS (MKL) picks its
+kernels by the CPU, so its actions differ in their last bits from one machine to another
+and an occasional step crosses the zone's boundary the other way.  Measured between two
+machines, the student's figures moved by at most 0.36 % of their own 95 % interval
+(time in zone, nominal: 0.0125 points against +- 3.48).  A learned row must agree to
+:data:`LEARNED_SHARE` of each metric's interval, mean and interval alike (plus the
+CSV's last digit): three times that.  The dt* fix of 0.2.0, the smallest deliberate
+change so far, moved the student's time in zone by 5.8 % of its interval.
 """
 
 from __future__ import annotations
@@ -15,10 +25,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
+LEARNED_SHARE = 0.01  # of a metric's 95 % interval
+LAST_DIGIT = 1e-4
 
 
 def _evaluate_commands() -> list[list[str]]:
@@ -34,6 +47,42 @@ def _evaluate_commands() -> list[list[str]]:
     return [shlex.split(line) for line in out.splitlines() if " evaluate.py " in line]
 
 
+def _learned(cmd: list[str]) -> set[str]:
+    """The table names of the trained policies of an ``evaluate.py`` command line.
+
+    ``NAME=KIND:PATH`` is a trained model; seeds ``NAME.sK`` pool as ``NAME``.
+    """
+    specs = cmd[cmd.index("--policies") + 1].split(",")
+    return {s.split("=")[0].split(".s")[0] for s in specs if "=" in s and ":" in s}
+
+
+def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
+    """Equal rows; or, for a learned policy, each metric within its interval's share."""
+    if fresh == kept:
+        return True
+    f, k = fresh.split(","), kept.split(",")
+    if f[0] not in learned or f[:4] != k[:4] or len(f) != len(k) or len(f) % 2:
+        return False
+    # after policy, group, runs, episodes: (mean, ci95) per metric
+    a = np.array(f[4:], dtype=float).reshape(-1, 2)
+    b = np.array(k[4:], dtype=float).reshape(-1, 2)
+    tol = LEARNED_SHARE * b[:, 1:] + LAST_DIGIT
+    return bool((np.abs(a - b) <= tol).all())
+
+
+def test_learned_rows_are_found():
+    """The tolerance applies to the trained policies only, and finds all of them."""
+    ideal, realistic = _evaluate_commands()
+    assert _learned(ideal) == {"ppo", "student"}
+    assert _learned(realistic) == {"ppo"}
+    row = "fixed,all,1,48,-266.6998,48.8567"
+    assert not _agree(row, "fixed,all,1,48,-266.6999,48.8567", {"ppo"})
+    # the two machines' student rows agree; the dt* fix's change does not
+    new, old = "student,all,5,48,91.7208,2.2367", "student,all,5,48,91.7167,2.236"
+    assert _agree(new, old, {"student"})
+    assert not _agree("student,all,5,48,91.72,2.24", "student,all,5,48,91.59,2.24", {"student"})
+
+
 @pytest.mark.slow
 def test_make_run_reproduces_the_snapshot(tmp_path):
     cmds = _evaluate_commands()
@@ -41,8 +90,11 @@ def test_make_run_reproduces_the_snapshot(tmp_path):
     for cmd, snap in zip(cmds, ("results.csv", "realistic_results.csv"), strict=True):
         i = cmd.index("--out")
         out = tmp_path / snap.removesuffix(".csv")
+        learned = _learned(cmd)
         cmd = [sys.executable, *cmd[1 : i + 1], str(out), *cmd[i + 2 :]]
         subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
         fresh = (out / "results.csv").read_text().splitlines()
         kept = (DATA / snap).read_text().splitlines()
-        assert fresh == kept, f"{snap}: make run no longer gives the committed snapshot"
+        assert len(fresh) == len(kept), f"{snap}: rows differ"
+        bad = [(f, k) for f, k in zip(fresh, kept, strict=True) if not _agree(f, k, learned)]
+        assert not bad, f"{snap}: make run no longer gives the committed snapshot: {bad}"
