@@ -360,10 +360,12 @@ def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
 # --------------------------------------------------------------------------- batching
 
 
+@pytest.mark.parametrize("cavitation", [False, True])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_batched_equals_one_by_one(threads):
+def test_batched_equals_one_by_one(threads, cavitation):
     """Plants are independent: a mixed batch reproduces each plant integrated alone, bit
-    for bit.
+    for bit, with either model (with the vacuum floor, 37 of 130 plants differed by up to
+    1.4e-4 before 0.2.1: the floor's division was turned into a reciprocal in one path).
 
     130 plants fill one chunk of 16 vectorised lanes (1 thread) or two of 8 (2
     threads), while a plant alone runs in the scalar remainder loop: each plant has its
@@ -388,6 +390,7 @@ def test_batched_equals_one_by_one(threads):
         x0=rng.uniform(0.1, 1.5, n),
         p_r=rng.uniform(0, 0.5, n),
         t_dcv=np.where(np.arange(n) % 4 == 1, T_DCV, 0.0),
+        cavitation=cavitation,
     )
     kinds = np.resize([signals.SINE, signals.SQUARE, signals.CONST], n).astype(float)
     v_off = rng.uniform(-0.2, 0.2, n)

@@ -124,10 +124,17 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
 
     Whole-array checks only (this runs every step).  An array must have a real
     dtype; a list or tuple must hold real numbers (a ``bool`` among floats, which
-    numpy would silently promote, is refused too).  Out-of-box values pass: the
+    numpy would silently promote, is refused too); a masked array is refused, since
+    its own finiteness test skips the masked entries.  Out-of-box values pass: the
     core clips and counts them.
     """
-    if isinstance(actions, np.ndarray):
+    if isinstance(actions, np.ma.MaskedArray):
+        # its isfinite().all() skips the masked entries, while the data go on as they are
+        raise ValueError(
+            f"actions must be a plain array of real numbers of shape {shape}, not a masked "
+            f"array (fill it first: actions.filled(value))"
+        )
+    if type(actions) is np.ndarray:
         a = actions
     else:
         a = np.asarray(actions)

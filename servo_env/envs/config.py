@@ -124,8 +124,9 @@ class EnvConfig:
     n_samples : samples of speed, pressures and command per interval, in [1, 256];
         default 16 (every 6.25 ms, ``t*`` 0.87).
     horizon : scenario length in steps, in [1, 10**6]; default 200 (20 s of rig
-        time).  Equal to the registered ``max_episode_steps``; past it the
-        condition holds.
+        time).  Equal to the registered ``max_episode_steps``; a single env made by
+        ``gym.make`` truncates at it, and past it (a vector env given a longer
+        ``max_episode_steps``) the final condition holds.
     scenarios : the scenario generator: ``"random"`` (default,
         ``generators.RandomScenarios``), ``"nominal"`` (the same with the oil at
         45 degC), a ``ScenarioGenerator``, a non-empty list of ``Scenario`` or the

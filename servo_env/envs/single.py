@@ -152,13 +152,20 @@ class ServoTuningEnv(gym.Env):
     ## Episode End
 
     Truncation by the time limit, ``max_episode_steps`` (registered 200 steps =
-    20 s of rig time = ``t*`` 2774).  There is no termination: the model has no
-    physical failure mode within the action range (pressures stay between vacuum
-    and about 2.3 ``P_s`` -- above supply when ``x0`` closes on the spinning motor,
-    which then pumps its outlet -- and the speed below 0.5;
-    ``tests/test_env_properties.py``), so ``terminated`` is always ``False``.  An
-    integrator failure raises ``integrator.IntegrationError`` (a defect, not an outcome)
-    and leaves the state unchanged.
+    20 s of rig time = ``t*`` 2774).  Made by ``gym.make``, the env also truncates
+    itself at ``horizon`` steps (200), counted by the env: Gymnasium's ``TimeLimit``
+    zeroes its count before it passes a ``reset`` on, so after a reset the env refused
+    it would truncate late; the env's own count goes on with the episode.
+
+    There is no termination: the model has no physical failure mode within the action
+    range, so ``terminated`` is always ``False``.  The speed stays below 0.5 and the
+    pressures within ``+-3.1 P_s``, the energy bound of
+    ``tests/test_env_properties.py``.  They exceed supply when ``x0`` closes on the
+    spinning motor, which then pumps its outlet, and, since the thesis's model has no
+    floor, fall below tank pressure, even below vacuum, where the motor pumps a chamber
+    out; with ``cavitation=True`` they stay above vacuum.  An integrator failure raises
+    ``integrator.IntegrationError`` (a defect, not an outcome) and leaves the state
+    unchanged.
 
     ## Arguments
 
@@ -248,8 +255,7 @@ class ServoTuningEnv(gym.Env):
         """
         # Gymnasium's ``super().reset(seed=...)`` would reseed before the options are
         # checked; here the new generator is installed only once the whole reset worked.
-        seed = check_seed(seed)
-        options = check_options(options, RESET_OPTIONS)
+        seed, options = self.check_reset(seed=seed, options=options)
         fresh_seed = None
         base = self._np_random
         if seed is None and base is None:
@@ -274,6 +280,18 @@ class ServoTuningEnv(gym.Env):
                 self.render()
         return obs[0].copy(), info
 
+    def check_reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[int | None, dict[str, Any]]:
+        """``(seed, options)`` validated as :meth:`reset` takes them; nothing changes.
+
+        Raises the ``ValueError`` that :meth:`reset` would.
+        """
+        seed = check_seed(seed)
+        options = check_options(options, RESET_OPTIONS)
+        self._core.check_reset_options(self._all, options)
+        return seed, options
+
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply ``action`` ``(2,)`` for one control interval: Gymnasium's five-tuple."""
         a = check_actions(action, (2,))
@@ -286,7 +304,10 @@ class ServoTuningEnv(gym.Env):
             self._record(info, r)
             if self.render_mode == "human":
                 self.render()
-        return obs[0].copy(), r, bool(terminated[0]), bool(truncated[0]), info
+        # Made by gym.make (which sets the spec), the env also counts its own time limit:
+        # TimeLimit zeroes its count before the reset it passes on, even one refused here.
+        own_limit = self.spec is not None and int(self._core.k[0]) >= self.config.horizon
+        return obs[0].copy(), r, bool(terminated[0]), bool(truncated[0]) or own_limit, info
 
     def _record(self, info: dict[str, Any], reward: float | None) -> None:
         c = self._core

@@ -158,8 +158,14 @@ def rhs_core(
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
 def cavitation(rate: float, p: float, p_cav: float) -> float:
-    """A falling pressure's rate, scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``."""
-    f = min(max((p - p_cav) / (-p_cav), 0.0), 1.0)
+    """A falling pressure's rate, scaled by ``clip((p - p_cav) / (0 - p_cav), 0, 1)``.
+
+    The division is written as a product with the reciprocal: ``FASTMATH`` allows LLVM
+    that rewrite (``arcp``), and it made it in the integrator's vector lanes but not in
+    its scalar path, so a plant's result depended on its batch.  Spelled out, both paths
+    round alike.
+    """
+    f = min(max((p - p_cav) * (1.0 / (-p_cav)), 0.0), 1.0)
     return rate * f if rate < 0.0 else rate
 
 
