@@ -391,13 +391,13 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--timesteps", "0"], "positive integer"),
-        (["--timesteps", "1.5"], "positive integer"),
-        (["--n-envs", "0"], "positive integer"),
+        (["--timesteps", "0"], "integer in [1,"),
+        (["--timesteps", "1.5"], "integer in [1,"),
+        (["--n-envs", "0"], "integer in [1,"),
         (["--checkpoint-freq", "0"], "-1 to disable"),
         (["--checkpoint-freq", "-5"], "-1 to disable"),
         (["--eval-freq", "0"], "-1 to disable"),
-        (["--seed", "-1"], ">= 0"),
+        (["--seed", "-1"], "integer in [0,"),
         (["--resume", "/nonexistent/model.zip"], "does not exist"),
         (["-conf", "/nonexistent.yml"], "does not exist"),
         (["-params", "bogus"], "KEY:VALUE"),
@@ -561,7 +561,7 @@ def door_cases(ppo_run, sac_run, tmp_path):
         ),
         (["--policies", f"ppo:{sac_run}/model.zip"], "trained with sac"),
         (["--policies", "fixed", "--env-kwargs", "no_such_option:1"], "env options"),
-        (["--policies", "fixed", "--horizon", "0"], "positive integer"),
+        (["--policies", "fixed", "--horizon", "0"], "integer in [1,"),
     ]
 
 

@@ -1,9 +1,9 @@
 # rl-zoo3 format: hyperparameters keyed by env id, read by servo-train and by
 # `python -m rl_zoo3.train --algo ALGO --env servo_env/ServoTuning-v1 --gym-packages servo_env
 # -conf agents/hyperparams/ALGO.yml`.  Strings are what zoo makes of them: `lin_X` a
-# linear schedule, `normalize` and `policy_kwargs` Python expressions evaluated where
-# zoo evaluates them (nn, th and importlib in scope), so our extractor is named by
-# its import path.
+# linear schedule, `normalize` and `policy_kwargs` Python expressions as zoo writes
+# them (zoo evals them with nn, th and importlib in scope; servo-train parses them with
+# the grammar of agents/runs/expressions.py), so our extractor is named by its import path.
 servo_env/ServoTuning-v1:
   n_envs: 32
   n_timesteps: !!float 2.2e6

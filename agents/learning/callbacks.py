@@ -24,7 +24,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 
 from agents.learning.rl import DOMAIN_METRICS
 from agents.runs import model_set
-from servo_env.common.fileio import atomic_write
+from agents.runs.history import best_mean_return, empty_history, write_history
 
 
 def _means(episodes) -> dict:
@@ -70,7 +70,17 @@ class ServoEvalCallback(EvalCallback):
     restart them) and writes ``evaluations.npz`` in place; this class does both itself.
     """
 
-    def __init__(self, eval_env, *, run: Path, replay_buffer: bool, printer=print, **kw):
+    def __init__(
+        self,
+        eval_env,
+        *,
+        run: Path,
+        replay_buffer: bool,
+        printer=print,
+        history: dict[str, list] | None = None,
+        best_mean_reward: float | None = None,
+        **kw,
+    ):
         self.run = Path(run)
         super().__init__(
             eval_env,
@@ -81,12 +91,11 @@ class ServoEvalCallback(EvalCallback):
         )
         self.printer = printer
         self._episodes: list[dict] = []
-        self.history = {
-            "timesteps": [],
-            "results": [],
-            "ep_lengths": [],
-            **{k: [] for k in DOMAIN_METRICS},
-        }
+        # A resumed run continues its history, and a new best must beat the old one.
+        self.history = history if history is not None else empty_history(DOMAIN_METRICS)
+        self.best_mean_reward = (
+            best_mean_return(self.history) if best_mean_reward is None else best_mean_reward
+        )
 
     def _log_success_callback(self, locals_, globals_) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -113,8 +122,7 @@ class ServoEvalCallback(EvalCallback):
             h["ep_lengths"].append([e["l"] for e in eps])
             for k in DOMAIN_METRICS:
                 h[k].append([e.get(k, np.nan) for e in eps])
-            with atomic_write(self.run / "evaluations.npz") as tmp:
-                np.savez(tmp, **{k: np.asarray(v) for k, v in h.items()})
+            write_history(self.run, h)
             best = " (new best)" if self.last_mean_reward >= self.best_mean_reward else ""
             self.printer(
                 f"eval at {self.num_timesteps} steps: mean return "

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import math
 import os
 import tempfile
 import time
@@ -30,7 +31,7 @@ from pathlib import Path
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.callbacks import StopOnSignal
-from agents.runs import errors, hyperparams, model_set, zoo_yaml
+from agents.runs import errors, history, hyperparams, model_set, zoo_yaml
 from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID
 from servo_env.common.fileio import atomic_write_text
@@ -38,15 +39,29 @@ from servo_env.common.fileio import atomic_write_text
 EVAL_SEED = 123
 
 
-def positive_int(text: str) -> int:
-    """A positive integer; ``2.2e6`` is accepted (the YAMLs write step counts so)."""
+MAX_COUNT = 10**15  # no step count, seed or size of this project comes near it
+MAX_N_ENVS = 4096  # SB3's rollout buffer holds n_steps x n_envs frames in memory
+
+
+def positive_int(text: str, hi: int = MAX_COUNT) -> int:
+    """An integer in ``[1, hi]``; ``2.2e6`` is accepted (the YAMLs write step counts so)."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if v != int(v) or v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer; got {text}")
+    if not math.isfinite(v) or v != int(v) or not 1 <= v <= hi:
+        raise argparse.ArgumentTypeError(f"must be an integer in [1, {hi:g}]; got {text}")
     return int(v)
+
+
+def int_at_most(hi: int):
+    """``positive_int`` with the upper bound ``hi``, as an argparse ``type``."""
+
+    def parse(text: str) -> int:
+        return positive_int(text, hi)
+
+    parse.__name__ = f"integer in [1, {hi}]"
+    return parse
 
 
 def frequency(text: str) -> int:
@@ -60,13 +75,17 @@ def frequency(text: str) -> int:
     raise argparse.ArgumentTypeError(f"must be >= 1 (env steps), or -1 to disable; got {v}")
 
 
+MAX_SEED = 2**31 - 1  # numpy's legacy seeding, which SB3's set_random_seed calls, takes < 2**32
+
+
 def nonneg_int(text: str) -> int:
+    """A seed: an integer in ``[0, MAX_SEED]``."""
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0; got {v}")
+    if not 0 <= v <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}]; got {v}")
     return v
 
 
@@ -113,7 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--seed", type=nonneg_int, default=None, help="default 1; on --resume, the run's"
     )
-    ap.add_argument("--n-envs", type=positive_int, default=None, help="default: the YAML's n_envs")
+    ap.add_argument(
+        "--n-envs",
+        type=int_at_most(MAX_N_ENVS),
+        default=None,
+        help=f"default: the YAML's n_envs; at most {MAX_N_ENVS}",
+    )
     ap.add_argument(
         "--out",
         default=None,
@@ -337,12 +361,13 @@ def _main(argv, stop: StopOnSignal) -> int:
         ProgressPrinter,
         ServoEvalCallback,
     )
-    from agents.learning.rl import algo_class, make_vec_env
+    from agents.learning.rl import DOMAIN_METRICS, algo_class, make_vec_env
 
     torch.set_num_threads(1)  # the plant core and torch share two cores (README, "Training")
     done = checked.timesteps if checked else 0
     total = res.n_timesteps
-    seed = args.seed + done  # a resumed run draws new scenarios, not the first ones again
+    # a resumed run draws new scenarios, not the first ones again
+    seed = (args.seed + done) % 2**32
     set_random_seed(seed)
     # Build everything in memory first: a bad hyperparameter or env option is refused
     # before the run folder is touched.
@@ -389,18 +414,29 @@ def _main(argv, stop: StopOnSignal) -> int:
             )
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
+    off_policy = algo in model_set.OFF_POLICY
     if stop.stopped:
         print(f"interrupted by signal {stop.signum} before training; nothing written")
         return 128 + stop.signum
 
+    carried = None
+    if checked:
+        try:
+            carried = history.carry(checked, out, DOMAIN_METRICS)
+        except errors.RunError as e:
+            ap.error(f"--resume: {e}")
     out.mkdir(parents=True, exist_ok=True)
+    if carried is not None and out.resolve() != checked.ms.run.resolve():
+        if carried.best is not None:
+            model_set.copy_set(carried.best, model_set.model_set(out / "best" / "best_model.zip"))
+        if carried.history["timesteps"]:
+            history.write_history(out, carried.history)
     if not (checked and out.resolve() == checked.ms.run.resolve()):
         atomic_write_text(
             out / "args.yml", zoo_yaml.dump_yaml({**vars(args), "algo": algo, "out": str(out)})
         )
     atomic_write_text(out / "config.yml", zoo_yaml.dump_yaml({ENV_ID: raw}))
 
-    off_policy = algo in model_set.OFF_POLICY
     n = res.n_envs
     callbacks = [stop, DomainMetricsCallback()]
     ckpt_freq, eval_freq = _checkpoint_freq(args, total), _eval_freq(args, total)
@@ -419,6 +455,8 @@ def _main(argv, stop: StopOnSignal) -> int:
             ServoEvalCallback(
                 eval_env,
                 run=out,
+                history=carried.history if carried else None,
+                best_mean_reward=carried.bar if carried else None,
                 replay_buffer=off_policy,
                 n_eval_episodes=len(val),
                 eval_freq=max(eval_freq // n, 1),

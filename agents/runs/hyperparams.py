@@ -7,30 +7,16 @@ way ``rl_zoo3.exp_manager`` does.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from agents.runs.errors import RunError
+from agents.runs.expressions import parse_expression
 from agents.runs.zoo_yaml import read_yaml
 from servo_env import ENV_ID, LEGACY_ENV_ID
-
-
-def policy_kwargs_scope() -> dict:
-    """The names a ``policy_kwargs`` string may use: rl-zoo3's.
-
-    rl-zoo3 ``eval``s the string in ``rl_zoo3.exp_manager``, where ``nn``, ``th`` and
-    ``importlib`` are imported, so one YAML means the same in both tools.  Our extractors
-    are named by import path,
-    ``importlib.import_module('agents.learning.features').SignalStats``.
-    """
-    import importlib
-
-    import torch
-    from torch import nn
-
-    return {"dict": dict, "nn": nn, "th": torch, "importlib": importlib}
 
 
 def schedule(value, key: str):
@@ -71,6 +57,8 @@ class Resolved:
     env_kwargs: dict = field(default_factory=dict)
 
 
+MAX_COUNT = 10**15  # no n_envs or n_timesteps comes near it
+
 MODEL_KEYS_WITH_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 ENV_KEYS = ("n_envs", "n_timesteps", "policy", "frame_stack", "normalize", "env_kwargs")
 ZOO_ONLY = (
@@ -101,20 +89,16 @@ def resolve(raw: dict) -> Resolved:
         if key in hp:
             hp[key] = schedule(hp[key], key)
     if isinstance(hp.get("policy_kwargs"), str):
-        try:
-            hp["policy_kwargs"] = eval(hp["policy_kwargs"], policy_kwargs_scope())  # noqa: S307
-        except Exception as e:
-            raise RunError(
-                f"policy_kwargs {raw['policy_kwargs']!r}: {type(e).__name__}: {e}"
-            ) from None
+        hp["policy_kwargs"] = parse_expression(hp["policy_kwargs"], "policy_kwargs")
+    if "policy_kwargs" in hp and not isinstance(hp["policy_kwargs"], dict):
+        raise RunError(
+            f"policy_kwargs must be a mapping or a dict(...) string; got {raw['policy_kwargs']!r}"
+        )
     if "train_freq" in hp and isinstance(hp["train_freq"], list):
         hp["train_freq"] = tuple(hp["train_freq"])  # as zoo does: YAML has no tuples
     norm = raw.get("normalize")
     if isinstance(norm, str):
-        try:
-            norm = eval(norm, {"dict": dict})  # noqa: S307 (zoo's convention)
-        except Exception as e:
-            raise RunError(f"normalize {raw['normalize']!r}: {e}") from None
+        norm = parse_expression(norm, "normalize", classes=False)
     if norm is True:
         norm = {}
     if norm is False:
@@ -137,8 +121,14 @@ def resolve(raw: dict) -> Resolved:
     for key in ("n_envs", "n_timesteps"):
         if key in raw:
             v = raw[key]
-            if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v) or v < 1:
-                raise RunError(f"{key} must be a positive integer; got {v!r}")
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v != int(v)
+                or not 1 <= v <= MAX_COUNT
+            ):
+                raise RunError(f"{key} must be an integer in [1, {MAX_COUNT:g}]; got {v!r}")
             setattr(out, key, int(v))
     if out.frame_stack < 1:
         raise RunError(f"frame_stack must be >= 1; got {out.frame_stack}")

@@ -14,14 +14,24 @@ A run folder written by ``servo-train`` (``agents/learning/train.py``)::
     RUN/best/              best_model.zip + the same companions, at the best validation
     RUN/checkpoints/       ALGO_N_steps.zip + ALGO_vecnormalize_N_steps.pkl
                            (+ ALGO_replay_buffer_N_steps.pkl): SB3's CheckpointCallback names
+    RUN/*.manifest.json    one per model set: its files' SHA-256 (see below)
     RUN/evaluations.npz    validation returns (EvalCallback's keys)
     RUN/train_stats.json   wall time, steps, steps/s, whether interrupted
     RUN/tb/                TensorBoard
 
-Every model is saved by :func:`save_model_set`: companions first, the model's zip last,
-each through ``servo_env.common.fileio.atomic_write``.  A model's zip therefore exists only once
-its companions are complete, and nothing is ever half-written: a kill at any moment leaves
-the previous set intact (the newest *complete* set is what :func:`newest_complete` finds).
+Every model is saved by :func:`save_model_set`: companions first, the model's zip, then
+the set's manifest ``NAME.manifest.json`` (the SHA-256 of each file of the set), each
+through ``servo_env.common.fileio.atomic_write``.  No file is ever half-written, and:
+
+* a new set's zip exists only once its companions are complete;
+* a set written over an older one (``best/`` at each new best, ``model.zip`` of an
+  in-place resume) is refused by :func:`check_set` until its new manifest is written: in
+  between, the files on disk no longer match the old manifest.  A set without a manifest
+  (written before 0.2.1) gets one before it is overwritten, so the same holds for it.
+
+A kill at any moment therefore leaves either a set that passes :func:`check_set` or one
+that is refused, never a model paired with another model's statistics; the newest
+complete set is what :func:`newest_complete` finds.
 
 :func:`model_set` maps any model of a run -- final, ``best/``, ``checkpoints/`` -- to the
 statistics saved with *that* model.  It also reads rl-zoo3's layout
@@ -32,9 +42,11 @@ with ``algo`` at its top, stringified callables; :func:`migrate_legacy` rewrites
 
 from __future__ import annotations
 
+import hashlib
 import json
 import pickle
 import re
+import shutil
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,7 +58,7 @@ from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
 from agents.runs.legacy import legacy_hyperparams
 from agents.runs.zoo_yaml import read_yaml
 from servo_env import ENV_ID, LEGACY_ENV_ID
-from servo_env.common.fileio import atomic_write
+from servo_env.common.fileio import atomic_write, atomic_write_text
 
 OFF_POLICY = ("sac",)
 CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
@@ -67,6 +79,20 @@ class ModelSet:
     def exists(self) -> bool:
         """Whether the model's zip exists."""
         return self.model.is_file()
+
+    @property
+    def manifest(self) -> Path:
+        """``NAME.manifest.json`` beside the model's ``NAME.zip``: the set's hashes."""
+        return self.model.with_name(self.model.stem + ".manifest.json")
+
+    def files(self) -> dict[str, Path]:
+        """The set's files that exist, by role (``model``, ``vecnormalize``, ...)."""
+        roles = {
+            "model": self.model,
+            "vecnormalize": self.vecnormalize,
+            "replay_buffer": self.replay_buffer,
+        }
+        return {k: p for k, p in roles.items() if p.is_file()}
 
 
 @dataclass
@@ -176,13 +202,33 @@ def layout_of(run: Path) -> str:
     )
 
 
+def _read_mapping(path: Path, missing_ok: bool = False) -> dict:
+    """The mapping in the YAML file ``path`` (``{}`` if absent and ``missing_ok``).
+
+    :class:`RunError` naming the file if it cannot be read or is not a mapping.
+    """
+    if missing_ok and not path.exists():
+        return {}
+    try:
+        doc = read_yaml(path)
+    except (OSError, yaml.YAMLError) as e:
+        raise RunError(f"cannot read {path}: {e}") from None
+    if doc is None and missing_ok:
+        return {}
+    if not isinstance(doc, dict):
+        raise RunError(f"{path} must hold a mapping; got {type(doc).__name__}")
+    return dict(doc)
+
+
 def read_run(ms: ModelSet) -> RunInfo:
     """The run's hyperparameters and arguments; :class:`RunError` if they are unreadable."""
     run = ms.run
     if ms.layout == "zoo":
         params = _zoo_params_dir(run)
-        cfg = read_yaml(params / "config.yml")
-        args = read_yaml(params / "args.yml") if (params / "args.yml").is_file() else {}
+        if params is None:
+            raise RunError(f"{run} has no rl-zoo3 parameter folder {ZOO_NAMES[0]}/")
+        cfg = _read_mapping(params / "config.yml")
+        args = _read_mapping(params / "args.yml", missing_ok=True)
         raw = dict(cfg)
         if args.get("env_kwargs"):
             raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args["env_kwargs"]}
@@ -193,14 +239,13 @@ def read_run(ms: ModelSet) -> RunInfo:
             f"{ms.model} is not in a run folder: no config.yml in {run} (a run "
             f"folder holds config.yml beside model.zip, best/ and checkpoints/)"
         )
-    args = read_yaml(run / "args.yml") if (run / "args.yml").is_file() else {}
+    args = _read_mapping(run / "args.yml", missing_ok=True)
     if ms.layout == "legacy":
-        raw = legacy_hyperparams(read_yaml(cfg_path))
-        return RunInfo(
-            run, "legacy", read_yaml(cfg_path).get("algo"), raw, resolve(raw), dict(args or {})
-        )
+        legacy = _read_mapping(cfg_path)
+        raw = legacy_hyperparams(dict(legacy))
+        return RunInfo(run, "legacy", legacy.get("algo"), raw, resolve(raw), args)
     raw = read_hyperparams(cfg_path)
-    return RunInfo(run, "ours", (args or {}).get("algo"), raw, resolve(raw), dict(args or {}))
+    return RunInfo(run, "ours", args.get("algo"), raw, resolve(raw), args)
 
 
 def zip_timesteps(path) -> int:
@@ -264,15 +309,16 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
     if not ms.model.is_file():
         raise RunError(f"no model at {ms.model}")
     info = read_run(ms)
+    if info.normalized and not ms.vecnormalize.is_file():
+        raise RunError(
+            f"{ms.model} was trained with VecNormalize but its statistics "
+            f"{ms.vecnormalize} are missing; without them the policy would see "
+            f"observations on another scale (refusing rather than starting fresh ones)"
+        )
+    verify_manifest(ms)
     steps = zip_timesteps(ms.model)
     vn = None
     if info.normalized:
-        if not ms.vecnormalize.is_file():
-            raise RunError(
-                f"{ms.model} was trained with VecNormalize but its statistics "
-                f"{ms.vecnormalize} are missing; without them the policy would see "
-                f"observations on another scale (refusing rather than starting fresh ones)"
-            )
         vn = load_pickle(ms.vecnormalize, "VecNormalize statistics")
         if not hasattr(vn, "obs_rms"):
             raise RunError(f"{ms.vecnormalize} holds no VecNormalize statistics")
@@ -327,11 +373,82 @@ def newest_complete(run, *, log=print) -> Checked:
     raise RunError(f"no complete model to resume in {run}: {detail}")
 
 
+MANIFEST_FORMAT = 1
+
+
+def _sha256(path: Path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def _manifest_of(ms: ModelSet) -> dict:
+    return {
+        "format": MANIFEST_FORMAT,
+        "files": {
+            role: {"name": p.name, "bytes": p.stat().st_size, "sha256": _sha256(p)}
+            for role, p in ms.files().items()
+        },
+    }
+
+
+def write_manifest(ms: ModelSet) -> None:
+    """Write ``ms``'s manifest from the files now on disk (atomically)."""
+    atomic_write_text(ms.manifest, json.dumps(_manifest_of(ms), indent=1))
+
+
+def verify_manifest(ms: ModelSet) -> None:
+    """Check ``ms``'s files against its manifest; :class:`RunError` if they differ.
+
+    A set without a manifest (rl-zoo3's, or written before 0.2.1) passes: its zip was
+    written after its companions.  A file listed but missing, a companion present but not
+    listed, or a hash that differs means the set was being overwritten when its writer
+    stopped.
+    """
+    path = ms.manifest
+    if not path.is_file():
+        return
+    try:
+        doc = json.loads(path.read_text())
+        listed = doc["files"]
+        if doc.get("format") != MANIFEST_FORMAT or not isinstance(listed, dict):
+            raise ValueError(f"format {doc.get('format')!r}")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise RunError(f"{path} is not a readable manifest ({type(e).__name__}: {e})") from None
+    present = ms.files()
+    cut = f"the set {ms.model} was being overwritten when its writer stopped"
+    for role in sorted(set(listed) | set(present)):
+        entry = listed.get(role)
+        if role not in present:
+            raise RunError(f"{cut}: its manifest lists a {role} file that is missing")
+        if not isinstance(entry, dict):
+            raise RunError(f"{cut}: {present[role]} is not in its manifest {path}")
+        p = present[role]
+        if p.stat().st_size != entry.get("bytes") or _sha256(p) != entry.get("sha256"):
+            raise RunError(f"{cut}: {p} does not match its manifest {path}")
+
+
+def copy_set(src: ModelSet, dst: ModelSet) -> None:
+    """Copy the set ``src`` to the paths of ``dst``: companions, zip, manifest, as a save."""
+    targets = {
+        "model": dst.model,
+        "vecnormalize": dst.vecnormalize,
+        "replay_buffer": dst.replay_buffer,
+    }
+    files = src.files()
+    for role in sorted(files, key=lambda r: r == "model"):  # the zip last
+        with atomic_write(targets[role]) as tmp:
+            shutil.copyfile(files[role], tmp)
+    write_manifest(dst)
+
+
 def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
     """Save ``model`` (and its VecNormalize, replay buffer) as the set ``ms``, atomically.
 
-    Companions first, so that the zip's existence vouches for them (module docstring).
+    Companions first, then the zip, then the manifest (module docstring).  A set being
+    overwritten that has no manifest gets one first, so that a kill mid-way is detected.
     """
+    if ms.model.is_file() and not ms.manifest.is_file():
+        write_manifest(ms)
     vn = model.get_vec_normalize_env()
     if vn is not None:
         with atomic_write(ms.vecnormalize) as tmp:
@@ -341,3 +458,4 @@ def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
             model.save_replay_buffer(str(tmp))
     with atomic_write(ms.model) as tmp:
         model.save(str(tmp))
+    write_manifest(ms)

@@ -1,4 +1,10 @@
-"""rl-zoo3's YAML dialect: safe loading plus the ``OrderedDict`` tag zoo writes."""
+"""rl-zoo3's YAML dialect: safe loading plus the ``OrderedDict`` tag zoo writes.
+
+A run folder's YAML is data from elsewhere, so loading is bounded: at most
+:data:`MAX_BYTES` of text and :data:`MAX_NODES` nodes once every alias is expanded
+(a "billion laughs" file of 600 bytes expands to 10^9 nodes, and ``dump_yaml``, as any
+consumer that walks the data, expands it).
+"""
 
 from __future__ import annotations
 
@@ -29,9 +35,61 @@ _ZooLoader.add_constructor(
 )
 
 
+MAX_BYTES = 1 << 20  # a run's config.yml is about 2 kB
+MAX_NODES = 100_000  # after aliases are expanded
+
+
+class YamlTooLargeError(yaml.YAMLError):
+    """A YAML document beyond :data:`MAX_BYTES` or :data:`MAX_NODES`."""
+
+
+def _expanded_size(node, memo: dict[int, int]) -> int:
+    """Nodes of ``node`` with aliases expanded: ``1 + sum`` over its children, memoised."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = MAX_NODES + 1  # a node that contains itself expands forever
+    if isinstance(node, yaml.SequenceNode):
+        size = 1 + sum(_expanded_size(c, memo) for c in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        size = 1 + sum(_expanded_size(k, memo) + _expanded_size(v, memo) for k, v in node.value)
+    else:
+        size = 1
+    memo[key] = size = min(size, MAX_NODES + 1)
+    return size
+
+
 def read_yaml(path) -> object:
-    """The YAML file at ``path``, loaded safely plus rl-zoo3's ``OrderedDict`` tag."""
-    return yaml.load(Path(path).read_text(), Loader=_ZooLoader)  # noqa: S506 (safe subclass)
+    """The YAML file at ``path``, loaded safely plus rl-zoo3's ``OrderedDict`` tag.
+
+    Raises :class:`YamlTooLargeError` (a ``yaml.YAMLError``) past the bounds above, and
+    ``OSError`` if ``path`` is not a regular file (a FIFO or a device is never read).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise OSError(f"{path} is not a regular file")
+    with open(path, "rb") as f:
+        data = f.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise YamlTooLargeError(f"{path} is larger than {MAX_BYTES} bytes")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise yaml.YAMLError(f"{path} is not UTF-8 text ({e.reason} at byte {e.start})") from None
+    loader = _ZooLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_NODES:
+            raise YamlTooLargeError(
+                f"{path} expands to more than {MAX_NODES} nodes (aliases nested in aliases)"
+            )
+        return loader.construct_document(node)
+    except RecursionError:
+        raise YamlTooLargeError(f"{path} is nested too deeply") from None
+    finally:
+        loader.dispose()
 
 
 def dump_yaml(data) -> str:
