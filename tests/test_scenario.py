@@ -34,7 +34,7 @@ BASE = dict(
         ({"temp_values": (40.0,)}, "equal length"),
         ({"temp_times": (0.0, 0.0)}, "temp_times must start at 0 and increase strictly"),
         ({"waveform": "triangle"}, "waveform must be one of"),
-        ({"w": -1.0}, r"w must be in \(0, inf\)"),
+        ({"w": -1.0}, r"w must be in \(0, 10\]"),
         ({"hold": 0.0}, r"hold must be in \(0, inf\) s"),
         # a ramp that ends below zero: the check is at both ends of every segment
         ({"v_amp_rate": (0.0, -0.06)}, r"v_amp must be in \[0, 1.5\]; got -0.02"),

@@ -51,10 +51,14 @@ from agents.benchmark import report
 from agents.common import scenario_sets
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
-from agents.learning.train import StoreDict, positive_int, writable_dir
+from agents.learning.train import StoreDict, int_at_most, writable_dir
+from servo_env.common.fileio import remove_dead_temporaries
 
 EVAL_SEED = 2026
 OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png", "episodes.png")
+# Past the scenario sets' 200 steps the final condition holds; 10^4 steps of 48 episodes
+# keep the per-step records (speed and command at 16 samples a step) near 0.2 GB.
+MAX_HORIZON = 10_000
 SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
 LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
@@ -251,7 +255,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
     ap.add_argument("--out", default="report")
-    ap.add_argument("--horizon", type=positive_int, default=200, help="steps per episode")
+    ap.add_argument(
+        "--horizon",
+        type=int_at_most(MAX_HORIZON),
+        default=200,
+        help=f"steps per episode, at most {MAX_HORIZON} (1000 s of rig time)",
+    )
     ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
     ap.add_argument(
         "--env-kwargs",
@@ -265,11 +274,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def check_env_options(kwargs: dict, scen) -> str | None:
-    """Why the env cannot be built with ``kwargs``, or None (a one-env build: cheap)."""
+    """Why a one-env env of scenarios ``scen`` cannot be built with ``kwargs``, or None."""
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
     try:
-        ServoTuningVecEnv(num_envs=1, scenarios=scen[:1], **kwargs).close()
+        ServoTuningVecEnv(num_envs=1, scenarios=scen, **kwargs).close()
     except Exception as e:
         return f"{type(e).__name__}: {e}"
     return None
@@ -345,9 +354,12 @@ def _door(args, ap):
         if sp.policy.caveat:
             print(f"note: {sp.label}: {sp.policy.caveat}")
     for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
-        why = check_env_options(json.loads(kw), scen)
+        why = check_env_options(json.loads(kw), scen[:1])
         if why:
             ap.error(f"env options {kw}: {why}")
+        why = check_env_options(json.loads(kw), scen)  # each scenario within the atlas
+        if why:
+            ap.error(f"--scenarios {scenario_sets.path_of(args.scenarios)}: {why}")
     for sp in specs:
         if sp.kind == "learned":
             try:
@@ -370,6 +382,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for name in OUTPUTS:
         (out / name).unlink(missing_ok=True)
+        remove_dead_temporaries(out / name)  # of an evaluation that was killed
     metrics, recs, notes, seconds = {}, {}, [], {}
     for sp in specs:
         name = sp.label

@@ -10,12 +10,11 @@ the files in ``agents/data/``; the files, not this code, are the benchmark.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from agents.common.paths import DATA
 from servo_env import MAX_EPISODE_STEPS
-from servo_env.scenarios.file import load_scenarios, save_scenarios
+from servo_env.scenarios.file import read_scenario_set, save_scenarios
 from servo_env.scenarios.generators import RandomScenarios, nominal_scenarios
 
 SEEDS = {"val": 7_000_000, "test": 9_000_000}
@@ -42,10 +41,25 @@ def build(name: str):
 
 
 def load(name: str) -> tuple[list, list[str]]:
-    """Scenarios of a set and each one's group (``nominal``/``drift``, or ``all``)."""
+    """Scenarios of a set and each one's group (``nominal``/``drift``, or ``all``).
+
+    The groups are the file's ``meta.groups``: one non-empty string per scenario, or
+    absent (every scenario in ``all``); anything else is a ``ValueError`` naming the file.
+    """
     path = path_of(name)
-    scen = load_scenarios(path)
-    groups = json.loads(path.read_text()).get("meta", {}).get("groups") or ["all"] * len(scen)
+    scen, meta = read_scenario_set(path)
+    groups = meta.get("groups")
+    if groups is None:
+        return scen, ["all"] * len(scen)
+    if (
+        not isinstance(groups, list)
+        or len(groups) != len(scen)
+        or not all(isinstance(g, str) and g for g in groups)
+    ):
+        raise ValueError(
+            f"scenario file {path}: meta.groups must be a list of {len(scen)} non-empty "
+            f"strings, one per scenario; got {groups!r:.80}"
+        )
     return scen, groups
 
 

@@ -46,6 +46,7 @@ needs ``--overwrite-package``.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from importlib import resources
 from os import PathLike
@@ -272,9 +273,38 @@ class Atlas:
 
     @classmethod
     def load(cls, path: str | PathLike[str] | None = None) -> Atlas:
-        """Load an atlas file (default: the shipped one); checks the format version."""
+        """Load an atlas file (default: the shipped one); checks the format version.
+
+        A missing file raises ``FileNotFoundError``; anything else that is not a whole
+        atlas file (not a zip, truncated, a member missing or of the wrong kind, not a
+        regular file) a ``ValueError`` naming the file.
+        """
         path = default_path() if path is None else Path(path)
-        with np.load(path) as z:
+        if not path.exists():
+            raise FileNotFoundError(f"atlas {path} does not exist")
+        if not path.is_file():
+            raise ValueError(f"atlas {path} is not a regular file")
+        try:
+            return cls._load(path)
+        except (
+            OSError,
+            EOFError,
+            KeyError,
+            AttributeError,
+            TypeError,
+            ValueError,
+            zipfile.BadZipFile,
+        ) as e:
+            if isinstance(e, ValueError) and str(e).startswith(f"atlas {path}"):
+                raise
+            raise ValueError(
+                f"atlas {path} is not a readable atlas file ({type(e).__name__}: {e}); "
+                "rebuild it with python -m servo_env.cli.atlas"
+            ) from None
+
+    @classmethod
+    def _load(cls, path: Path) -> Atlas:
+        with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("format_version") not in READABLE_VERSIONS:
                 raise ValueError(

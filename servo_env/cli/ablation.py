@@ -19,7 +19,7 @@ from servo_env.analysis.ablation import (
     engagement,
     markdown,
 )
-from servo_env.common.fileio import atomic_write_text, refuse_unwritable
+from servo_env.common.fileio import atomic_write_text, refuse_bad_outputs
 
 
 def main(argv=None) -> int:
@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write the numbers as JSON here")
     args = ap.parse_args(argv)
 
-    refuse_unwritable(ap, args.md, args.json)
+    refuse_bad_outputs(ap, {"--md": args.md, "--json": args.json})
     t0 = time.perf_counter()
     rows = {
         name: chapter_numbers(m)

@@ -73,7 +73,11 @@ def main(argv=None) -> int:
             ap.error(f"--check must be in [1, 100000]; got {args.check}")
         if not Path(args.out).is_file():
             ap.error(f"--out {args.out} is not an atlas file")
-        print(json.dumps(check(Atlas.load(args.out), args.check), indent=1))
+        try:
+            atlas = Atlas.load(args.out)
+        except ValueError as e:
+            ap.error(f"--out: {e}")
+        print(json.dumps(check(atlas, args.check), indent=1))
         return 0
     shipped = {default_path(False).resolve(), default_path(True).resolve()}
     if Path(args.out).resolve() in shipped and not args.overwrite_package:

@@ -23,10 +23,12 @@ import time
 import numpy as np
 
 from servo_env.analysis.bode import MODEL_TAGS, bode, plot_bode
-from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_unwritable
+from servo_env.analysis.zone import X0_RANGE
+from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_bad_outputs
 from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
 from servo_env.model.params import PlantParams
+from servo_env.model.signals import W_MAX
 
 
 def parse_curve(text: str) -> tuple:
@@ -50,6 +52,14 @@ def parse_curve(text: str) -> tuple:
         x0, p_r = float(parts[1]), float(parts[2])
     except ValueError:
         raise ValueError(f"--curve new:X0:P_R needs numbers; got {text!r}") from None
+    lo, hi = X0_RANGE
+    if not lo <= x0 <= hi:
+        raise ValueError(
+            f"--curve {text!r}: X0 must be in [{lo:g}, {hi:g}], the zone search's range, "
+            f"in units of the servovalve's full opening (the rig's 8 turns are 0.92)"
+        )
+    if not 0 <= p_r < 1:
+        raise ValueError(f"--curve {text!r}: P_R must be in [0, 1), a fraction of supply")
     return ("new", x0, p_r, *model)
 
 
@@ -62,8 +72,11 @@ def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
         raise ValueError(
             f"--w must be START:STOP:N (numbers, N an integer); got {text!r}"
         ) from None
-    if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
-        raise ValueError(f"--w needs 0 < START < STOP (finite); got {text!r}")
+    if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b <= W_MAX):
+        raise ValueError(
+            f"--w needs 0 < START < STOP <= {W_MAX:g} (w* = omega / omega_h; "
+            f"model.signals.W_MAX); got {text!r}"
+        )
     if not 2 <= n <= max_points:
         raise ValueError(f"--w needs N in [2, {max_points}]; got {n}")
     return np.geomspace(a, b, n)
@@ -97,7 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="write the data here")
     args = ap.parse_args(argv)
 
-    refuse_unwritable(ap, args.png, args.json)
+    refuse_bad_outputs(ap, {"--png": args.png, "--json": args.json}, figures=("--png",))
     try:
         curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
         w = parse_w(args.w)

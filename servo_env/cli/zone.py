@@ -15,7 +15,7 @@ import json
 import numpy as np
 
 from servo_env.analysis.zone import X0_RANGE, find_zone, plot_zone
-from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_unwritable
+from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_bad_outputs
 from servo_env.model.oil import T_NOMINAL
 from servo_env.model.options import ModelOptions
 from servo_env.model.params import PlantParams
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default=None, help="write the master graph (PNG) here")
     args = ap.parse_args(argv)
 
-    refuse_unwritable(ap, args.json, args.plot)
+    refuse_bad_outputs(ap, {"--json": args.json, "--plot": args.plot}, figures=("--plot",))
     try:
         x0_range = tuple(float(v) for v in args.x0_range.split(","))
         if len(x0_range) != 2:

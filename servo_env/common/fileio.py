@@ -6,6 +6,12 @@ Windows); the caller writes the whole file there, and on a clean exit it is flus
 to disk and renamed over the target.  On any exception -- a full disk, a size limit,
 ``KeyboardInterrupt`` -- the temporary file is removed and the old target is left
 untouched.
+
+A process killed outright (SIGKILL, power loss) cannot remove its temporary file.  Each
+writer therefore holds an advisory lock (``flock``) on its temporary file while it
+writes, and every later write of the same target removes the temporary files whose lock
+nobody holds: the debris of writers that died.  (Where ``fcntl`` is missing, Windows,
+the debris stays.)
 """
 
 from __future__ import annotations
@@ -13,9 +19,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows
+    fcntl = None  # type: ignore[assignment]
 
 
 @contextlib.contextmanager
@@ -28,12 +40,12 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=path.suffix if suffix is None else suffix, dir=path.parent
-    )
-    os.close(fd)
+    sfx = path.suffix if suffix is None else suffix
+    remove_dead_temporaries(path, sfx)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=sfx, dir=path.parent)
     tmp = Path(tmp_name)
     try:
+        _lock(fd)
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
@@ -45,6 +57,49 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _lock(fd: int) -> None:
+    if fcntl is not None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def remove_dead_temporaries(path: str | os.PathLike[str], suffix: str | None = None) -> int:
+    """Remove the temporary files of :func:`atomic_write` to ``path`` whose writer died.
+
+    A temporary file is ``.NAME.XXXXXXXX`` plus the suffix, beside ``path``; it is
+    removed only if no process holds its lock.  Returns how many were removed.
+    """
+    if fcntl is None:
+        return 0
+    path = Path(path)
+    sfx = path.suffix if suffix is None else suffix
+    pattern = re.compile(re.escape(f".{path.name}.") + r"[A-Za-z0-9_]{8}" + re.escape(sfx) + "$")
+    removed = 0
+    try:
+        siblings = list(os.scandir(path.parent))
+    except OSError:
+        return 0
+    for entry in siblings:
+        if not pattern.match(entry.name):
+            continue
+        try:
+            fd = os.open(entry.path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # a live writer holds it
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(entry.path)
+                removed += 1
+        finally:
+            os.close(fd)
+    return removed
 
 
 def _target_mode(path: Path) -> int:
@@ -87,11 +142,40 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     return None
 
 
-def refuse_unwritable(ap: argparse.ArgumentParser, *paths: str | os.PathLike[str] | None) -> None:
-    """``ap.error`` (an argparse usage error, exit 2) for the first unwritable of ``paths``.
+def figure_format_reason(path: str | os.PathLike[str]) -> str | None:
+    """Why matplotlib cannot save a figure as ``path`` (its suffix), or ``None``."""
+    from matplotlib.backend_bases import FigureCanvasBase
 
-    ``None`` paths are skipped.  CLIs call it before any work.
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix in formats:
+        return None
+    return (
+        f"{path}: a figure's name must end in one of {', '.join('.' + f for f in sorted(formats))}"
+    )
+
+
+def refuse_bad_outputs(
+    ap: argparse.ArgumentParser,
+    outputs: dict[str, str | os.PathLike[str] | None],
+    *,
+    figures: tuple[str, ...] = (),
+) -> None:
+    """``ap.error`` (exit 2) for the first output a CLI could not write, before any work.
+
+    ``outputs`` maps each flag to its path (``None``: not asked for).  Refused: a path
+    that cannot be written, two flags naming the same file, and for the flags in
+    ``figures`` a suffix matplotlib has no format for.
     """
-    for p in paths:
-        if p is not None and (why := unwritable_reason(p)):
-            ap.error(f"cannot write {p}: {why}")
+    seen: dict[Path, str] = {}
+    for flag, p in outputs.items():
+        if p is None:
+            continue
+        if why := unwritable_reason(p):
+            ap.error(f"{flag}: cannot write {p}: {why}")
+        if flag in figures and (why := figure_format_reason(p)):
+            ap.error(f"{flag}: {why}")
+        key = Path(p).resolve()
+        if key in seen:
+            ap.error(f"{seen[key]} and {flag} both name {p}: give each its own file")
+        seen[key] = flag

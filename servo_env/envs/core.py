@@ -89,7 +89,7 @@ from servo_env.model.signals import (
     command_batch,
     pack_input,
 )
-from servo_env.scenarios.generators import ScenarioGenerator, make_generator
+from servo_env.scenarios.generators import FixedScenarios, ScenarioGenerator, make_generator
 from servo_env.scenarios.scenario import Scenario
 
 
@@ -182,7 +182,15 @@ class TuningCore:
         cfg = self.cfg
         for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
             self.atlas.require_within(name[:-6], lo, hi, name)
-        gb = self.generator.bounds()
+        gen = self.generator
+        if isinstance(gen, FixedScenarios):
+            # one scenario at a time, so that the error names the one outside
+            for i, sc in enumerate(gen.scenarios):
+                env = sc.envelope()
+                for ch in (*AXES[2:], "v_amp"):
+                    self.atlas.require_within(ch, *env[ch], f"scenarios[{i}] ({sc.name!r})")
+            return
+        gb = gen.bounds()
         for ch in (*AXES[2:], "v_amp"):
             if ch not in gb:
                 raise ValueError(f"scenario generator bounds() must give {ch!r}")

@@ -28,6 +28,12 @@ KINDS = {"sine": SINE, "square": SQUARE, "const": CONST}
 IN_KIND, IN_OFF, IN_AMP, IN_W, IN_PHASE, IN_OFF_RATE, IN_AMP_RATE, IN_T_REF = range(8)
 N_INPUT = 8
 
+# The highest input frequency any tool accepts, in w* = omega / omega_h (220 Hz on the
+# rig).  The servovalve's corner is near w* = 2 and the thesis's Bode range ends at 3;
+# at 10 the conventional circuit's amplitude ratio is below -50 dB.  A sine dwell's
+# cost grows with w (a step is a fraction of a cycle), so the bound also bounds work.
+W_MAX = 10.0
+
 
 @njit(cache=True, inline="always", error_model="numpy")
 def waveform(kind: float, sin_theta: float) -> float:

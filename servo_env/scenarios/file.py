@@ -62,24 +62,41 @@ def _no_constant(name: str) -> NoReturn:
     raise ValueError(f"{name} is not strict JSON")
 
 
+MAX_BYTES = 64 << 20  # a scenario takes about 500 bytes: 10^5 of them fit
+
+
 def load_scenarios(path: str | PathLike[str]) -> list[Scenario]:
-    """Read a scenario set written by :func:`save_scenarios`.
+    """Read a scenario set written by :func:`save_scenarios` (:func:`read_scenario_set`)."""
+    return read_scenario_set(path)[0]
+
+
+def read_scenario_set(path: str | PathLike[str]) -> tuple[list[Scenario], dict[str, Any]]:
+    """The scenarios and the ``meta`` of a file written by :func:`save_scenarios`.
 
     Every malformation -- not JSON, a top level other than a dict with ``format``
-    (exactly the integer 1), ``scenarios`` (a list) and optional ``meta`` (a dict),
-    a scenario with a missing, extra, mistyped or invalid field -- raises one
-    ``ValueError`` naming the file, the scenario's index and the field.  A
-    directory is refused with ``ValueError``; a missing file raises
-    ``FileNotFoundError``.
+    (exactly the integer 1), ``scenarios`` (a non-empty list) and optional ``meta``
+    (a dict), a scenario with a missing, extra, mistyped or invalid field, nesting
+    deeper than Python's parser takes -- raises one ``ValueError`` naming the file,
+    the scenario's index and the field.  So does anything but a regular file (a
+    directory, a FIFO, a device: never read) and a file over :data:`MAX_BYTES`; a
+    missing file raises ``FileNotFoundError``.
     """
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"scenario file {path} is a directory, not a scenario file")
-    data = path.read_bytes()
+    if not path.exists():
+        raise FileNotFoundError(f"scenario file {path} does not exist")
+    if not path.is_file():
+        kind = "a directory" if path.is_dir() else "not a regular file"
+        raise ValueError(f"scenario file {path} is {kind}, not a scenario file")
+    with open(path, "rb") as f:
+        data = f.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise ValueError(f"scenario file {path} is larger than {MAX_BYTES} bytes")
     try:
         doc = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
     except (UnicodeDecodeError, ValueError) as e:
         raise ValueError(f"scenario file {path} is not a strict UTF-8 JSON document: {e}") from None
+    except RecursionError:
+        raise ValueError(f"scenario file {path} is nested too deeply for a scenario set") from None
     if not isinstance(doc, dict):
         raise ValueError(
             f"scenario file {path}: the top level must be a JSON object with keys "
@@ -108,10 +125,12 @@ def load_scenarios(path: str | PathLike[str]) -> list[Scenario]:
         raise ValueError(
             f"scenario file {path}: 'scenarios' must be a list; got {type(items).__name__}"
         )
+    if not items:
+        raise ValueError(f"scenario file {path}: 'scenarios' is empty (a set needs one or more)")
     out = []
     for i, d in enumerate(items):
         try:
             out.append(Scenario.from_dict(d))
         except ValueError as e:
             raise ValueError(f"scenario file {path}, scenario {i}: {e}") from None
-    return out
+    return out, dict(doc.get("meta", {}))

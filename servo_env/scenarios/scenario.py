@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike
 
 from servo_env.common.checks import is_real
 from servo_env.model.oil import T_NOMINAL, T_RANGE
+from servo_env.model.signals import W_MAX
 
 SCENARIO_FORMAT = 1
 WAVEFORMS = ("sine", "square", "two_step")
@@ -89,7 +90,8 @@ class Scenario:
     temp_times, temp_values : temperature knots (s, degC), ``temp_times[0] == 0``,
         strictly increasing; linear in between, held outside.
     waveform : ``"sine"``, ``"square"`` or ``"two_step"``.
-    w : input frequency ``w*`` (rad per unit ``t*``; ``w* = 1`` is 22.07 Hz), > 0.
+    w : input frequency ``w*`` (rad per unit ``t*``; ``w* = 1`` is 22.07 Hz), in
+        ``(0, W_MAX]`` (``model.signals.W_MAX`` = 10).
     phase : input phase (rad).
     hold : level duration of ``"two_step"`` (s), > 0.
     name : free label.
@@ -184,8 +186,10 @@ class Scenario:
             raise ValueError("scenario temp_times must start at 0 and increase strictly")
         if self.waveform not in WAVEFORMS:
             raise ValueError(f"scenario waveform must be one of {WAVEFORMS}; got {self.waveform!r}")
-        if not self.w > 0:
-            raise ValueError(f"scenario w must be in (0, inf); got {self.w}")
+        if not 0 < self.w <= W_MAX:
+            raise ValueError(
+                f"scenario w must be in (0, {W_MAX:g}] (w* = omega / omega_h); got {self.w}"
+            )
         if not self.hold > 0:
             raise ValueError(f"scenario hold must be in (0, inf) s; got {self.hold}")
         seg = [e - t for e, t in zip((*times[1:], self.duration), times, strict=True)]
