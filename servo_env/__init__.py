@@ -24,7 +24,7 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 ENV_ID = "servo_env/ServoTuning-v1"
 LEGACY_ENV_ID = "ServoTuning-v0"  # deprecated alias of ENV_ID (removed in 0.3)
