@@ -9,13 +9,13 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster,docs]"
+	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster,docs,datasets]"
 	touch $(STAMP)
 
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS) --out report
+	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(OFFLINE) --out report
 	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip $(REALISTIC) --out report/realistic
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
@@ -27,6 +27,9 @@ BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-oracle
 PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_default/model.zip,ppo.s2=ppo:agents/data/ppo_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_seeds/s5/model.zip
 # Five seeds of the oracle's student (python -m agents.learning.imitation --conf-file agents/hyperparams/ppo_identified.yml).
 STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:agents/data/student/s2/model.zip,student.s3=ppo:agents/data/student/s3/model.zip,student.s4=ppo:agents/data/student/s4/model.zip,student.s5=ppo:agents/data/student/s5/model.zip
+# Two offline tuners trained from the oracle's Minari dataset alone (python -m agents.datasets,
+# then python -m agents.learning.offline; docs/datasets.md).
+OFFLINE := bc=offline:agents/data/offline/bc.pt,iql=offline:agents/data/offline/iql.pt
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
 

@@ -71,6 +71,7 @@ nav:
   - Findings: findings.md
   - Speed: speed.md
   - Training: training.md
+  - Datasets and offline tuners: datasets.md
   - Command line: cli.md
   - Installing: install.md
   - API reference:

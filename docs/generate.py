@@ -600,8 +600,30 @@ def speed_cost_table(d: Data) -> str:
     )
 
 
+def datasets_table(d: Data) -> str:
+    """The Minari datasets of the full build (``docs/data/datasets.json``).
+
+    Ids are shown under their namespace ``servo_env/ServoTuning/``.
+    """
+    ns = "servo_env/ServoTuning/"
+    rows = [
+        [
+            f"`{r['id'].removeprefix(ns)}`",
+            f"`{r['policy'].split('=')[0]}`",
+            str(r["episodes"]),
+            fmt(r["seconds"], ".0f"),
+            fmt(r["mean_return"], ".2f"),
+            fmt(r["time_in_zone_pct"], ".1f"),
+        ]
+        for r in d.json("docs/data/datasets.json").values()
+    ]
+    head = ["id (in servo_env/ServoTuning/)", "tuner", "episodes", "build s", "mean return"]
+    return md_table([*head, "in zone %"], rows, "llrrrr")
+
+
 TABLES = {
     "headline": lambda d: headline_table(d),
+    "datasets": datasets_table,
     "summary": lambda d, g="all": summary_table(d, g),
     "realistic": lambda d, g="all": summary_table(d, g, "realistic"),
     "aggregate": lambda d, g="all": aggregate_table(d, g),
@@ -621,6 +643,13 @@ TABLES = {
     "speed_atlas_pairs": speed_atlas_pairs_table,
     "speed_atlas_cost": speed_cost_table,
 }
+
+
+def _note(d: Data, prefix: str) -> str:
+    for line in d.notes():
+        if line.startswith(prefix):
+            return line[len(prefix) :].strip()
+    raise GenerateError(f"no note starting with {prefix!r} in results.md")
 
 
 def _table(d, name, *args):
@@ -675,6 +704,8 @@ FUNCTIONS = {
     "bratio": _bench_ratio,
     "bchange": _bench_change,
     "bwhen": lambda d, name: _when(d.bench(name)),
+    # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
+    "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     # {{ j PATH KEY [FMT] [SCALE] }}: a JSON file of the repository
     "j": lambda d, path, key, spec="", scale="1": fmt(
         float(_dig(d.json(path), key)) * float(scale), spec

@@ -99,13 +99,15 @@ def parse_spec(item: str) -> Spec:
     if rest in BASELINES:
         return Spec(label or rest, rest)
     algo, colon, path = rest.partition(":")
+    if colon and algo == "offline" and path:
+        return Spec(label or "offline", "offline", None, find_path(path))
     if colon and algo in ALGOS and path:
         return Spec(label or algo, "learned", algo, find_path(path))
     if label and rest and not colon:
         return Spec(label, "learned", None, find_path(rest))
     raise ValueError(
         f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
-        f"ALGO in {ALGOS}, or NAME=POLICY / NAME=PATH"
+        f"ALGO in {ALGOS}, offline:FILE (agents.learning.offline), or NAME=POLICY / NAME=PATH"
     )
 
 
@@ -121,6 +123,12 @@ def make_policy(spec, venv):
         return ZoneTableController(venv, oracle=True)
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
+    if spec.kind == "offline":
+        from agents.learning.offline import OfflinePolicy
+
+        if spec.policy is None:
+            spec.policy = OfflinePolicy.load(spec.path)
+        return OfflinePolicy(spec.policy.saved, spec.path)  # a fresh frame stack per run
     if spec.policy is None:
         from agents.learning.rl import LearnedPolicy
 
@@ -341,6 +349,13 @@ def _door(args, ap):
             f"(e.g. a=ppo:runs/A/model.zip,b=ppo:runs/B/model.zip)"
         )
     for sp in specs:
+        if sp.kind == "offline":
+            if not sp.path.is_file():
+                ap.error(f"--policies: {sp.label}: no offline tuner at {sp.path}")
+            try:
+                make_policy(sp, None)
+            except ValueError as e:
+                ap.error(f"--policies: {sp.label}: {e}")
         if sp.kind != "learned":
             sp.env_kwargs = dict(args.env_kwargs)
             continue
@@ -419,6 +434,13 @@ def main(argv=None) -> int:
             f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps"
         )
     for sp in specs:
+        if sp.kind == "offline":
+            sv = sp.policy.saved
+            notes.append(
+                f"{sp.label}: offline {sv['algo']} {sp.path}, trained on "
+                f"{sv.get('dataset', '?')} ({sv['episodes']} episodes, {sv['steps']} "
+                f"minibatches, {sv['seconds']} s)"
+            )
         if sp.kind == "learned":
             notes.append(
                 f"{sp.label}: {sp.policy.algo} {sp.path}, env options "

@@ -1,0 +1,1 @@
+"""Minari datasets of every tuner: ``python -m agents.datasets`` (``build.py``)."""
