@@ -169,3 +169,26 @@ def test_an_offline_file_that_would_run_code_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not an offline tuner"):
         offline.OfflinePolicy.load(path)
 
+
+# --- the shipped offline tuners' card --------------------------------------------------
+
+
+def test_the_offline_card_is_current_and_its_snippet_runs():
+    import csv
+    import re
+
+    from agents.cards import offline as card
+
+    assert not card.stale(), "run: .venv/bin/python -m agents.cards"
+    text = (card.FOLDER / "README.md").read_text()
+    with open(card.SNAPSHOT / "results.csv", newline="") as f:
+        rows = {(r["policy"], r["group"]): r for r in csv.DictReader(f)}
+    for t in card.TUNERS:
+        r = rows[(t, "all")]
+        cell = f"{float(r['time_in_zone_pct']):.2f} ± {float(r['time_in_zone_pct_ci95']):.2f}"
+        assert f"| {t} | all |" in text
+        assert cell in text
+    code = re.search(r"```python\n(.*?)```", text, re.S)[1].replace("range(200)", "range(5)")
+    scope: dict = {}
+    exec(code, scope)  # noqa: S102 (the card's own snippet, as a reader would run it)
+    assert scope["action"].shape == (1, 2)
