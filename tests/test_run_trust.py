@@ -21,6 +21,7 @@ from agents.runs import __main__ as runs_cli
 from agents.runs import history, hyperparams, model_set, zoo_yaml
 from agents.runs.errors import RunError
 from agents.runs.expressions import parse_expression
+from agents.runs.manifest import write_manifest
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED = REPO / "agents" / "data" / "ppo_default"
@@ -255,7 +256,7 @@ def test_a_set_written_whole_passes_and_a_tampered_one_does_not(tmp_path):
     ms = model_set.model_set(run / "model.zip")
     assert not ms.manifest.exists()  # written before manifests: accepted as it is
     model_set.check_set(ms)
-    model_set.write_manifest(ms)
+    write_manifest(ms.manifest, ms.files())
     doc = json.loads(ms.manifest.read_text())
     assert set(doc["files"]) == {"model", "vecnormalize"}
     model_set.check_set(ms)

@@ -49,9 +49,9 @@ import numpy as np
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
 from agents.benchmark import report
 from agents.common import scenario_sets
+from agents.common.arguments import StoreDict, int_at_most, writable_dir
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
-from agents.learning.train import StoreDict, int_at_most, writable_dir
 from servo_env.common.fileio import remove_dead_temporaries
 
 EVAL_SEED = 2026

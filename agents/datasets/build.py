@@ -155,7 +155,7 @@ def build(spec: DatasetSpec, episodes: int, *, batch: int = 64, progress: bool =
 
 def main(argv=None) -> int:
     """Build the datasets asked for into ``--out``; print and write their summary; 0."""
-    from agents.learning.train import int_at_most, writable_dir
+    from agents.common.arguments import int_at_most, writable_dir
 
     ap = argparse.ArgumentParser(prog="python -m agents.datasets", description=__doc__)
     ap.add_argument("--out", required=True, help="datasets root (MINARI_DATASETS_PATH)")

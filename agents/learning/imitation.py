@@ -283,8 +283,8 @@ def main(argv=None) -> int:
     import json
     from pathlib import Path
 
+    from agents.common.arguments import StoreDict, positive_int, writable_dir
     from agents.learning.rl import algo_class, make_vec_env
-    from agents.learning.train import StoreDict, positive_int, writable_dir
     from agents.runs import errors, hyperparams, model_set, zoo_yaml
     from servo_env import ENV_ID
     from servo_env.common.fileio import atomic_write_text

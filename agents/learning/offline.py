@@ -227,7 +227,7 @@ def main(argv=None) -> int:
     """Train one offline tuner from a dataset and save it (``--out``); 0."""
     import os
 
-    from agents.learning.train import int_at_most, writable_dir
+    from agents.common.arguments import int_at_most, writable_dir
     from servo_env.common.fileio import atomic_write
 
     ap = argparse.ArgumentParser(prog="python -m agents.learning.offline", description=__doc__)

@@ -20,14 +20,19 @@ as ``model.zip`` (atomic, as every checkpoint), and the exit code is ``128 + sig
 from __future__ import annotations
 
 import argparse
-import ast
 import json
-import math
-import os
-import tempfile
 import time
 from pathlib import Path
 
+from agents.common.arguments import (
+    MAX_N_ENVS,
+    StoreDict,
+    frequency,
+    int_at_most,
+    nonneg_int,
+    positive_int,
+    writable_dir,
+)
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.callbacks import StopOnSignal
@@ -37,79 +42,6 @@ from servo_env import ENV_ID
 from servo_env.common.fileio import atomic_write_text
 
 EVAL_SEED = 123
-
-
-MAX_COUNT = 10**15  # no step count, seed or size of this project comes near it
-MAX_N_ENVS = 4096  # SB3's rollout buffer holds n_steps x n_envs frames in memory
-
-
-def positive_int(text: str, hi: int = MAX_COUNT) -> int:
-    """An integer in ``[1, hi]``; ``2.2e6`` is accepted (the YAMLs write step counts so)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(v) or v != int(v) or not 1 <= v <= hi:
-        raise argparse.ArgumentTypeError(f"must be an integer in [1, {hi:g}]; got {text}")
-    return int(v)
-
-
-def int_at_most(hi: int):
-    """``positive_int`` with the upper bound ``hi``, as an argparse ``type``."""
-
-    def parse(text: str) -> int:
-        return positive_int(text, hi)
-
-    parse.__name__ = f"integer in [1, {hi}]"
-    return parse
-
-
-def frequency(text: str) -> int:
-    """Env steps between events, or ``-1`` for none (rl-zoo3's ``--eval-freq``/``--save-freq``)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v == -1 or v >= 1:
-        return v
-    raise argparse.ArgumentTypeError(f"must be >= 1 (env steps), or -1 to disable; got {v}")
-
-
-MAX_SEED = 2**31 - 1  # numpy's legacy seeding, which SB3's set_random_seed calls, takes < 2**32
-
-
-def nonneg_int(text: str) -> int:
-    """A seed: an integer in ``[0, MAX_SEED]``."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= v <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}]; got {v}")
-    return v
-
-
-class StoreDict(argparse.Action):
-    """rl-zoo3's ``KEY:VALUE`` arguments.  Values are Python literals (``ast.literal_eval``,
-    not zoo's ``eval``); anything else is kept as a string (``lin_1e-3``, ``dict(...)``),
-    which the hyperparameter reader interprets as zoo would."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        out = {}
-        for item in values:
-            key, sep, value = item.partition(":")
-            if not sep or not key:
-                hint = (
-                    " (a hyperparameter file is -conf FILE)"
-                    if option_string in ("-params", "--hyperparams")
-                    else ""
-                )
-                parser.error(f"{option_string} takes KEY:VALUE items; got {item!r}{hint}")
-            try:
-                out[key] = ast.literal_eval(value)
-            except (ValueError, SyntaxError):
-                out[key] = value
-        setattr(namespace, self.dest, out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -196,25 +128,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="print progress lines instead of the progress bar",
     )
     return ap
-
-
-def writable_dir(path: Path) -> str | None:
-    """Why ``path`` cannot be a new output folder, or None.  Probes by creating a file in
-    its nearest existing ancestor: ``os.access`` says yes to root on read-only places."""
-    p = path
-    while not p.exists():
-        if p.parent == p:
-            return f"{path}: no existing ancestor"
-        p = p.parent
-    if not p.is_dir():
-        return f"{path}: {p} is not a directory"
-    try:
-        fd, tmp = tempfile.mkstemp(dir=p, prefix=".servo-probe-")
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as e:
-        return f"{path}: cannot write in {p} ({e.strerror or e})"
-    return None
 
 
 def _plan(args, ap):

@@ -42,7 +42,6 @@ with ``algo`` at its top, stringified callables; :func:`migrate_legacy` rewrites
 
 from __future__ import annotations
 
-import hashlib
 import json
 import pickle
 import re
@@ -56,9 +55,10 @@ import yaml
 from agents.runs.errors import RunError
 from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
 from agents.runs.legacy import legacy_hyperparams
+from agents.runs.manifest import verify_manifest, write_manifest
 from agents.runs.zoo_yaml import read_yaml
 from servo_env import ENV_ID, LEGACY_ENV_ID
-from servo_env.common.fileio import atomic_write, atomic_write_text
+from servo_env.common.fileio import atomic_write
 
 OFF_POLICY = ("sac",)
 CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
@@ -315,7 +315,7 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
             f"{ms.vecnormalize} are missing; without them the policy would see "
             f"observations on another scale (refusing rather than starting fresh ones)"
         )
-    verify_manifest(ms)
+    verify_manifest(ms.manifest, ms.files(), str(ms.model))
     steps = zip_timesteps(ms.model)
     vn = None
     if info.normalized:
@@ -373,60 +373,6 @@ def newest_complete(run, *, log=print) -> Checked:
     raise RunError(f"no complete model to resume in {run}: {detail}")
 
 
-MANIFEST_FORMAT = 1
-
-
-def _sha256(path: Path) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
-
-
-def _manifest_of(ms: ModelSet) -> dict:
-    return {
-        "format": MANIFEST_FORMAT,
-        "files": {
-            role: {"name": p.name, "bytes": p.stat().st_size, "sha256": _sha256(p)}
-            for role, p in ms.files().items()
-        },
-    }
-
-
-def write_manifest(ms: ModelSet) -> None:
-    """Write ``ms``'s manifest from the files now on disk (atomically)."""
-    atomic_write_text(ms.manifest, json.dumps(_manifest_of(ms), indent=1))
-
-
-def verify_manifest(ms: ModelSet) -> None:
-    """Check ``ms``'s files against its manifest; :class:`RunError` if they differ.
-
-    A set without a manifest (rl-zoo3's, or written before 0.2.1) passes: its zip was
-    written after its companions.  A file listed but missing, a companion present but not
-    listed, or a hash that differs means the set was being overwritten when its writer
-    stopped.
-    """
-    path = ms.manifest
-    if not path.is_file():
-        return
-    try:
-        doc = json.loads(path.read_text())
-        listed = doc["files"]
-        if doc.get("format") != MANIFEST_FORMAT or not isinstance(listed, dict):
-            raise ValueError(f"format {doc.get('format')!r}")
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise RunError(f"{path} is not a readable manifest ({type(e).__name__}: {e})") from None
-    present = ms.files()
-    cut = f"the set {ms.model} was being overwritten when its writer stopped"
-    for role in sorted(set(listed) | set(present)):
-        entry = listed.get(role)
-        if role not in present:
-            raise RunError(f"{cut}: its manifest lists a {role} file that is missing")
-        if not isinstance(entry, dict):
-            raise RunError(f"{cut}: {present[role]} is not in its manifest {path}")
-        p = present[role]
-        if p.stat().st_size != entry.get("bytes") or _sha256(p) != entry.get("sha256"):
-            raise RunError(f"{cut}: {p} does not match its manifest {path}")
-
-
 def copy_set(src: ModelSet, dst: ModelSet) -> None:
     """Copy the set ``src`` to the paths of ``dst``: companions, zip, manifest, as a save."""
     targets = {
@@ -438,7 +384,7 @@ def copy_set(src: ModelSet, dst: ModelSet) -> None:
     for role in sorted(files, key=lambda r: r == "model"):  # the zip last
         with atomic_write(targets[role]) as tmp:
             shutil.copyfile(files[role], tmp)
-    write_manifest(dst)
+    write_manifest(dst.manifest, dst.files())
 
 
 def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
@@ -448,7 +394,7 @@ def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
     overwritten that has no manifest gets one first, so that a kill mid-way is detected.
     """
     if ms.model.is_file() and not ms.manifest.is_file():
-        write_manifest(ms)
+        write_manifest(ms.manifest, ms.files())
     vn = model.get_vec_normalize_env()
     if vn is not None:
         with atomic_write(ms.vecnormalize) as tmp:
@@ -458,4 +404,4 @@ def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
             model.save_replay_buffer(str(tmp))
     with atomic_write(ms.model) as tmp:
         model.save(str(tmp))
-    write_manifest(ms)
+    write_manifest(ms.manifest, ms.files())
