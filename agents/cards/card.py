@@ -10,16 +10,17 @@ benchmark, known limits.
 
 from __future__ import annotations
 
-import os
 import re
 
 import numpy as np
 import yaml
 
+from agents.cards.limits import limits
+from agents.cards.markdown import bash, code, fraction, link, pm, table
 from agents.cards.plot import PNG, validation_series
 from agents.cards.sources import Benchmark, Run
 from agents.cards.zoo import enjoy_command
-from agents.common.paths import PACKAGE_ROOT, SHIPPED
+from agents.common.paths import SHIPPED
 from servo_env import ENV_ID, MAX_EPISODE_STEPS
 
 GENERATED = (
@@ -41,53 +42,6 @@ COMPARE = ("zone-adaptive", "zone-oracle")  # the rows shown beside the policy's
 ALGO_CLASSES = {"ppo": "PPO", "sac": "SAC", "recurrentppo": "RecurrentPPO"}
 EXTRACTOR = re.compile(r"features_extractor_class=importlib\.import_module\('([\w.]+)'\)\.(\w+)")
 CONFIG = {"default": "default", "realistic": "realistic"}  # model-index dataset config
-FRACTION = re.compile(r"^(?P<value>-?[\d.]+ %) \((?P<status>met|missed)\)$")
-WIDTH = 88  # of a wrapped command line
-
-
-def pm(row: dict, metric: str) -> str:
-    """``mean ± half-width`` of ``metric`` in a summary row, to 2 places."""
-    return f"{float(row[metric]):.2f} ± {float(row[metric + '_ci95']):.2f}"
-
-
-def table(header: list[str], rows: list[list], align: str | None = None) -> str:
-    """A Markdown table; ``align`` a string of ``l``/``r`` per column."""
-    align = align or "l" * len(header)
-    sep = ["---:" if a == "r" else "---" for a in align]
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(sep) + "|"]
-    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
-def code(value) -> str:
-    """A value as inline code, as the YAML gives it (strings unquoted)."""
-    text = value if isinstance(value, str) else yaml.safe_dump(value, default_flow_style=True)
-    return "`" + text.strip().removesuffix("...").strip() + "`"
-
-
-def fraction(cell: str, what: str, target: str) -> str:
-    """A cell of "Against the oracle" (``88.5 % (missed)``) as words."""
-    m = FRACTION.match(cell)
-    if m is None:
-        return f"{what}: {cell}"
-    return f"{m['value']} of the oracle's {what} (target {target} %: {m['status']})"
-
-
-def bash(cmd: str) -> str:
-    """A command line wrapped before its flags, with backslash continuations."""
-    lines, line = [], ""
-    for word in cmd.split(" "):
-        if line and word.startswith("-") and len(line) + 1 + len(word) > WIDTH - 2:
-            lines.append(line)
-            line = "    " + word
-        else:
-            line = f"{line} {word}" if line else word
-    return " \\\n".join([*lines, line])
-
-
-def link(run: Run, target: str) -> str:
-    """``target`` (relative to the repository root) relative to the card's folder."""
-    return os.path.relpath(PACKAGE_ROOT / target, run.folder).replace(os.sep, "/")
 
 
 def algo_class(run: Run) -> str:
@@ -387,75 +341,6 @@ writes the run in rl-zoo3's log layout, then lets `rl_zoo3.enjoy` run it for {n}
 weights and statistics; it re-pickles the zip's `policy_kwargs` under the current module
 path and, for a normalised run, moves the frame stack into `env_wrapper` (servo-train
 stacks before normalising, rl-zoo3 after): `agents/cards/zoo.py`."""
-
-
-def limits(run: Run) -> list[str]:
-    """What docs/findings.md and docs/benchmark.md record against this kind of policy."""
-    b = run.bench
-    findings, bench_doc = link(run, "docs/findings.md"), link(run, "docs/benchmark.md")
-    out = []
-    t_target, m_target = b.targets()
-    t, m = b.oracle_fraction(run.policy, "all")
-    x0_limit, x0 = b.x0_limit(run.label)
-    _, oracle_x0 = b.x0_limit("zone-oracle")
-    if b.setting == "realistic":
-        oracle = b.row("zone-oracle", "all")
-        out += [
-            f"It is one training seed (runs: {b.row(run.policy, 'all')['runs']} in "
-            f"`docs/data/{b.csv_name}`), trained against the earlier coarse atlas and "
-            f"evaluated with the shipped one ([Benchmark]({bench_doc}#the-realistic-setting)).",
-            f"The oracle is no yardstick for the margin here: with the rate limits it falls to "
-            f"{float(oracle['time_in_zone_pct']):.1f} % in zone and "
-            f"{float(oracle['zone_margin_db']):.2f} dB (the motorised valves reach the tuning "
-            f"it asks for only seconds later). This policy has "
-            f"{fraction(t, 'time in zone', t_target)}; {fraction(m, 'margin', m_target)}. "
-            "A rate-limit-aware oracle, the fairer yardstick, has not been built "
-            f"([Findings]({findings}#the-realistic-setting)).",
-            f"It does not pin `x0` in this setting ({x0} % of the steps at {x0_limit}); why "
-            "has not been measured.",
-            "It was benchmarked in the realistic setting only.",
-        ]
-        return out
-    vs = "zone-adaptive"
-    dt = b.paired(run.policy, vs, "all", "time_in_zone_pct")
-    dm = b.paired(run.policy, vs, "all", "zone_margin_db")
-    pair = (
-        f"Against `{vs}`, the thesis's on-line computer without learning, `{run.policy}`'s "
-        f"time in zone differs by {dt['difference']} points (Wilcoxon p {dt['p']}) and its "
-        f"margin by {dm['difference']} dB (p {dm['p']}) over the same episodes."
-    )
-    targets = (
-        f"Against the oracle's targets ([Findings]({findings}#the-oracles-targets-are-missed)), "
-        f"`{run.policy}` has {fraction(t, 'time in zone', t_target)} and "
-        f"{fraction(m, 'margin', m_target)}."
-    )
-    pooled = (
-        f"Its benchmark figures are those of the {len(run.pooled)} seeds pooled; no "
-        "per-seed figures are committed."
-    )
-    if run.dagger:
-        out += [
-            f"`x0` sits at its upper limit ({x0_limit}) on {x0} % of this seed's steps "
-            f"(the oracle: {oracle_x0} %; [Benchmark]({bench_doc}#against-the-oracle)).",
-            targets,
-            pair,
-            pooled,
-        ]
-        return out
-    out += [
-        f"It pins `x0` at its upper limit ({x0_limit}) on {x0} % of the test steps (the "
-        f"oracle: {oracle_x0} %). [Findings]({findings}#towards-the-oracle-what-each-step-bought) "
-        "traces this to the clipped Gaussian: the mean for `x0` drifts past the action "
-        "box, where every sample clips to the same action and the advantage carries no "
-        "gradient for `x0`; an exploration failure, not a reward artefact.",
-        "It was trained against the earlier coarse atlas and is evaluated with the shipped "
-        f"one ([Benchmark]({bench_doc}#the-tuners)).",
-        targets,
-        pair,
-    ]
-    if run.pooled:
-        out.append(pooled)
-    return out
 
 
 def render(run: Run) -> str:

@@ -1,0 +1,75 @@
+"""The known limits a card names: what docs/findings.md and docs/benchmark.md record."""
+
+from __future__ import annotations
+
+from agents.cards.markdown import fraction, link
+from agents.cards.sources import Run
+
+
+def limits(run: Run) -> list[str]:
+    """What docs/findings.md and docs/benchmark.md record against this kind of policy."""
+    b = run.bench
+    findings, bench_doc = link(run, "docs/findings.md"), link(run, "docs/benchmark.md")
+    out = []
+    t_target, m_target = b.targets()
+    t, m = b.oracle_fraction(run.policy, "all")
+    x0_limit, x0 = b.x0_limit(run.label)
+    _, oracle_x0 = b.x0_limit("zone-oracle")
+    if b.setting == "realistic":
+        oracle = b.row("zone-oracle", "all")
+        out += [
+            f"It is one training seed (runs: {b.row(run.policy, 'all')['runs']} in "
+            f"`docs/data/{b.csv_name}`), trained against the earlier coarse atlas and "
+            f"evaluated with the shipped one ([Benchmark]({bench_doc}#the-realistic-setting)).",
+            f"The oracle is no yardstick for the margin here: with the rate limits it falls to "
+            f"{float(oracle['time_in_zone_pct']):.1f} % in zone and "
+            f"{float(oracle['zone_margin_db']):.2f} dB (the motorised valves reach the tuning "
+            f"it asks for only seconds later). This policy has "
+            f"{fraction(t, 'time in zone', t_target)}; {fraction(m, 'margin', m_target)}. "
+            "A rate-limit-aware oracle, the fairer yardstick, has not been built "
+            f"([Findings]({findings}#the-realistic-setting)).",
+            f"It does not pin `x0` in this setting ({x0} % of the steps at {x0_limit}); why "
+            "has not been measured.",
+            "It was benchmarked in the realistic setting only.",
+        ]
+        return out
+    vs = "zone-adaptive"
+    dt = b.paired(run.policy, vs, "all", "time_in_zone_pct")
+    dm = b.paired(run.policy, vs, "all", "zone_margin_db")
+    pair = (
+        f"Against `{vs}`, the thesis's on-line computer without learning, `{run.policy}`'s "
+        f"time in zone differs by {dt['difference']} points (Wilcoxon p {dt['p']}) and its "
+        f"margin by {dm['difference']} dB (p {dm['p']}) over the same episodes."
+    )
+    targets = (
+        f"Against the oracle's targets ([Findings]({findings}#the-oracles-targets-are-missed)), "
+        f"`{run.policy}` has {fraction(t, 'time in zone', t_target)} and "
+        f"{fraction(m, 'margin', m_target)}."
+    )
+    pooled = (
+        f"Its benchmark figures are those of the {len(run.pooled)} seeds pooled; no "
+        "per-seed figures are committed."
+    )
+    if run.dagger:
+        out += [
+            f"`x0` sits at its upper limit ({x0_limit}) on {x0} % of this seed's steps "
+            f"(the oracle: {oracle_x0} %; [Benchmark]({bench_doc}#against-the-oracle)).",
+            targets,
+            pair,
+            pooled,
+        ]
+        return out
+    out += [
+        f"It pins `x0` at its upper limit ({x0_limit}) on {x0} % of the test steps (the "
+        f"oracle: {oracle_x0} %). [Findings]({findings}#towards-the-oracle-what-each-step-bought) "
+        "traces this to the clipped Gaussian: the mean for `x0` drifts past the action "
+        "box, where every sample clips to the same action and the advantage carries no "
+        "gradient for `x0`; an exploration failure, not a reward artefact.",
+        "It was trained against the earlier coarse atlas and is evaluated with the shipped "
+        f"one ([Benchmark]({bench_doc}#the-tuners)).",
+        targets,
+        pair,
+    ]
+    if run.pooled:
+        out.append(pooled)
+    return out
