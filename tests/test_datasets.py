@@ -73,8 +73,7 @@ def test_spaces_metadata_and_counts_match_the_env(root, dataset_id):
 @pytest.mark.parametrize("dataset_id", [ORACLE, RIG])
 def test_an_episode_replays_exactly_in_the_recovered_env(root, dataset_id):
     """Episode 9 (second batch): its seed and actions in ``recover_environment()`` give
-    its observations bit for bit, its infos' true condition exactly, and its rewards to
-    1e-7 (the atlas lookup rounds by batch size: 7e-9 measured, 1 env against 8)."""
+    its observations, rewards and infos' true condition bit for bit."""
     ds = _load(root, dataset_id)
     ep = ds[9]
     env = ds.recover_environment()
@@ -90,7 +89,7 @@ def test_an_episode_replays_exactly_in_the_recovered_env(root, dataset_id):
         assert not terminated
         assert truncated == ep.truncations[k]
         rewards.append(r)
-    np.testing.assert_allclose(rewards, ep.rewards, rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(rewards, ep.rewards)
 
 
 def test_datasets_of_one_setting_hold_the_same_episodes(root):

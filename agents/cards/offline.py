@@ -17,6 +17,7 @@ from agents.common.paths import DATA
 FOLDER = DATA / "offline"
 TUNERS = ("bc", "iql")
 NAMES = {"bc": "behaviour cloning", "iql": "implicit Q-learning (IQL)"}
+USED = {"bc": ("batch", "lr"), "iql": ("batch", "lr", "gamma", "tau", "beta")}
 METRICS = (
     ("episode_reward", "episode reward"),
     ("time_in_zone_pct", "time in zone %"),
@@ -69,16 +70,10 @@ def render(folder: Path = FOLDER, snapshot: Path = SNAPSHOT) -> str:
             f"{m['transitions']} | {m['steps']} | {m['seconds']} | {m['frames']} | "
             f"{'x'.join(str(h) for h in m['hidden'])} |"
         )
-    out += [
-        "",
-        "Hyperparameters:",
-        "",
-        "| file | " + " | ".join(metas["bc"]["hyperparameters"]) + " |",
-    ]
-    out.append("|---|" + "---:|" * len(metas["bc"]["hyperparameters"]))
+    out += ["", "Hyperparameters (those the algorithm uses):", ""]
     for t in TUNERS:
-        hp = metas[t]["hyperparameters"]
-        out.append(f"| `{t}.pt` | " + " | ".join(str(v) for v in hp.values()) + " |")
+        hp = {k: v for k, v in metas[t]["hyperparameters"].items() if k in USED[metas[t]["algo"]]}
+        out.append(f"- `{t}.pt`: " + ", ".join(f"{k} {v}" for k, v in hp.items()))
     out += [
         "",
         "## Benchmark",

@@ -72,7 +72,7 @@ class RawRecorder(VecEnvWrapper):
             if dones[b]:
                 ended[b] = info["terminal_observation"]
         self.obs.append(ended)
-        self.rewards.append(rewards.copy())
+        self.rewards.append(self.venv.last_rewards.copy())  # float64, as gym.make's env
         self.infos.append(infos)
         return obs, rewards, dones, infos
 

@@ -169,7 +169,8 @@ def train(
         "seconds": round(time.perf_counter() - t0, 1),
         "transitions": len(s),
         "episodes": data.episodes,
-        "hyperparameters": {"batch": batch, "lr": lr, "gamma": gamma, "tau": tau, "beta": beta},
+        "hyperparameters": {"batch": batch, "lr": lr}
+        | ({"gamma": gamma, "tau": tau, "beta": beta} if algo == "iql" else {}),
     }
 
 

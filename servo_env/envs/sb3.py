@@ -35,7 +35,8 @@ class ServoTuningVecEnv(VecEnv):
     and returns the new episode's first observation, with the last one in
     ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``
     true for a time-limit end (every end, as there is no termination); rewards
-    ``float32``.  ``seed(s)`` seeds environment ``i`` with ``s + i`` at the next
+    ``float32`` (the float64 rewards of the last step stay in ``last_rewards``, as the
+    single env returns them).  ``seed(s)`` seeds environment ``i`` with ``s + i`` at the next
     ``reset()``, as ``DummyVecEnv`` does; ``set_options`` likewise.  Infos are the
     single environment's dicts.  Wrap in ``VecMonitor`` for episode statistics.
 
@@ -150,6 +151,7 @@ class ServoTuningVecEnv(VecEnv):
                 infos[b]["terminal_observation"] = t_obs
             for b, d in zip(terminal, info_dicts(pr.out[4]), strict=True):
                 self.reset_infos[b] = d
+        self.last_rewards = np.array(reward, dtype=np.float64)  # before SB3's float32
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:
