@@ -34,6 +34,8 @@ import statistics
 import sys
 from pathlib import Path
 
+from agents.benchmark.markdown import md_tables
+
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 DATA = DOCS / "data"
@@ -144,35 +146,6 @@ def _write_if_changed(path: Path, text: str) -> bool:
 def read_csv(path: Path) -> list[dict]:
     with path.open(newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
-
-
-def md_tables(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
-    """``{section heading: rows of cells}`` (first table of each section, header first),
-    and the lines after the last table (the run's notes)."""
-    tables: dict[str, list[list[str]]] = {}
-    section, rows, notes = "", None, []
-    for line in text.splitlines():
-        if line.startswith("## "):
-            section, rows = line[3:].strip(), None
-            notes = []
-            continue
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if rows is None:
-                rows = tables.setdefault(section, [])
-                if rows:  # a second table in the section: keep it under a numbered key
-                    k = 2
-                    while f"{section} ({k})" in tables:
-                        k += 1
-                    rows = tables.setdefault(f"{section} ({k})", [])
-            if not all(set(c) <= set("-:") for c in cells):
-                rows.append(cells)
-            notes = []
-        else:
-            rows = None
-            if line.strip():
-                notes.append(line.strip())
-    return tables, notes
 
 
 def md_table(header, rows, align=None) -> str:

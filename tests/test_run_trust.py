@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from run_helpers import EXTRACTOR, TINY_PPO
 
 from agents.learning import train
 from agents.runs import __main__ as runs_cli
@@ -26,22 +27,8 @@ from agents.runs.manifest import write_manifest
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED = REPO / "agents" / "data" / "ppo_default"
 ENV = "servo_env/ServoTuning-v1"
-EXTRACTOR = "importlib.import_module('agents.learning.features').SignalStats"
-TINY = {
-    ENV: {
-        "n_envs": 4,
-        "n_timesteps": 1024,
-        "policy": "MlpPolicy",
-        "frame_stack": 4,
-        "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "n_steps": 64,
-        "batch_size": 128,
-        "n_epochs": 1,
-        "gamma": 0.3,
-        "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
-        f"dict(n_samples=16, features_dim=16), net_arch=dict(pi=[16], vf=[16]))",
-    }
-}
+# the tool tests' tiny PPO run, half as long: two validations at 512 and 1024 steps
+TINY = {ENV: {**TINY_PPO[ENV], "n_timesteps": 1024}}
 
 
 def _shipped_copy(dst: Path) -> Path:

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from run_helpers import EXTRACTOR, TINY_PPO, TINY_SAC
 
 from agents.benchmark import evaluate
 from agents.learning import train
@@ -31,41 +32,6 @@ from servo_env.envs.sb3 import ServoTuningVecEnv
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
-EXTRACTOR = "importlib.import_module('agents.learning.features').SignalStats"
-TINY_PPO = {
-    "servo_env/ServoTuning-v1": {
-        "n_envs": 4,
-        "n_timesteps": 2048,
-        "policy": "MlpPolicy",
-        "frame_stack": 4,
-        "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "n_steps": 64,
-        "batch_size": 128,
-        "n_epochs": 1,
-        "gamma": 0.3,
-        "learning_rate": "lin_5e-4",
-        "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, features_extractor_kwargs="
-        f"dict(n_samples=16, features_dim=32), net_arch=dict(pi=[32], vf=[32]))",
-    }
-}
-TINY_SAC = {
-    "servo_env/ServoTuning-v1": {
-        "n_envs": 2,
-        "n_timesteps": 1024,
-        "policy": "MlpPolicy",
-        "frame_stack": 4,
-        "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "buffer_size": 4000,
-        "learning_starts": 256,
-        "batch_size": 64,
-        "gamma": 0.3,
-        "train_freq": 1,
-        "gradient_steps": 1,
-        "policy_kwargs": f"dict(features_extractor_class={EXTRACTOR}, "
-        f"features_extractor_kwargs=dict(n_samples=16, "
-        f"features_dim=32), net_arch=[32])",
-    }
-}
 
 
 def _conf(tmp, doc, name):

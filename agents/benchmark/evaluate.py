@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
-from agents.benchmark import report
+from agents.benchmark import figures, report
 from agents.common import scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
 from agents.common.paths import PACKAGE_ROOT
@@ -369,10 +369,9 @@ def _door(args, ap):
         if sp.policy.caveat:
             print(f"note: {sp.label}: {sp.policy.caveat}")
     for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
-        why = check_env_options(json.loads(kw), scen[:1])
-        if why:
+        why = check_env_options(json.loads(kw), scen)  # the options, each scenario's envelope
+        if why and check_env_options(json.loads(kw), scen[:1]):  # the options themselves
             ap.error(f"env options {kw}: {why}")
-        why = check_env_options(json.loads(kw), scen)  # each scenario within the atlas
         if why:
             ap.error(f"--scenarios {scenario_sets.path_of(args.scenarios)}: {why}")
     for sp in specs:
@@ -452,15 +451,15 @@ def main(argv=None) -> int:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
     notes.append("seconds per policy: " + json.dumps(seconds))
     report.write(out, metrics, groups, notes)
-    report.plot_episodes(metrics, groups, out / "episodes.png")
+    figures.plot_episodes(metrics, groups, out / "episodes.png")
     if recs:
         ep = (
             args.episode
             if args.episode is not None
             else (groups.index("drift") if "drift" in groups else 0)
         )
-        report.plot_traces(recs, ep, out / "traces.png", 0.1)
-        report.plot_tunings(recs, out / "tunings.png")
+        figures.plot_traces(recs, ep, out / "traces.png", 0.1)
+        figures.plot_tunings(recs, out / "tunings.png")
     print((out / "results.md").read_text())
     return 0
 

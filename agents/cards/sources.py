@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.benchmark.markdown import md_tables
 from agents.common.paths import DATA, PACKAGE_ROOT
 from agents.runs.errors import RunError
 from agents.runs.history import HISTORY_FILE, read_history
@@ -44,31 +45,6 @@ class CardError(ValueError):
     """A card needs data that the run folder or the snapshot does not hold."""
 
 
-def _md(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
-    """The tables of a Markdown report and the lines after its last table.
-
-    ``{section: rows, header first}``: the first table of each ``## `` section, the
-    leading one under ``""``.
-    """
-    tables: dict[str, list[list[str]]] = {}
-    section, rows, notes = "", None, []
-    for line in text.splitlines():
-        if line.startswith("## "):
-            section, rows, notes = line[3:].strip(), None, []
-        elif line.startswith("|"):
-            cells = [c.strip() for c in line.strip().strip("|").split("|")]
-            if rows is None:
-                rows = tables.setdefault(section, [])
-            if not all(set(c) <= set("-:") for c in cells):
-                rows.append(cells)
-            notes = []
-        else:
-            rows = None
-            if line.strip():
-                notes.append(line.strip())
-    return tables, notes
-
-
 @dataclass
 class Benchmark:
     """One setting's results in the snapshot (``default`` or ``realistic``)."""
@@ -87,7 +63,7 @@ class Benchmark:
         with (snapshot / csv_name).open(newline="", encoding="utf-8") as f:
             rows = list(csv.DictReader(f))
         text = (snapshot / md_name).read_text(encoding="utf-8")
-        tables, notes = _md(text)
+        tables, notes = md_tables(text)
         return cls(setting, rows, tables, notes, text, csv_name)
 
     @property
