@@ -18,6 +18,10 @@ Flows (``orifice.py``; ``a = |x_v|``):
   both servovalve ports feed the one supply line, so the line receives
   ``sqrt2 |x_v| s(1 - p)`` whichever way the spool moves.
 
+The velocity loop (eq. 5.6, ``loop_current``): the command ``v_i`` sets the current
+``i = clip((1 + 1/eps) v_i - phi/eps, -1, 1)``; open loop (``eps`` infinite, the
+default and all the thesis computes) is ``i = v_i``.
+
 Modelling choices the thesis leaves open (each a column of the parameter array,
 so it can be varied and shown not to matter):
 
@@ -65,6 +69,7 @@ from servo_env.model.packing import (
     P_CIM,
     P_CONFIG,
     P_DELTA,
+    P_EPS_INV,
     P_GAMMA,
     P_PCAV,
     P_PHI_EPS,
@@ -118,11 +123,13 @@ def rhs_core(
     t_dcv,
     p_cav,
     cav,
+    eps_inv,
     route,
 ):
     """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
 
-    ``i`` is the command at this time and ``sat = coulomb_sign(phi, phi_eps)``; both
+    ``i`` is the command ``v_i`` at this time (the current itself in open loop,
+    ``eps_inv = 0``; :func:`loop_current` otherwise) and ``sat = coulomb_sign(phi, phi_eps)``; both
     are passed in so that this function holds no call LLVM cannot vectorise.  Each
     chamber's flow is one orifice, ``q = sqrt2 c s(d)``, whose coefficient ``c`` and
     drop ``d`` are selected from the table in the module docstring (a relief valve's
@@ -130,6 +137,7 @@ def rhs_core(
     the optional vacuum floor (:func:`cavitation`); otherwise the rates are the
     thesis's, untouched.
     """
+    i = loop_current(i, phi, eps_inv)
     if t_dcv <= 0.0:
         route = 1.0 if xv >= 0.0 else -1.0
     a = abs(xv)
@@ -154,6 +162,22 @@ def rhs_core(
         r1 = cavitation(r1, p1, p_cav)
         r2 = cavitation(r2, p2, p_cav)
     return ((i - xv) / tau_v, r1, r2, (p1 - p2 - gamma * phi - t_l * sat) / alpha)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
+def loop_current(v_i: float, phi: float, eps_inv: float) -> float:
+    """Servovalve current ``i`` from the command ``v_i`` and the speed ``phi`` (eq. 5.6).
+
+    Open loop (``eps_inv = 1/eps = 0``, eq. 5.7): ``i = v_i``, untouched, so the
+    thesis's runs keep their bits.  Closed loop: ``i = clip((1 + 1/eps) v_i - phi/eps,
+    -1, 1)``, eq. 5.6 solved for ``i``.  The clip is the servo amplifier's limit at the
+    torque motor's rated current ``I_max`` (``|i| <= 1``, thesis section 5.3): the
+    thesis does not say what the amplifier does beyond it, and we take the simplest
+    amplifier that protects the torque motor, a hard current limit.  The
+    open-loop command keeps its own range (``|v_i| <= 1.5``, ``signals.pack_input``).
+    """
+    ic = min(max((1.0 + eps_inv) * v_i - eps_inv * phi, -1.0), 1.0)
+    return ic if eps_inv > 0.0 else v_i
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -196,6 +220,7 @@ def rhs(t, y, prm, inp, route, dy):
         prm[P_TDCV],
         prm[P_PCAV],
         prm[P_CAVITATION],
+        prm[P_EPS_INV],
         route,
     )
     dy[X_V], dy[P1], dy[P2], dy[PHI] = d

@@ -11,7 +11,17 @@ damped Newton iteration on all plants at once (finite-difference Jacobian of
 * new, ``i > 0``: ``(1/i**2 + 1/x0**2) phi**2 / 2 + gamma phi + t_l - 1 + p_r = 0``,
   ``p1 = 1 - phi**2 / (2 i**2)``, ``p2 = p_r + phi**2 / (2 x0**2)``;
 
-mirrored for ``i < 0``.  ``tests/test_equilibrium.py`` checks the result against
+mirrored for ``i < 0``.
+
+**Closed loop** (``P_EPS_INV = 1/eps > 0``, ``equations.loop_current``): the command
+``v`` sets the current ``i = clip((1 + 1/eps) v - phi/eps, -1, 1)``, and the fixed
+point is the open-loop one at the current ``i*`` that solves
+``h(i) = i + phi_open(i)/eps - (1 + 1/eps) v = 0``.  ``phi_open`` rises with ``i``,
+so ``h`` is monotone and ``i*`` is bracketed by the amplifier's limits ``[-1, 1]``
+(``scipy.optimize.elementwise.find_root``, batched); where ``h`` keeps one sign
+there, the amplifier saturates and ``i*`` is the limit.
+
+``tests/test_equilibrium.py`` checks the result against
 ``scipy.optimize.root`` plant by plant and that it is a fixed point of the dynamics.
 """
 
@@ -26,6 +36,7 @@ from servo_env.model.packing import (
     P1,
     P2,
     P_CONFIG,
+    P_EPS_INV,
     P_GAMMA,
     P_PCAV,
     P_PR,
@@ -116,7 +127,9 @@ def equilibrium(
 ) -> np.ndarray:
     """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
 
-    Newton from the closed-form guess; where that fails (near ``i = 0`` the relief
+    Closed-loop plants (``prm[:, P_EPS_INV] > 0``) are solved for their current first
+    (module docstring); ``i`` is then the command ``v_i``.  Open loop: Newton from the
+    closed-form guess; where that fails (near ``i = 0`` the relief
     valve's kink and the vanishing flows leave Newton without a useful slope) the
     plant is first integrated for ``t* = 400`` at the constant command, then
     polished by Newton again.  A plant that still misses ``max|rhs| < sqrt(tol)``
@@ -128,6 +141,9 @@ def equilibrium(
         raise ValueError(f"on_failure must be 'raise' or 'closed_form'; got {on_failure!r}")
     n = len(prm)
     i = np.broadcast_to(check_finite("i", i, -1.5, 1.5), (n,)).astype(float)
+    closed = prm[:, P_EPS_INV] > 0.0
+    if closed.any():
+        return _closed_loop(prm, i, closed, tol, max_iter, on_failure)
     inp = pack_input(n, kind="const", v_off=i, v_amp=0.0, w=0.0)
     y, r = _newton(prm, inp, closed_form_guess(prm, i), tol, max_iter)
     bad = np.flatnonzero(~_accepted(prm, y, r, tol))
@@ -148,6 +164,39 @@ def equilibrium(
         if on_failure == "raise":
             raise RuntimeError(f"equilibrium did not converge for plants {bad[:10].tolist()}")
         y[bad] = closed_form_guess(prm[bad], i[bad])
+    return y
+
+
+def _closed_loop(prm, v, closed, tol, max_iter, on_failure):
+    """The fixed points of a batch with closed-loop plants (module docstring)."""
+    from scipy.optimize.elementwise import find_root
+
+    open_prm = prm.copy()
+    open_prm[:, P_EPS_INV] = 0.0
+    i = v.copy()
+    idx = np.flatnonzero(closed)
+    e = prm[idx, P_EPS_INV]
+
+    def h(cur, e, v, rows):
+        rows = rows.astype(int)
+        phi = equilibrium(open_prm[rows], cur, tol=tol, max_iter=max_iter)[:, PHI]
+        return cur + e * phi - (1.0 + e) * v
+
+    args = (e, v[idx], idx.astype(float))
+    lo, hi = h(np.full(idx.size, -1.0), *args), h(np.full(idx.size, 1.0), *args)
+    cur = np.where(hi <= 0.0, 1.0, -1.0)  # saturated where h keeps one sign
+    inside = (lo < 0.0) & (hi > 0.0)
+    if inside.any():
+        k = np.flatnonzero(inside)
+        res = find_root(
+            h,
+            (np.full(k.size, -1.0), np.full(k.size, 1.0)),
+            args=tuple(a[k] for a in args),
+            tolerances={"xatol": 1e-15, "xrtol": 1e-15},
+        )
+        cur[k] = res.x
+    i[idx] = cur
+    y = equilibrium(open_prm, i, tol=tol, max_iter=max_iter, on_failure=on_failure)
     return y
 
 

@@ -43,6 +43,7 @@ from servo_env.model.packing import (
     P_CIM,
     P_CONFIG,
     P_DELTA,
+    P_EPS_INV,
     P_GAMMA,
     P_PCAV,
     P_PHI_EPS,
@@ -317,6 +318,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     P[P_TDCV, ln],
                     P[P_PCAV, ln],
                     P[P_CAVITATION, ln],
+                    P[P_EPS_INV, ln],
                     lw[_W_ROUTE, ln],
                 )
                 K[s, X_V, ln] = d0

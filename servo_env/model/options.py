@@ -11,6 +11,11 @@ equations as the default:
   thesis differ").
 * ``delta`` -- regularisation of ``sqrt`` near zero drop, ``orifice.DELTA`` (1 psi).
 * ``phi_eps`` -- regularisation of the Coulomb load's sign, ``plant.PHI_EPS``.
+* ``eps`` -- the velocity loop (eq. 5.6, ``equations.loop_current``): ``None``
+  (default) is open loop, the thesis's runs; a number in
+  ``[packing.EPS_MIN, packing.EPS_MAX]`` feeds the tachometer back with that ratio
+  of the maximum error voltage to the maximum feedback voltage.  Open loop is
+  left out of :meth:`ModelOptions.as_dict`, so every open-loop file reads as before.
 
 Every analysis (``zone``, ``bode``, ``atlas``) takes ``model=ModelOptions(...)``;
 an atlas stores the options it was computed with, and the env refuses to score one
@@ -22,7 +27,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from servo_env.model.orifice import DELTA
-from servo_env.model.packing import PHI_EPS
+from servo_env.model.packing import EPS_MAX, EPS_MIN, PHI_EPS
 from servo_env.model.params import check_finite
 
 
@@ -33,9 +38,17 @@ class ModelOptions:
     cavitation: bool = False
     delta: float = DELTA
     phi_eps: float = PHI_EPS
+    eps: float | None = None
 
     def __post_init__(self):
-        """Validate the options (``ValueError``) and store ``delta``, ``phi_eps`` as floats."""
+        """Validate the options (``ValueError``) and store the numbers as floats."""
+        if self.eps is not None:
+            if isinstance(self.eps, bool) or not isinstance(self.eps, (int, float)):
+                raise ValueError(
+                    f"eps must be None (open loop) or a number in [{EPS_MIN:g}, {EPS_MAX:g}]; "
+                    f"got {self.eps!r}"
+                )
+            object.__setattr__(self, "eps", float(check_finite("eps", self.eps, EPS_MIN, EPS_MAX)))
         if not isinstance(self.cavitation, bool):
             raise ValueError(f"cavitation must be True or False; got {self.cavitation!r}")
         for name, hi in (("delta", 0.1), ("phi_eps", 0.1)):
@@ -49,8 +62,20 @@ class ModelOptions:
         return asdict(self)
 
     def as_dict(self) -> dict:
-        """The options as a dict of their fields (:meth:`from_dict` reads it back)."""
-        return asdict(self)
+        """The options as a dict of their fields (:meth:`from_dict` reads it back).
+
+        ``eps`` appears only in closed loop: an open-loop dict is the one of the releases
+        before the loop existed, so atlases, tables and reports written then still match.
+        """
+        d = asdict(self)
+        if d["eps"] is None:
+            del d["eps"]
+        return d
+
+    @property
+    def closed_loop(self) -> bool:
+        """Whether the velocity loop is closed (``eps`` is a number)."""
+        return self.eps is not None
 
     @classmethod
     def from_dict(cls, d: dict) -> ModelOptions:
@@ -81,6 +106,8 @@ class ModelOptions:
         parts += [
             f"{k} {v:g}"
             for k, v in asdict(self).items()
-            if k != "cavitation" and v != getattr(default, k)
+            if k not in ("cavitation", "eps") and v != getattr(default, k)
         ]
+        if self.eps is not None:
+            parts.append(f"closed loop eps {self.eps:g}")
         return ", ".join(parts)

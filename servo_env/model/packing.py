@@ -4,6 +4,9 @@ A batch of ``n`` plants is a parameter array ``(n, N_PARAM)`` (:func:`pack_param
 the physical parameters, the tuning, the configuration and the model options of
 ``docs/model.md``), a state array ``(n, N_STATE)`` ``(x_v, p1, p2, phi)`` and an
 auxiliary array ``(n, N_AUX)`` (the DCV route, its timer and the last step size).
+
+The velocity loop is the column ``P_EPS_INV = 1/eps`` (``equations.loop_current``):
+0 is open loop (``eps`` infinite, the thesis's runs), so no column holds an infinity.
 """
 
 from __future__ import annotations
@@ -32,8 +35,9 @@ CONFIGS = {"conventional": CONVENTIONAL, "new": NEW}
     P_TDCV,
     P_PCAV,
     P_CAVITATION,
-) = range(14)
-N_PARAM = 14
+    P_EPS_INV,
+) = range(15)
+N_PARAM = 15
 # State columns.
 X_V, P1, P2, PHI = range(4)
 N_STATE = 4
@@ -75,14 +79,18 @@ def pack_params(
     t_dcv=0.0,
     cavitation=False,
     p_cav=P_CAV,
+    eps=None,
 ) -> np.ndarray:
     """Build a validated ``(n, N_PARAM)`` parameter array; every field broadcasts over ``n``.
 
     ``cavitation`` (a bool, or an array of them): floor the chamber pressures at
     ``p_cav`` (module docstring); ``False`` (default) is the thesis's equations,
-    with no floor, and then ``p_cav`` is unused.  Valid ranges (``ValueError``
+    with no floor, and then ``p_cav`` is unused.  ``eps`` (eq. 5.6, the ratio of the
+    maximum error voltage to the maximum feedback voltage): ``None`` (default) is open
+    loop, a number closes the velocity loop (:func:`eps_inverse`).  Valid ranges (``ValueError``
     otherwise, naming the argument): ``x0 > 0``, ``0 <= p_r < 1``, ``delta > 0``,
-    ``phi_eps > 0``, ``t_dcv >= 0``, ``p_cav < 0``, and those of :class:`PlantParams`.
+    ``phi_eps > 0``, ``t_dcv >= 0``, ``p_cav < 0``, ``eps`` in ``[EPS_MIN, EPS_MAX]``,
+    and those of :class:`PlantParams`.
     """
     params = PlantParams() if params is None else params
     params.validate()
@@ -101,7 +109,26 @@ def pack_params(
     out[:, P_TDCV] = check_finite("t_dcv", t_dcv, 0.0, 10.0)
     out[:, P_PCAV] = check_finite("p_cav", p_cav, -1.0, 0.0, hi_open=True)
     out[:, P_CAVITATION] = cavitation_code(cavitation)
+    out[:, P_EPS_INV] = eps_inverse(eps)
     return out
+
+
+# The loop's range: eps = 0.05 is a loop gain of 20 (the loop rings hard there); at
+# eps = 1000 the feedback changes the current by 0.1 % and the loop is open in effect.
+EPS_MIN, EPS_MAX = 0.05, 1000.0
+
+
+def eps_inverse(eps) -> np.ndarray:
+    """``eps`` (``None``, a number or an array of numbers) -> the column ``1/eps``.
+
+    ``None`` is open loop, ``1/eps = 0``.  A number must lie in ``[EPS_MIN, EPS_MAX]``
+    (``ValueError`` naming ``eps`` otherwise).
+    """
+    if eps is None:
+        return np.asarray(0.0)
+    if isinstance(eps, bool):
+        raise ValueError(f"eps must be None (open loop) or a number; got {eps!r}")
+    return 1.0 / check_finite("eps", eps, EPS_MIN, EPS_MAX)
 
 
 def cavitation_code(cavitation) -> np.ndarray:
