@@ -4,7 +4,8 @@ Each curve is one configuration and tuning, ``("conventional",)`` or
 ``("new", x0, p_r)``; every curve shares the input ``v_off + v_amp sin(w t*)``, the
 frequencies and the plant parameters.  :func:`bode` returns per curve ``w``,
 ``ar_db``, ``gain1_db``, ``phase_deg``, ``thd``, plus the quasi-static steady-state
-gain, the refined peak and ``w_d*``; :func:`plot_bode` draws the thesis-style figure
+gain, the refined peak and ``w_d*`` (closed-loop curves also ``bandwidth_w``,
+:func:`bandwidth`); :func:`plot_bode` draws the thesis-style figure
 (amplitude ratio in dB and phase against ``w*``).  The command line is
 ``servo_env.cli.bode``.
 """
@@ -82,7 +83,27 @@ def bode(
                 "resonant": bool(res.resonant[k]),
             }
         )
+        if models[k].closed_loop:
+            bw = bandwidth(w, d.ar_db[sl], float(gain[k]))
+            out[-1]["bandwidth_w"] = None if bw is None else float(bw)
     return out
+
+
+def bandwidth(w: np.ndarray, ar_db: np.ndarray, gain_db: float) -> float | None:
+    """The closed loop's bandwidth: the lowest ``w`` where ``AR <= G - 3 dB``.
+
+    ``G`` is the steady-state gain; between grid points the crossing is interpolated
+    linearly in ``(log w, dB)``.  ``None`` if ``AR`` stays above ``G - 3 dB`` on ``w``.
+    """
+    below = np.flatnonzero(ar_db <= gain_db - 3.0)
+    if below.size == 0:
+        return None
+    k = below[0]
+    if k == 0:
+        return float(w[0])
+    a0, a1 = ar_db[k - 1] - (gain_db - 3.0), ar_db[k] - (gain_db - 3.0)
+    lw = np.log(w[k - 1]) + a0 / (a0 - a1) * (np.log(w[k]) - np.log(w[k - 1]))
+    return float(np.exp(lw))
 
 
 def plot_bode(data: list[dict], path: str, title: str = "") -> None:

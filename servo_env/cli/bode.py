@@ -6,7 +6,9 @@ Each ``--curve`` is one configuration and tuning, ``conventional`` or
 All curves and frequencies run as one batch.  Writes the thesis-style figure
 (amplitude ratio in dB and phase against ``w*``, one line per curve) and the data
 (JSON: per curve, ``w``, ``ar_db``, ``gain1_db``, ``phase_deg``, ``thd``, plus the
-quasi-static steady-state gain, the refined peak and ``w_d*``).
+quasi-static steady-state gain, the refined peak and ``w_d*``).  ``--eps E`` closes
+the velocity loop (eq. 5.6): the curves are then the closed-loop response
+``v_i -> phi``, with the bandwidth (``AR`` 3 dB below the steady-state gain).
 
 Example, the thesis's figure of ``x0`` at ``p_r`` = 0.1 against the conventional::
 
@@ -27,6 +29,7 @@ from servo_env.analysis.zone import X0_RANGE
 from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_bad_outputs
 from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
+from servo_env.model.packing import EPS_MAX, EPS_MIN
 from servo_env.model.params import PlantParams
 from servo_env.model.signals import W_MAX
 
@@ -104,6 +107,13 @@ def main(argv=None) -> int:
         help="floor the chamber pressures at vacuum in curves without a MODEL tag "
         "(default: the thesis's equations, no floor)",
     )
+    ap.add_argument(
+        "--eps",
+        type=float,
+        default=None,
+        help=f"close the velocity loop with this eps in [{EPS_MIN:g}, {EPS_MAX:g}] "
+        "(default: open loop, the thesis's runs)",
+    )
     for f in ("alpha", "gamma", "c_im", "c_em", "t_l", "tau_v"):
         ap.add_argument(f"--{f.replace('_', '-')}", type=float, default=getattr(PlantParams, f))
     ap.add_argument("--png", default=None, help="write the figure here")
@@ -113,6 +123,11 @@ def main(argv=None) -> int:
     refuse_bad_outputs(ap, {"--png": args.png, "--json": args.json}, figures=("--png",))
     try:
         curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
+        if args.eps is not None:  # the loop is the command line's, a MODEL tag its floor
+            curves = [
+                (*c[:3], ModelOptions(cavitation=len(c) == 4 and c[3].cavitation, eps=args.eps))
+                for c in curves
+            ]
         w = parse_w(args.w)
         base = PlantParams(args.alpha, args.gamma, args.c_im, args.c_em, args.t_l, args.tau_v)
         params = params_at_temperature(args.temperature, base)
@@ -123,7 +138,7 @@ def main(argv=None) -> int:
             args.v_off,
             args.v_amp,
             params,
-            model=ModelOptions(cavitation=args.cavitation),
+            model=ModelOptions(cavitation=args.cavitation, eps=args.eps),
         )
     except ValueError as e:
         ap.error(str(e))
@@ -154,9 +169,11 @@ def main(argv=None) -> int:
                 f"{' (dashed: vacuum floor)' if len(models) > 1 else ''}",
             )
     for c in data:
+        bw = c.get("bandwidth_w", "open")
         print(
             f"{c['label']:44s} gain {c['steady_state_gain_db']:7.3f} dB  "
             f"peak {c['peak_db']:7.3f} dB at w* {c['w_peak']:.3f}"
+            + ("" if bw == "open" else f"  bandwidth w* {'-' if bw is None else f'{bw:.3f}'}")
         )
     wrote = [p for p in (args.png, args.json) if p]
     print(f"{'wrote ' + ' and '.join(wrote) if wrote else 'computed'} ({seconds:.2f} s)")
