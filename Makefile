@@ -23,6 +23,7 @@ run: $(STAMP)
 	$(BIN)/python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json
 	$(BIN)/python -m servo_env.cli.step --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --eps 1 --png report/closed_loop/step.png --json report/closed_loop/step.json
 	$(BIN)/python -m servo_env.cli.bode --eps 1 --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --w 0.05:5:40 --png report/closed_loop/bode.png --json report/closed_loop/bode.json
+	$(BIN)/python -m servo_env.cli.settling --eps 1 --json report/closed_loop/settling.json --map-json report/closed_loop/settling_map.json --map-png report/closed_loop/settling_map.png
 	$(BIN)/python -m servo_env.cli.trends --eps 1 --md report/closed_loop/trends.md --json report/closed_loop/trends.json
 
 BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-oracle
