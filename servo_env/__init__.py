@@ -37,6 +37,14 @@ if ENV_ID not in registry:
         vector_entry_point="servo_env.envs.vector:ServoTuningVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
+TRACKING_ID = "servo_env/ServoTracking-v0"
+if TRACKING_ID not in registry:
+    register(
+        id=TRACKING_ID,
+        entry_point="servo_env.envs.tracking.envs:ServoTrackingEnv",
+        vector_entry_point="servo_env.envs.tracking.envs:ServoTrackingVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
 if LEGACY_ENV_ID not in registry:
     register(
         id=LEGACY_ENV_ID,
@@ -64,6 +72,9 @@ _EXPORTS = {
     "GainSubjectToPeakReward": "envs.reward",
     "SensorModel": "model.sensors",
     "Atlas": "atlas.atlas",
+    "ServoTrackingEnv": "envs.tracking.envs",
+    "ServoTrackingVectorEnv": "envs.tracking.envs",
+    "TrackingConfig": "envs.tracking.config",
 }
 
 # ServoTuningVecEnv is importable by name but kept out of ``*``: it imports SB3 and torch.
@@ -71,6 +82,7 @@ __all__ = [
     "ENV_ID",
     "LEGACY_ENV_ID",
     "MAX_EPISODE_STEPS",
+    "TRACKING_ID",
     "__version__",
     *(k for k in _EXPORTS if k != "ServoTuningVecEnv"),
 ]

@@ -27,6 +27,8 @@ constraints.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
@@ -103,7 +105,7 @@ def optimise(
     grid = evaluate(pp, eps, "new", X, R, v_from, v_to)
     ok = (grid["gain"] >= conv["gain"]) & (grid["overshoot"] <= overshoot_max)
     ok &= np.isfinite(grid["t_s"])
-    out = {
+    out: dict[str, Any] = {
         "t_l": t_l,
         "eps": eps,
         "v_from": v_from,
@@ -144,10 +146,9 @@ def optimise(
     feas = (ev["gain"] >= conv["gain"]) & (ev["overshoot"] <= overshoot_max)
     feas &= np.isfinite(ev["t_s"])
     k = int(np.argmin(np.where(feas, ev["t_s"], np.inf)))
-    out["optimum"] = {"x0": float(xs[k]), "p_r": float(ps[k])} | {
-        key: float(v[k]) for key, v in ev.items()
-    }
-    out["optimum"]["speedup"] = conv["t_s"] / out["optimum"]["t_s"]
+    opt = {"x0": float(xs[k]), "p_r": float(ps[k])} | {key: float(v[k]) for key, v in ev.items()}
+    opt["speedup"] = conv["t_s"] / opt["t_s"]
+    out["optimum"] = opt
     return out
 
 
@@ -164,7 +165,7 @@ def settling_map(
 ) -> dict:
     """Best ``x0`` and ``t_s / t_s,conventional`` per load and back pressure (module docstring)."""
     gx = np.geomspace(*X0_RANGE, n_x0)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for t_l in t_l_values:
         pp = _params(t_l, params)
         conv = _scalar(evaluate(pp, eps, "conventional", 1.0, 0.0, v_from, v_to))
@@ -173,7 +174,11 @@ def settling_map(
         ok = (g["gain"] >= conv["gain"]) & (g["overshoot"] <= overshoot_max)
         ok &= np.isfinite(g["t_s"])
         for j, p_r in enumerate(p_r_values):
-            cell = {"t_l": float(t_l), "p_r": float(p_r), "conventional_t_s": conv["t_s"]}
+            cell: dict[str, Any] = {
+                "t_l": float(t_l),
+                "p_r": float(p_r),
+                "conventional_t_s": conv["t_s"],
+            }
             if not ok[:, j].any():
                 rows.append(cell | {"x0": None, "t_s": None, "ratio": None})
                 continue

@@ -246,7 +246,7 @@ class EnvConfig:
         put("initial_tuning", it)
         if self.num_threads is not None:
             check_int("num_threads", self.num_threads, 1, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at import
-        make_reward(self.reward)
+        self._check_reward()
         if isinstance(self.sensors, dict):
             for k, v in self.sensors.items():
                 if not is_real(v):
@@ -257,6 +257,10 @@ class EnvConfig:
             put("frequency", check_pair("frequency (w*)", self.frequency))
         if isinstance(self.waveform, list):
             put("waveform", tuple(self.waveform))
+
+    def _check_reward(self) -> None:
+        """Refuse a ``reward`` this env cannot make (``ValueError``)."""
+        make_reward(self.reward)
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

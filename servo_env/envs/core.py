@@ -58,6 +58,7 @@ from servo_env.envs.reset import check_seeds, reset_options
 from servo_env.envs.reward import RewardFunction, make_reward
 from servo_env.model.equilibrium import equilibrium
 from servo_env.model.integrator import PlantState, simulate
+from servo_env.model.options import ModelOptions
 from servo_env.model.packing import (
     A_H,
     A_ROUTE,
@@ -74,6 +75,7 @@ from servo_env.model.packing import (
     X_V,
     pack_params,
 )
+from servo_env.model.params import PlantParams
 from servo_env.model.sensors import SensorModel, make_sensors
 from servo_env.model.signals import (
     CONST,
@@ -116,23 +118,12 @@ class TuningCore:
         if not isinstance(config, EnvConfig):
             raise ValueError(f"config must be an EnvConfig; got {type(config).__name__}")
         self.cfg = cfg = config
-        self.atlas = resolve_atlas(atlas, cfg.cavitation)
-        if self.atlas.model.cavitation != cfg.cavitation:
-            raise ValueError(
-                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
-                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
-                "the reward would score another plant.  Pass an atlas of the same model "
-                "(python -m servo_env.cli.atlas --out FILE"
-                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None"
-            )
-        self.lookup = AtlasLookup(self.atlas)
         self.max_steps = max_steps
-        self.reward_fn: RewardFunction = make_reward(cfg.reward)
         self.sensors: SensorModel = make_sensors(cfg.sensors)
         self.generator: ScenarioGenerator = make_generator(
             cfg.scenarios, waveform=cfg.waveform, frequency=cfg.frequency
         )
-        self._check_bounds()
+        base, model = self._init_scoring(atlas)
         self.dt = cfg.control_interval
         self.dt_star = OMEGA_H * self.dt
         self.m = m = cfg.n_samples
@@ -143,7 +134,6 @@ class TuningCore:
             self.rate = None
         else:
             self.rate = (float(cfg.rate_limits[0]) * self.dt, float(cfg.rate_limits[1]) * self.dt)
-        base = self.atlas.params()
         self.prm = pack_params(
             n,
             base,
@@ -151,7 +141,7 @@ class TuningCore:
             x0=NOMINAL_TUNING[0],
             p_r=NOMINAL_TUNING[1],
             t_dcv=OMEGA_H * cfg.dcv_delay,
-            **self.atlas.model.pack_kwargs(),
+            **model.pack_kwargs(),
         )
         self.base = base
         self.inp = pack_input(n)
@@ -178,6 +168,28 @@ class TuningCore:
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
     # ------------------------------------------------------------------ setup helpers
+    def _init_scoring(self, atlas) -> tuple[PlantParams, ModelOptions]:
+        """Load the atlas that scores the zone, its lookup and the reward; the plant's base.
+
+        Returns the base parameters and model options of the plant (the atlas's own,
+        so that the reward scores the plant that runs).  A core with another reward
+        (``tracking.core``) overrides this and :meth:`_score`.
+        """
+        cfg = self.cfg
+        self.atlas = resolve_atlas(atlas, cfg.cavitation)
+        if self.atlas.model.cavitation != cfg.cavitation:
+            raise ValueError(
+                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
+                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
+                "the reward would score another plant.  Pass an atlas of the same model "
+                "(python -m servo_env.cli.atlas --out FILE"
+                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None"
+            )
+        self.lookup = AtlasLookup(self.atlas)
+        self.reward_fn: RewardFunction = make_reward(cfg.reward)
+        self._check_bounds()
+        return self.atlas.params(), self.atlas.model
+
     def _check_bounds(self):
         cfg = self.cfg
         for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
@@ -505,27 +517,15 @@ class TuningCore:
         ts = t[:, None] + self._offsets[None, :]
         ts[:, -1] = t + m * (self.dt_star / m)
         cmd = command_batch(ts, inp)
-        # Reward: one atlas lookup for all, at the true condition and the applied tuning.
-        ab = self.lookup(
-            prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
-        )
-        q = {
-            "gain_advantage": ab[:, 0],
-            "peak_margin": ab[:, 1],
-            "margin": np.minimum(ab[:, 0], ab[:, 1]),
-        }
-        count = len(ab)
-        reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
+        reward, scored = self._score(prm, row, travel, warmup)
+        count = len(reward)
         terminated = np.zeros(count, dtype=bool)
         if self.max_steps is None or warmup:
             truncated = np.zeros(count, dtype=bool)
         else:
             truncated = k >= self.max_steps
         info = {
-            "in_zone": q["margin"] >= 0.0,
-            "gain_advantage_db": q["gain_advantage"],
-            "peak_margin_db": q["peak_margin"],
-            "zone_margin_db": q["margin"],
+            **scored,
             "v_off": row[:, C_VOFF],
             "v_amp": row[:, C_VAMP],
             "t_l": row[:, C_TL],
@@ -555,6 +555,30 @@ class TuningCore:
         p = Pending(sel, rows, (st.y, st.aux, st.t), (None, reward, terminated, truncated, info))
         p.sensed = (prev_phi, noise_rngs, row)
         return p
+
+    def _score(self, prm, row, travel, warmup) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The interval's reward and its zone entries of ``info``, from one atlas lookup.
+
+        The lookup is at the true condition (``row``) and the applied tuning (``prm``);
+        the warm-up of a reset scores 0.
+        """
+        # Reward: one atlas lookup for all, at the true condition and the applied tuning.
+        ab = self.lookup(
+            prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
+        )
+        q = {
+            "gain_advantage": ab[:, 0],
+            "peak_margin": ab[:, 1],
+            "margin": np.minimum(ab[:, 0], ab[:, 1]),
+        }
+        count = len(ab)
+        reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
+        return reward, {
+            "in_zone": q["margin"] >= 0.0,
+            "gain_advantage_db": q["gain_advantage"],
+            "peak_margin_db": q["peak_margin"],
+            "zone_margin_db": q["margin"],
+        }
 
     def observe(self, p: Pending) -> None:
         """Take ``p``'s readings and make its observations (done by :meth:`commit` if not yet).

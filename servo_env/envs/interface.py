@@ -247,6 +247,16 @@ INFO_FLAT = (
 )
 
 
+def flat_keys(info: dict[str, Any]) -> list[str]:
+    """The keys of a core's info that stay flat: all but the condition's and the tuning's.
+
+    In the info's own order: ``INFO_FLAT`` for ServoTuning, the tracking entries
+    in its place for ServoTracking.
+    """
+    nested = (*INFO_CONDITION, *INFO_TUNING)
+    return [k for k in info if k not in nested and not k.startswith("_")]
+
+
 def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """Per-environment info dicts from the core's info arrays.
 
@@ -257,10 +267,11 @@ def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     (``x0``, ``p_r``, ``p_r_effective``).
     """
     cols = {k: np.asarray(v).tolist() for k, v in info.items()}
-    n = len(cols["in_zone"])
+    n = len(cols["step"])
+    flat = flat_keys(info)
     return [
         {
-            **{k: cols[k][b] for k in INFO_FLAT},
+            **{k: cols[k][b] for k in flat},
             "condition": {k: cols[k][b] for k in INFO_CONDITION},
             "tuning": {k: cols[k][b] for k in INFO_TUNING},
         }

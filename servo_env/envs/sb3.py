@@ -51,6 +51,10 @@ class ServoTuningVecEnv(VecEnv):
     they were.
     """
 
+    # The core and options behind it (a subclass with another task replaces both).
+    core_class: type[TuningCore] = TuningCore
+    config_class: type[EnvConfig] = EnvConfig
+
     def __init__(
         self,
         num_envs: int = 8,
@@ -64,7 +68,9 @@ class ServoTuningVecEnv(VecEnv):
                 f"render_mode must be None for the vector env (render an episode "
                 f"with ServoTuningEnv); got {render_mode!r}"
             )
-        self._core: TuningCore = make_core(num_envs, max_episode_steps, atlas, options)
+        self._core: TuningCore = make_core(
+            num_envs, max_episode_steps, atlas, options, self.core_class, self.config_class
+        )
         self.config: EnvConfig = self._core.cfg
         self.max_episode_steps = max_episode_steps
         self.render_mode = None

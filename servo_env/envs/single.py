@@ -198,6 +198,9 @@ class ServoTuningEnv(gym.Env):
       ``cavitation=True``.  Deprecated in 0.2 (a warning), removed in 0.3.
     """
 
+    # The core and options behind it (a subclass with another task replaces both).
+    core_class: type[TuningCore] = TuningCore
+    config_class: type[EnvConfig] = EnvConfig
     # gymnasium.Env declares metadata an attribute of the instance, not a ClassVar
     metadata: dict[str, Any] = {  # noqa: RUF012
         "render_modes": ["human", "rgb_array"],
@@ -207,11 +210,11 @@ class ServoTuningEnv(gym.Env):
     def __init__(
         self, render_mode: str | None = None, atlas: str | Atlas | None = None, **options: Any
     ) -> None:
-        unknown = set(options) - set(EnvConfig.names())
+        unknown = set(options) - set(self.config_class.names())
         if unknown:
             raise ValueError(
                 f"unknown argument(s) {sorted(unknown)}; valid: "
-                f"{['render_mode', 'atlas', *EnvConfig.names()]}"
+                f"{['render_mode', 'atlas', *self.config_class.names()]}"
             )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -219,8 +222,8 @@ class ServoTuningEnv(gym.Env):
                 f"{self.metadata['render_modes']}; got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.config = EnvConfig(**options)
-        self._core = TuningCore(1, self.config, atlas)
+        self.config = self.config_class(**options)
+        self._core = self.core_class(1, self.config, atlas)
         self.observation_space = self._core.observation_space
         self.action_space = self._core.action_space
         self._history: EpisodeHistory | None = None

@@ -37,7 +37,7 @@ from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_FLAT, INFO_TUNING, EnvInterface
+from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, EnvInterface, flat_keys
 from servo_env.envs.reset import RESET_OPTIONS
 
 
@@ -46,13 +46,15 @@ def make_core(
     max_episode_steps: int | None,
     atlas: str | Atlas | None,
     options: Mapping[str, Any],
+    core_class: type[TuningCore] = TuningCore,
+    config_class: type[EnvConfig] = EnvConfig,
 ) -> TuningCore:
     """The shared core of a vector environment; validates every argument."""
-    unknown = set(options) - set(EnvConfig.names())
+    unknown = set(options) - set(config_class.names())
     if unknown:
         raise ValueError(
             f"unknown argument(s) {sorted(unknown)}; valid: "
-            f"{['num_envs', 'max_episode_steps', 'atlas', *EnvConfig.names()]}"
+            f"{['num_envs', 'max_episode_steps', 'atlas', *config_class.names()]}"
         )
     if max_episode_steps is not None and not (
         is_int(max_episode_steps) and 1 <= max_episode_steps <= 10**6
@@ -64,7 +66,7 @@ def make_core(
     options = dict(options)
     options.setdefault("horizon", int(max_episode_steps) if max_episode_steps else 200)
     check_int("num_envs", num_envs, 1, 1 << 20)
-    return TuningCore(int(num_envs), EnvConfig(**options), atlas, max_steps=max_episode_steps)
+    return core_class(int(num_envs), config_class(**options), atlas, max_steps=max_episode_steps)
 
 
 def per_env_seeds(
@@ -100,6 +102,9 @@ class ServoTuningVectorEnv(VectorEnv):
     ``SyncVectorEnv`` returns them (``condition`` and ``tuning`` nested).
     """
 
+    # The core and options behind it (a subclass with another task replaces both).
+    core_class: type[TuningCore] = TuningCore
+    config_class: type[EnvConfig] = EnvConfig
     # VectorEnv declares metadata an attribute of the instance, not a ClassVar
     metadata: dict[str, Any] = {  # noqa: RUF012
         "render_modes": [],
@@ -127,7 +132,9 @@ class ServoTuningVectorEnv(VectorEnv):
             raise ValueError(
                 f"autoreset_mode must be one of {valid}; got {autoreset_mode!r}"
             ) from None
-        self._core = make_core(num_envs, max_episode_steps, atlas, options)
+        self._core = make_core(
+            num_envs, max_episode_steps, atlas, options, self.core_class, self.config_class
+        )
         self.config = self._core.cfg
         self.num_envs = self._core.n
         self.max_episode_steps = max_episode_steps
@@ -171,7 +178,7 @@ class ServoTuningVectorEnv(VectorEnv):
                 arr[idx] = info[key]
             return arr
 
-        for key in INFO_FLAT:
+        for key in flat_keys(parts[0][1]):
             out[key] = fill(key, parts[0][1][key].dtype)
             out["_" + key] = mask.copy()
         for group, keys in (("condition", INFO_CONDITION), ("tuning", INFO_TUNING)):
