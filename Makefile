@@ -25,6 +25,8 @@ run: $(STAMP)
 	$(BIN)/python -m servo_env.cli.bode --eps 1 --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --w 0.05:5:40 --png report/closed_loop/bode.png --json report/closed_loop/bode.json
 	$(BIN)/python -m servo_env.cli.settling --eps 1 --json report/closed_loop/settling.json --map-json report/closed_loop/settling_map.json --map-png report/closed_loop/settling_map.png
 	$(BIN)/python -m servo_env.cli.trends --eps 1 --md report/closed_loop/trends.md --json report/closed_loop/trends.json
+	$(BIN)/python -m agents.benchmark.tracking --out report/tracking
+	$(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
 
 BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-oracle
 # Five training seeds of the default PPO run (seed 1 is the shipped policy).

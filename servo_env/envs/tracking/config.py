@@ -31,12 +31,16 @@ class TrackingConfig(EnvConfig):
         ramping and jumping offsets: ``generators.RandomScenarios``).
     frequency : the reference's ``w*``; default ``(0.1, 0.5)`` (periods of 13-63
         ``t*``, longer than the loop's settling time of ~5-7 ``t*``).
+    circuit : ``"new"`` (default: the tuned configuration) or ``"conventional"`` (the
+        servovalve circuit in the same loop: the baseline; the actions then move
+        set-points that no valve of that circuit has).
     """
 
     eps: float = 1.0
     reward: str = "iae"  # the zone rewards do not apply
     error_scale: float = 0.01
     travel_weight: float = 0.1
+    circuit: str = "new"
     waveform: str | Sequence[str] | None = ("square", "two_step", "sine")
     frequency: float | tuple[float, float] | None = (0.1, 0.5)
 
@@ -50,3 +54,5 @@ class TrackingConfig(EnvConfig):
         check_real("eps", self.eps, EPS_MIN, EPS_MAX)
         check_real("error_scale", self.error_scale, 0.0, 1.0, lo_open=True)
         check_real("travel_weight", self.travel_weight, 0.0, 10.0)
+        if self.circuit not in ("new", "conventional"):
+            raise ValueError(f"circuit must be 'new' or 'conventional'; got {self.circuit!r}")

@@ -24,7 +24,7 @@ from servo_env.envs.pending import Pending
 from servo_env.envs.tracking.config import TrackingConfig
 from servo_env.envs.tracking.reward import TrackingReward
 from servo_env.model.options import ModelOptions
-from servo_env.model.packing import PHI
+from servo_env.model.packing import CONVENTIONAL, P_CONFIG, PHI
 from servo_env.model.params import PlantParams
 
 
@@ -32,6 +32,11 @@ class TrackingCore(TuningCore):
     """``n`` tracking environments in numpy arrays (module docstring)."""
 
     cfg: TrackingConfig
+
+    def __init__(self, n: int, config, atlas=None, *, max_steps: int | None = None):
+        super().__init__(n, config, atlas, max_steps=max_steps)
+        if self.cfg.circuit == "conventional":
+            self.prm[:, P_CONFIG] = CONVENTIONAL
 
     def _init_scoring(self, atlas) -> tuple[PlantParams, ModelOptions]:
         """No atlas; the tracking reward; the rig's parameters in the closed loop."""
