@@ -72,6 +72,7 @@ nav:
   - Speed: speed.md
   - Training: training.md
   - Datasets and offline tuners: datasets.md
+  - The closed loop: closed_loop.md
   - Command line: cli.md
   - Installing: install.md
   - API reference:
