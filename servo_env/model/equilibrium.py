@@ -182,22 +182,17 @@ def _closed_loop(prm, v, closed, tol, max_iter, on_failure):
         phi = equilibrium(open_prm[rows], cur, tol=tol, max_iter=max_iter)[:, PHI]
         return cur + e * phi - (1.0 + e) * v
 
-    args = (e, v[idx], idx.astype(float))
-    lo, hi = h(np.full(idx.size, -1.0), *args), h(np.full(idx.size, 1.0), *args)
-    cur = np.where(hi <= 0.0, 1.0, -1.0)  # saturated where h keeps one sign
-    inside = (lo < 0.0) & (hi > 0.0)
-    if inside.any():
-        k = np.flatnonzero(inside)
-        res = find_root(
-            h,
-            (np.full(k.size, -1.0), np.full(k.size, 1.0)),
-            args=tuple(a[k] for a in args),
-            tolerances={"xatol": 1e-15, "xrtol": 1e-15},
-        )
-        cur[k] = res.x
-    i[idx] = cur
-    y = equilibrium(open_prm, i, tol=tol, max_iter=max_iter, on_failure=on_failure)
-    return y
+    res = find_root(
+        h,
+        (np.full(idx.size, -1.0), np.full(idx.size, 1.0)),
+        args=(e, v[idx], idx.astype(float)),
+        tolerances={"xatol": 1e-15, "xrtol": 1e-15},
+    )
+    # Where h keeps one sign over [-1, 1] (an invalid bracket, status -1) the amplifier
+    # saturates: at +1 if h is still <= 0 there, else at -1.
+    saturated = np.where(res.f_bracket[1] <= 0.0, 1.0, -1.0)
+    i[idx] = np.where(res.status == -1, saturated, res.x)
+    return equilibrium(open_prm, i, tol=tol, max_iter=max_iter, on_failure=on_failure)
 
 
 def _accepted(prm, y, r, tol):
