@@ -234,35 +234,25 @@ def interface_of(env: Any) -> EnvInterface:
 
 INFO_CONDITION = ("v_off", "v_amp", "t_l", "temperature")
 INFO_TUNING = ("x0", "p_r", "p_r_effective")
-INFO_FLAT = (
-    "in_zone",
-    "gain_advantage_db",
-    "peak_margin_db",
-    "zone_margin_db",
-    "travel",
-    "action_clipped",
-    "n_clipped",
-    "time",
-    "step",
-)
 
 
 def flat_keys(info: dict[str, Any]) -> list[str]:
     """The keys of a core's info that stay flat: all but the condition's and the tuning's.
 
-    In the info's own order: ``INFO_FLAT`` for ServoTuning, the tracking entries
-    in its place for ServoTracking.
+    In the info's own order.  ServoTuning's: ``in_zone``, ``gain_advantage_db``,
+    ``peak_margin_db``, ``zone_margin_db``, ``travel``, ``action_clipped``,
+    ``n_clipped``, ``time``, ``step``; ServoTracking has its tracking entries in place
+    of the four zone ones (``envs.tracking.core``).
     """
     nested = (*INFO_CONDITION, *INFO_TUNING)
-    return [k for k in info if k not in nested and not k.startswith("_")]
+    return [k for k in info if k not in nested]
 
 
 def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """Per-environment info dicts from the core's info arrays.
 
-    Keys: ``in_zone``, ``gain_advantage_db``, ``peak_margin_db``,
-    ``zone_margin_db``, ``travel``, ``action_clipped`` (components clipped this
-    step), ``n_clipped`` (this episode), ``time`` (s), ``step``, and two dicts:
+    Keys: those of :func:`flat_keys` (``action_clipped``: components clipped this
+    step; ``n_clipped``: this episode; ``time`` in s), and two dicts:
     ``condition`` (``v_off``, ``v_amp``, ``t_l``, ``temperature``) and ``tuning``
     (``x0``, ``p_r``, ``p_r_effective``).
     """
