@@ -41,19 +41,11 @@ def bode(
     (default: the thesis's equations, no pressure floor).
     """
     params = PlantParams() if params is None else params
-    curves = [tuple(c) if len(c) == 4 else (*c, model) for c in curves]
-    models = [ModelOptions.coerce(c[3]) for c in curves]
+    curves = [(*c[:3], ModelOptions.coerce(c[3] if len(c) == 4 else model)) for c in curves]
+    models = [c[3] for c in curves]
     w = np.asarray(w, dtype=float)
     nc, nw = len(curves), len(w)
-    cfg = [c[0] for c in curves]
-    x0 = np.array([c[1] for c in curves])
-    pr = np.array([c[2] for c in curves])
-    prm1 = np.concatenate(
-        [
-            pack_params(1, params, config=c, x0=x, p_r=p, **m.pack_kwargs())
-            for c, x, p, m in zip(cfg, x0, pr, models, strict=True)
-        ]
-    )
+    prm1 = curve_params(curves, params)
     d = sine_dwell(np.repeat(prm1, nw, axis=0), np.tile(w, nc), v_off, v_amp)
     gain = steady_state_gain_db(prm1, v_off, v_amp)
     res = resonance(prm1, v_off, v_amp)
@@ -61,7 +53,7 @@ def bode(
     tag = {m.label() for m in models}
     for k, (c, x, p, _) in enumerate(curves):
         sl = slice(k * nw, (k + 1) * nw)
-        label = "conventional" if c == "conventional" else f"new x0={x:g} p_r={p:g}"
+        label = curve_label(c, x, p)
         if len(tag) > 1:  # mixed models: say which is which
             label += f" ({models[k].label()})"
         out.append(
@@ -87,6 +79,18 @@ def bode(
             bw = bandwidth(w, d.ar_db[sl], float(gain[k]))
             out[-1]["bandwidth_w"] = None if bw is None else float(bw)
     return out
+
+
+def curve_params(curves, params: PlantParams) -> np.ndarray:
+    """One parameter row per ``(config, x0, p_r, ModelOptions)`` curve, as one array."""
+    return np.concatenate(
+        [pack_params(1, params, config=c, x0=x, p_r=p, **m.pack_kwargs()) for c, x, p, m in curves]
+    )
+
+
+def curve_label(config: str, x0: float, p_r: float) -> str:
+    """``conventional`` or ``new x0=X p_r=P``, a curve's name in figures and tables."""
+    return "conventional" if config == "conventional" else f"new x0={x0:g} p_r={p_r:g}"
 
 
 def bandwidth(w: np.ndarray, ar_db: np.ndarray, gain_db: float) -> float | None:

@@ -27,6 +27,7 @@ constraints.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -45,8 +46,6 @@ DURATION = 60.0  # t* of each step record: the slowest feasible tunings settle i
 
 
 def _params(t_l: float, params: PlantParams | None) -> PlantParams:
-    from dataclasses import replace
-
     return replace(PlantParams() if params is None else params, t_l=float(t_l))
 
 
@@ -70,6 +69,15 @@ def evaluate(pp: PlantParams, eps: float, config, x0, p_r, v_from, v_to) -> dict
         "gain": gain.reshape(x0.shape),
         "w_d": m["w_d"].reshape(x0.shape),
     }
+
+
+def feasible(m: dict, conv: dict, overshoot_max: float) -> np.ndarray:
+    """Both constraints met and the record settled: ``G >= G_c``, overshoot, finite ``t_s``."""
+    return (
+        (np.asarray(m["gain"]) >= conv["gain"])
+        & (np.asarray(m["overshoot"]) <= overshoot_max)
+        & np.isfinite(m["t_s"])
+    )
 
 
 def _scalar(d: dict) -> dict:
@@ -103,8 +111,7 @@ def optimise(
     gp = np.linspace(0.0, PR_MAX, n_pr)
     X, R = np.meshgrid(gx, gp, indexing="ij")
     grid = evaluate(pp, eps, "new", X, R, v_from, v_to)
-    ok = (grid["gain"] >= conv["gain"]) & (grid["overshoot"] <= overshoot_max)
-    ok &= np.isfinite(grid["t_s"])
+    ok = feasible(grid, conv, overshoot_max)
     out: dict[str, Any] = {
         "t_l": t_l,
         "eps": eps,
@@ -143,8 +150,7 @@ def optimise(
         cands.append((float(np.exp(res.x[0])), float(res.x[1])))
     xs, ps = np.array(cands).T
     ev = evaluate(pp, eps, "new", xs, ps, v_from, v_to)
-    feas = (ev["gain"] >= conv["gain"]) & (ev["overshoot"] <= overshoot_max)
-    feas &= np.isfinite(ev["t_s"])
+    feas = feasible(ev, conv, overshoot_max)
     k = int(np.argmin(np.where(feas, ev["t_s"], np.inf)))
     opt = {"x0": float(xs[k]), "p_r": float(ps[k])} | {key: float(v[k]) for key, v in ev.items()}
     opt["speedup"] = conv["t_s"] / opt["t_s"]
@@ -171,8 +177,7 @@ def settling_map(
         conv = _scalar(evaluate(pp, eps, "conventional", 1.0, 0.0, v_from, v_to))
         X, R = np.meshgrid(gx, np.asarray(p_r_values, float), indexing="ij")
         g = evaluate(pp, eps, "new", X, R, v_from, v_to)
-        ok = (g["gain"] >= conv["gain"]) & (g["overshoot"] <= overshoot_max)
-        ok &= np.isfinite(g["t_s"])
+        ok = feasible(g, conv, overshoot_max)
         for j, p_r in enumerate(p_r_values):
             cell: dict[str, Any] = {
                 "t_l": float(t_l),
@@ -187,8 +192,7 @@ def settling_map(
 
             def f(lx, p_r=p_r, pp=pp, conv=conv):
                 m = _scalar(evaluate(pp, eps, "new", np.exp(lx), p_r, v_from, v_to))
-                feasible = m["gain"] >= conv["gain"] and m["overshoot"] <= overshoot_max
-                return m["t_s"] if feasible and np.isfinite(m["t_s"]) else 10 * DURATION
+                return m["t_s"] if feasible(m, conv, overshoot_max) else 10 * DURATION
 
             res = minimize_scalar(
                 f, bounds=(np.log(lo), np.log(hi)), method="bounded", options={"xatol": 1e-3}

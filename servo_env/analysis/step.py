@@ -81,9 +81,8 @@ class StepResponse:
 def speed_reference(prm: np.ndarray, v) -> np.ndarray:
     """``phi_ref``: ``(1 + eps) v`` in closed loop, ``v`` in open loop (module docstring)."""
     e_inv = prm[:, P_EPS_INV]
-    with np.errstate(divide="ignore"):
-        scale = np.where(e_inv > 0.0, 1.0 + 1.0 / np.where(e_inv > 0.0, e_inv, 1.0), 1.0)
-    return scale * v
+    closed = e_inv > 0.0
+    return np.where(closed, 1.0 + 1.0 / np.where(closed, e_inv, 1.0), 1.0) * v
 
 
 def _crossing(t: np.ndarray, r: np.ndarray, level: float) -> np.ndarray:
@@ -157,6 +156,14 @@ def step_metrics(
     }
 
 
+def _record(state, prm, inp, duration: float, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Times ``(m + 1,)`` from 0 and speeds ``(n, m + 1)`` from the state's, over ``duration``."""
+    phi_0 = state.y[:, PHI].copy()
+    phi = simulate(state, prm, inp, duration, m)[:, :, PHI]
+    t = np.concatenate([[0.0], duration * np.arange(1, m + 1) / m])
+    return t, np.concatenate([phi_0[:, None], phi], axis=1)
+
+
 def step_response(
     prm: np.ndarray, v_from=0.05, v_to=0.25, *, duration: float = 80.0
 ) -> StepResponse:
@@ -171,12 +178,9 @@ def step_response(
     duration = float(check_finite("duration", duration, 0.0, 2000.0, lo_open=True))
     m = int(np.ceil(duration * SAMPLES_PER_T))
     state = PlantState(equilibrium(prm, v0))
-    phi_0 = state.y[:, PHI].copy()
     inp = pack_input(n, kind="const", v_off=v1, v_amp=0.0, w=0.0)
-    phi = simulate(state, prm, inp, duration, m)[:, :, PHI]
-    t = duration * np.arange(1, m + 1) / m
-    t = np.concatenate([[0.0], t])
-    phi = np.concatenate([phi_0[:, None], phi], axis=1)
+    t, phi = _record(state, prm, inp, duration, m)
+    phi_0 = phi[:, 0]
     metrics = step_metrics(t, phi, phi_0, static_speed(prm, v1), speed_reference(prm, v1))
     return StepResponse(t, phi, np.broadcast_to(v1[:, None], phi.shape), phi_0, metrics)
 
@@ -209,10 +213,8 @@ def square_response(
     inp = pack_input(n, kind="square", v_off=off, v_amp=amp, w=w)
     if cycles > 1:
         simulate(state, prm, inp, (cycles - 1) * period, 1)
-    phi_0 = state.y[:, PHI].copy()
-    phi = simulate(state, prm, inp, period, m)[:, :, PHI]
-    t = np.concatenate([[0.0], period * np.arange(1, m + 1) / m])
-    phi = np.concatenate([phi_0[:, None], phi], axis=1)
+    t, phi = _record(state, prm, inp, period, m)
+    phi_0 = phi[:, 0]
     # Judge the rising half only: the falling edge is a step of its own.
     half = t <= 0.5 * period
     hi = off + amp

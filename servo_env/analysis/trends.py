@@ -60,6 +60,17 @@ CLAIMS = (
     ("p_r", "lower steady-state velocity", "phi_ss", -1),
 )
 
+# Chapter 8's two statements at the 5-turn tuning: (claim, metric, rule on new / conventional).
+CHAPTER_8 = (
+    (
+        "damped natural frequency about 1/sqrt2 of the conventional's",
+        "w_d",
+        lambda r: 0.6 <= r <= 0.85,
+    ),
+    ("settling time increased (2 %)", "settling_2", lambda r: r > 1.0),
+    ("settling time increased (5 %)", "settling_5", lambda r: r > 1.0),
+)
+
 
 def _judge(knob: np.ndarray, vals: np.ndarray, sign: int | None) -> tuple[str, float]:
     finite = np.isfinite(vals)
@@ -122,33 +133,20 @@ def step_trends(
                 }
             )
         new, conv = -2, -1
-        ratio = float(m["w_d"][new] / m["w_d"][conv])
-        rows.append(
-            {
-                "loop": loop,
-                "knob": "config",
-                "range": f"new x0 {NOMINAL[0]:g} p_r {NOMINAL[1]:g} vs conventional",
-                "claim": "damped natural frequency about 1/sqrt2 of the conventional's",
-                "metric": "w_d",
-                "values": [float(m["w_d"][new]), float(m["w_d"][conv])],
-                "statistic": "ratio",
-                "value": ratio,
-                "verdict": "agrees" if 0.6 <= ratio <= 0.85 else "disagrees",
-            }
-        )
-        for metric in ("settling_2", "settling_5"):
-            ts = float(m[metric][new] / m[metric][conv])
+        versus = f"new x0 {NOMINAL[0]:g} p_r {NOMINAL[1]:g} vs conventional"
+        for claim, metric, agrees in CHAPTER_8:
+            ratio = float(m[metric][new] / m[metric][conv])
             rows.append(
                 {
                     "loop": loop,
                     "knob": "config",
-                    "range": f"new x0 {NOMINAL[0]:g} p_r {NOMINAL[1]:g} vs conventional",
-                    "claim": f"settling time increased ({metric[-1]} %)",
+                    "range": versus,
+                    "claim": claim,
                     "metric": metric,
                     "values": [float(m[metric][new]), float(m[metric][conv])],
                     "statistic": "ratio",
-                    "value": ts,
-                    "verdict": "agrees" if ts > 1.0 else "disagrees",
+                    "value": ratio,
+                    "verdict": "agrees" if agrees(ratio) else "disagrees",
                 }
             )
     return {"input": {"v_from": v_from, "v_to": v_to}, "rows": rows}

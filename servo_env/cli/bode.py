@@ -66,6 +66,20 @@ def parse_curve(text: str) -> tuple:
     return ("new", x0, p_r, *model)
 
 
+def with_loop(curves, model: ModelOptions) -> list[tuple]:
+    """``(config, x0, p_r, ModelOptions)`` curves: the loop (``eps``) is ``model``'s.
+
+    An untagged curve takes ``model``; a curve with a ``MODEL`` tag keeps its tag's
+    floor (``cavitation``) in ``model``'s loop.
+    """
+    return [
+        (*c[:3], ModelOptions(cavitation=c[3].cavitation, eps=model.eps))
+        if len(c) == 4
+        else (*c, model)
+        for c in curves
+    ]
+
+
 def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
     """``START:STOP:N`` -> ``N`` log-spaced frequencies; ``0 < START < STOP``, ``2 <= N``."""
     try:
@@ -122,12 +136,10 @@ def main(argv=None) -> int:
 
     refuse_bad_outputs(ap, {"--png": args.png, "--json": args.json}, figures=("--png",))
     try:
-        curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
-        if args.eps is not None:  # the loop is the command line's, a MODEL tag its floor
-            curves = [
-                (*c[:3], ModelOptions(cavitation=len(c) == 4 and c[3].cavitation, eps=args.eps))
-                for c in curves
-            ]
+        model = ModelOptions(cavitation=args.cavitation, eps=args.eps)
+        curves = with_loop(
+            [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])], model
+        )
         w = parse_w(args.w)
         base = PlantParams(args.alpha, args.gamma, args.c_im, args.c_em, args.t_l, args.tau_v)
         params = params_at_temperature(args.temperature, base)
@@ -138,7 +150,7 @@ def main(argv=None) -> int:
             args.v_off,
             args.v_amp,
             params,
-            model=ModelOptions(cavitation=args.cavitation, eps=args.eps),
+            model=model,
         )
     except ValueError as e:
         ap.error(str(e))

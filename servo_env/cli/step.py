@@ -20,25 +20,19 @@ import argparse
 import json
 import time
 
-import numpy as np
-
+from servo_env.analysis.bode import curve_label, curve_params
 from servo_env.analysis.step import STEP_METRICS, square_response, step_response
-from servo_env.cli.bode import parse_curve
+from servo_env.cli.bode import parse_curve, with_loop
 from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_bad_outputs
 from servo_env.model.options import ModelOptions
-from servo_env.model.packing import EPS_MAX, EPS_MIN, pack_params
+from servo_env.model.packing import EPS_MAX, EPS_MIN
 from servo_env.model.params import PlantParams
 from servo_env.model.signals import W_MAX
 
 
 def responses(curves, v_from, v_to, square, duration, params):
     """The step (or square-wave) responses of ``curves`` as one batch."""
-    prm = np.concatenate(
-        [
-            pack_params(1, params, config=c[0], x0=c[1], p_r=c[2], **c[3].pack_kwargs())
-            for c in curves
-        ]
-    )
+    prm = curve_params(curves, params)
     if square is None:
         return step_response(prm, v_from, v_to, duration=duration)
     mid, half = 0.5 * (v_from + v_to), 0.5 * (v_to - v_from)
@@ -47,7 +41,7 @@ def responses(curves, v_from, v_to, square, duration, params):
     return square_response(prm, mid, half, w=square, cycles=3)
 
 
-def plot_steps(curves, labels, res, path: str, title: str) -> None:
+def plot_steps(labels, res, path: str, title: str) -> None:
     """``phi(t*)`` per curve with its final value, 2 % band and the command."""
     import matplotlib
 
@@ -108,13 +102,10 @@ def main(argv=None) -> int:
 
     refuse_bad_outputs(ap, {"--png": args.png, "--json": args.json}, figures=("--png",))
     try:
-        ModelOptions(eps=args.eps)  # validates --eps before any work
-        curves = [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])]
-        # A curve's MODEL tag (thesis / floor) keeps its floor; the loop is the command line's.
-        curves = [
-            (*c[:3], ModelOptions(cavitation=len(c) == 4 and c[3].cavitation, eps=args.eps))
-            for c in curves
-        ]
+        model = ModelOptions(eps=args.eps)  # validates --eps before any work
+        curves = with_loop(
+            [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])], model
+        )
         if args.square is not None and not 0 < args.square <= W_MAX:
             raise ValueError(f"--square must be in (0, {W_MAX:g}]; got {args.square}")
         t0 = time.perf_counter()
@@ -122,10 +113,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     seconds = time.perf_counter() - t0
-    labels = [
-        "conventional" if c[0] == "conventional" else f"new x0={c[1]:g} p_r={c[2]:g}"
-        for c in curves
-    ]
+    labels = [curve_label(*c[:3]) for c in curves]
     loop = "open loop" if args.eps is None else f"closed loop eps {args.eps:g}"
     kind = "step" if args.square is None else f"square wave w* {args.square:g}"
     rows = [
@@ -156,7 +144,6 @@ def main(argv=None) -> int:
     if args.png:
         with atomic_write(args.png) as tmp:
             plot_steps(
-                curves,
                 labels,
                 res,
                 str(tmp),
