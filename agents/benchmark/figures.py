@@ -37,7 +37,8 @@ def colour_map(names) -> dict:
     return out
 
 
-def _save(fig, path):
+def save_figure(fig, path) -> None:
+    """Write ``fig`` as a PNG at ``path``, atomically (``fileio.atomic_write``)."""
     with atomic_write(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
 
@@ -84,7 +85,7 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
         fontsize=9,
     )
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -142,7 +143,7 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
         fontsize=10,
     )
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -191,5 +192,5 @@ def plot_tunings(
     a2.set_title("distribution of the x0 chosen", fontsize=8)
     a2.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)

@@ -201,7 +201,8 @@ def oracle_rows(pooled: dict, groups, oracle: str = "zone-oracle") -> list[dict]
     return rows
 
 
-def _csv(rows) -> str:
+def csv_text(rows: list[dict]) -> str:
+    """``rows`` (dicts with the same keys) as CSV text with a header."""
     buf = io.StringIO(newline="")
     w = csv.DictWriter(buf, fieldnames=list(rows[0]))
     w.writeheader()
@@ -241,8 +242,8 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
         "paired": paired_rows(pooled, groups),
         "oracle": oracle_rows(pooled, groups),
     }
-    atomic_write_text(out / "results.csv", _csv(tables["summary"]))
-    atomic_write_text(out / "episodes.csv", _csv(episode_rows(metrics, groups)))
+    atomic_write_text(out / "results.csv", csv_text(tables["summary"]))
+    atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups)))
     lines = [
         "# servo_env/ServoTuning-v1 benchmark",
         "",

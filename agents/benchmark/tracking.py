@@ -15,14 +15,16 @@ improvement).  Writes ``episodes.csv``, ``results.csv``, ``results.md`` and
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
 
 from agents.baselines.tracking import NOMINAL, HeldTuning, SettlingMapOracle, settling_table
+from agents.benchmark.figures import colour_map, save_figure
+from agents.benchmark.report import csv_text
 from agents.benchmark.stats import aggregate, paired
+from servo_env.common.fileio import atomic_write_text
 from servo_env.envs.tracking.envs import ServoTrackingVectorEnv
 
 SEED0 = 7_000_000
@@ -107,18 +109,21 @@ def plot_returns(res: dict, path: Path, setting: str) -> None:
     import matplotlib.pyplot as plt
 
     names = list(res)
+    colours = colour_map(names)
     fig, ax = plt.subplots(figsize=(7.5, 4))
     data = [res[k]["return"] for k in names]
     ax.boxplot(data, showfliers=False)
     rng = np.random.default_rng(0)
     for j, d in enumerate(data):
-        ax.plot(1 + j + rng.uniform(-0.15, 0.15, len(d)), d, ".", color=f"C{j}", alpha=0.6)
+        ax.plot(
+            1 + j + rng.uniform(-0.15, 0.15, len(d)), d, ".", color=colours[names[j]], alpha=0.6
+        )
     ax.set_xticks(range(1, len(names) + 1), names, fontsize=8)
     ax.set_ylabel("episode return (higher: closer tracking)")
     ax.set_title(f"ServoTracking-v0, {setting}: {len(data[0])} test episodes", fontsize=9)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -146,29 +151,23 @@ def main(argv=None) -> int:
         for a in res
         if a != b and not (b == "fixed" and a == "conventional")
     }
-    with (out / "episodes.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["tuner", "episode", "seed", "return", "error", "error_true"])
-        for k, v in res.items():
-            for i in range(args.episodes):
-                w.writerow(
-                    [
-                        k,
-                        i,
-                        SEED0 + i,
-                        repr(v["return"][i]),
-                        repr(v["error"][i]),
-                        repr(v["error_true"][i]),
-                    ]
-                )
-    with (out / "results.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["tuner", *next(iter(stats.values())).keys()])
-        for k, s in stats.items():
-            w.writerow([k, *(repr(x) for x in s.values())])
-    (out / "results.md").write_text(markdown(res, stats, pairs, setting, args.episodes))
-    (out / "pairs.json").write_text(
-        json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
+    episodes = [
+        {
+            "tuner": k,
+            "episode": i,
+            "seed": SEED0 + i,
+            "return": float(v["return"][i]),
+            "error": float(v["error"][i]),
+            "error_true": float(v["error_true"][i]),
+        }
+        for k, v in res.items()
+        for i in range(args.episodes)
+    ]
+    atomic_write_text(out / "episodes.csv", csv_text(episodes))
+    atomic_write_text(out / "results.csv", csv_text([{"tuner": k, **s} for k, s in stats.items()]))
+    atomic_write_text(out / "results.md", markdown(res, stats, pairs, setting, args.episodes))
+    atomic_write_text(
+        out / "pairs.json", json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
     )
     plot_returns(res, out / "returns.png", setting)
     print(f"wrote {out}/results.md")
