@@ -99,3 +99,21 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
         assert section in md, section
     for f in ("episodes.png", "traces.png", "tunings.png"):
         assert (out / f).stat().st_size > 1000
+
+
+def test_aggregate_is_reproducible_whatever_the_global_generator_holds():
+    # rliable resamples from numpy's global generator: without a seed of its own, two
+    # calls on the same scores gave intervals apart by ~1 % of their width.
+    rng = np.random.default_rng(3)
+    scores = {"a": rng.normal(size=48), "b": rng.normal(size=(5, 48))}
+    np.random.seed(1)  # noqa: NPY002  (the global generator is the subject)
+    first = aggregate(scores)
+    np.random.seed(2)  # noqa: NPY002  (the global generator is the subject)
+    before = np.random.get_state()  # noqa: NPY002
+    second = aggregate(scores)
+    assert first == second
+    # ...and the caller's generator is left where it was.
+    after = np.random.get_state()  # noqa: NPY002
+    assert before[0] == after[0]
+    np.testing.assert_array_equal(before[1], after[1])
+    assert before[2:] == after[2:]

@@ -18,7 +18,10 @@ over several seeds (runs), so a metric of one policy is a ``(runs, episodes)`` a
   overlapping per-policy intervals ignore) and rliable's probability of
   improvement ``P(a > b)``.
 
-Bootstraps use a fixed seed, so a report is reproducible to the digit.
+Bootstraps use a fixed seed, so a report is reproducible to the digit.  rliable's
+``StratifiedBootstrap`` draws its resamples from numpy's *global* generator
+(``np.random.choice``), whatever ``random_state`` it is given, so :func:`aggregate`
+seeds that generator for the call and gives the caller its state back.
 """
 
 from __future__ import annotations
@@ -56,13 +59,22 @@ def aggregate(scores: dict, reps: int = REPS) -> dict:
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
     data = {k: _as_runs(v) for k, v in scores.items()}
-    with warnings.catch_warnings():
-        # arch (rliable's bootstrap) warns that RandomState is deprecated; the fixed
-        # seed is what makes the report reproducible.
-        warnings.simplefilter("ignore", FutureWarning)
-        point, ci = rly.get_interval_estimates(
-            data, both, task_bootstrap=True, reps=reps, random_state=np.random.RandomState(SEED)
-        )
+    caller_state = np.random.get_state()  # noqa: NPY002  (rliable uses the legacy global)
+    np.random.seed(SEED)  # noqa: NPY002  (rliable resamples from it: module docstring)
+    try:
+        with warnings.catch_warnings():
+            # arch (rliable's bootstrap) warns that RandomState is deprecated; the fixed
+            # seed is what makes the report reproducible.
+            warnings.simplefilter("ignore", FutureWarning)
+            point, ci = rly.get_interval_estimates(
+                data,
+                both,
+                task_bootstrap=True,
+                reps=reps,
+                random_state=np.random.RandomState(SEED),
+            )
+    finally:
+        np.random.set_state(caller_state)  # noqa: NPY002
     out = {}
     for k in data:
         if np.ptp(data[k]) == 0:  # a constant (the conventional): no spread to resample
