@@ -9,7 +9,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_helpers import random_actions, rollout
+from env_helpers import random_actions, rollout, same
 
 import servo_env
 from servo_env.atlas import atlas as atlas_mod
@@ -29,10 +29,6 @@ from servo_env.scenarios.scenario import Scenario
 
 ATLAS_TOL_DB = atlas_mod.ATLAS_TOL_DB
 COMPONENT_TOL_DB = atlas_mod.COMPONENT_TOL_DB
-
-
-def same(a, b):
-    return np.array_equal(np.asarray(a), np.asarray(b))
 
 
 def make(atlas_path, **kw):

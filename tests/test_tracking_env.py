@@ -3,7 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from env_helpers import random_actions, rollout
+from env_helpers import random_actions, rollout, same
 
 import servo_env  # noqa: F401  (registers the ids)
 from servo_env.envs.tracking.config import TrackingConfig
@@ -16,10 +16,6 @@ from servo_env.envs.tracking.reward import TrackingReward
 from servo_env.model.packing import P_EPS_INV
 
 ID = "servo_env/ServoTracking-v0"
-
-
-def same(a, b):
-    return np.array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_registered_with_time_limit_vector_entry_point_and_closed_loop():
