@@ -28,7 +28,7 @@ from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.runs import errors, hyperparams, model_set
 from agents.runs.legacy import moved_custom_objects
-from servo_env import ENV_ID
+from servo_env import ENV_ID, TRACKING_ID
 
 DOMAIN_METRICS = (
     "time_in_zone_pct",
@@ -114,24 +114,37 @@ def make_vec_env(
     training: bool = True,
     vecnormalize=None,
     fixed_scenarios: bool = False,
+    reseed: bool = False,
+    env_id: str = ENV_ID,
 ):
     """The training (or evaluation) stack of the module docstring.
+
+    ``env_id``: ``ENV_ID`` (ServoTuning, monitored by :class:`ServoMonitor`) or
+    ``TRACKING_ID`` (ServoTracking's SB3 VecEnv under SB3's plain ``VecMonitor``: its
+    episode return is the tracking benchmark's metric).
 
     ``vecnormalize``: statistics to continue from, a path or an unpickled ``VecNormalize``
     (``model_set.check_set`` loads them); their ``norm_reward`` is kept when ``training`` and
     turned off otherwise.  ``fixed_scenarios``: reset env ``i`` onto scenario ``i`` of the
     env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`, innermost so that
-    SB3's ``sync_envs_normalization`` sees matching wrapper stacks).
+    SB3's ``sync_envs_normalization`` sees matching wrapper stacks); ``reseed``: the
+    same seeds ``seed + i`` at every ``reset()``, the scenarios drawn (:class:`ReseedEval`).
     """
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     from servo_env.envs.sb3 import ServoTuningVecEnv
+    from servo_env.envs.tracking.envs import ServoTrackingVecEnv
 
-    venv = ServoTuningVecEnv(num_envs=n_envs, **(env_kwargs or {}))
+    if env_id not in (ENV_ID, TRACKING_ID):
+        raise ValueError(f"env_id must be {ENV_ID!r} or {TRACKING_ID!r}; got {env_id!r}")
+    cls = ServoTuningVecEnv if env_id == ENV_ID else ServoTrackingVecEnv
+    venv = cls(num_envs=n_envs, **(env_kwargs or {}))
     venv.seed(seed)
     if fixed_scenarios:
         venv = FixedScenarioEval(venv, seed)
-    venv = ServoMonitor(venv)
+    elif reseed:
+        venv = ReseedEval(venv, seed)
+    venv = ServoMonitor(venv) if env_id == ENV_ID else VecMonitor(venv)
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack)
     if vecnormalize is not None:
@@ -148,12 +161,12 @@ def make_vec_env(
     return venv
 
 
-class FixedScenarioEval(VecEnvWrapper):
-    """Every ``reset()`` puts env ``i`` on scenario ``i`` of the env's fixed set, seed ``seed + i``.
+class ReseedEval(VecEnvWrapper):
+    """Every ``reset()`` seeds env ``i`` with ``seed + i``: each evaluation runs the same episodes.
 
     SB3's ``evaluate_policy`` resets the env once and counts episodes per env;
-    with ``num_envs`` equal to the number of scenarios and ``n_eval_episodes``
-    the same, every evaluation runs the same episodes.
+    with ``n_eval_episodes`` equal to ``num_envs``, every evaluation runs env ``i``'s
+    one episode, drawn from seed ``seed + i``.
     """
 
     def __init__(self, venv, seed: int):
@@ -161,14 +174,26 @@ class FixedScenarioEval(VecEnvWrapper):
         self.eval_seed = seed
 
     def reset(self):
-        """Seed ``seed + i`` and reset env ``i`` onto scenario ``i`` of the fixed set."""
+        """Seed ``seed + i`` and reset env ``i``."""
         self.venv.seed(self.eval_seed)
-        self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
         return self.venv.reset()
 
     def step_wait(self):
         """Step the wrapped envs, unchanged."""
         return self.venv.step_wait()
+
+
+class FixedScenarioEval(ReseedEval):
+    """Every ``reset()`` puts env ``i`` on scenario ``i`` of the env's fixed set, seed ``seed + i``.
+
+    With ``num_envs`` equal to the number of scenarios (``ReseedEval``'s rule).
+    """
+
+    def reset(self):
+        """Seed ``seed + i`` and reset env ``i`` onto scenario ``i`` of the fixed set."""
+        self.venv.seed(self.eval_seed)
+        self.venv.set_options([{"scenario": i} for i in range(self.num_envs)])
+        return self.venv.reset()
 
 
 class LearnedPolicy:
@@ -198,14 +223,19 @@ class LearnedPolicy:
         )
 
     @classmethod
-    def load(cls, path, algo: str | None = None) -> LearnedPolicy:
+    def load(cls, path, algo: str | None = None, env_id: str = ENV_ID) -> LearnedPolicy:
         """The model at ``path``, its run checked; ``algo`` defaults to the run's.
 
-        A ``RunError`` if ``algo`` is not the run's, no algorithm is known, or the model does
-        not load.
+        A ``RunError`` if ``algo`` is not the run's, the run was trained on another env
+        than ``env_id``, no algorithm is known, or the model does not load.
         """
         ms = model_set.model_set(path)
         checked = model_set.check_set(ms, need_replay_buffer=False)
+        if checked.info.env_id != env_id:
+            raise errors.RunError(
+                f"{ms.model} was trained on {checked.info.env_id}, not {env_id} (its run's "
+                "config.yml)"
+            )
         trained = checked.info.algo
         if algo is not None and trained is not None and algo != trained:
             raise errors.RunError(

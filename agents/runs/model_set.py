@@ -57,7 +57,7 @@ from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
 from agents.runs.legacy import legacy_hyperparams
 from agents.runs.manifest import verify_manifest, write_manifest
 from agents.runs.zoo_yaml import read_yaml
-from servo_env import ENV_ID, LEGACY_ENV_ID
+from servo_env import ENV_ID, LEGACY_ENV_ID, TRACKING_ID
 from servo_env.common.fileio import atomic_write
 
 OFF_POLICY = ("sac",)
@@ -105,6 +105,7 @@ class RunInfo:
     hyperparams: dict  # raw, as given
     resolved: Resolved
     args: dict
+    env_id: str = ENV_ID  # the env its config.yml is keyed by
 
     @property
     def normalized(self) -> bool:
@@ -244,8 +245,10 @@ def read_run(ms: ModelSet) -> RunInfo:
         legacy = _read_mapping(cfg_path)
         raw = legacy_hyperparams(dict(legacy))
         return RunInfo(run, "legacy", legacy.get("algo"), raw, resolve(raw), args)
-    raw = read_hyperparams(cfg_path)
-    return RunInfo(run, "ours", args.get("algo"), raw, resolve(raw), args)
+    # a run of ServoTracking (agents.learning.tracking) keys its config by that env's id
+    env_id = TRACKING_ID if TRACKING_ID in _read_mapping(cfg_path) else ENV_ID
+    raw = read_hyperparams(cfg_path, env_id)
+    return RunInfo(run, "ours", args.get("algo"), raw, resolve(raw), args, env_id)
 
 
 def zip_timesteps(path) -> int:
