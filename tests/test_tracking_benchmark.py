@@ -3,9 +3,19 @@
 import csv
 
 import numpy as np
+import pytest
 
-from agents.baselines.tracking import NOMINAL, HeldTuning, SettlingMapOracle
+from agents.baselines.tracking import (
+    GRID,
+    NOMINAL,
+    HeldTuning,
+    IdentifiedSettlingMap,
+    SettlingMapOracle,
+    best_fixed,
+    grid_returns,
+)
 from agents.benchmark import tracking
+from agents.common.tracking_episodes import VAL_SEED0, run_tuner
 
 
 def test_same_episodes_for_every_tuner_and_a_starved_orifice_loses():
@@ -18,6 +28,27 @@ def test_same_episodes_for_every_tuner_and_a_starved_orifice_loses():
     np.testing.assert_allclose(good["error"], good["error_true"])  # ideal sensors
 
 
+def test_grid_batch_equals_each_tuning_run_alone():
+    seeds = [VAL_SEED0, VAL_SEED0 + 1]
+    grid = (GRID[0], GRID[-1], (0.379, 0.1))
+    ret = grid_returns(seeds, {}, grid)
+    for c, (x0, p_r) in enumerate(grid):
+        alone = run_tuner(HeldTuning(x0, p_r), seeds, {})["return"]
+        np.testing.assert_allclose(ret[c], alone, rtol=1e-12)
+
+
+def test_best_fixed_is_the_grid_cell_best_on_validation_and_beats_five_turns():
+    tuned = best_fixed({}, episodes=4)
+    assert (tuned.x0, tuned.p_r) in GRID
+    seeds = range(VAL_SEED0, VAL_SEED0 + 4)
+    mine = run_tuner(tuned, seeds, {})["return"].mean()
+    five_turns = run_tuner(HeldTuning(*NOMINAL), seeds, {})["return"].mean()
+    # The thesis's 5 turns at 100 psi throttle the return line: on the task's own
+    # episodes a wider orifice at low back pressure tracks closer (measured: -582
+    # against -755 over 16 validation episodes).
+    assert mine > five_turns + 20.0
+
+
 def test_map_oracle_reads_the_true_load():
     o = SettlingMapOracle(1.0, t_l_values=(0.058, 0.232))
     from servo_env.envs.tracking.envs import ServoTrackingEnv
@@ -28,16 +59,56 @@ def test_map_oracle_reads_the_true_load():
     np.testing.assert_allclose(a, iface.actions.action(*o.tunings.T), rtol=1e-6)
 
 
+@pytest.mark.parametrize("sensors", ["ideal", "rig"])
+def test_identification_finds_the_load_in_the_closed_loop(sensors):
+    from servo_env.envs.tracking.envs import ServoTrackingVectorEnv
+
+    kw = {} if sensors == "ideal" else {"sensors": "rig"}
+    n = 8
+    env = ServoTrackingVectorEnv(n, max_episode_steps=200, autoreset_mode="Disabled", **kw)
+    tuner = IdentifiedSettlingMap(1.0, t_l_values=(0.058, 0.232))
+    tuner.reset(n)
+    obs, info = env.reset(seed=list(range(VAL_SEED0, VAL_SEED0 + n)))
+    errs = []
+    for k in range(60):
+        act = tuner(env.interface, obs, info)
+        if k >= 4:  # the window holds 4 intervals of the episode
+            errs.append(tuner.last_estimate["t_l"] - np.asarray(info["condition"]["t_l"]))
+        obs, _, _, _, info = env.step(act)
+    # The torque balance needs no spool model, so the loop's current does not enter:
+    # median error 0.003 (ideal) and 0.005 (rig) of a load range 0-0.23, measured on 16
+    # episodes; larger errors are the windows that straddle a load jump.
+    assert np.median(np.abs(errs)) < 0.01
+
+
 def test_report_files(tmp_path):
-    assert tracking.main(["--out", str(tmp_path), "--episodes", "3"]) == 0
+    assert tracking.main(["--out", str(tmp_path), "--episodes", "3", "--learned", ""]) == 0
     rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
-    assert len(rows) == 3 * 4
-    assert {r["tuner"] for r in rows} == {
+    names = {
         "conventional",
         "fixed",
+        "best-fixed",
         "settling-table",
+        "settling-map-identified",
         "settling-map-oracle",
+        "held-hindsight",
     }
+    assert len(rows) == 3 * len(names)
+    assert {r["tuner"] for r in rows} == names
+    ret = {(r["tuner"], r["episode"]): float(r["return"]) for r in rows}
+    for i in "012":  # hindsight holds, per episode, the grid's best: best-fixed is a cell
+        assert ret["held-hindsight", i] >= ret["best-fixed", i]
+    res = {r["tuner"]: r for r in csv.DictReader((tmp_path / "results.csv").open())}
+    assert float(res["best-fixed"]["gap_closed"]) == pytest.approx(0.0, abs=1e-12)
+    assert float(res["held-hindsight"]["gap_closed"]) == pytest.approx(1.0)
     md = (tmp_path / "results.md").read_text()
     assert "Wilcoxon" in md
+    assert "gap closed" in md
     assert (tmp_path / "returns.png").stat().st_size > 5000
+
+
+def test_learned_argument_is_checked(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        tracking.main(["--out", str(tmp_path), "--learned", "ppo=/no/such/model.zip"])
+    assert e.value.code == 2
+    assert "--learned" in capsys.readouterr().err

@@ -7,6 +7,12 @@
 * ``settling-map-oracle``: the optimiser's load x back-pressure map looked up at the
   *true* load each step (the row nearest ``info["condition"]["t_l"]``, its
   best-settling cell): privileged, a simulator's yardstick, not a rig's tuner.
+* ``settling-map-identified``: the same map at the load that ``zone-adaptive``'s
+  identification (``identification.ConditionIdentifier``, the torque balance over
+  the last 4 intervals of measured speed and pressures) finds: the rig's version.
+* ``best-fixed``: the held tuning of the grid :data:`GRID` with the highest mean
+  return on the validation episodes (``agents.common.tracking_episodes``): a constant
+  tuned for the task itself, the strongest tuner here that reads nothing.
 
 The conventional circuit in the same loop is the env with ``circuit="conventional"``
 (``agents.benchmark.tracking``).  Each tuner maps ``(obs, info)`` of a batch to
@@ -15,26 +21,52 @@ actions through the env's one action map.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from agents.baselines.identification import ConditionIdentifier
+from agents.common.tracking_episodes import VAL_SEED0, run_tuner
 from servo_env.analysis.settling import optimise, settling_map
 
 NOMINAL = (0.379, 0.1)
+# Held tunings searched by best-fixed (and the benchmark's hindsight yardstick): the
+# action map's x0 range 0.05-1.5 (5 turns is 0.379) and relief settings up to 0.3,
+# above which every tuning of the validation episodes tracks worse.
+GRID_X0 = (0.2, 0.379, 0.6, 0.8, 1.0, 1.25, 1.5)
+GRID_P_R = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)
+GRID = tuple((x, p) for x in GRID_X0 for p in GRID_P_R)
 
 
 @dataclass
 class HeldTuning:
-    """One tuning ``(x0, p_r)`` for every environment and step."""
+    """One tuning ``(x0, p_r)`` held every step: scalars (all envs) or one per env."""
 
-    x0: float
-    p_r: float
+    x0: float | np.ndarray
+    p_r: float | np.ndarray
 
     def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
         """The held tuning's action, for each row of ``obs``."""
-        u = interface.actions.action(self.x0, self.p_r)
-        return np.broadcast_to(u, (len(obs), 2)).astype(np.float32)
+        u = np.asarray(interface.actions.action(self.x0, self.p_r), np.float32)
+        return np.broadcast_to(u.reshape(-1, 2), (len(obs), 2)).copy()
+
+
+def grid_returns(seeds, env_kwargs: dict, grid=GRID) -> np.ndarray:
+    """Returns ``(len(grid), len(seeds))`` of every held tuning of ``grid`` on ``seeds``.
+
+    One batch: env ``c * len(seeds) + e`` holds tuning ``c`` on episode ``e``.
+    """
+    seeds = list(seeds)
+    x0, p_r = (np.repeat(np.asarray(g, float), len(seeds)) for g in zip(*grid, strict=True))
+    rec = run_tuner(HeldTuning(x0, p_r), seeds * len(grid), env_kwargs)
+    return rec["return"].reshape(len(grid), len(seeds))
+
+
+def best_fixed(env_kwargs: dict, episodes: int = 16) -> HeldTuning:
+    """The grid's held tuning of highest mean return on ``episodes`` validation episodes."""
+    ret = grid_returns(range(VAL_SEED0, VAL_SEED0 + episodes), env_kwargs)
+    return HeldTuning(*GRID[int(ret.mean(axis=1).argmax())])
 
 
 def settling_table(eps: float) -> HeldTuning:
@@ -45,22 +77,59 @@ def settling_table(eps: float) -> HeldTuning:
     return HeldTuning(opt["x0"], opt["p_r"])
 
 
+@functools.lru_cache(maxsize=8)
+def map_tunings(eps: float, t_l_values: tuple) -> tuple:
+    """Per load of ``t_l_values``, the settling map's best-settling ``(x0, p_r)``.
+
+    ``NOMINAL`` where no cell is feasible.  Cached: the map takes seconds, and the
+    oracle and the identified tuner read the same one.
+    """
+    m = settling_map(t_l_values=t_l_values, eps=eps)
+    best = []
+    for t in t_l_values:
+        cells = [c for c in m["cells"] if c["t_l"] == t and c["t_s"] is not None]
+        c = min(cells, key=lambda c: c["t_s"]) if cells else None
+        best.append(NOMINAL if c is None else (c["x0"], c["p_r"]))
+    return tuple(best)
+
+
 class SettlingMapOracle:
     """The map's best cell at the true load (module docstring); privileged."""
 
     def __init__(self, eps: float, t_l_values=(0.0, 0.058, 0.116, 0.174, 0.232)):
-        m = settling_map(t_l_values=t_l_values, eps=eps)
         self.t_l = np.asarray(t_l_values, float)
-        best = []
-        for t in t_l_values:
-            cells = [c for c in m["cells"] if c["t_l"] == t and c["t_s"] is not None]
-            c = min(cells, key=lambda c: c["t_s"]) if cells else None
-            best.append(NOMINAL if c is None else (c["x0"], c["p_r"]))
-        self.tunings = np.asarray(best, float)
+        self.tunings = np.asarray(map_tunings(float(eps), tuple(t_l_values)), float)
+
+    def load(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
+        """The load each environment's cell is chosen at: the true one."""
+        return np.asarray(info["condition"]["t_l"], float)
 
     def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
-        """Each environment's action: the cell of the load nearest its true load."""
-        t_l = np.asarray(info["condition"]["t_l"], float)
+        """Each environment's action: the cell of the load nearest :meth:`load`'s."""
+        t_l = self.load(interface, obs, info)
         k = np.abs(t_l[:, None] - self.t_l[None, :]).argmin(axis=1)
         x0, p_r = self.tunings[k].T
         return np.asarray(interface.actions.action(x0, p_r), np.float32).reshape(-1, 2)
+
+
+class IdentifiedSettlingMap(SettlingMapOracle):
+    """The map's best cell at the *identified* load (module docstring): no privilege."""
+
+    def __init__(self, eps: float, t_l_values=(0.0, 0.058, 0.116, 0.174, 0.232), window=4):
+        super().__init__(eps, t_l_values)
+        self.window = window
+        self._ident: ConditionIdentifier | None = None
+        self.last_estimate: dict | None = None
+
+    def reset(self, n: int) -> None:
+        """``n`` new episodes: forget every identified history."""
+        self._ident = None
+
+    def load(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
+        """The torque balance's load over the last ``window`` intervals of readings."""
+        if self._ident is None or self._ident.n != len(obs):
+            self._ident = ConditionIdentifier(
+                len(obs), interface.observations, interface.dt_star, self.window
+            )
+        self.last_estimate = self._ident.update(obs)
+        return self.last_estimate["t_l"]
