@@ -389,6 +389,35 @@ def _door(args, ap):
     return scen, groups, specs, out
 
 
+def context(args, scen, groups) -> list[str]:
+    """The lines of ``results.md`` that name the scenario set and the atlas."""
+    from collections import Counter
+
+    from servo_env.atlas.atlas import Atlas, default_path
+
+    kw = args.env_kwargs or {}
+    path = kw.get("atlas") or default_path(bool(kw.get("cavitation", False)))
+    atlas = Atlas.load(path)
+    nodes = int(np.prod([len(v) for v in atlas.grid.values()]))
+    shipped = Path(path).resolve() == default_path(atlas.meta["model"]["cavitation"]).resolve()
+    counts = ", ".join(f"{n} {g}" for g, n in Counter(groups).items())
+    if set(groups) == {"nominal", "drift"}:
+        counts += "; `nominal` holds the oil at 45 degC, `drift` lets it drift over 30-60 degC"
+    return [
+        f"**Scenarios**: `{scenario_sets.path_of(args.scenarios).name}` ({len(scen)} "
+        f"episodes: {counts}), {args.horizon} steps of 0.1 s each, every policy on the "
+        "same episodes.",
+        f"**Atlas** (scores every reward and zone metric): `{Path(path).name}`"
+        + (" (the shipped one)" if shipped else "")
+        + f", {nodes:,} nodes over (x0, p_r, v_off, v_amp/v_off, t_l, oil temperature),"
+        + (
+            " the vacuum-floored model."
+            if atlas.meta["model"]["cavitation"]
+            else " the thesis's model."
+        ),
+    ]
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -450,7 +479,7 @@ def main(argv=None) -> int:
     if args.env_kwargs:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
     notes.append("seconds per policy: " + json.dumps(seconds))
-    report.write(out, metrics, groups, notes)
+    report.write(out, metrics, groups, notes, context(args, scen, groups))
     figures.plot_episodes(metrics, groups, out / "episodes.png")
     if recs:
         ep = (

@@ -43,8 +43,37 @@ def save_figure(fig, path) -> None:
         fig.savefig(tmp, dpi=110, format="png")
 
 
+# Held tunings that miss the zone by far: they would set the margin axis and squeeze
+# the band where the tuners differ, so the axis ignores them and their points below
+# it are drawn on its edge as triangles.
+FAR = ("fixed",)
+
+
+def _margin_limits(pooled: dict, names) -> tuple[float, float] | None:
+    """The margin axis: every episode of every policy not in :data:`FAR`, padded 5 %."""
+    vals = [pooled[n]["zone_margin_db"].mean(axis=0) for n in names if n not in FAR]
+    if not vals:
+        return None
+    lo, hi = float(min(v.min() for v in vals)), float(max(v.max() for v in vals))
+    pad = 0.05 * max(hi - lo, 1e-3)
+    return lo - pad, hi + pad
+
+
+def unique_labels(ax) -> tuple[list, list]:
+    """The legend's handles and labels, one per policy: seeds ``NAME.sN`` become ``NAME``."""
+    seen: dict[str, object] = {}
+    for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+        m = SEED.match(lab)
+        seen.setdefault(m["base"] if m else lab, h)
+    return list(seen.values()), list(seen)
+
+
 def plot_episodes(metrics: dict, groups, path: Path) -> None:
-    """Per-episode time in zone and margin by policy and group (strips over boxes)."""
+    """Per-episode time in zone and margin by policy and group (strips over boxes).
+
+    The margin axis spans the policies not in :data:`FAR`; their points beyond it sit
+    on its edge as triangles, counted in the panel's title.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,6 +85,8 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
     gnames = [g for g in group_names(groups) if g != "all"] or ["all"]
     fig, axes = plt.subplots(2, 1, figsize=(max(7, 1.3 * len(names) * len(gnames)), 7))
     rng = np.random.default_rng(0)
+    lim = _margin_limits(pooled, names)
+    clipped = 0
     for ax, k, lab in zip(axes, KEY_METRICS, ("time in zone [%]", "zone margin [dB]"), strict=True):
         pos, ticks = 0, []
         for gi, g in enumerate(gnames):
@@ -69,7 +100,13 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
                     showfliers=False,
                     medianprops={"color": col[n]},
                 )
-                ax.scatter(pos + rng.uniform(-0.2, 0.2, len(v)), v, s=9, color=col[n], alpha=0.7)
+                x = pos + rng.uniform(-0.2, 0.2, len(v))
+                if k == "zone_margin_db" and lim is not None:
+                    out = v < lim[0]
+                    clipped += int(out.sum())
+                    ax.scatter(x[out], np.full(out.sum(), lim[0]), s=16, marker="v", color=col[n])
+                    x, v = x[~out], v[~out]
+                ax.scatter(x, v, s=9, color=col[n], alpha=0.7)
                 ticks.append((pos, f"{n}\n{g}"))
                 pos += 1
             if gi < len(gnames) - 1:
@@ -79,6 +116,14 @@ def plot_episodes(metrics: dict, groups, path: Path) -> None:
         ax.set_ylabel(lab)
         if k == "zone_margin_db":
             ax.axhline(0, color="k", lw=0.8)
+            if lim is not None:
+                ax.set_ylim(*lim)
+                if clipped:
+                    ax.set_title(
+                        f"{clipped} episodes of {', '.join(FAR)} lie below the axis "
+                        "(triangles on its edge)",
+                        fontsize=8,
+                    )
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_title(
         "per episode (mean over runs): the conventional reference is 100 % and 0 dB by definition",
@@ -113,14 +158,15 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
     t = dt * np.arange(1, c["reward"].shape[1] + 1)
     jumps = _jumps(c, episode)
     fig, ax = plt.subplots(
-        4, 1, figsize=(9, 10), sharex=True, gridspec_kw={"height_ratios": [1, 1, 1, 1.6]}
+        4, 1, figsize=(10.5, 10), sharex=True, gridspec_kw={"height_ratios": [1, 1, 1, 1.6]}
     )
-    for k in ("v_off", "v_amp", "t_l"):
-        ax[0].plot(t, c[k][episode], label=k)
+    # the conditions in black line styles: colours mean policies in the other panels
+    for k, ls in (("v_off", "-"), ("v_amp", "--"), ("t_l", ":")):
+        ax[0].plot(t, c[k][episode], color="k", ls=ls, label=k)
     a2 = ax[0].twinx()
-    a2.plot(t, c["temperature"][episode], "k--", lw=0.8)
-    a2.set_ylabel("oil [degC] (dashed)")
-    ax[0].legend(loc="upper left", fontsize=7, ncol=3)
+    a2.plot(t, c["temperature"][episode], color="0.55", lw=1.2, label="oil")
+    a2.set_ylabel("oil [degC] (grey)")
+    ax[0].legend(loc="upper left", bbox_to_anchor=(1.08, 1.0), fontsize=7)
     ax[0].set_ylabel("condition")
     for name, r in recs.items():
         ax[1].plot(t, r["x0"][episode], color=col[name], lw=1, label=name)
@@ -134,7 +180,7 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
     ax[3].set_ylim(-1, 1)
     ax[3].set_ylabel("zone margin [dB] (clipped to +-1)")
     ax[3].set_xlabel("time [s]")
-    ax[3].legend(fontsize=7, ncol=3, loc="lower right")
+    ax[3].legend(*unique_labels(ax[3]), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     for a in ax:
         for j in jumps:
             a.axvline(t[j], color="0.6", lw=0.6, ls=":")
@@ -161,15 +207,11 @@ def plot_tunings(
     rng = np.random.default_rng(0)
     bins = np.geomspace(*x0_range, 31)
     for name, r in recs.items():
-        a2.hist(
-            r["x0"].ravel(),
-            bins=bins,
-            histtype="step",
-            color=col[name],
-            lw=1.4,
-            density=True,
-            label=name,
-        )
+        x0 = r["x0"].ravel()
+        if np.ptp(x0) == 0.0:  # a held tuning: one bin would set the axis; a line instead
+            a2.axvline(x0[0], color=col[name], lw=1.4, ls="-.", label=f"{name} (held)")
+            continue
+        a2.hist(x0, bins=bins, histtype="step", color=col[name], lw=1.4, density=True, label=name)
         if oracle in recs and name != oracle:
             dx = np.log(r["x0"] / recs[oracle]["x0"]).ravel()
             dp = (r["p_r"] - recs[oracle]["p_r"]).ravel()
@@ -183,14 +225,14 @@ def plot_tunings(
         "tuning relative to the oracle's at the same step (0, 0: the oracle's)", fontsize=8
     )
     if a1.get_legend_handles_labels()[0]:  # no oracle among the policies: nothing drawn
-        a1.legend(fontsize=7, markerscale=4)
+        a1.legend(*unique_labels(a1), fontsize=7, markerscale=4)
     a2.set_xscale("log")
     for v in x0_range:
         a2.axvline(v, color="k", lw=0.8, ls="--")
     a2.set_xlabel("x0 chosen (dashed: the action's limits)")
     a2.set_ylabel("density over all steps")
     a2.set_title("distribution of the x0 chosen", fontsize=8)
-    a2.legend(fontsize=7)
+    a2.legend(*unique_labels(a2), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)

@@ -233,8 +233,26 @@ def episode_rows(metrics: dict, groups) -> list[dict]:
     return rows
 
 
-def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
-    """Write ``results.md``, ``results.csv`` and ``episodes.csv``; returns the tables."""
+DEFINITIONS = (
+    "Metrics, per episode, then averaged over episodes: **episode reward** is the sum of "
+    "the env's rewards; **time in zone %** the share of steps whose zone margin is >= 0; "
+    "**zone margin dB** the mean of `min(G - G_c, P_c - P)`; **gain adv. dB** the mean "
+    "of `G - G_c`, the applied tuning's steady-state gain over the conventional "
+    "circuit's at the same condition; **peak margin dB** the mean of `P_c - P`, the "
+    "conventional circuit's resonance peak over the tuning's; **worst peak excess dB** "
+    "the episode's largest `max(0, P - P_c)`; **travel** the episode's sum of set-point "
+    "moves `(|du_x0| + |du_p_r|) / 2`, in action units (each set-point spans [-1, 1]).  "
+    "`G`, `P`, `G_c`, `P_c` are the atlas's, at the true condition."
+)
+
+
+def write(
+    out: Path, metrics: dict, groups, notes: list[str], context: list[str] | None = None
+) -> dict:
+    """Write ``results.md``, ``results.csv`` and ``episodes.csv``; returns the tables.
+
+    ``context``: lines under the title naming what was run (scenario set, atlas).
+    """
     pooled, members = pool(metrics)
     tables = {
         "summary": summary_rows(pooled, groups),
@@ -246,6 +264,9 @@ def write(out: Path, metrics: dict, groups, notes: list[str]) -> dict:
     atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups)))
     lines = [
         "# servo_env/ServoTuning-v1 benchmark",
+        "",
+        *[x for line in context or [] for x in (line, "")],
+        DEFINITIONS,
         "",
         "Per policy and group: mean +- 95 % CI over episodes (of the run mean where a "
         "policy has several training runs).  `conventional` is the reference circuit: "
