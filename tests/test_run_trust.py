@@ -130,8 +130,9 @@ def test_every_shipped_config_resolves_through_the_grammar():
     files += sorted((REPO / "agents" / "data").rglob("config.yml"))
     assert len(files) >= 15
     for f in files:
-        res = hyperparams.resolve(hyperparams.read_hyperparams(f))
-        assert isinstance(res.model_kwargs["policy_kwargs"], dict), f
+        for env_id in zoo_yaml.read_yaml(f):  # every env's entry (ServoTuning, ServoTracking)
+            res = hyperparams.resolve(hyperparams.read_hyperparams(f, env_id))
+            assert isinstance(res.model_kwargs["policy_kwargs"], dict), (f, env_id)
 
 
 ALIAS_BOMB = "".join(

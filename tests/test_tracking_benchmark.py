@@ -11,6 +11,7 @@ from agents.baselines.tracking import (
     HeldTuning,
     IdentifiedSettlingMap,
     SettlingMapOracle,
+    StepOracle,
     best_fixed,
     grid_returns,
 )
@@ -91,6 +92,7 @@ def test_report_files(tmp_path):
         "settling-table",
         "settling-map-identified",
         "settling-map-oracle",
+        "step-oracle",
         "held-hindsight",
     }
     assert len(rows) == 3 * len(names)
@@ -100,7 +102,8 @@ def test_report_files(tmp_path):
         assert ret["held-hindsight", i] >= ret["best-fixed", i]
     res = {r["tuner"]: r for r in csv.DictReader((tmp_path / "results.csv").open())}
     assert float(res["best-fixed"]["gap_closed"]) == pytest.approx(0.0, abs=1e-12)
-    assert float(res["held-hindsight"]["gap_closed"]) == pytest.approx(1.0)
+    assert float(res["step-oracle"]["gap_closed"]) == pytest.approx(1.0)
+    assert list(res)[-3:] == ["settling-map-oracle", "step-oracle", "held-hindsight"]
     md = (tmp_path / "results.md").read_text()
     assert "Wilcoxon" in md
     assert "gap closed" in md
@@ -112,3 +115,37 @@ def test_learned_argument_is_checked(tmp_path, capsys):
         tracking.main(["--out", str(tmp_path), "--learned", "ppo=/no/such/model.zip"])
     assert e.value.code == 2
     assert "--learned" in capsys.readouterr().err
+
+
+class _Peeking(HeldTuning):
+    """A held tuning that previews every grid tuning before each step, then holds."""
+
+    def attach(self, core):
+        self.core = core
+
+    def __call__(self, interface, obs, info):
+        for c in GRID[::7]:
+            self.core.preview(np.broadcast_to(interface.actions.action(*c), (len(obs), 2)))
+        return super().__call__(interface, obs, info)
+
+
+@pytest.mark.parametrize("sensors", ["ideal", "rig"])
+def test_preview_leaves_the_episode_untouched(sensors):
+    kw = {} if sensors == "ideal" else {"sensors": "rig"}
+    seeds = [VAL_SEED0, VAL_SEED0 + 1]
+    plain = run_tuner(HeldTuning(0.6, 0.1), seeds, kw)
+    peeked = run_tuner(_Peeking(0.6, 0.1), seeds, kw)
+    # the rig's noise generators included: a preview draws no reading
+    for k in plain:
+        np.testing.assert_array_equal(plain[k], peeked[k])
+
+
+def test_step_oracle_of_one_tuning_is_that_tuning_and_the_grid_beats_best_fixed():
+    seeds = range(VAL_SEED0, VAL_SEED0 + 4)
+    held = run_tuner(HeldTuning(0.6, 0.1), seeds, {})["return"]
+    np.testing.assert_array_equal(run_tuner(StepOracle([(0.6, 0.1)]), seeds, {})["return"], held)
+    # Measured on the 48 test episodes: -388 against best-fixed's -489; a step ahead
+    # is worth it on every one of these four.
+    oracle = run_tuner(StepOracle(), seeds, {})["return"]
+    best = run_tuner(best_fixed({}, episodes=4), seeds, {})["return"]
+    assert np.all(oracle > best)

@@ -10,6 +10,11 @@
 * ``settling-map-identified``: the same map at the load that ``zone-adaptive``'s
   identification (``identification.ConditionIdentifier``, the torque balance over
   the last 4 intervals of measured speed and pressures) finds: the rig's version.
+* ``step-oracle``: clairvoyant one step ahead: each step, every tuning of :data:`GRID`
+  is simulated over the coming interval from the true state (``TrackingCore.preview``)
+  and the one of best reward on the true speed is applied.  It knows the next
+  interval's reference, load and oil: a yardstick, not a tuner; being greedy it is no
+  upper bound either, but every reward it earns is a real step of the env.
 * ``best-fixed``: the held tuning of the grid :data:`GRID` with the highest mean
   return on the validation episodes (``agents.common.tracking_episodes``): a constant
   tuned for the task itself, the strongest tuner here that reads nothing.
@@ -133,3 +138,24 @@ class IdentifiedSettlingMap(SettlingMapOracle):
             )
         self.last_estimate = self._ident.update(obs)
         return self.last_estimate["t_l"]
+
+
+class StepOracle:
+    """Greedy clairvoyant: the grid tuning of best next-step reward (module docstring)."""
+
+    def __init__(self, grid=GRID):
+        self.grid = np.asarray(grid, float)
+        self.core = None
+
+    def attach(self, core) -> None:
+        """The env's core, whose :meth:`preview` the oracle asks (``run_tuner`` calls this)."""
+        self.core = core
+
+    def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
+        """Each environment's action: the candidate whose previewed reward is highest."""
+        if self.core is None:
+            raise RuntimeError("StepOracle needs the env's core: attach(env.core) first")
+        n = len(obs)
+        cands = np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)
+        scores = np.stack([self.core.preview(np.broadcast_to(c, (n, 2))) for c in cands])
+        return cands[scores.argmax(axis=0)].astype(np.float32)

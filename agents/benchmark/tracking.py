@@ -6,19 +6,21 @@ one vector env per tuner, ``--sensors`` ideal or the rig's.  Per episode: the re
 (sum of the measured-error reward), the mean normalised tracking error measured and
 true.  The tuners: the conventional loop, ``fixed``, ``best-fixed``, the settling
 tables (``agents.baselines.tracking``), every ``--learned`` policy (default: the five
-shipped PPO seeds, pooled as one tuner ``ppo``), and the yardstick ``held-hindsight``:
-per episode, the best return of any held tuning of the grid on that very episode
-(privileged twice over: it knows the episode and its outcome; a time-varying tuner
-may beat it).
+shipped PPO seeds, pooled as one tuner ``ppo``), and two yardsticks: ``step-oracle``
+(each step the grid tuning of best next-interval reward, simulated from the true
+state: clairvoyant one step ahead) and ``held-hindsight`` (per episode, the best
+return of any held tuning of the grid on that very episode; a time-varying tuner may
+beat it).
 
 Reported: per tuner the IQM and mean of the return with 95 % stratified-bootstrap
 intervals (rliable, ``agents.benchmark.stats.aggregate``; a pooled learned tuner is
-``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_hindsight -
+``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_step-oracle -
 R_best-fixed)`` of the mean returns; and paired comparisons on the same episodes
-against the conventional loop and against ``best-fixed`` (mean difference with a 95 %
+against the conventional loop, ``best-fixed`` and ``step-oracle`` (mean difference with a 95 %
 bootstrap interval, Wilcoxon signed-rank p, probability of improvement).  Writes
-``episodes.csv``, ``results.csv``, ``results.md``, ``pairs.json`` and ``returns.png``
-into ``--out``.
+``episodes.csv``, ``results.csv``, ``results.md``, ``pairs.json``, ``returns.png`` and
+(when the learned runs kept their TensorBoard events) ``validation.png``, their
+validation return over training beside best-fixed's, into ``--out``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from agents.baselines.tracking import (
     HeldTuning,
     IdentifiedSettlingMap,
     SettlingMapOracle,
+    StepOracle,
     best_fixed,
     grid_returns,
     settling_table,
@@ -41,13 +44,24 @@ from agents.baselines.tracking import (
 from agents.benchmark.figures import colour_map, save_figure
 from agents.benchmark.report import csv_text
 from agents.benchmark.stats import aggregate, paired
-from agents.common.tracking_episodes import HORIZON, TEST_SEED0, run_policy, run_tuner
+from agents.common.tracking_episodes import (
+    HORIZON,
+    TEST_SEED0,
+    VAL_SEED0,
+    run_policy,
+    run_tuner,
+)
 from servo_env.common.fileio import atomic_write_text
 
 SEED0 = TEST_SEED0
-LEARNED = ""  # the shipped seeds: set when they land
-YARDSTICK = "held-hindsight"
-PRIVILEGED = ("settling-map-oracle", YARDSTICK)
+# The five shipped seeds (agents/data/ppo_tracking/, docs/closed_loop.md): each run's
+# model of best validation return.
+LEARNED = ",".join(
+    f"ppo.s{k}=agents/data/ppo_tracking/s{k}/best/best_model.zip" for k in range(1, 6)
+)
+YARDSTICK = "step-oracle"
+HINDSIGHT = "held-hindsight"
+PRIVILEGED = ("settling-map-oracle", YARDSTICK, HINDSIGHT)
 
 
 def run(tuner, episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
@@ -65,6 +79,7 @@ def tuners(eps: float, env_kwargs: dict) -> dict:
         "settling-table": (settling_table(eps), {}),
         "settling-map-identified": (IdentifiedSettlingMap(eps), {}),
         "settling-map-oracle": (SettlingMapOracle(eps), {}),
+        YARDSTICK: (StepOracle(), {}),
     }
 
 
@@ -98,7 +113,7 @@ def hindsight(episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
 
 
 def gap_closed(res: dict) -> dict[str, float]:
-    """``(R - R_best-fixed) / (R_hindsight - R_best-fixed)`` of the mean returns, per tuner."""
+    """``(R - R_best-fixed) / (R_step-oracle - R_best-fixed)`` of the mean returns, per tuner."""
     lo = float(np.mean(res["best-fixed"]["return"]))
     hi = float(np.mean(res[YARDSTICK]["return"]))
     return {k: (float(np.mean(v["return"])) - lo) / (hi - lo) for k, v in res.items()}
@@ -116,11 +131,15 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
         "`-mean|v_i - phi_meas| / 0.01 - 0.1 travel` (higher is better; -1 a step is a mean "
         "error of 1 % of full speed).  **error**: the episode's mean of "
         "`mean|v_i - phi| / 0.01`, measured (the tachometer through the sensor model) and "
-        "true.  **gap closed**: `(R - R_best-fixed) / (R_held-hindsight - R_best-fixed)` "
+        "true.  **gap closed**: `(R - R_best-fixed) / (R_step-oracle - R_best-fixed)` "
         "of the mean returns.  IQM: interquartile mean; intervals: 95 % stratified "
         "bootstrap (rliable), over seeds x episodes for a learned tuner.  "
-        "`settling-map-oracle` reads the true load and `held-hindsight` takes, per "
-        "episode, the grid's best held tuning on that episode: yardsticks, not tuners.",
+        "Yardsticks, not tuners: `settling-map-oracle` reads the true load; "
+        "`step-oracle` simulates every grid tuning over the coming interval from the "
+        "true state and applies the best (clairvoyant one step ahead); `held-hindsight` "
+        "takes, per episode, the grid's best held tuning on that episode.",
+        "",
+        "## Per tuner",
         "",
         "| tuner | runs | return IQM [95 % CI] | return mean [95 % CI] | gap closed | "
         "error measured | error true |",
@@ -135,8 +154,10 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
         )
     lines += [
         "",
-        "Paired on the same episodes (return of the tuner minus the other's; a learned "
-        "tuner's return per episode is its seeds' mean):",
+        "## Paired comparisons",
+        "",
+        "On the same episodes: return of the tuner minus the other's; a learned "
+        "tuner's return per episode is its seeds' mean.",
         "",
         "| tuner | against | mean diff [95 % CI] | Wilcoxon p | P(better) | wins/ties/losses |",
         "|---|---|---|---|---|---|",
@@ -151,7 +172,11 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
 
 
 def plot_returns(res: dict, path: Path, setting: str) -> None:
-    """Episode returns per tuner: a box and the episodes, one colour per tuner."""
+    """Left, episode returns per tuner; right, each episode's return minus best-fixed's.
+
+    A box and the episodes, one colour per tuner; a learned tuner's return per episode
+    is its seeds' mean, as in its paired tests.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -159,22 +184,84 @@ def plot_returns(res: dict, path: Path, setting: str) -> None:
 
     names = list(res)
     colours = colour_map(names)
-    fig, ax = plt.subplots(figsize=(9, 4.2))
-    # a learned tuner's box is over its seeds' mean per episode, as its paired tests
-    data = [np.atleast_2d(res[k]["return"]).mean(axis=0) for k in names]
-    ax.boxplot(data, showfliers=False)
+    ret = {k: np.atleast_2d(res[k]["return"]).mean(axis=0) for k in names}
+    others = [k for k in names if k != "best-fixed"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4))
     rng = np.random.default_rng(0)
-    for j, d in enumerate(data):
-        ax.plot(
-            1 + j + rng.uniform(-0.15, 0.15, len(d)), d, ".", color=colours[names[j]], alpha=0.6
-        )
-    ax.set_xticks(range(1, len(names) + 1), names, fontsize=7, rotation=20, ha="right")
-    ax.set_ylabel("episode return (higher: closer tracking)")
-    ax.set_title(f"ServoTracking-v0, {setting}: {len(data[0])} test episodes", fontsize=9)
-    ax.grid(True, axis="y", alpha=0.3)
+    panels = (
+        (axes[0], names, ret, "episode return (higher: closer tracking)"),
+        (
+            axes[1],
+            others,
+            {k: ret[k] - ret["best-fixed"] for k in others},
+            "return minus best-fixed's, same episode",
+        ),
+    )
+    for ax, keys, data, label in panels:
+        ax.boxplot([data[k] for k in keys], showfliers=False)
+        for j, k in enumerate(keys):
+            d = data[k]
+            ax.plot(1 + j + rng.uniform(-0.15, 0.15, len(d)), d, ".", color=colours[k], alpha=0.6)
+        ax.set_xticks(range(1, len(keys) + 1), keys, fontsize=7, rotation=25, ha="right")
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[1].axhline(0.0, color="k", lw=0.8)
+    n = len(ret[names[0]])
+    fig.suptitle(f"ServoTracking-v0, {setting}: {n} test episodes", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
+
+
+def validation_history(model_path) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(steps, validation mean return)`` from the TensorBoard events of a model's run."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = Path(model_path).parent
+    run = run.parent if run.name == "best" else run
+    events = sorted((run / "tb").rglob("events.out.tfevents.*"))
+    if not events:
+        return None
+    acc = EventAccumulator(str(events[-1]), size_guidance={"scalars": 0})
+    acc.Reload()
+    if "eval/mean_reward" not in acc.Tags()["scalars"]:
+        return None
+    pts = acc.Scalars("eval/mean_reward")
+    return np.array([p.step for p in pts]), np.array([p.value for p in pts])
+
+
+def plot_validation(spec: str, reference: float, path: Path) -> bool:
+    """Each learned run's validation return over training, beside ``best-fixed``'s.
+
+    ``reference``: best-fixed's mean return on the same validation episodes.  False
+    (nothing written) if no run of ``spec`` kept its TensorBoard events.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = {}
+    for item in filter(None, spec.split(",")):
+        name, _, model = item.partition("=")
+        hist = validation_history(model)
+        if hist is not None:
+            curves[name] = hist
+    if not curves:
+        return False
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for name, (steps, ret) in curves.items():
+        ax.plot(steps / 1e6, ret, marker=".", lw=1.2, label=name)
+    ax.axhline(reference, color="k", ls="--", lw=1, label="best-fixed")
+    ax.set_xlabel("training env steps (millions)")
+    ax.set_ylabel("mean return, 16 validation episodes")
+    ax.set_title("ServoTracking-v0: PPO's validation return while training", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+    return True
 
 
 def episode_rows(res: dict) -> list[dict]:
@@ -222,18 +309,21 @@ def main(argv=None) -> int:
     base = {} if args.sensors == "ideal" else {"sensors": "rig"}
     setting = f"{args.sensors} sensors"
     res = {}
-    for name, (tuner, kw) in tuners(1.0, base).items():
+    table = tuners(1.0, base)
+    for name, (tuner, kw) in table.items():
         res[name] = run(tuner, args.episodes, {**base, **kw})
         print(f"{name}: mean return {res[name]['return'].mean():.1f}")
     res.update(learned(args.learned, args.episodes, base))
-    res[YARDSTICK] = hindsight(args.episodes, base)
+    res[HINDSIGHT] = hindsight(args.episodes, base)
+    # the tuners first, then the yardsticks
+    res = {k: res[k] for k in sorted(res, key=lambda k: k in PRIVILEGED)}
     stats = aggregate({k: v["return"] for k, v in res.items()})
-    against = ("conventional", "best-fixed")
+    against = ("conventional", "best-fixed", YARDSTICK)
     pairs = {
         (a, b): paired(res[a]["return"], res[b]["return"])
-        for b in against
+        for j, b in enumerate(against)
         for a in res
-        if a != b and a not in PRIVILEGED and not (a in against and b == "best-fixed")
+        if a not in PRIVILEGED and a not in against[: j + 1]
     }
     atomic_write_text(out / "episodes.csv", csv_text(episode_rows(res)))
     gap = gap_closed(res)
@@ -246,6 +336,8 @@ def main(argv=None) -> int:
         out / "pairs.json", json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
     )
     plot_returns(res, out / "returns.png", setting)
+    val = run_tuner(table["best-fixed"][0], range(VAL_SEED0, VAL_SEED0 + 16), base)
+    plot_validation(args.learned, float(val["return"].mean()), out / "validation.png")
     print(f"wrote {out}/results.md")
     return 0
 

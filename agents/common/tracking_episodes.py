@@ -34,7 +34,9 @@ def _record(ret, err, err_true) -> dict[str, np.ndarray]:
 def run_tuner(act, seeds, env_kwargs: dict) -> dict[str, np.ndarray]:
     """Per-episode record of ``act`` on the episodes of env seeds ``seeds`` (one env each).
 
-    A tuner with a ``reset(n)`` method is told first that ``n`` episodes start.
+    A tuner with a ``reset(n)`` method is told first that ``n`` episodes start; one
+    with an ``attach(core)`` method is handed the env's core (a clairvoyant yardstick
+    previews steps through it).
     """
     from servo_env.envs.tracking.envs import ServoTrackingVectorEnv
 
@@ -45,6 +47,8 @@ def run_tuner(act, seeds, env_kwargs: dict) -> dict[str, np.ndarray]:
     )
     if hasattr(act, "reset"):
         act.reset(episodes)
+    if hasattr(act, "attach"):
+        act.attach(env.core)
     obs, info = env.reset(seed=seeds)
     ret, err, err_true = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes)
     trunc = np.zeros(episodes, bool)

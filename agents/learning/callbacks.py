@@ -183,6 +183,18 @@ class StopOnSignal(BaseCallback):
     def _on_step(self) -> bool:
         return self.signum is None
 
+    @classmethod
+    def around(cls, main, argv) -> int:
+        """``main(argv, stop)`` with a fresh instance installed first and uninstalled after.
+
+        Installed before anything slow: a signal during the imports still counts.
+        """
+        stop = cls().install()
+        try:
+            return main(argv, stop)
+        finally:
+            stop.uninstall()
+
 
 class ProgressPrinter(BaseCallback):
     """A line every ``every`` seconds (and at 10 % steps of the run).

@@ -18,7 +18,7 @@ validation return); SB3's progress bar shows the run.
 
 The run folder has the layout of ``agents/runs/model_set.py`` (``args.yml``,
 ``config.yml`` keyed by ``servo_env/ServoTracking-v0``, ``model.zip`` with
-``vecnormalize.pkl``, ``best/``, ``train_stats.json``), so
+``vecnormalize.pkl``, ``best/``, SB3's ``evaluations.npz``, ``train_stats.json``), so
 ``agents.learning.rl.LearnedPolicy.load(path, env_id=TRACKING_ID)`` evaluates it.
 """
 
@@ -58,11 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Train, save the run folder; 0 (``128 + signal`` if stopped by SIGINT/SIGTERM)."""
-    stop = StopOnSignal().install()
-    try:
-        return _main(argv, stop)
-    finally:
-        stop.uninstall()
+    return StopOnSignal.around(_main, argv)
 
 
 def _main(argv, stop: StopOnSignal) -> int:
@@ -131,6 +127,7 @@ def _main(argv, stop: StopOnSignal) -> int:
             EvalCallback(
                 eval_env,
                 callback_on_new_best=SaveBestCallback(out / "best", replay_buffer=False),
+                log_path=str(out),  # evaluations.npz: every validation's episode returns
                 n_eval_episodes=args.eval_episodes,
                 eval_freq=max(args.eval_freq // res.n_envs, 1),
                 deterministic=True,

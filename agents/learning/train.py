@@ -252,11 +252,7 @@ def _checkpoint_freq(args, total):
 
 
 def main(argv=None) -> int:
-    stop = StopOnSignal().install()  # first: a signal during the slow imports still counts
-    try:
-        return _main(argv, stop)
-    finally:
-        stop.uninstall()
+    return StopOnSignal.around(_main, argv)
 
 
 def _main(argv, stop: StopOnSignal) -> int:

@@ -68,6 +68,18 @@ class TrackingCore(TuningCore):
             "speed": np.zeros(count),
         }
 
+    def preview(self, actions) -> np.ndarray:
+        """The reward every environment's next step would earn with ``actions``, on true speed.
+
+        A simulator's privilege, for clairvoyant yardsticks: the step is computed
+        (:meth:`prepare_step`) and scored by the env's one reward on the *true* speed
+        ``phi`` (no sensor reading is drawn, so no generator moves), then dropped: the
+        core is left exactly as it was.  ``(n,)``.
+        """
+        p = self.prepare_step(actions)
+        err = p.rows["cmd"] - p.rows["samples"][:, :, PHI]
+        return self.tracking_reward(err, p.out[4]["travel"])
+
     def observe(self, p: Pending) -> None:
         """The readings (``TuningCore.observe``), then the reward and errors from them.
 

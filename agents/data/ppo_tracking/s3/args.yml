@@ -1,0 +1,9 @@
+seed: 3
+out: runs/tracking_s3
+conf_file: null
+timesteps: null
+n_envs: null
+eval_freq: 100000
+eval_episodes: 16
+no_progress: true
+algo: ppo
