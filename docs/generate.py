@@ -45,6 +45,7 @@ REPORT = ROOT / "report"
 BENCH = ROOT / "bench" / "results"
 README = ROOT / "README.md"
 START, END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
+TRACKING_START, TRACKING_END = "<!-- tracking:start -->", "<!-- tracking:end -->"
 
 # report/ file -> snapshot file name
 SNAPSHOT = {
@@ -53,6 +54,18 @@ SNAPSHOT = {
     "realistic/results.csv": "realistic_results.csv",
     "realistic/results.md": "realistic_results.md",
     "ablation.md": "ablation.md",
+    "tracking/results.csv": "tracking_results.csv",
+    "tracking/results.md": "tracking_results.md",
+    "tracking/rig/results.csv": "tracking_rig_results.csv",
+    "tracking/rig/results.md": "tracking_rig_results.md",
+}
+# report/ figure -> docs/figures/ name, for the figures below report/'s top level
+NESTED_FIGURES = {
+    "tracking/returns.png": "tracking_returns.png",
+    "tracking/rig/returns.png": "tracking_rig_returns.png",
+    "tracking/validation.png": "tracking_validation.png",
+    "closed_loop/step.png": "step.png",
+    "closed_loop/settling_map.png": "settling_map.png",
 }
 FIGURE_FILES = (
     "zone.png",
@@ -122,13 +135,14 @@ def snapshot(report: Path = REPORT) -> list[Path]:
                 )
             _write_if_changed(DATA / dst, text)
             written.append(DATA / dst)
-    for name in FIGURE_FILES:
-        if (report / name).is_file():
+    figures = {**{n: n for n in FIGURE_FILES}, **NESTED_FIGURES}
+    for src, name in figures.items():
+        if (report / src).is_file():
             if (
                 not (FIGURES / name).is_file()
-                or (FIGURES / name).read_bytes() != (report / name).read_bytes()
+                or (FIGURES / name).read_bytes() != (report / src).read_bytes()
             ):
-                shutil.copyfile(report / name, FIGURES / name)
+                shutil.copyfile(report / src, FIGURES / name)
             written.append(FIGURES / name)
     return written
 
@@ -189,6 +203,24 @@ class Data:
         text = (data / "ablation.md").read_text(encoding="utf-8")
         self.ablation_footnote = [ln for ln in text.splitlines() if ln.startswith("✗")]
         self._bench: dict[str, dict] = {}
+        # ServoTracking's benchmark, ideal ("") and rig sensors ("rig")
+        self.tracking = {k: read_csv(data / f"tracking{k}_results.csv") for k in ("", "_rig")}
+        self.tracking_md = {
+            k: md_tables((data / f"tracking{k}_results.md").read_text(encoding="utf-8"))[0]
+            for k in ("", "_rig")
+        }
+
+    def trow(self, tuner, setting=""):
+        for r in self.tracking[setting]:
+            if r["tuner"] == tuner:
+                return r
+        raise GenerateError(f"no tracking row {tuner!r} ({setting or 'ideal'})")
+
+    def tpair(self, tuner, vs, setting=""):
+        for r in self.tracking_md[setting]["Paired comparisons"][1:]:
+            if r[0] == tuner and r[1] == vs:
+                return r
+        raise GenerateError(f"no tracking pair {tuner!r} vs {vs!r} ({setting or 'ideal'})")
 
     # ---- benchmark tables
     def row(self, policy, group, setting=""):
@@ -615,6 +647,11 @@ TABLES = {
     "speed_atlas": speed_atlas_table,
     "speed_atlas_pairs": speed_atlas_pairs_table,
     "speed_atlas_cost": speed_cost_table,
+    "tracking": lambda d: tracking_table(d),
+    "tracking_rig": lambda d: tracking_table(d, "_rig"),
+    "tracking_pairs": lambda d: tracking_pairs_table(d),
+    "tracking_rig_pairs": lambda d: tracking_pairs_table(d, "_rig"),
+    "speed_tracking": lambda d: speed_tracking_table(d),
 }
 
 
@@ -623,6 +660,32 @@ def _note(d: Data, prefix: str) -> str:
         if line.startswith(prefix):
             return line[len(prefix) :].strip()
     raise GenerateError(f"no note starting with {prefix!r} in results.md")
+
+
+def speed_tracking_table(d: Data) -> str:
+    doc = d.bench("tracking.json")
+    rows = []
+    for k, v in doc["median"].items():
+        target = f"{doc['target']:.0f}" if k.startswith("tracking") else "-"
+        rows.append([k, f"{v:.0f}", _range(doc["rounds"][k], ".0f"), target])
+    return md_table(["env", "env-steps/s (median)", "rounds", "target"], rows, "lrrr")
+
+
+def tracking_table(d: Data, setting="") -> str:
+    return copied_table(d.tracking_md[setting]["Per tuner"], align="lrlllrr")
+
+
+def tracking_pairs_table(d: Data, setting="") -> str:
+    return copied_table(d.tracking_md[setting]["Paired comparisons"], align="llllrl")
+
+
+TRACKING_PAIR_FIELDS = {"diff": 2, "p": 3, "prob": 4, "wins": 5}
+
+
+def tracking_pair(d: Data, tuner, vs, field, setting=""):
+    """A cell of the tracking benchmark's paired table; ``diff`` is its mean difference."""
+    cell = d.tpair(tuner, vs, setting)[TRACKING_PAIR_FIELDS[field]]
+    return cell.split(" [")[0] if field == "diff" else cell
 
 
 def _table(d, name, *args):
@@ -679,6 +742,12 @@ FUNCTIONS = {
     "bwhen": lambda d, name: _when(d.bench(name)),
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
+    # {{ t TUNER FIELD [FMT] }}: the tracking benchmark's results.csv; trig: rig sensors
+    "t": lambda d, k, f, spec="": fmt(d.trow(k)[f], spec),
+    "trig": lambda d, k, f, spec="": fmt(d.trow(k, "_rig")[f], spec),
+    # {{ tp TUNER VS diff|p|prob|wins }}: its paired table; tprig: rig sensors
+    "tp": lambda d, k, vs, f: tracking_pair(d, k, vs, f),
+    "tprig": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_rig"),
     # {{ j PATH KEY [FMT] [SCALE] }}: a JSON file of the repository
     "j": lambda d, path, key, spec="", scale="1": fmt(
         float(_dig(d.json(path), key)) * float(scale), spec
@@ -716,12 +785,30 @@ def banner(template: Path) -> str:
     )
 
 
+def _between(current: str, start: str, end: str, table: str) -> str:
+    if start not in current or end not in current:
+        raise GenerateError(f"README.md lacks the markers {start} / {end}")
+    head, rest = current.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return f"{head}{start}\n{table}\n{end}{tail}"
+
+
+def tracking_headline_table(d: Data) -> str:
+    """The README's ServoTracking table: mean return, its interval and the gap closed."""
+    rows = [
+        [
+            r["tuner"],
+            f"{float(r['mean']):.1f} [{float(r['mean_lo']):.1f}, {float(r['mean_hi']):.1f}]",
+            f"{float(r['gap_closed']):.2f}",
+        ]
+        for r in d.tracking[""]
+    ]
+    return md_table(["tuner", "episode return, mean [95 % CI]", "gap closed"], rows, "lrr")
+
+
 def readme_text(d: Data, current: str) -> str:
-    if START not in current or END not in current:
-        raise GenerateError(f"README.md lacks the markers {START} / {END}")
-    head, rest = current.split(START, 1)
-    _, tail = rest.split(END, 1)
-    return f"{head}{START}\n{headline_table(d)}\n{END}{tail}"
+    text = _between(current, START, END, headline_table(d))
+    return _between(text, TRACKING_START, TRACKING_END, tracking_headline_table(d))
 
 
 def outputs(d: Data | None = None) -> dict[Path, str]:

@@ -20,13 +20,13 @@ change so far, moved the student's time in zone by 5.8 % of its interval.
 
 from __future__ import annotations
 
-import shlex
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from make_helpers import make_run_commands
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
@@ -36,15 +36,7 @@ LAST_DIGIT = 1e-4
 
 def _evaluate_commands() -> list[list[str]]:
     """The ``evaluate.py`` command lines of ``make run``, variables expanded."""
-    # -o: the install stamp counts as made, so make prints and never runs the install.
-    out = subprocess.run(
-        ["make", "-n", "-s", "run", "-o", ".venv/.installed"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
-    return [shlex.split(line) for line in out.splitlines() if " evaluate.py " in line]
+    return [c for c in make_run_commands() if "evaluate.py" in c]
 
 
 def _learned(cmd: list[str]) -> set[str]:

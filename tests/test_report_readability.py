@@ -10,7 +10,7 @@ import numpy as np
 
 from agents.benchmark import figures
 from agents.benchmark.evaluate import context
-from agents.benchmark.report import DEFINITIONS
+from agents.benchmark.report import DEFINITIONS, HEADS
 from agents.common import scenario_sets
 
 
@@ -29,15 +29,7 @@ def test_results_md_names_the_scenario_set_and_the_atlas():
 
 
 def test_every_column_of_the_summary_is_defined():
-    for head in (
-        "episode reward",
-        "time in zone %",
-        "zone margin dB",
-        "gain adv. dB",
-        "peak margin dB",
-        "worst peak excess dB",
-        "travel",
-    ):
+    for head in HEADS:
         assert f"**{head}**" in DEFINITIONS, head
     assert "action units" in DEFINITIONS
 

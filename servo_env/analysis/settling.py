@@ -237,8 +237,11 @@ def plot_settling_map(data: dict, path: str) -> None:
     )
     for a in range(len(tl)):
         for b, p in enumerate(pr):
-            txt = "infeasible" if not np.isfinite(z[a, b]) else f"{z[a, b]:.2f}"
-            ax.text(p, a, txt, ha="center", va="center", fontsize=7)
+            ok = np.isfinite(z[a, b])
+            txt = f"{z[a, b]:.2f}" if ok else "infeasible"
+            # white on the dark ends of the colour scale, black elsewhere
+            dark = ok and abs(np.log2(z[a, b])) > 0.6 * lim
+            ax.text(p, a, txt, ha="center", va="center", fontsize=7, color="w" if dark else "k")
     ax.set_yticks(range(len(tl)), [f"{t:g}" for t in tl])
     ax.set_xlabel("back pressure p_r = P_r / P_s")
     ax.set_ylabel("load factor t_l")
