@@ -134,28 +134,48 @@ def _plant_costs(core, snaps, rounds=3):
     return statistics.median(batch), statistics.median(alone)
 
 
-def _reward_costs(core, reps=200):
+def _reward_costs(core, reps=200, sets=32):
     """Microseconds per step of the reward (atlas lookup + reward function) and of
-    ``Atlas.query`` for the same points."""
+    ``Atlas.query`` for the same points.
+
+    Each call takes its own batch of random points over the atlas's box (``sets``
+    batches, cycled), as the env's steps do: a lookup's cost is mostly reading its
+    points' coefficient blocks, which stay in cache only if the points repeat.
+    ``same_point_us`` is the reward with one fixed condition every call, for
+    comparison (the cache-warm figure this bench reported before).
+    """
+    from servo_env.atlas.atlas import random_points
+    from servo_env.atlas.grid import QUERY_ARGS
+
     n = core.n
-    args = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
+    rng = np.random.default_rng(3)
+    batches = []
+    for _ in range(sets):
+        pts = random_points(core.atlas, n, rng)
+        batches.append(tuple(pts[k] for k in QUERY_ARGS))
+    fixed = (core.x0.copy(), core.pr.copy(), *(np.full(n, v) for v in (0.2, 0.1, 0.05, 45.0)))
     travel = np.zeros(n)
+
+    def timed(pick):
+        t0 = time.perf_counter()
+        for i in range(reps):
+            ab = core.lookup(*pick(i))
+            core.reward_fn(
+                {
+                    "gain_advantage": ab[:, 0],
+                    "peak_margin": ab[:, 1],
+                    "margin": np.minimum(ab[:, 0], ab[:, 1]),
+                },
+                travel,
+            )
+        return (time.perf_counter() - t0) / reps * 1e6
+
+    reward = timed(lambda i: batches[i % sets])
+    same = timed(lambda i: fixed)
     t0 = time.perf_counter()
-    for _ in range(reps):
-        ab = core.lookup(*args)
-        core.reward_fn(
-            {
-                "gain_advantage": ab[:, 0],
-                "peak_margin": ab[:, 1],
-                "margin": np.minimum(ab[:, 0], ab[:, 1]),
-            },
-            travel,
-        )
-    reward = (time.perf_counter() - t0) / reps * 1e6
-    t0 = time.perf_counter()
-    for _ in range(20):
-        core.atlas.query(*args)
-    return reward, (time.perf_counter() - t0) / 20 * 1e6
+    for i in range(20):
+        core.atlas.query(*batches[i % sets])
+    return reward, (time.perf_counter() - t0) / 20 * 1e6, same
 
 
 def _component_costs(venv, single_core):
@@ -164,8 +184,13 @@ def _component_costs(venv, single_core):
     batch, alone = _plant_costs(core, _plant_workload(venv))
     out = {}
     for name, c, plant in (("1", single_core, alone), (str(core.n), core, batch)):
-        reward, query = _reward_costs(c)
-        out[name] = {"plant_us": plant, "reward_us": reward, "atlas_query_us": query}
+        reward, query, same = _reward_costs(c)
+        out[name] = {
+            "plant_us": plant,
+            "reward_us": reward,
+            "reward_same_point_us": same,
+            "atlas_query_us": query,
+        }
     return out
 
 
@@ -280,6 +305,10 @@ def main(argv=None) -> int:
     )
     print(
         f"| reward (atlas lookup + reward) | {c1['reward_us']:.1f} us | {cn['reward_us']:.1f} us |"
+    )
+    print(
+        f"| (the reward, one condition every call: cache-warm) | "
+        f"{c1['reward_same_point_us']:.1f} us | {cn['reward_same_point_us']:.1f} us |"
     )
     print(
         f"| (`Atlas.query`, for comparison) | {c1['atlas_query_us']:.0f} us | "
