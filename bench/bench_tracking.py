@@ -29,35 +29,15 @@ from pathlib import Path
 
 import gymnasium as gym
 import numba
-import numpy as np
+
+# bench/ is on sys.path whether this runs alone or under run_all.py: bench_env's
+# runner (random actions, blocks of 5 steps) times every env here the same way.
+from bench_env import _vector_runner
 
 import servo_env  # noqa: F401  (registers the env ids)
 from servo_env import ENV_ID, TRACKING_ID
 
 TARGET = 20_000.0
-
-
-def _runner(env, n_envs: int, sb3: bool):
-    """``run(seconds) -> env-steps/s`` of ``env`` under uniformly random actions."""
-    if sb3:
-        env.seed(0)
-        env.reset()
-    else:
-        env.reset(seed=0)
-    acts = np.random.default_rng(1).uniform(-1, 1, (256, n_envs, 2)).astype(np.float32)
-    state = {"i": 0}
-
-    def run(seconds: float) -> float:
-        n = 0
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            for _ in range(5):
-                env.step(acts[state["i"] % 256])
-                state["i"] += 1
-                n += n_envs
-        return n / (time.perf_counter() - t0)
-
-    return run
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -73,9 +53,9 @@ def main(argv: list[str] | None = None) -> str:
 
     n = args.envs
     runners = {
-        "tuning_vector": _runner(gym.make_vec(ENV_ID, num_envs=n), n, sb3=False),
-        "tracking_vector": _runner(gym.make_vec(TRACKING_ID, num_envs=n), n, sb3=False),
-        "tracking_sb3": _runner(ServoTrackingVecEnv(num_envs=n), n, sb3=True),
+        "tuning_vector": _vector_runner(lambda: gym.make_vec(ENV_ID, num_envs=n), n)[0],
+        "tracking_vector": _vector_runner(lambda: gym.make_vec(TRACKING_ID, num_envs=n), n)[0],
+        "tracking_sb3": _vector_runner(lambda: ServoTrackingVecEnv(num_envs=n), n, sb3=True)[0],
     }
     for run in runners.values():  # warm-up: numba's compiled kernels, caches
         run(0.2)

@@ -57,21 +57,33 @@ class HeldTuning:
         return np.broadcast_to(u.reshape(-1, 2), (len(obs), 2)).copy()
 
 
-def grid_returns(seeds, env_kwargs: dict, grid=GRID) -> np.ndarray:
-    """Returns ``(len(grid), len(seeds))`` of every held tuning of ``grid`` on ``seeds``.
+def grid_records(seeds, env_kwargs: dict, grid=GRID) -> dict[str, np.ndarray]:
+    """``run_tuner``'s record of every held tuning of ``grid`` on ``seeds``, ``(cells, episodes)``.
 
-    One batch: env ``c * len(seeds) + e`` holds tuning ``c`` on episode ``e``.
+    One batch: env ``c * len(seeds) + e`` holds tuning ``c`` on episode ``e`` (the
+    batch changes no bit of an episode's record).
     """
     seeds = list(seeds)
     x0, p_r = (np.repeat(np.asarray(g, float), len(seeds)) for g in zip(*grid, strict=True))
     rec = run_tuner(HeldTuning(x0, p_r), seeds * len(grid), env_kwargs)
-    return rec["return"].reshape(len(grid), len(seeds))
+    return {k: v.reshape(len(grid), len(seeds)) for k, v in rec.items()}
+
+
+def grid_returns(seeds, env_kwargs: dict, grid=GRID) -> np.ndarray:
+    """Returns ``(len(grid), len(seeds))`` of every held tuning of ``grid`` on ``seeds``."""
+    return grid_records(seeds, env_kwargs, grid)["return"]
+
+
+def best_fixed_scored(env_kwargs: dict, episodes: int = 16) -> tuple[HeldTuning, float]:
+    """:func:`best_fixed` and its mean return on those validation episodes."""
+    mean = grid_returns(range(VAL_SEED0, VAL_SEED0 + episodes), env_kwargs).mean(axis=1)
+    best = int(mean.argmax())
+    return HeldTuning(*GRID[best]), float(mean[best])
 
 
 def best_fixed(env_kwargs: dict, episodes: int = 16) -> HeldTuning:
     """The grid's held tuning of highest mean return on ``episodes`` validation episodes."""
-    ret = grid_returns(range(VAL_SEED0, VAL_SEED0 + episodes), env_kwargs)
-    return HeldTuning(*GRID[int(ret.mean(axis=1).argmax())])
+    return best_fixed_scored(env_kwargs, episodes)[0]
 
 
 def settling_table(eps: float) -> HeldTuning:

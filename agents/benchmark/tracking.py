@@ -37,17 +37,16 @@ from agents.baselines.tracking import (
     IdentifiedSettlingMap,
     SettlingMapOracle,
     StepOracle,
-    best_fixed,
-    grid_returns,
+    best_fixed_scored,
+    grid_records,
     settling_table,
 )
 from agents.benchmark.figures import colour_map, save_figure
-from agents.benchmark.report import csv_text
+from agents.benchmark.report import SEED, csv_text
 from agents.benchmark.stats import aggregate, paired
 from agents.common.tracking_episodes import (
     HORIZON,
     TEST_SEED0,
-    VAL_SEED0,
     run_policy,
     run_tuner,
 )
@@ -69,13 +68,16 @@ def run(tuner, episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
     return run_tuner(tuner, range(SEED0, SEED0 + episodes), env_kwargs)
 
 
-def tuners(eps: float, env_kwargs: dict) -> dict:
-    """The benchmark's non-learned tuners: name -> (tuner, extra env options)."""
+def tuners(eps: float, env_kwargs: dict, best=None) -> dict:
+    """The benchmark's non-learned tuners: name -> (tuner, extra env options).
+
+    ``best``: the best-fixed tuning if already found (``best_fixed_scored``).
+    """
     fixed = HeldTuning(*NOMINAL)
     return {
         "conventional": (fixed, {"circuit": "conventional"}),
         "fixed": (fixed, {}),
-        "best-fixed": (best_fixed(env_kwargs), {}),
+        "best-fixed": (best or best_fixed_scored(env_kwargs)[0], {}),
         "settling-table": (settling_table(eps), {}),
         "settling-map-identified": (IdentifiedSettlingMap(eps), {}),
         "settling-map-oracle": (SettlingMapOracle(eps), {}),
@@ -97,19 +99,16 @@ def learned(spec: str, episodes: int, env_kwargs: dict) -> dict[str, dict[str, n
         pol = LearnedPolicy.load(path, "ppo", env_id=TRACKING_ID)
         rec = run_policy(pol, SEED0, episodes, env_kwargs)
         print(f"{name}: mean return {rec['return'].mean():.1f}")
-        runs.setdefault(name.split(".s")[0], []).append(rec)
+        m = SEED.match(name)
+        runs.setdefault(m["base"] if m else name, []).append(rec)
     return {k: {q: np.stack([r[q] for r in v]) for q in v[0]} for k, v in runs.items()}
 
 
 def hindsight(episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
     """Per test episode, the record of the grid's held tuning with the best return there."""
-    seeds = list(range(SEED0, SEED0 + episodes))
-    from agents.baselines.tracking import GRID
-
-    ret = grid_returns(seeds, env_kwargs)
-    best = ret.argmax(axis=0)
-    x0, p_r = np.asarray(GRID, float)[best].T
-    return run_tuner(HeldTuning(x0, p_r), seeds, env_kwargs)
+    recs = grid_records(range(SEED0, SEED0 + episodes), env_kwargs)
+    best = recs["return"].argmax(axis=0)
+    return {k: v[best, np.arange(episodes)] for k, v in recs.items()}
 
 
 def gap_closed(res: dict) -> dict[str, float]:
@@ -309,7 +308,8 @@ def main(argv=None) -> int:
     base = {} if args.sensors == "ideal" else {"sensors": "rig"}
     setting = f"{args.sensors} sensors"
     res = {}
-    table = tuners(1.0, base)
+    best, best_val = best_fixed_scored(base)
+    table = tuners(1.0, base, best)
     for name, (tuner, kw) in table.items():
         res[name] = run(tuner, args.episodes, {**base, **kw})
         print(f"{name}: mean return {res[name]['return'].mean():.1f}")
@@ -336,8 +336,7 @@ def main(argv=None) -> int:
         out / "pairs.json", json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
     )
     plot_returns(res, out / "returns.png", setting)
-    val = run_tuner(table["best-fixed"][0], range(VAL_SEED0, VAL_SEED0 + 16), base)
-    plot_validation(args.learned, float(val["return"].mean()), out / "validation.png")
+    plot_validation(args.learned, best_val, out / "validation.png")
     print(f"wrote {out}/results.md")
     return 0
 
