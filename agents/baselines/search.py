@@ -101,8 +101,11 @@ class TuningSearch:
         b = np.broadcast_arrays(
             *(np.asarray(v, float).ravel() for v in (v_off, v_amp, t_l, temperature))
         )
-        n = b[0].size
-        s = self.slices(*b)
+        return self.best(self.slices(*b))
+
+    def best(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Best ``(x0, p_r, margin)`` of the tuning splines ``s`` of :meth:`slices`."""
+        n = len(s)
         vals = self.bx @ s @ self.bp.T  # (n, 2, N_X0, N_PR)
         m = np.minimum(vals[:, 0], vals[:, 1]).reshape(n, -1)
         k = np.argmax(m, axis=1)
@@ -127,6 +130,23 @@ class TuningSearch:
             best_m = np.where(better, mm[r, j], best_m)
             hx, hp = hx / 3, hp / 3
         return np.exp(best_lx), best_pr, best_m
+
+    def _clipped(self, x0, p_r) -> tuple[np.ndarray, np.ndarray]:
+        """Tuning coordinates ``(log x0, p_r)`` clipped onto the atlas's range, as it does."""
+        lx = np.clip(np.log(np.asarray(x0, float)), self.lo[0], self.hi[0])
+        return lx, np.clip(np.asarray(p_r, float), self.lo[1], self.hi[1])
+
+    def on_grid(self, s: np.ndarray, x0, p_r) -> np.ndarray:
+        """``(A, B)`` ``(n, 2, len(x0), len(p_r))`` of splines ``s`` on the grid ``x0 x p_r``."""
+        lx, pr = self._clipped(x0, p_r)
+        return _design(lx, self.t[0], self.k[0]) @ s @ _design(pr, self.t[1], self.k[1]).T
+
+    def at(self, s: np.ndarray, x0, p_r) -> np.ndarray:
+        """``(A, B)`` ``(n, 2)`` of each spline ``s[i]`` at its own tuning ``(x0[i], p_r[i])``."""
+        lx, pr = self._clipped(x0, p_r)
+        bx = _design(lx, self.t[0], self.k[0])
+        bp = _design(pr, self.t[1], self.k[1])
+        return np.einsum("nc,nfcd,nd->nf", bx, s, bp)
 
 
 def bspline_basis_torch(x, t: np.ndarray, k: int):

@@ -130,10 +130,7 @@ class TuningCore:
         self.actions = ActionMap.from_config(cfg)
         self.layout = ObservationLayout.from_config(cfg)
         self.interface = EnvInterface(cfg, self.actions, self.layout, self.reward_fn, self.atlas)
-        if cfg.rate_limits is None:
-            self.rate = None
-        else:
-            self.rate = (float(cfg.rate_limits[0]) * self.dt, float(cfg.rate_limits[1]) * self.dt)
+        self.rate = self.interface.step_limits
         self.prm = pack_params(
             n,
             base,
@@ -227,6 +224,23 @@ class TuningCore:
             if sc is not None:
                 table[b] = self._build_table(sc, new)
         return table
+
+    def schedule(self, steps: int) -> np.ndarray:
+        """The true condition of every environment's last interval and its next ``steps``.
+
+        A simulator's privilege, for clairvoyant yardsticks (``zone-planner``): the
+        scenario tables' rows ``k .. k + steps`` (``k`` the steps taken; row ``k`` is the
+        interval just run, the warm-up after a reset), past the table the scenario's
+        final condition, as :meth:`prepare_step` would meet them.  ``(n, steps + 1, 4)``:
+        ``v_off``, ``v_amp``, ``t_l``, oil temperature.
+        """
+        steps = _int("steps", steps, 1, 10**6)
+        if not self.started.all():
+            raise ResetNeededError("reset() must be called before schedule()")
+        need = int(self.k.max()) + steps + 1
+        table = self.table if need <= self.table.shape[1] else self._grown_table(need)
+        rows = self.k[:, None] + np.arange(steps + 1)[None, :]
+        return table[self._ar[:, None], rows][..., [C_VOFF, C_VAMP, C_TL, C_TEMP]]
 
     def check_idx(self, idx) -> np.ndarray:
         """``idx`` as distinct environment indices in ``[0, n)``, at least one; or ValueError."""
@@ -432,20 +446,8 @@ class TuningCore:
         ac = np.clip(a, -1.0, 1.0)
         nclip = np.count_nonzero(ac != a, axis=1)
         u_old = self.u[sel]
-        if self.rate is None:
-            x0_new = self.actions.x0(ac[:, 0])
-            pr_new = self.actions.p_r(ac[:, 1])
-            u_new = ac
-        else:
-            x0_old, pr_old = self.x0[sel], self.pr[sel]
-            x0_new = x0_old + np.clip(
-                self.actions.x0(ac[:, 0]) - x0_old, -self.rate[0], self.rate[0]
-            )
-            pr_new = pr_old + np.clip(
-                self.actions.p_r(ac[:, 1]) - pr_old, -self.rate[1], self.rate[1]
-            )
-            u_new = np.stack(self.actions.coordinates(x0_new, pr_new), axis=1)
-        travel = 0.5 * np.abs(u_new - u_old).sum(axis=1)
+        x0_new, pr_new, u_new = self.actions.reach(ac, self.x0[sel], self.pr[sel], self.rate)
+        travel = self.actions.travel(u_new, u_old)
         kk = self.k[sel] + 1
         table = self.table
         if int(kk.max()) + 1 > table.shape[1]:

@@ -105,6 +105,35 @@ class ActionMap:
         )
         return ux, up
 
+    def reach(
+        self,
+        ac: np.ndarray,
+        x0_old: np.ndarray,
+        p_r_old: np.ndarray,
+        limits: tuple[float, float] | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The set-points ``(x0, p_r, u)`` one step of actions ``ac`` ``(n, 2)`` reaches.
+
+        ``ac`` is already clipped to the box.  Without ``limits`` the set-points are the
+        actions' own; with ``limits = (r_x0, r_p_r)`` (per step, set-point units, the
+        dial for ``p_r``) each moves at most its limit towards the action's::
+
+            x0 = x0_old + clip(x0(ac_0) - x0_old, -r_x0, r_x0)
+
+        so the reachable set of one step is the box ``|x0 - x0_old| <= r_x0``,
+        ``|p_r - p_r_old| <= r_p_r`` within the ranges.
+        """
+        if limits is None:
+            return self.x0(ac[:, 0]), self.p_r(ac[:, 1]), ac
+        x0_new = x0_old + np.clip(self.x0(ac[:, 0]) - x0_old, -limits[0], limits[0])
+        p_r_new = p_r_old + np.clip(self.p_r(ac[:, 1]) - p_r_old, -limits[1], limits[1])
+        return x0_new, p_r_new, np.stack(self.coordinates(x0_new, p_r_new), axis=1)
+
+    @staticmethod
+    def travel(u_new: np.ndarray, u_old: np.ndarray) -> np.ndarray:
+        """Set-point travel of a step, ``(|du_x0| + |du_p_r|) / 2`` in action units."""
+        return 0.5 * np.abs(u_new - u_old).sum(axis=1)
+
     def action(self, x0: ArrayLike, p_r: ArrayLike, effective: bool = True) -> np.ndarray:
         """The action ``(..., 2)`` (float32, clipped to the box) that sets ``(x0, p_r)``.
 
@@ -211,6 +240,18 @@ class EnvInterface:
     def dt_star(self) -> float:
         """One control interval in ``t*``."""
         return OMEGA_H * self.config.control_interval
+
+    @property
+    def step_limits(self) -> tuple[float, float] | None:
+        """The rate limits as the most each set-point moves in one step, or ``None``.
+
+        ``(x0 per s, p_r per s) * control_interval`` (:meth:`ActionMap.reach`).
+        """
+        r = self.config.rate_limits
+        if r is None:
+            return None
+        dt = self.config.control_interval
+        return (float(r[0]) * dt, float(r[1]) * dt)
 
 
 def interface_of(env: Any) -> EnvInterface:
