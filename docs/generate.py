@@ -96,6 +96,7 @@ HEADS = (
     "travel",
 )
 REFERENCE = "conventional"
+PLANNER = "zone-planner"
 GROUP_TITLES = {
     "all": "all episodes",
     "nominal": "oil at 45 degC",
@@ -304,20 +305,33 @@ def headline_table(d: Data) -> str:
         p = r["policy"]
         # results.md leaves out the reference, the oracle itself and the fixed tuning
         frac = "" if p in (REFERENCE, "zone-oracle", "fixed") else oracle_fraction(d, p, "all")
+        bound = {REFERENCE: "", PLANNER: "1 (the bound)"}
+        gap = bound[p] if p in bound else gap_value(d, p, "all")
         rows.append(
             [
                 policy_name(p),
                 r["runs"],
+                pm(r, "episode_reward", 1),
                 pm(r, "time_in_zone_pct"),
                 pm(r, "zone_margin_db"),
                 pm(r, "travel"),
                 frac,
+                gap,
             ]
         )
     return md_table(
-        ["policy", "runs", "time in zone %", "zone margin dB", "travel", "time in zone / oracle's"],
+        [
+            "policy",
+            "runs",
+            "episode reward",
+            "time in zone %",
+            "zone margin dB",
+            "travel",
+            "time in zone / oracle's",
+            "gap closed",
+        ],
         rows,
-        "lrrrrr",
+        "lrrrrrrr",
     )
 
 
@@ -339,6 +353,22 @@ def aggregate_table(d: Data, group="all", setting="") -> str:
 def oracle_table(d: Data, setting="") -> str:
     rows = d.section("Against the oracle", setting)
     return copied_table(rows, None, "llrr")
+
+
+def gap_table(d: Data, group="all", setting="") -> str:
+    rows = d.section("Against the planner", setting)
+    return copied_table(rows, lambda r: r[1] == group, "llrr")
+
+
+def gap_value(d: Data, policy, group, field="gap", setting="") -> str:
+    """A policy's gap closed (``gap``: the point, ``interval``: point and interval) or
+    its episodes above the planner (``above``), from results.md."""
+    for r in d.section("Against the planner", setting)[1:]:
+        if r[0] == policy and r[1] == group:
+            if field == "above":
+                return r[3]
+            return r[2] if field == "interval" else r[2].split(" [")[0]
+    raise GenerateError(f"no gap row {policy!r} / {group!r} ({setting or 'default'})")
 
 
 def x0_limits(d: Data, setting="") -> dict[str, float]:
@@ -636,6 +666,8 @@ TABLES = {
     "realistic_paired": lambda d, g="all": paired_table(d, g, "realistic"),
     "oracle": lambda d: oracle_table(d),
     "realistic_oracle": lambda d: oracle_table(d, "realistic"),
+    "gap": lambda d, g="all": gap_table(d, g),
+    "realistic_gap": lambda d, g="all": gap_table(d, g, "realistic"),
     "x0_limits": lambda d: x0_limit_table(d),
     "realistic_x0_limits": lambda d: x0_limit_table(d, "realistic"),
     "ablation": ablation_table,
@@ -728,6 +760,9 @@ FUNCTIONS = {
     # {{ o POLICY GROUP time|margin }}: fraction of the oracle's (results.md)
     "o": lambda d, p, g, m="time": oracle_fraction(d, p, g, m),
     "ro": lambda d, p, g, m="time": oracle_fraction(d, p, g, m, "realistic"),
+    # {{ g POLICY GROUP [gap|interval|above] }}: the gap closed to the planner; rg: realistic
+    "g": lambda d, p, g, f="gap": gap_value(d, p, g, f),
+    "rg": lambda d, p, g, f="gap": gap_value(d, p, g, f, "realistic"),
     # {{ x0lim POLICY }}: steps at x0's upper limit (a range over seeds)
     "x0lim": lambda d, p: x0_limit(d, p),
     "rx0lim": lambda d, p: x0_limit(d, p, "realistic"),

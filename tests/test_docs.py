@@ -131,7 +131,8 @@ def test_tables_follow_the_data(tmp_path):
         w.writeheader()
         w.writerows(rows)
     d = gen.Data(data=data)
-    assert "| student | 5 | 12.35 ±" in gen.headline_table(d)
+    # after the episode reward's column
+    assert re.search(r"\| student \| 5 \| [^|]+ \| 12\.35 ±", gen.headline_table(d))
     findings = gen.render((DOCS / "templates" / "findings.md").read_text(encoding="utf-8"), d)
     assert "in the zone 12.3 % of the" in findings
 

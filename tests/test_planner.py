@@ -61,11 +61,13 @@ def test_dp_is_the_optimum_of_every_path(limits, c):
     # the path it returns earns that value
     prev, total = start, 0.0
     for k, code in enumerate(codes):
+        i, j = divmod(code, 3)
         if code < 9:
-            s = (gx[code // 3], gp[code % 3], ux[code // 3], up[code % 3], wg[k, code // 3, code % 3])
+            s = (gx[i], gp[j], ux[i], up[j], wg[k, i, j])
         else:
             s = (sx[k, 0], sp[k, 0], sux[k, 0], sup[k, 0], ws[k, 0])
-        assert abs(s[0] - prev[0]) <= rx * (1 + 1e-9) and abs(s[1] - prev[1]) <= rp * (1 + 1e-9)
+        assert abs(s[0] - prev[0]) <= rx * (1 + 1e-9)
+        assert abs(s[1] - prev[1]) <= rp * (1 + 1e-9)
         total += s[4] - c * (abs(s[2] - prev[2]) + abs(s[3] - prev[3]))
         prev = s
     assert total == pytest.approx(value, abs=1e-12)
@@ -91,7 +93,8 @@ def test_without_limits_or_travel_the_plan_is_greedy(test_set):
     venv = started(scen, {"reward": ZoneMarginReward(travel_weight=0.0)})
     core = venv.core
     planner = ZonePlanner(interface_of(venv))
-    assert planner.c == 0.0 and planner.limits is None
+    assert planner.c == 0.0
+    assert planner.limits is None
     sched = core.schedule(200)
     for b in range(len(scen)):
         prob = planner.problem(sched[b], (core.x0[b], core.pr[b]), core.u[b])
@@ -104,7 +107,7 @@ def test_without_limits_or_travel_the_plan_is_greedy(test_set):
 
 @pytest.mark.parametrize("setting", ["ideal", "realistic"])
 def test_planner_bounds_the_greedy_oracle_on_every_test_episode(test_set, setting):
-    scen, groups = test_set
+    scen, _groups = test_set
     kw = REALISTIC if setting == "realistic" else {}
     venv = make_eval_env(scen, 200, kw)
     oracle = run_policy(make_policy("zone-oracle", venv), venv, 200)["reward"].sum(axis=1)
@@ -146,7 +149,7 @@ def test_a_reward_not_linear_in_travel_is_refused():
             return (-10.4, 3.0)
 
     assert travel_weight(ZoneMarginReward(travel_weight=0.25)) == pytest.approx(0.25)
-    with pytest.raises(ValueError, match="squared_travel.*not linear in the travel"):
+    with pytest.raises(ValueError, match=r"squared_travel.*not linear in the travel"):
         travel_weight(Squared())
 
 
@@ -172,5 +175,6 @@ def test_an_episode_above_the_planner_is_reported(tmp_path):
     lo, hi = rows[("tuner", "all")]["gap_closed_lo"], rows[("tuner", "all")]["gap_closed_hi"]
     assert lo <= 0.6 <= hi
     text = (tmp_path / "results.md").read_text()
-    assert "## Against the planner" in text and "| tuner | a | 0.700" in text
+    assert "## Against the planner" in text
+    assert "| tuner | a | 0.700" in text
     assert (tmp_path / "gap.csv").read_text().startswith("policy,group,gap_closed")

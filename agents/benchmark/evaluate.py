@@ -9,7 +9,9 @@ by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
 100 psi, ``x0`` 0.379, ``p_r`` 0.1, held), ``zone-table`` (the thesis's method,
 looked up, condition estimated from observations), ``zone-adaptive`` (the
 on-line computer: load and oil identified from the observations, the atlas's best
-tuning at them), ``zone-oracle`` (true condition and full atlas), ``ALGO:PATH``
+tuning at them), ``zone-oracle`` (true condition and full atlas), ``zone-planner``
+(the clairvoyant bound: the episode's whole schedule, rate limits and sag known, the
+path of best episode reward planned, ``agents/baselines/planner.py``), ``ALGO:PATH``
 for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
 (``agents/runs/model_set.py``; rl-zoo3's runs too), and
 ``NAME=POLICY`` to label any of these (``NAME=PATH`` takes the algorithm from the run), so
@@ -30,7 +32,9 @@ written atomically.
 Writes ``OUT/results.md`` and ``OUT/results.csv`` (per policy and group --
 nominal oil, drifting oil, all: mean episode reward, time in zone %, mean zone
 margin, gain advantage and peak margin dB, worst peak excess dB, set-point
-travel, each with a 95 % confidence interval over episodes), ``OUT/traces.png``
+travel, each with a 95 % confidence interval over episodes), with ``zone-planner``
+and ``zone-table`` among the policies ``OUT/gap.csv`` (each policy's gap closed
+between them), ``OUT/traces.png``
 (one episode per policy) and ``OUT/tunings.png`` (the tunings chosen, over the
 master graph).
 """
@@ -47,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
+from agents.baselines.planner import ZonePlannerController
 from agents.benchmark import figures, report
 from agents.common import scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
@@ -55,7 +60,15 @@ from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
 
 EVAL_SEED = 2026
-OUTPUTS = ("results.md", "results.csv", "episodes.csv", "traces.png", "tunings.png", "episodes.png")
+OUTPUTS = (
+    "results.md",
+    "results.csv",
+    "episodes.csv",
+    "gap.csv",
+    "traces.png",
+    "tunings.png",
+    "episodes.png",
+)
 # Past the scenario sets' 200 steps the final condition holds; 10^4 steps of 48 episodes
 # keep the per-step records (speed and command at 16 samples a step) near 0.2 GB.
 MAX_HORIZON = 10_000
@@ -123,6 +136,8 @@ def make_policy(spec, venv):
         return ZoneTableController(venv, oracle=True)
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
+    if spec.kind == "zone-planner":
+        return ZonePlannerController(venv)
     if spec.kind == "offline":
         from agents.learning.offline import OfflinePolicy
 
@@ -248,9 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--policies",
-        default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,ppo:{SHIPPED}",
+        default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,zone-planner,ppo:{SHIPPED}",
         help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
-        "zone-oracle, "
+        "zone-oracle, zone-planner, "
         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)",
     )
     ap.add_argument(

@@ -12,11 +12,15 @@ Tables (``results.md``, ``results.csv``, ``episodes.csv``):
   mean, for a pooled policy) -- the descriptive table;
 * per policy and group: IQM and mean of time in zone and zone margin with 95 %
   stratified-bootstrap intervals over runs and episodes (``benchmark_stats.aggregate``);
-* paired comparisons on the same episodes against ``zone-table`` and ``zone-oracle``
+* paired comparisons on the same episodes against ``zone-table``, ``zone-adaptive`` and
+  ``zone-oracle``, of episode reward, time in zone and margin
   (``benchmark_stats.paired``: mean difference and its interval, Wilcoxon signed-rank
   p-value, probability of improvement);
 * each policy's fraction of the oracle's time in zone and margin per group, against
   the targets 95 % and 85 %;
+* with ``zone-planner`` and ``zone-table`` in the run, each policy's **gap closed**
+  between them on episode reward (``gap.csv``, :func:`gap_rows`) and the episodes on
+  which it beat the planner (violations of the bound);
 * ``episodes.csv``: one row per policy, run and episode.
 
 ``conventional`` is the reference circuit: its 100 % in zone and 0 dB margins hold
@@ -33,7 +37,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from agents.benchmark.stats import aggregate, paired
+from agents.benchmark.stats import REPS, aggregate, paired
+from agents.benchmark.stats import SEED as STATS_SEED
 from agents.common.registry import BASELINES
 from servo_env.common.fileio import atomic_write_text
 
@@ -56,14 +61,21 @@ HEADS = (
     "travel",
 )
 KEY_METRICS = ("time_in_zone_pct", "zone_margin_db")
+# The paired comparisons: the key metrics, and the episode reward the env pays.
+PAIRED_METRICS = ("episode_reward", *KEY_METRICS)
 REFERENCE = "conventional"
+PLANNER = "zone-planner"  # the clairvoyant bound the gap closed is measured to
+FLOOR = "zone-table"  # the thesis's method: where the gap closed counts from
+# An episode reward above the planner's by more than this is a violation of the bound
+# (the env's rewards are float32, a 200-step sum carries ~1e-5 of rounding).
+VIOLATION_TOL = 1e-4
 # Paired comparisons: each learned policy against every reference; among the baselines,
 # the on-line computer against the table, and both against the oracle.
 REFS = ("zone-table", "zone-adaptive", "zone-oracle")
 BASELINE_PAIRS = {
     "zone-table": ("zone-adaptive",),
     "zone-adaptive": (),
-    "zone-oracle": ("zone-table", "zone-adaptive"),
+    "zone-oracle": ("zone-table", "zone-adaptive", PLANNER),
 }
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
@@ -161,7 +173,7 @@ def paired_rows(pooled: dict, groups, refs=REFS) -> list[dict]:
             for n, m in pooled.items():
                 if n == ref or (n in BASELINES and n not in BASELINE_PAIRS[ref]):
                     continue
-                for k in KEY_METRICS:
+                for k in PAIRED_METRICS:
                     r = paired(m[k][:, sel], pooled[ref][k][:, sel])
                     rows.append(
                         {
@@ -198,6 +210,59 @@ def oracle_rows(pooled: dict, groups, oracle: str = "zone-oracle") -> list[dict]
                 row[f"{k}_of_oracle"] = None if frac is None else round(frac, 4)
                 row[f"{k}_target_met"] = None if frac is None else bool(frac >= TARGETS[k])
             rows.append(row)
+    return rows
+
+
+def gap_closed(r, floor, bound) -> float:
+    """``(mean R - mean R_floor) / (mean R_bound - mean R_floor)`` of per-episode arrays."""
+    return float((np.mean(r) - np.mean(floor)) / (np.mean(bound) - np.mean(floor)))
+
+
+def gap_rows(pooled: dict, groups, reps: int = REPS) -> list[dict]:
+    """Per policy and group: the gap closed from ``zone-table`` to ``zone-planner``.
+
+    On the episode reward (:func:`gap_closed`, run means per episode), with a 95 %
+    paired percentile bootstrap over the episodes (``scipy.stats.bootstrap``, the
+    three arrays resampled together), and the episodes on which the policy earned
+    more than the planner (``violations``: a bound that is beaten is a bug).
+    """
+    if PLANNER not in pooled or FLOOR not in pooled:
+        return []
+    rows = []
+    key = METRICS[0]
+    for group in group_names(groups):
+        sel = group_mask(groups, group)
+        lo = pooled[FLOOR][key][:, sel].mean(axis=0)
+        hi = pooled[PLANNER][key][:, sel].mean(axis=0)
+        for n, m in pooled.items():
+            if n in (REFERENCE, PLANNER):
+                continue
+            r = m[key][:, sel].mean(axis=0)
+            if len(r) > 1 and n != FLOOR:
+                ci = stats.bootstrap(
+                    (r, lo, hi),
+                    gap_closed,
+                    paired=True,
+                    vectorized=False,
+                    n_resamples=reps,
+                    confidence_level=0.95,
+                    random_state=np.random.default_rng(STATS_SEED),
+                    method="percentile",
+                ).confidence_interval
+                g_lo, g_hi = float(ci.low), float(ci.high)
+            else:
+                g_lo = g_hi = gap_closed(r, lo, hi)
+            beats = m[key][:, sel] > pooled[PLANNER][key][:, sel].mean(axis=0) + VIOLATION_TOL
+            rows.append(
+                {
+                    "policy": n,
+                    "group": group,
+                    "gap_closed": round(gap_closed(r, lo, hi), 4),
+                    "gap_closed_lo": round(g_lo, 4),
+                    "gap_closed_hi": round(g_hi, 4),
+                    "violations": int(beats.any(axis=0).sum()),
+                }
+            )
     return rows
 
 
@@ -259,9 +324,12 @@ def write(
         "aggregate": aggregate_rows(pooled, groups),
         "paired": paired_rows(pooled, groups),
         "oracle": oracle_rows(pooled, groups),
+        "gap": gap_rows(pooled, groups),
     }
     atomic_write_text(out / "results.csv", csv_text(tables["summary"]))
     atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups)))
+    if tables["gap"]:
+        atomic_write_text(out / "gap.csv", csv_text(tables["gap"]))
     lines = [
         "# servo_env/ServoTuning-v1 benchmark",
         "",
@@ -345,6 +413,26 @@ def write(
             lines.append(
                 f"| {r['policy']} | {r['group']} | {cell(r, KEY_METRICS[0])} | "
                 f"{cell(r, KEY_METRICS[1])} |"
+            )
+    if tables["gap"]:
+        lines += [
+            "",
+            "## Against the planner",
+            "",
+            f"**gap closed**: `(R - R_{FLOOR}) / (R_{PLANNER} - R_{FLOOR})` of the mean "
+            f"episode rewards, 0 at the thesis's table and 1 at the clairvoyant planner "
+            "(it knows the episode's conditions, the rate limits and the sag, and plans "
+            "the path of best reward); 95 % paired bootstrap interval over episodes.  "
+            "**episodes above the planner**: where a policy earned more than the bound "
+            f"(by more than {VIOLATION_TOL:g}), each a violation to explain.",
+            "",
+            "| policy | group | gap closed | episodes above the planner |",
+            "|---|---|---|---|",
+        ]
+        for r in tables["gap"]:
+            lines.append(
+                f"| {r['policy']} | {r['group']} | {r['gap_closed']:.3f} "
+                f"[{r['gap_closed_lo']:.3f}, {r['gap_closed_hi']:.3f}] | {r['violations']} |"
             )
     runs = {b: labels for b, labels in members.items() if len(labels) > 1}
     if runs:

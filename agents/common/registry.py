@@ -8,4 +8,11 @@
 from __future__ import annotations
 
 ALGOS = ("ppo", "sac", "recurrentppo")
-BASELINES = ("conventional", "fixed", "zone-table", "zone-adaptive", "zone-oracle")
+BASELINES = (
+    "conventional",
+    "fixed",
+    "zone-table",
+    "zone-adaptive",
+    "zone-oracle",
+    "zone-planner",
+)
