@@ -32,7 +32,9 @@ class SignalStats(BaseFeaturesExtractor):
     """Window statistics of speed, pressures and command (module docstring).
 
     ``n_samples`` is the env's ``m`` (``EnvConfig.n_samples``); the frame size and the
-    signals' places come from the env's ``ObservationLayout``.
+    signals' places come from the env's ``ObservationLayout``.  ``extras``: values a
+    wrapper appends to each frame (``agents.learning.residual``); they reach the layer
+    with the newest frame.
     """
 
     def __init__(
@@ -40,11 +42,12 @@ class SignalStats(BaseFeaturesExtractor):
         observation_space: spaces.Box,
         n_samples: int = DEFAULT_N_SAMPLES,
         features_dim: int = 128,
+        extras: int = 0,
     ):
         super().__init__(observation_space, features_dim)
         self.layout = ObservationLayout(n_samples)
         self.m = n_samples
-        self.frame = self.layout.frame_size
+        self.frame = self.layout.frame_size + extras
         total = int(observation_space.shape[0])
         if total % self.frame:
             raise ValueError(
@@ -52,7 +55,7 @@ class SignalStats(BaseFeaturesExtractor):
                 f"{self.frame}-value frames (n_samples={n_samples})"
             )
         self.k = total // self.frame
-        n_in = 5 * 5 + 4 * n_samples + 2
+        n_in = 5 * 5 + 4 * n_samples + 2 + extras
         self.net = torch.nn.Sequential(torch.nn.Linear(n_in, features_dim), torch.nn.ReLU())
 
     def _signals(self, obs):

@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
+from agents.learning.residual import ResidualTuning
 from agents.runs import errors, hyperparams, model_set
 from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID, TRACKING_ID
@@ -116,6 +117,7 @@ def make_vec_env(
     fixed_scenarios: bool = False,
     reseed: bool = False,
     env_id: str = ENV_ID,
+    residual: dict | None = None,
 ):
     """The training (or evaluation) stack of the module docstring.
 
@@ -129,6 +131,8 @@ def make_vec_env(
     env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`, innermost so that
     SB3's ``sync_envs_normalization`` sees matching wrapper stacks); ``reseed``: the
     same seeds ``seed + i`` at every ``reset()``, the scenarios drawn (:class:`ReseedEval`).
+    ``residual``: the options of :class:`agents.learning.residual.ResidualTuning`, which
+    then wraps the env next (the policy corrects ``zone-adaptive``), or ``None``.
     """
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
@@ -144,6 +148,10 @@ def make_vec_env(
         venv = FixedScenarioEval(venv, seed)
     elif reseed:
         venv = ReseedEval(venv, seed)
+    if residual is not None:
+        if env_id != ENV_ID:
+            raise ValueError(f"residual applies to {ENV_ID!r} only; got {env_id!r}")
+        venv = ResidualTuning(venv, **residual)
     venv = ServoMonitor(venv) if env_id == ENV_ID else VecMonitor(venv)
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack)
@@ -266,6 +274,9 @@ class LearnedPolicy:
         from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
         vn_path = self.checked.ms.vecnormalize if self.checked.vecnormalize is not None else None
+        residual = self.checked.info.resolved.residual
+        if residual is not None:
+            venv = ResidualTuning(venv, **residual)
         single = venv.observation_space.shape[-1]
         k = self.frame_stack
         if vn_path is not None:

@@ -251,6 +251,22 @@ def _checkpoint_freq(args, total):
     )
 
 
+def zero_mean_action(model) -> None:
+    """A new residual run starts at ``zone-adaptive``: the policy's mean action is 0.
+
+    The action layer's weights and bias are zeroed (``agents.learning.residual``); its
+    gradients are not, so learning moves it at once.
+    """
+    import torch
+
+    net = getattr(model.policy, "action_net", None)
+    if not isinstance(net, torch.nn.Linear):
+        raise ValueError(f"residual runs need a policy with a linear action_net (PPO); got {net!r}")
+    with torch.no_grad():
+        net.weight.zero_()
+        net.bias.zero_()
+
+
 def main(argv=None) -> int:
     return StopOnSignal.around(_main, argv)
 
@@ -288,6 +304,7 @@ def _main(argv, stop: StopOnSignal) -> int:
             normalize=res.normalize,
             env_kwargs=res.env_kwargs,
             vecnormalize=checked.vecnormalize if checked else None,
+            residual=res.residual,
         )
         val, _ = scenario_sets.load("val")
         eval_env = make_vec_env(
@@ -298,6 +315,7 @@ def _main(argv, stop: StopOnSignal) -> int:
             env_kwargs={**res.env_kwargs, "scenarios": val},
             training=False,
             fixed_scenarios=True,
+            residual=res.residual,
         )
         cls = algo_class(algo)
         if checked:
@@ -321,6 +339,8 @@ def _main(argv, stop: StopOnSignal) -> int:
                 tensorboard_log=str(out / "tb"),
                 **res.model_kwargs,
             )
+            if res.residual is not None:
+                zero_mean_action(model)
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
     off_policy = algo in model_set.OFF_POLICY

@@ -55,12 +55,34 @@ class Resolved:
     frame_stack: int = 1
     normalize: dict | None = None
     env_kwargs: dict = field(default_factory=dict)
+    residual: dict | None = None  # agents.learning.residual's options, or no residual
+
+
+RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
+
+
+def check_residual_scale(scale) -> float:
+    """A residual run's ``scale`` as a float in (0, 2]; ``ValueError`` naming it otherwise."""
+    ok = isinstance(scale, int | float) and not isinstance(scale, bool)
+    if not (ok and 0.0 < float(scale) <= RESIDUAL_SCALE_MAX):
+        raise ValueError(
+            f"residual scale must be a number in (0, {RESIDUAL_SCALE_MAX:g}]; got {scale!r}"
+        )
+    return float(scale)
 
 
 MAX_COUNT = 10**15  # no n_envs or n_timesteps comes near it
 
 MODEL_KEYS_WITH_SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
-ENV_KEYS = ("n_envs", "n_timesteps", "policy", "frame_stack", "normalize", "env_kwargs")
+ENV_KEYS = (
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "frame_stack",
+    "normalize",
+    "env_kwargs",
+    "residual",
+)
 ZOO_ONLY = (
     "env_wrapper",
     "vec_env_wrapper",
@@ -107,6 +129,16 @@ def resolve(raw: dict) -> Resolved:
         raise RunError(f"normalize must be a bool, a dict or a dict(...) string; got {norm!r}")
     if norm is not None and "gamma" in raw:
         norm = {**norm, "gamma": raw["gamma"]}  # zoo: the normaliser discounts as the algo
+    residual = raw.get("residual")
+    if isinstance(residual, str):
+        residual = parse_expression(residual, "residual", classes=False)
+    if residual is not None:
+        if not (isinstance(residual, dict) and set(residual) <= {"scale"}):
+            raise RunError(f"residual must be a mapping of scale; got {raw['residual']!r}")
+        try:
+            residual = {"scale": check_residual_scale(residual.get("scale", 0.25))}
+        except ValueError as e:
+            raise RunError(str(e)) from None
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
@@ -117,6 +149,7 @@ def resolve(raw: dict) -> Resolved:
         frame_stack=int(raw.get("frame_stack", 1) or 1),
         normalize=norm,
         env_kwargs=dict(env_kwargs),
+        residual=residual,
     )
     for key in ("n_envs", "n_timesteps"):
         if key in raw:

@@ -1,0 +1,22 @@
+# Residual PPO on top of zone-adaptive (agents/learning/residual.py):
+# servo-train --conf-file agents/hyperparams/ppo_residual.yml.  The policy sees the env's
+# frames plus the identified condition and zone-adaptive's action (6 extras a frame) and
+# outputs a correction of at most `scale` per action coordinate; it starts at zero, i.e.
+# at zone-adaptive's level.  PPO's training keys are the default run's (ppo.yml).
+servo_env/ServoTuning-v1:
+  n_envs: 32
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  frame_stack: 4
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  residual: "dict(scale=0.25)"
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.3
+  gae_lambda: 0.9
+  learning_rate: lin_5e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(features_extractor_class=importlib.import_module('agents.learning.features').SignalStats, features_extractor_kwargs=dict(n_samples=16, features_dim=256, extras=6), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-1.5)"
