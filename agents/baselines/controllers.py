@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.baselines.estimator import ConditionEstimator
-from agents.baselines.identification import ConditionIdentifier
+from agents.baselines.identification import ConditionIdentifier, RestartingIdentifier
 from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
 from servo_env.atlas.atlas import Atlas
@@ -151,12 +151,17 @@ class ZoneAdaptiveController(_Policy):
     """Identify the full condition online, then take the atlas's best tuning at it.
 
     Arguments: ``env`` (action ranges, sampling and the atlas that scores it);
-    ``atlas`` (default the env's); ``window`` of the identifier in control intervals.
-    ``last_estimate`` holds the identified ``v_off``, ``v_amp``, ``t_l``, ``gamma`` and
-    ``temperature`` of the last call (``evaluate.py`` reports their errors).
+    ``atlas`` (default the env's); ``window`` of the identifier in control intervals;
+    ``restart``: identify with :class:`agents.baselines.identification.RestartingIdentifier`
+    (the window dropped after a detected jump: ``zone-adaptive-cd``), its thresholds
+    ``restart_kwargs``.  ``last_estimate`` holds the identified ``v_off``, ``v_amp``,
+    ``t_l``, ``gamma`` and ``temperature`` of the last call (``evaluate.py`` reports their
+    errors).
     """
 
-    def __init__(self, env, atlas=None, *, window: int = 4):
+    def __init__(
+        self, env, atlas=None, *, window: int = 4, restart: bool = False, restart_kwargs=None
+    ):
         iface = interface_of(env)
         self.map = iface.actions
         self.atlas = (
@@ -169,6 +174,8 @@ class ZoneAdaptiveController(_Policy):
         self._layout = iface.observations
         self._dt_star = iface.dt_star
         self._ident: ConditionIdentifier | None = None
+        self._ident_class = RestartingIdentifier if restart else ConditionIdentifier
+        self._ident_kwargs = dict(restart_kwargs or {}) if restart else {}
         b = self.atlas.bounds
         self._t_range = b["temperature"]
         self.last_estimate: dict | None = None
@@ -176,13 +183,14 @@ class ZoneAdaptiveController(_Policy):
     def _act(self, obs, episode_start):
         n = len(obs)
         if self._ident is None or self._ident.n != n:
-            self._ident = ConditionIdentifier(
+            self._ident = self._ident_class(
                 n,
                 self._layout,
                 self._dt_star,
                 self.window,
                 params=self.atlas.params(),
                 t_range=self._t_range,
+                **self._ident_kwargs,
             )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)

@@ -185,3 +185,98 @@ class ConditionIdentifier:
         lo, hi = (1.0 / float(viscosity_ratio(T)) for T in self.t_range)
         temperature = temperature_from_ratio(1.0 / np.clip(s, lo, hi), self.t_range)
         return {"scale": s, "temperature": temperature}
+
+
+class RestartingIdentifier(ConditionIdentifier):
+    """:class:`ConditionIdentifier` that drops its window after a detected jump.
+
+    After each new interval two tests compare it with the estimate of the window
+    before it:
+
+    * **load**: the torque balance over the new interval alone, with the window's
+      ``gamma``, ``t_l' = (int (p1 - p2) - gamma int phi - alpha (phi_end - phi_0)) / T``;
+      a jump when ``|t_l' - t_l| > tl_threshold``;
+    * **input**: the new interval's command leaves the window's envelope
+      ``[v_off - v_amp, v_off + v_amp]`` by more than ``cmd_threshold``.
+
+    Both tests run on a full window only.  A jump keeps only the new interval; until the
+    window is full again the damping
+    (hence ``gamma`` and the oil temperature, which drift slowly) is held at its
+    value before the jump and the load is the torque balance's with that ``gamma``.
+    ``jumps`` counts the detections per env.
+    """
+
+    def __init__(self, *args, tl_threshold: float = 0.03, cmd_threshold: float = 0.03, **kw):
+        super().__init__(*args, **kw)
+        for name, v in (("tl_threshold", tl_threshold), ("cmd_threshold", cmd_threshold)):
+            if not (isinstance(v, int | float) and v > 0):
+                raise ValueError(f"{name} must be a number > 0; got {v!r}")
+        self.tl_threshold, self.cmd_threshold = float(tl_threshold), float(cmd_threshold)
+        self.held = np.full(self.n, np.nan)  # gamma held since a restart, NaN: none
+        self.last: dict | None = None
+        self.jumps = np.zeros(self.n, dtype=int)
+
+    def reset(self, mask) -> None:
+        """Forget the history (and any held damping) where ``mask`` is true."""
+        super().reset(mask)
+        mask = np.asarray(mask, bool)
+        self.held[mask] = np.nan
+        if self.last is not None:
+            for v in self.last.values():
+                v[mask] = np.nan
+
+    def detect(self, prev: dict) -> np.ndarray:
+        """Which envs' newest interval disagrees with ``prev``, the window's estimate."""
+        m, h = self.m, self.h
+        phi, p1, p2, cmd = (b[:, -(m + 1) :] for b in self.buf)
+        span = m * h
+        dp = 0.5 * h * (p1[:, 1:] + p1[:, :-1] - p2[:, 1:] - p2[:, :-1]).sum(axis=1)
+        iphi = 0.5 * h * (phi[:, 1:] + phi[:, :-1]).sum(axis=1)
+        tl_new = (dp - prev["gamma"] * iphi - self.alpha * (phi[:, -1] - phi[:, 0])) / span
+        new = cmd[:, 1:]
+        hi = prev["v_off"] + prev["v_amp"] + self.cmd_threshold
+        lo = prev["v_off"] - prev["v_amp"] - self.cmd_threshold
+        with np.errstate(invalid="ignore"):
+            load = np.abs(tl_new - prev["t_l"]) > self.tl_threshold
+            inp = (new.max(axis=1) > hi) | (new.min(axis=1) < lo)
+        # Only a full window's envelope spans a whole input cycle (4 intervals: 1.7 cycles
+        # at w* 0.2), and only its damping is its own: a window refilling after a
+        # restart is not tested again until full.
+        full = self.count >= self.buf.shape[2]
+        return (load | inp) & full & np.isfinite(prev["t_l"])
+
+    def update(self, obs: np.ndarray) -> dict:
+        """:meth:`push`, drop the window where :meth:`detect` fires, then estimate."""
+        self.push(obs)
+        prev = self.last
+        if prev is not None:
+            jump = self.detect(prev)
+            if jump.any():
+                self.count[jump] = self.m
+                self.held[jump] = prev["gamma"][jump]
+                self.jumps += jump
+        est = self.estimate()
+        self.last = {k: v.copy() for k, v in est.items()}
+        return est
+
+    def estimate(self) -> dict:
+        """:meth:`ConditionIdentifier.estimate`, with the held damping where one is held."""
+        est = super().estimate()
+        full = self.count >= self.buf.shape[2]
+        self.held[full] = np.nan
+        hold = np.isfinite(self.held)
+        if hold.any():
+            phi, p1, p2, _ = self.buf
+            valid = self._valid()
+            first = self.buf.shape[2] - self.count
+            tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first)
+            rows = np.arange(self.n)
+            span = np.maximum(tb["t"][rows, -1], self.h)
+            g = np.where(hold, self.held, est["gamma"])
+            tl = (-tb["y"][:, -1] - g * tb["i_phi"][:, -1]) / span
+            lo, hi = (float(viscosity_ratio(T)) for T in self.t_range[::-1])
+            temp = temperature_from_ratio(np.clip(g / self.gamma_nom, lo, hi), self.t_range)
+            est["gamma"] = g
+            est["t_l"] = np.where(hold, np.maximum(tl, 0.0), est["t_l"])
+            est["temperature"] = np.where(hold, temp, est["temperature"])
+        return est

@@ -9,7 +9,9 @@ by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
 100 psi, ``x0`` 0.379, ``p_r`` 0.1, held), ``zone-table`` (the thesis's method,
 looked up, condition estimated from observations), ``zone-adaptive`` (the
 on-line computer: load and oil identified from the observations, the atlas's best
-tuning at them), ``zone-oracle`` (true condition and full atlas), ``zone-planner``
+tuning at them), ``zone-adaptive-cd`` (the same, its identification window dropped
+after a detected jump of the condition: ``identification.RestartingIdentifier``),
+``zone-oracle`` (true condition and full atlas), ``zone-planner``
 (the clairvoyant bound: the episode's whole schedule, rate limits and sag known, the
 path of best episode reward planned, ``agents/baselines/planner.py``), ``ALGO:PATH``
 for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
@@ -52,7 +54,7 @@ import numpy as np
 
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
 from agents.baselines.planner import ZonePlannerController
-from agents.benchmark import figures, report
+from agents.benchmark import figures, jumps, report
 from agents.common import scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
 from agents.common.paths import PACKAGE_ROOT
@@ -136,6 +138,8 @@ def make_policy(spec, venv):
         return ZoneTableController(venv, oracle=True)
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
+    if spec.kind == "zone-adaptive-cd":
+        return ZoneAdaptiveController(venv, restart=True)
     if spec.kind == "zone-planner":
         return ZonePlannerController(venv)
     if spec.kind == "offline":
@@ -265,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies",
         default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,zone-planner,ppo:{SHIPPED}",
         help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
-        "zone-oracle, zone-planner, "
+        "zone-adaptive-cd, zone-oracle, zone-planner, "
         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)",
     )
     ap.add_argument(
@@ -470,6 +474,14 @@ def main(argv=None) -> int:
                 + ", ".join(
                     f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}" for k, v in err.items()
                 )
+            )
+            back = jumps.steps_to_reconverge(rec)
+            notes.append(
+                f"{name} after the {int(jumps.jump_mask(rec).sum())} condition jumps: mean "
+                "|t_l error| at 0-5 steps after "
+                + ", ".join(f"{v:.3f}" for v in jumps.after_jumps(rec, "t_l"))
+                + f"; steps until it stays below {jumps.TL_TOL}: median "
+                f"{np.median(back):.0f}, mean {back.mean():.2f}"
             )
         hi = venv.config.x0_range[1]
         notes.append(

@@ -12,8 +12,8 @@ Tables (``results.md``, ``results.csv``, ``episodes.csv``):
   mean, for a pooled policy) -- the descriptive table;
 * per policy and group: IQM and mean of time in zone and zone margin with 95 %
   stratified-bootstrap intervals over runs and episodes (``benchmark_stats.aggregate``);
-* paired comparisons on the same episodes against ``zone-table``, ``zone-adaptive`` and
-  ``zone-oracle``, of episode reward, time in zone and margin
+* paired comparisons on the same episodes against ``zone-table``, ``zone-adaptive``,
+  ``zone-adaptive-cd`` and ``zone-oracle``, of episode reward, time in zone and margin
   (``benchmark_stats.paired``: mean difference and its interval, Wilcoxon signed-rank
   p-value, probability of improvement);
 * each policy's fraction of the oracle's time in zone and margin per group, against
@@ -71,10 +71,11 @@ FLOOR = "zone-table"  # the thesis's method: where the gap closed counts from
 VIOLATION_TOL = 1e-4
 # Paired comparisons: each learned policy against every reference; among the baselines,
 # the on-line computer against the table, and both against the oracle.
-REFS = ("zone-table", "zone-adaptive", "zone-oracle")
+REFS = ("zone-table", "zone-adaptive", "zone-adaptive-cd", "zone-oracle")
 BASELINE_PAIRS = {
     "zone-table": ("zone-adaptive",),
-    "zone-adaptive": (),
+    "zone-adaptive": ("zone-adaptive-cd",),
+    "zone-adaptive-cd": (),
     "zone-oracle": ("zone-table", "zone-adaptive", PLANNER),
 }
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}

@@ -13,6 +13,7 @@ BASELINES = (
     "fixed",
     "zone-table",
     "zone-adaptive",
+    "zone-adaptive-cd",
     "zone-oracle",
     "zone-planner",
 )
