@@ -74,7 +74,7 @@ def test_a_residual_run_trains_starts_at_zero_and_evaluates_wrapped(tmp_path):
     args += ["--eval-freq", "-1", "--checkpoint-freq", "-1", "--no-progress"]
     train.main(args)
     pol = LearnedPolicy.load(out / "model.zip")
-    assert pol.checked.info.resolved.residual == {"scale": 0.25}
+    assert pol.checked.info.resolved.residual == {"scale": 0.25, "base": "zone-adaptive"}
     env = pol.wrap(fresh(n=2))
     assert isinstance(env.venv.venv, ResidualTuning)  # frame stack, then normalize
     obs = env.reset()
@@ -85,3 +85,48 @@ def test_a_residual_run_trains_starts_at_zero_and_evaluates_wrapped(tmp_path):
     model = pol.model.__class__("MlpPolicy", env, **{"n_steps": 64, "batch_size": 64})
     train.zero_mean_action(model)
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], 0.0)
+
+
+def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
+    """DAgger under the wrapper: the teacher's actions become corrections, the objective
+    scores u_base + scale mu, and the run evaluates through the wrapper."""
+    from agents.learning import imitation
+    from agents.learning.rl import make_vec_env
+
+    venv = make_vec_env(2, 5, frame_stack=4, residual={"scale": 0.25, "base": "zone-adaptive-cd"})
+    resid = imitation.residual_of(venv)
+    assert isinstance(resid, ResidualTuning)
+    assert resid.base == "zone-adaptive-cd"
+    model = tiny_ppo(venv)
+    train.zero_mean_action(model)
+    teacher = imitation.OracleTeacher(venv.unwrapped)
+    data = imitation.collect(model, venv, teacher, 3, 0.0, np.random.default_rng(0), {})
+    # zero correction: the set-points applied are the base's, and u_prev is read from the
+    # newest frame, before its extras
+    np.testing.assert_allclose(data["u_prev"][2:], data["base"][:-2], atol=1e-6)
+    # a teacher's set-points become the correction that applies them
+    u = np.clip(resid._base + np.array([0.1, -0.05]), -1, 1)
+    np.testing.assert_allclose(resid._base + 0.25 * resid.correction(u), u, atol=1e-12)
+    out = tmp_path / "rs"
+    conf = tmp_path / "rs.yml"
+    hp = dict(TINY_PPO["servo_env/ServoTuning-v1"])
+    hp["residual"] = "dict(scale=0.25, base='zone-adaptive-cd')"
+    hp["normalize"] = False
+    hp["policy_kwargs"] = (
+        hp["policy_kwargs"]
+        .replace("SignalStats", "IdentifiedSignals")
+        .replace("features_dim=32)", "features_dim=32, extras=6)")
+    )
+    conf.write_text(yaml.safe_dump({"servo_env/ServoTuning-v1": hp}))
+    args = ["--conf-file", str(conf), "--out", str(out), "--rounds", "1"]
+    assert imitation.main([*args, "--steps-per-round", "4", "--epochs", "1"]) == 0
+    pol = LearnedPolicy.load(out / "model.zip")
+    assert pol.checked.info.resolved.residual == {"scale": 0.25, "base": "zone-adaptive-cd"}
+    assert isinstance(pol.wrap(fresh(n=2)).venv, ResidualTuning)
+
+
+def tiny_ppo(venv):
+    from stable_baselines3 import PPO
+
+    kw = {"n_steps": 64, "batch_size": 64}
+    return PPO("MlpPolicy", venv, **kw)

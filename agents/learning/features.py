@@ -103,10 +103,11 @@ class IdentifiedSignals(SignalStats):
         features_dim: int = 128,
         dt_star: float = DEFAULT_DT_STAR,
         alpha: float = ALPHA,
+        extras: int = 0,
     ):
-        super().__init__(observation_space, n_samples, features_dim)
+        super().__init__(observation_space, n_samples, features_dim, extras)
         self.h, self.alpha = dt_star / n_samples, alpha
-        n_in = 5 * 5 + 4 * n_samples + 2 + 4
+        n_in = 5 * 5 + 4 * n_samples + 2 + extras + 4
         self.net = torch.nn.Sequential(torch.nn.Linear(n_in, features_dim), torch.nn.ReLU())
 
     def identify(self, obs: torch.Tensor) -> torch.Tensor:

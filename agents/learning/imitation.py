@@ -48,6 +48,18 @@ class OracleTeacher:
         return self.oracle.oracle_actions(infos)
 
 
+def residual_of(venv):
+    """The :class:`agents.learning.residual.ResidualTuning` in ``venv``'s stack, or ``None``."""
+    from agents.learning.residual import ResidualTuning
+
+    seen = venv
+    while seen is not None:
+        if isinstance(seen, ResidualTuning):
+            return seen
+        seen = getattr(seen, "venv", None)
+    return None
+
+
 def collect(
     model,
     venv,
@@ -67,22 +79,27 @@ def collect(
     the set-points applied before it.  ``state`` carries the episode across calls.
     """
     base = venv.unwrapped
+    resid = residual_of(venv)
+    extras = resid.observation_space.shape[0] - teacher.layout.frame_size if resid else 0
     if "obs" not in state:
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
     keys = ("v_off", "v_amp", "t_l", "temperature")
-    out = {"obs": [], "teacher": [], "cond": [], "u_prev": []}
+    out = {"obs": [], "teacher": [], "cond": [], "u_prev": [], "base": []}
     for _ in range(n_steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
         target = teacher(state["infos"])
         out["obs"].append(np.array(raw, dtype=np.float32))
         out["teacher"].append(target)
         # The newest frame's set-points.
-        j = raw.shape[1] - teacher.layout.frame_size + teacher.layout.setpoints.start
+        j = raw.shape[1] - teacher.layout.frame_size - extras + teacher.layout.setpoints.start
         out["u_prev"].append(np.array(raw[:, j : j + 2], np.float32))
+        out["base"].append(np.array(resid._base if resid else np.zeros_like(target), np.float32))
         student, _ = model.predict(state["obs"], deterministic=True)
         if noise > 0:
             student = np.clip(student + rng.normal(0.0, noise, student.shape), -1, 1)
+        if resid is not None:  # the teacher's set-points as the wrapper's correction
+            target = resid.correction(target)
         use_teacher = rng.random(len(target)) < beta
         action = np.where(use_teacher[:, None], target, student).astype(np.float32)
         state["obs"], _, dones, infos = venv.step(action)
@@ -208,11 +225,23 @@ def fit_margin(
     lr: float = 3e-4,
     rng: np.random.Generator,
 ) -> float:
-    """Maximise the reward model :class:`MarginObjective` over the visited observations."""
+    """Maximise the reward model :class:`MarginObjective` over the visited observations.
+
+    Under a residual wrapper (``agents.learning.residual``) the policy's mean is a
+    correction: the objective scores the set-points it applies,
+    ``u_base + scale clip(mu, -1, 1)``, and a box term keeps ``mu`` itself inside.
+    """
     u_prev = torch.as_tensor(data["u_prev"])
+    resid = residual_of(venv)
+    base = torch.as_tensor(data["base"])
 
     def loss(mu, idx):
-        return objective(mu, data["cond"][idx], u_prev[torch.as_tensor(idx)])
+        t = torch.as_tensor(idx)
+        if resid is None:
+            return objective(mu, data["cond"][idx], u_prev[t])
+        applied = base[t] + resid.scale * mu.clamp(-1.0, 1.0)
+        box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1).mean()
+        return objective(applied, data["cond"][idx], u_prev[t]) + box
 
     return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr, rng=rng)
 
@@ -331,10 +360,15 @@ def main(argv=None) -> int:
         frame_stack=res.frame_stack,
         normalize=res.normalize,
         env_kwargs=res.env_kwargs,
+        residual=res.residual,
     )
     model = algo_class("ppo")(
         res.policy, venv, seed=args.seed, device="cpu", verbose=0, **res.model_kwargs
     )
+    if res.residual is not None:
+        from agents.learning.train import zero_mean_action
+
+        zero_mean_action(model)  # the student starts at its base's tuning
     t0 = time.perf_counter()
     history = train_student(
         model,

@@ -28,19 +28,29 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.baselines.controllers import ZoneAdaptiveController
-from agents.runs.hyperparams import check_residual_scale
+from agents.runs.hyperparams import RESIDUAL_BASES, check_residual_scale
 from servo_env.envs.interface import OBS_BOUND, T_SCALE
 from servo_env.model.oil import T_NOMINAL
 
 EXTRAS = 6  # u_base (2) and the identified v_off, v_amp, t_l, temperature
 
 
-class ResidualTuning(VecEnvWrapper):
-    """``zone-adaptive`` plus the policy's correction (module docstring)."""
+BASES = RESIDUAL_BASES
 
-    def __init__(self, venv, scale: float = 0.25):
+
+class ResidualTuning(VecEnvWrapper):
+    """``zone-adaptive`` plus the policy's correction (module docstring).
+
+    ``base``: ``"zone-adaptive"`` (the window identifier) or ``"zone-adaptive-cd"``
+    (the window dropped after a detected jump, ``RestartingIdentifier``).
+    """
+
+    def __init__(self, venv, scale: float = 0.25, base: str = "zone-adaptive"):
         self.scale = check_residual_scale(scale)
-        self.ctrl = ZoneAdaptiveController(venv)
+        if base not in BASES:
+            raise ValueError(f"residual base must be one of {BASES}; got {base!r}")
+        self.base = base
+        self.ctrl = ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd")
         n = venv.observation_space.shape[0] + EXTRAS
         space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
         super().__init__(venv, observation_space=space)
@@ -66,6 +76,14 @@ class ResidualTuning(VecEnvWrapper):
         """Reset, and the base tuning of each env's first step."""
         obs = self.venv.reset()
         return self._augment(obs, np.ones(self.num_envs, dtype=bool))
+
+    def correction(self, actions: np.ndarray) -> np.ndarray:
+        """The policy action that makes the env apply ``actions`` from the current base.
+
+        ``(actions - u_base) / scale``, clipped to the box (a teacher's absolute action
+        becomes the residual the wrapper expects).
+        """
+        return np.clip((np.asarray(actions, float) - self._base) / self.scale, -1.0, 1.0)
 
     def step_async(self, actions) -> None:
         """Send ``clip(u_base + scale * actions, -1, 1)``."""

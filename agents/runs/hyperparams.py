@@ -58,6 +58,7 @@ class Resolved:
     residual: dict | None = None  # agents.learning.residual's options, or no residual
 
 
+RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd")  # agents.learning.residual.BASES
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
 
 
@@ -133,10 +134,15 @@ def resolve(raw: dict) -> Resolved:
     if isinstance(residual, str):
         residual = parse_expression(residual, "residual", classes=False)
     if residual is not None:
-        if not (isinstance(residual, dict) and set(residual) <= {"scale"}):
-            raise RunError(f"residual must be a mapping of scale; got {raw['residual']!r}")
+        if not (isinstance(residual, dict) and set(residual) <= {"scale", "base"}):
+            raise RunError(
+                f"residual must be a mapping of scale (and base); got {raw['residual']!r}"
+            )
+        base = residual.get("base", "zone-adaptive")
+        if base not in RESIDUAL_BASES:
+            raise RunError(f"residual base must be one of {RESIDUAL_BASES}; got {base!r}")
         try:
-            residual = {"scale": check_residual_scale(residual.get("scale", 0.25))}
+            residual = {"scale": check_residual_scale(residual.get("scale", 0.25)), "base": base}
         except ValueError as e:
             raise RunError(str(e)) from None
     env_kwargs = raw.get("env_kwargs") or {}
