@@ -687,8 +687,8 @@ TABLES = {
 }
 
 
-def _note(d: Data, prefix: str) -> str:
-    for line in d.notes():
+def _note(d: Data, prefix: str, setting: str = "") -> str:
+    for line in d.notes(setting):
         if line.startswith(prefix):
             return line[len(prefix) :].strip()
     raise GenerateError(f"no note starting with {prefix!r} in results.md")
@@ -768,6 +768,7 @@ FUNCTIONS = {
     "rx0lim": lambda d, p: x0_limit(d, p, "realistic"),
     # {{ ident POLICY KEY }}: the run's condition-identification error
     "ident": lambda d, p, k: ident(d, p, k),
+    "rident": lambda d, p, k: ident(d, p, k, "realistic"),
     # {{ b FILE KEY [FMT] [SCALE] }}, {{ brange ... }}, {{ bratio FILE NUM DEN [FMT] }},
     # {{ bchange FILE NEW OLD [FMT] }}, {{ bwhen FILE }}: bench/results/FILE
     "b": _bench_value,
@@ -777,6 +778,7 @@ FUNCTIONS = {
     "bwhen": lambda d, name: _when(d.bench(name)),
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
+    "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),
     # {{ t TUNER FIELD [FMT] }}: the tracking benchmark's results.csv; trig: rig sensors
     "t": lambda d, k, f, spec="": fmt(d.trow(k)[f], spec),
     "trig": lambda d, k, f, spec="": fmt(d.trow(k, "_rig")[f], spec),

@@ -113,6 +113,14 @@ def what_it_is(run: Run) -> str:
     )
     ext = extractor(run)
     net = f" with the `{ext}` features extractor" if ext else ""
+    resid = run.info.resolved.residual
+    if run.dagger and resid:
+        return (
+            f"Seed {run.seed} of the residual student: a {algo_class(run)} policy{net} whose "
+            f"action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
+            "fitted by DAgger to the env's reward at the true condition "
+            f"(the benchmark's `{run.label}`).{pooled}"
+        )
     if run.dagger:
         return (
             f"Seed {run.seed} of the zone oracle's DAgger student: a {algo_class(run)} policy"

@@ -176,6 +176,7 @@ SHIPPED_FOLDERS = (
     "ppo_rig",
     *(f"ppo_seeds/s{k}" for k in range(2, 6)),
     *(f"student/s{k}" for k in range(1, 6)),
+    *(f"student_residual/s{k}" for k in range(1, 6)),
 )
 
 
