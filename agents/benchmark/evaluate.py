@@ -476,13 +476,14 @@ def main(argv=None) -> int:
                 )
             )
             back = jumps.steps_to_reconverge(rec)
-            notes.append(
-                f"{name} after the {int(jumps.jump_mask(rec).sum())} condition jumps: mean "
-                "|t_l error| at 0-5 steps after "
-                + ", ".join(f"{v:.3f}" for v in jumps.after_jumps(rec, "t_l"))
-                + f"; steps until it stays below {jumps.TL_TOL}: median "
-                f"{np.median(back):.0f}, mean {back.mean():.2f}"
-            )
+            if len(back):  # a short run may hold no jump: nothing to report
+                notes.append(
+                    f"{name} after the {len(back)} condition jumps: mean |t_l error| at "
+                    "0-5 steps after "
+                    + ", ".join(f"{v:.3f}" for v in jumps.after_jumps(rec, "t_l"))
+                    + f"; steps until it stays below {jumps.TL_TOL}: median "
+                    f"{np.median(back):.0f}, mean {back.mean():.2f}"
+                )
         hi = venv.config.x0_range[1]
         notes.append(
             f"{name}: x0 at its upper limit ({hi:g}) on "
