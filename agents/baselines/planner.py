@@ -43,7 +43,7 @@ import numpy as np
 from agents.baselines.controllers import _Policy
 from agents.baselines.planning import plan_path, windows
 from agents.baselines.search import TuningSearch
-from servo_env.envs.interface import ActionMap, EnvInterface, interface_of
+from servo_env.envs.interface import ActionMap, EnvInterface, interface_of, layers
 
 N_FREE = (65, 51)  # grid points of an axis without a rate limit: x0, p_r (action coordinate)
 SUBSTEPS = 2  # grid spacing on a rate-limited axis: limit / SUBSTEPS
@@ -228,13 +228,10 @@ class Problem:
 
 def find_core(env):
     """The batched core beneath a ServoTuning vector env, wrapped or not (its schedule)."""
-    seen = env
-    while seen is not None:
-        for obj in (seen, getattr(seen, "unwrapped", None)):
-            core = getattr(obj, "core", None)
-            if core is not None and hasattr(core, "schedule"):
-                return core
-        seen = getattr(seen, "venv", None)
+    for obj in layers(env):
+        core = getattr(obj, "core", None)
+        if core is not None and hasattr(core, "schedule"):
+            return core
     raise ValueError(
         f"zone-planner reads the env's schedule: env must be a ServoTuning vector env, "
         f"wrapped or not; got {type(env).__name__}"

@@ -30,7 +30,7 @@ import torch
 from agents.baselines.controllers import ZoneTableController
 from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
-from servo_env.envs.interface import interface_of
+from servo_env.envs.interface import interface_of, layers
 
 
 class OracleTeacher:
@@ -52,12 +52,7 @@ def residual_of(venv):
     """The :class:`agents.learning.residual.ResidualTuning` in ``venv``'s stack, or ``None``."""
     from agents.learning.residual import ResidualTuning
 
-    seen = venv
-    while seen is not None:
-        if isinstance(seen, ResidualTuning):
-            return seen
-        seen = getattr(seen, "venv", None)
-    return None
+    return next((obj for obj in layers(venv) if isinstance(obj, ResidualTuning)), None)
 
 
 def collect(

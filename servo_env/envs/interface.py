@@ -21,6 +21,7 @@ Every agent reads the env through this module (``agents.*`` hold no copy of it):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -254,19 +255,29 @@ class EnvInterface:
         return (float(r[0]) * dt, float(r[1]) * dt)
 
 
-def interface_of(env: Any) -> EnvInterface:
-    """The :class:`EnvInterface` of a ServoTuning env, however it is made or wrapped.
+def layers(env: Any) -> Iterator[Any]:
+    """Each layer of a wrapped env, outermost first, with its ``unwrapped`` beside it.
 
-    Single or vector (Gymnasium's or SB3's), bare or wrapped (Gymnasium wrappers via
-    ``unwrapped``, SB3's via ``venv``).
+    SB3's wrappers are followed through ``venv``, Gymnasium's through ``unwrapped``.
     """
     seen = env
     while seen is not None:
-        for obj in (seen, getattr(seen, "unwrapped", None)):
-            v = getattr(obj, "interface", None)
-            if isinstance(v, EnvInterface):
-                return v
+        yield seen
+        inner = getattr(seen, "unwrapped", None)
+        if inner is not None and inner is not seen:
+            yield inner
         seen = getattr(seen, "venv", None)
+
+
+def interface_of(env: Any) -> EnvInterface:
+    """The :class:`EnvInterface` of a ServoTuning env, however it is made or wrapped.
+
+    Single or vector (Gymnasium's or SB3's), bare or wrapped (:func:`layers`).
+    """
+    for obj in layers(env):
+        v = getattr(obj, "interface", None)
+        if isinstance(v, EnvInterface):
+            return v
     raise ValueError(
         f"env must be a ServoTuning env or vector env, wrapped or not; got "
         f"{type(env).__name__} (no EnvInterface found)"
