@@ -11,7 +11,10 @@ looked up, condition estimated from observations), ``zone-adaptive`` (the
 on-line computer: load and oil identified from the observations, the atlas's best
 tuning at them), ``zone-adaptive-cd`` (the same, its identification window dropped
 after a detected jump of the condition: ``identification.RestartingIdentifier``),
-``zone-oracle`` (true condition and full atlas), ``zone-planner``
+``zone-mpc`` (that identification, then a receding-horizon plan of the next steps'
+set-points under the rate limits, the condition forecast to persist:
+``agents/baselines/receding.py``), ``zone-oracle`` (true condition and full atlas),
+``zone-oracle-mpc`` (the receding-horizon plan at the true condition), ``zone-planner``
 (the clairvoyant bound: the episode's whole schedule, rate limits and sag known, the
 path of best episode reward planned, ``agents/baselines/planner.py``), ``ALGO:PATH``
 for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
@@ -54,6 +57,7 @@ import numpy as np
 
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
 from agents.baselines.planner import ZonePlannerController
+from agents.baselines.receding import ZoneMPCController
 from agents.benchmark import figures, jumps, report
 from agents.common import scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
@@ -140,6 +144,10 @@ def make_policy(spec, venv):
         return ZoneAdaptiveController(venv)
     if spec.kind == "zone-adaptive-cd":
         return ZoneAdaptiveController(venv, restart=True)
+    if spec.kind == "zone-mpc":
+        return ZoneMPCController(venv)
+    if spec.kind == "zone-oracle-mpc":
+        return ZoneMPCController(venv, oracle=True)
     if spec.kind == "zone-planner":
         return ZonePlannerController(venv)
     if spec.kind == "offline":
@@ -269,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies",
         default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,zone-planner,ppo:{SHIPPED}",
         help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
-        "zone-adaptive-cd, zone-oracle, zone-planner, "
+        "zone-adaptive-cd, zone-mpc, zone-oracle, zone-oracle-mpc, zone-planner, "
         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)",
     )
     ap.add_argument(

@@ -13,7 +13,8 @@ Tables (``results.md``, ``results.csv``, ``episodes.csv``):
 * per policy and group: IQM and mean of time in zone and zone margin with 95 %
   stratified-bootstrap intervals over runs and episodes (``benchmark_stats.aggregate``);
 * paired comparisons on the same episodes against ``zone-table``, ``zone-adaptive``,
-  ``zone-adaptive-cd`` and ``zone-oracle``, of episode reward, time in zone and margin
+  ``zone-adaptive-cd``, ``zone-mpc``, ``zone-oracle`` and ``zone-oracle-mpc``, of episode
+  reward, time in zone and margin
   (``benchmark_stats.paired``: mean difference and its interval, Wilcoxon signed-rank
   p-value, probability of improvement);
 * each policy's fraction of the oracle's time in zone and margin per group, against
@@ -70,13 +71,23 @@ FLOOR = "zone-table"  # the thesis's method: where the gap closed counts from
 # (the env's rewards are float32, a 200-step sum carries ~1e-5 of rounding).
 VIOLATION_TOL = 1e-4
 # Paired comparisons: each learned policy against every reference; among the baselines,
-# the on-line computer against the table, and both against the oracle.
-REFS = ("zone-table", "zone-adaptive", "zone-adaptive-cd", "zone-oracle")
+# the on-line computer against the table, its refinements against it, and the causal
+# tuners against the oracles.
+REFS = (
+    "zone-table",
+    "zone-adaptive",
+    "zone-adaptive-cd",
+    "zone-mpc",
+    "zone-oracle",
+    "zone-oracle-mpc",
+)
 BASELINE_PAIRS = {
     "zone-table": ("zone-adaptive",),
     "zone-adaptive": ("zone-adaptive-cd",),
-    "zone-adaptive-cd": (),
-    "zone-oracle": ("zone-table", "zone-adaptive", PLANNER),
+    "zone-adaptive-cd": ("zone-mpc",),
+    "zone-mpc": (),
+    "zone-oracle": ("zone-table", "zone-adaptive", "zone-mpc", "zone-oracle-mpc", PLANNER),
+    "zone-oracle-mpc": ("zone-mpc", PLANNER),
 }
 TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")

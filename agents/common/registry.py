@@ -2,7 +2,7 @@
 
 ``ALGOS``: what ``servo-train`` trains and ``servo-evaluate`` loads (``ALGO:PATH``);
 ``BASELINES``: the non-learned tuners ``servo-evaluate`` knows by name
-(``agents.baselines.controllers`` and the conventional circuit).
+(``agents.baselines``: controllers, receding, planner; and the conventional circuit).
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ BASELINES = (
     "zone-table",
     "zone-adaptive",
     "zone-adaptive-cd",
+    "zone-mpc",
     "zone-oracle",
+    "zone-oracle-mpc",
     "zone-planner",
 )

@@ -28,23 +28,37 @@ import numpy as np
 import torch
 
 from agents.baselines.controllers import ZoneTableController
+from agents.baselines.receding import ZoneMPCController
 from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
 from servo_env.envs.interface import interface_of, layers
 
 
 class OracleTeacher:
-    """The oracle's action for the condition each env is in.
+    """The privileged teacher's action for the condition each env is in.
 
-    The ``zone-oracle`` controller (true condition, full atlas) fed the infos directly.
+    ``kind``: ``"zone-oracle"`` (the greedy oracle,
+    ``ZoneTableController(oracle=True)``: the atlas's best tuning at the true
+    condition) or ``"zone-oracle-mpc"`` (``agents.baselines.receding``: the
+    receding-horizon plan at the true condition from the set-points applied now,
+    which the rate limits make the better teacher).  Fed the infos directly.
     """
 
-    def __init__(self, base_env):
-        self.oracle = ZoneTableController(base_env, oracle=True)
+    KINDS = ("zone-oracle", "zone-oracle-mpc")
+
+    def __init__(self, base_env, kind: str = "zone-oracle"):
+        if kind not in self.KINDS:
+            raise ValueError(f"teacher must be one of {self.KINDS}; got {kind!r}")
+        self.kind = kind
+        self.oracle = (
+            ZoneMPCController(base_env, oracle=True)
+            if kind == "zone-oracle-mpc"
+            else ZoneTableController(base_env, oracle=True)
+        )
         self.layout = interface_of(base_env).observations
 
     def __call__(self, infos) -> np.ndarray:
-        """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
+        """The teacher's actions ``(n, 2)`` for the true conditions in ``infos``."""
         return self.oracle.oracle_actions(infos)
 
 
@@ -143,6 +157,20 @@ def _fit_loop(
     return loss_v
 
 
+def imitation_targets(venv, data: dict) -> np.ndarray:
+    """What the policy's mean is fitted to: the teacher's actions ``(n, 2)``.
+
+    Under a residual wrapper (``agents.learning.residual``) the mean is a correction,
+    so the target is the one that applies the teacher's action from the base's,
+    ``clip((a_teacher - u_base) / scale, -1, 1)``.
+    """
+    y = np.asarray(data["teacher"], np.float32)
+    resid = residual_of(venv)
+    if resid is not None:
+        y = np.clip((y - data["base"]) / resid.scale, -1.0, 1.0)
+    return np.asarray(y, np.float32)
+
+
 def fit_imitation(
     model,
     venv,
@@ -153,8 +181,11 @@ def fit_imitation(
     lr: float = 1e-3,
     rng: np.random.Generator,
 ) -> float:
-    """Behaviour cloning: ``mean ||mu(o) - a_teacher||^2``; returns the last epoch's loss."""
-    y = torch.as_tensor(np.asarray(data["teacher"], np.float32))
+    """Behaviour cloning: ``mean ||mu(o) - y||^2`` to :func:`imitation_targets`.
+
+    Returns the last epoch's loss.
+    """
+    y = torch.as_tensor(imitation_targets(venv, data))
 
     def loss(mu, idx):
         return ((mu - y[torch.as_tensor(idx)]) ** 2).sum(dim=1).mean()
@@ -252,18 +283,21 @@ def train_student(
     betas=(1.0, 0.5, 0.25),
     noise: float = 0.1,
     seed: int = 0,
+    teacher: str = "zone-oracle",
     log=print,
 ) -> list[dict]:
     """DAgger rounds on ``model``'s policy over ``venv`` (the training stack).
 
     ``objective``: ``"imitate"`` (squared error to the oracle's action) or ``"margin"``
-    (the reward model, :class:`MarginObjective`).  Returns per-round statistics.
+    (the reward model, :class:`MarginObjective`); ``teacher`` the privileged policy
+    whose actions ``"imitate"`` fits and whose mixture rolls out
+    (:class:`OracleTeacher`).  Returns per-round statistics.
     """
     if objective not in ("imitate", "margin"):
         raise ValueError(f"objective must be 'imitate' or 'margin'; got {objective!r}")
     rng = np.random.default_rng(seed)
     base = venv.unwrapped
-    teacher = OracleTeacher(base)
+    oracle = OracleTeacher(base, teacher)
     reward_model = MarginObjective(base) if objective == "margin" else None
     state: dict = {}
     parts, history = [], []
@@ -272,7 +306,7 @@ def train_student(
     for r in range(rounds):
         t0 = time.perf_counter()
         beta = betas[r] if r < len(betas) else 0.0
-        parts.append(collect(model, venv, teacher, steps_per_round, beta, rng, state, noise=noise))
+        parts.append(collect(model, venv, oracle, steps_per_round, beta, rng, state, noise=noise))
         data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         if reward_model is None:
             loss = fit_imitation(model, venv, data, epochs=epochs, rng=rng)
@@ -329,6 +363,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--epochs", type=positive_int, default=8)
     ap.add_argument(
+        "--teacher",
+        choices=OracleTeacher.KINDS,
+        default="zone-oracle",
+        help="privileged teacher (OracleTeacher): greedy, or receding-horizon",
+    )
+    ap.add_argument(
         "--conf-file", default=None, help="PPO YAML (default agents/hyperparams/ppo.yml)"
     )
     ap.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE")
@@ -373,6 +413,7 @@ def main(argv=None) -> int:
         steps_per_round=args.steps_per_round,
         epochs=args.epochs,
         seed=args.seed,
+        teacher=args.teacher,
     )
     out.mkdir(parents=True, exist_ok=True)
     model_set.save_model_set(model, model_set.model_set(out / "model.zip"), replay_buffer=False)

@@ -28,6 +28,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.baselines.controllers import ZoneAdaptiveController
+from agents.baselines.receding import ZoneMPCController
 from agents.runs.hyperparams import RESIDUAL_BASES, check_residual_scale
 from servo_env.envs.interface import OBS_BOUND, T_SCALE
 from servo_env.model.oil import T_NOMINAL
@@ -41,8 +42,10 @@ BASES = RESIDUAL_BASES
 class ResidualTuning(VecEnvWrapper):
     """``zone-adaptive`` plus the policy's correction (module docstring).
 
-    ``base``: ``"zone-adaptive"`` (the window identifier) or ``"zone-adaptive-cd"``
-    (the window dropped after a detected jump, ``RestartingIdentifier``).
+    ``base``: ``"zone-adaptive"`` (the window identifier), ``"zone-adaptive-cd"``
+    (the window dropped after a detected jump, ``RestartingIdentifier``) or
+    ``"zone-mpc"`` (that identification, then the receding-horizon plan of
+    ``agents.baselines.receding``).
     """
 
     def __init__(self, venv, scale: float = 0.25, base: str = "zone-adaptive"):
@@ -50,7 +53,11 @@ class ResidualTuning(VecEnvWrapper):
         if base not in BASES:
             raise ValueError(f"residual base must be one of {BASES}; got {base!r}")
         self.base = base
-        self.ctrl = ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd")
+        self.ctrl = (
+            ZoneMPCController(venv)
+            if base == "zone-mpc"
+            else ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd")
+        )
         n = venv.observation_space.shape[0] + EXTRAS
         space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
         super().__init__(venv, observation_space=space)

@@ -58,7 +58,7 @@ class Resolved:
     residual: dict | None = None  # agents.learning.residual's options, or no residual
 
 
-RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd")  # agents.learning.residual.BASES
+RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc")  # agents.learning.residual.BASES
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
 
 

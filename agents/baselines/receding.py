@@ -1,0 +1,165 @@
+"""``zone-mpc``: receding-horizon planning of the set-point path, a causal tuner.
+
+The greedy tuners (``zone-oracle``, ``zone-adaptive``) send the atlas's best tuning
+at the condition and let the env's rate limiter take the set-points there, one axis
+at a time, through whatever the path crosses; where the reward is clipped flat far
+outside the zone, a tuner that only looks one step ahead does not move at all.  A
+receding-horizon controller instead plans the next ``horizon`` steps each step,
+under the env's own rules (the reward object, the relief sag and the rate
+limiter's reachable box: the same problem as :mod:`agents.baselines.planner`'s), and
+sends the first step's action.
+
+What it cannot know is the future condition: it forecasts *persistence*, the
+condition it has now holding for the whole horizon,
+
+    max_{s_1..s_H}  sum_k  W(s_k; c_now) - c (|du_x|_k + |du_p|_k)
+
+from the set-points applied now, over a product grid anchored at them (spaced half
+a step's reach on a rate-limited axis, 65 x 51 uniform on a free one:
+``planner.axis_grid``) plus the greedy path towards the best tuning at ``c_now``.
+The condition ``c_now`` is the one a tuner has:
+
+* ``zone-mpc``: identified from the observations by
+  :class:`agents.baselines.identification.RestartingIdentifier` (``zone-adaptive-cd``'s);
+* ``zone-oracle-mpc`` (``oracle=True``): the true condition of the interval just
+  run, read from the env's info as ``zone-oracle`` reads it.  Privileged like the
+  greedy oracle but rate-aware: the yardstick a rate-limited setting needs, and
+  still causal, so the clairvoyant ``zone-planner`` bounds it.
+
+With neither rate limits nor travel weight the plan's first step is the best
+grid-or-greedy state at ``c_now``: the greedy oracle's choice, or better.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.baselines.controllers import _Policy
+from agents.baselines.identification import RestartingIdentifier
+from agents.baselines.planner import ZonePlanner, axis_grid, find_core, greedy_path
+from agents.baselines.planning import plan_path, windows
+from servo_env.envs.interface import INFO_CONDITION, interface_of
+
+DEFAULT_HORIZON = 8  # steps: 0.8 s of rig time at the default interval (docs: "zone-mpc")
+
+
+class RecedingPlanner:
+    """First actions of persistence-forecast plans (module docstring), batched over envs."""
+
+    def __init__(self, planner: ZonePlanner, horizon: int = DEFAULT_HORIZON):
+        if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+        self.planner = planner
+        self.horizon = int(horizon)
+
+    def actions(self, cond: np.ndarray, setpoints: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The plans' first actions ``(n, 2)`` (float64, in the box).
+
+        ``cond`` ``(n, 4)``: ``(v_off, v_amp, t_l, temperature)`` forecast to persist;
+        ``setpoints`` ``(n, 2)`` the applied ``(x0, dial p_r)``; ``u`` ``(n, 2)`` their
+        action coordinates.
+        """
+        pl, h = self.planner, self.horizon
+        cond = np.asarray(cond, float)
+        if cond.ndim != 2 or cond.shape[1] != 4:
+            raise ValueError(f"cond must have shape (n, 4); got {cond.shape}")
+        s = pl.search.slices(*cond.T)
+        bx, bp, _ = pl.search.best(s)
+        sag = pl.map.sag_factor(cond[:, 1])
+        lim = pl.limits
+        out = np.empty((len(cond), 2))
+        rx, rp = (np.inf, np.inf) if lim is None else (float(lim[0]), float(lim[1]))
+        for b in range(len(cond)):
+            start = setpoints[b]
+            sb = s[b : b + 1]
+            targets = np.repeat([[bx[b], bp[b]]], h, axis=0)
+            sp, su = greedy_path(pl.map, targets, start, lim)
+            ab = pl.search.at(np.repeat(sb, h, axis=0), sp[:, 0], sp[:, 1] * sag[b])
+            gx = axis_grid(*pl.ranges[0], start[0], None if lim is None else lim[0], pl.free[0])
+            gp = axis_grid(*pl.ranges[1], start[1], None if lim is None else lim[1], pl.free[1])
+            ux, up = pl.map.coordinates(gx, gp)
+            vals = pl.search.on_grid(sb, gx, gp * sag[b])[0]
+            w = np.ascontiguousarray(
+                np.broadcast_to(pl._rewards(vals[0], vals[1]), (h, len(gx), len(gp)))
+            )
+            lox, hix = windows(gx, rx)
+            lop, hip = windows(gp, rp)
+            codes, _ = plan_path(
+                w, gx, gp, ux, up,
+                pl._rewards(ab[:, 0], ab[:, 1])[:, None], sp[:, :1], sp[:, 1:],
+                su[:, :1], su[:, 1:],
+                np.array([start[0], start[1], u[b, 0], u[b, 1]], float),
+                rx, rp, float(pl.c), lox, hix, lop, hip,
+            )  # fmt: skip
+            c0 = int(codes[0])
+            ng = len(gx) * len(gp)
+            if c0 < ng:
+                x, p = gx[c0 // len(gp)], gp[c0 % len(gp)]
+            else:
+                x, p = sp[0]
+            out[b] = np.clip(np.stack(pl.map.coordinates(x, p)), -1.0, 1.0)
+        return out
+
+
+class ZoneMPCController(_Policy):
+    """``zone-mpc`` (identified condition) or ``zone-oracle-mpc`` (``oracle=True``).
+
+    Module docstring.  ``horizon`` steps planned each step; ``window`` of the
+    identifier in control intervals.  ``last_estimate`` holds the condition the
+    last plan assumed.
+    """
+
+    def __init__(
+        self, env, *, horizon: int = DEFAULT_HORIZON, oracle: bool = False, window: int = 4
+    ):
+        self.iface = interface_of(env)
+        self.core = find_core(env)
+        self.receding = RecedingPlanner(ZonePlanner(self.iface), horizon)
+        self.oracle = oracle
+        self.window = window
+        self._ident: RestartingIdentifier | None = None
+        self._cond: np.ndarray | None = None
+        self.last_estimate: dict | None = None
+
+    def observe_infos(self, infos) -> None:
+        """The true condition of the interval just run (used only when ``oracle``)."""
+        if self.oracle:
+            self._cond = np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
+
+    def oracle_actions(self, infos) -> np.ndarray:
+        """``oracle=True``: the plans' first actions ``(n, 2)`` at the conditions in ``infos``."""
+        if not self.oracle:
+            raise RuntimeError("oracle_actions needs oracle=True")
+        self.observe_infos(infos)
+        return self._act(np.zeros((len(infos), 0)), np.zeros(len(infos), dtype=bool))
+
+    def _condition(self, obs, episode_start) -> np.ndarray:
+        n = len(obs)
+        if self.oracle:
+            if self._cond is None or len(self._cond) != n:
+                raise RuntimeError(
+                    "oracle=True needs observe_infos(infos) (the reset infos first) before predict"
+                )
+            return self._cond
+        if self._ident is None or self._ident.n != n:
+            atlas = self.iface.atlas
+            self._ident = RestartingIdentifier(
+                n,
+                self.iface.observations,
+                self.iface.dt_star,
+                self.window,
+                params=atlas.params(),
+                t_range=atlas.bounds["temperature"],
+            )
+            episode_start = np.ones(n, dtype=bool)
+        self._ident.reset(episode_start)
+        est = self._ident.update(obs)
+        return np.stack([np.asarray(est[k], float) for k in INFO_CONDITION], axis=1)
+
+    def _act(self, obs, episode_start):
+        core = self.core
+        if len(obs) != core.n:
+            raise ValueError(f"obs holds {len(obs)} environments, the env {core.n}")
+        cond = self._condition(obs, episode_start)
+        self.last_estimate = {k: cond[:, j] for j, k in enumerate(INFO_CONDITION)}
+        return self.receding.actions(cond, np.stack([core.x0, core.pr], 1), core.u)
