@@ -36,7 +36,7 @@ import numpy as np
 
 from agents.baselines.controllers import _Policy
 from agents.baselines.identification import RestartingIdentifier
-from agents.baselines.planner import ZonePlanner, axis_grid, find_core, greedy_path
+from agents.baselines.planner import ZonePlanner, axis_grid, find_core
 from agents.baselines.planning import plan_path, windows
 from servo_env.envs.interface import INFO_CONDITION, interface_of
 
@@ -57,46 +57,63 @@ class RecedingPlanner:
 
         ``cond`` ``(n, 4)``: ``(v_off, v_amp, t_l, temperature)`` forecast to persist;
         ``setpoints`` ``(n, 2)`` the applied ``(x0, dial p_r)``; ``u`` ``(n, 2)`` their
-        action coordinates.
+        action coordinates.  A grid state farther than ``horizon`` steps' reach is left
+        out: no path of the horizon gets there, so the plan is the same.
         """
         pl, h = self.planner, self.horizon
         cond = np.asarray(cond, float)
         if cond.ndim != 2 or cond.shape[1] != 4:
             raise ValueError(f"cond must have shape (n, 4); got {cond.shape}")
+        n = len(cond)
         s = pl.search.slices(*cond.T)
         bx, bp, _ = pl.search.best(s)
         sag = pl.map.sag_factor(cond[:, 1])
         lim = pl.limits
-        out = np.empty((len(cond), 2))
         rx, rp = (np.inf, np.inf) if lim is None else (float(lim[0]), float(lim[1]))
-        for b in range(len(cond)):
-            start = setpoints[b]
-            sb = s[b : b + 1]
-            targets = np.repeat([[bx[b], bp[b]]], h, axis=0)
-            sp, su = greedy_path(pl.map, targets, start, lim)
-            ab = pl.search.at(np.repeat(sb, h, axis=0), sp[:, 0], sp[:, 1] * sag[b])
-            gx = axis_grid(*pl.ranges[0], start[0], None if lim is None else lim[0], pl.free[0])
-            gp = axis_grid(*pl.ranges[1], start[1], None if lim is None else lim[1], pl.free[1])
+        # the greedy paths, all envs at once (planner.greedy_path's arithmetic)
+        acts = np.clip(pl.map.action(bx, bp).astype(np.float64), -1.0, 1.0)
+        sp, su = np.empty((n, h, 2)), np.empty((n, h, 2))
+        x0, pr = setpoints[:, 0].astype(float), setpoints[:, 1].astype(float)
+        for k in range(h):
+            x0, pr, uk = pl.map.reach(acts, x0, pr, lim)
+            sp[:, k, 0], sp[:, k, 1], su[:, k] = x0, pr, uk
+        ab = pl.search.at(
+            np.repeat(s, h, axis=0), sp[..., 0].ravel(), (sp[..., 1] * sag[:, None]).ravel()
+        ).reshape(n, h, 2)
+        ws = pl._rewards(ab[..., 0], ab[..., 1])
+        grids = []
+        for b in range(n):
+            axes = []
+            for j, r in enumerate((rx, rp)):
+                g = axis_grid(*pl.ranges[j], setpoints[b, j], r, pl.free[j])
+                if np.isfinite(r):
+                    reach = h * r * (1 + 1e-9)
+                    g = g[np.abs(g - setpoints[b, j]) <= reach]
+                axes.append(g)
+            grids.append(axes)
+        vals = pl.search.on_grids(
+            s, [g[0] for g in grids], [g[1] * f for g, f in zip(grids, sag, strict=True)]
+        )
+        out = np.empty((n, 2))
+        for b in range(n):
+            gx, gp = grids[b]
             ux, up = pl.map.coordinates(gx, gp)
-            vals = pl.search.on_grid(sb, gx, gp * sag[b])[0]
             w = np.ascontiguousarray(
-                np.broadcast_to(pl._rewards(vals[0], vals[1]), (h, len(gx), len(gp)))
+                np.broadcast_to(pl._rewards(vals[b][0], vals[b][1]), (h, len(gx), len(gp)))
             )
             lox, hix = windows(gx, rx)
             lop, hip = windows(gp, rp)
             codes, _ = plan_path(
                 w, gx, gp, ux, up,
-                pl._rewards(ab[:, 0], ab[:, 1])[:, None], sp[:, :1], sp[:, 1:],
-                su[:, :1], su[:, 1:],
-                np.array([start[0], start[1], u[b, 0], u[b, 1]], float),
+                ws[b][:, None], sp[b, :, :1], sp[b, :, 1:], su[b, :, :1], su[b, :, 1:],
+                np.array([setpoints[b, 0], setpoints[b, 1], u[b, 0], u[b, 1]], float),
                 rx, rp, float(pl.c), lox, hix, lop, hip,
             )  # fmt: skip
             c0 = int(codes[0])
-            ng = len(gx) * len(gp)
-            if c0 < ng:
+            if c0 < len(gx) * len(gp):
                 x, p = gx[c0 // len(gp)], gp[c0 % len(gp)]
             else:
-                x, p = sp[0]
+                x, p = sp[b, 0]
             out[b] = np.clip(np.stack(pl.map.coordinates(x, p)), -1.0, 1.0)
         return out
 

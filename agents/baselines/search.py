@@ -141,6 +141,18 @@ class TuningSearch:
         lx, pr = self._clipped(x0, p_r)
         return _design(lx, self.t[0], self.k[0]) @ s @ _design(pr, self.t[1], self.k[1]).T
 
+    def on_grids(self, s: np.ndarray, x0s, p_rs) -> list[np.ndarray]:
+        """:meth:`on_grid` of each spline ``s[i]`` on its own grid ``x0s[i] x p_rs[i]``.
+
+        One design matrix per axis for all the grids (the same rows as one grid's).
+        """
+        lx, pr = self._clipped(np.concatenate(x0s), np.concatenate(p_rs))
+        bx = _design(lx, self.t[0], self.k[0])
+        bp = _design(pr, self.t[1], self.k[1])
+        ix = np.cumsum([0, *(len(a) for a in x0s)])
+        ip = np.cumsum([0, *(len(a) for a in p_rs)])
+        return [bx[ix[i] : ix[i + 1]] @ s[i] @ bp[ip[i] : ip[i + 1]].T for i in range(len(x0s))]
+
     def at(self, s: np.ndarray, x0, p_r) -> np.ndarray:
         """``(A, B)`` ``(n, 2)`` of each spline ``s[i]`` at its own tuning ``(x0[i], p_r[i])``."""
         lx, pr = self._clipped(x0, p_r)
