@@ -196,5 +196,15 @@ class ZoneAdaptiveController(_Policy):
         self._ident.reset(episode_start)
         est = self._ident.update(obs)
         self.last_estimate = est
-        x0, pr, _ = self._search(est["v_off"], est["v_amp"], est["t_l"], est["temperature"])
+        return self.tuning_at(
+            np.stack([est[k] for k in ("v_off", "v_amp", "t_l", "temperature")], axis=1)
+        )
+
+    def tuning_at(self, cond: np.ndarray) -> np.ndarray:
+        """The actions ``(n, 2)`` of the atlas's best tunings at conditions ``cond`` ``(n, 4)``.
+
+        ``(v_off, v_amp, t_l, temperature)`` per env: what it sends for an identified
+        condition.
+        """
+        x0, pr, _ = self._search(*np.asarray(cond, float).T)
         return self.map.action(x0, pr)

@@ -179,4 +179,13 @@ class ZoneMPCController(_Policy):
             raise ValueError(f"obs holds {len(obs)} environments, the env {core.n}")
         cond = self._condition(obs, episode_start)
         self.last_estimate = {k: cond[:, j] for j, k in enumerate(INFO_CONDITION)}
+        return self.tuning_at(cond)
+
+    def tuning_at(self, cond: np.ndarray) -> np.ndarray:
+        """The plans' first actions ``(n, 2)`` at conditions ``cond`` ``(n, 4)``, from now.
+
+        ``(v_off, v_amp, t_l, temperature)`` per env, forecast to persist; the plans
+        start from the set-points the env has applied.
+        """
+        core = self.core
         return self.receding.actions(cond, np.stack([core.x0, core.pr], 1), core.u)

@@ -1,8 +1,9 @@
 # A residual student of the rate-aware oracle, trained in the realistic setting
 # (python -m agents.learning.imitation --conf-file THIS --objective imitate
-#  --teacher zone-oracle-mpc): the DAgger student of agents/learning/imitation.py,
-# acting as a correction of zone-mpc (agents/baselines/receding.py: zone-adaptive-cd's
-# identification, then a receding-horizon plan), and taught by zone-oracle-mpc (the same
+#  --teacher zone-oracle-mpc --rounds 5 --steps-per-round 400): the DAgger student of
+# agents/learning/imitation.py, acting as a correction of zone-mpc
+# (agents/baselines/receding.py: zone-adaptive-cd's identification, then a
+# receding-horizon plan), and taught by zone-oracle-mpc (the same
 # plan at the true condition).  The env is the realistic one of `make run`: the rig's
 # sensors, motorised set-points (0.5 x0/s, 0.2 p_r/s) and the relief valve's 6 % sag.
 servo_env/ServoTuning-v1:

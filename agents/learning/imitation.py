@@ -31,7 +31,7 @@ from agents.baselines.controllers import ZoneTableController
 from agents.baselines.receding import ZoneMPCController
 from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
-from servo_env.envs.interface import interface_of, layers
+from servo_env.envs.interface import INFO_CONDITION, interface_of, layers
 
 
 class OracleTeacher:
@@ -60,6 +60,24 @@ class OracleTeacher:
     def __call__(self, infos) -> np.ndarray:
         """The teacher's actions ``(n, 2)`` for the true conditions in ``infos``."""
         return self.oracle.oracle_actions(infos)
+
+
+class ConditionTeacher:
+    """The true condition of the interval just run: a condition-correcting student's target.
+
+    For a student under ``residual`` with ``corrects="condition"``.  The
+    identification's estimate at a step is of that same interval, and
+    ``zone-oracle-mpc`` plans at it.
+    """
+
+    kind = "condition"
+
+    def __init__(self, base_env):
+        self.layout = interface_of(base_env).observations
+
+    def __call__(self, infos) -> np.ndarray:
+        """``(v_off, v_amp, t_l, temperature)`` per env."""
+        return np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
 
 
 def residual_of(venv):
@@ -103,11 +121,11 @@ def collect(
         # The newest frame's set-points.
         j = raw.shape[1] - teacher.layout.frame_size - extras + teacher.layout.setpoints.start
         out["u_prev"].append(np.array(raw[:, j : j + 2], np.float32))
-        out["base"].append(np.array(resid._base if resid else np.zeros_like(target), np.float32))
+        out["base"].append(np.array(resid.proposal if resid else np.zeros_like(target), np.float32))
         student, _ = model.predict(state["obs"], deterministic=True)
         if noise > 0:
             student = np.clip(student + rng.normal(0.0, noise, student.shape), -1, 1)
-        if resid is not None:  # the teacher's set-points as the wrapper's correction
+        if resid is not None:  # the teacher's as the wrapper's correction
             target = resid.correction(target)
         use_teacher = rng.random(len(target)) < beta
         action = np.where(use_teacher[:, None], target, student).astype(np.float32)
@@ -161,13 +179,15 @@ def imitation_targets(venv, data: dict) -> np.ndarray:
     """What the policy's mean is fitted to: the teacher's actions ``(n, 2)``.
 
     Under a residual wrapper (``agents.learning.residual``) the mean is a correction,
-    so the target is the one that applies the teacher's action from the base's,
-    ``clip((a_teacher - u_base) / scale, -1, 1)``.
+    so the target is the one that turns the recorded proposal into the teacher's
+    (``ResidualTuning.residual``): ``clip((a_teacher - u_base) / scale, -1, 1)``, or
+    for a condition-correcting student ``clip((c_true - c_identified) / (scale UNITS),
+    -1, 1)``.
     """
-    y = np.asarray(data["teacher"], np.float32)
+    y = np.asarray(data["teacher"], np.float64)
     resid = residual_of(venv)
     if resid is not None:
-        y = np.clip((y - data["base"]) / resid.scale, -1.0, 1.0)
+        y = resid.residual(y, np.asarray(data["base"], np.float64))
     return np.asarray(y, np.float32)
 
 
@@ -297,7 +317,17 @@ def train_student(
         raise ValueError(f"objective must be 'imitate' or 'margin'; got {objective!r}")
     rng = np.random.default_rng(seed)
     base = venv.unwrapped
-    oracle = OracleTeacher(base, teacher)
+    resid = residual_of(venv)
+    oracle: OracleTeacher | ConditionTeacher
+    if resid is not None and resid.corrects == "condition":
+        if objective != "imitate":
+            raise ValueError(
+                "a student that corrects the identified condition is fitted to the true "
+                f"condition: use objective='imitate'; got {objective!r}"
+            )
+        oracle = ConditionTeacher(base)
+    else:
+        oracle = OracleTeacher(base, teacher)
     reward_model = MarginObjective(base) if objective == "margin" else None
     state: dict = {}
     parts, history = [], []

@@ -59,6 +59,9 @@ class Resolved:
 
 
 RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc")  # agents.learning.residual.BASES
+# What the policy corrects: the base's action, or the condition it identified (the base
+# then tunes at the corrected condition).
+RESIDUAL_TARGETS = ("action", "condition")
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
 
 
@@ -134,17 +137,22 @@ def resolve(raw: dict) -> Resolved:
     if isinstance(residual, str):
         residual = parse_expression(residual, "residual", classes=False)
     if residual is not None:
-        if not (isinstance(residual, dict) and set(residual) <= {"scale", "base"}):
+        if not (isinstance(residual, dict) and set(residual) <= {"scale", "base", "corrects"}):
             raise RunError(
-                f"residual must be a mapping of scale (and base); got {raw['residual']!r}"
+                f"residual must be a mapping of scale (and base, corrects); got {raw['residual']!r}"
             )
         base = residual.get("base", "zone-adaptive")
         if base not in RESIDUAL_BASES:
             raise RunError(f"residual base must be one of {RESIDUAL_BASES}; got {base!r}")
+        corrects = residual.get("corrects", "action")
+        if corrects not in RESIDUAL_TARGETS:
+            raise RunError(f"residual corrects must be one of {RESIDUAL_TARGETS}; got {corrects!r}")
         try:
             residual = {"scale": check_residual_scale(residual.get("scale", 0.25)), "base": base}
         except ValueError as e:
             raise RunError(str(e)) from None
+        if corrects != "action":  # the default stays out: older runs resolve as they did
+            residual["corrects"] = corrects
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
