@@ -28,7 +28,7 @@ run: $(STAMP)
 	$(BIN)/python -m agents.benchmark.tracking --out report/tracking
 	$(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
 
-BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-adaptive-cd,zone-oracle,zone-planner
+BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-adaptive-cd,zone-mpc,zone-oracle,zone-oracle-mpc,zone-planner
 # Five training seeds of the default PPO run (seed 1 is the shipped policy).
 PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_default/model.zip,ppo.s2=ppo:agents/data/ppo_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_seeds/s5/model.zip
 # Five seeds of the oracle's student (python -m agents.learning.imitation --conf-file agents/hyperparams/ppo_identified.yml).

@@ -7,15 +7,19 @@ writing into a temporary folder, and compares their ``results.csv`` with the sna
 a change of behaviour that moves a figure fails here until the snapshot (and with it
 every table) is regenerated.
 
-The non-learned tuners are numpy and numba, whose results do not depend on the CPU: their
-rows must agree digit for digit.  A learned policy runs torch, whose BLAS (MKL) picks its
+Most non-learned tuners are numpy and numba whose results have not depended on the CPU:
+their rows must agree digit for digit.  A learned policy runs torch, whose BLAS picks its
 kernels by the CPU, so its actions differ in their last bits from one machine to another
-and an occasional step crosses the zone's boundary the other way.  Measured between two
-machines, the student's figures moved by at most 0.36 % of their own 95 % interval
-(time in zone, nominal: 0.0125 points against +- 3.48).  A learned row must agree to
-:data:`LEARNED_SHARE` of each metric's interval, mean and interval alike (plus the
-CSV's last digit): three times that.  The dt* fix of 0.2.0, the smallest deliberate
-change so far, moved the student's time in zone by 5.8 % of its interval.
+and an occasional step crosses the zone's boundary the other way; and a tuner that acts
+on a threshold of its identification (``zone-adaptive-cd``'s jump detector, on which
+``zone-mpc`` builds) or on a grid argmax of BLAS-computed margins (``zone-oracle-mpc``) can
+flip a decision the same way, through numpy's own BLAS.  Measured between two machines
+(an AMD EPYC with OpenBLAS's Haswell kernels and the machine of the earlier snapshot):
+the student's figures moved by at most 0.36 % of their own 95 % interval,
+``student-residual``'s by 1.1 % and ``zone-adaptive-cd``'s realistic travel by 1.8 %.  Such
+a row must agree to :data:`SHARE` of each metric's interval, mean and interval alike
+(plus the CSV's last digit).  The dt* fix of 0.2.0, the smallest deliberate change so
+far, moved the student's time in zone by 5.8 % of its interval.
 """
 
 from __future__ import annotations
@@ -30,7 +34,9 @@ from make_helpers import make_run_commands
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
-LEARNED_SHARE = 0.01  # of a metric's 95 % interval
+SHARE = 0.03  # of a metric's 95 % interval
+# Non-learned tuners whose decisions can flip with the CPU's BLAS (module docstring).
+MACHINE_SENSITIVE = frozenset({"zone-adaptive-cd", "zone-mpc", "zone-oracle-mpc"})
 LAST_DIGIT = 1e-4
 
 
@@ -49,7 +55,7 @@ def _learned(cmd: list[str]) -> set[str]:
 
 
 def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
-    """Equal rows; or, for a learned policy, each metric within its interval's share."""
+    """Equal rows; or, for a policy in ``learned``, each metric within its interval's share."""
     if fresh == kept:
         return True
     f, k = fresh.split(","), kept.split(",")
@@ -58,7 +64,7 @@ def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
     # after policy, group, runs, episodes: (mean, ci95) per metric
     a = np.array(f[4:], dtype=float).reshape(-1, 2)
     b = np.array(k[4:], dtype=float).reshape(-1, 2)
-    tol = LEARNED_SHARE * b[:, 1:] + LAST_DIGIT
+    tol = SHARE * b[:, 1:] + LAST_DIGIT
     return bool((np.abs(a - b) <= tol).all())
 
 
@@ -73,6 +79,11 @@ def test_learned_rows_are_found():
     new, old = "student,all,5,48,91.7208,2.2367", "student,all,5,48,91.7167,2.236"
     assert _agree(new, old, {"student"})
     assert not _agree("student,all,5,48,91.72,2.24", "student,all,5,48,91.59,2.24", {"student"})
+    # zone-adaptive-cd's realistic drift row on the two machines of the module docstring
+    old = "zone-adaptive-cd,drift,1,24,-15.2511,16.0725,69.5208,7.7551,5.2969,0.6838"
+    new = "zone-adaptive-cd,drift,1,24,-15.233,16.0722,69.5417,7.7479,5.2845,0.6736"
+    assert _agree(new, old, set(MACHINE_SENSITIVE))
+    assert not _agree(new, old, set())
 
 
 @pytest.mark.slow
@@ -82,7 +93,7 @@ def test_make_run_reproduces_the_snapshot(tmp_path):
     for cmd, snap in zip(cmds, ("results.csv", "realistic_results.csv"), strict=True):
         i = cmd.index("--out")
         out = tmp_path / snap.removesuffix(".csv")
-        learned = _learned(cmd)
+        learned = _learned(cmd) | MACHINE_SENSITIVE
         cmd = [sys.executable, *cmd[1 : i + 1], str(out), *cmd[i + 2 :]]
         subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
         fresh = (out / "results.csv").read_text().splitlines()

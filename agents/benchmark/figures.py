@@ -21,7 +21,20 @@ COLOURS = {
     "zone-adaptive": "tab:orange",
     "zone-oracle": "black",
 }
-SPARE = ("tab:green", "tab:red", "tab:purple", "tab:pink", "tab:olive", "tab:cyan")
+SPARE = (
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "navy",
+    "gold",
+    "teal",
+    "magenta",
+    "lime",
+    "maroon",
+)
 
 
 def colour_map(names) -> dict:
