@@ -4,6 +4,7 @@ import itertools
 
 import numpy as np
 import pytest
+from benchmark_helpers import REALISTIC, started
 
 from agents.baselines.planner import ZonePlanner, ZonePlannerController, travel_weight
 from agents.baselines.planning import plan_path, windows
@@ -12,8 +13,6 @@ from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import RewardFunction, ZoneMarginReward
-
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
 
 
 def brute_force(wg, gx, gp, ux, up, ws, sx, sp, sux, sup, start, rx, rp, c):
@@ -76,14 +75,6 @@ def test_dp_is_the_optimum_of_every_path(limits, c):
 @pytest.fixture(scope="module")
 def test_set():
     return scenario_sets.load("test")
-
-
-def started(scen, kwargs):
-    venv = make_eval_env(scen, 200, kwargs)
-    venv.seed(2026)
-    venv.set_options([{"scenario": i} for i in range(len(scen))])
-    venv.reset()
-    return venv
 
 
 def test_without_limits_or_travel_the_plan_is_greedy(test_set):

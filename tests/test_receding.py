@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from benchmark_helpers import REALISTIC, started
 
 from agents.baselines.planner import ZonePlanner
 from agents.baselines.receding import RecedingPlanner, ZoneMPCController
@@ -13,20 +14,10 @@ from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import ZoneMarginReward
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
-
 
 @pytest.fixture(scope="module")
 def test_set():
     return scenario_sets.load("test")
-
-
-def started(scen, kwargs):
-    venv = make_eval_env(scen, 200, kwargs)
-    venv.seed(2026)
-    venv.set_options([{"scenario": i} for i in range(len(scen))])
-    venv.reset()
-    return venv
 
 
 def conditions(infos):
