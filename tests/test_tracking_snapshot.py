@@ -4,10 +4,13 @@
 ``docs/data/tracking_results.*`` (``docs/generate.py``; ``tests/test_docs.py`` checks the
 generation).  This test runs ``make run``'s ideal-sensor tracking benchmark exactly as
 the Makefile spells it (``make -n``), into a temporary folder, and compares its
-``results.csv`` with the snapshot.  The non-learned tuners (numpy and numba) must agree
-digit for digit; the learned one runs torch, whose kernels differ in their last bits
-between CPUs, so it must agree to 1 % of its own 95 % interval (as
-``tests/test_benchmark_snapshot.py`` allows ServoTuning's learned policies).
+``results.csv`` with the snapshot.  The learned tuner runs torch, whose kernels differ in
+their last bits between CPUs, so it must agree to 1 % of its own 95 % interval.  The
+non-learned tuners (numpy and numba) are not bit-for-bit portable either: between an
+AMD EPYC (OpenBLAS's Haswell kernels) and the machine of the snapshot every row moved in
+its 6th or 7th digit, at most 4.7e-6 relative (``settling-table``, 1.5e-3 of a return of
+-628), with the same code.  They must agree to :data:`REL` relative, about twice that,
+which still fails on any change of behaviour.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ REPO = Path(__file__).resolve().parent.parent
 SNAPSHOT = REPO / "docs" / "data" / "tracking_results.csv"
 LEARNED = {"ppo"}
 SHARE = 0.01
+REL = 1e-5
 
 
 def _command() -> list[str]:
@@ -53,4 +57,6 @@ def test_make_run_reproduces_the_tracking_snapshot(tmp_path):
                 if k != "gap_closed":
                     assert fresh[tuner][k] == pytest.approx(v, abs=tol), (tuner, k)
         else:
-            assert fresh[tuner] == row, tuner
+            assert list(fresh[tuner]) == list(row), tuner
+            for k, v in row.items():
+                assert fresh[tuner][k] == pytest.approx(v, rel=REL), (tuner, k)
