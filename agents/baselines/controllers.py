@@ -31,7 +31,7 @@ from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
 from servo_env.atlas.atlas import Atlas
 from servo_env.atlas.source import resolve_atlas
-from servo_env.envs.interface import NOMINAL_TUNING, interface_of
+from servo_env.envs.interface import INFO_CONDITION, NOMINAL_TUNING, interface_of
 
 
 class _Policy:
@@ -196,9 +196,7 @@ class ZoneAdaptiveController(_Policy):
         self._ident.reset(episode_start)
         est = self._ident.update(obs)
         self.last_estimate = est
-        return self.tuning_at(
-            np.stack([est[k] for k in ("v_off", "v_amp", "t_l", "temperature")], axis=1)
-        )
+        return self.tuning_at(np.stack([est[k] for k in INFO_CONDITION], axis=1))
 
     def tuning_at(self, cond: np.ndarray) -> np.ndarray:
         """The actions ``(n, 2)`` of the atlas's best tunings at conditions ``cond`` ``(n, 4)``.

@@ -38,7 +38,7 @@ from agents.baselines.controllers import _Policy
 from agents.baselines.identification import RestartingIdentifier
 from agents.baselines.planner import ZonePlanner, axis_grid, find_core
 from agents.baselines.planning import plan_path, windows
-from servo_env.envs.interface import INFO_CONDITION, interface_of
+from servo_env.envs.interface import INFO_CONDITION, info_conditions, interface_of
 
 DEFAULT_HORIZON = 8  # steps: 0.8 s of rig time at the default interval (docs: "zone-mpc")
 
@@ -141,7 +141,7 @@ class ZoneMPCController(_Policy):
     def observe_infos(self, infos) -> None:
         """The true condition of the interval just run (used only when ``oracle``)."""
         if self.oracle:
-            self._cond = np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
+            self._cond = info_conditions(infos)
 
     def oracle_actions(self, infos) -> np.ndarray:
         """``oracle=True``: the plans' first actions ``(n, 2)`` at the conditions in ``infos``."""

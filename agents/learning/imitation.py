@@ -31,7 +31,7 @@ from agents.baselines.controllers import ZoneTableController
 from agents.baselines.receding import ZoneMPCController
 from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
-from servo_env.envs.interface import INFO_CONDITION, interface_of, layers
+from servo_env.envs.interface import info_conditions, interface_of, layers
 
 
 class OracleTeacher:
@@ -77,7 +77,7 @@ class ConditionTeacher:
 
     def __call__(self, infos) -> np.ndarray:
         """``(v_off, v_amp, t_l, temperature)`` per env."""
-        return np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
+        return info_conditions(infos)
 
 
 def residual_of(venv):
@@ -111,7 +111,6 @@ def collect(
     if "obs" not in state:
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
-    keys = ("v_off", "v_amp", "t_l", "temperature")
     out = {"obs": [], "teacher": [], "cond": [], "u_prev": [], "base": []}
     for _ in range(n_steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
@@ -130,7 +129,7 @@ def collect(
         use_teacher = rng.random(len(target)) < beta
         action = np.where(use_teacher[:, None], target, student).astype(np.float32)
         state["obs"], _, dones, infos = venv.step(action)
-        out["cond"].append(np.array([[i["condition"][k] for k in keys] for i in infos]))
+        out["cond"].append(info_conditions(infos))
         # After an auto-reset the next action's condition is the new episode's.
         state["infos"] = [
             base.reset_infos[i] if d else info

@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.receding import ZoneMPCController
 from agents.runs.hyperparams import RESIDUAL_BASES, RESIDUAL_TARGETS, check_residual_scale
-from servo_env.envs.interface import OBS_BOUND, T_SCALE
+from servo_env.envs.interface import INFO_CONDITION, OBS_BOUND, T_SCALE
 from servo_env.model.oil import T_NOMINAL
 
 EXTRAS = 6  # u_base (2) and the identified v_off, v_amp, t_l, temperature
@@ -46,7 +46,6 @@ EXTRAS = 6  # u_base (2) and the identified v_off, v_amp, t_l, temperature
 # correction moves it by scale * a * UNITS.
 CENTRE = np.array([0.2, 0.0, 0.1, T_NOMINAL])
 UNITS = np.array([0.1, 0.1, 0.1, T_SCALE])
-KEYS = ("v_off", "v_amp", "t_l", "temperature")
 
 
 BASES = RESIDUAL_BASES
@@ -90,7 +89,7 @@ class ResidualTuning(VecEnvWrapper):
     def _augment(self, obs, starts) -> np.ndarray:
         self._base, _ = self.ctrl.predict(obs, episode_start=starts)
         est = self.ctrl.last_estimate
-        self._cond = np.stack([np.asarray(est[k], float) for k in KEYS], axis=1)
+        self._cond = np.stack([np.asarray(est[k], float) for k in INFO_CONDITION], axis=1)
         cond = (self._cond - CENTRE) / UNITS
         self._extra = np.clip(np.concatenate([self._base, cond], axis=1), -OBS_BOUND, OBS_BOUND)
         return np.concatenate([obs, self._extra], axis=1).astype(np.float32)

@@ -21,7 +21,7 @@ Every agent reads the env through this module (``agents.*`` hold no copy of it):
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -298,6 +298,11 @@ def flat_keys(info: dict[str, Any]) -> list[str]:
     """
     nested = (*INFO_CONDITION, *INFO_TUNING)
     return [k for k in info if k not in nested]
+
+
+def info_conditions(infos: Iterable[dict[str, Any]]) -> np.ndarray:
+    """The true conditions ``(n, 4)`` of per-env info dicts, in :data:`INFO_CONDITION`'s order."""
+    return np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
 
 
 def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
