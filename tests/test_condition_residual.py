@@ -1,4 +1,4 @@
-"""A residual that corrects the identified condition: zero is the base, the truth is the oracle."""
+"""Residual tuning: zero correction is the base, the true condition makes it the oracle."""
 
 import numpy as np
 import pytest
@@ -20,8 +20,11 @@ def fresh(n=2, seed=5, **kw):
     return env
 
 
-@pytest.mark.parametrize("base", ["zone-mpc", "zone-adaptive-cd"])
-def test_zero_correction_is_the_base_step_for_step(base):
+@pytest.mark.parametrize(
+    ("base", "corrects"),
+    [("zone-mpc", "condition"), ("zone-adaptive-cd", "condition"), ("zone-mpc", "action")],
+)
+def test_zero_correction_is_the_base_step_for_step(base, corrects):
     from agents.baselines.controllers import ZoneAdaptiveController
 
     plain = fresh()
@@ -31,13 +34,14 @@ def test_zero_correction_is_the_base_step_for_step(base):
         else ZoneAdaptiveController(plain, restart=True)
     )
     obs, starts = plain.reset(), np.ones(2, bool)
-    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects="condition")
-    assert wrapped.action_space.shape == (4,)
+    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects)
+    width = 4 if corrects == "condition" else 2
+    assert wrapped.action_space.shape == (width,)
     wrapped.reset()
     for _ in range(6):
         act, _ = ctrl.predict(obs, episode_start=starts)
         obs, r, starts, _ = plain.step(act)
-        _, wr, _, _ = wrapped.step(np.zeros((2, 4)))
+        _, wr, _, _ = wrapped.step(np.zeros((2, width)))
         np.testing.assert_array_equal(wr, r)
 
 

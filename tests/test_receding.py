@@ -9,7 +9,6 @@ from agents.baselines.receding import RecedingPlanner, ZoneMPCController
 from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
 from agents.learning import imitation
-from agents.learning.residual import ResidualTuning
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import ZoneMarginReward
 from servo_env.envs.sb3 import ServoTuningVecEnv
@@ -95,22 +94,6 @@ def test_a_bad_horizon_is_refused_by_name(h):
     venv = ServoTuningVecEnv(num_envs=1)
     with pytest.raises(ValueError, match="horizon must be an integer >= 1"):
         ZoneMPCController(venv, horizon=h)
-
-
-def test_zero_correction_is_zone_mpc_step_for_step():
-    plain = ServoTuningVecEnv(num_envs=2, **REALISTIC)
-    plain.seed(5)
-    ctrl = ZoneMPCController(plain)
-    obs, starts = plain.reset(), np.ones(2, bool)
-    inner = ServoTuningVecEnv(num_envs=2, **REALISTIC)
-    inner.seed(5)
-    wrapped = ResidualTuning(inner, scale=0.25, base="zone-mpc")
-    wrapped.reset()
-    for _ in range(6):
-        act, _ = ctrl.predict(obs, episode_start=starts)
-        obs, r, starts, _ = plain.step(act)
-        _, wr, _, _ = wrapped.step(np.zeros((2, 2)))
-        np.testing.assert_array_equal(wr, r)
 
 
 def test_the_imitation_target_of_a_residual_student_applies_the_teacher():

@@ -1,7 +1,5 @@
 """The benchmark's report reads without the code: named inputs, defined metrics, honest axes."""
 
-import argparse
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -9,21 +7,18 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from agents.benchmark import figures
-from agents.benchmark.evaluate import context
+from agents.benchmark.notes import context
 from agents.benchmark.report import DEFINITIONS, HEADS
 from agents.common import scenario_sets
 
 
 def test_results_md_names_the_scenario_set_and_the_atlas():
     scen, groups = scenario_sets.load("test")
-    args = argparse.Namespace(env_kwargs={}, scenarios="test", horizon=200)
-    scen_line, atlas_line = context(args, scen, groups)
+    scen_line, atlas_line = context("test", 200, {}, scen, groups)
     assert "`scenarios_test.json` (48 episodes: 24 nominal, 24 drift" in scen_line
     assert "`atlas.npz` (the shipped one)" in atlas_line
     assert "the thesis's model" in atlas_line
-    floored = context(
-        argparse.Namespace(**{**vars(args), "env_kwargs": {"cavitation": True}}), scen, groups
-    )
+    floored = context("test", 200, {"cavitation": True}, scen, groups)
     assert "`atlas_cavitation.npz`" in floored[1]
     assert "vacuum-floored" in floored[1]
 

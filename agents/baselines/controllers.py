@@ -26,12 +26,12 @@ from __future__ import annotations
 import numpy as np
 
 from agents.baselines.estimator import ConditionEstimator
-from agents.baselines.identification import ConditionIdentifier, RestartingIdentifier
+from agents.baselines.identification import ConditionIdentifier, identifier_for
 from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
 from servo_env.atlas.atlas import Atlas
 from servo_env.atlas.source import resolve_atlas
-from servo_env.envs.interface import INFO_CONDITION, NOMINAL_TUNING, interface_of
+from servo_env.envs.interface import INFO_CONDITION, NOMINAL_TUNING, info_conditions, interface_of
 
 
 class _Policy:
@@ -113,10 +113,7 @@ class ZoneTableController(_Policy):
     def observe_infos(self, infos) -> None:
         """The true condition of the interval just run (used only when ``oracle``)."""
         if self.oracle:
-            self._cond = {
-                k: np.array([i["condition"][k] for i in infos])
-                for k in ("v_off", "v_amp", "t_l", "temperature")
-            }
+            self._cond = dict(zip(INFO_CONDITION, info_conditions(infos).T, strict=True))
 
     def oracle_actions(self, infos) -> np.ndarray:
         """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
@@ -124,7 +121,7 @@ class ZoneTableController(_Policy):
         return self._oracle()
 
     def _oracle(self) -> np.ndarray:
-        x0, pr, _ = self._search(*(self._cond[k] for k in ("v_off", "v_amp", "t_l", "temperature")))
+        x0, pr, _ = self._search(*(self._cond[k] for k in INFO_CONDITION))
         self.last_estimate = self._cond
         return self.map.action(x0, pr)
 
@@ -171,26 +168,17 @@ class ZoneAdaptiveController(_Policy):
         )
         self._search = TuningSearch(self.atlas)
         self.window = window
-        self._layout = iface.observations
-        self._dt_star = iface.dt_star
+        self.iface = iface
         self._ident: ConditionIdentifier | None = None
-        self._ident_class = RestartingIdentifier if restart else ConditionIdentifier
-        self._ident_kwargs = dict(restart_kwargs or {}) if restart else {}
-        b = self.atlas.bounds
-        self._t_range = b["temperature"]
+        self._restart = restart
+        self._restart_kwargs = dict(restart_kwargs or {})
         self.last_estimate: dict | None = None
 
     def _act(self, obs, episode_start):
         n = len(obs)
         if self._ident is None or self._ident.n != n:
-            self._ident = self._ident_class(
-                n,
-                self._layout,
-                self._dt_star,
-                self.window,
-                params=self.atlas.params(),
-                t_range=self._t_range,
-                **self._ident_kwargs,
+            self._ident = identifier_for(
+                self.iface, self.atlas, n, self.window, self._restart, **self._restart_kwargs
             )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)

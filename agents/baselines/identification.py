@@ -29,12 +29,17 @@ jump leaves the window (``window`` intervals later); ``tests/test_agents.py`` an
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from agents.baselines.torque_balance import cumtrapz, lstsq, torque_balance
-from servo_env.envs.interface import ObservationLayout
+from servo_env.envs.interface import EnvInterface, ObservationLayout
 from servo_env.model.oil import T_NOMINAL, viscosity_ratio
 from servo_env.model.params import PlantParams
+
+if TYPE_CHECKING:
+    from servo_env.atlas.atlas import Atlas
 
 RIDGE = 1e-12  # of the torque balance's normal equations, in float64
 
@@ -280,3 +285,29 @@ class RestartingIdentifier(ConditionIdentifier):
             est["t_l"] = np.where(hold, np.maximum(tl, 0.0), est["t_l"])
             est["temperature"] = np.where(hold, temp, est["temperature"])
         return est
+
+
+def identifier_for(
+    iface: EnvInterface,
+    atlas: Atlas,
+    n: int,
+    window: int,
+    restart: bool = False,
+    **restart_kwargs,
+) -> ConditionIdentifier:
+    """The identifier of ``n`` envs of interface ``iface``, under ``atlas``'s plant.
+
+    The env's observation layout and ``dt*``, the atlas's plant parameters and oil
+    temperature range; a :class:`RestartingIdentifier` (options ``restart_kwargs``) if
+    ``restart``, else a :class:`ConditionIdentifier` over ``window`` intervals.
+    """
+    cls = RestartingIdentifier if restart else ConditionIdentifier
+    return cls(
+        n,
+        iface.observations,
+        iface.dt_star,
+        window,
+        params=atlas.params(),
+        t_range=atlas.bounds["temperature"],
+        **(restart_kwargs if restart else {}),
+    )

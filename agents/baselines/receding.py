@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.baselines.controllers import _Policy
-from agents.baselines.identification import RestartingIdentifier
+from agents.baselines.identification import ConditionIdentifier, identifier_for
 from agents.baselines.planner import ZonePlanner, axis_grid, find_core
 from agents.baselines.planning import plan_path, windows
 from servo_env.envs.interface import INFO_CONDITION, info_conditions, interface_of
@@ -134,7 +134,7 @@ class ZoneMPCController(_Policy):
         self.receding = RecedingPlanner(ZonePlanner(self.iface), horizon)
         self.oracle = oracle
         self.window = window
-        self._ident: RestartingIdentifier | None = None
+        self._ident: ConditionIdentifier | None = None
         self._cond: np.ndarray | None = None
         self.last_estimate: dict | None = None
 
@@ -159,15 +159,7 @@ class ZoneMPCController(_Policy):
                 )
             return self._cond
         if self._ident is None or self._ident.n != n:
-            atlas = self.iface.atlas
-            self._ident = RestartingIdentifier(
-                n,
-                self.iface.observations,
-                self.iface.dt_star,
-                self.window,
-                params=atlas.params(),
-                t_range=atlas.bounds["temperature"],
-            )
+            self._ident = identifier_for(self.iface, self.iface.atlas, n, self.window, restart=True)
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)
         est = self._ident.update(obs)

@@ -58,12 +58,14 @@ import numpy as np
 from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
 from agents.baselines.planner import ZonePlannerController
 from agents.baselines.receding import ZoneMPCController
-from agents.benchmark import figures, jumps, report
+from agents.benchmark import figures, report
+from agents.benchmark import notes as notes_of
 from agents.common import scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
+from servo_env.envs.interface import INFO_CONDITION, info_conditions
 
 EVAL_SEED = 2026
 OUTPUTS = (
@@ -224,10 +226,11 @@ def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
             rec[name][:, k] = [i[name] for i in infos]
         for name in ("x0", "p_r"):
             rec[name][:, k] = [i["tuning"][name] for i in infos]
-        for name in ("v_off", "v_amp", "t_l", "temperature"):
-            rec[name][:, k] = [i["condition"][name] for i in infos]
+        cond = info_conditions(infos)
+        for j, name in enumerate(INFO_CONDITION):
+            rec[name][:, k] = cond[:, j]
         if est is not None and "t_l" in est and not getattr(policy, "oracle", False):
-            for name in ("v_off", "v_amp", "t_l", "temperature"):
+            for name in INFO_CONDITION:
                 if name in est:
                     rec[f"est_{name}"][:, k] = est[name]
         core = venv.core
@@ -416,35 +419,6 @@ def _door(args, ap):
     return scen, groups, specs, out
 
 
-def context(args, scen, groups) -> list[str]:
-    """The lines of ``results.md`` that name the scenario set and the atlas."""
-    from collections import Counter
-
-    from servo_env.atlas.atlas import Atlas, default_path
-
-    kw = args.env_kwargs or {}
-    path = kw.get("atlas") or default_path(bool(kw.get("cavitation", False)))
-    atlas = Atlas.load(path)
-    nodes = int(np.prod([len(v) for v in atlas.grid.values()]))
-    shipped = Path(path).resolve() == default_path(atlas.meta["model"]["cavitation"]).resolve()
-    counts = ", ".join(f"{n} {g}" for g, n in Counter(groups).items())
-    if set(groups) == {"nominal", "drift"}:
-        counts += "; `nominal` holds the oil at 45 degC, `drift` lets it drift over 30-60 degC"
-    return [
-        f"**Scenarios**: `{scenario_sets.path_of(args.scenarios).name}` ({len(scen)} "
-        f"episodes: {counts}), {args.horizon} steps of 0.1 s each, every policy on the "
-        "same episodes.",
-        f"**Atlas** (scores every reward and zone metric): `{Path(path).name}`"
-        + (" (the shipped one)" if shipped else "")
-        + f", {nodes:,} nodes over (x0, p_r, v_off, v_amp/v_off, t_l, oil temperature),"
-        + (
-            " the vacuum-floored model."
-            if atlas.meta["model"]["cavitation"]
-            else " the thesis's model."
-        ),
-    ]
-
-
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -470,52 +444,13 @@ def main(argv=None) -> int:
         )
         recs[name] = rec
         metrics[name] = episode_metrics(rec)
-        if np.isfinite(rec["est_t_l"]).any():
-            chans = [
-                k
-                for k in ("v_off", "v_amp", "t_l", "temperature")
-                if np.isfinite(rec[f"est_{k}"]).any()
-            ]
-            err = {k: float(np.nanmean(np.abs(rec[f"est_{k}"] - rec[k]))) for k in chans}
-            notes.append(
-                f"{name} condition identification, mean |error| over all steps: "
-                + ", ".join(
-                    f"{k} {v:.4f}{' degC' if k == 'temperature' else ''}" for k, v in err.items()
-                )
-            )
-            back = jumps.steps_to_reconverge(rec)
-            if len(back):  # a short run may hold no jump: nothing to report
-                notes.append(
-                    f"{name} after the {len(back)} condition jumps: mean |t_l error| at "
-                    "0-5 steps after "
-                    + ", ".join(f"{v:.3f}" for v in jumps.after_jumps(rec, "t_l"))
-                    + f"; steps until it stays below {jumps.TL_TOL}: median "
-                    f"{np.median(back):.0f}, mean {back.mean():.2f}"
-                )
-        hi = venv.config.x0_range[1]
-        notes.append(
-            f"{name}: x0 at its upper limit ({hi:g}) on "
-            f"{100 * np.mean(rec['x0'] >= 0.99 * hi):.1f} % of steps"
-        )
-    for sp in specs:
-        if sp.kind == "offline":
-            sv = sp.policy.saved
-            notes.append(
-                f"{sp.label}: offline {sv['algo']} {sp.path}, trained on "
-                f"{sv.get('dataset', '?')} ({sv['episodes']} episodes, {sv['steps']} "
-                f"minibatches, {sv['seconds']} s)"
-            )
-        if sp.kind == "learned":
-            notes.append(
-                f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
-                f"{json.dumps(sp.env_kwargs, sort_keys=True)}"
-            )
-            if sp.policy.caveat:
-                notes.append(f"{sp.label}: {sp.policy.caveat}")
+        notes += notes_of.policy_notes(name, rec, venv.config.x0_range[1])
+    notes += notes_of.spec_notes(specs)
     if args.env_kwargs:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
     notes.append("seconds per policy: " + json.dumps(seconds))
-    report.write(out, metrics, groups, notes, context(args, scen, groups))
+    context = notes_of.context(args.scenarios, args.horizon, args.env_kwargs, scen, groups)
+    report.write(out, metrics, groups, notes, context)
     figures.plot_episodes(metrics, groups, out / "episodes.png")
     if recs:
         ep = (

@@ -30,6 +30,7 @@ from minari.data_collector.episode_buffer import EpisodeBuffer
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.benchmark.evaluate import make_policy, parse_spec
+from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
 INFO_SCALARS = (
@@ -43,8 +44,8 @@ INFO_SCALARS = (
     "step",
 )
 INFO_GROUPS = {
-    "condition": ("v_off", "v_amp", "t_l", "temperature"),
-    "tuning": ("x0", "p_r", "p_r_effective"),
+    "condition": INFO_CONDITION,
+    "tuning": INFO_TUNING,
 }
 
 
