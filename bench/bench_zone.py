@@ -7,7 +7,10 @@ both boundaries, w_d* on them).  Median of REPEATS runs after a warm-up
 (``python -m servo_env.cli.zone ... --plot FILE``) as a whole process, PROCESS_RUNS
 times after one warm-up run (the numba cache is warm), median (target <= 1.5 s).
 ``--against DIR`` times another checkout's command too (its ``python -m
-servo_env.zone`` where that module exists), the two alternating run by run.
+servo_env.zone`` where that module exists), the two alternating run by run.  Between them
+runs the command's floor: a process that only imports the third-party modules the command
+needs (:data:`FLOOR_MODULES`: numpy, numba, scipy's root finder, matplotlib's Agg figure),
+what no change inside servo_env can take off.
 
     .venv/bin/python bench/bench_zone.py [--against DIR]
 """
@@ -35,6 +38,14 @@ TARGET_S = 10.0
 PROCESS_RUNS = 5
 PROCESS_TARGET_S = 1.5
 REPO = Path(__file__).resolve().parent.parent
+FLOOR_MODULES = (
+    "numpy",
+    "numba",
+    "scipy.optimize.elementwise",
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+)
+FLOOR = "import floor"
 ARGS = ["--v-off", "0.15", "--v-amp", "0.1", "--t-l", "0.058", "--p-r", "0:0.45:0.05"]
 
 
@@ -45,10 +56,19 @@ def _command(root: Path, png: Path) -> list[str]:
 
 
 def process_times(roots: list[Path], runs: int = PROCESS_RUNS) -> dict[str, list[float]]:
-    """Wall time of the master-graph command of each checkout in ``roots``, alternating."""
+    """Wall time of the master-graph command of each checkout in ``roots``, alternating.
+
+    Under :data:`FLOOR` too: the process that imports :data:`FLOOR_MODULES` only.
+    """
     out: dict[str, list[float]] = {str(r): [] for r in roots}
+    out[FLOOR] = []
+    floor = [sys.executable, "-c", "import " + ", ".join(FLOOR_MODULES)]
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(runs + 1):  # run 0 warms each checkout's numba cache
+            t0 = time.perf_counter()
+            subprocess.run(floor, check=True, capture_output=True)
+            if k:
+                out[FLOOR].append(time.perf_counter() - t0)
             for r in roots:
                 t0 = time.perf_counter()
                 subprocess.run(
@@ -79,9 +99,9 @@ def main(argv: list[str] | None = None) -> str:
     proc = process_times(roots)
     pmed = {r: float(np.median(t)) for r, t in proc.items()}
     own = pmed[str(REPO)]
+    names = {str(REPO): "this checkout", FLOOR: f"{FLOOR}: import {', '.join(FLOOR_MODULES)}"}
     rows = [
-        f"| {'this checkout' if r == str(REPO) else r} | {m:.2f} | "
-        f"{min(proc[r]):.2f} | {max(proc[r]):.2f} |"
+        f"| {names.get(r, r)} | {m:.2f} | {min(proc[r]):.2f} | {max(proc[r]):.2f} |"
         for r, m in pmed.items()
     ]
     table = "\n".join(
@@ -117,7 +137,12 @@ def main(argv: list[str] | None = None) -> str:
             "process_times_s": proc[str(REPO)],
             "process_median_s": own,
             "process_target_s": PROCESS_TARGET_S,
-            "against": {(args.label or r): t for r, t in proc.items() if r != str(REPO)},
+            "floor_modules": list(FLOOR_MODULES),
+            "floor_times_s": proc[FLOOR],
+            "floor_median_s": pmed[FLOOR],
+            "against": {
+                (args.label or r): t for r, t in proc.items() if r not in (str(REPO), FLOOR)
+            },
         },
     )
     return table

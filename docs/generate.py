@@ -529,6 +529,18 @@ def speed_analysis_table(d: Data) -> str:
                 _when(z),
             ],
         )
+    if "floor_times_s" in z:  # what the command cannot go below: its third-party imports
+        rows.insert(
+            1,
+            [
+                "its floor: a process that only imports what the command needs ("
+                + ", ".join(f"`{m}`" for m in z["floor_modules"])
+                + ")",
+                f"{z['floor_median_s']:.2f} s",
+                _range(z["floor_times_s"], ".2f") + " s",
+                _when(z),
+            ],
+        )
     c = b["config"]
     rows.append(
         [
@@ -751,9 +763,10 @@ FUNCTIONS = {
     # {{ s POLICY GROUP METRIC [FMT] }}: a summary mean (results.csv); rs: realistic setting
     "s": lambda d, p, g, m, spec="": fmt(d.row(p, g)[m], spec),
     "rs": lambda d, p, g, m, spec="": fmt(d.row(p, g, "realistic")[m], spec),
-    # {{ n POLICY GROUP }}: episodes; {{ runs POLICY }}
+    # {{ n POLICY GROUP }}: episodes; {{ runs POLICY }}; rruns: realistic
     "n": lambda d, p, g: d.row(p, g)["episodes"],
     "runs": lambda d, p: d.row(p, "all")["runs"],
+    "rruns": lambda d, p: d.row(p, "all", "realistic")["runs"],
     # {{ p POLICY VS GROUP METRIC FIELD }}: a paired comparison (results.md)
     "p": lambda d, *a: paired_value(d, *a),
     "rp": lambda d, *a: paired_value(d, *a, setting="realistic"),
