@@ -16,7 +16,7 @@ install: $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(RESIDUAL_SEEDS),$(OFFLINE) --out report
-	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip,$(RESIDUAL_SEEDS) $(REALISTIC) --out report/realistic
+	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip,$(RESIDUAL_SEEDS),$(RESIDUAL_MPC_SEEDS) $(REALISTIC) --out report/realistic
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
 	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
@@ -36,6 +36,9 @@ STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:
 # Five seeds of the residual student, correcting zone-adaptive-cd (python -m agents.learning.imitation
 # --conf-file agents/hyperparams/student_residual.yml); trained in the ideal setting.
 RESIDUAL_SEEDS := student-residual.s1=ppo:agents/data/student_residual/s1/model.zip,student-residual.s2=ppo:agents/data/student_residual/s2/model.zip,student-residual.s3=ppo:agents/data/student_residual/s3/model.zip,student-residual.s4=ppo:agents/data/student_residual/s4/model.zip,student-residual.s5=ppo:agents/data/student_residual/s5/model.zip
+# Five seeds of residual PPO on zone-mpc, trained in the realistic setting from zero correction
+# (servo-train --conf-file agents/hyperparams/ppo_residual_mpc.yml --seed K).
+RESIDUAL_MPC_SEEDS := residual-mpc.s1=ppo:agents/data/residual_mpc/s1/model.zip,residual-mpc.s2=ppo:agents/data/residual_mpc/s2/model.zip,residual-mpc.s3=ppo:agents/data/residual_mpc/s3/model.zip,residual-mpc.s4=ppo:agents/data/residual_mpc/s4/model.zip,residual-mpc.s5=ppo:agents/data/residual_mpc/s5/model.zip
 # Two offline tuners trained from the oracle's Minari dataset alone (python -m agents.datasets,
 # then python -m agents.learning.offline; docs/datasets.md).
 OFFLINE := bc=offline:agents/data/offline/bc.pt,iql=offline:agents/data/offline/iql.pt

@@ -72,7 +72,7 @@ def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
     ideal, realistic = _evaluate_commands()
     assert _learned(ideal) == {"ppo", "student", "student-residual", "bc", "iql"}
-    assert _learned(realistic) == {"ppo", "student-residual"}
+    assert _learned(realistic) == {"ppo", "student-residual", "residual-mpc"}
     row = "fixed,all,1,48,-266.6998,48.8567"
     assert not _agree(row, "fixed,all,1,48,-266.6999,48.8567", {"ppo"})
     # the two machines' student rows agree; the dt* fix's change does not

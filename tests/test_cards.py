@@ -45,6 +45,7 @@ FOLDERS = [
     "student/s4",
     "student/s5",
     *(f"student_residual/s{k}" for k in range(1, 6)),
+    *(f"residual_mpc/s{k}" for k in range(1, 6)),
 ]
 PM = re.compile(r"^(-?[\d.]+) ± ([\d.]+)$")
 
@@ -53,7 +54,7 @@ def _makefile_labels() -> dict[str, str]:
     """``{folder below agents/data: benchmark label}`` from the Makefile's seed lists."""
     text = (ROOT / "Makefile").read_text(encoding="utf-8")
     out = {}
-    for var in ("PPO_SEEDS", "STUDENT_SEEDS", "RESIDUAL_SEEDS"):
+    for var in ("PPO_SEEDS", "STUDENT_SEEDS", "RESIDUAL_SEEDS", "RESIDUAL_MPC_SEEDS"):
         value = re.search(rf"^{var} := (.*)$", text, re.M)[1]
         for item in value.split(","):
             label, _, spec = item.partition("=")
@@ -69,6 +70,8 @@ def _expected(folder: str) -> tuple[str, str]:
     """(summary CSV, policy row) that holds ``folder``'s benchmark figures."""
     if folder == "ppo_rig":  # make run's realistic pass: ppo=ppo:agents/data/ppo_rig/model.zip
         return "realistic_results.csv", "ppo"
+    if folder.startswith("residual_mpc/"):  # trained and benchmarked in the realistic setting
+        return "realistic_results.csv", LABELS[folder].split(".s")[0]
     return "results.csv", LABELS[folder].split(".s")[0]
 
 
@@ -152,7 +155,8 @@ def test_card_figures_are_the_snapshots(folder):
     (result,) = model["results"]
     assert result["task"]["type"] == "reinforcement-learning"
     assert result["dataset"]["name"] == ENV_ID
-    assert result["dataset"]["config"] == ("realistic" if folder == "ppo_rig" else "default")
+    realistic = csv_name.startswith("realistic")
+    assert result["dataset"]["config"] == ("realistic" if realistic else "default")
     metrics = {m["type"]: m["value"] for m in result["metrics"]}
     pairs = [("mean_reward", "episode_reward"), ("time_in_zone_pct", "time_in_zone_pct")]
     for card_key, col in pairs:
@@ -197,7 +201,8 @@ def test_card_facts_are_the_folders(folder):
     else:
         assert f"| samples | {stats['rounds'][-1]['samples']:,} " in model
     label = LABELS.get(folder, "ppo")
-    md = (DATA / ("realistic_results.md" if folder == "ppo_rig" else "results.md")).read_text()
+    csv_name, _ = _expected(folder)
+    md = (DATA / csv_name.replace(".csv", ".md")).read_text()
     pct = re.search(rf"^{re.escape(label)}: x0 at its upper limit \(1.5\) on ([\d.]+) %", md, re.M)
     assert f"on {pct[1]} % of this model's steps" in text
     if (run / "evaluations.npz").is_file():

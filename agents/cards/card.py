@@ -38,7 +38,9 @@ HEADS = {
 }
 CARD_METRICS = ("episode_reward", "time_in_zone_pct", "zone_margin_db")  # in the front matter
 METRIC_IDS = {"episode_reward": "mean_reward"}  # rl-zoo3's id for the return
-COMPARE = ("zone-adaptive", "zone-oracle")  # the rows shown beside the policy's
+# the rows shown beside the policy's: the on-line computer, the best causal tuner, the
+# greedy oracle and the clairvoyant bound
+COMPARE = ("zone-adaptive", "zone-mpc", "zone-oracle", "zone-planner")
 ALGO_CLASSES = {"ppo": "PPO", "sac": "SAC", "recurrentppo": "RecurrentPPO"}
 EXTRACTOR = re.compile(r"features_extractor_class=importlib\.import_module\('([\w.]+)'\)\.(\w+)")
 CONFIG = {"default": "default", "realistic": "realistic"}  # model-index dataset config
@@ -120,6 +122,15 @@ def what_it_is(run: Run) -> str:
             f"action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
             "fitted by DAgger to the env's reward at the true condition "
             f"(the benchmark's `{run.label}`).{pooled}"
+        )
+    if resid:
+        opts = ", ".join(f"`{k}={v!r}`" for k, v in run.info.resolved.env_kwargs.items())
+        return (
+            f"Seed {run.seed} of residual {algo_class(run)} on `{resid['base']}`: a policy{net} "
+            f"whose action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
+            f"started at zero correction and trained by {algo_class(run)} on the env's reward "
+            f"in the {run.bench.setting} setting ({opts}; the benchmark's `{run.label}`, "
+            f"`docs/data/{run.bench.csv_name}`).{pooled}"
         )
     if run.dagger:
         return (

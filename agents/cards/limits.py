@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from agents.cards.markdown import fraction, link
-from agents.cards.sources import Run
+from agents.cards.sources import COARSE_ATLAS_RUNS, Run
 
 
 def limits(run: Run) -> list[str]:
@@ -15,23 +15,43 @@ def limits(run: Run) -> list[str]:
     t, m = b.oracle_fraction(run.policy, "all")
     x0_limit, x0 = b.x0_limit(run.label)
     _, oracle_x0 = b.x0_limit("zone-oracle")
+    coarse = run.rel.removeprefix("agents/data/") in COARSE_ATLAS_RUNS
     if b.setting == "realistic":
         oracle = b.row("zone-oracle", "all")
+        runs = b.row(run.policy, "all")["runs"]
+        seeds = (
+            f"It is one training seed (runs: {runs} in `docs/data/{b.csv_name}`)"
+            if runs == "1"
+            else f"Its benchmark figures are those of the {runs} seeds pooled"
+        )
         out += [
-            f"It is one training seed (runs: {b.row(run.policy, 'all')['runs']} in "
-            f"`docs/data/{b.csv_name}`), trained against the earlier coarse atlas and "
-            f"evaluated with the shipped one ([Benchmark]({bench_doc}#the-realistic-setting)).",
-            f"The oracle is no yardstick for the margin here: with the rate limits it falls to "
-            f"{float(oracle['time_in_zone_pct']):.1f} % in zone and "
+            seeds
+            + (
+                ", trained against the earlier coarse atlas and evaluated with the shipped one"
+                if coarse
+                else ""
+            )
+            + f" ([Benchmark]({bench_doc}#the-realistic-setting)).",
+            f"The greedy oracle is no yardstick for the margin here: with the rate limits it "
+            f"falls to {float(oracle['time_in_zone_pct']):.1f} % in zone and "
             f"{float(oracle['zone_margin_db']):.2f} dB (the motorised valves reach the tuning "
             f"it asks for only seconds later). This policy has "
             f"{fraction(t, 'time in zone', t_target)}; {fraction(m, 'margin', m_target)}. "
-            "A rate-limit-aware oracle, the fairer yardstick, has not been built "
+            f"The yardstick is the planner, which plans through the rate limits: `{run.policy}` "
+            f"closes {b.gap(run.policy, 'all')} of the gap from the table to it "
             f"([Findings]({findings}#the-realistic-setting)).",
             f"It does not pin `x0` in this setting ({x0} % of the steps at {x0_limit}); why "
             "has not been measured.",
             "It was benchmarked in the realistic setting only.",
         ]
+        if run.info.resolved.residual:
+            base = run.info.resolved.residual["base"]
+            d = b.paired(run.policy, base, "all", "episode_reward")
+            out.append(
+                f"Against its base, `{base}`, its episode reward differs by "
+                f"{d['difference']} (Wilcoxon p {d['p']}; won / tied / lost "
+                f"{d['won_tied_lost']}) over the same episodes."
+            )
         return out
     vs = "zone-adaptive"
     dt = b.paired(run.policy, vs, "all", "time_in_zone_pct")
@@ -65,8 +85,14 @@ def limits(run: Run) -> list[str]:
         "traces this to the clipped Gaussian: the mean for `x0` drifts past the action "
         "box, where every sample clips to the same action and the advantage carries no "
         "gradient for `x0`; an exploration failure, not a reward artefact.",
-        "It was trained against the earlier coarse atlas and is evaluated with the shipped "
-        f"one ([Benchmark]({bench_doc}#the-tuners)).",
+        *(
+            [
+                "It was trained against the earlier coarse atlas and is evaluated with the "
+                f"shipped one ([Benchmark]({bench_doc}#the-tuners))."
+            ]
+            if coarse
+            else []
+        ),
         targets,
         pair,
     ]

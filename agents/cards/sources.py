@@ -118,6 +118,13 @@ class Benchmark:
                 return r[2], r[3]
         raise CardError(f"no oracle-fraction row {policy!r} / {group!r}")
 
+    def gap(self, policy: str, group: str) -> str:
+        """``policy``'s gap closed from the table to the planner in ``group``, with its interval."""
+        for r in self.section("Against the planner")[1:]:
+            if r[0] == policy and r[1] == group:
+                return r[2]
+        raise CardError(f"no gap-closed row {policy!r} / {group!r}")
+
     def targets(self) -> tuple[str, str]:
         """The oracle-fraction targets ``(time in zone %, margin %)`` the report states."""
         m = TARGETS.search(self.text)
@@ -170,6 +177,10 @@ class Run:
         return str(self.info.algo)
 
 
+# The shipped PPO runs trained before the finer atlas of 2026-12-15 shipped (scored by the
+# coarse one in training, by the shipped one in the benchmark).
+COARSE_ATLAS_RUNS = frozenset({"ppo_default", "ppo_rig", *(f"ppo_seeds/s{k}" for k in range(2, 6))})
+
 # The shipped SB3 policies (below agents/data): the ones make run benchmarks.
 SHIPPED_FOLDERS = (
     "ppo_default",
@@ -177,6 +188,7 @@ SHIPPED_FOLDERS = (
     *(f"ppo_seeds/s{k}" for k in range(2, 6)),
     *(f"student/s{k}" for k in range(1, 6)),
     *(f"student_residual/s{k}" for k in range(1, 6)),
+    *(f"residual_mpc/s{k}" for k in range(1, 6)),
 )
 
 
