@@ -3,6 +3,10 @@
     servo-train --algo ppo --seed 1 --out runs/ppo_default
     servo-train --resume runs/ppo_default            # newest complete model of the run
     servo-train --resume runs/ppo_default/best/best_model.zip --out runs/from_best
+    servo-train --conf-file C.yml --init-policy agents/data/student_residual/s1/model.zip
+
+``--init-policy`` starts a new run (its own hyperparameters) from another run's policy:
+RL fine-tuning of a trained policy, such as a DAgger student.
 
 Hyperparameters come from ``agents/hyperparams/ALGO.yml`` (rl-zoo3's format, keyed by env
 id) or ``--conf-file``; ``-params KEY:VALUE`` overrides entries as rl-zoo3's ``-params``
@@ -123,6 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
         "folder's newest complete model",
     )
     ap.add_argument(
+        "--init-policy",
+        default=None,
+        metavar="MODEL",
+        help="start a new run's policy at MODEL's weights (features, actor, critic); "
+        "its exploration noise (log_std) stays the new run's log_std_init, and a "
+        "residual run needs MODEL to correct the same base at the same scale",
+    )
+    ap.add_argument(
         "--no-progress",
         action="store_true",
         help="print progress lines instead of the progress bar",
@@ -133,6 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _plan(args, ap):
     """Everything the run needs, checked; ``ap.error`` (exit 2) on the first problem."""
     checked = None
+    if args.init_policy and args.resume:
+        ap.error("--init-policy starts a new run; --resume continues one: give one of them")
     if args.resume:
         target = Path(args.resume)
         if not target.exists() and not target.with_suffix(".zip").exists():
@@ -185,6 +199,12 @@ def _plan(args, ap):
             raw["n_envs"] = args.n_envs
         if args.env_kwargs:
             raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args.env_kwargs}
+    init = None
+    if args.init_policy:
+        try:
+            init = model_set.check_set(model_set.model_set(Path(args.init_policy)))
+        except errors.RunError as e:
+            ap.error(f"--init-policy: {e}")
     if args.timesteps is not None:
         raw["n_timesteps"] = args.timesteps
     raw.setdefault("n_envs", 8)
@@ -194,6 +214,16 @@ def _plan(args, ap):
         res = hyperparams.resolve(raw)
     except errors.RunError as e:
         ap.error(f"hyperparameters: {e}")
+    if init is not None:
+        try:
+            src = hyperparams.resolve(dict(init.info.hyperparams)).residual
+        except errors.RunError as e:
+            ap.error(f"--init-policy: {e}")
+        if src != res.residual:
+            ap.error(
+                f"--init-policy: {args.init_policy} was trained with residual {src}, the "
+                f"new run has residual {res.residual}: its action would mean another thing"
+            )
     done = checked.timesteps if checked else 0
     if done >= res.n_timesteps:
         ap.error(
@@ -227,7 +257,7 @@ def _plan(args, ap):
     why = writable_dir(out)
     if why:
         ap.error(f"--out: {why}")
-    return algo, raw, res, checked, out
+    return algo, raw, res, checked, init, out
 
 
 def _readable(ms) -> bool:
@@ -267,6 +297,37 @@ def zero_mean_action(model) -> None:
         net.bias.zero_()
 
 
+def load_policy_weights(model, path: Path) -> None:
+    """Set ``model``'s policy to the weights of the policy saved in ``path``, but ``log_std``.
+
+    Every parameter and buffer of ``model.policy`` but the exploration noise takes the
+    saved one's value; a name or shape the two policies do not share is a ``ValueError``
+    that names it (another network, another frame stack, another set of features).
+    """
+    import torch
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    _, params, _ = load_from_zip_file(str(path), device="cpu")
+    saved = params["policy"]
+    own = model.policy.state_dict()
+    keep = {k for k in own if k == "log_std"}
+    missing = sorted(set(own) - set(saved) - keep)
+    extra = sorted(set(saved) - set(own) - keep)
+    wrong = sorted(
+        k for k in set(own) & set(saved) - keep if tuple(own[k].shape) != tuple(saved[k].shape)
+    )
+    if missing or extra or wrong:
+        raise ValueError(
+            f"--init-policy {path}: its policy does not fit this run's (missing {missing}, "
+            f"unexpected {extra}, other shapes {wrong})"
+        )
+    with torch.no_grad():
+        for k, v in saved.items():
+            if k not in keep:
+                own[k].copy_(v)
+    model.policy.load_state_dict(own)
+
+
 def main(argv=None) -> int:
     return StopOnSignal.around(_main, argv)
 
@@ -274,7 +335,7 @@ def main(argv=None) -> int:
 def _main(argv, stop: StopOnSignal) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    algo, raw, res, checked, out = _plan(args, ap)
+    algo, raw, res, checked, init, out = _plan(args, ap)
 
     import torch
     from stable_baselines3.common.utils import set_random_seed
@@ -339,7 +400,9 @@ def _main(argv, stop: StopOnSignal) -> int:
                 tensorboard_log=str(out / "tb"),
                 **res.model_kwargs,
             )
-            if res.residual is not None:
+            if init is not None:
+                load_policy_weights(model, init.ms.model)
+            elif res.residual is not None:
                 zero_mean_action(model)
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
@@ -424,6 +487,7 @@ def _main(argv, stop: StopOnSignal) -> int:
                 "steps_per_second": round((steps - done) / max(seconds, 1e-9), 1),
                 "resumed_from": str(checked.ms.model) if checked else None,
                 "resumed_timesteps": done,
+                "initialised_from": str(init.ms.model) if init else None,
                 "interrupted_by_signal": stop.signum,
             },
             indent=1,

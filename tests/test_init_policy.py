@@ -1,0 +1,85 @@
+"""``servo-train --init-policy``: a new run whose policy starts at another run's weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+
+from agents.common.paths import DATA, HYPERPARAMS
+from agents.learning import train
+from agents.learning.rl import make_vec_env
+from agents.runs import hyperparams
+
+STUDENT = DATA / "student_residual" / "s1" / "model.zip"
+FINETUNE = HYPERPARAMS / "ppo_student_finetune.yml"
+
+
+def _exit_code(argv) -> int:
+    with pytest.raises(SystemExit) as e:
+        train.main(argv)
+    return int(e.value.code)
+
+
+def _model(overrides=None):
+    raw = hyperparams.read_hyperparams(FINETUNE)
+    raw.update(overrides or {})
+    res = hyperparams.resolve({**raw, "n_envs": 2, "batch_size": 512})
+    venv = make_vec_env(
+        2, 7, frame_stack=res.frame_stack, normalize=res.normalize, residual=res.residual
+    )
+    model = PPO(res.policy, venv, seed=7, device="cpu", **res.model_kwargs)
+    return model, venv
+
+
+def test_the_new_policy_acts_as_the_student_with_its_own_noise():
+    model, venv = _model()
+    student = PPO.load(str(STUDENT), device="cpu")
+    obs = venv.reset()
+    before, _ = model.predict(obs, deterministic=True)
+    train.load_policy_weights(model, STUDENT)
+    after, _ = model.predict(obs, deterministic=True)
+    want, _ = student.predict(obs, deterministic=True)
+    # a fresh policy acts otherwise, so the equality below is the weights' doing
+    assert not np.allclose(before, want)
+    np.testing.assert_array_equal(after, want)
+    value = model.policy.predict_values(model.policy.obs_to_tensor(obs)[0])
+    expect = student.policy.predict_values(student.policy.obs_to_tensor(obs)[0])
+    np.testing.assert_array_equal(value.detach().numpy(), expect.detach().numpy())
+    # the exploration noise is the fine-tune's (log_std_init -2.5), not the student's
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), -2.5)
+    assert not np.allclose(student.policy.log_std.detach().numpy(), -2.5)
+    venv.close()
+
+
+def test_a_policy_of_another_shape_is_refused_by_name():
+    arch = (
+        "dict(features_extractor_class=importlib.import_module('agents.learning.features')"
+        ".IdentifiedSignals, features_extractor_kwargs=dict(n_samples=16, features_dim=256,"
+        " extras=6), net_arch=dict(pi=[64, 64], vf=[256, 256]), log_std_init=-2.5)"
+    )
+    model, venv = _model({"policy_kwargs": arch})
+    with pytest.raises(ValueError, match=r"other shapes \[.*mlp_extractor\.policy_net"):
+        train.load_policy_weights(model, STUDENT)
+    venv.close()
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--resume", str(STUDENT)], "--init-policy starts a new run"),
+        (["--init-policy", "/nonexistent/model.zip"], "--init-policy: no model"),
+        (
+            ["-params", "residual:\"dict(scale=0.1, base='zone-mpc')\""],
+            "its action would mean another thing",
+        ),
+    ],
+)
+def test_refusals_come_before_anything_is_written(tmp_path, capsys, argv, needle):
+    out = tmp_path / "out"
+    args = ["--conf-file", str(FINETUNE), "--out", str(out), "--timesteps", "64"]
+    if "--init-policy" not in argv:
+        args += ["--init-policy", str(STUDENT)]
+    assert _exit_code([*args, *argv]) == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
