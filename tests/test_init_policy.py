@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from stable_baselines3 import PPO
 
 from agents.common.paths import DATA, HYPERPARAMS
 from agents.learning import train
 from agents.learning.rl import make_vec_env
-from agents.runs import hyperparams
+from agents.learning.warmup import warm_up_critic
+from agents.runs import errors, hyperparams
 
 STUDENT = DATA / "student_residual" / "s1" / "model.zip"
 FINETUNE = HYPERPARAMS / "ppo_student_finetune.yml"
@@ -83,3 +85,30 @@ def test_refusals_come_before_anything_is_written(tmp_path, capsys, argv, needle
     assert _exit_code([*args, *argv]) == 2
     assert needle in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_critic_warm_up_fits_the_value_and_leaves_the_actor():
+    model, venv = _model({"n_steps": 128, "batch_size": 64})
+    train.load_policy_weights(model, STUDENT)
+    obs = venv.reset()
+    actor = {k: v.clone() for k, v in model.policy.state_dict().items() if "value" not in k}
+    out = warm_up_critic(model, 4)
+    assert out["steps"] == 4 * 128 * 2
+    assert model.num_timesteps == 0  # the run's budget is PPO's own
+    after = model.policy.state_dict()
+    for k, v in actor.items():
+        assert torch.equal(after[k], v), k
+    acts, _ = model.predict(obs, deterministic=True)
+    want, _ = PPO.load(str(STUDENT), device="cpu").predict(obs, deterministic=True)
+    np.testing.assert_array_equal(acts, want)
+    # a constant critic explains none of the returns' variance (1 - Var(G - c) / Var(G)
+    # = 0); fitted on the policy's own returns, it explains part of them
+    assert all(e > 0.1 for e in out["explained_variance"][1:])
+    venv.close()
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, 1001, "3"])
+def test_critic_warmup_is_a_count_of_rollouts(bad):
+    raw = hyperparams.read_hyperparams(FINETUNE)
+    with pytest.raises(errors.RunError, match=r"critic_warmup must be an integer in \[0, 1000\]"):
+        hyperparams.resolve({**raw, "critic_warmup": bad})

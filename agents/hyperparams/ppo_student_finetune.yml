@@ -4,9 +4,12 @@
 # features, actor and critic; the exploration noise is this run's log_std_init).  The
 # residual, network and features are the student's, so its weights fit; the updates are
 # the small ones of ppo_residual_mpc.yml (clip 0.1, lr 1e-4 falling to 0, five epochs),
-# since a fine-tune should move the student, not relearn it.
+# since a fine-tune should move the student, not relearn it.  The student's critic was
+# never fitted (DAgger trains the actor), so ten rollouts fit it alone first
+# (critic_warmup, agents/learning/warmup.py; 40,960 env steps beside the 200,000).
 servo_env/ServoTuning-v1:
   n_envs: 16
+  critic_warmup: 10
   n_timesteps: 200000
   policy: MlpPolicy
   frame_stack: 4

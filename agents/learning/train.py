@@ -466,6 +466,17 @@ def _main(argv, stop: StopOnSignal) -> int:
         f"{every[ckpt_freq]} env steps" + (f", from {checked.ms.model}" if checked else "")
     )
     t0 = time.perf_counter()
+    warm = {"steps": 0, "explained_variance": []}
+    if res.critic_warmup and not checked:
+        from agents.learning.warmup import warm_up_critic
+
+        warm = warm_up_critic(model, res.critic_warmup)
+        warm["seconds"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        print(
+            f"critic warm-up: {warm['steps']} env steps, explained variance "
+            + ", ".join(f"{e:.3f}" for e in warm["explained_variance"])
+        )
     model.learn(
         total_timesteps=total - done,
         callback=callbacks,
@@ -488,6 +499,11 @@ def _main(argv, stop: StopOnSignal) -> int:
                 "resumed_from": str(checked.ms.model) if checked else None,
                 "resumed_timesteps": done,
                 "initialised_from": str(init.ms.model) if init else None,
+                "critic_warmup_steps": warm["steps"],
+                "critic_warmup_seconds": round(warm.get("seconds", 0.0), 1),
+                "critic_warmup_explained_variance": [
+                    round(e, 4) for e in warm["explained_variance"]
+                ],
                 "interrupted_by_signal": stop.signum,
             },
             indent=1,

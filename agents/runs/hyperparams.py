@@ -56,6 +56,7 @@ class Resolved:
     normalize: dict | None = None
     env_kwargs: dict = field(default_factory=dict)
     residual: dict | None = None  # agents.learning.residual's options, or no residual
+    critic_warmup: int = 0  # rollouts that fit the critic alone first (agents.learning.warmup)
 
 
 RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc")  # agents.learning.residual.BASES
@@ -86,6 +87,7 @@ ENV_KEYS = (
     "normalize",
     "env_kwargs",
     "residual",
+    "critic_warmup",
 )
 ZOO_ONLY = (
     "env_wrapper",
@@ -179,6 +181,10 @@ def resolve(raw: dict) -> Resolved:
             setattr(out, key, int(v))
     if out.frame_stack < 1:
         raise RunError(f"frame_stack must be >= 1; got {out.frame_stack}")
+    warm = raw.get("critic_warmup", 0)
+    if isinstance(warm, bool) or not isinstance(warm, int) or not 0 <= warm <= 1000:
+        raise RunError(f"critic_warmup must be an integer in [0, 1000] (rollouts); got {warm!r}")
+    out.critic_warmup = warm
     return out
 
 
