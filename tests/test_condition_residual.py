@@ -84,7 +84,7 @@ def test_the_student_is_fitted_to_the_true_condition():
     from stable_baselines3 import PPO
 
     from agents.learning.rl import make_vec_env
-    from agents.learning.train import zero_mean_action
+    from agents.learning.start import zero_mean_action
 
     venv = make_vec_env(
         2,

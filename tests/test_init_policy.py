@@ -8,7 +8,7 @@ import torch
 from stable_baselines3 import PPO
 
 from agents.common.paths import DATA, HYPERPARAMS
-from agents.learning import train
+from agents.learning import start, train
 from agents.learning.rl import make_vec_env
 from agents.learning.warmup import warm_up_critic
 from agents.runs import errors, hyperparams
@@ -39,7 +39,7 @@ def test_the_new_policy_acts_as_the_student_with_its_own_noise():
     student = PPO.load(str(STUDENT), device="cpu")
     obs = venv.reset()
     before, _ = model.predict(obs, deterministic=True)
-    train.load_policy_weights(model, STUDENT)
+    start.load_policy_weights(model, STUDENT)
     after, _ = model.predict(obs, deterministic=True)
     want, _ = student.predict(obs, deterministic=True)
     # a fresh policy acts otherwise, so the equality below is the weights' doing
@@ -62,7 +62,7 @@ def test_a_policy_of_another_shape_is_refused_by_name():
     )
     model, venv = _model({"policy_kwargs": arch})
     with pytest.raises(ValueError, match=r"other shapes \[.*mlp_extractor\.policy_net"):
-        train.load_policy_weights(model, STUDENT)
+        start.load_policy_weights(model, STUDENT)
     venv.close()
 
 
@@ -89,7 +89,7 @@ def test_refusals_come_before_anything_is_written(tmp_path, capsys, argv, needle
 
 def test_the_critic_warm_up_fits_the_value_and_leaves_the_actor():
     model, venv = _model({"n_steps": 128, "batch_size": 64})
-    train.load_policy_weights(model, STUDENT)
+    start.load_policy_weights(model, STUDENT)
     obs = venv.reset()
     actor = {k: v.clone() for k, v in model.policy.state_dict().items() if "value" not in k}
     out = warm_up_critic(model, 4)

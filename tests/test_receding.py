@@ -101,7 +101,7 @@ def test_the_imitation_target_of_a_residual_student_applies_the_teacher():
     from stable_baselines3 import PPO
 
     from agents.learning.rl import make_vec_env
-    from agents.learning.train import zero_mean_action
+    from agents.learning.start import zero_mean_action
 
     venv = make_vec_env(
         2, 5, frame_stack=4, residual={"scale": 0.25, "base": "zone-mpc"}, env_kwargs=REALISTIC

@@ -6,7 +6,7 @@ import yaml
 from run_helpers import TINY_PPO
 
 from agents.baselines.controllers import ZoneAdaptiveController
-from agents.learning import train
+from agents.learning import start, train
 from agents.learning.residual import EXTRAS, ResidualTuning
 from agents.learning.rl import LearnedPolicy
 from agents.runs.errors import RunError
@@ -83,7 +83,7 @@ def test_a_residual_run_trains_starts_at_zero_and_evaluates_wrapped(tmp_path):
     assert act.shape == (2, 2)
     # a new run's mean correction is exactly zero
     model = pol.model.__class__("MlpPolicy", env, **{"n_steps": 64, "batch_size": 64})
-    train.zero_mean_action(model)
+    start.zero_mean_action(model)
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], 0.0)
 
 
@@ -98,7 +98,7 @@ def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     assert isinstance(resid, ResidualTuning)
     assert resid.base == "zone-adaptive-cd"
     model = tiny_ppo(venv)
-    train.zero_mean_action(model)
+    start.zero_mean_action(model)
     teacher = imitation.OracleTeacher(venv.unwrapped)
     data = imitation.collect(model, venv, teacher, 3, 0.0, np.random.default_rng(0), {})
     # zero correction: the set-points applied are the base's, and u_prev is read from the

@@ -430,7 +430,7 @@ def main(argv=None) -> int:
         res.policy, venv, seed=args.seed, device="cpu", verbose=0, **res.model_kwargs
     )
     if res.residual is not None:
-        from agents.learning.train import zero_mean_action
+        from agents.learning.start import zero_mean_action
 
         zero_mean_action(model)  # the student starts at its base's tuning
     t0 = time.perf_counter()
