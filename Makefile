@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml constraints-cpu.txt
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(RESIDUAL_SEEDS),$(OFFLINE) --out report
+	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(RESIDUAL_SEEDS),$(STUDENT_MPC_SEEDS),$(OFFLINE) --out report
 	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip,$(RESIDUAL_SEEDS),$(RESIDUAL_MPC_SEEDS) $(REALISTIC) --out report/realistic
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
@@ -36,6 +36,9 @@ STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:
 # Five seeds of the residual student, correcting zone-adaptive-cd (python -m agents.learning.imitation
 # --conf-file agents/hyperparams/student_residual.yml); trained in the ideal setting.
 RESIDUAL_SEEDS := student-residual.s1=ppo:agents/data/student_residual/s1/model.zip,student-residual.s2=ppo:agents/data/student_residual/s2/model.zip,student-residual.s3=ppo:agents/data/student_residual/s3/model.zip,student-residual.s4=ppo:agents/data/student_residual/s4/model.zip,student-residual.s5=ppo:agents/data/student_residual/s5/model.zip
+# Five seeds of the residual student of zone-mpc, trained in the ideal setting
+# (python -m agents.learning.imitation --conf-file agents/hyperparams/student_residual_mpc.yml).
+STUDENT_MPC_SEEDS := student-mpc.s1=ppo:agents/data/student_mpc/s1/model.zip,student-mpc.s2=ppo:agents/data/student_mpc/s2/model.zip,student-mpc.s3=ppo:agents/data/student_mpc/s3/model.zip,student-mpc.s4=ppo:agents/data/student_mpc/s4/model.zip,student-mpc.s5=ppo:agents/data/student_mpc/s5/model.zip
 # Five seeds of residual PPO on zone-mpc, trained in the realistic setting from zero correction
 # (servo-train --conf-file agents/hyperparams/ppo_residual_mpc.yml --seed K).
 RESIDUAL_MPC_SEEDS := residual-mpc.s1=ppo:agents/data/residual_mpc/s1/model.zip,residual-mpc.s2=ppo:agents/data/residual_mpc/s2/model.zip,residual-mpc.s3=ppo:agents/data/residual_mpc/s3/model.zip,residual-mpc.s4=ppo:agents/data/residual_mpc/s4/model.zip,residual-mpc.s5=ppo:agents/data/residual_mpc/s5/model.zip

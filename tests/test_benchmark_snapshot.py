@@ -71,7 +71,7 @@ def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
 def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
     ideal, realistic = _evaluate_commands()
-    assert _learned(ideal) == {"ppo", "student", "student-residual", "bc", "iql"}
+    assert _learned(ideal) == {"ppo", "student", "student-residual", "student-mpc", "bc", "iql"}
     assert _learned(realistic) == {"ppo", "student-residual", "residual-mpc"}
     row = "fixed,all,1,48,-266.6998,48.8567"
     assert not _agree(row, "fixed,all,1,48,-266.6999,48.8567", {"ppo"})

@@ -46,6 +46,7 @@ FOLDERS = [
     "student/s5",
     *(f"student_residual/s{k}" for k in range(1, 6)),
     *(f"residual_mpc/s{k}" for k in range(1, 6)),
+    *(f"student_mpc/s{k}" for k in range(1, 6)),
 ]
 PM = re.compile(r"^(-?[\d.]+) ± ([\d.]+)$")
 
@@ -54,7 +55,13 @@ def _makefile_labels() -> dict[str, str]:
     """``{folder below agents/data: benchmark label}`` from the Makefile's seed lists."""
     text = (ROOT / "Makefile").read_text(encoding="utf-8")
     out = {}
-    for var in ("PPO_SEEDS", "STUDENT_SEEDS", "RESIDUAL_SEEDS", "RESIDUAL_MPC_SEEDS"):
+    for var in (
+        "PPO_SEEDS",
+        "STUDENT_SEEDS",
+        "RESIDUAL_SEEDS",
+        "STUDENT_MPC_SEEDS",
+        "RESIDUAL_MPC_SEEDS",
+    ):
         value = re.search(rf"^{var} := (.*)$", text, re.M)[1]
         for item in value.split(","):
             label, _, spec = item.partition("=")

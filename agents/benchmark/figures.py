@@ -29,10 +29,10 @@ SPARE = (
     "tab:olive",
     "tab:cyan",
     "navy",
-    "gold",
+    "lime",  # not gold: beside tab:olive, the two yellows read as one
     "teal",
     "magenta",
-    "lime",
+    "gold",
     "maroon",
 )
 

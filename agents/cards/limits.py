@@ -6,6 +6,19 @@ from agents.cards.markdown import fraction, link
 from agents.cards.sources import COARSE_ATLAS_RUNS, Run
 
 
+def against_base(run: Run) -> list[str]:
+    """A residual policy's paired episode reward against the tuner it corrects, if any."""
+    if not run.info.resolved.residual:
+        return []
+    base = run.info.resolved.residual["base"]
+    d = run.bench.paired(run.policy, base, "all", "episode_reward")
+    return [
+        f"Against its base, `{base}`, its episode reward differs by "
+        f"{d['difference']} (Wilcoxon p {d['p']}; won / tied / lost "
+        f"{d['won_tied_lost']}) over the same episodes."
+    ]
+
+
 def limits(run: Run) -> list[str]:
     """What docs/findings.md and docs/benchmark.md record against this kind of policy."""
     b = run.bench
@@ -44,15 +57,7 @@ def limits(run: Run) -> list[str]:
             "has not been measured.",
             "It was benchmarked in the realistic setting only.",
         ]
-        if run.info.resolved.residual:
-            base = run.info.resolved.residual["base"]
-            d = b.paired(run.policy, base, "all", "episode_reward")
-            out.append(
-                f"Against its base, `{base}`, its episode reward differs by "
-                f"{d['difference']} (Wilcoxon p {d['p']}; won / tied / lost "
-                f"{d['won_tied_lost']}) over the same episodes."
-            )
-        return out
+        return out + against_base(run)
     vs = "zone-adaptive"
     dt = b.paired(run.policy, vs, "all", "time_in_zone_pct")
     dm = b.paired(run.policy, vs, "all", "zone_margin_db")
@@ -76,6 +81,7 @@ def limits(run: Run) -> list[str]:
             f"(the oracle: {oracle_x0} %; [Benchmark]({bench_doc}#against-the-oracle)).",
             targets,
             pair,
+            *against_base(run),
             pooled,
         ]
         return out

@@ -189,6 +189,7 @@ SHIPPED_FOLDERS = (
     *(f"student/s{k}" for k in range(1, 6)),
     *(f"student_residual/s{k}" for k in range(1, 6)),
     *(f"residual_mpc/s{k}" for k in range(1, 6)),
+    *(f"student_mpc/s{k}" for k in range(1, 6)),
 )
 
 

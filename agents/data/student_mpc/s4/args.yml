@@ -1,0 +1,10 @@
+out: runs/srmpc_s4
+seed: 4
+objective: margin
+rounds: 6
+steps_per_round: 800
+epochs: 8
+teacher: zone-oracle
+conf_file: agents/hyperparams/student_residual_mpc.yml
+env_kwargs: {}
+algo: ppo
