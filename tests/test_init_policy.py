@@ -25,8 +25,7 @@ def _exit_code(argv) -> int:
 
 def _model(overrides=None):
     raw = hyperparams.read_hyperparams(FINETUNE)
-    raw.update(overrides or {})
-    res = hyperparams.resolve({**raw, "n_envs": 2, "batch_size": 512})
+    res = hyperparams.resolve({**raw, "n_envs": 2, "batch_size": 512, **(overrides or {})})
     venv = make_vec_env(
         2, 7, frame_stack=res.frame_stack, normalize=res.normalize, residual=res.residual
     )
