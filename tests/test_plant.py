@@ -360,12 +360,16 @@ def test_thesis_model_goes_below_tank_pressure_where_the_floor_holds_vacuum():
 # --------------------------------------------------------------------------- batching
 
 
+@pytest.mark.parametrize("loop", [False, True])
 @pytest.mark.parametrize("cavitation", [False, True])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_batched_equals_one_by_one(threads, cavitation):
+def test_batched_equals_one_by_one(threads, cavitation, loop):
     """Plants are independent: a mixed batch reproduces each plant integrated alone, bit
     for bit, with either model (with the vacuum floor, 37 of 130 plants differed by up to
     1.4e-4 before 0.2.1: the floor's division was turned into a reciprocal in one path).
+    With ``loop``, every fifth plant closes the velocity loop (eq. 5.6, ``eps = 1``): a
+    chunk that holds one applies the loop current in a pass of its own, and its
+    open-loop plants must still round as they do alone.
 
     130 plants fill one chunk of 16 vectorised lanes (1 thread) or two of 8 (2
     threads), while a plant alone runs in the scalar remainder loop: each plant has its
@@ -392,6 +396,8 @@ def test_batched_equals_one_by_one(threads, cavitation):
         t_dcv=np.where(np.arange(n) % 4 == 1, T_DCV, 0.0),
         cavitation=cavitation,
     )
+    if loop:
+        prm[::5, packing.P_EPS_INV] = packing.eps_inverse(1.0)
     kinds = np.resize([signals.SINE, signals.SQUARE, signals.CONST], n).astype(float)
     v_off = rng.uniform(-0.2, 0.2, n)
     inp = signals.pack_input(

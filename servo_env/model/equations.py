@@ -123,13 +123,12 @@ def rhs_core(
     t_dcv,
     p_cav,
     cav,
-    eps_inv,
     route,
 ):
     """``dy/dt*`` of one plant (module docstring), as a tuple, from scalars.
 
-    ``i`` is the command ``v_i`` at this time (the current itself in open loop,
-    ``eps_inv = 0``; :func:`loop_current` otherwise) and ``sat = coulomb_sign(phi, phi_eps)``; both
+    ``i`` is the servovalve current at this time (:func:`loop_current` of the command;
+    the command itself in open loop) and ``sat = coulomb_sign(phi, phi_eps)``; both
     are passed in so that this function holds no call LLVM cannot vectorise.  Each
     chamber's flow is one orifice, ``q = sqrt2 c s(d)``, whose coefficient ``c`` and
     drop ``d`` are selected from the table in the module docstring (a relief valve's
@@ -137,7 +136,6 @@ def rhs_core(
     the optional vacuum floor (:func:`cavitation`); otherwise the rates are the
     thesis's, untouched.
     """
-    i = loop_current(i, phi, eps_inv)
     if t_dcv <= 0.0:
         route = 1.0 if xv >= 0.0 else -1.0
     a = abs(xv)
@@ -205,7 +203,7 @@ def rhs(t, y, prm, inp, route, dy):
         y[P1],
         y[P2],
         y[PHI],
-        command(t, inp),
+        loop_current(command(t, inp), y[PHI], prm[P_EPS_INV]),
         coulomb_sign(y[PHI], prm[P_PHI_EPS]),
         prm[P_ALPHA],
         prm[P_GAMMA],
@@ -220,7 +218,6 @@ def rhs(t, y, prm, inp, route, dy):
         prm[P_TDCV],
         prm[P_PCAV],
         prm[P_CAVITATION],
-        prm[P_EPS_INV],
         route,
     )
     dy[X_V], dy[P1], dy[P2], dy[PHI] = d

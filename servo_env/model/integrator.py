@@ -25,6 +25,7 @@ from numba import njit, prange
 from servo_env.model.equations import (
     FASTMATH,
     coulomb_sign,
+    loop_current,
     rhs,
     rhs_core,
 )
@@ -145,10 +146,21 @@ def _sincos_small(x: float):
 
 
 # Rows of a chunk's per-lane scalar work array.
-(_W_T, _W_H, _W_SIN, _W_COS, _W_SAT, _W_ROUTE, _W_ERR, _W_TEND, _W_HMAX, _W_HMIN, _W_TIMER) = range(
-    11
-)
-_N_W = 11
+(
+    _W_T,
+    _W_H,
+    _W_SIN,
+    _W_COS,
+    _W_SAT,
+    _W_ROUTE,
+    _W_ERR,
+    _W_TEND,
+    _W_HMAX,
+    _W_HMIN,
+    _W_TIMER,
+    _W_I,
+) = range(12)
+_N_W = 12
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -229,6 +241,10 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
         plant_of[ln] = nxt
         nxt += 1
     active = nl
+    closed = False  # any plant of the chunk in closed loop (eq. 5.6)
+    for b in range(lo, hi):
+        if prm[b, P_EPS_INV] > 0.0:
+            closed = True
     while active > 0:
         for ln in range(nl):
             if lw[_W_T, ln] + lw[_W_H, ln] >= lw[_W_TEND, ln]:
@@ -288,7 +304,7 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                 # sin(w (t + c h) + phase) by angle addition from the lane's sin, cos at t.
                 tau = c * lw[_W_H, ln]
                 sx, cx = _sincos_small(In[IN_W, ln] * tau)
-                i = command_value(
+                lw[_W_I, ln] = command_value(
                     lw[_W_T, ln] + tau,
                     lw[_W_SIN, ln] * cx + lw[_W_COS, ln] * sx,
                     In[IN_KIND, ln],
@@ -298,12 +314,18 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     In[IN_AMP_RATE, ln],
                     In[IN_T_REF, ln],
                 )
+            if closed:
+                # In its own loop: a select on the speed inside the rates' loop stops
+                # LLVM vectorising it, open-loop batches included (1.6x the time).
+                for ln in range(nl):
+                    lw[_W_I, ln] = loop_current(lw[_W_I, ln], YT[PHI, ln], P[P_EPS_INV, ln])
+            for ln in range(nl):
                 d0, d1, d2, d3 = rhs_core(
                     YT[X_V, ln],
                     YT[P1, ln],
                     YT[P2, ln],
                     YT[PHI, ln],
-                    i,
+                    lw[_W_I, ln],
                     lw[_W_SAT, ln],
                     P[P_ALPHA, ln],
                     P[P_GAMMA, ln],
@@ -318,7 +340,6 @@ def _simulate_chunk(lo, hi, y, aux, t0, dt, m, prm, inp, rtol, atol, hmax_user, 
                     P[P_TDCV, ln],
                     P[P_PCAV, ln],
                     P[P_CAVITATION, ln],
-                    P[P_EPS_INV, ln],
                     lw[_W_ROUTE, ln],
                 )
                 K[s, X_V, ln] = d0
