@@ -26,10 +26,10 @@ def test_margin_objective_is_the_env_reward_of_the_action():
     pr = 0.5 * (mu.detach().numpy()[:, 1] + 1) * 0.5 * (1 - 0.06)
     m = np.clip(atlas.margin(x0, pr, *cond.T), -10, 3)
     travel = 0.5 * np.abs(mu.detach().numpy() - u_prev.numpy()).sum(axis=1)
-    assert float(loss) == pytest.approx(float(np.mean(-m + 0.1 * travel)), abs=1e-9)
+    assert float(loss.detach()) == pytest.approx(float(np.mean(-m + 0.1 * travel)), abs=1e-9)
     loss.backward()
     step = mu.detach() - 0.05 * mu.grad / mu.grad.norm()
-    assert float(obj(step, cond, u_prev)) < float(loss)
+    assert float(obj(step, cond, u_prev)) < float(loss.detach())
 
 
 def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
