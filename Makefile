@@ -16,7 +16,7 @@ install: $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(RESIDUAL_SEEDS),$(STUDENT_MPC_SEEDS),$(OFFLINE) --out report
-	$(BIN)/python evaluate.py --policies $(BASELINES),ppo=ppo:agents/data/ppo_rig/model.zip,$(RESIDUAL_SEEDS),$(RESIDUAL_MPC_SEEDS) $(REALISTIC) --out report/realistic
+	$(BIN)/python evaluate.py --policies $(BASELINES),$(RIG_PPO_SEEDS),$(RESIDUAL_SEEDS),$(RESIDUAL_MPC_SEEDS) $(REALISTIC) --out report/realistic
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
 	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
@@ -31,6 +31,9 @@ run: $(STAMP)
 BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-adaptive-cd,zone-mpc,zone-oracle,zone-oracle-mpc,zone-planner
 # Five training seeds of the default PPO run (seed 1 is the shipped policy).
 PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_default/model.zip,ppo.s2=ppo:agents/data/ppo_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_seeds/s5/model.zip
+# Five training seeds of the default PPO run in the realistic setting (servo-train --algo ppo
+# -conf agents/data/ppo_rig/config.yml --seed K; seed 1 is agents/data/ppo_rig).
+RIG_PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_rig/model.zip,ppo.s2=ppo:agents/data/ppo_rig_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_rig_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_rig_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_rig_seeds/s5/model.zip
 # Five seeds of the oracle's student (python -m agents.learning.imitation --conf-file agents/hyperparams/ppo_identified.yml).
 STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:agents/data/student/s2/model.zip,student.s3=ppo:agents/data/student/s3/model.zip,student.s4=ppo:agents/data/student/s4/model.zip,student.s5=ppo:agents/data/student/s5/model.zip
 # Five seeds of the residual student, correcting zone-adaptive-cd (python -m agents.learning.imitation

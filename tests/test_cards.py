@@ -39,6 +39,7 @@ FOLDERS = [
     "ppo_seeds/s3",
     "ppo_seeds/s4",
     "ppo_seeds/s5",
+    *(f"ppo_rig_seeds/s{k}" for k in range(2, 6)),
     "student/s1",
     "student/s2",
     "student/s3",
@@ -57,6 +58,7 @@ def _makefile_labels() -> dict[str, str]:
     out = {}
     for var in (
         "PPO_SEEDS",
+        "RIG_PPO_SEEDS",
         "STUDENT_SEEDS",
         "RESIDUAL_SEEDS",
         "STUDENT_MPC_SEEDS",
@@ -75,9 +77,8 @@ LABELS = _makefile_labels()
 
 def _expected(folder: str) -> tuple[str, str]:
     """(summary CSV, policy row) that holds ``folder``'s benchmark figures."""
-    if folder == "ppo_rig":  # make run's realistic pass: ppo=ppo:agents/data/ppo_rig/model.zip
-        return "realistic_results.csv", "ppo"
-    if folder.startswith("residual_mpc/"):  # trained and benchmarked in the realistic setting
+    if folder == "ppo_rig" or folder.startswith(("ppo_rig_seeds/", "residual_mpc/")):
+        # trained and benchmarked in the realistic setting (make run's second pass)
         return "realistic_results.csv", LABELS[folder].split(".s")[0]
     return "results.csv", LABELS[folder].split(".s")[0]
 
@@ -111,8 +112,7 @@ def test_every_shipped_folder_has_a_card():
     """The generator's folders are the Makefile's benchmarked models, each with a card."""
     data = ROOT / "agents" / "data"
     assert sorted(f.relative_to(data).as_posix() for f in shipped_folders()) == sorted(FOLDERS)
-    assert set(LABELS) | {"ppo_rig"} == set(FOLDERS)
-    assert "ppo=ppo:agents/data/ppo_rig/model.zip" in (ROOT / "Makefile").read_text()
+    assert set(LABELS) == set(FOLDERS)
     for folder in FOLDERS:
         assert (data / folder / "README.md").is_file()
 
@@ -185,7 +185,7 @@ def test_card_figures_are_the_snapshots(folder):
         for cell, col in zip(r[4:], metric_cols, strict=True):
             assert PM.match(cell), cell
             _rounds(cell, row[col], row[col + "_ci95"])
-    if policy in ("ppo", "student") and folder != "ppo_rig":
+    if policy in ("ppo", "student"):
         assert f"These figures pool the {rows['all']['runs']} seeds of `{policy}`" in text
 
 

@@ -863,6 +863,10 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
         "servo_env/data/atlas.npz",
     ):
         assert need in names, need
+    from agents.cards.sources import SHIPPED_FOLDERS
+
+    for folder in SHIPPED_FOLDERS:
+        assert f"agents/data/{folder}/model.zip" in names, folder
     meta = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     eps = (site / meta).read_text()
     for script in ("servo-train", "servo-evaluate", "servo-zone", "servo-bode", "servo-atlas"):

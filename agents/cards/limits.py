@@ -37,14 +37,16 @@ def limits(run: Run) -> list[str]:
             if runs == "1"
             else f"Its benchmark figures are those of the {runs} seeds pooled"
         )
-        out += [
-            seeds
-            + (
+        if coarse:
+            # Seeds trained before and after the finer atlas can pool into one row: the
+            # atlas is this seed's fact, not the row's.
+            seeds += (
                 ", trained against the earlier coarse atlas and evaluated with the shipped one"
-                if coarse
-                else ""
+                if runs == "1"
+                else "; this seed was trained against the earlier coarse atlas"
             )
-            + f" ([Benchmark]({bench_doc}#the-realistic-setting)).",
+        out += [
+            seeds + f" ([Benchmark]({bench_doc}#the-realistic-setting)).",
             f"The greedy oracle is no yardstick for the margin here: with the rate limits it "
             f"falls to {float(oracle['time_in_zone_pct']):.1f} % in zone and "
             f"{float(oracle['zone_margin_db']):.2f} dB (the motorised valves reach the tuning "

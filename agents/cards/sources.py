@@ -186,6 +186,7 @@ SHIPPED_FOLDERS = (
     "ppo_default",
     "ppo_rig",
     *(f"ppo_seeds/s{k}" for k in range(2, 6)),
+    *(f"ppo_rig_seeds/s{k}" for k in range(2, 6)),
     *(f"student/s{k}" for k in range(1, 6)),
     *(f"student_residual/s{k}" for k in range(1, 6)),
     *(f"residual_mpc/s{k}" for k in range(1, 6)),
