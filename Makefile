@@ -45,9 +45,10 @@ STUDENT_MPC_SEEDS := student-mpc.s1=ppo:agents/data/student_mpc/s1/model.zip,stu
 # Five seeds of residual PPO on zone-mpc, trained in the realistic setting from zero correction
 # (servo-train --conf-file agents/hyperparams/ppo_residual_mpc.yml --seed K).
 RESIDUAL_MPC_SEEDS := residual-mpc.s1=ppo:agents/data/residual_mpc/s1/model.zip,residual-mpc.s2=ppo:agents/data/residual_mpc/s2/model.zip,residual-mpc.s3=ppo:agents/data/residual_mpc/s3/model.zip,residual-mpc.s4=ppo:agents/data/residual_mpc/s4/model.zip,residual-mpc.s5=ppo:agents/data/residual_mpc/s5/model.zip
-# Two offline tuners trained from the oracle's Minari dataset alone (python -m agents.datasets,
-# then python -m agents.learning.offline; docs/datasets.md).
-OFFLINE := bc=offline:agents/data/offline/bc.pt,iql=offline:agents/data/offline/iql.pt
+# Two offline tuners trained from the oracle's Minari dataset alone, five training seeds each,
+# labelled by seed (python -m agents.datasets, then python -m agents.learning.offline --seed K;
+# docs/datasets.md).
+OFFLINE := bc.s0=offline:agents/data/offline/bc.pt,bc.s1=offline:agents/data/offline/bc_s1.pt,bc.s2=offline:agents/data/offline/bc_s2.pt,bc.s3=offline:agents/data/offline/bc_s3.pt,bc.s4=offline:agents/data/offline/bc_s4.pt,iql.s0=offline:agents/data/offline/iql.pt,iql.s1=offline:agents/data/offline/iql_s1.pt,iql.s2=offline:agents/data/offline/iql_s2.pt,iql.s3=offline:agents/data/offline/iql_s3.pt,iql.s4=offline:agents/data/offline/iql_s4.pt
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
 

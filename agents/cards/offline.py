@@ -36,6 +36,20 @@ def _meta(path: Path) -> dict:
     return {k: v for k, v in saved.items() if k not in ("policy", "obs_mean", "obs_std")}
 
 
+def seed_files(folder: Path, tuner: str) -> list[Path]:
+    """``TUNER.pt`` (the first seed) and ``TUNER_sK.pt`` (the others), in seed order."""
+    first = folder / f"{tuner}.pt"
+    if not first.is_file():
+        raise CardError(f"no offline tuner {first}")
+    others = sorted(folder.glob(f"{tuner}_s*.pt"), key=lambda p: int(p.stem.rsplit("_s", 1)[1]))
+    return [first, *others]
+
+
+def _seed(meta: dict) -> int:
+    # Files saved before the trainer recorded its seed were trained with its default, 0.
+    return int(meta.get("seed", 0))
+
+
 def _rows(snapshot: Path) -> dict[tuple[str, str], dict]:
     with open(snapshot / "results.csv", newline="") as f:
         return {(r["policy"], r["group"]): r for r in csv.DictReader(f)}
@@ -55,34 +69,40 @@ def render(folder: Path = FOLDER, snapshot: Path = SNAPSHOT) -> str:
         "(../../../docs/datasets.md)). Each file holds tensors and numbers only and loads "
         "with `torch.load(weights_only=True)`.",
         "",
-        "| file | algorithm | dataset | episodes | transitions | minibatches | training s "
-        "| frames | hidden |",
-        "|---|---|---|---:|---:|---:|---:|---:|---|",
+        "| file | algorithm | seed | dataset | episodes | transitions | minibatches "
+        "| training s | frames | hidden |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---|",
     ]
     metas = {}
     for t in TUNERS:
-        path = folder / f"{t}.pt"
-        if not path.is_file():
-            raise CardError(f"no offline tuner {path}")
-        m = metas[t] = _meta(path)
-        out.append(
-            f"| `{t}.pt` | {NAMES[m['algo']]} | `{m['dataset']}` | {m['episodes']} | "
-            f"{m['transitions']} | {m['steps']} | {m['seconds']} | {m['frames']} | "
-            f"{'x'.join(str(h) for h in m['hidden'])} |"
-        )
-    out += ["", "Hyperparameters (those the algorithm uses):", ""]
+        for path in seed_files(folder, t):
+            m = metas[path.name] = _meta(path)
+            out.append(
+                f"| `{path.name}` | {NAMES[m['algo']]} | {_seed(m)} | `{m['dataset']}` | "
+                f"{m['episodes']} | {m['transitions']} | {m['steps']} | {m['seconds']} | "
+                f"{m['frames']} | {'x'.join(str(h) for h in m['hidden'])} |"
+            )
+    out += ["", "Hyperparameters (those the algorithm uses, the same for every seed):", ""]
     for t in TUNERS:
-        hp = {k: v for k, v in metas[t]["hyperparameters"].items() if k in USED[metas[t]["algo"]]}
-        out.append(f"- `{t}.pt`: " + ", ".join(f"{k} {v}" for k, v in hp.items()))
+        hps = {
+            name: {k: v for k, v in m["hyperparameters"].items() if k in USED[m["algo"]]}
+            for name, m in metas.items()
+            if m["algo"] == t
+        }
+        hp = hps[f"{t}.pt"]
+        if any(h != hp for h in hps.values()):
+            raise CardError(f"the {t} seeds were trained with different hyperparameters")
+        out.append(f"- `{t}`: " + ", ".join(f"{k} {v}" for k, v in hp.items()))
     out += [
         "",
         "## Benchmark",
         "",
         "`make run`, the 48 test scenarios, mean and 95 % interval over episodes "
-        "(`docs/data/results.csv`):",
+        "(`docs/data/results.csv`); a tuner's row pools its seeds (per episode, the mean "
+        "over them; `runs` is their number):",
         "",
-        "| tuner | group | " + " | ".join(h for _, h in METRICS) + " |",
-        "|---|---|" + "---:|" * len(METRICS),
+        "| tuner | group | runs | " + " | ".join(h for _, h in METRICS) + " |",
+        "|---|---|---:|" + "---:|" * len(METRICS),
     ]
     for t in (*TUNERS, "zone-oracle"):
         for g in ("nominal", "drift", "all"):
@@ -90,7 +110,7 @@ def render(folder: Path = FOLDER, snapshot: Path = SNAPSHOT) -> str:
             if r is None:
                 raise CardError(f"docs/data/results.csv has no row {t} / {g}")
             cells = [f"{float(r[m]):.2f} ± {float(r[m + '_ci95']):.2f}" for m, _ in METRICS]
-            out.append(f"| {t} | {g} | " + " | ".join(cells) + " |")
+            out.append(f"| {t} | {g} | {r['runs']} | " + " | ".join(cells) + " |")
     out += [
         "",
         "`zone-oracle` is the teacher whose dataset they learnt from.",
@@ -117,7 +137,8 @@ def render(folder: Path = FOLDER, snapshot: Path = SNAPSHOT) -> str:
         "",
         "To retrain: `python -m agents.datasets --out DIR --only oracle`, then "
         "`python -m agents.learning.offline --root DIR --dataset "
-        f"{metas['bc']['dataset']} --algo bc --steps {metas['bc']['steps']} --out FILE.pt`.",
+        f"{metas['bc.pt']['dataset']} --algo bc --steps {metas['bc.pt']['steps']} "
+        "--seed K --out FILE.pt`.",
         "",
     ]
     return "\n".join(out)

@@ -166,6 +166,7 @@ def train(
         "obs_std": torch.as_tensor(std),
         "policy": pi.state_dict(),
         "steps": steps,
+        "seed": seed,
         "seconds": round(time.perf_counter() - t0, 1),
         "transitions": len(s),
         "episodes": data.episodes,
