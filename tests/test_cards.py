@@ -207,7 +207,7 @@ def test_card_facts_are_the_folders(folder):
         assert f"| env steps | {stats['timesteps']:,} |" in model
     else:
         assert f"| samples | {stats['rounds'][-1]['samples']:,} " in model
-    label = LABELS.get(folder, "ppo")
+    label = LABELS[folder]
     csv_name, _ = _expected(folder)
     md = (DATA / csv_name.replace(".csv", ".md")).read_text()
     pct = re.search(rf"^{re.escape(label)}: x0 at its upper limit \(1.5\) on ([\d.]+) %", md, re.M)

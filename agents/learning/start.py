@@ -38,7 +38,7 @@ def load_policy_weights(model, path: Path) -> None:
     _, params, _ = load_from_zip_file(str(path), device="cpu")
     saved = params["policy"]
     own = model.policy.state_dict()
-    keep = {k for k in own if k == "log_std"}
+    keep = {"log_std"} & set(own)
     missing = sorted(set(own) - set(saved) - keep)
     extra = sorted(set(saved) - set(own) - keep)
     wrong = sorted(
@@ -49,8 +49,4 @@ def load_policy_weights(model, path: Path) -> None:
             f"--init-policy {path}: its policy does not fit this run's (missing {missing}, "
             f"unexpected {extra}, other shapes {wrong})"
         )
-    with torch.no_grad():
-        for k, v in saved.items():
-            if k not in keep:
-                own[k].copy_(v)
-    model.policy.load_state_dict(own)
+    model.policy.load_state_dict({**own, **{k: v for k, v in saved.items() if k not in keep}})
