@@ -31,9 +31,9 @@ def load_jump(t_l=(0.05, 0.16), at=8.0):
     )
 
 
-def run(scen, restart, horizon=200, **kw):
+def run(scen, restart, horizon=200, input_fit=False, **kw):
     venv = make_eval_env(scen, horizon, kw)
-    pol = ZoneAdaptiveController(venv, restart=restart)
+    pol = ZoneAdaptiveController(venv, restart=restart, input_fit=input_fit)
     return run_policy(pol, venv, horizon), pol
 
 

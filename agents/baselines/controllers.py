@@ -151,13 +151,23 @@ class ZoneAdaptiveController(_Policy):
     ``atlas`` (default the env's); ``window`` of the identifier in control intervals;
     ``restart``: identify with :class:`agents.baselines.identification.RestartingIdentifier`
     (the window dropped after a detected jump: ``zone-adaptive-cd``), its thresholds
-    ``restart_kwargs``.  ``last_estimate`` holds the identified ``v_off``, ``v_amp``,
+    ``restart_kwargs``; ``input_fit``: the input from the command's sine fit
+    (``agents.baselines.input_fit``) instead of the window's envelope, an option off in
+    every shipped baseline (``docs/data/input_fit_trials.json`` measures it).
+    ``last_estimate`` holds the identified ``v_off``, ``v_amp``,
     ``t_l``, ``gamma`` and ``temperature`` of the last call (``evaluate.py`` reports their
     errors).
     """
 
     def __init__(
-        self, env, atlas=None, *, window: int = 4, restart: bool = False, restart_kwargs=None
+        self,
+        env,
+        atlas=None,
+        *,
+        window: int = 4,
+        restart: bool = False,
+        restart_kwargs=None,
+        input_fit: bool = False,
     ):
         iface = interface_of(env)
         self.map = iface.actions
@@ -172,13 +182,20 @@ class ZoneAdaptiveController(_Policy):
         self._ident: ConditionIdentifier | None = None
         self._restart = restart
         self._restart_kwargs = dict(restart_kwargs or {})
+        self._input_fit = input_fit
         self.last_estimate: dict | None = None
 
     def _act(self, obs, episode_start):
         n = len(obs)
         if self._ident is None or self._ident.n != n:
             self._ident = identifier_for(
-                self.iface, self.atlas, n, self.window, self._restart, **self._restart_kwargs
+                self.iface,
+                self.atlas,
+                n,
+                self.window,
+                self._restart,
+                input_fit=self._input_fit,
+                **self._restart_kwargs,
             )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)

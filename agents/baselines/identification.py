@@ -7,7 +7,10 @@ temperature ``T``.  :class:`ConditionIdentifier` gets all four from the last
 command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
 
 * **input**: ``v_off = (max v_i + min v_i) / 2``, ``v_amp = (max v_i - min v_i) / 2``
-  (as ``estimator.ConditionEstimator``);
+  (as ``estimator.ConditionEstimator``); with ``input_fit``, a least-squares fit of the
+  command's sine and ramps (``agents.baselines.input_fit.SineFit``) where it holds,
+  which names the input at the coming interval's middle (the ramps extrapolated) instead
+  of the window's blend;
 * **load and damping**, from the motor's torque balance
   ``alpha dphi/dt* = p1 - p2 - gamma phi - t_l`` (``alpha`` is the rig's inertia
   factor, which the oil does not move), integrated over the window and solved by
@@ -33,6 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.baselines.input_fit import SineFit
 from agents.baselines.torque_balance import cumtrapz, lstsq, torque_balance
 from servo_env.envs.interface import EnvInterface, ObservationLayout
 from servo_env.model.oil import T_NOMINAL, viscosity_ratio
@@ -72,6 +76,7 @@ class ConditionIdentifier:
         window: int = 4,
         params: PlantParams | None = None,
         t_range=(30.0, 60.0),
+        input_fit: bool = False,
     ):
         if not (isinstance(window, int) and window >= 1):
             raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
@@ -85,10 +90,15 @@ class ConditionIdentifier:
         w = window * n_samples
         self.buf = np.zeros((4, n, w))  # phi, p1, p2, cmd
         self.count = np.zeros(n, dtype=int)
+        if not isinstance(input_fit, bool):
+            raise ValueError(f"input_fit must be True or False; got {input_fit!r}")
+        self.sine = SineFit(self.h, n_samples) if input_fit else None
+        self.w_hint = np.full(n, np.nan)  # the input frequency each env's last fit found
 
     def reset(self, mask) -> None:
         """Forget the history of the environments where ``mask`` is true."""
         self.count[np.asarray(mask, bool)] = 0
+        self.w_hint[np.asarray(mask, bool)] = np.nan
 
     def push(self, obs: np.ndarray) -> None:
         """Take one observation ``(n, obs_dim)`` into the window."""
@@ -134,9 +144,15 @@ class ConditionIdentifier:
         span = np.maximum(t[rows, -1], self.h)
         tl_nom = (-y[:, -1] - gamma * i_phi[:, -1]) / span
         t_l = np.where(enough, t_l, tl_nom)
+        v_off, v_amp = 0.5 * (big + small), 0.5 * (big - small)
+        if self.sine is not None:
+            fit = self.sine.fit(cmd, valid, self.w_hint)
+            self.w_hint = np.where(fit["ok"], fit["w"], self.w_hint)
+            v_off = np.where(fit["ok"], fit["v_off"], v_off)
+            v_amp = np.where(fit["ok"], fit["v_amp"], v_amp)
         return {
-            "v_off": 0.5 * (big + small),
-            "v_amp": 0.5 * (big - small),
+            "v_off": v_off,
+            "v_amp": v_amp,
             "t_l": np.maximum(t_l, 0.0),
             "gamma": gamma,
             "temperature": temperature,
@@ -293,13 +309,15 @@ def identifier_for(
     n: int,
     window: int,
     restart: bool = False,
+    input_fit: bool = False,
     **restart_kwargs,
 ) -> ConditionIdentifier:
     """The identifier of ``n`` envs of interface ``iface``, under ``atlas``'s plant.
 
     The env's observation layout and ``dt*``, the atlas's plant parameters and oil
     temperature range; a :class:`RestartingIdentifier` (options ``restart_kwargs``) if
-    ``restart``, else a :class:`ConditionIdentifier` over ``window`` intervals.
+    ``restart``, else a :class:`ConditionIdentifier` over ``window`` intervals;
+    ``input_fit``: the input from the command's sine fit where it holds.
     """
     cls = RestartingIdentifier if restart else ConditionIdentifier
     return cls(
@@ -309,5 +327,6 @@ def identifier_for(
         window,
         params=atlas.params(),
         t_range=atlas.bounds["temperature"],
+        input_fit=input_fit,
         **(restart_kwargs if restart else {}),
     )

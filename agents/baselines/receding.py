@@ -20,7 +20,8 @@ a step's reach on a rate-limited axis, 65 x 51 uniform on a free one:
 The condition ``c_now`` is the one a tuner has:
 
 * ``zone-mpc``: identified from the observations by
-  :class:`agents.baselines.identification.RestartingIdentifier` (``zone-adaptive-cd``'s);
+  :class:`agents.baselines.identification.RestartingIdentifier` (``zone-adaptive-cd``'s;
+  ``input_fit=True``: the input from the command's sine fit instead);
 * ``zone-oracle-mpc`` (``oracle=True``): the true condition of the interval just
   run, read from the env's info as ``zone-oracle`` reads it.  Privileged like the
   greedy oracle but rate-aware: the yardstick a rate-limited setting needs, and
@@ -122,18 +123,26 @@ class ZoneMPCController(_Policy):
     """``zone-mpc`` (identified condition) or ``zone-oracle-mpc`` (``oracle=True``).
 
     Module docstring.  ``horizon`` steps planned each step; ``window`` of the
-    identifier in control intervals.  ``last_estimate`` holds the condition the
+    identifier in control intervals; ``input_fit``: its input from the command's sine
+    fit (``agents.baselines.input_fit``).  ``last_estimate`` holds the condition the
     last plan assumed.
     """
 
     def __init__(
-        self, env, *, horizon: int = DEFAULT_HORIZON, oracle: bool = False, window: int = 4
+        self,
+        env,
+        *,
+        horizon: int = DEFAULT_HORIZON,
+        oracle: bool = False,
+        window: int = 4,
+        input_fit: bool = False,
     ):
         self.iface = interface_of(env)
         self.core = find_core(env)
         self.receding = RecedingPlanner(ZonePlanner(self.iface), horizon)
         self.oracle = oracle
         self.window = window
+        self.input_fit = input_fit
         self._ident: ConditionIdentifier | None = None
         self._cond: np.ndarray | None = None
         self.last_estimate: dict | None = None
@@ -159,7 +168,9 @@ class ZoneMPCController(_Policy):
                 )
             return self._cond
         if self._ident is None or self._ident.n != n:
-            self._ident = identifier_for(self.iface, self.iface.atlas, n, self.window, restart=True)
+            self._ident = identifier_for(
+                self.iface, self.iface.atlas, n, self.window, restart=True, input_fit=self.input_fit
+            )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)
         est = self._ident.update(obs)
