@@ -21,23 +21,30 @@ def fresh(n=2, seed=5, **kw):
 
 
 @pytest.mark.parametrize(
-    ("base", "corrects"),
-    [("zone-mpc", "condition"), ("zone-adaptive-cd", "condition"), ("zone-mpc", "action")],
+    ("base", "corrects", "fit"),
+    [
+        ("zone-mpc", "condition", False),
+        ("zone-adaptive-cd", "condition", False),
+        ("zone-mpc", "action", False),
+        ("zone-mpc", "action", True),
+        ("zone-adaptive-cd", "condition", True),
+    ],
 )
-def test_zero_correction_is_the_base_step_for_step(base, corrects):
+def test_zero_correction_is_the_base_step_for_step(base, corrects, fit):
     from agents.baselines.controllers import ZoneAdaptiveController
 
     plain = fresh()
     ctrl = (
-        ZoneMPCController(plain)
+        ZoneMPCController(plain, input_fit=fit)
         if base == "zone-mpc"
-        else ZoneAdaptiveController(plain, restart=True)
+        else ZoneAdaptiveController(plain, restart=True, input_fit=fit)
     )
     obs, starts = plain.reset(), np.ones(2, bool)
-    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects)
+    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects, input_fit=fit)
     width = 4 if corrects == "condition" else 2
     assert wrapped.action_space.shape == (width,)
     wrapped.reset()
+    assert (wrapped.ctrl._ident.sine is not None) is fit
     for _ in range(6):
         act, _ = ctrl.predict(obs, episode_start=starts)
         obs, r, starts, _ = plain.step(act)
@@ -76,6 +83,15 @@ def test_resolve_names_the_target_and_keeps_old_runs_as_they_were():
     }
     with pytest.raises(RunError, match=r"corrects must be one of \('action', 'condition'\)"):
         resolve({"residual": {"corrects": "gain"}})
+    # the input's sine fit: named only when on, so a run without it resolves as before
+    fit = resolve({"residual": "dict(scale=0.25, base='zone-mpc', input_fit=True)"}).residual
+    assert fit == {"scale": 0.25, "base": "zone-mpc", "input_fit": True}
+    off = resolve({"residual": {"base": "zone-mpc", "input_fit": False}}).residual
+    assert off == {"scale": 0.25, "base": "zone-mpc"}
+    with pytest.raises(RunError, match="residual input_fit must be True or False"):
+        resolve({"residual": {"input_fit": "yes"}})
+    with pytest.raises(ValueError, match="residual input_fit must be True or False"):
+        ResidualTuning(fresh(n=1), input_fit=1)
     with pytest.raises(ValueError, match="residual corrects must be one of"):
         ResidualTuning(fresh(n=1), corrects="gain")
 

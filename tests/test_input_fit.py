@@ -124,3 +124,35 @@ def test_on_ramps_the_fit_names_the_input_the_env_scores():
     # the envelope lags the ramp by half its window; the fit errs only at the breakpoints
     assert errs[True]["v_off"] < 0.25 * errs[False]["v_off"]
     assert errs[True]["v_amp"] < 0.25 * errs[False]["v_amp"]
+
+
+def test_the_benchmarks_identifying_tuners_fit_the_input():
+    from agents.benchmark.evaluate import make_policy
+
+    venv = make_eval_env([ramps()], 10)
+    for name, fit in (("zone-adaptive", False), ("zone-adaptive-cd", True), ("zone-mpc", True)):
+        pol = make_policy(name, venv)
+        run_policy(pol, venv, 2)
+        assert (pol._ident.sine is not None) is fit, name
+
+
+def test_the_trial_record_agrees_with_the_benchmark_snapshot():
+    """docs/data/input_fit_trials.json's "fit" rows are the benchmark's identifying tuners.
+
+    Both are ``make run``'s 48 test episodes; the trial was run once, so its rows carry
+    the snapshot's tolerance for these BLAS-sensitive tuners
+    (``tests/test_benchmark_snapshot.py``): 3 % of each interval.
+    """
+    import csv
+    import json
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parent.parent / "docs" / "data"
+    trial = json.loads((data / "input_fit_trials.json").read_text())
+    for setting, name in (("ideal", "results.csv"), ("realistic", "realistic_results.csv")):
+        rows = {r["policy"]: r for r in csv.DictReader((data / name).open()) if r["group"] == "all"}
+        for tuner in ("zone-adaptive-cd", "zone-mpc"):
+            row, fit = rows[tuner], trial[setting][tuner]["fit"]
+            for metric in ("episode_reward", "time_in_zone_pct", "zone_margin_db"):
+                tol = 0.03 * float(row[f"{metric}_ci95"]) + 1e-4
+                assert abs(float(row[metric]) - fit[metric]) <= tol, (setting, tuner, metric)

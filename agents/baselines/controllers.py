@@ -152,8 +152,8 @@ class ZoneAdaptiveController(_Policy):
     ``restart``: identify with :class:`agents.baselines.identification.RestartingIdentifier`
     (the window dropped after a detected jump: ``zone-adaptive-cd``), its thresholds
     ``restart_kwargs``; ``input_fit``: the input from the command's sine fit
-    (``agents.baselines.input_fit``) instead of the window's envelope, an option off in
-    every shipped baseline (``docs/data/input_fit_trials.json`` measures it).
+    (``agents.baselines.input_fit``) instead of the window's envelope (``zone-adaptive-cd``
+    fits it; ``docs/data/input_fit_trials.json`` measures what that buys).
     ``last_estimate`` holds the identified ``v_off``, ``v_amp``,
     ``t_l``, ``gamma`` and ``temperature`` of the last call (``evaluate.py`` reports their
     errors).

@@ -20,8 +20,8 @@ a step's reach on a rate-limited axis, 65 x 51 uniform on a free one:
 The condition ``c_now`` is the one a tuner has:
 
 * ``zone-mpc``: identified from the observations by
-  :class:`agents.baselines.identification.RestartingIdentifier` (``zone-adaptive-cd``'s;
-  ``input_fit=True``: the input from the command's sine fit instead);
+  :class:`agents.baselines.identification.RestartingIdentifier`, the input from the
+  command's sine fit (``input_fit=True``; ``zone-adaptive-cd``'s identification);
 * ``zone-oracle-mpc`` (``oracle=True``): the true condition of the interval just
   run, read from the env's info as ``zone-oracle`` reads it.  Privileged like the
   greedy oracle but rate-aware: the yardstick a rate-limited setting needs, and

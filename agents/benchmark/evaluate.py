@@ -10,7 +10,8 @@ by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
 looked up, condition estimated from observations), ``zone-adaptive`` (the
 on-line computer: load and oil identified from the observations, the atlas's best
 tuning at them), ``zone-adaptive-cd`` (the same, its identification window dropped
-after a detected jump of the condition: ``identification.RestartingIdentifier``),
+after a detected jump of the condition: ``identification.RestartingIdentifier``, and
+the input read from the command's sine fit: ``agents/baselines/input_fit.py``),
 ``zone-mpc`` (that identification, then a receding-horizon plan of the next steps'
 set-points under the rate limits, the condition forecast to persist:
 ``agents/baselines/receding.py``), ``zone-oracle`` (true condition and full atlas),
@@ -145,9 +146,9 @@ def make_policy(spec, venv):
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
     if spec.kind == "zone-adaptive-cd":
-        return ZoneAdaptiveController(venv, restart=True)
+        return ZoneAdaptiveController(venv, restart=True, input_fit=True)
     if spec.kind == "zone-mpc":
-        return ZoneMPCController(venv)
+        return ZoneMPCController(venv, input_fit=True)
     if spec.kind == "zone-oracle-mpc":
         return ZoneMPCController(venv, oracle=True)
     if spec.kind == "zone-planner":

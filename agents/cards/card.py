@@ -116,6 +116,11 @@ def what_it_is(run: Run) -> str:
     ext = extractor(run)
     net = f" with the `{ext}` features extractor" if ext else ""
     resid = run.info.resolved.residual
+    if resid and resid["base"] != "zone-adaptive" and not resid.get("input_fit"):
+        pooled += (
+            f" Its `{resid['base']}` reads the input from the window's envelope, as in its "
+            "training; the benchmark's row of that name reads it from the command's sine fit."
+        )
     if run.dagger and resid:
         return (
             f"Seed {run.seed} of the residual student: a {algo_class(run)} policy{net} whose "

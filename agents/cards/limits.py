@@ -69,7 +69,7 @@ def limits(run: Run) -> list[str]:
         f"margin by {dm['difference']} dB (p {dm['p']}) over the same episodes."
     )
     targets = (
-        f"Against the oracle's targets ([Findings]({findings}#the-oracles-targets-are-missed)), "
+        f"Against the oracle's targets ([Findings]({findings}#against-the-oracles-targets)), "
         f"`{run.policy}` has {fraction(t, 'time in zone', t_target)} and "
         f"{fraction(m, 'margin', m_target)}."
     )

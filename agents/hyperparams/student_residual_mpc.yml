@@ -2,7 +2,8 @@
 # --conf-file THIS): the DAgger student of agents/learning/imitation.py, trained on the
 # env's reward through the atlas at the true condition (the margin objective, travel
 # included), acting as a correction of zone-mpc (agents/baselines/receding.py:
-# zone-adaptive-cd's identification, then a receding-horizon plan): its action is
+# zone-adaptive-cd's identification, the input from the command's sine fit, then a
+# receding-horizon plan): its action is
 # u_base + 0.25 a, it starts at a = 0 and sees the base's identified condition and action
 # beside the identification features.  student_residual.yml with zone-mpc for base.
 servo_env/ServoTuning-v1:
@@ -11,7 +12,7 @@ servo_env/ServoTuning-v1:
   policy: MlpPolicy
   frame_stack: 4
   normalize: false
-  residual: "dict(scale=0.25, base='zone-mpc')"
+  residual: "dict(scale=0.25, base='zone-mpc', input_fit=True)"
   n_steps: 128
   batch_size: 1024
   n_epochs: 10

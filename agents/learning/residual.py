@@ -57,11 +57,19 @@ class ResidualTuning(VecEnvWrapper):
     ``base``: ``"zone-adaptive"`` (the window identifier), ``"zone-adaptive-cd"``
     (the window dropped after a detected jump, ``RestartingIdentifier``) or
     ``"zone-mpc"`` (that identification, then the receding-horizon plan of
-    ``agents.baselines.receding``).
+    ``agents.baselines.receding``).  ``input_fit``: the base reads the input from the
+    command's sine fit (``agents.baselines.input_fit``), as the benchmark's
+    ``zone-adaptive-cd`` and ``zone-mpc`` do; off, the window's envelope (what the runs
+    before it were trained on).
     """
 
     def __init__(
-        self, venv, scale: float = 0.25, base: str = "zone-adaptive", corrects: str = "action"
+        self,
+        venv,
+        scale: float = 0.25,
+        base: str = "zone-adaptive",
+        corrects: str = "action",
+        input_fit: bool = False,
     ):
         self.scale = check_residual_scale(scale)
         if base not in BASES:
@@ -72,10 +80,15 @@ class ResidualTuning(VecEnvWrapper):
             )
         self.base = base
         self.corrects = corrects
+        if not isinstance(input_fit, bool):
+            raise ValueError(f"residual input_fit must be True or False; got {input_fit!r}")
+        self.input_fit = input_fit
         self.ctrl = (
-            ZoneMPCController(venv)
+            ZoneMPCController(venv, input_fit=input_fit)
             if base == "zone-mpc"
-            else ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd")
+            else ZoneAdaptiveController(
+                venv, restart=base == "zone-adaptive-cd", input_fit=input_fit
+            )
         )
         n = venv.observation_space.shape[0] + EXTRAS
         space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)

@@ -139,9 +139,13 @@ def resolve(raw: dict) -> Resolved:
     if isinstance(residual, str):
         residual = parse_expression(residual, "residual", classes=False)
     if residual is not None:
-        if not (isinstance(residual, dict) and set(residual) <= {"scale", "base", "corrects"}):
+        if not (
+            isinstance(residual, dict)
+            and set(residual) <= {"scale", "base", "corrects", "input_fit"}
+        ):
             raise RunError(
-                f"residual must be a mapping of scale (and base, corrects); got {raw['residual']!r}"
+                "residual must be a mapping of scale (and base, corrects, input_fit); "
+                f"got {raw['residual']!r}"
             )
         base = residual.get("base", "zone-adaptive")
         if base not in RESIDUAL_BASES:
@@ -149,12 +153,17 @@ def resolve(raw: dict) -> Resolved:
         corrects = residual.get("corrects", "action")
         if corrects not in RESIDUAL_TARGETS:
             raise RunError(f"residual corrects must be one of {RESIDUAL_TARGETS}; got {corrects!r}")
+        input_fit = residual.get("input_fit", False)
+        if not isinstance(input_fit, bool):
+            raise RunError(f"residual input_fit must be True or False; got {input_fit!r}")
         try:
             residual = {"scale": check_residual_scale(residual.get("scale", 0.25)), "base": base}
         except ValueError as e:
             raise RunError(str(e)) from None
         if corrects != "action":  # the default stays out: older runs resolve as they did
             residual["corrects"] = corrects
+        if input_fit:  # likewise: a run without it was trained on the envelope's input
+            residual["input_fit"] = True
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")

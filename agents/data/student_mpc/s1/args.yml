@@ -1,4 +1,4 @@
-out: runs/srmpc_s1
+out: runs/srmpc_fit_s1
 seed: 1
 objective: margin
 rounds: 6
