@@ -83,6 +83,8 @@ def test_under_two_intervals_nothing_is_fitted():
     [
         ({"h": 0.0}, "h"),
         ({"h": float("nan")}, "h"),
+        ({"h": True}, "h"),
+        ({"w_range": "ab"}, "w_range"),
         ({"m": 0}, "m"),
         ({"m": 2.5}, "m"),
         ({"w_range": (0.5, 0.1)}, "w_range"),

@@ -32,15 +32,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from servo_env.common.checks import check_int, check_pair, check_real
+
 W_STEP = 0.02  # of the frequency grid, in rad per t*: a quarter of 2 pi / S at 4 intervals
 GOLDEN_ITERS = 24  # bracket 2 W_STEP * 0.618**24: 3e-7 rad per t*
 RIDGE = 1e-12  # of the normal equations (the basis is scaled to order one)
-
-
-def _check(name: str, value, low: float) -> float:
-    if not (isinstance(value, int | float) and np.isfinite(value) and value > low):
-        raise ValueError(f"{name} must be a finite number > {low}; got {value!r}")
-    return float(value)
 
 
 class SineFit:
@@ -52,15 +48,13 @@ class SineFit:
     """
 
     def __init__(self, h: float, m: int, w_range=(0.05, 3.0), tol: float = 1e-4):
-        self.h = _check("h", h, 0.0)
-        if not (isinstance(m, int | np.integer) and m >= 1):
-            raise ValueError(f"m must be an int >= 1 sample per interval; got {m!r}")
-        self.m = int(m)
-        lo, hi = (float(v) for v in w_range)
-        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
+        self.h = check_real("h", h, 0.0, lo_open=True)
+        self.m = check_int("m", m, 1, 256)  # EnvConfig.n_samples' range
+        lo, hi = check_pair("w_range", w_range, what="(low, high)")
+        if not 0.0 < lo < hi:
             raise ValueError(f"w_range must be (low, high) with 0 < low < high; got {w_range!r}")
         self.w_range = (lo, hi)
-        self.tol = _check("tol", tol, 0.0)
+        self.tol = check_real("tol", tol, 0.0, lo_open=True)
         n_grid = max(3, int(np.ceil((hi - lo) / W_STEP)) + 1)
         self.grid = np.linspace(lo, hi, n_grid)
 

@@ -116,17 +116,18 @@ def what_it_is(run: Run) -> str:
     ext = extractor(run)
     net = f" with the `{ext}` features extractor" if ext else ""
     resid = run.info.resolved.residual
-    if resid and resid["base"] != "zone-adaptive" and not resid.get("input_fit"):
-        pooled += (
-            f" Its `{resid['base']}` reads the input from the window's envelope, as in its "
-            "training; the benchmark's row of that name reads it from the command's sine fit."
-        )
+    envelope = (
+        f" Its `{resid['base']}` reads the input from the window's envelope, as in its "
+        "training; the benchmark's row of that name reads it from the command's sine fit."
+        if resid and resid["base"] != "zone-adaptive" and not resid.get("input_fit")
+        else ""
+    )
     if run.dagger and resid:
         return (
             f"Seed {run.seed} of the residual student: a {algo_class(run)} policy{net} whose "
             f"action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
             "fitted by DAgger to the env's reward at the true condition "
-            f"(the benchmark's `{run.label}`).{pooled}"
+            f"(the benchmark's `{run.label}`).{pooled}{envelope}"
         )
     if resid:
         opts = ", ".join(f"`{k}={v!r}`" for k, v in run.info.resolved.env_kwargs.items())
@@ -135,7 +136,7 @@ def what_it_is(run: Run) -> str:
             f"whose action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
             f"started at zero correction and trained by {algo_class(run)} on the env's reward "
             f"in the {run.bench.setting} setting ({opts}; the benchmark's `{run.label}`, "
-            f"`docs/data/{run.bench.csv_name}`).{pooled}"
+            f"`docs/data/{run.bench.csv_name}`).{pooled}{envelope}"
         )
     if run.dagger:
         return (
