@@ -20,31 +20,38 @@ def fresh(n=2, seed=5, **kw):
     return env
 
 
+FIT = {"input_fit": True}
+RAMP = {"input_fit": True, "load_ramp": True}
+
+
 @pytest.mark.parametrize(
-    ("base", "corrects", "fit"),
+    ("base", "corrects", "ident"),
     [
-        ("zone-mpc", "condition", False),
-        ("zone-adaptive-cd", "condition", False),
-        ("zone-mpc", "action", False),
-        ("zone-mpc", "action", True),
-        ("zone-adaptive-cd", "condition", True),
+        ("zone-mpc", "condition", {}),
+        ("zone-adaptive-cd", "condition", {}),
+        ("zone-mpc", "action", {}),
+        ("zone-mpc", "action", FIT),
+        ("zone-adaptive-cd", "condition", FIT),
+        ("zone-mpc", "action", RAMP),
+        ("zone-adaptive-cd", "action", RAMP),
     ],
 )
-def test_zero_correction_is_the_base_step_for_step(base, corrects, fit):
+def test_zero_correction_is_the_base_step_for_step(base, corrects, ident):
     from agents.baselines.controllers import ZoneAdaptiveController
 
     plain = fresh()
     ctrl = (
-        ZoneMPCController(plain, input_fit=fit)
+        ZoneMPCController(plain, **ident)
         if base == "zone-mpc"
-        else ZoneAdaptiveController(plain, restart=True, input_fit=fit)
+        else ZoneAdaptiveController(plain, restart=True, **ident)
     )
     obs, starts = plain.reset(), np.ones(2, bool)
-    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects, input_fit=fit)
+    wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects, **ident)
     width = 4 if corrects == "condition" else 2
     assert wrapped.action_space.shape == (width,)
     wrapped.reset()
-    assert (wrapped.ctrl._ident.sine is not None) is fit
+    assert (wrapped.ctrl._ident.sine is not None) is ident.get("input_fit", False)
+    assert wrapped.ctrl._ident.load_ramp is ident.get("load_ramp", False)
     for _ in range(6):
         act, _ = ctrl.predict(obs, episode_start=starts)
         obs, r, starts, _ = plain.step(act)
@@ -92,6 +99,17 @@ def test_resolve_names_the_target_and_keeps_old_runs_as_they_were():
         resolve({"residual": {"input_fit": "yes"}})
     with pytest.raises(ValueError, match="residual input_fit must be True or False"):
         ResidualTuning(fresh(n=1), input_fit=1)
+    # and the load ramp likewise
+    ramp = resolve({"residual": "dict(base='zone-mpc', input_fit=True, load_ramp=True)"})
+    assert ramp.residual == {"scale": 0.25, "base": "zone-mpc", **RAMP}
+    off = resolve({"residual": {"base": "zone-mpc", "load_ramp": False}}).residual
+    assert off == {"scale": 0.25, "base": "zone-mpc"}
+    with pytest.raises(RunError, match="residual load_ramp must be True or False"):
+        resolve({"residual": {"load_ramp": 1}})
+    with pytest.raises(RunError, match="residual must be a mapping of scale"):
+        resolve({"residual": {"load_rampe": True}})
+    with pytest.raises(ValueError, match="residual load_ramp must be True or False"):
+        ResidualTuning(fresh(n=1), load_ramp="no")
     with pytest.raises(ValueError, match="residual corrects must be one of"):
         ResidualTuning(fresh(n=1), corrects="gain")
 

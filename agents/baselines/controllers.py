@@ -153,7 +153,8 @@ class ZoneAdaptiveController(_Policy):
     (the window dropped after a detected jump: ``zone-adaptive-cd``), its thresholds
     ``restart_kwargs``; ``input_fit``: the input from the command's sine fit
     (``agents.baselines.input_fit``) instead of the window's envelope (``zone-adaptive-cd``
-    fits it; ``docs/data/input_fit_trials.json`` measures what that buys).
+    fits it; ``docs/data/identification_trials.json`` measures what that buys); ``load_ramp``:
+    the torque balance lets the load ramp over the window (``zone-adaptive-cd`` does).
     ``last_estimate`` holds the identified ``v_off``, ``v_amp``,
     ``t_l``, ``gamma`` and ``temperature`` of the last call (``evaluate.py`` reports their
     errors).
@@ -168,6 +169,7 @@ class ZoneAdaptiveController(_Policy):
         restart: bool = False,
         restart_kwargs=None,
         input_fit: bool = False,
+        load_ramp: bool = False,
     ):
         iface = interface_of(env)
         self.map = iface.actions
@@ -183,6 +185,7 @@ class ZoneAdaptiveController(_Policy):
         self._restart = restart
         self._restart_kwargs = dict(restart_kwargs or {})
         self._input_fit = input_fit
+        self._load_ramp = load_ramp
         self.last_estimate: dict | None = None
 
     def _act(self, obs, episode_start):
@@ -195,6 +198,7 @@ class ZoneAdaptiveController(_Policy):
                 self.window,
                 self._restart,
                 input_fit=self._input_fit,
+                load_ramp=self._load_ramp,
                 **self._restart_kwargs,
             )
             episode_start = np.ones(n, dtype=bool)

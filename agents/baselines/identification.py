@@ -15,7 +15,10 @@ command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
   ``alpha dphi/dt* = p1 - p2 - gamma phi - t_l`` (``alpha`` is the rig's inertia
   factor, which the oil does not move), integrated over the window and solved by
   least squares (``agents.baselines.torque_balance``).  The input keeps ``phi``
-  moving, which is what separates ``gamma phi`` from ``t_l``;
+  moving, which is what separates ``gamma phi`` from ``t_l``.  With ``load_ramp`` the
+  load may ramp over the window (``t_l0 + b t*``), and the estimate is the ramp
+  extrapolated to the coming interval's middle, ``t_l(t_end) + b dt* / 2``, where the
+  env scores the tuning;
 * **oil temperature**, from ``gamma = gamma_nom nu(T) / nu(T_nom)`` (``oil.py``,
   ASTM D341), inverted by bisection on the atlas's temperature range;
 * **leakage cross-check** (:meth:`leakage_scale`): the inlet chamber's pressure
@@ -77,6 +80,7 @@ class ConditionIdentifier:
         params: PlantParams | None = None,
         t_range=(30.0, 60.0),
         input_fit: bool = False,
+        load_ramp: bool = False,
     ):
         if not (isinstance(window, int) and window >= 1):
             raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
@@ -93,6 +97,9 @@ class ConditionIdentifier:
         if not isinstance(input_fit, bool):
             raise ValueError(f"input_fit must be True or False; got {input_fit!r}")
         self.sine = SineFit(self.h, n_samples) if input_fit else None
+        if not isinstance(load_ramp, bool):
+            raise ValueError(f"load_ramp must be True or False; got {load_ramp!r}")
+        self.load_ramp = load_ramp
         self.w_hint = np.full(n, np.nan)  # the input frequency each env's last fit found
 
     def reset(self, mask) -> None:
@@ -133,8 +140,10 @@ class ConditionIdentifier:
         small = np.where(valid, cmd, np.inf).min(axis=1)
         # Too few samples (just after a reset) make the normal equations singular: the
         # ridge keeps the solve defined; those envs fall back to nominal below.
-        tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first)
+        tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first, self.load_ramp)
         gamma, t_l, y, i_phi, t = tb["gamma"], tb["t_l"], tb["y"], tb["i_phi"], tb["t"]
+        if self.load_ramp:  # to the middle of the interval the action will run over
+            t_l = t_l + tb["t_l_rate"] * (0.5 * self.m * self.h)
         enough = self.count >= 2 * self.m
         lo, hi = (float(viscosity_ratio(T)) for T in self.t_range[::-1])
         ratio = np.clip(gamma / self.gamma_nom, lo, hi)
@@ -310,6 +319,7 @@ def identifier_for(
     window: int,
     restart: bool = False,
     input_fit: bool = False,
+    load_ramp: bool = False,
     **restart_kwargs,
 ) -> ConditionIdentifier:
     """The identifier of ``n`` envs of interface ``iface``, under ``atlas``'s plant.
@@ -317,7 +327,8 @@ def identifier_for(
     The env's observation layout and ``dt*``, the atlas's plant parameters and oil
     temperature range; a :class:`RestartingIdentifier` (options ``restart_kwargs``) if
     ``restart``, else a :class:`ConditionIdentifier` over ``window`` intervals;
-    ``input_fit``: the input from the command's sine fit where it holds.
+    ``input_fit``: the input from the command's sine fit where it holds; ``load_ramp``:
+    the torque balance lets the load ramp over the window.
     """
     cls = RestartingIdentifier if restart else ConditionIdentifier
     return cls(
@@ -328,5 +339,6 @@ def identifier_for(
         params=atlas.params(),
         t_range=atlas.bounds["temperature"],
         input_fit=input_fit,
+        load_ramp=load_ramp,
         **(restart_kwargs if restart else {}),
     )

@@ -124,8 +124,9 @@ class ZoneMPCController(_Policy):
 
     Module docstring.  ``horizon`` steps planned each step; ``window`` of the
     identifier in control intervals; ``input_fit``: its input from the command's sine
-    fit (``agents.baselines.input_fit``).  ``last_estimate`` holds the condition the
-    last plan assumed.
+    fit (``agents.baselines.input_fit``); ``load_ramp``: its torque balance lets the
+    load ramp over the window.  ``last_estimate`` holds the condition the last plan
+    assumed.
     """
 
     def __init__(
@@ -136,6 +137,7 @@ class ZoneMPCController(_Policy):
         oracle: bool = False,
         window: int = 4,
         input_fit: bool = False,
+        load_ramp: bool = False,
     ):
         self.iface = interface_of(env)
         self.core = find_core(env)
@@ -143,6 +145,7 @@ class ZoneMPCController(_Policy):
         self.oracle = oracle
         self.window = window
         self.input_fit = input_fit
+        self.load_ramp = load_ramp
         self._ident: ConditionIdentifier | None = None
         self._cond: np.ndarray | None = None
         self.last_estimate: dict | None = None
@@ -169,7 +172,13 @@ class ZoneMPCController(_Policy):
             return self._cond
         if self._ident is None or self._ident.n != n:
             self._ident = identifier_for(
-                self.iface, self.iface.atlas, n, self.window, restart=True, input_fit=self.input_fit
+                self.iface,
+                self.iface.atlas,
+                n,
+                self.window,
+                restart=True,
+                input_fit=self.input_fit,
+                load_ramp=self.load_ramp,
             )
             episode_start = np.ones(n, dtype=bool)
         self._ident.reset(episode_start)

@@ -10,6 +10,14 @@ a linear least-squares problem in ``(c, gamma, t_l)`` per row, solved through th
 normal equations with a ridge ``r``: ``(A^T A + r I) beta = A^T y``.  The intercept ``c``
 absorbs the noise of the reference sample ``phi_0``.
 
+With ``ramp`` the load may move linearly over the window, ``t_l(t*) = t_l0 + b t*``
+(the scenarios ramp it between their breakpoints), and the model gains a column::
+
+    ...  =  c - gamma int_0^k phi dt* - t_l0 t_k - b t_k^2 / 2
+
+A constant-load fit of a ramping load names the load half a window late, and the
+ramp's share it cannot place goes into ``gamma``, hence into the oil temperature.
+
 :func:`torque_balance` works on numpy arrays (``ConditionIdentifier``, with a mask of
 the valid samples of a partly filled window) and on torch tensors (the
 ``IdentifiedSignals`` features extractor, a full window), through
@@ -52,13 +60,15 @@ def lstsq(cols, y, ridge: float, valid=None):
 
 
 def torque_balance(
-    phi, p1, p2, h: float, alpha: float, ridge: float, valid=None, first=None
+    phi, p1, p2, h: float, alpha: float, ridge: float, valid=None, first=None, ramp=False
 ) -> dict:
     """``gamma``, ``t_l`` (and ``c``) per row of the window ``(n, w)`` (module docstring).
 
     ``valid``/``first``: the valid samples of each row and the index of its first one
     (default: the whole window).  Also returns the regression's ``y``, ``i_phi``
-    (``int phi``) and ``t`` (time since each row's first sample).
+    (``int phi``) and ``t`` (time since each row's first sample).  ``ramp``: the load
+    moves linearly; ``t_l`` is then its value at the window's last sample and
+    ``t_l_rate`` its slope ``b`` per unit ``t*`` (0 without ``ramp``).
     """
     xp = namespace(phi)
     w = phi.shape[1]
@@ -71,11 +81,17 @@ def torque_balance(
         phi0 = phi[xp.arange(len(phi)), first][:, None]
     y = alpha * (phi - phi0) - cumtrapz(p1 - p2, h, valid)
     i_phi = cumtrapz(phi, h, valid)
-    beta = lstsq([xp.ones_like(t), i_phi, t], y, ridge, valid)
+    cols = [xp.ones_like(t), i_phi, t] + ([0.5 * t * t] if ramp else [])
+    beta = lstsq(cols, y, ridge, valid)
+    t_l, rate = -beta[:, 2], xp.zeros_like(beta[:, 0])
+    if ramp:
+        rate = -beta[:, 3]
+        t_l = t_l + rate * t[:, -1]
     return {
         "c": beta[:, 0],
         "gamma": -beta[:, 1],
-        "t_l": -beta[:, 2],
+        "t_l": t_l,
+        "t_l_rate": rate,
         "y": y,
         "i_phi": i_phi,
         "t": t,

@@ -60,7 +60,8 @@ class ResidualTuning(VecEnvWrapper):
     ``agents.baselines.receding``).  ``input_fit``: the base reads the input from the
     command's sine fit (``agents.baselines.input_fit``), as the benchmark's
     ``zone-adaptive-cd`` and ``zone-mpc`` do; off, the window's envelope (what the runs
-    before it were trained on).
+    before it were trained on).  ``load_ramp``: the base's torque balance lets the load
+    ramp over the window (likewise).
     """
 
     def __init__(
@@ -70,6 +71,7 @@ class ResidualTuning(VecEnvWrapper):
         base: str = "zone-adaptive",
         corrects: str = "action",
         input_fit: bool = False,
+        load_ramp: bool = False,
     ):
         self.scale = check_residual_scale(scale)
         if base not in BASES:
@@ -80,15 +82,15 @@ class ResidualTuning(VecEnvWrapper):
             )
         self.base = base
         self.corrects = corrects
-        if not isinstance(input_fit, bool):
-            raise ValueError(f"residual input_fit must be True or False; got {input_fit!r}")
-        self.input_fit = input_fit
+        ident = {"input_fit": input_fit, "load_ramp": load_ramp}
+        for name, v in ident.items():
+            if not isinstance(v, bool):
+                raise ValueError(f"residual {name} must be True or False; got {v!r}")
+        self.input_fit, self.load_ramp = input_fit, load_ramp
         self.ctrl = (
-            ZoneMPCController(venv, input_fit=input_fit)
+            ZoneMPCController(venv, **ident)
             if base == "zone-mpc"
-            else ZoneAdaptiveController(
-                venv, restart=base == "zone-adaptive-cd", input_fit=input_fit
-            )
+            else ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd", **ident)
         )
         n = venv.observation_space.shape[0] + EXTRAS
         space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)

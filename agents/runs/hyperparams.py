@@ -63,6 +63,9 @@ RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc")  # agents.lea
 # What the policy corrects: the base's action, or the condition it identified (the base
 # then tunes at the corrected condition).
 RESIDUAL_TARGETS = ("action", "condition")
+# The base's identification options (agents.baselines.identification), each off unless
+# named: the runs trained before an option existed resolve, and act, as they did.
+RESIDUAL_IDENT_FLAGS = ("input_fit", "load_ramp")
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
 
 
@@ -141,11 +144,11 @@ def resolve(raw: dict) -> Resolved:
     if residual is not None:
         if not (
             isinstance(residual, dict)
-            and set(residual) <= {"scale", "base", "corrects", "input_fit"}
+            and set(residual) <= {"scale", "base", "corrects", *RESIDUAL_IDENT_FLAGS}
         ):
             raise RunError(
-                "residual must be a mapping of scale (and base, corrects, input_fit); "
-                f"got {raw['residual']!r}"
+                "residual must be a mapping of scale (and base, corrects, "
+                f"{', '.join(RESIDUAL_IDENT_FLAGS)}); got {raw['residual']!r}"
             )
         base = residual.get("base", "zone-adaptive")
         if base not in RESIDUAL_BASES:
@@ -153,17 +156,17 @@ def resolve(raw: dict) -> Resolved:
         corrects = residual.get("corrects", "action")
         if corrects not in RESIDUAL_TARGETS:
             raise RunError(f"residual corrects must be one of {RESIDUAL_TARGETS}; got {corrects!r}")
-        input_fit = residual.get("input_fit", False)
-        if not isinstance(input_fit, bool):
-            raise RunError(f"residual input_fit must be True or False; got {input_fit!r}")
+        flags = {f: residual.get(f, False) for f in RESIDUAL_IDENT_FLAGS}
+        for name, v in flags.items():
+            if not isinstance(v, bool):
+                raise RunError(f"residual {name} must be True or False; got {v!r}")
         try:
             residual = {"scale": check_residual_scale(residual.get("scale", 0.25)), "base": base}
         except ValueError as e:
             raise RunError(str(e)) from None
         if corrects != "action":  # the default stays out: older runs resolve as they did
             residual["corrects"] = corrects
-        if input_fit:  # likewise: a run without it was trained on the envelope's input
-            residual["input_fit"] = True
+        residual.update({f: True for f, on in flags.items() if on})  # likewise
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
