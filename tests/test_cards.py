@@ -220,6 +220,14 @@ def test_card_facts_are_the_folders(folder):
         assert not (run / PNG).exists()
     assert "evaluate.py --policies " in text
     assert f"ppo:agents/data/{folder}/model.zip" in text
+    # a residual base that identifies as an older one says so, option by option
+    resid = str(read_yaml(run / "config.yml").get(ENV_ID, {}).get("residual") or "")
+    if "base='zone-adaptive-cd'" in resid or "base='zone-mpc'" in resid:
+        for flag, older in (
+            ("input_fit=True", "reads the input from the window's envelope"),
+            ("load_ramp=True", "holds the load constant over the window"),
+        ):
+            assert (older in text) is (flag not in resid), (folder, flag)
 
 
 def test_card_is_a_hugging_face_model_card():

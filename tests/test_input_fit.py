@@ -136,10 +136,11 @@ def test_the_benchmarks_identifying_tuners_fit_the_input():
         pol = make_policy(name, venv)
         run_policy(pol, venv, 2)
         assert (pol._ident.sine is not None) is fit, name
+        assert pol._ident.load_ramp is fit, name  # and let the load ramp (test_load_ramp.py)
 
 
 def test_the_trial_record_agrees_with_the_benchmark_snapshot():
-    """docs/data/input_fit_trials.json's "fit" rows are the benchmark's identifying tuners.
+    """docs/data/identification_trials.json's "ramp" rows are the benchmark's identifying tuners.
 
     Both are ``make run``'s 48 test episodes; the trial was run once, so its rows carry
     the snapshot's tolerance for these BLAS-sensitive tuners
@@ -150,11 +151,11 @@ def test_the_trial_record_agrees_with_the_benchmark_snapshot():
     from pathlib import Path
 
     data = Path(__file__).resolve().parent.parent / "docs" / "data"
-    trial = json.loads((data / "input_fit_trials.json").read_text())
+    trial = json.loads((data / "identification_trials.json").read_text())
     for setting, name in (("ideal", "results.csv"), ("realistic", "realistic_results.csv")):
         rows = {r["policy"]: r for r in csv.DictReader((data / name).open()) if r["group"] == "all"}
         for tuner in ("zone-adaptive-cd", "zone-mpc"):
-            row, fit = rows[tuner], trial[setting][tuner]["fit"]
+            row, fit = rows[tuner], trial[setting][tuner]["ramp"]
             for metric in ("episode_reward", "time_in_zone_pct", "zone_margin_db"):
                 tol = 0.03 * float(row[f"{metric}_ci95"]) + 1e-4
                 assert abs(float(row[metric]) - fit[metric]) <= tol, (setting, tuner, metric)

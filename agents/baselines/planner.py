@@ -17,7 +17,7 @@ the env's own rules, all read from its interface (``servo_env.envs.interface``):
 
 The plan is the exact optimum over a set of states per step
 (``agents.baselines.planning``, dynamic programming): a product grid -- on an axis
-with a rate limit, set-points spaced ``limit / substeps`` apart and anchored at the
+with a rate limit, set-points a quarter of a step's reach apart (:data:`SUBSTEPS`), anchored at the
 start's (so that a path can move at the full rate from the first step), plus the
 axis's ends; on an axis without one, ``n`` points uniform in the action coordinate
 -- and the set-points of two candidate paths: the greedy oracle's (``zone-oracle``:
@@ -46,7 +46,10 @@ from agents.baselines.search import TuningSearch
 from servo_env.envs.interface import ActionMap, EnvInterface, interface_of, layers
 
 N_FREE = (65, 51)  # grid points of an axis without a rate limit: x0, p_r (action coordinate)
-SUBSTEPS = 2  # grid spacing on a rate-limited axis: limit / SUBSTEPS
+# The bound's grid spacing on a rate-limited axis, limit / SUBSTEPS.  With 2, a causal
+# tuner beat the plan on a realistic test episode (by up to 0.86), and the mean bound
+# rose from 18.97 to 20.45 with 3 and 20.75 with 4: the grid, not the tuners, set it.
+SUBSTEPS = 4
 
 
 def travel_weight(reward) -> float:
@@ -66,11 +69,21 @@ def travel_weight(reward) -> float:
     return w
 
 
-def axis_grid(lo: float, hi: float, start: float, limit: float | None, free: np.ndarray):
-    """An axis's grid of set-points (module docstring): sorted, within ``[lo, hi]``."""
+def axis_grid(
+    lo: float,
+    hi: float,
+    start: float,
+    limit: float | None,
+    free: np.ndarray,
+    substeps: int = SUBSTEPS,
+):
+    """An axis's grid of set-points (module docstring): sorted, within ``[lo, hi]``.
+
+    Spaced ``limit / substeps`` on a rate-limited axis (``zone-mpc``'s plans take 2).
+    """
     if limit is None or not np.isfinite(limit):
         return free
-    h = min(limit / SUBSTEPS, (hi - lo) / (len(free) - 1))
+    h = min(limit / substeps, (hi - lo) / (len(free) - 1))
     pts = start + h * np.arange(np.floor((lo - start) / h), np.floor((hi - start) / h) + 1)
     pts = np.concatenate([[lo], pts[(pts > lo + 1e-12 * h) & (pts < hi - 1e-12 * h)], [hi]])
     return pts

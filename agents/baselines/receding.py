@@ -42,6 +42,7 @@ from agents.baselines.planning import plan_path, windows
 from servo_env.envs.interface import INFO_CONDITION, info_conditions, interface_of
 
 DEFAULT_HORIZON = 8  # steps: 0.8 s of rig time at the default interval (docs: "zone-mpc")
+MPC_SUBSTEPS = 2  # grid spacing of the plans on a rate-limited axis: half a step's reach
 
 
 class RecedingPlanner:
@@ -86,7 +87,7 @@ class RecedingPlanner:
         for b in range(n):
             axes = []
             for j, r in enumerate((rx, rp)):
-                g = axis_grid(*pl.ranges[j], setpoints[b, j], r, pl.free[j])
+                g = axis_grid(*pl.ranges[j], setpoints[b, j], r, pl.free[j], MPC_SUBSTEPS)
                 if np.isfinite(r):
                     reach = h * r * (1 + 1e-9)
                     g = g[np.abs(g - setpoints[b, j]) <= reach]

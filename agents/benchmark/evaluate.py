@@ -146,9 +146,9 @@ def make_policy(spec, venv):
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
     if spec.kind == "zone-adaptive-cd":
-        return ZoneAdaptiveController(venv, restart=True, input_fit=True)
+        return ZoneAdaptiveController(venv, restart=True, input_fit=True, load_ramp=True)
     if spec.kind == "zone-mpc":
-        return ZoneMPCController(venv, input_fit=True)
+        return ZoneMPCController(venv, input_fit=True, load_ramp=True)
     if spec.kind == "zone-oracle-mpc":
         return ZoneMPCController(venv, oracle=True)
     if spec.kind == "zone-planner":

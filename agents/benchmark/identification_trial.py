@@ -1,15 +1,18 @@
-"""What the input's sine fit buys the identifying tuners: ``docs/data/input_fit_trials.json``.
+"""What each identification option buys the identifying tuners (a JSON for the docs).
 
-``python -m agents.benchmark.input_fit_trial [--out FILE]`` runs ``zone-adaptive-cd`` and
-``zone-mpc`` on the 48 test episodes of both settings (ideal; realistic: rig sensors,
-rate limits 0.5 / 0.2 per s, 6 % relief sag, as ``make run``), each with the window's
-envelope (what ships) and with ``input_fit`` (``agents.baselines.input_fit``), and
-records per tuner and setting: mean episode reward, time in zone and zone margin, the
-paired difference fit - envelope on episode reward (bootstrap interval, Wilcoxon p,
-``agents.benchmark.stats.paired``), the identification error per channel and the
-``t_l`` error after the condition's jumps (``agents.benchmark.jumps``).  The shipped
-learned residuals were trained on the envelope's estimates, so the fit stays an
-option until they are retrained on it.
+``python -m agents.benchmark.identification_trial [--out FILE]`` (default
+``docs/data/identification_trials.json``) runs ``zone-adaptive-cd``
+and ``zone-mpc`` on the 48 test episodes of both settings (ideal; realistic: rig
+sensors, rate limits 0.5 / 0.2 per s, 6 % relief sag, as ``make run``) under each of
+:data:`VARIANTS` of their identification: ``envelope`` (the input from the window's
+envelope, a constant load: what the runs trained before the options act on), ``fit``
+(the input from the command's sine fit, ``input_fit``) and ``ramp`` (the fit, and a
+load that may ramp over the window, ``load_ramp``: what the benchmark runs).  It
+records per tuner, setting and variant: mean episode reward, time in zone and zone
+margin, the identification error per channel and the ``t_l`` error after the
+condition's jumps (``agents.benchmark.jumps``); and the paired differences of episode
+reward ``fit - envelope`` (``paired``) and ``ramp - fit`` (``paired_ramp``): bootstrap
+interval, Wilcoxon p, wins (``agents.benchmark.stats.paired``).
 """
 
 from __future__ import annotations
@@ -32,9 +35,15 @@ SETTINGS = {
     "realistic": {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06},
 }
 TUNERS = {
-    "zone-adaptive-cd": lambda env, fit: ZoneAdaptiveController(env, restart=True, input_fit=fit),
-    "zone-mpc": lambda env, fit: ZoneMPCController(env, input_fit=fit),
+    "zone-adaptive-cd": lambda env, opts: ZoneAdaptiveController(env, restart=True, **opts),
+    "zone-mpc": lambda env, opts: ZoneMPCController(env, **opts),
 }
+VARIANTS = {  # the identification options of each variant (module docstring)
+    "envelope": {"input_fit": False, "load_ramp": False},
+    "fit": {"input_fit": True, "load_ramp": False},
+    "ramp": {"input_fit": True, "load_ramp": True},
+}
+PAIRS = {"paired": ("fit", "envelope"), "paired_ramp": ("ramp", "fit")}
 CHANNELS = ("v_off", "v_amp", "t_l", "temperature")
 
 
@@ -51,29 +60,29 @@ def summary(rec: dict) -> dict:
 
 
 def trial(scenarios: str = "test") -> dict:
-    """Every tuner of :data:`TUNERS` with and without the fit, in both settings."""
+    """Every tuner of :data:`TUNERS` under every variant of :data:`VARIANTS`, both settings."""
     from tqdm.auto import tqdm
 
     scen, _ = scenario_sets.load(scenarios)
     out: dict = {"what": __doc__.split("\n\n")[1].replace("\n", " "), "scenarios": scenarios}
-    runs = [(s, t, f) for s in SETTINGS for t in TUNERS for f in (False, True)]
+    runs = [(s, t, v) for s in SETTINGS for t in TUNERS for v in VARIANTS]
     rewards = {}
-    for setting, tuner, fit in tqdm(runs, desc="input fit trial"):
+    for setting, tuner, variant in tqdm(runs, desc="identification trial"):
         venv = make_eval_env(scen, HORIZON, SETTINGS[setting])
-        rec = run_policy(TUNERS[tuner](venv, fit), venv, HORIZON)
-        rewards[setting, tuner, fit] = rec["reward"].sum(axis=1)
-        key = "fit" if fit else "envelope"
-        out.setdefault(setting, {}).setdefault(tuner, {})[key] = summary(rec)
+        rec = run_policy(TUNERS[tuner](venv, VARIANTS[variant]), venv, HORIZON)
+        rewards[setting, tuner, variant] = rec["reward"].sum(axis=1)
+        out.setdefault(setting, {}).setdefault(tuner, {})[variant] = summary(rec)
     for setting, tuner in {(s, t) for s, t, _ in runs}:
-        pair = stats.paired(rewards[setting, tuner, True], rewards[setting, tuner, False])
-        out[setting][tuner]["paired"] = pair
+        for key, (new, old) in PAIRS.items():
+            pair = stats.paired(rewards[setting, tuner, new], rewards[setting, tuner, old])
+            out[setting][tuner][key] = pair
     return out
 
 
 def main(argv=None) -> int:
     """Run :func:`trial` and write its JSON (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default="docs/data/input_fit_trials.json")
+    ap.add_argument("--out", default="docs/data/identification_trials.json")
     ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
     args = ap.parse_args(argv)
     res = trial(args.scenarios)
@@ -82,12 +91,13 @@ def main(argv=None) -> int:
     for setting in SETTINGS:
         for tuner in TUNERS:
             r = res[setting][tuner]
-            p = r["paired"]
-            print(
-                f"{setting} {tuner}: envelope {r['envelope']['episode_reward']:.2f}, "
-                f"fit {r['fit']['episode_reward']:.2f} ({p['diff']:+.3f} "
-                f"[{p['diff_lo']:+.3f}, {p['diff_hi']:+.3f}], p {p['p_wilcoxon']:.2g})"
+            means = ", ".join(f"{v} {r[v]['episode_reward']:.2f}" for v in VARIANTS)
+            pairs = "; ".join(
+                f"{a} - {b} {r[k]['diff']:+.3f} [{r[k]['diff_lo']:+.3f}, {r[k]['diff_hi']:+.3f}]"
+                f", p {r[k]['p_wilcoxon']:.2g}"
+                for k, (a, b) in PAIRS.items()
             )
+            print(f"{setting} {tuner}: {means} ({pairs})")
     return 0
 
 

@@ -116,12 +116,22 @@ def what_it_is(run: Run) -> str:
     ext = extractor(run)
     net = f" with the `{ext}` features extractor" if ext else ""
     resid = run.info.resolved.residual
-    envelope = (
-        f" Its `{resid['base']}` reads the input from the window's envelope, as in its "
-        "training; the benchmark's row of that name reads it from the command's sine fit."
-        if resid and resid["base"] != "zone-adaptive" and not resid.get("input_fit")
-        else ""
-    )
+    envelope = ""
+    if resid and resid["base"] != "zone-adaptive":  # the benchmark's row fits and ramps
+        older = [
+            what
+            for flag, what in (
+                ("input_fit", "reads the input from the window's envelope"),
+                ("load_ramp", "holds the load constant over the window"),
+            )
+            if not resid.get(flag)
+        ]
+        if older:
+            envelope = (
+                f" Its `{resid['base']}` {' and '.join(older)}, as in its training; the "
+                "benchmark's row of that name reads the input from the command's sine fit "
+                "and lets the load ramp."
+            )
     if run.dagger and resid:
         return (
             f"Seed {run.seed} of the residual student: a {algo_class(run)} policy{net} whose "

@@ -2,11 +2,12 @@ algo: ppo
 timesteps: null
 seed: 2
 n_envs: null
-out: runs/rppo_mpc_s2
+out: runs/rmpc_ramp_s2
 conf_file: agents/hyperparams/ppo_residual_mpc.yml
 hyperparams: {}
 env_kwargs: {}
 eval_freq: 25000
 checkpoint_freq: null
 resume: null
+init_policy: null
 no_progress: true

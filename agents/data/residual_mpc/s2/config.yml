@@ -4,7 +4,7 @@ servo_env/ServoTuning-v1:
   policy: MlpPolicy
   frame_stack: 4
   normalize: false
-  residual: dict(scale=0.1, base='zone-mpc')
+  residual: dict(scale=0.1, base='zone-mpc', input_fit=True, load_ramp=True)
   env_kwargs:
     sensors: rig
     rate_limits:

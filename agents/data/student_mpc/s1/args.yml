@@ -1,4 +1,4 @@
-out: runs/srmpc_fit_s1
+out: runs/smpc_ramp_s1
 seed: 1
 objective: margin
 rounds: 6

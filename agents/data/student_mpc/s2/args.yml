@@ -1,4 +1,4 @@
-out: runs/srmpc_fit_s2
+out: runs/smpc_ramp_s2
 seed: 2
 objective: margin
 rounds: 6

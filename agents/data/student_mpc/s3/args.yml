@@ -1,4 +1,4 @@
-out: runs/srmpc_fit_s3
+out: runs/smpc_ramp_s3
 seed: 3
 objective: margin
 rounds: 6

@@ -1,4 +1,4 @@
-out: runs/srmpc_fit_s4
+out: runs/smpc_ramp_s4
 seed: 4
 objective: margin
 rounds: 6

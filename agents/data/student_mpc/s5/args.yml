@@ -1,4 +1,4 @@
-out: runs/srmpc_fit_s5
+out: runs/smpc_ramp_s5
 seed: 5
 objective: margin
 rounds: 6

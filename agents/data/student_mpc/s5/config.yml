@@ -4,7 +4,7 @@ servo_env/ServoTuning-v1:
   policy: MlpPolicy
   frame_stack: 4
   normalize: false
-  residual: dict(scale=0.25, base='zone-mpc', input_fit=True)
+  residual: dict(scale=0.25, base='zone-mpc', input_fit=True, load_ramp=True)
   n_steps: 128
   batch_size: 1024
   n_epochs: 10
