@@ -110,3 +110,26 @@ def test_the_identifier_refuses_a_non_bool_ramp():
 
     with pytest.raises(ValueError, match="load_ramp must be True or False"):
         ConditionIdentifier(1, ObservationLayout(16), 0.1, load_ramp=1)
+
+
+def test_settled_steps_split_by_whether_the_load_moves():
+    """The trial's split: steps more than 5 after a start or jump, load moving or held."""
+    from agents.benchmark.identification_trial import settled_by_load
+
+    steps = 30
+    t_l = np.full((1, steps), 0.1)
+    t_l[0, 12:20] = 0.1 + 0.001 * np.arange(1, 9)  # a ramp: moves by less than a jump
+    t_l[0, 20:] = t_l[0, 19]
+    rec = {
+        "t_l": t_l,
+        "est_t_l": t_l + 0.01,
+        "v_off": np.full((1, steps), 0.2),
+        "v_amp": np.full((1, steps), 0.1),
+        "in_zone": (np.arange(steps) % 2 == 0)[None].astype(float),
+    }
+    out = settled_by_load(rec)
+    # settled: k = 6 .. 29; moving: 12 .. 19, the step after a ramp's last one holds
+    assert out["load_moves"]["steps"] == 8
+    assert out["load_holds"]["steps"] == 24 - 8
+    assert out["load_moves"]["time_in_zone_pct"] == pytest.approx(50.0)
+    assert out["load_moves"]["t_l_error"] == pytest.approx(0.01)

@@ -10,7 +10,8 @@ envelope, a constant load: what the runs trained before the options act on), ``f
 load that may ramp over the window, ``load_ramp``: what the benchmark runs).  It
 records per tuner, setting and variant: mean episode reward, time in zone and zone
 margin, the identification error per channel and the ``t_l`` error after the
-condition's jumps (``agents.benchmark.jumps``); and the paired differences of episode
+condition's jumps (``agents.benchmark.jumps``), time in zone where the load moves and
+where it holds (:func:`settled_by_load`); and the paired differences of episode
 reward ``fit - envelope`` (``paired``) and ``ramp - fit`` (``paired_ramp``): bootstrap
 interval, Wilcoxon p, wins (``agents.benchmark.stats.paired``).
 """
@@ -47,6 +48,34 @@ PAIRS = {"paired": ("fit", "envelope"), "paired_ramp": ("ramp", "fit")}
 CHANNELS = ("v_off", "v_amp", "t_l", "temperature")
 
 
+SETTLED = 5  # steps after an episode's start or a jump from which a step counts as settled
+
+
+def settled_by_load(rec: dict) -> dict:
+    """Time in zone (%), steps and load error of the settled steps, where the load moves and holds.
+
+    A step is settled more than :data:`SETTLED` steps after the episode's start and after
+    the last jump (``agents.benchmark.jumps``); the load "moves" at a step whose true
+    ``t_l`` differs from the step before's.
+    """
+    jump = jumps.jump_mask(rec)
+    jump[:, 0] = True
+    k = np.arange(jump.shape[1])
+    last = np.maximum.accumulate(np.where(jump, k, 0), axis=1)
+    settled = (k - last) > SETTLED
+    moves = np.zeros_like(jump)
+    moves[:, 1:] = np.diff(rec["t_l"], axis=1) != 0
+    err = np.abs(rec["est_t_l"] - rec["t_l"])
+    out = {}
+    for name, m in (("load_moves", settled & moves), ("load_holds", settled & ~moves)):
+        out[name] = {
+            "steps": int(m.sum()),
+            "time_in_zone_pct": float(100 * np.mean(rec["in_zone"][m])),
+            "t_l_error": float(np.mean(err[m])),
+        }
+    return out
+
+
 def summary(rec: dict) -> dict:
     """Means over episodes and the identification's errors of one run's record."""
     err = {q: float(np.nanmean(np.abs(rec[f"est_{q}"] - rec[q]))) for q in CHANNELS}
@@ -56,6 +85,7 @@ def summary(rec: dict) -> dict:
         "zone_margin_db": float(np.nanmean(rec["zone_margin_db"])),
         "error": err,
         "t_l_after_jumps": [round(float(v), 5) for v in jumps.after_jumps(rec, "t_l")],
+        "settled": settled_by_load(rec),
     }
 
 
