@@ -21,7 +21,8 @@ The condition ``c_now`` is the one a tuner has:
 
 * ``zone-mpc``: identified from the observations by
   :class:`agents.baselines.identification.RestartingIdentifier`, the input from the
-  command's sine fit (``input_fit=True``; ``zone-adaptive-cd``'s identification);
+  command's sine fit and the load let ramp over the window (``input_fit=True``,
+  ``load_ramp=True``: ``zone-adaptive-cd``'s identification);
 * ``zone-oracle-mpc`` (``oracle=True``): the true condition of the interval just
   run, read from the env's info as ``zone-oracle`` reads it.  Privileged like the
   greedy oracle but rate-aware: the yardstick a rate-limited setting needs, and

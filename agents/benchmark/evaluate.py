@@ -10,8 +10,9 @@ by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
 looked up, condition estimated from observations), ``zone-adaptive`` (the
 on-line computer: load and oil identified from the observations, the atlas's best
 tuning at them), ``zone-adaptive-cd`` (the same, its identification window dropped
-after a detected jump of the condition: ``identification.RestartingIdentifier``, and
-the input read from the command's sine fit: ``agents/baselines/input_fit.py``),
+after a detected jump of the condition: ``identification.RestartingIdentifier``, the
+input read from the command's sine fit, ``agents/baselines/input_fit.py``, and the load
+let ramp over the window: :data:`IDENTIFICATION`),
 ``zone-mpc`` (that identification, then a receding-horizon plan of the next steps'
 set-points under the rate limits, the condition forecast to persist:
 ``agents/baselines/receding.py``), ``zone-oracle`` (true condition and full atlas),
@@ -69,6 +70,9 @@ from servo_env.common.fileio import remove_dead_temporaries
 from servo_env.envs.interface import INFO_CONDITION, info_conditions
 
 EVAL_SEED = 2026
+# The identification options of the benchmark's zone-adaptive-cd and zone-mpc
+# (agents.baselines.identification); zone-adaptive keeps the thesis's, all off.
+IDENTIFICATION = {"input_fit": True, "load_ramp": True}
 OUTPUTS = (
     "results.md",
     "results.csv",
@@ -146,9 +150,9 @@ def make_policy(spec, venv):
     if spec.kind == "zone-adaptive":
         return ZoneAdaptiveController(venv)
     if spec.kind == "zone-adaptive-cd":
-        return ZoneAdaptiveController(venv, restart=True, input_fit=True, load_ramp=True)
+        return ZoneAdaptiveController(venv, restart=True, **IDENTIFICATION)
     if spec.kind == "zone-mpc":
-        return ZoneMPCController(venv, input_fit=True, load_ramp=True)
+        return ZoneMPCController(venv, **IDENTIFICATION)
     if spec.kind == "zone-oracle-mpc":
         return ZoneMPCController(venv, oracle=True)
     if spec.kind == "zone-planner":

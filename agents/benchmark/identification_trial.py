@@ -27,7 +27,7 @@ import numpy as np
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.receding import ZoneMPCController
 from agents.benchmark import jumps, stats
-from agents.benchmark.evaluate import make_eval_env, run_policy
+from agents.benchmark.evaluate import IDENTIFICATION, make_eval_env, run_policy
 from agents.common import scenario_sets
 
 HORIZON = 200
@@ -42,7 +42,7 @@ TUNERS = {
 VARIANTS = {  # the identification options of each variant (module docstring)
     "envelope": {"input_fit": False, "load_ramp": False},
     "fit": {"input_fit": True, "load_ramp": False},
-    "ramp": {"input_fit": True, "load_ramp": True},
+    "ramp": IDENTIFICATION,  # the benchmark's
 }
 PAIRS = {"paired": ("fit", "envelope"), "paired_ramp": ("ramp", "fit")}
 CHANNELS = ("v_off", "v_amp", "t_l", "temperature")
