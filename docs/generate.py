@@ -13,7 +13,7 @@ Inputs:
   changes from run to run) and the figures into ``docs/figures/``.  Without ``report/``
   (CI runs ``make test``, not ``make run``) the snapshot is used as it is.
 * ``bench/results/*.json`` (written by ``make bench``).
-* ``agents/data/ppo_default/train_stats.json`` (written by the training run).
+* ``agents/data/ppo/s1/train_stats.json`` (written by the training run).
 
 Outputs: every ``docs/templates/NAME.md`` rendered into ``docs/NAME.md``, and the table
 between ``<!-- benchmark:start -->`` and ``<!-- benchmark:end -->`` in ``README.md``.
@@ -35,6 +35,7 @@ import sys
 from pathlib import Path
 
 from agents.benchmark.markdown import md_tables
+from agents.common import metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -77,24 +78,8 @@ FIGURE_FILES = (
 )
 VOLATILE = re.compile(r"^seconds per policy: ")  # wall times of the run, not results
 
-METRICS = (
-    "episode_reward",
-    "time_in_zone_pct",
-    "zone_margin_db",
-    "gain_advantage_db",
-    "peak_margin_db",
-    "worst_peak_excess_db",
-    "travel",
-)
-HEADS = (
-    "episode reward",
-    "time in zone %",
-    "zone margin dB",
-    "gain adv. dB",
-    "peak margin dB",
-    "worst peak excess dB",
-    "travel",
-)
+METRICS = metrics.METRICS
+HEADS = tuple(metrics.HEADS.values())
 REFERENCE = "conventional"
 PLANNER = "zone-planner"
 GROUP_TITLES = {

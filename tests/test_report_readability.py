@@ -8,8 +8,9 @@ import numpy as np
 
 from agents.benchmark import figures
 from agents.benchmark.notes import context
-from agents.benchmark.report import DEFINITIONS, HEADS
+from agents.benchmark.report import DEFINITIONS
 from agents.common import scenario_sets
+from agents.common.metrics import HEADS
 
 
 def test_results_md_names_the_scenario_set_and_the_atlas():
@@ -24,7 +25,7 @@ def test_results_md_names_the_scenario_set_and_the_atlas():
 
 
 def test_every_column_of_the_summary_is_defined():
-    for head in HEADS:
+    for head in HEADS.values():
         assert f"**{head}**" in DEFINITIONS, head
     assert "action units" in DEFINITIONS
 

@@ -4,12 +4,6 @@
 * ``settling-table``: the settling-time optimiser's tuning at the nominal condition
   (``analysis.settling.optimise`` at the rig's load and the env's ``eps``), held: the
   thesis's method, a table computed off line, carried to the closed loop.
-* ``settling-map-oracle``: the optimiser's load x back-pressure map looked up at the
-  *true* load each step (the row nearest ``info["condition"]["t_l"]``, its
-  best-settling cell): privileged, a simulator's yardstick, not a rig's tuner.
-* ``settling-map-identified``: the same map at the load that ``zone-adaptive``'s
-  identification (``identification.ConditionIdentifier``, the torque balance over
-  the last 4 intervals of measured speed and pressures) finds: the rig's version.
 * ``step-oracle``: clairvoyant one step ahead: each step, every tuning of :data:`GRID`
   is simulated over the coming interval from the true state (``TrackingCore.preview``)
   and the one of best reward on the true speed is applied.  It knows the next
@@ -19,6 +13,8 @@
   return on the validation episodes (``agents.common.tracking_episodes``): a constant
   tuned for the task itself, the strongest tuner here that reads nothing.
 
+Each is registered under its name in ``agents.common.registry``.
+
 The conventional circuit in the same loop is the env with ``circuit="conventional"``
 (``agents.benchmark.tracking``).  Each tuner maps ``(obs, info)`` of a batch to
 actions through the env's one action map.
@@ -26,14 +22,12 @@ actions through the env's one action map.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from agents.baselines.identification import ConditionIdentifier
 from agents.common.tracking_episodes import VAL_SEED0, run_tuner
-from servo_env.analysis.settling import optimise, settling_map
+from servo_env.analysis.settling import optimise
 
 NOMINAL = (0.379, 0.1)
 # Held tunings searched by best-fixed (and the benchmark's hindsight yardstick): the
@@ -55,6 +49,11 @@ class HeldTuning:
         """The held tuning's action, for each row of ``obs``."""
         u = np.asarray(interface.actions.action(self.x0, self.p_r), np.float32)
         return np.broadcast_to(u.reshape(-1, 2), (len(obs), 2)).copy()
+
+
+def nominal_tuning() -> HeldTuning:
+    """``fixed``: the thesis's five turns at 100 psi, :data:`NOMINAL`, held."""
+    return HeldTuning(*NOMINAL)
 
 
 def grid_records(seeds, env_kwargs: dict, grid=GRID) -> dict[str, np.ndarray]:
@@ -92,64 +91,6 @@ def settling_table(eps: float) -> HeldTuning:
     if opt is None:
         raise RuntimeError(f"the settling optimiser found no feasible tuning at eps {eps:g}")
     return HeldTuning(opt["x0"], opt["p_r"])
-
-
-@functools.lru_cache(maxsize=8)
-def map_tunings(eps: float, t_l_values: tuple) -> tuple:
-    """Per load of ``t_l_values``, the settling map's best-settling ``(x0, p_r)``.
-
-    ``NOMINAL`` where no cell is feasible.  Cached: the map takes seconds, and the
-    oracle and the identified tuner read the same one.
-    """
-    m = settling_map(t_l_values=t_l_values, eps=eps)
-    best = []
-    for t in t_l_values:
-        cells = [c for c in m["cells"] if c["t_l"] == t and c["t_s"] is not None]
-        c = min(cells, key=lambda c: c["t_s"]) if cells else None
-        best.append(NOMINAL if c is None else (c["x0"], c["p_r"]))
-    return tuple(best)
-
-
-class SettlingMapOracle:
-    """The map's best cell at the true load (module docstring); privileged."""
-
-    def __init__(self, eps: float, t_l_values=(0.0, 0.058, 0.116, 0.174, 0.232)):
-        self.t_l = np.asarray(t_l_values, float)
-        self.tunings = np.asarray(map_tunings(float(eps), tuple(t_l_values)), float)
-
-    def load(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
-        """The load each environment's cell is chosen at: the true one."""
-        return np.asarray(info["condition"]["t_l"], float)
-
-    def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
-        """Each environment's action: the cell of the load nearest :meth:`load`'s."""
-        t_l = self.load(interface, obs, info)
-        k = np.abs(t_l[:, None] - self.t_l[None, :]).argmin(axis=1)
-        x0, p_r = self.tunings[k].T
-        return np.asarray(interface.actions.action(x0, p_r), np.float32).reshape(-1, 2)
-
-
-class IdentifiedSettlingMap(SettlingMapOracle):
-    """The map's best cell at the *identified* load (module docstring): no privilege."""
-
-    def __init__(self, eps: float, t_l_values=(0.0, 0.058, 0.116, 0.174, 0.232), window=4):
-        super().__init__(eps, t_l_values)
-        self.window = window
-        self._ident: ConditionIdentifier | None = None
-        self.last_estimate: dict | None = None
-
-    def reset(self, n: int) -> None:
-        """``n`` new episodes: forget every identified history."""
-        self._ident = None
-
-    def load(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
-        """The torque balance's load over the last ``window`` intervals of readings."""
-        if self._ident is None or self._ident.n != len(obs):
-            self._ident = ConditionIdentifier(
-                len(obs), interface.observations, interface.dt_star, self.window
-            )
-        self.last_estimate = self._ident.update(obs)
-        return self.last_estimate["t_l"]
 
 
 class StepOracle:

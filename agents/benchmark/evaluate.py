@@ -4,21 +4,12 @@
         --policies conventional,fixed,zone-table,zone-oracle,ppo:runs/NAME/model.zip
     servo-evaluate --policies last=runs/A/model.zip,best=runs/A/best/best_model.zip
 
-Policies: ``conventional`` (the reference configuration itself: zone margin 0
-by the zone's definition, not run), ``fixed`` (the thesis's desirable 5 turns /
-100 psi, ``x0`` 0.379, ``p_r`` 0.1, held), ``zone-table`` (the thesis's method,
-looked up, condition estimated from observations), ``zone-adaptive`` (the
-on-line computer: load and oil identified from the observations, the atlas's best
-tuning at them), ``zone-adaptive-cd`` (the same, its identification window dropped
-after a detected jump of the condition: ``identification.RestartingIdentifier``, the
-input read from the command's sine fit, ``agents/baselines/input_fit.py``, and the load
-let ramp over the window: :data:`IDENTIFICATION`),
-``zone-mpc`` (that identification, then a receding-horizon plan of the next steps'
-set-points under the rate limits, the condition forecast to persist:
-``agents/baselines/receding.py``), ``zone-oracle`` (true condition and full atlas),
-``zone-oracle-mpc`` (the receding-horizon plan at the true condition), ``zone-planner``
-(the clairvoyant bound: the episode's whole schedule, rate limits and sag known, the
-path of best episode reward planned, ``agents/baselines/planner.py``), ``ALGO:PATH``
+Policies: a tuner registered in ``agents.common.registry`` by its name
+(``conventional``, the reference configuration itself: zone margin 0 by the zone's
+definition, not run; ``fixed``, ``zone-table``, ``zone-adaptive``, ``zone-mpc``,
+``zone-oracle``, ``zone-oracle-mpc``, ``zone-planner``; a shipped learned tuner such as
+``ppo`` or ``student-mpc`` stands for its five seeds, ``NAME.s1`` to ``NAME.s5``),
+``ALGO:PATH``
 for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
 (``agents/runs/model_set.py``; rl-zoo3's runs too), and
 ``NAME=POLICY`` to label any of these (``NAME=PATH`` takes the algorithm from the run), so
@@ -26,7 +17,7 @@ that two runs of one algorithm get two rows.  A saved model runs in the env opti
 trained with, under its run's frame stack and ``VecNormalize`` statistics (those saved with
 that very model); ``--env-kwargs KEY:VALUE ...`` sets options for every policy (over a
 run's own).  A relative PATH that is not found from the working directory is looked up in
-the installed package (``agents/data/ppo_default/model.zip``, the default, works anywhere).
+the installed package (``agents/data/ppo/s1/model.zip``, the default, works anywhere).
 ``--scenarios`` is ``test`` (default), ``val`` or a scenario file.  Every policy runs the
 same episodes: env ``i`` on scenario ``i``, seed ``EVAL_SEED + i`` (initial tuning, sensor
 noise), through one loop.
@@ -57,22 +48,17 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.baselines.controllers import FixedTuning, ZoneAdaptiveController, ZoneTableController
-from agents.baselines.planner import ZonePlannerController
-from agents.baselines.receding import ZoneMPCController
 from agents.benchmark import figures, report
 from agents.benchmark import notes as notes_of
-from agents.common import scenario_sets
+from agents.common import registry, scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
+from agents.common.metrics import domain_metrics
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
 from servo_env.envs.interface import INFO_CONDITION, info_conditions
 
 EVAL_SEED = 2026
-# The identification options of the benchmark's zone-adaptive-cd and zone-mpc
-# (agents.baselines.identification); zone-adaptive keeps the thesis's, all off.
-IDENTIFICATION = {"input_fit": True, "load_ramp": True}
 OUTPUTS = (
     "results.md",
     "results.csv",
@@ -85,7 +71,7 @@ OUTPUTS = (
 # Past the scenario sets' 200 steps the final condition holds; 10^4 steps of 48 episodes
 # keep the per-step records (speed and command at 16 samples a step) near 0.2 GB.
 MAX_HORIZON = 10_000
-SHIPPED = "agents/data/ppo_default/model.zip"  # resolved from the package (``find_path``)
+SHIPPED = "agents/data/ppo/s1/model.zip"  # resolved from the package (``find_path``)
 LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
 
 
@@ -138,25 +124,14 @@ def parse_spec(item: str) -> Spec:
 
 
 def make_policy(spec, venv):
-    """The policy object for a :class:`Spec` (or a spec string) on ``venv``."""
+    """The policy object for a :class:`Spec` (or a spec string) on ``venv``.
+
+    A baseline is made by the registry (``agents.common.registry.make``).
+    """
     if isinstance(spec, str):
         spec = parse_spec(spec)
-    if spec.kind == "fixed":
-        return FixedTuning(venv)
-    if spec.kind == "zone-table":
-        return ZoneTableController(venv)
-    if spec.kind == "zone-oracle":
-        return ZoneTableController(venv, oracle=True)
-    if spec.kind == "zone-adaptive":
-        return ZoneAdaptiveController(venv)
-    if spec.kind == "zone-adaptive-cd":
-        return ZoneAdaptiveController(venv, restart=True, **IDENTIFICATION)
-    if spec.kind == "zone-mpc":
-        return ZoneMPCController(venv, **IDENTIFICATION)
-    if spec.kind == "zone-oracle-mpc":
-        return ZoneMPCController(venv, oracle=True)
-    if spec.kind == "zone-planner":
-        return ZonePlannerController(venv)
+    if spec.kind in BASELINES:
+        return registry.make(spec.kind, venv)
     if spec.kind == "offline":
         from agents.learning.offline import OfflinePolicy
 
@@ -168,6 +143,17 @@ def make_policy(spec, venv):
 
         spec.policy = LearnedPolicy.load(spec.path, spec.algo)
     return spec.policy
+
+
+def expand(item: str) -> list[str]:
+    """A registered learned tuner's name as its shipped seeds, ``NAME.sK=ALGO:PATH``.
+
+    Any other ``--policies`` item is returned as it is.
+    """
+    if item in registry.names(learned=True):
+        s = registry.spec(item)
+        return [f"{item}.s{k}={s.algo}:{path}" for k, path in enumerate(s.runs, 1)]
+    return [item]
 
 
 def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
@@ -248,8 +234,6 @@ def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
 
 def episode_metrics(rec: dict) -> dict:
     """Per-episode metrics (arrays ``(n,)``)."""
-    from agents.learning.rl import domain_metrics
-
     return {
         "episode_reward": rec["reward"].sum(axis=1),
         **domain_metrics(
@@ -284,8 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--policies",
         default=f"conventional,fixed,zone-table,zone-adaptive,zone-oracle,zone-planner,ppo:{SHIPPED}",
-        help="comma-separated: conventional, fixed, zone-table, zone-adaptive, "
-        "zone-adaptive-cd, zone-mpc, zone-oracle, zone-oracle-mpc, zone-planner, "
+        help=f"comma-separated: a registered tuner ({', '.join(registry.names())}), "
         "ALGO:PATH, NAME=POLICY or NAME=PATH (module docstring)",
     )
     ap.add_argument(
@@ -362,7 +345,7 @@ def _door(args, ap):
             f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
             f"(0-{len(scen) - 1})"
         )
-    items = [s.strip() for s in args.policies.split(",") if s.strip()]
+    items = [e for s in args.policies.split(",") if s.strip() for e in expand(s.strip())]
     for d in args.sweep:
         try:
             items += sweep_items(Path(d))

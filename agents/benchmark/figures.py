@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.benchmark.report import KEY_METRICS, REFERENCE, SEED, group_mask, group_names, pool
+from agents.benchmark.report import REFERENCE, SEED, group_mask, group_names, pool
+from agents.common.metrics import KEY_METRICS
 from servo_env.common.fileio import atomic_write
 
 # One colour per policy in every figure; learned policies take the rest in order.

@@ -40,30 +40,10 @@ from scipy import stats
 
 from agents.benchmark.stats import REPS, aggregate, paired
 from agents.benchmark.stats import SEED as STATS_SEED
+from agents.common.metrics import HEADS, KEY_METRICS, METRICS, PAIRED_METRICS, TARGETS, ci95
 from agents.common.registry import BASELINES
 from servo_env.common.fileio import atomic_write_text
 
-METRICS = (
-    "episode_reward",
-    "time_in_zone_pct",
-    "zone_margin_db",
-    "gain_advantage_db",
-    "peak_margin_db",
-    "worst_peak_excess_db",
-    "travel",
-)
-HEADS = (
-    "episode reward",
-    "time in zone %",
-    "zone margin dB",
-    "gain adv. dB",
-    "peak margin dB",
-    "worst peak excess dB",
-    "travel",
-)
-KEY_METRICS = ("time_in_zone_pct", "zone_margin_db")
-# The paired comparisons: the key metrics, and the episode reward the env pays.
-PAIRED_METRICS = ("episode_reward", *KEY_METRICS)
 REFERENCE = "conventional"
 PLANNER = "zone-planner"  # the clairvoyant bound the gap closed is measured to
 FLOOR = "zone-table"  # the thesis's method: where the gap closed counts from
@@ -89,7 +69,6 @@ BASELINE_PAIRS = {
     "zone-oracle": ("zone-table", "zone-adaptive", "zone-mpc", "zone-oracle-mpc", PLANNER),
     "zone-oracle-mpc": ("zone-mpc", PLANNER),
 }
-TARGETS = {"time_in_zone_pct": 0.95, "zone_margin_db": 0.85}
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
 
 
@@ -118,13 +97,6 @@ def group_mask(groups, group):
     return np.ones(len(g), bool) if group == "all" else g == group
 
 
-def _ci95(x):
-    x = np.asarray(x, float)
-    if len(x) < 2 or np.all(x == x[0]):
-        return float(np.mean(x)), 0.0
-    return float(np.mean(x)), float(stats.t.ppf(0.975, len(x) - 1) * stats.sem(x))
-
-
 def summary_rows(pooled: dict, groups) -> list[dict]:
     """Per policy and group: each metric's mean and 95 % Student-t half-width.
 
@@ -142,7 +114,7 @@ def summary_rows(pooled: dict, groups) -> list[dict]:
                 "episodes": int(sel.sum()),
             }
             for k in METRICS:
-                mean, half = _ci95(m[k][:, sel].mean(axis=0))
+                mean, half = ci95(m[k][:, sel].mean(axis=0))
                 row[k], row[f"{k}_ci95"] = round(mean, 4), round(half, 4)
             rows.append(row)
     return rows
@@ -352,7 +324,7 @@ def write(
         "policy has several training runs).  `conventional` is the reference circuit: "
         "its 100 % and 0 dB hold by the zone's definition (not a result).",
         "",
-        "| policy | group | runs | n | " + " | ".join(HEADS) + " |",
+        "| policy | group | runs | n | " + " | ".join(HEADS.values()) + " |",
         "|" + "---|" * (4 + len(HEADS)),
     ]
     for r in tables["summary"]:

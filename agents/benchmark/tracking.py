@@ -6,7 +6,7 @@ one vector env per tuner, ``--sensors`` ideal or the rig's.  Per episode: the re
 (sum of the measured-error reward), the mean normalised tracking error measured and
 true.  The tuners: the conventional loop, ``fixed``, ``best-fixed``, the settling
 tables (``agents.baselines.tracking``), every ``--learned`` policy (default: the five
-shipped PPO seeds, pooled as one tuner ``ppo``), and two yardsticks: ``step-oracle``
+shipped PPO seeds, pooled as one tuner ``ppo-tracking``), and two yardsticks: ``step-oracle``
 (each step the grid tuning of best next-interval reward, simulated from the true
 state: clairvoyant one step ahead) and ``held-hindsight`` (per episode, the best
 return of any held tuning of the grid on that very episode; a time-varying tuner may
@@ -31,19 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.baselines.tracking import (
-    NOMINAL,
-    HeldTuning,
-    IdentifiedSettlingMap,
-    SettlingMapOracle,
-    StepOracle,
-    best_fixed_scored,
-    grid_records,
-    settling_table,
-)
+from agents.baselines.tracking import best_fixed_scored, grid_records
 from agents.benchmark.figures import colour_map, save_figure
 from agents.benchmark.report import SEED, csv_text
 from agents.benchmark.stats import aggregate, paired
+from agents.common import registry
 from agents.common.tracking_episodes import (
     HORIZON,
     TEST_SEED0,
@@ -56,11 +48,12 @@ SEED0 = TEST_SEED0
 # The five shipped seeds (agents/data/ppo_tracking/, docs/closed_loop.md): each run's
 # model of best validation return.
 LEARNED = ",".join(
-    f"ppo.s{k}=agents/data/ppo_tracking/s{k}/best/best_model.zip" for k in range(1, 6)
+    f"ppo-tracking.s{k}={path}"
+    for k, path in enumerate(registry.spec("ppo-tracking", registry.TRACKING).runs, 1)
 )
 YARDSTICK = "step-oracle"
 HINDSIGHT = "held-hindsight"
-PRIVILEGED = ("settling-map-oracle", YARDSTICK, HINDSIGHT)
+PRIVILEGED = (YARDSTICK, HINDSIGHT)
 
 
 def run(tuner, episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
@@ -71,18 +64,21 @@ def run(tuner, episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
 def tuners(eps: float, env_kwargs: dict, best=None) -> dict:
     """The benchmark's non-learned tuners: name -> (tuner, extra env options).
 
-    ``best``: the best-fixed tuning if already found (``best_fixed_scored``).
+    Each made by the registry (``agents.common.registry``); ``best``: the best-fixed
+    tuning if already found (``best_fixed_scored``).
     """
-    fixed = HeldTuning(*NOMINAL)
-    return {
-        "conventional": (fixed, {"circuit": "conventional"}),
-        "fixed": (fixed, {}),
-        "best-fixed": (best or best_fixed_scored(env_kwargs)[0], {}),
-        "settling-table": (settling_table(eps), {}),
-        "settling-map-identified": (IdentifiedSettlingMap(eps), {}),
-        "settling-map-oracle": (SettlingMapOracle(eps), {}),
-        YARDSTICK: (StepOracle(), {}),
-    }
+    args = {"best-fixed": (env_kwargs,), "settling-table": (eps,)}
+    out = {}
+    for name in registry.names(registry.TRACKING, learned=False):
+        s = registry.spec(name, registry.TRACKING)
+        if s.entry_point is None:
+            continue  # held-hindsight: computed from the grid's records (hindsight)
+        if name == "best-fixed" and best is not None:
+            out[name] = (best, dict(s.env_kwargs))
+            continue
+        tuner = registry.make(name, *args.get(name, ()), env_id=registry.TRACKING)
+        out[name] = (tuner, dict(s.env_kwargs))
+    return out
 
 
 def learned(spec: str, episodes: int, env_kwargs: dict) -> dict[str, dict[str, np.ndarray]]:
@@ -132,11 +128,11 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
         "`mean|v_i - phi| / 0.01`, measured (the tachometer through the sensor model) and "
         "true.  **gap closed**: `(R - R_best-fixed) / (R_step-oracle - R_best-fixed)` "
         "of the mean returns.  IQM: interquartile mean; intervals: 95 % stratified "
-        "bootstrap (rliable), over seeds x episodes for a learned tuner.  "
-        "Yardsticks, not tuners: `settling-map-oracle` reads the true load; "
-        "`step-oracle` simulates every grid tuning over the coming interval from the "
-        "true state and applies the best (clairvoyant one step ahead); `held-hindsight` "
-        "takes, per episode, the grid's best held tuning on that episode.",
+        "bootstrap, over seeds x episodes for a learned tuner.  "
+        "Yardsticks, not tuners: `step-oracle` simulates every grid tuning over the "
+        "coming interval from the true state and applies the best (clairvoyant one "
+        "step ahead); `held-hindsight` takes, per episode, the grid's best held tuning "
+        "on that episode.",
         "",
         "## Per tuner",
         "",

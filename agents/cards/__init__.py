@@ -2,9 +2,8 @@
 
 ``python -m agents.cards`` writes ``README.md`` (and ``validation.png`` where the run kept
 a validation history) into every shipped policy folder, ``agents/data/**/model.zip``'s
-folder: ``ppo_default``, ``ppo_seeds/s2`` .. ``s5``, ``ppo_rig``, ``student/s1`` .. ``s5``,
-``student_residual/s1`` .. ``s5``, ``residual_mpc/s1`` .. ``s5`` and ``student_mpc/s1`` ..
-``s5``.
+folder (``sources.SHIPPED_FOLDERS``, from the tuner registry): ``ppo/s1`` .. ``s5``,
+``student_mpc/s1`` .. ``s5``, ``ppo_rig/s1`` .. ``s5`` and ``residual_mpc/s1`` .. ``s5``.
 ``python -m agents.cards --check`` exits 1 if a card on disk is not what it would write.
 
 A card has the layout rl-zoo3 and huggingface_sb3 give theirs: YAML front matter

@@ -72,7 +72,7 @@ def main(argv=None) -> int:
             prog="python -m agents.cards zoo-export",
             description="Write a servo-train run folder in rl-zoo3's log layout (rl_zoo3.enjoy).",
         )
-        ap.add_argument("run", help="run folder (or its model.zip), e.g. agents/data/ppo_default")
+        ap.add_argument("run", help="run folder (or its model.zip), e.g. agents/data/ppo/s1")
         ap.add_argument("--out", required=True, help="rl-zoo3 log folder (enjoy's -f)")
         ap.add_argument("--exp-id", type=int, default=1, help="experiment number (default 1)")
         args = ap.parse_args(argv[1:])

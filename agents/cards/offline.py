@@ -12,17 +12,16 @@ import csv
 from pathlib import Path
 
 from agents.cards.sources import SNAPSHOT, CardError
+from agents.common.metrics import HEADS
 from agents.common.paths import DATA
 
 FOLDER = DATA / "offline"
 TUNERS = ("bc", "iql")
 NAMES = {"bc": "behaviour cloning", "iql": "implicit Q-learning (IQL)"}
 USED = {"bc": ("batch", "lr"), "iql": ("batch", "lr", "gamma", "tau", "beta")}
-METRICS = (
-    ("episode_reward", "episode reward"),
-    ("time_in_zone_pct", "time in zone %"),
-    ("zone_margin_db", "zone margin dB"),
-    ("travel", "travel"),
+# the card's columns, headed as the benchmark heads them
+METRICS = tuple(
+    (m, HEADS[m]) for m in ("episode_reward", "time_in_zone_pct", "zone_margin_db", "travel")
 )
 
 

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.cards.sources import Run, ci95
+from agents.cards.sources import Run
+from agents.common.metrics import ci95
 
 PNG = "validation.png"
 PLOT_VERSION = 1  # bump when the drawing changes, so that --check asks for a rerun

@@ -18,9 +18,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from agents.benchmark.markdown import md_tables
+from agents.common import registry
 from agents.common.paths import DATA, PACKAGE_ROOT
 from agents.runs.errors import RunError
 from agents.runs.history import HISTORY_FILE, read_history
@@ -179,18 +178,15 @@ class Run:
 
 # The shipped PPO runs trained before the finer atlas of 2026-12-15 shipped (scored by the
 # coarse one in training, by the shipped one in the benchmark).
-COARSE_ATLAS_RUNS = frozenset({"ppo_default", "ppo_rig", *(f"ppo_seeds/s{k}" for k in range(2, 6))})
+COARSE_ATLAS_RUNS = frozenset({"ppo/s1", "ppo_rig/s1", *(f"ppo/s{k}" for k in range(2, 6))})
 
 # The shipped SB3 policies (below agents/data): the ones make run benchmarks.
-SHIPPED_FOLDERS = (
-    "ppo_default",
-    "ppo_rig",
-    *(f"ppo_seeds/s{k}" for k in range(2, 6)),
-    *(f"ppo_rig_seeds/s{k}" for k in range(2, 6)),
-    *(f"student/s{k}" for k in range(1, 6)),
-    *(f"student_residual/s{k}" for k in range(1, 6)),
-    *(f"residual_mpc/s{k}" for k in range(1, 6)),
-    *(f"student_mpc/s{k}" for k in range(1, 6)),
+# The run folders of the registry's shipped SB3 tuners of ServoTuning, below agents/data.
+SHIPPED_FOLDERS = tuple(
+    str(Path(run).parent.relative_to("agents/data"))
+    for name in registry.names(learned=True)
+    if registry.spec(name).algo == "ppo"
+    for run in registry.spec(name).runs
 )
 
 
@@ -234,11 +230,3 @@ def read_run_folder(folder: Path, benches: list[Benchmark]) -> Run:
         pooled = bench.pooled().get(policy, [])
         return Run(folder, info, stats, history, sha, bench, label, policy, pooled)
     raise CardError(f"{rel} is not among the benchmarked models of {SNAPSHOT}")
-
-
-def ci95(x) -> tuple[float, float]:
-    """Mean and 95 % Student-t half-width of ``x`` (the benchmark's interval)."""
-    from scipy import stats
-
-    x = np.asarray(x, dtype=float)
-    return float(np.mean(x)), float(stats.t.ppf(0.975, len(x) - 1) * stats.sem(x))

@@ -1,7 +1,7 @@
 """SB3 callbacks of ``servo-train``: domain metrics, evaluation, atomic saving, signals.
 
 * :class:`DomainMetricsCallback` -- at each rollout's end, ``rollout/<metric>`` for
-  ``agents.learning.rl.DOMAIN_METRICS``, averaged over ``model.ep_info_buffer`` (the last 100
+  ``agents.common.metrics.DOMAIN_METRICS``, averaged over ``model.ep_info_buffer`` (the last 100
   episodes, as SB3's own ``rollout/ep_rew_mean``).
 * :class:`ServoEvalCallback` -- SB3's ``EvalCallback`` that also logs ``eval/<metric>``,
   prints each evaluation (step, mean return, time in zone) as it comes, writes
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from agents.learning.rl import DOMAIN_METRICS
+from agents.common.metrics import DOMAIN_METRICS
 from agents.runs import model_set
 from agents.runs.history import best_mean_return, empty_history, write_history
 

@@ -27,9 +27,8 @@ import time
 import numpy as np
 import torch
 
-from agents.baselines.controllers import ZoneTableController
-from agents.baselines.receding import ZoneMPCController
 from agents.baselines.search import TuningSearch, margin_torch
+from agents.common import registry
 from agents.common.paths import HYPERPARAMS
 from servo_env.envs.interface import info_conditions, interface_of, layers
 
@@ -37,11 +36,11 @@ from servo_env.envs.interface import info_conditions, interface_of, layers
 class OracleTeacher:
     """The privileged teacher's action for the condition each env is in.
 
-    ``kind``: ``"zone-oracle"`` (the greedy oracle,
-    ``ZoneTableController(oracle=True)``: the atlas's best tuning at the true
-    condition) or ``"zone-oracle-mpc"`` (``agents.baselines.receding``: the
-    receding-horizon plan at the true condition from the set-points applied now,
-    which the rate limits make the better teacher).  Fed the infos directly.
+    ``kind``: the registered tuner (``agents.common.registry``) ``"zone-oracle"`` (the
+    greedy oracle: the atlas's best tuning at the true condition) or
+    ``"zone-oracle-mpc"`` (``agents.baselines.receding``: the receding-horizon plan at
+    the true condition from the set-points applied now, which the rate limits make the
+    better teacher).  Fed the infos directly.
     """
 
     KINDS = ("zone-oracle", "zone-oracle-mpc")
@@ -50,11 +49,7 @@ class OracleTeacher:
         if kind not in self.KINDS:
             raise ValueError(f"teacher must be one of {self.KINDS}; got {kind!r}")
         self.kind = kind
-        self.oracle = (
-            ZoneMPCController(base_env, oracle=True)
-            if kind == "zone-oracle-mpc"
-            else ZoneTableController(base_env, oracle=True)
-        )
+        self.oracle = registry.make(kind, base_env)
         self.layout = interface_of(base_env).observations
 
     def __call__(self, infos) -> np.ndarray:

@@ -35,9 +35,13 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from agents.baselines.controllers import ZoneAdaptiveController
-from agents.baselines.receding import ZoneMPCController
-from agents.runs.hyperparams import RESIDUAL_BASES, RESIDUAL_TARGETS, check_residual_scale
+from agents.common import registry
+from agents.runs.hyperparams import (
+    RESIDUAL_BASES,
+    RESIDUAL_TARGETS,
+    check_base_flags,
+    check_residual_scale,
+)
 from servo_env.envs.interface import INFO_CONDITION, OBS_BOUND, T_SCALE
 from servo_env.model.oil import T_NOMINAL
 
@@ -54,14 +58,12 @@ BASES = RESIDUAL_BASES
 class ResidualTuning(VecEnvWrapper):
     """``zone-adaptive`` plus the policy's correction (module docstring).
 
-    ``base``: ``"zone-adaptive"`` (the window identifier), ``"zone-adaptive-cd"``
-    (the window dropped after a detected jump, ``RestartingIdentifier``) or
-    ``"zone-mpc"`` (that identification, then the receding-horizon plan of
-    ``agents.baselines.receding``).  ``input_fit``: the base reads the input from the
-    command's sine fit (``agents.baselines.input_fit``), as the benchmark's
-    ``zone-adaptive-cd`` and ``zone-mpc`` do; off, the window's envelope (what the runs
-    before it were trained on).  ``load_ramp``: the base's torque balance lets the load
-    ramp over the window (likewise).
+    ``base``: the registered tuner it corrects (``agents.common.registry``):
+    ``"zone-adaptive"`` (the thesis's on-line computer) or ``"zone-mpc"`` (its
+    identification restarting after a jump, the input from the command's sine fit, the
+    load let ramp, then the receding-horizon plan of ``agents.baselines.receding``).
+    ``input_fit`` / ``load_ramp``: may be named only as the base has them
+    (``ValueError`` otherwise), as the configs of the runs trained with them do.
     """
 
     def __init__(
@@ -70,8 +72,8 @@ class ResidualTuning(VecEnvWrapper):
         scale: float = 0.25,
         base: str = "zone-adaptive",
         corrects: str = "action",
-        input_fit: bool = False,
-        load_ramp: bool = False,
+        input_fit: bool | None = None,
+        load_ramp: bool | None = None,
     ):
         self.scale = check_residual_scale(scale)
         if base not in BASES:
@@ -82,16 +84,9 @@ class ResidualTuning(VecEnvWrapper):
             )
         self.base = base
         self.corrects = corrects
-        ident = {"input_fit": input_fit, "load_ramp": load_ramp}
-        for name, v in ident.items():
-            if not isinstance(v, bool):
-                raise ValueError(f"residual {name} must be True or False; got {v!r}")
-        self.input_fit, self.load_ramp = input_fit, load_ramp
-        self.ctrl = (
-            ZoneMPCController(venv, **ident)
-            if base == "zone-mpc"
-            else ZoneAdaptiveController(venv, restart=base == "zone-adaptive-cd", **ident)
-        )
+        named = {"input_fit": input_fit, "load_ramp": load_ramp}
+        check_base_flags(base, {k: v for k, v in named.items() if v is not None})
+        self.ctrl = registry.make(base, venv)
         n = venv.observation_space.shape[0] + EXTRAS
         space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
         dim = 4 if corrects == "condition" else 2

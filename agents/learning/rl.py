@@ -4,7 +4,7 @@ Training stack (``make_vec_env``), innermost first::
 
     ServoTuningVecEnv   the native batched env (one plant-core call per step)
     ServoMonitor        SB3's VecMonitor, whose ``info["episode"]`` also carries the episode's
-                        domain metrics (``DOMAIN_METRICS``), the benchmark's definitions
+                        domain metrics (``agents.common.metrics``), the benchmark's definitions
     VecFrameStack       the last ``frame_stack`` observations: the condition (input,
                         load, oil) is only partly visible in one 0.1 s interval
     VecNormalize        observation normalisation (rewards left in dB); outermost, as
@@ -24,21 +24,13 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
+from agents.common.metrics import domain_metrics
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.residual import ResidualTuning
 from agents.runs import errors, hyperparams, model_set
 from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID, TRACKING_ID
-
-DOMAIN_METRICS = (
-    "time_in_zone_pct",
-    "zone_margin_db",
-    "gain_advantage_db",
-    "peak_margin_db",
-    "worst_peak_excess_db",
-    "travel",
-)
 
 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> dict:
@@ -50,22 +42,6 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}; got {algo!r}")
     return hyperparams.read_hyperparams(Path(path) if path else HYPERPARAMS / f"{algo}.yml", env_id)
-
-
-def domain_metrics(in_zone, zone_margin, gain_adv, peak_margin, travel, axis=-1) -> dict:
-    """An episode's domain metrics from its per-step values.
-
-    The benchmark's definitions, shared by ``ServoMonitor`` and
-    ``agents.benchmark.evaluate.episode_metrics``.
-    """
-    return {
-        "time_in_zone_pct": 100.0 * np.mean(in_zone, axis=axis),
-        "zone_margin_db": np.mean(zone_margin, axis=axis),
-        "gain_advantage_db": np.mean(gain_adv, axis=axis),
-        "peak_margin_db": np.mean(peak_margin, axis=axis),
-        "worst_peak_excess_db": np.maximum(0.0, -np.asarray(peak_margin)).max(axis=axis),
-        "travel": np.sum(travel, axis=axis),
-    }
 
 
 _STEP_KEYS = ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db", "travel")

@@ -1,8 +1,8 @@
 """Train an RL tuning policy on servo_env/ServoTuning-v1 (``servo-train``, ``python train.py``).
 
-    servo-train --algo ppo --seed 1 --out runs/ppo_default
-    servo-train --resume runs/ppo_default            # newest complete model of the run
-    servo-train --resume runs/ppo_default/best/best_model.zip --out runs/from_best
+    servo-train --algo ppo --seed 1 --out runs/ppo_s1
+    servo-train --resume runs/ppo_s1            # newest complete model of the run
+    servo-train --resume runs/ppo/s1/best/best_model.zip --out runs/from_best
     servo-train --conf-file C.yml --init-policy agents/data/student_residual/s1/model.zip
 
 ``--init-policy`` starts a new run (its own hyperparameters) from another run's policy:
@@ -294,13 +294,14 @@ def _main(argv, stop: StopOnSignal) -> int:
     from stable_baselines3.common.utils import set_random_seed
 
     from agents.common import scenario_sets
+    from agents.common.metrics import DOMAIN_METRICS
     from agents.learning.callbacks import (
         AtomicCheckpointCallback,
         DomainMetricsCallback,
         ProgressPrinter,
         ServoEvalCallback,
     )
-    from agents.learning.rl import DOMAIN_METRICS, algo_class, make_vec_env
+    from agents.learning.rl import algo_class, make_vec_env
     from agents.learning.start import load_policy_weights, zero_mean_action
 
     torch.set_num_threads(1)  # the plant core and torch share two cores (README, "Training")

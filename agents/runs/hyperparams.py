@@ -13,6 +13,7 @@ from pathlib import Path
 
 import yaml
 
+from agents.common import registry
 from agents.runs.errors import RunError
 from agents.runs.expressions import parse_expression
 from agents.runs.zoo_yaml import read_yaml
@@ -59,14 +60,32 @@ class Resolved:
     critic_warmup: int = 0  # rollouts that fit the critic alone first (agents.learning.warmup)
 
 
-RESIDUAL_BASES = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc")  # agents.learning.residual.BASES
+# The registered tuners (agents.common.registry) a residual policy may correct.
+RESIDUAL_BASES = ("zone-adaptive", "zone-mpc")
 # What the policy corrects: the base's action, or the condition it identified (the base
 # then tunes at the corrected condition).
 RESIDUAL_TARGETS = ("action", "condition")
-# The base's identification options (agents.baselines.identification), each off unless
-# named: the runs trained before an option existed resolve, and act, as they did.
+# The base's identification options (agents.baselines.identification): the base is the
+# registered tuner, so a flag may be named only as that tuner has it.
 RESIDUAL_IDENT_FLAGS = ("input_fit", "load_ramp")
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
+
+
+def check_base_flags(base: str, flags: dict) -> None:
+    """``ValueError`` unless each named identification flag is ``base``'s registered one.
+
+    ``base`` is the registered tuner of that name (``agents.common.registry``), so
+    ``input_fit`` / ``load_ramp`` are descriptions of it, never switches.
+    """
+    registered = registry.spec(base).kwargs
+    for name, v in flags.items():
+        if not isinstance(v, bool):
+            raise ValueError(f"residual {name} must be True or False; got {v!r}")
+        if v != registered.get(name, False):
+            raise ValueError(
+                f"residual base {base!r} is the registered tuner, whose {name} is "
+                f"{registered.get(name, False)}; got {name}={v}"
+            )
 
 
 def check_residual_scale(scale) -> float:
@@ -156,17 +175,18 @@ def resolve(raw: dict) -> Resolved:
         corrects = residual.get("corrects", "action")
         if corrects not in RESIDUAL_TARGETS:
             raise RunError(f"residual corrects must be one of {RESIDUAL_TARGETS}; got {corrects!r}")
-        flags = {f: residual.get(f, False) for f in RESIDUAL_IDENT_FLAGS}
-        for name, v in flags.items():
-            if not isinstance(v, bool):
-                raise RunError(f"residual {name} must be True or False; got {v!r}")
+        flags = {f: residual[f] for f in RESIDUAL_IDENT_FLAGS if f in residual}
+        try:
+            check_base_flags(base, flags)
+        except ValueError as e:
+            raise RunError(str(e)) from None
         try:
             residual = {"scale": check_residual_scale(residual.get("scale", 0.25)), "base": base}
         except ValueError as e:
             raise RunError(str(e)) from None
         if corrects != "action":  # the default stays out: older runs resolve as they did
             residual["corrects"] = corrects
-        residual.update({f: True for f, on in flags.items() if on})  # likewise
+        residual.update(flags)  # as named: a run's config resolves as it was written
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise RunError(f"env_kwargs must be a mapping; got {env_kwargs!r}")
