@@ -15,8 +15,8 @@ $(STAMP): pyproject.toml constraints-cpu.txt
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python evaluate.py --policies $(BASELINES),$(PPO_SEEDS),$(STUDENT_SEEDS),$(RESIDUAL_SEEDS),$(STUDENT_MPC_SEEDS),$(OFFLINE) --out report
-	$(BIN)/python evaluate.py --policies $(BASELINES),$(RIG_PPO_SEEDS),$(RESIDUAL_SEEDS),$(RESIDUAL_MPC_SEEDS) $(REALISTIC) --out report/realistic
+	$(BIN)/python evaluate.py --policies $(IDEAL) --out report
+	$(BIN)/python evaluate.py --policies $(REALISTIC_SET) $(REALISTIC) --out report/realistic
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
 	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
@@ -28,27 +28,13 @@ run: $(STAMP)
 	$(BIN)/python -m agents.benchmark.tracking --out report/tracking
 	$(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
 
-BASELINES := conventional,fixed,zone-table,zone-adaptive,zone-adaptive-cd,zone-mpc,zone-oracle,zone-oracle-mpc,zone-planner
-# Five training seeds of the default PPO run (seed 1 is the shipped policy).
-PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_default/model.zip,ppo.s2=ppo:agents/data/ppo_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_seeds/s5/model.zip
-# Five training seeds of the default PPO run in the realistic setting (servo-train --algo ppo
-# -conf agents/data/ppo_rig/config.yml --seed K; seed 1 is agents/data/ppo_rig).
-RIG_PPO_SEEDS := ppo.s1=ppo:agents/data/ppo_rig/model.zip,ppo.s2=ppo:agents/data/ppo_rig_seeds/s2/model.zip,ppo.s3=ppo:agents/data/ppo_rig_seeds/s3/model.zip,ppo.s4=ppo:agents/data/ppo_rig_seeds/s4/model.zip,ppo.s5=ppo:agents/data/ppo_rig_seeds/s5/model.zip
-# Five seeds of the oracle's student (python -m agents.learning.imitation --conf-file agents/hyperparams/ppo_identified.yml).
-STUDENT_SEEDS := student.s1=ppo:agents/data/student/s1/model.zip,student.s2=ppo:agents/data/student/s2/model.zip,student.s3=ppo:agents/data/student/s3/model.zip,student.s4=ppo:agents/data/student/s4/model.zip,student.s5=ppo:agents/data/student/s5/model.zip
-# Five seeds of the residual student, correcting zone-adaptive-cd (python -m agents.learning.imitation
-# --conf-file agents/hyperparams/student_residual.yml); trained in the ideal setting.
-RESIDUAL_SEEDS := student-residual.s1=ppo:agents/data/student_residual/s1/model.zip,student-residual.s2=ppo:agents/data/student_residual/s2/model.zip,student-residual.s3=ppo:agents/data/student_residual/s3/model.zip,student-residual.s4=ppo:agents/data/student_residual/s4/model.zip,student-residual.s5=ppo:agents/data/student_residual/s5/model.zip
-# Five seeds of the residual student of zone-mpc, trained in the ideal setting
-# (python -m agents.learning.imitation --conf-file agents/hyperparams/student_residual_mpc.yml).
-STUDENT_MPC_SEEDS := student-mpc.s1=ppo:agents/data/student_mpc/s1/model.zip,student-mpc.s2=ppo:agents/data/student_mpc/s2/model.zip,student-mpc.s3=ppo:agents/data/student_mpc/s3/model.zip,student-mpc.s4=ppo:agents/data/student_mpc/s4/model.zip,student-mpc.s5=ppo:agents/data/student_mpc/s5/model.zip
-# Five seeds of residual PPO on zone-mpc, trained in the realistic setting from zero correction
-# (servo-train --conf-file agents/hyperparams/ppo_residual_mpc.yml --seed K).
-RESIDUAL_MPC_SEEDS := residual-mpc.s1=ppo:agents/data/residual_mpc/s1/model.zip,residual-mpc.s2=ppo:agents/data/residual_mpc/s2/model.zip,residual-mpc.s3=ppo:agents/data/residual_mpc/s3/model.zip,residual-mpc.s4=ppo:agents/data/residual_mpc/s4/model.zip,residual-mpc.s5=ppo:agents/data/residual_mpc/s5/model.zip
-# Two offline tuners trained from the oracle's Minari dataset alone, five training seeds each,
-# labelled by seed (python -m agents.datasets, then python -m agents.learning.offline --seed K;
-# docs/datasets.md).
-OFFLINE := bc.s0=offline:agents/data/offline/bc.pt,bc.s1=offline:agents/data/offline/bc_s1.pt,bc.s2=offline:agents/data/offline/bc_s2.pt,bc.s3=offline:agents/data/offline/bc_s3.pt,bc.s4=offline:agents/data/offline/bc_s4.pt,iql.s0=offline:agents/data/offline/iql.pt,iql.s1=offline:agents/data/offline/iql_s1.pt,iql.s2=offline:agents/data/offline/iql_s2.pt,iql.s3=offline:agents/data/offline/iql_s3.pt,iql.s4=offline:agents/data/offline/iql_s4.pt
+# The benchmark's lean sets (agents/common/registry.py names each tuner; a learned
+# tuner's name stands for its five shipped seeds). Ideal: the reference, the thesis's
+# tunings and on-line computer, the best causal model-based tuner, the greedy yardstick,
+# the clairvoyant bound, PPO alone, the best student and the offline tuners.
+IDEAL := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo,student-mpc,bc,iql
+# Realistic: the same baselines, PPO trained there and residual PPO on zone-mpc.
+REALISTIC_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo-rig,residual-mpc
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
 

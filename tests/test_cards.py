@@ -33,42 +33,30 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data"
 PY = sys.executable
 FOLDERS = [
-    "ppo_default",
-    "ppo_rig",
-    "ppo_seeds/s2",
-    "ppo_seeds/s3",
-    "ppo_seeds/s4",
-    "ppo_seeds/s5",
-    *(f"ppo_rig_seeds/s{k}" for k in range(2, 6)),
-    "student/s1",
-    "student/s2",
-    "student/s3",
-    "student/s4",
-    "student/s5",
-    *(f"student_residual/s{k}" for k in range(1, 6)),
-    *(f"residual_mpc/s{k}" for k in range(1, 6)),
+    *(f"ppo/s{k}" for k in range(1, 6)),
     *(f"student_mpc/s{k}" for k in range(1, 6)),
+    *(f"ppo_rig/s{k}" for k in range(1, 6)),
+    *(f"residual_mpc/s{k}" for k in range(1, 6)),
 ]
 PM = re.compile(r"^(-?[\d.]+) ± ([\d.]+)$")
 
 
 def _makefile_labels() -> dict[str, str]:
-    """``{folder below agents/data: benchmark label}`` from the Makefile's seed lists."""
+    """``{folder below agents/data: benchmark label}`` of the Makefile's benchmark sets.
+
+    A learned tuner's name stands for its registered seeds, ``NAME.sK``.
+    """
+    from agents.benchmark.evaluate import expand
+
     text = (ROOT / "Makefile").read_text(encoding="utf-8")
     out = {}
-    for var in (
-        "PPO_SEEDS",
-        "RIG_PPO_SEEDS",
-        "STUDENT_SEEDS",
-        "RESIDUAL_SEEDS",
-        "STUDENT_MPC_SEEDS",
-        "RESIDUAL_MPC_SEEDS",
-    ):
+    for var in ("IDEAL", "REALISTIC_SET"):
         value = re.search(rf"^{var} := (.*)$", text, re.M)[1]
-        for item in value.split(","):
-            label, _, spec = item.partition("=")
-            path = spec.split(":", 1)[1]
-            out[str(Path(path).parent.relative_to("agents/data").as_posix())] = label
+        for item in (e for name in value.split(",") for e in expand(name)):
+            label, eq, spec = item.partition("=")
+            kind, _, path = spec.partition(":")
+            if eq and kind == "ppo":
+                out[str(Path(path).parent.relative_to("agents/data").as_posix())] = label
     return out
 
 
@@ -77,7 +65,7 @@ LABELS = _makefile_labels()
 
 def _expected(folder: str) -> tuple[str, str]:
     """(summary CSV, policy row) that holds ``folder``'s benchmark figures."""
-    if folder == "ppo_rig" or folder.startswith(("ppo_rig_seeds/", "residual_mpc/")):
+    if folder.startswith(("ppo_rig/", "residual_mpc/")):
         # trained and benchmarked in the realistic setting (make run's second pass)
         return "realistic_results.csv", LABELS[folder].split(".s")[0]
     return "results.csv", LABELS[folder].split(".s")[0]
@@ -125,7 +113,7 @@ def test_check_finds_stale_cards_and_figures(tmp_path, monkeypatch, capsys):
     """``write`` then ``stale`` on a copy: nothing; an edited card, a figure of another
     history and a figure where there is no history are each reported, and rewritten."""
     benches = benchmarks()
-    run = read_run_folder(ROOT / "agents" / "data" / "ppo_seeds" / "s2", benches)
+    run = read_run_folder(ROOT / "agents" / "data" / "ppo" / "s2", benches)
     copy = dataclasses.replace(run, folder=tmp_path)
     for f in run.folder.iterdir():
         if f.name not in ("README.md", PNG):
@@ -185,7 +173,7 @@ def test_card_figures_are_the_snapshots(folder):
         for cell, col in zip(r[4:], metric_cols, strict=True):
             assert PM.match(cell), cell
             _rounds(cell, row[col], row[col + "_ci95"])
-    if policy in ("ppo", "student"):
+    if policy in ("ppo", "student-mpc"):
         assert f"These figures pool the {rows['all']['runs']} seeds of `{policy}`" in text
 
 
@@ -222,7 +210,7 @@ def test_card_facts_are_the_folders(folder):
     assert f"ppo:agents/data/{folder}/model.zip" in text
     # a residual base that identifies as an older one says so, option by option
     resid = str(read_yaml(run / "config.yml").get(ENV_ID, {}).get("residual") or "")
-    if "base='zone-adaptive-cd'" in resid or "base='zone-mpc'" in resid:
+    if "base='zone-mpc'" in resid:
         for flag, older in (
             ("input_fit=True", "reads the input from the window's envelope"),
             ("load_ramp=True", "holds the load constant over the window"),
@@ -235,7 +223,7 @@ def test_card_is_a_hugging_face_model_card():
     from huggingface_hub import ModelCard
     from huggingface_sb3.push_to_hub import _generate_metadata
 
-    path = ROOT / "agents" / "data" / "ppo_default" / "README.md"
+    path = ROOT / "agents" / "data" / "ppo/s1" / "README.md"
     card = ModelCard.load(path)
     theirs = _generate_metadata("PPO", ENV_ID, 0.0, 0.0).to_dict()
     assert card.data.library_name == theirs["library_name"]
@@ -252,7 +240,7 @@ def test_card_is_a_hugging_face_model_card():
     assert reward.dataset_split == "test"
 
 
-@pytest.mark.parametrize("folder", ["ppo_default", "ppo_rig", "student/s1"])
+@pytest.mark.parametrize("folder", ["ppo/s1", "ppo_rig/s1", "student_mpc/s1"])
 def test_card_snippet_runs(folder, monkeypatch, capsys):
     """The card's Python block, executed as it stands, with the env's episodes cut to 5
     steps: it loads this folder's model in its env options and runs one episode."""
@@ -311,7 +299,7 @@ def _zoo_env_and_model(out: Path, seed: int):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("folder", ["ppo_default", "ppo_rig", "student/s2"])
+@pytest.mark.parametrize("folder", ["ppo/s1", "ppo_rig/s1", "student_mpc/s2"])
 def test_zoo_export_acts_as_the_run(folder, tmp_path):
     """The export's files, read by rl-zoo3's loader, give the same observations and
     actions as the run folder through ``LearnedPolicy``, across an episode's end."""
@@ -352,7 +340,7 @@ def test_zoo_export_acts_as_the_run(folder, tmp_path):
 
 
 def test_zoo_export_refuses(tmp_path, capsys):
-    run = ROOT / "agents" / "data" / "student" / "s1"
+    run = ROOT / "agents" / "data" / "student_mpc" / "s1"
     zoo_export(run, tmp_path / "zoo")
     with pytest.raises(CardError, match="exists already"):
         zoo_export(run, tmp_path / "zoo")
@@ -380,7 +368,7 @@ def test_enjoy_runs_the_export(tmp_path):
     from agents.learning.rl import LearnedPolicy
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
-    export, enjoy = _enjoy_commands(_card("ppo_default"))
+    export, enjoy = _enjoy_commands(_card("ppo/s1"))
     assert export[1:4] == ["-m", "agents.cards", "zoo-export"]
     assert export[-2] == "--out"
     assert enjoy[1:3] == ["-m", "rl_zoo3.enjoy"]
@@ -399,7 +387,7 @@ def test_enjoy_runs_the_export(tmp_path):
     assert f"Mean episode length: {MAX_EPISODE_STEPS:.2f} +/- 0.00" in r.stdout
     printed = float(re.search(r"Mean reward: (-?[\d.]+) \+/- ", r.stdout)[1])
     # the same episodes through the project's own stack (enjoy's default --seed 0)
-    policy = LearnedPolicy.load(ROOT / "agents" / "data" / "ppo_default" / "model.zip", "ppo")
+    policy = LearnedPolicy.load(ROOT / "agents" / "data" / "ppo/s1" / "model.zip", "ppo")
     venv = ServoTuningVecEnv(num_envs=1)
     venv.seed(0)
     venv = policy.wrap(venv)

@@ -1,4 +1,4 @@
-"""The restarting identifier (zone-adaptive-cd): quiet when nothing jumps, quick when it does."""
+"""The restarting identifier (zone-mpc's): quiet when nothing jumps, quick when it does."""
 
 import re
 
@@ -86,18 +86,18 @@ def test_evaluate_knows_it_and_reports_the_recovery(tmp_path):
 
     assert EVAL_SEED == 2026
     out = tmp_path / "r"
-    evaluate.main(["--policies", "zone-adaptive,zone-adaptive-cd", "--out", str(out),
+    evaluate.main(["--policies", "zone-adaptive,zone-mpc", "--out", str(out),
                    "--horizon", "40"])  # fmt: skip
     text = (out / "results.md").read_text()
-    assert "zone-adaptive-cd after the " in text
-    assert "| zone-adaptive-cd | zone-adaptive | all | episode_reward |" in text
+    assert "zone-mpc after the " in text
+    assert "| zone-mpc | zone-adaptive | all | episode_reward |" in text
 
 
 def test_a_run_without_jumps_notes_no_recovery_and_no_nan(tmp_path):
     from agents.benchmark import evaluate
 
     out = tmp_path / "r"
-    evaluate.main(["--policies", "zone-adaptive-cd", "--out", str(out), "--horizon", "2"])
+    evaluate.main(["--policies", "zone-mpc", "--out", str(out), "--horizon", "2"])
     text = (out / "results.md").read_text()
     assert "after the" not in text
     assert not re.search(r"\bnan\b", text, re.IGNORECASE)

@@ -28,12 +28,10 @@ RAMP = {"input_fit": True, "load_ramp": True}
     ("base", "corrects", "ident"),
     [
         ("zone-mpc", "condition", {}),
-        ("zone-adaptive-cd", "condition", {}),
+        ("zone-adaptive", "condition", {}),
         ("zone-mpc", "action", {}),
-        ("zone-mpc", "action", FIT),
-        ("zone-adaptive-cd", "condition", FIT),
         ("zone-mpc", "action", RAMP),
-        ("zone-adaptive-cd", "action", RAMP),
+        ("zone-adaptive", "action", {}),
     ],
 )
 def test_zero_correction_is_the_base_step_for_step(base, corrects, ident):
@@ -41,17 +39,16 @@ def test_zero_correction_is_the_base_step_for_step(base, corrects, ident):
 
     plain = fresh()
     ctrl = (
-        ZoneMPCController(plain, **ident)
-        if base == "zone-mpc"
-        else ZoneAdaptiveController(plain, restart=True, **ident)
+        ZoneMPCController(plain, **RAMP) if base == "zone-mpc" else ZoneAdaptiveController(plain)
     )
     obs, starts = plain.reset(), np.ones(2, bool)
     wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects, **ident)
     width = 4 if corrects == "condition" else 2
     assert wrapped.action_space.shape == (width,)
     wrapped.reset()
-    assert (wrapped.ctrl._ident.sine is not None) is ident.get("input_fit", False)
-    assert wrapped.ctrl._ident.load_ramp is ident.get("load_ramp", False)
+    # the base is the registered tuner, named flags or not
+    assert (wrapped.ctrl._ident.sine is not None) is (base == "zone-mpc")
+    assert wrapped.ctrl._ident.load_ramp is (base == "zone-mpc")
     for _ in range(6):
         act, _ = ctrl.predict(obs, episode_start=starts)
         obs, r, starts, _ = plain.step(act)

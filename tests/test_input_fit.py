@@ -132,7 +132,7 @@ def test_the_benchmarks_identifying_tuners_fit_the_input():
     from agents.benchmark.evaluate import make_policy
 
     venv = make_eval_env([ramps()], 10)
-    for name, fit in (("zone-adaptive", False), ("zone-adaptive-cd", True), ("zone-mpc", True)):
+    for name, fit in (("zone-adaptive", False), ("zone-mpc", True)):
         pol = make_policy(name, venv)
         run_policy(pol, venv, 2)
         assert (pol._ident.sine is not None) is fit, name
@@ -154,7 +154,7 @@ def test_the_trial_record_agrees_with_the_benchmark_snapshot():
     trial = json.loads((data / "identification_trials.json").read_text())
     for setting, name in (("ideal", "results.csv"), ("realistic", "realistic_results.csv")):
         rows = {r["policy"]: r for r in csv.DictReader((data / name).open()) if r["group"] == "all"}
-        for tuner in ("zone-adaptive-cd", "zone-mpc"):
+        for tuner in ("zone-mpc",):
             row, fit = rows[tuner], trial[setting][tuner]["ramp"]
             for metric in ("episode_reward", "time_in_zone_pct", "zone_margin_db"):
                 tol = 0.03 * float(row[f"{metric}_ci95"]) + 1e-4

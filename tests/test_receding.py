@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 from benchmark_helpers import REALISTIC, started
 
+from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.planner import ZonePlanner
 from agents.baselines.receding import RecedingPlanner, ZoneMPCController
 from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
+from agents.common.registry import IDENTIFICATION
 from agents.learning import imitation
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import ZoneMarginReward
@@ -52,9 +54,14 @@ def test_it_is_causal_bounded_by_the_planner_and_above_the_greedy_oracle(test_se
     scen = test_set[0][:6]
     kw = REALISTIC if setting == "realistic" else {}
     earned = {}
-    for name in ("zone-oracle", "zone-oracle-mpc", "zone-mpc", "zone-adaptive-cd", "zone-planner"):
+    for name in ("zone-oracle", "zone-oracle-mpc", "zone-mpc", "greedy", "zone-planner"):
         venv = make_eval_env(scen, 200, kw)
-        pol = make_policy(name, venv)
+        # greedy: zone-mpc's identification, the atlas's best tuning at it
+        pol = (
+            ZoneAdaptiveController(venv, restart=True, **IDENTIFICATION)
+            if name == "greedy"
+            else make_policy(name, venv)
+        )
         earned[name] = run_policy(pol, venv, 200)["reward"].sum(axis=1)
     for name in ("zone-oracle-mpc", "zone-mpc"):
         assert (earned[name] <= earned["zone-planner"] + 1e-4).all()
@@ -63,7 +70,7 @@ def test_it_is_causal_bounded_by_the_planner_and_above_the_greedy_oracle(test_se
     gain = (earned["zone-oracle-mpc"] - earned["zone-oracle"]).mean()
     assert gain > (10.0 if setting == "realistic" else 0.3)
     # and the causal one beats the greedy one of the same identification
-    assert (earned["zone-mpc"] - earned["zone-adaptive-cd"]).mean() > 0.3
+    assert (earned["zone-mpc"] - earned["greedy"]).mean() > 0.3
 
 
 def test_it_identifies_unless_it_is_the_oracle():

@@ -93,10 +93,10 @@ def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     from agents.learning import imitation
     from agents.learning.rl import make_vec_env
 
-    venv = make_vec_env(2, 5, frame_stack=4, residual={"scale": 0.25, "base": "zone-adaptive-cd"})
+    venv = make_vec_env(2, 5, frame_stack=4, residual={"scale": 0.25, "base": "zone-adaptive"})
     resid = imitation.residual_of(venv)
     assert isinstance(resid, ResidualTuning)
-    assert resid.base == "zone-adaptive-cd"
+    assert resid.base == "zone-adaptive"
     model = tiny_ppo(venv)
     start.zero_mean_action(model)
     teacher = imitation.OracleTeacher(venv.unwrapped)
@@ -110,7 +110,7 @@ def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     out = tmp_path / "rs"
     conf = tmp_path / "rs.yml"
     hp = dict(TINY_PPO["servo_env/ServoTuning-v1"])
-    hp["residual"] = "dict(scale=0.25, base='zone-adaptive-cd')"
+    hp["residual"] = "dict(scale=0.25, base='zone-adaptive')"
     hp["normalize"] = False
     hp["policy_kwargs"] = (
         hp["policy_kwargs"]
@@ -121,7 +121,7 @@ def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     args = ["--conf-file", str(conf), "--out", str(out), "--rounds", "1"]
     assert imitation.main([*args, "--steps-per-round", "4", "--epochs", "1"]) == 0
     pol = LearnedPolicy.load(out / "model.zip")
-    assert pol.checked.info.resolved.residual == {"scale": 0.25, "base": "zone-adaptive-cd"}
+    assert pol.checked.info.resolved.residual == {"scale": 0.25, "base": "zone-adaptive"}
     assert isinstance(pol.wrap(fresh(n=2)).venv, ResidualTuning)
 
 

@@ -25,7 +25,7 @@ from agents.runs.expressions import parse_expression
 from agents.runs.manifest import write_manifest
 
 REPO = Path(__file__).resolve().parent.parent
-SHIPPED = REPO / "agents" / "data" / "ppo_default"
+SHIPPED = REPO / "agents" / "data" / "ppo/s1"
 ENV = "servo_env/ServoTuning-v1"
 # the tool tests' tiny PPO run, half as long: two validations at 512 and 1024 steps
 TINY = {ENV: {**TINY_PPO[ENV], "n_timesteps": 1024}}

@@ -588,7 +588,7 @@ def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypa
         evaluate.main(
             [
                 "--policies",
-                "ppo:agents/data/ppo_default/model.zip",
+                "ppo:agents/data/ppo/s1/model.zip",
                 "--scenarios",
                 "val",
                 "--horizon",
@@ -603,10 +603,10 @@ def test_evaluate_finds_the_shipped_policy_from_any_directory(tmp_path, monkeypa
 
 
 def test_shipped_folder_reads_as_a_run():
-    pol = LearnedPolicy.load(REPO / "agents" / "data" / "ppo_default" / "model.zip")
+    pol = LearnedPolicy.load(REPO / "agents" / "data" / "ppo/s1" / "model.zip")
     assert pol.algo == "ppo"
     assert pol.frame_stack == 4
-    raw = hyperparams.read_hyperparams(REPO / "agents" / "data" / "ppo_default" / "config.yml")
+    raw = hyperparams.read_hyperparams(REPO / "agents" / "data" / "ppo/s1" / "config.yml")
     assert raw["learning_rate"] == "lin_5e-4"
     kwargs = hyperparams.resolve(raw).model_kwargs["policy_kwargs"]
     assert kwargs["features_extractor_class"].__name__ == "SignalStats"
@@ -616,7 +616,7 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
     """A first-generation folder (stringified callables in config.yml) evaluates as it is,
     and migrate_legacy rewrites it into the current, loadable format."""
     run = tmp_path / "old"
-    shutil.copytree(REPO / "agents" / "data" / "ppo_default", run)
+    shutil.copytree(REPO / "agents" / "data" / "ppo/s1", run)
     legacy = {
         "algo": "ppo",
         "env_id": "servo_env/ServoTuning-v1",
@@ -857,9 +857,9 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     for need in (
         "agents/hyperparams/ppo.yml",
         "agents/hyperparams/sac.yml",
-        "agents/data/ppo_default/model.zip",
-        "agents/data/ppo_default/vecnormalize.pkl",
-        "agents/data/ppo_default/config.yml",
+        "agents/data/ppo/s1/model.zip",
+        "agents/data/ppo/s1/vecnormalize.pkl",
+        "agents/data/ppo/s1/config.yml",
         "servo_env/data/atlas.npz",
     ):
         assert need in names, need
@@ -880,7 +880,7 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
         "from agents.learning.rl import load_hyperparams; "
         "assert load_hyperparams('ppo')['n_envs'] == 32; "
         "from agents.benchmark.evaluate import main; sys.exit(main(['--policies', 'fixed,ppo:"
-        "agents/data/ppo_default/model.zip', '--scenarios', 'val', '--horizon', '4', "
+        "agents/data/ppo/s1/model.zip', '--scenarios', 'val', '--horizon', '4', "
         "'--out', 'rep']))"
     )
     env = dict(_env(), PYTHONPATH=str(site))

@@ -5,12 +5,11 @@ import csv
 import numpy as np
 import pytest
 
+from agents.baselines.identification import ConditionIdentifier
 from agents.baselines.tracking import (
     GRID,
     NOMINAL,
     HeldTuning,
-    IdentifiedSettlingMap,
-    SettlingMapOracle,
     StepOracle,
     best_fixed,
     grid_returns,
@@ -50,16 +49,6 @@ def test_best_fixed_is_the_grid_cell_best_on_validation_and_beats_five_turns():
     assert mine > five_turns + 20.0
 
 
-def test_map_oracle_reads_the_true_load():
-    o = SettlingMapOracle(1.0, t_l_values=(0.058, 0.232))
-    from servo_env.envs.tracking.envs import ServoTrackingEnv
-
-    iface = ServoTrackingEnv().interface
-    info = {"condition": {"t_l": np.array([0.05, 0.2])}}
-    a = o(iface, np.zeros((2, 3)), info)
-    np.testing.assert_allclose(a, iface.actions.action(*o.tunings.T), rtol=1e-6)
-
-
 @pytest.mark.parametrize("sensors", ["ideal", "rig"])
 def test_identification_finds_the_load_in_the_closed_loop(sensors):
     from servo_env.envs.tracking.envs import ServoTrackingVectorEnv
@@ -67,15 +56,16 @@ def test_identification_finds_the_load_in_the_closed_loop(sensors):
     kw = {} if sensors == "ideal" else {"sensors": "rig"}
     n = 8
     env = ServoTrackingVectorEnv(n, max_episode_steps=200, autoreset_mode="Disabled", **kw)
-    tuner = IdentifiedSettlingMap(1.0, t_l_values=(0.058, 0.232))
-    tuner.reset(n)
+    iface = env.interface
+    ident = ConditionIdentifier(n, iface.observations, iface.dt_star, 4)
+    held = HeldTuning(*NOMINAL)
     obs, info = env.reset(seed=list(range(VAL_SEED0, VAL_SEED0 + n)))
     errs = []
     for k in range(60):
-        act = tuner(env.interface, obs, info)
+        est = ident.update(obs)
         if k >= 4:  # the window holds 4 intervals of the episode
-            errs.append(tuner.last_estimate["t_l"] - np.asarray(info["condition"]["t_l"]))
-        obs, _, _, _, info = env.step(act)
+            errs.append(est["t_l"] - np.asarray(info["condition"]["t_l"]))
+        obs, _, _, _, info = env.step(held(iface, obs, info))
     # The torque balance needs no spool model, so the loop's current does not enter:
     # median error 0.003 (ideal) and 0.005 (rig) of a load range 0-0.23, measured on 16
     # episodes; larger errors are the windows that straddle a load jump.
@@ -90,8 +80,6 @@ def test_report_files(tmp_path):
         "fixed",
         "best-fixed",
         "settling-table",
-        "settling-map-identified",
-        "settling-map-oracle",
         "step-oracle",
         "held-hindsight",
     }
@@ -103,7 +91,7 @@ def test_report_files(tmp_path):
     res = {r["tuner"]: r for r in csv.DictReader((tmp_path / "results.csv").open())}
     assert float(res["best-fixed"]["gap_closed"]) == pytest.approx(0.0, abs=1e-12)
     assert float(res["step-oracle"]["gap_closed"]) == pytest.approx(1.0)
-    assert list(res)[-3:] == ["settling-map-oracle", "step-oracle", "held-hindsight"]
+    assert list(res)[-2:] == ["step-oracle", "held-hindsight"]
     md = (tmp_path / "results.md").read_text()
     assert "Wilcoxon" in md
     assert "gap closed" in md

@@ -3,7 +3,7 @@
 ``DATA`` holds the zone table, the scenario sets and the shipped policies;
 ``HYPERPARAMS`` the rl-zoo3-style YAML files; ``PACKAGE_ROOT`` is the folder that
 holds the ``agents`` package (the repository in a checkout), against which the
-CLIs resolve paths such as ``agents/data/ppo_default/model.zip``.
+CLIs resolve paths such as ``agents/data/ppo/s1/model.zip``.
 """
 
 from __future__ import annotations
@@ -14,4 +14,4 @@ AGENTS = Path(__file__).resolve().parent.parent
 PACKAGE_ROOT = AGENTS.parent
 DATA = AGENTS / "data"
 HYPERPARAMS = AGENTS / "hyperparams"
-SHIPPED = DATA / "ppo_default" / "model.zip"
+SHIPPED = DATA / "ppo/s1" / "model.zip"

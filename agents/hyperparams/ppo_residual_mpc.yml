@@ -2,8 +2,8 @@
 # servo-train --conf-file agents/hyperparams/ppo_residual_mpc.yml.  RL fine-tuning from
 # zero correction on the env's own reward: the policy starts at zone-mpc (the action
 # layer is zeroed) and moves its set-points by at most `scale` per action coordinate.
-# Smaller steps than ppo_residual.yml (scale 0.1, exploration e^-2.5, learning rate
-# 1e-4), since residual PPO on zone-adaptive lost its start to exploration noise
+# Small steps (scale 0.1, exploration e^-2.5, learning rate 1e-4): residual PPO on
+# zone-adaptive at scale 0.25 lost its start to exploration noise
 # (docs/data/residual_ppo_trials.json).  The env is make run's realistic one.
 servo_env/ServoTuning-v1:
   n_envs: 16

@@ -1,22 +1,18 @@
-# A residual student of the rate-aware oracle, trained in the realistic setting
-# (python -m agents.learning.imitation --conf-file THIS --objective imitate
-#  --teacher zone-oracle-mpc --rounds 5 --steps-per-round 400): the DAgger student of
-# agents/learning/imitation.py, acting as a correction of zone-mpc
-# (agents/baselines/receding.py: zone-adaptive-cd's identification, then a
-# receding-horizon plan), and taught by zone-oracle-mpc (the same
-# plan at the true condition).  The env is the realistic one of `make run`: the rig's
-# sensors, motorised set-points (0.5 x0/s, 0.2 p_r/s) and the relief valve's 6 % sag.
+# A residual student of zone-mpc in the ideal setting (python -m agents.learning.imitation
+# --conf-file THIS): the DAgger student of agents/learning/imitation.py, trained on the
+# env's reward through the atlas at the true condition (the margin objective, travel
+# included), acting as a correction of zone-mpc (agents/baselines/receding.py:
+# its identification restarting after a jump, the input from the command's sine fit, the
+# load let ramp, then a receding-horizon plan): its action is u_base + 0.25 a, it
+# starts at a = 0 and sees the base's identified condition and action beside the
+# identification features.
 servo_env/ServoTuning-v1:
   n_envs: 32
   n_timesteps: 2200000
   policy: MlpPolicy
   frame_stack: 4
   normalize: false
-  residual: "dict(scale=0.25, base='zone-mpc')"
-  env_kwargs:
-    sensors: rig
-    rate_limits: [0.5, 0.2]
-    relief_sag: 0.06
+  residual: "dict(scale=0.25, base='zone-mpc', input_fit=True, load_ramp=True)"
   n_steps: 128
   batch_size: 1024
   n_epochs: 10

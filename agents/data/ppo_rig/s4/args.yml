@@ -1,0 +1,13 @@
+algo: ppo
+timesteps: null
+seed: 4
+n_envs: null
+out: runs/ppo_rig_s4
+conf_file: agents/data/ppo_rig/s1/config.yml
+hyperparams: {}
+env_kwargs: {}
+eval_freq: null
+checkpoint_freq: null
+resume: null
+init_policy: null
+no_progress: true

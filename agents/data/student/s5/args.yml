@@ -1,9 +1,0 @@
-out: agents/data/student/s5
-seed: 5
-objective: margin
-rounds: 6
-steps_per_round: 800
-epochs: 8
-conf_file: agents/hyperparams/ppo_identified.yml
-env_kwargs: {}
-algo: ppo

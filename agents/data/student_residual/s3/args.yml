@@ -1,9 +1,0 @@
-out: runs/student_residual_s3
-seed: 3
-objective: margin
-rounds: 6
-steps_per_round: 800
-epochs: 8
-conf_file: agents/hyperparams/student_residual.yml
-env_kwargs: {}
-algo: ppo
