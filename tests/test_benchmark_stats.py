@@ -1,9 +1,17 @@
 """The benchmark's statistics: IQM with stratified-bootstrap intervals, paired tests."""
 
+import warnings
+
 import numpy as np
 import pytest
 
-from agents.benchmark.stats import aggregate, iqm, paired
+from agents.benchmark.stats import (
+    _stratified_resamples,
+    aggregate,
+    iqm,
+    paired,
+    probability_of_improvement,
+)
 
 
 def test_iqm_ignores_the_outer_quartiles():
@@ -102,8 +110,9 @@ def test_evaluate_groups_from_the_file_pooled_runs_and_episode_csv(tmp_path):
 
 
 def test_aggregate_is_reproducible_whatever_the_global_generator_holds():
-    # rliable resamples from numpy's global generator: without a seed of its own, two
-    # calls on the same scores gave intervals apart by ~1 % of their width.
+    # rliable resampled from numpy's global generator, so its intervals moved from call to
+    # call unless the global generator was seeded; the Generator of aggregate must not
+    # read it, nor advance it.
     rng = np.random.default_rng(3)
     scores = {"a": rng.normal(size=48), "b": rng.normal(size=(5, 48))}
     np.random.seed(1)  # noqa: NPY002  (the global generator is the subject)
@@ -117,3 +126,81 @@ def test_aggregate_is_reproducible_whatever_the_global_generator_holds():
     assert before[0] == after[0]
     np.testing.assert_array_equal(before[1], after[1])
     assert before[2:] == after[2:]
+    # A policy's interval is its own: not moved by the other policies of the call.
+    assert aggregate({"b": scores["b"]})["b"] == first["b"]
+    assert aggregate({"z": np.zeros(48), **scores})["a"] == first["a"]
+
+
+def test_the_stratified_resample_draws_episodes_then_runs_within_each():
+    """``x[i, j] = 100 j + i`` tells each resampled entry's episode and run apart."""
+    runs, episodes = 5, 48
+    x = 100.0 * np.arange(episodes)[None] + np.arange(runs)[:, None]
+    xb = _stratified_resamples(x, 200, np.random.default_rng(0))
+    assert xb.shape == (200, runs, episodes)
+    ep, run = xb[:, 0] // 100, xb % 100
+    assert (xb // 100 == ep[:, None]).all()  # a resampled column is one episode
+    # Both with replacement: episodes repeat within a resample, runs within a column
+    # (all but 5! / 5**5 = 4 % of the columns).
+    assert all(len(np.unique(e)) < episodes for e in ep)
+    assert (np.diff(np.sort(run, axis=1), axis=1) == 0).any(axis=1).mean() > 0.9
+    # A uniform draw of the episodes (mean 23.5) and of the runs (mean 2).
+    assert ep.mean() == pytest.approx((episodes - 1) / 2, abs=0.5)
+    assert run.mean() == pytest.approx((runs - 1) / 2, abs=0.05)
+
+
+def test_iqm_is_rliables_aggregate_iqm():
+    metrics = pytest.importorskip("rliable.metrics")
+    rng = np.random.default_rng(4)
+    for shape in ((5, 48), (1, 48), (3, 7), (1, 1)):  # 3 x 7: N = 21 not a multiple of 4
+        x = rng.standard_t(2, shape)
+        assert iqm(x) == float(metrics.aggregate_iqm(x)), shape
+
+
+def test_probability_of_improvement_is_rliables():
+    metrics = pytest.importorskip("rliable.metrics")
+    rng = np.random.default_rng(5)
+    for ra, rb, e in ((5, 1, 48), (1, 1, 48), (5, 5, 48), (3, 4, 10)):
+        # Rounded to one digit, so that ties (a half each) are common.
+        a, b = rng.normal(size=(ra, e)).round(1), rng.normal(size=(rb, e)).round(1)
+        b[:, :3] = a[0, :3]  # whole-episode ties too (rliable's array_equal branch)
+        ours = probability_of_improvement(a, b)
+        assert ours == pytest.approx(float(metrics.probability_of_improvement(a, b)), abs=1e-12)
+        assert paired(a, b)["prob_improvement"] == ours
+    assert probability_of_improvement(a, a) == 0.5
+
+
+def test_intervals_agree_with_rliables_within_monte_carlo_error():
+    """Same resampling scheme, other random draws: the endpoints agree to within a few
+    Monte-Carlo standard errors.  At 2000 resamples an endpoint's seed-to-seed sd is
+    about 2 % of the interval's width (measured over 30 seeds, 5 x 48), so the difference
+    of two independent estimates has an sd of about 3 %; 10 % is 3.5 of them."""
+    library = pytest.importorskip("rliable.library")
+    metrics = pytest.importorskip("rliable.metrics")
+    rng = np.random.default_rng(6)
+    episode = rng.normal(0.0, 1.0, 48)  # shared difficulty: the episodes vary most
+    scores = {
+        "learned": episode + 0.5 + rng.normal(0.0, 0.5, (5, 48)),
+        "skewed": -np.exp(0.8 * episode + rng.normal(0.0, 0.4, (5, 48))),
+        "baseline": (episode + rng.normal(0.0, 0.3, 48))[None],
+    }
+    ours = aggregate(scores)
+    state = np.random.get_state()  # noqa: NPY002  (rliable draws from the global generator)
+    try:
+        np.random.seed(0)  # noqa: NPY002
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # arch's RandomState
+            point, ci = library.get_interval_estimates(
+                scores,
+                lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]),
+                task_bootstrap=True,
+                reps=2000,
+            )
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+    for k, r in ours.items():
+        for i, s in enumerate(("iqm", "mean")):
+            assert r[s] == float(point[k][i]), (k, s)
+            lo, hi = ci[k][:, i]
+            assert r[f"{s}_lo"] == pytest.approx(lo, abs=0.1 * (hi - lo)), (k, s)
+            assert r[f"{s}_hi"] == pytest.approx(hi, abs=0.1 * (hi - lo)), (k, s)
+            assert r[f"{s}_lo"] < r[s] < r[f"{s}_hi"], (k, s)

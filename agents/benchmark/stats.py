@@ -2,37 +2,36 @@
 
 Every policy of a benchmark runs the same episodes, and a learned policy is trained
 over several seeds (runs), so a metric of one policy is a ``(runs, episodes)`` array
-(a deterministic controller has one run).  Following Agarwal et al. (NeurIPS 2021,
-``rliable``):
+(a deterministic controller has one run).  Following Agarwal et al. (NeurIPS 2021, the
+estimators of their ``rliable``, here on numpy and scipy alone: rliable was archived in
+October 2025):
 
 * :func:`aggregate` -- the **interquartile mean** (IQM: the mean of the middle 50 %
   of all ``runs x episodes`` scores, robust to a few outlying episodes or seeds)
-  and the mean, each with a 95 % **stratified bootstrap** interval from
-  ``rliable.library.get_interval_estimates`` resampling runs within each episode
-  *and* the episodes themselves (``task_bootstrap=True``), so that the interval
-  covers both seed and scenario variation;
+  and the mean, each with a 95 % **stratified bootstrap** percentile interval that
+  resamples the episodes *and* the runs within each resampled episode (rliable's
+  ``task_bootstrap=True``), so that the interval covers both seed and scenario
+  variation;
 * :func:`paired` -- policy ``a`` against policy ``b`` on the *same* episodes: the
   per-episode difference of the run means, its mean with a 95 % paired bootstrap
   interval over episodes (``scipy.stats.bootstrap``), the **Wilcoxon signed-rank
   test** (``scipy.stats.wilcoxon``, two-sided; it uses the pairing, which
-  overlapping per-policy intervals ignore) and rliable's probability of
-  improvement ``P(a > b)``.
+  overlapping per-policy intervals ignore) and the probability of improvement
+  ``P(a > b)`` (rliable's definition).
 
-Bootstraps use a fixed seed, so a report is reproducible to the digit.  rliable's
-``StratifiedBootstrap`` draws its resamples from numpy's *global* generator
-(``np.random.choice``), whatever ``random_state`` it is given, so :func:`aggregate`
-seeds that generator for the call and gives the caller its state back.
+Every bootstrap draws from its own ``numpy.random.Generator`` seeded with
+:data:`SEED`, so a report is reproducible to the digit and numpy's global generator
+is neither read nor advanced.
 """
 
 from __future__ import annotations
-
-import warnings
 
 import numpy as np
 from scipy import stats
 
 REPS = 2000
 SEED = 0
+LEVEL = 0.95
 
 
 def _as_runs(x) -> np.ndarray:
@@ -41,55 +40,106 @@ def _as_runs(x) -> np.ndarray:
 
 
 def iqm(x) -> float:
-    """Interquartile mean of all entries (rliable's ``aggregate_iqm``)."""
-    from rliable import metrics
+    r"""Interquartile mean of all entries of ``x``, ``(runs, episodes)`` or ``(episodes,)``.
 
-    return float(metrics.aggregate_iqm(_as_runs(x)))
+    The 25 % trimmed mean of the ``N`` entries sorted, :math:`x_{(1)} \le \dots \le
+    x_{(N)}`, with :math:`k = \lfloor N / 4 \rfloor` cut from each end:
+
+    .. math:: \mathrm{IQM} = \frac{1}{N - 2k} \sum_{i=k+1}^{N-k} x_{(i)}
+
+    (``scipy.stats.trim_mean(x, 0.25, axis=None)``, which is rliable's
+    ``aggregate_iqm``).
+    """
+    return float(stats.trim_mean(_as_runs(x), 0.25, axis=None))
+
+
+def _stratified_resamples(x: np.ndarray, reps: int, rng: np.random.Generator) -> np.ndarray:
+    """``(reps, runs, episodes)`` stratified resamples of ``x``, ``(runs, episodes)``.
+
+    Resample ``b`` takes episodes :math:`e^*_j` (``j = 1..E``) uniformly with
+    replacement and, for each, runs :math:`r^*_{ij}` (``i = 1..R``) uniformly with
+    replacement: :math:`X^*_b[i, j] = X[r^*_{ij}, e^*_j]`.
+    """
+    runs, episodes = x.shape
+    ep = rng.integers(episodes, size=(reps, 1, episodes))
+    run = rng.integers(runs, size=(reps, runs, episodes))
+    return x[run, ep]
 
 
 def aggregate(scores: dict, reps: int = REPS) -> dict:
-    """``{name: {"iqm", "iqm_lo", "iqm_hi", "mean", "mean_lo", "mean_hi"}}`` per policy.
+    r"""IQM and mean of each policy's scores, with 95 % stratified-bootstrap intervals.
 
-    ``scores[name]``: ``(runs, episodes)`` (or ``(episodes,)`` for one run).
+    Parameters
+    ----------
+    scores : dict
+        ``{name: array}``, each ``(runs, episodes)`` (or ``(episodes,)`` for one run).
+    reps : int
+        Bootstrap resamples per policy.
+
+    Returns
+    -------
+    dict
+        ``{name: {"iqm", "iqm_lo", "iqm_hi", "mean", "mean_lo", "mean_hi"}}`` (floats).
+
+    Notes
+    -----
+    The point estimates are :func:`iqm` and the mean
+    :math:`\bar X = \frac{1}{RE} \sum_{i,j} X_{ij}` of the ``R x E`` scores.  Each
+    interval is the percentile interval :math:`[q_{0.025}, q_{0.975}]` of the
+    statistic over ``reps`` stratified resamples :math:`X^*_b` (episodes resampled,
+    then runs resampled within each resampled episode; rliable's
+    ``get_interval_estimates(..., task_bootstrap=True)``), the quantiles interpolated
+    linearly between order statistics (``np.percentile``'s default, as rliable's).
+
+    ``scipy.stats.bootstrap`` is not used here: it resamples the observations of each
+    sample along one axis, i.i.d. (or jointly, ``paired=True``), and cannot draw the
+    runs of each resampled episode afresh, a two-level resample.  The resamples are
+    drawn by numpy's ``Generator`` and the statistics vectorised over them
+    (``scipy.stats.trim_mean`` along an axis).  Each policy has its own generator
+    seeded with :data:`SEED`, so its interval does not depend on which other
+    policies are in ``scores``, nor on their order.
+
+    A constant array (the conventional loop against itself) has no spread: its
+    intervals are the value itself, with no bootstrap.
     """
-    from rliable import library as rly
-    from rliable import metrics
-
-    def both(x):
-        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
-
-    data = {k: _as_runs(v) for k, v in scores.items()}
-    caller_state = np.random.get_state()  # noqa: NPY002  (rliable uses the legacy global)
-    np.random.seed(SEED)  # noqa: NPY002  (rliable resamples from it: module docstring)
-    try:
-        with warnings.catch_warnings():
-            # arch (rliable's bootstrap) warns that RandomState is deprecated; the fixed
-            # seed is what makes the report reproducible.
-            warnings.simplefilter("ignore", FutureWarning)
-            point, ci = rly.get_interval_estimates(
-                data,
-                both,
-                task_bootstrap=True,
-                reps=reps,
-                random_state=np.random.RandomState(SEED),
-            )
-    finally:
-        np.random.set_state(caller_state)  # noqa: NPY002
+    alpha = 100 * (1 - LEVEL) / 2
     out = {}
-    for k in data:
-        if np.ptp(data[k]) == 0:  # a constant (the conventional): no spread to resample
-            v = float(data[k].flat[0])
-            out[k] = {"iqm": v, "iqm_lo": v, "iqm_hi": v, "mean": v, "mean_lo": v, "mean_hi": v}
+    for k, v in scores.items():
+        x = _as_runs(v)
+        if np.ptp(x) == 0:  # summing a constant may move its last bit: report it as is
+            c = float(x.flat[0])
+            out[k] = {"iqm": c, "iqm_lo": c, "iqm_hi": c, "mean": c, "mean_lo": c, "mean_hi": c}
             continue
+        xb = _stratified_resamples(x, reps, np.random.default_rng(SEED)).reshape(reps, -1)
+        iqm_lo, iqm_hi = np.percentile(stats.trim_mean(xb, 0.25, axis=1), [alpha, 100 - alpha])
+        mean_lo, mean_hi = np.percentile(xb.mean(axis=1), [alpha, 100 - alpha])
         out[k] = {
-            "iqm": float(point[k][0]),
-            "iqm_lo": float(ci[k][0, 0]),
-            "iqm_hi": float(ci[k][1, 0]),
-            "mean": float(point[k][1]),
-            "mean_lo": float(ci[k][0, 1]),
-            "mean_hi": float(ci[k][1, 1]),
+            "iqm": iqm(x),
+            "iqm_lo": float(iqm_lo),
+            "iqm_hi": float(iqm_hi),
+            "mean": float(x.mean(axis=0).mean()),  # rliable's order: to the last bit
+            "mean_lo": float(mean_lo),
+            "mean_hi": float(mean_hi),
         }
     return out
+
+
+def probability_of_improvement(a, b) -> float:
+    r"""``P(a > b)``: how often a run of ``a`` beats a run of ``b`` on the same episode.
+
+    ``a`` ``(R_a, E)`` and ``b`` ``(R_b, E)`` (or ``(E,)``).  The Mann-Whitney ``U``
+    statistic of each episode's runs, normalised and averaged over the episodes
+    (rliable's ``probability_of_improvement``), a tie counting a half:
+
+    .. math:: P(a > b) = \frac{1}{E} \sum_{j=1}^{E} \frac{1}{R_a R_b}
+              \sum_{i=1}^{R_a} \sum_{k=1}^{R_b}
+              \left( [a_{ij} > b_{kj}] + \tfrac12 [a_{ij} = b_{kj}] \right)
+
+    Counted directly, all pairs at once: a benchmark has a handful of runs.
+    """
+    a, b = _as_runs(a), _as_runs(b)
+    x, y = a[:, None, :], b[None, :, :]
+    return float(((x > y).mean(axis=(0, 1)) + 0.5 * (x == y).mean(axis=(0, 1))).mean())
 
 
 def paired(a, b, reps: int = REPS) -> dict:
@@ -99,8 +149,6 @@ def paired(a, b, reps: int = REPS) -> dict:
     Returns ``diff`` (mean of ``a - b`` per episode), ``diff_lo``/``diff_hi`` (95 %),
     ``p_wilcoxon``, ``prob_improvement``, ``wins``/``ties``/``losses`` (episodes).
     """
-    from rliable import metrics
-
     a, b = _as_runs(a), _as_runs(b)
     if a.shape[1] != b.shape[1]:
         raise ValueError(
@@ -117,7 +165,7 @@ def paired(a, b, reps: int = REPS) -> dict:
             (d,),
             np.mean,
             n_resamples=reps,
-            confidence_level=0.95,
+            confidence_level=LEVEL,
             random_state=np.random.default_rng(SEED),
             method="percentile",
         )
@@ -128,7 +176,7 @@ def paired(a, b, reps: int = REPS) -> dict:
         "diff_lo": lo,
         "diff_hi": hi,
         "p_wilcoxon": p,
-        "prob_improvement": float(metrics.probability_of_improvement(a, b)),
+        "prob_improvement": probability_of_improvement(a, b),
         "wins": int((d > 1e-12).sum()),
         "ties": int((np.abs(d) <= 1e-12).sum()),
         "losses": int((d < -1e-12).sum()),
