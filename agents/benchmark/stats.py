@@ -143,11 +143,35 @@ def probability_of_improvement(a, b) -> float:
 
 
 def paired(a, b, reps: int = REPS) -> dict:
-    """``a`` against ``b`` on the same episodes (module docstring).
+    r"""Policy ``a`` against policy ``b`` on the same episodes.
 
-    ``a``, ``b``: ``(runs, episodes)`` or ``(episodes,)``; the episodes must match.
-    Returns ``diff`` (mean of ``a - b`` per episode), ``diff_lo``/``diff_hi`` (95 %),
-    ``p_wilcoxon``, ``prob_improvement``, ``wins``/``ties``/``losses`` (episodes).
+    Parameters
+    ----------
+    a, b : array_like
+        ``(runs, episodes)`` or ``(episodes,)``; the runs may differ, the episodes must
+        be the same ones, in the same order.
+    reps : int
+        Bootstrap resamples of the interval of ``diff``.
+
+    Returns
+    -------
+    dict
+        ``diff``: :math:`\bar d = \frac{1}{E} \sum_j d_j` of the per-episode
+        differences of the run means, :math:`d_j = \bar a_{\cdot j} - \bar b_{\cdot j}`;
+        ``diff_lo``, ``diff_hi``: its 95 % percentile bootstrap interval, episodes
+        resampled (``scipy.stats.bootstrap``, a ``Generator`` seeded with :data:`SEED`);
+        ``p_wilcoxon``: the two-sided Wilcoxon signed-rank test of the :math:`d_j`
+        (zero differences dropped); ``prob_improvement``:
+        :func:`probability_of_improvement`; ``wins``, ``ties``, ``losses``: episodes with
+        :math:`d_j > 10^{-12}`, :math:`|d_j| \le 10^{-12}`, :math:`d_j < -10^{-12}`.
+
+        When every :math:`d_j` is 0 (to ``np.allclose``) the interval is ``[0, 0]`` and
+        ``p_wilcoxon`` is 1; with one episode they are NaN (nothing to resample or test).
+
+    Raises
+    ------
+    ValueError
+        If ``a`` and ``b`` have different numbers of episodes.
     """
     a, b = _as_runs(a), _as_runs(b)
     if a.shape[1] != b.shape[1]:
