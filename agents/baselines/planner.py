@@ -43,6 +43,7 @@ import numpy as np
 from agents.baselines.controllers import _Policy
 from agents.baselines.planning import plan_path, windows
 from agents.baselines.search import TuningSearch
+from servo_env.atlas.quantities import zone_quantities
 from servo_env.envs.interface import ActionMap, EnvInterface, interface_of, layers
 
 N_FREE = (65, 51)  # grid points of an axis without a rate limit: x0, p_r (action coordinate)
@@ -56,7 +57,7 @@ def travel_weight(reward) -> float:
     """``w`` of a reward ``f(q) - w travel``; ``ValueError`` for any other reward."""
     rng = np.random.default_rng(0)
     a, b = rng.uniform(-12.0, 4.0, (2, 64))
-    q = {"gain_advantage": a, "peak_margin": b, "margin": np.minimum(a, b)}
+    q = zone_quantities(a, b)
     base = np.asarray(reward(q, np.zeros(64)), float)
     w = float(np.mean(base - np.asarray(reward(q, np.ones(64)), float)))
     for t in (0.25, 2.0):
@@ -136,8 +137,7 @@ class ZonePlanner:
         self.ranges = [cfg.x0_range, cfg.p_r_range]
 
     def _rewards(self, q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
-        q = {"gain_advantage": q_a, "peak_margin": q_b, "margin": np.minimum(q_a, q_b)}
-        return np.asarray(self.reward(q, np.zeros(q_a.shape)), float)
+        return np.asarray(self.reward(zone_quantities(q_a, q_b), np.zeros(q_a.shape)), float)
 
     def problem(self, schedule: np.ndarray, start_setpoints, start_u) -> Problem:
         """The planning problem of one episode of ``H`` steps (:class:`Problem`).

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from servo_env.atlas.atlas import Atlas
+from servo_env.atlas.quantities import zone_quantities
 
 N_X0, N_PR = 48, 26  # candidates: log x0 x p_r over the atlas's range
 FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
@@ -107,7 +108,7 @@ class TuningSearch:
         """Best ``(x0, p_r, margin)`` of the tuning splines ``s`` of :meth:`slices`."""
         n = len(s)
         vals = self.bx @ s @ self.bp.T  # (n, 2, N_X0, N_PR)
-        m = np.minimum(vals[:, 0], vals[:, 1]).reshape(n, -1)
+        m = zone_quantities(vals[:, 0], vals[:, 1])["margin"].reshape(n, -1)
         k = np.argmax(m, axis=1)
         r = np.arange(n)
         best_lx = self.lx[k // N_PR]
@@ -122,7 +123,7 @@ class TuningSearch:
             bx = _design(lx.ravel(), self.t[0], self.k[0]).reshape(n, self.local, -1)
             bp = _design(pr.ravel(), self.t[1], self.k[1]).reshape(n, self.local, -1)
             v = bx[:, None] @ s @ np.swapaxes(bp, 1, 2)[:, None]  # (n, 2, local, local)
-            mm = np.minimum(v[:, 0], v[:, 1]).reshape(n, -1)
+            mm = zone_quantities(v[:, 0], v[:, 1])["margin"].reshape(n, -1)
             j = np.argmax(mm, axis=1)
             better = mm[r, j] > best_m
             best_lx = np.where(better, lx[r, j // self.local], best_lx)

@@ -31,6 +31,7 @@ from agents.baselines.controllers import ZoneTableController
 from agents.baselines.receding import ZoneMPCController
 from agents.baselines.search import TuningSearch, margin_torch
 from agents.common.paths import HYPERPARAMS
+from servo_env.atlas.quantities import zone_quantities
 from servo_env.envs.interface import info_conditions, interface_of, layers
 
 
@@ -252,9 +253,7 @@ class MarginObjective:
         pr = self.actions.p_r(u[:, 1]) * (1 - self.actions.relief_sag)
         a, b = margin_torch(self.search, s, lx, pr)
         travel = 0.5 * (u - u_prev).abs().sum(dim=1)
-        reward = self.reward(
-            {"gain_advantage": a, "peak_margin": b, "margin": torch.minimum(a, b)}, travel
-        )
+        reward = self.reward(zone_quantities(a, b), travel)
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
         return (-reward + box).mean()
 

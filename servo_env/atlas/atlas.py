@@ -58,6 +58,7 @@ from numpy.typing import ArrayLike
 
 from servo_env.atlas.grid import AXES, COND_AXES, QUERY_ARGS
 from servo_env.atlas.interpolant import AtlasInterpolant, TensorSpline
+from servo_env.atlas.quantities import zone_quantities
 from servo_env.common.fileio import atomic_write
 from servo_env.model.options import ModelOptions
 from servo_env.model.params import PlantParams
@@ -225,14 +226,10 @@ class Atlas:
         """
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
         v, r = self.interpolant.components(pts)
-        out = {
-            "gain_advantage": v[..., 0],
-            "peak_margin": r[..., 1] + v[..., 1],
-            "gain": v[..., 2],
-            "peak": -v[..., 1],
-            "w_peak": v[..., 3],
-        }
-        out["margin"] = np.minimum(out["gain_advantage"], out["peak_margin"])
+        out = zone_quantities(*self.interpolant.split_margins(v, r))
+        out["gain"] = v[..., 2]
+        out["peak"] = -v[..., 1]
+        out["w_peak"] = v[..., 3]
         out["in_zone"] = out["margin"] >= 0
         out["ref_gain"] = out["gain"] - out["gain_advantage"]
         out["ref_peak"] = r[..., 1]
@@ -249,8 +246,7 @@ class Atlas:
     ) -> np.ndarray:
         """Zone margin ``min(G - G_c, P_c - P)`` in dB (interpolated)."""
         pts = self.points(x0, p_r, v_off, v_amp, t_l, temperature)
-        v, r = self.interpolant.components(pts)
-        return np.minimum(v[..., 0], r[..., 1] + v[..., 1])
+        return zone_quantities(*self.interpolant.margins(pts))["margin"]
 
     def save(self, path: str | PathLike[str]) -> None:
         """Write the atlas to ``path`` (``.npz``) atomically: never a half-written file."""

@@ -172,5 +172,13 @@ class AtlasInterpolant:
 
     def margins(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gain advantage ``A`` and peak margin ``B = P_c - P`` (dB) at ``pts``."""
-        v, r = self.components(pts)
+        return self.split_margins(*self.components(pts))
+
+    @staticmethod
+    def split_margins(v: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` of the fields ``(v, r)`` of :meth:`components`.
+
+        ``A = v[..., 0]``; ``B = P_c - P = r[..., 1] + v[..., 1]``, the reference's
+        ``P_c`` plus the tuning's ``-P``.
+        """
         return v[..., 0], r[..., 1] + v[..., 1]

@@ -6,6 +6,7 @@ import numpy as np
 
 from servo_env.analysis.zone import conventional, evaluate
 from servo_env.atlas.atlas import Atlas, random_points
+from servo_env.atlas.quantities import zone_quantities
 from servo_env.model.oil import params_at_temperature
 
 
@@ -25,9 +26,7 @@ def direct(atlas: Atlas, pts: dict) -> dict:
         model=atlas.model,
         method=method,
     )
-    adv = r.gain_db - ref.gain_db
-    pm = ref.peak_db - r.peak_db
-    return {"gain_advantage": adv, "peak_margin": pm, "margin": np.minimum(adv, pm)}
+    return zone_quantities(r.gain_db - ref.gain_db, ref.peak_db - r.peak_db)
 
 
 def check(atlas: Atlas, n: int = 200, seed: int = 0) -> dict:

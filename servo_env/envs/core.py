@@ -26,6 +26,7 @@ from gymnasium.utils import seeding
 
 from servo_env.atlas.grid import AXES
 from servo_env.atlas.lookup import AtlasLookup
+from servo_env.atlas.quantities import zone_quantities
 from servo_env.atlas.source import resolve_atlas
 from servo_env.common.checks import ResetNeededError, check_actions
 from servo_env.common.checks import check_int as _int
@@ -568,11 +569,7 @@ class TuningCore:
         ab = self.lookup(
             prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
         )
-        q = {
-            "gain_advantage": ab[:, 0],
-            "peak_margin": ab[:, 1],
-            "margin": np.minimum(ab[:, 0], ab[:, 1]),
-        }
+        q = zone_quantities(ab[:, 0], ab[:, 1])
         count = len(ab)
         reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
         return reward, {
