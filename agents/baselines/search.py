@@ -27,18 +27,13 @@ with ``Atlas.margin``, the env's compiled lookup and :func:`margin_torch` is tes
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from servo_env.atlas.atlas import Atlas
+from servo_env.atlas.basis import design_matrix, design_matrix_torch
 from servo_env.atlas.quantities import zone_quantities
 
 N_X0, N_PR = 48, 26  # candidates: log x0 x p_r over the atlas's range
 FIELDS = (0, 1)  # gain advantage and -P: the atlas spline's first two columns
-
-
-def _design(x, t, k) -> np.ndarray:
-    """Dense B-spline design matrix ``(len(x), n_coef)`` of points ``x`` inside the knots."""
-    return BSpline.design_matrix(np.asarray(x, float), t, k).toarray()
 
 
 class TuningSearch:
@@ -59,8 +54,8 @@ class TuningSearch:
         self.lo, self.hi = interp.lower, interp.upper
         self.lx = np.linspace(self.lo[0], self.hi[0], N_X0)
         self.pr = np.linspace(self.lo[1], self.hi[1], N_PR)
-        self.bx = _design(self.lx, self.t[0], self.k[0])
-        self.bp = _design(self.pr, self.t[1], self.k[1])
+        self.bx = design_matrix(self.lx, self.t[0], self.k[0])
+        self.bp = design_matrix(self.pr, self.t[1], self.k[1])
         self.local, self.rounds = local, rounds
 
     def candidates(self) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +78,7 @@ class TuningSearch:
         if not np.all(np.isfinite(pts)):
             raise ValueError("conditions must be finite")
         pts = np.clip(pts, self.lo[2:], self.hi[2:])
-        w = [_design(pts[:, j], self.t[2 + j], self.k[2 + j]) for j in range(4)]
+        w = [design_matrix(pts[:, j], self.t[2 + j], self.k[2 + j]) for j in range(4)]
         n = len(pts)
         outer = (
             w[0][:, :, None, None, None]
@@ -120,8 +115,8 @@ class TuningSearch:
         for _ in range(self.rounds):
             lx = np.clip(best_lx[:, None] + hx * u[None], self.lo[0], self.hi[0])
             pr = np.clip(best_pr[:, None] + hp * u[None], self.lo[1], self.hi[1])
-            bx = _design(lx.ravel(), self.t[0], self.k[0]).reshape(n, self.local, -1)
-            bp = _design(pr.ravel(), self.t[1], self.k[1]).reshape(n, self.local, -1)
+            bx = design_matrix(lx.ravel(), self.t[0], self.k[0]).reshape(n, self.local, -1)
+            bp = design_matrix(pr.ravel(), self.t[1], self.k[1]).reshape(n, self.local, -1)
             v = bx[:, None] @ s @ np.swapaxes(bp, 1, 2)[:, None]  # (n, 2, local, local)
             mm = zone_quantities(v[:, 0], v[:, 1])["margin"].reshape(n, -1)
             j = np.argmax(mm, axis=1)
@@ -140,7 +135,9 @@ class TuningSearch:
     def on_grid(self, s: np.ndarray, x0, p_r) -> np.ndarray:
         """``(A, B)`` ``(n, 2, len(x0), len(p_r))`` of splines ``s`` on the grid ``x0 x p_r``."""
         lx, pr = self._clipped(x0, p_r)
-        return _design(lx, self.t[0], self.k[0]) @ s @ _design(pr, self.t[1], self.k[1]).T
+        return (
+            design_matrix(lx, self.t[0], self.k[0]) @ s @ design_matrix(pr, self.t[1], self.k[1]).T
+        )
 
     def on_grids(self, s: np.ndarray, x0s, p_rs) -> list[np.ndarray]:
         """:meth:`on_grid` of each spline ``s[i]`` on its own grid ``x0s[i] x p_rs[i]``.
@@ -148,8 +145,8 @@ class TuningSearch:
         One design matrix per axis for all the grids (the same rows as one grid's).
         """
         lx, pr = self._clipped(np.concatenate(x0s), np.concatenate(p_rs))
-        bx = _design(lx, self.t[0], self.k[0])
-        bp = _design(pr, self.t[1], self.k[1])
+        bx = design_matrix(lx, self.t[0], self.k[0])
+        bp = design_matrix(pr, self.t[1], self.k[1])
         ix = np.cumsum([0, *(len(a) for a in x0s)])
         ip = np.cumsum([0, *(len(a) for a in p_rs)])
         return [bx[ix[i] : ix[i + 1]] @ s[i] @ bp[ip[i] : ip[i + 1]].T for i in range(len(x0s))]
@@ -157,45 +154,9 @@ class TuningSearch:
     def at(self, s: np.ndarray, x0, p_r) -> np.ndarray:
         """``(A, B)`` ``(n, 2)`` of each spline ``s[i]`` at its own tuning ``(x0[i], p_r[i])``."""
         lx, pr = self._clipped(x0, p_r)
-        bx = _design(lx, self.t[0], self.k[0])
-        bp = _design(pr, self.t[1], self.k[1])
+        bx = design_matrix(lx, self.t[0], self.k[0])
+        bp = design_matrix(pr, self.t[1], self.k[1])
         return np.einsum("nc,nfcd,nd->nf", bx, s, bp)
-
-
-def bspline_basis_torch(x, t: np.ndarray, k: int):
-    """All B-spline basis values ``(len(x), len(t) - k - 1)`` at ``x`` (a torch tensor).
-
-    Cox-de Boor recursion on the knots ``t`` (those of the atlas's axis), for ``x``
-    inside ``[t[k], t[-k-1]]``; the right end belongs to the last interval, as in
-    ``scipy.interpolate.BSpline.design_matrix``.  Differentiable in ``x``.
-    """
-    import torch
-
-    tt = torch.as_tensor(t, dtype=x.dtype)
-    n = len(t) - k - 1
-    x = x.clamp(tt[k], tt[n])
-    x_ = x[:, None]
-    # Degree 0: the knot interval holding x (the last non-empty one for x = t[n]).
-    b = ((x_ >= tt[None, :-1]) & (x_ < tt[None, 1:])).to(x.dtype)
-    last = torch.nonzero(tt[:-1] < tt[1:]).max()
-    b[:, last] = torch.where(x == tt[n], torch.ones_like(x), b[:, last])
-    for d in range(1, k + 1):
-        left_den = tt[d:-1] - tt[: -d - 1]
-        right_den = tt[d + 1 :] - tt[1:-d]
-        left = torch.where(
-            left_den > 0,
-            (x_ - tt[None, : -d - 1])
-            / torch.where(left_den > 0, left_den, torch.ones_like(left_den)),
-            torch.zeros(1, dtype=x.dtype),
-        )
-        right = torch.where(
-            right_den > 0,
-            (tt[None, d + 1 :] - x_)
-            / torch.where(right_den > 0, right_den, torch.ones_like(right_den)),
-            torch.zeros(1, dtype=x.dtype),
-        )
-        b = left * b[:, :-1] + right * b[:, 1:]
-    return b[:, :n]
 
 
 def margin_torch(search: TuningSearch, slices, log_x0, p_r):
@@ -204,7 +165,7 @@ def margin_torch(search: TuningSearch, slices, log_x0, p_r):
     ``slices`` is ``(n, 2, nx, np)``; torch tensors, clipped onto the atlas's range as the
     atlas does: the atlas's own interpolant, differentiable in the tuning.
     """
-    bx = bspline_basis_torch(log_x0, search.t[0], search.k[0])
-    bp = bspline_basis_torch(p_r, search.t[1], search.k[1])
+    bx = design_matrix_torch(log_x0, search.t[0], search.k[0])
+    bp = design_matrix_torch(p_r, search.t[1], search.k[1])
     v = (bx[:, None, :, None] * slices * bp[:, None, None, :]).sum(dim=(2, 3))
     return v[:, 0], v[:, 1]

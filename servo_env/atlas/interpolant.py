@@ -2,8 +2,9 @@
 
 Every consumer of the atlas -- :meth:`servo_env.atlas.Atlas.query`, the env's
 compiled lookup (``servo_env.atlas.lookup``), the oracle's tuning search and the
-imitation student's differentiable margin (``agents.baselines.search``) -- evaluates
-these splines from the same knots and coefficients; none refits or copies them.
+imitation student's differentiable margin (``agents.baselines.search``, on the basis
+matrices of ``servo_env.atlas.basis``, numpy or torch) -- evaluates these splines from
+the same knots and coefficients; none refits or copies them.
 
 A :class:`TensorSpline` over ``d`` axes with ``f`` value fields is
 
