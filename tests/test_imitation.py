@@ -32,6 +32,31 @@ def test_margin_objective_is_the_env_reward_of_the_action():
     assert float(obj(step, cond, u_prev)) < float(loss.detach())
 
 
+def test_margin_objective_sags_the_relief_only_where_the_env_does():
+    """The env sags the relief setting only under oscillating flow (v_amp > 0): at a
+    steady condition (v_amp = 0) the objective scores the dial's own p_r, and the
+    action map's sag and travel give the same numbers on torch as on numpy."""
+    env = ServoTuningVecEnv(num_envs=2, relief_sag=0.06)
+    obj = MarginObjective(env)
+    atlas = Atlas.load()
+    cond = np.array([[0.15, 0.0, 0.058, 45.0], [0.2, 0.12, 0.1, 55.0]])
+    mu = torch.tensor([[0.3, -0.5], [-0.2, 0.1]], dtype=torch.float64)
+    lo, hi = np.log(0.05), np.log(1.5)
+    x0 = np.exp(lo + 0.5 * (mu.numpy()[:, 0] + 1) * (hi - lo))
+    pr = 0.5 * (mu.numpy()[:, 1] + 1) * 0.5 * np.array([1.0, 1 - 0.06])
+    m = np.clip(atlas.margin(x0, pr, *cond.T), -10, 3)
+    assert float(obj(mu, cond, mu)) == pytest.approx(float(np.mean(-m)), abs=1e-9)
+
+    amap = obj.actions
+    sag = amap.sag_factor(torch.as_tensor(cond[:, 1]))
+    assert sag.dtype == torch.float64
+    np.testing.assert_array_equal(sag.numpy(), amap.sag_factor(cond[:, 1]))
+    u_old = np.array([[0.0, 0.0], [0.5, -1.0]])
+    np.testing.assert_array_equal(
+        amap.travel(mu, torch.as_tensor(u_old)).numpy(), amap.travel(mu.numpy(), u_old)
+    )
+
+
 def test_margin_objective_follows_the_env_reward_and_refuses_a_numpy_one():
     """With reward="gain_subject_to_peak" the objective is that reward (not the zone
     margin's); a reward without torch support is refused, naming it."""

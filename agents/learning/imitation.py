@@ -220,8 +220,9 @@ class MarginObjective:
     reward object (``EnvInterface.reward``: its clip, weights and form, whatever the
     env was made with), ``q`` the atlas's interpolant (``A``, ``B`` and ``min(A, B)``)
     at the set-points ``mu`` maps to through the env's ``ActionMap`` (``x0``
-    log-uniform, ``p_r`` linear, relief sag applied) and the condition the action
-    faced, and ``travel = (|u_x0 - u_x0'| + |u_pr - u_pr'|) / 2``; the box term keeps
+    log-uniform, ``p_r`` linear, the relief sag where the condition's ``v_amp > 0``)
+    and the condition the action faced, and ``travel = (|u_x0 - u_x0'| + |u_pr -
+    u_pr'|) / 2`` (``ActionMap.sag_factor`` and ``travel``, the env's own); the box term keeps
     the mean inside the action box (the env clips there, and past it the reward has
     no gradient).  The privileged part -- the true condition -- is used only to
     train; the student acts on observations.  A reward that is not
@@ -250,9 +251,10 @@ class MarginObjective:
         s = torch.as_tensor(self.search.slices(*cond.T), dtype=mu.dtype)
         u = mu.clamp(-1.0, 1.0)
         lx = self.actions.log_x0(u[:, 0])
-        pr = self.actions.p_r(u[:, 1]) * (1 - self.actions.relief_sag)
+        v_amp = torch.as_tensor(cond[:, 1], dtype=mu.dtype)
+        pr = self.actions.p_r(u[:, 1]) * self.actions.sag_factor(v_amp)
         a, b = margin_torch(self.search, s, lx, pr)
-        travel = 0.5 * (u - u_prev).abs().sum(dim=1)
+        travel = self.actions.travel(u, u_prev)
         reward = self.reward(zone_quantities(a, b), travel)
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
         return (-reward + box).mean()

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from servo_env.atlas.atlas import Atlas
-from servo_env.common.arrays import ArrayOrTensor
+from servo_env.common.arrays import ArrayOrTensor, namespace
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.reward import RewardFunction
 from servo_env.model.oil import T_NOMINAL
@@ -54,7 +54,8 @@ class ActionMap:
     """Action coordinates ``u`` <-> set-points ``(x0, p_r)`` (module docstring for the map).
 
     The arithmetic works on numpy arrays and on torch tensors alike (:meth:`log_x0`,
-    :meth:`p_r`), so a differentiable objective maps actions as the env does.
+    :meth:`p_r`, :meth:`sag_factor`, :meth:`travel`), so a differentiable objective
+    maps actions and prices travel as the env does.
     """
 
     x0_range: tuple[float, float]
@@ -89,12 +90,18 @@ class ActionMap:
         lo, hi = self.p_r_range
         return lo + 0.5 * (u + 1.0) * (hi - lo)
 
-    def sag_factor(self, v_amp: ArrayLike) -> np.ndarray:
-        """What the relief valve opens at, per unit of its dial.
+    def sag_factor(self, v_amp: ArrayOrTensor) -> ArrayOrTensor:
+        """What the relief valve opens at, per unit of its dial (numpy or torch).
 
-        ``1 - relief_sag`` under oscillating flow (``v_amp > 0``), else 1.
+        ``1 - relief_sag`` under oscillating flow (``v_amp > 0``), else 1; a torch
+        ``v_amp`` gives a tensor of its dtype.
         """
-        return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
+        xp = namespace(v_amp)
+        if xp is np:
+            return np.where(np.asarray(v_amp) > 0.0, 1.0 - self.relief_sag, 1.0)
+        # torch.where of two Python floats would be of torch's default dtype.
+        one = xp.ones_like(v_amp)
+        return xp.where(v_amp > 0.0, (1.0 - self.relief_sag) * one, one)
 
     def coordinates(self, x0: ArrayLike, p_r: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(u_x0, u_p_r)`` of set-points ``(x0, p_r)`` (the dial), not clipped."""
@@ -131,9 +138,13 @@ class ActionMap:
         return x0_new, p_r_new, np.stack(self.coordinates(x0_new, p_r_new), axis=1)
 
     @staticmethod
-    def travel(u_new: np.ndarray, u_old: np.ndarray) -> np.ndarray:
-        """Set-point travel of a step, ``(|du_x0| + |du_p_r|) / 2`` in action units."""
-        return 0.5 * np.abs(u_new - u_old).sum(axis=1)
+    def travel(u_new: ArrayOrTensor, u_old: ArrayOrTensor) -> ArrayOrTensor:
+        """Set-point travel of a step, ``(|du_x0| + |du_p_r|) / 2`` in action units.
+
+        ``(n, 2)`` set-points in, ``(n,)`` out; numpy or torch (``abs`` and
+        ``sum(axis=...)`` are both's).
+        """
+        return 0.5 * abs(u_new - u_old).sum(axis=1)
 
     def action(self, x0: ArrayLike, p_r: ArrayLike, effective: bool = True) -> np.ndarray:
         """The action ``(..., 2)`` (float32, clipped to the box) that sets ``(x0, p_r)``.
