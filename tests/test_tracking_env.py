@@ -25,7 +25,13 @@ def test_registered_with_time_limit_vector_entry_point_and_closed_loop():
     assert np.all(env.unwrapped._core.prm[:, P_EPS_INV] == 1.0)
     venv = gym.make_vec(ID, num_envs=3, vectorization_mode="vector_entry_point")
     assert isinstance(venv.unwrapped, ServoTrackingVectorEnv)
-    assert env.unwrapped._core.atlas is None
+    # A sibling of the tuning core, not a tuning core with its atlas nulled.
+    core = env.unwrapped._core
+    assert not hasattr(core, "atlas")
+    assert not hasattr(core, "lookup")
+    assert not hasattr(env.unwrapped.interface, "atlas")
+    assert isinstance(env.unwrapped.interface.reward, TrackingReward)
+    assert not hasattr(env.unwrapped, "atlas")
 
 
 def test_both_checkers_pass():
@@ -133,3 +139,12 @@ def test_ise_reward():
     rw = TrackingReward("ise", error_scale=0.1, travel_weight=0.0)
     e = np.array([[0.1, -0.1, 0.0, 0.2]])
     assert rw(e, np.zeros(1))[0] == pytest.approx(-np.mean(e**2) / 0.01)
+
+
+def test_reset_takes_a_scenario_option_with_no_atlas_to_check_it_against():
+    """The nulled atlas of the old subclassed core made this an AttributeError."""
+    env = ServoTrackingEnv()
+    env.reset(seed=1)
+    sc = env.scenario
+    env.reset(seed=2, options={"scenario": sc})
+    assert env.scenario is sc

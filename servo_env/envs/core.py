@@ -1,12 +1,14 @@
-"""The batched core of servo_env/ServoTuning-v1: ``n`` environments held in numpy arrays.
+"""The batched cores of servo_env's envs: ``n`` environments held in numpy arrays.
 
-:class:`TuningCore` is the one implementation behind the single env and both
-vector envs (``envs/single.py`` states the design choices).  Every call is
-**compute, then commit**: :meth:`TuningCore.prepare_step` and
-:meth:`TuningCore.prepare_reset` validate their arguments and compute the new
+:class:`EnvCore` is the one implementation behind the single env and both vector
+envs of every task (``envs/single.py`` states the design choices); what scores a
+step is the task's, in a subclass: :class:`TuningCore` (ServoTuning-v1, the zone
+atlas) here, ``tracking.core.TrackingCore`` (ServoTracking-v0) beside it.  Every call is
+**compute, then commit**: :meth:`EnvCore.prepare_step` and
+:meth:`EnvCore.prepare_reset` validate their arguments and compute the new
 rows of every array (plant state, tunings, tables, generators) into a
-:class:`Pending` without touching the core; :meth:`TuningCore.commit` then applies
-one or several of them with plain assignments, after :meth:`TuningCore.observe`
+:class:`Pending` without touching the core; :meth:`EnvCore.commit` then applies
+one or several of them with plain assignments, after :meth:`EnvCore.observe`
 has taken each one's sensor readings (the only draws from the environments' own
 generators, and nothing after them can fail).  A refused call or a failure in
 the middle (``integrator.IntegrationError``, a reward function or scenario generator
@@ -36,6 +38,7 @@ from servo_env.envs.interface import (
     OBS_BOUND,
     OMEGA_H,
     ActionMap,
+    ControlInterface,
     EnvInterface,
     ObservationLayout,
 )
@@ -96,15 +99,18 @@ from servo_env.scenarios.generators import FixedScenarios, ScenarioGenerator, ma
 from servo_env.scenarios.scenario import Scenario
 
 
-class TuningCore:
-    """``n`` tuning environments in numpy arrays: the single implementation behind every API.
+class EnvCore:
+    """``n`` environments in numpy arrays: the one implementation behind every API.
 
     ``reset(idx, seeds, options)`` starts new episodes for the environments ``idx``;
     ``step(actions, idx=None)`` advances the environments ``idx`` (default all)
-    by one control interval with one ``integrator.simulate`` call and one atlas
-    lookup, returning observations, rewards and per-environment info arrays.
-    Each is ``commit(prepare_...(...))`` (module docstring): a call that raises
-    has changed nothing.
+    by one control interval with one ``integrator.simulate`` call, returning
+    observations, rewards and per-environment info arrays.  Each is
+    ``commit(prepare_...(...))`` (module docstring): a call that raises has changed
+    nothing.  What scores a step is the task's: :class:`TuningCore` (the zone atlas)
+    and ``tracking.core.TrackingCore`` (the measured speed) fill in the hooks
+    :meth:`_init_scoring`, :meth:`_make_interface`, :meth:`require_scenario` and
+    :meth:`_score`.
 
     Seeding: environment ``b`` owns a generator ``rngs[b]`` made exactly as
     Gymnasium makes ``Env.np_random`` (``gymnasium.utils.seeding.np_random``).
@@ -130,7 +136,7 @@ class TuningCore:
         self.m = m = cfg.n_samples
         self.actions = ActionMap.from_config(cfg)
         self.layout = ObservationLayout.from_config(cfg)
-        self.interface = EnvInterface(cfg, self.actions, self.layout, self.reward_fn, self.atlas)
+        self.interface = self._make_interface()
         self.rate = self.interface.step_limits
         self.prm = pack_params(
             n,
@@ -165,46 +171,30 @@ class TuningCore:
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
-    # ------------------------------------------------------------------ setup helpers
+    # ------------------------------------------------------------------ the task's hooks
     def _init_scoring(self, atlas) -> tuple[PlantParams, ModelOptions]:
-        """Load the atlas that scores the zone, its lookup and the reward; the plant's base.
+        """Set up what scores a step; the plant's base parameters and model options.
 
-        Returns the base parameters and model options of the plant (the atlas's own,
-        so that the reward scores the plant that runs).  A core with another reward
-        (``tracking.core``) overrides this and :meth:`_score`.
+        Called once from ``__init__``, after the config, sensors and scenario generator
+        are set and before the plant's rows are packed.  ``atlas`` is the constructor's.
         """
-        cfg = self.cfg
-        self.atlas = resolve_atlas(atlas, cfg.cavitation)
-        if self.atlas.model.cavitation != cfg.cavitation:
-            raise ValueError(
-                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
-                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
-                "the reward would score another plant.  Pass an atlas of the same model "
-                "(python -m servo_env.cli.atlas --out FILE"
-                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None"
-            )
-        self.lookup = AtlasLookup(self.atlas)
-        self.reward_fn: RewardFunction = make_reward(cfg.reward)
-        self._check_bounds()
-        return self.atlas.params(), self.atlas.model
+        raise NotImplementedError
 
-    def _check_bounds(self):
-        cfg = self.cfg
-        for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
-            self.atlas.require_within(name[:-6], lo, hi, name)
-        gen = self.generator
-        if isinstance(gen, FixedScenarios):
-            # one scenario at a time, so that the error names the one outside
-            for i, sc in enumerate(gen.scenarios):
-                env = sc.envelope()
-                for ch in (*AXES[2:], "v_amp"):
-                    self.atlas.require_within(ch, *env[ch], f"scenarios[{i}] ({sc.name!r})")
-            return
-        gb = gen.bounds()
-        for ch in (*AXES[2:], "v_amp"):
-            if ch not in gb:
-                raise ValueError(f"scenario generator bounds() must give {ch!r}")
-            self.atlas.require_within(ch, *gb[ch], "scenarios")
+    def _make_interface(self) -> ControlInterface:
+        """The task's :class:`~servo_env.envs.interface.ControlInterface` (after scoring)."""
+        raise NotImplementedError
+
+    def require_scenario(self, sc: Scenario, what: str) -> None:
+        """``ValueError`` naming ``what`` if the task cannot score scenario ``sc``."""
+        raise NotImplementedError
+
+    def _score(self, prm, row, travel, warmup) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The interval's rewards and the task's own entries of ``info``.
+
+        ``prm`` the applied parameter rows, ``row`` the interval's table rows (the true
+        condition), ``travel`` the set-points' travel; the warm-up of a reset scores 0.
+        """
+        raise NotImplementedError
 
     def _build_table(self, sc: Scenario, rows: int) -> np.ndarray:
         """Rows ``0..rows-1`` for intervals ``k = -1, 0, ...`` (row 0: the warm-up)."""
@@ -559,26 +549,6 @@ class TuningCore:
         p.sensed = (prev_phi, noise_rngs, row)
         return p
 
-    def _score(self, prm, row, travel, warmup) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """The interval's reward and its zone entries of ``info``, from one atlas lookup.
-
-        The lookup is at the true condition (``row``) and the applied tuning (``prm``);
-        the warm-up of a reset scores 0.
-        """
-        # Reward: one atlas lookup for all, at the true condition and the applied tuning.
-        ab = self.lookup(
-            prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
-        )
-        q = zone_quantities(ab[:, 0], ab[:, 1])
-        count = len(ab)
-        reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
-        return reward, {
-            "in_zone": q["margin"] >= 0.0,
-            "gain_advantage_db": q["gain_advantage"],
-            "peak_margin_db": q["peak_margin"],
-            "zone_margin_db": q["margin"],
-        }
-
     def observe(self, p: Pending) -> None:
         """Take ``p``'s readings and make its observations (done by :meth:`commit` if not yet).
 
@@ -604,3 +574,89 @@ class TuningCore:
         p.rows["readings"], p.rows["obs"] = readings, obs
         p.out = (obs, *p.out[1:])
         p.sensed = None
+
+
+class TuningCore(EnvCore):
+    """``n`` ServoTuning environments: :class:`EnvCore` scored by the zone atlas.
+
+    Each step makes one lookup of the atlas (``atlas.lookup.AtlasLookup``) at the true
+    condition and the applied tuning, and pays the env's reward
+    (``envs.reward``) of its ``A``, ``B`` and zone margin.  ``atlas``: a path, an
+    :class:`~servo_env.atlas.atlas.Atlas` or ``None`` (the shipped one of the config's
+    model); its model must be the env's, and the action ranges and scenarios must lie
+    in its grid (``ValueError`` otherwise).
+    """
+
+    interface: EnvInterface
+
+    def _init_scoring(self, atlas) -> tuple[PlantParams, ModelOptions]:
+        """Load the atlas that scores the zone, its lookup and the reward; the plant's base.
+
+        Returns the base parameters and model options of the plant (the atlas's own,
+        so that the reward scores the plant that runs).
+        """
+        cfg = self.cfg
+        self.atlas = resolve_atlas(atlas, cfg.cavitation)
+        if self.atlas.model.cavitation != cfg.cavitation:
+            raise ValueError(
+                f"the env's model has cavitation={cfg.cavitation} but the atlas was computed "
+                f"with cavitation={self.atlas.model.cavitation} ({self.atlas.model.label()}): "
+                "the reward would score another plant.  Pass an atlas of the same model "
+                "(python -m servo_env.cli.atlas --out FILE"
+                f"{' --cavitation' if cfg.cavitation else ''}) or leave atlas=None"
+            )
+        self.lookup = AtlasLookup(self.atlas)
+        self.reward_fn: RewardFunction = make_reward(cfg.reward)
+        self._check_bounds()
+        return self.atlas.params(), self.atlas.model
+
+    def _check_bounds(self) -> None:
+        """The action ranges and the scenarios (fixed, or the generator's bounds) in the atlas."""
+        cfg = self.cfg
+        for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
+            self.atlas.require_within(name[:-6], lo, hi, name)
+        gen = self.generator
+        if isinstance(gen, FixedScenarios):
+            # one scenario at a time, so that the error names the one outside
+            for i, sc in enumerate(gen.scenarios):
+                self.require_scenario(sc, f"scenarios[{i}] ({sc.name!r})")
+            return
+        gb = gen.bounds()
+        for ch in (*AXES[2:], "v_amp"):
+            if ch not in gb:
+                raise ValueError(f"scenario generator bounds() must give {ch!r}")
+            self.atlas.require_within(ch, *gb[ch], "scenarios")
+
+    def require_scenario(self, sc: Scenario, what: str) -> None:
+        """``ValueError`` naming ``what`` unless scenario ``sc``'s envelope is in the atlas.
+
+        Its condition channels (``v_off``, ``ratio``, ``t_l``, ``T``, and ``v_amp``):
+        outside the grid the reward is not known.
+        """
+        env = sc.envelope()
+        for ch in (*AXES[2:], "v_amp"):
+            self.atlas.require_within(ch, *env[ch], what)
+
+    def _make_interface(self) -> EnvInterface:
+        """The :class:`~servo_env.envs.interface.EnvInterface`: the maps, reward and atlas."""
+        return EnvInterface(self.cfg, self.actions, self.layout, self.reward_fn, self.atlas)
+
+    def _score(self, prm, row, travel, warmup) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The interval's reward and its zone entries of ``info``, from one atlas lookup.
+
+        The lookup is at the true condition (``row``) and the applied tuning (``prm``);
+        the warm-up of a reset scores 0.
+        """
+        # Reward: one atlas lookup for all, at the true condition and the applied tuning.
+        ab = self.lookup(
+            prm[:, P_X0], prm[:, P_PR], row[:, C_VOFF], row[:, C_VAMP], row[:, C_TL], row[:, C_TEMP]
+        )
+        q = zone_quantities(ab[:, 0], ab[:, 1])
+        count = len(ab)
+        reward = np.zeros(count) if warmup else self.reward_fn(q, travel)
+        return reward, {
+            "in_zone": q["margin"] >= 0.0,
+            "gain_advantage_db": q["gain_advantage"],
+            "peak_margin_db": q["peak_margin"],
+            "zone_margin_db": q["margin"],
+        }

@@ -239,14 +239,16 @@ class ObservationLayout:
 
 
 @dataclass(frozen=True)
-class EnvInterface:
-    """Everything a tuner may know of an env without looking inside it (module docstring)."""
+class ControlInterface:
+    """What a tuner of any servo_env task knows: config, action map, observation layout.
+
+    The part ServoTuning's :class:`EnvInterface` and ServoTracking's
+    ``envs.tracking.core.TrackingInterface`` share; each adds the reward it pays.
+    """
 
     config: EnvConfig
     actions: ActionMap
     observations: ObservationLayout
-    reward: RewardFunction
-    atlas: Atlas
 
     @property
     def dt_star(self) -> float:
@@ -264,6 +266,18 @@ class EnvInterface:
             return None
         dt = self.config.control_interval
         return (float(r[0]) * dt, float(r[1]) * dt)
+
+
+@dataclass(frozen=True)
+class EnvInterface(ControlInterface):
+    """Everything a tuner may know of a ServoTuning env without looking inside it.
+
+    The :class:`ControlInterface`, the env's reward object and the atlas that scores
+    it (module docstring).
+    """
+
+    reward: RewardFunction
+    atlas: Atlas
 
 
 def layers(env: Any) -> Iterator[Any]:

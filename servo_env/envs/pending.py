@@ -1,7 +1,7 @@
 """A computed, not yet applied call of the batched core: the core's compute-then-commit.
 
-``TuningCore.prepare_step``/``prepare_reset`` compute every new row into a
-:class:`Pending` without touching the core; ``TuningCore.commit`` applies it with
+``EnvCore.prepare_step``/``prepare_reset`` compute every new row into a
+:class:`Pending` without touching the core; ``EnvCore.commit`` applies it with
 plain assignments.  The helpers here make the private copies that keeps honest:
 :func:`copy_rows` (an array's rows) and :func:`clone_generator` (a generator in the same state).
 """
@@ -34,7 +34,7 @@ class Pending:
     scenarios) a reset replaces, ``tables`` a reset's scenario tables and
     ``table`` a step's grown table (or ``None``).  ``out`` is the call's result
     ``(obs, reward, terminated, truncated, info)``; ``obs`` is ``None`` until
-    :meth:`TuningCore.observe` has taken the readings.
+    :meth:`EnvCore.observe` has taken the readings.
     """
 
     __slots__ = ("lists", "out", "rows", "sel", "sensed", "state", "table", "tables", "warned")
@@ -58,4 +58,4 @@ class Pending:
     ) -> None:
         self.sel, self.rows, self.state, self.out = sel, rows, state, out
         self.lists, self.tables, self.table, self.warned = None, None, None, False
-        self.sensed = None  # what TuningCore.observe needs, until it has run
+        self.sensed = None  # what EnvCore.observe needs, until it has run

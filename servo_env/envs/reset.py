@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from servo_env.atlas.grid import AXES
 from servo_env.common.checks import check_options, check_seed, is_int
 from servo_env.envs.config import check_initial_tuning
 from servo_env.scenarios.generators import FixedScenarios
@@ -98,7 +97,5 @@ def resolve_scenario(core, sc, name, b):
         sc = gen[int(sc)]
     elif not isinstance(sc, Scenario):
         raise ValueError(f"{name}{where} must be None, a Scenario or an index; got {sc!r}")
-    env = sc.envelope()
-    for ch in (*AXES[2:], "v_amp"):
-        core.atlas.require_within(ch, *env[ch], f"{name}{where}: scenario {sc.name!r}")
+    core.require_scenario(sc, f"{name}{where}: scenario {sc.name!r}")
     return sc

@@ -19,8 +19,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import EnvInterface, info_dicts
+from servo_env.envs.core import EnvCore, TuningCore
+from servo_env.envs.interface import ControlInterface, info_dicts
 from servo_env.envs.vector import make_core
 
 
@@ -52,7 +52,7 @@ class ServoTuningVecEnv(VecEnv):
     """
 
     # The core and options behind it (a subclass with another task replaces both).
-    core_class: type[TuningCore] = TuningCore
+    core_class: type[EnvCore] = TuningCore
     config_class: type[EnvConfig] = EnvConfig
 
     def __init__(
@@ -68,7 +68,7 @@ class ServoTuningVecEnv(VecEnv):
                 f"render_mode must be None for the vector env (render an episode "
                 f"with ServoTuningEnv); got {render_mode!r}"
             )
-        self._core: TuningCore = make_core(
+        self._core: EnvCore = make_core(
             num_envs, max_episode_steps, atlas, options, self.core_class, self.config_class
         )
         self.config: EnvConfig = self._core.cfg
@@ -79,15 +79,16 @@ class ServoTuningVecEnv(VecEnv):
         super().__init__(self._core.n, self._core.observation_space, self._core.action_space)
 
     @property
-    def interface(self) -> EnvInterface:
-        """The env's :class:`~servo_env.envs.interface.EnvInterface`.
+    def interface(self) -> ControlInterface:
+        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
 
-        Action map, observation layout, reward, atlas and config.
+        Action map, observation layout and config; ServoTuning's
+        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
         """
         return self._core.interface
 
     @property
-    def core(self) -> TuningCore:
+    def core(self) -> EnvCore:
         """The batched core that all the environments share."""
         return self._core
 

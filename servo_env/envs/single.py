@@ -63,8 +63,8 @@ from gymnasium.utils import seeding
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import ResetNeededError, check_actions, check_options, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import EnvInterface, info_dicts
+from servo_env.envs.core import EnvCore, TuningCore
+from servo_env.envs.interface import ControlInterface, info_dicts
 from servo_env.envs.reset import RESET_OPTIONS
 from servo_env.scenarios.scenario import Scenario
 
@@ -199,7 +199,7 @@ class ServoTuningEnv(gym.Env):
     """
 
     # The core and options behind it (a subclass with another task replaces both).
-    core_class: type[TuningCore] = TuningCore
+    core_class: type[EnvCore] = TuningCore
     config_class: type[EnvConfig] = EnvConfig
     # gymnasium.Env declares metadata an attribute of the instance, not a ClassVar
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -231,17 +231,21 @@ class ServoTuningEnv(gym.Env):
         self._all = np.zeros(1, dtype=np.int64)
 
     @property
-    def interface(self) -> EnvInterface:
-        """The env's :class:`~servo_env.envs.interface.EnvInterface`.
+    def interface(self) -> ControlInterface:
+        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
 
-        Action map, observation layout, reward, atlas and config.
+        Action map, observation layout and config; ServoTuning's
+        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
         """
         return self._core.interface
 
     @property
     def atlas(self) -> Atlas:
-        """The zone atlas that scores the env's reward."""
-        return self._core.atlas
+        """The zone atlas that scores the env's reward (``AttributeError`` if none does)."""
+        core = self._core
+        if not isinstance(core, TuningCore):
+            raise AttributeError(f"{type(self).__name__} has no atlas: no atlas scores it")
+        return core.atlas
 
     @property
     def scenario(self) -> Scenario | None:

@@ -36,8 +36,8 @@ from gymnasium.vector.utils import batch_space
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, EnvInterface, flat_keys
+from servo_env.envs.core import EnvCore, TuningCore
+from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, ControlInterface, flat_keys
 from servo_env.envs.reset import RESET_OPTIONS
 
 
@@ -46,9 +46,9 @@ def make_core(
     max_episode_steps: int | None,
     atlas: str | Atlas | None,
     options: Mapping[str, Any],
-    core_class: type[TuningCore] = TuningCore,
+    core_class: type[EnvCore] = TuningCore,
     config_class: type[EnvConfig] = EnvConfig,
-) -> TuningCore:
+) -> EnvCore:
     """The shared core of a vector environment; validates every argument."""
     unknown = set(options) - set(config_class.names())
     if unknown:
@@ -103,7 +103,7 @@ class ServoTuningVectorEnv(VectorEnv):
     """
 
     # The core and options behind it (a subclass with another task replaces both).
-    core_class: type[TuningCore] = TuningCore
+    core_class: type[EnvCore] = TuningCore
     config_class: type[EnvConfig] = EnvConfig
     # VectorEnv declares metadata an attribute of the instance, not a ClassVar
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -149,15 +149,16 @@ class ServoTuningVectorEnv(VectorEnv):
         self._all = np.arange(self.num_envs)
 
     @property
-    def interface(self) -> EnvInterface:
-        """The env's :class:`~servo_env.envs.interface.EnvInterface`.
+    def interface(self) -> ControlInterface:
+        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
 
-        Action map, observation layout, reward, atlas and config.
+        Action map, observation layout and config; ServoTuning's
+        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
         """
         return self._core.interface
 
     @property
-    def core(self) -> TuningCore:
+    def core(self) -> EnvCore:
         """The batched core that all the environments share."""
         return self._core
 

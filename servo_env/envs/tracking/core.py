@@ -1,6 +1,7 @@
 """The batched core of servo_env/ServoTracking-v0: ServoTuning's core, loop closed.
 
-:class:`TrackingCore` is ``envs.core.TuningCore`` with two things replaced:
+:class:`TrackingCore` is ``envs.core.TuningCore``'s sibling over the one shared
+``envs.core.EnvCore``; it differs in two things:
 
 * the plant runs in its velocity loop (``ModelOptions(eps=config.eps)``), so the
   scenario's command ``v_i(t)`` (steps, square waves, sines on ramping offsets) is
@@ -11,27 +12,29 @@
 
 Everything else -- actions, observation frame (whose command channel is the
 reference), scenarios, rate limits, sensors, seeding, compute-then-commit -- is the
-one core's.  The true condition stays in ``info["condition"]`` for analysis; no
-atlas is loaded.
+shared core's.  The true condition stays in ``info["condition"]`` for analysis; no
+atlas is loaded, and the core has none (nor a lookup or a zone reward).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from servo_env.envs.core import TuningCore
+from servo_env.envs.core import EnvCore
 from servo_env.envs.pending import Pending
 from servo_env.envs.tracking.config import TrackingConfig
+from servo_env.envs.tracking.interface import TrackingInterface
 from servo_env.envs.tracking.reward import TrackingReward
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import CONVENTIONAL, P_CONFIG, PHI
 from servo_env.model.params import PlantParams
 
 
-class TrackingCore(TuningCore):
+class TrackingCore(EnvCore):
     """``n`` tracking environments in numpy arrays (module docstring)."""
 
     cfg: TrackingConfig
+    interface: TrackingInterface
 
     def __init__(self, n: int, config, atlas=None, *, max_steps: int | None = None):
         super().__init__(n, config, atlas, max_steps=max_steps)
@@ -48,14 +51,14 @@ class TrackingCore(TuningCore):
                 "ServoTracking's reward is measured, not looked up: atlas must be None; "
                 f"got {atlas!r}"
             )
-        # The zone core's atlas, lookup and zone reward have no counterpart here.
-        self.atlas = None  # type: ignore[assignment]
-        self.lookup = None  # type: ignore[assignment]
         self.tracking_reward = TrackingReward(cfg.reward, cfg.error_scale, cfg.travel_weight)
-        self.reward_fn = self.tracking_reward  # type: ignore[assignment]
         return PlantParams(), ModelOptions(cavitation=cfg.cavitation, eps=cfg.eps)
 
-    def _check_bounds(self):
+    def _make_interface(self) -> TrackingInterface:
+        """The :class:`~servo_env.envs.tracking.interface.TrackingInterface`."""
+        return TrackingInterface(self.cfg, self.actions, self.layout, self.tracking_reward)
+
+    def require_scenario(self, sc, what: str) -> None:
         """Nothing to check against: the closed loop runs at any condition it is given."""
 
     def _score(self, prm, row, travel, warmup):
@@ -81,7 +84,7 @@ class TrackingCore(TuningCore):
         return self.tracking_reward(err, p.out[4]["travel"])
 
     def observe(self, p: Pending) -> None:
-        """The readings (``TuningCore.observe``), then the reward and errors from them.
+        """The readings (``EnvCore.observe``), then the reward and errors from them.
 
         ``tracking_error`` is the reward's normalised error of the measured speed,
         ``tracking_error_true`` the same of the true speed (a simulator's privilege,
