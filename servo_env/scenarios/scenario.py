@@ -147,21 +147,7 @@ class Scenario:
             if not all(math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
                 raise ValueError(f"scenario {name} must be finite; got {v!r}")
 
-        for name in (
-            "duration",
-            "w",
-            "phase",
-            "hold",
-            "times",
-            "v_off",
-            "v_off_rate",
-            "v_amp",
-            "v_amp_rate",
-            "t_l",
-            "t_l_rate",
-            "temp_times",
-            "temp_values",
-        ):
+        for name in (*SCALAR_FIELDS, *SCHEDULE_FIELDS):
             finite(name, getattr(self, name))
         if not self.duration > 0:
             raise ValueError(f"scenario duration must be in (0, inf) s; got {self.duration}")
