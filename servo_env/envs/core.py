@@ -576,6 +576,21 @@ class EnvCore:
         p.sensed = None
 
 
+class CoreInterface:
+    """The ``interface`` of an env over a core ``_core``: the single env and both vector envs."""
+
+    _core: EnvCore
+
+    @property
+    def interface(self) -> ControlInterface:
+        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
+
+        Action map, observation layout and config; ServoTuning's
+        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
+        """
+        return self._core.interface
+
+
 class TuningCore(EnvCore):
     """``n`` ServoTuning environments: :class:`EnvCore` scored by the zone atlas.
 

@@ -19,12 +19,12 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import EnvCore, TuningCore
-from servo_env.envs.interface import ControlInterface, info_dicts
+from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.interface import info_dicts
 from servo_env.envs.vector import make_core
 
 
-class ServoTuningVecEnv(VecEnv):
+class ServoTuningVecEnv(CoreInterface, VecEnv):
     """servo_env/ServoTuning-v1 batched for Stable-Baselines3: one core, ``num_envs`` environments.
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
@@ -77,15 +77,6 @@ class ServoTuningVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._all = np.arange(self._core.n)
         super().__init__(self._core.n, self._core.observation_space, self._core.action_space)
-
-    @property
-    def interface(self) -> ControlInterface:
-        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
-
-        Action map, observation layout and config; ServoTuning's
-        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
-        """
-        return self._core.interface
 
     @property
     def core(self) -> EnvCore:

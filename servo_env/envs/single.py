@@ -63,8 +63,8 @@ from gymnasium.utils import seeding
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import ResetNeededError, check_actions, check_options, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import EnvCore, TuningCore
-from servo_env.envs.interface import ControlInterface, info_dicts
+from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.interface import info_dicts
 from servo_env.envs.reset import RESET_OPTIONS
 from servo_env.scenarios.scenario import Scenario
 
@@ -74,7 +74,7 @@ if TYPE_CHECKING:  # render imports matplotlib: only when rendering
 __all__ = ["ServoTuningEnv"]
 
 
-class ServoTuningEnv(gym.Env):
+class ServoTuningEnv(CoreInterface, gym.Env):
     """Online tuning of the new configuration of a rotary electrohydraulic servo.
 
     ## Description
@@ -229,15 +229,6 @@ class ServoTuningEnv(gym.Env):
         self._history: EpisodeHistory | None = None
         self._viewer: HumanViewer | None = None
         self._all = np.zeros(1, dtype=np.int64)
-
-    @property
-    def interface(self) -> ControlInterface:
-        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
-
-        Action map, observation layout and config; ServoTuning's
-        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
-        """
-        return self._core.interface
 
     @property
     def atlas(self) -> Atlas:

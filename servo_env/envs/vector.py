@@ -36,8 +36,8 @@ from gymnasium.vector.utils import batch_space
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import EnvCore, TuningCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, ControlInterface, flat_keys
+from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, flat_keys
 from servo_env.envs.reset import RESET_OPTIONS
 
 
@@ -90,7 +90,7 @@ def per_env_seeds(
     return [s + i for i in range(n)]
 
 
-class ServoTuningVectorEnv(VectorEnv):
+class ServoTuningVectorEnv(CoreInterface, VectorEnv):
     """servo_env/ServoTuning-v1 batched: a native ``gymnasium.vector.VectorEnv`` (module docstring).
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
@@ -147,15 +147,6 @@ class ServoTuningVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs)
-
-    @property
-    def interface(self) -> ControlInterface:
-        """The env's interface (:class:`~servo_env.envs.interface.ControlInterface`).
-
-        Action map, observation layout and config; ServoTuning's
-        (:class:`~servo_env.envs.interface.EnvInterface`) adds its reward and atlas.
-        """
-        return self._core.interface
 
     @property
     def core(self) -> EnvCore:
