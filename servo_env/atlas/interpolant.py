@@ -2,8 +2,9 @@
 
 Every consumer of the atlas -- :meth:`servo_env.atlas.Atlas.query`, the env's
 compiled lookup (``servo_env.atlas.lookup``), the oracle's tuning search and the
-imitation student's differentiable margin (``agents.baselines.search``) -- evaluates
-these splines from the same knots and coefficients; none refits or copies them.
+imitation student's differentiable margin (``agents.baselines.search``, on the basis
+matrices of ``servo_env.atlas.basis``, numpy or torch) -- evaluates these splines from
+the same knots and coefficients; none refits or copies them.
 
 A :class:`TensorSpline` over ``d`` axes with ``f`` value fields is
 
@@ -172,5 +173,13 @@ class AtlasInterpolant:
 
     def margins(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gain advantage ``A`` and peak margin ``B = P_c - P`` (dB) at ``pts``."""
-        v, r = self.components(pts)
+        return self.split_margins(*self.components(pts))
+
+    @staticmethod
+    def split_margins(v: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` of the fields ``(v, r)`` of :meth:`components`.
+
+        ``A = v[..., 0]``; ``B = P_c - P = r[..., 1] + v[..., 1]``, the reference's
+        ``P_c`` plus the tuning's ``-P``.
+        """
         return v[..., 0], r[..., 1] + v[..., 1]

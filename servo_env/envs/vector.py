@@ -36,8 +36,8 @@ from gymnasium.vector.utils import batch_space
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import TuningCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, EnvInterface, flat_keys
+from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, flat_keys
 from servo_env.envs.reset import RESET_OPTIONS
 
 
@@ -46,9 +46,9 @@ def make_core(
     max_episode_steps: int | None,
     atlas: str | Atlas | None,
     options: Mapping[str, Any],
-    core_class: type[TuningCore] = TuningCore,
+    core_class: type[EnvCore] = TuningCore,
     config_class: type[EnvConfig] = EnvConfig,
-) -> TuningCore:
+) -> EnvCore:
     """The shared core of a vector environment; validates every argument."""
     unknown = set(options) - set(config_class.names())
     if unknown:
@@ -90,7 +90,7 @@ def per_env_seeds(
     return [s + i for i in range(n)]
 
 
-class ServoTuningVectorEnv(VectorEnv):
+class ServoTuningVectorEnv(CoreInterface, VectorEnv):
     """servo_env/ServoTuning-v1 batched: a native ``gymnasium.vector.VectorEnv`` (module docstring).
 
     Arguments: ``num_envs`` (default 8), ``max_episode_steps`` (default 200; the
@@ -103,7 +103,7 @@ class ServoTuningVectorEnv(VectorEnv):
     """
 
     # The core and options behind it (a subclass with another task replaces both).
-    core_class: type[TuningCore] = TuningCore
+    core_class: type[EnvCore] = TuningCore
     config_class: type[EnvConfig] = EnvConfig
     # VectorEnv declares metadata an attribute of the instance, not a ClassVar
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -149,15 +149,7 @@ class ServoTuningVectorEnv(VectorEnv):
         self._all = np.arange(self.num_envs)
 
     @property
-    def interface(self) -> EnvInterface:
-        """The env's :class:`~servo_env.envs.interface.EnvInterface`.
-
-        Action map, observation layout, reward, atlas and config.
-        """
-        return self._core.interface
-
-    @property
-    def core(self) -> TuningCore:
+    def core(self) -> EnvCore:
         """The batched core that all the environments share."""
         return self._core
 
