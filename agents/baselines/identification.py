@@ -40,7 +40,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agents.baselines.input_fit import SineFit
-from agents.baselines.torque_balance import cumtrapz, lstsq, torque_balance
+from agents.baselines.torque_balance import (
+    cumtrapz,
+    integrated,
+    load_at_damping,
+    lstsq,
+    torque_balance,
+)
 from servo_env.envs.interface import EnvInterface, ObservationLayout
 from servo_env.model.oil import T_NOMINAL, viscosity_ratio
 from servo_env.model.params import PlantParams
@@ -135,13 +141,12 @@ class ConditionIdentifier:
         phi, p1, p2, cmd = self.buf
         valid = self._valid()
         first = self.buf.shape[2] - self.count
-        rows = np.arange(self.n)
         big = np.where(valid, cmd, -np.inf).max(axis=1)
         small = np.where(valid, cmd, np.inf).min(axis=1)
         # Too few samples (just after a reset) make the normal equations singular: the
         # ridge keeps the solve defined; those envs fall back to nominal below.
         tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first, self.load_ramp)
-        gamma, t_l, y, i_phi, t = tb["gamma"], tb["t_l"], tb["y"], tb["i_phi"], tb["t"]
+        gamma, t_l = tb["gamma"], tb["t_l"]
         if self.load_ramp:  # to the middle of the interval the action will run over
             t_l = t_l + tb["t_l_rate"] * (0.5 * self.m * self.h)
         enough = self.count >= 2 * self.m
@@ -149,10 +154,8 @@ class ConditionIdentifier:
         ratio = np.clip(gamma / self.gamma_nom, lo, hi)
         temperature = np.where(enough, temperature_from_ratio(ratio, self.t_range), T_NOMINAL)
         gamma = np.where(enough, self.gamma_nom * viscosity_ratio(temperature), self.gamma_nom)
-        # With gamma pinned to its clipped value, the load is the torque balance's mean.
-        span = np.maximum(t[rows, -1], self.h)
-        tl_nom = (-y[:, -1] - gamma * i_phi[:, -1]) / span
-        t_l = np.where(enough, t_l, tl_nom)
+        # Too early to trust the fit's damping: the load is the balance's at the nominal one.
+        t_l = np.where(enough, t_l, load_at_damping(tb, gamma, self.h))
         v_off, v_amp = 0.5 * (big + small), 0.5 * (big - small)
         if self.sine is not None:
             fit = self.sine.fit(cmd, valid, self.w_hint)
@@ -259,10 +262,8 @@ class RestartingIdentifier(ConditionIdentifier):
         """Which envs' newest interval disagrees with ``prev``, the window's estimate."""
         m, h = self.m, self.h
         phi, p1, p2, cmd = (b[:, -(m + 1) :] for b in self.buf)
-        span = m * h
-        dp = 0.5 * h * (p1[:, 1:] + p1[:, :-1] - p2[:, 1:] - p2[:, :-1]).sum(axis=1)
-        iphi = 0.5 * h * (phi[:, 1:] + phi[:, :-1]).sum(axis=1)
-        tl_new = (dp - prev["gamma"] * iphi - self.alpha * (phi[:, -1] - phi[:, 0])) / span
+        new_interval = integrated(phi, p1, p2, h, self.alpha)
+        tl_new = load_at_damping(new_interval, prev["gamma"], h)
         new = cmd[:, 1:]
         hi = prev["v_off"] + prev["v_amp"] + self.cmd_threshold
         lo = prev["v_off"] - prev["v_amp"] - self.cmd_threshold
@@ -299,11 +300,9 @@ class RestartingIdentifier(ConditionIdentifier):
             phi, p1, p2, _ = self.buf
             valid = self._valid()
             first = self.buf.shape[2] - self.count
-            tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first)
-            rows = np.arange(self.n)
-            span = np.maximum(tb["t"][rows, -1], self.h)
+            terms = integrated(phi, p1, p2, self.h, self.alpha, valid, first)
             g = np.where(hold, self.held, est["gamma"])
-            tl = (-tb["y"][:, -1] - g * tb["i_phi"][:, -1]) / span
+            tl = load_at_damping(terms, g, self.h)
             lo, hi = (float(viscosity_ratio(T)) for T in self.t_range[::-1])
             temp = temperature_from_ratio(np.clip(g / self.gamma_nom, lo, hi), self.t_range)
             est["gamma"] = g

@@ -18,10 +18,14 @@ With ``ramp`` the load may move linearly over the window, ``t_l(t*) = t_l0 + b t
 A constant-load fit of a ramping load names the load half a window late, and the
 ramp's share it cannot place goes into ``gamma``, hence into the oil temperature.
 
-:func:`torque_balance` works on numpy arrays (``ConditionIdentifier``, with a mask of
-the valid samples of a partly filled window) and on torch tensors (the
-``IdentifiedSignals`` features extractor, a full window), through
-``servo_env.common.arrays.namespace``.
+Where the damping is known instead (the nominal one, or one held), the same
+integrated balance at the window's last sample gives the load alone,
+:func:`load_at_damping`; ``ConditionIdentifier`` uses it before its window holds two
+intervals, and ``RestartingIdentifier`` for its held damping and its jump test.
+
+Each function works on numpy arrays (``ConditionIdentifier``, with a mask of the valid
+samples of a partly filled window) and on torch tensors (the ``IdentifiedSignals``
+features extractor, a full window), through ``servo_env.common.arrays.namespace``.
 """
 
 from __future__ import annotations
@@ -59,16 +63,21 @@ def lstsq(cols, y, ridge: float, valid=None):
     return xp.linalg.solve(ata, at @ y[..., None])[..., 0]
 
 
-def torque_balance(
-    phi, p1, p2, h: float, alpha: float, ridge: float, valid=None, first=None, ramp=False
-) -> dict:
-    """``gamma``, ``t_l`` (and ``c``) per row of the window ``(n, w)`` (module docstring).
+def integrated(phi, p1, p2, h: float, alpha: float, valid=None, first=None) -> dict:
+    """The torque balance integrated over each row of the window ``(n, w)``.
 
-    ``valid``/``first``: the valid samples of each row and the index of its first one
-    (default: the whole window).  Also returns the regression's ``y``, ``i_phi``
-    (``int phi``) and ``t`` (time since each row's first sample).  ``ramp``: the load
-    moves linearly; ``t_l`` is then its value at the window's last sample and
-    ``t_l_rate`` its slope ``b`` per unit ``t*`` (0 without ``ramp``).
+    ``alpha dphi/dt* = p1 - p2 - gamma phi - t_l`` integrated from each row's first
+    valid sample ``0`` to each sample ``k`` (trapezoids) is
+    ``y_k = c - gamma i_phi_k - t_l t_k`` with::
+
+        y_k     = alpha (phi_k - phi_0) - int_0^k (p1 - p2) dt*
+        i_phi_k = int_0^k phi dt*
+        t_k     = k h
+
+    returned as ``{"y", "i_phi", "t"}``, each ``(n, w)`` (``t`` from each row's first
+    sample).  ``valid``/``first``: the valid samples of each row and the index of its
+    first one (default: the whole window).  What :func:`torque_balance` regresses and
+    :func:`load_at_damping` solves.
     """
     xp = namespace(phi)
     w = phi.shape[1]
@@ -81,18 +90,46 @@ def torque_balance(
         phi0 = phi[xp.arange(len(phi)), first][:, None]
     y = alpha * (phi - phi0) - cumtrapz(p1 - p2, h, valid)
     i_phi = cumtrapz(phi, h, valid)
-    cols = [xp.ones_like(t), i_phi, t] + ([0.5 * t * t] if ramp else [])
-    beta = lstsq(cols, y, ridge, valid)
+    return {"y": y, "i_phi": i_phi, "t": t}
+
+
+def load_at_damping(terms: dict, gamma, h: float):
+    """The constant load ``t_l`` ``(n,)`` of the window at a given damping ``gamma``.
+
+    The integrated balance (:func:`integrated`, ``terms``) at the window's last sample
+    ``K``, with ``c = 0`` (``phi_0`` taken as exact), solved for ``t_l``::
+
+        t_l = (-y_K - gamma i_phi_K) / t_K
+            = (int (p1 - p2) dt* - gamma int phi dt* - alpha (phi_K - phi_0)) / t_K
+
+    ``t_K`` is floored at ``h`` so that a row of one sample stays finite.  ``gamma``: a
+    scalar or ``(n,)``.
+    """
+    xp = namespace(terms["y"])
+    span = xp.clip(terms["t"][:, -1], h, None)
+    return (-terms["y"][:, -1] - gamma * terms["i_phi"][:, -1]) / span
+
+
+def torque_balance(
+    phi, p1, p2, h: float, alpha: float, ridge: float, valid=None, first=None, ramp=False
+) -> dict:
+    """``gamma``, ``t_l`` (and ``c``) per row of the window ``(n, w)`` by least squares.
+
+    Regresses :func:`integrated`'s ``y_k = c - gamma i_phi_k - t_l t_k`` (with ``ramp``,
+    ``- b t_k^2 / 2`` too) over the valid samples of each row (:func:`lstsq`, ridge
+    ``ridge``); the module docstring derives it.  ``valid``/``first``: the valid samples
+    of each row and the index of its first one (default: the whole window).  Also
+    returns :func:`integrated`'s ``y``, ``i_phi`` and ``t``.  ``ramp``: the load moves
+    linearly; ``t_l`` is then its value at the window's last sample and ``t_l_rate`` its
+    slope ``b`` per unit ``t*`` (0 without ``ramp``).
+    """
+    xp = namespace(phi)
+    terms = integrated(phi, p1, p2, h, alpha, valid, first)
+    t = terms["t"]
+    cols = [xp.ones_like(t), terms["i_phi"], t] + ([0.5 * t * t] if ramp else [])
+    beta = lstsq(cols, terms["y"], ridge, valid)
     t_l, rate = -beta[:, 2], xp.zeros_like(beta[:, 0])
     if ramp:
         rate = -beta[:, 3]
         t_l = t_l + rate * t[:, -1]
-    return {
-        "c": beta[:, 0],
-        "gamma": -beta[:, 1],
-        "t_l": t_l,
-        "t_l_rate": rate,
-        "y": y,
-        "i_phi": i_phi,
-        "t": t,
-    }
+    return {"c": beta[:, 0], "gamma": -beta[:, 1], "t_l": t_l, "t_l_rate": rate, **terms}
