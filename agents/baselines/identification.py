@@ -23,10 +23,10 @@ command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
   ASTM D341), inverted by bisection on the atlas's temperature range;
 * **leakage cross-check** (:meth:`leakage_scale`): the inlet chamber's pressure
   equation, evaluated through the plant core's own right-hand side
-  (``equations.rhs_batch``, with the spool ``x_v`` rebuilt from the command through its
-  first-order lag), gives the leakage's scale ``s`` relative to nominal; laminar
-  leakage goes as ``1 / nu``, so ``s`` names a temperature of its own that should
-  agree with the damping's.
+  (``equations.rhs_batch``, with the spool ``x_v`` rebuilt from the command through the
+  core's own spool rate, :func:`spool_from_command`), gives the leakage's scale ``s``
+  relative to nominal; laminar leakage goes as ``1 / nu``, so ``s`` names a temperature
+  of its own that should agree with the damping's.
 
 Windows that straddle a condition jump give a blend of both conditions until the
 jump leaves the window (``window`` intervals later); ``tests/test_agents.py`` and
@@ -176,7 +176,8 @@ class ConditionIdentifier:
         From the inlet chamber's equation through ``equations.rhs_batch``: with ``r_0`` the
         rate without leakage and ``L`` the nominal leakage's contribution (the rates with
         and without the nominal ``c_im``, ``c_em``), ``p1_k - p1_0 - int r_0 = c - s int L``,
-        least squares over the window.  ``x0``, ``p_r``: the applied tuning per env
+        least squares over the window.  The spool ``x_v``, which the observation lacks,
+        is :func:`spool_from_command`'s.  ``x0``, ``p_r``: the applied tuning per env
         (the return orifice sets nothing in chamber 1 while the spool is open, but
         the core needs a full parameter row).
         """
@@ -188,17 +189,6 @@ class ConditionIdentifier:
         valid = self._valid()
         n, w = phi.shape
         first = w - self.count
-        # Spool from the command through dx_v/dt* = (i - x_v) / tau_v, piecewise-linear i.
-        tau = float(self.params.tau_v)
-        e = np.exp(-self.h / tau)
-        g = tau / self.h * (1 - e)
-        xv = np.empty_like(cmd)
-        xv[:, 0] = cmd[:, 0]
-        for k in range(1, w):
-            xv[:, k] = e * xv[:, k - 1] + (1 - g) * cmd[:, k] + (g - e) * cmd[:, k - 1]
-            restart = first == k
-            xv[restart, k] = cmd[restart, k]
-        y = np.stack([xv, p1, p2, phi], axis=-1).reshape(-1, 4)
         pp = self.params
         rows = dict(
             config="new",
@@ -208,6 +198,8 @@ class ConditionIdentifier:
         full = pack_params(n * w, pp, **rows)
         dry = pack_params(n * w, pp.replace(c_im=0.0, c_em=0.0), **rows)
         inp = pack_input(n * w, kind="const", v_off=cmd.reshape(-1), v_amp=0.0)
+        xv = spool_from_command(self.buf, first, self.h, float(pp.tau_v), full, inp)
+        y = np.stack([xv, p1, p2, phi], axis=-1).reshape(-1, 4)
         route = np.ones(n * w)
         r0 = rhs_batch(np.zeros(n * w), y, dry, inp, route)[:, 1].reshape(n, w)
         leak = r0 - rhs_batch(np.zeros(n * w), y, full, inp, route)[:, 1].reshape(n, w)
@@ -218,6 +210,42 @@ class ConditionIdentifier:
         lo, hi = (1.0 / float(viscosity_ratio(T)) for T in self.t_range)
         temperature = temperature_from_ratio(1.0 / np.clip(s, lo, hi), self.t_range)
         return {"scale": s, "temperature": temperature}
+
+
+def spool_from_command(buf, first, h: float, tau_v: float, prm, inp) -> np.ndarray:
+    """The spool ``x_v`` ``(n, w)`` through the window, the model's lag of its current.
+
+    The plant core (``equations.rhs_batch``) gives the spool's rate
+    ``f(x_v, i) = (i - x_v) / tau_v``; with the current ``i`` linear between samples,
+    the lag's exact step over ``h`` is::
+
+        x_k = x_{k-1} + tau_v ((g - e) f(x_{k-1}, i_{k-1}) + (1 - g) f(x_{k-1}, i_k)),
+        e = exp(-h / tau_v),  g = tau_v (1 - e) / h
+
+    (an explicit step of ``f`` would be far off: ``h / tau_v`` is about 2 at the env's
+    sampling).
+    Each row starts at its command (the spool at rest) on its first valid sample
+    ``first``.  ``buf``: the window's ``(phi, p1, p2, cmd)``, each ``(n, w)``; ``prm``,
+    ``inp``: parameter and (constant-command) input rows ``(n w,)`` for the core, one per
+    sample.
+    """
+    from servo_env.model.equations import rhs_batch
+
+    phi, p1, p2, cmd = buf
+    n, w = phi.shape
+    e = np.exp(-h / tau_v)
+    g = tau_v / h * (1 - e)
+    rows = np.arange(n) * w
+    xv = np.empty_like(cmd)
+    xv[:, 0] = cmd[:, 0]
+    for k in range(1, w):
+        at = np.concatenate([rows + k - 1, rows + k])  # samples k-1, k of every env
+        cols = (np.tile(xv[:, k - 1], 2), p1.ravel()[at], p2.ravel()[at], phi.ravel()[at])
+        f = rhs_batch(np.zeros(2 * n), np.stack(cols, axis=-1), prm[at], inp[at], np.ones(2 * n))
+        xv[:, k] = xv[:, k - 1] + tau_v * ((g - e) * f[:n, 0] + (1 - g) * f[n:, 0])
+        restart = first == k
+        xv[restart, k] = cmd[restart, k]
+    return xv
 
 
 class RestartingIdentifier(ConditionIdentifier):
