@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.baselines.estimator import ConditionEstimator
 from agents.baselines.input_fit import SineFit
 from agents.baselines.torque_balance import (
     cumtrapz,
@@ -74,8 +75,11 @@ def temperature_from_ratio(r, t_range=(30.0, 60.0), iters: int = 48) -> np.ndarr
     return 0.5 * (lo + hi)
 
 
-class ConditionIdentifier:
-    """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs."""
+class ConditionIdentifier(ConditionEstimator):
+    """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs.
+
+    The window (``buf``, ``count``, :meth:`push`) is :class:`ConditionEstimator`'s.
+    """
 
     def __init__(
         self,
@@ -88,21 +92,11 @@ class ConditionIdentifier:
         input_fit: bool = False,
         load_ramp: bool = False,
     ):
-        if not (isinstance(window, int) and window >= 1):
-            raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
-        n_samples = layout.n_samples
-        self.n, self.m, self.window, self.layout = n, n_samples, window, layout
-        self.h = dt_star / n_samples
-        p = PlantParams() if params is None else params
-        self.params = p
-        self.alpha, self.gamma_nom = float(p.alpha), float(p.gamma)
+        super().__init__(n, layout, dt_star, window, params)
         self.t_range = tuple(float(v) for v in t_range)
-        w = window * n_samples
-        self.buf = np.zeros((4, n, w))  # phi, p1, p2, cmd
-        self.count = np.zeros(n, dtype=int)
         if not isinstance(input_fit, bool):
             raise ValueError(f"input_fit must be True or False; got {input_fit!r}")
-        self.sine = SineFit(self.h, n_samples) if input_fit else None
+        self.sine = SineFit(self.h, self.m) if input_fit else None
         if not isinstance(load_ramp, bool):
             raise ValueError(f"load_ramp must be True or False; got {load_ramp!r}")
         self.load_ramp = load_ramp
@@ -110,27 +104,8 @@ class ConditionIdentifier:
 
     def reset(self, mask) -> None:
         """Forget the history of the environments where ``mask`` is true."""
-        self.count[np.asarray(mask, bool)] = 0
+        super().reset(mask)
         self.w_hint[np.asarray(mask, bool)] = np.nan
-
-    def push(self, obs: np.ndarray) -> None:
-        """Take one observation ``(n, obs_dim)`` into the window."""
-        m = self.m
-        sig = self.layout.decode(np.asarray(obs, dtype=float))
-        new = (sig["phi"], sig["p1"], sig["p2"], sig["cmd"])
-        self.buf[:, :, :-m] = self.buf[:, :, m:]
-        for q in range(4):
-            self.buf[q, :, -m:] = new[q]
-        self.count = np.minimum(self.count + m, self.buf.shape[2])
-
-    def update(self, obs: np.ndarray) -> dict:
-        """:meth:`push` one observation, then return :meth:`estimate`."""
-        self.push(obs)
-        return self.estimate()
-
-    def _valid(self):
-        w = self.buf.shape[2]
-        return np.arange(w)[None, :] >= (w - self.count)[:, None]
 
     def estimate(self) -> dict:
         """Estimates (arrays ``(n,)``): ``v_off``, ``v_amp``, ``t_l``, ``gamma``, ``temperature``.
@@ -141,8 +116,6 @@ class ConditionIdentifier:
         phi, p1, p2, cmd = self.buf
         valid = self._valid()
         first = self.buf.shape[2] - self.count
-        big = np.where(valid, cmd, -np.inf).max(axis=1)
-        small = np.where(valid, cmd, np.inf).min(axis=1)
         # Too few samples (just after a reset) make the normal equations singular: the
         # ridge keeps the solve defined; those envs fall back to nominal below.
         tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first, self.load_ramp)
@@ -156,7 +129,7 @@ class ConditionIdentifier:
         gamma = np.where(enough, self.gamma_nom * viscosity_ratio(temperature), self.gamma_nom)
         # Too early to trust the fit's damping: the load is the balance's at the nominal one.
         t_l = np.where(enough, t_l, load_at_damping(tb, gamma, self.h))
-        v_off, v_amp = 0.5 * (big + small), 0.5 * (big - small)
+        v_off, v_amp = self._envelope(valid)
         if self.sine is not None:
             fit = self.sine.fit(cmd, valid, self.w_hint)
             self.w_hint = np.where(fit["ok"], fit["w"], self.w_hint)
