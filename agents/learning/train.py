@@ -87,23 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="hyperparameter YAML in rl-zoo3's format (default: the package's "
         "agents/hyperparams/ALGO.yml); a run's config.yml works too",
     )
-    ap.add_argument(
-        "-params",
-        "--hyperparams",
-        nargs="+",
-        action=StoreDict,
-        default={},
-        metavar="KEY:VALUE",
-        help="override hyperparameters, as rl-zoo3's -params",
-    )
-    ap.add_argument(
-        "--env-kwargs",
-        nargs="+",
-        action=StoreDict,
-        default={},
-        metavar="KEY:VALUE",
-        help="env options (envs.config.EnvConfig), as rl-zoo3's",
-    )
+    for flags, what in (
+        (("-params", "--hyperparams"), "override hyperparameters, as rl-zoo3's -params"),
+        (("--env-kwargs",), "env options (envs.config.EnvConfig), as rl-zoo3's"),
+    ):
+        ap.add_argument(
+            *flags, nargs="+", action=StoreDict, default={}, metavar="KEY:VALUE", help=what
+        )
     ap.add_argument(
         "--eval-freq",
         type=frequency,
