@@ -23,10 +23,10 @@ command ``v_i`` (``m`` samples per interval, spacing ``h`` in ``t*``):
   ASTM D341), inverted by bisection on the atlas's temperature range;
 * **leakage cross-check** (:meth:`leakage_scale`): the inlet chamber's pressure
   equation, evaluated through the plant core's own right-hand side
-  (``equations.rhs_batch``, with the spool ``x_v`` rebuilt from the command through its
-  first-order lag), gives the leakage's scale ``s`` relative to nominal; laminar
-  leakage goes as ``1 / nu``, so ``s`` names a temperature of its own that should
-  agree with the damping's.
+  (``equations.rhs_batch``, with the spool ``x_v`` rebuilt from the command through the
+  core's own spool rate, :func:`spool_from_command`), gives the leakage's scale ``s``
+  relative to nominal; laminar leakage goes as ``1 / nu``, so ``s`` names a temperature
+  of its own that should agree with the damping's.
 
 Windows that straddle a condition jump give a blend of both conditions until the
 jump leaves the window (``window`` intervals later); ``tests/test_agents.py`` and
@@ -39,8 +39,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents.baselines.estimator import ConditionEstimator
 from agents.baselines.input_fit import SineFit
-from agents.baselines.torque_balance import cumtrapz, lstsq, torque_balance
+from agents.baselines.torque_balance import (
+    cumtrapz,
+    integrated,
+    load_at_damping,
+    lstsq,
+    torque_balance,
+)
 from servo_env.envs.interface import EnvInterface, ObservationLayout
 from servo_env.model.oil import T_NOMINAL, viscosity_ratio
 from servo_env.model.params import PlantParams
@@ -68,8 +75,11 @@ def temperature_from_ratio(r, t_range=(30.0, 60.0), iters: int = 48) -> np.ndarr
     return 0.5 * (lo + hi)
 
 
-class ConditionIdentifier:
-    """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs."""
+class ConditionIdentifier(ConditionEstimator):
+    """Sliding-window identifier of ``(v_off, v_amp, t_l, temperature)`` for ``n`` envs.
+
+    The window (``buf``, ``count``, :meth:`push`) is :class:`ConditionEstimator`'s.
+    """
 
     def __init__(
         self,
@@ -82,21 +92,11 @@ class ConditionIdentifier:
         input_fit: bool = False,
         load_ramp: bool = False,
     ):
-        if not (isinstance(window, int) and window >= 1):
-            raise ValueError(f"window must be an int >= 1 interval; got {window!r}")
-        n_samples = layout.n_samples
-        self.n, self.m, self.window, self.layout = n, n_samples, window, layout
-        self.h = dt_star / n_samples
-        p = PlantParams() if params is None else params
-        self.params = p
-        self.alpha, self.gamma_nom = float(p.alpha), float(p.gamma)
+        super().__init__(n, layout, dt_star, window, params)
         self.t_range = tuple(float(v) for v in t_range)
-        w = window * n_samples
-        self.buf = np.zeros((4, n, w))  # phi, p1, p2, cmd
-        self.count = np.zeros(n, dtype=int)
         if not isinstance(input_fit, bool):
             raise ValueError(f"input_fit must be True or False; got {input_fit!r}")
-        self.sine = SineFit(self.h, n_samples) if input_fit else None
+        self.sine = SineFit(self.h, self.m) if input_fit else None
         if not isinstance(load_ramp, bool):
             raise ValueError(f"load_ramp must be True or False; got {load_ramp!r}")
         self.load_ramp = load_ramp
@@ -104,27 +104,8 @@ class ConditionIdentifier:
 
     def reset(self, mask) -> None:
         """Forget the history of the environments where ``mask`` is true."""
-        self.count[np.asarray(mask, bool)] = 0
+        super().reset(mask)
         self.w_hint[np.asarray(mask, bool)] = np.nan
-
-    def push(self, obs: np.ndarray) -> None:
-        """Take one observation ``(n, obs_dim)`` into the window."""
-        m = self.m
-        sig = self.layout.decode(np.asarray(obs, dtype=float))
-        new = (sig["phi"], sig["p1"], sig["p2"], sig["cmd"])
-        self.buf[:, :, :-m] = self.buf[:, :, m:]
-        for q in range(4):
-            self.buf[q, :, -m:] = new[q]
-        self.count = np.minimum(self.count + m, self.buf.shape[2])
-
-    def update(self, obs: np.ndarray) -> dict:
-        """:meth:`push` one observation, then return :meth:`estimate`."""
-        self.push(obs)
-        return self.estimate()
-
-    def _valid(self):
-        w = self.buf.shape[2]
-        return np.arange(w)[None, :] >= (w - self.count)[:, None]
 
     def estimate(self) -> dict:
         """Estimates (arrays ``(n,)``): ``v_off``, ``v_amp``, ``t_l``, ``gamma``, ``temperature``.
@@ -135,13 +116,10 @@ class ConditionIdentifier:
         phi, p1, p2, cmd = self.buf
         valid = self._valid()
         first = self.buf.shape[2] - self.count
-        rows = np.arange(self.n)
-        big = np.where(valid, cmd, -np.inf).max(axis=1)
-        small = np.where(valid, cmd, np.inf).min(axis=1)
         # Too few samples (just after a reset) make the normal equations singular: the
         # ridge keeps the solve defined; those envs fall back to nominal below.
         tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first, self.load_ramp)
-        gamma, t_l, y, i_phi, t = tb["gamma"], tb["t_l"], tb["y"], tb["i_phi"], tb["t"]
+        gamma, t_l = tb["gamma"], tb["t_l"]
         if self.load_ramp:  # to the middle of the interval the action will run over
             t_l = t_l + tb["t_l_rate"] * (0.5 * self.m * self.h)
         enough = self.count >= 2 * self.m
@@ -149,11 +127,9 @@ class ConditionIdentifier:
         ratio = np.clip(gamma / self.gamma_nom, lo, hi)
         temperature = np.where(enough, temperature_from_ratio(ratio, self.t_range), T_NOMINAL)
         gamma = np.where(enough, self.gamma_nom * viscosity_ratio(temperature), self.gamma_nom)
-        # With gamma pinned to its clipped value, the load is the torque balance's mean.
-        span = np.maximum(t[rows, -1], self.h)
-        tl_nom = (-y[:, -1] - gamma * i_phi[:, -1]) / span
-        t_l = np.where(enough, t_l, tl_nom)
-        v_off, v_amp = 0.5 * (big + small), 0.5 * (big - small)
+        # Too early to trust the fit's damping: the load is the balance's at the nominal one.
+        t_l = np.where(enough, t_l, load_at_damping(tb, gamma, self.h))
+        v_off, v_amp = self._envelope(valid)
         if self.sine is not None:
             fit = self.sine.fit(cmd, valid, self.w_hint)
             self.w_hint = np.where(fit["ok"], fit["w"], self.w_hint)
@@ -173,7 +149,8 @@ class ConditionIdentifier:
         From the inlet chamber's equation through ``equations.rhs_batch``: with ``r_0`` the
         rate without leakage and ``L`` the nominal leakage's contribution (the rates with
         and without the nominal ``c_im``, ``c_em``), ``p1_k - p1_0 - int r_0 = c - s int L``,
-        least squares over the window.  ``x0``, ``p_r``: the applied tuning per env
+        least squares over the window.  The spool ``x_v``, which the observation lacks,
+        is :func:`spool_from_command`'s.  ``x0``, ``p_r``: the applied tuning per env
         (the return orifice sets nothing in chamber 1 while the spool is open, but
         the core needs a full parameter row).
         """
@@ -185,17 +162,6 @@ class ConditionIdentifier:
         valid = self._valid()
         n, w = phi.shape
         first = w - self.count
-        # Spool from the command through dx_v/dt* = (i - x_v) / tau_v, piecewise-linear i.
-        tau = float(self.params.tau_v)
-        e = np.exp(-self.h / tau)
-        g = tau / self.h * (1 - e)
-        xv = np.empty_like(cmd)
-        xv[:, 0] = cmd[:, 0]
-        for k in range(1, w):
-            xv[:, k] = e * xv[:, k - 1] + (1 - g) * cmd[:, k] + (g - e) * cmd[:, k - 1]
-            restart = first == k
-            xv[restart, k] = cmd[restart, k]
-        y = np.stack([xv, p1, p2, phi], axis=-1).reshape(-1, 4)
         pp = self.params
         rows = dict(
             config="new",
@@ -205,6 +171,8 @@ class ConditionIdentifier:
         full = pack_params(n * w, pp, **rows)
         dry = pack_params(n * w, pp.replace(c_im=0.0, c_em=0.0), **rows)
         inp = pack_input(n * w, kind="const", v_off=cmd.reshape(-1), v_amp=0.0)
+        xv = spool_from_command(self.buf, first, self.h, float(pp.tau_v), full, inp)
+        y = np.stack([xv, p1, p2, phi], axis=-1).reshape(-1, 4)
         route = np.ones(n * w)
         r0 = rhs_batch(np.zeros(n * w), y, dry, inp, route)[:, 1].reshape(n, w)
         leak = r0 - rhs_batch(np.zeros(n * w), y, full, inp, route)[:, 1].reshape(n, w)
@@ -215,6 +183,42 @@ class ConditionIdentifier:
         lo, hi = (1.0 / float(viscosity_ratio(T)) for T in self.t_range)
         temperature = temperature_from_ratio(1.0 / np.clip(s, lo, hi), self.t_range)
         return {"scale": s, "temperature": temperature}
+
+
+def spool_from_command(buf, first, h: float, tau_v: float, prm, inp) -> np.ndarray:
+    """The spool ``x_v`` ``(n, w)`` through the window, the model's lag of its current.
+
+    The plant core (``equations.rhs_batch``) gives the spool's rate
+    ``f(x_v, i) = (i - x_v) / tau_v``; with the current ``i`` linear between samples,
+    the lag's exact step over ``h`` is::
+
+        x_k = x_{k-1} + tau_v ((g - e) f(x_{k-1}, i_{k-1}) + (1 - g) f(x_{k-1}, i_k)),
+        e = exp(-h / tau_v),  g = tau_v (1 - e) / h
+
+    (an explicit step of ``f`` would be far off: ``h / tau_v`` is about 2 at the env's
+    sampling).
+    Each row starts at its command (the spool at rest) on its first valid sample
+    ``first``.  ``buf``: the window's ``(phi, p1, p2, cmd)``, each ``(n, w)``; ``prm``,
+    ``inp``: parameter and (constant-command) input rows ``(n w,)`` for the core, one per
+    sample.
+    """
+    from servo_env.model.equations import rhs_batch
+
+    phi, p1, p2, cmd = buf
+    n, w = phi.shape
+    e = np.exp(-h / tau_v)
+    g = tau_v / h * (1 - e)
+    rows = np.arange(n) * w
+    xv = np.empty_like(cmd)
+    xv[:, 0] = cmd[:, 0]
+    for k in range(1, w):
+        at = np.concatenate([rows + k - 1, rows + k])  # samples k-1, k of every env
+        cols = (np.tile(xv[:, k - 1], 2), p1.ravel()[at], p2.ravel()[at], phi.ravel()[at])
+        f = rhs_batch(np.zeros(2 * n), np.stack(cols, axis=-1), prm[at], inp[at], np.ones(2 * n))
+        xv[:, k] = xv[:, k - 1] + tau_v * ((g - e) * f[:n, 0] + (1 - g) * f[n:, 0])
+        restart = first == k
+        xv[restart, k] = cmd[restart, k]
+    return xv
 
 
 class RestartingIdentifier(ConditionIdentifier):
@@ -259,10 +263,8 @@ class RestartingIdentifier(ConditionIdentifier):
         """Which envs' newest interval disagrees with ``prev``, the window's estimate."""
         m, h = self.m, self.h
         phi, p1, p2, cmd = (b[:, -(m + 1) :] for b in self.buf)
-        span = m * h
-        dp = 0.5 * h * (p1[:, 1:] + p1[:, :-1] - p2[:, 1:] - p2[:, :-1]).sum(axis=1)
-        iphi = 0.5 * h * (phi[:, 1:] + phi[:, :-1]).sum(axis=1)
-        tl_new = (dp - prev["gamma"] * iphi - self.alpha * (phi[:, -1] - phi[:, 0])) / span
+        new_interval = integrated(phi, p1, p2, h, self.alpha)
+        tl_new = load_at_damping(new_interval, prev["gamma"], h)
         new = cmd[:, 1:]
         hi = prev["v_off"] + prev["v_amp"] + self.cmd_threshold
         lo = prev["v_off"] - prev["v_amp"] - self.cmd_threshold
@@ -299,11 +301,9 @@ class RestartingIdentifier(ConditionIdentifier):
             phi, p1, p2, _ = self.buf
             valid = self._valid()
             first = self.buf.shape[2] - self.count
-            tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE, valid, first)
-            rows = np.arange(self.n)
-            span = np.maximum(tb["t"][rows, -1], self.h)
+            terms = integrated(phi, p1, p2, self.h, self.alpha, valid, first)
             g = np.where(hold, self.held, est["gamma"])
-            tl = (-tb["y"][:, -1] - g * tb["i_phi"][:, -1]) / span
+            tl = load_at_damping(terms, g, self.h)
             lo, hi = (float(viscosity_ratio(T)) for T in self.t_range[::-1])
             temp = temperature_from_ratio(np.clip(g / self.gamma_nom, lo, hi), self.t_range)
             est["gamma"] = g
