@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test lint bench figures docs clean
+.PHONY: install run $(RUN_JOBS) test lint bench figures docs clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
@@ -14,19 +14,32 @@ $(STAMP): pyproject.toml constraints-cpu.txt
 
 install: $(STAMP)
 
+# make run: five independent jobs, two at a time (this machine's cores), each on one
+# thread of BLAS and torch so that the two never contend for a core.
+RUN_JOBS := run-ideal run-realistic run-tracking run-tracking-rig run-analyses
+THREADS := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+JOBS ?= 2
+
 run: $(STAMP)
-	$(BIN)/python evaluate.py --policies $(IDEAL) --out report
-	$(BIN)/python evaluate.py --policies $(REALISTIC_SET) $(REALISTIC) --out report/realistic
-	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
-	$(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
-	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
-	$(BIN)/python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json
-	$(BIN)/python -m servo_env.cli.step --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --eps 1 --png report/closed_loop/step.png --json report/closed_loop/step.json
-	$(BIN)/python -m servo_env.cli.bode --eps 1 --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --w 0.05:5:40 --png report/closed_loop/bode.png --json report/closed_loop/bode.json
-	$(BIN)/python -m servo_env.cli.settling --eps 1 --json report/closed_loop/settling.json --map-json report/closed_loop/settling_map.json --map-png report/closed_loop/settling_map.png
-	$(BIN)/python -m servo_env.cli.trends --eps 1 --md report/closed_loop/trends.md --json report/closed_loop/trends.json
-	$(BIN)/python -m agents.benchmark.tracking --out report/tracking
-	$(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
+	@$(MAKE) --no-print-directory -j$(JOBS) $(RUN_JOBS)
+
+run-ideal:
+	$(THREADS) $(BIN)/python evaluate.py --policies $(IDEAL) --out report
+run-realistic:
+	$(THREADS) $(BIN)/python evaluate.py --policies $(REALISTIC_SET) $(REALISTIC) --out report/realistic
+run-tracking:
+	$(THREADS) $(BIN)/python -m agents.benchmark.tracking --out report/tracking
+run-tracking-rig:
+	$(THREADS) $(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
+run-analyses:
+	$(THREADS) $(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
+	$(THREADS) $(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.step --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --eps 1 --png report/closed_loop/step.png --json report/closed_loop/step.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.bode --eps 1 --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --w 0.05:5:40 --png report/closed_loop/bode.png --json report/closed_loop/bode.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.settling --eps 1 --json report/closed_loop/settling.json --map-json report/closed_loop/settling_map.json --map-png report/closed_loop/settling_map.png
+	$(THREADS) $(BIN)/python -m servo_env.cli.trends --eps 1 --md report/closed_loop/trends.md --json report/closed_loop/trends.json
 
 # The benchmark's lean sets (agents/common/registry.py names each tuner; a learned
 # tuner's name stands for its five shipped seeds). Ideal: the reference, the thesis's
@@ -51,7 +64,7 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -q
+	$(THREADS) $(BIN)/python -m pytest -q -n $(JOBS)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # The generated docs pages and README table (from report/ if there, else docs/data/), then

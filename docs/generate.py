@@ -47,6 +47,7 @@ BENCH = ROOT / "bench" / "results"
 README = ROOT / "README.md"
 START, END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
 TRACKING_START, TRACKING_END = "<!-- tracking:start -->", "<!-- tracking:end -->"
+PATHS_START, PATHS_END = "<!-- paths:start -->", "<!-- paths:end -->"
 
 # report/ file -> snapshot file name
 SNAPSHOT = {
@@ -183,11 +184,14 @@ class Data:
             "": md_tables((data / "results.md").read_text(encoding="utf-8")),
             "realistic": md_tables((data / "realistic_results.md").read_text(encoding="utf-8")),
         }
-        ablation = md_tables((data / "ablation.md").read_text(encoding="utf-8"))
-        self.ablation_tables = list(ablation[0].values())
-        self.ablation_notes = ablation[1]
-        text = (data / "ablation.md").read_text(encoding="utf-8")
-        self.ablation_footnote = [ln for ln in text.splitlines() if ln.startswith("✗")]
+        self._data = data
+        self._history: Data | None = None
+        if (data / "ablation.md").is_file():  # the history snapshot keeps the benchmarks only
+            ablation = md_tables((data / "ablation.md").read_text(encoding="utf-8"))
+            self.ablation_tables = list(ablation[0].values())
+            self.ablation_notes = ablation[1]
+            text = (data / "ablation.md").read_text(encoding="utf-8")
+            self.ablation_footnote = [ln for ln in text.splitlines() if ln.startswith("✗")]
         self._bench: dict[str, dict] = {}
         # ServoTracking's benchmark, ideal ("") and rig sensors ("rig")
         self.tracking = {k: read_csv(data / f"tracking{k}_results.csv") for k in ("", "_rig")}
@@ -195,6 +199,13 @@ class Data:
             k: md_tables((data / f"tracking{k}_results.md").read_text(encoding="utf-8"))[0]
             for k in ("", "_rig")
         }
+
+    @property
+    def history(self) -> Data:
+        """The snapshot of the last commit that benchmarked the retired tuners."""
+        if self._history is None:
+            self._history = Data(self._data / "history", self.bench_dir, self.root)
+        return self._history
 
     def trow(self, tuner, setting=""):
         for r in self.tracking[setting]:
@@ -283,40 +294,45 @@ def oracle_fraction(d: Data, policy, group, metric="time", setting=""):
 
 
 def headline_table(d: Data) -> str:
+    """The front page's lean table: each tuner, what it uses, both settings' headline figures.
+
+    A tuner benchmarked in one setting only has blanks in the other's columns.
+    """
+    from agents.common import registry
+
+    def figures(setting):
+        out = {}
+        for r in d.summary[setting]:
+            if r["group"] != "all":
+                continue
+            p = r["policy"]
+            bound = {REFERENCE: "", PLANNER: "1 (bound)"}
+            gap = bound[p] if p in bound else gap_value(d, p, "all", "gap", setting)
+            out[p] = [pm(r, "episode_reward", 1), fmt(r["time_in_zone_pct"], ".1f"), gap]
+        return out
+
+    ideal, real = figures(""), figures("realistic")
     rows = []
-    for r in d.summary[""]:
-        if r["group"] != "all":
-            continue
-        p = r["policy"]
-        # results.md leaves out the reference, the oracle itself and the fixed tuning
-        frac = "" if p in (REFERENCE, "zone-oracle", "fixed") else oracle_fraction(d, p, "all")
-        bound = {REFERENCE: "", PLANNER: "1 (the bound)"}
-        gap = bound[p] if p in bound else gap_value(d, p, "all")
+    for p in dict.fromkeys([*ideal, *real]):
+        spec = registry.spec(p)
+        runs = len(spec.runs) if spec.learned else 1
         rows.append(
-            [
-                policy_name(p),
-                r["runs"],
-                pm(r, "episode_reward", 1),
-                pm(r, "time_in_zone_pct"),
-                pm(r, "zone_margin_db"),
-                pm(r, "travel"),
-                frac,
-                gap,
-            ]
+            [policy_name(p), spec.uses, runs, *ideal.get(p, [""] * 3), *real.get(p, [""] * 3)]
         )
     return md_table(
         [
-            "policy",
+            "tuner",
+            "uses",
             "runs",
-            "episode reward",
-            "time in zone %",
-            "zone margin dB",
-            "travel",
-            "time in zone / oracle's",
+            "ideal: reward",
+            "in zone %",
+            "gap closed",
+            "realistic: reward",
+            "in zone %",
             "gap closed",
         ],
         rows,
-        "lrrrrrrr",
+        "llrrrrrrr",
     )
 
 
@@ -717,6 +733,27 @@ def tracking_pair(d: Data, tuner, vs, field, setting=""):
     return cell.split(" [")[0] if field == "diff" else cell
 
 
+def retired_table(d: Data) -> str:
+    """One row per retired tuner: what superseded it and its last figures (all episodes)."""
+    doc = json.loads((DATA / "history" / "retired.json").read_text(encoding="utf-8"))
+    rows = []
+    for t in doc["tuners"]:
+        setting = "realistic" if t["setting"] == "realistic" else ""
+        if t["env"] == "tracking":
+            r = d.history.trow(t["name"], "" if t["setting"] == "ideal" else "_rig")
+            last = f"return {fmt(r['mean'], '.1f')}, gap closed {fmt(r['gap_closed'], '.2f')}"
+        else:
+            r = d.history.row(t["name"], "all", setting)
+            last = (
+                f"reward {pm(r, 'episode_reward', 1)}, "
+                f"{fmt(r['time_in_zone_pct'], '.1f')} % in zone, "
+                f"gap closed {gap_value(d.history, t['name'], 'all', 'gap', setting)}"
+            )
+        rows.append([f"`{t['name']}`", t["setting"], t["superseded_by"], last])
+    head = ["tuner", "setting", "retired for", f"last figures (at {doc['commit']})"]
+    return md_table(head, rows)
+
+
 def _table(d, name, *args):
     if name not in TABLES:
         raise GenerateError(f"unknown table {name!r}; known: {sorted(TABLES)}")
@@ -783,6 +820,10 @@ FUNCTIONS = {
     # {{ tp TUNER VS diff|p|prob|wins }}: its paired table; tprig: rig sensors
     "tp": lambda d, k, vs, f: tracking_pair(d, k, vs, f),
     "tprig": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_rig"),
+    # {{ was FUNCTION ARGS... }}: FUNCTION on the history snapshot (docs/data/history/)
+    "was": lambda d, name, *args: FUNCTIONS[name](d.history, *args),
+    # {{ retired }}: the retired tuners' table (docs/data/history/retired.json)
+    "retired": lambda d: retired_table(d),
     # {{ j PATH KEY [FMT] [SCALE] }}: a JSON file of the repository
     "j": lambda d, path, key, spec="", scale="1": fmt(
         float(_dig(d.json(path), key)) * float(scale), spec
@@ -841,8 +882,64 @@ def tracking_headline_table(d: Data) -> str:
     return md_table(["tuner", "episode return, mean [95 % CI]", "gap closed"], rows, "lrr")
 
 
+def _minutes(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s} s" if m else f"{s} s"
+
+
+def readme_paths(d: Data) -> str:
+    """The README's three paths, each with its command and its measured time.
+
+    From ``bench/results/loops.json`` (``bench/loops.py``), ``env.json`` (``make bench``)
+    and the shipped PPO seed's ``train_stats.json``.
+    """
+    loops, env = d.bench("loops.json"), d.bench("env.json")
+    train = json.loads((ROOT / "agents/data/ppo/s1/train_stats.json").read_text())
+    rate = env["throughput"]["vector"]
+    return f"""## Use the environment
+
+```bash
+make install   # {_minutes(loops["install"]["seconds"])}: .venv, the project, torch (CPU)
+```
+
+```python
+import gymnasium as gym
+import servo_env  # registers servo_env/ServoTuning-v1 and servo_env/ServoTracking-v0
+
+env = gym.make("servo_env/ServoTuning-v1")  # 200 steps of 0.1 s
+obs, info = env.reset(seed=0)  # 66 normalised samples of speed, pressures and command
+obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+info["zone_margin_db"], info["condition"], info["tuning"]
+venv = gym.make_vec("servo_env/ServoTuning-v1", num_envs=64)  # the native batched env
+```
+
+The action `Box(-1, 1, (2,))` sets `x0` and `p_r`; the reward is the zone margin
+`min(G - G_c, P_c - P)` in dB of the applied tuning, less its travel. The batched env
+steps {rate:,.0f} env-steps/s on one core at {env["num_envs"]} envs
+([Speed](docs/speed.md)); [The environment](docs/env.md) documents every element.
+
+## Train a tuner
+
+```bash
+.venv/bin/servo-train --algo ppo --seed 1 --out runs/ppo_s1
+.venv/bin/servo-evaluate --policies zone-adaptive,zone-mpc,mine=runs/ppo_s1 --out runs/eval
+```
+
+The shipped `ppo` seed 1 took {train["seconds"] / 60:.0f} min for its
+{train["timesteps"]:,} env steps; [Training](docs/training.md) trains every shipped
+tuner, each named once in the registry (`agents/common/registry.py`).
+
+## Reproduce the benchmark
+
+```bash
+make run    # {_minutes(loops["run"]["seconds"])}: every table and figure into report/
+make test   # {_minutes(loops["test"]["seconds"])}: ruff, import-linter, mypy, tests, docs build
+```"""
+
+
 def readme_text(d: Data, current: str) -> str:
     text = _between(current, START, END, headline_table(d))
+    text = _between(text, PATHS_START, PATHS_END, readme_paths(d))
     return _between(text, TRACKING_START, TRACKING_END, tracking_headline_table(d))
 
 

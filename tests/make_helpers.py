@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shlex
 import subprocess
 from pathlib import Path
@@ -19,4 +20,10 @@ def make_run_commands() -> list[list[str]]:
         text=True,
         check=True,
     ).stdout
-    return [shlex.split(line) for line in out.splitlines() if line.strip()]
+    cmds = [shlex.split(line) for line in out.splitlines() if line.strip()]
+    # the jobs' own lines: not the recursive make, and without the thread-count assignments
+    return [
+        [w for i, w in enumerate(c) if not (re.match(r"^\w+=", w) and all("=" in v for v in c[:i]))]
+        for c in cmds
+        if c[0] != "make"
+    ]

@@ -11,12 +11,12 @@ Most non-learned tuners are numpy and numba whose results have not depended on t
 their rows must agree digit for digit.  A learned policy runs torch, whose BLAS picks its
 kernels by the CPU, so its actions differ in their last bits from one machine to another
 and an occasional step crosses the zone's boundary the other way; and a tuner that acts
-on a threshold of its identification (``zone-adaptive-cd``'s jump detector, on which
-``zone-mpc`` builds) or on a grid argmax of BLAS-computed margins (``zone-oracle-mpc``) can
-flip a decision the same way, through numpy's own BLAS.  Measured between two machines
+on a threshold of its identification (``zone-mpc``'s jump detector) can flip a decision
+the same way, through numpy's own BLAS.  Measured between two machines
 (an AMD EPYC with OpenBLAS's Haswell kernels and the machine of the earlier snapshot):
 the student's figures moved by at most 0.36 % of their own 95 % interval,
-``student-residual``'s by 1.1 % and ``zone-adaptive-cd``'s realistic travel by 1.8 %.  Such
+``student-residual``'s by 1.1 % and ``zone-adaptive-cd``'s realistic travel by 1.8 %
+(tuners since retired; measured at d0ad1b6).  Such
 a row must agree to :data:`SHARE` of each metric's interval, mean and interval alike
 (plus the CSV's last digit).  The dt* fix of 0.2.0, the smallest deliberate change so
 far, moved the student's time in zone by 5.8 % of its interval.
@@ -32,11 +32,13 @@ import numpy as np
 import pytest
 from make_helpers import make_run_commands
 
+from agents.common import registry
+
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
 SHARE = 0.03  # of a metric's 95 % interval
 # Non-learned tuners whose decisions can flip with the CPU's BLAS (module docstring).
-MACHINE_SENSITIVE = frozenset({"zone-adaptive-cd", "zone-mpc", "zone-oracle-mpc"})
+MACHINE_SENSITIVE = frozenset({"zone-mpc"})
 LAST_DIGIT = 1e-4
 
 
@@ -48,10 +50,12 @@ def _evaluate_commands() -> list[list[str]]:
 def _learned(cmd: list[str]) -> set[str]:
     """The table names of the trained policies of an ``evaluate.py`` command line.
 
-    ``NAME=KIND:PATH`` is a trained model; seeds ``NAME.sK`` pool as ``NAME``.
+    A registered learned tuner's name, or ``NAME=KIND:PATH``; seeds ``NAME.sK`` pool as
+    ``NAME``.
     """
     specs = cmd[cmd.index("--policies") + 1].split(",")
-    return {s.split("=")[0].split(".s")[0] for s in specs if "=" in s and ":" in s}
+    named = {s for s in specs if s in registry.names(learned=True)}
+    return named | {s.split("=")[0].split(".s")[0] for s in specs if "=" in s and ":" in s}
 
 
 def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
@@ -71,8 +75,8 @@ def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
 def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
     ideal, realistic = _evaluate_commands()
-    assert _learned(ideal) == {"ppo", "student", "student-residual", "student-mpc", "bc", "iql"}
-    assert _learned(realistic) == {"ppo", "student-residual", "residual-mpc"}
+    assert _learned(ideal) == {"ppo", "student-mpc", "bc", "iql"}
+    assert _learned(realistic) == {"ppo-rig", "residual-mpc"}
     row = "fixed,all,1,48,-266.6998,48.8567"
     assert not _agree(row, "fixed,all,1,48,-266.6999,48.8567", {"ppo"})
     # the two machines' student rows agree; the dt* fix's change does not
@@ -82,15 +86,19 @@ def test_learned_rows_are_found():
     # zone-adaptive-cd's realistic drift row on the two machines of the module docstring
     old = "zone-adaptive-cd,drift,1,24,-15.2511,16.0725,69.5208,7.7551,5.2969,0.6838"
     new = "zone-adaptive-cd,drift,1,24,-15.233,16.0722,69.5417,7.7479,5.2845,0.6736"
-    assert _agree(new, old, set(MACHINE_SENSITIVE))
+    assert _agree(new, old, {"zone-adaptive-cd"})
     assert not _agree(new, old, set())
 
 
+def test_make_run_has_two_settings():
+    assert len(_evaluate_commands()) == 2  # the ideal and the realistic setting
+
+
 @pytest.mark.slow
-def test_make_run_reproduces_the_snapshot(tmp_path):
-    cmds = _evaluate_commands()
-    assert len(cmds) == 2, cmds  # the ideal and the realistic setting
-    for cmd, snap in zip(cmds, ("results.csv", "realistic_results.csv"), strict=True):
+@pytest.mark.parametrize(("k", "snap"), [(0, "results.csv"), (1, "realistic_results.csv")])
+def test_make_run_reproduces_the_snapshot(tmp_path, k, snap):
+    """Each setting's evaluation on its own, so that two workers run them side by side."""
+    for cmd in _evaluate_commands()[k : k + 1]:
         i = cmd.index("--out")
         out = tmp_path / snap.removesuffix(".csv")
         learned = _learned(cmd) | MACHINE_SENSITIVE

@@ -13,7 +13,7 @@ Tables (``results.md``, ``results.csv``, ``episodes.csv``):
 * per policy and group: IQM and mean of time in zone and zone margin with 95 %
   stratified-bootstrap intervals over runs and episodes (``benchmark_stats.aggregate``);
 * paired comparisons on the same episodes against ``zone-table``, ``zone-adaptive``,
-  ``zone-adaptive-cd``, ``zone-mpc``, ``zone-oracle`` and ``zone-oracle-mpc``, of episode
+  ``zone-mpc``, ``zone-oracle`` and ``zone-oracle-mpc`` (those in the run), of episode
   reward, time in zone and margin
   (``benchmark_stats.paired``: mean difference and its interval, Wilcoxon signed-rank
   p-value, probability of improvement);
@@ -56,15 +56,13 @@ VIOLATION_TOL = 1e-4
 REFS = (
     "zone-table",
     "zone-adaptive",
-    "zone-adaptive-cd",
     "zone-mpc",
     "zone-oracle",
     "zone-oracle-mpc",
 )
 BASELINE_PAIRS = {
     "zone-table": ("zone-adaptive",),
-    "zone-adaptive": ("zone-adaptive-cd",),
-    "zone-adaptive-cd": ("zone-mpc",),
+    "zone-adaptive": ("zone-mpc",),
     "zone-mpc": (),
     "zone-oracle": ("zone-table", "zone-adaptive", "zone-mpc", "zone-oracle-mpc", PLANNER),
     "zone-oracle-mpc": ("zone-mpc", PLANNER),
@@ -337,7 +335,7 @@ def write(
         "## Aggregates over runs and episodes",
         "",
         "Interquartile mean (IQM) and mean with 95 % stratified-bootstrap intervals "
-        "(rliable; runs resampled within episodes and episodes resampled).",
+        "(episodes resampled, then runs within each; agents/benchmark/stats.py).",
         "",
         "| policy | group | time in zone % IQM | mean | zone margin dB IQM | mean |",
         "|---|---|---|---|---|---|",
@@ -360,7 +358,7 @@ def write(
             "",
             "Mean per-episode difference (policy - reference) with a 95 % paired "
             "bootstrap interval; two-sided Wilcoxon signed-rank test; probability of "
-            "improvement P(policy > reference) (rliable); episodes won / tied / lost.",
+            "improvement P(policy > reference); episodes won / tied / lost.",
             "",
             "| policy | vs | group | metric | difference | Wilcoxon p | P(better) | "
             "won / tied / lost |",
