@@ -38,9 +38,7 @@ def test_zero_correction_is_the_base_step_for_step(base, corrects, ident):
     from agents.baselines.controllers import ZoneAdaptiveController
 
     plain = fresh()
-    ctrl = (
-        ZoneMPCController(plain, **RAMP) if base == "zone-mpc" else ZoneAdaptiveController(plain)
-    )
+    ctrl = ZoneMPCController(plain, **RAMP) if base == "zone-mpc" else ZoneAdaptiveController(plain)
     obs, starts = plain.reset(), np.ones(2, bool)
     wrapped = ResidualTuning(fresh(), scale=0.5, base=base, corrects=corrects, **ident)
     width = 4 if corrects == "condition" else 2
