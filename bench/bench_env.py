@@ -15,7 +15,7 @@ Measured, in alternating rounds so that load from other processes hits all alike
 * ``sync``: ``gymnasium.vector.SyncVectorEnv`` of N single envs, env-steps/s;
 * ``vector_all_cores``: the native vector env with ``num_threads=None`` (numba's
   default thread count), not pinned;
-* component costs per step: the plant (``plant.simulate``) on states, tunings and
+* component costs per step: the plant (``integrator.simulate``) on states, tunings and
   conditions taken every 5 steps over 160 steps of the vector env from
   ``reset(seed=0)`` under random actions (the same workload every run), all N in
   one call and each in a call of its own (as each env of the Sync baseline
@@ -300,7 +300,7 @@ def main(argv=None) -> int:
     print(f"\n| per step | 1 env | {n} envs |")
     print("|---|---:|---:|")
     print(
-        f"| plant integration (`plant.simulate`) | {c1['plant_us']:.0f} us | "
+        f"| plant integration (`integrator.simulate`) | {c1['plant_us']:.0f} us | "
         f"{cn['plant_us']:.0f} us |"
     )
     print(

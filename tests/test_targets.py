@@ -1,7 +1,7 @@
-"""The README's account of the benchmark's targets agrees with the committed snapshot.
+"""The findings' account of the benchmark's targets agrees with the committed snapshot.
 
-The README says, in words, which targets the shipped learned tuners meet and which one
-is missed; these tests read ``docs/data/`` (what ``make run`` wrote, as
+The findings page says, in words, which targets the shipped learned tuners meet and which
+one is missed; these tests read ``docs/data/`` (what ``make run`` wrote, as
 ``docs/generate.py`` snapshots it) and fail when a new snapshot stops bearing the
 words out.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 DATA = Path(__file__).resolve().parent.parent / "docs" / "data"
-README = Path(__file__).resolve().parent.parent / "README.md"
+FINDINGS = Path(__file__).resolve().parent.parent / "docs" / "findings.md"
 PAIR = re.compile(
     r"^\| (?P<p>[\w.-]+) \| (?P<vs>[\w.-]+) \| (?P<g>\w+) \| (?P<m>\w+) \| "
     r"(?P<d>[+-][\d.]+) \[(?P<lo>[+-][\d.]+), (?P<hi>[+-][\d.]+)\] \| (?P<pv>[\d.e+-]+) \|",
@@ -65,18 +65,19 @@ def test_the_realistic_learned_tuner_meets_its_targets():
         assert p < 0.05, vs
 
 
-MISSED = {"ppo": ("nominal",), "student": ("nominal",), "bc": ("nominal", "drift")}
+MISSED = {"ppo": ("nominal",), "bc": ("nominal", "drift")}
 MISSED["iql"] = ("nominal", "drift")
 
 
 @pytest.mark.parametrize(("policy", "groups"), MISSED.items())
-def test_the_per_group_target_is_missed_where_the_readme_says(policy, groups):
+def test_the_per_group_target_is_missed_where_the_findings_say(policy, groups):
     """Below zone-adaptive by more than the interval: its upper end below zero."""
     pr = pairs("results.md")
     for g in groups:
         _, _, hi, _ = pr[(policy, "zone-adaptive", g, "episode_reward")]
         assert hi < 0, (policy, g)
-    assert f"`{policy}`" in README.read_text()
+    targets = FINDINGS.read_text().split("## Against the oracle's targets", 1)[1]
+    assert f"`{policy}`" in targets.split("\n## ", 1)[0]
 
 
 def test_the_shipped_corrections_hold_the_per_group_target():

@@ -21,7 +21,7 @@ from agents.cards.plot import PNG, validation_series
 from agents.cards.sources import Benchmark, Run
 from agents.cards.zoo import enjoy_command
 from agents.common.metrics import HEADS
-from agents.common.paths import SHIPPED
+from agents.common.paths import DATA, SHIPPED
 from servo_env import ENV_ID, MAX_EPISODE_STEPS
 
 GENERATED = (
@@ -51,10 +51,9 @@ def extractor(run: Run) -> str | None:
 
 def run_name(run: Run) -> str:
     """The folder below ``agents/data`` with ``_`` for ``/`` (``student_s3``), else its name."""
-    data = SHIPPED.parent.parent
-    if not run.folder.is_relative_to(data):
+    if not run.folder.is_relative_to(DATA):
         return run.folder.name
-    return run.folder.relative_to(data).as_posix().replace("/", "_")
+    return run.folder.relative_to(DATA).as_posix().replace("/", "_")
 
 
 # --------------------------------------------------------------------------- front matter

@@ -9,12 +9,12 @@ id                                          tuner
 ``servo_env/ServoTuning/oracle-v0``          ``zone-oracle`` (knows the condition)
 ``servo_env/ServoTuning/zone-adaptive-v0``   the on-line computer
 ``servo_env/ServoTuning/zone-table-v0``      the nominal zone table
-``servo_env/ServoTuning/student-v0``         the DAgger student, seed 1 (the best
-                                             learned tuner of the benchmark)
+``servo_env/ServoTuning/student-mpc-v0``     ``student-mpc``, seed 1 (the best learned
+                                             tuner of the benchmark)
 ``servo_env/ServoTuning/random-v0``          uniform random actions
 ``servo_env/ServoTuning/realistic/NAME-v0``  the same in the realistic setting (rig
                                              sensors, motorised set-points, relief
-                                             sag); its learned tuner is ``ppo_rig``
+                                             sag); its learned tuner is ``ppo-rig``, seed 1
 =========================================== ======================================
 
 The files go under ``--out`` (Minari's ``MINARI_DATASETS_PATH``); ``DIR/datasets.json``
@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.common.paths import DATA
+from agents.common import registry
+from agents.common.paths import PACKAGE_ROOT
 from servo_env import ENV_ID, __version__
 from servo_env.common.fileio import atomic_write_text
 
@@ -59,13 +60,20 @@ class DatasetSpec:
         return f"{ns}/{self.name}-v0"
 
 
+def _seed1(name: str) -> str:
+    """The benchmark spec of the registered learned tuner ``name``'s first shipped seed."""
+    s = registry.spec(name)
+    return f"{name}={s.algo}:{PACKAGE_ROOT / s.runs[0]}"
+
+
 def _specs() -> list[DatasetSpec]:
-    student = f"student=ppo:{DATA / 'student' / 's1' / 'model.zip'}"
-    rig = f"ppo=ppo:{DATA / 'ppo_rig' / 'model.zip'}"
     base = [("oracle", "zone-oracle"), ("zone-adaptive", "zone-adaptive")]
     base += [("zone-table", "zone-table"), ("random", "random")]
-    out = [DatasetSpec(n, p) for n, p in [*base, ("student", student)]]
-    out += [DatasetSpec(n, p, REALISTIC, "realistic") for n, p in [*base, ("ppo-rig", rig)]]
+    out = [DatasetSpec(n, p) for n, p in [*base, ("student-mpc", _seed1("student-mpc"))]]
+    out += [
+        DatasetSpec(n, p, REALISTIC, "realistic")
+        for n, p in [*base, ("ppo-rig", _seed1("ppo-rig"))]
+    ]
     return out
 
 

@@ -5,6 +5,6 @@ rounds: 6
 steps_per_round: 800
 epochs: 8
 teacher: zone-oracle
-conf_file: agents/hyperparams/student_residual_mpc.yml
+conf_file: agents/hyperparams/student_mpc.yml
 env_kwargs: {}
 algo: ppo
