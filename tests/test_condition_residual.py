@@ -76,7 +76,7 @@ def test_the_true_condition_makes_it_the_rate_aware_oracle():
         np.testing.assert_allclose(env.core.u[inside], want[inside], atol=1e-6)
 
 
-def test_resolve_names_the_target_and_keeps_old_runs_as_they_were():
+def test_resolve_names_the_target_and_the_base_as_registered():
     res = resolve({"residual": "dict(scale=0.5, base='zone-mpc', corrects='condition')"})
     assert res.residual == {"scale": 0.5, "base": "zone-mpc", "corrects": "condition"}
     assert resolve({"residual": {"scale": 0.25}}).residual == {
@@ -85,20 +85,20 @@ def test_resolve_names_the_target_and_keeps_old_runs_as_they_were():
     }
     with pytest.raises(RunError, match=r"corrects must be one of \('action', 'condition'\)"):
         resolve({"residual": {"corrects": "gain"}})
-    # the input's sine fit: named only when on, so a run without it resolves as before
+    # the base is the registered tuner: a flag may describe it, never switch it
     fit = resolve({"residual": "dict(scale=0.25, base='zone-mpc', input_fit=True)"}).residual
     assert fit == {"scale": 0.25, "base": "zone-mpc", "input_fit": True}
-    off = resolve({"residual": {"base": "zone-mpc", "input_fit": False}}).residual
-    assert off == {"scale": 0.25, "base": "zone-mpc"}
+    ramp = resolve({"residual": "dict(base='zone-mpc', input_fit=True, load_ramp=True)"})
+    assert ramp.residual == {"scale": 0.25, "base": "zone-mpc", **RAMP}
+    for base, flag, v in (("zone-mpc", "input_fit", False), ("zone-adaptive", "load_ramp", True)):
+        with pytest.raises(RunError, match=f"registered tuner, whose {flag} is {not v}"):
+            resolve({"residual": {"base": base, flag: v}})
+        with pytest.raises(ValueError, match=f"registered tuner, whose {flag} is {not v}"):
+            ResidualTuning(fresh(n=1), base=base, **{flag: v})
     with pytest.raises(RunError, match="residual input_fit must be True or False"):
         resolve({"residual": {"input_fit": "yes"}})
     with pytest.raises(ValueError, match="residual input_fit must be True or False"):
         ResidualTuning(fresh(n=1), input_fit=1)
-    # and the load ramp likewise
-    ramp = resolve({"residual": "dict(base='zone-mpc', input_fit=True, load_ramp=True)"})
-    assert ramp.residual == {"scale": 0.25, "base": "zone-mpc", **RAMP}
-    off = resolve({"residual": {"base": "zone-mpc", "load_ramp": False}}).residual
-    assert off == {"scale": 0.25, "base": "zone-mpc"}
     with pytest.raises(RunError, match="residual load_ramp must be True or False"):
         resolve({"residual": {"load_ramp": 1}})
     with pytest.raises(RunError, match="residual must be a mapping of scale"):

@@ -33,8 +33,8 @@ def _load_generator():
 gen = _load_generator()
 
 
-def _summary():
-    with (DOCS / "data" / "results.csv").open(newline="", encoding="utf-8") as f:
+def _summary(name="results.csv"):
+    with (DOCS / "data" / name).open(newline="", encoding="utf-8") as f:
         return {(r["policy"], r["group"]): r for r in csv.DictReader(f)}
 
 
@@ -67,24 +67,31 @@ def test_generated_files_are_up_to_date():
 
 
 def test_readme_table_is_the_snapshot():
+    """One row per tuner of either setting: what it uses, its runs, both settings' figures."""
+    from agents.common import registry
+
     text = README.read_text(encoding="utf-8")
     block = text.split(gen.START, 1)[1].split(gen.END, 1)[0]
     rows = _table_rows(block)
-    header, body = rows[0], rows[1:]
-    summary = _summary()
-    expected = [p for (p, g) in summary if g == "all"]
-    assert [r[0].removesuffix(" (reference)") for r in body] == expected
+    body = rows[1:]
+    ideal, real = _summary(), _summary("realistic_results.csv")
+    names = [p for (p, g) in ideal if g == "all"]
+    names += [p for (p, g) in real if g == "all" and p not in names]
+    assert [r[0].removesuffix(" (reference)") for r in body] == names
     for r in body:
-        row = summary[(r[0].removesuffix(" (reference)"), "all")]
-        assert r[1] == row["runs"]
-        for col, metric in (
-            ("time in zone %", "time_in_zone_pct"),
-            ("zone margin dB", "zone_margin_db"),
-            ("travel", "travel"),
-        ):
-            mean, ci = _mean_ci(r[header.index(col)])
-            assert mean == pytest.approx(float(row[metric]), abs=0.0051), (r[0], metric)
-            assert ci == pytest.approx(float(row[metric + "_ci95"]), abs=0.0051), (r[0], metric)
+        name = r[0].removesuffix(" (reference)")
+        spec = registry.spec(name)
+        assert r[1] == spec.uses
+        assert int(r[2]) == (len(spec.runs) if spec.learned else 1)
+        for summary, (reward, zone) in ((ideal, r[3:5]), (real, r[6:8])):
+            row = summary.get((name, "all"))
+            if row is None:
+                assert reward == zone == "", (name, r)
+                continue
+            mean, ci = _mean_ci(reward)
+            assert mean == pytest.approx(float(row["episode_reward"]), abs=0.051), name
+            assert ci == pytest.approx(float(row["episode_reward_ci95"]), abs=0.051), name
+            assert float(zone) == pytest.approx(float(row["time_in_zone_pct"]), abs=0.051), name
 
 
 def test_benchmark_page_tables_are_the_snapshot():
@@ -124,17 +131,17 @@ def test_tables_follow_the_data(tmp_path):
     path = data / "results.csv"
     rows = list(csv.DictReader(path.open(newline="", encoding="utf-8")))
     for r in rows:
-        if r["policy"] == "student" and r["group"] == "all":
+        if r["policy"] == "ppo" and r["group"] == "all":
             r["time_in_zone_pct"] = "12.3456"
     with path.open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     d = gen.Data(data=data)
-    # after the episode reward's column
-    assert re.search(r"\| student \| 5 \| [^|]+ \| 12\.35 ±", gen.headline_table(d))
+    # after the ideal episode reward's column
+    assert re.search(r"\| ppo \| observations \| 5 \| [^|]+ \| 12\.3 \|", gen.headline_table(d))
     findings = gen.render((DOCS / "templates" / "findings.md").read_text(encoding="utf-8"), d)
-    assert "in the zone 12.3 % of the" in findings
+    assert "PPO is in the zone 12.3 % of the" in findings
 
 
 def test_tables_are_well_formed():

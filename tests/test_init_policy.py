@@ -5,16 +5,49 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 from stable_baselines3 import PPO
 
-from agents.common.paths import DATA, HYPERPARAMS
+from agents.common.paths import DATA
 from agents.learning import start, train
 from agents.learning.rl import make_vec_env
 from agents.learning.warmup import warm_up_critic
 from agents.runs import errors, hyperparams
 
-STUDENT = DATA / "student_residual" / "s1" / "model.zip"
-FINETUNE = HYPERPARAMS / "ppo_student_finetune.yml"
+STUDENT = DATA / "student_mpc" / "s1" / "model.zip"
+# An RL fine-tune of the shipped student (its residual, features and network, so that its
+# weights fit; small PPO updates and a critic warm-up), written for the session.
+FINETUNE_HP = {
+    "n_envs": 16,
+    "critic_warmup": 10,
+    "n_timesteps": 200000,
+    "policy": "MlpPolicy",
+    "frame_stack": 4,
+    "normalize": False,
+    "residual": "dict(scale=0.25, base='zone-mpc', input_fit=True, load_ramp=True)",
+    "n_steps": 256,
+    "batch_size": 1024,
+    "n_epochs": 5,
+    "gamma": 0.7,
+    "gae_lambda": 0.9,
+    "learning_rate": "lin_1e-4",
+    "clip_range": 0.1,
+    "ent_coef": 0.0,
+    "max_grad_norm": 0.5,
+    "policy_kwargs": (
+        "dict(features_extractor_class=importlib.import_module('agents.learning.features')"
+        ".IdentifiedSignals, features_extractor_kwargs=dict(n_samples=16, features_dim=256, "
+        "extras=6), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-2.5)"
+    ),
+}
+FINETUNE = None  # the YAML of FINETUNE_HP, written by _finetune
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _finetune(tmp_path_factory):
+    global FINETUNE
+    FINETUNE = tmp_path_factory.mktemp("finetune") / "student_mpc_finetune.yml"
+    FINETUNE.write_text(yaml.safe_dump({"servo_env/ServoTuning-v1": FINETUNE_HP}))
 
 
 def _exit_code(argv) -> int:
