@@ -30,12 +30,18 @@ LOOPS = ("install", "run", "test")
 
 
 def timed(cmd: list[str], cwd: Path) -> dict:
-    """Wall seconds of ``cmd`` in ``cwd`` (its output discarded), with the load around it."""
+    """Wall seconds and exit code of ``cmd`` in ``cwd`` (its output discarded), with the load
+    around it; the README shows no time of a failed run."""
     before = os.getloadavg()[0]
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    done = subprocess.run(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     seconds = time.perf_counter() - t0
-    return {"seconds": round(seconds, 1), "load_before": before, "load_after": os.getloadavg()[0]}
+    return {
+        "seconds": round(seconds, 1),
+        "returncode": done.returncode,
+        "load_before": before,
+        "load_after": os.getloadavg()[0],
+    }
 
 
 def main(argv=None) -> int:
@@ -55,7 +61,7 @@ def main(argv=None) -> int:
                 doc[loop] = timed(["make", "install"], clone)
         else:
             doc[loop] = timed(["make", loop], REPO)
-        print(f"make {loop}: {doc[loop]['seconds']} s", flush=True)
+        print(f"make {loop}: {doc[loop]['seconds']} s, exit {doc[loop]['returncode']}", flush=True)
     write_result("loops", doc)
     return 0
 

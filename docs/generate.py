@@ -887,6 +887,14 @@ def _minutes(seconds: float) -> str:
     return f"{m} min {s} s" if m else f"{s} s"
 
 
+def _loop_time(loops: dict, name: str) -> str:
+    """A loop's wall time from ``loops.json``; a loop not measured, or failed, says so."""
+    run = loops.get(name)
+    if run is None or run.get("returncode", 0) != 0:
+        return "not measured yet (bench/loops.py)"
+    return _minutes(run["seconds"])
+
+
 def readme_paths(d: Data) -> str:
     """The README's three paths, each with its command and its measured time.
 
@@ -899,7 +907,7 @@ def readme_paths(d: Data) -> str:
     return f"""## Use the environment
 
 ```bash
-make install   # {_minutes(loops["install"]["seconds"])}: .venv, the project, torch (CPU)
+make install   # {_loop_time(loops, "install")}: .venv, the project, torch (CPU)
 ```
 
 ```python
@@ -932,8 +940,8 @@ tuner, each named once in the registry (`agents/common/registry.py`).
 ## Reproduce the benchmark
 
 ```bash
-make run    # {_minutes(loops["run"]["seconds"])}: every table and figure into report/
-make test   # {_minutes(loops["test"]["seconds"])}: ruff, import-linter, mypy, tests, docs build
+make run    # {_loop_time(loops, "run")}: every table and figure into report/
+make test   # {_loop_time(loops, "test")}: ruff, import-linter, mypy, tests, docs build
 ```"""
 
 
