@@ -30,12 +30,14 @@ LOOPS = ("install", "run", "test")
 
 
 def timed(cmd: list[str], cwd: Path) -> dict:
-    """Wall seconds and exit code of ``cmd`` in ``cwd`` (its output discarded), with the load
+    """Wall seconds and exit code of ``cmd`` in ``cwd`` (its output shown only if it fails), with the load
     around it; the README shows no time of a failed run."""
     before = os.getloadavg()[0]
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    done = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     seconds = time.perf_counter() - t0
+    if done.returncode:
+        print(done.stdout[-4000:], done.stderr[-4000:], sep="\n")
     return {
         "seconds": round(seconds, 1),
         "returncode": done.returncode,
