@@ -30,8 +30,10 @@ LOOPS = ("install", "run", "test")
 
 
 def timed(cmd: list[str], cwd: Path) -> dict:
-    """Wall seconds and exit code of ``cmd`` in ``cwd`` (its output shown only if it fails), with the load
-    around it; the README shows no time of a failed run."""
+    """Wall seconds and exit code of ``cmd`` in ``cwd``, with the load around it.
+
+    Its output is shown only if it fails; the README shows no time of a failed run.
+    """
     before = os.getloadavg()[0]
     t0 = time.perf_counter()
     done = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
