@@ -2,7 +2,8 @@
 
 **Nothing outside pytest's temporary folders**: Stable-Baselines3's loggers
 (``SB3_LOGDIR``, else a ``SB3-date`` folder in the system's temp directory), Ray's
-session folders (``RAY_TMPDIR``, else ``/tmp/ray``) and Ray's auth token
+session folders (``RAY_TMPDIR``, else ``/tmp/ray``; a short ``/tmp/ray-*`` folder of the session's,
+deleted at its end, since Ray's socket paths must be short) and Ray's auth token
 (``RAY_AUTH_TOKEN_PATH``, else ``~/.ray/auth_token``) are pointed into the session's
 temporary folder, which pytest deletes at the end (``tmp_path_retention_policy``).
 
@@ -17,6 +18,9 @@ counterexamples by hand: ``pytest --hypothesis-profile=explore``.
 
 import os
 import secrets
+import shutil
+import tempfile
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -52,15 +56,19 @@ def _tools_write_into_the_session_folder(tmp_path_factory):
     """SB3's logs, Ray's sessions and Ray's token inside pytest's temporary folder (the
     environment variables reach the subprocesses the tests start too)."""
     base = tmp_path_factory.mktemp("tools")
+    # Ray's sockets live below RAY_TMPDIR, and a Unix socket's path may hold 107 bytes:
+    # an xdist worker's basetemp is too deep for it, so Ray gets a short folder of its own.
+    ray = Path(tempfile.mkdtemp(prefix="ray-"))
     saved = {k: os.environ.get(k) for k in ("SB3_LOGDIR", "RAY_TMPDIR", "RAY_AUTH_TOKEN_PATH")}
     os.environ["SB3_LOGDIR"] = str(base / "sb3")
-    os.environ["RAY_TMPDIR"] = str(base / "ray")
+    os.environ["RAY_TMPDIR"] = str(ray)
     # Ray creates a token only at its default path: the throwaway local cluster's own.
     token = base / "ray_auth_token"
     token.write_text(secrets.token_hex(32))
     token.chmod(0o600)
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     yield
+    shutil.rmtree(ray, ignore_errors=True)
     for k, v in saved.items():
         if v is None:
             os.environ.pop(k, None)

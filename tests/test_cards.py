@@ -299,7 +299,8 @@ def _zoo_env_and_model(out: Path, seed: int):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("folder", ["ppo/s1", "ppo_rig/s1", "student_mpc/s2"])
+# (a residual run is not exportable yet: rl-zoo3 would lack the wrapper)
+@pytest.mark.parametrize("folder", ["ppo/s1", "ppo_rig/s1", "ppo_rig/s2"])
 def test_zoo_export_acts_as_the_run(folder, tmp_path):
     """The export's files, read by rl-zoo3's loader, give the same observations and
     actions as the run folder through ``LearnedPolicy``, across an episode's end."""
