@@ -64,7 +64,7 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
 	$(BIN)/mypy
-	$(THREADS) $(BIN)/python -m pytest -q -n $(JOBS)
+	$(THREADS) $(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # The generated docs pages and README table (from report/ if there, else docs/data/), then

@@ -1,20 +1,18 @@
 """The loops a contributor waits for: ``make install``, ``make run`` and ``make test``.
 
-    .venv/bin/python bench/loops.py            # all three, about 10 minutes
-    .venv/bin/python bench/loops.py --skip install
+    .venv/bin/python bench/loops.py            # all three, about 12 minutes
 
-``install`` runs in a fresh clone of this repository's HEAD (a new venv, the package
-index's wheels), as a new user's first command does; ``run`` and ``test`` run here, with
-the venv in place, one after the other.  Writes ``bench/results/loops.json`` (wall
-seconds, the load average before and after each, the machine; a skipped loop keeps its
-last figure), which the README's times are generated from (``docs/generate.py``).  Not
-a ``bench_*.py``: ``make bench`` does not run ``make run`` and ``make test``.
+In a fresh clone of this repository's HEAD, as a new user's first commands are: the
+install (a new venv, the package index's wheels), then ``make run`` and ``make test``
+with that venv in place and nothing else warm (numba's caches start empty).  Writes
+``bench/results/loops.json`` (wall seconds, exit code, the load average before and after
+each, the machine), which the README's times are generated from (``docs/generate.py``).
+Not a ``bench_*.py``: ``make bench`` does not run ``make run`` and ``make test``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -22,10 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from _report import RESULTS, write_result
+from _report import write_result
 
 REPO = Path(__file__).resolve().parent.parent
-OUT = RESULTS / "loops.json"
 LOOPS = ("install", "run", "test")
 
 
@@ -50,22 +47,17 @@ def timed(cmd: list[str], cwd: Path) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--skip", nargs="*", default=[], choices=LOOPS)
-    args = ap.parse_args(argv)
-    old = json.loads(OUT.read_text()) if OUT.is_file() else {}
-    doc = {k: old[k] for k in LOOPS if k in old}
-    for loop in LOOPS:
-        if loop in args.skip:
-            continue
-        print(f"make {loop} ...", flush=True)
-        if loop == "install":
-            with tempfile.TemporaryDirectory() as tmp:
-                clone = Path(tmp) / "clone"
-                subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
-                doc[loop] = timed(["make", "install"], clone)
-        else:
-            doc[loop] = timed(["make", loop], REPO)
-        print(f"make {loop}: {doc[loop]['seconds']} s, exit {doc[loop]['returncode']}", flush=True)
+    ap.parse_args(argv)
+    doc = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        clone = Path(tmp) / "clone"
+        subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
+        for loop in LOOPS:
+            print(f"make {loop} ...", flush=True)
+            doc[loop] = timed(["make", loop], clone)
+            print(f"make {loop}: {doc[loop]['seconds']} s, exit {doc[loop]['returncode']}")
+            if doc[loop]["returncode"]:
+                break
     write_result("loops", doc)
     return 0
 

@@ -29,6 +29,16 @@ from servo_env.atlas.atlas import Atlas, default_path
 from servo_env.atlas.build import compute
 from servo_env.atlas.grid import QUICK_GRID
 
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first: ``make test``'s workers start on them and share the rest after.
+
+    With ``-n 2 --dist worksteal`` a long test that is collected last would run alone at
+    the end while the other worker idles.
+    """
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 settings.register_profile("default", derandomize=True, database=None)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("default")

@@ -2,10 +2,10 @@
 
 The README's and the docs' benchmark tables are generated from ``docs/data/``
 (``docs/generate.py``; ``tests/test_docs.py`` checks the generation).  This test runs
-the two evaluations of ``make run`` exactly as the Makefile spells them (``make -n``),
-writing into a temporary folder, and compares their ``results.csv`` with the snapshot:
-a change of behaviour that moves a figure fails here until the snapshot (and with it
-every table) is regenerated.
+the two evaluations of ``make run`` as the Makefile spells them (``make -n``), each in
+two halves of its policies, writing into a temporary folder, and compares their
+``results.csv`` with the snapshot: a change of behaviour that moves a figure fails here
+until the snapshot (and with it every table) is regenerated.
 
 Most non-learned tuners are numpy and numba whose results have not depended on the CPU:
 their rows must agree digit for digit.  A learned policy runs torch, whose BLAS picks its
@@ -24,8 +24,6 @@ far, moved the student's time in zone by 5.8 % of its interval.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -94,18 +92,34 @@ def test_make_run_has_two_settings():
     assert len(_evaluate_commands()) == 2  # the ideal and the realistic setting
 
 
+# The residual tuners run zone-mpc under each of their five seeds: each half of a setting
+# runs on its own, so that the suite's workers share the four halves evenly.
+HEAVY = frozenset({"student-mpc", "residual-mpc"})
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("heavy", [True, False], ids=["residual", "rest"])
 @pytest.mark.parametrize(("k", "snap"), [(0, "results.csv"), (1, "realistic_results.csv")])
-def test_make_run_reproduces_the_snapshot(tmp_path, k, snap):
-    """Each setting's evaluation on its own, so that two workers run them side by side."""
-    for cmd in _evaluate_commands()[k : k + 1]:
-        i = cmd.index("--out")
-        out = tmp_path / snap.removesuffix(".csv")
-        learned = _learned(cmd) | MACHINE_SENSITIVE
-        cmd = [sys.executable, *cmd[1 : i + 1], str(out), *cmd[i + 2 :]]
-        subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
-        fresh = (out / "results.csv").read_text().splitlines()
-        kept = (DATA / snap).read_text().splitlines()
-        assert len(fresh) == len(kept), f"{snap}: rows differ"
-        bad = [(f, k) for f, k in zip(fresh, kept, strict=True) if not _agree(f, k, learned)]
-        assert not bad, f"{snap}: make run no longer gives the committed snapshot: {bad}"
+def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
+    """``make run``'s evaluation of a setting, split in two halves of its ``--policies``.
+
+    A row of ``results.csv`` is one policy's alone, so a half gives its policies' rows as
+    the whole run does; ``evaluate.main`` runs in the worker, as ``evaluate.py`` would.
+    """
+    from agents.benchmark import evaluate
+
+    cmd = _evaluate_commands()[k]
+    i, j = cmd.index("--out"), cmd.index("--policies")
+    names = cmd[j + 1].split(",")
+    half = [n for n in names if (n in HEAVY) is heavy]
+    argv = cmd[2:]
+    argv[j - 1] = ",".join(half)
+    argv[i - 1] = str(tmp_path / "out")
+    assert evaluate.main(argv) == 0
+    learned = _learned(cmd) | MACHINE_SENSITIVE
+    fresh = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    head, *kept = (DATA / snap).read_text().splitlines()
+    kept = [head, *(r for r in kept if r.split(",")[0] in half)]
+    assert len(fresh) == len(kept), f"{snap}: rows differ"
+    bad = [(f, k) for f, k in zip(fresh, kept, strict=True) if not _agree(f, k, learned)]
+    assert not bad, f"{snap}: make run no longer gives the committed snapshot: {bad}"
