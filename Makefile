@@ -54,8 +54,9 @@ REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.
 # The thesis's model against the vacuum-floored one at 5 and 6 turns, 100 psi.
 FLOOR_CURVES := --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.379:0.1:floor --curve new:0.513:0.1:floor
 
-# The figures the README shows (docs/figures/), regenerated from the shipped code.
+# The figures of the README and the site's first pages (docs/figures/), from the shipped code.
 figures: $(STAMP)
+	$(BIN)/python docs/pictures.py
 	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
 

@@ -16,6 +16,7 @@ import shlex
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -254,3 +255,27 @@ def test_api_reference_targets_exist():
     assert targets
     missing = [t for t in targets if not _resolves(t)]
     assert not missing, f"API reference names what does not exist: {missing}"
+
+
+@pytest.mark.slow
+def test_the_pictures_are_what_the_code_draws(tmp_path, monkeypatch):
+    """``docs/pictures.py``'s figures, drawn again, are the committed ones (``make figures``).
+
+    The episode is the env's own ``render()`` of a zone-oracle episode; Agg draws the same
+    pixels from the same inputs, so a stale picture differs by far more than the 1/255
+    mean allowed for another machine's font hinting.
+    """
+    import matplotlib.pyplot as plt
+
+    monkeypatch.syspath_prepend(str(DOCS))
+    import pictures
+
+    monkeypatch.setattr(pictures, "FIGURES", tmp_path)
+    assert pictures.main() == 0
+    for name in ("circuit.png", "episode.png"):
+        new, kept = plt.imread(tmp_path / name), plt.imread(DOCS / "figures" / name)
+        assert new.shape == kept.shape, name
+        assert np.abs(new[..., :3] - kept[..., :3]).mean() < 1 / 255, name
+    for page in (DOCS / "index.md", DOCS / "env.md"):
+        head = page.read_text(encoding="utf-8").split("\n## ", 1)[0]
+        assert "figures/episode.png" in head, page

@@ -49,8 +49,15 @@ def test_invalid_scenarios_name_the_field_and_its_range(change, match):
 
 
 def test_valid_edges_pass():
-    # a ramp down to exactly zero amplitude, |v_off| + v_amp exactly at the rating
-    Scenario(**{**BASE, "v_amp_rate": (0.0, -0.05), "v_off": (0.2, 1.4)})
+    """A ramp down to exactly zero amplitude, ``|v_off| + v_amp`` exactly at the rating."""
+    sc = Scenario(**{**BASE, "v_amp_rate": (0.0, -0.05), "v_off": (0.2, 1.4)})
+    # the ramp's end is the edge itself (0.1 - 0.05 * 2 s), and the envelope the rating
+    end = sc.v_amp[-1] + sc.v_amp_rate[-1] * (sc.duration - sc.times[-1])
+    assert end == pytest.approx(0.0, abs=1e-12)
+    assert abs(sc.v_off[-1]) + sc.v_amp[-1] == pytest.approx(1.5)
+    # one step past either edge is refused (test_invalid_scenarios_name_the_field_...)
+    with pytest.raises(ValueError, match="v_amp must be in"):
+        Scenario(**{**BASE, "v_amp_rate": (0.0, -0.0501), "v_off": (0.2, 1.4)})
 
 
 def test_generated_scenarios_are_valid_and_round_trip():

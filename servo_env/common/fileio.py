@@ -117,12 +117,6 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "
         tmp.write_text(text, encoding=encoding)
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (:func:`atomic_write`)."""
-    with atomic_write(path) as tmp:
-        tmp.write_bytes(data)
-
-
 def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     """Why ``path`` cannot be written (``None`` if it can), checked before any work.
 
