@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run $(RUN_JOBS) test lint bench figures docs clean
+.PHONY: install run $(RUN_JOBS) test test-static test-suite lint bench figures docs clean
 
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
@@ -60,13 +60,19 @@ figures: $(STAMP)
 	$(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png docs/figures/bode_floor.png
 	$(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --plot docs/figures/zone.png
 
+# make test: the static checks and the docs build beside the suite (pytest on both cores).
 test: $(STAMP)
+	@$(MAKE) --no-print-directory -j$(JOBS) test-static test-suite
+
+test-static:
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
 	$(BIN)/mypy
-	$(THREADS) $(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+test-suite:
+	$(THREADS) $(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal
 
 # The generated docs pages and README table (from report/ if there, else docs/data/), then
 # the site into build/site/.

@@ -6,7 +6,8 @@ In a fresh clone of this repository's HEAD, as a new user's first commands are: 
 install (a new venv, the package index's wheels), then ``make run`` and ``make test``
 with that venv in place and nothing else warm (numba's caches start empty).  Writes
 ``bench/results/loops.json`` (wall seconds, exit code, the load average before and after
-each, the machine), which the README's times are generated from (``docs/generate.py``).
+each, the commit measured, the machine), which the README's times are generated from
+(``docs/generate.py``).
 Not a ``bench_*.py``: ``make bench`` does not run ``make run`` and ``make test``.
 """
 
@@ -48,7 +49,8 @@ def timed(cmd: list[str], cwd: Path) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.parse_args(argv)
-    doc = {}
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True)
+    doc = {"commit": head.stdout.decode().strip()}
     with tempfile.TemporaryDirectory() as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
