@@ -333,3 +333,51 @@ def test_history_up_to_the_resumed_model(evaluated_run):
     assert h["timesteps"] == [512]
     assert np.isnan(h["new_metric"]).all()
     assert history.best_mean_return(history.empty_history([])) == -np.inf
+
+
+def test_a_model_naming_a_moved_module_is_refused_then_migrated(tmp_path, monkeypatch):
+    """A zip pickled before 0.2 (``agents.features``) does not load until migrate re-saves it.
+
+    The old zip is made here: the shipped policy's kwargs pickled with its features
+    extractor's class under the old module path, every other member as shipped.
+    """
+    import base64
+    import io
+    import sys
+    import zipfile
+
+    import cloudpickle
+
+    from agents.learning import features
+    from agents.learning.rl import LearnedPolicy
+    from agents.runs import errors
+    from agents.runs.__main__ import main as runs_main
+
+    run = tmp_path / "old"
+    shutil.copytree(SHIPPED, run)
+    with zipfile.ZipFile(SHIPPED / "model.zip") as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    doc = json.loads(members["data"])
+    raw = base64.b64decode(doc["policy_kwargs"][":serialized:"])
+    kwargs = pickle.Unpickler(io.BytesIO(raw)).load()  # the shipped file: our own pickle
+    cls = kwargs["features_extractor_class"]
+    monkeypatch.setitem(sys.modules, "agents.features", features)
+    monkeypatch.setattr(cls, "__module__", "agents.features")
+    old = base64.b64encode(cloudpickle.dumps(kwargs)).decode()
+    monkeypatch.undo()
+    assert b"agents.features" in base64.b64decode(old)
+    doc["policy_kwargs"][":serialized:"] = old
+    members["data"] = json.dumps(doc).encode()
+    with zipfile.ZipFile(run / "model.zip", "w") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    with pytest.raises(errors.RunError, match=r"python -m agents\.runs migrate"):
+        LearnedPolicy.load(run / "model.zip", "ppo")
+    assert runs_main(["migrate", str(run)]) == 0
+    with zipfile.ZipFile(run / "model.zip") as z:
+        assert {n: z.read(n) for n in z.namelist() if n != "data"} == {
+            n: d for n, d in members.items() if n != "data"
+        }  # the weights, byte for byte
+    mine, shipped = LearnedPolicy.load(run / "model.zip"), LearnedPolicy.load(SHIPPED / "model.zip")
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, *mine.model.observation_space.shape))
+    np.testing.assert_array_equal(mine.predict(obs)[0], shipped.predict(obs)[0])

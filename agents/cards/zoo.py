@@ -28,10 +28,7 @@ changes them (everything else is copied byte for byte):
 
 from __future__ import annotations
 
-import base64
-import json
 import shutil
-import zipfile
 from collections import OrderedDict
 from pathlib import Path
 
@@ -39,7 +36,7 @@ import yaml
 
 from agents.cards.sources import CardError
 from agents.runs.errors import RunError
-from agents.runs.legacy import MOVED_MODULES, moved_custom_objects
+from agents.runs.legacy import copy_renamed
 from agents.runs.model_set import RunInfo, model_set, read_run
 from servo_env import ENV_ID
 
@@ -89,36 +86,6 @@ def zoo_args(info: RunInfo) -> OrderedDict:
     return OrderedDict(sorted(args.items()))
 
 
-def _renamed_data(data: bytes, policy_kwargs: dict) -> bytes:
-    """The zip's ``data`` JSON with ``policy_kwargs`` pickled under the current modules."""
-    import cloudpickle
-
-    doc = json.loads(data)
-    pk = dict(doc["policy_kwargs"])
-    pk[":serialized:"] = base64.b64encode(cloudpickle.dumps(policy_kwargs)).decode()
-    for key, value in pk.items():
-        if isinstance(value, str) and key != ":serialized:":
-            for old, new in MOVED_MODULES.items():
-                value = value.replace(f"'{old}.", f"'{new}.")
-            pk[key] = value
-    doc["policy_kwargs"] = pk
-    return json.dumps(doc, indent=4).encode()
-
-
-def export_model(src: Path, dst: Path) -> None:
-    """Copy the SB3 zip ``src`` to ``dst``, re-pickling ``policy_kwargs`` if needed.
-
-    They are re-pickled if they name a moved module; every other member is copied as it is.
-    """
-    renamed = moved_custom_objects(src)
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
-        for member in zin.infolist():
-            data = zin.read(member)
-            if member.filename == "data" and renamed:
-                data = _renamed_data(data, renamed["policy_kwargs"])
-            zout.writestr(member, data)
-
-
 def _dump(header: str, doc: OrderedDict) -> str:
     # yaml.dump, not safe_dump: rl-zoo3 writes (and reads back) the OrderedDict tag
     return f"# {header}\n" + yaml.dump(doc)
@@ -147,7 +114,7 @@ def zoo_export(run, out, exp_id: int = 1) -> dict[str, Path]:
         raise CardError(f"{paths['log']} exists already (another --exp-id, or remove it)")
     paths["config"].parent.mkdir(parents=True)
     header = f"exported by python -m agents.cards zoo-export from {run.as_posix()}"
-    export_model(ms.model, paths["model"])
+    copy_renamed(ms.model, paths["model"])
     paths["config"].write_text(_dump(header, zoo_hyperparams(info)), encoding="utf-8")
     paths["args"].write_text(_dump(header, zoo_args(info)), encoding="utf-8")
     written = {k: p for k, p in paths.items() if k != "vecnormalize"}

@@ -29,7 +29,7 @@ from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.residual import ResidualTuning
 from agents.runs import errors, hyperparams, model_set
-from agents.runs.legacy import moved_custom_objects
+from agents.runs.legacy import moved_policy_kwargs
 from servo_env import ENV_ID, TRACKING_ID
 
 
@@ -232,10 +232,13 @@ class LearnedPolicy:
                 f"{ms.model}: its run records no algorithm; give it as "
                 f"ALGO:PATH with ALGO in {ALGOS}"
             )
-        try:
-            model = algo_class(algo).load(
-                str(ms.model), device="cpu", custom_objects=moved_custom_objects(ms.model)
+        if moved_policy_kwargs(ms.model) is not None:
+            raise errors.RunError(
+                f"{ms.model} was saved before 0.2 and names a module since moved; re-save "
+                f"it once with: python -m agents.runs migrate {ms.model.parent}"
             )
+        try:
+            model = algo_class(algo).load(str(ms.model), device="cpu")
         except Exception as e:
             raise errors.RunError(
                 f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"

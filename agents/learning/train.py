@@ -41,7 +41,6 @@ from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.callbacks import StopOnSignal
 from agents.runs import errors, history, hyperparams, model_set, zoo_yaml
-from agents.runs.legacy import moved_custom_objects
 from servo_env import ENV_ID
 from servo_env.common.fileio import atomic_write_text
 
@@ -330,7 +329,6 @@ def _main(argv, stop: StopOnSignal) -> int:
                 env=venv,
                 device="cpu",
                 tensorboard_log=str(out / "tb"),
-                custom_objects=moved_custom_objects(checked.ms.model),
             )
             if checked.replay_buffer is not None:
                 # what load_replay_buffer does, without reading a large file a second time

@@ -3,8 +3,9 @@
 A first-generation ``config.yml`` has ``algo`` at its top and callables stringified;
 :func:`agents.runs.migrate.migrate_legacy` rewrites such a folder in the current format.
 Models saved before 0.2 pickled their features extractor under its old module path
-(``agents.features``); :func:`moved_custom_objects` reads such a zip's
-``policy_kwargs`` with the module renamed, for SB3's ``load(custom_objects=...)``.
+(``agents.features``). Loading does not rename modules: :func:`resave_renamed` (``python -m
+agents.runs migrate RUN``) rewrites such a zip once, its ``policy_kwargs`` re-pickled under
+the current modules and every other member, the weights among them, byte for byte.
 """
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ import json
 import pickle
 import re
 import zipfile
+from pathlib import Path
 
 from agents.common.paths import HYPERPARAMS
 from agents.runs.hyperparams import MODEL_KEYS_WITH_SCHEDULES, read_hyperparams
+from servo_env.common.fileio import atomic_write
 
 # Modules renamed in 0.2 (the layered packages): old import path -> new.
 MOVED_MODULES = {"agents.features": "agents.learning.features"}
@@ -28,21 +31,64 @@ class _RenamingUnpickler(pickle.Unpickler):
         return super().find_class(MOVED_MODULES.get(module, module), name)
 
 
-def moved_custom_objects(path) -> dict:
-    """``{"policy_kwargs": ...}`` for a model zip whose ``policy_kwargs`` name a moved module.
+def moved_policy_kwargs(path) -> dict | None:
+    """The ``policy_kwargs`` of a model zip that names a moved module, unpickled renamed.
 
-    The modules are :data:`MOVED_MODULES`; the kwargs are unpickled with the new path.
-    ``{}`` for any other zip.
+    The modules are :data:`MOVED_MODULES`; ``None`` for any other zip.
     """
     with zipfile.ZipFile(path) as z:
         data = json.loads(z.read("data"))
     pk = data.get("policy_kwargs")
     if not isinstance(pk, dict) or ":serialized:" not in pk:
-        return {}
+        return None
     raw = base64.b64decode(pk[":serialized:"].encode())
     if not any(old.encode() in raw for old in MOVED_MODULES):
-        return {}
-    return {"policy_kwargs": _RenamingUnpickler(io.BytesIO(raw)).load()}
+        return None
+    return _RenamingUnpickler(io.BytesIO(raw)).load()
+
+
+def _renamed_data(data: bytes, policy_kwargs: dict) -> bytes:
+    """The zip's ``data`` JSON with ``policy_kwargs`` pickled under the current modules."""
+    import cloudpickle
+
+    doc = json.loads(data)
+    pk = dict(doc["policy_kwargs"])
+    pk[":serialized:"] = base64.b64encode(cloudpickle.dumps(policy_kwargs)).decode()
+    for key, value in pk.items():
+        if isinstance(value, str) and key != ":serialized:":
+            for old, new in MOVED_MODULES.items():
+                value = value.replace(f"'{old}.", f"'{new}.")
+            pk[key] = value
+    doc["policy_kwargs"] = pk
+    return json.dumps(doc, indent=4).encode()
+
+
+def copy_renamed(src, dst) -> bool:
+    """Copy the SB3 zip ``src`` to ``dst``; whether its ``policy_kwargs`` were re-pickled.
+
+    They are if they name a moved module; every other member is copied as it is.
+    """
+    renamed = moved_policy_kwargs(src)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for member in zin.infolist():
+            data = zin.read(member)
+            if member.filename == "data" and renamed is not None:
+                data = _renamed_data(data, renamed)
+            zout.writestr(member, data)
+    return renamed is not None
+
+
+def resave_renamed(path) -> bool:
+    """Rewrite the model zip ``path`` in place (atomically) if it names a moved module.
+
+    Whether it did; the weights and every member but ``data`` are unchanged.
+    """
+    path = Path(path)
+    if moved_policy_kwargs(path) is None:
+        return False
+    with atomic_write(path) as tmp:
+        copy_renamed(path, tmp)
+    return True
 
 
 def legacy_hyperparams(cfg: dict) -> dict:
