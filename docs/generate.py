@@ -293,32 +293,48 @@ def oracle_fraction(d: Data, policy, group, metric="time", setting=""):
     raise GenerateError(f"no oracle row {policy!r} / {group!r}")
 
 
+def _headline_figures(d: Data, setting: str) -> dict[str, list[str]]:
+    """Per tuner of ``setting``: its mean episode reward, time in zone and gap closed."""
+    out = {}
+    for r in d.summary[setting]:
+        if r["group"] != "all":
+            continue
+        p = r["policy"]
+        bound = {REFERENCE: "", PLANNER: "1 (bound)"}
+        gap = bound[p] if p in bound else gap_value(d, p, "all", "gap", setting)
+        out[p] = [pm(r, "episode_reward", 1), fmt(r["time_in_zone_pct"], ".1f"), gap]
+    return out
+
+
+def _uses_runs(p: str) -> list:
+    from agents.common import registry
+
+    spec = registry.spec(p)
+    return [spec.uses, len(spec.runs) if spec.learned else 1]
+
+
+def setting_headline_table(d: Data, setting: str = "ideal") -> str:
+    """The site's home table of one setting: narrow enough for the page at 1280 px."""
+    figs = _headline_figures(d, "" if setting == "ideal" else setting)
+    rows = [[policy_name(p), *_uses_runs(p), *f] for p, f in figs.items()]
+    head = ["tuner", "uses", "runs", "episode reward", "in zone %", "gap closed"]
+    return md_table(head, rows, "llrrrr")
+
+
 def headline_table(d: Data) -> str:
-    """The front page's lean table: each tuner, what it uses, both settings' headline figures.
+    """The README's lean table: each tuner, what it uses, both settings' headline figures.
 
     A tuner benchmarked in one setting only has blanks in the other's columns.
     """
-    from agents.common import registry
 
     def figures(setting):
-        out = {}
-        for r in d.summary[setting]:
-            if r["group"] != "all":
-                continue
-            p = r["policy"]
-            bound = {REFERENCE: "", PLANNER: "1 (bound)"}
-            gap = bound[p] if p in bound else gap_value(d, p, "all", "gap", setting)
-            out[p] = [pm(r, "episode_reward", 1), fmt(r["time_in_zone_pct"], ".1f"), gap]
-        return out
+        return _headline_figures(d, setting)
 
     ideal, real = figures(""), figures("realistic")
-    rows = []
-    for p in dict.fromkeys([*ideal, *real]):
-        spec = registry.spec(p)
-        runs = len(spec.runs) if spec.learned else 1
-        rows.append(
-            [policy_name(p), spec.uses, runs, *ideal.get(p, [""] * 3), *real.get(p, [""] * 3)]
-        )
+    rows = [
+        [policy_name(p), *_uses_runs(p), *ideal.get(p, [""] * 3), *real.get(p, [""] * 3)]
+        for p in dict.fromkeys([*ideal, *real])
+    ]
     return md_table(
         [
             "tuner",
@@ -671,6 +687,7 @@ def datasets_table(d: Data) -> str:
 
 TABLES = {
     "headline": lambda d: headline_table(d),
+    "headline_setting": lambda d, setting="ideal": setting_headline_table(d, setting),
     "datasets": datasets_table,
     "summary": lambda d, g="all": summary_table(d, g),
     "realistic": lambda d, g="all": summary_table(d, g, "realistic"),

@@ -279,3 +279,12 @@ def test_the_pictures_are_what_the_code_draws(tmp_path, monkeypatch):
     for page in (DOCS / "index.md", DOCS / "env.md"):
         head = page.read_text(encoding="utf-8").split("\n## ", 1)[0]
         assert "figures/episode.png" in head, page
+
+
+def test_the_home_tables_fit_the_page():
+    """At most six columns a table on the home page: the width that Material's content
+    column shows whole at 1280 px (seen in headless Chromium; nine were cut off)."""
+    text = (DOCS / "index.md").read_text(encoding="utf-8")
+    rows = _table_rows("\n".join(line.strip() for line in text.splitlines()))  # tabs indent
+    assert len(rows) > 20
+    assert max(len(r) for r in rows) <= 6
