@@ -82,7 +82,7 @@ class ZoneTableController(_Policy):
         self.oracle = oracle
         if oracle:
             self._search = TuningSearch(self.atlas)
-            self._cond = None
+            self._cond: dict[str, np.ndarray] | None = None
         else:
             if table is None:
                 # The shipped table was made from the shipped thesis-model atlas; any other
@@ -105,7 +105,7 @@ class ZoneTableController(_Policy):
                 )
             self.table = table
             self.window = window
-            self._est = None
+            self._est: ConditionEstimator | None = None
             self._layout = iface.observations
             self._dt_star = iface.dt_star
         self.last_estimate: dict | None = None
@@ -121,8 +121,11 @@ class ZoneTableController(_Policy):
         return self._oracle()
 
     def _oracle(self) -> np.ndarray:
-        x0, pr, _ = self._search(*(self._cond[k] for k in INFO_CONDITION))
-        self.last_estimate = self._cond
+        cond = self._cond
+        if cond is None:
+            raise RuntimeError("oracle=True needs observe_infos(infos) before an oracle action")
+        x0, pr, _ = self._search(*(cond[k] for k in INFO_CONDITION))
+        self.last_estimate = cond
         return self.map.action(x0, pr)
 
     def _act(self, obs, episode_start):

@@ -63,12 +63,14 @@ class ZoneTable:
         The candidates are ``TuningSearch`` without refinement: the 48 x 26 candidate grid.
         """
         b = atlas.bounds
-        axes = [np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l")]
-        V, R, L = np.meshgrid(*axes, indexing="ij")
+        v_off, ratio, t_l = (np.linspace(*b[k], n) for k in ("v_off", "ratio", "t_l"))
+        V, R, L = np.meshgrid(v_off, ratio, t_l, indexing="ij")
         x0, pr, m = TuningSearch(atlas, rounds=0)(V, R * V, L, temperature)
         shape = V.shape
         return cls(
-            *axes,
+            v_off,
+            ratio,
+            t_l,
             x0.reshape(shape),
             pr.reshape(shape),
             m.reshape(shape),
@@ -108,8 +110,16 @@ class ZoneTable:
                 "code reads 3 (rebuild it with python -m agents.baselines.tables)"
             )
         ModelOptions.from_dict(d["model"])
+        v_off, ratio, t_l, x0, p_r, margin = (
+            np.asarray(d[k], float) for k in ("v_off", "ratio", "t_l", "x0", "p_r", "margin")
+        )
         return cls(
-            *(np.asarray(d[k], float) for k in ("v_off", "ratio", "t_l", "x0", "p_r", "margin")),
+            v_off,
+            ratio,
+            t_l,
+            x0,
+            p_r,
+            margin,
             d["temperature"],
             d["model"],
         )
