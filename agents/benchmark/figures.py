@@ -208,7 +208,11 @@ def plot_traces(recs: dict, episode: int, path: Path, dt: float) -> None:
 
 
 def plot_tunings(
-    recs: dict, path: Path, x0_range=(0.05, 1.5), p_r_range=(0.0, 0.5), oracle: str = "zone-oracle"
+    recs: dict,
+    path: Path,
+    x0_range: tuple[float, float] = (0.05, 1.5),
+    p_r_range: tuple[float, float] = (0.0, 0.5),
+    oracle: str = "zone-oracle",
 ) -> None:
     """Each step's tuning relative to the oracle's at the same step, and the x0 chosen."""
     import matplotlib

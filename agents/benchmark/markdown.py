@@ -10,7 +10,8 @@ def md_tables(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
     section (the leading one under ``""``), a second one under ``"heading (2)"``.
     """
     tables: dict[str, list[list[str]]] = {}
-    section, rows, notes = "", None, []
+    section, rows = "", None
+    notes: list[str] = []
     for line in text.splitlines():
         if line.startswith("## "):
             section, rows = line[3:].strip(), None
