@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import torch
 from stable_baselines3.common.save_util import load_from_zip_file
@@ -36,7 +37,9 @@ def load_policy_weights(model, path: Path) -> None:
     that names it (another network, another frame stack, another set of features).
     """
     _, params, _ = load_from_zip_file(str(path), device="cpu")
-    saved = params["policy"]
+    # SB3 annotates params as {name: Tensor}, but each value is a module's whole
+    # state_dict (th.load of e.g. policy.pth): the library's type is wrong here.
+    saved = cast(dict[str, torch.Tensor], params["policy"])
     own = model.policy.state_dict()
     keep = {"log_std"} & set(own)
     missing = sorted(set(own) - set(saved) - keep)

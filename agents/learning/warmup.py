@@ -59,6 +59,9 @@ def warm_up_critic(
         )
     if rollouts < 1:
         return {"steps": 0, "explained_variance": []}
+    env = model.env
+    if env is None:
+        raise ValueError("critic_warmup needs a model with an env to collect rollouts in")
     params = value_parameters(model.policy)
     opt = torch.optim.Adam(params, lr=lr)
     batch = batch_size or getattr(model, "batch_size", 64)
@@ -70,7 +73,7 @@ def warm_up_critic(
     buf = model.rollout_buffer
     explained = []
     for _ in range(rollouts):
-        if not model.collect_rollouts(model.env, callback, buf, n_rollout_steps=model.n_steps):
+        if not model.collect_rollouts(env, callback, buf, n_rollout_steps=model.n_steps):
             break
         model.policy.set_training_mode(True)
         for _ in range(epochs):

@@ -37,7 +37,7 @@ from servo_env.model.params import OMEGA_H, PlantParams, RigParams
 
 RIG = RigParams()
 NOMINAL_TUNING = (0.379, 0.1)  # the thesis's "desirable" tuning: 5 turns, 100 psi
-ALPHA = PlantParams().alpha  # the motor's inertia factor (the oil does not move it)
+ALPHA = float(PlantParams().alpha)  # the motor's inertia factor (the oil does not move it)
 DEFAULT_DT_STAR = OMEGA_H * EnvConfig().control_interval  # t* of one default interval
 DEFAULT_N_SAMPLES = EnvConfig().n_samples
 
