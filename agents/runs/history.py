@@ -62,7 +62,8 @@ def read_history(run, metrics, *, upto: int | None = None) -> dict[str, list]:
 def write_history(run, hist: dict[str, list]) -> None:
     """Write ``hist`` as ``run/evaluations.npz``, atomically."""
     with atomic_write(Path(run) / HISTORY_FILE) as tmp:
-        np.savez(tmp, **{k: np.asarray(v) for k, v in hist.items()})
+        # allow_pickle=True is numpy's default, named so that no array binds to it
+        np.savez(tmp, allow_pickle=True, **{k: np.asarray(v) for k, v in hist.items()})
 
 
 def best_mean_return(hist: dict[str, list]) -> float:

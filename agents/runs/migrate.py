@@ -22,10 +22,14 @@ def migrate_legacy(run) -> bool:
     if layout_of(run) != "legacy":
         return False
     old = read_yaml(run / "config.yml")
+    if not isinstance(old, dict):  # layout_of() found a mapping there
+        raise ValueError(f"{run / 'config.yml'} must hold a mapping; got {type(old).__name__}")
     raw = legacy_hyperparams(old)
     resolve(raw)  # refuse to write what cannot be read back
-    args = read_yaml(run / "args.yml") if (run / "args.yml").is_file() else {}
-    args = dict(args or {})
+    args_doc = (read_yaml(run / "args.yml") if (run / "args.yml").is_file() else None) or {}
+    if not isinstance(args_doc, dict):
+        raise ValueError(f"{run / 'args.yml'} must hold a mapping; got {type(args_doc).__name__}")
+    args = dict(args_doc)
     args["algo"] = old.get("algo", args.get("algo", "ppo"))
     # The first generation recorded a scratch hyperparameter file; config.yml is the record.
     args.pop("hyperparams", None)
