@@ -74,10 +74,10 @@ class ServoMonitor(VecMonitor):
         obs, rewards, dones, infos = super().step_wait()
         for i, info in enumerate(infos):
             self._steps[i].append([info[k] for k in _STEP_KEYS])
-        for i in np.flatnonzero(dones):
-            v = np.asarray(self._steps[i], dtype=float).T
-            infos[i]["episode"].update({k: float(x) for k, x in domain_metrics(*v).items()})
-            self._steps[i] = []
+        for j in np.flatnonzero(dones):
+            v = np.asarray(self._steps[j], dtype=float).T
+            infos[j]["episode"].update({k: float(x) for k, x in domain_metrics(*v).items()})
+            self._steps[j] = []
         return obs, rewards, dones, infos
 
 
@@ -110,7 +110,7 @@ def make_vec_env(
     ``residual``: the options of :class:`agents.learning.residual.ResidualTuning`, which
     then wraps the env next (the policy corrects ``zone-adaptive``), or ``None``.
     """
-    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecNormalize
 
     from servo_env.envs.sb3 import ServoTuningVecEnv
     from servo_env.envs.tracking.envs import ServoTrackingVecEnv
@@ -118,7 +118,7 @@ def make_vec_env(
     if env_id not in (ENV_ID, TRACKING_ID):
         raise ValueError(f"env_id must be {ENV_ID!r} or {TRACKING_ID!r}; got {env_id!r}")
     cls = ServoTuningVecEnv if env_id == ENV_ID else ServoTrackingVecEnv
-    venv = cls(num_envs=n_envs, **(env_kwargs or {}))
+    venv: VecEnv = cls(num_envs=n_envs, **(env_kwargs or {}))
     venv.seed(seed)
     if fixed_scenarios:
         venv = FixedScenarioEval(venv, seed)
@@ -133,13 +133,14 @@ def make_vec_env(
         venv = VecFrameStack(venv, frame_stack)
     if vecnormalize is not None:
         if isinstance(vecnormalize, str | Path):
-            venv = VecNormalize.load(str(vecnormalize), venv)
+            vn = VecNormalize.load(str(vecnormalize), venv)
         else:
             vecnormalize.set_venv(venv)
-            venv = vecnormalize
-        venv.training = training
+            vn = vecnormalize
+        vn.training = training
         if not training:
-            venv.norm_reward = False
+            vn.norm_reward = False
+        venv = vn
     elif normalize is not None:
         venv = VecNormalize(venv, training=training, **normalize)
     return venv
@@ -250,16 +251,20 @@ class LearnedPolicy:
 
         The statistics are frozen and rewards left raw.
         """
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
         from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
-        vn_path = self.checked.ms.vecnormalize if self.checked.vecnormalize is not None else None
+        stats = self.checked.vecnormalize
+        vn_path = self.checked.ms.vecnormalize if stats is not None else None
         residual = self.checked.info.resolved.residual
         if residual is not None:
             venv = ResidualTuning(venv, **residual)
         single = venv.observation_space.shape[-1]
         k = self.frame_stack
-        if vn_path is not None:
-            dim = np.shape(self.checked.vecnormalize.obs_rms.mean)[-1]
+        if stats is not None:
+            if not isinstance(stats.obs_rms, RunningMeanStd):  # a Dict space's: not this env's
+                raise errors.RunError(f"{vn_path} normalises a dict of observations, not an array")
+            dim = np.shape(stats.obs_rms.mean)[-1]
             if k > 1 and dim == single:  # rl-zoo3's order: normalise each frame, then stack
                 vn = VecNormalize.load(str(vn_path), venv)
                 vn.training, vn.norm_reward = False, False

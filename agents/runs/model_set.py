@@ -49,6 +49,7 @@ import shutil
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -59,6 +60,9 @@ from agents.runs.manifest import verify_manifest, write_manifest
 from agents.runs.zoo_yaml import read_yaml
 from servo_env import ENV_ID, LEGACY_ENV_ID, TRACKING_ID
 from servo_env.common.fileio import atomic_write
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecNormalize
 
 OFF_POLICY = ("sac",)
 CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
@@ -299,7 +303,7 @@ class Checked:
     ms: ModelSet
     info: RunInfo
     timesteps: int
-    vecnormalize: object | None  # the unpickled VecNormalize (venv not set)
+    vecnormalize: VecNormalize | None  # the unpickled VecNormalize (venv not set)
     replay_buffer: object | None
 
 
