@@ -45,6 +45,7 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -57,6 +58,10 @@ from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
 from servo_env.envs.interface import INFO_CONDITION, info_conditions
+
+if TYPE_CHECKING:
+    from agents.learning.offline import OfflinePolicy
+    from agents.learning.rl import LearnedPolicy
 
 EVAL_SEED = 2026
 OUTPUTS = (
@@ -83,8 +88,14 @@ class Spec:
     kind: str  # a baseline's name, or "learned"
     algo: str | None = None
     path: Path | None = None
-    policy: object = None  # agents.learning.rl.LearnedPolicy, loaded at the door
+    policy: LearnedPolicy | OfflinePolicy | None = None  # the saved one, loaded at the door
     env_kwargs: dict = field(default_factory=dict)
+
+    def saved_path(self) -> Path:
+        """The saved policy's path (a ``learned`` or ``offline`` spec's: ``parse_spec`` sets it)."""
+        if self.path is None:
+            raise ValueError(f"{self.label}: a {self.kind!r} policy without a path")
+        return self.path
 
 
 def find_path(text: str) -> Path:
@@ -103,6 +114,7 @@ def find_path(text: str) -> Path:
 def parse_spec(item: str) -> Spec:
     """``NAME=POLICY`` / ``POLICY``, POLICY a baseline, ``ALGO:PATH`` or (named) ``PATH``;
     ``ValueError`` with the reason."""
+    label: str | None
     label, eq, rest = item.partition("=")
     if not eq:
         label, rest = None, item
@@ -138,10 +150,17 @@ def make_policy(spec, venv):
         if spec.policy is None:
             spec.policy = OfflinePolicy.load(spec.path)
         return OfflinePolicy(spec.policy.saved, spec.path)  # a fresh frame stack per run
-    if spec.policy is None:
-        from agents.learning.rl import LearnedPolicy
+    return learned_policy(spec)
 
+
+def learned_policy(spec: Spec) -> LearnedPolicy:
+    """A ``learned`` spec's saved model, loaded on first use (``RunError`` if it does not load)."""
+    from agents.learning.rl import LearnedPolicy
+
+    if spec.policy is None:
         spec.policy = LearnedPolicy.load(spec.path, spec.algo)
+    if not isinstance(spec.policy, LearnedPolicy):
+        raise TypeError(f"{spec.label}: holds {type(spec.policy).__name__}, not a learned policy")
     return spec.policy
 
 
@@ -368,7 +387,7 @@ def _door(args, ap):
         )
     for sp in specs:
         if sp.kind == "offline":
-            if not sp.path.is_file():
+            if not sp.saved_path().is_file():
                 ap.error(f"--policies: {sp.label}: no offline tuner at {sp.path}")
             try:
                 make_policy(sp, None)
@@ -377,15 +396,15 @@ def _door(args, ap):
         if sp.kind != "learned":
             sp.env_kwargs = dict(args.env_kwargs)
             continue
-        if not sp.path.is_file():
+        if not sp.saved_path().is_file():
             ap.error(f"--policies: {sp.label}: no model at {sp.path}")
         try:
-            make_policy(sp, None)
+            policy = learned_policy(sp)
         except errors.RunError as e:
             ap.error(f"--policies: {sp.label}: {e}")
-        sp.env_kwargs = {**sp.policy.env_kwargs, **args.env_kwargs}
-        if sp.policy.caveat:
-            print(f"note: {sp.label}: {sp.policy.caveat}")
+        sp.env_kwargs = {**policy.env_kwargs, **args.env_kwargs}
+        if policy.caveat:
+            print(f"note: {sp.label}: {policy.caveat}")
     for kw in {json.dumps(sp.env_kwargs, sort_keys=True) for sp in specs}:
         why = check_env_options(json.loads(kw), scen)  # the options, each scenario's envelope
         if why and check_env_options(json.loads(kw), scen[:1]):  # the options themselves
@@ -395,7 +414,7 @@ def _door(args, ap):
     for sp in specs:
         if sp.kind == "learned":
             try:
-                sp.policy.wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
+                learned_policy(sp).wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
             except Exception as e:
                 ap.error(f"--policies: {sp.label}: its run's wrappers do not fit the env: {e}")
     out = Path(args.out)
