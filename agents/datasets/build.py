@@ -182,7 +182,7 @@ def main(argv=None) -> int:
     chosen = list(SPECS.values())
     if args.only:
         want = [w.strip() for w in args.only.split(",") if w.strip()]
-        by_name = {}
+        by_name: dict[str, DatasetSpec] = {}
         for s in SPECS.values():
             by_name.setdefault(s.name if s.setting == "ideal" else f"realistic/{s.name}", s)
         unknown = [w for w in want if w not in SPECS and w not in by_name]

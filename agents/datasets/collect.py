@@ -54,26 +54,27 @@ class RawRecorder(VecEnvWrapper):
 
     def __init__(self, venv: ServoTuningVecEnv):
         super().__init__(venv)
+        self.raw = venv  # self.venv, typed as the raw env (its array observations, last_rewards)
         self.obs: list[np.ndarray] = []
         self.rewards: list[np.ndarray] = []
         self.infos: list[list[dict]] = []
 
     def reset(self):
         """Reset the env and start the records with its observations and reset infos."""
-        obs = self.venv.reset()
+        obs = self.raw.reset()
         self.obs, self.rewards = [obs.copy()], []
-        self.infos = [list(self.venv.reset_infos)]
+        self.infos = [list(self.raw.reset_infos)]
         return obs
 
     def step_wait(self):
         """Step, recording the observation each env ended its step in (terminal or not)."""
-        obs, rewards, dones, infos = self.venv.step_wait()
+        obs, rewards, dones, infos = self.raw.step_wait()
         ended = obs.copy()
         for b, info in enumerate(infos):
             if dones[b]:
                 ended[b] = info["terminal_observation"]
         self.obs.append(ended)
-        self.rewards.append(self.venv.last_rewards.copy())  # float64, as gym.make's env
+        self.rewards.append(self.raw.last_rewards.copy())  # float64, as gym.make's env
         self.infos.append(infos)
         return obs, rewards, dones, infos
 

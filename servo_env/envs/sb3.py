@@ -13,7 +13,6 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
-    VecEnvStepReturn,
 )
 
 from servo_env.atlas.atlas import Atlas
@@ -125,7 +124,7 @@ class ServoTuningVecEnv(CoreInterface, VecEnv):
         """Check and queue ``actions`` ``(num_envs, 2)`` for :meth:`step_wait`."""
         self._actions = check_actions(actions, (self.num_envs, 2))
 
-    def step_wait(self) -> VecEnvStepReturn:
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         """Step every environment with the queued actions; finished ones reset (SB3's way)."""
         # The actions are consumed by the attempt, as by a successful step: a failed
         # step_wait leaves the env as before step_async, with nothing queued.
