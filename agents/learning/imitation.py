@@ -107,7 +107,13 @@ def collect(
     if "obs" not in state:
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
-    out = {"obs": [], "teacher": [], "cond": [], "u_prev": [], "base": []}
+    out: dict[str, list[np.ndarray]] = {
+        "obs": [],
+        "teacher": [],
+        "cond": [],
+        "u_prev": [],
+        "base": [],
+    }
     for _ in range(n_steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
         target = teacher(state["infos"])

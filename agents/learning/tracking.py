@@ -91,16 +91,24 @@ def _main(argv, stop: StopOnSignal) -> int:
 
     torch.set_num_threads(1)  # the plant core and torch share two cores
     set_random_seed(args.seed)
-    stack = {"frame_stack": res.frame_stack, "normalize": res.normalize, "env_id": TRACKING_ID}
     try:
-        venv = make_vec_env(res.n_envs, args.seed, env_kwargs=res.env_kwargs, **stack)
+        venv = make_vec_env(
+            res.n_envs,
+            args.seed,
+            env_kwargs=res.env_kwargs,
+            frame_stack=res.frame_stack,
+            normalize=res.normalize,
+            env_id=TRACKING_ID,
+        )
         eval_env = make_vec_env(
             args.eval_episodes,
             VAL_SEED0,
             env_kwargs=res.env_kwargs,
             training=False,
             reseed=True,
-            **stack,
+            frame_stack=res.frame_stack,
+            normalize=res.normalize,
+            env_id=TRACKING_ID,
         )
         model = PPO(
             res.policy,
@@ -113,7 +121,7 @@ def _main(argv, stop: StopOnSignal) -> int:
         )
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the run: {type(e).__name__}: {e}")
-    if stop.stopped:
+    if stop.signum is not None:  # stopped (as stop.stopped, but narrowed for mypy)
         print(f"interrupted by signal {stop.signum} before training; nothing written")
         return 128 + stop.signum
     out.mkdir(parents=True, exist_ok=True)
@@ -164,7 +172,7 @@ def _main(argv, stop: StopOnSignal) -> int:
             indent=1,
         ),
     )
-    if stop.stopped:
+    if stop.signum is not None:  # stopped (as stop.stopped, but narrowed for mypy)
         print(f"interrupted by signal {stop.signum} at {steps} steps; saved {out / 'model.zip'}")
         return 128 + stop.signum
     print(f"trained ppo to {steps} steps in {seconds:.0f} s -> {out / 'model.zip'}")

@@ -131,9 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _plan(args, ap):
+def _plan(args, ap: argparse.ArgumentParser):
     """Everything the run needs, checked; ``ap.error`` (exit 2) on the first problem."""
-    checked = None
+    checked: model_set.Checked | None = None
     if args.init_policy and args.resume:
         ap.error("--init-policy starts a new run; --resume continues one: give one of them")
     if args.resume:
@@ -214,14 +214,14 @@ def _plan(args, ap):
                 f"new run has residual {res.residual}: its action would mean another thing"
             )
     done = checked.timesteps if checked else 0
-    if done >= res.n_timesteps:
+    if checked is not None and done >= res.n_timesteps:  # n_timesteps >= 1 (resolve)
         ap.error(
             f"--resume: {checked.ms.model} already has {done} steps, the run's total "
             f"is {res.n_timesteps}: raise --timesteps to continue it"
         )
     if args.seed is None:
         args.seed = int((checked.info.args.get("seed") if checked else None) or 1)
-    if args.resume and args.out is None:
+    if checked is not None and args.out is None:  # checked: --resume's run
         out = checked.ms.run
     else:
         out = Path(args.out or f"runs/{algo}_s{args.seed}")
@@ -350,7 +350,7 @@ def _main(argv, stop: StopOnSignal) -> int:
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the {algo} run: {type(e).__name__}: {e}")
     off_policy = algo in model_set.OFF_POLICY
-    if stop.stopped:
+    if stop.signum is not None:  # stopped (as stop.stopped, but narrowed for mypy)
         print(f"interrupted by signal {stop.signum} before training; nothing written")
         return 128 + stop.signum
 
@@ -409,7 +409,7 @@ def _main(argv, stop: StopOnSignal) -> int:
         f"{every[ckpt_freq]} env steps" + (f", from {checked.ms.model}" if checked else "")
     )
     t0 = time.perf_counter()
-    warm = {"steps": 0, "explained_variance": []}
+    warm: dict = {"steps": 0, "explained_variance": []}  # as warm_up_critic returns
     if res.critic_warmup and not checked:
         from agents.learning.warmup import warm_up_critic
 
@@ -452,7 +452,7 @@ def _main(argv, stop: StopOnSignal) -> int:
             indent=1,
         ),
     )
-    if stop.stopped:
+    if stop.signum is not None:  # stopped (as stop.stopped, but narrowed for mypy)
         print(
             f"interrupted by signal {stop.signum} at {steps} steps; saved {out / 'model.zip'} "
             f"with its statistics: continue with --resume {out}"
