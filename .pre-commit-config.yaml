@@ -21,7 +21,7 @@ repos:
         pass_filenames: false
         types: [python]
       - id: mypy
-        name: mypy (servo_env)
+        name: mypy (servo_env, agents)
         entry: .venv/bin/mypy
         language: system
         pass_filenames: false
