@@ -208,3 +208,36 @@ def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
         assert np.all(np.abs(act) <= 1)
         obs, _, starts, _ = env.step(act)
     assert state is not None
+
+
+def test_a_seed_batch_runs_each_seed_as_alone():
+    """Two seeds of student-mpc in one batch give each seed's records of its own run."""
+    from agents.benchmark.evaluate import (
+        SeedBatch,
+        expand,
+        make_eval_env,
+        make_policy,
+        parse_spec,
+        run_policy,
+        seed_groups,
+    )
+    from agents.common import scenario_sets
+
+    scen = scenario_sets.load("test")[0][:3]
+    specs = [parse_spec(item) for item in expand("student-mpc")[:2]]
+    for sp in specs:
+        make_policy(sp, None)  # loaded at the door, as evaluate does
+    assert [len(g) for g in seed_groups(specs)] == [2]
+    # 5 steps of 10-step episodes: what follows an episode's end is no episode's record
+    envs = [make_eval_env(scen, 10) for _ in specs]
+    alone = [run_policy(make_policy(sp, v), v, 5) for sp, v in zip(specs, envs, strict=True)]
+    venv = make_eval_env(scen * 2, 10)
+    both = run_policy(SeedBatch([sp.policy for sp in specs], 3), venv, 5, episodes=3)
+    for j, rec in enumerate(alone):
+        for k, v in rec.items():
+            np.testing.assert_array_equal(both[k][3 * j : 3 * (j + 1)], v, err_msg=k)
+    # seeds with VecNormalize statistics of their own run one by one
+    ppo = [parse_spec(item) for item in expand("ppo")[:2]]
+    for sp in ppo:
+        make_policy(sp, None)
+    assert [len(g) for g in seed_groups(ppo)] == [1, 1]

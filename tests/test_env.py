@@ -744,3 +744,19 @@ def test_an_environment_does_not_depend_on_its_batch(atlas_path):
     assert same(o2[1], o1[0])
     for a in random_actions(5, seed=0, shape=(2, 2)):
         assert same(pair.step(a)[0][1], solo.step(a[1:])[0][0])
+
+
+def test_sb3_vec_env_takes_one_seed_per_env():
+    """``seed([s0, s1, ...])`` seeds env ``i`` with ``s_i``: env 2 of seeds (7, 8, 7) runs
+    env 0's episode; a list of the wrong length, or a negative seed, is refused by name."""
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+
+    venv = ServoTuningVecEnv(num_envs=3)
+    venv.seed([7, 8, 7])
+    obs = venv.reset()
+    np.testing.assert_array_equal(obs[0], obs[2])
+    assert not np.array_equal(obs[0], obs[1])
+    with pytest.raises(ValueError, match=r"one per environment \(3\); got 2"):
+        venv.seed([1, 2])
+    with pytest.raises(ValueError, match="seed must be None or an integer >= 0"):
+        venv.seed([1, -2, 3])

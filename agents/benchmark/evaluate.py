@@ -187,17 +187,24 @@ def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
     )
 
 
-def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
+def run_policy(
+    policy, venv, horizon: int, desc: str | None = None, episodes: int | None = None
+) -> dict:
     """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
     per-step arrays ``(n, horizon)``.  A learned policy steps ``venv`` through its run's
     wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
-    ``desc``: label of a progress bar over the steps (None: no bar)."""
+    ``desc``: label of a progress bar over the steps (None: no bar).  ``episodes``: the
+    number of distinct episodes when ``venv`` holds several blocks of them (a
+    :class:`SeedBatch`): env ``i`` is seeded ``EVAL_SEED + i % episodes``."""
     from tqdm.auto import tqdm
 
     n = venv.num_envs
     wrap = getattr(policy, "wrap", None)
     env = wrap(venv) if wrap else venv
-    venv.seed(EVAL_SEED)
+    if episodes is None or episodes == n:
+        venv.seed(EVAL_SEED)
+    else:
+        venv.seed([EVAL_SEED + i % episodes for i in range(n)])
     venv.set_options([{"scenario": i} for i in range(n)])
     obs = env.reset()
     observe = getattr(policy, "observe_infos", None)
@@ -249,6 +256,61 @@ def run_policy(policy, venv, horizon: int, desc: str | None = None) -> dict:
         if observe:
             observe(infos)
     return rec
+
+
+class SeedBatch:
+    """The seeds of one learned tuner side by side in one env batch, each on its block.
+
+    Env ``j * episodes + i`` runs episode ``i`` under seed ``j``'s policy.  The seeds share
+    the run's wrappers, which batch over envs (the frame stack and the residual base, so
+    that ``zone-mpc`` plans every seed's envs in one call); each seed's policy acts on its
+    own block of observations.  Only for seeds without ``VecNormalize`` statistics of
+    their own (:func:`seed_groups`).
+    """
+
+    def __init__(self, policies: list, episodes: int):
+        self.policies, self.episodes = policies, episodes
+
+    def wrap(self, venv):
+        """``venv`` in the seeds' common wrappers (the first seed's: they are the same)."""
+        return self.policies[0].wrap(venv)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        """Each seed's actions on its block of ``obs``, stacked; no recurrent state."""
+        n = self.episodes
+        acts = [
+            p.predict(obs[j * n : (j + 1) * n], deterministic=deterministic)[0]
+            for j, p in enumerate(self.policies)
+        ]
+        return np.concatenate(acts), None
+
+
+def _batch_key(sp: Spec):
+    """What seeds must share to run in one :class:`SeedBatch`, or None if ``sp`` cannot."""
+    from agents.learning.rl import LearnedPolicy
+
+    m = report.SEED.match(sp.label)
+    pol = sp.policy
+    if m is None or sp.kind != "learned" or not isinstance(pol, LearnedPolicy):
+        return None
+    if pol._recurrent or pol.checked.vecnormalize is not None:
+        return None
+    resolved = pol.checked.info.resolved
+    return (m["base"], json.dumps(sp.env_kwargs, sort_keys=True), pol.frame_stack,
+            json.dumps(resolved.residual, sort_keys=True))  # fmt: skip
+
+
+def seed_groups(specs: list[Spec]) -> list[list[Spec]]:
+    """``specs`` in order, consecutive seeds of one learned tuner that can share a batch
+    grouped together (``_batch_key``); every other spec alone."""
+    groups: list[list[Spec]] = []
+    for sp in specs:
+        key = _batch_key(sp)
+        if key is not None and groups and _batch_key(groups[-1][0]) == key:
+            groups[-1].append(sp)
+        else:
+            groups.append([sp])
+    return groups
 
 
 def episode_metrics(rec: dict) -> dict:
@@ -435,23 +497,34 @@ def main(argv=None) -> int:
         (out / name).unlink(missing_ok=True)
         remove_dead_temporaries(out / name)  # of an evaluation that was killed
     metrics, recs, notes, seconds = {}, {}, [], {}
-    for sp in specs:
-        name = sp.label
+    n = len(scen)
+    for group in seed_groups(specs):
+        sp = group[0]
         if sp.kind == "conventional":
-            metrics[name] = conventional_metrics(len(scen))
+            metrics[sp.label] = conventional_metrics(n)
             continue
         t0 = time.perf_counter()
-        venv = make_eval_env(scen, args.horizon, sp.env_kwargs)
-        rec = run_policy(make_policy(sp, venv), venv, args.horizon, desc=name)
-        seconds[name] = round(time.perf_counter() - t0, 1)
-        print(
-            f"{name}: {seconds[name]} s, mean episode reward "
-            f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
-            f"{100 * np.nanmean(rec['in_zone']):.1f} %"
+        venv = make_eval_env(scen * len(group), args.horizon, sp.env_kwargs)
+        pol = (
+            make_policy(sp, venv)
+            if len(group) == 1
+            else SeedBatch([make_policy(g, venv) for g in group], n)
         )
-        recs[name] = rec
-        metrics[name] = episode_metrics(rec)
-        notes += notes_of.policy_notes(name, rec, venv.config.x0_range[1])
+        desc = sp.label if len(group) == 1 else f"{sp.label}-{group[-1].label}"
+        both = run_policy(pol, venv, args.horizon, desc=desc, episodes=n)
+        each = round((time.perf_counter() - t0) / len(group), 1)
+        for j, g in enumerate(group):
+            name = g.label
+            rec = {k: v[j * n : (j + 1) * n] for k, v in both.items()}
+            seconds[name] = each
+            print(
+                f"{name}: {seconds[name]} s, mean episode reward "
+                f"{rec['reward'].sum(axis=1).mean():.2f}, time in zone "
+                f"{100 * np.nanmean(rec['in_zone']):.1f} %"
+            )
+            recs[name] = rec
+            metrics[name] = episode_metrics(rec)
+            notes += notes_of.policy_notes(name, rec, venv.config.x0_range[1])
     notes += notes_of.spec_notes(specs)
     if args.env_kwargs:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")

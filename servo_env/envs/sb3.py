@@ -82,8 +82,20 @@ class ServoTuningVecEnv(CoreInterface, VecEnv):
         """The batched core that all the environments share."""
         return self._core
 
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seeds ``seed + i`` for the next ``reset()`` (``None``: a random base, as SB3 does)."""
+    def seed(self, seed: int | Sequence[int] | None = None) -> Sequence[int | None]:
+        """Seeds ``seed + i`` for the next ``reset()`` (``None``: a random base, as SB3 does).
+
+        A sequence gives each environment its own seed, one per environment (an evaluation
+        that runs the same episodes in several blocks of envs).
+        """
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            if len(seed) != self.num_envs:
+                raise ValueError(
+                    f"seed must be an integer or one per environment ({self.num_envs}); "
+                    f"got {len(seed)}"
+                )
+            self._seeds = [check_seed(s, "seed") for s in seed]
+            return self._seeds
         return super().seed(check_seed(seed))
 
     def set_options(self, options: list[dict[str, Any]] | dict[str, Any] | None = None) -> None:
