@@ -18,8 +18,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.core import CoreInterface, EnvCore
 from servo_env.envs.interface import info_dicts
+from servo_env.envs.tuning_core import TuningCore
 from servo_env.envs.vector import make_core
 
 

@@ -63,9 +63,10 @@ from gymnasium.utils import seeding
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import ResetNeededError, check_actions, check_options, check_seed
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.core import CoreInterface, EnvCore
 from servo_env.envs.interface import info_dicts
 from servo_env.envs.reset import RESET_OPTIONS
+from servo_env.envs.tuning_core import TuningCore
 from servo_env.scenarios.scenario import Scenario
 
 if TYPE_CHECKING:  # render imports matplotlib: only when rendering

@@ -1,6 +1,6 @@
 """Vector environments of servo_env/ServoTuning-v1: all environments advanced in one call.
 
-Both are thin adapters over one :class:`envs.core.TuningCore` holding
+Both are thin adapters over one :class:`envs.tuning_core.TuningCore` holding
 ``num_envs`` environments, so every step is one ``integrator.simulate`` call and one
 atlas lookup for the whole batch -- no loop over single environments:
 
@@ -36,9 +36,10 @@ from gymnasium.vector.utils import batch_space
 from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
-from servo_env.envs.core import CoreInterface, EnvCore, TuningCore
+from servo_env.envs.core import CoreInterface, EnvCore
 from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, flat_keys
 from servo_env.envs.reset import RESET_OPTIONS
+from servo_env.envs.tuning_core import TuningCore
 
 
 def make_core(

@@ -1,6 +1,6 @@
 """The batched core of servo_env/ServoTracking-v0: ServoTuning's core, loop closed.
 
-:class:`TrackingCore` is ``envs.core.TuningCore``'s sibling over the one shared
+:class:`TrackingCore` is ``envs.tuning_core.TuningCore``'s sibling over the one shared
 ``envs.core.EnvCore``; it differs in two things:
 
 * the plant runs in its velocity loop (``ModelOptions(eps=config.eps)``), so the
