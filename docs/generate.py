@@ -326,11 +326,7 @@ def headline_table(d: Data) -> str:
 
     A tuner benchmarked in one setting only has blanks in the other's columns.
     """
-
-    def figures(setting):
-        return _headline_figures(d, setting)
-
-    ideal, real = figures(""), figures("realistic")
+    ideal, real = _headline_figures(d, ""), _headline_figures(d, "realistic")
     rows = [
         [policy_name(p), *_uses_runs(p), *ideal.get(p, [""] * 3), *real.get(p, [""] * 3)]
         for p in dict.fromkeys([*ideal, *real])
@@ -954,7 +950,7 @@ The shipped `ppo` seed 1 took {train["seconds"] / 60:.0f} min for its
 {train["timesteps"]:,} env steps; [Training](docs/training.md) trains every shipped
 tuner, each named once in the registry (`agents/common/registry.py`).
 
-## Reproduce the benchmark
+## Quickstart: reproduce the benchmark, run the tests
 
 ```bash
 make run    # {_loop_time(loops, "run")}: every table and figure into report/

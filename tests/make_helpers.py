@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import shlex
 import subprocess
+from itertools import dropwhile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -22,8 +23,5 @@ def make_run_commands() -> list[list[str]]:
     ).stdout
     cmds = [shlex.split(line) for line in out.splitlines() if line.strip()]
     # the jobs' own lines: not the recursive make, and without the thread-count assignments
-    return [
-        [w for i, w in enumerate(c) if not (re.match(r"^\w+=", w) and all("=" in v for v in c[:i]))]
-        for c in cmds
-        if c[0] != "make"
-    ]
+    assignment = re.compile(r"^\w+=")
+    return [list(dropwhile(assignment.match, c)) for c in cmds if c[0] != "make"]

@@ -213,14 +213,13 @@ def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
 def test_a_seed_batch_runs_each_seed_as_alone():
     """Two seeds of student-mpc in one batch give each seed's records of its own run."""
     from agents.benchmark.evaluate import (
-        SeedBatch,
         expand,
         make_eval_env,
         make_policy,
         parse_spec,
         run_policy,
-        seed_groups,
     )
+    from agents.benchmark.seed_batch import SeedBatch, seed_groups
     from agents.common import scenario_sets
 
     scen = scenario_sets.load("test")[0][:3]

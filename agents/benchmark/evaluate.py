@@ -51,6 +51,7 @@ import numpy as np
 
 from agents.benchmark import figures, report
 from agents.benchmark import notes as notes_of
+from agents.benchmark.seed_batch import SeedBatch, seed_groups
 from agents.common import registry, scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
 from agents.common.metrics import domain_metrics
@@ -195,16 +196,14 @@ def run_policy(
     wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
     ``desc``: label of a progress bar over the steps (None: no bar).  ``episodes``: the
     number of distinct episodes when ``venv`` holds several blocks of them (a
-    :class:`SeedBatch`): env ``i`` is seeded ``EVAL_SEED + i % episodes``."""
+    :class:`~agents.benchmark.seed_batch.SeedBatch`): env ``i`` is seeded
+    ``EVAL_SEED + i % episodes``."""
     from tqdm.auto import tqdm
 
     n = venv.num_envs
     wrap = getattr(policy, "wrap", None)
     env = wrap(venv) if wrap else venv
-    if episodes is None or episodes == n:
-        venv.seed(EVAL_SEED)
-    else:
-        venv.seed([EVAL_SEED + i % episodes for i in range(n)])
+    venv.seed([EVAL_SEED + i % (episodes or n) for i in range(n)])
     venv.set_options([{"scenario": i} for i in range(n)])
     obs = env.reset()
     observe = getattr(policy, "observe_infos", None)
@@ -256,61 +255,6 @@ def run_policy(
         if observe:
             observe(infos)
     return rec
-
-
-class SeedBatch:
-    """The seeds of one learned tuner side by side in one env batch, each on its block.
-
-    Env ``j * episodes + i`` runs episode ``i`` under seed ``j``'s policy.  The seeds share
-    the run's wrappers, which batch over envs (the frame stack and the residual base, so
-    that ``zone-mpc`` plans every seed's envs in one call); each seed's policy acts on its
-    own block of observations.  Only for seeds without ``VecNormalize`` statistics of
-    their own (:func:`seed_groups`).
-    """
-
-    def __init__(self, policies: list, episodes: int):
-        self.policies, self.episodes = policies, episodes
-
-    def wrap(self, venv):
-        """``venv`` in the seeds' common wrappers (the first seed's: they are the same)."""
-        return self.policies[0].wrap(venv)
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        """Each seed's actions on its block of ``obs``, stacked; no recurrent state."""
-        n = self.episodes
-        acts = [
-            p.predict(obs[j * n : (j + 1) * n], deterministic=deterministic)[0]
-            for j, p in enumerate(self.policies)
-        ]
-        return np.concatenate(acts), None
-
-
-def _batch_key(sp: Spec):
-    """What seeds must share to run in one :class:`SeedBatch`, or None if ``sp`` cannot."""
-    from agents.learning.rl import LearnedPolicy
-
-    m = report.SEED.match(sp.label)
-    pol = sp.policy
-    if m is None or sp.kind != "learned" or not isinstance(pol, LearnedPolicy):
-        return None
-    if pol._recurrent or pol.checked.vecnormalize is not None:
-        return None
-    resolved = pol.checked.info.resolved
-    return (m["base"], json.dumps(sp.env_kwargs, sort_keys=True), pol.frame_stack,
-            json.dumps(resolved.residual, sort_keys=True))  # fmt: skip
-
-
-def seed_groups(specs: list[Spec]) -> list[list[Spec]]:
-    """``specs`` in order, consecutive seeds of one learned tuner that can share a batch
-    grouped together (``_batch_key``); every other spec alone."""
-    groups: list[list[Spec]] = []
-    for sp in specs:
-        key = _batch_key(sp)
-        if key is not None and groups and _batch_key(groups[-1][0]) == key:
-            groups[-1].append(sp)
-        else:
-            groups.append([sp])
-    return groups
 
 
 def episode_metrics(rec: dict) -> dict:

@@ -184,9 +184,9 @@ COARSE_ATLAS_RUNS = frozenset({"ppo/s1", "ppo_rig/s1", *(f"ppo/s{k}" for k in ra
 # The run folders of the registry's shipped SB3 tuners of ServoTuning, below agents/data.
 SHIPPED_FOLDERS = tuple(
     str(Path(run).parent.relative_to("agents/data"))
-    for name in registry.names(learned=True)
-    if registry.spec(name).algo == "ppo"
-    for run in registry.spec(name).runs
+    for s in registry.TUNERS.values()
+    if s.env_id == registry.TUNING and s.algo == "ppo"
+    for run in s.runs
 )
 
 

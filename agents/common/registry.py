@@ -249,19 +249,19 @@ def names(env_id: str = TUNING, *, learned: bool | None = None) -> tuple[str, ..
     )
 
 
-def make(name: str, *args, env_id: str = TUNING, **overrides):
+def make(name: str, *args, env_id: str = TUNING):
     """The non-learned tuner ``name``: its entry point called with ``args`` and its kwargs.
 
-    ``overrides`` replace registered kwargs by name; a learned tuner, the reference and
-    the yardsticks a benchmark computes itself are refused (``ValueError``).
+    A learned tuner, the reference and the yardsticks a benchmark computes itself are
+    refused (``ValueError``): a name means the one tuner registered under it.
     """
     s = spec(name, env_id)
     if s.entry_point is None:
         what = "a learned tuner: load its runs" if s.learned else "computed by its benchmark"
         raise ValueError(f"tuner {name!r} of {env_id} is {what}, not made")
     module, _, attr = s.entry_point.partition(":")
-    return getattr(import_module(module), attr)(*args, **{**s.kwargs, **overrides})
+    return getattr(import_module(module), attr)(*args, **s.kwargs)
 
 
-BASELINES = tuple(n for n in names(TUNING, learned=False))
+BASELINES = names(TUNING, learned=False)
 """The non-learned ServoTuning tuners ``servo-evaluate`` knows by name."""

@@ -196,7 +196,7 @@ class LearnedPolicy:
         self.algo = algo
         self.frame_stack = checked.info.resolved.frame_stack
         self.env_kwargs = dict(checked.info.resolved.env_kwargs)
-        self._recurrent = "Recurrent" in type(model.policy).__name__
+        self.recurrent = "Recurrent" in type(model.policy).__name__
         ms = checked.ms
         # rl-zoo3 keeps one vecnormalize.pkl for its best and final models, rewritten at
         # the end: a best model older than the end runs with later statistics.
@@ -283,7 +283,7 @@ class LearnedPolicy:
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         """Actions for ``obs`` (deterministic by default) and the recurrent state or ``None``."""
-        if self._recurrent:
+        if self.recurrent:
             return self.model.predict(
                 obs, state=state, episode_start=episode_start, deterministic=deterministic
             )
