@@ -16,7 +16,7 @@ from agents.runs import errors, hyperparams
 
 STUDENT = DATA / "student_mpc" / "s1" / "model.zip"
 # An RL fine-tune of the shipped student (its residual, features and network, so that its
-# weights fit; small PPO updates and a critic warm-up), written for the session.
+# weights fit; small PPO updates and a critic warm-up); `finetune` writes it as a YAML.
 FINETUNE_HP = {
     "n_envs": 16,
     "critic_warmup": 10,
@@ -40,14 +40,14 @@ FINETUNE_HP = {
         "extras=6), net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-2.5)"
     ),
 }
-FINETUNE = None  # the YAML of FINETUNE_HP, written by _finetune
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _finetune(tmp_path_factory):
-    global FINETUNE
-    FINETUNE = tmp_path_factory.mktemp("finetune") / "student_mpc_finetune.yml"
-    FINETUNE.write_text(yaml.safe_dump({"servo_env/ServoTuning-v1": FINETUNE_HP}))
+@pytest.fixture
+def finetune(tmp_path):
+    """FINETUNE_HP as a run's ``--conf-file``."""
+    path = tmp_path / "student_mpc_finetune.yml"
+    path.write_text(yaml.safe_dump({"servo_env/ServoTuning-v1": FINETUNE_HP}))
+    return path
 
 
 def _exit_code(argv) -> int:
@@ -57,8 +57,7 @@ def _exit_code(argv) -> int:
 
 
 def _model(overrides=None):
-    raw = hyperparams.read_hyperparams(FINETUNE)
-    res = hyperparams.resolve({**raw, "n_envs": 2, "batch_size": 512, **(overrides or {})})
+    res = hyperparams.resolve({**FINETUNE_HP, "n_envs": 2, "batch_size": 512, **(overrides or {})})
     venv = make_vec_env(
         2, 7, frame_stack=res.frame_stack, normalize=res.normalize, residual=res.residual
     )
@@ -109,9 +108,9 @@ def test_a_policy_of_another_shape_is_refused_by_name():
         ),
     ],
 )
-def test_refusals_come_before_anything_is_written(tmp_path, capsys, argv, needle):
+def test_refusals_come_before_anything_is_written(tmp_path, capsys, argv, needle, finetune):
     out = tmp_path / "out"
-    args = ["--conf-file", str(FINETUNE), "--out", str(out), "--timesteps", "64"]
+    args = ["--conf-file", str(finetune), "--out", str(out), "--timesteps", "64"]
     if "--init-policy" not in argv:
         args += ["--init-policy", str(STUDENT)]
     assert _exit_code([*args, *argv]) == 2
@@ -141,6 +140,5 @@ def test_the_critic_warm_up_fits_the_value_and_leaves_the_actor():
 
 @pytest.mark.parametrize("bad", [-1, 1.5, True, 1001, "3"])
 def test_critic_warmup_is_a_count_of_rollouts(bad):
-    raw = hyperparams.read_hyperparams(FINETUNE)
     with pytest.raises(errors.RunError, match=r"critic_warmup must be an integer in \[0, 1000\]"):
-        hyperparams.resolve({**raw, "critic_warmup": bad})
+        hyperparams.resolve({**FINETUNE_HP, "critic_warmup": bad})
