@@ -30,6 +30,24 @@ from servo_env.atlas.build import compute
 from servo_env.atlas.grid import QUICK_GRID
 
 
+def pytest_sessionstart(session):
+    """numba's kernels compiled once here, before xdist's workers start, when the cache is cold.
+
+    Otherwise each worker (and each subprocess a test starts) compiles them all itself:
+    ``tests/numba_warmup.py``.
+    """
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    from servo_env.common import numba_cache
+
+    numba_cache.refresh_once()
+    if not any((numba_cache.ROOT / "model" / "__pycache__").glob("integrator.*.nbi")):
+        from numba_warmup import warm_up
+
+        warm_up()
+
+
 def pytest_collection_modifyitems(config, items):
     """The slow tests first: ``make test``'s workers start on them and share the rest after.
 
