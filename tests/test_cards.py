@@ -268,7 +268,9 @@ def test_card_snippet_runs(folder, monkeypatch, capsys):
     env_kwargs = read_hyperparams(ROOT / "agents" / "data" / folder / "config.yml").get(
         "env_kwargs"
     )
-    assert made == [env_kwargs or {}]
+    # the snippet's env (and the loader's one-env probe of the spaces), in the run's options
+    assert made
+    assert all(kw == (env_kwargs or {}) for kw in made)
 
 
 def _zoo_env_and_model(out: Path, seed: int):
@@ -299,7 +301,7 @@ def _zoo_env_and_model(out: Path, seed: int):
 
 
 @pytest.mark.slow
-# (a residual run is not exportable yet: rl-zoo3 would lack the wrapper)
+# (a residual run is refused: rl-zoo3's env stack cannot hold its wrapper)
 @pytest.mark.parametrize("folder", ["ppo/s1", "ppo_rig/s1", "ppo_rig/s2"])
 def test_zoo_export_acts_as_the_run(folder, tmp_path):
     """The export's files, read by rl-zoo3's loader, give the same observations and
@@ -316,11 +318,10 @@ def test_zoo_export_acts_as_the_run(folder, tmp_path):
     assert written["config"] == log / ZOO_ENV / "config.yml"
     with zipfile.ZipFile(run / "model.zip") as a, zipfile.ZipFile(written["model"]) as b:
         assert a.namelist() == b.namelist()
-        assert a.read("policy.pth") == b.read("policy.pth")  # the weights, unchanged
-    if (run / "vecnormalize.pkl").is_file():
-        assert written["vecnormalize"].read_bytes() == (run / "vecnormalize.pkl").read_bytes()
-    else:
-        assert "vecnormalize" not in written
+        for name in a.namelist():
+            if name != "data":  # the weights and the rest, unchanged
+                assert a.read(name) == b.read(name), name
+    assert ("vecnormalize" in written) == (run / "vecnormalize.npz").is_file()
     assert isinstance(read_yaml(written["config"]), dict)  # the project reads zoo's tag too
     env, model, hp = _zoo_env_and_model(out, seed=3)
     policy = LearnedPolicy.load(run / "model.zip", "ppo")
@@ -341,7 +342,7 @@ def test_zoo_export_acts_as_the_run(folder, tmp_path):
 
 
 def test_zoo_export_refuses(tmp_path, capsys):
-    run = ROOT / "agents" / "data" / "student_mpc" / "s1"
+    run = ROOT / "agents" / "data" / "ppo" / "s1"
     zoo_export(run, tmp_path / "zoo")
     with pytest.raises(CardError, match="exists already"):
         zoo_export(run, tmp_path / "zoo")

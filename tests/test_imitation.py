@@ -111,7 +111,7 @@ def test_student_run_folder_trains_and_evaluates(tmp_path):
         )
         == 0
     )
-    for f in ("model.zip", "vecnormalize.pkl", "config.yml", "args.yml", "train_stats.json"):
+    for f in ("model.zip", "vecnormalize.npz", "config.yml", "args.yml", "train_stats.json"):
         assert (out / f).is_file(), f
     rep = tmp_path / "rep"
     assert (

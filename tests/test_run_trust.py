@@ -23,6 +23,7 @@ from agents.runs import history, hyperparams, model_set, zoo_yaml
 from agents.runs.errors import RunError
 from agents.runs.expressions import parse_expression
 from agents.runs.manifest import write_manifest
+from agents.runs.statistics import read_stats
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED = REPO / "agents" / "data" / "ppo/s1"
@@ -34,7 +35,7 @@ TINY = {ENV: {**TINY_PPO[ENV], "n_timesteps": 1024}}
 def _shipped_copy(dst: Path) -> Path:
     """The shipped PPO run folder's own files, copied (no other run's files)."""
     dst.mkdir(parents=True)
-    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.pkl"):
+    for name in ("config.yml", "args.yml", "model.zip", "vecnormalize.npz"):
         shutil.copy(SHIPPED / name, dst / name)
     return dst
 
@@ -186,28 +187,27 @@ class _KilledWriter:
     """A model whose ``save`` dies after its statistics were written (a SIGKILL between)."""
 
     def __init__(self, vn_path: Path, count: float):
-        with open(vn_path, "rb") as f:
-            self.vn = pickle.load(f)
-        self.vn.obs_rms.count = count
-        for k in ("venv", "class_attributes", "returns"):  # what pickling drops
-            setattr(self.vn, k, None)
+        from types import SimpleNamespace
+
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+        st = read_stats(vn_path)
+        obs, ret = RunningMeanStd(shape=st.obs_mean.shape), RunningMeanStd(shape=())
+        obs.mean, obs.var, obs.count = st.obs_mean, st.obs_var, count
+        fields = ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")
+        self.vn = SimpleNamespace(
+            obs_rms=obs, ret_rms=ret, training=True, **{k: getattr(st, k) for k in fields}
+        )
 
     def get_vec_normalize_env(self):
-        return self
-
-    def save_statistics(self, path):
-        with open(path, "wb") as f:
-            pickle.dump(self.vn, f)
+        return self.vn  # what NormStats.of reads of a VecNormalize
 
     def save(self, path):
-        if str(path).endswith(".pkl"):  # VecNormalize.save
-            return self.save_statistics(path)
         raise KeyboardInterrupt  # stands for the kill: the zip is never replaced
 
 
 def _count(p: Path) -> float:
-    with open(p, "rb") as f:
-        return float(pickle.load(f).obs_rms.count)
+    return read_stats(p).obs_count
 
 
 @pytest.mark.parametrize("where", ["best", "final"])
@@ -335,9 +335,10 @@ def test_history_up_to_the_resumed_model(evaluated_run):
     assert history.best_mean_return(history.empty_history([])) == -np.inf
 
 
-def test_a_model_naming_a_moved_module_is_refused_then_migrated(tmp_path, monkeypatch):
-    """A zip pickled before 0.2 (``agents.features``) does not load until migrate re-saves it.
+def test_a_model_naming_a_moved_module_loads_from_its_config(tmp_path, monkeypatch):
+    """A zip pickled before 0.2 (``agents.features``) loads as any other, no migration.
 
+    Its pickled ``policy_kwargs`` are never read: the loader takes them from config.yml.
     The old zip is made here: the shipped policy's kwargs pickled with its features
     extractor's class under the old module path, every other member as shipped.
     """
@@ -350,11 +351,8 @@ def test_a_model_naming_a_moved_module_is_refused_then_migrated(tmp_path, monkey
 
     from agents.learning import features
     from agents.learning.rl import LearnedPolicy
-    from agents.runs import errors
-    from agents.runs.__main__ import main as runs_main
 
-    run = tmp_path / "old"
-    shutil.copytree(SHIPPED, run)
+    run = _shipped_copy(tmp_path / "old")
     with zipfile.ZipFile(SHIPPED / "model.zip") as z:
         members = {n: z.read(n) for n in z.namelist()}
     doc = json.loads(members["data"])
@@ -371,13 +369,7 @@ def test_a_model_naming_a_moved_module_is_refused_then_migrated(tmp_path, monkey
     with zipfile.ZipFile(run / "model.zip", "w") as z:
         for name, data in members.items():
             z.writestr(name, data)
-    with pytest.raises(errors.RunError, match=r"python -m agents\.runs migrate"):
-        LearnedPolicy.load(run / "model.zip", "ppo")
-    assert runs_main(["migrate", str(run)]) == 0
-    with zipfile.ZipFile(run / "model.zip") as z:
-        assert {n: z.read(n) for n in z.namelist() if n != "data"} == {
-            n: d for n, d in members.items() if n != "data"
-        }  # the weights, byte for byte
+    assert "agents.features" not in sys.modules
     mine, shipped = LearnedPolicy.load(run / "model.zip"), LearnedPolicy.load(SHIPPED / "model.zip")
     obs = np.random.default_rng(0).uniform(-1, 1, (4, *mine.model.observation_space.shape))
     np.testing.assert_array_equal(mine.predict(obs)[0], shipped.predict(obs)[0])

@@ -7,7 +7,6 @@ every training here is a few thousand steps on one torch thread.
 from __future__ import annotations
 
 import os
-import pickle
 import shutil
 import signal
 import subprocess
@@ -27,6 +26,8 @@ from agents.learning import train
 from agents.learning.rl import LearnedPolicy, ServoMonitor, make_vec_env
 from agents.runs import __main__ as runs_cli
 from agents.runs import hyperparams, migrate, model_set
+from agents.runs.replay_buffer import read_buffer
+from agents.runs.statistics import read_stats
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
 torch.set_num_threads(1)
@@ -98,9 +99,8 @@ def sac_run(tmp_path_factory):
     return out
 
 
-def _count(pkl) -> float:
-    with open(pkl, "rb") as f:
-        return float(pickle.load(f).obs_rms.count)
+def _count(npz) -> float:
+    return read_stats(npz).obs_count
 
 
 def _steps(run) -> int:
@@ -115,20 +115,22 @@ def test_run_folder_is_self_contained_and_its_config_loads_back(ppo_run, sac_run
         "config.yml",
         "args.yml",
         "model.zip",
-        "vecnormalize.pkl",
+        "vecnormalize.npz",
         "evaluations.npz",
         "best/best_model.zip",
-        "best/vecnormalize.pkl",
+        "best/vecnormalize.npz",
         "checkpoints/ppo_1024_steps.zip",
-        "checkpoints/ppo_vecnormalize_1024_steps.pkl",
+        "checkpoints/ppo_vecnormalize_1024_steps.npz",
     ):
         assert (ppo_run / name).is_file(), name
     for name in (
-        "replay_buffer.pkl",
-        "best/replay_buffer.pkl",
-        "checkpoints/sac_replay_buffer_512_steps.pkl",
+        "replay_buffer.npz",
+        "best/replay_buffer.npz",
+        "checkpoints/sac_replay_buffer_512_steps.npz",
     ):
         assert (sac_run / name).is_file(), name
+    assert not list(ppo_run.rglob("*.pkl"))  # no pickles
+    assert not list(sac_run.rglob("*.pkl"))
     raw = hyperparams.read_hyperparams(ppo_run / "config.yml")
     # the strings as given, not <function ...> / <class ...>
     assert raw["learning_rate"] == "lin_5e-4"
@@ -193,7 +195,7 @@ def test_monitor_metrics_are_the_benchmarks(tmp_path):
 
 def test_learned_policy_runs_the_training_stack(ppo_run):
     """LearnedPolicy.wrap on a raw env gives the observations (and so the actions) the
-    training stack gives: VecNormalize.load + VecFrameStack in the run's order."""
+    training stack gives: the saved statistics + VecFrameStack in the run's order."""
     pol = LearnedPolicy.load(ppo_run / "model.zip")
     assert pol.algo == "ppo"
     assert pol.frame_stack == 4
@@ -203,7 +205,7 @@ def test_learned_policy_runs_the_training_stack(ppo_run):
         11,
         frame_stack=4,
         training=False,
-        vecnormalize=ppo_run / "vecnormalize.pkl",
+        vecnormalize=ppo_run / "vecnormalize.npz",
         env_kwargs={"sensors": "rig"},
     )
     raw = ServoTuningVecEnv(num_envs=3, sensors="rig")
@@ -257,7 +259,7 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
         )
         assert _steps(out) == 2560
         # one reset (n_envs observations) plus every step since the model's own count
-        assert _count(out / "vecnormalize.pkl") == pytest.approx(before + 2560 - done + 4)
+        assert _count(out / "vecnormalize.npz") == pytest.approx(before + 2560 - done + 4)
         outs[label] = out
     rep = tmp_path / "rep"
     assert (
@@ -292,7 +294,7 @@ def test_resume_from_checkpoint_and_best_restores_their_statistics(ppo_run, tmp_
 def test_resume_refuses_missing_statistics_and_mismatched_flags(ppo_run, tmp_path, capsys):
     run = tmp_path / "copy"
     shutil.copytree(ppo_run, run)
-    (run / "best" / "vecnormalize.pkl").unlink()
+    (run / "best" / "vecnormalize.npz").unlink()
     out = tmp_path / "never"
     cases = [
         ["--resume", str(run / "best" / "best_model.zip"), "--out", str(out)],
@@ -322,10 +324,10 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
     resumed run keeps them, bit for bit, and adds its own."""
     src = sac_run / "checkpoints" / "sac_512_steps.zip"
     ms = model_set.model_set(src)
-    with open(ms.replay_buffer, "rb") as f:
-        rb = pickle.load(f)
-    n = rb.size()
-    assert n * rb.n_envs == 512 - 2
+    rb = read_buffer(ms.replay_buffer)
+    n = int(rb["pos"])  # the buffer is not full: its size is its next position
+    assert not rb["full"]
+    assert n * rb["observations"].shape[1] == 512 - 2
     out = tmp_path / "sac"
     assert (
         train.main(
@@ -345,10 +347,9 @@ def test_sac_resume_restores_its_replay_buffer(sac_run, tmp_path):
         )
         == 0
     )
-    with open(out / "replay_buffer.pkl", "rb") as f:
-        after = pickle.load(f)
-    assert after.size() * after.n_envs == 512 - 2 + 256
-    np.testing.assert_array_equal(after.observations[:n], rb.observations[:n])
+    after = read_buffer(out / "replay_buffer.npz")
+    assert int(after["pos"]) * after["observations"].shape[1] == 512 - 2 + 256
+    np.testing.assert_array_equal(after["observations"][:n], rb["observations"][:n])
 
 
 # --- flags ----------------------------------------------------------------------------
@@ -858,7 +859,7 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
         "agents/hyperparams/ppo.yml",
         "agents/hyperparams/sac.yml",
         "agents/data/ppo/s1/model.zip",
-        "agents/data/ppo/s1/vecnormalize.pkl",
+        "agents/data/ppo/s1/vecnormalize.npz",
         "agents/data/ppo/s1/config.yml",
         "servo_env/data/atlas.npz",
     ):

@@ -52,7 +52,7 @@ def tiny_run(tmp_path_factory):
 
 
 def test_trainer_writes_a_run_folder_that_loads_for_tracking_only(tiny_run):
-    for name in ("args.yml", "config.yml", "model.zip", "vecnormalize.pkl", "train_stats.json"):
+    for name in ("args.yml", "config.yml", "model.zip", "vecnormalize.npz", "train_stats.json"):
         assert (tiny_run / name).is_file(), name
     assert (tiny_run / "best" / "best_model.zip").is_file()
     assert TRACKING_ID in (tiny_run / "config.yml").read_text()

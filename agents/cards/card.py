@@ -11,6 +11,7 @@ benchmark, known limits.
 from __future__ import annotations
 
 import re
+import textwrap
 
 import numpy as np
 import yaml
@@ -19,7 +20,7 @@ from agents.cards.limits import limits
 from agents.cards.markdown import bash, code, fraction, link, pm, table
 from agents.cards.plot import PNG, validation_series
 from agents.cards.sources import Benchmark, Run
-from agents.cards.zoo import enjoy_command
+from agents.cards.zoo import enjoy_command, zoo_refusal
 from agents.common.metrics import HEADS
 from agents.common.paths import DATA, SHIPPED
 from servo_env import ENV_ID, MAX_EPISODE_STEPS
@@ -357,16 +358,25 @@ the run was trained with: `wrap` puts the env into the run's frame stack and fro
 
 ### With the RL Zoo
 
-```bash
+{zoo_usage(run, zoo_dir, n)}"""
+
+
+def zoo_usage(run: Run, zoo_dir: str, n: int) -> str:
+    """The zoo-export + ``rl_zoo3.enjoy`` recipe, or why zoo-export refuses the run."""
+    why = zoo_refusal(run.info)
+    if why:
+        return textwrap.fill(f"`python -m agents.cards zoo-export` refuses this run: {why}.", 88)
+    return f"""```bash
 {bash(f".venv/bin/python -m agents.cards zoo-export {run.rel} --out {zoo_dir}")}
 {bash(enjoy_command(zoo_dir, run.algo, 1, n))}
 ```
 
 writes the run in rl-zoo3's log layout, then lets `rl_zoo3.enjoy` run it for {n} steps
 ({n // MAX_EPISODE_STEPS} episodes) and print their mean reward. The export copies the
-weights and statistics; it re-pickles the zip's `policy_kwargs` under the current module
-path and, for a normalised run, moves the frame stack into `env_wrapper` (servo-train
-stacks before normalising, rl-zoo3 after): `agents/cards/zoo.py`."""
+weights; rl-zoo3 reads pickles, so it writes the zip's pickled entries anew from
+`config.yml` and `vecnormalize.pkl` from `vecnormalize.npz` (nothing of the source is
+unpickled), and, for a normalised run, moves the frame stack into `env_wrapper`
+(servo-train stacks before normalising, rl-zoo3 after): `agents/cards/zoo.py`."""
 
 
 def render(run: Run) -> str:

@@ -23,7 +23,7 @@ from agents.common import registry
 from agents.common.paths import DATA, PACKAGE_ROOT
 from agents.runs.errors import RunError
 from agents.runs.history import HISTORY_FILE, read_history
-from agents.runs.model_set import RunInfo, model_set, read_run
+from agents.runs.model_set import RunInfo, check_set, model_set
 
 SNAPSHOT = PACKAGE_ROOT / "docs" / "data"
 # setting -> (summary CSV, Markdown report) in the snapshot
@@ -215,8 +215,8 @@ def history_of(folder: Path) -> tuple[dict | None, str | None]:
 def read_run_folder(folder: Path, benches: list[Benchmark]) -> Run:
     """The :class:`Run` of ``folder``, placed in the first setting whose notes name its model."""
     folder = Path(folder).resolve()
-    try:
-        info = read_run(model_set(folder / "model.zip"))
+    try:  # the loader evaluate.py uses: manifest, statistics (no pickle), a whole zip
+        info = check_set(model_set(folder / "model.zip"), need_replay_buffer=False).info
     except RunError as e:
         raise CardError(str(e)) from None
     stats = json.loads((folder / "train_stats.json").read_text(encoding="utf-8"))

@@ -12,9 +12,10 @@ Training stack (``make_vec_env``), innermost first::
 
 Run folders are described in ``agents/runs/model_set.py``.  :class:`LearnedPolicy` evaluates a saved
 model of any run on a raw env by wrapping it as the run was wrapped: SB3's own
-``VecFrameStack`` and ``VecNormalize.load(path, venv)`` with ``training=False`` and
-``norm_reward=False``, in the run's order (this project stacks then normalises; rl-zoo3
-normalises then stacks).
+``VecFrameStack`` and a ``VecNormalize`` holding the saved statistics
+(``agents.runs.statistics``) with ``training=False`` and ``norm_reward=False``, in the
+run's order (this project stacks then normalises; rl-zoo3 normalises then stacks).  The
+model loads through ``agents.runs.model_zip``: nothing of the run folder is unpickled.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from agents.common.metrics import domain_metrics
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.residual import ResidualTuning
-from agents.runs import errors, hyperparams, model_set
-from agents.runs.legacy import moved_policy_kwargs
+from agents.runs import errors, hyperparams, model_set, model_zip
+from agents.runs.statistics import NormStats, read_stats
 from servo_env import ENV_ID, TRACKING_ID
 
 
@@ -101,11 +102,12 @@ def make_vec_env(
     ``TRACKING_ID`` (ServoTracking's SB3 VecEnv under SB3's plain ``VecMonitor``: its
     episode return is the tracking benchmark's metric).
 
-    ``vecnormalize``: statistics to continue from, a path or an unpickled ``VecNormalize``
-    (``model_set.check_set`` loads them); their ``norm_reward`` is kept when ``training`` and
-    turned off otherwise.  ``fixed_scenarios``: reset env ``i`` onto scenario ``i`` of the
-    env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`, innermost so that
-    SB3's ``sync_envs_normalization`` sees matching wrapper stacks); ``reseed``: the
+    ``vecnormalize``: statistics to continue from, a ``vecnormalize.npz`` path or the
+    ``NormStats`` ``model_set.check_set`` read; their ``norm_reward`` is kept when
+    ``training`` and turned off otherwise.  ``fixed_scenarios``: reset env ``i`` onto
+    scenario ``i`` of the env's fixed set at every ``reset()`` (:class:`FixedScenarioEval`,
+    innermost so that SB3's ``sync_envs_normalization`` sees matching wrapper stacks);
+    ``reseed``: the
     same seeds ``seed + i`` at every ``reset()``, the scenarios drawn (:class:`ReseedEval`).
     ``residual``: the options of :class:`agents.learning.residual.ResidualTuning`, which
     then wraps the env next (the policy corrects ``zone-adaptive``), or ``None``.
@@ -132,15 +134,8 @@ def make_vec_env(
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack)
     if vecnormalize is not None:
-        if isinstance(vecnormalize, str | Path):
-            vn = VecNormalize.load(str(vecnormalize), venv)
-        else:
-            vecnormalize.set_venv(venv)
-            vn = vecnormalize
-        vn.training = training
-        if not training:
-            vn.norm_reward = False
-        venv = vn
+        stats = vecnormalize if isinstance(vecnormalize, NormStats) else read_stats(vecnormalize)
+        venv = stats.wrap(venv, training=training, norm_reward=None if training else False)
     elif normalize is not None:
         venv = VecNormalize(venv, training=training, **normalize)
     return venv
@@ -233,53 +228,22 @@ class LearnedPolicy:
                 f"{ms.model}: its run records no algorithm; give it as "
                 f"ALGO:PATH with ALGO in {ALGOS}"
             )
-        if moved_policy_kwargs(ms.model) is not None:
-            raise errors.RunError(
-                f"{ms.model} was saved before 0.2 and names a module since moved; re-save "
-                f"it once with: python -m agents.runs migrate {ms.model.parent}"
-            )
-        try:
-            model = algo_class(algo).load(str(ms.model), device="cpu")
-        except Exception as e:
-            raise errors.RunError(
-                f"cannot load {ms.model} as {algo}: {type(e).__name__}: {e}"
-            ) from None
+        probe = _raw_env(checked, env_id)
+        space = wrap_checked(checked, probe)
+        model = model_zip.load_model(
+            checked,
+            algo_class(algo),
+            observation_space=space.observation_space,
+            action_space=space.action_space,
+        )
         return cls(model, checked, algo)
 
     def wrap(self, venv):
         """``venv`` in the run's frame stack and ``VecNormalize``, in the run's order.
 
-        The statistics are frozen and rewards left raw.
+        The statistics are frozen and rewards left raw (:func:`wrap_checked`).
         """
-        from stable_baselines3.common.running_mean_std import RunningMeanStd
-        from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
-
-        stats = self.checked.vecnormalize
-        vn_path = self.checked.ms.vecnormalize if stats is not None else None
-        residual = self.checked.info.resolved.residual
-        if residual is not None:
-            venv = ResidualTuning(venv, **residual)
-        single = venv.observation_space.shape[-1]
-        k = self.frame_stack
-        if stats is not None:
-            if not isinstance(stats.obs_rms, RunningMeanStd):  # a Dict space's: not this env's
-                raise errors.RunError(f"{vn_path} normalises a dict of observations, not an array")
-            dim = np.shape(stats.obs_rms.mean)[-1]
-            if k > 1 and dim == single:  # rl-zoo3's order: normalise each frame, then stack
-                vn = VecNormalize.load(str(vn_path), venv)
-                vn.training, vn.norm_reward = False, False
-                return VecFrameStack(vn, k)
-            if dim != single * k:
-                raise errors.RunError(
-                    f"{vn_path} normalises {dim} values; the env gives {single} "
-                    f"per frame with frame_stack {k}"
-                )
-        if k > 1:
-            venv = VecFrameStack(venv, k)
-        if vn_path is not None:
-            venv = VecNormalize.load(str(vn_path), venv)
-            venv.training, venv.norm_reward = False, False
-        return venv
+        return wrap_checked(self.checked, venv)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         """Actions for ``obs`` (deterministic by default) and the recurrent state or ``None``."""
@@ -289,6 +253,48 @@ class LearnedPolicy:
             )
         act, _ = self.model.predict(obs, deterministic=deterministic)
         return act, None
+
+
+def _raw_env(checked: model_set.Checked, env_id: str):
+    """A one-env raw vector env of ``env_id`` in the run's env options (for its spaces)."""
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+    from servo_env.envs.tracking.envs import ServoTrackingVecEnv
+
+    cls = ServoTuningVecEnv if env_id == ENV_ID else ServoTrackingVecEnv
+    try:
+        return cls(num_envs=1, **checked.info.resolved.env_kwargs)
+    except (TypeError, ValueError) as e:
+        raise errors.RunError(f"{checked.ms.run}: config.yml's env_kwargs: {e}") from None
+
+
+def wrap_checked(checked: model_set.Checked, venv):
+    """``venv`` in the frame stack and ``VecNormalize`` of the run of ``checked``.
+
+    In the run's order: this project stacks then normalises, rl-zoo3 normalises each
+    frame then stacks (statistics of one frame's size).  The statistics are frozen and
+    rewards left raw.  A residual run's :class:`ResidualTuning` goes innermost.
+    """
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    stats = checked.vecnormalize
+    residual = checked.info.resolved.residual
+    if residual is not None:
+        venv = ResidualTuning(venv, **residual)
+    single = venv.observation_space.shape[-1]
+    k = checked.info.resolved.frame_stack
+    if stats is not None:
+        if k > 1 and stats.dim == single:  # rl-zoo3's order: normalise each frame, then stack
+            return VecFrameStack(stats.wrap(venv, training=False, norm_reward=False), k)
+        if stats.dim != single * k:
+            raise errors.RunError(
+                f"{checked.ms.vecnormalize} normalises {stats.dim} values; the env gives "
+                f"{single} per frame with frame_stack {k}"
+            )
+    if k > 1:
+        venv = VecFrameStack(venv, k)
+    if stats is not None:
+        venv = stats.wrap(venv, training=False, norm_reward=False)
+    return venv
 
 
 def algo_class(algo: str):

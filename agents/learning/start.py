@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import cast
 
 import torch
-from stable_baselines3.common.save_util import load_from_zip_file
+
+from agents.runs import model_zip
 
 
 def zero_mean_action(model) -> None:
@@ -36,10 +37,8 @@ def load_policy_weights(model, path: Path) -> None:
     saved one's value; a name or shape the two policies do not share is a ``ValueError``
     that names it (another network, another frame stack, another set of features).
     """
-    _, params, _ = load_from_zip_file(str(path), device="cpu")
-    # SB3 annotates params as {name: Tensor}, but each value is a module's whole
-    # state_dict (th.load of e.g. policy.pth): the library's type is wrong here.
-    saved = cast(dict[str, torch.Tensor], params["policy"])
+    # the weights only (torch.load(weights_only=True)); the zip's pickled data is not read
+    saved = cast(dict[str, torch.Tensor], model_zip.policy_state(path))
     own = model.policy.state_dict()
     keep = {"log_std"} & set(own)
     missing = sorted(set(own) - set(saved) - keep)

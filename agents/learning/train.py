@@ -40,7 +40,7 @@ from agents.common.arguments import (
 from agents.common.paths import HYPERPARAMS
 from agents.common.registry import ALGOS
 from agents.learning.callbacks import StopOnSignal
-from agents.runs import errors, history, hyperparams, model_set, zoo_yaml
+from agents.runs import errors, history, hyperparams, model_set, model_zip, replay_buffer, zoo_yaml
 from servo_env import ENV_ID
 from servo_env.common.fileio import atomic_write_text
 
@@ -324,15 +324,19 @@ def _main(argv, stop: StopOnSignal) -> int:
         )
         cls = algo_class(algo)
         if checked:
-            model = cls.load(
-                str(checked.ms.model),
+            model = model_zip.load_model(
+                checked,
+                cls,
+                observation_space=None,
+                action_space=None,
                 env=venv,
-                device="cpu",
                 tensorboard_log=str(out / "tb"),
             )
             if checked.replay_buffer is not None:
-                # what load_replay_buffer does, without reading a large file a second time
-                model.replay_buffer = checked.replay_buffer
+                # what load_replay_buffer does, from the arrays check_set read
+                replay_buffer.restore(
+                    model.replay_buffer, checked.replay_buffer, str(checked.ms.replay_buffer)
+                )
         else:
             model = cls(
                 res.policy,

@@ -69,3 +69,14 @@ def verify_manifest(path: Path, files: dict[str, Path], what: str) -> None:
         p = files[role]
         if p.stat().st_size != entry.get("bytes") or sha256(p) != entry.get("sha256"):
             raise RunError(f"{cut}: {p} does not match its manifest {path}")
+
+
+def listed_sha256(path: Path, role: str) -> str | None:
+    """The SHA-256 the manifest at ``path`` lists for ``role``; ``None`` without a manifest."""
+    if not path.is_file():
+        return None
+    try:
+        entry = json.loads(path.read_text())["files"][role]
+        return str(entry["sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise RunError(f"{path} is not a readable manifest ({type(e).__name__}: {e})") from None

@@ -9,11 +9,12 @@ A run folder written by ``servo-train`` (``agents/learning/train.py``)::
                            ``python -m rl_zoo3.train -conf``
     RUN/args.yml           the command line (algo, seed, frequencies, ...)
     RUN/model.zip          the final model (or the one saved on SIGINT/SIGTERM)
-    RUN/vecnormalize.pkl   its VecNormalize statistics
-    RUN/replay_buffer.pkl  its replay buffer (off-policy algorithms)
+    RUN/vecnormalize.npz   its VecNormalize statistics, as data (agents.runs.statistics)
+    RUN/replay_buffer.npz  its replay buffer, as data (off-policy; agents.runs.replay_buffer)
     RUN/best/              best_model.zip + the same companions, at the best validation
-    RUN/checkpoints/       ALGO_N_steps.zip + ALGO_vecnormalize_N_steps.pkl
-                           (+ ALGO_replay_buffer_N_steps.pkl): SB3's CheckpointCallback names
+    RUN/checkpoints/       ALGO_N_steps.zip + ALGO_vecnormalize_N_steps.npz
+                           (+ ALGO_replay_buffer_N_steps.npz): SB3's CheckpointCallback names,
+                           with the companions' .pkl made .npz
     RUN/*.manifest.json    one per model set: its files' SHA-256 (see below)
     RUN/evaluations.npz    validation returns (EvalCallback's keys)
     RUN/train_stats.json   wall time, steps, steps/s, whether interrupted
@@ -33,23 +34,31 @@ A kill at any moment therefore leaves either a set that passes :func:`check_set`
 that is refused, never a model paired with another model's statistics; the newest
 complete set is what :func:`newest_complete` finds.
 
+Nothing of a run folder is unpickled on reading it: the statistics and the replay buffer
+are ``.npz`` read with ``allow_pickle=False``, ``config.yml`` is YAML read safely, and the
+model zip's pickled entries are supplied from ``config.yml``
+(``agents.runs.model_zip``).  A set whose companions are still SB3's pickles
+(``vecnormalize.pkl``, ``replay_buffer.pkl``: saved before 0.3, or by rl-zoo3) is refused
+with :class:`PickledRunError`, naming ``python -m agents.runs migrate RUN --trust``, which
+converts them once for whoever trusts the folder.
+
 :func:`model_set` maps any model of a run -- final, ``best/``, ``checkpoints/`` -- to the
 statistics saved with *that* model.  It also reads rl-zoo3's layout
 (``logs/ALGO/ENV_1/{ENV.zip, best_model.zip, rl_model_N_steps.zip, ENV/config.yml,
 ENV/vecnormalize.pkl}``) and the first-generation folders of this project (``config.yml``
 with ``algo`` at its top, stringified callables; :func:`migrate_legacy` rewrites them).
+In rl-zoo3's layout the statistics are read from ``ENV/vecnormalize.npz``, which
+``migrate --trust`` writes beside zoo's ``vecnormalize.pkl``.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 import re
 import shutil
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import yaml
 
@@ -57,14 +66,14 @@ from agents.runs.errors import RunError
 from agents.runs.hyperparams import Resolved, read_hyperparams, resolve
 from agents.runs.legacy import legacy_hyperparams
 from agents.runs.manifest import verify_manifest, write_manifest
+from agents.runs.replay_buffer import read_buffer, save_buffer
+from agents.runs.statistics import NormStats, read_stats
 from agents.runs.zoo_yaml import read_yaml
 from servo_env import ENV_ID, LEGACY_ENV_ID, TRACKING_ID
 from servo_env.common.fileio import atomic_write
 
-if TYPE_CHECKING:
-    from stable_baselines3.common.vec_env import VecNormalize
-
 OFF_POLICY = ("sac",)
+MIGRATE = "python -m agents.runs migrate {run} --trust"
 CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps$")
 
 
@@ -88,6 +97,14 @@ class ModelSet:
     def manifest(self) -> Path:
         """``NAME.manifest.json`` beside the model's ``NAME.zip``: the set's hashes."""
         return self.model.with_name(self.model.stem + ".manifest.json")
+
+    def pickled(self) -> list[Path]:
+        """The companions that exist only as SB3's pickles (``NAME.pkl``, no ``NAME.npz``)."""
+        return [
+            p.with_suffix(".pkl")
+            for p in (self.vecnormalize, self.replay_buffer)
+            if not p.is_file() and p.with_suffix(".pkl").is_file()
+        ]
 
     def files(self) -> dict[str, Path]:
         """The set's files that exist, by role (``model``, ``vecnormalize``, ...)."""
@@ -144,8 +161,8 @@ def model_set(path) -> ModelSet:
             pre, n = m["prefix"], m["steps"]
             return ModelSet(
                 p,
-                folder / f"{pre}_vecnormalize_{n}_steps.pkl",
-                folder / f"{pre}_replay_buffer_{n}_steps.pkl",
+                folder / f"{pre}_vecnormalize_{n}_steps.npz",
+                folder / f"{pre}_replay_buffer_{n}_steps.npz",
                 folder,
                 "checkpoint",
                 "zoo",
@@ -153,15 +170,15 @@ def model_set(path) -> ModelSet:
         kind = "best" if p.stem == "best_model" else "final"
         # rl-zoo3 keeps one vecnormalize.pkl, refreshed at each new best and at the end
         return ModelSet(
-            p, zoo / "vecnormalize.pkl", folder / "replay_buffer.pkl", folder, kind, "zoo"
+            p, zoo / "vecnormalize.npz", folder / "replay_buffer.npz", folder, kind, "zoo"
         )
     own = (folder / "config.yml").is_file()  # a run may itself be named best/checkpoints
     if folder.name == "checkpoints" and m and not own:
         pre, n = m["prefix"], m["steps"]
         return ModelSet(
             p,
-            folder / f"{pre}_vecnormalize_{n}_steps.pkl",
-            folder / f"{pre}_replay_buffer_{n}_steps.pkl",
+            folder / f"{pre}_vecnormalize_{n}_steps.npz",
+            folder / f"{pre}_replay_buffer_{n}_steps.npz",
             folder.parent,
             "checkpoint",
             layout_of(folder.parent),
@@ -169,16 +186,16 @@ def model_set(path) -> ModelSet:
     if folder.name == "best" and not own:
         return ModelSet(
             p,
-            folder / "vecnormalize.pkl",
-            folder / "replay_buffer.pkl",
+            folder / "vecnormalize.npz",
+            folder / "replay_buffer.npz",
             folder.parent,
             "best",
             layout_of(folder.parent),
         )
     return ModelSet(
         p,
-        folder / "vecnormalize.pkl",
-        folder / "replay_buffer.pkl",
+        folder / "vecnormalize.npz",
+        folder / "replay_buffer.npz",
         folder,
         "final",
         layout_of(folder),
@@ -284,16 +301,20 @@ def zip_timesteps(path) -> int:
     return n
 
 
-def load_pickle(path, what: str):
-    """The unpickled ``path``, or a ``RunError`` naming ``what`` if it is missing or corrupt."""
-    path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            return pickle.load(f)  # noqa: S301 (the run's own files, as SB3 loads them)
-    except FileNotFoundError:
-        raise RunError(f"missing {what}: {path}") from None
-    except Exception as e:
-        raise RunError(f"{what} {path} is corrupt ({type(e).__name__}: {e})") from None
+class PickledRunError(RunError):
+    """A model set whose companions are SB3's pickles: refused, naming ``migrate --trust``."""
+
+
+def refuse_pickles(ms: ModelSet) -> None:
+    """:class:`PickledRunError` if a companion of ``ms`` exists only as a pickle."""
+    pickled = ms.pickled()
+    if pickled:
+        run = ms.run if ms.layout != "zoo" else ms.model.parent
+        raise PickledRunError(
+            f"{', '.join(str(p) for p in pickled)}: pickled (SB3's format before 0.3); "
+            f"loading a pickle runs whatever it names, so it is not read. If you trust "
+            f"the folder, convert it once with: {MIGRATE.format(run=run)}"
+        )
 
 
 @dataclass
@@ -303,8 +324,8 @@ class Checked:
     ms: ModelSet
     info: RunInfo
     timesteps: int
-    vecnormalize: VecNormalize | None  # the unpickled VecNormalize (venv not set)
-    replay_buffer: object | None
+    vecnormalize: NormStats | None  # the statistics (NormStats.wrap builds the wrapper)
+    replay_buffer: dict | None  # the replay buffer's arrays (replay_buffer.restore)
 
 
 def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checked:
@@ -315,6 +336,7 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
     """
     if not ms.model.is_file():
         raise RunError(f"no model at {ms.model}")
+    refuse_pickles(ms)
     info = read_run(ms)
     if info.normalized and not ms.vecnormalize.is_file():
         raise RunError(
@@ -324,18 +346,10 @@ def check_set(ms: ModelSet, *, need_replay_buffer: bool | None = None) -> Checke
         )
     verify_manifest(ms.manifest, ms.files(), str(ms.model))
     steps = zip_timesteps(ms.model)
-    vn = None
-    if info.normalized:
-        vn = load_pickle(ms.vecnormalize, "VecNormalize statistics")
-        if not hasattr(vn, "obs_rms"):
-            raise RunError(f"{ms.vecnormalize} holds no VecNormalize statistics")
-    rb = None
+    vn = read_stats(ms.vecnormalize) if info.normalized else None
     if need_replay_buffer is None:
         need_replay_buffer = (info.algo or "") in OFF_POLICY
-    if need_replay_buffer:
-        rb = load_pickle(ms.replay_buffer, "replay buffer")
-        if not hasattr(rb, "observations"):
-            raise RunError(f"{ms.replay_buffer} holds no replay buffer")
+    rb = read_buffer(ms.replay_buffer) if need_replay_buffer else None
     return Checked(ms, info, steps, vn, rb)
 
 
@@ -373,6 +387,8 @@ def newest_complete(run, *, log=print) -> Checked:
     for ms in candidates(run):
         try:
             return check_set(ms)
+        except PickledRunError:
+            raise  # not debris: the whole folder is in the old format
         except RunError as e:
             problems.append(str(e))
             log(f"skipping {ms.model}: {e}")
@@ -405,10 +421,10 @@ def save_model_set(model, ms: ModelSet, *, replay_buffer: bool) -> None:
     vn = model.get_vec_normalize_env()
     if vn is not None:
         with atomic_write(ms.vecnormalize) as tmp:
-            vn.save(str(tmp))
+            NormStats.of(vn).save(tmp)
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
         with atomic_write(ms.replay_buffer) as tmp:
-            model.save_replay_buffer(str(tmp))
+            save_buffer(model.replay_buffer, tmp)
     with atomic_write(ms.model) as tmp:
         model.save(str(tmp))
     write_manifest(ms.manifest, ms.files())
