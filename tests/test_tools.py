@@ -781,6 +781,11 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
     assert r.returncode == 0, r.stderr[-3000:]
     run = logs / "ppo" / "servo_env-ServoTuning-v1_1"
     model = run / "servo_env-ServoTuning-v1.zip"
+    # rl-zoo3 pickles its statistics: read only once converted, with the owner's consent
+    with pytest.raises(model_set.PickledRunError, match=r"migrate .* --trust"):
+        LearnedPolicy.load(model)
+    assert runs_cli.main(["migrate", str(run), "--trust"]) == 0
+    assert (run / "servo_env-ServoTuning-v1" / "vecnormalize.pkl").is_file()  # zoo's, kept
     pol = LearnedPolicy.load(model)
     assert type(pol.model.policy.features_extractor).__name__ == "SignalStats"
     assert pol.model.policy.features_extractor.features_dim == 256  # ppo.yml's, not zoo's

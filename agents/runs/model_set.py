@@ -311,9 +311,10 @@ def refuse_pickles(ms: ModelSet) -> None:
     if pickled:
         run = ms.run if ms.layout != "zoo" else ms.model.parent
         raise PickledRunError(
-            f"{', '.join(str(p) for p in pickled)}: pickled (SB3's format before 0.3); "
-            f"loading a pickle runs whatever it names, so it is not read. If you trust "
-            f"the folder, convert it once with: {MIGRATE.format(run=run)}"
+            f"{', '.join(str(p) for p in pickled)}: pickled (SB3's format: rl-zoo3's, and "
+            f"this project's before 0.3); loading a pickle runs whatever it names, so it "
+            f"is not read. If you trust the folder, convert it once with: "
+            f"{MIGRATE.format(run=run)}"
         )
 
 
