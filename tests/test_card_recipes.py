@@ -6,9 +6,10 @@ on the validation scenarios for 2 steps, ``train.py`` for one tiny rollout, the 
 student for one step of one round, ``zoo-export`` as it is and ``rl_zoo3.enjoy`` for 2
 steps.  A residual run's card prints no rl-zoo3 recipe (zoo-export refuses it).
 
-``make test`` runs one folder of each kind, but its ``evaluate.py`` line (5 s of
-statistics even at 2 steps; the same ``NAME=ppo:MODEL`` form ``tests/test_tools.py``
-evaluates); ``-m slow`` runs every command of every folder.
+Every seed's card prints its kind's commands with its own folder and seed, so one
+folder of each kind runs; of its commands all but ``evaluate.py`` (5 s of statistics
+even at 2 steps; ``tests/test_tools.py`` evaluates the shipped folders in the same
+``NAME=ppo:MODEL`` form).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from agents.cards import __main__ as cards_cli
 from agents.learning import imitation, train
 
 ROOT = Path(__file__).resolve().parent.parent
-FAST = ("ppo/s1", "residual_mpc/s1", "student_mpc/s1")
+FAST = ("ppo/s1", "ppo_rig/s1", "residual_mpc/s1", "student_mpc/s1")
 KINDS = ("ppo", "ppo_rig", "student_mpc", "residual_mpc")
 FOLDERS = [f"{kind}/s{k}" for kind in KINDS for k in range(1, 6)]
 
@@ -74,7 +75,21 @@ def _run(argv: list[str], tmp: Path, monkeypatch) -> None:
         raise AssertionError(f"a recipe this test does not know: {argv}")
 
 
-def _check_and_run(folder: str, tmp: Path, monkeypatch, evaluate_too: bool) -> None:
+def _generic(commands: list[list[str]]) -> list[str]:
+    """The commands with the seed's number made ``K``: what every seed of a kind shares."""
+    text = "\n".join(" ".join(c) for c in commands)
+    return re.sub(r"(?<=[s_.])[1-5]\b|(?<=--seed )[1-5]\b", "K", text).splitlines()
+
+
+def test_every_card_prints_the_recipe_of_its_kind():
+    """So that running one card of each kind runs every card's commands."""
+    for folder in FOLDERS:
+        kind = folder.split("/")[0]
+        assert _generic(_commands(folder)) == _generic(_commands(f"{kind}/s1")), folder
+
+
+@pytest.mark.parametrize("folder", FAST)
+def test_every_kind_of_card_prints_commands_that_run(folder, tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     commands = _commands(folder)
     zoo = [c for c in commands if "zoo-export" in c or "rl_zoo3.enjoy" in c]
@@ -82,16 +97,5 @@ def _check_and_run(folder: str, tmp: Path, monkeypatch, evaluate_too: bool) -> N
     assert len(zoo) == (0 if residual else 2)  # refused runs get no recipe, the others both
     assert sum("evaluate.py" in c for c in commands) == 1
     for argv in commands:
-        if evaluate_too or "evaluate.py" not in argv:
-            _run(argv, tmp, monkeypatch)
-
-
-@pytest.mark.parametrize("folder", FAST)
-def test_every_kind_of_card_prints_commands_that_run(folder, tmp_path, monkeypatch):
-    _check_and_run(folder, tmp_path, monkeypatch, evaluate_too=False)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("folder", FOLDERS)
-def test_every_printed_command_runs(folder, tmp_path, monkeypatch):
-    _check_and_run(folder, tmp_path, monkeypatch, evaluate_too=True)
+        if "evaluate.py" not in argv:
+            _run(argv, tmp_path, monkeypatch)

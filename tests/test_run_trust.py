@@ -370,6 +370,10 @@ def test_a_model_naming_a_moved_module_loads_from_its_config(tmp_path, monkeypat
         for name, data in members.items():
             z.writestr(name, data)
     assert "agents.features" not in sys.modules
+    # --init-policy's read (the weights only) takes it too: it failed on agents.features
+    from agents.runs.model_zip import policy_state
+
+    assert policy_state(run / "model.zip").keys() == policy_state(SHIPPED / "model.zip").keys()
     mine, shipped = LearnedPolicy.load(run / "model.zip"), LearnedPolicy.load(SHIPPED / "model.zip")
     obs = np.random.default_rng(0).uniform(-1, 1, (4, *mine.model.observation_space.shape))
     np.testing.assert_array_equal(mine.predict(obs)[0], shipped.predict(obs)[0])

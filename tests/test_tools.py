@@ -26,6 +26,7 @@ from agents.learning import train
 from agents.learning.rl import LearnedPolicy, ServoMonitor, make_vec_env
 from agents.runs import __main__ as runs_cli
 from agents.runs import hyperparams, migrate, model_set
+from agents.runs.errors import RunError
 from agents.runs.replay_buffer import read_buffer
 from agents.runs.statistics import read_stats
 from servo_env.envs.sb3 import ServoTuningVecEnv
@@ -632,12 +633,22 @@ def test_legacy_folder_is_read_and_migrated(tmp_path):
         "policy_kwargs": {
             "features_extractor_class": "<class 'agents.learning.features.SignalStats'>",
             "features_extractor_kwargs": {"features_dim": 256, "n_samples": 16},
+            "log_std_init": -1.5,
+            "net_arch": {"pi": [256, 256], "vf": [256, 256]},
         },
     }
     (run / "config.yml").write_text(yaml.safe_dump(legacy))
     (run / "args.yml").write_text(yaml.safe_dump({"hyperparams": "/tmp/ppo4.yml"}))
     assert model_set.model_set(run / "model.zip").layout == "legacy"
     assert LearnedPolicy.load(run / "model.zip").frame_stack == 4
+    # the network is config.yml's (the zip's pickled one is not read): one that does not
+    # fit the weights is refused, naming the mismatch
+    del legacy["policy_kwargs"]["net_arch"]
+    (run / "config.yml").write_text(yaml.safe_dump(legacy))
+    with pytest.raises(RunError, match="size mismatch"):
+        LearnedPolicy.load(run / "model.zip")
+    legacy["policy_kwargs"]["net_arch"] = {"pi": [256, 256], "vf": [256, 256]}
+    (run / "config.yml").write_text(yaml.safe_dump(legacy))
     assert runs_cli.main(["migrate", str(run)]) == 0
     assert model_set.model_set(run / "model.zip").layout == "ours"
     raw = hyperparams.read_hyperparams(run / "config.yml")

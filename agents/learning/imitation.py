@@ -363,7 +363,7 @@ def main(argv=None) -> int:
     """``python -m agents.learning.imitation``: train a student of the oracle into a run folder.
 
     The folder has the layout of ``servo-train``'s (``agents/runs/model_set.py``): ``model.zip``
-    with its ``vecnormalize.pkl``, ``config.yml`` (the PPO YAML the student's network
+    with its ``vecnormalize.npz``, ``config.yml`` (the PPO YAML the student's network
     comes from, with the env options) and ``args.yml``, so ``servo-evaluate`` and
     ``servo-train --resume`` (RL fine-tuning from the student) take it as they take any
     PPO run.

@@ -18,7 +18,7 @@ validation return); SB3's progress bar shows the run.
 
 The run folder has the layout of ``agents/runs/model_set.py`` (``args.yml``,
 ``config.yml`` keyed by ``servo_env/ServoTracking-v0``, ``model.zip`` with
-``vecnormalize.pkl``, ``best/``, SB3's ``evaluations.npz``, ``train_stats.json``), so
+``vecnormalize.npz``, ``best/``, SB3's ``evaluations.npz``, ``train_stats.json``), so
 ``agents.learning.rl.LearnedPolicy.load(path, env_id=TRACKING_ID)`` evaluates it.
 """
 
