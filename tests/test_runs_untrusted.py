@@ -205,6 +205,10 @@ def test_a_pickled_folder_is_refused_by_every_reader_naming_migrate(pickled_run,
         LearnedPolicy.load(run / "model.zip")
     with pytest.raises(CardError, match="--trust"):
         read_run_folder(run, [])
+    from agents.cards import __main__ as cards_cli
+
+    assert _exit(cards_cli.main, ["zoo-export", str(run), "--out", str(out)]) == 2
+    assert want in capsys.readouterr().err
     assert _exit(runs_cli.main, ["migrate", str(run)]) == 2  # no consent: nothing read
     assert want in capsys.readouterr().err
     assert (run / "vecnormalize.pkl").is_file()
