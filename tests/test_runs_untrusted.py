@@ -271,3 +271,37 @@ def test_migrate_trust_converts_a_genuine_pickle_to_the_same_numbers(tmp_path, c
         np.testing.assert_array_equal(getattr(back, field.name), getattr(stats, field.name))
     model_set.check_set(model_set.model_set(run / "model.zip"))  # the new manifest holds
     assert (run / "model.zip").read_bytes() == zip_bytes
+
+
+def test_a_payload_in_the_npz_is_refused_not_loaded(tmp_path):
+    """The new format's own attack: an object array (a pickle) inside vecnormalize.npz."""
+    marker = tmp_path / "ran"
+    run = _copy(tmp_path / "run")
+    (run / "model.manifest.json").unlink()
+    good = dict(np.load(run / "vecnormalize.npz", allow_pickle=False))
+    evil = np.empty(1, dtype=object)
+    evil[0] = _Payload(marker)
+    np.savez(run / "vecnormalize.npz", **{**good, "obs_mean": evil})
+    with pytest.raises(RunError, match="not readable VecNormalize statistics"):
+        model_set.check_set(model_set.model_set(run / "model.zip"))
+    np.savez(run / "vecnormalize.npz", **{**good, "obs_var": np.full_like(good["obs_var"], np.nan)})
+    with pytest.raises(RunError, match="obs_var must be a vector of finite reals"):
+        LearnedPolicy.load(run / "model.zip")
+    assert not marker.exists()
+
+
+def test_statistics_without_observation_normalisation_round_trip(tmp_path):
+    """``norm_obs=False`` (rewards only): SB3 keeps no obs_rms; saved and rebuilt so."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.runs.statistics import NormStats
+    from servo_env.envs.sb3 import ServoTuningVecEnv
+
+    vn = VecNormalize(ServoTuningVecEnv(num_envs=1), norm_obs=False, gamma=0.5)
+    vn.ret_rms.update(np.array([1.0, 3.0]))
+    NormStats.of(vn).save(tmp_path / "s.npz")
+    back = read_stats(tmp_path / "s.npz")
+    assert (back.norm_obs, back.gamma, back.ret_var) == (False, 0.5, pytest.approx(vn.ret_rms.var))
+    again = back.wrap(ServoTuningVecEnv(num_envs=1), training=False)
+    obs = again.reset()
+    np.testing.assert_array_equal(again.get_original_obs(), obs)  # observations left as they are

@@ -63,7 +63,9 @@ class NormStats:
         """
         from stable_baselines3.common.running_mean_std import RunningMeanStd
 
-        rms = vn.obs_rms
+        rms = getattr(vn, "obs_rms", None)
+        if rms is None:  # norm_obs=False: SB3 keeps no observation statistics, nor do we
+            rms = RunningMeanStd(shape=vn.observation_space.shape)
         if not isinstance(rms, RunningMeanStd):
             raise ValueError("VecNormalize of a dict of observations: not this project's envs")
         return cls(
@@ -114,12 +116,13 @@ class NormStats:
             gamma=self.gamma,
             epsilon=self.epsilon,
         )
-        rms = vn.obs_rms
-        if not isinstance(rms, RunningMeanStd):  # VecNormalize makes one for a Box
-            raise RunError(f"the env's observations are not an array: {venv.observation_space}")
-        rms.mean = self.obs_mean.copy()
-        rms.var = self.obs_var.copy()
-        rms.count = self.obs_count
+        if self.norm_obs:  # else SB3 makes no obs_rms
+            rms = vn.obs_rms
+            if not isinstance(rms, RunningMeanStd):  # VecNormalize makes one for a Box
+                raise RunError(f"the env's observations are not an array: {venv.observation_space}")
+            rms.mean = self.obs_mean.copy()
+            rms.var = self.obs_var.copy()
+            rms.count = self.obs_count
         vn.ret_rms.mean = np.array(self.ret_mean, dtype=np.float64)
         vn.ret_rms.var = np.array(self.ret_var, dtype=np.float64)
         vn.ret_rms.count = self.ret_count
