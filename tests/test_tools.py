@@ -830,6 +830,29 @@ def _tracked_copy(dst: Path) -> Path:
     return dst
 
 
+def _share_numba_cache(site: Path) -> None:
+    """The checkout's numba machine code beside the unpacked wheel's identical sources.
+
+    numba keys a cached kernel by its source file's path, time stamp and size: with the
+    stamps of the checkout's files the installed copy loads the kernels the checkout
+    compiled instead of compiling them again (what is tested here is the wheel's files,
+    not numba's compiler).  A source whose bytes differ keeps its own stamp and compiles.
+    """
+    for cache in REPO.glob("*/**/__pycache__"):
+        kernels = [*cache.glob("*.nbi"), *cache.glob("*.nbc"), *cache.glob("numba-sources.*")]
+        pkg = cache.parent.relative_to(REPO)
+        if not kernels or not (site / pkg).is_dir():
+            continue
+        for src in (REPO / pkg).glob("*.py"):
+            dst = site / pkg / src.name
+            if dst.is_file() and dst.read_bytes() == src.read_bytes():
+                st = src.stat()
+                os.utime(dst, ns=(st.st_atime_ns, st.st_mtime_ns))
+        (site / pkg / "__pycache__").mkdir(exist_ok=True)
+        for f in kernels:
+            shutil.copy2(f, site / pkg / "__pycache__" / f.name)
+
+
 @pytest.mark.slow
 def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     """Build the wheel (no repo on the path afterwards), unpack it, and from an empty
@@ -854,6 +877,7 @@ def test_wheel_ships_hyperparameters_and_the_policy(tmp_path):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
         z.extractall(site)
+    _share_numba_cache(site)
     for need in (
         "agents/hyperparams/ppo.yml",
         "agents/hyperparams/sac.yml",
