@@ -16,6 +16,7 @@ same cases.  ``explore`` draws new random examples each run, for hunting
 counterexamples by hand: ``pytest --hypothesis-profile=explore``.
 """
 
+import json
 import os
 import secrets
 import shutil
@@ -48,13 +49,49 @@ def pytest_sessionstart(session):
         warm_up()
 
 
-def pytest_collection_modifyitems(config, items):
-    """The slow tests first: ``make test``'s workers start on them and share the rest after.
+# Each test's last measured seconds (setup, call and teardown), pytest-split's format.
+DURATIONS = Path(__file__).with_name(".test_durations")
 
-    With ``-n 2 --dist worksteal`` a long test that is collected last would run alone at
-    the end while the other worker idles.
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--store-durations",
+        action="store_true",
+        help=f"write each test's seconds into {DURATIONS.name}, the order make test starts them in",
+    )
+
+
+def pytest_collection_modifyitems(config, items):
+    """The longest tests first, by :data:`DURATIONS`; unknown ones after, ``slow`` first.
+
+    ``make test`` runs ``-n 2 --dist worksteal``: each worker takes half of this order and
+    runs it from the front, and a worker that runs dry takes the back half of the other's
+    queue.  Longest first (LPT scheduling), both workers end on short tests; a long test
+    collected late would run alone at the end while the other worker idles.
     """
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    known = json.loads(DURATIONS.read_text()) if DURATIONS.is_file() else {}
+    items.sort(key=lambda it: (-known.get(it.nodeid, 0.0), it.get_closest_marker("slow") is None))
+
+
+_seconds: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    if report.when in ("setup", "call", "teardown"):
+        _seconds[report.nodeid] = _seconds.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session):
+    """``--store-durations``: the session's seconds per test (xdist's workers report theirs
+    to the main process, which writes them), merged into :data:`DURATIONS`."""
+    config = session.config
+    if not config.getoption("store_durations") or hasattr(config, "workerinput"):
+        return
+    known = json.loads(DURATIONS.read_text()) if DURATIONS.is_file() else {}
+    known.update({k: round(v, 2) for k, v in _seconds.items()})
+    root = Path(config.rootpath)
+    known = {k: v for k, v in known.items() if (root / k.split("::")[0]).is_file()}
+    DURATIONS.write_text(json.dumps(dict(sorted(known.items())), indent=1) + "\n")
 
 
 settings.register_profile("default", derandomize=True, database=None)
