@@ -71,6 +71,7 @@ nav:
   - Findings: findings.md
   - Speed: speed.md
   - Training: training.md
+  - A policy as a controller: export.md
   - Datasets and offline tuners: datasets.md
   - The closed loop: closed_loop.md
   - Command line: cli.md

@@ -660,6 +660,34 @@ def speed_cost_table(d: Data) -> str:
     )
 
 
+CONTROLLERS = {
+    "onnx": "the ONNX policy (`python -m agents.export onnx`, onnxruntime)",
+    "torch": "the same policy in torch (`LearnedPolicy`: SB3's stack, normalisation, predict)",
+    "zone-mpc": "`zone-mpc` (identification, atlas, 8-step plan)",
+    "zone-adaptive": "`zone-adaptive` (identification, atlas)",
+}
+
+
+def speed_controller_table(d: Data) -> str:
+    """``bench_controller.py``: per control step of one plant, latency, memory and files."""
+    doc = d.bench("bench_controller.json")
+    rows = [
+        [
+            CONTROLLERS.get(k, k),
+            f"{v['wall']['p50_us']:,.0f} us",
+            f"{v['wall']['p99_us']:,.0f} us",
+            f"{v['cpu']['p99_us']:,.0f} us",
+            f"{v['preempted_steps']:,} of {v['steps']:,}",
+            f"{v['peak_rss_mb']:,.0f} MB",
+            f"{sum(v['files_bytes'].values()) / 1e6:.2f} MB",
+        ]
+        for k, v in doc["controllers"].items()
+    ]
+    head = ["controller", "p50", "p99", "p99 of CPU time", "calls preempted"]
+    head += ["process peak RSS", "files it reads"]
+    return md_table(head, rows, "lrrrrrr") + f"\n\nThe policy: `{doc['run']}`."
+
+
 def datasets_table(d: Data) -> str:
     """The Minari datasets of the full build (``docs/data/datasets.json``).
 
@@ -705,6 +733,7 @@ TABLES = {
     "speed_atlas": speed_atlas_table,
     "speed_atlas_pairs": speed_atlas_pairs_table,
     "speed_atlas_cost": speed_cost_table,
+    "speed_controller": speed_controller_table,
     "tracking": lambda d: tracking_table(d),
     "tracking_rig": lambda d: tracking_table(d, "_rig"),
     "tracking_pairs": lambda d: tracking_pairs_table(d),

@@ -74,16 +74,38 @@ def refusal(policy: LearnedPolicy) -> str | None:
     return f"{where}: algorithm {policy.algo!r} is not exported (ppo and sac are)"
 
 
+def _obs_rms(policy: LearnedPolicy):
+    """The run's ``VecNormalize`` observation statistics, ``None`` if it normalises none.
+
+    ``ValueError`` if they are a dict's (not this env's observations).
+    """
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    stats = policy.checked.vecnormalize
+    if stats is None or not stats.norm_obs:
+        return None
+    if not isinstance(stats.obs_rms, RunningMeanStd):
+        raise ValueError(f"{policy.checked.ms.vecnormalize} normalises a dict of observations")
+    return stats.obs_rms
+
+
 def stacks_first(policy: LearnedPolicy, frame: int) -> bool:
     """Whether the run stacks the frames and then normalises the stack (this project's order).
 
     ``False`` for rl-zoo3's order: statistics of one frame with ``frame_stack > 1``
-    (``LearnedPolicy.wrap`` makes the same distinction).
+    (``LearnedPolicy.wrap`` makes the same distinction).  ``ValueError`` if the
+    statistics fit neither order.
     """
-    stats = policy.checked.vecnormalize
-    if stats is None or policy.frame_stack == 1:
+    rms, k = _obs_rms(policy), policy.frame_stack
+    if rms is None:
         return True
-    return int(np.shape(stats.obs_rms.mean)[-1]) != frame
+    dim = int(np.shape(rms.mean)[-1])
+    if dim not in (frame, k * frame):
+        raise ValueError(
+            f"{policy.checked.ms.vecnormalize} normalises {dim} values; the policy reads "
+            f"{k} frames of {frame}"
+        )
+    return k == 1 or dim != frame
 
 
 class ControllerGraph(torch.nn.Module):
@@ -92,6 +114,11 @@ class ControllerGraph(torch.nn.Module):
     ``obs`` ``(b, F)`` and ``stack`` ``(b, k F)`` float32; ``action`` ``(b, n_act)``
     float32.  Build it with :meth:`of`.
     """
+
+    mean: torch.Tensor  # buffers: float64 (width,), float32 (n_act,)
+    std: torch.Tensor
+    low: torch.Tensor
+    high: torch.Tensor
 
     def __init__(
         self,
@@ -127,12 +154,12 @@ class ControllerGraph(torch.nn.Module):
         k = policy.frame_stack
         total = int(model.observation_space.shape[0])
         frame = total // k
-        stats = policy.checked.vecnormalize
+        stats, rms = policy.checked.vecnormalize, _obs_rms(policy)
         mean = std = None
         clip_obs = np.inf
-        if stats is not None and stats.norm_obs:
-            mean = np.asarray(stats.obs_rms.mean, dtype=np.float64)
-            std = np.sqrt(np.asarray(stats.obs_rms.var, dtype=np.float64) + stats.epsilon)
+        if stats is not None and rms is not None:
+            mean = np.asarray(rms.mean, dtype=np.float64)
+            std = np.sqrt(np.asarray(rms.var, dtype=np.float64) + stats.epsilon)
             clip_obs = float(stats.clip_obs)
         box = model.action_space
         actor = _Actor(model.policy, policy.algo).eval()

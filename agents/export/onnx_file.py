@@ -18,8 +18,9 @@ written (``onnx.checker`` on the graph), through ``servo_env.common.fileio.atomi
 from __future__ import annotations
 
 import hashlib
-import io
 import json
+import tempfile
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -34,7 +35,7 @@ from servo_env.envs import interface
 if TYPE_CHECKING:
     from agents.learning.rl import LearnedPolicy
 
-OPSET = 17  # onnxruntime since 1.14 and most embedded runtimes read it
+OPSET = 17  # an opset of 2022: runtimes older than the newest read it too
 GRAPH, SIDECAR = "policy.onnx", "policy.json"
 INPUTS, OUTPUTS = ("obs", "stack"), ("action", "stack_out")
 # Options of the env's constructor that are not EnvConfig's.
@@ -47,23 +48,25 @@ def onnx_bytes(graph: ControllerGraph, opset: int = OPSET) -> bytes:
 
     obs = torch.zeros(1, graph.frame)
     stack = torch.zeros(1, graph.k * graph.frame)
-    buf = io.BytesIO()
     batch = {0: "batch"}
-    with torch.no_grad():
-        # dynamo=False: the TorchScript exporter, which needs no onnxscript
+    with tempfile.TemporaryDirectory() as tmp, torch.no_grad(), warnings.catch_warnings():
+        path = Path(tmp) / GRAPH
+        # dynamo=False: the TorchScript exporter, which needs no onnxscript (the dynamo
+        # exporter does); torch 2.9+ warns that it is deprecated, still there in torch 2.x.
+        warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(
             graph,
             (obs, stack),
-            buf,
+            path,
             input_names=list(INPUTS),
             output_names=list(OUTPUTS),
             dynamic_axes=dict.fromkeys(INPUTS + OUTPUTS, batch),
             opset_version=opset,
             dynamo=False,
         )
-    model = onnx.load_from_string(buf.getvalue())
-    onnx.checker.check_model(model, full_check=True)
-    return buf.getvalue()
+        data = path.read_bytes()
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
 
 
 def _env_config(env_id: str, env_kwargs: dict):
@@ -175,6 +178,7 @@ def sidecar(policy: LearnedPolicy, graph: ControllerGraph, opset: int = OPSET) -
             "algo": policy.algo,
             "timesteps": policy.checked.timesteps,
             "model_sha256": hashlib.sha256(ms.model.read_bytes()).hexdigest(),
+            "caveat": policy.caveat,  # rl-zoo3's best model with its later statistics
         },
     }
 
