@@ -23,7 +23,7 @@ import pytest
 from agents.export import __main__ as cli
 from agents.export.graph import ControllerGraph, refusal
 from agents.export.onnx_file import GRAPH, SIDECAR, export
-from agents.export.record import record
+from agents.export.record import raw_env, record
 from agents.learning.rl import LearnedPolicy
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -217,3 +217,38 @@ def test_sac_run_exports_its_squashed_mean(tmp_path):
     _, rec, out = _exported(str(run), tmp_path / "graph")
     assert json.loads((out / SIDECAR).read_text())["source"]["algo"] == "sac"
     assert np.abs(onnx_actions(out / GRAPH, rec) - rec["action"]).max() <= TOLERANCE
+
+
+def test_zoo_order_normalise_then_stack(ppo_s1, tmp_path):
+    """rl-zoo3's order: one frame's statistics, each frame normalised, then stacked.
+
+    ppo/s1's model with statistics of one frame (its newest frame's) saved as the run's
+    file: ``LearnedPolicy.wrap`` then stacks normalised frames (zeros at a reset are
+    normalised zeros), and the graph must too.
+    """
+    import dataclasses
+    import pickle
+
+    from gymnasium import spaces
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    policy, _, _ = ppo_s1
+    with open(policy.checked.ms.vecnormalize, "rb") as fh:  # a copy of the statistics
+        vn = pickle.load(fh)
+    f = policy.model.observation_space.shape[0] // policy.frame_stack
+    rms = RunningMeanStd(shape=(f,))
+    rms.mean, rms.var = vn.obs_rms.mean[-f:].copy(), vn.obs_rms.var[-f:].copy()
+    vn.obs_rms, vn.observation_space = rms, spaces.Box(-10.0, 10.0, (f,), np.float32)
+    vn.set_venv(raw_env(policy, 1))  # SB3 saves a VecNormalize that has its env
+    vn.save(str(tmp_path / "vecnormalize.pkl"))
+    ms = dataclasses.replace(policy.checked.ms, vecnormalize=tmp_path / "vecnormalize.pkl")
+    zoo = LearnedPolicy(
+        policy.model, dataclasses.replace(policy.checked, ms=ms, vecnormalize=vn), "ppo"
+    )
+    graph = ControllerGraph.of(zoo)
+    assert not graph.stack_first
+    rec = record(zoo, 210, 2, seed=3)  # past one episode end
+    export(zoo, tmp_path / "graph")
+    side = json.loads((tmp_path / "graph" / SIDECAR).read_text())
+    assert side["observation"]["normalisation"]["order"] == "normalise, then stack"
+    assert np.abs(onnx_actions(tmp_path / "graph" / GRAPH, rec) - rec["action"]).max() <= TOLERANCE

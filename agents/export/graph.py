@@ -50,8 +50,8 @@ def refusal(policy: LearnedPolicy) -> str | None:
         base = residual.get("base", "zone-adaptive")
         return (
             f"{where} is a residual run: its action corrects {base}'s, which needs the atlas "
-            f"and the condition identification of this project at every step; export its "
-            "base with it or train a policy alone"
+            "and the condition identification of this project at every step, which no "
+            "graph holds; export a policy that acts alone (ppo, ppo-rig)"
         )
     if policy.recurrent:
         return (

@@ -158,7 +158,7 @@ def sidecar(policy: LearnedPolicy, graph: ControllerGraph, opset: int = OPSET) -
             else {
                 "order": "stack, then normalise" if graph.stack_first else "normalise, then stack",
                 "clip_obs": graph.clip_obs,
-                "inside the graph": True,
+                "in_graph": True,
             },
         },
         "action": {
