@@ -16,9 +16,10 @@ after a warm-up of 20 steps each; only the controller's call is timed:
   and ``predict(deterministic=True)``;
 * ``zone-mpc``, ``zone-adaptive``: their ``predict`` (identification, atlas, plan).
 
-p50 and p99 over all timed steps, of the wall time and of the thread's CPU time (which
+p50 and p99 over all timed steps, of the wall time and of the process's CPU time (which
 leaves out the time the core ran another process: on a shared machine the wall time's
-p99 is mostly that), and how many calls were preempted.
+p99 is mostly that), and how many calls were preempted.  The measurement runs in a
+fresh process with BLAS, OpenMP and numba on one thread from their import on.
 
 Memory: for each controller a fresh process on the same core that imports only what it
 needs, builds the controller and runs it over one recorded episode (the ONNX policy's
@@ -49,6 +50,7 @@ ROOT = HERE.parent
 EXAMPLE = ROOT / "docs" / "examples" / "onnx_controller.py"
 NAMES = ("onnx", "torch", "zone-mpc", "zone-adaptive")
 STEPS = 200  # one episode
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def pin() -> int:
@@ -132,8 +134,8 @@ def build(name: str, args, venv):
 def episode(ctl, venv, scenario: int, steps: int = STEPS, keep=None) -> np.ndarray:
     """Each of ``steps`` controller calls, closed-loop on scenario ``scenario``, ``(steps, 3)``.
 
-    Per call: wall nanoseconds, the thread's CPU nanoseconds, and whether the thread
-    was preempted during it (involuntary context switches, ``RUSAGE_THREAD``).
+    Per call: wall nanoseconds, the process's CPU nanoseconds (all its threads), and
+    whether it was preempted during the call (an involuntary context switch).
     """
     from agents.benchmark.evaluate import EVAL_SEED
 
@@ -146,11 +148,11 @@ def episode(ctl, venv, scenario: int, steps: int = STEPS, keep=None) -> np.ndarr
     for t in range(steps):
         if keep is not None:
             keep.append(np.array(obs))
-        sw = resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
-        c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
+        sw = resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw
+        c0, t0 = time.process_time_ns(), time.perf_counter_ns()
         act = ctl.step(obs, first)
-        t1, c1 = time.perf_counter_ns(), time.thread_time_ns()
-        out[t] = t1 - t0, c1 - c0, resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw > sw
+        t1, c1 = time.perf_counter_ns(), time.process_time_ns()
+        out[t] = t1 - t0, c1 - c0, resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw > sw
         obs, _, dones, _ = venv.step(act)
         first = bool(dones[0])
     return out
@@ -166,10 +168,35 @@ def percentiles(us: np.ndarray) -> dict:
     }
 
 
+def latency(args) -> int:
+    """The four controllers side by side (module docstring); timings and a record to ``--obs``."""
+    pin()
+    import numba
+    import torch
+
+    from agents.common import scenario_sets
+
+    numba.set_num_threads(1)
+    torch.set_num_threads(1)
+    scen = scenario_sets.load("test")[0][: args.episodes]
+    envs = {n: make_env(scen) for n in NAMES}
+    ctls = {n: build(n, args, envs[n]) for n in NAMES}
+    for n in NAMES:  # warm-up: numba's caches, onnxruntime's and torch's first calls
+        episode(ctls[n], envs[n], 0, 20)
+    runs: dict[str, list] = {n: [] for n in NAMES}
+    recorded: list = []
+    for e in range(args.episodes):
+        for n in NAMES:
+            keep = recorded if (n == "onnx" and e == 0) else None
+            runs[n].append(episode(ctls[n], envs[n], e, keep=keep))
+    np.savez(args.obs, obs=np.stack(recorded), **{n: np.concatenate(v) for n, v in runs.items()})
+    return 0
+
+
 def child(args) -> int:
     """One controller alone over a recorded episode; prints its process's peak RSS (MB)."""
     pin()
-    obs = np.load(args.obs)
+    obs = np.load(args.obs)["obs"]
     if args.child != "numpy":
         venv = None
         if args.child in ("zone-mpc", "zone-adaptive"):
@@ -206,48 +233,41 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--run", default=str(ROOT / "agents" / "data" / "ppo" / "s1"))
     ap.add_argument("--graph", type=Path, help=argparse.SUPPRESS)
-    ap.add_argument("--child", choices=(*NAMES, "numpy"), help=argparse.SUPPRESS)
+    ap.add_argument("--child", choices=(*NAMES, "numpy", "latency"), help=argparse.SUPPRESS)
     ap.add_argument("--obs", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        sys.exit(child(args))
-    cpu = pin()
-    import numba
-    import torch
+        sys.exit(latency(args) if args.child == "latency" else child(args))
     from _report import write_result
 
-    from agents.common import scenario_sets
     from agents.export.__main__ import load
     from agents.export.onnx_file import export
 
-    numba.set_num_threads(1)
-    torch.set_num_threads(1)
+    cpu = min(os.sched_getaffinity(0))
     tmp = Path(tempfile.mkdtemp(prefix="bench-controller-"))
     args.graph = tmp / "graph"
     export(load(args.run), args.graph)
-    scen = scenario_sets.load("test")[0][: args.episodes]
-    envs = {n: make_env(scen) for n in NAMES}
-    ctls = {n: build(n, args, envs[n]) for n in NAMES}
-    for n in NAMES:  # warm-up: numba's caches, onnxruntime's and torch's first calls
-        episode(ctls[n], envs[n], 0, 20)
-    ns: dict[str, list] = {n: [] for n in NAMES}
-    recorded: list = []
-    for e in range(args.episodes):
-        for n in NAMES:
-            keep = recorded if (n == "onnx" and e == 0) else None
-            ns[n].append(episode(ctls[n], envs[n], e, keep=keep))
-    np.save(tmp / "obs.npy", np.stack(recorded))
+    # Each measurement in a fresh process: BLAS, OpenMP and numba take their thread
+    # counts from the environment when first imported.
+    env = {**os.environ, **dict.fromkeys(THREAD_VARS, "1")}
+    base = [sys.executable, str(Path(__file__).resolve()), "--run", args.run]
+    base += ["--graph", str(args.graph), "--obs", str(tmp / "latency.npz")]
+    subprocess.run(
+        [*base, "--child", "latency", "--episodes", str(args.episodes)],
+        check=True,
+        cwd=ROOT,
+        env=env,
+    )
+    timed = np.load(tmp / "latency.npz")
+    ns = {n: timed[n] for n in NAMES}
     memory = {}
     for n in ("numpy", *NAMES):
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--child", n, "--run", args.run]
-        cmd += ["--graph", str(args.graph), "--obs", str(tmp / "obs.npy")]
-        env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-        env |= {"MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
-        r = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT, env=env)
+        r = subprocess.run(
+            [*base, "--child", n], capture_output=True, text=True, check=True, cwd=ROOT, env=env
+        )
         memory[n] = json.loads(r.stdout.strip().splitlines()[-1])
     stats = {}
-    for n, v in ns.items():
-        a = np.concatenate(v)
+    for n, a in ns.items():
         stats[n] = {
             "wall": percentiles(a[:, 0] / 1e3),
             "cpu": percentiles(a[:, 1] / 1e3),
