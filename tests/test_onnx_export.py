@@ -4,8 +4,8 @@ Each shipped PPO folder is exported and run by onnxruntime on 1,000 observations
 recorded from its env under its own torch policy (``agents.export.record``: SB3's
 frame stack, VecNormalize and deterministic predict); the actions must agree within
 1e-5.  The record spans an episode's end (250 steps of 4 envs, episodes of 200), so
-the stack's reset to zeros is exercised too.  ``ppo/s1`` in the fast path (about 4 s:
-the env, the record and the export); every folder in one slow test (about 40 s).
+the stack's reset to zeros is exercised too (``ppo/s1``, in the fast path); every folder
+in a slow test, on 20 envs of 50 steps.
 """
 
 from __future__ import annotations
@@ -54,9 +54,11 @@ def onnx_actions(graph: Path, rec: dict) -> np.ndarray:
     return out
 
 
-def _exported(folder: str, out: Path) -> tuple[LearnedPolicy, dict, Path]:
+def _exported(
+    folder: str, out: Path, steps: int = STEPS, envs: int = ENVS
+) -> tuple[LearnedPolicy, dict, Path]:
     policy = cli.load(str(DATA / folder))
-    rec = record(policy, STEPS, ENVS, seed=0)
+    rec = record(policy, steps, envs, seed=0)
     export(policy, out)
     return policy, rec, out
 
@@ -195,7 +197,9 @@ def test_missing_run_is_a_usage_error(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("folder", SHIPPED)
 def test_every_shipped_ppo_policy_exports_exactly(folder, tmp_path):
-    _, rec, out = _exported(folder, tmp_path / "graph")
+    """1,000 observations of each, as 20 envs of 50 steps: the episode's end and the stack's
+    reset are ``ppo/s1``'s test; the control steps, not the observations, cost the time."""
+    _, rec, out = _exported(folder, tmp_path / "graph", steps=50, envs=20)
     assert (out / GRAPH).stat().st_size < 1_000_000
     assert np.abs(onnx_actions(out / GRAPH, rec) - rec["action"]).max() <= TOLERANCE
 
