@@ -15,6 +15,7 @@ import numpy as np
 
 from servo_env.model.equilibrium import equilibrium
 from servo_env.model.params import check_finite
+from servo_env.model.signals import W_MAX, W_MIN
 
 N_PER_CYCLE = 64
 TOL = 1e-4
@@ -74,10 +75,11 @@ DEFAULT_METHOD = "dwell"
 def drive(n: int, w, v_off, v_amp) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sine drive of ``n`` plants, checked and broadcast: ``(w, v_off, v_amp)``.
 
-    ``ValueError`` naming the argument for ``w <= 0``, ``v_amp`` outside ``(0, 1.5]``,
-    ``v_off`` outside ``[-1.5, 1.5]`` or NaN.
+    ``ValueError`` naming the argument for ``w`` outside ``[W_MIN, W_MAX]``
+    (``model.signals``: the work of a dwell grows as ``1 / w``), ``v_amp`` outside
+    ``(0, 1.5]``, ``v_off`` outside ``[-1.5, 1.5]`` or NaN.
     """
-    w = np.broadcast_to(check_finite("w", w, 0.0, lo_open=True), (n,)).astype(float)
+    w = np.broadcast_to(check_finite("w (w*)", w, W_MIN, W_MAX), (n,)).astype(float)
     v_amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True), (n,)).astype(
         float
     )

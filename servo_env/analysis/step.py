@@ -193,14 +193,15 @@ def square_response(
     The record returned is the last cycle, its time measured from that edge.  The
     final value is the equilibrium at ``v_off + v_amp``: a half period ``pi / w``
     shorter than the settling time leaves ``settled_2`` false.  ``w`` in
-    ``(0, W_MAX]``, ``cycles`` an int in ``[1, 100]``.
+    ``[W_MIN, W_MAX]`` (``model.signals``: the work grows as ``cycles / w``), ``cycles``
+    an int in ``[1, 100]``.
     """
-    from servo_env.model.signals import W_MAX
+    from servo_env.model.signals import W_MAX, W_MIN
 
     n = len(prm)
     off = np.broadcast_to(check_finite("v_off", v_off, -1.5, 1.5), (n,)).astype(float)
     amp = np.broadcast_to(check_finite("v_amp", v_amp, 0.0, 1.5, lo_open=True), (n,))
-    w = float(check_finite("w", w, 0.0, W_MAX, lo_open=True))
+    w = float(check_finite("w (w*)", w, W_MIN, W_MAX))
     if (
         isinstance(cycles, bool)
         or not isinstance(cycles, (int, np.integer))

@@ -31,7 +31,7 @@ from servo_env.model.oil import T_NOMINAL, params_at_temperature
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import EPS_MAX, EPS_MIN
 from servo_env.model.params import PlantParams
-from servo_env.model.signals import W_MAX
+from servo_env.model.signals import W_MAX, W_MIN
 
 
 def parse_curve(text: str) -> tuple:
@@ -81,7 +81,7 @@ def with_loop(curves, model: ModelOptions) -> list[tuple]:
 
 
 def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
-    """``START:STOP:N`` -> ``N`` log-spaced frequencies; ``0 < START < STOP``, ``2 <= N``."""
+    """``START:STOP:N`` -> ``N`` log-spaced frequencies; ``W_MIN <= START < STOP <= W_MAX``."""
     try:
         sa, sb, sn = text.split(":")
         a, b, n = float(sa), float(sb), int(sn)
@@ -89,10 +89,10 @@ def parse_w(text: str, max_points: int = 10_000) -> np.ndarray:
         raise ValueError(
             f"--w must be START:STOP:N (numbers, N an integer); got {text!r}"
         ) from None
-    if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b <= W_MAX):
+    if not (np.isfinite(a) and np.isfinite(b) and W_MIN <= a < b <= W_MAX):
         raise ValueError(
-            f"--w needs 0 < START < STOP <= {W_MAX:g} (w* = omega / omega_h; "
-            f"model.signals.W_MAX); got {text!r}"
+            f"--w needs {W_MIN:g} <= START < STOP <= {W_MAX:g} (w* = omega / omega_h; "
+            f"model.signals.W_MIN, W_MAX); got {text!r}"
         )
     if not 2 <= n <= max_points:
         raise ValueError(f"--w needs N in [2, {max_points}]; got {n}")
@@ -113,7 +113,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--v-off", type=float, default=0.15)
     ap.add_argument("--v-amp", type=float, default=0.1)
-    ap.add_argument("--w", default="0.05:3:40", help="START:STOP:N, log-spaced")
+    ap.add_argument(
+        "--w",
+        default="0.05:3:40",
+        help=f"START:STOP:N, log-spaced, within [{W_MIN:g}, {W_MAX:g}]",
+    )
     ap.add_argument("--temperature", type=float, default=T_NOMINAL, help="oil temperature, degC")
     ap.add_argument(
         "--cavitation",

@@ -27,7 +27,7 @@ from servo_env.common.fileio import atomic_write, atomic_write_text, refuse_bad_
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import EPS_MAX, EPS_MIN
 from servo_env.model.params import PlantParams
-from servo_env.model.signals import W_MAX
+from servo_env.model.signals import W_MAX, W_MIN
 
 
 def responses(curves, v_from, v_to, square, duration, params):
@@ -94,7 +94,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--from", dest="v_from", type=float, default=0.05, help="first level")
     ap.add_argument("--to", dest="v_to", type=float, default=0.25, help="second level")
-    ap.add_argument("--square", type=float, default=None, help="square wave at this w*")
+    ap.add_argument(
+        "--square",
+        type=float,
+        default=None,
+        help=f"square wave at this w*, in [{W_MIN:g}, {W_MAX:g}]",
+    )
     ap.add_argument("--duration", type=float, default=25.0, help="a step's record, t*")
     ap.add_argument("--png", default=None, help="write the figure here")
     ap.add_argument("--json", default=None, help="write the metrics here")
@@ -106,8 +111,11 @@ def main(argv=None) -> int:
         curves = with_loop(
             [parse_curve(c) for c in (args.curve or ["conventional", "new:0.379:0.1"])], model
         )
-        if args.square is not None and not 0 < args.square <= W_MAX:
-            raise ValueError(f"--square must be in (0, {W_MAX:g}]; got {args.square}")
+        if args.square is not None and not W_MIN <= args.square <= W_MAX:
+            raise ValueError(
+                f"--square must be a w* in [{W_MIN:g}, {W_MAX:g}] (model.signals); "
+                f"got {args.square}"
+            )
         t0 = time.perf_counter()
         res = responses(curves, args.v_from, args.v_to, args.square, args.duration, PlantParams())
     except ValueError as e:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from servo_env.common.checks import is_real
 from servo_env.model.orifice import DELTA
 from servo_env.model.packing import EPS_MAX, EPS_MIN, PHI_EPS
 from servo_env.model.params import check_finite
@@ -43,7 +44,7 @@ class ModelOptions:
     def __post_init__(self):
         """Validate the options (``ValueError``) and store the numbers as floats."""
         if self.eps is not None:
-            if isinstance(self.eps, bool) or not isinstance(self.eps, (int, float)):
+            if not is_real(self.eps):
                 raise ValueError(
                     f"eps must be None (open loop) or a number in [{EPS_MIN:g}, {EPS_MAX:g}]; "
                     f"got {self.eps!r}"
@@ -53,7 +54,7 @@ class ModelOptions:
             raise ValueError(f"cavitation must be True or False; got {self.cavitation!r}")
         for name, hi in (("delta", 0.1), ("phi_eps", 0.1)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
+            if not is_real(v):
                 raise ValueError(f"{name} must be a number in (0, {hi}]; got {v!r}")
             object.__setattr__(self, name, float(check_finite(name, v, 0.0, hi, lo_open=True)))
 

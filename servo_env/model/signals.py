@@ -33,6 +33,12 @@ N_INPUT = 8
 # at 10 the conventional circuit's amplitude ratio is below -50 dB.  A sine dwell's
 # cost grows with w (a step is a fraction of a cycle), so the bound also bounds work.
 W_MAX = 10.0
+# The lowest: at w* 0.001 one period is 2 pi / w* = 6283 t* (45 s on the rig), far past
+# every time constant of the plant.  A dwell or a square wave simulates whole periods, so
+# its work grows as 1 / w*: below this it would run for minutes or hours to say nothing
+# new.  The env's random scenarios, the analyses (``cycle.drive``, ``step.square_response``)
+# and the CLIs (``servo-bode --w``, ``servo-step --square``) all refuse it.
+W_MIN = 1e-3
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -21,7 +21,7 @@ import numpy as np
 
 from servo_env.common.checks import check_pair, is_real
 from servo_env.model.oil import T_NOMINAL, T_RANGE
-from servo_env.model.signals import W_MAX
+from servo_env.model.signals import W_MAX, W_MIN
 from servo_env.scenarios.file import load_scenarios
 from servo_env.scenarios.scenario import CHANNELS, WAVEFORMS, Scenario
 
@@ -155,7 +155,7 @@ class RandomScenarios(ScenarioGenerator):
                 f"waveform must be one of {WAVEFORMS} (or a tuple of them); got {waveform!r}"
             )
         self.waveforms = wf
-        self.w = _range("w", w, 1e-3, W_MAX)
+        self.w = _range("w", w, W_MIN, W_MAX)
 
     def bounds(self) -> dict[str, tuple[float, float]]:
         """``{channel: (min, max)}`` the scenarios keep to, ``ratio`` included."""
