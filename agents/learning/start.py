@@ -9,10 +9,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING
 
 import torch
-from stable_baselines3.common.save_util import load_from_zip_file
+
+if TYPE_CHECKING:
+    from agents.learning.rl import LearnedPolicy
 
 
 def zero_mean_action(model) -> None:
@@ -29,17 +31,28 @@ def zero_mean_action(model) -> None:
         net.bias.zero_()
 
 
-def load_policy_weights(model, path: Path) -> None:
-    """Set ``model``'s policy to the weights of the policy saved in ``path``, but ``log_std``.
+def load_policy_weights(model, source: LearnedPolicy | Path) -> None:
+    """Set ``model``'s policy to the weights of ``source``'s policy, but ``log_std``.
 
-    Every parameter and buffer of ``model.policy`` but the exploration noise takes the
-    saved one's value; a name or shape the two policies do not share is a ``ValueError``
-    that names it (another network, another frame stack, another set of features).
+    ``source`` is a saved model loaded by ``agents.learning.rl.LearnedPolicy.load`` (its
+    env id and run checked), or its path.  Its observation space must be ``model``'s (the same
+    frame stack of the same env's observations); then every parameter and buffer of
+    ``model.policy`` but the exploration noise takes the saved one's value.  A
+    ``ValueError`` names what does not fit: the observation shapes, or each parameter
+    the two policies do not share (another network, another set of features).
     """
-    _, params, _ = load_from_zip_file(str(path), device="cpu")
-    # SB3 annotates params as {name: Tensor}, but each value is a module's whole
-    # state_dict (th.load of e.g. policy.pth): the library's type is wrong here.
-    saved = cast(dict[str, torch.Tensor], params["policy"])
+    if isinstance(source, Path):
+        from agents.learning.rl import LearnedPolicy
+
+        source = LearnedPolicy.load(source)  # a ServoTuning run's, or a RunError
+    theirs = tuple(source.model.observation_space.shape or ())
+    ours = tuple(model.observation_space.shape or ())
+    if theirs != ours:
+        raise ValueError(
+            f"{source.checked.ms.model} reads observations of shape {theirs}, this run's "
+            f"are {ours} (another frame stack, env or set of sensors)"
+        )
+    saved = source.model.policy.state_dict()
     own = model.policy.state_dict()
     keep = {"log_std"} & set(own)
     missing = sorted(set(own) - set(saved) - keep)
@@ -49,7 +62,7 @@ def load_policy_weights(model, path: Path) -> None:
     )
     if missing or extra or wrong:
         raise ValueError(
-            f"--init-policy {path}: its policy does not fit this run's (missing {missing}, "
-            f"unexpected {extra}, other shapes {wrong})"
+            f"{source.checked.ms.model}: its policy does not fit this run's (missing "
+            f"{missing}, unexpected {extra}, other shapes {wrong})"
         )
     model.policy.load_state_dict({**own, **{k: v for k, v in saved.items() if k not in keep}})

@@ -120,8 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="MODEL",
         help="start a new run's policy at MODEL's weights (features, actor, critic); "
-        "its exploration noise (log_std) stays the new run's log_std_init, and a "
-        "residual run needs MODEL to correct the same base at the same scale",
+        "its exploration noise (log_std) stays the new run's log_std_init.  MODEL must "
+        "be of a ServoTuning run with the new run's frame_stack, observation shape and "
+        "residual (the same base at the same scale)",
     )
     ap.add_argument(
         "--no-progress",
@@ -190,8 +191,10 @@ def _plan(args, ap: argparse.ArgumentParser):
             raw["env_kwargs"] = {**(raw.get("env_kwargs") or {}), **args.env_kwargs}
     init = None
     if args.init_policy:
-        try:
-            init = model_set.check_set(model_set.model_set(Path(args.init_policy)))
+        from agents.learning.rl import LearnedPolicy
+
+        try:  # the run's one loader: its env id (ServoTuning's), algorithm and files checked
+            init = LearnedPolicy.load(Path(args.init_policy), env_id=ENV_ID)
         except errors.RunError as e:
             ap.error(f"--init-policy: {e}")
     if args.timesteps is not None:
@@ -204,14 +207,18 @@ def _plan(args, ap: argparse.ArgumentParser):
     except errors.RunError as e:
         ap.error(f"hyperparameters: {e}")
     if init is not None:
-        try:
-            src = hyperparams.resolve(dict(init.info.hyperparams)).residual
-        except errors.RunError as e:
-            ap.error(f"--init-policy: {e}")
-        if src != res.residual:
+        src = init.checked.info.resolved
+        if src.residual != res.residual:
             ap.error(
-                f"--init-policy: {args.init_policy} was trained with residual {src}, the "
-                f"new run has residual {res.residual}: its action would mean another thing"
+                f"--init-policy: {args.init_policy} was trained with residual "
+                f"{src.residual}, the new run has residual {res.residual}: its action would "
+                f"mean another thing"
+            )
+        if src.frame_stack != res.frame_stack:
+            ap.error(
+                f"--init-policy: {args.init_policy} was trained with frame_stack "
+                f"{src.frame_stack}, the new run has frame_stack {res.frame_stack}: its "
+                f"policy would read other observations"
             )
     done = checked.timesteps if checked else 0
     if checked is not None and done >= res.n_timesteps:  # n_timesteps >= 1 (resolve)
@@ -344,7 +351,10 @@ def _main(argv, stop: StopOnSignal) -> int:
                 **res.model_kwargs,
             )
             if init is not None:
-                load_policy_weights(model, init.ms.model)
+                try:  # the observation shapes, then every parameter's name and shape
+                    load_policy_weights(model, init)
+                except ValueError as e:
+                    ap.error(f"--init-policy: {e}")
             elif res.residual is not None:
                 zero_mean_action(model)
     except Exception as e:  # any failure here is a bad hyperparameter or env option
@@ -441,7 +451,7 @@ def _main(argv, stop: StopOnSignal) -> int:
                 "steps_per_second": round((steps - done) / max(seconds, 1e-9), 1),
                 "resumed_from": str(checked.ms.model) if checked else None,
                 "resumed_timesteps": done,
-                "initialised_from": str(init.ms.model) if init else None,
+                "initialised_from": str(init.checked.ms.model) if init else None,
                 "critic_warmup_steps": warm["steps"],
                 "critic_warmup_seconds": round(warm.get("seconds", 0.0), 1),
                 "critic_warmup_explained_variance": [
