@@ -423,6 +423,12 @@ def _door(args, ap):
                 learned_policy(sp).wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
             except Exception as e:
                 ap.error(f"--policies: {sp.label}: its run's wrappers do not fit the env: {e}")
+        if sp.kind == "offline":
+            width = make_eval_env(scen[:1], args.horizon, sp.env_kwargs).observation_space.shape
+            try:
+                make_policy(sp, None).check_frame(int(width[-1]))
+            except ValueError as e:
+                ap.error(f"--policies: {sp.label}: {sp.path}: {e}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         ap.error(f"--out: {out} exists and is not a folder")

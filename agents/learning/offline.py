@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,17 +176,94 @@ def train(
     }
 
 
+MAX_FRAMES = 64  # far past the 4 trained; a bound on the stack a file may ask for
+MAX_WIDTH = 65_536  # of a hidden layer
+_META = ("episodes", "steps", "seconds")  # the benchmark's notes cite them
+
+
+def _real_vector(saved: dict, key: str) -> np.ndarray:
+    v = saved.get(key)
+    if not isinstance(v, torch.Tensor) or v.ndim != 1 or not v.dtype.is_floating_point:
+        what = f"{v.dtype} tensor of shape {tuple(v.shape)}" if isinstance(v, torch.Tensor) else v
+        raise ValueError(f"{key} must be a 1-D tensor of real floats; got {what!r}"[:300])
+    arr = v.numpy()
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{key} holds NaN or inf")
+    return arr
+
+
+def check_saved(saved: object) -> dict:
+    """``saved`` (a tuner file's contents) if every key the policy reads is sound.
+
+    A ``ValueError`` names the first key that is not: ``algo`` ``bc`` or ``iql``;
+    ``frames`` an integer in ``[1, MAX_FRAMES]``; ``hidden`` a non-empty list of widths;
+    ``obs_mean`` and ``obs_std`` 1-D tensors of real, finite floats of one length, a
+    multiple of ``frames``, with ``obs_std > 0`` (the policy divides by it); ``policy``
+    the state of the MLP those give, every tensor finite; ``episodes``, ``steps`` and
+    ``seconds`` numbers.  The frame's width against an env's is
+    :meth:`OfflinePolicy.check_frame`.
+    """
+    if not isinstance(saved, dict):
+        raise ValueError(f"the file holds a {type(saved).__name__}, not a tuner's dict")
+    if saved.get("algo") not in ("bc", "iql"):
+        raise ValueError(f"algo must be 'bc' or 'iql'; got {saved.get('algo')!r}"[:300])
+    frames = saved.get("frames")
+    if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= MAX_FRAMES:
+        raise ValueError(f"frames must be an integer in [1, {MAX_FRAMES}]; got {frames!r}"[:300])
+    hidden = saved.get("hidden")
+    if (
+        not isinstance(hidden, list | tuple)
+        or not hidden
+        or any(
+            isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= MAX_WIDTH for h in hidden
+        )
+    ):
+        raise ValueError(
+            f"hidden must be a list of widths in [1, {MAX_WIDTH}]; got {hidden!r}"[:300]
+        )
+    mean, std = _real_vector(saved, "obs_mean"), _real_vector(saved, "obs_std")
+    if len(std) != len(mean):
+        raise ValueError(f"obs_std has {len(std)} values, obs_mean {len(mean)}")
+    if len(mean) % frames:
+        raise ValueError(f"obs_mean has {len(mean)} values, not a stack of frames {frames}")
+    if not (std > 0).all():
+        raise ValueError(
+            f"obs_std must be > 0 (the policy divides by it); its least is {std.min():g}"
+        )
+    state = saved.get("policy")
+    if not isinstance(state, dict) or not all(isinstance(t, torch.Tensor) for t in state.values()):
+        raise ValueError(
+            f"policy must be a dict of tensors (a state_dict); got {type(state).__name__}"
+        )
+    bad = [
+        k for k, t in state.items() if not (t.dtype.is_floating_point and torch.isfinite(t).all())
+    ]
+    if bad:
+        raise ValueError(f"policy: {bad[0]} is not a tensor of finite real floats")
+    for key in _META:
+        v = saved.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{key} must be a number >= 0; got {v!r}"[:300])
+    return saved
+
+
 class OfflinePolicy:
-    """A trained offline tuner as a policy of the benchmark (``predict`` as SB3's)."""
+    """A trained offline tuner as a policy of the benchmark (``predict`` as SB3's).
+
+    The saved dict is checked first (:func:`check_saved`, ``ValueError`` naming the key).
+    """
 
     def __init__(self, saved: dict, path: Path | None = None):
-        self.saved = saved
+        self.saved = check_saved(saved)
         self.frames = int(saved["frames"])
         self.mean = saved["obs_mean"].numpy()
         self.std = saved["obs_std"].numpy()
         d = len(self.mean)
         self.pi = mlp(d, 2, tuple(saved["hidden"]), out=nn.Tanh())
-        self.pi.load_state_dict(saved["policy"])
+        try:
+            self.pi.load_state_dict(saved["policy"])
+        except RuntimeError as e:  # torch's report of the names and shapes that differ
+            raise ValueError(f"policy does not fit hidden {saved['hidden']}: {e}") from None
         self.pi.eval()
         self.path = path
         self.algo = str(saved["algo"])
@@ -209,10 +287,19 @@ class OfflinePolicy:
         ) as e:
             raise ValueError(f"{path} is not an offline tuner ({type(e).__name__}: {e})") from None
 
+    def check_frame(self, width: int) -> None:
+        """A ``ValueError`` unless the tuner reads frames of ``width`` values (an env's)."""
+        if self.frames * width != len(self.mean):
+            raise ValueError(
+                f"frames: its obs_mean holds {len(self.mean)} values, {self.frames} frames of "
+                f"{len(self.mean) // self.frames}; this env's frames hold {width}"
+            )
+
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         """``(actions (n, 2), None)`` from the raw observations ``(n, d)``, frames kept here."""
         obs = np.asarray(obs, dtype=np.float32)
         n, d = obs.shape
+        self.check_frame(d)
         if self._stack is None or self._stack.shape[0] != n:
             self._stack = np.zeros((n, self.frames, d), np.float32)
         if episode_start is not None:
