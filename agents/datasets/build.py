@@ -161,9 +161,29 @@ def build(spec: DatasetSpec, episodes: int, *, batch: int = 64, progress: bool =
     }
 
 
+def read_summary(path: Path) -> dict:
+    """``datasets.json``'s rows by id (``{}`` if there is none); ``ValueError`` if malformed."""
+    if not path.exists():
+        return {}
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{path} is not a datasets summary ({type(e).__name__}: {e})") from None
+    if not isinstance(summary, dict) or not all(isinstance(v, dict) for v in summary.values()):
+        raise ValueError(f"{path} is not a datasets summary (an object of rows by dataset id)")
+    return summary
+
+
 def main(argv=None) -> int:
-    """Build the datasets asked for into ``--out``; print and write their summary; 0."""
+    """Build the datasets asked for into ``--out``; print and write their summary; 0.
+
+    Every argument and ``OUT/datasets.json`` are checked before any build (exit code 2).
+    Each dataset is built in a staging folder beside its place and renamed into it when
+    complete (``agents.datasets.staging``); ``datasets.json`` is rewritten atomically after
+    each.  A killed build leaves the old dataset; the next run removes its leftovers.
+    """
     from agents.common.arguments import int_at_most, writable_dir
+    from agents.datasets import staging
 
     ap = argparse.ArgumentParser(prog="python -m agents.datasets", description=__doc__)
     ap.add_argument("--out", required=True, help="datasets root (MINARI_DATASETS_PATH)")
@@ -176,12 +196,18 @@ def main(argv=None) -> int:
         help=f"comma-separated ids or names; default all: {', '.join(SPECS)}",
     )
     ap.add_argument("--batch", type=int_at_most(1024), default=64, help="envs stepped together")
-    ap.add_argument("--overwrite", action="store_true", help="replace datasets that exist")
+    ap.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace datasets that exist (each only by a complete new one)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     chosen = list(SPECS.values())
-    if args.only:
+    if args.only is not None:
         want = [w.strip() for w in args.only.split(",") if w.strip()]
+        if not want:
+            ap.error(f"--only names no dataset ({args.only!r}); known: {', '.join(SPECS)}")
         by_name: dict[str, DatasetSpec] = {}
         for s in SPECS.values():
             by_name.setdefault(s.name if s.setting == "ideal" else f"realistic/{s.name}", s)
@@ -191,26 +217,35 @@ def main(argv=None) -> int:
                 f"--only: unknown {', '.join(unknown)}; known: {', '.join(SPECS)} "
                 f"(or names: {', '.join(by_name)})"
             )
-        chosen = [SPECS.get(w) or by_name[w] for w in want]
+        picked = [SPECS.get(w) or by_name[w] for w in want]
+        chosen = list({s.dataset_id: s for s in picked}.values())  # each once
     out = Path(args.out)
     if why := writable_dir(out):
         ap.error(f"--out: {why}")
-    out.mkdir(parents=True, exist_ok=True)
-    os.environ["MINARI_DATASETS_PATH"] = str(out.resolve())
+    summary_path = out / "datasets.json"
+    try:
+        summary = read_summary(summary_path)
+    except ValueError as e:
+        ap.error(f"--out: {e}; move it away or fix it")
+    for line in staging.remove_leftovers(out):
+        print(line)
     existing = [s.dataset_id for s in chosen if (out / s.dataset_id).exists()]
     if existing and not args.overwrite:
         ap.error(f"--out: {', '.join(existing)} exist in {out}; pass --overwrite to replace")
-    summary_path = out / "datasets.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    for s in chosen:
-        if (out / s.dataset_id).exists():
-            shutil.rmtree(out / s.dataset_id)
-        row = build(s, args.episodes, batch=args.batch, progress=not args.no_progress)
-        summary[s.dataset_id] = row
-        atomic_write_text(summary_path, json.dumps(summary, indent=1))
-        print(
-            f"{row['id']}: {row['episodes']} episodes, {row['steps']} steps in "
-            f"{row['seconds']} s; mean return {row['mean_return']:.2f}, time in zone "
-            f"{row['time_in_zone_pct']:.1f} %"
-        )
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        for s in chosen:
+            with staging.staged(out, s.dataset_id) as stage:
+                os.environ["MINARI_DATASETS_PATH"] = str(stage.path.resolve())
+                row = build(s, args.episodes, batch=args.batch, progress=not args.no_progress)
+                staging.install(stage)
+            summary[s.dataset_id] = row
+            atomic_write_text(summary_path, json.dumps(summary, indent=1))
+            print(
+                f"{row['id']}: {row['episodes']} episodes, {row['steps']} steps in "
+                f"{row['seconds']} s; mean return {row['mean_return']:.2f}, time in zone "
+                f"{row['time_in_zone_pct']:.1f} %"
+            )
+    finally:
+        os.environ["MINARI_DATASETS_PATH"] = str(out.resolve())  # where the datasets are
     return 0
