@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.datasets import build, staging
+from agents.datasets import build
 
 minari = pytest.importorskip("minari")
 
