@@ -208,8 +208,32 @@ def history_of(folder: Path) -> tuple[dict | None, str | None]:
     path = folder / HISTORY_FILE
     if not path.is_file():
         return None, None
-    hist = read_history(folder, ["time_in_zone_pct"])
+    try:
+        hist = read_history(folder, ["time_in_zone_pct"])
+    except RunError as e:  # names the file
+        raise CardError(str(e)) from None
     return hist, hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def train_stats(folder: Path) -> dict:
+    """``folder/train_stats.json``, the run's training record; ``CardError`` naming it."""
+    path = folder / "train_stats.json"
+    try:
+        stats = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise CardError(
+            f"{path} is not a readable training record ({type(e).__name__}: {e})"
+        ) from None
+    if not isinstance(stats, dict):
+        raise CardError(f"{path} is not a training record (a JSON object)")
+    # What a card quotes: an RL run's steps and rate, or a DAgger run's rounds.
+    need = (
+        ("seconds", "rounds") if "rounds" in stats else ("seconds", "timesteps", "steps_per_second")
+    )
+    bad = [k for k in need if not isinstance(stats.get(k), list if k == "rounds" else int | float)]
+    if bad:
+        raise CardError(f"{path}: {', '.join(bad)} missing or not of its kind")
+    return stats
 
 
 def read_run_folder(folder: Path, benches: list[Benchmark]) -> Run:
@@ -219,7 +243,7 @@ def read_run_folder(folder: Path, benches: list[Benchmark]) -> Run:
         info = read_run(model_set(folder / "model.zip"))
     except RunError as e:
         raise CardError(str(e)) from None
-    stats = json.loads((folder / "train_stats.json").read_text(encoding="utf-8"))
+    stats = train_stats(folder)
     rel = (folder / "model.zip").relative_to(PACKAGE_ROOT).as_posix()
     for bench in benches:
         label = bench.models().get(rel)
