@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
@@ -116,9 +115,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="docs/data/identification_trials.json")
     ap.add_argument("--scenarios", default="test", help="test, val or a scenario file")
     args = ap.parse_args(argv)
+    from servo_env.common.fileio import atomic_write_text, refuse_bad_outputs
+
+    refuse_bad_outputs(ap, {"--out": args.out})
     res = trial(args.scenarios)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(args.out, json.dumps(res, indent=1, sort_keys=True) + "\n")
     for setting in SETTINGS:
         for tuner in TUNERS:
             r = res[setting][tuner]

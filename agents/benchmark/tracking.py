@@ -300,6 +300,10 @@ def main(argv=None) -> int:
         if not (name and eq and Path(path).is_file()):
             ap.error(f"--learned: {item!r} is not NAME=PATH of an existing model file")
     out = Path(args.out)
+    from agents.common.arguments import writable_dir
+
+    if why := writable_dir(out):
+        ap.error(f"--out: {why}")
     out.mkdir(parents=True, exist_ok=True)
     base = {} if args.sensors == "ideal" else {"sensors": "rig"}
     setting = f"{args.sensors} sensors"

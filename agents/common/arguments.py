@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 import ast
 import math
-import os
-import tempfile
 from pathlib import Path
+
+from servo_env.common.fileio import probe_writable
 
 MAX_COUNT = 10**15  # no step count, seed or size of this project comes near it
 MAX_N_ENVS = 4096  # SB3's rollout buffer holds n_steps x n_envs frames in memory
@@ -95,8 +95,9 @@ class StoreDict(argparse.Action):
 def writable_dir(path: Path) -> str | None:
     """Why ``path`` cannot be a new output folder, or None.
 
-    Probes by creating a file in its nearest existing ancestor: ``os.access`` says yes to
-    root on read-only places.
+    Its nearest existing ancestor must be a folder in which a file can be made
+    (``servo_env.common.fileio.probe_writable``: ``os.access`` says yes to root on
+    read-only places and on ``/proc``).
     """
     p = path
     while not p.exists():
@@ -105,10 +106,6 @@ def writable_dir(path: Path) -> str | None:
         p = p.parent
     if not p.is_dir():
         return f"{path}: {p} is not a directory"
-    try:
-        fd, tmp = tempfile.mkstemp(dir=p, prefix=".servo-probe-")
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as e:
-        return f"{path}: cannot write in {p} ({e.strerror or e})"
+    if why := probe_writable(p):
+        return f"{path}: {why}"
     return None

@@ -201,6 +201,10 @@ def main(argv=None) -> int:
         ap.error("--optuna needs at least one --space")
     from ray import tune
 
+    from agents.common.arguments import writable_dir
+
+    if why := writable_dir(Path(args.out)):
+        ap.error(f"--out: {why}")
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if not ray.is_initialized():

@@ -69,6 +69,10 @@ def _main(argv, stop: StopOnSignal) -> int:
     out = Path(args.out)
     if model_set.model_set(out / "model.zip").exists:
         ap.error(f"--out {out} already holds a model; choose a new folder")
+    from agents.common.arguments import writable_dir
+
+    if why := writable_dir(out):
+        ap.error(f"--out: {why}")
     try:
         path = Path(args.conf_file) if args.conf_file else None
         from agents.learning.rl import load_hyperparams

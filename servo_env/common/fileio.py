@@ -117,11 +117,29 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "
         tmp.write_text(text, encoding=encoding)
 
 
+def probe_writable(directory: str | os.PathLike[str]) -> str | None:
+    """Why no file can be made in ``directory`` (``None`` if one can), by making one.
+
+    A temporary file is created there and removed at once: the one test that holds
+    where ``os.access`` says yes and the write fails (``/proc``, a read-only mount, which
+    ``os.access`` grants to root).  Every output check of the project goes through it.
+    """
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".servo-probe-")
+    except OSError as e:
+        return f"cannot write in {directory} ({e.strerror or e})"
+    os.close(fd)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)
+    return None
+
+
 def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     """Why ``path`` cannot be written (``None`` if it can), checked before any work.
 
-    The nearest existing ancestor must be a writable directory (missing ones are
-    created at write time), and ``path`` itself must not be a directory.
+    The nearest existing ancestor must be a directory in which a file can be made
+    (:func:`probe_writable`; missing ones are created at write time), and ``path``
+    itself must not be a directory.
     """
     path = Path(path)
     if path.is_dir():
@@ -131,9 +149,7 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
         parent = parent.parent
     if not parent.is_dir():
         return f"{parent} is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"{parent} is not writable"
-    return None
+    return probe_writable(parent)
 
 
 def figure_format_reason(path: str | os.PathLike[str]) -> str | None:

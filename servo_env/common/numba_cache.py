@@ -22,7 +22,7 @@ import hashlib
 import os
 from pathlib import Path
 
-from servo_env.common.fileio import atomic_write_text
+from servo_env.common.fileio import atomic_write_text, probe_writable
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPILED = ("model", "atlas")  # packages of servo_env with numba-compiled functions
@@ -68,7 +68,7 @@ def refresh(root: Path = ROOT, packages=COMPILED) -> list[Path]:
             cache.mkdir(exist_ok=True)  # a fresh tree: nothing to remove, the stamp to write
         except OSError:
             continue
-        if not os.access(cache, os.W_OK):
+        if probe_writable(cache):  # os.access says yes to root on read-only mounts
             continue
         for f in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
             with contextlib.suppress(FileNotFoundError):
