@@ -194,7 +194,7 @@ def resolve(raw: dict) -> Resolved:
         raw=raw,
         model_kwargs=hp,
         policy=str(raw.get("policy", "MlpPolicy")),
-        frame_stack=int(raw.get("frame_stack", 1) or 1),
+        frame_stack=_frame_stack(raw.get("frame_stack")),
         normalize=norm,
         env_kwargs=dict(env_kwargs),
         residual=residual,
@@ -211,13 +211,25 @@ def resolve(raw: dict) -> Resolved:
             ):
                 raise RunError(f"{key} must be an integer in [1, {MAX_COUNT:g}]; got {v!r}")
             setattr(out, key, int(v))
-    if out.frame_stack < 1:
-        raise RunError(f"frame_stack must be >= 1; got {out.frame_stack}")
     warm = raw.get("critic_warmup", 0)
     if isinstance(warm, bool) or not isinstance(warm, int) or not 0 <= warm <= 1000:
         raise RunError(f"critic_warmup must be an integer in [0, 1000] (rollouts); got {warm!r}")
     out.critic_warmup = warm
     return out
+
+
+MAX_FRAME_STACK = 64  # 6.4 s of observations; the runs stack 4
+
+
+def _frame_stack(v) -> int:
+    """``frame_stack`` as an int in ``[1, MAX_FRAME_STACK]``; absent, null or 0: 1 (zoo's)."""
+    if v is None or v == 0:
+        return 1
+    if isinstance(v, bool) or not isinstance(v, int | float) or v != v or v != int(v):
+        raise RunError(f"frame_stack must be an integer in [1, {MAX_FRAME_STACK}]; got {v!r}")
+    if not 1 <= v <= MAX_FRAME_STACK:
+        raise RunError(f"frame_stack must be an integer in [1, {MAX_FRAME_STACK}]; got {v!r}")
+    return int(v)
 
 
 def read_hyperparams(path, env_id: str = ENV_ID) -> dict:

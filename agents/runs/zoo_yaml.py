@@ -25,9 +25,26 @@ class _ZooLoader(yaml.SafeLoader):
 
 def _ordered_dict(loader, node):
     # ``!!python/object/apply:collections.OrderedDict`` holds [[[key, value], ...]]
+    if not isinstance(node, yaml.SequenceNode):
+        raise _malformed(node, "its value is not a sequence")
     seq = loader.construct_sequence(node, deep=True)
     pairs = seq[0] if seq else []
+    if len(seq) > 1 or not isinstance(pairs, list):
+        raise _malformed(node, "it holds no single list of pairs")
+    for pair in pairs:
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise _malformed(node, f"{pair!r} is not a [key, value] pair"[:200])
+        try:
+            hash(pair[0])
+        except TypeError:
+            raise _malformed(node, f"the key {pair[0]!r} is not a scalar"[:200]) from None
     return OrderedDict((k, v) for k, v in pairs)
+
+
+def _malformed(node, why: str) -> yaml.constructor.ConstructorError:
+    return yaml.constructor.ConstructorError(
+        None, None, f"a malformed OrderedDict tag: {why}", node.start_mark
+    )
 
 
 _ZooLoader.add_constructor(
