@@ -13,7 +13,8 @@ power loss) cannot, so each holds an advisory lock (``flock``) on ``.lock`` in i
 staging folder, and :func:`remove_leftovers`, called by every later run, clears the
 folders whose lock nobody holds: a dead build's ``.old`` dataset goes back into place
 if nothing took its place (the kill fell between the two renames), and the rest is
-removed.  (Where ``fcntl`` is missing, Windows, the leftovers stay.)
+removed.  (The lock is ``servo_env.common.fileio``'s, as for its temporary files; where
+there are no locks, Windows, the leftovers stay.)
 """
 
 from __future__ import annotations
@@ -22,21 +23,20 @@ import contextlib
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-try:
-    import fcntl
-except ImportError:  # Windows
-    fcntl = None  # type: ignore[assignment]
-
-from servo_env.common.fileio import atomic_write_text
+from servo_env.common.fileio import LOCKS, atomic_write_text, try_lock
 
 PREFIX = ".build-"
 LOCK = ".lock"
 TARGET = ".target"  # the dataset id the folder builds, for remove_leftovers
 OLD = ".old"
+# A folder without its lock is a build killed in the instant between making the folder
+# and its lock file -- or one being made right now: it is cleared only once this old.
+LOCKLESS_AGE_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -65,8 +65,7 @@ def staged(root: Path, dataset_id: str) -> Iterator[Stage]:
     try:
         fd = os.open(path / LOCK, os.O_CREAT | os.O_RDWR, 0o600)
         try:
-            if fcntl is not None:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            try_lock(fd)  # a new file: nobody else holds it
             (path / TARGET).write_text(dataset_id, encoding="utf-8")
             yield Stage(root, path, dataset_id)
         finally:
@@ -103,7 +102,7 @@ def remove_leftovers(root: Path) -> list[str]:
     A folder whose lock a live build holds is left alone.
     """
     done: list[str] = []
-    if fcntl is None or not root.is_dir():
+    if not LOCKS or not root.is_dir():
         return done
     for path in sorted(root.glob(f"{PREFIX}*")):
         if not path.is_dir():
@@ -111,19 +110,16 @@ def remove_leftovers(root: Path) -> list[str]:
         try:
             fd = os.open(path / LOCK, os.O_RDWR)
         except FileNotFoundError:
-            fd = None  # killed before its lock existed: nobody builds here
+            if time.time() - path.stat().st_mtime > LOCKLESS_AGE_S:
+                done += _clear(root, path)
+            continue
         except OSError:
             continue
         try:
-            if fd is not None:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            continue  # a live build holds it
-        else:
-            done += _clear(root, path)
+            if try_lock(fd):  # else a live build holds it
+                done += _clear(root, path)
         finally:
-            if fd is not None:
-                os.close(fd)
+            os.close(fd)
     return done
 
 

@@ -29,6 +29,8 @@ try:
 except ImportError:  # Windows
     fcntl = None  # type: ignore[assignment]
 
+LOCKS = fcntl is not None  # advisory locks exist here (not on Windows)
+
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> Iterator[Path]:
@@ -45,7 +47,7 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=sfx, dir=path.parent)
     tmp = Path(tmp_name)
     try:
-        _lock(fd)
+        try_lock(fd)  # a fresh file: nobody else holds it
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
@@ -61,9 +63,20 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
         os.close(fd)  # releases the lock
 
 
-def _lock(fd: int) -> None:
-    if fcntl is not None:
+def try_lock(fd: int) -> bool:
+    """Take the exclusive advisory lock (``flock``) of the open file ``fd``, not waiting.
+
+    True if taken, False if another process holds it.  The lock goes when ``fd`` is
+    closed or its process dies, however it dies: a lock nobody holds marks the file of
+    a writer that is gone.  Where there are no locks (:data:`LOCKS` false) it is True.
+    """
+    if fcntl is None:
+        return True
+    try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
 
 
 def remove_dead_temporaries(path: str | os.PathLike[str], suffix: str | None = None) -> int:
@@ -90,13 +103,10 @@ def remove_dead_temporaries(path: str | os.PathLike[str], suffix: str | None = N
         except OSError:
             continue
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            continue  # a live writer holds it
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(entry.path)
-                removed += 1
+            if try_lock(fd):  # else a live writer holds it
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(entry.path)
+                    removed += 1
         finally:
             os.close(fd)
     return removed
