@@ -7,8 +7,8 @@ malformed ``datasets.json`` was a traceback, sometimes after the build; ``--only
 built nothing and exited 0.
 
 The old dataset is 2 episodes of the ``random`` tuner (about 2 s, shared by the module);
-a rebuild is killed by SIGKILL in a subprocess at two points (mid-write, and between the
-renames that swap the new dataset in), about 8 s each with its imports, hence ``slow``.
+a rebuild of 3 episodes is killed by SIGKILL in a forked child at two points (mid-write,
+and between the renames that swap the new dataset in), about a second each.
 """
 
 from __future__ import annotations
@@ -16,19 +16,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import subprocess
-import sys
-import textwrap
+import signal
 from pathlib import Path
 
 import pytest
 
-from agents.datasets import build
+from agents.datasets import build, staging
 
 minari = pytest.importorskip("minari")
 
 RANDOM = "servo_env/ServoTuning/random-v0"
-ROOT = Path(__file__).resolve().parents[1]
 ARGV = ["--episodes", "2", "--batch", "2", "--only", "random", "--no-progress"]
 
 
@@ -64,42 +61,52 @@ def _exit_code(argv) -> int:
     return int(e.value.code)
 
 
-KILL_MID_WRITE = """
+def _kill_mid_write():
+    """Die just after Minari wrote the new dataset's metadata (``total_episodes`` 0)."""
     import minari.dataset.minari_storage as ms
+
     real = ms.MinariStorage.update_metadata
-    def update_metadata(self, *a, **k):  # Minari's metadata, total_episodes 0, then die
+
+    def update_metadata(self, *a, **k):
         real(self, *a, **k)
         os.kill(os.getpid(), signal.SIGKILL)
+
     ms.MinariStorage.update_metadata = update_metadata
-"""
-KILL_BETWEEN_RENAMES = """
+
+
+def _kill_between_renames():
+    """Die with the old dataset moved aside and the new one not yet in its place."""
     real = os.replace
-    def replace(src, dst):  # the old dataset moved aside, the new one not yet in: die
+
+    def replace(src, dst):
         real(src, dst)
         if str(dst).endswith(staging.OLD):
             os.kill(os.getpid(), signal.SIGKILL)
+
     os.replace = replace
-"""
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("kill", [KILL_MID_WRITE, KILL_BETWEEN_RENAMES], ids=["write", "swap"])
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the kill is a forked child's")
+@pytest.mark.parametrize("kill", [_kill_mid_write, _kill_between_renames], ids=["write", "swap"])
 def test_a_killed_rebuild_keeps_the_old_dataset_and_the_next_run_clears_up(root, kill, capsys):
     summary = (root / "datasets.json").read_text()
     argv = ["--out", str(root), *ARGV, "--overwrite", "--episodes", "3"]
-    script = "import os, signal\nfrom agents.datasets import build, staging\n"
-    script += textwrap.dedent(kill) + f"build.main({argv!r})\n"
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, timeout=300
-    )
-    assert proc.returncode == -9, proc.stderr.decode()[-2000:]
+    pid = os.fork()  # a child with this process's imports, killed by SIGKILL mid-rebuild
+    if pid == 0:
+        try:
+            kill()
+            build.main(argv)
+        finally:
+            os._exit(3)  # only if the kill did not come: never back into pytest
+    _, status = os.waitpid(pid, 0)
+    assert os.WIFSIGNALED(status), f"the child exited with {os.waitstatus_to_exitcode(status)}"
+    assert os.WTERMSIG(status) == signal.SIGKILL
     assert list(root.glob(".build-*"))  # the dead build's staging folder
     # The next run clears it up (here one that then refuses: the dataset exists).
     assert _exit_code(["--out", str(root), *ARGV]) == 2
     out = capsys.readouterr().out
     assert "removed .build-" in out
-    assert ("restored " + RANDOM in out) == (kill is KILL_BETWEEN_RENAMES)
+    assert ("restored " + RANDOM in out) == (kill is _kill_between_renames)
     assert not list(root.glob(".build-*"))
     assert _episodes(root) == 2  # the old dataset, whole
     assert (root / "datasets.json").read_text() == summary
