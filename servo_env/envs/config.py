@@ -134,7 +134,8 @@ class EnvConfig:
     waveform : with ``"random"``/``"nominal"``: ``"sine"`` (default), ``"square"``,
         ``"two_step"`` or a tuple to draw from.
     frequency : with ``"random"``/``"nominal"``: input ``w*``, a number or a
-        ``(min, max)`` pair drawn log-uniformly, within [0.001, 100]; default (0.2, 1.0).
+        ``(min, max)`` pair drawn log-uniformly, within [0.001, 10] (``model.signals.W_MIN``,
+        ``W_MAX``); default (0.2, 1.0).
     reward : ``"zone_margin"`` (default), ``"gain_subject_to_peak"`` or a
         ``reward.RewardFunction``.
     x0_range : ``(min, max)`` of the metering orifice ``x0``, ``0 < min < max``,
