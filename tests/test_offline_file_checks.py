@@ -60,7 +60,9 @@ CASES = {
     "complex obs_mean": (_complex_mean, "obs_mean must be a 1-D tensor of real floats"),
     "nan obs_mean": (_nan_mean, "obs_mean holds NaN or inf"),
     "no policy": (_no_policy, "policy must be a dict of tensors"),
-    "other hidden": (_other_hidden, "policy does not fit hidden [64, 64]"),
+    "other hidden": (_other_hidden, "policy does not fit hidden [64, 64] and obs_mean's 264"),
+    # 4.3e9 weights if the network were built before its shapes were compared
+    "huge hidden": (lambda s: {**s, "hidden": [65536, 65536]}, "policy does not fit hidden"),
     "algo": (lambda s: {**s, "algo": "ppo"}, "algo must be 'bc' or 'iql'"),
     "steps": (lambda s: {**s, "steps": "many"}, "steps must be a number >= 0"),
     "bare tensor": (lambda s: s["obs_mean"], "holds a Tensor, not a tuner's dict"),

@@ -199,7 +199,8 @@ def check_saved(saved: object) -> dict:
     ``frames`` an integer in ``[1, MAX_FRAMES]``; ``hidden`` a non-empty list of widths;
     ``obs_mean`` and ``obs_std`` 1-D tensors of real, finite floats of one length, a
     multiple of ``frames``, with ``obs_std > 0`` (the policy divides by it); ``policy``
-    the state of the MLP those give, every tensor finite; ``episodes``, ``steps`` and
+    the state of the MLP those give (every name and shape, checked before the MLP is
+    built), every tensor finite; ``episodes``, ``steps`` and
     ``seconds`` numbers.  The frame's width against an env's is
     :meth:`OfflinePolicy.check_frame`.
     """
@@ -240,6 +241,18 @@ def check_saved(saved: object) -> dict:
     ]
     if bad:
         raise ValueError(f"policy: {bad[0]} is not a tensor of finite real floats")
+    # The shapes mlp(len(mean), 2, hidden) has, compared before that network is built.
+    want, n_in = {}, len(mean)
+    for i, h in enumerate([*hidden, 2]):
+        want |= {f"{2 * i}.weight": (h, n_in), f"{2 * i}.bias": (h,)}
+        n_in = h
+    have = {k: tuple(t.shape) for k, t in state.items()}
+    if have != want:
+        diff = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
+        raise ValueError(
+            f"policy does not fit hidden {list(hidden)} and obs_mean's {len(mean)} values: "
+            f"{', '.join(f'{k} {have.get(k)} (wants {want.get(k)})' for k in diff[:4])}"
+        )
     for key in _META:
         v = saved.get(key)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
@@ -260,10 +273,7 @@ class OfflinePolicy:
         self.std = saved["obs_std"].numpy()
         d = len(self.mean)
         self.pi = mlp(d, 2, tuple(saved["hidden"]), out=nn.Tanh())
-        try:
-            self.pi.load_state_dict(saved["policy"])
-        except RuntimeError as e:  # torch's report of the names and shapes that differ
-            raise ValueError(f"policy does not fit hidden {saved['hidden']}: {e}") from None
+        self.pi.load_state_dict(saved["policy"])  # its names and shapes: check_saved
         self.pi.eval()
         self.path = path
         self.algo = str(saved["algo"])
