@@ -242,7 +242,8 @@ def check_saved(saved: object) -> dict:
     if bad:
         raise ValueError(f"policy: {bad[0]} is not a tensor of finite real floats")
     # The shapes mlp(len(mean), 2, hidden) has, compared before that network is built.
-    want, n_in = {}, len(mean)
+    want: dict[str, tuple[int, ...]] = {}
+    n_in = len(mean)
     for i, h in enumerate([*hidden, 2]):
         want |= {f"{2 * i}.weight": (h, n_in), f"{2 * i}.bias": (h,)}
         n_in = h
