@@ -29,6 +29,8 @@ try:
 except ImportError:  # Windows
     fcntl = None  # type: ignore[assignment]
 
+LOCKS = fcntl is not None  # advisory locks exist here (not on Windows)
+
 
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> Iterator[Path]:
@@ -45,7 +47,7 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=sfx, dir=path.parent)
     tmp = Path(tmp_name)
     try:
-        _lock(fd)
+        try_lock(fd)  # a fresh file: nobody else holds it
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
@@ -61,9 +63,20 @@ def atomic_write(path: str | os.PathLike[str], *, suffix: str | None = None) -> 
         os.close(fd)  # releases the lock
 
 
-def _lock(fd: int) -> None:
-    if fcntl is not None:
+def try_lock(fd: int) -> bool:
+    """Take the exclusive advisory lock (``flock``) of the open file ``fd``, not waiting.
+
+    True if taken, False if another process holds it.  The lock goes when ``fd`` is
+    closed or its process dies, however it dies: a lock nobody holds marks the file of
+    a writer that is gone.  Where there are no locks (:data:`LOCKS` false) it is True.
+    """
+    if fcntl is None:
+        return True
+    try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
 
 
 def remove_dead_temporaries(path: str | os.PathLike[str], suffix: str | None = None) -> int:
@@ -90,13 +103,10 @@ def remove_dead_temporaries(path: str | os.PathLike[str], suffix: str | None = N
         except OSError:
             continue
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            continue  # a live writer holds it
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(entry.path)
-                removed += 1
+            if try_lock(fd):  # else a live writer holds it
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(entry.path)
+                    removed += 1
         finally:
             os.close(fd)
     return removed
@@ -117,11 +127,29 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, encoding: str = "
         tmp.write_text(text, encoding=encoding)
 
 
+def probe_writable(directory: str | os.PathLike[str]) -> str | None:
+    """Why no file can be made in ``directory`` (``None`` if one can), by making one.
+
+    A temporary file is created there and removed at once: the one test that holds
+    where ``os.access`` says yes and the write fails (``/proc``, a read-only mount, which
+    ``os.access`` grants to root).  Every output check of the project goes through it.
+    """
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".servo-probe-")
+    except OSError as e:
+        return f"cannot write in {directory} ({e.strerror or e})"
+    os.close(fd)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)
+    return None
+
+
 def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
     """Why ``path`` cannot be written (``None`` if it can), checked before any work.
 
-    The nearest existing ancestor must be a writable directory (missing ones are
-    created at write time), and ``path`` itself must not be a directory.
+    The nearest existing ancestor must be a directory in which a file can be made
+    (:func:`probe_writable`; missing ones are created at write time), and ``path``
+    itself must not be a directory.
     """
     path = Path(path)
     if path.is_dir():
@@ -131,9 +159,7 @@ def unwritable_reason(path: str | os.PathLike[str]) -> str | None:
         parent = parent.parent
     if not parent.is_dir():
         return f"{parent} is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"{parent} is not writable"
-    return None
+    return probe_writable(parent)
 
 
 def figure_format_reason(path: str | os.PathLike[str]) -> str | None:
