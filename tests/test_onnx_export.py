@@ -23,7 +23,7 @@ import pytest
 from agents.export import __main__ as cli
 from agents.export.graph import ControllerGraph, refusal
 from agents.export.onnx_file import GRAPH, SIDECAR, export
-from agents.export.record import raw_env, record
+from agents.export.record import record
 from agents.learning.rl import LearnedPolicy
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -231,23 +231,19 @@ def test_zoo_order_normalise_then_stack(ppo_s1, tmp_path):
     normalised zeros), and the graph must too.
     """
     import dataclasses
-    import pickle
 
-    from gymnasium import spaces
-    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from agents.runs.statistics import read_stats
 
     policy, _, _ = ppo_s1
-    with open(policy.checked.ms.vecnormalize, "rb") as fh:  # a copy of the statistics
-        vn = pickle.load(fh)
+    stats = read_stats(policy.checked.ms.vecnormalize)  # a copy of the statistics
     f = policy.model.observation_space.shape[0] // policy.frame_stack
-    rms = RunningMeanStd(shape=(f,))
-    rms.mean, rms.var = vn.obs_rms.mean[-f:].copy(), vn.obs_rms.var[-f:].copy()
-    vn.obs_rms, vn.observation_space = rms, spaces.Box(-10.0, 10.0, (f,), np.float32)
-    vn.set_venv(raw_env(policy, 1))  # SB3 saves a VecNormalize that has its env
-    vn.save(str(tmp_path / "vecnormalize.pkl"))
-    ms = dataclasses.replace(policy.checked.ms, vecnormalize=tmp_path / "vecnormalize.pkl")
+    one = dataclasses.replace(
+        stats, obs_mean=stats.obs_mean[-f:].copy(), obs_var=stats.obs_var[-f:].copy()
+    )
+    one.save(tmp_path / "vecnormalize.npz")
+    ms = dataclasses.replace(policy.checked.ms, vecnormalize=tmp_path / "vecnormalize.npz")
     zoo = LearnedPolicy(
-        policy.model, dataclasses.replace(policy.checked, ms=ms, vecnormalize=vn), "ppo"
+        policy.model, dataclasses.replace(policy.checked, ms=ms, vecnormalize=one), "ppo"
     )
     graph = ControllerGraph.of(zoo)
     assert not graph.stack_first

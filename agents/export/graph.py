@@ -11,8 +11,8 @@ exports as one graph::
     a      = low + (tanh(mu(x)) + 1) / 2 (high - low)              SAC: its squashed mean
 
 ``F`` is one frame's size, ``k`` the run's ``frame_stack``, ``mean``, ``var``, ``eps``
-and ``c`` the run's ``VecNormalize`` statistics (``obs_rms.mean``, ``obs_rms.var``,
-``epsilon``, ``clip_obs``), in float64 as ``VecNormalize.normalize_obs`` computes
+and ``c`` the run's ``VecNormalize`` statistics (``vecnormalize.npz``'s ``obs_mean``,
+``obs_var``, ``epsilon``, ``clip_obs``), in float64 as ``VecNormalize.normalize_obs`` computes
 before its cast to float32.  ``(low, high)`` is the action box; SB3's ``predict`` clips
 PPO's actions to it and unscales SAC's.  The caller holds the stack: zeros at an
 episode's start (as ``VecFrameStack`` fills it on reset), ``stack'`` fed back at the
@@ -75,18 +75,14 @@ def refusal(policy: LearnedPolicy) -> str | None:
 
 
 def _obs_rms(policy: LearnedPolicy):
-    """The run's ``VecNormalize`` observation statistics, ``None`` if it normalises none.
+    """The run's ``VecNormalize`` statistics, ``None`` if it normalises no observations.
 
-    ``ValueError`` if they are a dict's (not this env's observations).
+    An ``agents.runs.statistics.NormStats``: one array's, the only kind a run folder holds.
     """
-    from stable_baselines3.common.running_mean_std import RunningMeanStd
-
     stats = policy.checked.vecnormalize
     if stats is None or not stats.norm_obs:
         return None
-    if not isinstance(stats.obs_rms, RunningMeanStd):
-        raise ValueError(f"{policy.checked.ms.vecnormalize} normalises a dict of observations")
-    return stats.obs_rms
+    return stats
 
 
 def stacks_first(policy: LearnedPolicy, frame: int) -> bool:
@@ -99,7 +95,7 @@ def stacks_first(policy: LearnedPolicy, frame: int) -> bool:
     rms, k = _obs_rms(policy), policy.frame_stack
     if rms is None:
         return True
-    dim = int(np.shape(rms.mean)[-1])
+    dim = rms.dim
     if dim not in (frame, k * frame):
         raise ValueError(
             f"{policy.checked.ms.vecnormalize} normalises {dim} values; the policy reads "
@@ -158,8 +154,8 @@ class ControllerGraph(torch.nn.Module):
         mean = std = None
         clip_obs = np.inf
         if stats is not None and rms is not None:
-            mean = np.asarray(rms.mean, dtype=np.float64)
-            std = np.sqrt(np.asarray(rms.var, dtype=np.float64) + stats.epsilon)
+            mean = np.asarray(rms.obs_mean, dtype=np.float64)
+            std = np.sqrt(np.asarray(rms.obs_var, dtype=np.float64) + stats.epsilon)
             clip_obs = float(stats.clip_obs)
         box = model.action_space
         actor = _Actor(model.policy, policy.algo).eval()
