@@ -1,0 +1,1 @@
+"""JAX twin (in progress)."""
