@@ -1,0 +1,120 @@
+"""The atlas's tensor-product B-splines evaluated in JAX: the reward's lookup.
+
+The JAX twin of ``servo_env.atlas.lookup.AtlasLookup``: the gain advantage ``A`` and
+the peak margin ``B = P_c - P`` of the atlas's own interpolant
+(``atlas.interpolant.AtlasInterpolant``: its knots, coefficients and degrees, nothing
+refitted), at coordinates ``(log x0, p_r, v_off, v_amp / v_off, t_l, T)`` clipped onto
+the grid exactly as ``AtlasLookup`` clips them (its ``lo``, ``hi``).  Per axis of
+degree ``k`` the knot interval ``j`` with ``t_j <= x < t_{j+1}`` (``k <= j <= len(t) -
+k - 2``) and the ``k + 1`` non-zero basis values come from de Boor's recursion, as in
+``lookup._tensor_bspline``::
+
+    F(x) = sum_{r_1..r_d} C[j_1 - k_1 + r_1, ..., j_d - k_d + r_d] B_1[r_1] ... B_d[r_d]
+
+the coefficient block cut out by ``lax.dynamic_slice`` and contracted one axis at a
+time.  The two agree to rounding (``tests/test_jax_twin.py``: 1e-9 dB).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from servo_env.atlas.lookup import FIELD_INDEX, AtlasLookup
+from servo_env.atlas.interpolant import TensorSpline
+
+
+def _basis(x, t, k: int, n_knots: int):
+    """``(j - k, [B_{j-k}(x), ..., B_j(x)])`` of degree ``k`` on knots ``t`` (``x`` in range)."""
+    j = jnp.clip(jnp.searchsorted(t, x, side="right") - 1, k, n_knots - k - 2)
+    b = [jnp.ones_like(x)]
+    left = [None] * (k + 1)
+    right = [None] * (k + 1)
+    for q in range(1, k + 1):
+        left[q] = x - t[j + 1 - q]
+        right[q] = t[j + q] - x
+        saved = jnp.zeros_like(x)
+        nb = []
+        for r in range(q):
+            temp = b[r] / (right[r + 1] + left[q - r])
+            nb.append(saved + right[r + 1] * temp)
+            saved = left[q - r] * temp
+        nb.append(saved)
+        b = nb
+    return j - k, jnp.stack(b)
+
+
+def evaluate(knots, coef, degrees, x):
+    """``F(x)`` ``(f,)`` of a tensor spline at one point ``x`` ``(d,)`` inside its box."""
+    starts, bases = [], []
+    for a, (t, k) in enumerate(zip(knots, degrees, strict=True)):
+        s, b = _basis(x[a], t, k, t.shape[0])
+        starts.append(s)
+        bases.append(b)
+    sizes = (*(k + 1 for k in degrees), coef.shape[-1])
+    block = jax.lax.dynamic_slice(coef, (*starts, jnp.zeros((), starts[0].dtype)), sizes)
+    for b in bases:
+        block = jnp.tensordot(b, block, axes=(0, 0))
+    return block
+
+
+class JaxAtlasLookup:
+    """``A`` and ``B`` (dB) of an atlas in JAX (module docstring); built from an ``AtlasLookup``.
+
+    :meth:`arrays` gives the splines' arrays (for ``EnvParams``, in a dtype);
+    :meth:`__call__` evaluates them at one query.
+    """
+
+    def __init__(self, lookup: AtlasLookup):
+        if not lookup.fast:
+            raise ValueError(
+                "the atlas has no tensor-spline interpolant that AtlasLookup evaluates "
+                "directly; the JAX twin needs one"
+            )
+        interp = lookup.atlas.interpolant
+        self.degrees = tuple(int(k) for k in interp.tuning.degrees)
+        self.ref_degrees = tuple(int(k) for k in interp.reference.degrees)
+        self._main = self._pack(interp.tuning, FIELD_INDEX)
+        self._ref = self._pack(interp.reference, (1,))  # P_c
+        self.lo, self.hi = np.asarray(lookup.lo), np.asarray(lookup.hi)
+
+    @staticmethod
+    def _pack(spline: TensorSpline, columns) -> tuple:
+        c = np.asarray(spline.coefficients, dtype=float)[..., list(columns)]
+        return tuple(np.asarray(t, dtype=float) for t in spline.knots), c
+
+    def arrays(self, dtype) -> dict:
+        """The knots, coefficients and clipping box, as ``jnp`` arrays of ``dtype``."""
+
+        def conv(v):
+            return jnp.asarray(v, dtype=dtype)
+
+        return {
+            "knots": tuple(conv(t) for t in self._main[0]),
+            "coef": conv(self._main[1]),
+            "ref_knots": tuple(conv(t) for t in self._ref[0]),
+            "ref_coef": conv(self._ref[1]),
+            "lo": conv(self.lo),
+            "hi": conv(self.hi),
+        }
+
+    def __call__(self, arr: dict, x0, p_r, v_off, v_amp, t_l, temperature):
+        """``(A, B)`` at one query; ``arr`` from :meth:`arrays`."""
+        tiny = jnp.finfo(jnp.asarray(v_off).dtype).tiny
+        lo, hi = arr["lo"], arr["hi"]
+        cols = jnp.stack(
+            [
+                jnp.where(x0 > 0.0, jnp.log(jnp.where(x0 > 0.0, x0, 1.0)), lo[0]),
+                p_r,
+                v_off,
+                v_amp / jnp.maximum(v_off, tiny),
+                t_l,
+                temperature,
+            ]
+        )
+        cols = jnp.clip(cols, lo, hi)
+        main = evaluate(arr["knots"], arr["coef"], self.degrees, cols)
+        ref = evaluate(arr["ref_knots"], arr["ref_coef"], self.ref_degrees, cols[2:])
+        # column 1 of the tuning spline is -P: B = P_c + (-P)
+        return main[0], ref[0] + main[1]
