@@ -127,6 +127,7 @@ class EnvParams:
     p_r_range: jax.Array
     relief_sag: jax.Array
     step_limits: jax.Array
+    rate_limited: jax.Array
     noise_scale: jax.Array
     ripple: jax.Array
     clip: jax.Array
@@ -188,9 +189,6 @@ class ServoTuning:
         self.dt = float(core.dt)
         self.dt_star = float(core.dt_star)
         self.rtol, self.atol = float(cfg.rtol), float(cfg.atol)
-        self.rate_limited = core.rate is not None
-        self.noisy = core.sensors.noisy
-        self.ripple_on = core.sensors.ripple > 0
         self.ripple_order = int(core.sensors.ripple_order)
         self.reward_kind = reward.name
         self.initial_tuning = cfg.initial_tuning
@@ -199,6 +197,34 @@ class ServoTuning:
         self.obs_dim = core.obs_dim
         self.lookup = JaxAtlasLookup(core.lookup)
         self._bank = self._scenario_bank(n_scenarios, scenario_seed)
+        # What the traced functions depend on besides their arguments.  Envs that agree on
+        # it share compiled code (jit keys its cache on the static env's hash): the ideal
+        # and the realistic setting differ only in EnvParams (sensor figures, rate limits).
+        self._static = (
+            self.m,
+            self.horizon,
+            self.dt,
+            self.dt_star,
+            self.rtol,
+            self.atol,
+            self.ripple_order,
+            self.reward_kind,
+            self.initial_tuning == "random",
+            self.observe_temperature,
+            self.switching,
+            self.obs_dim,
+            self.dtype,
+            self.lookup.degrees,
+            self.lookup.ref_degrees,
+        )
+
+    def __hash__(self) -> int:
+        """The hash of the static configuration (what the traced functions close over)."""
+        return hash(self._static)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal static configurations trace to the same functions."""
+        return isinstance(other, ServoTuning) and self._static == other._static
 
     # ------------------------------------------------------------------ set-up (host)
     def _scenario_bank(self, n: int, seed: int) -> list[Scenario]:
@@ -243,6 +269,7 @@ class ServoTuning:
             p_r_range=a(amap.p_r_range),
             relief_sag=a(amap.relief_sag),
             step_limits=a(lim),
+            rate_limited=jnp.asarray(core.rate is not None),
             noise_scale=a([sens.speed_noise, sens.pressure_noise, sens.pressure_noise]),
             ripple=a(sens.ripple),
             clip=a(reward.clip),
@@ -335,17 +362,15 @@ class ServoTuning:
         ts = (state.t + offsets).at[-1].set(state.t + m * (dts / m))
         cmd = jax.vmap(command, in_axes=(0, None))(ts, inp)
         readings = samples[:, jnp.array([PHI, P1, P2])]
-        angle = state.angle
-        if self.ripple_on:
-            both = jnp.concatenate([state.y[PHI][None], samples[:, PHI]])
-            inc = 0.5 * (both[1:] + both[:-1]) * (SHAFT_RATE * (dts / m))
-            theta = angle + jnp.cumsum(inc)
-            angle = jnp.mod(theta[-1], 2 * np.pi)
-            readings = readings.at[:, 0].multiply(
-                1.0 + p.ripple * jnp.sin(self.ripple_order * theta)
-            )
-        if self.noisy:
-            readings = readings + noise * p.noise_scale
+        # The sensors' figures are EnvParams, so that one compiled step serves the ideal
+        # and the rig's sensors; with ripple 0 and noise 0 the readings are the samples,
+        # bit for bit (x * 1.0, x + 0.0), and the angle stands, as in SensorModel.measure.
+        both = jnp.concatenate([state.y[PHI][None], samples[:, PHI]])
+        inc = 0.5 * (both[1:] + both[:-1]) * (SHAFT_RATE * (dts / m))
+        theta = state.angle + jnp.cumsum(inc)
+        angle = jnp.where(p.ripple > 0, jnp.mod(theta[-1], 2 * np.pi), state.angle)
+        readings = readings.at[:, 0].multiply(1.0 + p.ripple * jnp.sin(self.ripple_order * theta))
+        readings = readings + noise * p.noise_scale
         return y, aux, code, angle, self._encode(readings, cmd, row[C_TEMP], state, p)
 
     def _encode(self, readings, cmd, temperature, state, p):
@@ -367,6 +392,7 @@ class ServoTuning:
         return a, b, jnp.minimum(a, b)
 
     # ------------------------------------------------------------------ reset
+    @partial(jax.jit, static_argnums=(0,))
     def start(self, table, wave, u0, angle, noise, params: EnvParams):
         """A new episode of scenario ``(table, wave)`` from set-points ``u0`` and ``angle``.
 
@@ -444,6 +470,7 @@ class ServoTuning:
         return self._reset_to(key, params, jnp.asarray(table, self.dtype), jnp.asarray(wave))
 
     # ------------------------------------------------------------------ step
+    @partial(jax.jit, static_argnums=(0,))
     def step_with_noise(self, state: EnvState, action, noise, params: EnvParams):
         """One interval with the sensor noise ``noise`` ``(m, 3)`` given (module docstring).
 
@@ -454,13 +481,15 @@ class ServoTuning:
         a = jnp.asarray(action, self.dtype)
         ac = jnp.clip(a, -1.0, 1.0)
         nclip = jnp.sum(ac != a, dtype=jnp.int32)
-        if self.rate_limited:
-            lim = p.step_limits
-            x0 = state.x0 + jnp.clip(self._x0(ac[0], p) - state.x0, -lim[0], lim[0])
-            pr = state.p_r + jnp.clip(self._p_r(ac[1], p) - state.p_r, -lim[1], lim[1])
-            u = self._coordinates(x0, pr, p)
-        else:
-            x0, pr, u = self._x0(ac[0], p), self._p_r(ac[1], p), ac
+        # ActionMap.reach: without limits the set-points are the action's own
+        x0_a, pr_a = self._x0(ac[0], p), self._p_r(ac[1], p)
+        lim = p.step_limits
+        x0_l = state.x0 + jnp.clip(x0_a - state.x0, -lim[0], lim[0])
+        pr_l = state.p_r + jnp.clip(pr_a - state.p_r, -lim[1], lim[1])
+        limited = p.rate_limited
+        x0 = jnp.where(limited, x0_l, x0_a)
+        pr = jnp.where(limited, pr_l, pr_a)
+        u = jnp.where(limited, self._coordinates(x0_l, pr_l, p), ac)
         travel = 0.5 * jnp.sum(jnp.abs(u - state.u))
         k = state.k + 1
         row = state.table[jnp.minimum(k, state.table.shape[0] - 1)]

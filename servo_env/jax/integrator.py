@@ -38,6 +38,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from servo_env.jax.equations import rhs
 from servo_env.model.integrator import (
@@ -65,16 +66,6 @@ from servo_env.model.signals import IN_W
 # Steps (accepted or rejected) one call may take before it gives up with FAIL_STEP: a
 # traced loop needs a bound.  A default interval (t* 13.9 at w* <= 1) takes 50-60.
 MAX_STEPS = 20_000
-
-
-def _stage_sum(row: int, ks, upto: int):
-    """``sum_r A[row, r] k_r`` over ``r < upto``, zero coefficients skipped, in order."""
-    acc = None
-    for r in range(upto):
-        a = float(_A[row, r])
-        if a != 0.0:
-            acc = a * ks[r] if acc is None else acc + a * ks[r]
-    return acc
 
 
 def simulate(
@@ -107,6 +98,9 @@ def simulate(
     and ``aux_new`` are the inputs, unchanged.
     """
     dtype = y.dtype
+    a_tab = jnp.asarray(np.pad(_A, ((0, 0), (0, 1))), dtype)  # (7, 7): k_6 never feeds a stage
+    c_tab = jnp.asarray(_C, dtype)
+    e_tab = jnp.asarray(_E, dtype)
     dt = duration / m
     t_end = t0 + m * dt
     j_idx = jnp.arange(m)
@@ -148,19 +142,18 @@ def simulate(
     def body(c):
         t, h, yy, k_0, route, timer, h_aux, jn, samples, code, acc, rej = c
         h = jnp.where(t + h >= t_end, t_end - t, h)
-        ks = [k_0]
-        yt = yy
-        for s in range(1, 7):
-            yt = yy + h * _stage_sum(s, ks, s)
-            ks.append(rhs(t + float(_C[s]) * h, yt, prm, inp, route))
-        e = h * (
-            float(_E[0]) * ks[0]
-            + float(_E[2]) * ks[2]
-            + float(_E[3]) * ks[3]
-            + float(_E[4]) * ks[4]
-            + float(_E[5]) * ks[5]
-            + float(_E[6]) * ks[6]
-        )
+        # The six stages in a rolled loop (one traced rhs: XLA compiles it once); the
+        # rows of A are zero past the diagonal, and k holds zeros there.
+        k_all = jnp.zeros((7, yy.shape[0]), dtype).at[0].set(k_0)
+
+        def stage(s, carry):
+            k_all, _ = carry
+            yt = yy + h * (a_tab[s] @ k_all)
+            return k_all.at[s].set(rhs(t + c_tab[s] * h, yt, prm, inp, route)), yt
+
+        k_all, yt = jax.lax.fori_loop(1, 7, stage, (k_all, yy))
+        ks = [k_all[r] for r in range(7)]
+        e = h * (e_tab @ k_all)
         sc = atol + rtol * jnp.maximum(jnp.abs(yy), jnp.abs(yt))
         err = jnp.sqrt(jnp.mean((e / sc) ** 2))
         err = jnp.where(jnp.isfinite(err), err, 1e10)
