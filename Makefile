@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints-cpu.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster,docs,datasets]"
+	$(BIN)/pip install --quiet -c constraints-cpu.txt -e ".[rl,zoo,dev,cluster,docs,datasets,jax]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -118,7 +118,9 @@ def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run) -> dict:
             waves.append(w)
         p = envs[setting][1]
         for f in PER_SETTING:
-            lane_params[f].append(np.broadcast_to(getattr(p, f), (len(rec["u0"]), *np.shape(getattr(p, f)))))
+            lane_params[f].append(
+                np.broadcast_to(getattr(p, f), (len(rec["u0"]), *np.shape(getattr(p, f))))
+            )
     shared = envs["ideal"][1]
     params = shared.__class__(
         **{
@@ -130,7 +132,9 @@ def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run) -> dict:
             for f in fields(shared)
         }
     )
-    axes = shared.__class__(**{f.name: (0 if f.name in PER_SETTING else None) for f in fields(shared)})
+    axes = shared.__class__(
+        **{f.name: (0 if f.name in PER_SETTING else None) for f in fields(shared)}
+    )
 
     @jax.jit
     def run(tables, waves, u0, angle0, noise0, actions, noise, params):
@@ -146,7 +150,9 @@ def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run) -> dict:
         _, ys = jax.lax.scan(body, state, (jnp.swapaxes(actions, 0, 1), jnp.swapaxes(noise, 0, 1)))
         return obs0, *(jnp.swapaxes(v, 0, 1) for v in ys)
 
-    args = [np.stack(tables), np.stack(waves)] + [cat(k) for k in ("u0", "angle0", "noise0", "actions", "noise")]
+    args = [np.stack(tables), np.stack(waves)] + [
+        cat(k) for k in ("u0", "angle0", "noise0", "actions", "noise")
+    ]
     t0 = time.perf_counter()
     compiled = run.lower(*args, params).compile()
     t1 = time.perf_counter()

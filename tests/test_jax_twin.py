@@ -98,7 +98,9 @@ def test_spline_matches_atlas_lookup():
     pts = random_points(lookup.atlas, 200, np.random.default_rng(2))
     args = [np.asarray(pts[k], float) for k in QUERY_ARGS]
     # beyond every face of the grid: clipped, as AtlasLookup clips
-    args = [np.concatenate([a, a[:6] * f]) for a, f in zip(args, (0.1, 3, 0.5, 2, 3, 0.2), strict=True)]
+    args = [
+        np.concatenate([a, a[:6] * f]) for a, f in zip(args, (0.1, 3, 0.5, 2, 3, 0.2), strict=True)
+    ]
     ref = lookup(*args)
     a, b = jax.jit(jax.vmap(lambda *q: twin(twin.arrays(jnp.float64), *q)))(*args)
     np.testing.assert_allclose(np.asarray(a), ref[:, 0], rtol=0, atol=1e-9)
@@ -130,7 +132,9 @@ def test_integrator_takes_the_kernels_steps():
     # 0.25-0.7, the atlas's grid); a square edge or a zero crossing makes the step
     # sequence hinge on the last bit of the command (docs/jax.md)
     v_off = rng.uniform(0.1, 0.3, n)
-    inp = pack_input(n, v_off=v_off, v_amp=v_off * rng.uniform(0.25, 0.7, n), w=rng.uniform(0.2, 1.0, n))
+    inp = pack_input(
+        n, v_off=v_off, v_amp=v_off * rng.uniform(0.25, 0.7, n), w=rng.uniform(0.2, 1.0, n)
+    )
     st = PlantState(equilibrium(prm, v_off), t=0.0)  # at rest, as a reset starts
     y, aux, t = jnp.asarray(st.y), jnp.asarray(st.aux), jnp.asarray(st.t)
     step = jax.jit(
@@ -160,7 +164,9 @@ def test_equilibrium_matches_numba():
 
     rng = np.random.default_rng(4)
     n = 64
-    prm = pack_params(n, x0=np.exp(rng.uniform(np.log(0.05), np.log(1.5), n)), p_r=rng.uniform(0, 0.5, n))
+    prm = pack_params(
+        n, x0=np.exp(rng.uniform(np.log(0.05), np.log(1.5), n)), p_r=rng.uniform(0, 0.5, n)
+    )
     i = rng.uniform(0.0, 0.45, n)
     i[:4] = [0.0, 1e-4, -0.01, 0.45]
     ref = numba_equilibrium(prm, i, on_failure="closed_form")
@@ -213,11 +219,14 @@ def test_make_refuses_bad_options():
 
 
 def test_settings_share_one_compiled_program():
-    """The ideal and the realistic env are equal statically (one jit cache entry); a horizon is not."""
+    """The ideal and realistic envs are statically equal (one jit cache entry); horizons differ."""
     ideal, p_ideal = sj.make(n_scenarios=2)
     real, p_real = sj.make(n_scenarios=2, sensors="rig", rate_limits=(0.5, 0.2), relief_sag=0.06)
     other, _ = sj.make(n_scenarios=2, horizon=50)
-    assert ideal == real and hash(ideal) == hash(real)
+    assert ideal == real
+    assert hash(ideal) == hash(real)
     assert ideal != other
-    assert bool(p_real.rate_limited) and not bool(p_ideal.rate_limited)
-    assert float(p_real.ripple) > 0 and float(p_ideal.ripple) == 0
+    assert bool(p_real.rate_limited)
+    assert not bool(p_ideal.rate_limited)
+    assert float(p_real.ripple) > 0
+    assert float(p_ideal.ripple) == 0

@@ -6,7 +6,8 @@ An optional extra (``pip install servo-tune[jax]``)::
     import servo_env.jax as sj
     env, params = sj.make("servo_env/ServoTuning-v1")
     obs, state = env.reset(jax.random.key(0), params)
-    obs, state, reward, done, info = env.step(jax.random.key(1), state, env.action_space().sample(jax.random.key(2)), params)
+    action = env.action_space(params).sample(jax.random.key(1))
+    obs, state, reward, done, info = env.step(jax.random.key(2), state, action, params)
 
 ``make`` takes the numba env's options; ``env.reset(key, params, scenario=s)`` starts
 the ``Scenario`` the numba env takes as ``reset(options={"scenario": s})``.  float64 is

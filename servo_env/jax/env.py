@@ -176,11 +176,15 @@ class ServoTuning:
                 "the velocity loop (eps)"
             )
         reward = core.reward_fn
-        if type(reward) not in (ZoneMarginReward, GainSubjectToPeakReward):
+        # the shipped classes exactly: a subclass may pay something else
+        if not isinstance(reward, (ZoneMarginReward, GainSubjectToPeakReward)) or type(
+            reward
+        ) not in (ZoneMarginReward, GainSubjectToPeakReward):
             raise ValueError(
                 "reward must be 'zone_margin' or 'gain_subject_to_peak' (their shipped "
                 f"classes) for the JAX twin; got {type(reward).__name__}"
             )
+        self.reward = reward
         self.config: EnvConfig = cfg
         self.dtype = jnp.dtype(dtype)
         self.core = core
@@ -252,7 +256,7 @@ class ServoTuning:
         tables, waves = zip(*(self.scenario_arrays(sc) for sc in self._bank), strict=True)
         amap = core.actions
         lim = core.rate if core.rate is not None else (math.inf, math.inf)
-        reward = core.reward_fn
+        reward = self.reward
         it = cfg.initial_tuning
         u_init = amap.coordinates(*(NOMINAL_TUNING if isinstance(it, str) else it))
         sens = core.sensors
@@ -554,12 +558,12 @@ class ServoTuning:
 
     @partial(jax.jit, static_argnums=(0,))
     def step_env(self, key: jax.Array, state: EnvState, action, params: EnvParams):
-        """One interval, the sensor noise drawn from ``key``: ``(obs, state, reward, done, info)``."""
+        """One interval, its noise drawn from ``key``: ``(obs, state, reward, done, info)``."""
         return self.step_with_noise(state, action, self._noise(key), params)
 
     @partial(jax.jit, static_argnums=(0,))
     def step(self, key: jax.Array, state: EnvState, action, params: EnvParams):
-        """gymnax's auto-resetting step: ``step_env``, then ``reset_env`` where ``done``."""
+        """Gymnax's auto-resetting step: ``step_env``, then ``reset_env`` where ``done``."""
         k_step, k_reset = jax.random.split(key)
         obs_s, st_s, reward, done, info = self.step_env(k_step, state, action, params)
         obs_r, st_r = self.reset_env(k_reset, params)

@@ -81,7 +81,7 @@ def _newton(prm, inp, y, tol, enabled=True):
         return _residual(prm, inp, y.at[1:].set(z))
 
     def cond(c):
-        it, z, r = c
+        it, _z, r = c
         return jnp.asarray(enabled) & (it < MAX_ITER) & (jnp.max(jnp.abs(r)) > tol)
 
     def body(c):
@@ -92,7 +92,7 @@ def _newton(prm, inp, y, tol, enabled=True):
         n0 = jnp.max(jnp.abs(r))
 
         def bt_cond(b):
-            k, step, zt, rt = b
+            k, _step, _zt, rt = b
             return (k < 20) & (jnp.max(jnp.abs(rt)) >= n0)
 
         def bt_body(b):

@@ -132,12 +132,7 @@ def simulate(
     )
 
     def cond(c):
-        return (
-            jnp.asarray(enabled)
-            & (c[7] < m)
-            & (c[9] == FAIL_OK)
-            & (c[10] + c[11] < max_steps)
-        )
+        return jnp.asarray(enabled) & (c[7] < m) & (c[9] == FAIL_OK) & (c[10] + c[11] < max_steps)
 
     def body(c):
         t, h, yy, k_0, route, timer, h_aux, jn, samples, code, acc, rej = c
@@ -185,9 +180,7 @@ def simulate(
         )
         k_next = ks[6]
         if switching:
-            k_next = jnp.where(
-                moved | switch, rhs(t_new, yn, prm, inp, route_new), k_next
-            )
+            k_next = jnp.where(moved | switch, rhs(t_new, yn, prm, inp, route_new), k_next)
         fac = jnp.where(err > 1e-10, 0.9 * err**-0.2, 5.0)
         h_next = h * jnp.minimum(5.0, jnp.maximum(0.2, fac))
         code_new = jnp.where(ok, code, jnp.where(h_rej < hmin, FAIL_STEP, code))
@@ -213,5 +206,7 @@ def simulate(
         (code == FAIL_OK) & ~jnp.all(jnp.isfinite(y_new)), FAIL_NONFINITE, code
     ).astype(jnp.int32)
     good = code == FAIL_OK
-    aux_new = jnp.where(good, aux.at[A_ROUTE].set(route).at[A_TIMER].set(timer).at[A_H].set(h_aux), aux)
+    aux_new = jnp.where(
+        good, aux.at[A_ROUTE].set(route).at[A_TIMER].set(timer).at[A_H].set(h_aux), aux
+    )
     return jnp.where(good, y_new, y), aux_new, samples, code, acc, rej

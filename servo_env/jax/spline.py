@@ -21,19 +21,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from servo_env.atlas.lookup import FIELD_INDEX, AtlasLookup
 from servo_env.atlas.interpolant import TensorSpline
+from servo_env.atlas.lookup import FIELD_INDEX, AtlasLookup
 
 
 def _basis(x, t, k: int, n_knots: int):
     """``(j - k, [B_{j-k}(x), ..., B_j(x)])`` of degree ``k`` on knots ``t`` (``x`` in range)."""
     j = jnp.clip(jnp.searchsorted(t, x, side="right") - 1, k, n_knots - k - 2)
     b = [jnp.ones_like(x)]
-    left = [None] * (k + 1)
-    right = [None] * (k + 1)
+    # left[q] = x - t[j + 1 - q], right[q] = t[j + q] - x (index 0 unused)
+    left = [x - t[j + 1 - q] for q in range(k + 1)]
+    right = [t[j + q] - x for q in range(k + 1)]
     for q in range(1, k + 1):
-        left[q] = x - t[j + 1 - q]
-        right[q] = t[j + q] - x
         saved = jnp.zeros_like(x)
         nb = []
         for r in range(q):
