@@ -95,14 +95,14 @@ def numba_rollout(scenarios, setting: str, policy: str, steps: int, seed: int = 
     return out
 
 
-def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run) -> dict:
+def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run, dtype: str = "float64") -> dict:
     """The twin over the recorded runs, every episode one lane: obs, rewards, margins."""
     import jax
     import jax.numpy as jnp
 
     import servo_env.jax as sj
 
-    envs = {s: sj.make(**SETTINGS[s], n_scenarios=1) for s in SETTINGS}
+    envs = {s: sj.make(**SETTINGS[s], n_scenarios=1, dtype=dtype) for s in SETTINGS}
     env = envs["ideal"][0]
     assert all(e == env for e, _ in envs.values())  # one compiled program serves both
 
@@ -170,10 +170,10 @@ def jax_rollout(runs: list[tuple[str, dict]], scenarios_per_run) -> dict:
     }
 
 
-def agreement(scenarios, steps: int, combos) -> dict:
+def agreement(scenarios, steps: int, combos, dtype: str = "float64") -> dict:
     """Largest differences of the twin from the numba env over ``combos`` of (setting, policy)."""
     runs = [(s, numba_rollout(scenarios, s, pol, steps)) for s, pol in combos]
-    twin = jax_rollout(runs, [scenarios] * len(runs))
+    twin = jax_rollout(runs, [scenarios] * len(runs), dtype)
 
     def cat(key):
         return np.concatenate([r[key] for _, r in runs])
@@ -211,12 +211,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", type=int, default=48, help="first N test scenarios (1-48)")
     ap.add_argument("--steps", type=int, default=200, help="steps per episode (1-200)")
+    ap.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     args = ap.parse_args()
     if not 1 <= args.scenarios <= 48 or not 1 <= args.steps <= 200:
         ap.error("--scenarios must be in [1, 48] and --steps in [1, 200]")
     scen, _ = load("test")
     t0 = time.perf_counter()
-    fig = agreement(scen[: args.scenarios], args.steps, COMBOS)
+    fig = agreement(scen[: args.scenarios], args.steps, COMBOS, args.dtype)
     fig["total_s"] = time.perf_counter() - t0
     for k, v in fig.items():
         print(f"{k:16s} {v:.3g}" if isinstance(v, float) else f"{k:16s} {v}")

@@ -179,10 +179,12 @@ def test_episodes_agree_with_the_numba_env():
     """Eight whole episodes: 2 test scenarios x {ideal, realistic} x {zone-oracle, random}.
 
     Rewards agree within 1e-6 a step and 1e-4 an episode, zone margins within 0.003 dB.
-    Observations agree within 1e-6 wherever the two integrators take the same steps; in
-    a stiff interval rounding can flip one accept/reject decision (the numba env's own
-    result moves by 5e-7 when its start moves by one ulp, ``docs/jax.md``), and the
-    samples then differ by the dense output's error: within 1e-5 (10 rtol) everywhere.
+    Observations agree within 1e-6 wherever the two integrators take the same steps, at
+    99 % of the steps at least.  In a stiff interval (a random jump of the set-points)
+    rounding can flip one accept/reject decision, and a sample then differs by the dense
+    output's error for that one step: the numba env differs from itself so when its
+    start moves by one ulp (on the 48 test scenarios, 0.26 % of the steps beyond 1e-6,
+    3.2e-4 at most, ``docs/jax.md``), so 1e-3 bounds every step.
     """
     from agents.common.scenario_sets import load
 
@@ -194,8 +196,8 @@ def test_episodes_agree_with_the_numba_env():
     assert fig["reward"] <= 1e-6
     assert fig["episode_reward"] <= 1e-4
     assert fig["margin"] <= 0.003
-    assert fig["obs"] <= 1e-5
     assert fig["obs_within_1e-6"] >= 0.99
+    assert fig["obs"] <= 1e-3
 
 
 def test_make_refuses_bad_options():
@@ -230,3 +232,37 @@ def test_settings_share_one_compiled_program():
     assert not bool(p_ideal.rate_limited)
     assert float(p_real.ripple) > 0
     assert float(p_ideal.ripple) == 0
+
+
+@pytest.mark.slow
+def test_gymnax_loop_in_float32():
+    """``reset_env`` and the auto-resetting ``step``, vmapped and jitted, in float32.
+
+    Four envs of a 3-step horizon, rig sensors: every array is float32 and finite, the
+    observations lie in ``observation_space``, the rewards in the reward's range, the
+    episodes end at step 3 and the step after starts a new one (step 0 again).
+    """
+    env, params = sj.make(horizon=3, n_scenarios=4, sensors="rig", dtype="float32")
+    keys = jax.random.split(jax.random.key(0), 4)
+    obs, state = jax.jit(jax.vmap(env.reset_env, in_axes=(0, None)))(keys, params)
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
+    space = env.observation_space(params)
+    lo, hi = env.core.reward_fn.reward_range
+    assert obs.dtype == jnp.float32
+    dones, steps = [], []
+    for k in range(4):
+        acts = jax.vmap(env.action_space(params).sample)(jax.random.split(jax.random.key(k), 4))
+        obs, state, reward, done, info = step(
+            jax.random.split(jax.random.key(10 + k), 4), state, acts, params
+        )
+        assert obs.dtype == jnp.float32
+        assert reward.dtype == jnp.float32
+        assert np.all(np.isfinite(np.asarray(obs)))
+        assert np.all(np.isfinite(np.asarray(reward)))
+        assert all(bool(space.contains(o)) for o in obs)
+        assert np.all((np.asarray(reward) >= lo) & (np.asarray(reward) <= hi))
+        assert not np.any(np.asarray(info["integration_failed"]))
+        dones.append(np.asarray(done))
+        steps.append(np.asarray(state.k))
+    np.testing.assert_array_equal(np.stack(dones)[:, 0], [False, False, True, False])
+    np.testing.assert_array_equal(np.stack(steps)[:, 0], [1, 2, 0, 1])

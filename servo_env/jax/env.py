@@ -404,6 +404,8 @@ class ServoTuning:
         the warm-up's command, then the warm-up interval.  Returns ``(obs, state)``.
         """
         p = params
+        table, wave = jnp.asarray(table, self.dtype), jnp.asarray(wave, self.dtype)
+        noise = jnp.asarray(noise, self.dtype)
         u0 = jnp.clip(jnp.asarray(u0, self.dtype), -1.0, 1.0)
         x0, pr = self._x0(u0[0], p), self._p_r(u0[1], p)
         row = table[0]
@@ -420,8 +422,8 @@ class ServoTuning:
             p_r=pr,
             angle=jnp.asarray(angle, self.dtype),
             n_clipped=jnp.zeros((), jnp.int32),
-            table=jnp.asarray(table, self.dtype),
-            wave=jnp.asarray(wave, self.dtype),
+            table=table,
+            wave=wave,
         )
         y, aux, _, angle, obs = self._interval(state, row, prm, noise, p)
         return obs, EnvState(
@@ -482,6 +484,7 @@ class ServoTuning:
         done, info)``; ``done`` at the horizon or when the integration fails.
         """
         p = params
+        noise = jnp.asarray(noise, self.dtype)
         a = jnp.asarray(action, self.dtype)
         ac = jnp.clip(a, -1.0, 1.0)
         nclip = jnp.sum(ac != a, dtype=jnp.int32)

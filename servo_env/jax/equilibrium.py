@@ -102,7 +102,8 @@ def _newton(prm, inp, y, tol, enabled=True):
             return k + 1, step, zt, res_of(zt)
 
         z1 = z + dx
-        _, _, zt, rt = jax.lax.while_loop(bt_cond, bt_body, (0, 1.0, z1, res_of(z1)))
+        one = jnp.ones((), z.dtype)
+        _, _, zt, rt = jax.lax.while_loop(bt_cond, bt_body, (0, one, z1, res_of(z1)))
         return it + 1, zt, rt
 
     z0 = y[1:]

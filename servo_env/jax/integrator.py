@@ -98,6 +98,7 @@ def simulate(
     and ``aux_new`` are the inputs, unchanged.
     """
     dtype = y.dtype
+    t0 = jnp.asarray(t0, dtype)
     a_tab = jnp.asarray(np.pad(_A, ((0, 0), (0, 1))), dtype)  # (7, 7): k_6 never feeds a stage
     c_tab = jnp.asarray(_C, dtype)
     e_tab = jnp.asarray(_E, dtype)

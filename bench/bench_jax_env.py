@@ -1,0 +1,158 @@
+"""Throughput of the JAX twin of ServoTuning-v1 beside the numba vector env.
+
+    .venv/bin/python bench/bench_jax_env.py [--envs 64 1024] [--steps 200] [--rounds 3]
+
+Default settings (0.1-s steps, 16 samples, reward included, random scenarios and
+uniformly random actions, episodes of 200 steps reset as they end), float64:
+
+* ``jax``: ``servo_env.jax.make``, ``N`` envs ``vmap``-ped, ``--steps`` steps of the
+  auto-resetting ``env.step`` in one ``lax.scan`` (the actions drawn inside it), one
+  compiled call; env-steps/s of that call, compile time apart;
+* ``numba``: ``gymnasium.make_vec("servo_env/ServoTuning-v1", num_envs=N)``, the same
+  number of steps, actions from numpy; env-steps/s.
+
+Each is measured on one core (the process pinned with ``os.sched_setaffinity`` before
+JAX starts its thread pool: the numba env at ``num_threads=1``) and, with
+``--all-cores``, on every core (a second process: XLA sizes its pool at start; the
+numba env at ``num_threads=None``).  The median of ``--rounds`` rounds is reported.
+Writes a markdown table to stdout and ``bench/results/jax_env.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[dict]:
+    """Rows ``{backend, cores, envs, steps_per_s, compile_s}`` for each batch size."""
+    if one_core:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    import gymnasium as gym
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import servo_env  # noqa: F401  (registers the numba env)
+    import servo_env.jax as sj
+
+    jax.config.update("jax_enable_x64", True)
+    env, params = sj.make()
+    cores = 1 if one_core else len(os.sched_getaffinity(0))
+    rows = []
+
+    def rollout_of(n: int):
+        """``n`` envs, ``steps`` auto-resetting steps of random actions: one function."""
+
+        def rollout(key, params):
+            keys = jax.random.split(key, n)
+            _, state = jax.vmap(env.reset_env, in_axes=(0, None))(keys, params)
+
+            def body(carry, _):
+                key, state = carry
+                key, k_a, k_s = jax.random.split(key, 3)
+                act = jax.random.uniform(k_a, (n, 2), jnp.float64, -1.0, 1.0)
+                _, state, reward, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                    jax.random.split(k_s, n), state, act, params
+                )
+                return (key, state), reward.sum()
+
+            _, total = jax.lax.scan(body, (key, state), None, length=steps)
+            return total.sum()
+
+        return jax.jit(rollout)
+
+    for n in envs:
+        rollout = rollout_of(n)
+        t0 = time.perf_counter()
+        compiled = rollout.lower(jax.random.key(0), params).compile()
+        compile_s = time.perf_counter() - t0
+        rates = []
+        for r in range(rounds):
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(jax.random.key(r + 1), params))
+            rates.append(n * steps / (time.perf_counter() - t0))
+        rows.append(
+            {
+                "backend": "jax",
+                "cores": cores,
+                "envs": n,
+                "steps_per_s": statistics.median(rates),
+                "compile_s": compile_s,
+            }
+        )
+        venv = gym.make_vec(
+            "servo_env/ServoTuning-v1", num_envs=n, num_threads=1 if one_core else None
+        )
+        rng = np.random.default_rng(0)
+        venv.reset(seed=0)
+        rates = []
+        for _ in range(rounds):
+            acts = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
+            t0 = time.perf_counter()
+            for a in acts:
+                venv.step(a)
+            rates.append(n * steps / (time.perf_counter() - t0))
+        venv.close()
+        rows.append(
+            {
+                "backend": "numba",
+                "cores": cores,
+                "envs": n,
+                "steps_per_s": statistics.median(rates),
+                "compile_s": None,
+            }
+        )
+    return rows
+
+
+def main() -> str | None:
+    """Measure, print the table and return it; write ``bench/results/jax_env.json``."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--all-cores", action="store_true", help="also measure on every core")
+    ap.add_argument("--child", choices=("one", "all"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if any(n < 1 for n in args.envs) or args.steps < 1 or args.rounds < 1:
+        ap.error("--envs, --steps and --rounds must be >= 1")
+    if args.child:
+        rows = measure(args.envs, args.steps, args.rounds, args.child == "one")
+        print(json.dumps(rows))
+        return None
+    rows = []
+    for which in ("one", "all") if args.all_cores else ("one",):
+        cmd = [sys.executable, __file__, "--child", which, "--steps", str(args.steps)]
+        cmd += ["--rounds", str(args.rounds), "--envs", *map(str, args.envs)]
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+        rows += json.loads(out.strip().splitlines()[-1])
+    lines = ["| backend | cores | envs | env-steps/s | compile (s) |", "|---|---|---|---|---|"]
+    for r in rows:
+        c = "" if r["compile_s"] is None else f"{r['compile_s']:.1f}"
+        lines.append(
+            f"| {r['backend']} | {r['cores']} | {r['envs']} | {r['steps_per_s']:,.0f} | {c} |"
+        )
+    table = "\n".join(lines)
+    print(table)
+    RESULTS.mkdir(exist_ok=True)
+    meta = {
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "load": os.getloadavg(),
+    }
+    (RESULTS / "jax_env.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    return table
+
+
+if __name__ == "__main__":
+    main()
