@@ -73,6 +73,7 @@ nav:
   - Training: training.md
   - Datasets and offline tuners: datasets.md
   - The closed loop: closed_loop.md
+  - The JAX twin: jax.md
   - Command line: cli.md
   - Installing: install.md
   - API reference:
