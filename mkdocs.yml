@@ -83,3 +83,4 @@ nav:
       - Analysis: api/analysis.md
       - Model parameters: api/model.md
       - Baselines: api/baselines.md
+      - The JAX twin: api/jax.md
