@@ -201,6 +201,7 @@ class ServoTuning:
         self.obs_dim = core.obs_dim
         self.lookup = JaxAtlasLookup(core.lookup)
         self._bank = self._scenario_bank(n_scenarios, scenario_seed)
+        self._params: EnvParams | None = None
         # What the traced functions depend on besides their arguments.  Envs that agree on
         # it share compiled code (jit keys its cache on the static env's hash): the ideal
         # and the realistic setting differ only in EnvParams (sensor figures, rate limits).
@@ -251,7 +252,12 @@ class ServoTuning:
         return table, np.array([kind, sc.w, sc.phase], dtype=float)
 
     def default_params(self) -> EnvParams:
-        """The :class:`EnvParams` of the config (``make`` returns them)."""
+        """The :class:`EnvParams` of the config (``make`` returns them), made once."""
+        if self._params is None:
+            self._params = self._make_params()
+        return self._params
+
+    def _make_params(self) -> EnvParams:
         core, cfg, dt = self.core, self.config, self.dtype
         tables, waves = zip(*(self.scenario_arrays(sc) for sc in self._bank), strict=True)
         amap = core.actions
@@ -334,8 +340,11 @@ class ServoTuning:
         )
 
     # ------------------------------------------------------------------ one interval
-    def _interval(self, state: EnvState, row, prm, noise, p: EnvParams):
-        """The plant over one interval, its readings and observation (``EnvCore._compute``)."""
+    def _interval(self, state: EnvState, row, prm, noise, p: EnvParams, enabled=True):
+        """The plant over one interval, its readings and observation (``EnvCore._compute``).
+
+        ``enabled`` false: no integration step is taken (the result is not used).
+        """
         m, dts = self.m, self.dt_star
         wave = state.wave
         inp = jnp.stack(
@@ -361,6 +370,7 @@ class ServoTuning:
             rtol=self.rtol,
             atol=self.atol,
             switching=self.switching,
+            enabled=enabled,
         )
         offsets = jnp.arange(1, m + 1, dtype=self.dtype) * (dts / m)
         ts = (state.t + offsets).at[-1].set(state.t + m * (dts / m))
@@ -397,11 +407,15 @@ class ServoTuning:
 
     # ------------------------------------------------------------------ reset
     @partial(jax.jit, static_argnums=(0,))
-    def start(self, table, wave, u0, angle, noise, params: EnvParams):
+    def start(self, table, wave, u0, angle, noise, params: EnvParams, enabled=True):
         """A new episode of scenario ``(table, wave)`` from set-points ``u0`` and ``angle``.
 
         ``EnvCore.prepare_reset`` with every random draw given: the plant at rest at
         the warm-up's command, then the warm-up interval.  Returns ``(obs, state)``.
+        ``enabled`` (a traced bool) false skips the equilibrium's and the interval's
+        loops, and the result is meaningless: the auto-resetting :meth:`step` starts an
+        episode only where one ended, so that a ``vmap``-ped batch whose episodes run on
+        pays for none of them.
         """
         p = params
         table, wave = jnp.asarray(table, self.dtype), jnp.asarray(wave, self.dtype)
@@ -410,7 +424,7 @@ class ServoTuning:
         x0, pr = self._x0(u0[0], p), self._p_r(u0[1], p)
         row = table[0]
         prm = self._prm_row(row, x0, pr, p)
-        y0 = equilibrium(prm, row[C_OFF])
+        y0 = equilibrium(prm, row[C_OFF], enabled=enabled)
         aux = jnp.zeros(N_AUX, self.dtype).at[A_ROUTE].set(jnp.where(y0[X_V] >= 0, 1.0, -1.0))
         state = EnvState(
             y=y0,
@@ -425,7 +439,7 @@ class ServoTuning:
             table=table,
             wave=wave,
         )
-        y, aux, _, angle, obs = self._interval(state, row, prm, noise, p)
+        y, aux, _, angle, obs = self._interval(state, row, prm, noise, p, enabled)
         return obs, EnvState(
             y=y,
             aux=aux,
@@ -455,9 +469,13 @@ class ServoTuning:
     @partial(jax.jit, static_argnums=(0,))
     def reset_env(self, key: jax.Array, params: EnvParams):
         """A new episode of a scenario drawn from the bank: ``(obs, state)``."""
+        return self._reset_where(key, params, True)
+
+    def _reset_where(self, key, params: EnvParams, enabled):
         k_s, k_d = jax.random.split(key)
         i = jax.random.randint(k_s, (), 0, params.tables.shape[0])
-        return self.start(params.tables[i], params.waves[i], *self._draws(k_d, params), params)
+        draws = self._draws(k_d, params)
+        return self.start(params.tables[i], params.waves[i], *draws, params, enabled)
 
     @partial(jax.jit, static_argnums=(0,))
     def _reset_to(self, key, params, table, wave):
@@ -569,7 +587,7 @@ class ServoTuning:
         """Gymnax's auto-resetting step: ``step_env``, then ``reset_env`` where ``done``."""
         k_step, k_reset = jax.random.split(key)
         obs_s, st_s, reward, done, info = self.step_env(k_step, state, action, params)
-        obs_r, st_r = self.reset_env(k_reset, params)
+        obs_r, st_r = self._reset_where(k_reset, params, done)
         st = jax.tree_util.tree_map(lambda r, s: jnp.where(done, r, s), st_r, st_s)
         return jnp.where(done, obs_r, obs_s), st, reward, done, info
 

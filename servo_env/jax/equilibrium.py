@@ -118,21 +118,23 @@ def _accepted(prm, y, r, tol):
     )
 
 
-def equilibrium(prm, i, tol: float = TOL):
+def equilibrium(prm, i, tol: float = TOL, enabled=True):
     """Fixed point ``(4,)`` of one open-loop plant at constant command ``i`` (module docstring).
 
     ``equilibrium.equilibrium(prm, i, on_failure="closed_form")`` for one row.
+    ``enabled`` (a traced bool) false runs no loop (the result is then meaningless).
     """
     inp = _const_input(i)
     guess = closed_form_guess(prm, i)
-    y, r = _newton(prm, inp, guess, tol)
+    y, r = _newton(prm, inp, guess, tol, enabled)
     ok = _accepted(prm, y, r, tol)
+    retry = jnp.asarray(enabled) & ~ok
     aux = jnp.zeros(N_AUX, dtype=y.dtype).at[A_ROUTE].set(jnp.where(guess[X_V] >= 0, 1.0, -1.0))
     # The fallback's loop takes no step unless Newton failed (``enabled``).
     ys, _, _, _, _, _ = simulate(
-        guess, aux, 0.0, SETTLE_TIME, 1, prm, inp, rtol=RTOL, atol=ATOL, enabled=~ok
+        guess, aux, 0.0, SETTLE_TIME, 1, prm, inp, rtol=RTOL, atol=ATOL, enabled=retry
     )
-    yb, rb = _newton(prm, inp, ys, tol, enabled=~ok)
+    yb, rb = _newton(prm, inp, ys, tol, enabled=retry)
     keep = _accepted(prm, yb, rb, tol)
     y2 = jnp.where(keep, yb, ys)
     r2 = jnp.where(keep, rb, _residual(prm, inp, ys))
