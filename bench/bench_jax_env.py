@@ -1,6 +1,6 @@
 """Throughput of the JAX twin of ServoTuning-v1 beside the numba vector env.
 
-    .venv/bin/python bench/bench_jax_env.py [--envs 64 1024] [--steps 200] [--rounds 3]
+    .venv/bin/python bench/bench_jax_env.py [--envs 64 1024] [--steps 50] [--rounds 3] [--all-cores]
 
 Default settings (0.1-s steps, 16 samples, reward included, random scenarios and
 uniformly random actions, episodes of 200 steps reset as they end), float64:
@@ -119,7 +119,7 @@ def main() -> str | None:
     """Measure, print the table and return it; write ``bench/results/jax_env.json``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
-    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--all-cores", action="store_true", help="also measure on every core")
     ap.add_argument("--child", choices=("one", "all"), help=argparse.SUPPRESS)

@@ -19,13 +19,15 @@
   DCV switching timer and the same vacuum projection.
 
 It differs from the kernel only in rounding: the stages' command is ``jnp.sin`` of its
-argument where the kernel carries ``sin``/``cos`` by angle addition, and XLA may
-contract products into FMAs differently from LLVM.  So the two take the same steps
-unless an error estimate falls within rounding of an accept/reject threshold, and the
-states agree to about ``1e-12`` (``tests/test_jax_twin.py``; ``docs/jax.md`` has the
-figures).  A diffrax ``Dopri5`` with a ``PIDController`` would integrate as accurately,
-but with its own step-size sequence, so its state would differ from the numba env's by
-the integrator's error (``rtol`` ~1e-6), not by rounding.
+argument where the kernel carries ``sin``/``cos`` by angle addition, the stage sums are
+dot products, and XLA contracts products into FMAs where LLVM's choices differ.  So the
+two take the same steps, and their samples agree to ``1e-14``-``1e-10``, unless an error
+estimate falls within rounding of an accept/reject threshold (a stiff transient can
+amplify rounding that far, as it does between two runs of the kernel itself one ulp
+apart); ``tests/test_jax_twin.py`` checks it, ``docs/jax.md`` has the figures.  A
+diffrax ``Dopri5`` with a ``PIDController`` would integrate as accurately, but with its
+own step-size sequence, so its state would differ from the numba env's by the
+integrator's error (``rtol`` ~1e-6), not by rounding.
 
 Failures do not raise (a traced program cannot): :func:`simulate` returns a code
 (``FAIL_OK``, ``FAIL_STEP`` including ``max_steps`` exhausted, ``FAIL_NONFINITE``) and
