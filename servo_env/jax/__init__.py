@@ -16,6 +16,8 @@ on (``make`` says so); ``dtype="float32"`` is the option.  ``docs/jax.md`` has t
 integrator's choice and its agreement with the numba env.
 """
 
-from servo_env.jax.env import ENV_ID, EnvParams, EnvState, ServoTuning, make
+from servo_env.jax.env import ENV_ID, ServoTuning
+from servo_env.jax.registration import make
+from servo_env.jax.state import EnvParams, EnvState
 
 __all__ = ["ENV_ID", "EnvParams", "EnvState", "ServoTuning", "make"]

@@ -6,15 +6,16 @@ re-expressed as functions of ``(key, state, action, params)``: ``reset_env``,
 ``action_space``.  Everything the functions read is in :class:`EnvParams` (arrays) or
 fixed on the env (shapes and switches: samples per interval, horizon, sensors on or
 off, the reward's kind); everything they change is in :class:`EnvState`.  Both are
-frozen dataclasses registered as pytrees with ``jax.tree_util.register_dataclass``,
-so no dependency beyond JAX itself is needed (flax's ``struct.dataclass`` is the same
-registration; ``.replace`` is ``dataclasses.replace``).
+frozen dataclasses registered as pytrees with ``jax.tree_util.register_dataclass``
+(``servo_env.jax.state``), so no dependency beyond JAX itself is needed (flax's
+``struct.dataclass`` is the same registration; ``.replace`` is ``dataclasses.replace``).
 
 What is reused rather than re-expressed: the config's validation, the atlas, its
 lookup's clipping box, the reward's parameters, the action map's ranges, the sensor
 model's figures and the plant's packed parameter row all come from a numba
-``TuningCore`` made from the same options (:func:`make`); a scenario becomes the
-table the numba core reads (``envs.intervals.build_table``) on the host.  Re-expressed
+``TuningCore`` made from the same options (``servo_env.jax.registration.make``), through
+``servo_env.jax.params``; a scenario becomes the table the numba core reads
+(``envs.intervals.build_table``) on the host.  Re-expressed
 in JAX: the plant (``servo_env.jax.equations``, ``servo_env.jax.integrator``), the
 equilibrium of a reset (``servo_env.jax.equilibrium``), the atlas's spline
 (``servo_env.jax.spline``), and the few lines of the step itself below.
@@ -35,8 +36,6 @@ the episode here: ``done``, ``info["integration_failed"]``, the plant state unch
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -48,7 +47,6 @@ from servo_env.envs.config import EnvConfig
 from servo_env.envs.interface import (
     CMD_CENTRE,
     CMD_SCALE,
-    NOMINAL_TUNING,
     OBS_BOUND,
     P_CENTRE,
     P_SCALE,
@@ -68,15 +66,16 @@ from servo_env.envs.intervals import (
     C_TL,
     C_VAMP,
     C_VOFF,
-    build_table,
 )
 from servo_env.envs.reward import GainSubjectToPeakReward, ZoneMarginReward
 from servo_env.envs.tuning_core import TuningCore
 from servo_env.jax.equations import command
 from servo_env.jax.equilibrium import equilibrium
 from servo_env.jax.integrator import simulate
+from servo_env.jax.params import env_params, scenario_arrays, scenario_bank
 from servo_env.jax.spaces import Box
 from servo_env.jax.spline import JaxAtlasLookup
+from servo_env.jax.state import EnvParams, EnvState
 from servo_env.model.integrator import FAIL_OK
 from servo_env.model.oil import T_NOMINAL
 from servo_env.model.packing import (
@@ -96,69 +95,10 @@ from servo_env.model.packing import (
     X_V,
 )
 from servo_env.model.sensors import SHAFT_RATE
-from servo_env.model.signals import CONST, KINDS
-from servo_env.scenarios.generators import FixedScenarios
 from servo_env.scenarios.scenario import Scenario
 
 ENV_ID = "servo_env/ServoTuning-v1"
 N_SCENARIOS = 1024  # the bank reset_env draws from
-
-
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class EnvParams:
-    """The arrays the env's functions read (module docstring); made by :func:`make`.
-
-    ``prm`` the plant's base parameter row (``model.packing``); ``tables`` ``(S, H + 1,
-    N_COL)`` the scenario bank's tables and ``waves`` ``(S, 3)`` their waveform code,
-    ``w*`` and phase; ``atlas`` the spline arrays (``spline.JaxAtlasLookup.arrays``);
-    the action map's ``log_x0_range``, ``p_r_range`` and ``relief_sag``; ``step_limits``
-    the most a set-point moves per step (``inf`` without rate limits); ``noise_scale``
-    (speed, pressure, pressure) and ``ripple`` of the sensors; the reward's ``clip``,
-    ``travel_weight`` and ``peak_weight``; ``initial_u`` the initial tuning's
-    coordinates when it is fixed.
-    """
-
-    prm: jax.Array
-    tables: jax.Array
-    waves: jax.Array
-    atlas: dict
-    log_x0_range: jax.Array
-    p_r_range: jax.Array
-    relief_sag: jax.Array
-    step_limits: jax.Array
-    rate_limited: jax.Array
-    noise_scale: jax.Array
-    ripple: jax.Array
-    clip: jax.Array
-    travel_weight: jax.Array
-    peak_weight: jax.Array
-    initial_u: jax.Array
-
-
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class EnvState:
-    """One environment's state: the plant, the set-points, the episode's scenario table.
-
-    ``y`` ``(x_v, p1, p2, phi)``, ``aux`` (DCV route, timer, warm-start step), ``t`` the
-    plant's ``t*`` (``-dt*`` at the warm-up), ``k`` the steps taken, ``u`` the applied
-    set-points' coordinates, ``x0``/``p_r`` the set-points (``p_r`` the dial),
-    ``angle`` the shaft angle, ``n_clipped`` the clipped action components of the
-    episode, ``table``/``wave`` the scenario.
-    """
-
-    y: jax.Array
-    aux: jax.Array
-    t: jax.Array
-    k: jax.Array
-    u: jax.Array
-    x0: jax.Array
-    p_r: jax.Array
-    angle: jax.Array
-    n_clipped: jax.Array
-    table: jax.Array
-    wave: jax.Array
 
 
 class ServoTuning:
@@ -200,7 +140,7 @@ class ServoTuning:
         self.switching = cfg.dcv_delay > 0 or bool(core.prm[0, P_CAVITATION] > 0)
         self.obs_dim = core.obs_dim
         self.lookup = JaxAtlasLookup(core.lookup)
-        self._bank = self._scenario_bank(n_scenarios, scenario_seed)
+        self._bank = scenario_bank(core, n_scenarios, scenario_seed)
         self._params: EnvParams | None = None
         # What the traced functions depend on besides their arguments.  Envs that agree on
         # it share compiled code (jit keys its cache on the static env's hash): the ideal
@@ -232,61 +172,15 @@ class ServoTuning:
         return isinstance(other, ServoTuning) and self._static == other._static
 
     # ------------------------------------------------------------------ set-up (host)
-    def _scenario_bank(self, n: int, seed: int) -> list[Scenario]:
-        gen = self.core.generator
-        if isinstance(gen, FixedScenarios):
-            return [gen[i] for i in range(len(gen))]
-        rng = np.random.default_rng(np.random.SeedSequence(seed))
-        return [gen.sample(rng, self.horizon * self.dt, self.dt) for _ in range(n)]
-
     def scenario_arrays(self, sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
-        """``(table (H + 1, N_COL), wave (3,))`` of a scenario, as the numba core builds them.
-
-        ``ValueError`` (the numba env's) if the atlas cannot score the scenario.
-        """
-        if not isinstance(sc, Scenario):
-            raise ValueError(f"scenario must be None or a Scenario; got {sc!r}")
-        self.core.require_scenario(sc, f"scenario {sc.name!r}")
-        table = build_table(sc, self.horizon + 1, self.dt, self.core.base)
-        kind = CONST if sc.waveform == "two_step" else KINDS[sc.waveform]
-        return table, np.array([kind, sc.w, sc.phase], dtype=float)
+        """``(table (H + 1, N_COL), wave (3,))`` of a scenario (``params.scenario_arrays``)."""
+        return scenario_arrays(self.core, sc)
 
     def default_params(self) -> EnvParams:
         """The :class:`EnvParams` of the config (``make`` returns them), made once."""
         if self._params is None:
-            self._params = self._make_params()
+            self._params = env_params(self.core, self.lookup, self._bank, self.dtype)
         return self._params
-
-    def _make_params(self) -> EnvParams:
-        core, cfg, dt = self.core, self.config, self.dtype
-        tables, waves = zip(*(self.scenario_arrays(sc) for sc in self._bank), strict=True)
-        amap = core.actions
-        lim = core.rate if core.rate is not None else (math.inf, math.inf)
-        reward = self.reward
-        it = cfg.initial_tuning
-        u_init = amap.coordinates(*(NOMINAL_TUNING if isinstance(it, str) else it))
-        sens = core.sensors
-
-        def a(v):
-            return jnp.asarray(np.asarray(v, dtype=float), dtype=dt)
-
-        return EnvParams(
-            prm=a(core.prm[0]),
-            tables=a(np.stack(tables)),
-            waves=a(np.stack(waves)),
-            atlas=self.lookup.arrays(dt),
-            log_x0_range=a(amap.log_x0_range),
-            p_r_range=a(amap.p_r_range),
-            relief_sag=a(amap.relief_sag),
-            step_limits=a(lim),
-            rate_limited=jnp.asarray(core.rate is not None),
-            noise_scale=a([sens.speed_noise, sens.pressure_noise, sens.pressure_noise]),
-            ripple=a(sens.ripple),
-            clip=a(reward.clip),
-            travel_weight=a(reward.travel_weight),
-            peak_weight=a(getattr(reward, "peak_weight", 1.0)),
-            initial_u=a(np.clip(u_init, -1.0, 1.0)),
-        )
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, params: EnvParams | None = None) -> Box:
@@ -590,43 +484,3 @@ class ServoTuning:
         obs_r, st_r = self._reset_where(k_reset, params, done)
         st = jax.tree_util.tree_map(lambda r, s: jnp.where(done, r, s), st_r, st_s)
         return jnp.where(done, obs_r, obs_s), st, reward, done, info
-
-
-def make(env_id: str = ENV_ID, **options: Any) -> tuple[ServoTuning, EnvParams]:
-    """``(env, env_params)`` of ``env_id``, as ``gymnax.make`` returns them.
-
-    ``options``: those of the numba env (``EnvConfig``'s, and ``atlas``), plus
-    ``dtype`` (``"float64"``, the default, or ``"float32"``), ``n_scenarios`` (the bank
-    ``reset_env`` draws from, default 1024; a fixed set is taken whole) and
-    ``scenario_seed`` (the bank's seed, default 0).  float64 needs JAX's 64-bit mode,
-    switched on by the caller (``jax.config.update("jax_enable_x64", True)`` or
-    ``JAX_ENABLE_X64=1``): importing servo_env never changes JAX's global config, and
-    ``make`` refuses float64 without it rather than compute silently in float32.
-    """
-    if env_id != ENV_ID:
-        raise ValueError(f"env_id must be {ENV_ID!r}; got {env_id!r}")
-    atlas = options.pop("atlas", None)
-    dtype = options.pop("dtype", "float64")
-    n_scen = options.pop("n_scenarios", N_SCENARIOS)
-    seed = options.pop("scenario_seed", 0)
-    if dtype not in ("float64", "float32", jnp.float64, jnp.float32):
-        raise ValueError(f"dtype must be 'float64' or 'float32'; got {dtype!r}")
-    if jnp.dtype(dtype) == jnp.float64 and not jax.config.read("jax_enable_x64"):
-        raise ValueError(
-            "dtype='float64' needs JAX's 64-bit mode: call "
-            "jax.config.update('jax_enable_x64', True) (or set JAX_ENABLE_X64=1) "
-            "before make(), or pass dtype='float32'"
-        )
-    if not (isinstance(n_scen, int) and not isinstance(n_scen, bool) and 1 <= n_scen <= 1 << 16):
-        raise ValueError(f"n_scenarios must be an int in [1, 65536]; got {n_scen!r}")
-    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
-        raise ValueError(f"scenario_seed must be an int >= 0; got {seed!r}")
-    unknown = set(options) - set(EnvConfig.names())
-    if unknown:
-        raise ValueError(
-            f"unknown argument(s) {sorted(unknown)}; valid: "
-            f"{['atlas', 'dtype', 'n_scenarios', 'scenario_seed', *EnvConfig.names()]}"
-        )
-    core = TuningCore(1, EnvConfig(**options), atlas)
-    env = ServoTuning(core, dtype, n_scen, seed)
-    return env, env.default_params()
