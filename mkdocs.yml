@@ -74,6 +74,7 @@ nav:
   - A policy as a controller: export.md
   - Datasets and offline tuners: datasets.md
   - The closed loop: closed_loop.md
+  - The JAX twin: jax.md
   - Command line: cli.md
   - Installing: install.md
   - API reference:
@@ -83,3 +84,4 @@ nav:
       - Analysis: api/analysis.md
       - Model parameters: api/model.md
       - Baselines: api/baselines.md
+      - The JAX twin: api/jax.md
