@@ -13,10 +13,10 @@ import numba
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def write_result(name: str, payload: dict) -> Path:
+def write_result(name: str, payload: dict, results: Path = RESULTS) -> Path:
     """Write ``results/NAME.json``: ``payload`` plus the time and the machine it ran on."""
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{name}.json"
+    results.mkdir(exist_ok=True)
+    path = results / f"{name}.json"
     doc = {
         "name": name,
         "time": time.strftime("%Y-%m-%dT%H:%M:%S"),

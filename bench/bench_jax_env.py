@@ -28,9 +28,6 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[dict]:
@@ -144,13 +141,17 @@ def main() -> str | None:
         )
     table = "\n".join(lines)
     print(table)
-    RESULTS.mkdir(exist_ok=True)
+    from _report import write_result  # here: the children pin their cores before numba loads
+
     meta = {
         "machine": platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
         "load": os.getloadavg(),
     }
-    (RESULTS / "jax_env.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    config = {"envs": args.envs, "steps": args.steps, "rounds": args.rounds}
+    write_result(
+        "jax_env", {"meta": meta, "config": config | {"all_cores": args.all_cores}, "rows": rows}
+    )
     return table
 
 

@@ -10,16 +10,22 @@ sensor model draws each step's standard normals from a clone of each environment
 generator (``envs.pending.clone_generator``) before the real draw, which it leaves
 alone, so the numba env runs exactly as it always does.
 
-By hand, all 48 test scenarios (``docs/jax.md`` has the figures)::
+By hand, all 48 test scenarios, the figures written for ``docs/jax.md``
+(``bench/_report.py``'s ``write_result``: with the date and the machine)::
 
-    python tests/jax_twin_helpers.py --scenarios 48
+    python tests/jax_twin_helpers.py --scenarios 48 --json bench/results/jax_agreement.json
+    python tests/jax_twin_helpers.py --scenarios 8 --dtype float32 \\
+        --json bench/results/jax_agreement_float32.json
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import sys
 import time
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 
@@ -178,6 +184,19 @@ def agreement(scenarios, steps: int, combos, dtype: str = "float64") -> dict:
     def cat(key):
         return np.concatenate([r[key] for _, r in runs])
 
+    obs_err = np.abs(twin["obs"] - cat("obs")).max(axis=2)  # (episodes, steps)
+    per_combo, lane = {}, 0
+    for (setting, pol), (_, rec) in zip(combos, runs, strict=True):
+        lanes = slice(lane, lane + len(rec["u0"]))
+        lane = lanes.stop
+        per_combo[f"{setting}/{pol}"] = {
+            "episodes": len(rec["u0"]),
+            "obs": float(obs_err[lanes].max()),
+            "steps_beyond_1e-6": int(np.sum(obs_err[lanes] > 1e-6)),
+            "reward": float(np.max(np.abs(twin["reward"][lanes] - rec["reward"]))),
+            "margin": float(np.max(np.abs(twin["margin"][lanes] - rec["margin"]))),
+        }
+    beyond = obs_err > 1e-6
     return {
         "obs": float(
             max(
@@ -189,7 +208,14 @@ def agreement(scenarios, steps: int, combos, dtype: str = "float64") -> dict:
         "episode_reward": float(
             np.max(np.abs(twin["reward"].sum(axis=1) - cat("reward").sum(axis=1)))
         ),
-        "obs_within_1e-6": float(np.mean(np.abs(twin["obs"] - cat("obs")).max(axis=2) <= 1e-6)),
+        "obs_within_1e-6": float(np.mean(obs_err <= 1e-6)),
+        # the steps beyond 1e-6, and the step after each: a difference that stays beyond
+        # 1e-6 the next step is more than one interval's
+        "steps_beyond_1e-6": int(beyond.sum()),
+        "beyond_1e-6_next_step_too": int(np.sum(beyond[:, :-1] & beyond[:, 1:])),
+        "obs_after_beyond_1e-6": float(obs_err[:, 1:][beyond[:, :-1]].max(initial=0.0)),
+        "steps": int(obs_err.size),
+        "combos": per_combo,
         "margin": float(np.max(np.abs(twin["margin"] - cat("margin")))),
         "failed": int(twin["failed"].sum()),
         "episodes": len(cat("u0")),
@@ -212,15 +238,33 @@ def main() -> None:
     ap.add_argument("--scenarios", type=int, default=48, help="first N test scenarios (1-48)")
     ap.add_argument("--steps", type=int, default=200, help="steps per episode (1-200)")
     ap.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    ap.add_argument("--json", type=Path, help="also write the figures to this .json file")
     args = ap.parse_args()
     if not 1 <= args.scenarios <= 48 or not 1 <= args.steps <= 200:
         ap.error("--scenarios must be in [1, 48] and --steps in [1, 200]")
+    if args.json is not None and args.json.suffix != ".json":
+        ap.error(f"--json must name a .json file, got {str(args.json)!r}")
     scen, _ = load("test")
     t0 = time.perf_counter()
     fig = agreement(scen[: args.scenarios], args.steps, COMBOS, args.dtype)
     fig["total_s"] = time.perf_counter() - t0
     for k, v in fig.items():
         print(f"{k:16s} {v:.3g}" if isinstance(v, float) else f"{k:16s} {v}")
+    if args.json is not None:
+        config = {"scenarios": args.scenarios, "steps": args.steps, "dtype": args.dtype}
+        config |= {"combos": [list(c) for c in COMBOS], "realistic": REALISTIC}
+        path = _write_result(args.json, {"config": config, **fig})
+        print(f"wrote {path}")
+
+
+def _write_result(path: Path, payload: dict) -> Path:
+    """``bench/_report.py``'s ``write_result`` (bench/ is scripts, not a package)."""
+    src = Path(__file__).resolve().parent.parent / "bench" / "_report.py"
+    spec = importlib.util.spec_from_file_location("bench_report", src)
+    report = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("bench_report", report)
+    spec.loader.exec_module(report)
+    return report.write_result(path.stem, payload, path.parent)
 
 
 if __name__ == "__main__":
