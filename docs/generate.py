@@ -260,6 +260,8 @@ class Data:
 def fmt(value, spec: str = "") -> str:
     if spec.startswith("%"):  # a fraction as a percentage
         return format(100 * float(value), spec[1:]) + " %"
+    if spec.startswith("~"):  # the exponent without its zeros: 3.2e-3, not 3.2e-03
+        return re.sub(r"e(-?)\+?0*(\d)", r"e\1\2", format(float(value), spec[1:]))
     return format(float(value), spec) if spec else str(value)
 
 
@@ -459,9 +461,15 @@ def _when(doc) -> str:
     if load is None and isinstance(m.get("loadavg_at_end"), list):
         load = m["loadavg_at_end"][0]
     bits = [when] if when else []
+    if not m and isinstance(doc.get("meta"), dict):  # bench_jax_env.py's first format
+        cpus = doc["meta"].get("cpus")
+        if doc["meta"].get("load"):
+            load = doc["meta"]["load"]  # the 1-, 5- and 15-minute load averages
     if cpus:
         bits.append(f"{cpus} CPUs")
-    if load is not None:
+    if isinstance(load, list):
+        bits.append(f"load {_range(load, '.1f')}")
+    elif load is not None:
         bits.append(f"load {load:.1f}")
     return ", ".join(bits)
 
@@ -709,6 +717,93 @@ def datasets_table(d: Data) -> str:
     return md_table([*head, "in zone %"], rows, "llrrrr")
 
 
+# --------------------------------------------------------------------------- JAX twin
+
+# The tolerances of tests/test_jax_twin.py's agreement test (its constants, not measured).
+JAX_TARGETS = {
+    "reward": "1e-6",
+    "episode_reward": "1e-4",
+    "margin": "0.003 dB",
+    "obs": "1e-6 at 99 %",
+    "obs_all": "1e-3",
+}
+
+
+def _jax_pairs(d: Data) -> list[tuple[dict, dict]]:
+    """``jax_env.json``'s rows as (JAX twin, numba) pairs of the same cores and envs."""
+    rows = d.bench("jax_env.json")["rows"]
+    numba = {(r["cores"], r["envs"]): r for r in rows if r["backend"] == "numba"}
+    pairs = [(r, numba.get((r["cores"], r["envs"]))) for r in rows if r["backend"] == "jax"]
+    if not pairs or any(n is None for _, n in pairs):
+        raise GenerateError("jax_env.json: every JAX row needs a numba row of its cores and envs")
+    return pairs
+
+
+def jax_speed_table(d: Data) -> str:
+    """Env-steps/s of the JAX twin and the numba vector env, and numba's over the twin's."""
+    rows = [
+        [
+            j["cores"],
+            f"{j['envs']:,}",
+            f"{j['steps_per_s']:,.0f}",
+            f"{j['compile_s']:.0f} s",
+            f"{n['steps_per_s']:,.0f}",
+            f"{n['steps_per_s'] / j['steps_per_s']:.1f}",
+        ]
+        for j, n in _jax_pairs(d)
+    ]
+    head = ["cores", "envs", "JAX twin: env-steps/s", "compile", "numba: env-steps/s"]
+    return md_table([*head, "numba / JAX"], rows, "rrrrrr")
+
+
+def jax_slower(d: Data, cores) -> str:
+    """The range over the env counts of numba's env-steps/s over the twin's, on ``cores``."""
+    ratios = [
+        n["steps_per_s"] / j["steps_per_s"] for j, n in _jax_pairs(d) if j["cores"] == int(cores)
+    ]
+    if not ratios:
+        raise GenerateError(f"jax_env.json has no rows on {cores} cores")
+    return _range(ratios, ".0f")
+
+
+def jax_agreement_table(d: Data, name: str = "jax_agreement.json") -> str:
+    """The twin's largest differences from the numba env (``tests/jax_twin_helpers.py``)."""
+    a = d.bench(name)
+    rows = [
+        ["a step's reward", f"{fmt(a['reward'], '~.1e')}", JAX_TARGETS["reward"]],
+        ["an episode's return", fmt(a["episode_reward"], "~.1e"), JAX_TARGETS["episode_reward"]],
+        ["zone margin", fmt(a["margin"], "~.1e") + " dB", JAX_TARGETS["margin"]],
+        [
+            f"observations, at {fmt(a['obs_within_1e-6'], '%.1f')} of the steps",
+            "≤ 1e-6",
+            JAX_TARGETS["obs"],
+        ],
+        [
+            f"observations, at the other {a['steps_beyond_1e-6']:,} of {a['steps']:,} steps",
+            fmt(a["obs"], "~.1e"),
+            JAX_TARGETS["obs_all"],
+        ],
+    ]
+    return md_table(["", "largest difference", "test's tolerance"], rows, "lrr")
+
+
+def jax_combos_table(d: Data, name: str = "jax_agreement.json") -> str:
+    """The agreement per setting and policy: largest differences, steps beyond 1e-6."""
+    rows = [
+        [
+            k.replace("/", ", "),
+            c["episodes"],
+            f"{fmt(c['reward'], '~.1e')}",
+            f"{fmt(c['margin'], '~.1e')} dB",
+            f"{fmt(c['obs'], '~.1e')}",
+            c["steps_beyond_1e-6"],
+        ]
+        for k, c in d.bench(name)["combos"].items()
+    ]
+    head = ["setting, policy", "episodes", "reward", "zone margin", "observations"]
+    return md_table([*head, "steps with observations beyond 1e-6"], rows, "lrrrrr")
+
+
 TABLES = {
     "headline": lambda d: headline_table(d),
     "headline_setting": lambda d, setting="ideal": setting_headline_table(d, setting),
@@ -739,6 +834,9 @@ TABLES = {
     "tracking_pairs": lambda d: tracking_pairs_table(d),
     "tracking_rig_pairs": lambda d: tracking_pairs_table(d, "_rig"),
     "speed_tracking": lambda d: speed_tracking_table(d),
+    "jax_speed": jax_speed_table,
+    "jax_agreement": jax_agreement_table,
+    "jax_combos": jax_combos_table,
 }
 
 
@@ -853,6 +951,8 @@ FUNCTIONS = {
     "bratio": _bench_ratio,
     "bchange": _bench_change,
     "bwhen": lambda d, name: _when(d.bench(name)),
+    # {{ jaxslower CORES }}: numba's env-steps/s over the JAX twin's on CORES (jax_env.json)
+    "jaxslower": jax_slower,
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),
