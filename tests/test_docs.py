@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import itertools
+import json
 import re
 import shlex
 import shutil
@@ -65,6 +66,43 @@ def test_generated_files_are_up_to_date():
         "generated files differ from docs/generate.py's output (run make "
         "docs):\n" + "\n".join(stale.values())
     )
+
+
+def test_jax_agreement_run_is_within_the_tests_tolerances():
+    """The committed runs behind docs/jax.md's agreement tables (tests/jax_twin_helpers.py
+    --json) pass tests/test_jax_twin.py's own bounds, and their parts add up."""
+    a = json.loads((ROOT / "bench/results/jax_agreement.json").read_text(encoding="utf-8"))
+    assert a["config"]["dtype"] == "float64"
+    assert a["failed"] == 0
+    assert a["episodes"] == 4 * a["config"]["scenarios"]  # two settings, two policies
+    assert a["steps"] == a["episodes"] * a["config"]["steps"]
+    assert a["reward"] <= 1e-6
+    assert a["episode_reward"] <= 1e-4
+    assert a["margin"] <= 0.003
+    assert a["obs_within_1e-6"] >= 0.99
+    assert a["obs"] <= 1e-3
+    combos = a["combos"].values()
+    assert sum(c["steps_beyond_1e-6"] for c in combos) == a["steps_beyond_1e-6"]
+    assert max(c["obs"] for c in combos) == a["obs"]
+    assert a["obs_within_1e-6"] == pytest.approx(1 - a["steps_beyond_1e-6"] / a["steps"])
+    f32 = json.loads(
+        (ROOT / "bench/results/jax_agreement_float32.json").read_text(encoding="utf-8")
+    )
+    assert f32["config"]["dtype"] == "float32"
+    assert f32["failed"] == 0
+    assert a["obs"] < f32["obs"] < 1e-2  # float32's rounding, above float64's
+
+
+def test_jax_speed_ratios_are_the_rows():
+    """The page's "N-M times slower" is the range of the table's numba / JAX column."""
+    d = gen.Data()
+    rows = _table_rows(gen.jax_speed_table(d))[1:]
+    for cores in {r[0] for r in rows}:
+        ratios = [float(r[-1]) for r in rows if r[0] == cores]
+        lo, hi = gen.jax_slower(d, cores).partition("-")[::2]
+        # the column has one decimal, the range none: within half a unit and its rounding
+        assert abs(min(ratios) - int(lo)) <= 0.55
+        assert abs(max(ratios) - int(hi or lo)) <= 0.55
 
 
 def test_readme_table_is_the_snapshot():
