@@ -182,9 +182,8 @@ def test_episodes_agree_with_the_numba_env():
     Observations agree within 1e-6 wherever the two integrators take the same steps, at
     99 % of the steps at least.  In a stiff interval (a random jump of the set-points)
     rounding can flip one accept/reject decision, and a sample then differs by the dense
-    output's error for a step or a few: the numba env differs from itself so when its
-    start moves by one ulp (on the 48 test scenarios, 0.26 % of the steps beyond 1e-6,
-    3.2e-4 at most), so 1e-3 bounds every step.
+    output's error for a step or a few; 1e-3 bounds every step
+    (``bench/results/jax_agreement.json``: the 48 test scenarios' figures).
     """
     from agents.common.scenario_sets import load
 
