@@ -282,7 +282,7 @@ def test_a_payload_in_the_npz_is_refused_not_loaded(tmp_path):
     evil = np.empty(1, dtype=object)
     evil[0] = _Payload(marker)
     np.savez(run / "vecnormalize.npz", **{**good, "obs_mean": evil})
-    with pytest.raises(RunError, match="not readable VecNormalize statistics"):
+    with pytest.raises(RunError, match="not readable as VecNormalize statistics"):
         model_set.check_set(model_set.model_set(run / "model.zip"))
     np.savez(run / "vecnormalize.npz", **{**good, "obs_var": np.full_like(good["obs_var"], np.nan)})
     with pytest.raises(RunError, match="obs_var must be a vector of finite reals"):

@@ -13,11 +13,9 @@ and dtype against it.  ``next_observations`` is absent with ``optimize_memory_us
 
 from __future__ import annotations
 
-import zipfile
-from pathlib import Path
-
 import numpy as np
 
+from agents.runs.arrays import read_arrays
 from agents.runs.errors import RunError
 
 ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -37,20 +35,8 @@ def save_buffer(rb, path) -> None:
 
 def read_buffer(path) -> dict[str, np.ndarray]:
     """The arrays saved at ``path``; :class:`RunError` naming the file if it is unreadable."""
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k]) for k in z.files}
-    except FileNotFoundError:
-        raise RunError(f"missing replay buffer: {path}") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise RunError(
-            f"{path} is not a readable replay buffer ({type(e).__name__}: {e})"
-        ) from None
-    missing = sorted({"observations", "actions", "rewards", "dones", "pos", "full"} - set(arrays))
-    if missing:
-        raise RunError(f"{path} lacks {', '.join(missing)} (not a replay buffer)")
-    return arrays
+    keys = ("observations", "actions", "rewards", "dones", "pos", "full")
+    return read_arrays(path, "a replay buffer", keys)
 
 
 def restore(rb, arrays: dict[str, np.ndarray], what: str) -> None:

@@ -19,12 +19,12 @@ not a dict of them): every env of this project has one.
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from agents.runs.arrays import read_arrays
 from agents.runs.errors import RunError
 
 STATS_FORMAT = 1
@@ -136,18 +136,8 @@ def read_stats(path) -> NormStats:
     Each key must be there with its shape; every value finite, variances and counts >= 0.
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k]) for k in z.files}
-    except FileNotFoundError:
-        raise RunError(f"missing VecNormalize statistics: {path}") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        raise RunError(
-            f"{path} is not readable VecNormalize statistics ({type(e).__name__}: {e})"
-        ) from None
-    missing = sorted({"format", "obs_mean", "obs_var", "epsilon", *_SCALARS, *_FLAGS} - set(arrays))
-    if missing:
-        raise RunError(f"{path} lacks {', '.join(missing)} (not VecNormalize statistics)")
+    required = {"format", "obs_mean", "obs_var", "epsilon", *_SCALARS, *_FLAGS}
+    arrays = read_arrays(path, "VecNormalize statistics", required)
     if arrays["format"].shape != () or int(arrays["format"]) != STATS_FORMAT:
         raise RunError(f"{path}: format {arrays['format']!r}, this version reads {STATS_FORMAT}")
 
