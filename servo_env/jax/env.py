@@ -36,6 +36,7 @@ the episode here: ``done``, ``info["integration_failed"]``, the plant state unch
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import partial
 from typing import Any
 
@@ -334,19 +335,7 @@ class ServoTuning:
             wave=wave,
         )
         y, aux, _, angle, obs = self._interval(state, row, prm, noise, p, enabled)
-        return obs, EnvState(
-            y=y,
-            aux=aux,
-            t=state.t + self.dt_star,
-            k=state.k,
-            u=u0,
-            x0=x0,
-            p_r=pr,
-            angle=angle,
-            n_clipped=state.n_clipped,
-            table=state.table,
-            wave=state.wave,
-        )
+        return obs, replace(state, y=y, aux=aux, t=state.t + self.dt_star, angle=angle)
 
     def _draws(self, key, p: EnvParams):
         k_u, k_a, k_n = jax.random.split(key, 3)
@@ -413,19 +402,7 @@ class ServoTuning:
         k = state.k + 1
         row = state.table[jnp.minimum(k, state.table.shape[0] - 1)]
         prm = self._prm_row(row, x0, pr, p)
-        moved = EnvState(
-            y=state.y,
-            aux=state.aux,
-            t=state.t,
-            k=k,
-            u=u,
-            x0=x0,
-            p_r=pr,
-            angle=state.angle,
-            n_clipped=state.n_clipped + nclip,
-            table=state.table,
-            wave=state.wave,
-        )
+        moved = replace(state, k=k, u=u, x0=x0, p_r=pr, n_clipped=state.n_clipped + nclip)
         y, aux, code, angle, obs = self._interval(moved, row, prm, noise, p)
         ga, pm, margin = self._margins(prm, row, p)
         if self.reward_kind == "zone_margin":
@@ -434,19 +411,7 @@ class ServoTuning:
             raw = jnp.where(pm >= 0, ga, p.peak_weight * pm)
         reward = jnp.clip(raw, p.clip[0], p.clip[1]) - p.travel_weight * travel
         failed = code != FAIL_OK
-        new = EnvState(
-            y=y,
-            aux=aux,
-            t=state.t + self.dt_star,
-            k=k,
-            u=u,
-            x0=x0,
-            p_r=pr,
-            angle=angle,
-            n_clipped=moved.n_clipped,
-            table=state.table,
-            wave=state.wave,
-        )
+        new = replace(moved, y=y, aux=aux, t=state.t + self.dt_star, angle=angle)
         truncated = k >= self.horizon
         info: dict[str, Any] = {
             "in_zone": margin >= 0.0,
