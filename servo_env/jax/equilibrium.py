@@ -24,6 +24,7 @@ import jax.numpy as jnp
 
 from servo_env.jax.equations import rhs
 from servo_env.jax.integrator import simulate
+from servo_env.model.equilibrium import MAX_ITER, SETTLE_TIME, TOL
 from servo_env.model.integrator import ATOL, RTOL
 from servo_env.model.packing import (
     A_ROUTE,
@@ -41,10 +42,6 @@ from servo_env.model.packing import (
     X_V,
 )
 from servo_env.model.signals import CONST, IN_KIND, IN_OFF, N_INPUT
-
-TOL = 1e-12  # equilibrium()'s default
-MAX_ITER = 60
-SETTLE_TIME = 400.0  # t* of the fallback's integration
 
 
 def closed_form_guess(prm, i):

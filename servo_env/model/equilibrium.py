@@ -122,8 +122,13 @@ def _solve_one(jac, rhs):
         return np.linalg.lstsq(jac, rhs, rcond=None)[0]
 
 
+TOL = 1e-12  # the residual's target of :func:`equilibrium`; accepted below sqrt(TOL)
+MAX_ITER = 60  # Newton's iterations
+SETTLE_TIME = 400.0  # t* of the fallback's integration at the constant command
+
+
 def equilibrium(
-    prm: np.ndarray, i, *, tol: float = 1e-12, max_iter: int = 60, on_failure: str = "raise"
+    prm: np.ndarray, i, *, tol: float = TOL, max_iter: int = MAX_ITER, on_failure: str = "raise"
 ) -> np.ndarray:
     """Fixed points ``(n, 4)`` of ``n`` plants (``prm``: ``plant.pack_params``) at command ``i``.
 
@@ -151,7 +156,7 @@ def equilibrium(
         from servo_env.model.integrator import PlantState, simulate
 
         st = PlantState(closed_form_guess(prm[bad], i[bad]))
-        simulate(st, prm[bad], inp[bad], 400.0, 1)
+        simulate(st, prm[bad], inp[bad], SETTLE_TIME, 1)
         yb, rb = _newton(prm[bad], inp[bad], st.y, tol, max_iter)
         # Where Newton wanders off a degenerate fixed point (i = 0 without external
         # leakage leaves the pressure level free), the integrated state stands.
