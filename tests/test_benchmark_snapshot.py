@@ -104,7 +104,8 @@ def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     """``make run``'s evaluation of a setting, split in two halves of its ``--policies``.
 
     A row of ``results.csv`` is one policy's alone, so a half gives its policies' rows as
-    the whole run does; ``evaluate.main`` runs in the worker, as ``evaluate.py`` would.
+    the whole run does; ``evaluate.main`` runs in the worker, as ``evaluate.py`` would,
+    without the figures (``--no-figures``).
     """
     from agents.benchmark import evaluate
 
@@ -115,7 +116,8 @@ def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     argv = cmd[2:]
     argv[j - 1] = ",".join(half)
     argv[i - 1] = str(tmp_path / "out")
-    assert evaluate.main(argv) == 0
+    assert evaluate.main([*argv, "--no-figures"]) == 0  # the tables are what is compared
+    assert not list((tmp_path / "out").glob("*.png"))
     learned = _learned(cmd) | MACHINE_SENSITIVE
     fresh = (tmp_path / "out" / "results.csv").read_text().splitlines()
     head, *kept = (DATA / snap).read_text().splitlines()

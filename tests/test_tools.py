@@ -854,9 +854,16 @@ def _share_numba_cache(site: Path) -> None:
     stamps of the checkout's files the installed copy loads the kernels the checkout
     compiled instead of compiling them again (what is tested here is the wheel's files,
     not numba's compiler).  A source whose bytes differ keeps its own stamp and compiles.
+    The atlas's fitted splines (``servo_env.atlas.fit_cache``, keyed by their inputs) go
+    along.
     """
     for cache in REPO.glob("*/**/__pycache__"):
-        kernels = [*cache.glob("*.nbi"), *cache.glob("*.nbc"), *cache.glob("numba-sources.*")]
+        kernels = [
+            *cache.glob("*.nbi"),
+            *cache.glob("*.nbc"),
+            *cache.glob("numba-sources.*"),
+            *cache.glob("spline-*.npz"),
+        ]
         pkg = cache.parent.relative_to(REPO)
         if not kernels or not (site / pkg).is_dir():
             continue

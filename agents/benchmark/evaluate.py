@@ -34,7 +34,7 @@ travel, each with a 95 % confidence interval over episodes), with ``zone-planner
 and ``zone-table`` among the policies ``OUT/gap.csv`` (each policy's gap closed
 between them), ``OUT/traces.png``
 (one episode per policy) and ``OUT/tunings.png`` (the tunings chosen, over the
-master graph).
+master graph); ``--no-figures`` writes the tables alone.
 """
 
 from __future__ import annotations
@@ -314,6 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
     ap.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write the tables (results.md, results.csv, episodes.csv) and no figure",
+    )
+    ap.add_argument(
         "--env-kwargs",
         nargs="+",
         action=StoreDict,
@@ -481,15 +486,13 @@ def main(argv=None) -> int:
     notes.append("seconds per policy: " + json.dumps(seconds))
     context = notes_of.context(args.scenarios, args.horizon, args.env_kwargs, scen, groups)
     report.write(out, metrics, groups, notes, context)
-    figures.plot_episodes(metrics, groups, out / "episodes.png")
-    if recs:
-        ep = (
-            args.episode
-            if args.episode is not None
-            else (groups.index("drift") if "drift" in groups else 0)
-        )
-        figures.plot_traces(recs, ep, out / "traces.png", 0.1)
-        figures.plot_tunings(recs, out / "tunings.png")
+    if not args.no_figures:
+        figures.plot_episodes(metrics, groups, out / "episodes.png")
+        if recs:
+            drift = groups.index("drift") if "drift" in groups else 0
+            ep = args.episode if args.episode is not None else drift
+            figures.plot_traces(recs, ep, out / "traces.png", 0.1)
+            figures.plot_tunings(recs, out / "tunings.png")
     print((out / "results.md").read_text())
     return 0
 

@@ -37,6 +37,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.interpolate import NdBSpline, make_interp_spline
 
+from servo_env.atlas import fit_cache
+
 TUNING_FIELDS = ("gain_advantage", "neg_peak", "gain", "w_peak")
 REFERENCE_FIELDS = ("ref_gain", "ref_peak", "ref_w")
 
@@ -85,19 +87,11 @@ class TensorSpline:
         turn (``make_interp_spline``, not-a-knot ends) yields the tensor-product
         coefficients.  An axis with fewer than ``k + 1`` nodes gets degree ``len - 1``.
         """
-        c = values
-        knots = []
-        ks = []
-        for ax, (p, k) in enumerate(zip(points, degrees, strict=True)):
-            k = min(k, len(p) - 1)
-            s = make_interp_spline(p, c, k=k, axis=ax)
-            knots.append(s.t)
-            ks.append(k)
-            c = np.moveaxis(s.c, 0, ax)
+        knots, c, ks = fit_cache.fitted(points, values, degrees, _fit_axes)
         return cls(
-            tuple(knots),
+            knots,
             c,
-            tuple(ks),
+            ks,
             np.array([p[0] for p in points]),
             np.array([p[-1] for p in points]),
         )
@@ -117,6 +111,22 @@ class TensorSpline:
         See :meth:`clip`; outside the box the spline extrapolates.
         """
         return self._spline(x)
+
+
+def _fit_axes(
+    points: Sequence[np.ndarray], values: np.ndarray, degrees: Sequence[int]
+) -> fit_cache.Fit:
+    """``(knots, coefficients, degrees)`` of :meth:`TensorSpline.fit`, computed."""
+    c = values
+    knots = []
+    ks = []
+    for ax, (p, k) in enumerate(zip(points, degrees, strict=True)):
+        k = min(k, len(p) - 1)
+        s = make_interp_spline(p, c, k=k, axis=ax)
+        knots.append(s.t)
+        ks.append(k)
+        c = np.moveaxis(s.c, 0, ax)
+    return tuple(knots), c, tuple(ks)
 
 
 @dataclass(frozen=True)
