@@ -8,7 +8,7 @@ Inputs:
 
 * ``report/`` (written by ``make run``).  When ``report/results.csv`` exists, the tables'
   data are first copied into the committed snapshot ``docs/data/``
-  (``results.csv``, ``results.md``, ``realistic_results.csv``, ``realistic_results.md``,
+  (``results.csv``, ``results.md``, ``episodes.csv`` and their ``realistic_`` twins,
   ``ablation.md``; the line of ``results.md`` that times each policy is left out, as it
   changes from run to run) and the figures into ``docs/figures/``.  Without ``report/``
   (CI runs ``make test``, not ``make run``) the snapshot is used as it is.
@@ -53,7 +53,9 @@ PATHS_START, PATHS_END = "<!-- paths:start -->", "<!-- paths:end -->"
 SNAPSHOT = {
     "results.csv": "results.csv",
     "results.md": "results.md",
+    "episodes.csv": "episodes.csv",
     "realistic/results.csv": "realistic_results.csv",
+    "realistic/episodes.csv": "realistic_episodes.csv",
     "realistic/results.md": "realistic_results.md",
     "ablation.md": "ablation.md",
     "tracking/results.csv": "tracking_results.csv",

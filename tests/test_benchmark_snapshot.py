@@ -1,11 +1,18 @@
 """The committed benchmark snapshot (docs/data/) is what ``make run`` computes today.
 
 The README's and the docs' benchmark tables are generated from ``docs/data/``
-(``docs/generate.py``; ``tests/test_docs.py`` checks the generation).  This test runs
-the two evaluations of ``make run`` as the Makefile spells them (``make -n``), each in
-two halves of its policies, writing into a temporary folder, and compares their
-``results.csv`` with the snapshot: a change of behaviour that moves a figure fails here
-until the snapshot (and with it every table) is regenerated.
+(``docs/generate.py``; ``tests/test_docs.py`` checks the generation).  Two checks tie the
+snapshot to ``make run``:
+
+* its tables are its episodes aggregated: ``results.csv`` is what ``agents.benchmark.report``
+  makes of ``episodes.csv`` (per tuner, run and episode), to the table's last digit;
+* ``make run``'s evaluations, as the Makefile spells them (``make -n``), run here on a
+  sample of the episodes (:data:`SAMPLE`, ``evaluate.py --episodes``: each episode with
+  its own scenario and seed, so its rows are the whole run's), in two halves of their
+  policies, and give the committed rows of ``episodes.csv``: a change of behaviour that
+  moves an episode fails here until the snapshot (and with it every table) is
+  regenerated.  Every tuner, seed and group is in the sample (and were an episode's rows
+  to depend on the other episodes of its env batch, the comparison would fail).
 
 Most non-learned tuners are numpy and numba whose results have not depended on the CPU:
 their rows must agree digit for digit.  A learned policy runs torch, whose BLAS picks its
@@ -16,14 +23,15 @@ the same way, through numpy's own BLAS.  Measured between two machines
 (an AMD EPYC with OpenBLAS's Haswell kernels and the machine of the earlier snapshot):
 the student's figures moved by at most 0.36 % of their own 95 % interval,
 ``student-residual``'s by 1.1 % and ``zone-adaptive-cd``'s realistic travel by 1.8 %
-(tuners since retired; measured at d0ad1b6).  Such
-a row must agree to :data:`SHARE` of each metric's interval, mean and interval alike
-(plus the CSV's last digit).  The dt* fix of 0.2.0, the smallest deliberate change so
-far, moved the student's time in zone by 5.8 % of its interval.
+(tuners since retired; measured at d0ad1b6).  Such a tuner's sample means must agree to
+:data:`SHARE` of each metric's interval in ``results.csv`` (plus the CSV's last digit).
+The dt* fix of 0.2.0, the smallest deliberate change so far, moved the student's time in
+zone by 5.8 % of its interval.
 """
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -56,36 +64,11 @@ def _learned(cmd: list[str]) -> set[str]:
     return named | {s.split("=")[0].split(".s")[0] for s in specs if "=" in s and ":" in s}
 
 
-def _agree(fresh: str, kept: str, learned: set[str]) -> bool:
-    """Equal rows; or, for a policy in ``learned``, each metric within its interval's share."""
-    if fresh == kept:
-        return True
-    f, k = fresh.split(","), kept.split(",")
-    if f[0] not in learned or f[:4] != k[:4] or len(f) != len(k) or len(f) % 2:
-        return False
-    # after policy, group, runs, episodes: (mean, ci95) per metric
-    a = np.array(f[4:], dtype=float).reshape(-1, 2)
-    b = np.array(k[4:], dtype=float).reshape(-1, 2)
-    tol = SHARE * b[:, 1:] + LAST_DIGIT
-    return bool((np.abs(a - b) <= tol).all())
-
-
 def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
     ideal, realistic = _evaluate_commands()
     assert _learned(ideal) == {"ppo", "student-mpc", "bc", "iql"}
     assert _learned(realistic) == {"ppo-rig", "residual-mpc"}
-    row = "fixed,all,1,48,-266.6998,48.8567"
-    assert not _agree(row, "fixed,all,1,48,-266.6999,48.8567", {"ppo"})
-    # the two machines' student rows agree; the dt* fix's change does not
-    new, old = "student,all,5,48,91.7208,2.2367", "student,all,5,48,91.7167,2.236"
-    assert _agree(new, old, {"student"})
-    assert not _agree("student,all,5,48,91.72,2.24", "student,all,5,48,91.59,2.24", {"student"})
-    # zone-adaptive-cd's realistic drift row on the two machines of the module docstring
-    old = "zone-adaptive-cd,drift,1,24,-15.2511,16.0725,69.5208,7.7551,5.2969,0.6838"
-    new = "zone-adaptive-cd,drift,1,24,-15.233,16.0722,69.5417,7.7479,5.2845,0.6736"
-    assert _agree(new, old, {"zone-adaptive-cd"})
-    assert not _agree(new, old, set())
 
 
 def test_make_run_has_two_settings():
@@ -95,17 +78,59 @@ def test_make_run_has_two_settings():
 # The residual tuners run zone-mpc under each of their five seeds: each half of a setting
 # runs on its own, so that the suite's workers share the four halves evenly.
 HEAVY = frozenset({"student-mpc", "residual-mpc"})
+SAMPLE = "0:48:4"  # every fourth test episode: six nominal, six drifting
+EPISODES = {"results.csv": "episodes.csv", "realistic_results.csv": "realistic_episodes.csv"}
+METRIC_COLS = slice(5, None)  # episodes.csv: policy, run, label, episode, group, metrics...
+
+
+def _summary(snap: str) -> dict[tuple[str, str], dict[str, str]]:
+    with (DATA / snap).open(newline="") as f:
+        return {(r["policy"], r["group"]): r for r in csv.DictReader(f)}
+
+
+def _episodes(snap: str) -> list[dict[str, str]]:
+    with (DATA / EPISODES[snap]).open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("snap", sorted(EPISODES))
+def test_the_tables_are_the_episodes_aggregated(snap):
+    """``results.csv`` is ``report.summary_rows`` of the committed ``episodes.csv``.
+
+    The episodes' metrics are kept to 6 places and the table's to 4, so a recomputed
+    figure may differ in its last digit where the mean sits on a rounding edge.
+    """
+    from agents.benchmark import report
+
+    rows = _episodes(snap)
+    labels = list(dict.fromkeys(r["label"] for r in rows))
+    first = [r for r in rows if r["label"] == labels[0]]
+    groups = [r["group"] for r in first]
+    metrics = {
+        lb: {k: np.array([float(r[k]) for r in rows if r["label"] == lb]) for k in report.METRICS}
+        for lb in labels
+    }
+    pooled, _ = report.pool(metrics)
+    fresh = report.summary_rows(pooled, groups)
+    kept = _summary(snap)
+    assert [(r["policy"], r["group"]) for r in fresh] == list(kept)
+    for r in fresh:
+        k = kept[(r["policy"], r["group"])]
+        assert (str(r["runs"]), str(r["episodes"])) == (k["runs"], k["episodes"])
+        for m in report.METRICS:
+            for col in (m, f"{m}_ci95"):
+                assert abs(r[col] - float(k[col])) <= LAST_DIGIT * 1.01, (r["policy"], col)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("heavy", [True, False], ids=["residual", "rest"])
 @pytest.mark.parametrize(("k", "snap"), [(0, "results.csv"), (1, "realistic_results.csv")])
 def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
-    """``make run``'s evaluation of a setting, split in two halves of its ``--policies``.
+    """``make run``'s evaluation of a setting on :data:`SAMPLE`, in two halves of its policies.
 
-    A row of ``results.csv`` is one policy's alone, so a half gives its policies' rows as
-    the whole run does; ``evaluate.main`` runs in the worker, as ``evaluate.py`` would,
-    without the figures (``--no-figures``).
+    A row of ``episodes.csv`` is one policy's on one episode alone, so a half on a sample
+    gives the whole run's rows; ``evaluate.main`` runs in the worker, as ``evaluate.py``
+    would, without the figures (``--no-figures``).
     """
     from agents.benchmark import evaluate
 
@@ -116,12 +141,30 @@ def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     argv = cmd[2:]
     argv[j - 1] = ",".join(half)
     argv[i - 1] = str(tmp_path / "out")
-    assert evaluate.main([*argv, "--no-figures"]) == 0  # the tables are what is compared
+    assert evaluate.main([*argv, "--episodes", SAMPLE, "--no-figures"]) == 0
     assert not list((tmp_path / "out").glob("*.png"))
-    learned = _learned(cmd) | MACHINE_SENSITIVE
-    fresh = (tmp_path / "out" / "results.csv").read_text().splitlines()
-    head, *kept = (DATA / snap).read_text().splitlines()
-    kept = [head, *(r for r in kept if r.split(",")[0] in half)]
-    assert len(fresh) == len(kept), f"{snap}: rows differ"
-    bad = [(f, k) for f, k in zip(fresh, kept, strict=True) if not _agree(f, k, learned)]
-    assert not bad, f"{snap}: make run no longer gives the committed snapshot: {bad}"
+    with (tmp_path / "out" / "episodes.csv").open(newline="") as f:
+        fresh = list(csv.DictReader(f))
+    sample = {str(e) for e in evaluate.parse_episodes(SAMPLE, 48)}
+    kept = [r for r in _episodes(snap) if r["policy"] in half and r["episode"] in sample]
+    key = ("policy", "run", "label", "episode", "group")
+    assert [[r[c] for c in key] for r in fresh] == [[r[c] for c in key] for r in kept], snap
+    assert {r["group"] for r in fresh} == {"nominal", "drift"}
+    sensitive = _learned(cmd) | MACHINE_SENSITIVE
+    bad = [
+        (f["label"], f["episode"])
+        for f, r in zip(fresh, kept, strict=True)
+        if f["policy"] not in sensitive and f != r
+    ]
+    assert not bad, f"{snap}: make run no longer gives the committed episodes: {bad[:5]}"
+    summary = _summary(snap)
+    for pol in sorted(sensitive & set(half)):
+        a = np.array([[float(x) for x in list(r.values())[METRIC_COLS]] for r in fresh
+                      if r["policy"] == pol])  # fmt: skip
+        b = np.array([[float(x) for x in list(r.values())[METRIC_COLS]] for r in kept
+                      if r["policy"] == pol])  # fmt: skip
+        cols = list(fresh[0])[METRIC_COLS]
+        ci = np.array([float(summary[(pol, "all")][f"{c}_ci95"]) for c in cols])
+        tol = SHARE * ci + LAST_DIGIT
+        moved = np.abs(a.mean(axis=0) - b.mean(axis=0))
+        assert (moved <= tol).all(), (snap, pol, dict(zip(cols, moved, strict=True)))

@@ -20,7 +20,9 @@ run's own).  A relative PATH that is not found from the working directory is loo
 the installed package (``agents/data/ppo/s1/model.zip``, the default, works anywhere).
 ``--scenarios`` is ``test`` (default), ``val`` or a scenario file.  Every policy runs the
 same episodes: env ``i`` on scenario ``i``, seed ``EVAL_SEED + i`` (initial tuning, sensor
-noise), through one loop.
+noise), through one loop.  ``--episodes START:STOP[:STEP]`` (or ``I,J,...``) runs only those
+episodes of the set, each as in the whole run (its scenario, its seed, its row of
+``episodes.csv``): a sample that reproduces the whole run's rows.
 
 Every argument is checked before any policy runs and before ``--out`` is created (an
 argparse message and exit code 2 otherwise); the files below are first removed from an
@@ -188,8 +190,44 @@ def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
     )
 
 
+def episode_seeds(episodes) -> np.ndarray:
+    """The seeds of a set's episodes ``episodes`` (indices): ``EVAL_SEED + j`` for episode ``j``."""
+    return EVAL_SEED + np.asarray(list(episodes), np.int64)
+
+
+def parse_episodes(text: str, n: int) -> np.ndarray:
+    """``START:STOP[:STEP]`` or ``I,J,...``: distinct indices in ``[0, n)``, in order.
+
+    ``ValueError`` naming the valid range otherwise.
+    """
+    try:
+        if ":" in text:
+            parts = [int(p) for p in text.split(":")]
+            if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] < 1):
+                raise ValueError
+            idx = list(range(*parts))
+        else:
+            idx = [int(p) for p in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"{text!r} is not START:STOP[:STEP] (STEP >= 1) or a comma list of integers"
+        ) from None
+    bad = [i for i in idx if not 0 <= i < n]
+    if not idx or bad or len(set(idx)) != len(idx) or idx != sorted(idx):
+        raise ValueError(
+            f"{text!r} must name distinct, increasing episodes in [0, {n - 1}]"
+            + (f"; {bad[:3]} are outside" if bad else "")
+        )
+    return np.asarray(idx, np.int64)
+
+
 def run_policy(
-    policy, venv, horizon: int, desc: str | None = None, episodes: int | None = None
+    policy,
+    venv,
+    horizon: int,
+    desc: str | None = None,
+    episodes: int | None = None,
+    seeds=None,
 ) -> dict:
     """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
     per-step arrays ``(n, horizon)``.  A learned policy steps ``venv`` through its run's
@@ -197,13 +235,18 @@ def run_policy(
     ``desc``: label of a progress bar over the steps (None: no bar).  ``episodes``: the
     number of distinct episodes when ``venv`` holds several blocks of them (a
     :class:`~agents.benchmark.seed_batch.SeedBatch`): env ``i`` is seeded
-    ``EVAL_SEED + i % episodes``."""
+    ``seeds[i % episodes]``, with ``seeds`` the episodes' seeds (default ``EVAL_SEED + j``
+    for episode ``j``; :func:`episode_seeds` for a sample of a set's episodes)."""
     from tqdm.auto import tqdm
 
     n = venv.num_envs
     wrap = getattr(policy, "wrap", None)
     env = wrap(venv) if wrap else venv
-    venv.seed([EVAL_SEED + i % (episodes or n) for i in range(n)])
+    per = episodes or n
+    seeds = episode_seeds(range(per)) if seeds is None else np.asarray(seeds)
+    if len(seeds) != per:
+        raise ValueError(f"seeds must name the {per} episodes; got {len(seeds)}")
+    venv.seed([int(seeds[i % per]) for i in range(n)])
     venv.set_options([{"scenario": i} for i in range(n)])
     obs = env.reset()
     observe = getattr(policy, "observe_infos", None)
@@ -314,6 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--episode", type=int, default=None, help="episode drawn in traces.png")
     ap.add_argument(
+        "--episodes",
+        default=None,
+        metavar="START:STOP[:STEP]",
+        help="run only these episodes of the set (or I,J,...), each with its own seed",
+    )
+    ap.add_argument(
         "--no-figures",
         action="store_true",
         help="write the tables (results.md, results.csv, episodes.csv) and no figure",
@@ -375,6 +424,15 @@ def _door(args, ap):
             f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
             f"(0-{len(scen) - 1})"
         )
+    idx = np.arange(len(scen))
+    if args.episodes is not None:
+        try:
+            idx = parse_episodes(args.episodes, len(scen))
+        except ValueError as e:
+            ap.error(f"--episodes: {e}")
+        if args.episode is not None and args.episode not in idx:
+            ap.error(f"--episode {args.episode} is not among --episodes {args.episodes}")
+        scen, groups = [scen[i] for i in idx], [groups[i] for i in idx]
     items = [e for s in args.policies.split(",") if s.strip() for e in expand(s.strip())]
     for d in args.sweep:
         try:
@@ -440,13 +498,13 @@ def _door(args, ap):
     why = writable_dir(out)
     if why:
         ap.error(f"--out: {why}")
-    return scen, groups, specs, out
+    return scen, groups, specs, out, idx
 
 
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    scen, groups, specs, out = _door(args, ap)
+    scen, groups, specs, out, idx = _door(args, ap)
     out.mkdir(parents=True, exist_ok=True)
     for name in OUTPUTS:
         (out / name).unlink(missing_ok=True)
@@ -466,7 +524,7 @@ def main(argv=None) -> int:
             else SeedBatch([make_policy(g, venv) for g in group], n)
         )
         desc = sp.label if len(group) == 1 else f"{sp.label}-{group[-1].label}"
-        both = run_policy(pol, venv, args.horizon, desc=desc, episodes=n)
+        both = run_policy(pol, venv, args.horizon, desc=desc, episodes=n, seeds=episode_seeds(idx))
         each = round((time.perf_counter() - t0) / len(group), 1)
         for j, g in enumerate(group):
             name = g.label
@@ -485,12 +543,17 @@ def main(argv=None) -> int:
         notes.append(f"env options of every policy: {json.dumps(args.env_kwargs)}")
     notes.append("seconds per policy: " + json.dumps(seconds))
     context = notes_of.context(args.scenarios, args.horizon, args.env_kwargs, scen, groups)
-    report.write(out, metrics, groups, notes, context)
+    if args.episodes is not None:
+        context.append(
+            f"**Sample**: episodes `{args.episodes}` of the set ({len(idx)} of them), each "
+            "with its own scenario and seed, as in a run of the whole set."
+        )
+    report.write(out, metrics, groups, notes, context, episodes=idx)
     if not args.no_figures:
         figures.plot_episodes(metrics, groups, out / "episodes.png")
         if recs:
             drift = groups.index("drift") if "drift" in groups else 0
-            ep = args.episode if args.episode is not None else drift
+            ep = list(idx).index(args.episode) if args.episode is not None else drift
             figures.plot_traces(recs, ep, out / "traces.png", 0.1)
             figures.plot_tunings(recs, out / "tunings.png")
     print((out / "results.md").read_text())

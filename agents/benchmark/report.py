@@ -257,12 +257,14 @@ def csv_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def episode_rows(metrics: dict, groups) -> list[dict]:
+def episode_rows(metrics: dict, groups, episodes=None) -> list[dict]:
     """One row per label and episode: policy, run, group and every metric.
 
     The policy pools seeds (``NAME.sN`` is run ``N`` of ``NAME``, else run 0); metrics
-    are rounded to 6 places.
+    are rounded to 6 places.  ``episodes``: the episodes' indices in their set (default
+    ``0 .. n-1``; a sample's own, ``evaluate.py --episodes``).
     """
+    index = range(len(groups)) if episodes is None else [int(e) for e in episodes]
     rows = []
     for label, m in metrics.items():
         s = SEED.match(label)
@@ -272,7 +274,7 @@ def episode_rows(metrics: dict, groups) -> list[dict]:
                     "policy": s["base"] if s else label,
                     "run": int(s["seed"]) if s else 0,
                     "label": label,
-                    "episode": e,
+                    "episode": index[e],
                     "group": groups[e],
                     **{k: round(float(m[k][e]), 6) for k in METRICS},
                 }
@@ -294,11 +296,17 @@ DEFINITIONS = (
 
 
 def write(
-    out: Path, metrics: dict, groups, notes: list[str], context: list[str] | None = None
+    out: Path,
+    metrics: dict,
+    groups,
+    notes: list[str],
+    context: list[str] | None = None,
+    episodes=None,
 ) -> dict:
     """Write ``results.md``, ``results.csv`` and ``episodes.csv``; returns the tables.
 
-    ``context``: lines under the title naming what was run (scenario set, atlas).
+    ``context``: lines under the title naming what was run (scenario set, atlas);
+    ``episodes``: the episodes' indices in their set (:func:`episode_rows`).
     """
     pooled, members = pool(metrics)
     tables = {
@@ -309,7 +317,7 @@ def write(
         "gap": gap_rows(pooled, groups),
     }
     atomic_write_text(out / "results.csv", csv_text(tables["summary"]))
-    atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups)))
+    atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups, episodes)))
     if tables["gap"]:
         atomic_write_text(out / "gap.csv", csv_text(tables["gap"]))
     lines = [
