@@ -59,8 +59,10 @@ SNAPSHOT = {
     "realistic/results.md": "realistic_results.md",
     "ablation.md": "ablation.md",
     "tracking/results.csv": "tracking_results.csv",
+    "tracking/episodes.csv": "tracking_episodes.csv",
     "tracking/results.md": "tracking_results.md",
     "tracking/rig/results.csv": "tracking_rig_results.csv",
+    "tracking/rig/episodes.csv": "tracking_rig_episodes.csv",
     "tracking/rig/results.md": "tracking_rig_results.md",
 }
 # report/ figure -> docs/figures/ name, for the figures below report/'s top level

@@ -20,7 +20,9 @@ against the conventional loop, ``best-fixed`` and ``step-oracle`` (mean differen
 bootstrap interval, Wilcoxon signed-rank p, probability of improvement).  Writes
 ``episodes.csv``, ``results.csv``, ``results.md``, ``pairs.json``, ``returns.png`` and
 (when the learned runs kept their TensorBoard events) ``validation.png``, their
-validation return over training beside best-fixed's, into ``--out``.
+validation return over training beside best-fixed's, into ``--out`` (``--no-figures``:
+the tables alone).  ``--episodes N`` runs the first ``N``: each episode's rows are those of
+any longer run.
 """
 
 from __future__ import annotations
@@ -286,6 +288,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="report directory")
     ap.add_argument("--episodes", type=int, default=48)
     ap.add_argument("--sensors", choices=("ideal", "rig"), default="ideal")
+    ap.add_argument("--no-figures", action="store_true", help="write the tables and no figure")
     ap.add_argument(
         "--learned",
         default=LEARNED,
@@ -335,8 +338,9 @@ def main(argv=None) -> int:
     atomic_write_text(
         out / "pairs.json", json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
     )
-    plot_returns(res, out / "returns.png", setting)
-    plot_validation(args.learned, best_val, out / "validation.png")
+    if not args.no_figures:
+        plot_returns(res, out / "returns.png", setting)
+        plot_validation(args.learned, best_val, out / "validation.png")
     print(f"wrote {out}/results.md")
     return 0
 
