@@ -36,6 +36,7 @@ run-analyses:
 	$(THREADS) $(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
 	$(THREADS) $(BIN)/python -m servo_env.cli.bode $(FLOOR_CURVES) --png report/bode_floor.png --json report/bode_floor.json
 	$(THREADS) $(BIN)/python -m servo_env.cli.ablation --md report/ablation.md --json report/ablation.json
+	$(THREADS) $(BIN)/python -m servo_env.cli.sensitivity --json report/sensitivity.json --png report/sensitivity.png
 	$(THREADS) $(BIN)/python -m servo_env.cli.step --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --eps 1 --png report/closed_loop/step.png --json report/closed_loop/step.json
 	$(THREADS) $(BIN)/python -m servo_env.cli.bode --eps 1 --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.513:0.3 --w 0.05:5:40 --png report/closed_loop/bode.png --json report/closed_loop/bode.json
 	$(THREADS) $(BIN)/python -m servo_env.cli.settling --eps 1 --json report/closed_loop/settling.json --map-json report/closed_loop/settling_map.json --map-png report/closed_loop/settling_map.png

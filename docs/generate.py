@@ -28,6 +28,7 @@ import argparse
 import csv
 import difflib
 import json
+import math
 import re
 import shutil
 import statistics
@@ -58,6 +59,7 @@ SNAPSHOT = {
     "realistic/episodes.csv": "realistic_episodes.csv",
     "realistic/results.md": "realistic_results.md",
     "ablation.md": "ablation.md",
+    "sensitivity.json": "sensitivity.json",
     "tracking/results.csv": "tracking_results.csv",
     "tracking/episodes.csv": "tracking_episodes.csv",
     "tracking/results.md": "tracking_results.md",
@@ -80,6 +82,7 @@ FIGURE_FILES = (
     "episodes.png",
     "traces.png",
     "tunings.png",
+    "sensitivity.png",
 )
 VOLATILE = re.compile(r"^seconds per policy: ")  # wall times of the run, not results
 
@@ -308,8 +311,18 @@ def _headline_figures(d: Data, setting: str) -> dict[str, list[str]]:
         p = r["policy"]
         bound = {REFERENCE: "", PLANNER: "1 (bound)"}
         gap = bound[p] if p in bound else gap_value(d, p, "all", "gap", setting)
+        if p not in bound and gap_value(d, p, "all", "best", setting):
+            gap = f"**{gap}**"  # the best of its track
         out[p] = [pm(r, "episode_reward", 1), fmt(r["time_in_zone_pct"], ".1f"), gap]
     return out
+
+
+def by_track(tuners) -> list[str]:
+    """``tuners`` ordered by what they use (``registry.USES``), stable within a track."""
+    from agents.common import registry
+
+    order = {u: i for i, u in enumerate(registry.USES)}
+    return sorted(tuners, key=lambda p: order[registry.spec(p).uses])
 
 
 def _uses_runs(p: str) -> list:
@@ -322,7 +335,7 @@ def _uses_runs(p: str) -> list:
 def setting_headline_table(d: Data, setting: str = "ideal") -> str:
     """The site's home table of one setting: narrow enough for the page at 1280 px."""
     figs = _headline_figures(d, "" if setting == "ideal" else setting)
-    rows = [[policy_name(p), *_uses_runs(p), *f] for p, f in figs.items()]
+    rows = [[policy_name(p), *_uses_runs(p), *figs[p]] for p in by_track(figs)]
     head = ["tuner", "uses", "runs", "episode reward", "in zone %", "gap closed"]
     return md_table(head, rows, "llrrrr")
 
@@ -330,12 +343,13 @@ def setting_headline_table(d: Data, setting: str = "ideal") -> str:
 def headline_table(d: Data) -> str:
     """The README's lean table: each tuner, what it uses, both settings' headline figures.
 
-    A tuner benchmarked in one setting only has blanks in the other's columns.
+    By track (what a tuner uses), the best gap closed of each track in bold.  A tuner
+    benchmarked in one setting only has blanks in the other's columns.
     """
     ideal, real = _headline_figures(d, ""), _headline_figures(d, "realistic")
     rows = [
         [policy_name(p), *_uses_runs(p), *ideal.get(p, [""] * 3), *real.get(p, [""] * 3)]
-        for p in dict.fromkeys([*ideal, *real])
+        for p in by_track(dict.fromkeys([*ideal, *real]))
     ]
     return md_table(
         [
@@ -374,19 +388,33 @@ def oracle_table(d: Data, setting="") -> str:
     return copied_table(rows, None, "llrr")
 
 
-def gap_table(d: Data, group="all", setting="") -> str:
+def _gap_section(d: Data, setting="") -> tuple[list[list[str]], dict[str, int]]:
+    """results.md's gap table and its columns by header (a snapshot of the history has
+    no ``uses`` column)."""
     rows = d.section("Against the planner", setting)
-    return copied_table(rows, lambda r: r[1] == group, "llrr")
+    return rows, {h: i for i, h in enumerate(rows[0])}
+
+
+def gap_table(d: Data, group="all", setting="") -> str:
+    """One group's rows of results.md's gap table, by track (each track's best in bold)."""
+    rows, col = _gap_section(d, setting)
+    return copied_table(rows, lambda r: r[col["group"]] == group, "l" * (len(col) - 2) + "rr")
 
 
 def gap_value(d: Data, policy, group, field="gap", setting="") -> str:
-    """A policy's gap closed (``gap``: the point, ``interval``: point and interval) or
-    its episodes above the planner (``above``), from results.md."""
-    for r in d.section("Against the planner", setting)[1:]:
-        if r[0] == policy and r[1] == group:
+    """A policy's gap closed (``gap``: the point, ``interval``: point and interval), its
+    episodes above the planner (``above``) or whether it is its track's best (``best``:
+    ``"yes"`` or ``""``), from results.md."""
+    rows, col = _gap_section(d, setting)
+    for r in rows[1:]:
+        if r[0] == policy and r[col["group"]] == group:
+            raw = r[col["gap closed"]]
+            cell = raw.replace("**", "")
             if field == "above":
-                return r[3]
-            return r[2] if field == "interval" else r[2].split(" [")[0]
+                return r[col["episodes above the planner"]]
+            if field == "best":
+                return "yes" if raw.startswith("**") else ""
+            return cell if field == "interval" else cell.split(" [")[0]
     raise GenerateError(f"no gap row {policy!r} / {group!r} ({setting or 'default'})")
 
 
@@ -444,6 +472,25 @@ def paired_value(d: Data, policy, vs, group, metric, field, setting="") -> str:
             won, tied, lost = (x.strip() for x in r[7].split("/"))
             return {"won": won, "tied": tied, "lost": lost}[field]
     raise GenerateError(f"no paired row {policy} vs {vs} / {group} / {metric}")
+
+
+def _sensitivity(d: Data) -> dict:
+    return json.loads((d._data / "sensitivity.json").read_text(encoding="utf-8"))
+
+
+def sensitivity_table(d: Data) -> str:
+    """``servo_env.cli.sensitivity``'s rows: each parameter at ``1 - d`` and ``1 + d``,
+    the largest mean regret first."""
+    doc = _sensitivity(d)
+    rows = sorted(doc["rows"], key=lambda r: -max(
+        q["regret_mean_db"] for q in doc["rows"] if q["parameter"] == r["parameter"]))  # fmt: skip
+    body = [
+        [f"`{r['parameter']}`", f"{r['d']:+.0%}", f"{r['shift_mean_db']:.3f}",
+         f"{r['shift_max_db']:.3f}", f"{r['regret_mean_db']:.3f}", f"{r['regret_max_db']:.3f}"]
+        for r in rows
+    ]  # fmt: skip
+    head = ["parameter", "change", "shift, mean dB", "max", "regret, mean dB", "max"]
+    return md_table(head, body, "lrrrrr")
 
 
 def ablation_table(d: Data, k) -> str:
@@ -824,6 +871,7 @@ TABLES = {
     "x0_limits": lambda d: x0_limit_table(d),
     "realistic_x0_limits": lambda d: x0_limit_table(d, "realistic"),
     "ablation": ablation_table,
+    "sensitivity": lambda d: sensitivity_table(d),
     "speed_env": speed_env_table,
     "speed_decomposition": speed_decomp_table,
     "speed_analysis": speed_analysis_table,
@@ -940,6 +988,10 @@ FUNCTIONS = {
     "o": lambda d, p, g, m="time": oracle_fraction(d, p, g, m),
     "ro": lambda d, p, g, m="time": oracle_fraction(d, p, g, m, "realistic"),
     # {{ g POLICY GROUP [gap|interval|above] }}: the gap closed to the planner; rg: realistic
+    "sensitivity_conditions": lambda d: len(_sensitivity(d)["conditions"]),
+    "sensitivity_tunings": lambda d: math.prod(
+        len(_sensitivity(d)[k]) for k in ("x0_grid", "p_r_grid")
+    ),
     "g": lambda d, p, g, f="gap": gap_value(d, p, g, f),
     "rg": lambda d, p, g, f="gap": gap_value(d, p, g, f, "realistic"),
     # {{ x0lim POLICY }}: steps at x0's upper limit (a range over seeds)

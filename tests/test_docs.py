@@ -106,7 +106,8 @@ def test_jax_speed_ratios_are_the_rows():
 
 
 def test_readme_table_is_the_snapshot():
-    """One row per tuner of either setting: what it uses, its runs, both settings' figures."""
+    """One row per tuner of either setting, by track: what it uses, its runs, both settings'
+    figures, and each track's best gap closed in bold."""
     from agents.common import registry
 
     text = README.read_text(encoding="utf-8")
@@ -116,7 +117,15 @@ def test_readme_table_is_the_snapshot():
     ideal, real = _summary(), _summary("realistic_results.csv")
     names = [p for (p, g) in ideal if g == "all"]
     names += [p for (p, g) in real if g == "all" and p not in names]
+    order = {u: i for i, u in enumerate(registry.USES)}
+    names.sort(key=lambda p: order[registry.spec(p).uses])  # stable: the table's order within
     assert [r[0].removesuffix(" (reference)") for r in body] == names
+    for col in (5, 8):  # the gap closed of each setting: the track's largest in bold
+        for use in registry.USES[:3]:  # the future's is the bound itself
+            cells = [r[col] for r in body if r[1] == use and r[col]]
+            bold = [float(c.strip("*")) for c in cells if c.startswith("**")]
+            assert len(bold) == 1, (use, cells)
+            assert bold[0] >= max(float(c.strip("*")) for c in cells), (use, cells)
     for r in body:
         name = r[0].removesuffix(" (reference)")
         spec = registry.spec(name)

@@ -167,5 +167,35 @@ def test_an_episode_above_the_planner_is_reported(tmp_path):
     assert lo <= 0.6 <= hi
     text = (tmp_path / "results.md").read_text()
     assert "## Against the planner" in text
-    assert "| tuner | a | 0.700" in text
-    assert (tmp_path / "gap.csv").read_text().startswith("policy,group,gap_closed")
+    assert "| tuner | observations | a | **0.700**" in text  # its track's only tuner
+    assert (tmp_path / "gap.csv").read_text().startswith("policy,uses,group,gap_closed")
+
+
+def test_the_gap_goes_by_track_with_each_tracks_best(tmp_path):
+    """Rows by track (registry.USES's order) in each group; each track's best marked."""
+    n = 4
+    groups = ["a"] * n
+    base = {k: np.zeros(n) for k in report.METRICS}
+
+    def pol(reward):
+        return {**base, "episode_reward": np.full(n, float(reward))}
+
+    metrics = {
+        "zone-table": pol(0),
+        "zone-planner": pol(10),
+        "oracle": pol(9),
+        "mpc": pol(8),
+        "policy": pol(3),
+        "student": pol(5),
+    }
+    tracks = {"oracle": "condition", "mpc": "model", "student": "model", "zone-table": "model"}
+    tables = report.write(tmp_path, metrics, groups, [], tracks=tracks)
+    got = [(r["policy"], r["uses"], r["best_in_track"]) for r in tables["gap"]]
+    assert got == [
+        ("policy", "observations", True),
+        ("zone-table", "model", False),
+        ("mpc", "model", True),
+        ("student", "model", False),
+        ("oracle", "condition", True),
+    ]
+    assert "| mpc | model | a | **0.800**" in (tmp_path / "results.md").read_text()

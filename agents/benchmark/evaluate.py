@@ -53,6 +53,7 @@ import numpy as np
 
 from agents.benchmark import figures, report
 from agents.benchmark import notes as notes_of
+from agents.benchmark.report import SEED
 from agents.benchmark.seed_batch import SeedBatch, seed_groups
 from agents.common import registry, scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, writable_dir
@@ -99,6 +100,22 @@ class Spec:
         if self.path is None:
             raise ValueError(f"{self.label}: a {self.kind!r} policy without a path")
         return self.path
+
+
+def uses_of(spec: Spec) -> str:
+    """What ``spec``'s tuner uses when it runs (``registry.USES``): its track.
+
+    A registered tuner's (or its seeds') is the registry's; a saved model that corrects a
+    base tuner (a residual run) uses the model, any other saved model the observations.
+    """
+    m = SEED.match(spec.label)
+    for name in (spec.kind, m["base"] if m else spec.label):
+        if name in registry.names():
+            return registry.spec(name).uses
+    checked = getattr(spec.policy, "checked", None)  # a LearnedPolicy's run
+    if spec.kind == "learned" and checked is not None and checked.info.resolved.residual:
+        return "model"
+    return "observations"
 
 
 def find_path(text: str) -> Path:
@@ -548,7 +565,11 @@ def main(argv=None) -> int:
             f"**Sample**: episodes `{args.episodes}` of the set ({len(idx)} of them), each "
             "with its own scenario and seed, as in a run of the whole set."
         )
-    report.write(out, metrics, groups, notes, context, episodes=idx)
+    tracks = {}
+    for sp in specs:
+        m = SEED.match(sp.label)
+        tracks[m["base"] if m else sp.label] = uses_of(sp)
+    report.write(out, metrics, groups, notes, context, episodes=idx, tracks=tracks)
     if not args.no_figures:
         figures.plot_episodes(metrics, groups, out / "episodes.png")
         if recs:

@@ -41,7 +41,7 @@ from scipy import stats
 from agents.benchmark.stats import REPS, aggregate, paired
 from agents.benchmark.stats import SEED as STATS_SEED
 from agents.common.metrics import HEADS, KEY_METRICS, METRICS, PAIRED_METRICS, TARGETS, ci95
-from agents.common.registry import BASELINES
+from agents.common.registry import BASELINES, USES
 from servo_env.common.fileio import atomic_write_text
 
 REFERENCE = "conventional"
@@ -200,8 +200,12 @@ def gap_closed(r, floor, bound) -> float:
     return float((np.mean(r) - np.mean(floor)) / (np.mean(bound) - np.mean(floor)))
 
 
-def gap_rows(pooled: dict, groups, reps: int = REPS) -> list[dict]:
+def gap_rows(pooled: dict, groups, reps: int = REPS, tracks: dict | None = None) -> list[dict]:
     """Per policy and group: the gap closed from ``zone-table`` to ``zone-planner``.
+
+    ``tracks``: each policy's track, what it uses when it runs (``registry.USES``;
+    default ``observations``); within each group the rows go by track, in
+    ``registry.USES``'s order, and ``best_in_track`` marks each track's largest gap closed.
 
     On the episode reward (:func:`gap_closed`, run means per episode), with a 95 %
     paired percentile bootstrap over the episodes (``scipy.stats.bootstrap``, the
@@ -210,9 +214,12 @@ def gap_rows(pooled: dict, groups, reps: int = REPS) -> list[dict]:
     """
     if PLANNER not in pooled or FLOOR not in pooled:
         return []
-    rows = []
+    rows: list[dict] = []
     key = METRICS[0]
+    tracks = tracks or {}
+    order = {u: i for i, u in enumerate(USES)}
     for group in group_names(groups):
+        first = len(rows)
         sel = group_mask(groups, group)
         lo = pooled[FLOOR][key][:, sel].mean(axis=0)
         hi = pooled[PLANNER][key][:, sel].mean(axis=0)
@@ -238,6 +245,7 @@ def gap_rows(pooled: dict, groups, reps: int = REPS) -> list[dict]:
             rows.append(
                 {
                     "policy": n,
+                    "uses": tracks.get(n, USES[0]),
                     "group": group,
                     "gap_closed": round(gap_closed(r, lo, hi), 4),
                     "gap_closed_lo": round(g_lo, 4),
@@ -245,6 +253,10 @@ def gap_rows(pooled: dict, groups, reps: int = REPS) -> list[dict]:
                     "violations": int(beats.any(axis=0).sum()),
                 }
             )
+        rows[first:] = sorted(rows[first:], key=lambda r: order[r["uses"]])
+        for r in rows[first:]:
+            mine = [q["gap_closed"] for q in rows[first:] if q["uses"] == r["uses"]]
+            r["best_in_track"] = r["gap_closed"] == max(mine)
     return rows
 
 
@@ -302,11 +314,13 @@ def write(
     notes: list[str],
     context: list[str] | None = None,
     episodes=None,
+    tracks: dict | None = None,
 ) -> dict:
     """Write ``results.md``, ``results.csv`` and ``episodes.csv``; returns the tables.
 
     ``context``: lines under the title naming what was run (scenario set, atlas);
-    ``episodes``: the episodes' indices in their set (:func:`episode_rows`).
+    ``episodes``: the episodes' indices in their set (:func:`episode_rows`);
+    ``tracks``: each policy's track (:func:`gap_rows`).
     """
     pooled, members = pool(metrics)
     tables = {
@@ -314,7 +328,7 @@ def write(
         "aggregate": aggregate_rows(pooled, groups),
         "paired": paired_rows(pooled, groups),
         "oracle": oracle_rows(pooled, groups),
-        "gap": gap_rows(pooled, groups),
+        "gap": gap_rows(pooled, groups, tracks=tracks),
     }
     atomic_write_text(out / "results.csv", csv_text(tables["summary"]))
     atomic_write_text(out / "episodes.csv", csv_text(episode_rows(metrics, groups, episodes)))
@@ -414,15 +428,20 @@ def write(
             "(it knows the episode's conditions, the rate limits and the sag, and plans "
             "the path of best reward); 95 % paired bootstrap interval over episodes.  "
             "**episodes above the planner**: where a policy earned more than the bound "
-            f"(by more than {VIOLATION_TOL:g}), each a violation to explain.",
+            f"(by more than {VIOLATION_TOL:g}), each a violation to explain.  By track, "
+            "what a tuner uses when it runs (each including the ones before): the "
+            "observations; the model (atlas, identification); the true condition; the "
+            "future.  The largest gap closed of each track and group in bold.",
             "",
-            "| policy | group | gap closed | episodes above the planner |",
-            "|---|---|---|---|",
+            "| policy | uses | group | gap closed | episodes above the planner |",
+            "|---|---|---|---|---|",
         ]
         for r in tables["gap"]:
+            g = f"{r['gap_closed']:.3f}"
             lines.append(
-                f"| {r['policy']} | {r['group']} | {r['gap_closed']:.3f} "
-                f"[{r['gap_closed_lo']:.3f}, {r['gap_closed_hi']:.3f}] | {r['violations']} |"
+                f"| {r['policy']} | {r['uses']} | {r['group']} | "
+                + (f"**{g}**" if r["best_in_track"] else g)
+                + f" [{r['gap_closed_lo']:.3f}, {r['gap_closed_hi']:.3f}] | {r['violations']} |"
             )
     runs = {b: labels for b, labels in members.items() if len(labels) > 1}
     if runs:
