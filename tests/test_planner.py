@@ -7,7 +7,7 @@ import pytest
 from benchmark_helpers import REALISTIC, started
 
 from agents.baselines.planner import ZonePlanner, ZonePlannerController, travel_weight
-from agents.baselines.planning import plan_path, windows
+from agents.baselines.planning import plan_path, plan_states, windows
 from agents.benchmark import report
 from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
@@ -70,6 +70,31 @@ def test_dp_is_the_optimum_of_every_path(limits, c):
         total += s[4] - c * (abs(s[2] - prev[2]) + abs(s[3] - prev[3]))
         prev = s
     assert total == pytest.approx(value, abs=1e-12)
+
+
+@pytest.mark.parametrize("limits", [(0.3, 0.25), (np.inf, np.inf)])
+def test_tube_dp_is_the_optimum_of_every_path(limits):
+    # 4 states a step of their own, 5 steps: 4^5 paths enumerated (the refinement's DP).
+    rng = np.random.default_rng(11)
+    h, ns = 5, 4
+    x, p = rng.uniform(0.1, 0.7, (h, ns)), rng.uniform(0.0, 0.4, (h, ns))
+    w = rng.normal(size=(h, ns))
+    start = np.array([0.3, 0.1, -0.4, -0.6])
+    rx, rp = limits
+    no_grid = np.full((h, 1, 1), -np.inf)  # brute_force's grid: one state never worth taking
+    want = brute_force(
+        no_grid, [9.0], [9.0], [0.0], [0.0], w, x, p, 2 * x - 1, 4 * p - 1, start, rx, rp, 0.4
+    )
+    codes, value = plan_states(w, x, p, 2 * x - 1, 4 * p - 1, start, rx, rp, 0.4)
+    assert np.isfinite(want)
+    assert value == pytest.approx(want, abs=1e-12)
+    k = np.arange(h)
+    got = brute_force(
+        no_grid, [9.0], [9.0], [0.0], [0.0], w[k, codes][:, None], x[k, codes][:, None],
+        p[k, codes][:, None], 2 * x[k, codes][:, None] - 1, 4 * p[k, codes][:, None] - 1,
+        start, rx, rp, 0.4,
+    )  # fmt: skip
+    assert got == pytest.approx(value, abs=1e-12)  # the path it returns earns that value
 
 
 @pytest.fixture(scope="module")

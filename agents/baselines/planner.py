@@ -23,15 +23,19 @@ axis's ends; on an axis without one, ``n`` points uniform in the action coordina
 -- and the set-points of two candidate paths: the greedy oracle's (``zone-oracle``:
 the atlas's best tuning at the condition of the interval just run, moved towards
 through the rate limiter) and its clairvoyant twin (the best tuning at the coming
-interval's condition).  The planner's path is therefore never worse than either
+interval's condition).  The grid's optimum is then refined off the grid
+(:meth:`ZonePlanner.refine`: iterative dynamic programming in a tube of lattice
+states about the path, the lattice halving, under the same rate limits), which never
+lowers its value.  The planner's path is therefore never worse than either candidate
 (up to the rounding of the set-points, ``1e-12`` dB a step), and with neither rate
 limits nor a travel weight it is the greedy optimum of every step.
 
 Its reward is what its actions earn when the env runs them, so it is an achievable
 (non-causal) policy; :func:`plan_episodes` also returns the planned value, which a
 run checks against the earned one.  A causal tuner that beats it on an episode
-beats a plan over a finer state set than the planner's grid: the benchmark reports
-each such episode as a violation.
+beats a plan over a finer state set than the planner's: the benchmark reports each
+such episode as a violation (``bench/bench_bound.py`` looks for them on 200 episodes
+of each setting beyond the shipped sets).
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.baselines.controllers import _Policy
-from agents.baselines.planning import plan_path, windows
+from agents.baselines.planning import plan_path, plan_states, windows
 from agents.baselines.search import TuningSearch
 from servo_env.atlas.quantities import zone_quantities
 from servo_env.envs.interface import ActionMap, EnvInterface, interface_of, layers
@@ -51,6 +55,17 @@ N_FREE = (65, 51)  # grid points of an axis without a rate limit: x0, p_r (actio
 # tuner beat the plan on a realistic test episode (by up to 0.86), and the mean bound
 # rose from 18.97 to 20.45 with 3 and 20.75 with 4: the grid, not the tuners, set it.
 SUBSTEPS = 4
+# The off-grid refinement of the plan (ZonePlanner.refine): lattice spacings, rounds a
+# spacing, the tube's half-width in lattice steps, the gain a round must make, and the
+# first spacing per grid spacing.  Without it a causal tuner beat the plan on ideal
+# episodes beyond the shipped sets (bench/bench_bound.py); the value still rises a
+# little with a wider tube or more levels, which cost time the benchmark's 15 s a set
+# does not have.
+REFINE_LEVELS = 7
+REFINE_ROUNDS = 2
+REFINE_REACH = 4
+REFINE_GAIN = 1e-9
+REFINE_START = 0.5
 
 
 def travel_weight(reward) -> float:
@@ -184,11 +199,59 @@ class ZonePlanner:
             np.array([start[0], start[1], start_u[0], start_u[1]], float),
             (np.inf, np.inf) if lim is None else (float(lim[0]), float(lim[1])),
             self.c,
+            sl,
+            sag,
         )
 
     def plan(self, schedule: np.ndarray, start_setpoints, start_u) -> Plan:
-        """The best path of one episode (arguments of :meth:`problem`)."""
-        return self.problem(schedule, start_setpoints, start_u).solve(self.map)
+        """The best path of one episode (arguments of :meth:`problem`), refined.
+
+        The grid's optimum (:meth:`Problem.solve`), then :meth:`refine`.
+        """
+        prob = self.problem(schedule, start_setpoints, start_u)
+        return self.refine(prob, prob.solve(self.map))
+
+    def refine(self, prob: Problem, plan: Plan) -> Plan:
+        """``plan`` refined off the grid: iterative dynamic programming in a tube.
+
+        Each round solves the problem again (``planning.plan_states``, exact) over the
+        states of a tube about the path: per step, the path's own set-points, the
+        candidate paths' (``prob.sx``, ``prob.sp``) and a lattice in action
+        coordinates, ``delta (round(u_k / delta) + j)`` for ``|j| <= REFINE_REACH`` on
+        each axis (clipped to the box; a lattice shared by the steps, so that a path
+        can hold a set-point off the grid).  ``delta`` starts at half the grid's
+        median spacing and halves, :data:`REFINE_LEVELS` times, after a round that
+        gains nothing (at most :data:`REFINE_ROUNDS` rounds a spacing).  The path is
+        a state of every round, so the value never falls; the rate limits are the
+        same.
+        """
+        sl, sag = prob.slices, prob.sag
+        rx, rp = prob.limits
+        delta = REFINE_START * np.array([np.median(np.diff(prob.ux)), np.median(np.diff(prob.up))])
+        offs = np.arange(-REFINE_REACH, REFINE_REACH + 1)
+        cur, value = plan.setpoints, plan.value
+        for _ in range(REFINE_LEVELS):
+            for _ in range(REFINE_ROUNDS):
+                u = np.stack(self.map.coordinates(cur[:, 0], cur[:, 1]), 1)
+                lat = [
+                    np.clip(d * (np.round(u[:, j : j + 1] / d) + offs), -1.0, 1.0)
+                    for j, d in enumerate(delta)
+                ]
+                lux = np.repeat(lat[0], len(offs), axis=1)
+                lup = np.tile(lat[1], (1, len(offs)))
+                x = np.concatenate([cur[:, :1], prob.sx, self.map.x0(lux)], 1)
+                p = np.concatenate([cur[:, 1:], prob.sp, self.map.p_r(lup)], 1)
+                ux, up = self.map.coordinates(x, p)
+                ab = self.search.at_each(sl, x, p * sag[:, None])
+                w = self._rewards(ab[:, 0], ab[:, 1])
+                codes, got = plan_states(w, x, p, ux, up, prob.start, rx, rp, float(prob.c))
+                if not got > value + REFINE_GAIN:
+                    break
+                k = np.arange(len(codes))
+                cur, value = np.stack([x[k, codes], p[k, codes]], 1), float(got)
+            delta = 0.5 * delta
+        ua, ub = self.map.coordinates(cur[:, 0], cur[:, 1])
+        return Plan(cur, np.clip(np.stack([ua, ub], 1), -1.0, 1.0), value)
 
 
 @dataclass
@@ -199,7 +262,8 @@ class Problem:
     (set-points; ``ux``, ``up`` their action coordinates); ``ws``, ``sx``, ``sp``,
     ``sux``, ``sup`` ``(H, S)``: the same of the candidate paths' set-points;
     ``start`` ``(x0, p_r, u_x0, u_p_r)``; ``limits`` per step (``inf``: none); ``c``
-    half the reward's travel weight.
+    half the reward's travel weight; ``slices`` and ``sag`` each step's tuning spline
+    (``TuningSearch.slices``) and relief sag factor, for :meth:`ZonePlanner.refine`.
     """
 
     wg: np.ndarray
@@ -215,6 +279,8 @@ class Problem:
     start: np.ndarray
     limits: tuple[float, float]
     c: float
+    slices: np.ndarray
+    sag: np.ndarray
 
     def solve(self, actions: ActionMap) -> Plan:
         """The optimal path, its actions (float64, in the box) and its planned value."""

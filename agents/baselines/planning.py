@@ -187,3 +187,42 @@ def plan_path(
     for k in range(1, h):
         codes[k] = succ[k - 1, codes[k - 1]]
     return codes, best
+
+
+@njit(cache=True)
+def plan_states(w, x, p, ux, up, start, rx, rp, c):  # pragma: no cover - compiled
+    """The optimal path over ``S`` states of each step's own: ``(codes (H,), value)``.
+
+    The recursion of the module docstring without the grid: ``w``, ``x``, ``p``,
+    ``ux``, ``up`` ``(H, S)`` the states' rewards, set-points and coordinates,
+    ``start`` ``(x0, p_r, u_x, u_p)``; ``codes[k]`` the state of step ``k``.  A state
+    with no reachable successor is worth ``-inf``.
+    """
+    h, ns = w.shape
+    succ = np.full((h, ns), -1, np.int64)
+    v = w[h - 1].copy()
+    for k in range(h - 2, -1, -1):
+        nv = np.empty(ns)
+        for s in range(ns):
+            best = -np.inf
+            for q in range(ns):
+                if _reachable(x[k, s], p[k, s], x[k + 1, q], p[k + 1, q], rx, rp):
+                    val = v[q] - c * (abs(ux[k, s] - ux[k + 1, q]) + abs(up[k, s] - up[k + 1, q]))
+                    if val > best:
+                        best = val
+                        succ[k, s] = q
+            nv[s] = w[k, s] + best
+        v = nv
+    best = -np.inf
+    code = -1
+    for q in range(ns):
+        if _reachable(start[0], start[1], x[0, q], p[0, q], rx, rp):
+            val = v[q] - c * (abs(start[2] - ux[0, q]) + abs(start[3] - up[0, q]))
+            if val > best:
+                best = val
+                code = q
+    codes = np.empty(h, np.int64)
+    codes[0] = code
+    for k in range(1, h):
+        codes[k] = succ[k - 1, codes[k - 1]]
+    return codes, best

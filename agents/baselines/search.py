@@ -151,6 +151,21 @@ class TuningSearch:
         ip = np.cumsum([0, *(len(a) for a in p_rs)])
         return [bx[ix[i] : ix[i + 1]] @ s[i] @ bp[ip[i] : ip[i + 1]].T for i in range(len(x0s))]
 
+    def at_each(self, s: np.ndarray, x0, p_r) -> np.ndarray:
+        """``(A, B)`` ``(n, 2, m)`` of each spline ``s[i]`` at its tunings ``(x0[i], p_r[i])``.
+
+        ``x0``, ``p_r`` ``(n, m)``: :meth:`at` of ``m`` tunings per spline, without
+        repeating the splines.
+        """
+        n, m = np.shape(x0)
+        lx, pr = self._clipped(np.ravel(x0), np.ravel(p_r))
+        # the basis of each distinct coordinate once: tunings on a lattice share them
+        ux, ix = np.unique(lx, return_inverse=True)
+        up, ip = np.unique(pr, return_inverse=True)
+        bx = design_matrix(ux, self.t[0], self.k[0])[ix].reshape(n, 1, m, -1)
+        bp = design_matrix(up, self.t[1], self.k[1])[ip].reshape(n, 1, m, -1)
+        return np.sum((bx @ s) * bp, axis=-1)
+
     def at(self, s: np.ndarray, x0, p_r) -> np.ndarray:
         """``(A, B)`` ``(n, 2)`` of each spline ``s[i]`` at its own tuning ``(x0[i], p_r[i])``."""
         lx, pr = self._clipped(x0, p_r)
