@@ -20,13 +20,14 @@ The plan is the exact optimum over a set of states per step
 with a rate limit, set-points a quarter of a step's reach apart (:data:`SUBSTEPS`), anchored at the
 start's (so that a path can move at the full rate from the first step), plus the
 axis's ends; on an axis without one, ``n`` points uniform in the action coordinate
--- and the set-points of two candidate paths: the greedy oracle's (``zone-oracle``:
-the atlas's best tuning at the condition of the interval just run, moved towards
-through the rate limiter) and its clairvoyant twin (the best tuning at the coming
-interval's condition).  The grid's optimum is then refined off the grid
+-- and the set-points of three candidate paths, each moved towards its targets
+through the rate limiter: the greedy oracle's (``zone-oracle``: the atlas's best
+tuning at the condition of the interval just run), its clairvoyant twin (the best
+tuning at the coming interval's condition) and the reward's best point on a fine grid
+(:meth:`ZonePlanner.peaks`).  The grid's optimum is then refined off the grid
 (:meth:`ZonePlanner.refine`: iterative dynamic programming in a tube of lattice
 states about the path, the lattice halving, under the same rate limits), which never
-lowers its value.  The planner's path is therefore never worse than either candidate
+lowers its value.  The planner's path is therefore never worse than any candidate
 (up to the rounding of the set-points, ``1e-12`` dB a step), and with neither rate
 limits nor a travel weight it is the greedy optimum of every step.
 
@@ -55,6 +56,12 @@ N_FREE = (65, 51)  # grid points of an axis without a rate limit: x0, p_r (actio
 # tuner beat the plan on a realistic test episode (by up to 0.86), and the mean bound
 # rose from 18.97 to 20.45 with 3 and 20.75 with 4: the grid, not the tuners, set it.
 SUBSTEPS = 4
+# The third candidate path (ZonePlanner.peaks): the reward's best point on a fine grid
+# (x0, p_r points, uniform in the action coordinates) at every PEAK_EVERY-th step.  A
+# narrow ridge near x0's upper end, between the 65 x 51 grid's points, let student-mpc
+# beat the plan on a steady ideal episode by 0.54 (bench/bench_bound.py, episode 52).
+PEAK_GRID = (257, 201)
+PEAK_EVERY = 10
 # The off-grid refinement of the plan (ZonePlanner.refine): lattice spacings, rounds a
 # spacing, the tube's half-width in lattice steps, the gain a round must make, and the
 # first spacing per grid spacing.  Without it a causal tuner beat the plan on ideal
@@ -173,11 +180,12 @@ class ZonePlanner:
         for s in (s_all[:-1], sl):
             x0, pr, _ = self.search.best(s)
             cands.append(greedy_path(self.map, np.stack([x0, pr], 1), start, lim))
+        cands.append(greedy_path(self.map, self.peaks(sl, sag), start, lim))
         sx = np.stack([c[0][:, 0] for c in cands], 1)
         sp = np.stack([c[0][:, 1] for c in cands], 1)
         sux = np.stack([c[1][:, 0] for c in cands], 1)
         sup = np.stack([c[1][:, 1] for c in cands], 1)
-        ab = np.stack([self.search.at(sl, sx[:, j], sp[:, j] * sag) for j in range(2)], 1)
+        ab = np.stack([self.search.at(sl, sx[:, j], sp[:, j] * sag) for j in range(len(cands))], 1)
         gx = axis_grid(*self.ranges[0], start[0], None if lim is None else lim[0], self.free[0])
         gp = axis_grid(*self.ranges[1], start[1], None if lim is None else lim[1], self.free[1])
         ux, up = self.map.coordinates(gx, gp)
@@ -202,6 +210,28 @@ class ZonePlanner:
             sl,
             sag,
         )
+
+    def peaks(self, sl: np.ndarray, sag: np.ndarray) -> np.ndarray:
+        """The third candidate's targets ``(H, 2)``: effective ``(x0, p_r)`` (module docstring).
+
+        The reward's best point on a fine grid (:data:`PEAK_GRID`, uniform in the action
+        coordinates) at every :data:`PEAK_EVERY`-th step's condition, each step
+        steering at its nearest sampled step's: a narrow ridge of the reward that
+        the planner's grid and the margin's search step over is found there.
+        """
+        h = len(sl)
+        idx = np.arange(0, h, PEAK_EVERY)
+        gx = self.map.x0(np.linspace(-1.0, 1.0, PEAK_GRID[0]))
+        gp = self.map.p_r(np.linspace(-1.0, 1.0, PEAK_GRID[1]))
+        f = sag[idx]
+        best = np.empty((len(idx), 2))
+        for v in np.unique(f):
+            m = f == v
+            ab = self.search.on_grid(sl[idx[m]], gx, gp * v)
+            k = np.argmax(self._rewards(ab[:, 0], ab[:, 1]).reshape(int(m.sum()), -1), axis=1)
+            best[m] = np.stack([gx[k // len(gp)], gp[k % len(gp)] * v], 1)
+        near = np.minimum(np.round(np.arange(h) / PEAK_EVERY).astype(int), len(idx) - 1)
+        return best[near]
 
     def plan(self, schedule: np.ndarray, start_setpoints, start_u) -> Plan:
         """The best path of one episode (arguments of :meth:`problem`), refined.
