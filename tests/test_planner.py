@@ -9,7 +9,7 @@ from benchmark_helpers import REALISTIC, started
 from agents.baselines.planner import ZonePlanner, ZonePlannerController, travel_weight
 from agents.baselines.planning import plan_path, plan_states, windows
 from agents.benchmark import report
-from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
+from agents.benchmark.evaluate import EVAL_SEED, make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import RewardFunction, ZoneMarginReward
@@ -137,6 +137,43 @@ def test_planner_bounds_the_greedy_oracle_on_every_test_episode(test_set, settin
     assert np.abs(planned - earned).max() < 1e-4
     # a margin, not a tie: the plan anticipates jumps and saves travel
     assert (earned - oracle).mean() > (3.0 if setting == "realistic" else 1.0)
+
+
+# Episodes of bench/bench_bound.py's set (kind, seed offset, index within the kind,
+# episode) on which student-mpc beat the plan over the grid (bench/results/bound.json
+# of the grid's planner: 8 steady and 3 load-step episodes of 200 ideal ones), and its
+# episode reward there (the best of its seeds).
+BEATEN = [
+    ("steady", 2, 2, 52, 4.507854),  # student-mpc.s3
+    ("steady", 2, 3, 53, 37.628391),  # student-mpc.s1
+    ("load_steps", 4, 4, 104, 56.801759),  # student-mpc.s3
+]
+
+
+def test_the_plan_bounds_the_tuners_that_beat_the_grid():
+    """The refined plan with its peak candidate earns more than what beat the grid."""
+    from agents.common.scenario_sets import CONTROL_INTERVAL, DURATION
+    from servo_env.scenarios.generators import nominal_scenarios
+
+    kinds = {
+        "steady": nominal_scenarios(p_hold=1.0, p_jump=0.0),
+        "load_steps": nominal_scenarios(v_off=0.15, v_amp=0.1, p_hold=0.0, p_jump=1.0),
+    }
+    scen = [
+        kinds[kind].sample_many(j + 1, 11_000_000 + k, DURATION, CONTROL_INTERVAL)[j]
+        for kind, k, j, _, _ in BEATEN
+    ]
+    venv = make_eval_env(scen, 200, {})
+    pol = make_policy("zone-planner", venv)
+    seeds = [EVAL_SEED + e for *_, e, _ in BEATEN]
+    earned = run_policy(pol, venv, 200, seeds=seeds)["reward"].sum(axis=1)
+    assert (earned > np.array([r for *_, r in BEATEN])).all(), earned
+    # the grid alone could not: even each step's best grid state, travel free, earns less
+    core = started(scen, {}).core
+    sched = core.schedule(200)
+    for b, (*_, tuner) in enumerate(BEATEN):
+        prob = pol.planner.problem(sched[b], (core.x0[b], core.pr[b]), core.u[b])
+        assert prob.wg.max(axis=(1, 2)).sum() < tuner
 
 
 def test_schedule_is_what_the_steps_meet(test_set):
