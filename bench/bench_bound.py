@@ -158,10 +158,16 @@ def main(argv: list[str] | None = None) -> str:
             time.perf_counter(),
             subprocess.Popen(cmd + extra, cwd=ROOT, stdout=subprocess.DEVNULL),
         )
+    ended: dict[str, float] = {}
+    while len(ended) < len(procs):  # each setting's own time, whichever ends first
+        for setting, (_, proc) in procs.items():
+            if setting not in ended and proc.poll() is not None:
+                ended[setting] = time.perf_counter()
+        time.sleep(0.5)
     for setting, (t0, proc) in procs.items():
-        if proc.wait() != 0:
+        if proc.returncode != 0:
             raise SystemExit(f"evaluate.py failed in the {setting} setting ({proc.returncode})")
-        seconds = time.perf_counter() - t0
+        seconds = ended[setting] - t0
         got = rewards(out / setting / "episodes.csv")
         base = got if args.against is None else rewards(args.against / setting / "episodes.csv")
         tuners = {p: r for p, r in base.items() if p not in (PLANNER, REFERENCE)}
