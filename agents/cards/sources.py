@@ -119,9 +119,11 @@ class Benchmark:
 
     def gap(self, policy: str, group: str) -> str:
         """``policy``'s gap closed from the table to the planner in ``group``, with its interval."""
-        for r in self.section("Against the planner")[1:]:
-            if r[0] == policy and r[1] == group:
-                return r[2]
+        rows = self.section("Against the planner")
+        col = {h: i for i, h in enumerate(rows[0])}  # by header: the table has a uses column
+        for r in rows[1:]:
+            if r[0] == policy and r[col["group"]] == group:
+                return r[col["gap closed"]].replace("**", "")  # bold: its track's best
         raise CardError(f"no gap-closed row {policy!r} / {group!r}")
 
     def targets(self) -> tuple[str, str]:
