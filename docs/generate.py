@@ -35,7 +35,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from agents.benchmark.markdown import md_tables
+from agents.benchmark.markdown import find_row, md_tables
 from agents.common import metrics
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -321,8 +321,7 @@ def by_track(tuners) -> list[str]:
     """``tuners`` ordered by what they use (``registry.USES``), stable within a track."""
     from agents.common import registry
 
-    order = {u: i for i, u in enumerate(registry.USES)}
-    return sorted(tuners, key=lambda p: order[registry.spec(p).uses])
+    return sorted(tuners, key=lambda p: registry.USES.index(registry.spec(p).uses))
 
 
 def _uses_runs(p: str) -> list:
@@ -388,34 +387,27 @@ def oracle_table(d: Data, setting="") -> str:
     return copied_table(rows, None, "llrr")
 
 
-def _gap_section(d: Data, setting="") -> tuple[list[list[str]], dict[str, int]]:
-    """results.md's gap table and its columns by header (a snapshot of the history has
-    no ``uses`` column)."""
-    rows = d.section("Against the planner", setting)
-    return rows, {h: i for i, h in enumerate(rows[0])}
-
-
 def gap_table(d: Data, group="all", setting="") -> str:
     """One group's rows of results.md's gap table, by track (each track's best in bold)."""
-    rows, col = _gap_section(d, setting)
-    return copied_table(rows, lambda r: r[col["group"]] == group, "l" * (len(col) - 2) + "rr")
+    rows = d.section("Against the planner", setting)
+    g = rows[0].index("group")  # by header: a snapshot of the history has no uses column
+    return copied_table(rows, lambda r: r[g] == group, "l" * (len(rows[0]) - 2) + "rr")
 
 
 def gap_value(d: Data, policy, group, field="gap", setting="") -> str:
     """A policy's gap closed (``gap``: the point, ``interval``: point and interval), its
     episodes above the planner (``above``) or whether it is its track's best (``best``:
     ``"yes"`` or ``""``), from results.md."""
-    rows, col = _gap_section(d, setting)
-    for r in rows[1:]:
-        if r[0] == policy and r[col["group"]] == group:
-            raw = r[col["gap closed"]]
-            cell = raw.replace("**", "")
-            if field == "above":
-                return r[col["episodes above the planner"]]
-            if field == "best":
-                return "yes" if raw.startswith("**") else ""
-            return cell if field == "interval" else cell.split(" [")[0]
-    raise GenerateError(f"no gap row {policy!r} / {group!r} ({setting or 'default'})")
+    row = find_row(d.section("Against the planner", setting), policy=policy, group=group)
+    if row is None:
+        raise GenerateError(f"no gap row {policy!r} / {group!r} ({setting or 'default'})")
+    raw = row["gap closed"]
+    cell = raw.replace("**", "")
+    if field == "above":
+        return row["episodes above the planner"]
+    if field == "best":
+        return "yes" if raw.startswith("**") else ""
+    return cell if field == "interval" else cell.split(" [")[0]
 
 
 def x0_limits(d: Data, setting="") -> dict[str, float]:

@@ -39,6 +39,7 @@ import pytest
 from make_helpers import make_run_commands
 
 from agents.common import registry
+from agents.common.arguments import parse_episodes
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
@@ -145,7 +146,7 @@ def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     assert not list((tmp_path / "out").glob("*.png"))
     with (tmp_path / "out" / "episodes.csv").open(newline="") as f:
         fresh = list(csv.DictReader(f))
-    sample = {str(e) for e in evaluate.parse_episodes(SAMPLE, 48)}
+    sample = {str(e) for e in parse_episodes(SAMPLE, 48)}
     kept = [r for r in _episodes(snap) if r["policy"] in half and r["episode"] in sample]
     key = ("policy", "run", "label", "episode", "group")
     assert [[r[c] for c in key] for r in fresh] == [[r[c] for c in key] for r in kept], snap

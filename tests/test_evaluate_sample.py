@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from agents.benchmark import evaluate
+from agents.common.arguments import parse_episodes
 
 
 def _rows(path):
@@ -16,9 +17,9 @@ def _rows(path):
 
 
 def test_parse_episodes():
-    assert evaluate.parse_episodes("0:48:4", 48).tolist() == list(range(0, 48, 4))
-    assert evaluate.parse_episodes("3:6", 48).tolist() == [3, 4, 5]
-    assert evaluate.parse_episodes("2,7,47", 48).tolist() == [2, 7, 47]
+    assert parse_episodes("0:48:4", 48) == list(range(0, 48, 4))
+    assert parse_episodes("3:6", 48) == [3, 4, 5]
+    assert parse_episodes("2,7,47", 48) == [2, 7, 47]
     for bad, why in [
         ("0:49", r"in \[0, 47\]; \[48\] are outside"),
         ("-1,3", r"in \[0, 47\]; \[-1\] are outside"),
@@ -30,7 +31,7 @@ def test_parse_episodes():
         ("1:2:3:4", "START:STOP"),
     ]:
         with pytest.raises(ValueError, match=why):
-            evaluate.parse_episodes(bad, 48)
+            parse_episodes(bad, 48)
 
 
 @pytest.mark.parametrize(

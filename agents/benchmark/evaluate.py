@@ -53,10 +53,10 @@ import numpy as np
 
 from agents.benchmark import figures, report
 from agents.benchmark import notes as notes_of
-from agents.benchmark.report import SEED
+from agents.benchmark.report import base_name
 from agents.benchmark.seed_batch import SeedBatch, seed_groups
 from agents.common import registry, scenario_sets
-from agents.common.arguments import StoreDict, int_at_most, writable_dir
+from agents.common.arguments import StoreDict, int_at_most, parse_episodes, writable_dir
 from agents.common.metrics import domain_metrics
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
@@ -108,8 +108,7 @@ def uses_of(spec: Spec) -> str:
     A registered tuner's (or its seeds') is the registry's; a saved model that corrects a
     base tuner (a residual run) uses the model, any other saved model the observations.
     """
-    m = SEED.match(spec.label)
-    for name in (spec.kind, m["base"] if m else spec.label):
+    for name in (spec.kind, base_name(spec.label)):
         if name in registry.names():
             return registry.spec(name).uses
     checked = getattr(spec.policy, "checked", None)  # a LearnedPolicy's run
@@ -212,32 +211,6 @@ def episode_seeds(episodes) -> np.ndarray:
     return EVAL_SEED + np.asarray(list(episodes), np.int64)
 
 
-def parse_episodes(text: str, n: int) -> np.ndarray:
-    """``START:STOP[:STEP]`` or ``I,J,...``: distinct indices in ``[0, n)``, in order.
-
-    ``ValueError`` naming the valid range otherwise.
-    """
-    try:
-        if ":" in text:
-            parts = [int(p) for p in text.split(":")]
-            if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] < 1):
-                raise ValueError
-            idx = list(range(*parts))
-        else:
-            idx = [int(p) for p in text.split(",")]
-    except ValueError:
-        raise ValueError(
-            f"{text!r} is not START:STOP[:STEP] (STEP >= 1) or a comma list of integers"
-        ) from None
-    bad = [i for i in idx if not 0 <= i < n]
-    if not idx or bad or len(set(idx)) != len(idx) or idx != sorted(idx):
-        raise ValueError(
-            f"{text!r} must name distinct, increasing episodes in [0, {n - 1}]"
-            + (f"; {bad[:3]} are outside" if bad else "")
-        )
-    return np.asarray(idx, np.int64)
-
-
 def run_policy(
     policy,
     venv,
@@ -251,19 +224,17 @@ def run_policy(
     wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
     ``desc``: label of a progress bar over the steps (None: no bar).  ``episodes``: the
     number of distinct episodes when ``venv`` holds several blocks of them (a
-    :class:`~agents.benchmark.seed_batch.SeedBatch`): env ``i`` is seeded
-    ``seeds[i % episodes]``, with ``seeds`` the episodes' seeds (default ``EVAL_SEED + j``
-    for episode ``j``; :func:`episode_seeds` for a sample of a set's episodes)."""
+    :class:`~agents.benchmark.seed_batch.SeedBatch`), or ``seeds``: the distinct
+    episodes' seeds (default ``EVAL_SEED + j`` for episode ``j``; :func:`episode_seeds`
+    for a sample of a set's episodes), their number the episodes'.  Env ``i`` is seeded
+    ``seeds[i % episodes]``."""
     from tqdm.auto import tqdm
 
     n = venv.num_envs
     wrap = getattr(policy, "wrap", None)
     env = wrap(venv) if wrap else venv
-    per = episodes or n
-    seeds = episode_seeds(range(per)) if seeds is None else np.asarray(seeds)
-    if len(seeds) != per:
-        raise ValueError(f"seeds must name the {per} episodes; got {len(seeds)}")
-    venv.seed([int(seeds[i % per]) for i in range(n)])
+    seeds = episode_seeds(range(episodes or n)) if seeds is None else np.asarray(seeds)
+    venv.seed([int(seeds[i % len(seeds)]) for i in range(n)])
     venv.set_options([{"scenario": i} for i in range(n)])
     obs = env.reset()
     observe = getattr(policy, "observe_infos", None)
@@ -441,7 +412,7 @@ def _door(args, ap):
             f"--episode {args.episode}: the scenario set has {len(scen)} episodes "
             f"(0-{len(scen) - 1})"
         )
-    idx = np.arange(len(scen))
+    idx = list(range(len(scen)))
     if args.episodes is not None:
         try:
             idx = parse_episodes(args.episodes, len(scen))
@@ -541,7 +512,7 @@ def main(argv=None) -> int:
             else SeedBatch([make_policy(g, venv) for g in group], n)
         )
         desc = sp.label if len(group) == 1 else f"{sp.label}-{group[-1].label}"
-        both = run_policy(pol, venv, args.horizon, desc=desc, episodes=n, seeds=episode_seeds(idx))
+        both = run_policy(pol, venv, args.horizon, desc=desc, seeds=episode_seeds(idx))
         each = round((time.perf_counter() - t0) / len(group), 1)
         for j, g in enumerate(group):
             name = g.label
@@ -565,16 +536,13 @@ def main(argv=None) -> int:
             f"**Sample**: episodes `{args.episodes}` of the set ({len(idx)} of them), each "
             "with its own scenario and seed, as in a run of the whole set."
         )
-    tracks = {}
-    for sp in specs:
-        m = SEED.match(sp.label)
-        tracks[m["base"] if m else sp.label] = uses_of(sp)
+    tracks = {base_name(sp.label): uses_of(sp) for sp in specs}
     report.write(out, metrics, groups, notes, context, episodes=idx, tracks=tracks)
     if not args.no_figures:
         figures.plot_episodes(metrics, groups, out / "episodes.png")
         if recs:
             drift = groups.index("drift") if "drift" in groups else 0
-            ep = list(idx).index(args.episode) if args.episode is not None else drift
+            ep = idx.index(args.episode) if args.episode is not None else drift
             figures.plot_traces(recs, ep, out / "traces.png", 0.1)
             figures.plot_tunings(recs, out / "tunings.png")
     print((out / "results.md").read_text())

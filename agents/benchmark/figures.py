@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.benchmark.report import REFERENCE, SEED, group_mask, group_names, pool
+from agents.benchmark.report import REFERENCE, base_name, group_mask, group_names, pool
 from agents.common.metrics import KEY_METRICS
 from servo_env.common.fileio import atomic_write
 
@@ -42,8 +42,7 @@ def colour_map(names) -> dict:
     """A colour per label; the seeds ``NAME.sN`` of a policy share its colour."""
     out, base_col, k = {}, dict(COLOURS), 0
     for n in names:
-        m = SEED.match(n)
-        base = m["base"] if m else n
+        base = base_name(n)
         if base not in base_col:
             base_col[base] = SPARE[k % len(SPARE)]
             k += 1
@@ -77,8 +76,7 @@ def unique_labels(ax) -> tuple[list, list]:
     """The legend's handles and labels, one per policy: seeds ``NAME.sN`` become ``NAME``."""
     seen: dict[str, object] = {}
     for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-        m = SEED.match(lab)
-        seen.setdefault(m["base"] if m else lab, h)
+        seen.setdefault(base_name(lab), h)
     return list(seen.values()), list(seen)
 
 

@@ -34,3 +34,16 @@ def md_tables(text: str) -> tuple[dict[str, list[list[str]]], list[str]]:
             if line.strip():
                 notes.append(line.strip())
     return tables, notes
+
+
+def find_row(rows: list[list[str]], **cells: str) -> dict[str, str] | None:
+    """The first row whose cells match ``cells`` by header, as ``{header: cell}``, or None.
+
+    ``rows``: a table, header first; ``cells``: ``policy="ppo", group="all"``.  By
+    header, not position: a report's table may gain a column (the gap table's ``uses``).
+    """
+    for r in rows[1:]:
+        row = dict(zip(rows[0], r, strict=False))
+        if all(row.get(h) == v for h, v in cells.items()):
+            return row
+    return None

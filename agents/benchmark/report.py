@@ -70,12 +70,17 @@ BASELINE_PAIRS = {
 SEED = re.compile(r"^(?P<base>.+)\.s(?P<seed>\d+)$")
 
 
+def base_name(label: str) -> str:
+    """The policy a row label pools into: ``NAME`` for a seed ``NAME.sN``, else the label."""
+    m = SEED.match(label)
+    return m["base"] if m else label
+
+
 def pool(metrics: dict) -> tuple[dict, dict]:
     """``{policy: {metric: (runs, episodes)}}`` and ``{policy: [labels]}``, seeds pooled."""
     members: dict = {}
     for label in metrics:
-        m = SEED.match(label)
-        members.setdefault(m["base"] if m else label, []).append(label)
+        members.setdefault(base_name(label), []).append(label)
     pooled = {
         base: {k: np.stack([np.asarray(metrics[lb][k], float) for lb in labels]) for k in METRICS}
         for base, labels in members.items()
@@ -217,7 +222,6 @@ def gap_rows(pooled: dict, groups, reps: int = REPS, tracks: dict | None = None)
     rows: list[dict] = []
     key = METRICS[0]
     tracks = tracks or {}
-    order = {u: i for i, u in enumerate(USES)}
     for group in group_names(groups):
         first = len(rows)
         sel = group_mask(groups, group)
@@ -253,7 +257,7 @@ def gap_rows(pooled: dict, groups, reps: int = REPS, tracks: dict | None = None)
                     "violations": int(beats.any(axis=0).sum()),
                 }
             )
-        rows[first:] = sorted(rows[first:], key=lambda r: order[r["uses"]])
+        rows[first:] = sorted(rows[first:], key=lambda r: USES.index(r["uses"]))
         for r in rows[first:]:
             mine = [q["gap_closed"] for q in rows[first:] if q["uses"] == r["uses"]]
             r["best_in_track"] = r["gap_closed"] == max(mine)

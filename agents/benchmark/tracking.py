@@ -35,7 +35,7 @@ import numpy as np
 
 from agents.baselines.tracking import best_fixed_scored, grid_records
 from agents.benchmark.figures import colour_map, save_figure
-from agents.benchmark.report import SEED, csv_text
+from agents.benchmark.report import base_name, csv_text
 from agents.benchmark.stats import aggregate, paired
 from agents.common import registry
 from agents.common.tracking_episodes import (
@@ -97,8 +97,7 @@ def learned(spec: str, episodes: int, env_kwargs: dict) -> dict[str, dict[str, n
         pol = LearnedPolicy.load(path, "ppo", env_id=TRACKING_ID)
         rec = run_policy(pol, SEED0, episodes, env_kwargs)
         print(f"{name}: mean return {rec['return'].mean():.1f}")
-        m = SEED.match(name)
-        runs.setdefault(m["base"] if m else name, []).append(rec)
+        runs.setdefault(base_name(name), []).append(rec)
     return {k: {q: np.stack([r[q] for r in v]) for q in v[0]} for k, v in runs.items()}
 
 

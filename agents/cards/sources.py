@@ -18,7 +18,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.benchmark.markdown import md_tables
+from agents.benchmark.markdown import find_row, md_tables
 from agents.common import registry
 from agents.common.paths import DATA, PACKAGE_ROOT
 from agents.runs.errors import RunError
@@ -119,12 +119,10 @@ class Benchmark:
 
     def gap(self, policy: str, group: str) -> str:
         """``policy``'s gap closed from the table to the planner in ``group``, with its interval."""
-        rows = self.section("Against the planner")
-        col = {h: i for i, h in enumerate(rows[0])}  # by header: the table has a uses column
-        for r in rows[1:]:
-            if r[0] == policy and r[col["group"]] == group:
-                return r[col["gap closed"]].replace("**", "")  # bold: its track's best
-        raise CardError(f"no gap-closed row {policy!r} / {group!r}")
+        row = find_row(self.section("Against the planner"), policy=policy, group=group)
+        if row is None:
+            raise CardError(f"no gap-closed row {policy!r} / {group!r}")
+        return row["gap closed"].replace("**", "")  # bold: its track's best
 
     def targets(self) -> tuple[str, str]:
         """The oracle-fraction targets ``(time in zone %, margin %)`` the report states."""

@@ -109,3 +109,29 @@ def writable_dir(path: Path) -> str | None:
     if why := probe_writable(p):
         return f"{path}: {why}"
     return None
+
+
+def parse_episodes(text: str, n: int) -> list[int]:
+    """``START:STOP[:STEP]`` or ``I,J,...``: distinct indices in ``[0, n)``, in order.
+
+    ``ValueError`` naming the valid range otherwise.
+    """
+    try:
+        if ":" in text:
+            parts = [int(p) for p in text.split(":")]
+            if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] < 1):
+                raise ValueError
+            idx = list(range(*parts))
+        else:
+            idx = [int(p) for p in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"{text!r} is not START:STOP[:STEP] (STEP >= 1) or a comma list of integers"
+        ) from None
+    bad = [i for i in idx if not 0 <= i < n]
+    if not idx or bad or len(set(idx)) != len(idx) or idx != sorted(idx):
+        raise ValueError(
+            f"{text!r} must name distinct, increasing episodes in [0, {n - 1}]"
+            + (f"; {bad[:3]} are outside" if bad else "")
+        )
+    return idx
