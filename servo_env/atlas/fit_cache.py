@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import os
 import platform
 import zipfile
 from collections.abc import Callable, Sequence
@@ -113,12 +112,3 @@ def fitted(
         _write(path, result)
     return result
 
-
-def clear() -> None:
-    """Remove every kept fit; the next load of each atlas refits it."""
-    for p in DIR.glob("spline-*.npz"):
-        with contextlib.suppress(FileNotFoundError):
-            p.unlink()
-    for p in DIR.glob(".spline-*"):
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(p)
