@@ -111,4 +111,3 @@ def fitted(
     with contextlib.suppress(OSError):  # a read-only install keeps nothing
         _write(path, result)
     return result
-
