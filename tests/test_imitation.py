@@ -168,3 +168,108 @@ def test_identified_signals_reads_load_and_damping_from_the_stacked_window():
     np.testing.assert_allclose(est[:, 2], [c[0] for c in conds], atol=0.005)
     np.testing.assert_allclose(est[:, 3], [c[1] for c in conds], atol=0.005)
     assert torch.isfinite(ext(x)).all()
+
+
+def _load_jump(t_jump: float = 0.8):
+    from servo_env.scenarios.scenario import Scenario
+
+    return Scenario(
+        duration=20.0,
+        times=(0.0, t_jump),
+        v_off=(0.15, 0.15),
+        v_off_rate=(0.0, 0.0),
+        v_amp=(0.1, 0.1),
+        v_amp_rate=(0.0, 0.0),
+        t_l=(0.02, 0.2),
+        t_l_rate=(0.0, 0.0),
+        temp_times=(0.0,),
+        temp_values=(45.0,),
+    )
+
+
+def test_short_windows_name_a_jumped_load_that_the_whole_window_averages():
+    """A load step 0.02 -> 0.2 inside the window: the newest interval's fit names the new
+    load within 0.01 at once, while the whole window's is off by more than 0.05 (it fits
+    one constant load across the step); once the window is past the step every fit
+    agrees.  ``windows=(4,)`` is the default extractor, value for value."""
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from agents.learning.features import IdentifiedSignals
+
+    base = ServoTuningVecEnv(num_envs=1, scenarios=[_load_jump()], initial_tuning="nominal")
+    base.seed(0)
+    base.set_options([{"scenario": 0}])
+    env = VecFrameStack(base, 4)
+    obs = env.reset()
+    ext = IdentifiedSignals(
+        env.observation_space, n_samples=16, features_dim=8, windows=(1, 2, 4), ramp=True
+    )
+    default = IdentifiedSignals(env.observation_space, n_samples=16, features_dim=8)
+    four = IdentifiedSignals(env.observation_space, n_samples=16, features_dim=8, windows=(4,))
+    t_l = []
+    for _ in range(12):
+        obs, *_ = env.step(np.zeros((1, 2), np.float32))
+        x = torch.as_tensor(obs)
+        t_l.append(ext.identify(x).numpy()[0, [1, 5, 9, 13]])  # windows 1, 2, 4; ramp
+        np.testing.assert_array_equal(four.identify(x).numpy(), default.identify(x).numpy())
+    t_l = np.array(t_l)
+    jump = int(np.argmax(t_l[:, 0] > 0.1))  # the first interval after the step
+    assert 5 <= jump <= 10
+    assert abs(t_l[jump, 0] - 0.2) < 0.01
+    assert abs(t_l[jump + 1, 2] - 0.2) > 0.05  # the whole window straddles it
+    np.testing.assert_allclose(t_l[jump + 3], 0.2, atol=0.01)
+    np.testing.assert_allclose(t_l[jump - 1, :3], 0.02, atol=0.01)
+    with pytest.raises(ValueError, match=r"windows must each be in \[1, 4\]"):
+        IdentifiedSignals(env.observation_space, n_samples=16, windows=(5,))
+
+
+def test_margin_objective_shares_travel_over_its_horizon_and_caches_the_splines():
+    """``horizon`` H divides the travel term alone: loss_1 - loss_H = 0.1 (1 - 1/H) mean
+    travel; the precomputed splines give the same loss to the last bit."""
+    env = ServoTuningVecEnv(num_envs=2)
+    cond = np.array([[0.15, 0.1, 0.058, 45.0], [0.2, 0.12, 0.1, 55.0]])
+    mu = torch.tensor([[0.3, -0.5], [-0.2, 0.1]], dtype=torch.float64)
+    u_prev = torch.tensor([[-0.3, 0.5], [0.0, 0.0]], dtype=torch.float64)
+    one, eight = MarginObjective(env), MarginObjective(env, horizon=8)
+    travel = 0.5 * np.abs((mu - u_prev).numpy()).sum(axis=1).mean()
+    diff = float(one(mu, cond, u_prev) - eight(mu, cond, u_prev))
+    assert diff == pytest.approx(0.1 * (1 - 1 / 8) * travel, rel=1e-9)
+    cached = eight.slices(cond, torch.float64)
+    assert float(eight(mu, cond, u_prev, cached)) == float(eight(mu, cond, u_prev))
+    with pytest.raises(ValueError, match="horizon must be an integer >= 1"):
+        MarginObjective(env, horizon=0)
+
+
+def test_a_causal_teacher_labels_what_zone_mpc_does_on_the_same_episodes():
+    """With the teacher acting (beta 1, no noise) DAgger's rollout is zone-mpc's own
+    episode: each label equals the action zone-mpc, run alone on an env of the same
+    seed, takes at that step, and the labels follow the student's trajectory otherwise
+    (beta 0: they differ from zone-mpc's path, and the teacher still sees every step)."""
+    from agents.common import registry
+    from agents.learning import imitation
+    from agents.learning.rl import algo_class, make_vec_env
+
+    venv = make_vec_env(2, 5, normalize=None)
+    model = algo_class("ppo")("MlpPolicy", venv, seed=0, device="cpu", n_steps=8, batch_size=8)
+    teacher = imitation.make_teacher(venv.unwrapped, "zone-mpc")
+    data = imitation.collect(model, venv, teacher, 6, 1.0, np.random.default_rng(0), {})
+
+    again = make_vec_env(2, 5, normalize=None)  # the same episodes, zone-mpc alone
+    again.seed(0)  # as SB3's model(seed=0) seeds its env
+    frame = teacher.layout.frame_size
+    obs = again.reset()
+    mpc = registry.make("zone-mpc", again.unwrapped)
+    starts = np.ones(2, dtype=bool)
+    want = []
+    for _ in range(6):
+        act, _ = mpc.predict(obs[:, -frame:], episode_start=starts)
+        want.append(act)
+        obs, _, starts, _ = again.step(act.astype(np.float32))
+    np.testing.assert_allclose(data["teacher"], np.concatenate(want), atol=1e-6)
+    np.testing.assert_allclose(data["u_prev"][2:], np.concatenate(want)[:-2], atol=1e-6)
+
+    state: dict = {}
+    alone = imitation.collect(model, venv, teacher, 6, 0.0, np.random.default_rng(0), state)
+    assert np.abs(alone["u_prev"][2:] - alone["teacher"][:-2]).max() > 0.05
+    with pytest.raises(ValueError, match="teacher must be one of"):
+        imitation.make_teacher(venv.unwrapped, "zone-planner")

@@ -30,6 +30,8 @@ features extractor, a full window), through ``servo_env.common.arrays.namespace`
 
 from __future__ import annotations
 
+import numpy as np
+
 from servo_env.common.arrays import namespace
 
 
@@ -60,7 +62,36 @@ def lstsq(cols, y, ridge: float, valid=None):
         y = y * valid
     at = xp.swapaxes(a, -1, -2)
     ata = at @ a + ridge * xp.eye(a.shape[-1], dtype=a.dtype)
+    if xp is not np and xp.onnx.is_in_onnx_export():
+        return cholesky_solve(ata, (at @ y[..., None])[..., 0])
     return xp.linalg.solve(ata, at @ y[..., None])[..., 0]
+
+
+def cholesky_solve(m, b):
+    """``x`` with ``m x = b`` for symmetric positive definite ``m`` ``(n, k, k)``, ``b`` ``(n, k)``.
+
+    Cholesky ``m = L L^T``, then ``L z = b`` and ``L^T x = z`` by substitution, unrolled
+    over the (small, static) ``k`` in elementwise operations: the graph an ONNX export
+    can hold (ONNX has no linear solve), used by :func:`lstsq` while torch exports.
+    """
+    xp = namespace(m)
+    k = m.shape[-1]
+    low: list[list] = [[None] * k for _ in range(k)]
+    for j in range(k):
+        d = m[:, j, j] - sum((low[j][p] ** 2 for p in range(j)), xp.zeros_like(m[:, 0, 0]))
+        low[j][j] = xp.sqrt(d)
+        for i in range(j + 1, k):
+            acc = sum((low[i][p] * low[j][p] for p in range(j)), xp.zeros_like(d))
+            low[i][j] = (m[:, i, j] - acc) / low[j][j]
+    z: list = [None] * k
+    for i in range(k):
+        acc = sum((low[i][p] * z[p] for p in range(i)), xp.zeros_like(b[:, 0]))
+        z[i] = (b[:, i] - acc) / low[i][i]
+    x: list = [None] * k
+    for i in reversed(range(k)):
+        acc = sum((low[p][i] * x[p] for p in range(i + 1, k)), xp.zeros_like(b[:, 0]))
+        x[i] = (z[i] - acc) / low[i][i]
+    return xp.stack(x, axis=-1)
 
 
 def integrated(phi, p1, p2, h: float, alpha: float, valid=None, first=None) -> dict:

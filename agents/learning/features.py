@@ -22,6 +22,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from agents.baselines.identification import RIDGE as RIDGE_64
 from agents.baselines.torque_balance import torque_balance
 from servo_env.envs.interface import ALPHA, DEFAULT_DT_STAR, DEFAULT_N_SAMPLES, ObservationLayout
 
@@ -87,13 +88,23 @@ class IdentifiedSignals(SignalStats):
     """:class:`SignalStats` plus the torque balance's least-squares identification.
 
     On the raw (env-scaled, not ``VecNormalize``-d) stacked observation it undoes the
-    env's fixed scaling (``ObservationLayout.decode``) and fits, over the whole window
-    of ``k m`` samples ``h = dt*/m`` apart, the torque balance
-    (``agents.baselines.torque_balance``, the identification computer's own kernel),
-    then appends ``gamma``, ``t_l`` and the command's ``(max + min) / 2``,
-    ``(max - min) / 2`` (offset and amplitude) to the window statistics.  Use with
-    ``normalize`` off.  ``dt_star`` (one control interval in ``t*``) and ``alpha``
-    default to the env's (``servo_env.envs.interface``).
+    env's fixed scaling (``ObservationLayout.decode``) and fits, over the newest ``w``
+    intervals of the window (``w m`` samples ``h = dt*/m`` apart) for each ``w`` of
+    ``windows``, the torque balance (``agents.baselines.torque_balance``, the
+    identification computer's own kernel), then appends per window ``gamma``, ``t_l``
+    and the command's ``(max + min) / 2``, ``(max - min) / 2`` (offset and amplitude) to
+    the window statistics; with ``ramp`` also ``gamma`` and the final ``t_l`` of the
+    whole window's fit with a ramping load.  ``windows`` default: the whole window alone
+    (``(k,)``, ``k`` the frame stack).  Short windows name a condition that has just
+    jumped, which a whole window's fit averages with the one before: the network picks
+    among them, as the restarting identifier drops its window after a detected jump.
+    ``float64``: solve the least squares in float64 (ridge ``RIDGE_64``) and hand the
+    estimates on in float32.  The normal equations are ill-conditioned in float32: there
+    the estimates of ``gamma`` carry rounding errors of up to 2 % and those of ``t_l`` up
+    to 4 %, noise the network then reads, and the least squares of an ONNX export (a
+    different factorisation) disagree with torch's by as much.  Use with ``normalize``
+    off.  ``dt_star`` (one control interval in ``t*``) and ``alpha`` default to the
+    env's (``servo_env.envs.interface``).
     """
 
     def __init__(
@@ -104,40 +115,61 @@ class IdentifiedSignals(SignalStats):
         dt_star: float = DEFAULT_DT_STAR,
         alpha: float = ALPHA,
         extras: int = 0,
+        windows: tuple[int, ...] | None = None,
+        ramp: bool = False,
+        float64: bool = False,
     ):
         super().__init__(observation_space, n_samples, features_dim, extras)
         self.h, self.alpha = dt_star / n_samples, alpha
-        n_in = 5 * 5 + 4 * n_samples + 2 + extras + 4
+        self.windows = tuple(int(w) for w in (windows or (self.k,)))
+        if not all(1 <= w <= self.k for w in self.windows):
+            raise ValueError(
+                f"windows must each be in [1, {self.k}] (the frame stack); got {windows!r}"
+            )
+        self.ramp = bool(ramp)
+        self.float64 = bool(float64)
+        n_ident = 4 * len(self.windows) + (2 if self.ramp else 0)
+        n_in = 5 * 5 + 4 * n_samples + 2 + extras + n_ident
         self.net = torch.nn.Sequential(torch.nn.Linear(n_in, features_dim), torch.nn.ReLU())
 
     def identify(self, obs: torch.Tensor) -> torch.Tensor:
-        """``(gamma, t_l, v_off, v_amp)`` per observation, in physical units."""
+        """The identified condition per observation, ``(b, 4 len(windows) (+ 2))``.
+
+        ``(gamma, t_l, v_off, v_amp)`` of each window, then (``ramp``) the ramp fit's
+        ``(gamma, t_l)``; physical units.
+        """
         b = obs.shape[0]
         frames = obs.reshape(b, self.k, self.frame)
         phys = self.layout.decode(frames)  # each (b, k, m)
         phi, p1, p2, cmd = (phys[q].reshape(b, self.k * self.m) for q in ("phi", "p1", "p2", "cmd"))
-        tb = torque_balance(phi, p1, p2, self.h, self.alpha, RIDGE)
-        return torch.stack(
-            [
-                tb["gamma"],
-                tb["t_l"],
-                0.5 * (cmd.amax(-1) + cmd.amin(-1)),
-                0.5 * (cmd.amax(-1) - cmd.amin(-1)),
-            ],
-            dim=1,
-        )
+        ridge = RIDGE
+        if self.float64:
+            phi, p1, p2, ridge = phi.double(), p1.double(), p2.double(), RIDGE_64
+        out = []
+        for w in self.windows:
+            s = slice((self.k - w) * self.m, None)
+            c = cmd[:, s]
+            tb = torque_balance(phi[:, s], p1[:, s], p2[:, s], self.h, self.alpha, ridge)
+            out += [tb["gamma"].to(c.dtype), tb["t_l"].to(c.dtype)]
+            out.append(0.5 * (c.amax(-1) + c.amin(-1)))
+            out.append(0.5 * (c.amax(-1) - c.amin(-1)))
+        if self.ramp:
+            tb = torque_balance(phi, p1, p2, self.h, self.alpha, ridge, ramp=True)
+            out += [tb["gamma"].to(cmd.dtype), tb["t_l"].to(cmd.dtype)]
+        return torch.stack(out, dim=1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The features: ``net`` of the statistics, newest frame and identified condition.
 
-        The identified ``(gamma, t_l, v_off, v_amp)`` are each scaled to about [-1, 1].
+        The identified ``gamma``, ``t_l``, ``v_off`` and ``v_amp`` are scaled to about
+        [-1, 1] over the atlas's conditions: ``gamma``, ``10 t_l``, ``10 v_off - 1``,
+        ``20 v_amp - 1``.
         """
         frames, sig = self._signals(obs)
         g = self.identify(obs)
-        # Each estimate scaled to about [-1, 1] over the atlas's conditions.
-        ident = torch.stack(
-            [g[:, 0], 10.0 * g[:, 1], 10.0 * g[:, 2] - 1.0, 20.0 * g[:, 3] - 1.0], dim=1
-        )
+        scale = [1.0, 10.0, 10.0, 20.0] * len(self.windows) + [1.0, 10.0] * self.ramp
+        shift = [0.0, 0.0, -1.0, -1.0] * len(self.windows) + [0.0, 0.0] * self.ramp
+        ident = g * g.new_tensor(scale) + g.new_tensor(shift)
         dp = (sig[:, 1] - sig[:, 2]).unsqueeze(1)
         s = torch.cat([sig, dp], dim=1)
         stats = torch.cat(

@@ -53,9 +53,47 @@ class OracleTeacher:
         self.oracle = registry.make(kind, base_env)
         self.layout = interface_of(base_env).observations
 
-    def __call__(self, infos) -> np.ndarray:
+    def __call__(self, infos, frame=None, episode_start=None) -> np.ndarray:
         """The teacher's actions ``(n, 2)`` for the true conditions in ``infos``."""
         return self.oracle.oracle_actions(infos)
+
+
+class CausalTeacher:
+    """A causal tuner's action, run along the trajectory the rollout visits.
+
+    ``kind``: a registered tuner (``agents.common.registry``) that uses no more than the
+    observations and the model (``zone-mpc``, ``zone-adaptive``): its action is a function
+    of what the env has returned, so a student that reads only the observations can
+    learn it exactly.  The tuner is stateful (its identification's window), so it sees
+    every step of every env, whoever acts: it is fed the env's newest raw observation
+    and the episode starts, and is asked for its action each step.
+    """
+
+    KINDS = ("zone-mpc", "zone-adaptive")
+
+    def __init__(self, base_env, kind: str = "zone-mpc"):
+        if kind not in self.KINDS:
+            raise ValueError(f"teacher must be one of {self.KINDS}; got {kind!r}")
+        self.kind = kind
+        self.tuner = registry.make(kind, base_env)
+        self.layout = interface_of(base_env).observations
+
+    def __call__(self, infos, frame: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """The tuner's actions ``(n, 2)`` on the newest raw observation ``frame`` ``(n, f)``."""
+        action, _ = self.tuner.predict(frame, episode_start=episode_start, deterministic=True)
+        return np.asarray(action, np.float64)
+
+
+TEACHERS = OracleTeacher.KINDS + CausalTeacher.KINDS
+
+
+def make_teacher(base_env, kind: str):
+    """The :class:`OracleTeacher` or :class:`CausalTeacher` named ``kind`` (:data:`TEACHERS`)."""
+    if kind in CausalTeacher.KINDS:
+        return CausalTeacher(base_env, kind)
+    if kind in OracleTeacher.KINDS:
+        return OracleTeacher(base_env, kind)
+    raise ValueError(f"teacher must be one of {TEACHERS}; got {kind!r}")
 
 
 class ConditionTeacher:
@@ -71,7 +109,7 @@ class ConditionTeacher:
     def __init__(self, base_env):
         self.layout = interface_of(base_env).observations
 
-    def __call__(self, infos) -> np.ndarray:
+    def __call__(self, infos, frame=None, episode_start=None) -> np.ndarray:
         """``(v_off, v_amp, t_l, temperature)`` per env."""
         return info_conditions(infos)
 
@@ -107,6 +145,8 @@ def collect(
     if "obs" not in state:
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
+        state["starts"] = np.ones(venv.num_envs, dtype=bool)
+    f = teacher.layout.frame_size + extras
     out: dict[str, list[np.ndarray]] = {
         "obs": [],
         "teacher": [],
@@ -116,7 +156,9 @@ def collect(
     }
     for _ in range(n_steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
-        target = teacher(state["infos"])
+        # The newest raw frame, without a residual wrapper's extras: the env's observation.
+        newest = raw[:, raw.shape[1] - f :][:, : f - extras]
+        target = teacher(state["infos"], newest, state["starts"])
         out["obs"].append(np.array(raw, dtype=np.float32))
         out["teacher"].append(target)
         # The newest frame's set-points.
@@ -131,6 +173,7 @@ def collect(
         use_teacher = rng.random(len(target)) < beta
         action = np.where(use_teacher[:, None], target, student).astype(np.float32)
         state["obs"], _, dones, infos = venv.step(action)
+        state["starts"] = np.asarray(dones, bool)
         out["cond"].append(info_conditions(infos))
         # After an auto-reset the next action's condition is the new episode's.
         state["infos"] = [
@@ -228,9 +271,17 @@ class MarginObjective:
     no gradient).  The privileged part -- the true condition -- is used only to
     train; the student acts on observations.  A reward that is not
     ``differentiable`` is refused.
+
+    ``horizon`` ``H``: the travel term is ``travel / H``, a move's cost shared by the ``H``
+    steps its tuning is then held if the condition persists -- the objective of
+    ``zone-mpc``'s ``H``-step plan at a persisting condition where no rate limit binds
+    (move once, then hold).  ``H = 1`` is the env's own one-step reward.
     """
 
-    def __init__(self, base_env):
+    def __init__(self, base_env, horizon: int = 1):
+        if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1; got {horizon!r}")
+        self.horizon = int(horizon)
         iface = interface_of(base_env)
         if not getattr(iface.reward, "differentiable", False):
             raise ValueError(
@@ -243,19 +294,28 @@ class MarginObjective:
         self.actions = iface.actions
         self.search = TuningSearch(iface.atlas)
 
-    def __call__(self, mu, cond: np.ndarray, u_prev):
+    def slices(self, cond: np.ndarray, dtype=torch.float32, chunk: int = 4096) -> torch.Tensor:
+        """The atlas's 2-D tuning spline at each condition ``cond`` ``(n, 4)``.
+
+        ``TuningSearch.slices`` in chunks, cast to ``dtype``: what :meth:`__call__`
+        evaluates, fixed per sample, so a fit computes it once rather than every epoch.
+        """
+        parts = [self.search.slices(*cond[i : i + chunk].T) for i in range(0, len(cond), chunk)]
+        return torch.as_tensor(np.concatenate(parts), dtype=dtype)
+
+    def __call__(self, mu, cond: np.ndarray, u_prev, slices=None):
         """The loss of the class docstring, a scalar tensor.
 
         For means ``mu`` ``(b, 2)``, true conditions ``cond`` ``(b, 4)`` and the set-points
-        applied before, ``u_prev``.
+        applied before, ``u_prev``; ``slices`` (:meth:`slices` of ``cond``) if computed.
         """
-        s = torch.as_tensor(self.search.slices(*cond.T), dtype=mu.dtype)
+        s = (self.slices(cond, mu.dtype) if slices is None else slices).to(mu.dtype)
         u = mu.clamp(-1.0, 1.0)
         lx = self.actions.log_x0(u[:, 0])
         v_amp = torch.as_tensor(cond[:, 1], dtype=mu.dtype)
         pr = self.actions.p_r(u[:, 1]) * self.actions.sag_factor(v_amp)
         a, b = margin_torch(self.search, s, lx, pr)
-        travel = self.actions.travel(u, u_prev)
+        travel = self.actions.travel(u, u_prev) / self.horizon
         reward = self.reward(zone_quantities(a, b), travel)
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1)
         return (-reward + box).mean()
@@ -281,14 +341,15 @@ def fit_margin(
     u_prev = torch.as_tensor(data["u_prev"])
     resid = residual_of(venv)
     base = torch.as_tensor(data["base"])
+    slices = data["slices"] if "slices" in data else objective.slices(data["cond"])
 
     def loss(mu, idx):
         t = torch.as_tensor(idx)
         if resid is None:
-            return objective(mu, data["cond"][idx], u_prev[t])
+            return objective(mu, data["cond"][idx], u_prev[t], slices[t])
         applied = base[t] + resid.scale * mu.clamp(-1.0, 1.0)
         box = torch.relu(mu.abs() - 1.0).pow(2).sum(dim=1).mean()
-        return objective(applied, data["cond"][idx], u_prev[t]) + box
+        return objective(applied, data["cond"][idx], u_prev[t], slices[t]) + box
 
     return _fit_loop(model, venv, data, loss, epochs=epochs, batch_size=batch_size, lr=lr, rng=rng)
 
@@ -305,6 +366,7 @@ def train_student(
     noise: float = 0.1,
     seed: int = 0,
     teacher: str = "zone-oracle",
+    horizon: int = 1,
     log=print,
 ) -> list[dict]:
     """DAgger rounds on ``model``'s policy over ``venv`` (the training stack).
@@ -312,14 +374,15 @@ def train_student(
     ``objective``: ``"imitate"`` (squared error to the oracle's action) or ``"margin"``
     (the reward model, :class:`MarginObjective`); ``teacher`` the privileged policy
     whose actions ``"imitate"`` fits and whose mixture rolls out
-    (:class:`OracleTeacher`).  Returns per-round statistics.
+    (:func:`make_teacher`); ``horizon`` the margin objective's (:class:`MarginObjective`).
+    Returns per-round statistics.
     """
     if objective not in ("imitate", "margin"):
         raise ValueError(f"objective must be 'imitate' or 'margin'; got {objective!r}")
     rng = np.random.default_rng(seed)
     base = venv.unwrapped
     resid = residual_of(venv)
-    oracle: OracleTeacher | ConditionTeacher
+    oracle: OracleTeacher | CausalTeacher | ConditionTeacher
     if resid is not None and resid.corrects == "condition":
         if objective != "imitate":
             raise ValueError(
@@ -328,8 +391,8 @@ def train_student(
             )
         oracle = ConditionTeacher(base)
     else:
-        oracle = OracleTeacher(base, teacher)
-    reward_model = MarginObjective(base) if objective == "margin" else None
+        oracle = make_teacher(base, teacher)
+    reward_model = MarginObjective(base, horizon) if objective == "margin" else None
     state: dict = {}
     parts, history = [], []
     if hasattr(venv, "training"):
@@ -338,7 +401,12 @@ def train_student(
         t0 = time.perf_counter()
         beta = betas[r] if r < len(betas) else 0.0
         parts.append(collect(model, venv, oracle, steps_per_round, beta, rng, state, noise=noise))
-        data = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        if reward_model is not None:  # each sample's spline, once
+            parts[-1]["slices"] = reward_model.slices(parts[-1]["cond"])
+        data = {
+            k: (torch.cat if k == "slices" else np.concatenate)([p[k] for p in parts])
+            for k in parts[0]
+        }
         if reward_model is None:
             loss = fit_imitation(model, venv, data, epochs=epochs, rng=rng)
         else:
@@ -395,9 +463,16 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs", type=positive_int, default=8)
     ap.add_argument(
         "--teacher",
-        choices=OracleTeacher.KINDS,
+        choices=TEACHERS,
         default="zone-oracle",
-        help="privileged teacher (OracleTeacher): greedy, or receding-horizon",
+        help="teacher: privileged (OracleTeacher: greedy, or receding-horizon) or causal "
+        "(CausalTeacher: zone-mpc, zone-adaptive)",
+    )
+    ap.add_argument(
+        "--horizon",
+        type=positive_int,
+        default=1,
+        help="the margin objective's travel shared over this many steps (MarginObjective)",
     )
     ap.add_argument(
         "--conf-file", default=None, help="PPO YAML (default agents/hyperparams/ppo.yml)"
@@ -445,6 +520,7 @@ def main(argv=None) -> int:
         epochs=args.epochs,
         seed=args.seed,
         teacher=args.teacher,
+        horizon=args.horizon,
     )
     out.mkdir(parents=True, exist_ok=True)
     model_set.save_model_set(model, model_set.model_set(out / "model.zip"), replay_buffer=False)
