@@ -62,15 +62,33 @@ def pytest_addoption(parser):
 
 
 def pytest_collection_modifyitems(config, items):
-    """The longest tests first, by :data:`DURATIONS`; unknown ones after, ``slow`` first.
+    """The longest modules first, by :data:`DURATIONS` (a module's seconds: its tests'
+    sum); unknown ones after, those with a ``slow`` test first.
 
     ``make test`` runs ``-n 2 --dist worksteal``: each worker takes half of this order and
     runs it from the front, and a worker that runs dry takes the back half of the other's
-    queue.  Longest first (LPT scheduling), both workers end on short tests; a long test
+    queue.  Longest first (LPT scheduling), both workers end on short modules; a long one
     collected late would run alone at the end while the other worker idles.
+
+    A module's tests stay together, in pytest's own order: pytest tears a module's
+    ``scope="module"`` fixtures (a trained run, a built dataset) down as soon as the next
+    test is another module's, and tests of several modules interleaved by their own
+    seconds would build them again at each return (ten times for some).
     """
     known = json.loads(DURATIONS.read_text()) if DURATIONS.is_file() else {}
-    items.sort(key=lambda it: (-known.get(it.nodeid, 0.0), it.get_closest_marker("slow") is None))
+    seconds: dict[str, float] = {}
+    slow: set[str] = set()
+    for it in items:
+        module = it.nodeid.split("::")[0]
+        seconds[module] = seconds.get(module, 0.0) + known.get(it.nodeid, 0.0)
+        if it.get_closest_marker("slow") is not None:
+            slow.add(module)
+
+    def order(it):
+        module = it.nodeid.split("::")[0]
+        return -seconds[module], module not in slow, module
+
+    items.sort(key=order)  # stable: each module's tests in their collected order
 
 
 _seconds: dict[str, float] = {}
@@ -139,3 +157,17 @@ def _tools_write_into_the_session_folder(tmp_path_factory):
             os.environ.pop(k, None)
         else:
             os.environ[k] = v
+
+
+@pytest.fixture(scope="session")
+def ray_local(_tools_write_into_the_session_folder):
+    """One local Ray of two CPUs for the session's Ray tests, shut down at the session's end.
+
+    A Ray session's daemons and prestarted workers cost some seconds of CPU to start and
+    next to nothing while idle: the tests that need Ray share one per xdist worker.
+    """
+    ray = pytest.importorskip("ray")
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
