@@ -19,8 +19,7 @@ def test_without_ray_the_message_says_how_to_install(monkeypatch):
 
 
 @pytest.mark.slow
-def test_ray_atlas_same_bits_as_serial():
-    ray = pytest.importorskip("ray")
+def test_ray_atlas_same_bits_as_serial(ray_local):
     grid = {k: v[:2] for k, v in QUICK_GRID.items()}
     grid["x0"] = QUICK_GRID["x0"][::2]
     # The reference on a grid of its own, finer than the tunings', as the default atlas's.
@@ -31,11 +30,7 @@ def test_ray_atlas_same_bits_as_serial():
         "temperature": grid["temperature"],
     }
     serial = compute(grid, progress=False, chunk=2, ref_grid=ref_grid)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        par = compute(grid, progress=False, chunk=3, ray=True, ref_grid=ref_grid)
-    finally:
-        ray.shutdown()
+    par = compute(grid, progress=False, chunk=3, ray=True, ref_grid=ref_grid)
     for f in ("gain", "peak", "w_peak", "ref_gain", "ref_peak", "ref_w", "ref_table"):
         np.testing.assert_array_equal(getattr(par, f), getattr(serial, f))
     assert serial.ref_table.shape == (3, 3, 2, 2, 3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -29,32 +30,28 @@ def test_trial_yaml_applies_overrides():
 
 
 @pytest.mark.slow
-def test_four_trial_sweep_end_to_end(tmp_path):
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        rc = sweep.main(
-            [
-                "--out",
-                str(tmp_path),
-                "--seeds",
-                "1,2",
-                "--hp",
-                "base:",
-                "--hp",
-                "g5:gamma=0.5",
-                "--timesteps",
-                "256",
-                "--n-envs",
-                "4",
-                "--eval-freq",
-                "128",
-                "--max-concurrent",
-                "2",
-            ]
-        )
-    finally:
-        ray.shutdown()
+def test_four_trial_sweep_end_to_end(tmp_path, ray_local):
+    # Two envs of 128 steps make the 256 steps one rollout, validated once at its end.
+    rc = sweep.main(
+        [
+            "--out",
+            str(tmp_path),
+            "--seeds",
+            "1,2",
+            "--hp",
+            "base:",
+            "--hp",
+            "g5:gamma=0.5",
+            "--timesteps",
+            "256",
+            "--n-envs",
+            "2",
+            "--eval-freq",
+            "256",
+            "--max-concurrent",
+            "2",
+        ]
+    )
     assert rc == 0
     index = json.loads((tmp_path / "sweep.json").read_text())
     assert len(index["trials"]) == 4
@@ -65,6 +62,7 @@ def test_four_trial_sweep_end_to_end(tmp_path):
         assert (run / "config.yml").is_file()
         assert (run / "train_stats.json").is_file()
         assert isinstance(t["score"], float)
+        assert math.isfinite(t["score"])  # the run's validation ran (NaN: it never did)
     assert {t["hp"].get("gamma") for t in index["trials"]} == {None, 0.5}
     # evaluate takes the whole sweep: one row per variant, its two seeds pooled.
     from agents.benchmark import evaluate
