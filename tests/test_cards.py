@@ -13,7 +13,6 @@ import csv
 import dataclasses
 import os
 import re
-import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -31,7 +30,6 @@ from servo_env import ENV_ID, MAX_EPISODE_STEPS
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data"
-PY = sys.executable
 FOLDERS = [
     *(f"ppo/s{k}" for k in range(1, 6)),
     *(f"student_mpc/s{k}" for k in range(1, 6)),
@@ -363,10 +361,16 @@ def _enjoy_commands(text: str) -> list[list[str]]:
 
 
 @pytest.mark.slow
-def test_enjoy_runs_the_export(tmp_path):
-    """The card's two commands (export, then rl_zoo3.enjoy), run as processes into a
-    temporary folder: enjoy plays two episodes and prints the mean reward the run folder
-    gives on the same seed."""
+def test_enjoy_runs_the_export(tmp_path, monkeypatch, capsys):
+    """The card's two commands (export, then rl_zoo3.enjoy) into a temporary folder: enjoy
+    plays two episodes and prints the mean reward the run folder gives on the same seed.
+
+    Each runs as ``python -m`` would run it, in this process (``agents.cards``' ``main``
+    with the command's arguments, and ``rl_zoo3.enjoy``'s ``enjoy`` with them as
+    ``sys.argv``): a process of its own would import torch and the env once more.
+    """
+    from rl_zoo3.enjoy import enjoy as zoo_enjoy
+
     from agents.learning.rl import LearnedPolicy
     from servo_env.envs.sb3 import ServoTuningVecEnv
 
@@ -375,19 +379,19 @@ def test_enjoy_runs_the_export(tmp_path):
     assert export[-2] == "--out"
     assert enjoy[1:3] == ["-m", "rl_zoo3.enjoy"]
     out = str(tmp_path / "zoo")
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    export = [PY, *export[1:-1], out]
-    enjoy = [PY, *enjoy[1:]]
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.chdir(ROOT)  # the card's paths are the repository's
+    assert cli.main([*export[3:-1], out]) == 0
     enjoy[enjoy.index("-f") + 1] = out
-    r = subprocess.run(export, cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
-    assert r.returncode == 0, r.stderr
-    r = subprocess.run(enjoy, cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.enjoy", *enjoy[3:]])
+    capsys.readouterr()
+    zoo_enjoy()
+    stdout = capsys.readouterr().out
     n = int(enjoy[enjoy.index("-n") + 1])
     episodes = n // MAX_EPISODE_STEPS
-    assert f"{episodes} Episodes" in r.stdout
-    assert f"Mean episode length: {MAX_EPISODE_STEPS:.2f} +/- 0.00" in r.stdout
-    printed = float(re.search(r"Mean reward: (-?[\d.]+) \+/- ", r.stdout)[1])
+    assert f"{episodes} Episodes" in stdout
+    assert f"Mean episode length: {MAX_EPISODE_STEPS:.2f} +/- 0.00" in stdout
+    printed = float(re.search(r"Mean reward: (-?[\d.]+) \+/- ", stdout)[1])
     # the same episodes through the project's own stack (enjoy's default --seed 0)
     policy = LearnedPolicy.load(ROOT / "agents" / "data" / "ppo/s1" / "model.zip", "ppo")
     venv = ServoTuningVecEnv(num_envs=1)
