@@ -738,25 +738,26 @@ def test_train_survives_random_interrupts_and_resumes(tmp_path):
         assert stats["timesteps"] == checked.timesteps < total
         graceful += 1
     assert graceful >= 2
-    final = subprocess.run(
-        resume, cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=120
-    )
-    assert final.returncode == 0, final.stderr[-3000:]
+    # the last resume in this process: train.py's main, with nothing of the killed ones
+    # but their files
+    assert train.main(resume[2:]) == 0
     # SB3 completes the rollout under way (4 envs x 64 steps), as in any run
     assert total <= _steps(run) < total + 256
     assert model_set.newest_complete(run, log=lambda s: None).timesteps == _steps(run)
 
 
 @pytest.mark.slow
-def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsys):
+def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsys, monkeypatch):
     """rl-zoo3 trains from agents/hyperparams/ppo.yml as it is (SignalStats, lin_5e-4, the
     frame stack, the env options); servo-evaluate benchmarks its final and best models
     under their own labels, and refuses its checkpoint, whose statistics zoo did not keep."""
     pytest.importorskip("rl_zoo3")
+    from rl_zoo3.train import train as zoo_train
+
     logs = tmp_path / "logs"
-    cmd = [
-        PY,
-        "-m",
+    # `python -m rl_zoo3.train ARGS`, run in this process (a process of its own would
+    # import torch and the env once more)
+    argv = [
         "rl_zoo3.train",
         "--algo",
         "ppo",
@@ -788,8 +789,9 @@ def test_rl_zoo3_trains_with_our_yaml_and_evaluate_reads_its_run(tmp_path, capsy
         "--env-kwargs",
         "sensors:'rig'",
     ]
-    r = subprocess.run(cmd, cwd=REPO, env=_env(), capture_output=True, text=True, timeout=180)
-    assert r.returncode == 0, r.stderr[-3000:]
+    monkeypatch.chdir(REPO)
+    monkeypatch.setattr(sys, "argv", argv)
+    zoo_train()
     run = logs / "ppo" / "servo_env-ServoTuning-v1_1"
     model = run / "servo_env-ServoTuning-v1.zip"
     # rl-zoo3 pickles its statistics: read only once converted, with the owner's consent
