@@ -45,8 +45,9 @@ run-analyses:
 # The benchmark's lean sets (agents/common/registry.py names each tuner; a learned
 # tuner's name stands for its five shipped seeds). Ideal: the reference, the thesis's
 # tunings and on-line computer, the best causal model-based tuner, the greedy yardstick,
-# the clairvoyant bound, PPO alone, the best student and the offline tuners.
-IDEAL := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo,student-mpc,bc,iql
+# the clairvoyant bound, PPO alone, the DAgger policy alone, the best residual student and
+# the offline tuners.
+IDEAL := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo,policy,student-mpc,bc,iql
 # Realistic: the same baselines, PPO trained there and residual PPO on zone-mpc.
 REALISTIC_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo-rig,residual-mpc
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.

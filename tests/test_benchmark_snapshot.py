@@ -68,7 +68,7 @@ def _learned(cmd: list[str]) -> set[str]:
 def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
     ideal, realistic = _evaluate_commands()
-    assert _learned(ideal) == {"ppo", "student-mpc", "bc", "iql"}
+    assert _learned(ideal) == {"ppo", "policy", "student-mpc", "bc", "iql"}
     assert _learned(realistic) == {"ppo-rig", "residual-mpc"}
 
 

@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data"
 FOLDERS = [
     *(f"ppo/s{k}" for k in range(1, 6)),
+    *(f"policy/s{k}" for k in range(1, 6)),
     *(f"student_mpc/s{k}" for k in range(1, 6)),
     *(f"ppo_rig/s{k}" for k in range(1, 6)),
     *(f"residual_mpc/s{k}" for k in range(1, 6)),
@@ -171,7 +172,7 @@ def test_card_figures_are_the_snapshots(folder):
         for cell, col in zip(r[4:], metric_cols, strict=True):
             assert PM.match(cell), cell
             _rounds(cell, row[col], row[col + "_ci95"])
-    if policy in ("ppo", "student-mpc"):
+    if policy in ("ppo", "policy", "student-mpc"):
         assert f"These figures pool the {rows['all']['runs']} seeds of `{policy}`" in text
 
 

@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "agents" / "data"
 EXAMPLE = ROOT / "docs" / "examples" / "onnx_controller.py"
 SHIPPED = [f"ppo/s{i}" for i in range(1, 6)] + [f"ppo_rig/s{i}" for i in range(1, 6)]
-SHIPPED += [f"ppo_tracking/s{i}" for i in range(1, 6)]
+SHIPPED += [f"ppo_tracking/s{i}" for i in range(1, 6)] + [f"policy/s{i}" for i in range(1, 6)]
 TOLERANCE = 1e-5  # float32 networks; the normalisation is float64 on both sides
 STEPS, ENVS = 250, 4  # 1,000 observations, each env past its 200-step episode
 

@@ -141,10 +141,17 @@ def what_it_is(run: Run) -> str:
             f"`docs/data/{run.bench.csv_name}`).{pooled}{envelope}"
         )
     if run.dagger:
+        teacher = run.info.args.get("teacher", "zone-oracle")
+        fit = (
+            "to the env's reward at the true condition of each visited step"
+            if run.info.args.get("objective", "margin") == "margin"
+            else f"to `{teacher}`'s actions"
+        )
         return (
-            f"Seed {run.seed} of the zone oracle's DAgger student: a {algo_class(run)} policy"
-            f"{net}, fitted to the oracle by DAgger rather than trained by "
-            f"{algo_class(run)}'s updates (the benchmark's `{run.label}`).{pooled}"
+            f"Seed {run.seed} of a DAgger student that acts alone: a {algo_class(run)} policy"
+            f"{net} that reads the observations and nothing else. Its rollouts mixed "
+            f"`{teacher}`'s actions with its own, and it was fitted {fit}, rather than "
+            f"trained by {algo_class(run)}'s updates (the benchmark's `{run.label}`).{pooled}"
         )
     if run.bench.setting == "realistic":
         opts = ", ".join(f"`{k}={v!r}`" for k, v in run.info.resolved.env_kwargs.items())

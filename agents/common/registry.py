@@ -133,6 +133,14 @@ _SPECS = (
     ),
     TunerSpec("ppo", TUNING, "observations", "PPO, ideal setting", algo="ppo", runs=_seeds("ppo")),
     TunerSpec(
+        "policy",
+        TUNING,
+        "observations",
+        "a DAgger student on zone-mpc's rollouts, fitted to the reward; ideal setting",
+        algo="ppo",
+        runs=_seeds("policy"),
+    ),
+    TunerSpec(
         "student-mpc",
         TUNING,
         "model",

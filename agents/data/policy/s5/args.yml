@@ -1,0 +1,11 @@
+out: runs/policy_s5
+seed: 5
+objective: margin
+rounds: 6
+steps_per_round: 800
+epochs: 24
+teacher: zone-mpc
+horizon: 1
+conf_file: agents/hyperparams/policy.yml
+env_kwargs: {}
+algo: ppo
