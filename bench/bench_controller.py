@@ -1,6 +1,8 @@
 """One control step of a rig's controller: the ONNX policy, torch's, zone-mpc, zone-adaptive.
 
     .venv/bin/python bench/bench_controller.py [--episodes 5] [--run agents/data/ppo/s1]
+    .venv/bin/python bench/bench_controller.py --run agents/data/policy/s1 \
+        --name bench_controller_policy
 
 One plant (a batch of 1), the ideal setting, everything pinned to one core (the first
 of the process's affinity) with torch, onnxruntime and numba on one thread each.
@@ -25,7 +27,8 @@ Memory: for each controller a fresh process on the same core that imports only w
 needs, builds the controller and runs it over one recorded episode (the ONNX policy's
 observations of the first scenario); its peak RSS (``VmHWM``), beside that of a process
 that imports numpy alone.  Files: what each
-controller reads from disk.  Writes ``bench/results/bench_controller.json``.
+controller reads from disk.  Writes ``bench/results/NAME.json`` (``--name``, default
+``bench_controller``).
 """
 
 from __future__ import annotations
@@ -102,7 +105,9 @@ class Torch:
             x = self.stack.reset(obs)
         else:
             x, _ = self.stack.update(obs, self.none, [{}])
-        act, _ = self.policy.predict(self.vn.normalize_obs(x), deterministic=True)
+        # A run that normalises no observations (an IdentifiedSignals one) has no statistics.
+        x = x if self.vn is None else self.vn.normalize_obs(x)
+        act, _ = self.policy.predict(x, deterministic=True)
         return act
 
 
@@ -232,6 +237,7 @@ def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--run", default=str(ROOT / "agents" / "data" / "ppo" / "s1"))
+    ap.add_argument("--name", default="bench_controller", help="results file: NAME.json")
     ap.add_argument("--graph", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--child", choices=(*NAMES, "numpy", "latency"), help=argparse.SUPPRESS)
     ap.add_argument("--obs", type=Path, help=argparse.SUPPRESS)
@@ -304,7 +310,7 @@ def main(argv: list[str] | None = None) -> str:
         ]
     )
     write_result(
-        "bench_controller",
+        args.name,
         {
             "run": os.path.relpath(args.run, ROOT),
             "episodes": args.episodes,
