@@ -148,11 +148,10 @@ class IdentifiedSignals(SignalStats):
         out = []
         for w in self.windows:
             s = slice((self.k - w) * self.m, None)
-            c = cmd[:, s]
+            hi, lo = cmd[:, s].amax(-1), cmd[:, s].amin(-1)
             tb = torque_balance(phi[:, s], p1[:, s], p2[:, s], self.h, self.alpha, ridge)
-            out += [tb["gamma"].to(c.dtype), tb["t_l"].to(c.dtype)]
-            out.append(0.5 * (c.amax(-1) + c.amin(-1)))
-            out.append(0.5 * (c.amax(-1) - c.amin(-1)))
+            out += [tb["gamma"].to(cmd.dtype), tb["t_l"].to(cmd.dtype)]
+            out += [0.5 * (hi + lo), 0.5 * (hi - lo)]
         if self.ramp:
             tb = torque_balance(phi, p1, p2, self.h, self.alpha, ridge, ramp=True)
             out += [tb["gamma"].to(cmd.dtype), tb["t_l"].to(cmd.dtype)]

@@ -34,49 +34,53 @@ from servo_env.atlas.quantities import zone_quantities
 from servo_env.envs.interface import info_conditions, interface_of, layers
 
 
-class OracleTeacher:
-    """The privileged teacher's action for the condition each env is in.
+class _TunerTeacher:
+    """A teacher that is a registered tuner (``agents.common.registry``) of :attr:`KINDS`."""
 
-    ``kind``: the registered tuner (``agents.common.registry``) ``"zone-oracle"`` (the
-    greedy oracle: the atlas's best tuning at the true condition) or
-    ``"zone-oracle-mpc"`` (``agents.baselines.receding``: the receding-horizon plan at
-    the true condition from the set-points applied now, which the rate limits make the
-    better teacher).  Fed the infos directly.
-    """
+    KINDS: tuple[str, ...] = ()
 
-    KINDS = ("zone-oracle", "zone-oracle-mpc")
-
-    def __init__(self, base_env, kind: str = "zone-oracle"):
-        if kind not in self.KINDS:
-            raise ValueError(f"teacher must be one of {self.KINDS}; got {kind!r}")
-        self.kind = kind
-        self.oracle = registry.make(kind, base_env)
-        self.layout = interface_of(base_env).observations
-
-    def __call__(self, infos, frame=None, episode_start=None) -> np.ndarray:
-        """The teacher's actions ``(n, 2)`` for the true conditions in ``infos``."""
-        return self.oracle.oracle_actions(infos)
-
-
-class CausalTeacher:
-    """A causal tuner's action, run along the trajectory the rollout visits.
-
-    ``kind``: a registered tuner (``agents.common.registry``) that uses no more than the
-    observations and the model (``zone-mpc``, ``zone-adaptive``): its action is a function
-    of what the env has returned, so a student that reads only the observations can
-    learn it exactly.  The tuner is stateful (its identification's window), so it sees
-    every step of every env, whoever acts: it is fed the env's newest raw observation
-    and the episode starts, and is asked for its action each step.
-    """
-
-    KINDS = ("zone-mpc", "zone-adaptive")
-
-    def __init__(self, base_env, kind: str = "zone-mpc"):
+    def __init__(self, base_env, kind: str):
         if kind not in self.KINDS:
             raise ValueError(f"teacher must be one of {self.KINDS}; got {kind!r}")
         self.kind = kind
         self.tuner = registry.make(kind, base_env)
         self.layout = interface_of(base_env).observations
+
+
+class OracleTeacher(_TunerTeacher):
+    """The privileged teacher's action for the condition each env is in.
+
+    ``kind``: the registered tuner ``"zone-oracle"`` (the greedy oracle: the atlas's best
+    tuning at the true condition) or ``"zone-oracle-mpc"`` (``agents.baselines.receding``:
+    the receding-horizon plan at the true condition from the set-points applied now,
+    which the rate limits make the better teacher).  Fed the infos directly.
+    """
+
+    KINDS = ("zone-oracle", "zone-oracle-mpc")
+
+    def __init__(self, base_env, kind: str = "zone-oracle"):
+        super().__init__(base_env, kind)
+
+    def __call__(self, infos, frame=None, episode_start=None) -> np.ndarray:
+        """The teacher's actions ``(n, 2)`` for the true conditions in ``infos``."""
+        return self.tuner.oracle_actions(infos)
+
+
+class CausalTeacher(_TunerTeacher):
+    """A causal tuner's action, run along the trajectory the rollout visits.
+
+    ``kind``: a registered tuner that uses no more than the observations and the model
+    (``zone-mpc``, ``zone-adaptive``): its action is a function of what the env has
+    returned, so a student that reads only the observations can learn it exactly.  The
+    tuner is stateful (its identification's window), so it sees every step of every
+    env, whoever acts: it is fed the env's newest raw observation and the episode
+    starts, and is asked for its action each step.
+    """
+
+    KINDS = ("zone-mpc", "zone-adaptive")
+
+    def __init__(self, base_env, kind: str = "zone-mpc"):
+        super().__init__(base_env, kind)
 
     def __call__(self, infos, frame: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         """The tuner's actions ``(n, 2)`` on the newest raw observation ``frame`` ``(n, f)``."""
@@ -89,10 +93,9 @@ TEACHERS = OracleTeacher.KINDS + CausalTeacher.KINDS
 
 def make_teacher(base_env, kind: str):
     """The :class:`OracleTeacher` or :class:`CausalTeacher` named ``kind`` (:data:`TEACHERS`)."""
-    if kind in CausalTeacher.KINDS:
-        return CausalTeacher(base_env, kind)
-    if kind in OracleTeacher.KINDS:
-        return OracleTeacher(base_env, kind)
+    for cls in (OracleTeacher, CausalTeacher):
+        if kind in cls.KINDS:
+            return cls(base_env, kind)
     raise ValueError(f"teacher must be one of {TEACHERS}; got {kind!r}")
 
 
@@ -146,7 +149,7 @@ def collect(
         state["obs"] = venv.reset()
         state["infos"] = base.reset_infos
         state["starts"] = np.ones(venv.num_envs, dtype=bool)
-    f = teacher.layout.frame_size + extras
+    size = teacher.layout.frame_size
     out: dict[str, list[np.ndarray]] = {
         "obs": [],
         "teacher": [],
@@ -157,12 +160,11 @@ def collect(
     for _ in range(n_steps):
         raw = venv.get_original_obs() if hasattr(venv, "get_original_obs") else state["obs"]
         # The newest raw frame, without a residual wrapper's extras: the env's observation.
-        newest = raw[:, raw.shape[1] - f :][:, : f - extras]
-        target = teacher(state["infos"], newest, state["starts"])
+        first = raw.shape[1] - size - extras
+        target = teacher(state["infos"], raw[:, first : first + size], state["starts"])
         out["obs"].append(np.array(raw, dtype=np.float32))
         out["teacher"].append(target)
-        # The newest frame's set-points.
-        j = raw.shape[1] - teacher.layout.frame_size - extras + teacher.layout.setpoints.start
+        j = first + teacher.layout.setpoints.start  # the newest frame's set-points
         out["u_prev"].append(np.array(raw[:, j : j + 2], np.float32))
         out["base"].append(np.array(resid.proposal if resid else np.zeros_like(target), np.float32))
         student, _ = model.predict(state["obs"], deterministic=True)
