@@ -116,6 +116,36 @@ def _reachable(ax, ap, bx, bp, rx, rp):  # pragma: no cover
 
 
 @njit(cache=True)
+def _best_move(ax, ap, aux, aup, v, x, p, ux, up, k, rx, rp, c):  # pragma: no cover
+    """``(value, q)`` of the best move from ``(ax, ap)`` to one of step ``k``'s points.
+
+    ``max_q v[q] - c (|aux - ux[k, q]| + |aup - up[k, q]|)`` over the points ``(x[k, q],
+    p[k, q])`` the rate limits reach from ``(ax, ap)`` (coordinates ``aux``, ``aup``); the
+    first ``q`` of the maximum, ``(-inf, -1)`` if none is reached.
+    """
+    best = -np.inf
+    code = -1
+    for q in range(x.shape[1]):
+        if _reachable(ax, ap, x[k, q], p[k, q], rx, rp):
+            val = v[q] - c * (abs(aux - ux[k, q]) + abs(aup - up[k, q]))
+            if val > best:
+                best = val
+                code = q
+    return best, code
+
+
+@njit(cache=True)
+def _backtrack(succ, code):  # pragma: no cover
+    """The path ``(H,)`` from the first step's ``code`` along the successors ``succ``."""
+    h = succ.shape[0]
+    codes = np.empty(h, np.int64)
+    codes[0] = code
+    for k in range(1, h):
+        codes[k] = succ[k - 1, codes[k - 1]]
+    return codes
+
+
+@njit(cache=True)
 def plan_path(
     wg, gx, gp, ux, up, ws, sx, sp, sux, sup, start, rx, rp, c, lox, hix, lop, hip
 ):  # pragma: no cover - compiled
@@ -149,12 +179,13 @@ def plan_path(
                 jx = cx_arg[j, i]
                 best = cx[j, i]
                 code = jx * np_ + dp_arg[jx, j]
-                for s in range(ns):  # grid -> the next step's specials
-                    if _reachable(gx[i], gp[j], sx[k + 1, s], sp[k + 1, s], rx, rp):
-                        val = vs[s] - c * (abs(ux[i] - sux[k + 1, s]) + abs(up[j] - sup[k + 1, s]))
-                        if val > best:
-                            best = val
-                            code = ng + s
+                # grid -> the next step's specials
+                val, q = _best_move(
+                    gx[i], gp[j], ux[i], up[j], vs, sx, sp, sux, sup, k + 1, rx, rp, c
+                )
+                if val > best:
+                    best = val
+                    code = ng + q
                 nv[i, j] = wg[k, i, j] + best
                 succ[k, i * np_ + j] = code
         nvs = np.empty(ns)
@@ -162,31 +193,23 @@ def plan_path(
             best, code = _from_point(
                 v, gx, gp, ux, up, sx[k, s], sp[k, s], sux[k, s], sup[k, s], rx, rp, c
             )
-            for q in range(ns):
-                if _reachable(sx[k, s], sp[k, s], sx[k + 1, q], sp[k + 1, q], rx, rp):
-                    val = vs[q] - c * (
-                        abs(sux[k, s] - sux[k + 1, q]) + abs(sup[k, s] - sup[k + 1, q])
-                    )
-                    if val > best:
-                        best = val
-                        code = ng + q
+            val, q = _best_move(
+                sx[k, s], sp[k, s], sux[k, s], sup[k, s], vs, sx, sp, sux, sup, k + 1, rx, rp, c
+            )
+            if val > best:
+                best = val
+                code = ng + q
             nvs[s] = ws[k, s] + best
             succ[k, ng + s] = code
         v = nv
         vs = nvs
     # the first step, from the start
     best, code = _from_point(v, gx, gp, ux, up, start[0], start[1], start[2], start[3], rx, rp, c)
-    for q in range(ns):
-        if _reachable(start[0], start[1], sx[0, q], sp[0, q], rx, rp):
-            val = vs[q] - c * (abs(start[2] - sux[0, q]) + abs(start[3] - sup[0, q]))
-            if val > best:
-                best = val
-                code = ng + q
-    codes = np.empty(h, np.int64)
-    codes[0] = code
-    for k in range(1, h):
-        codes[k] = succ[k - 1, codes[k - 1]]
-    return codes, best
+    val, q = _best_move(start[0], start[1], start[2], start[3], vs, sx, sp, sux, sup, 0, rx, rp, c)
+    if val > best:
+        best = val
+        code = ng + q
+    return _backtrack(succ, code), best
 
 
 @njit(cache=True)
@@ -204,25 +227,11 @@ def plan_states(w, x, p, ux, up, start, rx, rp, c):  # pragma: no cover - compil
     for k in range(h - 2, -1, -1):
         nv = np.empty(ns)
         for s in range(ns):
-            best = -np.inf
-            for q in range(ns):
-                if _reachable(x[k, s], p[k, s], x[k + 1, q], p[k + 1, q], rx, rp):
-                    val = v[q] - c * (abs(ux[k, s] - ux[k + 1, q]) + abs(up[k, s] - up[k + 1, q]))
-                    if val > best:
-                        best = val
-                        succ[k, s] = q
+            best, q = _best_move(
+                x[k, s], p[k, s], ux[k, s], up[k, s], v, x, p, ux, up, k + 1, rx, rp, c
+            )
+            succ[k, s] = q
             nv[s] = w[k, s] + best
         v = nv
-    best = -np.inf
-    code = -1
-    for q in range(ns):
-        if _reachable(start[0], start[1], x[0, q], p[0, q], rx, rp):
-            val = v[q] - c * (abs(start[2] - ux[0, q]) + abs(start[3] - up[0, q]))
-            if val > best:
-                best = val
-                code = q
-    codes = np.empty(h, np.int64)
-    codes[0] = code
-    for k in range(1, h):
-        codes[k] = succ[k - 1, codes[k - 1]]
-    return codes, best
+    best, code = _best_move(start[0], start[1], start[2], start[3], v, x, p, ux, up, 0, rx, rp, c)
+    return _backtrack(succ, code), best
