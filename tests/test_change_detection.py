@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+from benchmark_helpers import load_jump
 
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.identification import RestartingIdentifier
@@ -11,24 +12,6 @@ from agents.benchmark import jumps
 from agents.benchmark.evaluate import EVAL_SEED, make_eval_env, run_policy
 from servo_env.envs.interface import ObservationLayout
 from servo_env.scenarios.scenario import Scenario
-
-
-def load_jump(t_l=(0.05, 0.16), at=8.0):
-    """Two segments: the load jumps at ``at`` s, nothing else moves."""
-    return Scenario(
-        duration=20.0,
-        times=(0.0, at),
-        v_off=(0.15, 0.15),
-        v_off_rate=(0.0, 0.0),
-        v_amp=(0.1, 0.1),
-        v_amp_rate=(0.0, 0.0),
-        t_l=t_l,
-        t_l_rate=(0.0, 0.0),
-        temp_times=(0.0,),
-        temp_values=(45.0,),
-        waveform="sine",
-        w=0.5,
-    )
 
 
 def run(scen, restart, horizon=200, input_fit=False, **kw):

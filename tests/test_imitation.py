@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from benchmark_helpers import load_jump
 
 from agents.learning.imitation import MarginObjective, main
 from servo_env.atlas.atlas import Atlas
@@ -170,23 +171,6 @@ def test_identified_signals_reads_load_and_damping_from_the_stacked_window():
     assert torch.isfinite(ext(x)).all()
 
 
-def _load_jump(t_jump: float = 0.8):
-    from servo_env.scenarios.scenario import Scenario
-
-    return Scenario(
-        duration=20.0,
-        times=(0.0, t_jump),
-        v_off=(0.15, 0.15),
-        v_off_rate=(0.0, 0.0),
-        v_amp=(0.1, 0.1),
-        v_amp_rate=(0.0, 0.0),
-        t_l=(0.02, 0.2),
-        t_l_rate=(0.0, 0.0),
-        temp_times=(0.0,),
-        temp_values=(45.0,),
-    )
-
-
 def test_short_windows_name_a_jumped_load_that_the_whole_window_averages():
     """A load step 0.02 -> 0.2 inside the window: the newest interval's fit names the new
     load within 0.01 at once, while the whole window's is off by more than 0.05 (it fits
@@ -196,7 +180,8 @@ def test_short_windows_name_a_jumped_load_that_the_whole_window_averages():
 
     from agents.learning.features import IdentifiedSignals
 
-    base = ServoTuningVecEnv(num_envs=1, scenarios=[_load_jump()], initial_tuning="nominal")
+    step = load_jump((0.02, 0.2), 0.8)
+    base = ServoTuningVecEnv(num_envs=1, scenarios=[step], initial_tuning="nominal")
     base.seed(0)
     base.set_options([{"scenario": 0}])
     env = VecFrameStack(base, 4)
