@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from agents.baselines.receding import ZoneMPCController
-from agents.learning import imitation
+from agents.learning import imitation, teachers
 from agents.learning.residual import UNITS, ResidualTuning
 from agents.runs.errors import RunError
 from agents.runs.hyperparams import resolve
@@ -124,7 +124,7 @@ def test_the_student_is_fitted_to_the_true_condition():
     )
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu")
     zero_mean_action(model)
-    teacher = imitation.ConditionTeacher(venv.unwrapped)
+    teacher = teachers.ConditionTeacher(venv.unwrapped)
     data = imitation.collect(model, venv, teacher, 6, 1.0, np.random.default_rng(0), {})
     assert data["teacher"].shape == (12, 4)
     assert data["base"].shape == (12, 4)

@@ -231,12 +231,12 @@ def test_a_causal_teacher_labels_what_zone_mpc_does_on_the_same_episodes():
     seed, takes at that step, and the labels follow the student's trajectory otherwise
     (beta 0: they differ from zone-mpc's path, and the teacher still sees every step)."""
     from agents.common import registry
-    from agents.learning import imitation
+    from agents.learning import imitation, teachers
     from agents.learning.rl import algo_class, make_vec_env
 
     venv = make_vec_env(2, 5, normalize=None)
     model = algo_class("ppo")("MlpPolicy", venv, seed=0, device="cpu", n_steps=8, batch_size=8)
-    teacher = imitation.make_teacher(venv.unwrapped, "zone-mpc")
+    teacher = teachers.make_teacher(venv.unwrapped, "zone-mpc")
     data = imitation.collect(model, venv, teacher, 6, 1.0, np.random.default_rng(0), {})
 
     again = make_vec_env(2, 5, normalize=None)  # the same episodes, zone-mpc alone
@@ -257,4 +257,4 @@ def test_a_causal_teacher_labels_what_zone_mpc_does_on_the_same_episodes():
     alone = imitation.collect(model, venv, teacher, 6, 0.0, np.random.default_rng(0), state)
     assert np.abs(alone["u_prev"][2:] - alone["teacher"][:-2]).max() > 0.05
     with pytest.raises(ValueError, match="teacher must be one of"):
-        imitation.make_teacher(venv.unwrapped, "zone-planner")
+        teachers.make_teacher(venv.unwrapped, "zone-planner")

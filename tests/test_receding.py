@@ -10,7 +10,7 @@ from agents.baselines.receding import RecedingPlanner, ZoneMPCController
 from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
 from agents.common import scenario_sets
 from agents.common.registry import IDENTIFICATION
-from agents.learning import imitation
+from agents.learning import imitation, teachers
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import ZoneMarginReward
 from servo_env.envs.sb3 import ServoTuningVecEnv
@@ -115,7 +115,7 @@ def test_the_imitation_target_of_a_residual_student_applies_the_teacher():
     )
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, seed=0, device="cpu")
     zero_mean_action(model)
-    teacher = imitation.OracleTeacher(venv.unwrapped, "zone-oracle-mpc")
+    teacher = teachers.OracleTeacher(venv.unwrapped, "zone-oracle-mpc")
     data = imitation.collect(model, venv, teacher, 4, 1.0, np.random.default_rng(0), {})
     y = imitation.imitation_targets(venv, data)
     assert (np.abs(y) <= 1).all()
@@ -125,4 +125,4 @@ def test_the_imitation_target_of_a_residual_student_applies_the_teacher():
         (data["base"] + 0.25 * y)[inside], data["teacher"][inside], atol=1e-6
     )
     with pytest.raises(ValueError, match="teacher must be one of"):
-        imitation.OracleTeacher(venv.unwrapped, "zone-planner")
+        teachers.OracleTeacher(venv.unwrapped, "zone-planner")

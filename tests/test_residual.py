@@ -90,7 +90,7 @@ def test_a_residual_run_trains_starts_at_zero_and_evaluates_wrapped(tmp_path):
 def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     """DAgger under the wrapper: the teacher's actions become corrections, the objective
     scores u_base + scale mu, and the run evaluates through the wrapper."""
-    from agents.learning import imitation
+    from agents.learning import imitation, teachers
     from agents.learning.rl import make_vec_env
 
     venv = make_vec_env(2, 5, frame_stack=4, residual={"scale": 0.25, "base": "zone-adaptive"})
@@ -99,7 +99,7 @@ def test_a_residual_student_scores_the_set_points_it_applies(tmp_path):
     assert resid.base == "zone-adaptive"
     model = tiny_ppo(venv)
     start.zero_mean_action(model)
-    teacher = imitation.OracleTeacher(venv.unwrapped)
+    teacher = teachers.OracleTeacher(venv.unwrapped)
     data = imitation.collect(model, venv, teacher, 3, 0.0, np.random.default_rng(0), {})
     # zero correction: the set-points applied are the base's, and u_prev is read from the
     # newest frame, before its extras
