@@ -31,7 +31,13 @@ from agents.baselines.search import TuningSearch
 from agents.baselines.tables import DEFAULT_TABLE, ZoneTable
 from servo_env.atlas.atlas import Atlas
 from servo_env.atlas.source import resolve_atlas
-from servo_env.envs.interface import INFO_CONDITION, NOMINAL_TUNING, info_conditions, interface_of
+from servo_env.envs.interface import (
+    INFO_CONDITION,
+    NOMINAL_TUNING,
+    info_calibrations,
+    info_conditions,
+    interface_of,
+)
 
 
 class _Policy:
@@ -83,6 +89,7 @@ class ZoneTableController(_Policy):
         if oracle:
             self._search = TuningSearch(self.atlas)
             self._cond: dict[str, np.ndarray] | None = None
+            self._calibration: np.ndarray | None = None
         else:
             if table is None:
                 # The shipped table was made from the shipped thesis-model atlas; any other
@@ -111,9 +118,13 @@ class ZoneTableController(_Policy):
         self.last_estimate: dict | None = None
 
     def observe_infos(self, infos) -> None:
-        """The true condition of the interval just run (used only when ``oracle``)."""
+        """The true condition of the interval just run (used only when ``oracle``).
+
+        Under a plant spread, the valves' calibration too (``info["plant"]``).
+        """
         if self.oracle:
             self._cond = dict(zip(INFO_CONDITION, info_conditions(infos).T, strict=True))
+            self._calibration = info_calibrations(infos)
 
     def oracle_actions(self, infos) -> np.ndarray:
         """The oracle's actions ``(n, 2)`` for the true conditions in ``infos``."""
@@ -126,7 +137,7 @@ class ZoneTableController(_Policy):
             raise RuntimeError("oracle=True needs observe_infos(infos) before an oracle action")
         x0, pr, _ = self._search(*(cond[k] for k in INFO_CONDITION))
         self.last_estimate = cond
-        return self.map.action(x0, pr)
+        return self.map.action(x0, pr, calibration=self._calibration)
 
     def _act(self, obs, episode_start):
         n = len(obs)

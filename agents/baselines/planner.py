@@ -11,7 +11,9 @@ the env's own rules, all read from its interface (``servo_env.envs.interface``):
   atlas's own interpolant); a reward not of that form (linear in the travel) is
   refused;
 * the relief valve opens at ``(1 - relief_sag) p_r`` under oscillating flow, so
-  the plan is in the dial and scored at the sagged setting;
+  the plan is in the dial and scored at the sagged setting; under a plant spread
+  (``servo_env.envs.spread``) it reads the episode's valve calibration from the core
+  and scores the true openings (it stays a bound);
 * the rate limiter's reachable set, ``|dx0| <= r_x0``, ``|dp_r| <= r_p_r`` per step
   (``EnvInterface.step_limits``); the travel ``(|du_x0| + |du_p_r|) / 2``.
 
@@ -113,15 +115,16 @@ def axis_grid(
 
 
 def greedy_path(
-    actions: ActionMap, targets: np.ndarray, start: np.ndarray, limits
+    actions: ActionMap, targets: np.ndarray, start: np.ndarray, limits, calibration=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Set-points ``(H, 2)`` and coordinates ``(H, 2)`` of steering at ``targets`` ``(H, 2)``.
 
-    ``targets`` are effective ``(x0, p_r)``; each step's action is the one the
-    oracle sends (``ActionMap.action``, float32) and the set-points are what the
-    env's rate limiter makes of it (``ActionMap.reach``).
+    ``targets`` are effective ``(x0, p_r)`` (the true openings, under a plant spread of
+    ``calibration`` ``(2,)``); each step's action is the one the oracle sends
+    (``ActionMap.action``, float32) and the set-points are what the env's rate limiter
+    makes of it (``ActionMap.reach``).
     """
-    acts = actions.action(targets[:, 0], targets[:, 1]).astype(np.float64)
+    acts = actions.action(targets[:, 0], targets[:, 1], calibration=calibration).astype(np.float64)
     h = len(acts)
     sp, u = np.empty((h, 2)), np.empty((h, 2))
     x0, pr = start[0:1], start[1:2]
@@ -161,38 +164,44 @@ class ZonePlanner:
     def _rewards(self, q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
         return np.asarray(self.reward(zone_quantities(q_a, q_b), np.zeros(q_a.shape)), float)
 
-    def problem(self, schedule: np.ndarray, start_setpoints, start_u) -> Problem:
+    def problem(self, schedule: np.ndarray, start_setpoints, start_u, calibration=None) -> Problem:
         """The planning problem of one episode of ``H`` steps (:class:`Problem`).
 
         ``schedule`` ``(H + 1, 4)``: the condition of the interval before the first step
         (the warm-up), then of each step (one env's ``TuningCore.schedule``);
         ``start_setpoints`` ``(x0, p_r)`` and ``start_u`` the action coordinates the
-        episode starts from (after the reset).
+        episode starts from (after the reset); ``calibration`` the episode's valve
+        factors ``(1 + d_x0, 1 + d_p_r)`` under a plant spread (``envs.spread``; the
+        atlas's clip onto its grid is the valves' travel), ``None`` without.
         """
         lim = self.limits
         start = np.asarray(start_setpoints, float)
         s_all = self.search.slices(*np.asarray(schedule, float).T)
         sl = s_all[1:]  # the steps' own
-        sag = self.map.sag_factor(np.asarray(schedule)[1:, 1])
+        kx, kp = (1.0, 1.0) if calibration is None else (float(c) for c in calibration)
+        # a dial (x0, p_r) opens the valves at (x0 kx, p_r sag kp): 1.0 leaves the bits
+        sag = self.map.sag_factor(np.asarray(schedule)[1:, 1]) * kp
         # candidates: the greedy oracle (one interval late, as zone-oracle acts) and its
         # clairvoyant twin
         cands = []
         for s in (s_all[:-1], sl):
             x0, pr, _ = self.search.best(s)
-            cands.append(greedy_path(self.map, np.stack([x0, pr], 1), start, lim))
-        cands.append(greedy_path(self.map, self.peaks(sl, sag), start, lim))
+            cands.append(greedy_path(self.map, np.stack([x0, pr], 1), start, lim, calibration))
+        cands.append(greedy_path(self.map, self.peaks(sl, sag, kx), start, lim, calibration))
         sx = np.stack([c[0][:, 0] for c in cands], 1)
         sp = np.stack([c[0][:, 1] for c in cands], 1)
         sux = np.stack([c[1][:, 0] for c in cands], 1)
         sup = np.stack([c[1][:, 1] for c in cands], 1)
-        ab = np.stack([self.search.at(sl, sx[:, j], sp[:, j] * sag) for j in range(len(cands))], 1)
+        ab = np.stack(
+            [self.search.at(sl, sx[:, j] * kx, sp[:, j] * sag) for j in range(len(cands))], 1
+        )
         gx = axis_grid(*self.ranges[0], start[0], None if lim is None else lim[0], self.free[0])
         gp = axis_grid(*self.ranges[1], start[1], None if lim is None else lim[1], self.free[1])
         ux, up = self.map.coordinates(gx, gp)
         vals = np.empty((len(sl), 2, len(gx), len(gp)))
         for f in np.unique(sag):
             m = sag == f
-            vals[m] = self.search.on_grid(sl[m], gx, gp * f)
+            vals[m] = self.search.on_grid(sl[m], gx * kx, gp * f)
         return Problem(
             self._rewards(vals[:, 0], vals[:, 1]),
             gx,
@@ -209,15 +218,17 @@ class ZonePlanner:
             self.c,
             sl,
             sag,
+            kx,
         )
 
-    def peaks(self, sl: np.ndarray, sag: np.ndarray) -> np.ndarray:
+    def peaks(self, sl: np.ndarray, sag: np.ndarray, kx: float = 1.0) -> np.ndarray:
         """The third candidate's targets ``(H, 2)``: effective ``(x0, p_r)`` (module docstring).
 
         The reward's best point on a fine grid (:data:`PEAK_GRID`, uniform in the action
         coordinates) at every :data:`PEAK_EVERY`-th step's condition, each step
         steering at its nearest sampled step's: a narrow ridge of the reward that
-        the planner's grid and the margin's search step over is found there.
+        the planner's grid and the margin's search step over is found there.  ``sag``
+        and ``kx`` the valves' factors on the dials (:meth:`problem`).
         """
         h = len(sl)
         idx = np.arange(0, h, PEAK_EVERY)
@@ -227,18 +238,18 @@ class ZonePlanner:
         best = np.empty((len(idx), 2))
         for v in np.unique(f):
             m = f == v
-            ab = self.search.on_grid(sl[idx[m]], gx, gp * v)
+            ab = self.search.on_grid(sl[idx[m]], gx * kx, gp * v)
             k = np.argmax(self._rewards(ab[:, 0], ab[:, 1]).reshape(int(m.sum()), -1), axis=1)
-            best[m] = np.stack([gx[k // len(gp)], gp[k % len(gp)] * v], 1)
+            best[m] = np.stack([gx[k // len(gp)] * kx, gp[k % len(gp)] * v], 1)
         near = np.minimum(np.round(np.arange(h) / PEAK_EVERY).astype(int), len(idx) - 1)
         return best[near]
 
-    def plan(self, schedule: np.ndarray, start_setpoints, start_u) -> Plan:
+    def plan(self, schedule: np.ndarray, start_setpoints, start_u, calibration=None) -> Plan:
         """The best path of one episode (arguments of :meth:`problem`), refined.
 
         The grid's optimum (:meth:`Problem.solve`), then :meth:`refine`.
         """
-        prob = self.problem(schedule, start_setpoints, start_u)
+        prob = self.problem(schedule, start_setpoints, start_u, calibration)
         return self.refine(prob, prob.solve(self.map))
 
     def refine(self, prob: Problem, plan: Plan) -> Plan:
@@ -255,7 +266,7 @@ class ZonePlanner:
         a state of every round, so the value never falls; the rate limits are the
         same.
         """
-        sl, sag = prob.slices, prob.sag
+        sl, sag, kx = prob.slices, prob.sag, prob.kx
         rx, rp = prob.limits
         delta = REFINE_START * np.array([np.median(np.diff(prob.ux)), np.median(np.diff(prob.up))])
         offs = np.arange(-REFINE_REACH, REFINE_REACH + 1)
@@ -272,7 +283,7 @@ class ZonePlanner:
                 x = np.concatenate([cur[:, :1], prob.sx, self.map.x0(lux)], 1)
                 p = np.concatenate([cur[:, 1:], prob.sp, self.map.p_r(lup)], 1)
                 ux, up = self.map.coordinates(x, p)
-                ab = self.search.at_each(sl, x, p * sag[:, None])
+                ab = self.search.at_each(sl, x * kx, p * sag[:, None])
                 w = self._rewards(ab[:, 0], ab[:, 1])
                 codes, got = plan_states(w, x, p, ux, up, prob.start, rx, rp, float(prob.c))
                 if not got > value + REFINE_GAIN:
@@ -293,7 +304,9 @@ class Problem:
     ``sux``, ``sup`` ``(H, S)``: the same of the candidate paths' set-points;
     ``start`` ``(x0, p_r, u_x0, u_p_r)``; ``limits`` per step (``inf``: none); ``c``
     half the reward's travel weight; ``slices`` and ``sag`` each step's tuning spline
-    (``TuningSearch.slices``) and relief sag factor, for :meth:`ZonePlanner.refine`.
+    (``TuningSearch.slices``) and relief factor (its sag, times its calibration under a
+    plant spread), ``kx`` the metering orifice's calibration factor, for
+    :meth:`ZonePlanner.refine`.
     """
 
     wg: np.ndarray
@@ -311,6 +324,7 @@ class Problem:
     c: float
     slices: np.ndarray
     sag: np.ndarray
+    kx: float = 1.0
 
     def solve(self, actions: ActionMap) -> Plan:
         """The optimal path, its actions (float64, in the box) and its planned value."""
@@ -380,7 +394,10 @@ class ZonePlannerController(_Policy):
                     raise RuntimeError(
                         f"zone-planner: env {b} is at step {core.k[b]}, not at an episode's start"
                     )
-                self.plans[b] = self.planner.plan(sched[b], (core.x0[b], core.pr[b]), core.u[b])
+                calib = None if core.spread is None else core.calibration[b]
+                self.plans[b] = self.planner.plan(
+                    sched[b], (core.x0[b], core.pr[b]), core.u[b], calib
+                )
         out = np.empty((core.n, 2))
         for b, plan in enumerate(self.plans):
             out[b] = plan.actions[min(int(core.k[b]), len(plan.actions) - 1)]

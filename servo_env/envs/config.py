@@ -18,6 +18,7 @@ import numba
 
 from servo_env.common.checks import check_int, check_pair, check_real, is_real
 from servo_env.envs.reward import RewardFunction, make_reward
+from servo_env.envs.spread import PlantSpread, make_spread
 from servo_env.model.params import OMEGA_H
 from servo_env.model.sensors import SensorModel, make_sensors
 from servo_env.scenarios.generators import ScenarioGenerator, make_generator
@@ -159,6 +160,12 @@ class EnvConfig:
     cavitation : ``False`` (default): the thesis's equations, no pressure floor;
         ``True``: both chambers floored at vacuum (``model/equations.py``), scored by the
         atlas of that model (``servo_env/data/atlas_cavitation.npz`` by default).
+    plant_spread : ``None`` (default: the plant is the model) or the valves'
+        calibration errors drawn per episode from its seed (``envs.spread``):
+        ``"rig"`` (``d_x0`` in [-0.1, 0.1], ``d_p_r`` in [-0.06, 0.06]), a dict of
+        ``x0_calibration`` and ``p_r_calibration`` ``(lo, hi)`` ranges, each within
+        [-0.5, 0.5], or a ``spread.PlantSpread``.  The plant and the reward see the
+        true openings; the tuners' atlas is the model's.
     rtol, atol : integrator tolerances; defaults 1e-6 and 1e-8.  ``rtol`` in
         [``rtol_floor(horizon, control_interval)``, 1e-2], the floor being
         ``max(1e-10, 5e-14 t*_end)`` with ``t*_end = horizon control_interval
@@ -194,6 +201,7 @@ class EnvConfig:
     initial_tuning: str | tuple[float, float] = "random"
     observe_temperature: bool = False
     cavitation: bool = False
+    plant_spread: bool | str | dict[str, tuple[float, float]] | PlantSpread | None = None
     rtol: float = 1e-6
     atol: float = 1e-8
     num_threads: int | None = 1
@@ -253,6 +261,7 @@ class EnvConfig:
                 if not is_real(v):
                     raise ValueError(f"sensors.{k} must be a number; got {v!r}")
         make_sensors(self.sensors)
+        make_spread(self.plant_spread)
         _check_scenarios(self.scenarios, self.waveform, self.frequency)
         if self.frequency is not None and not is_real(self.frequency):
             put("frequency", check_pair("frequency (w*)", self.frequency))

@@ -54,6 +54,7 @@ from servo_env.envs.intervals import (
 )
 from servo_env.envs.pending import Pending, clone_generator, copy_rows
 from servo_env.envs.reset import check_seeds, reset_options
+from servo_env.envs.spread import PlantSpread, make_spread, openings
 from servo_env.model.equilibrium import equilibrium
 from servo_env.model.integrator import PlantState, simulate
 from servo_env.model.options import ModelOptions
@@ -110,8 +111,9 @@ class EnvCore:
     Gymnasium makes ``Env.np_random`` (``gymnasium.utils.seeding.np_random``).
     Each reset draws 256 bits from it into a ``SeedSequence`` and spawns three
     children: the scenario, the initial tuning and shaft angle, and the sensor
-    noise.  An environment's episodes therefore depend only on its own seed,
-    whatever the batch it runs in.
+    noise; with a plant spread (``envs.spread``), a fourth: the valves' calibration.
+    An environment's episodes therefore depend only on its own seed, whatever the
+    batch it runs in.
     """
 
     def __init__(self, n: int, config: EnvConfig, atlas=None, *, max_steps: int | None = None):
@@ -121,6 +123,7 @@ class EnvCore:
         self.cfg = cfg = config
         self.max_steps = max_steps
         self.sensors: SensorModel = make_sensors(cfg.sensors)
+        self.spread: PlantSpread | None = make_spread(cfg.plant_spread)
         self.generator: ScenarioGenerator = make_generator(
             cfg.scenarios, waveform=cfg.waveform, frequency=cfg.frequency
         )
@@ -153,6 +156,8 @@ class EnvCore:
         self.u = np.zeros((n, 2))
         self.x0 = np.full(n, NOMINAL_TUNING[0])
         self.pr = np.full(n, NOMINAL_TUNING[1])
+        # each episode's valve calibration factors (1 + d_x0, 1 + d_p_r): envs.spread
+        self.calibration = np.ones((n, 2))
         self.n_clipped = np.zeros(n, dtype=np.int64)
         self.angle = np.zeros(n)
         self.table = np.zeros((n, cfg.horizon + 1, N_COL))
@@ -321,6 +326,7 @@ class EnvCore:
         tables = np.empty((count, rows, N_COL))
         inp = self.inp[idx]
         new_rngs, new_noise, new_scen = [], [], []
+        calib = np.ones((count, 2))
         for j, b in enumerate(idx):
             if seeds[j] is not None:
                 g = seeding.np_random(seeds[j])[0]
@@ -330,7 +336,10 @@ class EnvCore:
             ss = np.random.SeedSequence(
                 [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)]
             )
-            s_scen, s_init, s_noise = ss.spawn(3)
+            # A spread's stream is a fourth child: the first three are the same either way.
+            s_scen, s_init, s_noise, *s_plant = ss.spawn(3 if self.spread is None else 4)
+            if self.spread is not None:
+                calib[j] = self.spread.draw(np.random.default_rng(s_plant[0]))
             sc = scen_list[j]
             if sc is None:
                 sc = self.generator.sample(
@@ -360,7 +369,9 @@ class EnvCore:
         # Rest at the equilibrium for the warm-up's offset, at t* = -dt*.  One batched
         # solve (closed form where Newton fails): ``equilibrium`` gives each plant the same
         # bits in any batch, so a start does not depend on batch-mates.
-        y0 = equilibrium(self._prm_rows(sel, row, x0, pr), row[:, C_OFF], on_failure="closed_form")
+        y0 = equilibrium(
+            self._prm_rows(sel, row, x0, pr, calib), row[:, C_OFF], on_failure="closed_form"
+        )
         aux = self.state.aux[idx]
         aux[:, A_ROUTE] = np.where(y0[:, X_V] >= 0, 1.0, -1.0)
         aux[:, A_TIMER] = 0.0
@@ -382,6 +393,7 @@ class EnvCore:
             angle,
             new_noise,
             inp,
+            calib,
             warmup=True,
         )
         p.rows["started"] = np.ones(count, dtype=bool)
@@ -397,15 +409,23 @@ class EnvCore:
         return reset_options(self, idx, options)
 
     # ------------------------------------------------------------------ step
-    def _prm_rows(self, sel, row, x0, pr):
-        """New parameter rows for ``sel``: ``row``'s condition, tuning ``(x0, pr)``, sag."""
+    def _prm_rows(self, sel, row, x0, pr, calibration):
+        """New parameter rows for ``sel``: ``row``'s condition, tuning ``(x0, pr)``, sag.
+
+        With a plant spread, the valves open at ``spread.openings`` of the set-points and
+        ``calibration`` ``(len, 2)``; without, at the set-points (the same bits as before).
+        """
         prm = copy_rows(self.prm, sel)
         prm[:, P_GAMMA] = row[:, C_GAMMA]
         prm[:, P_CIM] = row[:, C_CIM]
         prm[:, P_CEM] = row[:, C_CEM]
         prm[:, P_TL] = row[:, C_TL]
-        prm[:, P_X0] = x0
-        prm[:, P_PR] = pr * self.actions.sag_factor(row[:, C_VAMP])
+        p_eff = pr * self.actions.sag_factor(row[:, C_VAMP])
+        if self.spread is None:
+            prm[:, P_X0] = x0
+            prm[:, P_PR] = p_eff
+        else:
+            prm[:, P_X0], prm[:, P_PR] = openings(x0, p_eff, calibration)
         return prm
 
     def prepare_step(self, actions, idx=None, *, checked=False) -> Pending:
@@ -455,6 +475,7 @@ class EnvCore:
             copy_rows(self.angle, sel),
             [self.noise_rngs[b] for b in self._ar[sel]] if self.sensors.enabled else None,
             copy_rows(self.inp, sel),
+            self.calibration[sel],
             warmup=False,
         )
         if table is not self.table:
@@ -478,6 +499,7 @@ class EnvCore:
         angle,
         noise_rngs,
         inp,
+        calibration,
         warmup,
     ):
         """Advance private copies of rows ``sel`` by one interval; a :class:`Pending`.
@@ -489,7 +511,7 @@ class EnvCore:
         """
         cfg = self.cfg
         m = self.m
-        prm = self._prm_rows(sel, row, x0, pr)
+        prm = self._prm_rows(sel, row, x0, pr, calibration)
         inp[:, IN_OFF] = row[:, C_OFF]
         inp[:, IN_OFF_RATE] = row[:, C_OFF_RATE]
         inp[:, IN_AMP] = row[:, C_AMP]
@@ -517,7 +539,7 @@ class EnvCore:
             "v_amp": row[:, C_VAMP],
             "t_l": row[:, C_TL],
             "temperature": row[:, C_TEMP],
-            "x0": prm[:, P_X0].copy(),
+            "x0": np.array(x0, dtype=np.float64),
             "p_r": np.array(pr, dtype=np.float64),
             # travel and nclip are fresh arrays that nothing else holds: no copies
             "p_r_effective": prm[:, P_PR].copy(),
@@ -527,6 +549,9 @@ class EnvCore:
             "time": k * self.dt,
             "step": k.copy(),
         }
+        if self.spread is not None:
+            info["x0_calibration"] = calibration[:, 0].copy()
+            info["p_r_calibration"] = calibration[:, 1].copy()
         rows = {
             "x0": x0,
             "pr": pr,
@@ -538,6 +563,7 @@ class EnvCore:
             "angle": angle,
             "k": k,
             "n_clipped": n_clipped,
+            "calibration": calibration,
         }
         p = Pending(sel, rows, (st.y, st.aux, st.t), (None, reward, terminated, truncated, info))
         p.sensed = (prev_phi, noise_rngs, row)

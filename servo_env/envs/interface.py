@@ -146,15 +146,27 @@ class ActionMap:
         """
         return 0.5 * abs(u_new - u_old).sum(axis=1)
 
-    def action(self, x0: ArrayLike, p_r: ArrayLike, effective: bool = True) -> np.ndarray:
+    def action(
+        self,
+        x0: ArrayLike,
+        p_r: ArrayLike,
+        effective: bool = True,
+        calibration: ArrayLike | None = None,
+    ) -> np.ndarray:
         """The action ``(..., 2)`` (float32, clipped to the box) that sets ``(x0, p_r)``.
 
         ``effective=True`` (the default): ``p_r`` is the pressure the valve should open
         at, as the atlas's best tunings are, so the dial is set to ``p_r / (1 - sag)``;
         ``effective=False`` sets the dial to ``p_r`` (the thesis's fixed 100 psi).
+        ``calibration`` ``(..., 2)``: the valves' factors ``1 + d`` of a plant spread
+        (``envs.spread``), known to a privileged tuner: ``(x0, p_r)`` are then the true
+        openings, and the dials are set to ``x0 / (1 + d_x0)`` and ``p_r / (1 + d_p_r)``.
         """
         if effective:
             p_r = np.asarray(p_r) / (1.0 - self.relief_sag)
+        if calibration is not None:
+            k = np.asarray(calibration, float)
+            x0, p_r = np.asarray(x0) / k[..., 0], np.asarray(p_r) / k[..., 1]
         ux, up = self.coordinates(x0, p_r)
         return np.clip(np.stack([ux, up], axis=-1), -1.0, 1.0).astype(np.float32)
 
@@ -311,17 +323,28 @@ def interface_of(env: Any) -> EnvInterface:
 
 INFO_CONDITION = ("v_off", "v_amp", "t_l", "temperature")
 INFO_TUNING = ("x0", "p_r", "p_r_effective")
+INFO_PLANT = ("x0_calibration", "p_r_calibration")  # with a plant spread only
+
+
+def info_groups(info: dict[str, Any]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The nested groups of a core's info, ``(name, keys)``.
+
+    ``condition``, ``tuning`` and, with a plant spread (``envs.spread``), ``plant``: the
+    episode's valve calibration factors.
+    """
+    groups = (("condition", INFO_CONDITION), ("tuning", INFO_TUNING))
+    return (*groups, ("plant", INFO_PLANT)) if INFO_PLANT[0] in info else groups
 
 
 def flat_keys(info: dict[str, Any]) -> list[str]:
-    """The keys of a core's info that stay flat: all but the condition's and the tuning's.
+    """The keys of a core's info that stay flat: all but the groups' (:func:`info_groups`).
 
     In the info's own order.  ServoTuning's: ``in_zone``, ``gain_advantage_db``,
     ``peak_margin_db``, ``zone_margin_db``, ``travel``, ``action_clipped``,
     ``n_clipped``, ``time``, ``step``; ServoTracking has its tracking entries in place
     of the four zone ones (``envs.tracking.core``).
     """
-    nested = (*INFO_CONDITION, *INFO_TUNING)
+    nested = {k for _, keys in info_groups(info) for k in keys}
     return [k for k in info if k not in nested]
 
 
@@ -330,22 +353,34 @@ def info_conditions(infos: Iterable[dict[str, Any]]) -> np.ndarray:
     return np.array([[i["condition"][k] for k in INFO_CONDITION] for i in infos])
 
 
+def info_calibrations(infos: Iterable[dict[str, Any]]) -> np.ndarray | None:
+    """The valves' calibration factors ``(n, 2)`` of per-env info dicts, or ``None``.
+
+    ``None`` when the env has no plant spread (the valves are their dials).
+    """
+    infos = list(infos)
+    if not infos or "plant" not in infos[0]:
+        return None
+    return np.array([[i["plant"][k] for k in INFO_PLANT] for i in infos])
+
+
 def info_dicts(info: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """Per-environment info dicts from the core's info arrays.
 
     Keys: those of :func:`flat_keys` (``action_clipped``: components clipped this
     step; ``n_clipped``: this episode; ``time`` in s), and two dicts:
     ``condition`` (``v_off``, ``v_amp``, ``t_l``, ``temperature``) and ``tuning``
-    (``x0``, ``p_r``, ``p_r_effective``).
+    (``x0``, ``p_r``, ``p_r_effective``); with a plant spread a third, ``plant``
+    (``x0_calibration``, ``p_r_calibration``).
     """
     cols = {k: np.asarray(v).tolist() for k, v in info.items()}
     n = len(cols["step"])
     flat = flat_keys(info)
+    groups = info_groups(info)
     return [
         {
             **{k: cols[k][b] for k in flat},
-            "condition": {k: cols[k][b] for k in INFO_CONDITION},
-            "tuning": {k: cols[k][b] for k in INFO_TUNING},
+            **{name: {k: cols[k][b] for k in keys} for name, keys in groups},
         }
         for b in range(n)
     ]

@@ -44,6 +44,11 @@ Design choices (each also stated where it is implemented):
 * **Relief sag** (optional, ``docs/model.md``: the setting sagged about 6 % under an
   oscillating flow): while ``v_amp > 0`` the relief valve opens at
   ``(1 - relief_sag) p_r``; plant and reward both see the sagged value.
+* **Plant spread** (optional, ``plant_spread=``, ``envs/spread.py``): each episode
+  draws the valves' calibration errors from its seed, and the valves open at
+  ``x0 (1 + d_x0)`` and ``p_r s (1 + d_p_r)`` (clipped to the atlas's grid); plant and
+  reward both see the true openings, ``info["plant"]`` the factors.  Off by default:
+  the same bits as without the option.
 * **Reward condition.**  The reward and ``info`` use the condition at the
   interval's midpoint (the condition the applied tuning faced, not a jump the
   tuner could not have seen coming) and the applied (sagged) tuning.
@@ -179,8 +184,9 @@ class ServoTuningEnv(CoreInterface, gym.Env):
     ``reward`` ("zone_margin"), ``x0_range`` ((0.05, 1.5)), ``p_r_range``
     ((0, 0.5)), ``rate_limits`` (None), ``sensors`` (None), ``relief_sag`` (0),
     ``dcv_delay`` (0), ``initial_tuning`` ("random"), ``observe_temperature``
-    (False), ``cavitation`` (False: the thesis's equations, no pressure floor), ``rtol``,
-    ``atol``, ``num_threads`` (1).  ``reset(seed=..., options={"scenario": s})``
+    (False), ``cavitation`` (False: the thesis's equations, no pressure floor),
+    ``plant_spread`` (None: the valves are their dials), ``rtol``, ``atol``,
+    ``num_threads`` (1).  ``reset(seed=..., options={"scenario": s})``
     runs a given ``Scenario`` (or index of a fixed set); ``"initial_tuning"``
     overrides the start tuning.  ``seed`` is ``None`` or an integer >= 0 (Python or
     numpy; ``checks.SeedError``, a ``ValueError`` and a ``gymnasium.error.Error``,
@@ -190,6 +196,8 @@ class ServoTuningEnv(CoreInterface, gym.Env):
 
     ## Version History
 
+    * v1, servo-tune 0.3: the ``plant_spread`` option (off by default: the environment
+      is unchanged, bit for bit).
     * v1 (``servo_env/ServoTuning-v1``, servo-tune 0.2): the same environment as v0
       under Gymnasium's namespaced id, registered so that v0's change of default plant
       has a version of its own.

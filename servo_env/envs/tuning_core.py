@@ -15,6 +15,7 @@ from servo_env.envs.core import EnvCore
 from servo_env.envs.interface import EnvInterface
 from servo_env.envs.intervals import C_TEMP, C_TL, C_VAMP, C_VOFF
 from servo_env.envs.reward import RewardFunction, make_reward
+from servo_env.envs.spread import VALVE_TRAVEL
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import P_PR, P_X0
 from servo_env.model.params import PlantParams
@@ -61,6 +62,9 @@ class TuningCore(EnvCore):
         cfg = self.cfg
         for name, (lo, hi) in (("x0_range", cfg.x0_range), ("p_r_range", cfg.p_r_range)):
             self.atlas.require_within(name[:-6], lo, hi, name)
+        if self.spread is not None:  # the valves' travel: where a true opening may go
+            for name, (lo, hi) in VALVE_TRAVEL.items():
+                self.atlas.require_within(name, lo, hi, "plant_spread (the valves' travel)")
         gen = self.generator
         if isinstance(gen, FixedScenarios):
             # one scenario at a time, so that the error names the one outside

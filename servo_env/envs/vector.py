@@ -37,7 +37,7 @@ from servo_env.atlas.atlas import Atlas
 from servo_env.common.checks import check_actions, check_int, check_options, check_seed, is_int
 from servo_env.envs.config import EnvConfig
 from servo_env.envs.core import CoreInterface, EnvCore
-from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING, flat_keys
+from servo_env.envs.interface import flat_keys, info_groups
 from servo_env.envs.reset import RESET_OPTIONS
 from servo_env.envs.tuning_core import TuningCore
 
@@ -174,7 +174,7 @@ class ServoTuningVectorEnv(CoreInterface, VectorEnv):
         for key in flat_keys(parts[0][1]):
             out[key] = fill(key, parts[0][1][key].dtype)
             out["_" + key] = mask.copy()
-        for group, keys in (("condition", INFO_CONDITION), ("tuning", INFO_TUNING)):
+        for group, keys in info_groups(parts[0][1]):
             sub: dict[str, np.ndarray] = {}
             for key in keys:
                 sub[key] = fill(key, np.float64)

@@ -116,6 +116,11 @@ class ServoTuning:
                 "the JAX twin integrates the open-loop plant only; the atlas's model closes "
                 "the velocity loop (eps)"
             )
+        if core.spread is not None:
+            raise ValueError(
+                "the JAX twin runs the plant of the model: plant_spread must be None; got "
+                f"{cfg.plant_spread!r}"
+            )
         reward = core.reward_fn
         # the shipped classes exactly: a subclass may pay something else
         if not isinstance(reward, (ZoneMarginReward, GainSubjectToPeakReward)) or type(
