@@ -40,7 +40,13 @@ from agents.baselines.controllers import _Policy
 from agents.baselines.identification import ConditionIdentifier, identifier_for
 from agents.baselines.planner import ZonePlanner, axis_grid, find_core
 from agents.baselines.planning import plan_path, windows
-from servo_env.envs.interface import INFO_CONDITION, info_conditions, interface_of
+from agents.baselines.valves import ValveIdentifier
+from servo_env.envs.interface import (
+    INFO_CONDITION,
+    info_calibrations,
+    info_conditions,
+    interface_of,
+)
 
 DEFAULT_HORIZON = 8  # steps: 0.8 s of rig time at the default interval (docs: "zone-mpc")
 MPC_SUBSTEPS = 2  # grid spacing of the plans on a rate-limited axis: half a step's reach
@@ -55,13 +61,21 @@ class RecedingPlanner:
         self.planner = planner
         self.horizon = int(horizon)
 
-    def actions(self, cond: np.ndarray, setpoints: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def actions(
+        self,
+        cond: np.ndarray,
+        setpoints: np.ndarray,
+        u: np.ndarray,
+        calibration: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The plans' first actions ``(n, 2)`` (float64, in the box).
 
         ``cond`` ``(n, 4)``: ``(v_off, v_amp, t_l, temperature)`` forecast to persist;
         ``setpoints`` ``(n, 2)`` the applied ``(x0, dial p_r)``; ``u`` ``(n, 2)`` their
-        action coordinates.  A grid state farther than ``horizon`` steps' reach is left
-        out: no path of the horizon gets there, so the plan is the same.
+        action coordinates; ``calibration`` ``(n, 2)`` the valves' factors of a plant
+        spread, known to an oracle (``None``: the valves are their dials).  A grid state
+        farther than ``horizon`` steps' reach is left out: no path of the horizon gets
+        there, so the plan is the same.
         """
         pl, h = self.planner, self.horizon
         cond = np.asarray(cond, float)
@@ -71,17 +85,23 @@ class RecedingPlanner:
         s = pl.search.slices(*cond.T)
         bx, bp, _ = pl.search.best(s)
         sag = pl.map.sag_factor(cond[:, 1])
+        kx = np.ones(n)
+        if calibration is not None:  # a dial opens the valves at (x0 kx, p_r sag kp)
+            factors = np.asarray(calibration, float)
+            kx, sag = factors[:, 0], sag * factors[:, 1]
         lim = pl.limits
         rx, rp = (np.inf, np.inf) if lim is None else (float(lim[0]), float(lim[1]))
         # the greedy paths, all envs at once (planner.greedy_path's arithmetic)
-        acts = np.clip(pl.map.action(bx, bp).astype(np.float64), -1.0, 1.0)
+        acts = np.clip(pl.map.action(bx, bp, calibration=calibration).astype(np.float64), -1.0, 1.0)
         sp, su = np.empty((n, h, 2)), np.empty((n, h, 2))
         x0, pr = setpoints[:, 0].astype(float), setpoints[:, 1].astype(float)
         for k in range(h):
             x0, pr, uk = pl.map.reach(acts, x0, pr, lim)
             sp[:, k, 0], sp[:, k, 1], su[:, k] = x0, pr, uk
         ab = pl.search.at(
-            np.repeat(s, h, axis=0), sp[..., 0].ravel(), (sp[..., 1] * sag[:, None]).ravel()
+            np.repeat(s, h, axis=0),
+            (sp[..., 0] * kx[:, None]).ravel(),
+            (sp[..., 1] * sag[:, None]).ravel(),
         ).reshape(n, h, 2)
         ws = pl._rewards(ab[..., 0], ab[..., 1])
         grids = []
@@ -95,7 +115,9 @@ class RecedingPlanner:
                 axes.append(g)
             grids.append(axes)
         vals = pl.search.on_grids(
-            s, [g[0] for g in grids], [g[1] * f for g, f in zip(grids, sag, strict=True)]
+            s,
+            [g[0] * f for g, f in zip(grids, kx, strict=True)],
+            [g[1] * f for g, f in zip(grids, sag, strict=True)],
         )
         out = np.empty((n, 2))
         for b in range(n):
@@ -127,8 +149,10 @@ class ZoneMPCController(_Policy):
     Module docstring.  ``horizon`` steps planned each step; ``window`` of the
     identifier in control intervals; ``input_fit``: its input from the command's sine
     fit (``agents.baselines.input_fit``); ``load_ramp``: its torque balance lets the
-    load ramp over the window.  ``last_estimate`` holds the condition the last plan
-    assumed.
+    load ramp over the window; ``valves`` (``zone-mpc-valves``): the valves' calibration
+    identified too (``agents.baselines.valves``), and the plans scored at the openings it
+    implies, for a plant that is not its model.  ``last_estimate`` holds the condition
+    the last plan assumed (and, with ``valves``, the factors ``k_x``, ``k_p``).
     """
 
     def __init__(
@@ -140,7 +164,12 @@ class ZoneMPCController(_Policy):
         window: int = 4,
         input_fit: bool = False,
         load_ramp: bool = False,
+        valves: bool = False,
     ):
+        if not isinstance(valves, bool) or (valves and oracle):
+            raise ValueError(
+                f"valves must be True or False, and False with oracle=True; got {valves!r}"
+            )
         self.iface = interface_of(env)
         self.core = find_core(env)
         self.receding = RecedingPlanner(ZonePlanner(self.iface), horizon)
@@ -150,12 +179,19 @@ class ZoneMPCController(_Policy):
         self.load_ramp = load_ramp
         self._ident: ConditionIdentifier | None = None
         self._cond: np.ndarray | None = None
+        self._calibration: np.ndarray | None = None
+        self.valves = valves
+        self._valves: ValveIdentifier | None = None
         self.last_estimate: dict | None = None
 
     def observe_infos(self, infos) -> None:
-        """The true condition of the interval just run (used only when ``oracle``)."""
+        """The true condition of the interval just run (used only when ``oracle``).
+
+        Under a plant spread, the valves' calibration too (``info["plant"]``).
+        """
         if self.oracle:
             self._cond = info_conditions(infos)
+            self._calibration = info_calibrations(infos)
 
     def oracle_actions(self, infos) -> np.ndarray:
         """``oracle=True``: the plans' first actions ``(n, 2)`` at the conditions in ``infos``."""
@@ -193,13 +229,29 @@ class ZoneMPCController(_Policy):
             raise ValueError(f"obs holds {len(obs)} environments, the env {core.n}")
         cond = self._condition(obs, episode_start)
         self.last_estimate = {k: cond[:, j] for j, k in enumerate(INFO_CONDITION)}
-        return self.tuning_at(cond)
+        calib = self._calibration if self.oracle else None
+        if self.valves:
+            calib = self._identified_valves(obs, episode_start, cond)
+            self.last_estimate.update(k_x=calib[:, 0].copy(), k_p=calib[:, 1].copy())
+        return self.tuning_at(cond, calib)
 
-    def tuning_at(self, cond: np.ndarray) -> np.ndarray:
+    def _identified_valves(self, obs, episode_start, cond) -> np.ndarray:
+        n = len(obs)
+        if self._valves is None or self._valves.n != n:
+            iface = self.iface
+            self._valves = ValveIdentifier(
+                n, iface.observations, iface.actions, iface.dt_star, iface.atlas.params()
+            )
+            episode_start = np.ones(n, dtype=bool)
+        self._valves.reset(episode_start)
+        return self._valves.update(obs, cond[:, 3], cond[:, 1]).copy()
+
+    def tuning_at(self, cond: np.ndarray, calibration: np.ndarray | None = None) -> np.ndarray:
         """The plans' first actions ``(n, 2)`` at conditions ``cond`` ``(n, 4)``, from now.
 
-        ``(v_off, v_amp, t_l, temperature)`` per env, forecast to persist; the plans
-        start from the set-points the env has applied.
+        ``(v_off, v_amp, t_l, temperature)`` per env, forecast to persist, and the valves'
+        factors ``calibration`` ``(n, 2)`` (``None``: the valves are their dials); the
+        plans start from the set-points the env has applied.
         """
         core = self.core
-        return self.receding.actions(cond, np.stack([core.x0, core.pr], 1), core.u)
+        return self.receding.actions(cond, np.stack([core.x0, core.pr], 1), core.u, calibration)

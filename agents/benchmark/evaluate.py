@@ -61,7 +61,7 @@ from agents.common.metrics import domain_metrics
 from agents.common.paths import PACKAGE_ROOT
 from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
-from servo_env.envs.interface import INFO_CONDITION, info_conditions
+from servo_env.envs.interface import INFO_CONDITION, info_calibrations, info_conditions
 
 if TYPE_CHECKING:
     from agents.learning.offline import OfflinePolicy
@@ -280,6 +280,12 @@ def run_policy(
             for name in INFO_CONDITION:
                 if name in est:
                     rec[f"est_{name}"][:, k] = est[name]
+        calib = info_calibrations(infos)
+        if calib is not None:  # a plant spread: the valves' factors, and any estimate
+            for j, name in enumerate(("k_x", "k_p")):
+                rec.setdefault(name, np.full((n, horizon), np.nan))[:, k] = calib[:, j]
+                if est is not None and name in est:
+                    rec.setdefault(f"est_{name}", np.full((n, horizon), np.nan))[:, k] = est[name]
         core = venv.core
         rec["phi"][:, k] = core.readings[:, :, 0]
         rec["cmd"][:, k] = core.cmd

@@ -68,11 +68,38 @@ def policy_notes(name: str, rec: dict, x0_max: float) -> list[str]:
                 + f"; steps until it stays below {jumps.TL_TOL}: median "
                 f"{np.median(back):.0f}, mean {back.mean():.2f}"
             )
+    if "est_k_x" in rec:
+        notes.append(valve_note(name, rec))
     notes.append(
         f"{name}: x0 at its upper limit ({x0_max:g}) on "
         f"{100 * np.mean(rec['x0'] >= 0.99 * x0_max):.1f} % of steps"
     )
     return notes
+
+
+VALVE_TOL = 0.01  # a factor's error a tuner may carry: a tenth of the rig spread's width
+
+
+def valve_note(name: str, rec: dict) -> str:
+    """The valve identification's line: its mean error and its time to converge.
+
+    Per episode, the steps until both factors' errors stay within :data:`VALVE_TOL`
+    (the horizon where they never do).
+    """
+    err = np.maximum(np.abs(rec["est_k_x"] - rec["k_x"]), np.abs(rec["est_k_p"] - rec["k_p"]))
+    late = (
+        np.nanmean(np.abs(rec["est_k_x"] - rec["k_x"])[:, 20:]),
+        np.nanmean(np.abs(rec["est_k_p"] - rec["k_p"])[:, 20:]),
+    )
+    out = err > VALVE_TOL
+    h = err.shape[1]
+    # the first step after the last one out of tolerance
+    settle = np.where(out.any(axis=1), h - np.argmax(out[:, ::-1], axis=1), 0)
+    return (
+        f"{name} valve identification: mean |k_x error| {late[0]:.4f}, |k_p error| "
+        f"{late[1]:.4f} after the first 20 steps; steps until both stay within "
+        f"{VALVE_TOL}: median {np.median(settle):.0f}, mean {settle.mean():.1f}"
+    )
 
 
 def spec_notes(specs) -> list[str]:

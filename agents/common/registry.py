@@ -109,6 +109,14 @@ _SPECS = (
         IDENTIFICATION,
     ),
     TunerSpec(
+        "zone-mpc-valves",
+        TUNING,
+        "model",
+        "zone-mpc with the valves' calibration identified online, for a plant not its model",
+        "agents.baselines.receding:ZoneMPCController",
+        {**IDENTIFICATION, "valves": True},
+    ),
+    TunerSpec(
         "zone-oracle",
         TUNING,
         "condition",
