@@ -16,7 +16,7 @@ install: $(STAMP)
 
 # make run: five independent jobs, two at a time (this machine's cores), each on one
 # thread of BLAS and torch so that the two never contend for a core.
-RUN_JOBS := run-ideal run-realistic run-tracking run-tracking-rig run-analyses
+RUN_JOBS := run-ideal run-realistic run-spread run-tracking run-tracking-rig run-tracking-spread run-analyses
 THREADS := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 JOBS ?= 2
 
@@ -27,10 +27,14 @@ run-ideal:
 	$(THREADS) $(BIN)/python evaluate.py --policies $(IDEAL) --out report
 run-realistic:
 	$(THREADS) $(BIN)/python evaluate.py --policies $(REALISTIC_SET) $(REALISTIC) --out report/realistic
+run-spread:
+	$(THREADS) $(BIN)/python evaluate.py --policies $(SPREAD_SET) $(SPREAD) --out report/spread
 run-tracking:
 	$(THREADS) $(BIN)/python -m agents.benchmark.tracking --out report/tracking
 run-tracking-rig:
 	$(THREADS) $(BIN)/python -m agents.benchmark.tracking --out report/tracking/rig --sensors rig
+run-tracking-spread:
+	$(THREADS) $(BIN)/python -m agents.benchmark.tracking --out report/tracking/spread --sensors rig --plant-spread rig
 run-analyses:
 	$(THREADS) $(BIN)/python -m servo_env.cli.zone --v-off 0.15 --v-amp 0.1 --t-l 0.058 --p-r 0:0.45:0.05 --json report/zone.json --plot report/zone.png
 	$(THREADS) $(BIN)/python -m servo_env.cli.bode --curve conventional --curve new:0.166:0.1 --curve new:0.294:0.1 --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.92:0.1 --png report/bode.png --json report/bode.json
@@ -52,6 +56,10 @@ IDEAL := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-p
 REALISTIC_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracle,zone-planner,ppo-rig,residual-mpc
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
+# The spread: the realistic setting on plants whose valves are not their dials
+# (servo_env.envs.spread), every tuner on the model's atlas; zone-mpc-valves identifies them.
+SPREAD_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-mpc-valves,zone-oracle,zone-planner,ppo-rig,residual-mpc
+SPREAD := $(REALISTIC) plant_spread:"'rig'"
 
 # The thesis's model against the vacuum-floored one at 5 and 6 turns, 100 psi.
 FLOOR_CURVES := --curve conventional --curve new:0.379:0.1 --curve new:0.513:0.1 --curve new:0.379:0.1:floor --curve new:0.513:0.1:floor

@@ -58,6 +58,9 @@ SNAPSHOT = {
     "realistic/results.csv": "realistic_results.csv",
     "realistic/episodes.csv": "realistic_episodes.csv",
     "realistic/results.md": "realistic_results.md",
+    "spread/results.csv": "spread_results.csv",
+    "spread/episodes.csv": "spread_episodes.csv",
+    "spread/results.md": "spread_results.md",
     "ablation.md": "ablation.md",
     "sensitivity.json": "sensitivity.json",
     "tracking/results.csv": "tracking_results.csv",
@@ -66,6 +69,9 @@ SNAPSHOT = {
     "tracking/rig/results.csv": "tracking_rig_results.csv",
     "tracking/rig/episodes.csv": "tracking_rig_episodes.csv",
     "tracking/rig/results.md": "tracking_rig_results.md",
+    "tracking/spread/results.csv": "tracking_spread_results.csv",
+    "tracking/spread/episodes.csv": "tracking_spread_episodes.csv",
+    "tracking/spread/results.md": "tracking_spread_results.md",
 }
 # report/ figure -> docs/figures/ name, for the figures below report/'s top level
 NESTED_FIGURES = {
@@ -191,6 +197,9 @@ class Data:
             "": md_tables((data / "results.md").read_text(encoding="utf-8")),
             "realistic": md_tables((data / "realistic_results.md").read_text(encoding="utf-8")),
         }
+        if (data / "spread_results.csv").is_file():  # the history snapshot predates it
+            self.summary["spread"] = read_csv(data / "spread_results.csv")
+            self.md["spread"] = md_tables((data / "spread_results.md").read_text(encoding="utf-8"))
         self._data = data
         self._history: Data | None = None
         if (data / "ablation.md").is_file():  # the history snapshot keeps the benchmarks only
@@ -201,10 +210,13 @@ class Data:
             self.ablation_footnote = [ln for ln in text.splitlines() if ln.startswith("✗")]
         self._bench: dict[str, dict] = {}
         # ServoTracking's benchmark, ideal ("") and rig sensors ("rig")
-        self.tracking = {k: read_csv(data / f"tracking{k}_results.csv") for k in ("", "_rig")}
+        kinds = [
+            k for k in ("", "_rig", "_spread") if (data / f"tracking{k}_results.csv").is_file()
+        ]
+        self.tracking = {k: read_csv(data / f"tracking{k}_results.csv") for k in kinds}
         self.tracking_md = {
             k: md_tables((data / f"tracking{k}_results.md").read_text(encoding="utf-8"))[0]
-            for k in ("", "_rig")
+            for k in kinds
         }
 
     @property
@@ -862,6 +874,10 @@ TABLES = {
     "realistic_gap": lambda d, g="all": gap_table(d, g, "realistic"),
     "x0_limits": lambda d: x0_limit_table(d),
     "realistic_x0_limits": lambda d: x0_limit_table(d, "realistic"),
+    "spread": lambda d, g="all": summary_table(d, g, "spread"),
+    "spread_paired": lambda d, g="all": paired_table(d, g, "spread"),
+    "spread_gap": lambda d, g="all": gap_table(d, g, "spread"),
+    "spread_cost": lambda d: spread_cost_table(d),
     "ablation": ablation_table,
     "sensitivity": lambda d: sensitivity_table(d),
     "speed_env": speed_env_table,
@@ -877,6 +893,9 @@ TABLES = {
     "tracking_rig": lambda d: tracking_table(d, "_rig"),
     "tracking_pairs": lambda d: tracking_pairs_table(d),
     "tracking_rig_pairs": lambda d: tracking_pairs_table(d, "_rig"),
+    "tracking_spread": lambda d: tracking_table(d, "_spread"),
+    "tracking_spread_pairs": lambda d: tracking_pairs_table(d, "_spread"),
+    "tracking_spread_cost": lambda d: tracking_spread_cost_table(d),
     "speed_tracking": lambda d: speed_tracking_table(d),
     "jax_speed": jax_speed_table,
     "jax_agreement": jax_agreement_table,
@@ -915,6 +934,77 @@ def tracking_pair(d: Data, tuner, vs, field, setting=""):
     """A cell of the tracking benchmark's paired table; ``diff`` is its mean difference."""
     cell = d.tpair(tuner, vs, setting)[TRACKING_PAIR_FIELDS[field]]
     return cell.split(" [")[0] if field == "diff" else cell
+
+
+def spread_cost_table(d: Data) -> str:
+    """What the plant spread costs each tuner of both: realistic, then realistic plus spread.
+
+    Mean episode reward and gap closed to the planner in each setting (the same 48
+    episodes and seeds), and the reward lost.
+    """
+    rows = []
+    for r in d.summary["spread"]:
+        p = r["policy"]
+        if r["group"] != "all" or p == REFERENCE:
+            continue
+        try:
+            real = d.row(p, "all", "realistic")
+        except GenerateError:
+            real = None
+        cells = [float(real["episode_reward"]), float(r["episode_reward"])] if real else None
+        rows.append(
+            [
+                policy_name(p),
+                fmt(real["episode_reward"], ".2f") if real else "",
+                fmt(r["episode_reward"], ".2f"),
+                format(cells[1] - cells[0], "+.2f") if cells else "",
+                ""
+                if real is None
+                else "1 (bound)"
+                if p == PLANNER
+                else gap_value(d, p, "all", "gap", "realistic"),
+                "1 (bound)" if p == PLANNER else gap_value(d, p, "all", "gap", "spread"),
+            ]
+        )
+    head = [
+        "tuner",
+        "reward, realistic",
+        "with the spread",
+        "change",
+        "gap closed",
+        "with the spread",
+    ]
+    return md_table(head, rows, "lrrrrr")
+
+
+def tracking_spread_cost_table(d: Data) -> str:
+    """ServoTracking's: each tuner's mean return with the rig's sensors, then with the spread."""
+    rows = []
+    for r in d.tracking["_spread"]:
+        k = r["tuner"]
+        try:
+            base = float(d.trow(k, "_rig")["mean"])
+        except GenerateError:
+            continue
+        rows.append(
+            [
+                f"`{k}`",
+                fmt(base, ".1f"),
+                fmt(r["mean"], ".1f"),
+                format(float(r["mean"]) - base, "+.1f"),
+                fmt(d.trow(k, "_rig")["gap_closed"], ".2f"),
+                fmt(r["gap_closed"], ".2f"),
+            ]
+        )
+    head = [
+        "tuner",
+        "return, rig sensors",
+        "with the spread",
+        "change",
+        "gap closed",
+        "with the spread",
+    ]
+    return md_table(head, rows, "lrrrrr")
 
 
 def retired_table(d: Data) -> str:
@@ -969,6 +1059,7 @@ FUNCTIONS = {
     # {{ s POLICY GROUP METRIC [FMT] }}: a summary mean (results.csv); rs: realistic setting
     "s": lambda d, p, g, m, spec="": fmt(d.row(p, g)[m], spec),
     "rs": lambda d, p, g, m, spec="": fmt(d.row(p, g, "realistic")[m], spec),
+    "ss": lambda d, p, g, m, spec="": fmt(d.row(p, g, "spread")[m], spec),
     # {{ n POLICY GROUP }}: episodes; {{ runs POLICY }}; rruns: realistic
     "n": lambda d, p, g: d.row(p, g)["episodes"],
     "runs": lambda d, p: d.row(p, "all")["runs"],
@@ -976,6 +1067,7 @@ FUNCTIONS = {
     # {{ p POLICY VS GROUP METRIC FIELD }}: a paired comparison (results.md)
     "p": lambda d, *a: paired_value(d, *a),
     "rp": lambda d, *a: paired_value(d, *a, setting="realistic"),
+    "sp": lambda d, *a: paired_value(d, *a, setting="spread"),
     # {{ o POLICY GROUP time|margin }}: fraction of the oracle's (results.md)
     "o": lambda d, p, g, m="time": oracle_fraction(d, p, g, m),
     "ro": lambda d, p, g, m="time": oracle_fraction(d, p, g, m, "realistic"),
@@ -986,6 +1078,7 @@ FUNCTIONS = {
     ),
     "g": lambda d, p, g, f="gap": gap_value(d, p, g, f),
     "rg": lambda d, p, g, f="gap": gap_value(d, p, g, f, "realistic"),
+    "sg": lambda d, p, g, f="gap": gap_value(d, p, g, f, "spread"),
     # {{ x0lim POLICY }}: steps at x0's upper limit (a range over seeds)
     "x0lim": lambda d, p: x0_limit(d, p),
     "rx0lim": lambda d, p: x0_limit(d, p, "realistic"),
@@ -1004,12 +1097,15 @@ FUNCTIONS = {
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),
+    "snote": lambda d, *prefix: _note(d, " ".join(prefix), "spread"),
     # {{ t TUNER FIELD [FMT] }}: the tracking benchmark's results.csv; trig: rig sensors
     "t": lambda d, k, f, spec="": fmt(d.trow(k)[f], spec),
     "trig": lambda d, k, f, spec="": fmt(d.trow(k, "_rig")[f], spec),
     # {{ tp TUNER VS diff|p|prob|wins }}: its paired table; tprig: rig sensors
     "tp": lambda d, k, vs, f: tracking_pair(d, k, vs, f),
     "tprig": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_rig"),
+    "tspread": lambda d, k, f, spec="": fmt(d.trow(k, "_spread")[f], spec),
+    "tpspread": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_spread"),
     # {{ was FUNCTION ARGS... }}: FUNCTION on the history snapshot (docs/data/history/)
     "was": lambda d, name, *args: FUNCTIONS[name](d.history, *args),
     # {{ retired }}: the retired tuners' table (docs/data/history/retired.json)

@@ -45,7 +45,10 @@ REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
 SHARE = 0.03  # of a metric's 95 % interval
 # Non-learned tuners whose decisions can flip with the CPU's BLAS (module docstring).
-MACHINE_SENSITIVE = frozenset({"zone-mpc"})
+# zone-planner too: its dynamic programme's choices between near-equal paths turn on the
+# last bits of BLAS's products (measured: with the plant spread, 2 of the 12 sampled
+# episodes moved by 0.005 reward between one and two OpenBLAS threads).
+MACHINE_SENSITIVE = frozenset({"zone-mpc", "zone-mpc-valves", "zone-planner"})
 LAST_DIGIT = 1e-4
 
 
@@ -67,20 +70,30 @@ def _learned(cmd: list[str]) -> set[str]:
 
 def test_learned_rows_are_found():
     """The tolerance applies to the trained policies only, and finds all of them."""
-    ideal, realistic = _evaluate_commands()
+    ideal, realistic, spread = _evaluate_commands()
     assert _learned(ideal) == {"ppo", "policy", "student-mpc", "bc", "iql"}
     assert _learned(realistic) == {"ppo-rig", "residual-mpc"}
+    assert _learned(spread) == {"ppo-rig", "residual-mpc"}
 
 
-def test_make_run_has_two_settings():
-    assert len(_evaluate_commands()) == 2  # the ideal and the realistic setting
+def test_make_run_has_three_settings():
+    # the ideal and the realistic setting, and the realistic one with the plant spread
+    assert len(_evaluate_commands()) == 3
+    assert "plant_spread:'rig'" in _evaluate_commands()[2]
 
 
 # The residual tuners run zone-mpc under each of their five seeds: each half of a setting
 # runs on its own, so that the suite's workers share the four halves evenly.
 HEAVY = frozenset({"student-mpc", "residual-mpc"})
 SAMPLE = "0:48:4"  # every fourth test episode: six nominal, six drifting
-EPISODES = {"results.csv": "episodes.csv", "realistic_results.csv": "realistic_episodes.csv"}
+# the spread setting's tuners are the realistic ones, whose code the realistic sample
+# runs: every eighth episode (three nominal, three drifting) keeps the suite's time
+SAMPLES = {"spread_results.csv": "0:48:8"}
+EPISODES = {
+    "results.csv": "episodes.csv",
+    "realistic_results.csv": "realistic_episodes.csv",
+    "spread_results.csv": "spread_episodes.csv",
+}
 METRIC_COLS = slice(5, None)  # episodes.csv: policy, run, label, episode, group, metrics...
 
 
@@ -125,7 +138,9 @@ def test_the_tables_are_the_episodes_aggregated(snap):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("heavy", [True, False], ids=["residual", "rest"])
-@pytest.mark.parametrize(("k", "snap"), [(0, "results.csv"), (1, "realistic_results.csv")])
+@pytest.mark.parametrize(
+    ("k", "snap"), [(0, "results.csv"), (1, "realistic_results.csv"), (2, "spread_results.csv")]
+)
 def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     """``make run``'s evaluation of a setting on :data:`SAMPLE`, in two halves of its policies.
 
@@ -142,11 +157,12 @@ def test_make_run_reproduces_the_snapshot(tmp_path, k, snap, heavy):
     argv = cmd[2:]
     argv[j - 1] = ",".join(half)
     argv[i - 1] = str(tmp_path / "out")
-    assert evaluate.main([*argv, "--episodes", SAMPLE, "--no-figures"]) == 0
+    sample_arg = SAMPLES.get(snap, SAMPLE)
+    assert evaluate.main([*argv, "--episodes", sample_arg, "--no-figures"]) == 0
     assert not list((tmp_path / "out").glob("*.png"))
     with (tmp_path / "out" / "episodes.csv").open(newline="") as f:
         fresh = list(csv.DictReader(f))
-    sample = {str(e) for e in parse_episodes(SAMPLE, 48)}
+    sample = {str(e) for e in parse_episodes(sample_arg, 48)}
     kept = [r for r in _episodes(snap) if r["policy"] in half and r["episode"] in sample]
     key = ("policy", "run", "label", "episode", "group")
     assert [[r[c] for c in key] for r in fresh] == [[r[c] for c in key] for r in kept], snap

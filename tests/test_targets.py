@@ -86,3 +86,27 @@ def test_the_shipped_corrections_hold_the_per_group_target():
         for g in ("nominal", "drift"):
             _, lo, _, _ = pr[(policy, "zone-adaptive", g, "episode_reward")]
             assert lo > 0, (name, policy, g)
+
+
+def test_the_spread_costs_the_model_and_the_valve_identification_wins_it_back():
+    """The findings' "what the spread costs": zone-mpc loses reward to the spread, and
+    zone-mpc-valves beats it there on the same episodes, the best causal tuner of the
+    setting; the planner bounds every tuner on every episode."""
+    real, spread, pr = (
+        rows("realistic_results.csv"),
+        rows("spread_results.csv"),
+        pairs("spread_results.md"),
+    )
+
+    def reward(table, p):
+        return float(table[(p, "all")]["episode_reward"])
+
+    assert reward(spread, "zone-mpc") < reward(real, "zone-mpc") - 5.0
+    _, lo, _, p = pr[("zone-mpc-valves", "zone-mpc", "all", "episode_reward")]
+    assert lo > 0
+    assert p < 0.05
+    causal = [k for k, g in spread if g == "all" and k not in ("zone-oracle", "zone-planner")]
+    best = max(causal, key=lambda k: reward(spread, k))
+    assert best == "zone-mpc-valves", best
+    text = (DATA / "spread_results.md").read_text()
+    assert re.search(r"^\| zone-mpc-valves \| model \| all \| .* \| 0 \|$", text, re.M)

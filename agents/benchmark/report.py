@@ -57,13 +57,15 @@ REFS = (
     "zone-table",
     "zone-adaptive",
     "zone-mpc",
+    "zone-mpc-valves",
     "zone-oracle",
     "zone-oracle-mpc",
 )
 BASELINE_PAIRS = {
     "zone-table": ("zone-adaptive",),
     "zone-adaptive": ("zone-mpc",),
-    "zone-mpc": (),
+    "zone-mpc": ("zone-mpc-valves",),
+    "zone-mpc-valves": (),
     "zone-oracle": ("zone-table", "zone-adaptive", "zone-mpc", "zone-oracle-mpc", PLANNER),
     "zone-oracle-mpc": ("zone-mpc", PLANNER),
 }

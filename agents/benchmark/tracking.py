@@ -2,7 +2,8 @@
 
 Every tuner runs the same ``--episodes`` test episodes (env seeds ``TEST_SEED0 + i``,
 disjoint from training's and validation's: ``agents.common.tracking_episodes``), in
-one vector env per tuner, ``--sensors`` ideal or the rig's.  Per episode: the return
+one vector env per tuner, ``--sensors`` ideal or the rig's, ``--plant-spread`` none or
+the rig's (``servo_env.envs.spread``: valves that are not their dials).  Per episode: the return
 (sum of the measured-error reward), the mean normalised tracking error measured and
 true.  The tuners: the conventional loop, ``fixed``, ``best-fixed``, the settling
 tables (``agents.baselines.tracking``), every ``--learned`` policy (default: the five
@@ -287,6 +288,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="report directory")
     ap.add_argument("--episodes", type=int, default=48)
     ap.add_argument("--sensors", choices=("ideal", "rig"), default="ideal")
+    ap.add_argument(
+        "--plant-spread",
+        choices=("none", "rig"),
+        default="none",
+        help="the valves' calibration spread of servo_env.envs.spread (default none)",
+    )
     ap.add_argument("--no-figures", action="store_true", help="write the tables and no figure")
     ap.add_argument(
         "--learned",
@@ -309,6 +316,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     base = {} if args.sensors == "ideal" else {"sensors": "rig"}
     setting = f"{args.sensors} sensors"
+    if args.plant_spread != "none":
+        base["plant_spread"] = args.plant_spread
+        setting += f", the {args.plant_spread} plant spread"
     res = {}
     best, best_val = best_fixed_scored(base)
     table = tuners(1.0, base, best)
