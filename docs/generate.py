@@ -859,6 +859,26 @@ def jax_combos_table(d: Data, name: str = "jax_agreement.json") -> str:
     return md_table([*head, "steps with observations beyond 1e-6"], rows, "lrrrrr")
 
 
+def speed_spread_table(d: Data) -> str:
+    """``bench_spread.py``: each env's vector step with the plant spread off and on."""
+    doc = d.bench("spread.json")
+    rows = [
+        [
+            f"`{ENV_IDS[k]}`",
+            f"{v['off']:,.0f}",
+            f"{v['on']:,.0f}",
+            f"{doc['ratio_on_off'][k]:.3f}",
+            f"{doc['target_env_steps_per_s']:,.0f}",
+        ]
+        for k, v in doc["env_steps_per_s"].items()
+    ]
+    head = ["env", "spread off, env-steps/s", "spread on", "on / off", "target (on)"]
+    return md_table(head, rows, "lrrrr")
+
+
+ENV_IDS = {"tuning": "servo_env/ServoTuning-v1", "tracking": "servo_env/ServoTracking-v0"}
+
+
 TABLES = {
     "headline": lambda d: headline_table(d),
     "headline_setting": lambda d, setting="ideal": setting_headline_table(d, setting),
@@ -897,6 +917,7 @@ TABLES = {
     "tracking_spread_pairs": lambda d: tracking_pairs_table(d, "_spread"),
     "tracking_spread_cost": lambda d: tracking_spread_cost_table(d),
     "speed_tracking": lambda d: speed_tracking_table(d),
+    "speed_spread": speed_spread_table,
     "jax_speed": jax_speed_table,
     "jax_agreement": jax_agreement_table,
     "jax_combos": jax_combos_table,
