@@ -24,7 +24,6 @@ from typing import cast
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import seeding
 
 from servo_env.common.checks import ResetNeededError, check_actions
 from servo_env.common.checks import check_int as _int
@@ -52,16 +51,12 @@ from servo_env.envs.intervals import (
     N_COL,
     build_table,
 )
-from servo_env.envs.pending import Pending, clone_generator, copy_rows
-from servo_env.envs.reset import check_seeds, reset_options
+from servo_env.envs.pending import Pending, copy_rows
+from servo_env.envs.reset import prepare_reset, reset_options
 from servo_env.envs.spread import PlantSpread, make_spread, openings
-from servo_env.model.equilibrium import equilibrium
 from servo_env.model.integrator import PlantState, simulate
 from servo_env.model.options import ModelOptions
 from servo_env.model.packing import (
-    A_H,
-    A_ROUTE,
-    A_TIMER,
     P1,
     P2,
     P_CEM,
@@ -71,22 +66,16 @@ from servo_env.model.packing import (
     P_TL,
     P_X0,
     PHI,
-    X_V,
     pack_params,
 )
 from servo_env.model.params import PlantParams
 from servo_env.model.sensors import SensorModel, make_sensors
 from servo_env.model.signals import (
-    CONST,
     IN_AMP,
     IN_AMP_RATE,
-    IN_KIND,
     IN_OFF,
     IN_OFF_RATE,
-    IN_PHASE,
     IN_T_REF,
-    IN_W,
-    KINDS,
     command_batch,
     pack_input,
 )
@@ -305,101 +294,11 @@ class EnvCore:
 
     # ------------------------------------------------------------------ reset
     def prepare_reset(self, idx, seeds=None, options=None, rngs=None) -> Pending:
-        """New episodes for the environments ``idx`` (distinct indices), computed, not applied.
+        """New episodes for the environments ``idx``, computed, not applied.
 
-        ``seeds``: ``None`` or one seed per index, each ``None`` or an integer >= 0
-        (``checks.SeedError`` otherwise).  ``options``: ``None``, one dict for all
-        (``"scenario"``: a ``Scenario``, an index into a fixed set, ``None`` or a list
-        of those, one per index; ``"initial_tuning"`` as in :class:`EnvConfig`) or a
-        list of such dicts, one per index, each with a single scenario.  ``rngs``:
-        the generators to draw from where a seed is ``None`` (default the core's
-        own; the single env passes its ``np_random``).  Nothing is drawn from them:
-        the draws are made on clones, which the commit installs.
+        ``envs.reset.prepare_reset`` (seeds, options, the generators drawn from).
         """
-        idx = self.check_idx(idx)
-        count = len(idx)
-        seeds = check_seeds(idx, seeds)
-        scen_list, tuning_list = self.check_reset_options(idx, options)
-        rows = self.table.shape[1]
-        u0 = np.empty((count, 2))
-        angle = np.empty(count)
-        tables = np.empty((count, rows, N_COL))
-        inp = self.inp[idx]
-        new_rngs, new_noise, new_scen = [], [], []
-        calib = np.ones((count, 2))
-        for j, b in enumerate(idx):
-            if seeds[j] is not None:
-                g = seeding.np_random(seeds[j])[0]
-            else:
-                base = self.rngs[b] if rngs is None else rngs[j]
-                g = seeding.np_random()[0] if base is None else clone_generator(base)
-            ss = np.random.SeedSequence(
-                [int(v) for v in g.integers(0, 2**32, size=8, dtype=np.uint64)]
-            )
-            # A spread's stream is a fourth child: the first three are the same either way.
-            s_scen, s_init, s_noise, *s_plant = ss.spawn(3 if self.spread is None else 4)
-            if self.spread is not None:
-                calib[j] = self.spread.draw(np.random.default_rng(s_plant[0]))
-            sc = scen_list[j]
-            if sc is None:
-                sc = self.generator.sample(
-                    np.random.default_rng(s_scen), self.cfg.horizon * self.dt, self.dt
-                )
-            init = np.random.default_rng(s_init)
-            ur = init.uniform(-1.0, 1.0, 2)
-            angle[j] = init.uniform(0.0, 2 * np.pi)
-            # The noise stream is spawned either way (so the other two do not depend on
-            # the sensors); its generator is built only if something draws from it.
-            new_noise.append(np.random.default_rng(s_noise) if self.sensors.enabled else None)
-            t_opt = tuning_list[j]
-            if isinstance(t_opt, str):
-                u0[j] = ur if t_opt == "random" else self.actions.coordinates(*NOMINAL_TUNING)
-            else:
-                u0[j] = self.actions.coordinates(t_opt[0], t_opt[1])
-            tables[j] = self._build_table(sc, rows)
-            inp[j, IN_KIND] = CONST if sc.waveform == "two_step" else KINDS[sc.waveform]
-            inp[j, IN_W] = sc.w
-            inp[j, IN_PHASE] = sc.phase
-            new_rngs.append(g)
-            new_scen.append(sc)
-        u0 = np.clip(u0, -1.0, 1.0)
-        x0, pr = self.actions.x0(u0[:, 0]), self.actions.p_r(u0[:, 1])
-        sel = slice(None) if count == self.n and np.array_equal(idx, self._ar) else idx
-        row = tables[:, 0]
-        # Rest at the equilibrium for the warm-up's offset, at t* = -dt*.  One batched
-        # solve (closed form where Newton fails): ``equilibrium`` gives each plant the same
-        # bits in any batch, so a start does not depend on batch-mates.
-        y0 = equilibrium(
-            self._prm_rows(sel, row, x0, pr, calib), row[:, C_OFF], on_failure="closed_form"
-        )
-        aux = self.state.aux[idx]
-        aux[:, A_ROUTE] = np.where(y0[:, X_V] >= 0, 1.0, -1.0)
-        aux[:, A_TIMER] = 0.0
-        aux[:, A_H] = 0.0
-        # Distinct arrays: a commit of the whole batch adopts them as the core's own.
-        p = self._compute(
-            sel,
-            row,
-            x0,
-            pr,
-            u0,
-            np.zeros(count),
-            np.zeros(count, np.int64),
-            np.zeros(count, np.int64),
-            np.zeros(count, np.int64),
-            y0,
-            aux,
-            np.full(count, -self.dt_star),
-            angle,
-            new_noise,
-            inp,
-            calib,
-            warmup=True,
-        )
-        p.rows["started"] = np.ones(count, dtype=bool)
-        p.lists = {"rngs": new_rngs, "noise_rngs": new_noise, "scenarios": new_scen}
-        p.tables = tables
-        return p
+        return prepare_reset(self, idx, seeds, options, rngs)
 
     def check_reset_options(self, idx, options):
         """Per-index scenario (``None``: draw one) and initial tuning, validated.
