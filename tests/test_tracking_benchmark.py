@@ -80,6 +80,7 @@ def test_report_files(tmp_path):
         "fixed",
         "best-fixed",
         "settling-table",
+        "step-model",
         "step-oracle",
         "held-hindsight",
     }

@@ -101,7 +101,10 @@ class SineFit:
         where that fit does not hold.  Returns arrays ``(n,)``: ``v_off``, ``v_amp``
         (at the coming interval's middle), ``w``, ``rms``, ``ok`` (a fit of at least
         two intervals with ``rms <= tol``) and ``intervals`` (how many it used);
-        ``v_off``, ``v_amp`` are NaN where not ``ok``.
+        ``v_off``, ``v_amp`` are NaN where not ``ok``; and ``coef`` ``(n, 6)``, the
+        fit's ``(a, b, C, D, E, F)`` (module docstring; ``s = tau / span``, ``span`` the
+        window's, also returned), from which the input can be extrapolated past the
+        window.
         """
         y = np.asarray(y, float)
         valid = np.asarray(valid, bool)
@@ -111,6 +114,8 @@ class SineFit:
         out = {k: np.full(n, np.nan) for k in ("v_off", "v_amp", "w", "rms")}
         out["ok"] = np.zeros(n, dtype=bool)
         out["intervals"] = np.zeros(n, dtype=int)
+        out["coef"] = np.full((n, 6), np.nan)
+        out["span"] = length * self.h
         hint = np.full(n, np.nan) if w_hint is None else np.array(w_hint, float)
         held = valid.sum(axis=1) // self.m
         recent = np.arange(length)[None, :] >= length - self.m * np.arange(held.max() + 1)[:, None]
@@ -158,5 +163,6 @@ class SineFit:
             cos_part, sin_part = coef[:, 2] + coef[:, 4] * s_m, coef[:, 3] + coef[:, 5] * s_m
             out["v_amp"][idx] = np.hypot(cos_part, sin_part)
             out["ok"][idx] = True
+            out["coef"][idx] = coef
             out["intervals"][idx] = keep
             hint[idx] = w

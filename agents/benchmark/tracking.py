@@ -17,7 +17,8 @@ Reported: per tuner the IQM and mean of the return with 95 % stratified-bootstra
 intervals (rliable, ``agents.benchmark.stats.aggregate``; a pooled learned tuner is
 ``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_step-oracle -
 R_best-fixed)`` of the mean returns; and paired comparisons on the same episodes
-against the conventional loop, ``best-fixed`` and ``step-oracle`` (mean difference with a 95 %
+against the conventional loop, ``best-fixed``, ``step-model`` (the best model-based tuner) and
+``step-oracle`` (mean difference with a 95 %
 bootstrap interval, Wilcoxon signed-rank p, probability of improvement).  Writes
 ``episodes.csv``, ``results.csv``, ``results.md``, ``pairs.json``, ``returns.png`` and
 (when the learned runs kept their TensorBoard events) ``validation.png``, their
@@ -330,7 +331,7 @@ def main(argv=None) -> int:
     # the tuners first, then the yardsticks
     res = {k: res[k] for k in sorted(res, key=lambda k: k in PRIVILEGED)}
     stats = aggregate({k: v["return"] for k, v in res.items()})
-    against = ("conventional", "best-fixed", YARDSTICK)
+    against = ("conventional", "best-fixed", "step-model", YARDSTICK)
     pairs = {
         (a, b): paired(res[a]["return"], res[b]["return"])
         for j, b in enumerate(against)

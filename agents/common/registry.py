@@ -229,6 +229,13 @@ _SPECS = (
         runs=_seeds("ppo_tracking", "best/best_model.zip"),
     ),
     TunerSpec(
+        "step-model",
+        TRACKING,
+        "model",
+        "step-oracle's search from the identified state, load and reference, on the model",
+        "agents.baselines.step_model:StepModel",
+    ),
+    TunerSpec(
         "step-oracle",
         TRACKING,
         "future",
