@@ -66,16 +66,26 @@ from servo_env.model.signals import (
 )
 
 
+def command_value(t, sin_theta, inp):
+    """``i(t)`` of input row ``inp``, given ``sin_theta = sin(w t + phase)``; ``command_value``.
+
+    ``s`` is ``sin_theta`` (``SINE``), its sign, ``+1`` at zero (``SQUARE``), or 0: the
+    integrator's stages pass the sine they carry by angle addition, :func:`command`
+    ``jnp.sin``'s.
+    """
+    kind = inp[IN_KIND]
+    sq = jnp.where(sin_theta >= 0.0, 1.0, -1.0)
+    s = jnp.where(kind == SINE, sin_theta, jnp.where(kind == SQUARE, sq, 0.0))
+    dt = t - inp[IN_T_REF]
+    return (inp[IN_OFF] + inp[IN_OFF_RATE] * dt) + (inp[IN_AMP] + inp[IN_AMP_RATE] * dt) * s
+
+
 def command(t, inp):
     """``i(t)`` of an input row ``inp`` (``signals.command``): offset plus amplitude times ``s``.
 
     ``s`` is ``sin(w t + phase)`` (``SINE``), its sign, ``+1`` at zero (``SQUARE``), or 0.
     """
-    sn = jnp.sin(inp[IN_W] * t + inp[IN_PHASE])
-    kind = inp[IN_KIND]
-    s = jnp.where(kind == SINE, sn, jnp.where(kind == SQUARE, jnp.where(sn >= 0.0, 1.0, -1.0), 0.0))
-    dt = t - inp[IN_T_REF]
-    return (inp[IN_OFF] + inp[IN_OFF_RATE] * dt) + (inp[IN_AMP] + inp[IN_AMP_RATE] * dt) * s
+    return command_value(t, jnp.sin(inp[IN_W] * t + inp[IN_PHASE]), inp)
 
 
 def loop_current(v_i, phi, eps_inv):
@@ -98,18 +108,44 @@ def _cavitation(rate, p, p_cav):
     return jnp.where(rate < 0.0, rate * f, rate)
 
 
-def rates(y, i, prm, route):
-    """``dy/dt*`` ``(4,)`` of state ``y = (x_v, p1, p2, phi)`` at current ``i``; ``rhs_core``.
+# The parameter columns rates_core reads, by name.
+_COLUMNS = {
+    "x0": P_X0,
+    "p_r": P_PR,
+    "config": P_CONFIG,
+    "delta": P_DELTA,
+    "alpha": P_ALPHA,
+    "c_im": P_CIM,
+    "c_em": P_CEM,
+    "cavitation": P_CAVITATION,
+    "p_cav": P_PCAV,
+    "phi_eps": P_PHI_EPS,
+    "gamma": P_GAMMA,
+    "t_l": P_TL,
+    "tau_v": P_TAUV,
+    "t_dcv": P_TDCV,
+    "eps_inv": P_EPS_INV,
+}
 
-    ``prm`` a parameter row; ``route`` the DCV route (+1/-1), used only if ``t_dcv > 0``.
+
+def columns(prm) -> dict:
+    """The parameter row ``prm``'s columns that :func:`rates_core` reads, by name."""
+    return {name: prm[c] for name, c in _COLUMNS.items()}
+
+
+def rates_core(xv, p1, p2, phi, i, sat, c, route):
+    """``dy/dt*`` as a tuple ``(x_v, p1, p2, phi)`` from scalars (``equations.rhs_core``).
+
+    ``sat = coulomb_sign(phi, phi_eps)``, ``c`` the row's :func:`columns`.  Scalars, not a
+    stacked vector, so that a ``vmap``-ped integrator's stages are elementwise over the
+    batch (one fused loop each) with no gather, stack or slice between them.
     """
-    xv, p1, p2, phi = y[X_V], y[P1], y[P2], y[PHI]
-    route = jnp.where(prm[P_TDCV] <= 0.0, jnp.where(xv >= 0.0, 1.0, -1.0), route)
+    route = jnp.where(c["t_dcv"] <= 0.0, jnp.where(xv >= 0.0, 1.0, -1.0), route)
     a = jnp.abs(xv)
     pos = xv >= 0.0
     fwd = route > 0.0
-    x0, p_r = prm[P_X0], prm[P_PR]
-    conv = prm[P_CONFIG] == CONVENTIONAL
+    x0, p_r = c["x0"], c["p_r"]
+    conv = c["config"] == CONVENTIONAL
     c1 = jnp.where(conv, xv, jnp.where(fwd, a, -x0))
     c2 = jnp.where(conv, xv, jnp.where(fwd, x0, -a))
     d1 = jnp.where(
@@ -118,20 +154,29 @@ def rates(y, i, prm, route):
     d2 = jnp.where(
         conv, jnp.where(pos, p2, 1.0 - p2), jnp.where(fwd, jnp.maximum(p2 - p_r, 0.0), 1.0 - p2)
     )
-    delta = prm[P_DELTA]
+    delta = c["delta"]
     q1 = SQRT2 * c1 * _signed_sqrt(d1, delta)
     q2 = SQRT2 * c2 * _signed_sqrt(d2, delta)
-    alpha, c_im, c_em = prm[P_ALPHA], prm[P_CIM], prm[P_CEM]
+    alpha, c_im, c_em = c["alpha"], c["c_im"], c["c_em"]
     leak_i = c_im * (p1 - p2)
     r1 = 0.5 * (alpha * (q1 - phi) - leak_i - c_em * p1)
     r2 = 0.5 * (alpha * (phi - q2) + leak_i - c_em * p2)
-    cav = prm[P_CAVITATION] > 0.0
-    r1 = jnp.where(cav, _cavitation(r1, p1, prm[P_PCAV]), r1)
-    r2 = jnp.where(cav, _cavitation(r2, p2, prm[P_PCAV]), r2)
-    sat = coulomb_sign(phi, prm[P_PHI_EPS])
-    dphi = (p1 - p2 - prm[P_GAMMA] * phi - prm[P_TL] * sat) / alpha
+    cav = c["cavitation"] > 0.0
+    r1 = jnp.where(cav, _cavitation(r1, p1, c["p_cav"]), r1)
+    r2 = jnp.where(cav, _cavitation(r2, p2, c["p_cav"]), r2)
+    dphi = (p1 - p2 - c["gamma"] * phi - c["t_l"] * sat) / alpha
+    return (i - xv) / c["tau_v"], r1, r2, dphi
+
+
+def rates(y, i, prm, route):
+    """``dy/dt*`` ``(4,)`` of state ``y = (x_v, p1, p2, phi)`` at current ``i``; ``rhs_core``.
+
+    ``prm`` a parameter row; ``route`` the DCV route (+1/-1), used only if ``t_dcv > 0``.
+    """
+    sat = coulomb_sign(y[PHI], prm[P_PHI_EPS])
+    d = rates_core(y[X_V], y[P1], y[P2], y[PHI], i, sat, columns(prm), route)
     # the state's column order, X_V, P1, P2, PHI
-    return jnp.stack([(i - xv) / prm[P_TAUV], r1, r2, dphi])
+    return jnp.stack(d)
 
 
 def rhs(t, y, prm, inp, route):

@@ -127,9 +127,20 @@ def equilibrium(prm, i, tol: float = TOL, enabled=True):
     ok = _accepted(prm, y, r, tol)
     retry = jnp.asarray(enabled) & ~ok
     aux = jnp.zeros(N_AUX, dtype=y.dtype).at[A_ROUTE].set(jnp.where(guess[X_V] >= 0, 1.0, -1.0))
-    # The fallback's loop takes no step unless Newton failed (``enabled``).
+    # The fallback's loop takes no step unless Newton failed (``enabled``); it is rare,
+    # so not worth the cascade's second copy of the loop to compile.
     ys, _, _, _, _, _ = simulate(
-        guess, aux, 0.0, SETTLE_TIME, 1, prm, inp, rtol=RTOL, atol=ATOL, enabled=retry
+        guess,
+        aux,
+        0.0,
+        SETTLE_TIME,
+        1,
+        prm,
+        inp,
+        rtol=RTOL,
+        atol=ATOL,
+        enabled=retry,
+        cascade=False,
     )
     yb, rb = _newton(prm, inp, ys, tol, enabled=retry)
     keep = _accepted(prm, yb, rb, tol)

@@ -36,13 +36,20 @@ the caller decides.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from servo_env.jax.equations import rhs
+from servo_env.jax.equations import (
+    columns,
+    command_value,
+    coulomb_sign,
+    loop_current,
+    rates_core,
+    rhs,
+)
 from servo_env.model.integrator import (
     _A,
     _C,
@@ -52,22 +59,36 @@ from servo_env.model.integrator import (
     FAIL_OK,
     FAIL_STEP,
 )
+from servo_env.model.integrator import _sincos_small as _sincos_numba
 from servo_env.model.packing import (
     A_H,
     A_ROUTE,
     A_TIMER,
     P1,
     P2,
-    P_CAVITATION,
-    P_PCAV,
-    P_TDCV,
+    PHI,
     X_V,
 )
-from servo_env.model.signals import IN_W
+from servo_env.model.signals import IN_PHASE, IN_W
+
+# The kernel's (sin x, cos x) polynomial for |x| <= 2 pi / 24, its Python function: plain
+# arithmetic, which traces as it is.
+_sincos_small = _sincos_numba.py_func
 
 # Steps (accepted or rejected) one call may take before it gives up with FAIL_STEP: a
 # traced loop needs a bound.  A default interval (t* 13.9 at w* <= 1) takes 50-60.
 MAX_STEPS = 20_000
+
+
+def sample_slots(hmax: float, duration: float, m: int) -> int:
+    """Samples one step can reach: ``min(m, floor(hmax / (duration / m)) + 2)``.
+
+    A step is never longer than ``hmax``, so it spans at most ``floor(hmax m /
+    duration) + 1`` sample times; one more covers the last sample's rounding (it is
+    ``t_end`` exactly, not ``t0 + m dt``).  The loop interpolates only these few
+    instead of all ``m``, as the kernel's ``while j < m`` does.
+    """
+    return min(m, math.floor(hmax / (duration / m)) + 2)
 
 
 def simulate(
@@ -85,75 +106,130 @@ def simulate(
     switching: bool = False,
     max_steps: int = MAX_STEPS,
     enabled=True,
+    cascade: bool = True,
 ):
     """Advance one plant by ``duration`` (t*) from ``t0``; ``integrator.simulate`` for one row.
 
     ``y`` ``(4,)``, ``aux`` ``(3,)`` (route, DCV timer, warm-start step), ``prm`` and
-    ``inp`` rows of the parameter and input arrays.  ``switching`` (static): whether
-    the state or route may jump inside a step (DCV delay or vacuum floor on), which needs
-    a fresh first stage after it; ``False`` skips that evaluation.  ``enabled`` (a traced
-    bool): ``False`` takes no step at all (the loop's condition is false from the start;
-    a ``vmap`` lane that needs no integration costs nothing once every lane is done).
+    ``inp`` rows of the parameter and input arrays.  ``duration`` and ``hmax`` are
+    static (they size the samples a step can reach, :func:`sample_slots`).
+    ``switching`` (static): whether the state or route may jump inside a step (DCV delay
+    or vacuum floor on), which needs a fresh first stage after it; ``False`` skips that
+    evaluation.  ``enabled`` (a traced bool): ``False`` takes no step at all.
+
+    Under ``vmap`` the plants are scheduled by :func:`_cascade` (its docstring; static
+    ``cascade=False``: one ``vmap``-ped loop, half the code to compile): each plant
+    still takes its own steps, bit for bit those of the one-plant loop.
 
     Returns ``(y_new, aux_new, samples (m, 4), code, accepted, rejected)``: the samples
     at ``t0 + (j + 1) duration / m``, the last one the new state.  On failure ``y_new``
     and ``aux_new`` are the inputs, unchanged.
     """
+    y = jnp.asarray(y)
     dtype = y.dtype
-    t0 = jnp.asarray(t0, dtype)
-    a_tab = jnp.asarray(np.pad(_A, ((0, 0), (0, 1))), dtype)  # (7, 7): k_6 never feeds a stage
-    c_tab = jnp.asarray(_C, dtype)
-    e_tab = jnp.asarray(_E, dtype)
-    dt = duration / m
-    t_end = t0 + m * dt
-    j_idx = jnp.arange(m)
-    ts = jnp.where(j_idx == m - 1, t_end, t0 + (j_idx + 1) * dt)
-    w = jnp.abs(inp[IN_W])
-    hmax_w = jnp.where(w > 0.0, jnp.minimum(hmax, 2.0 * math.pi / w / _CYCLE_STEPS), hmax)
-    t_dcv = prm[P_TDCV]
-    hmax_w = jnp.where(t_dcv > 0.0, jnp.minimum(hmax_w, 0.25 * t_dcv), hmax_w)
-    h_warm = aux[A_H]
-    h0 = jnp.minimum(jnp.where(h_warm > 0.0, h_warm, 0.01), hmax_w)
-    hmin = 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))
-    pc = jnp.where(prm[P_CAVITATION] > 0.0, prm[P_PCAV], -jnp.inf)
-    route0 = aux[A_ROUTE]
-    k0 = rhs(t0, y, prm, inp, route0)
-    zero = jnp.zeros((), jnp.int32)
-    carry0 = (
-        t0,
-        h0,
+    fn = _program(
+        float(duration),
+        int(m),
+        float(rtol),
+        float(atol),
+        float(hmax),
+        bool(switching),
+        int(max_steps),
+        2 if cascade else 1,
+    )
+    return fn(
         y,
-        k0,
-        route0,
-        aux[A_TIMER],
-        h_warm,
-        zero,  # next sample
-        jnp.zeros((m, y.shape[0]), dtype),
-        jnp.full((), FAIL_OK, jnp.int32),
-        zero,  # accepted
-        zero,  # rejected
+        jnp.asarray(aux, dtype),
+        jnp.asarray(t0, dtype),
+        jnp.asarray(prm, dtype),
+        jnp.asarray(inp, dtype),
+        jnp.asarray(enabled, bool),
     )
 
-    def cond(c):
-        return jnp.asarray(enabled) & (c[7] < m) & (c[9] == FAIL_OK) & (c[10] + c[11] < max_steps)
 
-    def body(c):
-        t, h, yy, k_0, route, timer, h_aux, jn, samples, code, acc, rej = c
+@functools.cache
+def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
+    """:func:`simulate` of one static configuration: a ``custom_vmap`` function."""
+    slots = sample_slots(hmax, duration, m)
+    dt = duration / m
+
+    def init(y, aux, t0, prm, inp, enabled):
+        """The loop's carry and the plant's constants (one plant)."""
+        n = y.shape[0]
+        dtype = y.dtype
+        t_end = t0 + m * dt
+        w = jnp.abs(inp[IN_W])
+        hmax_w = jnp.where(w > 0.0, jnp.minimum(hmax, 2.0 * math.pi / w / _CYCLE_STEPS), hmax)
+        c = columns(prm)
+        t_dcv = c["t_dcv"]
+        hmax_w = jnp.where(t_dcv > 0.0, jnp.minimum(hmax_w, 0.25 * t_dcv), hmax_w)
+        h_warm = aux[A_H]
+        h0 = jnp.minimum(jnp.where(h_warm > 0.0, h_warm, 0.01), hmax_w)
+        theta0 = inp[IN_W] * t0 + inp[IN_PHASE]
+        route0 = aux[A_ROUTE]
+        k0 = rhs(t0, y, prm, inp, route0)
+        zero = jnp.zeros((), jnp.int32)
+        carry = (
+            t0,
+            h0,
+            tuple(y[q] for q in range(n)),
+            tuple(k0[q] for q in range(n)),
+            route0,
+            aux[A_TIMER],
+            h_warm,
+            jnp.sin(theta0),
+            jnp.cos(theta0),
+            zero,  # next sample
+            jnp.zeros((m, n), dtype),
+            jnp.full((), FAIL_OK, jnp.int32),
+            zero,  # accepted
+            zero,  # rejected
+            enabled,
+        )
+        consts = {
+            "t0": t0,
+            "t_end": t_end,
+            "hmax": hmax_w,
+            "hmin": 1e-12 * jnp.maximum(1.0, jnp.abs(t_end)),
+            "pc": jnp.where(c["cavitation"] > 0.0, c["p_cav"], -jnp.inf),
+            "prm": prm,
+            "inp": inp,
+        }
+        return carry, consts
+
+    def active(cr):
+        return cr[14] & (cr[9] < m) & (cr[11] == FAIL_OK) & (cr[12] + cr[13] < max_steps)
+
+    def body(cr, k):
+        """One step (accepted or rejected) of one plant; the kernel's loop body."""
+        t, h, yy, k_0, route, timer, h_aux, sn, cs, jn, samples, code, acc, rej, on = cr
+        n = len(yy)
+        prm, inp = k["prm"], k["inp"]
+        c = columns(prm)
+        t_end, pc, t0 = k["t_end"], k["pc"], k["t0"]
+        w_in = inp[IN_W]
+        t_dcv = c["t_dcv"]
         h = jnp.where(t + h >= t_end, t_end - t, h)
-        # The six stages in a rolled loop (one traced rhs: XLA compiles it once); the
-        # rows of A are zero past the diagonal, and k holds zeros there.
-        k_all = jnp.zeros((7, yy.shape[0]), dtype).at[0].set(k_0)
 
-        def stage(s, carry):
-            k_all, _ = carry
-            yt = yy + h * (a_tab[s] @ k_all)
-            return k_all.at[s].set(rhs(t + c_tab[s] * h, yt, prm, inp, route)), yt
+        def f(tt, yt, sin_theta, route):
+            i = loop_current(command_value(tt, sin_theta, inp), yt[PHI], c["eps_inv"])
+            sat = coulomb_sign(yt[PHI], c["phi_eps"])
+            return rates_core(yt[X_V], yt[P1], yt[P2], yt[PHI], i, sat, c, route)
 
-        k_all, yt = jax.lax.fori_loop(1, 7, stage, (k_all, yy))
-        ks = [k_all[r] for r in range(7)]
-        e = h * (e_tab @ k_all)
-        sc = atol + rtol * jnp.maximum(jnp.abs(yy), jnp.abs(yt))
-        err = jnp.sqrt(jnp.mean((e / sc) ** 2))
+        # The six stages unrolled, each elementwise in the lanes: the command's sine by
+        # angle addition from the one carried at t (the kernel's _sincos_small).
+        ks = [k_0]
+        for s in range(1, 7):
+            yt = _combine(yy, ks, h, _A[s, :s])
+            tau = float(_C[s]) * h
+            sx, cx = _sincos_small(w_in * tau)
+            ks.append(f(t + tau, yt, sn * cx + cs * sx, route))
+        e = _combine([0.0] * n, ks, h, _E)
+        err = 0.0
+        for q in range(n):
+            sc = atol + rtol * jnp.maximum(jnp.abs(yy[q]), jnp.abs(yt[q]))
+            err = err + (e[q] / sc) ** 2
+        err = jnp.sqrt(err / n)
         err = jnp.where(jnp.isfinite(err), err, 1e10)
         ok = err <= 1.0
         # rejected: shrink, or fail below hmin
@@ -161,18 +237,36 @@ def simulate(
         # accepted: the new point, its samples, the route, the next step
         hit_end = t + h >= t_end
         t_new = jnp.where(hit_end, t_end, t + h)
-        yn = yt.at[P1].max(pc).at[P2].max(pc)
         moved = (yt[P1] < pc) | (yt[P2] < pc)
-        u = ((ts - t) / h)[:, None]
-        h00 = (1 + 2 * u) * (1 - u) ** 2
-        h10 = u * (1 - u) ** 2
-        h01 = u * u * (3 - 2 * u)
-        h11 = u * u * (u - 1)
-        interp = h00 * yy + h10 * h * ks[0] + h01 * yn + h11 * h * ks[6]
-        interp = interp.at[:, P1].max(pc).at[:, P2].max(pc)
-        take = ok & (j_idx >= jn) & (ts <= t_new)
-        samples = jnp.where(take[:, None], interp, samples)
-        jn_new = jn + jnp.sum(take, dtype=jnp.int32)
+        yn = tuple(jnp.maximum(v, pc) if q in (P1, P2) else v for q, v in enumerate(yt))
+        # Samples inside (t, t_new]: cubic Hermite through y, k0 and yn, k6, for the
+        # few sample times a step can reach (sample_slots), written by a one-hot select.
+        covered = ok
+        taken = jnp.zeros((), jnp.int32)
+        j_idx = jnp.arange(m)
+        for r in range(slots):
+            j = jn + r
+            ts = jnp.where(j == m - 1, t_end, t0 + (j + 1) * dt)
+            covered = covered & (j < m) & (ts <= t_new)
+            u = (ts - t) / h
+            h00 = (1 + 2 * u) * (1 - u) ** 2
+            h10 = u * (1 - u) ** 2
+            h01 = u * u * (3 - 2 * u)
+            h11 = u * u * (u - 1)
+            row = [
+                h00 * yy[q] + h10 * h * ks[0][q] + h01 * yn[q] + h11 * h * ks[6][q]
+                for q in range(n)
+            ]
+            row[P1] = jnp.maximum(row[P1], pc)
+            row[P2] = jnp.maximum(row[P2], pc)
+            hit = (j_idx == j) & covered
+            samples = jnp.where(hit[:, None], jnp.stack(row)[None, :], samples)
+            taken = taken + covered.astype(jnp.int32)
+        # the input's phase turns by w h: sin, cos at t_new, renormalised (the kernel's)
+        sx, cx = _sincos_small(w_in * h)
+        sn1 = sn * cx + cs * sx
+        cs1 = cs * cx - sn * sx
+        fr = 1.5 - 0.5 * (sn1 * sn1 + cs1 * cs1)
         target = jnp.where(yn[X_V] >= 0.0, 1.0, -1.0)
         wrong = target != route
         timer_up = timer + h
@@ -183,33 +277,122 @@ def simulate(
         )
         k_next = ks[6]
         if switching:
-            k_next = jnp.where(moved | switch, rhs(t_new, yn, prm, inp, route_new), k_next)
+            fresh = rhs(t_new, jnp.stack(yn), prm, inp, route_new)
+            k_next = tuple(jnp.where(moved | switch, fresh[q], k_next[q]) for q in range(n))
         fac = jnp.where(err > 1e-10, 0.9 * err**-0.2, 5.0)
         h_next = h * jnp.minimum(5.0, jnp.maximum(0.2, fac))
-        code_new = jnp.where(ok, code, jnp.where(h_rej < hmin, FAIL_STEP, code))
+        code_new = jnp.where(ok, code, jnp.where(h_rej < k["hmin"], FAIL_STEP, code))
+
+        def pick(a, b):
+            return jnp.where(ok, a, b)
+
         return (
-            jnp.where(ok, t_new, t),
-            jnp.where(ok, jnp.minimum(h_next, hmax_w), h_rej),
-            jnp.where(ok, yn, yy),
-            jnp.where(ok, k_next, k_0),
-            jnp.where(ok, route_new, route),
-            jnp.where(ok, timer_new, timer),
+            pick(t_new, t),
+            pick(jnp.minimum(h_next, k["hmax"]), h_rej),
+            tuple(pick(a, b) for a, b in zip(yn, yy, strict=True)),
+            tuple(pick(a, b) for a, b in zip(k_next, k_0, strict=True)),
+            pick(route_new, route),
+            pick(timer_new, timer),
             jnp.where(ok & ~hit_end, h_next, h_aux),
-            jnp.where(ok, jn_new, jn),
+            pick(sn1 * fr, sn),
+            pick(cs1 * fr, cs),
+            pick(jn + taken, jn),
             samples,
             code_new.astype(jnp.int32),
             acc + ok.astype(jnp.int32),
             rej + (~ok).astype(jnp.int32),
+            on,
         )
 
-    c = jax.lax.while_loop(cond, body, carry0)
-    _, _, y_new, _, route, timer, h_aux, jn, samples, code, acc, rej = c
-    code = jnp.where((code == FAIL_OK) & (jn < m) & jnp.asarray(enabled), FAIL_STEP, code)
-    code = jnp.where(
-        (code == FAIL_OK) & ~jnp.all(jnp.isfinite(y_new)), FAIL_NONFINITE, code
-    ).astype(jnp.int32)
-    good = code == FAIL_OK
-    aux_new = jnp.where(
-        good, aux.at[A_ROUTE].set(route).at[A_TIMER].set(timer).at[A_H].set(h_aux), aux
-    )
-    return jnp.where(good, y_new, y), aux_new, samples, code, acc, rej
+    def finish(cr, y, aux, enabled):
+        _, _, y_t, _, route, timer, h_aux, _, _, jn, samples, code, acc, rej, _ = cr
+        y_new = jnp.stack(y_t)
+        code = jnp.where((code == FAIL_OK) & (jn < m) & enabled, FAIL_STEP, code)
+        code = jnp.where(
+            (code == FAIL_OK) & ~jnp.all(jnp.isfinite(y_new)), FAIL_NONFINITE, code
+        ).astype(jnp.int32)
+        good = code == FAIL_OK
+        aux_new = jnp.where(
+            good, aux.at[A_ROUTE].set(route).at[A_TIMER].set(timer).at[A_H].set(h_aux), aux
+        )
+        return jnp.where(good, y_new, y), aux_new, samples, code, acc, rej
+
+    @jax.custom_batching.custom_vmap
+    def one(y, aux, t0, prm, inp, enabled):
+        carry, consts = init(y, aux, t0, prm, inp, enabled)
+        carry = jax.lax.while_loop(active, lambda cr: body(cr, consts), carry)
+        return finish(carry, y, aux, enabled)
+
+    @one.def_vmap
+    def batched(axis_size, in_batched, *args):
+        args = [
+            a if b else jnp.broadcast_to(a, (axis_size, *jnp.shape(a)))
+            for a, b in zip(args, in_batched, strict=True)
+        ]
+        y, aux, enabled = args[0], args[1], args[5]
+        carry, consts = jax.vmap(init)(*args)
+        carry = _cascade(jax.vmap(active), jax.vmap(body), carry, consts, depth)
+        out = jax.vmap(finish)(carry, y, aux, enabled)
+        return out, (True,) * len(out)
+
+    return one
+
+
+# The cascade: a batch, then its slowest eighth (at least 8 plants) in a batch of its own.
+_SHRINK, _SMALLEST = 8, 8
+
+
+def _cascade(active, body, carry, consts, depth):
+    """Run ``body`` on a batch until no plant is ``active``, on ever smaller sub-batches.
+
+    A ``vmap``-ped ``while_loop`` runs every lane until the slowest is done, and an
+    interval's step count has a long tail (a tuning jump's transient: mean ~100 steps,
+    the slowest of 1,024 ~600).  So the batch of ``N`` runs only while more than ``N /
+    4`` plants are active; those (``jnp.nonzero``, padded) are gathered into a batch of
+    ``N / 4``, which runs while more than ``N / 16`` are, and so on down to 8, which
+    runs until all are done; each sub-batch is scattered back.  A plant's steps do not
+    depend on its lane-mates, so its result is the same, bit for bit.
+    """
+    size = jax.tree_util.tree_leaves(carry)[0].shape[0]
+    nxt = size // _SHRINK if size // _SHRINK >= _SMALLEST and depth > 1 else 0
+
+    def live(c):
+        return active(c)
+
+    def step(c):
+        on = live(c)
+        new = body(c, consts)
+        return jax.tree_util.tree_map(
+            lambda a, b: jnp.where(on.reshape(on.shape + (1,) * (a.ndim - 1)), a, b), new, c
+        )
+
+    carry = jax.lax.while_loop(lambda c: jnp.sum(live(c)) > nxt, step, carry)
+    if nxt == 0:
+        return carry
+    (idx,) = jnp.nonzero(live(carry), size=nxt, fill_value=size)
+    valid = idx < size
+
+    def take(a):
+        return jnp.take(a, idx, axis=0, mode="clip")
+
+    sub = jax.tree_util.tree_map(take, carry)
+    sub = (*sub[:-1], sub[-1] & valid)  # padding lanes: off
+    sub = _cascade(active, body, sub, jax.tree_util.tree_map(take, consts), depth - 1)
+    sub = (*sub[:-1], jnp.take(carry[-1], idx, axis=0, mode="clip"))
+
+    def put(a, b):
+        return a.at[idx].set(b, mode="drop")
+
+    return jax.tree_util.tree_map(put, carry, sub)
+
+
+def _combine(base, ks, h, coef):
+    """``base_q + h sum_r coef_r k_r[q]``, the kernel's terms in its order (zeros skipped)."""
+    terms = [(r, float(coef[r])) for r in range(len(coef)) if coef[r] != 0.0]
+    out = []
+    for q in range(len(ks[0])):
+        acc = terms[0][1] * ks[terms[0][0]][q]
+        for r, a in terms[1:]:
+            acc = acc + a * ks[r][q]
+        out.append(h * acc if isinstance(base[q], float) else base[q] + h * acc)
+    return tuple(out)
