@@ -1,6 +1,7 @@
 """Throughput of the JAX twin of ServoTuning-v1 beside the numba vector env.
 
-    .venv/bin/python bench/bench_jax_env.py [--envs 64 1024] [--steps 50] [--rounds 3] [--all-cores]
+    .venv/bin/python bench/bench_jax_env.py [--envs 64 1024 8192] [--steps 50] [--rounds 3] \
+        [--all-cores]
 
 Default settings (0.1-s steps, 16 samples, reward included, random scenarios and
 uniformly random actions, episodes of 200 steps reset as they end), float64:
@@ -11,10 +12,17 @@ uniformly random actions, episodes of 200 steps reset as they end), float64:
 * ``numba``: ``gymnasium.make_vec("servo_env/ServoTuning-v1", num_envs=N)``, the same
   number of steps, actions from numpy; env-steps/s.
 
-Each is measured on one core (the process pinned with ``os.sched_setaffinity`` before
-JAX starts its thread pool: the numba env at ``num_threads=1``) and, with
-``--all-cores``, on every core (a second process: XLA sizes its pool at start; the
-numba env at ``num_threads=None``).  The median of ``--rounds`` rounds is reported.
+Each is measured in a process of its own, both backends side by side in it:
+
+* one core: the process pinned to one CPU with ``os.sched_setaffinity`` before JAX
+  starts, XLA's intra-op pool off (``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false
+  intra_op_parallelism_threads=1``), the numba env at ``num_threads=1``;
+* every core (``--all-cores``): XLA made to see one CPU device per core
+  (``--xla_force_host_platform_device_count``) and the batch split over them by
+  ``jax.pmap`` (XLA runs one program on one thread, so one device would use one core),
+  the numba env at ``num_threads=None``.
+
+The median of ``--rounds`` rounds is reported.
 Writes a markdown table to stdout and ``bench/results/jax_env.json``.
 """
 
@@ -34,6 +42,12 @@ def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[di
     """Rows ``{backend, cores, envs, steps_per_s, compile_s}`` for each batch size."""
     if one_core:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    devices = 1 if one_core else len(os.sched_getaffinity(0))
+    os.environ["XLA_FLAGS"] = (
+        "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        if one_core
+        else f"--xla_force_host_platform_device_count={devices}"
+    )
     import gymnasium as gym
     import jax
     import jax.numpy as jnp
@@ -48,35 +62,45 @@ def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[di
     rows = []
 
     def rollout_of(n: int):
-        """``n`` envs, ``steps`` auto-resetting steps of random actions: one function."""
+        """``n`` envs, ``steps`` auto-resetting steps of random actions: one function.
+
+        On ``devices`` devices (``pmap``), ``n / devices`` envs each, a key each.
+        """
+        local = n // devices
 
         def rollout(key, params):
-            keys = jax.random.split(key, n)
+            keys = jax.random.split(key, local)
             _, state = jax.vmap(env.reset_env, in_axes=(0, None))(keys, params)
 
             def body(carry, _):
                 key, state = carry
                 key, k_a, k_s = jax.random.split(key, 3)
-                act = jax.random.uniform(k_a, (n, 2), jnp.float64, -1.0, 1.0)
+                act = jax.random.uniform(k_a, (local, 2), jnp.float64, -1.0, 1.0)
                 _, state, reward, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-                    jax.random.split(k_s, n), state, act, params
+                    jax.random.split(k_s, local), state, act, params
                 )
                 return (key, state), reward.sum()
 
             _, total = jax.lax.scan(body, (key, state), None, length=steps)
             return total.sum()
 
-        return jax.jit(rollout)
+        if devices == 1:
+            return jax.jit(rollout), jax.random.key
+        return jax.pmap(rollout, in_axes=(0, None)), lambda s: jax.random.split(
+            jax.random.key(s), devices
+        )
 
     for n in envs:
-        rollout = rollout_of(n)
+        if n % devices:
+            raise SystemExit(f"--envs: {n} does not split over {devices} devices")
+        rollout, key_of = rollout_of(n)
         t0 = time.perf_counter()
-        compiled = rollout.lower(jax.random.key(0), params).compile()
+        compiled = rollout.lower(key_of(0), params).compile()
         compile_s = time.perf_counter() - t0
         rates = []
         for r in range(rounds):
             t0 = time.perf_counter()
-            jax.block_until_ready(compiled(jax.random.key(r + 1), params))
+            jax.block_until_ready(compiled(key_of(r + 1), params))
             rates.append(n * steps / (time.perf_counter() - t0))
         rows.append(
             {
@@ -115,7 +139,7 @@ def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[di
 def main() -> str | None:
     """Measure, print the table and return it; write ``bench/results/jax_env.json``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
+    ap.add_argument("--envs", type=int, nargs="+", default=[64, 1024, 8192])
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--all-cores", action="store_true", help="also measure on every core")
