@@ -767,7 +767,32 @@ def jax_slower(d: Data, cores) -> str:
     ]
     if not ratios:
         raise GenerateError(f"jax_env.json has no rows on {cores} cores")
-    return _range(ratios, ".0f")
+    return _range(ratios, ".1f")
+
+
+def jax_best(d: Data, backend: str, cores) -> str:
+    """``backend``'s best env-steps/s on ``cores`` over the env counts, and at how many envs."""
+    rows = [r for r in d.bench("jax_env.json")["rows"] if r["backend"] == backend]
+    rows = [r for r in rows if r["cores"] == int(cores)]
+    if not rows:
+        raise GenerateError(f"jax_env.json has no {backend} rows on {cores} cores")
+    best = max(rows, key=lambda r: r["steps_per_s"])
+    return f"{best['steps_per_s']:,.0f} env-steps/s at {best['envs']:,} envs"
+
+
+def jax_best_ratio(d: Data, cores) -> str:
+    """The twin's best env-steps/s on ``cores`` over the numba env's best there."""
+
+    def best(backend):
+        rows = d.bench("jax_env.json")["rows"]
+        rates = [
+            r["steps_per_s"] for r in rows if r["backend"] == backend and r["cores"] == int(cores)
+        ]
+        if not rates:
+            raise GenerateError(f"jax_env.json has no {backend} rows on {cores} cores")
+        return max(rates)
+
+    return f"{best('jax') / best('numba'):.2f}"
 
 
 def jax_agreement_table(d: Data, name: str = "jax_agreement.json") -> str:
@@ -957,6 +982,10 @@ FUNCTIONS = {
     "bwhen": lambda d, name: _when(d.bench(name)),
     # {{ jaxslower CORES }}: numba's env-steps/s over the JAX twin's on CORES (jax_env.json)
     "jaxslower": jax_slower,
+    # {{ jaxbest BACKEND CORES }}: a backend's best env-steps/s and its env count
+    "jaxbest": jax_best,
+    # {{ jaxbestratio CORES }}: the twin's best env-steps/s over numba's best, on CORES
+    "jaxbestratio": jax_best_ratio,
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),

@@ -100,9 +100,9 @@ def test_jax_speed_ratios_are_the_rows():
     for cores in {r[0] for r in rows}:
         ratios = [float(r[-1]) for r in rows if r[0] == cores]
         lo, hi = gen.jax_slower(d, cores).partition("-")[::2]
-        # the column has one decimal, the range none: within half a unit and its rounding
-        assert abs(min(ratios) - int(lo)) <= 0.55
-        assert abs(max(ratios) - int(hi or lo)) <= 0.55
+        # both have one decimal
+        assert min(ratios) == float(lo)
+        assert max(ratios) == float(hi or lo)
 
 
 def test_readme_table_is_the_snapshot():
