@@ -203,7 +203,7 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
     def body(cr, k):
         """One step (accepted or rejected) of one plant; the kernel's loop body."""
         t, h, yy, k_0, route, timer, h_aux, sn, cs, jn, samples, code, acc, rej, on = cr
-        n = len(yy)
+        n, dtype = len(yy), samples.dtype
         prm, inp = k["prm"], k["inp"]
         c = columns(prm)
         t_end, pc, t0 = k["t_end"], k["pc"], k["t0"]
@@ -225,13 +225,13 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
             sx, cx = _sincos_small(w_in * tau)
             ks.append(f(t + tau, yt, sn * cx + cs * sx, route))
         e = _combine([0.0] * n, ks, h, _E)
-        err = 0.0
+        sq = jnp.zeros((), dtype)
         for q in range(n):
             sc = atol + rtol * jnp.maximum(jnp.abs(yy[q]), jnp.abs(yt[q]))
-            err = err + (e[q] / sc) ** 2
-        err = jnp.sqrt(err / n)
+            sq = sq + (e[q] / sc) ** 2
+        err = jnp.sqrt(sq / n)
         err = jnp.where(jnp.isfinite(err), err, 1e10)
-        ok = err <= 1.0
+        ok = jnp.asarray(err <= 1.0)
         # rejected: shrink, or fail below hmin
         h_rej = h * jnp.maximum(0.1, 0.9 * err**-0.2)
         # accepted: the new point, its samples, the route, the next step
@@ -325,10 +325,10 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
 
     @one.def_vmap
     def batched(axis_size, in_batched, *args):
-        args = [
+        args = tuple(
             a if b else jnp.broadcast_to(a, (axis_size, *jnp.shape(a)))
             for a, b in zip(args, in_batched, strict=True)
-        ]
+        )
         y, aux, enabled = args[0], args[1], args[5]
         carry, consts = jax.vmap(init)(*args)
         carry = _cascade(jax.vmap(active), jax.vmap(body), carry, consts, depth)
