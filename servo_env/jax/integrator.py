@@ -180,7 +180,10 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
             jnp.sin(theta0),
             jnp.cos(theta0),
             zero,  # next sample
-            jnp.zeros((m, n), dtype),
+            # the samples as m n scalars, so that writing one is an elementwise select
+            # in the lanes (a one-hot write into an (m, n) array breaks XLA's fusion of
+            # the loop body into many small kernels)
+            tuple(jnp.zeros((), dtype) for _ in range(m * n)),
             jnp.full((), FAIL_OK, jnp.int32),
             zero,  # accepted
             zero,  # rejected
@@ -203,7 +206,7 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
     def body(cr, k):
         """One step (accepted or rejected) of one plant; the kernel's loop body."""
         t, h, yy, k_0, route, timer, h_aux, sn, cs, jn, samples, code, acc, rej, on = cr
-        n, dtype = len(yy), samples.dtype
+        n, dtype = len(yy), yy[0].dtype
         prm, inp = k["prm"], k["inp"]
         c = columns(prm)
         t_end, pc, t0 = k["t_end"], k["pc"], k["t0"]
@@ -243,7 +246,7 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
         # few sample times a step can reach (sample_slots), written by a one-hot select.
         covered = ok
         taken = jnp.zeros((), jnp.int32)
-        j_idx = jnp.arange(m)
+        samples = list(samples)
         for r in range(slots):
             j = jn + r
             ts = jnp.where(j == m - 1, t_end, t0 + (j + 1) * dt)
@@ -259,8 +262,10 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
             ]
             row[P1] = jnp.maximum(row[P1], pc)
             row[P2] = jnp.maximum(row[P2], pc)
-            hit = (j_idx == j) & covered
-            samples = jnp.where(hit[:, None], jnp.stack(row)[None, :], samples)
+            for jj in range(m):
+                hit = (j == jj) & covered
+                for q in range(n):
+                    samples[jj * n + q] = jnp.where(hit, row[q], samples[jj * n + q])
             taken = taken + covered.astype(jnp.int32)
         # the input's phase turns by w h: sin, cos at t_new, renormalised (the kernel's)
         sx, cx = _sincos_small(w_in * h)
@@ -297,7 +302,7 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
             pick(sn1 * fr, sn),
             pick(cs1 * fr, cs),
             pick(jn + taken, jn),
-            samples,
+            tuple(samples),
             code_new.astype(jnp.int32),
             acc + ok.astype(jnp.int32),
             rej + (~ok).astype(jnp.int32),
@@ -305,8 +310,9 @@ def _program(duration, m, rtol, atol, hmax, switching, max_steps, depth):
         )
 
     def finish(cr, y, aux, enabled):
-        _, _, y_t, _, route, timer, h_aux, _, _, jn, samples, code, acc, rej, _ = cr
+        _, _, y_t, _, route, timer, h_aux, _, _, jn, flat, code, acc, rej, _ = cr
         y_new = jnp.stack(y_t)
+        samples = jnp.stack(flat).reshape(m, len(y_t))
         code = jnp.where((code == FAIL_OK) & (jn < m) & enabled, FAIL_STEP, code)
         code = jnp.where(
             (code == FAIL_OK) & ~jnp.all(jnp.isfinite(y_new)), FAIL_NONFINITE, code
