@@ -443,9 +443,14 @@ class ServoTuning:
 
     @partial(jax.jit, static_argnums=(0,))
     def step(self, key: jax.Array, state: EnvState, action, params: EnvParams):
-        """Gymnax's auto-resetting step: ``step_env``, then ``reset_env`` where ``done``."""
+        """Gymnax's auto-resetting step: ``step_env``, then ``reset_env`` where ``done``.
+
+        ``info["final_obs"]`` is ``step_env``'s observation, the episode's last where
+        ``done`` (Gymnasium's vector envs' name): a learner bootstraps a truncated
+        episode's value from it, as SB3 does from ``terminal_observation``.
+        """
         k_step, k_reset = jax.random.split(key)
         obs_s, st_s, reward, done, info = self.step_env(k_step, state, action, params)
         obs_r, st_r = self._reset_where(k_reset, params, done)
         st = jax.tree_util.tree_map(lambda r, s: jnp.where(done, r, s), st_r, st_s)
-        return jnp.where(done, obs_r, obs_s), st, reward, done, info
+        return jnp.where(done, obs_r, obs_s), st, reward, done, {**info, "final_obs": obs_s}
