@@ -7,8 +7,9 @@ Default settings (0.1-s steps, 16 samples, reward included, random scenarios and
 uniformly random actions, episodes of 200 steps reset as they end), float64:
 
 * ``jax``: ``servo_env.jax.make``, ``N`` envs ``vmap``-ped, ``--steps`` steps of the
-  auto-resetting ``env.step`` in one ``lax.scan`` (the actions drawn inside it), one
-  compiled call; env-steps/s of that call, compile time apart;
+  auto-resetting ``env.step`` in one ``lax.scan`` (the actions drawn inside it, the
+  rewards and observations summed out of it), one compiled call; env-steps/s of that
+  call, compile time apart;
 * ``numba``: ``gymnasium.make_vec("servo_env/ServoTuning-v1", num_envs=N)``, the same
   number of steps, actions from numpy; env-steps/s.
 
@@ -76,10 +77,12 @@ def measure(envs: list[int], steps: int, rounds: int, one_core: bool) -> list[di
                 key, state = carry
                 key, k_a, k_s = jax.random.split(key, 3)
                 act = jax.random.uniform(k_a, (local, 2), jnp.float64, -1.0, 1.0)
-                _, state, reward, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+                obs, state, reward, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
                     jax.random.split(k_s, local), state, act, params
                 )
-                return (key, state), reward.sum()
+                # The observation is returned too: a program that drops it lets XLA drop
+                # the samples' computation, which a learner cannot do without.
+                return (key, state), reward.sum() + obs.sum()
 
             _, total = jax.lax.scan(body, (key, state), None, length=steps)
             return total.sum()
