@@ -11,7 +11,9 @@ definition, not run; ``fixed``, ``zone-table``, ``zone-adaptive``, ``zone-mpc``,
 ``ppo`` or ``student-mpc`` stands for its five seeds, ``NAME.s1`` to ``NAME.s5``),
 ``ALGO:PATH``
 for a saved SB3 model (``ppo``, ``sac``, ``recurrentppo``) of a run folder
-(``agents/runs/model_set.py``; rl-zoo3's runs too), and
+(``agents/runs/model_set.py``; rl-zoo3's runs too), ``offline:FILE`` for an offline
+tuner (``agents.learning.offline``), ``jax:FILE`` for a policy trained by
+``agents.learning.jax_ppo`` (its ``policy.npz``, run in numpy), and
 ``NAME=POLICY`` to label any of these (``NAME=PATH`` takes the algorithm from the run), so
 that two runs of one algorithm get two rows.  A saved model runs in the env options it was
 trained with, under its run's frame stack and ``VecNormalize`` statistics (those saved with
@@ -64,6 +66,7 @@ from servo_env.common.fileio import remove_dead_temporaries
 from servo_env.envs.interface import INFO_CONDITION, info_conditions
 
 if TYPE_CHECKING:
+    from agents.learning.jax_policy import JaxPolicy
     from agents.learning.offline import OfflinePolicy
     from agents.learning.rl import LearnedPolicy
 
@@ -92,7 +95,7 @@ class Spec:
     kind: str  # a baseline's name, or "learned"
     algo: str | None = None
     path: Path | None = None
-    policy: LearnedPolicy | OfflinePolicy | None = None  # the saved one, loaded at the door
+    policy: LearnedPolicy | OfflinePolicy | JaxPolicy | None = None  # loaded at the door
     env_kwargs: dict = field(default_factory=dict)
 
     def saved_path(self) -> Path:
@@ -142,15 +145,16 @@ def parse_spec(item: str) -> Spec:
     if rest in BASELINES:
         return Spec(label or rest, rest)
     algo, colon, path = rest.partition(":")
-    if colon and algo == "offline" and path:
-        return Spec(label or "offline", "offline", None, find_path(path))
+    if colon and algo in ("offline", "jax") and path:
+        return Spec(label or algo, algo, None, find_path(path))
     if colon and algo in ALGOS and path:
         return Spec(label or algo, "learned", algo, find_path(path))
     if label and rest and not colon:
         return Spec(label, "learned", None, find_path(rest))
     raise ValueError(
         f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
-        f"ALGO in {ALGOS}, offline:FILE (agents.learning.offline), or NAME=POLICY / NAME=PATH"
+        f"ALGO in {ALGOS}, offline:FILE (agents.learning.offline), jax:FILE "
+        "(agents.learning.jax_ppo), or NAME=POLICY / NAME=PATH"
     )
 
 
@@ -169,6 +173,10 @@ def make_policy(spec, venv):
         if spec.policy is None:
             spec.policy = OfflinePolicy.load(spec.path)
         return OfflinePolicy(spec.policy.saved, spec.path)  # a fresh frame stack per run
+    if spec.kind == "jax":
+        from agents.learning.jax_policy import JaxPolicy
+
+        return JaxPolicy.load(spec.path)  # a fresh frame stack per run
     return learned_policy(spec)
 
 
@@ -450,6 +458,15 @@ def _door(args, ap):
                 make_policy(sp, None)
             except ValueError as e:
                 ap.error(f"--policies: {sp.label}: {e}")
+        if sp.kind == "jax":
+            if not sp.saved_path().is_file():
+                ap.error(f"--policies: {sp.label}: no jax_ppo policy at {sp.path}")
+            try:
+                saved = make_policy(sp, None)
+            except ValueError as e:
+                ap.error(f"--policies: {sp.label}: {e}")
+            sp.policy, sp.env_kwargs = saved, {**saved.env_kwargs, **args.env_kwargs}
+            continue
         if sp.kind != "learned":
             sp.env_kwargs = dict(args.env_kwargs)
             continue
@@ -474,7 +491,7 @@ def _door(args, ap):
                 learned_policy(sp).wrap(make_eval_env(scen[:1], args.horizon, sp.env_kwargs))
             except Exception as e:
                 ap.error(f"--policies: {sp.label}: its run's wrappers do not fit the env: {e}")
-        if sp.kind == "offline":
+        if sp.kind in ("offline", "jax"):
             width = make_eval_env(scen[:1], args.horizon, sp.env_kwargs).observation_space.shape
             try:
                 make_policy(sp, None).check_frame(int(width[-1]))

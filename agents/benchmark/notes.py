@@ -86,6 +86,13 @@ def spec_notes(specs) -> list[str]:
                 f"{sv.get('dataset', '?')} ({sv['episodes']} episodes, {sv['steps']} "
                 f"minibatches, {sv['seconds']} s)"
             )
+        if sp.kind == "jax":
+            meta = sp.policy.meta
+            notes.append(
+                f"{sp.label}: jax_ppo {sp.path}, seed {meta.get('seed', '?')}, "
+                f"{meta.get('timesteps', '?')} steps, env options "
+                f"{json.dumps(sp.env_kwargs, sort_keys=True)}"
+            )
         if sp.kind == "learned":
             notes.append(
                 f"{sp.label}: {sp.policy.algo} {sp.path}, env options "
