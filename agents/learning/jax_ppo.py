@@ -40,6 +40,7 @@ import argparse
 import inspect
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -319,6 +320,7 @@ def main(argv=None) -> int:
             **{k: float(m[k][n_real - 1]) for k in ("pg_loss", "value_loss", "approx_kl")},
             "clip_fraction": float(m["clip_fraction"][n_real - 1]),
             "learning_rate": float(m["learning_rate"][n_real - 1]),
+            "load_1min": os.getloadavg()[0],  # the machine's, for the wall times' context
         }
         if not all(math.isfinite(v) for v in row.values()):
             raise FloatingPointError(f"a non-finite training figure at {steps} steps: {row}")
