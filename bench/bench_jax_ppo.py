@@ -2,7 +2,10 @@
 
     OMP_NUM_THREADS=1 XLA_FLAGS=--xla_force_host_platform_device_count=1 taskset -c 1 \\
         .venv/bin/python -m agents.learning.jax_ppo --seed 1 --out runs/jax_ppo_s1 --no-progress
-    .venv/bin/python bench/bench_jax_ppo.py --run runs/jax_ppo_s1 [--sb3 agents/data/ppo/s1]
+    .venv/bin/python -m agents.benchmark.evaluate --no-figures --out runs/jax_ppo_eval \
+        --policies jax-ppo.s1=jax:runs/jax_ppo_s1/policy.npz,ppo.s1=ppo:agents/data/ppo/s1/model.zip
+    .venv/bin/python bench/bench_jax_ppo.py --run runs/jax_ppo_s1 [--sb3 agents/data/ppo/s1] \
+        [--eval runs/jax_ppo_eval]
 
 Reads a finished ``jax_ppo`` run (``train_stats.json``, ``validation.json``: each
 validation's steps and wall time since the start, compile included) and SB3's shipped run
@@ -14,7 +17,9 @@ validations from ``FROM`` steps on; the last return of each of SB3's shipped see
 (``SB3/../s*``).  Both validate the same way (``servo-train``'s 16
 validation scenarios, the numba env, deterministic actions).
 
-Writes a markdown table to stdout and ``bench/results/jax_ppo.json``.
+``--eval DIR``: an ``evaluate.py`` output of both policies on the test scenarios, whose
+``all`` rows are kept beside.  Writes a markdown table to stdout and
+``bench/results/jax_ppo.json``.
 """
 
 from __future__ import annotations
@@ -95,6 +100,20 @@ def summarise(run: Path, sb3: Path) -> dict:
     return out
 
 
+def test_rows(path: Path) -> dict:
+    """``results.csv``'s ``all`` rows by policy: episodes, reward, time in zone, margin."""
+    import csv
+
+    keys = ("episodes", "episode_reward", "episode_reward_ci95", "time_in_zone_pct")
+    keys += ("time_in_zone_pct_ci95", "zone_margin_db", "zone_margin_db_ci95")
+    with path.open(newline="") as f:
+        return {
+            r["policy"]: {k: float(r[k]) for k in keys}
+            for r in csv.DictReader(f)
+            if r["group"] == "all"
+        }
+
+
 def table(doc: dict) -> str:
     """The markdown table of :func:`summarise`'s figures."""
 
@@ -126,6 +145,12 @@ def main(argv=None) -> int:
     ap.add_argument("--run", required=True, type=Path, help="a finished jax_ppo run folder")
     ap.add_argument("--sb3", default=Path("agents/data/ppo/s1"), type=Path)
     ap.add_argument("--conditions", default=None, help="how the run was made, kept verbatim")
+    ap.add_argument(
+        "--eval",
+        type=Path,
+        default=None,
+        help="an evaluate.py --out of the two policies on the test scenarios: its 'all' rows",
+    )
     args = ap.parse_args(argv)
     for folder, names in ((args.run, ("train_stats.json", "validation.json")),
                           (args.sb3, ("train_stats.json", "evaluations.npz"))):  # fmt: skip
@@ -135,6 +160,8 @@ def main(argv=None) -> int:
     doc = summarise(args.run, args.sb3)
     if args.conditions:
         doc["conditions"] = args.conditions
+    if args.eval:
+        doc["test"] = test_rows(args.eval / "results.csv")
     print(table(doc))
     print(f"wrote {write_result('jax_ppo', doc)}")
     return 0

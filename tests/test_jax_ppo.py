@@ -204,3 +204,17 @@ def test_short_training_runs_and_evaluates(tmp_path, request, monkeypatch):
 def spec_arg(run) -> str:
     """The ``--policies`` item of the run's last policy."""
     return f"mine=jax:{run / 'policy.npz'}"
+
+
+def test_evaluate_refuses_a_file_that_is_not_a_policy(tmp_path, capsys):
+    """``jax:FILE`` of a missing or foreign file: exit 2 with the reason, no ``--out``."""
+    from agents.benchmark import evaluate
+
+    junk = tmp_path / "junk.npz"
+    np.savez(junk, x=np.zeros(3))
+    for path, why in ((tmp_path / "none.npz", "no jax_ppo policy at"), (junk, "not a jax_ppo")):
+        with pytest.raises(SystemExit) as e:
+            evaluate.main(["--policies", f"j=jax:{path}", "--out", str(tmp_path / "o")])
+        assert e.value.code == 2
+        assert why in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
