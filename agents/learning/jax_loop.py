@@ -1,6 +1,6 @@
 """The compiled loop of ``agents.learning.jax_ppo``: rollout, GAE and PPO updates in one ``jit``.
 
-:class:`Trainer` holds, for one :class:`~agents.learning.jax_ppo.PPOConfig`, env and chunk
+:class:`Trainer` holds, for one :class:`~agents.learning.jax_config.PPOConfig`, env and chunk
 length, two compiled functions: ``init(key)``, the :class:`Runner` (network, optimiser,
 ``n_envs`` twins reset, their frame stacks, the normaliser), and ``run_chunk(runner)``,
 ``chunk`` updates in one ``lax.scan``.  An update is a ``lax.scan`` of ``n_steps``
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 if TYPE_CHECKING:
-    from agents.learning.jax_ppo import PPOConfig
+    from agents.learning.jax_config import PPOConfig
 
 ADAM_EPS = 1e-5  # SB3's ActorCriticPolicy sets it for Adam in its constructor's body
 
