@@ -37,7 +37,7 @@ from agents.baselines.input_fit import SineFit
 from agents.baselines.tracking import GRID
 from servo_env.model.integrator import PlantState, simulate
 from servo_env.model.oil import params_at_temperature
-from servo_env.model.packing import PHI, pack_params
+from servo_env.model.packing import P_PR, P_X0, PHI, pack_params
 from servo_env.model.params import PlantParams
 from servo_env.model.signals import KINDS, command_batch, pack_input
 
@@ -111,9 +111,17 @@ class StepModel:
         pp = params_at_temperature(est["temperature"], self.params.replace(t_l=t_l))
         u_now = np.asarray(sig["u"], float)
         x_now, p_now = acts.x0(u_now[:, 0]), acts.p_r(u_now[:, 1])
+        env_rows = pack_params(
+            n,
+            pp,
+            config="new",
+            x0=x_now,
+            p_r=p_now,
+            eps=cfg.eps,
+            cavitation=bool(cfg.cavitation),
+        )
         # the spool at the interval's end, through the model's lag of the loop's current
-        rows = {"config": "new", "x0": np.repeat(x_now, m), "p_r": np.repeat(p_now, m)}
-        prm_w = pack_params(n * m, _repeat(pp, m), eps=cfg.eps, **rows)
+        prm_w = np.repeat(env_rows, m, axis=0)  # row b m + j: env b's sample j
         cmd = np.asarray(sig["cmd"], float)
         inp_w = pack_input(n * m, kind="const", v_off=cmd.reshape(-1), v_amp=0.0)
         buf = tuple(np.asarray(sig[k], float) for k in ("phi", "p1", "p2", "cmd"))
@@ -125,15 +133,8 @@ class StepModel:
         u_c = np.repeat(cands, n, axis=0)
         x_c, p_c = acts.x0(u_c[:, 0]), acts.p_r(u_c[:, 1])
         sag = acts.sag_factor(np.tile(est["v_amp"], k))
-        prm = pack_params(
-            n * k,
-            _tile(pp, k),
-            config="new",
-            x0=x_c,
-            p_r=p_c * sag,
-            eps=cfg.eps,
-            cavitation=bool(cfg.cavitation),
-        )
+        prm = np.tile(env_rows, (k, 1))  # row c n + b: candidate c on env b
+        prm[:, P_X0], prm[:, P_PR] = x_c, p_c * sag
         inp = np.tile(self._forecast(cmd), (k, 1))
         st = PlantState(np.tile(y0, (k, 1)))  # the route from the spool, no step size hint
         samples = simulate(st, prm, inp, interface.dt_star, m, rtol=cfg.rtol, atol=cfg.atol)
@@ -184,16 +185,3 @@ def square_fit(y: np.ndarray, valid: np.ndarray, h: float) -> dict:
 
 EDGE_MIN = 0.01  # a window's range below which there is no square wave to see
 EDGE_AGREE = 0.1  # edge spacings within 10 % of their median: one square wave
-
-
-def _repeat(pp: PlantParams, m: int) -> PlantParams:
-    """``pp``'s per-env fields, each repeated ``m`` times (one row per sample)."""
-    return pp.replace(**{f: np.repeat(np.asarray(getattr(pp, f), float), m) for f in FIELDS})
-
-
-def _tile(pp: PlantParams, k: int) -> PlantParams:
-    """``pp``'s per-env fields tiled ``k`` times (one row per candidate and env)."""
-    return pp.replace(**{f: np.tile(np.asarray(getattr(pp, f), float), k) for f in FIELDS})
-
-
-FIELDS = ("gamma", "c_im", "c_em", "t_l")  # what the oil and the load move per env

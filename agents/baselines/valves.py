@@ -54,7 +54,7 @@ from scipy.integrate import cumulative_simpson
 from servo_env.envs.interface import ActionMap, ObservationLayout
 from servo_env.model.equations import rhs_batch
 from servo_env.model.oil import params_at_temperature
-from servo_env.model.packing import P2, pack_params
+from servo_env.model.packing import P2, P_PR, P_X0, pack_params
 from servo_env.model.params import PlantParams
 from servo_env.model.signals import pack_input
 
@@ -101,19 +101,27 @@ class ValveIdentifier:
         self.info[mask] = self.prior * np.eye(2)
         self._last[mask] = np.nan
 
-    def _rates(self, y, x0, p_eff, temperature, k) -> np.ndarray:
-        """``dp2/dt*`` ``(n, m + 1)`` at samples ``y`` ``(n, m + 1, 4)`` for factors ``k``."""
+    def _rows(self, y, x0, temperature):
+        """Parameter and input rows ``(n (m + 1), .)`` of the samples ``y``, dials unset."""
         n, w = y.shape[:2]
         pp = params_at_temperature(np.repeat(temperature, w), self.params)
-        prm = pack_params(
-            n * w,
-            pp,
-            config="new",
-            x0=np.repeat(x0 * k[:, 0], w),
-            p_r=np.repeat(np.clip(p_eff * k[:, 1], 0.0, 0.999), w),
-        )
+        prm = pack_params(n * w, pp, config="new", x0=np.repeat(x0, w), p_r=0.0)
+        inp = pack_input(n * w, kind="const", v_off=y[..., 0].reshape(-1), v_amp=0.0)
+        return prm, inp
+
+    @staticmethod
+    def _rates(rows, y, x0, p_eff, k) -> np.ndarray:
+        """``dp2/dt*`` ``(n, m + 1)`` at samples ``y`` ``(n, m + 1, 4)`` for factors ``k``.
+
+        ``rows`` are :meth:`_rows`'s; the valves' openings ``x0 k_x`` and ``p_eff k_p`` are
+        written into a copy of the parameter rows.
+        """
+        n, w = y.shape[:2]
+        prm, inp = rows
+        prm = prm.copy()
+        prm[:, P_X0] = np.repeat(x0 * k[:, 0], w)
+        prm[:, P_PR] = np.repeat(np.clip(p_eff * k[:, 1], 0.0, 0.999), w)
         flat = y.reshape(-1, 4)
-        inp = pack_input(n * w, kind="const", v_off=flat[:, 0], v_amp=0.0)
         return rhs_batch(np.zeros(n * w), flat, prm, inp, np.ones(n * w))[:, P2].reshape(n, w)
 
     def update(self, obs: np.ndarray, temperature, v_amp) -> np.ndarray:
@@ -152,8 +160,10 @@ class ValveIdentifier:
         temperature = np.asarray(temperature, float)
         k, it = self.k, self.k.copy()
 
+        rows = self._rows(y, x0, temperature)
+
         def residual(kk):
-            r = self._rates(y, x0, p_eff, temperature, kk)
+            r = self._rates(rows, y, x0, p_eff, kk)
             return y[:, 1:, 2] - y[:, :1, 2] - cumulative_simpson(r, dx=self.h, axis=1)
 
         for _ in range(ITERATIONS):
