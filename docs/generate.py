@@ -988,30 +988,25 @@ def spread_cost_table(d: Data) -> str:
     Mean episode reward and gap closed to the planner in each setting (the same 48
     episodes and seeds), and the reward lost.
     """
+
+    def gap(p, setting):
+        return "1 (bound)" if p == PLANNER else gap_value(d, p, "all", "gap", setting)
+
     rows = []
     for r in d.summary["spread"]:
         p = r["policy"]
         if r["group"] != "all" or p == REFERENCE:
             continue
+        row = [policy_name(p), "", fmt(r["episode_reward"], ".2f"), "", "", gap(p, "spread")]
         try:
             real = d.row(p, "all", "realistic")
-        except GenerateError:
-            real = None
-        cells = [float(real["episode_reward"]), float(r["episode_reward"])] if real else None
-        rows.append(
-            [
-                policy_name(p),
-                fmt(real["episode_reward"], ".2f") if real else "",
-                fmt(r["episode_reward"], ".2f"),
-                format(cells[1] - cells[0], "+.2f") if cells else "",
-                ""
-                if real is None
-                else "1 (bound)"
-                if p == PLANNER
-                else gap_value(d, p, "all", "gap", "realistic"),
-                "1 (bound)" if p == PLANNER else gap_value(d, p, "all", "gap", "spread"),
-            ]
-        )
+        except GenerateError:  # a tuner of the spread setting only
+            rows.append(row)
+            continue
+        change = float(r["episode_reward"]) - float(real["episode_reward"])
+        row[1], row[3] = fmt(real["episode_reward"], ".2f"), format(change, "+.2f")
+        row[4] = gap(p, "realistic")
+        rows.append(row)
     head = [
         "tuner",
         "reward, realistic",
@@ -1276,9 +1271,13 @@ tuner, each named once in the registry (`agents/common/registry.py`).
 ## Quickstart: reproduce the benchmark, run the tests
 
 ```bash
-make run    # {_loop_time(loops, "run")}: every table and figure into report/
-make test   # {_loop_time(loops, "test")}: ruff, import-linter, mypy, tests, docs build
-```"""
+make run
+make test
+```
+
+`make run` writes every table and figure into `report/` ({_loop_time(loops, "run")});
+`make test` runs ruff, import-linter, mypy, the tests and the docs build
+({_loop_time(loops, "test")}). CI runs `make test` on a fresh clone."""
 
 
 def readme_text(d: Data, current: str) -> str:
