@@ -37,6 +37,7 @@ from pathlib import Path
 
 from agents.benchmark.markdown import find_row, md_tables
 from agents.common import metrics
+from servo_env import ENV_ID, TRACKING_ID
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -901,7 +902,7 @@ def speed_spread_table(d: Data) -> str:
     return md_table(head, rows, "lrrrr")
 
 
-ENV_IDS = {"tuning": "servo_env/ServoTuning-v1", "tracking": "servo_env/ServoTracking-v0"}
+ENV_IDS = {"tuning": ENV_ID, "tracking": TRACKING_ID}  # bench_spread.py's keys
 
 
 TABLES = {
