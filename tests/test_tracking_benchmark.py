@@ -1,6 +1,7 @@
 """The tracking benchmark: paired episodes, the report's files, the baselines' tunings."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -82,6 +83,7 @@ def test_report_files(tmp_path):
         "settling-table",
         "step-model",
         "step-oracle",
+        "track-planner",
         "held-hindsight",
     }
     assert len(rows) == 3 * len(names)
@@ -89,10 +91,13 @@ def test_report_files(tmp_path):
     ret = {(r["tuner"], r["episode"]): float(r["return"]) for r in rows}
     for i in "012":  # hindsight holds, per episode, the grid's best: best-fixed is a cell
         assert ret["held-hindsight", i] >= ret["best-fixed", i]
+        assert ret["track-planner", i] >= ret["step-oracle", i]  # its branch 0 is the oracle
     res = {r["tuner"]: r for r in csv.DictReader((tmp_path / "results.csv").open())}
     assert float(res["best-fixed"]["gap_closed"]) == pytest.approx(0.0, abs=1e-12)
-    assert float(res["step-oracle"]["gap_closed"]) == pytest.approx(1.0)
-    assert list(res)[-2:] == ["step-oracle", "held-hindsight"]
+    assert float(res["track-planner"]["gap_closed"]) == pytest.approx(1.0)
+    assert float(res["step-oracle"]["gap_closed"]) <= 1.0
+    assert list(res)[-3:] == ["step-oracle", "track-planner", "held-hindsight"]
+    assert json.loads((tmp_path / "bound.json").read_text())["step-model"]["of"] == 3
     md = (tmp_path / "results.md").read_text()
     assert "Wilcoxon" in md
     assert "gap closed" in md

@@ -7,20 +7,23 @@ the rig's (``servo_env.envs.spread``: valves that are not their dials).  Per epi
 (sum of the measured-error reward), the mean normalised tracking error measured and
 true.  The tuners: the conventional loop, ``fixed``, ``best-fixed``, the settling
 tables (``agents.baselines.tracking``), every ``--learned`` policy (default: the five
-shipped PPO seeds, pooled as one tuner ``ppo-tracking``), and two yardsticks: ``step-oracle``
-(each step the grid tuning of best next-interval reward, simulated from the true
-state: clairvoyant one step ahead) and ``held-hindsight`` (per episode, the best
-return of any held tuning of the grid on that very episode; a time-varying tuner may
-beat it).
+shipped PPO seeds, pooled as one tuner ``ppo-tracking``), and three yardsticks:
+``track-planner``, the bound (``agents.baselines.track_planner``: a beam search over
+the whole episode from the true state), ``step-oracle`` (each step the grid tuning of
+best next-interval reward, simulated from the true state: clairvoyant one step ahead;
+the planner's branch 0) and ``held-hindsight`` (per episode, the best return of any
+held tuning of the grid on that very episode; a time-varying tuner may beat it).
 
 Reported: per tuner the IQM and mean of the return with 95 % stratified-bootstrap
 intervals (rliable, ``agents.benchmark.stats.aggregate``; a pooled learned tuner is
-``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_step-oracle -
-R_best-fixed)`` of the mean returns; and paired comparisons on the same episodes
+``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_track-planner -
+R_best-fixed)`` of the mean returns; paired comparisons on the same episodes
 against the conventional loop, ``best-fixed``, ``step-model`` (the best model-based tuner) and
 ``step-oracle`` (mean difference with a 95 %
-bootstrap interval, Wilcoxon signed-rank p, probability of improvement).  Writes
-``episodes.csv``, ``results.csv``, ``results.md``, ``pairs.json``, ``returns.png`` and
+bootstrap interval, Wilcoxon signed-rank p, probability of improvement); and the
+bound's check, every episode (of every seed) on which a tuner of the new circuit
+beats ``track-planner``.  Writes ``episodes.csv``, ``results.csv``, ``results.md``,
+``pairs.json``, ``bound.json``, ``returns.png`` and
 (when the learned runs kept their TensorBoard events) ``validation.png``, their
 validation return over training beside best-fixed's, into ``--out`` (``--no-figures``:
 the tables alone).  ``--episodes N`` runs the first ``N``: each episode's rows are those of
@@ -49,15 +52,34 @@ from agents.common.tracking_episodes import (
 from servo_env.common.fileio import atomic_write_text
 
 SEED0 = TEST_SEED0
-# The five shipped seeds (agents/data/ppo_tracking/, docs/closed_loop.md): each run's
-# model of best validation return.
-LEARNED = ",".join(
-    f"ppo-tracking.s{k}={path}"
-    for k, path in enumerate(registry.spec("ppo-tracking", registry.TRACKING).runs, 1)
-)
+
+
+def shipped_learned(setting: str = "ideal") -> str:
+    """``--learned``'s default: the shipped seeds of each learned tuner run in ``setting``.
+
+    ``ppo-tracking`` (agents/data/ppo_tracking/, docs/closed_loop.md) everywhere;
+    ``ppo-tracking-spread``, trained across the plant spread, where the spread is on.
+    Each run's model of best validation return.
+    """
+    names = [
+        n
+        for n in registry.names(registry.TRACKING, learned=True)
+        if registry.spec(n, registry.TRACKING).setting in ("ideal", setting)
+    ]
+    return ",".join(
+        f"{n}.s{k}={path}"
+        for n in names
+        for k, path in enumerate(registry.spec(n, registry.TRACKING).runs, 1)
+    )
+
+
+LEARNED = shipped_learned()
 YARDSTICK = "step-oracle"
+PLANNER = "track-planner"
 HINDSIGHT = "held-hindsight"
-PRIVILEGED = (YARDSTICK, HINDSIGHT)
+PRIVILEGED = (PLANNER, YARDSTICK, HINDSIGHT)
+# Not a tuning of the new circuit, so not bounded by the planner of its tunings.
+OTHER_PLANT = "conventional"
 
 
 def run(tuner, episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
@@ -111,9 +133,9 @@ def hindsight(episodes: int, env_kwargs: dict) -> dict[str, np.ndarray]:
 
 
 def gap_closed(res: dict) -> dict[str, float]:
-    """``(R - R_best-fixed) / (R_step-oracle - R_best-fixed)`` of the mean returns, per tuner."""
+    """``(R - R_best-fixed) / (R_track-planner - R_best-fixed)`` of the mean returns, per tuner."""
     lo = float(np.mean(res["best-fixed"]["return"]))
-    hi = float(np.mean(res[YARDSTICK]["return"]))
+    hi = float(np.mean(res[PLANNER]["return"]))
     return {k: (float(np.mean(v["return"])) - lo) / (hi - lo) for k, v in res.items()}
 
 
@@ -129,10 +151,12 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
         "`-mean|v_i - phi_meas| / 0.01 - 0.1 travel` (higher is better; -1 a step is a mean "
         "error of 1 % of full speed).  **error**: the episode's mean of "
         "`mean|v_i - phi| / 0.01`, measured (the tachometer through the sensor model) and "
-        "true.  **gap closed**: `(R - R_best-fixed) / (R_step-oracle - R_best-fixed)` "
+        "true.  **gap closed**: `(R - R_best-fixed) / (R_track-planner - R_best-fixed)` "
         "of the mean returns.  IQM: interquartile mean; intervals: 95 % stratified "
         "bootstrap, over seeds x episodes for a learned tuner.  "
-        "Yardsticks, not tuners: `step-oracle` simulates every grid tuning over the "
+        "Yardsticks, not tuners: `track-planner`, the bound, plans the whole episode "
+        "from the true state by a beam search over the grid's tunings; `step-oracle` "
+        "simulates every grid tuning over the "
         "coming interval from the true state and applies the best (clairvoyant one "
         "step ahead); `held-hindsight` takes, per episode, the grid's best held tuning "
         "on that episode.",
@@ -166,7 +190,40 @@ def markdown(res: dict, stats: dict, pairs: dict, setting: str, n: int) -> str:
             f"{p['p_wilcoxon']:.2g} | {p['prob_improvement']:.2f} | "
             f"{p['wins']}/{p['ties']}/{p['losses']} |"
         )
+    lines += ["", "## The bound", "", f"On these episodes, {bound_note(bound_check(res))}."]
     return "\n".join(lines) + "\n"
+
+
+def bound_check(res: dict) -> dict[str, dict]:
+    """Per tuner of the new circuit, the episodes (of any seed) on which it beats the planner.
+
+    ``{tuner: {"episodes": k, "of": n, "max_by": m}}``, ``m`` the largest margin over
+    the planner's return (negative when it never beats it).
+    """
+    plan = np.asarray(res[PLANNER]["return"])
+    out = {}
+    for k, v in res.items():
+        if k in PRIVILEGED or k == OTHER_PLANT:
+            continue
+        by = np.atleast_2d(v["return"]) - plan
+        out[k] = {"episodes": int((by > 0).sum()), "of": int(by.size), "max_by": float(by.max())}
+    return out
+
+
+def bound_note(check: dict) -> str:
+    """A clause: which tuners beat ``track-planner`` on how many episodes, and by how much."""
+    beaten = {k: c for k, c in check.items() if c["episodes"]}
+    if not beaten:
+        closest = max(c["max_by"] for c in check.values())
+        return (
+            f"no tuner of the new circuit beats `{PLANNER}` on any episode (the closest "
+            f"comes within {-closest:.2f} of it)"
+        )
+    return ", ".join(
+        f"`{k}` beats `{PLANNER}` on {c['episodes']} of {c['of']} episodes (by up to "
+        f"{c['max_by']:.2f})"
+        for k, c in beaten.items()
+    )
 
 
 def plot_returns(res: dict, path: Path, setting: str) -> None:
@@ -298,11 +355,14 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true", help="write the tables and no figure")
     ap.add_argument(
         "--learned",
-        default=LEARNED,
+        default=None,
         help="NAME=PATH,... of ServoTracking PPO models (NAME.sK pools seeds into NAME); "
-        "'' for none (default: the five shipped seeds)",
+        "'' for none (default: the five shipped seeds of ppo-tracking, and of "
+        "ppo-tracking-spread with a plant spread)",
     )
     args = ap.parse_args(argv)
+    if args.learned is None:
+        args.learned = shipped_learned("ideal" if args.plant_spread == "none" else "spread")
     if not 2 <= args.episodes <= 4096:
         ap.error(f"--episodes must be in [2, 4096]; got {args.episodes}")
     for item in filter(None, args.learned.split(",")):
@@ -348,6 +408,7 @@ def main(argv=None) -> int:
     atomic_write_text(
         out / "pairs.json", json.dumps({f"{a} vs {b}": p for (a, b), p in pairs.items()}, indent=1)
     )
+    atomic_write_text(out / "bound.json", json.dumps(bound_check(res), indent=1))
     if not args.no_figures:
         plot_returns(res, out / "returns.png", setting)
         plot_validation(args.learned, best_val, out / "validation.png")

@@ -1,0 +1,140 @@
+"""``track-planner``: the clairvoyant planning bound of servo_env/ServoTracking-v0.
+
+A yardstick, not a tuner, as ``zone-planner`` is for ServoTuning.  On an episode's
+first step it copies each environment's exact state from the env's core into
+:data:`BEAM` branches of a private core (``servo_env.envs.branching``) and plans the
+whole episode there by beam search over the held tunings of
+``agents.baselines.tracking.GRID``:
+
+* each step, every branch previews every tuning over the coming interval
+  (``TrackingCore.preview``: the env's reward on the true speed, the next interval's
+  reference, load and oil known);
+* branch 0 follows ``step-oracle``'s rule (its own best previewed tuning), and the
+  other ``BEAM - 1`` branches are the ``(branch, tuning)`` pairs of highest return so
+  far ``R_k + r_next`` among the rest; the branches are then gathered to their parents
+  and stepped, and each ``R_k`` grows by the reward its step earned;
+* at the horizon the branch of highest ``R`` is the plan;
+* the plan is then refined: each pass of :data:`REFINE` is a beam over the plan's own
+  set-points moved by ``-h``, 0 or ``+h`` (action units) on each axis, whose branch 0
+  follows the plan (so no pass lowers its return), ``h`` halving from pass to pass.
+
+The tuner then replays the plan.  The branches are copies of the env's own episode,
+its sensor noise's generator included, so a branch's ``R`` is the env's reward on the
+measured speed and the replay earns exactly what was planned
+(``tests/test_track_planner.py``); the first pass's branch 0 is ``step-oracle``'s own
+episode, bit for bit, so the plan is never below it.  The benchmark reports every
+episode on which a tuner of the new circuit beats it (a violation of the bound); the
+conventional circuit is another plant, not a tuning, and is not bounded by it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.baselines.tracking import GRID
+from servo_env.envs.branching import copy_envs, gather
+
+# Branches per episode, and the refinement passes' offsets in action units (each pass
+# halves them).  Measured on the test episodes (bench/bench_track_bound.py): more
+# branches over the grid alone, or refinement from 0.1, left episodes on which a held
+# tuning off the grid (settling-table's) beats the plan by up to 5.1; a first pass of
+# 0.2 reaches it from the grid's neighbours.
+BEAM = 4
+REFINE = (0.2, 0.1, 0.05, 0.025)
+
+
+class TrackPlanner:
+    """Beam search over the whole episode from the true state (module docstring)."""
+
+    def __init__(self, beam: int = BEAM, grid=GRID, refine=REFINE, steps: int | None = None):
+        if not isinstance(beam, int) or not 1 <= beam <= len(grid):
+            raise ValueError(f"beam must be an integer in [1, {len(grid)}]; got {beam!r}")
+        if any(not 0 < h <= 1 for h in refine):
+            raise ValueError(f"refine offsets must be in (0, 1] (action units); got {refine!r}")
+        self.beam = beam
+        self.grid = np.asarray(grid, float)
+        self.refine = tuple(float(h) for h in refine)
+        self.steps = steps
+        self.core: Any = None  # the env's TrackingCore, once attached
+        self.plan: np.ndarray | None = None
+        self.planned: np.ndarray | None = None
+        self.t = 0
+
+    def attach(self, core) -> None:
+        """The env's core, whose episodes the planner copies (``run_tuner`` calls this)."""
+        self.core = core
+
+    def reset(self, n: int) -> None:
+        """New episodes: the next call plans them."""
+        self.plan, self.planned, self.t = None, None, 0
+
+    def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
+        """The plan's action of this step (planned at the episode's first step)."""
+        if self.core is None:
+            raise RuntimeError("TrackPlanner needs the env's core: attach(env.core) first")
+        if self.plan is None:
+            steps = self.steps or int(self.core.max_steps or self.core.cfg.horizon)
+            self.plan, self.planned = self.search(interface, steps)
+            self.t = 0
+        if self.t >= self.plan.shape[1]:
+            raise RuntimeError(f"the plan holds {self.plan.shape[1]} steps; reset() first")
+        u = self.plan[:, self.t]
+        self.t += 1
+        return u
+
+    def search(self, interface, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The plan ``(n, steps, 2)`` (float32 actions) and its return ``(n,)``.
+
+        The grid's beam, then each pass of :data:`REFINE`: a beam over the plan's own
+        action plus and minus ``h`` on each axis (nine candidates a step), whose branch
+        0 follows the plan, so that no pass lowers its return.
+        """
+        n = self.core.n
+        grid = np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)
+        plan, value = self._beam(steps, lambda t: np.broadcast_to(grid, (n, *grid.shape)), None)
+        for h in self.refine:
+            offsets = np.array([(a, b) for a in (-h, 0.0, h) for b in (-h, 0.0, h)])
+            here = plan.astype(float)
+
+            def around(t, here=here, offsets=offsets):
+                return np.clip(here[:, t, None, :] + offsets[None], -1.0, 1.0)
+
+            plan, value = self._beam(steps, around, len(offsets) // 2)
+        return plan, value
+
+    def _beam(self, steps: int, candidates, lead) -> tuple[np.ndarray, np.ndarray]:
+        """One beam pass from the env's state: ``candidates(t)`` ``(n, c, 2)`` actions a step.
+
+        Branch 0 takes candidate ``lead`` (``None``: its best previewed one); the
+        other branches are the best ``(branch, candidate)`` pairs of the rest.
+        """
+        core, k, n = self.core, self.beam, self.core.n
+        tree = type(core)(n * k, core.cfg, max_steps=core.max_steps)
+        copy_envs(tree, np.arange(n * k), core, np.repeat(np.arange(n), k))
+        ret = np.zeros((n, k))
+        ret[:, 1:] = -np.inf  # the branches start as one
+        hist = np.zeros((n * k, steps, 2), np.float32)
+        rows = np.arange(n)[:, None]
+        for t in range(steps):
+            cands = candidates(t)
+            c = cands.shape[1]
+            scores = np.stack([tree.preview(np.repeat(cands[:, j], k, axis=0)) for j in range(c)])
+            total = ret[:, :, None] + scores.T.reshape(n, k, c)
+            first = total[:, 0].argmax(axis=1) if lead is None else np.full(n, lead)
+            total[np.arange(n), 0, first] = -np.inf  # branch 0 takes it; the rest compete
+            flat = total.reshape(n, k * c)
+            best = np.argsort(-flat, axis=1, kind="stable")[:, : k - 1]
+            parent = np.concatenate([np.zeros((n, 1), int), best // c], axis=1)
+            choice = np.concatenate([first[:, None], best % c], axis=1)
+            alive = np.concatenate([np.ones((n, 1), bool), np.isfinite(flat[rows, best])], axis=1)
+            src = (rows * k + parent).ravel()
+            gather(tree, src)
+            hist = hist[src]
+            u = cands[rows, choice].reshape(n * k, 2).astype(np.float32)
+            hist[:, t] = u
+            _, earned, _, _, _ = tree.step(u)
+            ret = np.where(alive, ret[rows, parent] + earned.reshape(n, k), -np.inf)
+        best = ret.argmax(axis=1)
+        return hist[np.arange(n) * k + best], ret[np.arange(n), best]

@@ -1,0 +1,91 @@
+"""How ``track-planner``'s beam and refinement bound ServoTracking's tuners.
+
+    .venv/bin/python bench/bench_track_bound.py [--setting spread] [--episodes 48]
+
+Runs ``track-planner`` variants -- 1, 2, 4 and 8 branches over the grid alone, and the
+shipped 4 branches with the refinement passes -- on the tracking benchmark's test
+episodes of ``--setting`` (``ideal``, ``rig`` or ``spread``: ``make run``'s three), and
+compares each with every tuner's rows of the snapshot's episodes
+(``docs/data/tracking[_SETTING]_episodes.csv``; a learned tuner's seeds each).  Per
+variant: its mean return, the episodes on which some tuner of the new circuit beats it,
+the largest margin, and the seconds of its run, one process, one thread, the variants
+in turn.  Writes ``bench/results/track_bound.json`` (``variants.NAME`` per variant);
+the closed-loop page reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from _report import write_result
+
+ROOT = Path(__file__).resolve().parent.parent
+OPTIONS = {
+    "ideal": {},
+    "rig": {"sensors": "rig"},
+    "spread": {"sensors": "rig", "plant_spread": "rig"},
+}
+NOT_BOUNDED = ("conventional", "step-oracle", "track-planner", "held-hindsight")
+
+
+def variants(refine):
+    """``{name: (beam, refine)}``: the grid's beams alone, then the shipped planner."""
+    from agents.baselines.track_planner import BEAM
+
+    grid = {f"beam{k}": (k, ()) for k in (1, 2, 4, 8)}
+    return {**grid, f"beam{BEAM}_refined": (BEAM, tuple(refine))}
+
+
+def best_causal(setting: str, episodes: int) -> np.ndarray:
+    """Per episode, the best return of any tuner of the new circuit (any seed) in the snapshot."""
+    name = "tracking_episodes.csv" if setting == "ideal" else f"tracking_{setting}_episodes.csv"
+    best = np.full(episodes, -np.inf)
+    with (ROOT / "docs" / "data" / name).open(newline="") as f:
+        for r in csv.DictReader(f):
+            e = int(r["episode"])
+            if r["tuner"] not in NOT_BOUNDED and e < episodes:
+                best[e] = max(best[e], float(r["return"]))
+    return best
+
+
+def main(argv=None) -> int:
+    """Run the variants, write ``track_bound.json``; 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--setting", choices=tuple(OPTIONS), default="spread")
+    ap.add_argument("--episodes", type=int, default=48)
+    args = ap.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from agents.baselines.track_planner import REFINE, TrackPlanner
+    from agents.common.tracking_episodes import TEST_SEED0, run_tuner
+
+    seeds = range(TEST_SEED0, TEST_SEED0 + args.episodes)
+    best = best_causal(args.setting, args.episodes)
+    out = {}
+    for name, (beam, refine) in variants(REFINE).items():
+        t0 = time.perf_counter()
+        ret = run_tuner(TrackPlanner(beam, refine=refine), seeds, OPTIONS[args.setting])["return"]
+        seconds = time.perf_counter() - t0
+        by = best - ret
+        out[name] = {
+            "beam": beam,
+            "refine": list(refine),
+            "mean_return": float(ret.mean()),
+            "episodes_beaten": int((by > 0).sum()),
+            "max_by": float(by.max()),
+            "seconds": round(seconds, 1),
+        }
+        print(name, out[name], flush=True)
+    write_result(
+        "track_bound",
+        {"setting": args.setting, "episodes": args.episodes, "variants": out},
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
