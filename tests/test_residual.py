@@ -130,3 +130,16 @@ def tiny_ppo(venv):
 
     kw = {"n_steps": 64, "batch_size": 64}
     return PPO("MlpPolicy", venv, **kw)
+
+
+def test_a_refined_base_keeps_the_meaning_of_the_correction():
+    from agents.runs.hyperparams import same_correction
+
+    mpc = {"scale": 0.1, "base": "zone-mpc", "input_fit": True, "load_ramp": True}
+    valves = {**mpc, "base": "zone-mpc-valves"}
+    assert same_correction(mpc, valves)  # zone-mpc-valves is zone-mpc at identified valves
+    assert not same_correction(valves, mpc)  # the other way is not a refinement
+    assert not same_correction(mpc, {**valves, "scale": 0.25})
+    assert not same_correction({**mpc, "base": "zone-adaptive"}, valves)
+    assert same_correction(None, None)
+    assert not same_correction(None, mpc)

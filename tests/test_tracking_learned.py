@@ -1,6 +1,8 @@
 """A learned tuner of ServoTracking-v0: trainer, run folder, the benchmark's runners."""
 
 import csv
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +91,25 @@ def test_benchmark_pools_learned_seeds(tiny_run, tmp_path):
         ("1", "1"),
     ]
     assert "| ppo | 2 |" in (tmp_path / "results.md").read_text()
+
+
+def test_a_fine_tuning_starts_at_the_policy_and_its_statistics(tiny_run, tmp_path):
+    from agents.runs.statistics import read_stats
+
+    out = tmp_path / "fine"
+    argv = ["--out", str(out), "--timesteps", "2048", "--n-envs", "16", "--eval-freq", "0"]
+    assert trainer.main([*argv, "--init-policy", str(tiny_run / "model.zip"), "--no-progress"]) == 0
+    stats = json.loads((out / "train_stats.json").read_text())
+    assert Path(stats["initialised_from"]).resolve() == (tiny_run / "model.zip").resolve()
+    # the normalisation carried on from the source's statistics, not from zero
+    before = read_stats(tiny_run / "vecnormalize.npz").obs_count
+    after = read_stats(out / "vecnormalize.npz").obs_count
+    assert after == pytest.approx(before + 2048, abs=64)  # 16 a reset
+
+
+def test_a_fine_tuning_refuses_a_servo_tuning_model(tmp_path):
+    argv = ["--out", str(tmp_path / "x"), "--timesteps", "2048", "--no-progress"]
+    with pytest.raises(SystemExit) as e:
+        trainer.main([*argv, "--init-policy", "agents/data/residual_mpc/s1/model.zip"])
+    assert e.value.code == 2
+    assert not (tmp_path / "x").exists()

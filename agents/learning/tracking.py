@@ -52,6 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--eval-freq", type=nonneg_int, default=50_000, help="env steps; 0: no validation"
     )
     ap.add_argument("--eval-episodes", type=int_at_most(256), default=16)
+    ap.add_argument(
+        "--init-policy",
+        default=None,
+        metavar="MODEL",
+        help="start the policy at MODEL's weights and its normalisation statistics "
+        "(fine-tuning, for example across a plant spread); MODEL must be of a "
+        "ServoTracking run with this run's frame_stack and observation shape",
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 
@@ -85,6 +93,22 @@ def _main(argv, stop: StopOnSignal) -> int:
         res = hyperparams.resolve(raw)
     except errors.RunError as e:
         ap.error(str(e))
+    init = None
+    if args.init_policy:
+        from agents.learning.rl import LearnedPolicy
+
+        try:  # the run's one loader: its env id, algorithm and files checked
+            init = LearnedPolicy.load(Path(args.init_policy), env_id=TRACKING_ID)
+        except errors.RunError as e:
+            ap.error(f"--init-policy: {e}")
+        src = init.checked.info.resolved
+        if src.frame_stack != res.frame_stack or (src.normalize is None) != (res.normalize is None):
+            ap.error(
+                f"--init-policy: {args.init_policy} was trained with frame_stack "
+                f"{src.frame_stack} and normalize {src.normalize}, the new run has "
+                f"{res.frame_stack} and {res.normalize}: its policy would read other "
+                "observations"
+            )
 
     import torch
     from stable_baselines3 import PPO
@@ -102,6 +126,8 @@ def _main(argv, stop: StopOnSignal) -> int:
             env_kwargs=res.env_kwargs,
             frame_stack=res.frame_stack,
             normalize=res.normalize,
+            # a fine-tuning carries on the statistics its policy was trained with
+            vecnormalize=None if init is None else init.checked.vecnormalize,
             env_id=TRACKING_ID,
         )
         eval_env = make_vec_env(
@@ -123,6 +149,13 @@ def _main(argv, stop: StopOnSignal) -> int:
             tensorboard_log=str(out / "tb"),
             **res.model_kwargs,
         )
+        if init is not None:
+            from agents.learning.start import load_policy_weights
+
+            try:  # the observation shapes, then every parameter's name and shape
+                load_policy_weights(model, init)
+            except ValueError as e:
+                ap.error(f"--init-policy: {e}")
     except Exception as e:  # any failure here is a bad hyperparameter or env option
         ap.error(f"cannot build the run: {type(e).__name__}: {e}")
     if stop.signum is not None:  # stopped (as stop.stopped, but narrowed for mypy)
@@ -171,6 +204,7 @@ def _main(argv, stop: StopOnSignal) -> int:
                 "timesteps": steps,
                 "steps_per_second": round(steps / max(seconds, 1e-9), 1),
                 "best_validation_return": None if best is None else round(float(best), 2),
+                "initialised_from": str(init.checked.ms.model) if init else None,
                 "interrupted_by_signal": stop.signum,
             },
             indent=1,

@@ -122,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="start a new run's policy at MODEL's weights (features, actor, critic); "
         "its exploration noise (log_std) stays the new run's log_std_init.  MODEL must "
         "be of a ServoTuning run with the new run's frame_stack, observation shape and "
-        "residual (the same base at the same scale)",
+        "residual (the same base, or one that refines it, at the same scale)",
     )
     ap.add_argument(
         "--no-progress",
@@ -208,7 +208,7 @@ def _plan(args, ap: argparse.ArgumentParser):
         ap.error(f"hyperparameters: {e}")
     if init is not None:
         src = init.checked.info.resolved
-        if src.residual != res.residual:
+        if not hyperparams.same_correction(src.residual, res.residual):
             ap.error(
                 f"--init-policy: {args.init_policy} was trained with residual "
                 f"{src.residual}, the new run has residual {res.residual}: its action would "

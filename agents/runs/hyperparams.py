@@ -61,7 +61,11 @@ class Resolved:
 
 
 # The registered tuners (agents.common.registry) a residual policy may correct.
-RESIDUAL_BASES = ("zone-adaptive", "zone-mpc")
+RESIDUAL_BASES = ("zone-adaptive", "zone-mpc", "zone-mpc-valves")
+# A base that is another one plus an identification of what its model gets wrong:
+# its proposal means the same thing (u_base, the identified condition), so a policy
+# trained on the other may start a run on it (servo-train --init-policy).
+RESIDUAL_REFINES = {"zone-mpc-valves": "zone-mpc"}
 # What the policy corrects: the base's action, or the condition it identified (the base
 # then tunes at the corrected condition).
 RESIDUAL_TARGETS = ("action", "condition")
@@ -69,6 +73,18 @@ RESIDUAL_TARGETS = ("action", "condition")
 # registered tuner, so a flag may be named only as that tuner has it.
 RESIDUAL_IDENT_FLAGS = ("input_fit", "load_ramp")
 RESIDUAL_SCALE_MAX = 2.0  # a correction of 2 spans the whole action box from any base
+
+
+def same_correction(src: dict | None, new: dict | None) -> bool:
+    """Whether a policy trained with residual ``src`` means the same action on ``new``.
+
+    The same options, except that ``new``'s base may refine ``src``'s
+    (:data:`RESIDUAL_REFINES`); no residual matches only no residual.
+    """
+    if src is None or new is None:
+        return src is new
+    base = str(new.get("base"))
+    return src == new or {**new, "base": RESIDUAL_REFINES.get(base, base)} == src
 
 
 def check_base_flags(base: str, flags: dict) -> None:
