@@ -57,8 +57,9 @@ REALISTIC_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-oracl
 # The realistic setting: the rig's sensors, motorised set-points and the relief valve's sag.
 REALISTIC := --env-kwargs sensors:"'rig'" rate_limits:"(0.5, 0.2)" relief_sag:0.06
 # The spread: the realistic setting on plants whose valves are not their dials
-# (servo_env.envs.spread), every tuner on the model's atlas; zone-mpc-valves identifies them.
-SPREAD_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-mpc-valves,zone-oracle,zone-planner,ppo-rig,residual-mpc
+# (servo_env.envs.spread), every tuner on the model's atlas; zone-mpc-valves identifies them,
+# residual-mpc-valves corrects it, trained across the spread.
+SPREAD_SET := conventional,fixed,zone-table,zone-adaptive,zone-mpc,zone-mpc-valves,zone-oracle,zone-planner,ppo-rig,residual-mpc,residual-mpc-valves
 SPREAD := $(REALISTIC) plant_spread:"'rig'"
 
 # The thesis's model against the vacuum-floored one at 5 and 6 turns, 100 psi.

@@ -73,7 +73,7 @@ def test_learned_rows_are_found():
     ideal, realistic, spread = _evaluate_commands()
     assert _learned(ideal) == {"ppo", "policy", "student-mpc", "bc", "iql"}
     assert _learned(realistic) == {"ppo-rig", "residual-mpc"}
-    assert _learned(spread) == {"ppo-rig", "residual-mpc"}
+    assert _learned(spread) == {"ppo-rig", "residual-mpc", "residual-mpc-valves"}
 
 
 def test_make_run_has_three_settings():
@@ -84,7 +84,7 @@ def test_make_run_has_three_settings():
 
 # The residual tuners run zone-mpc under each of their five seeds: each half of a setting
 # runs on its own, so that the suite's workers share the four halves evenly.
-HEAVY = frozenset({"student-mpc", "residual-mpc"})
+HEAVY = frozenset({"student-mpc", "residual-mpc", "residual-mpc-valves"})
 SAMPLE = "0:48:4"  # every fourth test episode: six nominal, six drifting
 # the spread setting's tuners are the realistic ones, whose code the realistic sample
 # runs: every eighth episode (three nominal, three drifting) keeps the suite's time

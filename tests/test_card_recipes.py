@@ -25,8 +25,8 @@ from agents.cards import __main__ as cards_cli
 from agents.learning import imitation, train
 
 ROOT = Path(__file__).resolve().parent.parent
-FAST = ("ppo/s1", "ppo_rig/s1", "residual_mpc/s1", "student_mpc/s1")
-KINDS = ("ppo", "ppo_rig", "student_mpc", "residual_mpc")
+FAST = ("ppo/s1", "ppo_rig/s1", "residual_mpc/s1", "residual_mpc_valves/s1", "student_mpc/s1")
+KINDS = ("ppo", "ppo_rig", "student_mpc", "residual_mpc", "residual_mpc_valves")
 FOLDERS = [f"{kind}/s{k}" for kind in KINDS for k in range(1, 6)]
 
 

@@ -36,6 +36,7 @@ FOLDERS = [
     *(f"student_mpc/s{k}" for k in range(1, 6)),
     *(f"ppo_rig/s{k}" for k in range(1, 6)),
     *(f"residual_mpc/s{k}" for k in range(1, 6)),
+    *(f"residual_mpc_valves/s{k}" for k in range(1, 6)),
 ]
 PM = re.compile(r"^(-?[\d.]+) ± ([\d.]+)$")
 
@@ -49,7 +50,7 @@ def _makefile_labels() -> dict[str, str]:
 
     text = (ROOT / "Makefile").read_text(encoding="utf-8")
     out = {}
-    for var in ("IDEAL", "REALISTIC_SET"):
+    for var in ("IDEAL", "REALISTIC_SET", "SPREAD_SET"):
         value = re.search(rf"^{var} := (.*)$", text, re.M)[1]
         for item in (e for name in value.split(",") for e in expand(name)):
             label, eq, spec = item.partition("=")
@@ -67,6 +68,8 @@ def _expected(folder: str) -> tuple[str, str]:
     if folder.startswith(("ppo_rig/", "residual_mpc/")):
         # trained and benchmarked in the realistic setting (make run's second pass)
         return "realistic_results.csv", LABELS[folder].split(".s")[0]
+    if folder.startswith("residual_mpc_valves/"):  # trained across the plant spread
+        return "spread_results.csv", LABELS[folder].split(".s")[0]
     return "results.csv", LABELS[folder].split(".s")[0]
 
 
@@ -149,8 +152,8 @@ def test_card_figures_are_the_snapshots(folder):
     (result,) = model["results"]
     assert result["task"]["type"] == "reinforcement-learning"
     assert result["dataset"]["name"] == ENV_ID
-    realistic = csv_name.startswith("realistic")
-    assert result["dataset"]["config"] == ("realistic" if realistic else "default")
+    config = csv_name.split("_")[0] if "_" in csv_name else "default"
+    assert result["dataset"]["config"] == config
     metrics = {m["type"]: m["value"] for m in result["metrics"]}
     pairs = [("mean_reward", "episode_reward"), ("time_in_zone_pct", "time_in_zone_pct")]
     for card_key, col in pairs:

@@ -91,7 +91,8 @@ def test_the_shipped_corrections_hold_the_per_group_target():
 def test_the_spread_costs_the_model_and_the_valve_identification_wins_it_back():
     """The findings' "what the spread costs": zone-mpc loses reward to the spread, and
     zone-mpc-valves beats it there on the same episodes, the best causal tuner of the
-    setting; the planner bounds every tuner on every episode."""
+    setting that is not learned (the residual on it, trained across the spread, is ahead
+    on the mean); the planner bounds every tuner on every episode."""
     real, spread, pr = (
         rows("realistic_results.csv"),
         rows("spread_results.csv"),
@@ -107,6 +108,12 @@ def test_the_spread_costs_the_model_and_the_valve_identification_wins_it_back():
     assert p < 0.05
     causal = [k for k, g in spread if g == "all" and k not in ("zone-oracle", "zone-planner")]
     best = max(causal, key=lambda k: reward(spread, k))
-    assert best == "zone-mpc-valves", best
+    assert best == "residual-mpc-valves", best
+    _, lo, _, _ = pr[("residual-mpc-valves", "zone-mpc-valves", "all", "episode_reward")]
+    assert lo > 0  # the bootstrap interval of the mean difference, above 0
+    from agents.common import registry
+
+    fixed = [k for k in causal if not registry.spec(k).learned]
+    assert max(fixed, key=lambda k: reward(spread, k)) == "zone-mpc-valves"
     text = (DATA / "spread_results.md").read_text()
     assert re.search(r"^\| zone-mpc-valves \| model \| all \| .* \| 0 \|$", text, re.M)

@@ -36,7 +36,8 @@ METRIC_IDS = {"episode_reward": "mean_reward"}  # rl-zoo3's id for the return
 COMPARE = ("zone-adaptive", "zone-mpc", "zone-oracle", "zone-planner")
 ALGO_CLASSES = {"ppo": "PPO", "sac": "SAC", "recurrentppo": "RecurrentPPO"}
 EXTRACTOR = re.compile(r"features_extractor_class=importlib\.import_module\('([\w.]+)'\)\.(\w+)")
-CONFIG = {"default": "default", "realistic": "realistic"}  # model-index dataset config
+# model-index dataset config
+CONFIG = {"default": "default", "realistic": "realistic", "spread": "spread"}
 
 
 def algo_class(run: Run) -> str:
@@ -133,10 +134,12 @@ def what_it_is(run: Run) -> str:
         )
     if resid:
         opts = ", ".join(f"`{k}={v!r}`" for k, v in run.info.resolved.env_kwargs.items())
+        init = run.stats.get("initialised_from")
+        start = f"the weights of `{init}`" if init else "zero correction"
         return (
             f"Seed {run.seed} of residual {algo_class(run)} on `{resid['base']}`: a policy{net} "
             f"whose action corrects `{resid['base']}`'s tuning (`u_base + {resid['scale']:g} a`), "
-            f"started at zero correction and trained by {algo_class(run)} on the env's reward "
+            f"started at {start} and trained by {algo_class(run)} on the env's reward "
             f"in the {run.bench.setting} setting ({opts}; the benchmark's `{run.label}`, "
             f"`docs/data/{run.bench.csv_name}`).{pooled}{envelope}"
         )
@@ -230,14 +233,16 @@ def training(run: Run) -> str:
             f"did not apply (`train_stats.json`):\n\n{rounds}"
         )
     else:
+        init = run.stats.get("initialised_from")
         cmd = (
             f".venv/bin/python train.py --algo {run.algo} --seed {run.seed} -conf {conf} "
-            f"--out {out}"
+            f"--out {out}" + (f" --init-policy {init}" if init else "")
         )
+        start = f", from the weights it started at (`{init}`)" if init else ""
         note = (
             "retrains with this run's hyperparameters and env options (`config.yml`, a "
-            "valid `-conf`) and seed; torch and the plant's threads make it close to, not "
-            "bit for bit, this model."
+            f"valid `-conf`) and seed{start}; torch and the plant's threads make it close "
+            "to, not bit for bit, this model."
         )
     return f"```bash\n{bash(cmd)}\n```\n\n{note}"
 
@@ -305,7 +310,7 @@ def benchmark(run: Run) -> str:
     ]
     head = ["policy", "group", "runs", "episodes", *(HEADS.get(m, m) for m in metrics)]
     where = f"`docs/data/{b.csv_name}`"
-    setting = "the realistic setting, " if b.setting == "realistic" else ""
+    setting = f"the {b.setting} setting, " if b.setting != "default" else ""
     pooled = (
         f" These figures pool the {len(run.pooled)} seeds of `{run.policy}` (per episode, the "
         "mean over the seeds), this one among them: the committed snapshot keeps no "
@@ -440,4 +445,4 @@ servo-tune repository (`{run.rel}`). {what_it_is(run)}
 
 def benchmarks() -> list[Benchmark]:
     """The snapshot's settings, default first (a model's card takes the first naming it)."""
-    return [Benchmark.read("default"), Benchmark.read("realistic")]
+    return [Benchmark.read(s) for s in ("default", "realistic", "spread")]

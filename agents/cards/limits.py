@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from agents.cards.markdown import fraction, link
-from agents.cards.sources import COARSE_ATLAS_RUNS, Run
+from agents.cards.sources import COARSE_ATLAS_RUNS, SECTIONS, Run
 
 
 def against_base(run: Run) -> list[str]:
@@ -29,7 +29,8 @@ def limits(run: Run) -> list[str]:
     x0_limit, x0 = b.x0_limit(run.label)
     _, oracle_x0 = b.x0_limit("zone-oracle")
     coarse = run.rel.removeprefix("agents/data/") in COARSE_ATLAS_RUNS
-    if b.setting == "realistic":
+    if b.setting in SECTIONS:
+        bench_part, findings_part = SECTIONS[b.setting]
         oracle = b.row("zone-oracle", "all")
         runs = b.row(run.policy, "all")["runs"]
         seeds = (
@@ -46,7 +47,7 @@ def limits(run: Run) -> list[str]:
                 else "; this seed was trained against the earlier coarse atlas"
             )
         out += [
-            seeds + f" ([Benchmark]({bench_doc}#the-realistic-setting)).",
+            seeds + f" ([Benchmark]({bench_doc}#{bench_part})).",
             f"The greedy oracle is no yardstick for the margin here: with the rate limits it "
             f"falls to {float(oracle['time_in_zone_pct']):.1f} % in zone and "
             f"{float(oracle['zone_margin_db']):.2f} dB (the motorised valves reach the tuning "
@@ -54,10 +55,10 @@ def limits(run: Run) -> list[str]:
             f"{fraction(t, 'time in zone', t_target)}; {fraction(m, 'margin', m_target)}. "
             f"The yardstick is the planner, which plans through the rate limits: `{run.policy}` "
             f"closes {b.gap(run.policy, 'all')} of the gap from the table to it "
-            f"([Findings]({findings}#the-realistic-setting)).",
+            f"([Findings]({findings}#{findings_part})).",
             f"It does not pin `x0` in this setting ({x0} % of the steps at {x0_limit}); why "
             "has not been measured.",
-            "It was benchmarked in the realistic setting only.",
+            f"It was benchmarked in the {b.setting} setting only.",
         ]
         return out + against_base(run)
     vs = "zone-adaptive"

@@ -30,6 +30,12 @@ SNAPSHOT = PACKAGE_ROOT / "docs" / "data"
 SETTINGS = {
     "default": ("results.csv", "results.md"),
     "realistic": ("realistic_results.csv", "realistic_results.md"),
+    "spread": ("spread_results.csv", "spread_results.md"),
+}
+# setting -> (its section of docs/benchmark.md, of docs/findings.md): the cards' links
+SECTIONS = {
+    "realistic": ("the-realistic-setting", "the-realistic-setting"),
+    "spread": ("the-plant-spread", "when-the-model-is-wrong-what-the-spread-costs"),
 }
 MODEL_NOTE = re.compile(
     r"^(?P<label>\S+): (?P<algo>\w+) (?P<path>\S+), env options (?P<env>\{.*\})$"
@@ -46,7 +52,7 @@ class CardError(ValueError):
 
 @dataclass
 class Benchmark:
-    """One setting's results in the snapshot (``default`` or ``realistic``)."""
+    """One setting's results in the snapshot (``default``, ``realistic`` or ``spread``)."""
 
     setting: str
     rows: list[dict]

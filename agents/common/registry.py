@@ -35,7 +35,7 @@ from servo_env import ENV_ID, TRACKING_ID
 ALGOS = ("ppo", "sac", "recurrentppo")
 TUNING, TRACKING = ENV_ID, TRACKING_ID
 USES = ("observations", "model", "condition", "future")
-SETTINGS = ("ideal", "realistic")
+SETTINGS = ("ideal", "realistic", "spread")
 # The identification of the benchmark's zone-mpc (agents.baselines.identification):
 # the input from the command's sine fit, the load let ramp over the window.
 IDENTIFICATION = MappingProxyType({"input_fit": True, "load_ramp": True})
@@ -190,6 +190,15 @@ _SPECS = (
         runs=_seeds("residual_mpc"),
         setting="realistic",
     ),
+    TunerSpec(
+        "residual-mpc-valves",
+        TUNING,
+        "model",
+        "residual PPO correcting zone-mpc-valves, fine-tuned across the plant spread",
+        algo="ppo",
+        runs=_seeds("residual_mpc_valves"),
+        setting="spread",
+    ),
     # ServoTracking-v0
     TunerSpec(
         "conventional",
@@ -229,6 +238,15 @@ _SPECS = (
         runs=_seeds("ppo_tracking", "best/best_model.zip"),
     ),
     TunerSpec(
+        "ppo-tracking-spread",
+        TRACKING,
+        "observations",
+        "ppo-tracking fine-tuned across the plant spread with the rig's sensors",
+        algo="ppo",
+        runs=_seeds("ppo_tracking_spread", "best/best_model.zip"),
+        setting="spread",
+    ),
+    TunerSpec(
         "step-model",
         TRACKING,
         "model",
@@ -241,6 +259,13 @@ _SPECS = (
         "future",
         "each step the grid tuning of best next-interval reward, simulated from the true state",
         "agents.baselines.tracking:StepOracle",
+    ),
+    TunerSpec(
+        "track-planner",
+        TRACKING,
+        "future",
+        "a beam search over the whole episode from the true state: the bound",
+        "agents.baselines.track_planner:TrackPlanner",
     ),
     TunerSpec(
         "held-hindsight",

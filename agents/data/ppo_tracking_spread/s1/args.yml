@@ -1,0 +1,10 @@
+seed: 1
+out: runs/pts_s1
+conf_file: agents/hyperparams/ppo_tracking_spread.yml
+timesteps: null
+n_envs: null
+eval_freq: 50000
+eval_episodes: 16
+init_policy: agents/data/ppo_tracking/s1/best/best_model.zip
+no_progress: true
+algo: ppo

@@ -1,0 +1,13 @@
+algo: ppo
+timesteps: null
+seed: 1
+n_envs: null
+out: runs/rmvf_s1
+conf_file: agents/hyperparams/ppo_residual_mpc_valves.yml
+hyperparams: {}
+env_kwargs: {}
+eval_freq: 25000
+checkpoint_freq: null
+resume: null
+init_policy: agents/data/residual_mpc/s1/model.zip
+no_progress: true
