@@ -73,6 +73,9 @@ SNAPSHOT = {
     "tracking/spread/results.csv": "tracking_spread_results.csv",
     "tracking/spread/episodes.csv": "tracking_spread_episodes.csv",
     "tracking/spread/results.md": "tracking_spread_results.md",
+    "tracking/bound.json": "tracking_bound.json",
+    "tracking/rig/bound.json": "tracking_rig_bound.json",
+    "tracking/spread/bound.json": "tracking_spread_bound.json",
 }
 # report/ figure -> docs/figures/ name, for the figures below report/'s top level
 NESTED_FIGURES = {
@@ -832,9 +835,20 @@ def jax_best(d: Data, backend: str, cores) -> str:
     return f"{best['steps_per_s']:,.0f} env-steps/s at {best['envs']:,} envs"
 
 
-def jax_best_ratio(d: Data, cores) -> str:
-    """The twin's best env-steps/s on ``cores`` over the numba env's best there."""
+def jax_rate(d: Data, cores, envs) -> str:
+    """The twin's env-steps/s on ``cores`` at ``envs`` envs (jax_env.json)."""
+    for r in d.bench("jax_env.json")["rows"]:
+        if r["backend"] == "jax" and r["cores"] == int(cores) and r["envs"] == int(envs):
+            return f"{r['steps_per_s']:,.0f}"
+    raise GenerateError(f"jax_env.json has no JAX row of {cores} cores and {envs} envs")
 
+
+def jax_need(d: Data, cores, target: float = 3.0) -> str:
+    """How many times its best throughput the twin needs to reach ``target`` x numba's."""
+    return f"{target / _jax_best_over_numba(d, cores):.0f}"
+
+
+def _jax_best_over_numba(d: Data, cores) -> float:
     def best(backend):
         rows = d.bench("jax_env.json")["rows"]
         rates = [
@@ -844,7 +858,12 @@ def jax_best_ratio(d: Data, cores) -> str:
             raise GenerateError(f"jax_env.json has no {backend} rows on {cores} cores")
         return max(rates)
 
-    return f"{best('jax') / best('numba'):.2f}"
+    return best("jax") / best("numba")
+
+
+def jax_best_ratio(d: Data, cores) -> str:
+    """The twin's best env-steps/s on ``cores`` over the numba env's best there."""
+    return f"{_jax_best_over_numba(d, cores):.2f}"
 
 
 def jax_agreement_table(d: Data, name: str = "jax_agreement.json") -> str:
@@ -981,6 +1000,20 @@ def tracking_pair(d: Data, tuner, vs, field, setting=""):
     """A cell of the tracking benchmark's paired table; ``diff`` is its mean difference."""
     cell = d.tpair(tuner, vs, setting)[TRACKING_PAIR_FIELDS[field]]
     return cell.split(" [")[0] if field == "diff" else cell
+
+
+def _track_planner():
+    from agents.baselines import track_planner
+
+    return track_planner
+
+
+def tracking_bound(d: Data, setting: str = "") -> str:
+    """The tracking report's sentence on its bound, from the snapshot's ``bound.json``."""
+    from agents.benchmark.tracking import bound_note
+
+    setting = "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
+    return bound_note(d.json(f"docs/data/tracking{setting}_bound.json"))
 
 
 def spread_cost_table(d: Data) -> str:
@@ -1140,6 +1173,10 @@ FUNCTIONS = {
     "jaxbest": jax_best,
     # {{ jaxbestratio CORES }}: the twin's best env-steps/s over numba's best, on CORES
     "jaxbestratio": jax_best_ratio,
+    # {{ jaxrate CORES ENVS }}: the twin's env-steps/s there; {{ jaxneed CORES }}: the
+    # factor it needs to reach 3x numba's best
+    "jaxrate": jax_rate,
+    "jaxneed": jax_need,
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),
@@ -1152,6 +1189,10 @@ FUNCTIONS = {
     "tprig": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_rig"),
     "tspread": lambda d, k, f, spec="": fmt(d.trow(k, "_spread")[f], spec),
     "tpspread": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_spread"),
+    # {{ tbound [SETTING] }}: the tracking benchmark's check of its bound (bound.json)
+    "tbound": lambda d, setting="": tracking_bound(d, setting),
+    # {{ track_beam }}: track-planner's branches per episode
+    "track_beam": lambda d: _track_planner().BEAM,
     # {{ was FUNCTION ARGS... }}: FUNCTION on the history snapshot (docs/data/history/)
     "was": lambda d, name, *args: FUNCTIONS[name](d.history, *args),
     # {{ retired }}: the retired tuners' table (docs/data/history/retired.json)
