@@ -1002,6 +1002,41 @@ def tracking_pair(d: Data, tuner, vs, field, setting=""):
     return cell.split(" [")[0] if field == "diff" else cell
 
 
+def wilcoxon_exact(d: Data, setting: str, policy: str, vs: str, metric: str = "episode_reward"):
+    """The paired Wilcoxon p of ``policy`` against ``vs``, to 4 places, from the episodes.
+
+    ``results.md`` prints p to two significant digits, which cannot tell 0.0501 from a
+    target of 0.05: this recomputes it (``agents.benchmark.stats.paired``, as
+    ``evaluate.py`` does) from the snapshot's ``SETTING_episodes.csv``, per episode the
+    mean over a learned tuner's seeds.
+    """
+    import numpy as np
+
+    from agents.benchmark.stats import paired
+
+    name = "episodes.csv" if setting == "ideal" else f"{setting}_episodes.csv"
+    with (d._data / name).open(newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+
+    def runs(p):
+        mine = [r for r in rows if r["policy"] == p]
+        if not mine:
+            raise GenerateError(f"{name} has no episodes of {p}")
+        labels = sorted({r["run"] for r in mine})
+        return np.array(
+            [
+                [
+                    float(r[metric])
+                    for r in sorted(mine, key=lambda r: int(r["episode"]))
+                    if r["run"] == lab
+                ]
+                for lab in labels
+            ]
+        )
+
+    return f"{paired(runs(policy), runs(vs))['p_wilcoxon']:.4f}"
+
+
 def _track_planner():
     from agents.baselines import track_planner
 
@@ -1189,6 +1224,8 @@ FUNCTIONS = {
     "tprig": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_rig"),
     "tspread": lambda d, k, f, spec="": fmt(d.trow(k, "_spread")[f], spec),
     "tpspread": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_spread"),
+    # {{ wexact SETTING POLICY VS [METRIC] }}: a paired Wilcoxon p to 4 places (episodes.csv)
+    "wexact": wilcoxon_exact,
     # {{ tbound [SETTING] }}: the tracking benchmark's check of its bound (bound.json)
     "tbound": lambda d, setting="": tracking_bound(d, setting),
     # {{ track_beam }}: track-planner's branches per episode
