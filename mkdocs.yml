@@ -6,6 +6,7 @@ strict: true
 exclude_docs: |
   templates/
   generate.py
+  docsgen/
   data/
 
 theme:

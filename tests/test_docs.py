@@ -33,6 +33,7 @@ def _load_generator():
 
 
 gen = _load_generator()
+from docsgen.data import HEADS, METRICS  # noqa: E402  (on the path the generator set)
 
 
 def _summary(name="results.csv"):
@@ -164,7 +165,7 @@ def test_benchmark_page_tables_are_the_snapshot():
         for r in rows[1:]:
             row = summary[(r[0].removesuffix(" (reference)"), group)]
             assert f"({row['episodes']} episodes)" in title or f"All {row['episodes']}" in title
-            for head, metric in zip(gen.HEADS, gen.METRICS, strict=True):
+            for head, metric in zip(HEADS, METRICS, strict=True):
                 mean, ci = _mean_ci(r[header.index(head)])
                 assert mean == pytest.approx(float(row[metric]), abs=0.0051), (r[0], metric)
                 assert ci == pytest.approx(float(row[metric + "_ci95"]), abs=0.0051)

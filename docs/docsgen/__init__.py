@@ -1,0 +1,1 @@
+"""The pieces of ``docs/generate.py``: data, and the tables of each page."""

@@ -1,0 +1,83 @@
+"""ServoTracking's tables and figures for the templates: the tracking benchmark.
+
+Its per-tuner and paired tables, a paired cell, the bound's check, what the spread
+costs each tuner, and the README's table.
+"""
+
+from __future__ import annotations
+
+from docsgen.data import Data, GenerateError, copied_table, fmt, md_table
+
+
+def tracking_table(d: Data, setting="") -> str:
+    return copied_table(d.tracking_md[setting]["Per tuner"], align="lrlllrr")
+
+
+def tracking_pairs_table(d: Data, setting="") -> str:
+    return copied_table(d.tracking_md[setting]["Paired comparisons"], align="llllrl")
+
+
+TRACKING_PAIR_FIELDS = {"diff": 2, "p": 3, "prob": 4, "wins": 5}
+
+
+def tracking_pair(d: Data, tuner, vs, field, setting=""):
+    """A cell of the tracking benchmark's paired table; ``diff`` is its mean difference."""
+    cell = d.tpair(tuner, vs, setting)[TRACKING_PAIR_FIELDS[field]]
+    return cell.split(" [")[0] if field == "diff" else cell
+
+
+def _track_planner():
+    from agents.baselines import track_planner
+
+    return track_planner
+
+
+def tracking_bound(d: Data, setting: str = "") -> str:
+    """The tracking report's sentence on its bound, from the snapshot's ``bound.json``."""
+    from agents.benchmark.tracking import bound_note
+
+    setting = "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
+    return bound_note(d.json(f"docs/data/tracking{setting}_bound.json"))
+
+
+def tracking_spread_cost_table(d: Data) -> str:
+    """ServoTracking's: each tuner's mean return with the rig's sensors, then with the spread."""
+    rows = []
+    for r in d.tracking["_spread"]:
+        k = r["tuner"]
+        try:
+            base = float(d.trow(k, "_rig")["mean"])
+        except GenerateError:
+            continue
+        rows.append(
+            [
+                f"`{k}`",
+                fmt(base, ".1f"),
+                fmt(r["mean"], ".1f"),
+                format(float(r["mean"]) - base, "+.1f"),
+                fmt(d.trow(k, "_rig")["gap_closed"], ".2f"),
+                fmt(r["gap_closed"], ".2f"),
+            ]
+        )
+    head = [
+        "tuner",
+        "return, rig sensors",
+        "with the spread",
+        "change",
+        "gap closed",
+        "with the spread",
+    ]
+    return md_table(head, rows, "lrrrrr")
+
+
+def tracking_headline_table(d: Data) -> str:
+    """The README's ServoTracking table: mean return, its interval and the gap closed."""
+    rows = [
+        [
+            r["tuner"],
+            f"{float(r['mean']):.1f} [{float(r['mean_lo']):.1f}, {float(r['mean_hi']):.1f}]",
+            f"{float(r['gap_closed']):.2f}",
+        ]
+        for r in d.tracking[""]
+    ]
+    return md_table(["tuner", "episode return, mean [95 % CI]", "gap closed"], rows, "lrr")
