@@ -142,7 +142,7 @@ def episode(ctl, venv, scenario: int, steps: int = STEPS, keep=None) -> np.ndarr
     Per call: wall nanoseconds, the process's CPU nanoseconds (all its threads), and
     whether it was preempted during the call (an involuntary context switch).
     """
-    from agents.benchmark.evaluate import EVAL_SEED
+    from agents.benchmark.rollout import EVAL_SEED
 
     venv.seed(EVAL_SEED)
     venv.set_options([{"scenario": scenario}])

@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_tuners.py [--rounds 3] [--steps 20] [--envs 48]
 
 Each round runs every tuner, alternating, for ``--steps`` steps of the benchmark's
-vector env (the first ``--envs`` test scenarios, ``evaluate.make_eval_env``) after one
+vector env (the first ``--envs`` test scenarios, ``rollout.make_eval_env``) after one
 step of warm-up, in the ideal and the realistic setting (``make run``'s
 ``REALISTIC``); the figure is the tuner's own time per env-step (its ``predict``,
 without the env's step), median of the rounds.  ``zone-planner`` plans a whole
@@ -29,7 +29,8 @@ SETTINGS = {
 
 def time_tuner(name: str, kw: dict, n: int, steps: int) -> float:
     """Seconds per env-step of tuner ``name``'s ``predict`` on ``n`` envs."""
-    from agents.benchmark.evaluate import EVAL_SEED, make_eval_env, make_policy
+    from agents.benchmark.policy_specs import make_policy
+    from agents.benchmark.rollout import EVAL_SEED, make_eval_env
     from agents.common import scenario_sets
 
     scen, _ = scenario_sets.load("test")

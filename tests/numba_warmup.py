@@ -22,7 +22,8 @@ def tuners() -> None:
     tracking env, each stepped once."""
     import gymnasium as gym
 
-    from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
+    from agents.benchmark.policy_specs import make_policy
+    from agents.benchmark.rollout import make_eval_env, run_policy
     from agents.common.scenario_sets import load
     from servo_env import TRACKING_ID
 

@@ -212,13 +212,8 @@ def test_recurrentppo_trains_and_runs_through_learned_policy(tmp_path):
 
 def test_a_seed_batch_runs_each_seed_as_alone():
     """Two seeds of student-mpc in one batch give each seed's records of its own run."""
-    from agents.benchmark.evaluate import (
-        expand,
-        make_eval_env,
-        make_policy,
-        parse_spec,
-        run_policy,
-    )
+    from agents.benchmark.policy_specs import expand, make_policy, parse_spec
+    from agents.benchmark.rollout import make_eval_env, run_policy
     from agents.benchmark.seed_batch import SeedBatch, seed_groups
     from agents.common import scenario_sets
 

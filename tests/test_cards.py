@@ -46,7 +46,7 @@ def _makefile_labels() -> dict[str, str]:
 
     A learned tuner's name stands for its registered seeds, ``NAME.sK``.
     """
-    from agents.benchmark.evaluate import expand
+    from agents.benchmark.policy_specs import expand
 
     text = (ROOT / "Makefile").read_text(encoding="utf-8")
     out = {}

@@ -9,7 +9,7 @@ from benchmark_helpers import load_jump
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.identification import RestartingIdentifier
 from agents.benchmark import jumps
-from agents.benchmark.evaluate import EVAL_SEED, make_eval_env, run_policy
+from agents.benchmark.rollout import EVAL_SEED, make_eval_env, run_policy
 from servo_env.envs.interface import ObservationLayout
 from servo_env.scenarios.scenario import Scenario
 

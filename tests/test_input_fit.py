@@ -5,7 +5,7 @@ import pytest
 
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.input_fit import SineFit
-from agents.benchmark.evaluate import make_eval_env, run_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from servo_env.model.signals import command_batch, pack_input
 from servo_env.scenarios.scenario import Scenario
 
@@ -129,7 +129,7 @@ def test_on_ramps_the_fit_names_the_input_the_env_scores():
 
 
 def test_the_benchmarks_identifying_tuners_fit_the_input():
-    from agents.benchmark.evaluate import make_policy
+    from agents.benchmark.policy_specs import make_policy
 
     venv = make_eval_env([ramps()], 10)
     for name, fit in (("zone-adaptive", False), ("zone-mpc", True)):

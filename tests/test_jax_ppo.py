@@ -161,7 +161,8 @@ def test_cli_refuses_bad_arguments(tmp_path, capsys):
 @pytest.mark.slow
 def test_short_training_runs_and_evaluates(tmp_path, request, monkeypatch):
     """Two updates of 8 envs: finite figures, the files, and the ``jax:`` evaluation path."""
-    from agents.benchmark import evaluate
+    from agents.benchmark import evaluate, policy_specs, rollout
+    from agents.common import scenario_sets
     from agents.learning import jax_ppo
 
     before = jax.config.read("jax_enable_x64")
@@ -182,10 +183,10 @@ def test_short_training_runs_and_evaluates(tmp_path, request, monkeypatch):
     assert hist["results"].shape == (2, 16)
     np.testing.assert_allclose(hist["results"][-1].mean(), rows[-1]["validation_return"])
     assert rows[-1]["learning_rate"] == 0.0  # lin_5e-4 at the run's end, as SB3's schedule
-    spec = evaluate.parse_spec(f"mine=jax:{run / 'policy.npz'}")
+    spec = policy_specs.parse_spec(f"mine=jax:{run / 'policy.npz'}")
     assert (spec.label, spec.kind) == ("mine", "jax")
-    venv = evaluate.make_eval_env(evaluate.scenario_sets.load("test")[0][:2], 3)
-    pol = evaluate.make_policy(spec, venv)
+    venv = rollout.make_eval_env(scenario_sets.load("test")[0][:2], 3)
+    pol = policy_specs.make_policy(spec, venv)
     obs = venv.reset()
     for _ in range(3):
         act, _ = pol.predict(obs, episode_start=np.zeros(2, bool))

@@ -5,7 +5,7 @@ import pytest
 
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.torque_balance import torque_balance
-from agents.benchmark.evaluate import make_eval_env, run_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from servo_env.scenarios.scenario import Scenario
 
 ALPHA, H = 0.8, 0.0125

@@ -9,7 +9,8 @@ from benchmark_helpers import REALISTIC, started
 from agents.baselines.planner import ZonePlanner, ZonePlannerController, travel_weight
 from agents.baselines.planning import plan_path, plan_states, windows
 from agents.benchmark import report
-from agents.benchmark.evaluate import EVAL_SEED, make_eval_env, make_policy, run_policy
+from agents.benchmark.policy_specs import make_policy
+from agents.benchmark.rollout import EVAL_SEED, make_eval_env, run_policy
 from agents.common import scenario_sets
 from servo_env.envs.interface import interface_of
 from servo_env.envs.reward import RewardFunction, ZoneMarginReward

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from benchmark_helpers import REALISTIC, started
 
-from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
+from agents.benchmark.policy_specs import make_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from agents.common import scenario_sets
 from servo_env.envs.interface import info_calibrations, info_conditions
 from servo_env.envs.single import ServoTuningEnv

@@ -7,7 +7,8 @@ from benchmark_helpers import REALISTIC, started
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.planner import ZonePlanner
 from agents.baselines.receding import RecedingPlanner, ZoneMPCController
-from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
+from agents.benchmark.policy_specs import make_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from agents.common import scenario_sets
 from agents.common.registry import IDENTIFICATION
 from agents.learning import imitation, teachers

@@ -167,8 +167,8 @@ def test_tensorboard_has_validation_and_domain_metrics(ppo_run, sac_run):
 
 
 def test_monitor_metrics_are_the_benchmarks(tmp_path):
-    """ServoMonitor's per-episode metrics (TensorBoard's) equal evaluate.episode_metrics."""
-    from agents.benchmark.evaluate import episode_metrics, make_eval_env, run_policy
+    """ServoMonitor's per-episode metrics (TensorBoard's) equal rollout.episode_metrics."""
+    from agents.benchmark.rollout import EVAL_SEED, episode_metrics, make_eval_env, run_policy
     from agents.common.scenario_sets import load
 
     scen, _ = load("val")
@@ -182,7 +182,7 @@ def test_monitor_metrics_are_the_benchmarks(tmp_path):
     ref = episode_metrics(rec)
     base = make_eval_env(scen, 12)
     mon = ServoMonitor(base)
-    base.seed(evaluate.EVAL_SEED)
+    base.seed(EVAL_SEED)
     base.set_options([{"scenario": i} for i in range(3)])
     obs = mon.reset()
     for _ in range(12):

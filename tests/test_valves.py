@@ -6,7 +6,8 @@ from benchmark_helpers import REALISTIC
 
 from agents.baselines.receding import ZoneMPCController
 from agents.baselines.valves import ValveIdentifier
-from agents.benchmark.evaluate import make_eval_env, make_policy, run_policy
+from agents.benchmark.policy_specs import make_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from agents.common import scenario_sets
 from servo_env.envs.interface import info_calibrations, info_conditions, interface_of
 

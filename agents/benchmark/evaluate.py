@@ -47,7 +47,6 @@ import argparse
 import json
 import re
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -55,22 +54,30 @@ import numpy as np
 
 from agents.benchmark import figures, report
 from agents.benchmark import notes as notes_of
+from agents.benchmark.policy_specs import (
+    SHIPPED,
+    expand,
+    learned_policy,
+    make_policy,
+    parse_spec,
+    uses_of,
+)
 from agents.benchmark.report import base_name
+from agents.benchmark.rollout import (
+    conventional_metrics,
+    episode_metrics,
+    episode_seeds,
+    make_eval_env,
+    run_policy,
+)
 from agents.benchmark.seed_batch import SeedBatch, seed_groups
 from agents.common import registry, scenario_sets
 from agents.common.arguments import StoreDict, int_at_most, parse_episodes, writable_dir
-from agents.common.metrics import domain_metrics
-from agents.common.paths import PACKAGE_ROOT
-from agents.common.registry import ALGOS, BASELINES
 from servo_env.common.fileio import remove_dead_temporaries
-from servo_env.envs.interface import INFO_CONDITION, info_calibrations, info_conditions
 
 if TYPE_CHECKING:
-    from agents.learning.jax_policy import JaxPolicy
-    from agents.learning.offline import OfflinePolicy
-    from agents.learning.rl import LearnedPolicy
+    pass
 
-EVAL_SEED = 2026
 OUTPUTS = (
     "results.md",
     "results.csv",
@@ -83,252 +90,6 @@ OUTPUTS = (
 # Past the scenario sets' 200 steps the final condition holds; 10^4 steps of 48 episodes
 # keep the per-step records (speed and command at 16 samples a step) near 0.2 GB.
 MAX_HORIZON = 10_000
-SHIPPED = "agents/data/ppo/s1/model.zip"  # resolved from the package (``find_path``)
-LABEL = re.compile(r"^[A-Za-z0-9_.+-]+$")
-
-
-@dataclass
-class Spec:
-    """One ``--policies`` item: a baseline or a saved model, under its row label."""
-
-    label: str
-    kind: str  # a baseline's name, or "learned"
-    algo: str | None = None
-    path: Path | None = None
-    policy: LearnedPolicy | OfflinePolicy | JaxPolicy | None = None  # loaded at the door
-    env_kwargs: dict = field(default_factory=dict)
-
-    def saved_path(self) -> Path:
-        """The saved policy's path (a ``learned`` or ``offline`` spec's: ``parse_spec`` sets it)."""
-        if self.path is None:
-            raise ValueError(f"{self.label}: a {self.kind!r} policy without a path")
-        return self.path
-
-
-def uses_of(spec: Spec) -> str:
-    """What ``spec``'s tuner uses when it runs (``registry.USES``): its track.
-
-    A registered tuner's (or its seeds') is the registry's; a saved model that corrects a
-    base tuner (a residual run) uses the model, any other saved model the observations.
-    """
-    for name in (spec.kind, base_name(spec.label)):
-        if name in registry.names():
-            return registry.spec(name).uses
-    checked = getattr(spec.policy, "checked", None)  # a LearnedPolicy's run
-    if spec.kind == "learned" and checked is not None and checked.info.resolved.residual:
-        return "model"
-    return "observations"
-
-
-def find_path(text: str) -> Path:
-    """``text`` from the working directory, else from the installed package (so the
-    shipped policy's relative path works from anywhere); ``.zip`` may be left out."""
-    p = Path(text)
-    for cand in (p, PACKAGE_ROOT / p) if not p.is_absolute() else (p,):
-        for c in (cand, cand.with_name(cand.name + ".zip")):
-            if c.is_file():
-                return c
-        if cand.is_dir() and (cand / "model.zip").is_file():
-            return cand / "model.zip"
-    return p
-
-
-def parse_spec(item: str) -> Spec:
-    """``NAME=POLICY`` / ``POLICY``, POLICY a baseline, ``ALGO:PATH`` or (named) ``PATH``;
-    ``ValueError`` with the reason."""
-    label: str | None
-    label, eq, rest = item.partition("=")
-    if not eq:
-        label, rest = None, item
-    elif not LABEL.match(label):
-        raise ValueError(f"{item!r}: label {label!r} may hold only letters, digits and _.+-")
-    if rest in BASELINES:
-        return Spec(label or rest, rest)
-    algo, colon, path = rest.partition(":")
-    if colon and algo in ("offline", "jax") and path:
-        return Spec(label or algo, algo, None, find_path(path))
-    if colon and algo in ALGOS and path:
-        return Spec(label or algo, "learned", algo, find_path(path))
-    if label and rest and not colon:
-        return Spec(label, "learned", None, find_path(rest))
-    raise ValueError(
-        f"unknown policy {item!r}: use {', '.join(BASELINES)}, ALGO:PATH with "
-        f"ALGO in {ALGOS}, offline:FILE (agents.learning.offline), jax:FILE "
-        "(agents.learning.jax_ppo), or NAME=POLICY / NAME=PATH"
-    )
-
-
-def make_policy(spec, venv):
-    """The policy object for a :class:`Spec` (or a spec string) on ``venv``.
-
-    A baseline is made by the registry (``agents.common.registry.make``).
-    """
-    if isinstance(spec, str):
-        spec = parse_spec(spec)
-    if spec.kind in BASELINES:
-        return registry.make(spec.kind, venv)
-    if spec.kind == "offline":
-        from agents.learning.offline import OfflinePolicy
-
-        if spec.policy is None:
-            spec.policy = OfflinePolicy.load(spec.path)
-        return OfflinePolicy(spec.policy.saved, spec.path)  # a fresh frame stack per run
-    if spec.kind == "jax":
-        from agents.learning.jax_policy import JaxPolicy
-
-        return JaxPolicy.load(spec.path)  # a fresh frame stack per run
-    return learned_policy(spec)
-
-
-def learned_policy(spec: Spec) -> LearnedPolicy:
-    """A ``learned`` spec's saved model, loaded on first use (``RunError`` if it does not load)."""
-    from agents.learning.rl import LearnedPolicy
-
-    if spec.policy is None:
-        spec.policy = LearnedPolicy.load(spec.path, spec.algo)
-    if not isinstance(spec.policy, LearnedPolicy):
-        raise TypeError(f"{spec.label}: holds {type(spec.policy).__name__}, not a learned policy")
-    return spec.policy
-
-
-def expand(item: str) -> list[str]:
-    """A registered learned tuner's name as its shipped seeds, ``NAME.sK=ALGO:PATH``.
-
-    Any other ``--policies`` item is returned as it is.
-    """
-    if item in registry.names(learned=True):
-        s = registry.spec(item)
-        return [f"{item}.s{k}={s.algo}:{path}" for k, path in enumerate(s.runs, 1)]
-    return [item]
-
-
-def make_eval_env(scenarios, horizon: int, env_kwargs: dict | None = None):
-    """The vector env of the benchmark: env ``i`` runs scenario ``i`` for ``horizon`` steps."""
-    from servo_env.envs.sb3 import ServoTuningVecEnv
-
-    return ServoTuningVecEnv(
-        num_envs=len(scenarios),
-        max_episode_steps=horizon,
-        scenarios=scenarios,
-        **(env_kwargs or {}),
-    )
-
-
-def episode_seeds(episodes) -> np.ndarray:
-    """The seeds of a set's episodes ``episodes`` (indices): ``EVAL_SEED + j`` for episode ``j``."""
-    return EVAL_SEED + np.asarray(list(episodes), np.int64)
-
-
-def run_policy(
-    policy,
-    venv,
-    horizon: int,
-    desc: str | None = None,
-    episodes: int | None = None,
-    seeds=None,
-) -> dict:
-    """Run ``policy`` on ``venv`` (``make_eval_env``) for ``horizon`` steps from a fresh reset;
-    per-step arrays ``(n, horizon)``.  A learned policy steps ``venv`` through its run's
-    wrappers (``LearnedPolicy.wrap``); the records come from the raw env beneath.
-    ``desc``: label of a progress bar over the steps (None: no bar).  ``episodes``: the
-    number of distinct episodes when ``venv`` holds several blocks of them (a
-    :class:`~agents.benchmark.seed_batch.SeedBatch`), or ``seeds``: the distinct
-    episodes' seeds (default ``EVAL_SEED + j`` for episode ``j``; :func:`episode_seeds`
-    for a sample of a set's episodes), their number the episodes'.  Env ``i`` is seeded
-    ``seeds[i % episodes]``."""
-    from tqdm.auto import tqdm
-
-    n = venv.num_envs
-    wrap = getattr(policy, "wrap", None)
-    env = wrap(venv) if wrap else venv
-    seeds = episode_seeds(range(episodes or n)) if seeds is None else np.asarray(seeds)
-    venv.seed([int(seeds[i % len(seeds)]) for i in range(n)])
-    venv.set_options([{"scenario": i} for i in range(n)])
-    obs = env.reset()
-    observe = getattr(policy, "observe_infos", None)
-    if observe:
-        observe(venv.reset_infos)
-    keys = (
-        "reward",
-        "in_zone",
-        "zone_margin_db",
-        "gain_advantage_db",
-        "peak_margin_db",
-        "travel",
-        "x0",
-        "p_r",
-        "v_off",
-        "v_amp",
-        "t_l",
-        "temperature",
-        "est_v_off",
-        "est_v_amp",
-        "est_t_l",
-        "est_temperature",
-    )
-    rec = {k: np.full((n, horizon), np.nan) for k in keys}
-    rec["phi"] = np.zeros((n, horizon, venv.config.n_samples))
-    rec["cmd"] = np.zeros((n, horizon, venv.config.n_samples))
-    starts = np.ones(n, dtype=bool)
-    state = None
-    for k in tqdm(range(horizon), desc=desc, leave=False, disable=desc is None):
-        act, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
-        est = getattr(policy, "last_estimate", None)
-        obs, reward, dones, infos = env.step(act)
-        starts = dones
-        rec["reward"][:, k] = reward
-        for name in ("in_zone", "zone_margin_db", "gain_advantage_db", "peak_margin_db", "travel"):
-            rec[name][:, k] = [i[name] for i in infos]
-        for name in ("x0", "p_r"):
-            rec[name][:, k] = [i["tuning"][name] for i in infos]
-        cond = info_conditions(infos)
-        for j, name in enumerate(INFO_CONDITION):
-            rec[name][:, k] = cond[:, j]
-        if est is not None and "t_l" in est and not getattr(policy, "oracle", False):
-            for name in INFO_CONDITION:
-                if name in est:
-                    rec[f"est_{name}"][:, k] = est[name]
-        calib = info_calibrations(infos)
-        if calib is not None:  # a plant spread: the valves' factors, and any estimate
-            for j, name in enumerate(("k_x", "k_p")):
-                rec.setdefault(name, np.full((n, horizon), np.nan))[:, k] = calib[:, j]
-                if est is not None and name in est:
-                    rec.setdefault(f"est_{name}", np.full((n, horizon), np.nan))[:, k] = est[name]
-        core = venv.core
-        rec["phi"][:, k] = core.readings[:, :, 0]
-        rec["cmd"][:, k] = core.cmd
-        if observe:
-            observe(infos)
-    return rec
-
-
-def episode_metrics(rec: dict) -> dict:
-    """Per-episode metrics (arrays ``(n,)``)."""
-    return {
-        "episode_reward": rec["reward"].sum(axis=1),
-        **domain_metrics(
-            rec["in_zone"],
-            rec["zone_margin_db"],
-            rec["gain_advantage_db"],
-            rec["peak_margin_db"],
-            rec["travel"],
-            axis=1,
-        ),
-    }
-
-
-def conventional_metrics(n: int) -> dict:
-    """The reference itself: on the zone's boundary by definition (``G = G_c``, ``P = P_c``)."""
-    z = np.zeros(n)
-    return {
-        "episode_reward": z,
-        "time_in_zone_pct": np.full(n, 100.0),
-        "zone_margin_db": z,
-        "gain_advantage_db": z,
-        "peak_margin_db": z,
-        "worst_peak_excess_db": z,
-        "travel": z,
-    }
 
 
 def build_parser() -> argparse.ArgumentParser:

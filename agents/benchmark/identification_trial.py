@@ -26,7 +26,7 @@ import numpy as np
 from agents.baselines.controllers import ZoneAdaptiveController
 from agents.baselines.receding import ZoneMPCController
 from agents.benchmark import jumps, stats
-from agents.benchmark.evaluate import make_eval_env, run_policy
+from agents.benchmark.rollout import make_eval_env, run_policy
 from agents.common import scenario_sets
 from agents.common.registry import IDENTIFICATION
 

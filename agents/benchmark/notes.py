@@ -1,7 +1,7 @@
 """The narrative lines of ``results.md``: what was run, and what each run's records say.
 
 :func:`context` names the scenario set and the atlas; :func:`policy_notes` reports,
-from one policy's step records (``evaluate.run_policy``), its identification error
+from one policy's step records (``rollout.run_policy``), its identification error
 ``mean_t |c_est(t) - c(t)|`` per condition channel, its re-convergence after the
 condition jumps (``agents.benchmark.jumps``) and how often ``x0`` sat at its upper
 limit; :func:`spec_notes` says where each saved model came from.
@@ -103,7 +103,7 @@ def valve_note(name: str, rec: dict) -> str:
 
 
 def spec_notes(specs) -> list[str]:
-    """Where each offline or learned policy of ``specs`` (``evaluate.Spec``) came from."""
+    """Where each offline or learned policy of ``specs`` (``policy_specs.Spec``) came from."""
     notes = []
     for sp in specs:
         if sp.kind == "offline":

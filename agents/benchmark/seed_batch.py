@@ -18,7 +18,7 @@ from agents.benchmark.report import SEED
 
 
 class Spec(Protocol):
-    """What grouping reads of ``agents.benchmark.evaluate.Spec`` (no import: no cycle)."""
+    """What grouping reads of ``agents.benchmark.policy_specs.Spec`` (no import: no cycle)."""
 
     label: str
     kind: str

@@ -3,7 +3,7 @@
 A batch of ``B`` episodes runs on one :class:`~servo_env.envs.sb3.ServoTuningVecEnv`
 (random scenarios, the env's own training distribution), env ``i`` seeded
 ``seed + i``, for the env's ``horizon`` steps; the tuner is any policy of the benchmark
-(``agents.benchmark.evaluate.make_policy``), a learned one through its run's wrappers.
+(``agents.benchmark.policy_specs.make_policy``), a learned one through its run's wrappers.
 A :class:`RawRecorder` under those wrappers keeps what the env itself emitted:
 
 * ``observations`` ``(T + 1, obs_dim)`` float32, the reset's first (the last is the
@@ -29,7 +29,7 @@ import numpy as np
 from minari.data_collector.episode_buffer import EpisodeBuffer
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from agents.benchmark.evaluate import make_policy, parse_spec
+from agents.benchmark.policy_specs import make_policy, parse_spec
 from servo_env.envs.interface import INFO_CONDITION, INFO_TUNING
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
