@@ -20,12 +20,19 @@ validation scenarios, the numba env, deterministic actions).
 ``--eval DIR``: an ``evaluate.py`` output of both policies on the test scenarios, whose
 ``all`` rows are kept beside.  Writes a markdown table to stdout and
 ``bench/results/jax_ppo.json``.
+
+``--seeds RUN [RUN ...]``, instead of ``--run``: more seeds of the same recipe (folders
+named ``..._sK``, their row ``jax-ppo.sK`` in ``--eval``'s results), each
+summarised against the same SB3 run (its last and best validation return, its wall time
+and steps/s, when it first reached 95 % of SB3's level) and, with ``--eval``, its row
+``jax-ppo.sK`` of the test scenarios; written to ``bench/results/jax_ppo_seeds.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -139,10 +146,25 @@ def table(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def seed_row(run: Path, sb3: Path, tests: dict | None) -> dict:
+    """One more seed's figures (``--seeds``): a subset of :func:`summarise`'s, and its test row."""
+    doc = summarise(run, sb3)
+    # the run's folder name ends in its seed (runs/jax_ppo_sK), as the benchmark's label
+    found = re.search(r"s(\d+)$", run.name)
+    seed = int(found[1]) if found else None
+    keep = ("jax_seconds", "jax_steps_per_s", "jax_last_return", "jax_best_return", "jax_to_95")
+    row = {"run": str(run), "seed": seed, **{k: doc[k] for k in keep}}
+    if tests is not None:
+        row["test"] = tests.get(f"jax-ppo.s{seed}")
+    return row
+
+
 def main(argv=None) -> int:
     """Summarise, print the table, write ``bench/results/jax_ppo.json``; 0 (2: bad run)."""
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--run", required=True, type=Path, help="a finished jax_ppo run folder")
+    runs = ap.add_mutually_exclusive_group(required=True)
+    runs.add_argument("--run", type=Path, help="a finished jax_ppo run folder")
+    runs.add_argument("--seeds", nargs="+", type=Path, help="more finished runs of the recipe")
     ap.add_argument("--sb3", default=Path("agents/data/ppo/s1"), type=Path)
     ap.add_argument("--conditions", default=None, help="how the run was made, kept verbatim")
     ap.add_argument(
@@ -152,11 +174,25 @@ def main(argv=None) -> int:
         help="an evaluate.py --out of the two policies on the test scenarios: its 'all' rows",
     )
     args = ap.parse_args(argv)
-    for folder, names in ((args.run, ("train_stats.json", "validation.json")),
-                          (args.sb3, ("train_stats.json", "evaluations.npz"))):  # fmt: skip
+    jax_runs = args.seeds or [args.run]
+    checks = [(r, ("train_stats.json", "validation.json")) for r in jax_runs]
+    for folder, names in (*checks, (args.sb3, ("train_stats.json", "evaluations.npz"))):
         missing = [n for n in names if not (folder / n).is_file()]
         if missing:
             ap.error(f"{folder}: no {', '.join(missing)} (not a finished run)")
+    if args.seeds:
+        tests = test_rows(args.eval / "results.csv") if args.eval else None
+        rows = [seed_row(r, args.sb3, tests) for r in args.seeds]
+        for r in rows:
+            print(
+                f"seed {r['seed']}: last {r['jax_last_return']:.2f}, best "
+                f"{r['jax_best_return']:.2f}, {r['jax_seconds']:,.0f} s"
+            )
+        doc = {"sb3_run": str(args.sb3), "seeds": rows}
+        if args.conditions:
+            doc["conditions"] = args.conditions
+        print(f"wrote {write_result('jax_ppo_seeds', doc)}")
+        return 0
     doc = summarise(args.run, args.sb3)
     if args.conditions:
         doc["conditions"] = args.conditions

@@ -99,6 +99,8 @@ from docsgen.speed import (
     jax_combos_table,
     jax_need,
     jax_rate,
+    jax_seed_range,
+    jax_seeds_table,
     jax_slower,
     jax_speed_table,
     speed_against_table,
@@ -199,6 +201,7 @@ TABLES = {
     "speed_tracking": lambda d: speed_tracking_table(d),
     "speed_spread": speed_spread_table,
     "jax_speed": jax_speed_table,
+    "jax_seeds": jax_seeds_table,
     "jax_agreement": jax_agreement_table,
     "jax_combos": jax_combos_table,
 }
@@ -259,6 +262,8 @@ FUNCTIONS = {
     # factor it needs to reach 3x numba's best
     "jaxrate": jax_rate,
     "jaxneed": jax_need,
+    # {{ jaxseeds [KEY] }}: the range of KEY over JAX PPO's seeds (jax_ppo*.json)
+    "jaxseeds": lambda d, key="jax_last_return": jax_seed_range(d, key),
     # {{ note PREFIX... }}: the note of results.md that starts with PREFIX (less the prefix)
     "note": lambda d, *prefix: _note(d, " ".join(prefix)),
     "rnote": lambda d, *prefix: _note(d, " ".join(prefix), "realistic"),

@@ -428,3 +428,36 @@ def _bench_change(d, name, new, old, spec=".1f"):
     """``new`` relative to ``old`` in per cent, signed."""
     doc = d.bench(name)
     return format(100 * (float(_dig(doc, new)) / float(_dig(doc, old)) - 1), "+" + spec) + " %"
+
+
+def jax_seeds_table(d: Data) -> str:
+    """JAX PPO's seeds: seed 1 (``jax_ppo.json``) and the others (``jax_ppo_seeds.json``).
+
+    Per seed its last and best validation return, its wall time and, where evaluated,
+    its test episode reward with the 95 % half-width.
+    """
+    first = d.bench("jax_ppo.json")
+    rows = [{**first, "seed": 1, "test": (first.get("test") or {}).get("jax-ppo")}]
+    rows += d.bench("jax_ppo_seeds.json")["seeds"]
+    out = []
+    for r in rows:
+        test = r.get("test")
+        out.append(
+            [
+                f"s{r['seed']}",
+                f"{r['jax_last_return']:.2f}",
+                f"{r['jax_best_return']:.2f}",
+                f"{r['jax_seconds']:,.0f} s",
+                f"{test['episode_reward']:.2f} ± {test['episode_reward_ci95']:.2f}"
+                if test
+                else "-",
+            ]
+        )
+    head = ["JAX PPO seed", "last validation", "best validation", "wall time", "test reward"]
+    return md_table(head, out, "lrrrr")
+
+
+def jax_seed_range(d: Data, key: str = "jax_last_return") -> str:
+    """The range of ``key`` over JAX PPO's seeds (seed 1's and ``jax_ppo_seeds.json``'s)."""
+    xs = [d.bench("jax_ppo.json")[key]] + [r[key] for r in d.bench("jax_ppo_seeds.json")["seeds"]]
+    return _range(xs, ".2f")
