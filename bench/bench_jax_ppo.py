@@ -22,7 +22,7 @@ validation scenarios, the numba env, deterministic actions).
 ``bench/results/jax_ppo.json``.
 
 ``--seeds RUN [RUN ...]``, instead of ``--run``: more seeds of the same recipe (folders
-named ``..._sK``, their row ``jax-ppo.sK`` in ``--eval``'s results), each
+named ``..._sK``, their row ``jax-ppo-sK`` in ``--eval``'s results), each
 summarised against the same SB3 run (its last and best validation return, its wall time
 and steps/s, when it first reached 95 % of SB3's level) and, with ``--eval``, its row
 ``jax-ppo.sK`` of the test scenarios; written to ``bench/results/jax_ppo_seeds.json``.
@@ -155,7 +155,7 @@ def seed_row(run: Path, sb3: Path, tests: dict | None) -> dict:
     keep = ("jax_seconds", "jax_steps_per_s", "jax_last_return", "jax_best_return", "jax_to_95")
     row = {"run": str(run), "seed": seed, **{k: doc[k] for k in keep}}
     if tests is not None:
-        row["test"] = tests.get(f"jax-ppo.s{seed}")
+        row["test"] = tests.get(f"jax-ppo-s{seed}")  # a label that pools with no other
     return row
 
 
