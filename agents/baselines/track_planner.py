@@ -77,7 +77,6 @@ class TrackPlanner:
         if self.plan is None:
             steps = self.steps or int(self.core.max_steps or self.core.cfg.horizon)
             self.plan, self.planned = self.search(interface, steps)
-            self.t = 0
         if self.t >= self.plan.shape[1]:
             raise RuntimeError(f"the plan holds {self.plan.shape[1]} steps; reset() first")
         u = self.plan[:, self.t]
@@ -91,9 +90,12 @@ class TrackPlanner:
         action plus and minus ``h`` on each axis (nine candidates a step), whose branch
         0 follows the plan, so that no pass lowers its return.
         """
-        n = self.core.n
+        core, n = self.core, self.core.n
+        tree = type(core)(n * self.beam, core.cfg, max_steps=core.max_steps)  # every pass's
         grid = np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)
-        plan, value = self._beam(steps, lambda t: np.broadcast_to(grid, (n, *grid.shape)), None)
+        plan, value = self._beam(
+            tree, steps, lambda t: np.broadcast_to(grid, (n, *grid.shape)), None
+        )
         for h in self.refine:
             offsets = np.array([(a, b) for a in (-h, 0.0, h) for b in (-h, 0.0, h)])
             here = plan.astype(float)
@@ -101,18 +103,19 @@ class TrackPlanner:
             def around(t, here=here, offsets=offsets):
                 return np.clip(here[:, t, None, :] + offsets[None], -1.0, 1.0)
 
-            plan, value = self._beam(steps, around, len(offsets) // 2)
+            plan, value = self._beam(tree, steps, around, len(offsets) // 2)
         return plan, value
 
-    def _beam(self, steps: int, candidates, lead) -> tuple[np.ndarray, np.ndarray]:
+    def _beam(self, tree, steps: int, candidates, lead) -> tuple[np.ndarray, np.ndarray]:
         """One beam pass from the env's state: ``candidates(t)`` ``(n, c, 2)`` actions a step.
 
-        Branch 0 takes candidate ``lead`` (``None``: its best previewed one); the
-        other branches are the best ``(branch, candidate)`` pairs of the rest.
+        ``tree`` is the private core of ``n * beam`` branches, each first set to its
+        episode's state in the env's core.  Branch 0 takes candidate ``lead`` (``None``:
+        its best previewed one); the other branches are the best ``(branch, candidate)``
+        pairs of the rest.
         """
-        core, k, n = self.core, self.beam, self.core.n
-        tree = type(core)(n * k, core.cfg, max_steps=core.max_steps)
-        copy_envs(tree, np.arange(n * k), core, np.repeat(np.arange(n), k))
+        k, n = self.beam, self.core.n
+        copy_envs(tree, np.arange(n * k), self.core, np.repeat(np.arange(n), k))
         ret = np.zeros((n, k))
         ret[:, 1:] = -np.inf  # the branches start as one
         hist = np.zeros((n * k, steps, 2), np.float32)

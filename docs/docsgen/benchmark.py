@@ -7,7 +7,6 @@ plant spread costs, and the retired tuners.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 
@@ -26,6 +25,7 @@ from docsgen.data import (
     md_table,
     pm,
     policy_name,
+    read_csv,
 )
 
 IDENT = re.compile(
@@ -279,27 +279,17 @@ def wilcoxon_exact(d: Data, setting: str, policy: str, vs: str, metric: str = "e
     """
     import numpy as np
 
-    from agents.benchmark.stats import paired
+    from agents.benchmark.stats import paired  # scipy, for this one figure
 
     name = "episodes.csv" if setting == "ideal" else f"{setting}_episodes.csv"
-    with (d._data / name).open(newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
+    rows = sorted(read_csv(d._data / name), key=lambda r: int(r["episode"]))
 
     def runs(p):
         mine = [r for r in rows if r["policy"] == p]
         if not mine:
             raise GenerateError(f"{name} has no episodes of {p}")
         labels = sorted({r["run"] for r in mine})
-        return np.array(
-            [
-                [
-                    float(r[metric])
-                    for r in sorted(mine, key=lambda r: int(r["episode"]))
-                    if r["run"] == lab
-                ]
-                for lab in labels
-            ]
-        )
+        return np.array([[float(r[metric]) for r in mine if r["run"] == lab] for lab in labels])
 
     return f"{paired(runs(policy), runs(vs))['p_wilcoxon']:.4f}"
 
