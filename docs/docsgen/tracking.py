@@ -45,20 +45,16 @@ def tracking_spread_cost_table(d: Data) -> str:
     rows = []
     for r in d.tracking["_spread"]:
         k = r["tuner"]
+        row = [f"`{k}`", "", fmt(r["mean"], ".1f"), "", "", fmt(r["gap_closed"], ".2f")]
         try:
-            base = float(d.trow(k, "_rig")["mean"])
-        except GenerateError:
+            rig = d.trow(k, "_rig")
+        except GenerateError:  # a tuner of the spread setting only
+            rows.append(row)
             continue
-        rows.append(
-            [
-                f"`{k}`",
-                fmt(base, ".1f"),
-                fmt(r["mean"], ".1f"),
-                format(float(r["mean"]) - base, "+.1f"),
-                fmt(d.trow(k, "_rig")["gap_closed"], ".2f"),
-                fmt(r["gap_closed"], ".2f"),
-            ]
-        )
+        base = float(rig["mean"])
+        row[1], row[3] = fmt(base, ".1f"), format(float(r["mean"]) - base, "+.1f")
+        row[4] = fmt(rig["gap_closed"], ".2f")
+        rows.append(row)
     head = [
         "tuner",
         "return, rig sensors",
