@@ -41,7 +41,7 @@ def tuners() -> None:
 def analyses() -> None:
     """The analyses' batch split over two threads, and their equilibria."""
     from servo_env.analysis import frequency, periodic
-    from servo_env.model.integrator import LANES_MIN
+    from servo_env.model.dopri5_lanes import LANES_MIN
     from servo_env.model.packing import pack_params
     from servo_env.model.params import PlantParams
 

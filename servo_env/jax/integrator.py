@@ -1,7 +1,7 @@
 """The plant integrator in JAX: the numba kernel's Dormand-Prince 5(4), step for step.
 
 :func:`simulate` advances one plant over ``m`` samples of ``dt`` with the algorithm of
-``servo_env.model.integrator._simulate_chunk`` for one lane, inside one
+``servo_env.model.dopri5_lanes._simulate_chunk`` for one lane, inside one
 ``jax.lax.while_loop`` (``vmap`` it over plants):
 
 * the tableau ``_A``, ``_C``, ``_E`` and the tolerances ``RTOL``, ``ATOL`` are that
@@ -50,7 +50,7 @@ from servo_env.jax.equations import (
     rates_core,
     rhs,
 )
-from servo_env.model.integrator import (
+from servo_env.model.dopri5_lanes import (
     _A,
     _C,
     _CYCLE_STEPS,
@@ -59,7 +59,7 @@ from servo_env.model.integrator import (
     FAIL_OK,
     FAIL_STEP,
 )
-from servo_env.model.integrator import _sincos_small as _sincos_numba
+from servo_env.model.dopri5_lanes import _sincos_small as _sincos_numba
 from servo_env.model.packing import (
     A_H,
     A_ROUTE,
