@@ -2,15 +2,17 @@
 
     .venv/bin/python bench/bench_track_bound.py [--setting spread] [--episodes 48]
 
-Runs ``track-planner`` variants -- 1, 2, 4 and 8 branches over the grid alone, and the
-shipped 4 branches with the refinement passes -- on the tracking benchmark's test
+Runs ``track-planner`` variants -- 1, 2, 4 and 8 branches over the grid alone; 4 with
+the step-by-step refinement passes; with the open line's beam as well; and the shipped
+planner, which adds the segments scored to the horizon -- on the tracking benchmark's test
 episodes of ``--setting`` (``ideal``, ``rig`` or ``spread``: ``make run``'s three), and
 compares each with every tuner's rows of the snapshot's episodes
 (``docs/data/tracking[_SETTING]_episodes.csv``; a learned tuner's seeds each).  Per
 variant: its mean return, the episodes on which some tuner of the new circuit beats it,
-the largest margin, and the seconds of its run, one process, one thread, the variants
-in turn.  Writes ``bench/results/track_bound.json`` (``variants.NAME`` per variant);
-the closed-loop page reads it.
+the largest margin (``max_by``; ``least_lead`` is its negative: the planner's smallest
+lead over an episode's best tuner), and the seconds of its run, one process, one
+thread, the variants in turn.  Writes ``bench/results/track_bound.json``
+(``variants.NAME`` per variant); the closed-loop page reads it.
 """
 
 from __future__ import annotations
@@ -33,12 +35,18 @@ OPTIONS = {
 NOT_BOUNDED = ("conventional", "step-oracle", "track-planner", "held-hindsight")
 
 
-def variants(refine):
-    """``{name: (beam, refine)}``: the grid's beams alone, then the shipped planner."""
-    from agents.baselines.track_planner import BEAM
+def variants() -> dict[str, dict]:
+    """``{name: TrackPlanner keywords}``: the grid's beams alone, then the stages added."""
+    from agents.baselines.track_planner import BEAM, REFINE
 
-    grid = {f"beam{k}": (k, ()) for k in (1, 2, 4, 8)}
-    return {**grid, f"beam{BEAM}_refined": (BEAM, tuple(refine))}
+    alone = {"refine": (), "relief_levels": 0, "segments": ()}
+    grid = {f"beam{k}": {"beam": k, **alone} for k in (1, 2, 4, 8)}
+    return {
+        **grid,
+        f"beam{BEAM}_refined": {**alone, "beam": BEAM, "refine": REFINE},
+        f"beam{BEAM}_refined_line": {"beam": BEAM, "refine": REFINE, "segments": ()},
+        "shipped": {},
+    }
 
 
 def best_causal(setting: str, episodes: int) -> np.ndarray:
@@ -60,23 +68,27 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=48)
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from agents.baselines.track_planner import REFINE, TrackPlanner
+    from agents.baselines.track_planner import TrackPlanner
     from agents.common.tracking_episodes import TEST_SEED0, run_tuner
 
     seeds = range(TEST_SEED0, TEST_SEED0 + args.episodes)
     best = best_causal(args.setting, args.episodes)
     out = {}
-    for name, (beam, refine) in variants(REFINE).items():
+    for name, kwargs in variants().items():
+        planner = TrackPlanner(**kwargs)
         t0 = time.perf_counter()
-        ret = run_tuner(TrackPlanner(beam, refine=refine), seeds, OPTIONS[args.setting])["return"]
+        ret = run_tuner(planner, seeds, OPTIONS[args.setting])["return"]
         seconds = time.perf_counter() - t0
         by = best - ret
         out[name] = {
-            "beam": beam,
-            "refine": list(refine),
+            "beam": planner.beam,
+            "refine": list(planner.refine),
+            "relief_levels": planner.relief_levels,
+            "segments": [list(g) for g in planner.segments],
             "mean_return": float(ret.mean()),
             "episodes_beaten": int((by > 0).sum()),
             "max_by": float(by.max()),
+            "least_lead": float(-by.max()),
             "seconds": round(seconds, 1),
         }
         print(name, out[name], flush=True)

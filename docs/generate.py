@@ -282,6 +282,12 @@ FUNCTIONS = {
     "tbound": lambda d, setting="": tracking_bound(d, setting),
     # {{ track_beam }}: track-planner's branches per episode
     "track_beam": lambda d: _track_planner().BEAM,
+    # {{ track_relief_levels }}, {{ track_refine }}, {{ track_segments }}: its other stages
+    "track_relief_levels": lambda d: _track_planner().RELIEF_LEVELS,
+    "track_refine": lambda d: ", ".join(f"{h:g}" for h in _track_planner().REFINE),
+    "track_segments": lambda d: "; ".join(
+        f"L = {n}, h = {h:g}" for n, h in _track_planner().SEGMENTS
+    ),
     # {{ was FUNCTION ARGS... }}: FUNCTION on the history snapshot (docs/data/history/)
     "was": lambda d, name, *args: FUNCTIONS[name](d.history, *args),
     # {{ retired }}: the retired tuners' table (docs/data/history/retired.json)

@@ -12,7 +12,7 @@ RIG = {"sensors": "rig", "plant_spread": "rig"}
 
 
 def test_a_beam_of_one_is_step_oracle_bit_for_bit():
-    a = run_tuner(TrackPlanner(1, refine=()), SEEDS, {})
+    a = run_tuner(TrackPlanner(1, refine=(), relief_levels=0, segments=()), SEEDS, {})
     b = run_tuner(StepOracle(), SEEDS, {})
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
@@ -20,7 +20,7 @@ def test_a_beam_of_one_is_step_oracle_bit_for_bit():
 
 @pytest.fixture(scope="module")
 def rig_runs():
-    planner = TrackPlanner(3, refine=(0.1,))
+    planner = TrackPlanner(3, refine=(0.1,), segments=((100, 0.1),), relief_levels=5)
     return planner, run_tuner(planner, SEEDS, RIG), run_tuner(StepOracle(), SEEDS, RIG)
 
 
@@ -43,16 +43,46 @@ def test_bad_beams_are_refused():
             TrackPlanner(beam)
     with pytest.raises(ValueError, match="refine offsets must be in \\(0, 1\\]"):
         TrackPlanner(refine=(0.1, 0.0))
+    for levels in (1, -2, 2.0):
+        with pytest.raises(ValueError, match="relief_levels must be 0 \\(no open line\\)"):
+            TrackPlanner(relief_levels=levels)
+    for segments in (((0, 0.1),), ((10, 0.0),), ((10, 1.5),), ((10,),), ((2.5, 0.1),)):
+        with pytest.raises(ValueError, match="segments must be \\(steps >= 1, offset in"):
+            TrackPlanner(segments=segments)
     with pytest.raises(RuntimeError, match="attach"):
         TrackPlanner()(None, np.zeros((1, 66)), {})
 
 
 def test_refining_never_lowers_the_plan():
     seeds = range(VAL_SEED0 + 3, VAL_SEED0 + 5)
-    coarse, fine = TrackPlanner(2, refine=()), TrackPlanner(2, refine=(0.1, 0.05))
+    coarse = TrackPlanner(2, refine=(), relief_levels=0, segments=())
+    fine = TrackPlanner(2, refine=(0.1, 0.05), relief_levels=0, segments=())
     a, b = run_tuner(coarse, seeds, RIG), run_tuner(fine, seeds, RIG)
     assert np.all(b["return"] >= a["return"])
     np.testing.assert_array_equal(b["return"], fine.planned)
+
+
+def test_segments_scored_to_the_horizon_never_lower_the_plan_and_replay_exactly():
+    seeds = range(VAL_SEED0, VAL_SEED0 + 2)
+    plain = TrackPlanner(1, refine=(), relief_levels=0, segments=())
+    segmented = TrackPlanner(1, refine=(), relief_levels=0, segments=((60, 0.2),))
+    a, b = run_tuner(plain, seeds, RIG), run_tuner(segmented, seeds, RIG)
+    np.testing.assert_array_equal(b["return"], segmented.planned)
+    assert np.all(b["return"] >= a["return"])
+    assert b["return"].sum() > a["return"].sum()  # the whole-episode score finds more
+
+
+def test_the_open_line_is_a_beam_of_its_own_and_the_better_plan_is_kept():
+    seeds = range(VAL_SEED0, VAL_SEED0 + 2)
+    grid = TrackPlanner(1, refine=(), relief_levels=0, segments=())
+    both = TrackPlanner(1, refine=(), segments=())
+    a, b = run_tuner(grid, seeds, RIG), run_tuner(both, seeds, RIG)
+    np.testing.assert_array_equal(b["return"], both.planned)
+    assert np.all(b["return"] >= a["return"])
+    assert np.any(b["return"] > a["return"])  # the line wins somewhere
+    # where the line's plan is kept, it holds the orifice fully open throughout
+    line = b["return"] > a["return"]
+    np.testing.assert_array_equal(both.plan[line, :, 0], 1.0)
 
 
 def test_the_bound_check_counts_every_seeds_episodes_and_skips_the_other_plant():
