@@ -84,10 +84,34 @@ def test_zone_mpc_valves_recovers_what_the_wrong_model_costs(scen):
     assert (got["zone-mpc-valves"] > got["zone-mpc"]).all(), got
 
 
+def test_known_valves_plan_at_the_plants_own_factors(scen):
+    """``valves="known"`` reads the true factors (privileged) and plans at them: on a
+    plant of known valves it records them exactly, and earns at least what the
+    identified factors earn while the identification converges."""
+    kw = {"plant_spread": {"x0_calibration": (-0.1, -0.1), "p_r_calibration": (0.06, 0.06)}}
+    got = {}
+    for valves in (True, "known"):
+        venv = make_eval_env(scen, 12, kw)
+        pol = ZoneMPCController(venv, valves=valves)
+        rec = run_policy(pol, venv, 12)
+        got[valves] = rec["reward"][:, :3].sum(axis=1)  # the identification's first steps
+    np.testing.assert_array_equal(pol.last_estimate["k_x"], 0.9)
+    np.testing.assert_allclose(pol.last_estimate["k_p"], 1.06)
+    assert got["known"].sum() > got[True].sum(), got
+    venv = make_eval_env(scen, 10, {})  # no spread: no factors to know
+    pol = ZoneMPCController(venv, valves="known")
+    obs = venv.reset()
+    pol.observe_infos(venv.reset_infos)
+    with pytest.raises(RuntimeError, match="valves='known' needs observe_infos"):
+        pol.predict(obs, episode_start=np.ones(len(scen), bool))
+
+
 def test_bad_arguments_are_refused(scen):
     venv = make_eval_env(scen, 10, {})
-    with pytest.raises(ValueError, match="valves must be True or False"):
+    with pytest.raises(ValueError, match="valves must be True, False or 'known'"):
         ZoneMPCController(venv, oracle=True, valves=True)
+    with pytest.raises(ValueError, match="valves must be True, False or 'known'"):
+        ZoneMPCController(venv, valves="yes")
     iface = interface_of(venv)
     with pytest.raises(ValueError, match="prior must be a number > 0"):
         ValveIdentifier(4, iface.observations, iface.actions, iface.dt_star, prior=0.0)

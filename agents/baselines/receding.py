@@ -151,8 +151,11 @@ class ZoneMPCController(_Policy):
     fit (``agents.baselines.input_fit``); ``load_ramp``: its torque balance lets the
     load ramp over the window; ``valves`` (``zone-mpc-valves``): the valves' calibration
     identified too (``agents.baselines.valves``), and the plans scored at the openings it
-    implies, for a plant that is not its model.  ``last_estimate`` holds the condition
-    the last plan assumed (and, with ``valves``, the factors ``k_x``, ``k_p``).
+    implies, for a plant that is not its model; ``valves="known"``: the plant's own
+    factors instead, read from ``info["plant"]`` (privileged: what a perfect
+    identification of the valves would earn, ``bench/bench_valve_knowledge.py``).
+    ``last_estimate`` holds the condition the last plan assumed (and, with ``valves``,
+    the factors ``k_x``, ``k_p``).
     """
 
     def __init__(
@@ -164,11 +167,11 @@ class ZoneMPCController(_Policy):
         window: int = 4,
         input_fit: bool = False,
         load_ramp: bool = False,
-        valves: bool = False,
+        valves: bool | str = False,
     ):
-        if not isinstance(valves, bool) or (valves and oracle):
+        if valves not in (False, True, "known") or (valves and oracle):
             raise ValueError(
-                f"valves must be True or False, and False with oracle=True; got {valves!r}"
+                f"valves must be True, False or 'known', and False with oracle=True; got {valves!r}"
             )
         self.iface = interface_of(env)
         self.core = find_core(env)
@@ -189,9 +192,10 @@ class ZoneMPCController(_Policy):
 
         Under a plant spread, the valves' calibration too (``info["plant"]``).
         """
+        if self.oracle or self.valves == "known":
+            self._calibration = info_calibrations(infos)
         if self.oracle:
             self._cond = info_conditions(infos)
-            self._calibration = info_calibrations(infos)
 
     def oracle_actions(self, infos) -> np.ndarray:
         """``oracle=True``: the plans' first actions ``(n, 2)`` at the conditions in ``infos``."""
@@ -230,7 +234,15 @@ class ZoneMPCController(_Policy):
         cond = self._condition(obs, episode_start)
         self.last_estimate = {k: cond[:, j] for j, k in enumerate(INFO_CONDITION)}
         calib = self._calibration if self.oracle else None
-        if self.valves:
+        if self.valves == "known":
+            if self._calibration is None or len(self._calibration) != len(obs):
+                raise RuntimeError(
+                    "valves='known' needs observe_infos(infos) (the reset infos first) "
+                    "before predict, on a plant spread"
+                )
+            calib = self._calibration
+            self.last_estimate.update(k_x=calib[:, 0].copy(), k_p=calib[:, 1].copy())
+        elif self.valves:
             calib = self._identified_valves(obs, episode_start, cond)
             self.last_estimate.update(k_x=calib[:, 0].copy(), k_p=calib[:, 1].copy())
         return self.tuning_at(cond, calib)
