@@ -117,6 +117,7 @@ from docsgen.speed import (
 )
 from docsgen.tracking import (
     _track_planner,
+    track_bound_table,
     tracking_bound,
     tracking_headline_table,
     tracking_pair,
@@ -198,6 +199,7 @@ TABLES = {
     "tracking_spread": lambda d: tracking_table(d, "_spread"),
     "tracking_spread_pairs": lambda d: tracking_pairs_table(d, "_spread"),
     "tracking_spread_cost": lambda d: tracking_spread_cost_table(d),
+    "track_bound": lambda d: track_bound_table(d),
     "speed_tracking": lambda d: speed_tracking_table(d),
     "speed_spread": speed_spread_table,
     "jax_speed": jax_speed_table,

@@ -66,6 +66,42 @@ def tracking_spread_cost_table(d: Data) -> str:
     return md_table(head, rows, "lrrrrr")
 
 
+# bench/bench_track_bound.py's variants, in its order, as the closed-loop page names them.
+TRACK_BOUND_VARIANTS = {
+    "beam1": "grid, 1 branch",
+    "beam2": "grid, 2 branches",
+    "beam4": "grid, 4 branches",
+    "beam8": "grid, 8 branches",
+    "beam4_refined": "grid, 4 branches, step-by-step refinement (the first version)",
+    "beam4_refined_line": "and the open line's beam",
+    "shipped": "and the segments scored to the horizon (shipped)",
+}
+
+
+def track_bound_table(d: Data) -> str:
+    """``bench/results/track_bound.json``: each planner variant against the snapshot's tuners.
+
+    Per variant: the episodes on which some tuner of the new circuit beats it, the
+    largest such margin (negative: the planner's smallest lead), its mean return and
+    its seconds for the episodes.
+    """
+    doc = d.bench("track_bound.json")
+    rows = []
+    for key, label in TRACK_BOUND_VARIANTS.items():
+        v = doc["variants"][key]
+        rows.append(
+            [
+                label,
+                fmt(v["episodes_beaten"], ".0f"),
+                format(float(v["max_by"]), "+.2f"),
+                fmt(v["mean_return"], ".1f"),
+                fmt(v["seconds"], ".0f"),
+            ]
+        )
+    head = ["planner", "episodes beaten", "best tuner minus planner, at most", "mean return", "s"]
+    return md_table(head, rows, "lrrrr")
+
+
 def tracking_headline_table(d: Data) -> str:
     """The README's ServoTracking table: mean return, its interval and the gap closed."""
     rows = [
