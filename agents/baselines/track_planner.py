@@ -59,14 +59,28 @@ BEAM = 4
 REFINE = (0.2, 0.1, 0.05, 0.025)
 # The grid's six relief settings were too coarse for the PPO tuners, which hold the
 # orifice near fully open and move the relief valve finely: they beat the grid's plan
-# on 3-11 of 240 episodes a setting.  The open line and the segments' whole-episode
+# on 5-11 of 240 episodes a setting.  The open line and the segments' whole-episode
 # scoring are the two changes that measured (bench/bench_track_bound.py).
 RELIEF_LEVELS = 11
 SEGMENTS = ((50, 0.2), (25, 0.1), (12, 0.05))
 
 
+def _moves(h: float) -> list[tuple[float, float]]:
+    """A segment's moves: ``(0, 0)`` (the plan itself) first, then the other ``(a, b)``.
+
+    ``a, b`` in ``{-h, 0, h}``: nine in all.
+    """
+    return [(0.0, 0.0)] + [(a, b) for a in (-h, 0.0, h) for b in (-h, 0.0, h) if a or b]
+
+
+SEGMENT_CANDIDATES = len(_moves(1.0)) + 1  # a block's moves and its hold
+
+
 class TrackPlanner:
-    """Beam search over the whole episode from the true state (module docstring)."""
+    """A search over the whole episode from the true state: beams, then refinements.
+
+    Module docstring.
+    """
 
     def __init__(
         self,
@@ -154,24 +168,27 @@ class TrackPlanner:
                 return np.clip(here[:, t, None, :] + offsets[None], -1.0, 1.0)
 
             plan, value = self._beam(tree, steps, around, len(offsets) // 2)
-        for length, h in self.segments:
-            plan, value = self._segments(plan, steps, length, h)
+        if self.segments:
+            base = type(core)(n, core.cfg, max_steps=core.max_steps)
+            branches = type(core)(n * SEGMENT_CANDIDATES, core.cfg, max_steps=core.max_steps)
+            for length, h in self.segments:
+                plan, value = self._segments(base, branches, plan, steps, length, h)
         return plan, value
 
-    def _segments(self, plan, steps: int, length: int, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def _segments(
+        self, base, tree, plan, steps: int, length: int, h: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One pass of blocks of ``length`` steps at offset ``h``, each scored to the horizon.
 
-        A private core follows the plan from the env's state, block by block; at each
-        block's start its state is copied into ``n * c`` branches, candidate ``j``
-        of episode ``i`` (``j = 0``: the plan itself) runs to the horizon, and the best
-        candidate's block enters the plan.
+        ``base`` (``n`` envs) follows the plan from the env's state, block by block; at
+        each block's start its state is copied into ``tree``'s ``n * c`` branches
+        (:data:`SEGMENT_CANDIDATES`), candidate ``j`` of episode ``i`` (``j = 0``: the
+        plan itself) runs to the horizon, and the best candidate's block enters the plan.
         """
         core, n = self.core, self.core.n
-        moves = [(0.0, 0.0)] + [(a, b) for a in (-h, 0.0, h) for b in (-h, 0.0, h) if a or b]
-        c = len(moves) + 1  # and the block held at the set-point before it
-        base = type(core)(n, core.cfg, max_steps=core.max_steps)
+        moves = _moves(h)
+        c = SEGMENT_CANDIDATES  # the moves, and the block held at the set-point before it
         copy_envs(base, np.arange(n), core, np.arange(n))
-        tree = type(core)(n * c, core.cfg, max_steps=core.max_steps)
         plan = plan.copy()
         before = np.zeros(n)
         for s in range(0, steps, length):
