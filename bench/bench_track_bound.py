@@ -26,12 +26,9 @@ from pathlib import Path
 import numpy as np
 from _report import write_result
 
+from agents.common.settings import TRACKING, tracking_options
+
 ROOT = Path(__file__).resolve().parent.parent
-OPTIONS = {
-    "ideal": {},
-    "rig": {"sensors": "rig"},
-    "spread": {"sensors": "rig", "plant_spread": "rig"},
-}
 NOT_BOUNDED = ("conventional", "step-oracle", "track-planner", "held-hindsight")
 
 
@@ -64,7 +61,7 @@ def best_causal(setting: str, episodes: int) -> np.ndarray:
 def main(argv=None) -> int:
     """Run the variants, write ``track_bound.json``; 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--setting", choices=tuple(OPTIONS), default="spread")
+    ap.add_argument("--setting", choices=tuple(TRACKING), default="spread")
     ap.add_argument("--episodes", type=int, default=48)
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -77,7 +74,7 @@ def main(argv=None) -> int:
     for name, kwargs in variants().items():
         planner = TrackPlanner(**kwargs)
         t0 = time.perf_counter()
-        ret = run_tuner(planner, seeds, OPTIONS[args.setting])["return"]
+        ret = run_tuner(planner, seeds, tracking_options(args.setting))["return"]
         seconds = time.perf_counter() - t0
         by = best - ret
         out[name] = {

@@ -20,11 +20,10 @@ import time
 import numpy as np
 from _report import write_result
 
+from agents.common.settings import options
+
 TUNERS = ("zone-adaptive", "zone-adaptive-cd", "zone-mpc", "zone-oracle", "zone-oracle-mpc")
-SETTINGS = {
-    "ideal": {},
-    "realistic": {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06},
-}
+SETTINGS = {name: options(name) for name in ("ideal", "realistic")}
 
 
 def time_tuner(name: str, kw: dict, n: int, steps: int) -> float:

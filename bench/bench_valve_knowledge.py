@@ -25,14 +25,11 @@ from pathlib import Path
 import numpy as np
 from _report import write_result
 
+from agents.common.settings import options
+
 ROOT = Path(__file__).resolve().parent.parent
 EARLY = 20
-SPREAD = {
-    "sensors": "rig",
-    "rate_limits": (0.5, 0.2),
-    "relief_sag": 0.06,
-    "plant_spread": "rig",
-}
+SPREAD = options("spread")
 
 
 def snapshot_rewards(policy: str) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
+from agents.common.settings import options
+
+REALISTIC = options("realistic")
 
 
 def started(scen, kwargs):

@@ -29,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
+from agents.common.settings import options
+
+REALISTIC = options("realistic")
 SETTINGS = {"ideal": {}, "realistic": REALISTIC}
 # The EnvParams fields that differ between the settings (vmapped); the rest are shared.
 PER_SETTING = ("relief_sag", "step_limits", "rate_limited", "noise_scale", "ripple")

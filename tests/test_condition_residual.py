@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from agents.baselines.receding import ZoneMPCController
+from agents.common.settings import options
 from agents.learning import imitation, teachers
 from agents.learning.residual import UNITS, ResidualTuning
 from agents.runs.errors import RunError
@@ -11,7 +12,7 @@ from agents.runs.hyperparams import resolve
 from servo_env.envs.interface import INFO_CONDITION
 from servo_env.envs.sb3 import ServoTuningVecEnv
 
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
+REALISTIC = options("realistic")
 
 
 def fresh(n=2, seed=5, **kw):

@@ -5,10 +5,11 @@ import pytest
 
 from agents.baselines.track_planner import TrackPlanner
 from agents.baselines.tracking import GRID, StepOracle
+from agents.common.settings import tracking_options
 from agents.common.tracking_episodes import VAL_SEED0, run_tuner
 
 SEEDS = range(VAL_SEED0, VAL_SEED0 + 3)
-RIG = {"sensors": "rig", "plant_spread": "rig"}
+RIG = tracking_options("spread")
 
 
 def test_a_beam_of_one_is_step_oracle_bit_for_bit():

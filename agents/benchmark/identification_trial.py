@@ -29,12 +29,10 @@ from agents.benchmark import jumps, stats
 from agents.benchmark.rollout import make_eval_env, run_policy
 from agents.common import scenario_sets
 from agents.common.registry import IDENTIFICATION
+from agents.common.settings import options
 
 HORIZON = 200
-SETTINGS = {
-    "ideal": {},
-    "realistic": {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06},
-}
+SETTINGS = {name: options(name) for name in ("ideal", "realistic")}
 TUNERS = {
     "zone-adaptive-cd": lambda env, opts: ZoneAdaptiveController(env, restart=True, **opts),
     "zone-mpc": lambda env, opts: ZoneMPCController(env, **opts),

@@ -340,6 +340,14 @@ def episode_rows(res: dict) -> list[dict]:
     return rows
 
 
+def env_options(sensors: str, plant_spread: str) -> dict:
+    """The env options of ``--sensors`` and ``--plant-spread`` (``agents.common.settings``)."""
+    base = {} if sensors == "ideal" else {"sensors": sensors}
+    if plant_spread != "none":
+        base["plant_spread"] = plant_spread
+    return base
+
+
 def main(argv=None) -> int:
     """Run every tuner, write the report into ``--out``; 0."""
     ap = argparse.ArgumentParser(prog="python -m agents.benchmark.tracking", description=__doc__)
@@ -375,10 +383,9 @@ def main(argv=None) -> int:
     if why := writable_dir(out):
         ap.error(f"--out: {why}")
     out.mkdir(parents=True, exist_ok=True)
-    base = {} if args.sensors == "ideal" else {"sensors": "rig"}
+    base = env_options(args.sensors, args.plant_spread)
     setting = f"{args.sensors} sensors"
     if args.plant_spread != "none":
-        base["plant_spread"] = args.plant_spread
         setting += f", the {args.plant_spread} plant spread"
     res = {}
     best, best_val = best_fixed_scored(base)

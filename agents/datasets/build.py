@@ -36,11 +36,12 @@ import numpy as np
 
 from agents.common import registry
 from agents.common.paths import PACKAGE_ROOT
+from agents.common.settings import options
 from servo_env import ENV_ID, __version__
 from servo_env.common.fileio import atomic_write_text
 
 SEED = 5_000_000  # episode i: env seed SEED + i (training seeds are small; sets 7e6 and 9e6)
-REALISTIC = {"sensors": "rig", "rate_limits": (0.5, 0.2), "relief_sag": 0.06}
+REALISTIC = options("realistic")
 NAMESPACE = "servo_env/ServoTuning"
 
 
