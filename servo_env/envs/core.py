@@ -2,8 +2,8 @@
 
 :class:`EnvCore` is the one implementation behind the single env and both vector
 envs of every task (``envs/single.py`` states the design choices); what scores a
-step is the task's, in a subclass: :class:`TuningCore` (ServoTuning-v1, the zone
-atlas) here, ``tracking.core.TrackingCore`` (ServoTracking-v0) beside it.  Every call is
+step is the task's, in a subclass: ``tuning_core.TuningCore`` (ServoTuning-v1, the
+zone atlas) and ``tracking.core.TrackingCore`` (ServoTracking-v0).  Every call is
 **compute, then commit**: :meth:`EnvCore.prepare_step` and
 :meth:`EnvCore.prepare_reset` validate their arguments and compute the new
 rows of every array (plant state, tunings, tables, generators) into a
