@@ -110,16 +110,22 @@ def tuners(eps: float, env_kwargs: dict, best=None) -> dict:
 def learned(spec: str, episodes: int, env_kwargs: dict) -> dict[str, dict[str, np.ndarray]]:
     """``NAME=PATH,...`` run on the test episodes; names ``X.sK`` pool into ``X``.
 
-    A pooled tuner's arrays are ``(seeds, episodes)``.
+    A PATH is a PPO model (``agents.learning.tracking``'s) or a ``step-student`` run's
+    ``model.npz`` (``agents.learning.step_student``).  A pooled tuner's arrays are
+    ``(seeds, episodes)``.
     """
     from agents.learning.rl import LearnedPolicy
+    from agents.learning.step_student import WEIGHTS, StepStudent
     from servo_env import TRACKING_ID
 
     runs: dict[str, list] = {}
     for item in filter(None, spec.split(",")):
         name, _, path = item.partition("=")
-        pol = LearnedPolicy.load(path, "ppo", env_id=TRACKING_ID)
-        rec = run_policy(pol, SEED0, episodes, env_kwargs)
+        if Path(path).name == WEIGHTS:  # a step-student run: a tuner of run_tuner
+            rec = run_tuner(StepStudent.load(path), range(SEED0, SEED0 + episodes), env_kwargs)
+        else:
+            pol = LearnedPolicy.load(path, "ppo", env_id=TRACKING_ID)
+            rec = run_policy(pol, SEED0, episodes, env_kwargs)
         print(f"{name}: mean return {rec['return'].mean():.1f}")
         runs.setdefault(base_name(name), []).append(rec)
     return {k: {q: np.stack([r[q] for r in v]) for q in v[0]} for k, v in runs.items()}
@@ -364,9 +370,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--learned",
         default=None,
-        help="NAME=PATH,... of ServoTracking PPO models (NAME.sK pools seeds into NAME); "
-        "'' for none (default: the five shipped seeds of ppo-tracking, and of "
-        "ppo-tracking-spread with a plant spread)",
+        help="NAME=PATH,... of ServoTracking PPO models or step-student model.npz files "
+        "(NAME.sK pools seeds into NAME); '' for none (default: the shipped seeds of the "
+        "registry's learned tuners of the setting)",
     )
     args = ap.parse_args(argv)
     if args.learned is None:
