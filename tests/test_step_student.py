@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from agents.baselines.tracking import GRID, StepOracle
 from agents.benchmark import tracking
@@ -99,3 +100,24 @@ def test_the_shipped_config_loads():
     assert cfg["env_kwargs"] == SPREAD
     assert cfg["frames"] >= 1
     assert cfg["rounds"] >= 2
+
+
+def test_the_label_floor_is_optional_and_checked(tmp_path):
+    cfg = step_dagger.load_config()
+    path = tmp_path / "c.yml"
+    path.write_text(yaml.safe_dump({"servo_env/ServoTracking-v0": {**cfg, "label_floor": 1.0}}))
+    assert step_dagger.load_config(path)["label_floor"] == 1.0
+    path.write_text(yaml.safe_dump({"servo_env/ServoTracking-v0": {**cfg, "label_floor": -1.0}}))
+    with pytest.raises(ValueError, match="label_floor must be a positive float"):
+        step_dagger.load_config(path)
+
+
+def test_a_label_floor_fits_the_clipped_labels(oracle_round):
+    x, y, _ = oracle_round
+    a, b = (GridScorer(x.shape[1], y.shape[1], width=16, layers=1) for _ in range(2))
+    b.load_state_dict(a.state_dict())
+    clipped = np.maximum(y, y.max(axis=1, keepdims=True) - 0.5)
+    la = step_dagger.fit(a, x, y, epochs=2, batch=256, lr=1e-3, seed=0, label_floor=0.5)
+    lb = step_dagger.fit(b, x, clipped, epochs=2, batch=256, lr=1e-3, seed=0)
+    assert la == lb
+    assert (clipped.max(axis=1) - clipped.min(axis=1)).max() <= 0.5 + 1e-6

@@ -19,8 +19,9 @@ intervals (rliable, ``agents.benchmark.stats.aggregate``; a pooled learned tuner
 ``(seeds, episodes)``); the **gap closed**, ``(R - R_best-fixed) / (R_track-planner -
 R_best-fixed)`` of the mean returns; paired comparisons on the same episodes
 against the conventional loop, ``best-fixed``, ``step-model`` (the best model-based tuner) and
-``step-oracle`` (mean difference with a 95 %
-bootstrap interval, Wilcoxon signed-rank p, probability of improvement); and the
+``step-oracle``, and of each learned tuner against the learned ones before it (mean
+difference with a 95 % bootstrap interval, Wilcoxon signed-rank p, probability of
+improvement); and the
 bound's check, every episode (of every seed) on which a tuner of the new circuit
 beats ``track-planner``.  Writes ``episodes.csv``, ``results.csv``, ``results.md``,
 ``pairs.json``, ``bound.json``, ``returns.png`` and
@@ -399,7 +400,8 @@ def main(argv=None) -> int:
     for name, (tuner, kw) in table.items():
         res[name] = run(tuner, args.episodes, {**base, **kw})
         print(f"{name}: mean return {res[name]['return'].mean():.1f}")
-    res.update(learned(args.learned, args.episodes, base))
+    trained = list(learned(args.learned, args.episodes, base).items())
+    res.update(trained)
     res[HINDSIGHT] = hindsight(args.episodes, base)
     # the tuners first, then the yardsticks
     res = {k: res[k] for k in sorted(res, key=lambda k: k in PRIVILEGED)}
@@ -411,6 +413,9 @@ def main(argv=None) -> int:
         for a in res
         if a not in PRIVILEGED and a not in against[: j + 1]
     }
+    names = [k for k, _ in trained]
+    for j, b in enumerate(names):
+        pairs.update({(a, b): paired(res[a]["return"], res[b]["return"]) for a in names[j + 1 :]})
     atomic_write_text(out / "episodes.csv", csv_text(episode_rows(res)))
     gap = gap_closed(res)
     atomic_write_text(

@@ -14,18 +14,21 @@ aggregate, warm-started, by the squared error of the centred scores
 
     L = mean_{b, j} ((s_j - mean_i s_i) - (r_j - mean_i r_i) / sigma)^2,
 
-``sigma`` the centred labels' std (a fixed unit), and the student runs the
+``sigma`` the centred labels' std (a fixed unit); with ``label_floor`` ``c`` the labels
+are first clipped to within ``c`` of their row's best, ``r_j <- max(r_j, max_i r_i - c)``,
+so that the fit spends itself on the ranking near the top rather than on how bad the
+worst tunings are.  Then the student runs the
 ``eval_episodes`` validation episodes; the round of best validation return is the run's
 model (``model.npz``, ``model.json``).
 
 Hyperparameters: the ``servo_env/ServoTracking-v0`` entry of
-``agents/hyperparams/step_student.yml`` (``--conf-file`` for another), in rl-zoo3's
+``agents/hyperparams/step_student_spread.yml`` (``--conf-file`` for another), in rl-zoo3's
 layout: ``env_kwargs``, ``frames``, ``width``, ``layers``, ``rounds``, ``episodes``,
 ``epochs`` (the first fit's; later fits ``refit_epochs``), ``batch_size``,
-``learning_rate``, ``eval_episodes``.  TensorBoard logs go to ``OUT/tb``
-(``train/loss``, ``rollout/return`` of the round's behaviour, ``eval/mean_reward``);
-a progress bar shows the rounds.  ``train_stats.json`` holds the rounds' figures and
-seconds.
+``learning_rate``, ``eval_episodes``, and optionally ``label_floor``.  TensorBoard
+logs go to ``OUT/tb`` (``train/loss``, ``rollout/return`` of the round's behaviour,
+``eval/mean_reward``); a progress bar shows the rounds.  ``train_stats.json`` holds the
+rounds' figures and seconds.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ from agents.learning.step_student import FrameStack, GridScorer, StepStudent
 from servo_env import TRACKING_ID
 from servo_env.common.fileio import atomic_write_text
 
-CONF = Path(__file__).resolve().parent.parent / "hyperparams" / "step_student.yml"
+CONF = Path(__file__).resolve().parent.parent / "hyperparams" / "step_student_spread.yml"
 SEED_STRIDE = 100_000  # run seed K trains on env seeds K * 1e5 + i: below VAL_SEED0 for K < 60
 MAX_SEED = VAL_SEED0 // SEED_STRIDE - 1
 KEYS = {
@@ -63,6 +66,7 @@ KEYS = {
     "learning_rate": float,
     "eval_episodes": int,
 }
+OPTIONAL = {"label_floor": float}
 
 
 def load_config(path: Path = CONF) -> dict:
@@ -72,10 +76,12 @@ def load_config(path: Path = CONF) -> dict:
         raise ValueError(f"{path}: no {TRACKING_ID} entry")
     cfg = raw[TRACKING_ID]
     missing = set(KEYS) - set(cfg)
-    unknown = set(cfg) - set(KEYS)
+    unknown = set(cfg) - set(KEYS) - set(OPTIONAL)
     if missing or unknown:
         raise ValueError(f"{path}: missing {sorted(missing)}, unknown {sorted(unknown)}")
-    for k, kind in KEYS.items():
+    for k, kind in {**KEYS, **OPTIONAL}.items():
+        if k not in cfg:
+            continue
         if not isinstance(cfg[k], kind) or (kind is not dict and not cfg[k] > 0):
             raise ValueError(f"{path}: {k} must be a positive {kind.__name__}; got {cfg[k]!r}")
     return cfg
@@ -112,11 +118,24 @@ def label_episodes(seeds, env_kwargs: dict, student: StepStudent | None, frames:
     return np.concatenate(xs), np.concatenate(ys), ret
 
 
-def fit(scorer: GridScorer, x, y, epochs: int, batch: int, lr: float, seed: int) -> float:
+def fit(
+    scorer: GridScorer,
+    x,
+    y,
+    epochs: int,
+    batch: int,
+    lr: float,
+    seed: int,
+    label_floor: float | None = None,
+) -> float:
     """Regress ``scorer`` on ``(x, y)`` by the centred squared error (module docstring).
 
-    The labels' unit ``sigma`` is that of ``y``; returns the last epoch's mean loss.
+    ``label_floor``: clip each row's labels to within it of the row's best first.  The
+    labels' unit ``sigma`` is that of the centred labels; returns the last epoch's mean
+    loss.
     """
+    if label_floor is not None:
+        y = np.maximum(y, y.max(axis=1, keepdims=True) - label_floor)
     yc = y - y.mean(axis=1, keepdims=True)
     xt = torch.as_tensor(x)
     yt = torch.as_tensor(yc / max(float(yc.std()), 1e-12))
@@ -182,6 +201,7 @@ def train(cfg: dict, seed: int, out: Path, progress: bool = True) -> dict:
             cfg["batch_size"],
             cfg["learning_rate"],
             seed * 1000 + k,
+            cfg.get("label_floor"),
         )
         val = validate(student, env_kwargs, cfg["eval_episodes"])
         rounds.append(

@@ -1,5 +1,5 @@
-# step-student: step-oracle learned by DAgger across the plant spread, rig sensors
-# (python -m agents.learning.step_dagger --seed K --out agents/data/step_student/sK).
+# step-student-spread: step-oracle learned by DAgger across the plant spread, rig sensors
+# (python -m agents.learning.step_dagger --seed K --out agents/data/step_student_spread/sK).
 # Each round labels every state of 256 training episodes with the next interval's reward
 # of all 42 grid tunings (TrackingCore.preview, from the true state); round 0 follows
 # step-oracle, rounds 1-3 the student.  Eight frames (0.8 s: one to six periods of the
