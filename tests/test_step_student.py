@@ -121,3 +121,22 @@ def test_a_label_floor_fits_the_clipped_labels(oracle_round):
     lb = step_dagger.fit(b, x, clipped, epochs=2, batch=256, lr=1e-3, seed=0)
     assert la == lb
     assert (clipped.max(axis=1) - clipped.min(axis=1)).max() <= 0.5 + 1e-6
+
+
+def test_a_run_folder_holds_its_best_round_and_its_command_line(tmp_path):
+    cfg = step_dagger.load_config()
+    cfg.update(rounds=2, episodes=2, epochs=1, refit_epochs=1, eval_episodes=2, width=16)
+    conf = tmp_path / "c.yml"
+    conf.write_text(yaml.safe_dump({"servo_env/ServoTracking-v0": cfg}))
+    out = tmp_path / "run"
+    args = ["--seed", "3", "--out", str(out), "--conf-file", str(conf), "--no-progress"]
+    assert step_dagger.main(args) == 0
+    stats = json.loads((out / "train_stats.json").read_text())
+    assert [r["samples"] for r in stats["rounds"]] == [400, 800]
+    assert yaml.safe_load((out / "args.yml").read_text())["seed"] == 3
+    assert yaml.safe_load((out / "config.yml").read_text())["servo_env/ServoTracking-v0"] == cfg
+    # the saved model is the best round's: it earns that round's validation return again
+    best = stats["rounds"][stats["best_round"]]["validation_return"]
+    assert step_dagger.validate(StepStudent.load(out), SPREAD, 2) == best
+    with pytest.raises(SystemExit):  # a folder that holds a model is not overwritten
+        step_dagger.main(args)

@@ -1,6 +1,6 @@
 """``python -m agents.learning.step_dagger``: train a ``step-student`` by DAgger on ``step-oracle``.
 
-    python -m agents.learning.step_dagger --seed 1 --out runs/step_student_s1
+    python -m agents.learning.step_dagger --seed 1 --out runs/step_student_spread_s1
 
 Each round runs ``episodes`` training episodes of ServoTracking-v0 (env seeds
 ``seed * SEED_STRIDE + i``, a run's own, disjoint from the validation and test seeds of
@@ -28,7 +28,7 @@ layout: ``env_kwargs``, ``frames``, ``width``, ``layers``, ``rounds``, ``episode
 ``learning_rate``, ``eval_episodes``, and optionally ``label_floor``.  TensorBoard
 logs go to ``OUT/tb`` (``train/loss``, ``rollout/return`` of the round's behaviour,
 ``eval/mean_reward``); a progress bar shows the rounds.  ``train_stats.json`` holds the
-rounds' figures and seconds.
+rounds' figures and seconds, ``args.yml`` the command line.
 """
 
 from __future__ import annotations
@@ -232,6 +232,12 @@ def train(cfg: dict, seed: int, out: Path, progress: bool = True) -> dict:
     return stats
 
 
+def write_args(out: Path, args: argparse.Namespace) -> None:
+    """``out/args.yml``: the command line the run was started with (its parsed arguments)."""
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "args.yml", yaml.safe_dump(vars(args), sort_keys=True))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line of the module docstring."""
     ap = argparse.ArgumentParser(
@@ -240,7 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--seed", type=nonneg_int, default=1, help=f"in [1, {MAX_SEED}]; default 1")
     ap.add_argument("--out", required=True, help="run folder (new, or without a model)")
-    ap.add_argument("--conf-file", default=str(CONF), help="hyperparameter YAML")
+    ap.add_argument(
+        "--conf-file", default=None, help="hyperparameter YAML (default step_student_spread.yml)"
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 
@@ -255,9 +263,10 @@ def main(argv=None) -> int:
     if (out / "model.npz").exists():
         ap.error(f"--out: {out} already holds a model")
     try:
-        cfg = load_config(Path(args.conf_file))
+        cfg = load_config(Path(args.conf_file) if args.conf_file else CONF)
     except (OSError, ValueError, yaml.YAMLError) as e:
         ap.error(f"--conf-file: {e}")
+    write_args(out, args)
     stats = train(cfg, args.seed, out, progress=not args.no_progress)
     best = stats["rounds"][stats["best_round"]]
     print(
