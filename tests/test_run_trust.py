@@ -17,7 +17,7 @@ import pytest
 import yaml
 from run_helpers import EXTRACTOR, TINY_PPO
 
-from agents.learning import train
+from agents.learning import step_dagger, train
 from agents.runs import __main__ as runs_cli
 from agents.runs import history, hyperparams, model_set, zoo_yaml
 from agents.runs.errors import RunError
@@ -131,7 +131,11 @@ def test_every_shipped_config_resolves_through_the_grammar():
     files += sorted((REPO / "agents" / "data").rglob("config.yml"))
     assert len(files) >= 15
     for f in files:
-        for env_id in zoo_yaml.read_yaml(f):  # every env's entry (ServoTuning, ServoTracking)
+        doc = zoo_yaml.read_yaml(f)
+        if all("policy" not in entry for entry in doc.values()):  # a step-student's recipe
+            assert step_dagger.load_config(f)["frames"] >= 1, f
+            continue
+        for env_id in doc:  # every env's entry (ServoTuning, ServoTracking)
             res = hyperparams.resolve(hyperparams.read_hyperparams(f, env_id))
             assert isinstance(res.model_kwargs["policy_kwargs"], dict), (f, env_id)
 

@@ -138,5 +138,8 @@ def test_a_run_folder_holds_its_best_round_and_its_command_line(tmp_path):
     # the saved model is the best round's: it earns that round's validation return again
     best = stats["rounds"][stats["best_round"]]["validation_return"]
     assert step_dagger.validate(StepStudent.load(out), SPREAD, 2) == best
+    steps, ret = tracking.validation_history(out / "model.npz")  # the benchmark's figure
+    np.testing.assert_array_equal(steps, [400, 800])
+    assert ret[stats["best_round"]] == best
     with pytest.raises(SystemExit):  # a folder that holds a model is not overwritten
         step_dagger.main(args)

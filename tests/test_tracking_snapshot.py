@@ -11,8 +11,8 @@ generation).  Two checks tie the snapshot to ``make run``:
   runs here on its first :data:`SAMPLE` episodes (``--episodes``; each episode's rows are
   those of the whole run) and gives the committed rows.
 
-The learned tuner runs torch, whose kernels differ in their last bits between CPUs, so
-its sample mean must agree to 1 % of its own 95 % interval.  The non-learned tuners
+The learned tuners run torch, whose kernels differ in their last bits between CPUs, so
+each one's sample mean must agree to 1 % of its own 95 % interval.  The non-learned tuners
 (numpy and numba) are not bit-for-bit portable either: between an AMD EPYC (OpenBLAS's
 Haswell kernels) and the machine of the snapshot every row moved in its 6th or 7th
 digit, at most 4.7e-6 relative (``settling-table``, 1.5e-3 of a return of -628), with the
@@ -29,9 +29,11 @@ import numpy as np
 import pytest
 from make_helpers import make_run_commands
 
+from agents.common import registry
+
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "docs" / "data"
-LEARNED = {"ppo-tracking"}
+LEARNED = set(registry.names(registry.TRACKING, learned=True))
 SHARE = 0.01
 REL = 1e-5
 SAMPLE = 12  # of the 48 test episodes

@@ -276,11 +276,22 @@ def plot_returns(res: dict, path: Path, setting: str) -> None:
 
 
 def validation_history(model_path) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(steps, validation mean return)`` from the TensorBoard events of a model's run."""
+    """``(steps, validation mean return)`` of a model's run.
+
+    A ``step-student`` run's from its ``train_stats.json`` (each DAgger round's env
+    steps so far and validation return), a PPO run's from its TensorBoard events.
+    """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     run = Path(model_path).parent
     run = run.parent if run.name == "best" else run
+    stats = run / "train_stats.json"
+    if Path(model_path).suffix == ".npz" and stats.is_file():
+        rounds = json.loads(stats.read_text())["rounds"]
+        return (
+            np.array([r["samples"] for r in rounds]),
+            np.array([r["validation_return"] for r in rounds]),
+        )
     events = sorted((run / "tb").rglob("events.out.tfevents.*"))
     if not events:
         return None
@@ -317,7 +328,7 @@ def plot_validation(spec: str, reference: float, path: Path) -> bool:
     ax.axhline(reference, color="k", ls="--", lw=1, label="best-fixed")
     ax.set_xlabel("training env steps (millions)")
     ax.set_ylabel("mean return, 16 validation episodes")
-    ax.set_title("ServoTracking-v0: PPO's validation return while training", fontsize=9)
+    ax.set_title("ServoTracking-v0: validation return while training", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()

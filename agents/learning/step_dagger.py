@@ -27,8 +27,9 @@ layout: ``env_kwargs``, ``frames``, ``width``, ``layers``, ``rounds``, ``episode
 ``epochs`` (the first fit's; later fits ``refit_epochs``), ``batch_size``,
 ``learning_rate``, ``eval_episodes``, and optionally ``label_floor``.  TensorBoard
 logs go to ``OUT/tb`` (``train/loss``, ``rollout/return`` of the round's behaviour,
-``eval/mean_reward``); a progress bar shows the rounds.  ``train_stats.json`` holds the
-rounds' figures and seconds, ``args.yml`` the command line.
+``eval/mean_reward``, against the env steps run); a progress bar shows the rounds.
+``train_stats.json`` holds the rounds' figures and seconds, ``args.yml`` the command
+line.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from agents.baselines.tracking import GRID
 from agents.common.arguments import nonneg_int
 from agents.common.tracking_episodes import HORIZON, VAL_SEED0
 from agents.learning.step_student import FrameStack, GridScorer, StepStudent
+from agents.runs import zoo_yaml
 from servo_env import TRACKING_ID
 from servo_env.common.fileio import atomic_write_text
 
@@ -71,10 +73,10 @@ OPTIONAL = {"label_floor": float}
 
 def load_config(path: Path = CONF) -> dict:
     """The run's hyperparameters: the YAML's ServoTracking entry, every key of :data:`KEYS`."""
-    raw = yaml.safe_load(Path(path).read_text())
+    raw = zoo_yaml.read_yaml(path)  # bounded: an alias bomb is refused before it expands
     if not isinstance(raw, dict) or TRACKING_ID not in raw:
         raise ValueError(f"{path}: no {TRACKING_ID} entry")
-    cfg = raw[TRACKING_ID]
+    cfg = dict(raw[TRACKING_ID])
     missing = set(KEYS) - set(cfg)
     unknown = set(cfg) - set(KEYS) - set(OPTIONAL)
     if missing or unknown:
@@ -214,9 +216,10 @@ def train(cfg: dict, seed: int, out: Path, progress: bool = True) -> dict:
                 "seconds": round(time.perf_counter() - t0, 1),
             }
         )
+        steps = rounds[-1]["samples"]  # env steps run so far, TensorBoard's x
         for tag, v in (("train/loss", loss), ("rollout/return", ret.mean())):
-            writer.add_scalar(tag, v, k)
-        writer.add_scalar("eval/mean_reward", val, k)
+            writer.add_scalar(tag, v, steps)
+        writer.add_scalar("eval/mean_reward", val, steps)
         if val > best:
             best = val
             student.save(out)
