@@ -124,6 +124,8 @@ from docsgen.tracking import (
     tracking_pairs_table,
     tracking_spread_cost_table,
     tracking_table,
+    tracking_target_gap,
+    tracking_target_win,
 )
 
 
@@ -280,6 +282,10 @@ FUNCTIONS = {
     "tpspread": lambda d, k, vs, f: tracking_pair(d, k, vs, f, "_spread"),
     # {{ wexact SETTING POLICY VS [METRIC] }}: a paired Wilcoxon p to 4 places (episodes.csv)
     "wexact": wilcoxon_exact,
+    # {{ tmet SETTING TUNER }}: whether it beats step-model by the test
+    "tmet": tracking_target_win,
+    # {{ tgapmet SETTING TUNER TARGET }}: whether its gap closed reaches TARGET
+    "tgapmet": tracking_target_gap,
     # {{ tbound [SETTING] }}: the tracking benchmark's check of its bound (bound.json)
     "tbound": lambda d, setting="": tracking_bound(d, setting),
     # {{ track_beam }}: track-planner's branches per episode

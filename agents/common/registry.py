@@ -46,11 +46,12 @@ class TunerSpec:
     """One tuner of :data:`TUNERS`.
 
     ``entry_point`` ``"module:attribute"`` and ``kwargs`` build a non-learned tuner
-    (:func:`make`); a learned one has instead ``algo`` (``ppo``, or ``offline`` for
-    ``agents.learning.offline``) and ``runs``, its shipped seeds' model files under
-    ``agents/data/``, trained in ``setting``.  A tuner with neither is a reference or
-    a yardstick that its benchmark computes itself (``conventional`` of ServoTuning,
-    ``held-hindsight``).  ``env_kwargs``: env options the tuner runs under.
+    (:func:`make`); a learned one has instead ``algo`` (``ppo``, ``offline`` for
+    ``agents.learning.offline``, ``step-student`` for ``agents.learning.step_student``)
+    and ``runs``, its shipped seeds' model files under ``agents/data/``, trained in
+    ``setting``.  A tuner with neither is a reference or a yardstick that its benchmark
+    computes itself (``conventional`` of ServoTuning, ``held-hindsight``).
+    ``env_kwargs``: env options the tuner runs under.
     """
 
     name: str
@@ -244,6 +245,24 @@ _SPECS = (
         "ppo-tracking fine-tuned across the plant spread with the rig's sensors",
         algo="ppo",
         runs=_seeds("ppo_tracking_spread", "best/best_model.zip"),
+        setting="spread",
+    ),
+    TunerSpec(
+        "step-student",
+        TRACKING,
+        "observations",
+        "step-oracle learned by DAgger: every grid tuning's next reward scored from the "
+        "last eight observations, the best sent",
+        algo="step-student",
+        runs=_seeds("step_student", "model.npz"),
+    ),
+    TunerSpec(
+        "step-student-spread",
+        TRACKING,
+        "observations",
+        "step-student's recipe across the plant spread with the rig's sensors",
+        algo="step-student",
+        runs=_seeds("step_student_spread", "model.npz"),
         setting="spread",
     ),
     TunerSpec(

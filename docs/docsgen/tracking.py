@@ -113,3 +113,21 @@ def tracking_headline_table(d: Data) -> str:
         for r in d.tracking[""]
     ]
     return md_table(["tuner", "episode return, mean [95 % CI]", "gap closed"], rows, "lrr")
+
+
+def _setting(setting: str) -> str:
+    return "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
+
+
+def tracking_target_win(d: Data, setting: str, tuner: str, vs: str = "step-model") -> str:
+    """Whether ``tuner`` beats ``vs`` by the issue's test (mean ahead, Wilcoxon p < 0.05)."""
+    r = d.tpair(tuner, vs, _setting(setting))
+    diff = float(r[TRACKING_PAIR_FIELDS["diff"]].split(" [")[0])
+    p = r[TRACKING_PAIR_FIELDS["p"]]
+    return f"is {'met' if diff > 0 and float(p) < 0.05 else 'missed'} (p {p})"
+
+
+def tracking_target_gap(d: Data, setting: str, tuner: str, target: str) -> str:
+    """``met (G)`` or ``missed by T - G (G)``, for ``tuner``'s gap closed ``G``."""
+    g, t = float(d.trow(tuner, _setting(setting))["gap_closed"]), float(target)
+    return f"met ({g:.2f})" if g >= t else f"missed by {t - g:.2f} ({g:.2f})"

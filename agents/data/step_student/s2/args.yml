@@ -1,0 +1,4 @@
+conf_file: agents/hyperparams/step_student.yml
+no_progress: true
+out: runs/step_ideal_s2
+seed: 2
