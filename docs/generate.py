@@ -114,6 +114,7 @@ from docsgen.speed import (
     speed_plant_table,
     speed_spread_table,
     speed_tracking_table,
+    speed_tracking_tuners_table,
 )
 from docsgen.tracking import (
     _track_planner,
@@ -203,6 +204,7 @@ TABLES = {
     "tracking_spread_cost": lambda d: tracking_spread_cost_table(d),
     "track_bound": lambda d: track_bound_table(d),
     "speed_tracking": lambda d: speed_tracking_table(d),
+    "speed_tracking_tuners": lambda d: speed_tracking_tuners_table(d),
     "speed_spread": speed_spread_table,
     "jax_speed": jax_speed_table,
     "jax_seeds": jax_seeds_table,

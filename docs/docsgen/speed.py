@@ -461,3 +461,14 @@ def jax_seed_range(d: Data, key: str = "jax_last_return") -> str:
     """The range of ``key`` over JAX PPO's seeds (seed 1's and ``jax_ppo_seeds.json``'s)."""
     xs = [d.bench("jax_ppo.json")[key]] + [r[key] for r in d.bench("jax_ppo_seeds.json")["seeds"]]
     return _range(xs, ".2f")
+
+
+def speed_tracking_tuners_table(d: Data) -> str:
+    """``bench_tracking_tuners.py``: each ServoTracking tuner's microseconds a control step."""
+    doc = d.bench("tracking_tuners.json")
+    rounds = doc["seconds_per_env_step"]
+    rows = [
+        [f"`{k}`", f"{1e6 * v:,.1f}", _range([1e6 * x for x in rounds[k]], ",.1f")]
+        for k, v in doc["median"].items()
+    ]
+    return md_table(["tuner", "us per env-step (median)", "rounds"], rows, "lrr")
