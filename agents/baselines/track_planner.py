@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.baselines.tracking import GRID
+from agents.baselines.tracking import GRID, grid_actions
 from servo_env.envs.branching import copy_envs, gather
 
 # Branches per episode, and the refinement passes' offsets in action units (each pass
@@ -148,7 +148,7 @@ class TrackPlanner:
         """
         core, n = self.core, self.core.n
         tree = type(core)(n * self.beam, core.cfg, max_steps=core.max_steps)  # every pass's
-        sets = [np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)]
+        sets = [grid_actions(interface, self.grid)]
         if self.relief_levels:
             u1 = np.linspace(-1.0, 1.0, self.relief_levels)
             sets.append(np.stack([np.ones_like(u1), u1], axis=1))

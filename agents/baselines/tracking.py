@@ -51,6 +51,22 @@ class HeldTuning:
         return np.broadcast_to(u.reshape(-1, 2), (len(obs), 2)).copy()
 
 
+def grid_actions(interface, grid=GRID) -> np.ndarray:
+    """The actions ``(cells, 2)`` that set ``grid``'s tunings, through the env's action map."""
+    x0, p_r = np.asarray(grid, float).T
+    return np.asarray(interface.actions.action(x0, p_r), float).reshape(-1, 2)
+
+
+def previewed_rewards(core, cands: np.ndarray) -> np.ndarray:
+    """``(n, cells)``: each env's next-step reward under each candidate action of ``cands``.
+
+    ``TrackingCore.preview`` of candidate ``j`` sent to all ``n`` envs, from the true
+    state; the core is left as it was.
+    """
+    n = core.n
+    return np.stack([core.preview(np.broadcast_to(c, (n, 2))) for c in cands], axis=1)
+
+
 def nominal_tuning() -> HeldTuning:
     """``fixed``: the thesis's five turns at 100 psi, :data:`NOMINAL`, held."""
     return HeldTuning(*NOMINAL)
@@ -108,7 +124,5 @@ class StepOracle:
         """Each environment's action: the candidate whose previewed reward is highest."""
         if self.core is None:
             raise RuntimeError("StepOracle needs the env's core: attach(env.core) first")
-        n = len(obs)
-        cands = np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)
-        scores = np.stack([self.core.preview(np.broadcast_to(c, (n, 2))) for c in cands])
-        return cands[scores.argmax(axis=0)].astype(np.float32)
+        cands = grid_actions(interface, self.grid)
+        return cands[previewed_rewards(self.core, cands).argmax(axis=1)].astype(np.float32)

@@ -38,13 +38,12 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 import yaml
 
-from agents.baselines.tracking import GRID
+from agents.baselines.tracking import GRID, grid_actions, previewed_rewards
 from agents.common.arguments import nonneg_int
 from agents.common.tracking_episodes import HORIZON, VAL_SEED0
 from agents.learning.step_student import FrameStack, GridScorer, StepStudent
@@ -103,14 +102,12 @@ def label_episodes(seeds, env_kwargs: dict, student: StepStudent | None, frames:
         n, max_episode_steps=HORIZON, autoreset_mode="Disabled", **env_kwargs
     )
     obs, _ = env.reset(seed=seeds)
-    core: Any = env.core  # a TrackingCore: its preview
-    grid = np.asarray(GRID if student is None else student.grid, float)
-    cands = np.asarray(env.interface.actions.action(*grid.T), float).reshape(-1, 2)
+    cands = grid_actions(env.interface, GRID if student is None else student.grid)
     stack = FrameStack(frames)
     xs, ys, ret = [], [], np.zeros(n)
     x = stack.push(obs)
     for _ in range(HORIZON):
-        r = np.stack([core.preview(np.broadcast_to(c, (n, 2))) for c in cands], axis=1)
+        r = previewed_rewards(env.core, cands)
         xs.append(x)
         ys.append(r.astype(np.float32))
         choice = r.argmax(axis=1) if student is None else student.choose(x)

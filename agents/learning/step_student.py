@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.baselines.tracking import GRID
+from agents.baselines.tracking import GRID, grid_actions
 
 WEIGHTS = "model.npz"  # arrays only: loading unpickles nothing
 SPEC = "model.json"
@@ -123,9 +123,8 @@ class StepStudent:
 
     def __call__(self, interface, obs: np.ndarray, info: dict) -> np.ndarray:
         """The actions of the chosen cells, through the env's action map."""
-        x = self.stack.push(obs, None if self.stack.buf is None else np.zeros(len(obs), bool))
-        cands = np.asarray(interface.actions.action(*self.grid.T), float).reshape(-1, 2)
-        return cands[self.choose(x)].astype(np.float32)
+        x = self.stack.push(obs, np.zeros(len(obs), bool))  # a new stack fills with obs
+        return grid_actions(interface, self.grid)[self.choose(x)].astype(np.float32)
 
     def save(self, folder: Path) -> Path:
         """``folder/model.npz`` (the scorer's tensors) and ``model.json`` (its shape); the npz."""
