@@ -6,7 +6,7 @@ Each round runs every tuner, alternating, for ``--steps`` steps of the native
 ``ServoTrackingVectorEnv`` (``--envs`` test episodes, the rig's sensors and the plant
 spread: ``make run``'s tracking spread setting) after one step of warm-up; the figure is
 the tuner's own time per env-step (its call, without the env's step), the median of the
-rounds, with the process pinned to one core.  Tuners: ``best-fixed``'s held tuning,
+rounds, with the process pinned to one core.  Tuners: ``best-fixed`` (its held tuning),
 ``step-model`` (42 simulated intervals a step on the model), ``step-student`` (seed 1:
 its frame stack and one network forward), ``ppo-tracking`` (seed 1: SB3's ``predict``
 on its wrappers' observations) and ``step-oracle`` (42 previews a step from the true
@@ -73,12 +73,13 @@ def first_run(name: str) -> str:
 
 def tuners() -> dict:
     """``{name: tuner}`` of the module docstring."""
-    from agents.baselines.tracking import GRID, HeldTuning, StepOracle
+    from agents.baselines.tracking import StepOracle
     from agents.common import registry
     from agents.learning.step_student import StepStudent
 
+    track = registry.TRACKING
     return {
-        "best-fixed": HeldTuning(*GRID[len(GRID) - 6]),  # x0 1.5, p_r 0: a held tuning
+        "best-fixed": registry.make("best-fixed", tracking_options(SETTING), env_id=track),
         "step-model": registry.make("step-model", env_id=registry.TRACKING),
         "step-student": StepStudent.load(ROOT / first_run("step-student")),
         "ppo-tracking": PPOTracking(str(ROOT / first_run("ppo-tracking"))),
