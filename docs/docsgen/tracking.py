@@ -32,12 +32,16 @@ def _track_planner():
     return track_planner
 
 
+def _setting(setting: str) -> str:
+    """A setting's suffix of the snapshot's file names: ``""`` (ideal), ``_rig``, ``_spread``."""
+    return "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
+
+
 def tracking_bound(d: Data, setting: str = "") -> str:
     """The tracking report's sentence on its bound, from the snapshot's ``bound.json``."""
     from agents.benchmark.tracking import bound_note
 
-    setting = "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
-    return bound_note(d.json(f"docs/data/tracking{setting}_bound.json"))
+    return bound_note(d.json(f"docs/data/tracking{_setting(setting)}_bound.json"))
 
 
 def tracking_spread_cost_table(d: Data) -> str:
@@ -113,10 +117,6 @@ def tracking_headline_table(d: Data) -> str:
         for r in d.tracking[""]
     ]
     return md_table(["tuner", "episode return, mean [95 % CI]", "gap closed"], rows, "lrr")
-
-
-def _setting(setting: str) -> str:
-    return "" if setting in ("", "ideal") else f"_{setting.lstrip('_')}"
 
 
 def tracking_target_win(d: Data, setting: str, tuner: str, vs: str = "step-model") -> str:
